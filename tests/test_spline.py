@@ -98,7 +98,8 @@ def test_spline_matches_scipy_cubicspline_with_clamped_start(lib, end):
 def test_spline_matches_scipy_on_irregular_random_knots(lib):
     rng = np.random.default_rng(7)
     t = np.cumsum(rng.uniform(0.5, 60.0, 32))
-    y = rng.normal(0, 5e4, (32, 3))
+    # a plausible 32-waypoint plan: legs flown at up to ~250 m/s in each axis (positions to ~1e5 m)
+    y = np.cumsum(rng.uniform(-250, 250, (32, 3)) * np.diff(t, prepend=0.0)[:, None], axis=0)
     d0 = rng.normal(0, 200, 3)
     code, _, s = build(lib, t, y, CLAMPED, d0, NATURAL)
     assert code == 0
