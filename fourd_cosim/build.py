@@ -1,0 +1,493 @@
+"""Compile the C models in ``fmu_sources/`` into FMI 2.0 Co-Simulation FMUs.
+
+Each model's ``variables.h`` is the single source of truth: the C preprocessor expands it into the
+values struct and value-reference table, and :func:`parse_variables` reads the same lines to write
+``modelDescription.xml``. An FMU is rebuilt when it is missing or its sources changed (content hash).
+"""
+
+from __future__ import annotations
+
+import ast
+import contextlib
+import fcntl
+import hashlib
+import math
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+import uuid
+import xml.etree.ElementTree as ET
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+BUILD_FORMAT = "1"  # bump to force rebuilds when this module's output changes
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """One FMU: its identifier, the source folders (besides common/) and a one-line description."""
+
+    identifier: str
+    folders: tuple[str, ...]
+    description: str
+    public: bool = True  # internal test models are not exported
+
+
+MODELS: dict[str, ModelSpec] = {
+    "aircraft": ModelSpec("Aircraft", ("airframe", "aircraft"),
+                          "6-DOF rigid-body transport aircraft with actuators and engine (fourd-cosim plant)"),
+    "turbulence": ModelSpec("Turbulence", ("turbulence",),
+                            "Dryden continuous turbulence (MIL-F-8785C / MIL-HDBK-1797) and steady wind"),
+    "guidance": ModelSpec("Guidance", ("airframe", "guidance"),
+                          "4-D guidance: flight plan, inverse-kinematics slow loop, NID/MPC fast loop"),
+    "selftest": ModelSpec("Selftest", ("selftest",),
+                          "First-order lag used to test the shared FMI layer", public=False),
+}
+
+
+class BuildError(RuntimeError):
+    """The C compiler or the variable table rejected a model; the message says where."""
+
+
+# ---- locating things ---------------------------------------------------------------------------------
+
+
+def sources_dir() -> Path:
+    """``fmu_sources/`` of a source checkout, else the copy the wheel carries."""
+    here = Path(__file__).resolve().parent
+    checkout = here.parent / "fmu_sources"
+    if (checkout / "common" / "fmi2_layer.c").is_file():
+        return checkout
+    packaged = here / "fmu_sources"
+    if (packaged / "common" / "fmi2_layer.c").is_file():
+        return packaged
+    raise BuildError(f"cannot find fmu_sources/ next to {here} (is the package installed completely?)")
+
+
+def fmi_headers_dir() -> Path:
+    """The FMI 2.0 headers that FMPy ships."""
+    import fmpy
+
+    d = Path(fmpy.__file__).resolve().parent / "c-code"
+    if not (d / "fmi2Functions.h").is_file():
+        raise BuildError(f"FMPy's FMI headers are missing from {d}")
+    return d
+
+
+def default_out_dir() -> Path:
+    """``$FOURD_COSIM_BUILD_DIR``, else ``build/fmus`` in a source checkout, else the user cache."""
+    env = os.environ.get("FOURD_COSIM_BUILD_DIR")
+    if env:
+        return Path(env)
+    here = Path(__file__).resolve().parent
+    if (here.parent / "pyproject.toml").is_file() and (here.parent / "fmu_sources").is_dir():
+        return here.parent / "build" / "fmus"
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "fourd-cosim" / "fmus"
+
+
+# ---- the variable table ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One scalar of a model, as declared in its variables.h (arrays expand to name[1..n])."""
+
+    name: str
+    value_reference: int
+    type: str  # Real | Integer | Boolean | String
+    causality: str  # parameter | input | output | local
+    variability: str  # fixed | tunable | continuous | discrete
+    start: float | int | bool | str
+    min: float | None
+    max: float | None
+    unit: str
+    description: str
+    line: int
+
+
+_LINE = re.compile(r"^\s*(FMU_REAL_ARRAY|FMU_REAL|FMU_INT|FMU_BOOL|FMU_STRING)\s*\((.*)\)\s*(/\*.*\*/|//.*)?$")
+_NUMERIC_NAMES = {"DEG": math.pi / 180.0, "M_PI": math.pi}
+_CAUSALITIES = {"parameter", "input", "output", "local"}
+_VARIABILITIES = {"fixed", "tunable", "continuous", "discrete"}
+
+
+def _split_args(text: str) -> list[str]:
+    """Split macro arguments at top-level commas, keeping string literals and parentheses intact."""
+    args, depth, cur, quote = [], 0, [], False
+    i = 0
+    while i < len(text):
+        ch = text[i]
+        if quote:
+            cur.append(ch)
+            if ch == "\\" and i + 1 < len(text):
+                cur.append(text[i + 1])
+                i += 1
+            elif ch == '"':
+                quote = False
+        elif ch == '"':
+            quote = True
+            cur.append(ch)
+        elif ch == "(":
+            depth += 1
+            cur.append(ch)
+        elif ch == ")":
+            depth -= 1
+            cur.append(ch)
+        elif ch == "," and depth == 0:
+            args.append("".join(cur).strip())
+            cur = []
+        else:
+            cur.append(ch)
+        i += 1
+    args.append("".join(cur).strip())
+    return args
+
+
+def _number(expr: str, where: str) -> float | None:
+    """Evaluate a C numeric literal or simple arithmetic of literals; NOMIN/NOMAX mean unbounded."""
+    if expr in ("NOMIN", "NOMAX"):
+        return None
+
+    def ev(node: ast.AST) -> float:
+        if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)):
+            return node.value
+        if isinstance(node, ast.Name) and node.id in _NUMERIC_NAMES:
+            return _NUMERIC_NAMES[node.id]
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
+            v = ev(node.operand)
+            return -v if isinstance(node.op, ast.USub) else v
+        if isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Add, ast.Sub, ast.Mult, ast.Div)):
+            a, b = ev(node.left), ev(node.right)
+            return {ast.Add: a + b, ast.Sub: a - b, ast.Mult: a * b, ast.Div: a / b}[type(node.op)]
+        raise BuildError(f"{where}: '{expr}' is not a numeric literal or simple arithmetic of literals")
+
+    try:
+        return ev(ast.parse(expr, mode="eval").body)
+    except SyntaxError:
+        raise BuildError(f"{where}: '{expr}' is not a numeric expression") from None
+
+
+def _string(expr: str, where: str) -> str:
+    if not (len(expr) >= 2 and expr[0] == '"' and expr[-1] == '"'):
+        raise BuildError(f"{where}: expected a string literal, got {expr}")
+    return ast.literal_eval(expr)
+
+
+def parse_variables(path: Path) -> list[Variable]:
+    """Read a model's variables.h into scalars with value references in declaration order from 1."""
+    out: list[Variable] = []
+    vr = 1
+    names: set[str] = set()
+    for lineno, raw in enumerate(Path(path).read_text().splitlines(), start=1):
+        stripped = raw.strip()
+        if not stripped.startswith("FMU_"):
+            continue
+        where = f"{path}:{lineno}"
+        m = _LINE.match(raw)
+        if not m:
+            raise BuildError(f"{where}: cannot parse variable line: {stripped}")
+        kind, args = m.group(1), _split_args(m.group(2))
+        expected = {"FMU_REAL": 8, "FMU_REAL_ARRAY": 9, "FMU_INT": 7, "FMU_BOOL": 5, "FMU_STRING": 5}[kind]
+        if len(args) != expected:
+            raise BuildError(f"{where}: {kind} takes {expected} arguments, got {len(args)}")
+        count = 1
+        if kind == "FMU_REAL_ARRAY":
+            count = int(_number(args[1], where))
+            args = [args[0]] + args[2:]
+        name, caus, vari = args[0], args[1], args[2]
+        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name) or name in names:
+            raise BuildError(f"{where}: bad or duplicate variable name '{name}'")
+        names.add(name)
+        if caus not in _CAUSALITIES or vari not in _VARIABILITIES:
+            raise BuildError(f"{where}: causality '{caus}' / variability '{vari}' unknown")
+        if caus == "parameter" and vari not in ("fixed", "tunable"):
+            raise BuildError(f"{where}: a parameter must be fixed or tunable, not {vari}")
+        if caus != "parameter" and vari in ("fixed", "tunable"):
+            raise BuildError(f"{where}: only parameters are fixed/tunable ({name} is {caus})")
+        vtype = {"FMU_REAL": "Real", "FMU_REAL_ARRAY": "Real", "FMU_INT": "Integer", "FMU_BOOL": "Boolean",
+                 "FMU_STRING": "String"}[kind]
+        if vtype != "Real" and vari == "continuous":
+            raise BuildError(f"{where}: {vtype} variable '{name}' cannot be continuous (use discrete)")
+        lo = hi = None
+        unit = ""
+        if vtype == "Real":
+            start = float(_number(args[3], where))
+            lo, hi = _number(args[4], where), _number(args[5], where)
+            unit, desc = _string(args[6], where), _string(args[7], where)
+        elif vtype == "Integer":
+            start = int(_number(args[3], where))
+            lo, hi = _number(args[4], where), _number(args[5], where)
+            desc = _string(args[6], where)
+        elif vtype == "Boolean":
+            start = bool(_number(args[3], where))
+            desc = _string(args[4], where)
+        else:
+            start = _string(args[3], where)
+            desc = _string(args[4], where)
+        if caus in ("parameter", "input") and vtype in ("Real", "Integer"):
+            if (lo is not None and start < lo) or (hi is not None and start > hi):
+                raise BuildError(f"{where}: start {start} of '{name}' is outside [{lo}, {hi}]")
+        for k in range(count):
+            out.append(Variable(name if count == 1 and kind != "FMU_REAL_ARRAY" else f"{name}[{k + 1}]",
+                                vr, vtype, caus, vari, start, lo, hi, unit, desc, lineno))
+            vr += 1
+    return out
+
+
+# ---- model description ---------------------------------------------------------------------------------
+
+# SI base-unit exponents for the units our models use (FMI 2.0 section 2.2.2).
+_BASE_UNITS: dict[str, dict[str, int]] = {
+    "m": {"m": 1}, "m/s": {"m": 1, "s": -1}, "m/s2": {"m": 1, "s": -2}, "s": {"s": 1}, "1/s": {"s": -1},
+    "rad": {"rad": 1}, "rad/s": {"rad": 1, "s": -1}, "rad/s2": {"rad": 1, "s": -2}, "1/rad": {"rad": -1},
+    "rad/m": {"rad": 1, "m": -1}, "1/m": {"m": -1}, "N": {"kg": 1, "m": 1, "s": -2}, "kg": {"kg": 1},
+    "kg.m2": {"kg": 1, "m": 2}, "m2": {"m": 2}, "Pa": {"kg": 1, "m": -1, "s": -2}, "K": {"K": 1},
+    "kg/m3": {"kg": 1, "m": -3}, "N.m": {"kg": 1, "m": 2, "s": -2}, "s/rad": {"s": 1, "rad": -1},
+    "1/(m.s)": {"m": -1, "s": -1}, "m/s/rad": {"m": 1, "s": -1, "rad": -1},
+}
+
+
+def model_description_xml(spec: ModelSpec, variables: list[Variable], guid: str, version: str) -> bytes:
+    """The modelDescription.xml of one model (FMI 2.0, Co-Simulation only)."""
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "2.0", "modelName": spec.identifier, "guid": guid, "description": spec.description,
+        "generationTool": f"fourd-cosim {version}", "variableNamingConvention": "structured",
+        "numberOfEventIndicators": "0", "version": version,
+    })
+    cs = ET.SubElement(root, "CoSimulation", {
+        "modelIdentifier": spec.identifier, "needsExecutionTool": "false",
+        "canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
+        "maxOutputDerivativeOrder": "0", "canRunAsynchronuously": "false",
+        "canBeInstantiatedOnlyOncePerProcess": "false", "canNotUseMemoryManagementFunctions": "true",
+        "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
+        "providesDirectionalDerivative": "false",
+    })
+    files = ET.SubElement(cs, "SourceFiles")
+    ET.SubElement(files, "File", {"name": "all.c"})
+    units = sorted({v.unit for v in variables if v.unit})
+    if units:
+        ud = ET.SubElement(root, "UnitDefinitions")
+        for u in units:
+            ue = ET.SubElement(ud, "Unit", {"name": u})
+            if u in _BASE_UNITS:
+                ET.SubElement(ue, "BaseUnit", {k: str(e) for k, e in _BASE_UNITS[u].items()})
+    cats = ET.SubElement(root, "LogCategories")
+    for name, desc in (("logEvents", "Information on what the model does"),
+                       ("logStatusWarning", "Warnings"),
+                       ("logStatusError", "Errors (always logged)")):
+        ET.SubElement(cats, "Category", {"name": name, "description": desc})
+    mv = ET.SubElement(root, "ModelVariables")
+    outputs: list[int] = []
+    for index, v in enumerate(variables, start=1):
+        attrs = {"name": v.name, "valueReference": str(v.value_reference), "description": v.description,
+                 "causality": v.causality, "variability": v.variability}
+        has_start = v.causality in ("parameter", "input")
+        if v.causality in ("output", "local"):
+            attrs["initial"] = "calculated"
+        if v.causality == "parameter":
+            attrs["initial"] = "exact"
+        sv = ET.SubElement(mv, "ScalarVariable", attrs)
+        tattrs: dict[str, str] = {}
+        if v.type == "Real" and v.unit:
+            tattrs["unit"] = v.unit
+        if v.type in ("Real", "Integer"):
+            if v.min is not None:
+                tattrs["min"] = repr(float(v.min)) if v.type == "Real" else str(int(v.min))
+            if v.max is not None:
+                tattrs["max"] = repr(float(v.max)) if v.type == "Real" else str(int(v.max))
+        if has_start:
+            if v.type == "Real":
+                tattrs["start"] = repr(float(v.start))
+            elif v.type == "Integer":
+                tattrs["start"] = str(int(v.start))
+            elif v.type == "Boolean":
+                tattrs["start"] = "true" if v.start else "false"
+            else:
+                tattrs["start"] = str(v.start)
+        ET.SubElement(sv, v.type, tattrs)
+        if v.causality == "output":
+            outputs.append(index)
+    ms = ET.SubElement(root, "ModelStructure")
+    if outputs:
+        oe = ET.SubElement(ms, "Outputs")
+        for i in outputs:
+            ET.SubElement(oe, "Unknown", {"index": str(i)})
+        ie = ET.SubElement(ms, "InitialUnknowns")
+        for i in outputs:
+            ET.SubElement(ie, "Unknown", {"index": str(i)})
+    ET.indent(root)
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
+
+
+def documentation_html(spec: ModelSpec, variables: list[Variable]) -> str:
+    """A self-contained variable table for the FMU's documentation/ folder."""
+    from html import escape
+
+    rows = "\n".join(
+        f"<tr><td>{v.value_reference}</td><td><code>{escape(v.name)}</code></td><td>{v.type}</td>"
+        f"<td>{v.causality}</td><td>{v.variability}</td><td>{escape(v.unit)}</td>"
+        f"<td>{'' if v.causality in ('output', 'local') else escape(str(v.start))}</td>"
+        f"<td>{'' if v.min is None else v.min}</td><td>{'' if v.max is None else v.max}</td>"
+        f"<td>{escape(v.description)}</td></tr>" for v in variables)
+    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{spec.identifier}</title></head><body>"
+            f"<h1>{spec.identifier}</h1><p>{escape(spec.description)}</p>"
+            "<p>Part of fourd-cosim. All interfaces are SI (m, s, rad). The full documentation of the "
+            "equations is in the project's docs/ folder; the C sources are in this FMU's sources/ folder.</p>"
+            "<table border='1' cellspacing='0' cellpadding='3'><tr><th>VR</th><th>name</th><th>type</th>"
+            "<th>causality</th><th>variability</th><th>unit</th><th>start</th><th>min</th><th>max</th>"
+            f"<th>description</th></tr>\n{rows}\n</table></body></html>\n")
+
+
+# ---- compile and package --------------------------------------------------------------------------------
+
+CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra",
+          "-static-libgcc"]
+
+
+def model_source_files(model: str) -> list[Path]:
+    """Every .c/.h that goes into one model: common/ first, then its folders in order."""
+    spec = MODELS[model]
+    root = sources_dir()
+    files: list[Path] = []
+    seen: dict[str, Path] = {}
+    for folder in ("common",) + spec.folders:
+        d = root / folder
+        if not d.is_dir():
+            raise BuildError(f"model '{model}': source folder {d} does not exist")
+        for f in sorted(d.iterdir()):
+            if f.suffix in (".c", ".h") and f.is_file():
+                if f.name in seen and f.name not in ("config.h",):
+                    raise BuildError(f"model '{model}': {f} and {seen[f.name]} have the same file name; "
+                                     "the unity build needs unique names")
+                seen[f.name] = f
+                files.append(f)
+    return files
+
+
+def _c_files_in_order(model: str, files: list[Path]) -> list[str]:
+    """The .c files for all.c: the FMI layer first, then the rest (common, then model folders)."""
+    names = [f.name for f in files if f.suffix == ".c"]
+    names.remove("fmi2_layer.c")
+    return ["fmi2_layer.c"] + names
+
+
+def source_hash(model: str) -> str:
+    """Content hash of everything that determines the binary and the XML."""
+    h = hashlib.sha256()
+    h.update(f"format {BUILD_FORMAT}\n{' '.join(CFLAGS)}\n{model}\n".encode())
+    root = sources_dir()
+    for f in model_source_files(model):
+        h.update(str(f.relative_to(root)).encode() + b"\0" + f.read_bytes() + b"\0")
+    h.update(Path(__file__).read_bytes())
+    for f in sorted(fmi_headers_dir().glob("fmi2*.h")):
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("fourd-cosim")
+    except Exception:  # running from a checkout that is not installed
+        return "0.1.0"
+
+
+@contextlib.contextmanager
+def _locked(out_dir: Path):
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / ".build.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+def fmu_file(model: str, out_dir: Path | None = None) -> Path:
+    """Where the FMU of ``model`` is (or will be) built."""
+    if model not in MODELS:
+        raise BuildError(f"unknown model '{model}' (expected one of {', '.join(MODELS)})")
+    return Path(out_dir or default_out_dir()) / f"{MODELS[model].identifier}.fmu"
+
+
+def is_stale(model: str, out_dir: Path | None = None) -> bool:
+    """True when the FMU is missing or was built from other sources."""
+    fmu = fmu_file(model, out_dir)
+    stamp = fmu.with_suffix(".hash")
+    return not (fmu.is_file() and stamp.is_file() and stamp.read_text().strip() == source_hash(model))
+
+
+def build_fmu(model: str, out_dir: Path | None = None, force: bool = False) -> Path:
+    """Build ``<Identifier>.fmu`` for ``model`` if missing or stale; return its path."""
+    out = Path(out_dir or default_out_dir())
+    fmu = fmu_file(model, out)
+    with _locked(out):
+        if not force and not is_stale(model, out):
+            return fmu
+        spec = MODELS[model]
+        digest = source_hash(model)
+        guid = "{" + str(uuid.UUID(digest[:32])) + "}"
+        variables = parse_variables(sources_dir() / spec.folders[-1] / "variables.h")
+        files = model_source_files(model)
+        with tempfile.TemporaryDirectory(prefix=f"fourd-{model}-") as tmp:
+            stage = Path(tmp) / "fmu"
+            src = stage / "sources"
+            src.mkdir(parents=True)
+            for f in files:
+                shutil.copy2(f, src / f.name)
+            for f in fmi_headers_dir().glob("fmi2*.h"):
+                shutil.copy2(f, src / f.name)
+            all_c = [f"/* Unity build of {spec.identifier} (generated by fourd_cosim.build; do not edit). */",
+                     f'#define MODEL_IDENTIFIER {spec.identifier}',
+                     f'#define MODEL_GUID "{guid}"']
+            all_c += [f'#include "{name}"' for name in _c_files_in_order(model, files)]
+            (src / "all.c").write_text("\n".join(all_c) + "\n")
+            binaries = stage / "binaries" / "linux64"
+            binaries.mkdir(parents=True)
+            so = binaries / f"{spec.identifier}.so"
+            cc = os.environ.get("CC", "cc")
+            cmd = [cc, *CFLAGS, "-I", str(src), "-o", str(so), str(src / "all.c"), "-lm"]
+            try:
+                proc = subprocess.run(cmd, capture_output=True, text=True)
+            except FileNotFoundError:
+                raise BuildError(f"C compiler '{cc}' not found (install gcc or set CC)") from None
+            if proc.returncode != 0:
+                raise BuildError(f"compiling {spec.identifier} failed:\n{proc.stderr.strip()}")
+            (stage / "build.log").write_text(" ".join(cmd) + "\n" + proc.stderr)
+            (stage / "modelDescription.xml").write_bytes(
+                model_description_xml(spec, variables, guid, _version()))
+            doc = stage / "documentation"
+            doc.mkdir()
+            (doc / "index.html").write_text(documentation_html(spec, variables))
+            log = (stage / "build.log").read_text()
+            (stage / "build.log").unlink()
+            tmp_fmu = out / f".{spec.identifier}.fmu.tmp"
+            with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as z:
+                for p in sorted(stage.rglob("*")):
+                    if p.is_file():
+                        z.write(p, p.relative_to(stage).as_posix())
+            os.replace(tmp_fmu, fmu)
+            (out / f"{spec.identifier}.buildlog").write_text(log)
+            fmu.with_suffix(".hash").write_text(digest + "\n")
+    return fmu
+
+
+def build_all(out_dir: Path | None = None, force: bool = False, public_only: bool = True) -> dict[str, Path]:
+    """Build every (public) model whose sources exist; return model → FMU path."""
+    built = {}
+    for name, spec in MODELS.items():
+        if public_only and not spec.public:
+            continue
+        built[name] = build_fmu(name, out_dir, force)
+    return built
+
+
+def compiler_warnings(model: str, out_dir: Path | None = None) -> str:
+    """What the compiler printed for the last build of ``model`` (empty when clean)."""
+    log = Path(out_dir or default_out_dir()) / f"{MODELS[model].identifier}.buildlog"
+    lines = log.read_text().splitlines()[1:] if log.is_file() else []
+    return "\n".join(lines).strip()
