@@ -1,0 +1,594 @@
+"""Rerun recording of a flight: an :class:`~fourd_cosim.observer.Observer` that writes or streams a run.
+
+The 3-D scene is in NED (``ViewCoordinates.FRD``: x north, y east, z down); time series are grouped by
+what a user compares (errors, attitude against its references, commands against surfaces, ...).
+Rows are copied into preallocated numpy blocks in :meth:`RerunLogger.step` and sent with
+``send_columns`` one block at a time, so the step loop pays a row copy, not a Rerun call.
+API notes followed: ``docs/rerun.md`` (rerun-sdk 0.41).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time as _time
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from fourd_cosim.observer import RunInfo
+
+log = logging.getLogger(__name__)
+
+APP_ID = "fourd_cosim"          # blueprints are matched by application id: keep it the same everywhere
+TIMELINE = "sim_time"           # duration timeline, seconds of simulated time
+DEFAULT_PORT = 9876             # the Rerun viewer's gRPC port
+RAD2DEG = 180.0 / math.pi
+
+# guidance.plan_status values, as the guidance FMU defines them (unknown values are shown as numbers).
+PLAN_STATUS_NAMES: dict[int, str] = {0: "none", 1: "accepted", 2: "rejected"}
+PLAN_STATUS_REJECTED = {2}
+
+
+# --------------------------------------------------------------------------------------------------
+# What is plotted: one entity per panel line group, each with named series.
+
+@dataclass(frozen=True)
+class Series:
+    """One plotted line: a results column (or a derived one, see ``DERIVED``) times a display factor."""
+
+    name: str
+    column: str
+    scale: float = 1.0
+    color: tuple[int, int, int] = (200, 200, 200)
+
+
+@dataclass(frozen=True)
+class Panel:
+    """One Rerun entity holding a group of series (``Scalars`` of width len(series))."""
+
+    entity: str
+    series: tuple[Series, ...]
+
+
+@dataclass(frozen=True)
+class View:
+    """One time-series view of the default blueprint: a title and the entities it shows."""
+
+    title: str
+    entities: tuple[str, ...]
+
+
+# Reference / command lines are light grey, actual values coloured.
+_REF = (170, 170, 170)
+_R, _G, _B = (230, 80, 80), (80, 200, 80), (80, 140, 255)
+_O, _P, _Y = (255, 160, 40), (190, 100, 230), (230, 210, 60)
+
+# Columns computed from others at flush time: name -> (input columns, function of the input arrays).
+DERIVED: dict[str, tuple[tuple[str, ...], Callable[..., np.ndarray]]] = {
+    # horizontal distance between flown and desired position (the paper's "horizontal error", Fig. 5b)
+    "derived.horizontal_error": (("aircraft.north", "aircraft.east", "guidance.north_ref", "guidance.east_ref"),
+                                 lambda n, e, nr, er: np.hypot(n - nr, e - er)),
+    # altitude minus desired altitude: h - h_ref = (-down) - (-down_ref) (Fig. 5c)
+    "derived.altitude_error": (("aircraft.down", "guidance.down_ref"), lambda d, dr: dr - d),
+    "derived.altitude_ref": (("guidance.down_ref",), lambda dr: -dr),
+}
+
+PANELS: tuple[Panel, ...] = (
+    Panel("plots/errors/position", (
+        Series("horizontal [m]", "derived.horizontal_error", 1.0, _R),
+        Series("altitude error [m]", "derived.altitude_error", 1.0, _B),
+        Series("lateral deviation [m]", "guidance.lateral_deviation", 1.0, _O),
+        Series("vertical deviation [m]", "guidance.vertical_deviation", 1.0, _P),
+        Series("along-track [m]", "guidance.along_track_error", 1.0, _G))),
+    Panel("plots/errors/eta", (Series("ETA error [s]", "guidance.eta_error", 1.0, _Y),)),
+    Panel("plots/attitude/phi", (Series("φ [deg]", "aircraft.phi", RAD2DEG, _R),
+                                 Series("φ ref [deg]", "guidance.phi_ref", RAD2DEG, _REF))),
+    Panel("plots/attitude/theta", (Series("θ [deg]", "aircraft.theta", RAD2DEG, _G),
+                                   Series("θ ref [deg]", "guidance.theta_ref", RAD2DEG, _REF))),
+    Panel("plots/attitude/psi", (Series("ψ [deg]", "aircraft.psi", RAD2DEG, _B),
+                                 Series("ψ ref [deg]", "guidance.psi_ref", RAD2DEG, _REF))),
+    Panel("plots/rates", (Series("p [deg/s]", "aircraft.p", RAD2DEG, _R),
+                          Series("q [deg/s]", "aircraft.q", RAD2DEG, _G),
+                          Series("r [deg/s]", "aircraft.r", RAD2DEG, _B))),
+    Panel("plots/air/aero_angles", (Series("α [deg]", "aircraft.alpha", RAD2DEG, _O),
+                                    Series("β [deg]", "aircraft.beta", RAD2DEG, _P))),
+    Panel("plots/air/airspeed", (Series("airspeed [m/s]", "aircraft.airspeed", 1.0, _Y),)),
+    Panel("plots/air/altitude", (Series("altitude [m]", "aircraft.altitude", 1.0, _B),
+                                 Series("altitude ref [m]", "derived.altitude_ref", 1.0, _REF))),
+    Panel("plots/controls/elevator", (Series("elevator [deg]", "aircraft.elevator", RAD2DEG, _G),
+                                      Series("elevator cmd [deg]", "guidance.elevator_cmd", RAD2DEG, _REF))),
+    Panel("plots/controls/aileron", (Series("aileron [deg]", "aircraft.aileron", RAD2DEG, _R),
+                                     Series("aileron cmd [deg]", "guidance.aileron_cmd", RAD2DEG, _REF))),
+    Panel("plots/controls/rudder", (Series("rudder [deg]", "aircraft.rudder", RAD2DEG, _B),
+                                    Series("rudder cmd [deg]", "guidance.rudder_cmd", RAD2DEG, _REF))),
+    Panel("plots/engine/throttle", (Series("throttle [-]", "aircraft.throttle", 1.0, _O),
+                                    Series("throttle cmd [-]", "guidance.throttle_cmd", 1.0, _REF))),
+    Panel("plots/engine/thrust", (Series("thrust [kN]", "aircraft.thrust", 1e-3, _Y),)),
+    Panel("plots/gusts/velocity", (Series("gust u [m/s]", "turbulence.gust_u", 1.0, _R),
+                                   Series("gust v [m/s]", "turbulence.gust_v", 1.0, _G),
+                                   Series("gust w [m/s]", "turbulence.gust_w", 1.0, _B))),
+    Panel("plots/gusts/rates", (Series("gust p [deg/s]", "turbulence.gust_p", RAD2DEG, _R),
+                                Series("gust q [deg/s]", "turbulence.gust_q", RAD2DEG, _G),
+                                Series("gust r [deg/s]", "turbulence.gust_r", RAD2DEG, _B))),
+    Panel("plots/gusts/wind", (Series("wind north [m/s]", "turbulence.wind_north", 1.0, _O),
+                               Series("wind east [m/s]", "turbulence.wind_east", 1.0, _P),
+                               Series("wind down [m/s]", "turbulence.wind_down", 1.0, _Y))),
+)
+
+VIEWS: tuple[View, ...] = (
+    View("Tracking errors [m]", ("plots/errors/position",)),
+    View("ETA error [s]", ("plots/errors/eta",)),
+    View("Altitude [m]", ("plots/air/altitude",)),
+    View("Attitude vs reference [deg]", ("plots/attitude/phi", "plots/attitude/theta", "plots/attitude/psi")),
+    View("Body rates p q r [deg/s]", ("plots/rates",)),
+    View("α, β [deg]", ("plots/air/aero_angles",)),
+    View("Airspeed [m/s]", ("plots/air/airspeed",)),
+    View("Surfaces: actual vs command [deg]", ("plots/controls/elevator", "plots/controls/aileron",
+                                               "plots/controls/rudder")),
+    View("Throttle: actual vs command", ("plots/engine/throttle",)),
+    View("Thrust [kN]", ("plots/engine/thrust",)),
+    View("Gusts [m/s]", ("plots/gusts/velocity", "plots/gusts/wind")),
+    View("Gust rates [deg/s]", ("plots/gusts/rates",)),
+)
+
+POSE_COLUMNS = ("aircraft.north", "aircraft.east", "aircraft.down", "aircraft.phi", "aircraft.theta", "aircraft.psi")
+VELOCITY_COLUMNS = ("aircraft.v_north", "aircraft.v_east", "aircraft.v_down")
+REF_POSITION_COLUMNS = ("guidance.north_ref", "guidance.east_ref", "guidance.down_ref")
+WAYPOINT_INDEX = "guidance.waypoint_index"
+ETA_ERROR = "guidance.eta_error"
+PLAN_STATUS = "guidance.plan_status"
+
+ENT_AIRCRAFT = "world/aircraft"
+ENT_AIRFRAME = "world/aircraft/airframe"
+ENT_VELOCITY = "world/velocity"
+ENT_FLOWN = "world/trajectory/flown"
+ENT_DESIRED = "world/trajectory/desired"
+ENT_WAYPOINTS = "world/plan/waypoints"
+ENT_PLAN = "world/plan/preview"
+ENT_EVENTS = "events"
+
+
+# --------------------------------------------------------------------------------------------------
+# Pure helpers (tested on their own).
+
+def euler_to_quaternion_xyzw(phi: np.ndarray, theta: np.ndarray, psi: np.ndarray) -> np.ndarray:
+    """Body→NED attitude quaternion, scalar-last (Rerun's order), from 3-2-1 Euler angles (rad).
+
+    The standard yaw-pitch-roll product q = q_z(ψ)·q_y(θ)·q_x(φ) (Stevens, Lewis & Johnson,
+    *Aircraft Control and Simulation*, 3rd ed., §1.8, Euler angles to quaternion).
+    """
+    cf, sf = np.cos(0.5 * phi), np.sin(0.5 * phi)
+    ct, st = np.cos(0.5 * theta), np.sin(0.5 * theta)
+    cp, sp = np.cos(0.5 * psi), np.sin(0.5 * psi)
+    q = np.empty(np.broadcast(phi, theta, psi).shape + (4,))
+    q[..., 0] = sf * ct * cp - cf * st * sp
+    q[..., 1] = cf * st * cp + sf * ct * sp
+    q[..., 2] = cf * ct * sp - sf * st * cp
+    q[..., 3] = cf * ct * cp + sf * st * sp
+    return q
+
+
+def airframe_boxes(length: float = 70.0, span: float = 60.0) -> rr.Boxes3D:
+    """A transport airframe to scale in body axes (x forward, y right, z down), origin near the CG.
+
+    Proportions of a B-747-class aircraft (70.7 m long, 59.6 m span): fuselage 9 % of the length in
+    diameter, wing root chord 0.2·length, tailplane 0.37·span, fin 0.16·length tall.
+    """
+    L, b = float(length), float(span)
+    d = 0.09 * L
+    centers = [
+        [0.0, 0.0, 0.0],                       # fuselage
+        [0.02 * L, 0.0, 0.25 * d],             # wing (low wing)
+        [-0.44 * L, 0.0, 0.0],                 # horizontal tail
+        [-0.43 * L, 0.0, -0.5 * d - 0.08 * L], # vertical fin (up is -z)
+        [0.10 * L, -0.20 * b, 0.7 * d],        # inner/outer engines under the wing
+        [0.06 * L, -0.35 * b, 0.6 * d],
+        [0.10 * L, 0.20 * b, 0.7 * d],
+        [0.06 * L, 0.35 * b, 0.6 * d],
+        [0.49 * L, 0.0, -0.15 * d],            # nose marker (to see which way is forward)
+    ]
+    half = [
+        [0.5 * L, 0.5 * d, 0.5 * d],
+        [0.10 * L, 0.5 * b, 0.02 * L],
+        [0.05 * L, 0.185 * b, 0.006 * L],
+        [0.06 * L, 0.006 * L, 0.08 * L],
+        [0.05 * L, 0.015 * L, 0.015 * L],
+        [0.05 * L, 0.015 * L, 0.015 * L],
+        [0.05 * L, 0.015 * L, 0.015 * L],
+        [0.05 * L, 0.015 * L, 0.015 * L],
+        [0.02 * L, 0.3 * d, 0.3 * d],
+    ]
+    colors = [[235, 235, 235], [120, 150, 220], [120, 150, 220], [220, 70, 70]] + [[90, 90, 90]] * 4 + [[255, 200, 0]]
+    return rr.Boxes3D(centers=centers, half_sizes=half, colors=colors, fill_mode="solid")
+
+
+def waypoints_of(scenario: Any) -> np.ndarray | None:
+    """(n, 4) array of north, east, altitude (m) and time of arrival (s) from ``scenario.waypoints``, or None."""
+    wps = getattr(scenario, "waypoints", None) if scenario is not None else None
+    if wps is None and isinstance(scenario, dict):
+        wps = scenario.get("waypoints")
+    if not wps:
+        return None
+    rows = []
+    for i, wp in enumerate(wps):
+        try:
+            get = wp.get if isinstance(wp, dict) else (lambda k, _wp=wp: getattr(_wp, k))
+            rows.append([float(get("north")), float(get("east")), float(get("altitude")), float(get("time"))])
+        except (AttributeError, KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"scenario.waypoints[{i}]: got {wp!r}, expected north, east, altitude and time "
+                             f"in SI units ({exc})") from None
+    return np.asarray(rows, dtype=float)
+
+
+@dataclass(frozen=True)
+class Target:
+    """Where a recording goes: ``kind`` is "file", "spawn" or "connect"; ``where`` a path or gRPC URL."""
+
+    kind: str
+    where: str | None = None
+
+
+def parse_target(target: str) -> Target:
+    """Parse ``FILE.rrd``, ``spawn``, ``connect`` or ``connect=ADDR`` (ADDR: HOST:PORT or a rerun+http URL)."""
+    if not isinstance(target, (str, Path)) or not str(target).strip():
+        raise ValueError(f"rerun target: got {target!r}, expected a path ending in .rrd, 'spawn', 'connect' "
+                         "or 'connect=HOST:PORT'")
+    text = str(target).strip()
+    if text == "spawn":
+        return Target("spawn")
+    if text == "connect":
+        return Target("connect", f"rerun+http://127.0.0.1:{DEFAULT_PORT}/proxy")
+    if text.startswith("connect="):
+        addr = text[len("connect="):].strip()
+        if "://" in addr:
+            if not addr.startswith(("rerun://", "rerun+http://", "rerun+https://")):
+                raise ValueError(f"rerun target: got address {addr!r}, expected HOST:PORT or a "
+                                 "rerun+http://HOST:PORT/proxy URL")
+            return Target("connect", addr)
+        host, sep, port = addr.rpartition(":")
+        if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+            raise ValueError(f"rerun target: got address {addr!r}, expected HOST:PORT with a port in 1..65535 "
+                             "(e.g. connect=127.0.0.1:9876)")
+        return Target("connect", f"rerun+http://{host}:{int(port)}/proxy")
+    if text.lower().endswith(".rrd"):
+        return Target("file", text)
+    raise ValueError(f"rerun target: got {text!r}, expected a path ending in .rrd, 'spawn', 'connect' "
+                     "or 'connect=HOST:PORT'")
+
+
+def make_blueprint(views: Sequence[View] = VIEWS) -> rrb.Blueprint:
+    """Default layout: the NED scene and a chase view on the left, the grouped time series on the right."""
+    full = rr.TimeRange(start=rr.TimeRangeBoundary.infinite(), end=rr.TimeRangeBoundary.infinite())
+    plots = [rrb.TimeSeriesView(name=v.title, contents=[f"/{e}/**" for e in v.entities],
+                                axis_x=rrb.TimeAxis(view_range=full),
+                                plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.LeftTop))
+             for v in views]
+    scene = rrb.Vertical(
+        rrb.Spatial3DView(name="Flight (NED: x north, y east, z down)", origin="world",
+                          line_grid=rrb.LineGrid3D(visible=True, spacing=1000.0)),
+        rrb.Spatial3DView(name="Chase (body axes, to scale)", origin=ENT_AIRCRAFT, contents=["/world/**"],
+                          eye_controls=rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=[-140.0, -90.0, -45.0],
+                                                         look_target=[0.0, 0.0, 0.0], eye_up=[0.0, 0.0, -1.0])),
+        rrb.TextLogView(name="Events", origin=ENT_EVENTS),
+        row_shares=[5, 3, 2])
+    return rrb.Blueprint(
+        rrb.Horizontal(scene, rrb.Grid(*plots, grid_columns=3), column_shares=[2, 3]),
+        rrb.TimePanel(timeline=TIMELINE, state="collapsed"),
+        rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
+        collapse_panels=False)
+
+
+# --------------------------------------------------------------------------------------------------
+
+_LEVELS = {"info": "INFO", "warning": "WARN", "warn": "WARN", "error": "ERROR", "fatal": "CRITICAL",
+           "critical": "CRITICAL",
+           "debug": "DEBUG"}
+
+
+class RerunLogger:
+    """Observer that records a run in Rerun: one recording stream (own id) per run, timeline ``sim_time``.
+
+    ``block_rows`` rows are buffered before a ``send_columns`` flush; a flush also happens when
+    ``flush_seconds`` of wall time have passed, so a live viewer stays current and a hard kill loses little.
+    """
+
+    def __init__(self, target: str | Target, *, decimation: int = 1, block_rows: int = 1024,
+                 flush_seconds: float = 1.0, trail_points: int = 3000, trail_frames: int = 400,
+                 airframe_length: float = 70.0, airframe_span: float = 60.0, velocity_arrow_s: float = 1.0,
+                 recording_id: str | None = None, recording_name: str | None = None) -> None:
+        self.target = target if isinstance(target, Target) else parse_target(target)
+        for name, value, lo in (("decimation", decimation, 1), ("block_rows", block_rows, 1),
+                                ("trail_points", trail_points, 2), ("trail_frames", trail_frames, 1)):
+            if not isinstance(value, (int, np.integer)) or value < lo:
+                raise ValueError(f"RerunLogger {name}: got {value!r}, expected an integer >= {lo}")
+        for name, value in (("flush_seconds", flush_seconds), ("airframe_length", airframe_length),
+                            ("airframe_span", airframe_span), ("velocity_arrow_s", velocity_arrow_s)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"RerunLogger {name}: got {value!r}, expected a finite number > 0")
+        self.decimation = int(decimation)
+        self.block_rows = int(block_rows)
+        self.flush_seconds = float(flush_seconds)
+        self.trail_points = int(trail_points)
+        self.trail_frames = int(trail_frames)
+        self.airframe = (float(airframe_length), float(airframe_span))
+        self.velocity_arrow_s = float(velocity_arrow_s)
+        self.recording_id = recording_id or str(uuid.uuid4())
+        self.recording_name = recording_name
+        self.missing: list[str] = []     # columns this run lacks (so their plots are skipped)
+        self.rows_logged = 0
+        self.rec: rr.RecordingStream | None = None
+        self._open = False
+        self._events: list[tuple[float, str, str, str]] = []   # (time, instance, level, text), sent at flush
+
+    @classmethod
+    def from_target(cls, target: str, **kwargs: Any) -> "RerunLogger":
+        """The CLI's constructor: ``FILE.rrd`` (save), ``spawn`` (new viewer) or ``connect[=ADDR]`` (running viewer)."""
+        return cls(parse_target(target), **kwargs)
+
+    # ---------------------------------------------------------------------------------------- start
+    def start(self, run: RunInfo) -> None:
+        """Open this run's recording, log the static scene and styling, lay out the buffers."""
+        if self._open:
+            raise RuntimeError("RerunLogger.start: already started; use one RerunLogger per run")
+        self.run = run
+        cols = list(run.columns)
+        self._col = {c: i for i, c in enumerate(cols)}
+        self._plan_columns(cols)
+        self._open_stream()
+        self._open = True
+        self._log_static(run)
+        n = self.block_rows
+        self._t = np.empty(n)
+        self._buf = np.empty((n, len(cols)))
+        self._n = 0
+        self._last_flush = _time.monotonic()
+        self._prev_wp: float | None = None
+        self._prev_eta: float = math.nan
+        self._prev_status: float | None = None
+        self._last_time = run.start_time
+        expected = max(2, int(math.ceil((run.stop_time - run.start_time) / (run.step_size * self.decimation))) + 1)
+        self._trail_stride = max(1, expected // self.trail_points)
+        self._frame_stride = max(1, expected // self.trail_frames)
+        self._row_index = 0
+        self._flown: list[np.ndarray] = []
+        self._desired: list[np.ndarray] = []
+        self._styled: set[str] = set()
+        if self.missing:
+            msg = f"rerun: {len(self.missing)} columns not in this run, their plots are skipped: " + ", ".join(self.missing)
+            log.warning(msg)
+            self._events.append((run.start_time, "rerun", "WARN", msg))
+
+    def _plan_columns(self, cols: list[str]) -> None:
+        """Decide which series, derived columns, pose, trails and events this run's columns allow."""
+        have = set(cols)
+        missing: set[str] = set()
+        self._derived = {}
+        for name, (inputs, fn) in DERIVED.items():
+            if have.issuperset(inputs):
+                self._derived[name] = (tuple(cols.index(c) for c in inputs), fn)
+            else:
+                missing.update(c for c in inputs if c not in have)
+        self._panels = []
+        for panel in PANELS:
+            series = []
+            for s in panel.series:
+                if s.column in have or s.column in self._derived:
+                    series.append(s)
+                elif not s.column.startswith("derived."):
+                    missing.add(s.column)
+            if series:
+                self._panels.append((panel.entity, tuple(series)))
+        self._pose = have.issuperset(POSE_COLUMNS)
+        self._velocity = self._pose and have.issuperset(VELOCITY_COLUMNS)
+        self._ref_pos = have.issuperset(REF_POSITION_COLUMNS)
+        for group in (POSE_COLUMNS, VELOCITY_COLUMNS, REF_POSITION_COLUMNS, (WAYPOINT_INDEX, ETA_ERROR, PLAN_STATUS)):
+            missing.update(c for c in group if c not in have)
+        self.missing = sorted(missing)
+
+    def _open_stream(self) -> None:
+        """A recording stream of our own (never the global one), connected to the target before logging."""
+        self.rec = rr.RecordingStream(APP_ID, recording_id=self.recording_id)
+        bp = make_blueprint()
+        kind, where = self.target.kind, self.target.where
+        if kind == "file":
+            path = Path(where)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self.rec.save(path, default_blueprint=bp)
+        elif kind == "spawn":
+            self.rec.spawn(memory_limit="2GiB", default_blueprint=bp)
+        else:
+            self.rec.connect_grpc(where, default_blueprint=bp)
+
+    def _log_static(self, run: RunInfo) -> None:
+        rec = self.rec
+        scen = run.scenario
+        name = self.recording_name or getattr(scen, "name", None) or "fourd-cosim run"
+        rec.send_recording_name(str(name))
+        rec.send_property("run", rr.AnyValues(step_size=float(run.step_size), start_time=float(run.start_time),
+                                              stop_time=float(run.stop_time), decimation=self.decimation,
+                                              columns=len(run.columns)))
+        rec.log("world", rr.ViewCoordinates.FRD, static=True)
+        rec.log(ENT_AIRFRAME, airframe_boxes(*self.airframe), static=True)
+        rec.log(ENT_AIRCRAFT, rr.TransformAxes3D(0.4 * self.airframe[0]), static=True)
+        wps = waypoints_of(scen)
+        if wps is not None:
+            pts = np.column_stack([wps[:, 0], wps[:, 1], -wps[:, 2]])
+            labels = [f"WP{i} t={t:.0f} s" for i, t in enumerate(wps[:, 3])]
+            rec.log(ENT_WAYPOINTS, rr.Points3D(pts, radii=60.0, colors=[255, 200, 0], labels=labels,
+                                               show_labels=True), static=True)
+            rec.log(ENT_PLAN, rr.LineStrips3D([self._plan_preview(wps)], colors=[[120, 120, 255]], radii=8.0),
+                    static=True)
+            self._wp_times = wps[:, 3]
+        else:
+            self._wp_times = None
+        for entity, series in self._panels:
+            rec.log(entity, rr.SeriesLines(names=[s.name for s in series], colors=[s.color for s in series],
+                                           widths=[1.0 if s.color == _REF else 1.5 for s in series]), static=True)
+
+    @staticmethod
+    def _plan_preview(wps: np.ndarray) -> np.ndarray:
+        """Points along a time-parameterised cubic through the waypoints: a preview of the plan only.
+
+        The guidance's own spline (its boundary conditions) is what ``world/trajectory/desired`` shows.
+        """
+        if len(wps) < 3 or np.any(np.diff(wps[:, 3]) <= 0):
+            return np.column_stack([wps[:, 0], wps[:, 1], -wps[:, 2]])
+        from scipy.interpolate import CubicSpline
+        t = np.linspace(wps[0, 3], wps[-1, 3], 50 * len(wps))
+        cs = CubicSpline(wps[:, 3], np.column_stack([wps[:, 0], wps[:, 1], -wps[:, 2]]), bc_type="natural")
+        return cs(t)
+
+    # ----------------------------------------------------------------------------------------- step
+    def step(self, time: float, values: np.ndarray) -> None:
+        """Copy one row into the block; send the block when full or when ``flush_seconds`` have passed."""
+        n = self._n
+        self._t[n] = time
+        self._buf[n] = values
+        self._n = n + 1
+        if self._n == self.block_rows or (n & 63) == 63 and _time.monotonic() - self._last_flush > self.flush_seconds:
+            self.flush()
+
+    def log(self, time: float | None, instance: str, level: str, message: str) -> None:
+        """An FMU's or the master's message, shown under ``events/<instance>`` with the next flush."""
+        lvl = _LEVELS.get(str(level).lower(), "INFO")
+        text = str(message) if str(level).lower() in _LEVELS else f"[{level}] {message}"
+        if time is None or not math.isfinite(time):   # no time given: the newest step seen
+            time = float(self._t[self._n - 1]) if self._open and self._n else getattr(self, "_last_time", 0.0)
+        self._events.append((float(time), str(instance), lvl, text))
+        if lvl in ("ERROR", "CRITICAL") and self._open:
+            self.flush()
+
+    # ---------------------------------------------------------------------------------------- flush
+    def flush(self) -> None:
+        """Send the buffered rows and pending events to Rerun (``send_columns``, one call per entity)."""
+        if not self._open:
+            return
+        n = self._n
+        if n:
+            t = self._t[:n]
+            rows = self._buf[:n]
+            self._last_time = float(t[-1])
+            tc = [rr.TimeColumn(TIMELINE, duration=t)]
+            col = self._col
+            derived = {name: fn(*(rows[:, i] for i in idx)) for name, (idx, fn) in self._derived.items()}
+            for entity, series in self._panels:
+                data = np.empty((n, len(series)))
+                for j, s in enumerate(series):
+                    src = derived[s.column] if s.column in derived else rows[:, col[s.column]]
+                    np.multiply(src, s.scale, out=data[:, j])
+                self.rec.send_columns(entity, indexes=tc,
+                                      columns=rr.Scalars.columns(scalars=data[:, 0] if len(series) == 1 else data))
+            if self._pose:
+                self._send_pose(t, rows, tc)
+            self._send_events_from_rows(t, rows)
+            self._row_index += n
+            self.rows_logged += n
+            self._n = 0
+        if self._events:
+            self._send_events()
+        self._last_flush = _time.monotonic()
+
+    def _send_pose(self, t: np.ndarray, rows: np.ndarray, tc: list) -> None:
+        col = self._col
+        pos = rows[:, [col[c] for c in POSE_COLUMNS[:3]]]
+        phi, theta, psi = (rows[:, col[c]] for c in POSE_COLUMNS[3:])
+        self.rec.send_columns(ENT_AIRCRAFT, indexes=tc, columns=rr.Transform3D.columns(
+            translation=pos, quaternion=euler_to_quaternion_xyzw(phi, theta, psi)))
+        if self._velocity:
+            vel = rows[:, [col[c] for c in VELOCITY_COLUMNS]] * self.velocity_arrow_s
+            self.rec.send_columns(ENT_VELOCITY, indexes=tc, columns=rr.Arrows3D.columns(origins=pos, vectors=vel))
+        # Trails: positions every _trail_stride rows (counted over the run), a strip frame every _frame_stride.
+        k = np.arange(self._row_index, self._row_index + len(t))
+        keep = (k % self._trail_stride) == 0
+        keep[-1] = True   # always end the strip at the newest position
+        frames = np.flatnonzero((k % self._frame_stride) == 0)
+        if frames.size == 0 or frames[-1] != len(t) - 1:
+            frames = np.append(frames, len(t) - 1)
+        self._send_trail(ENT_FLOWN, self._flown, pos, keep, frames, t, [255, 140, 0])
+        if self._ref_pos:
+            ref = rows[:, [col[c] for c in REF_POSITION_COLUMNS]]
+            self._send_trail(ENT_DESIRED, self._desired, ref, keep, frames, t, [0, 170, 255])
+
+    def _send_trail(self, entity: str, history: list[np.ndarray], pos: np.ndarray, keep: np.ndarray,
+                    frames: np.ndarray, t: np.ndarray, color: list[int]) -> None:
+        """Log the path up to each frame row as one line strip per frame (history is decimated)."""
+        base = history[0] if history else np.empty((0, 3))
+        kept_idx = np.flatnonzero(keep)
+        strips = []
+        for f in frames:
+            upto = kept_idx[kept_idx < f]
+            strips.append(np.concatenate([base, pos[upto], pos[f:f + 1]]))
+        history[:] = [np.concatenate([base, pos[kept_idx]])]
+        self.rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=t[frames])],
+                              columns=rr.LineStrips3D.columns(strips=strips))
+        if entity not in self._styled:   # colour and width: static styling, logged once
+            self.rec.log(entity, rr.LineStrips3D.from_fields(colors=[color], radii=[6.0]), static=True)
+            self._styled.add(entity)
+
+    def _send_events_from_rows(self, t: np.ndarray, rows: np.ndarray) -> None:
+        """Waypoint passed (waypoint_index increments) and plan status changes, found vectorised."""
+        col = self._col
+        if WAYPOINT_INDEX in col:
+            wp = rows[:, col[WAYPOINT_INDEX]]
+            eta = rows[:, col[ETA_ERROR]] if ETA_ERROR in col else np.full(len(t), math.nan)
+            prev_wp = wp[0] if self._prev_wp is None else self._prev_wp
+            wp_all = np.concatenate([[prev_wp], wp])
+            eta_all = np.concatenate([[self._prev_eta], eta])
+            for i in np.flatnonzero(np.diff(wp_all) > 0):
+                passed = int(round(wp_all[i]))
+                err = eta_all[i]     # the last prediction before the switch: the arrival-time error
+                planned = ""
+                if self._wp_times is not None and 0 <= passed < len(self._wp_times):
+                    planned = f", planned t={self._wp_times[passed]:.1f} s"
+                err_txt = "n/a" if not math.isfinite(err) else f"{err:+.2f} s"
+                self._events.append((float(t[i]), "guidance", "INFO",
+                                     f"waypoint {passed} passed at t={t[i]:.2f} s{planned}, arrival-time error {err_txt}"))
+            self._prev_wp = float(wp[-1])
+            self._prev_eta = float(eta[-1])
+        if PLAN_STATUS in col:
+            st = rows[:, col[PLAN_STATUS]]
+            before = np.concatenate([[st[0] if self._prev_status is None else self._prev_status], st[:-1]])
+            changed = ~((st == before) | (np.isnan(st) & np.isnan(before)))
+            if self._prev_status is None:   # the first value is an event too: the initial plan's status
+                changed[0] = True
+            for i in np.flatnonzero(changed):
+                new = float(st[i])
+                known = math.isfinite(new) and int(new) == new
+                name = PLAN_STATUS_NAMES.get(int(new), f"status {new:g}") if known else f"status {new}"
+                lvl = "WARN" if known and int(new) in PLAN_STATUS_REJECTED else "INFO"
+                self._events.append((float(t[i]), "guidance", lvl,
+                                     f"plan {name} (guidance.plan_status = {new:g}) at t={t[i]:.2f} s"))
+            self._prev_status = float(st[-1])
+
+    def _send_events(self) -> None:
+        events, self._events = self._events, []
+        by_entity: dict[str, list[tuple[float, str, str]]] = {}
+        for t, inst, lvl, text in events:
+            tt = self._last_time if t is None or not math.isfinite(t) else float(t)
+            by_entity.setdefault(f"{ENT_EVENTS}/{inst}", []).append((tt, text, lvl))
+        for entity, evs in by_entity.items():
+            evs.sort(key=lambda e: e[0])
+            self.rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=[e[0] for e in evs])],
+                                  columns=rr.TextLog.columns(text=[e[1] for e in evs], level=[e[2] for e in evs]))
+
+    # ----------------------------------------------------------------------------------------- stop
+    def stop(self, reason: str) -> None:
+        """Flush everything, note why the run ended, and close the sink (the file gets its footer)."""
+        if not self._open:
+            return
+        lvl = "INFO" if reason == "finished" else ("WARN" if reason == "interrupted" else "ERROR")
+        self.log(None, "master", lvl.lower(), f"run ended: {reason} ({self.rows_logged + self._n} rows recorded)")
+        try:
+            self.flush()
+            self.rec.flush(timeout_sec=30.0)
+        except Exception as exc:  # a wedged viewer must not hide the run's own outcome
+            log.warning("rerun: flushing the recording failed: %s", exc)
+        finally:
+            self._open = False
+            self.rec.disconnect()

@@ -1,0 +1,376 @@
+"""RerunLogger writes a flight that Rerun's own reader gives back: entities, sample counts, values."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pytest
+import rerun as rr
+from rerun.chunk import RrdReader
+from scipy.spatial.transform import Rotation
+
+from fourd_cosim.observer import RunInfo
+from fourd_cosim.rerun_log import (PANELS, RerunLogger, euler_to_quaternion_xyzw, parse_target)
+
+ROOT = Path(__file__).resolve().parents[1]
+G = 9.80665
+
+AIRCRAFT = ("north east down altitude v_north v_east v_down u v w p q r phi theta psi airspeed alpha beta mach "
+            "load_factor accel_x accel_y accel_z elevator aileron rudder throttle thrust").split()
+GUIDANCE = ("elevator_cmd aileron_cmd rudder_cmd throttle_cmd phi_ref theta_ref psi_ref north_ref east_ref down_ref "
+            "v_north_ref v_east_ref v_down_ref lateral_deviation vertical_deviation along_track_error "
+            "waypoint_index eta_error plan_status").split()
+TURB = "gust_u gust_v gust_w gust_p gust_q gust_r wind_north wind_east wind_down".split()
+COLUMNS = [f"aircraft.{c}" for c in AIRCRAFT] + [f"guidance.{c}" for c in GUIDANCE] + [f"turbulence.{c}" for c in TURB]
+
+
+@dataclass
+class Waypoint:
+    north: float
+    east: float
+    altitude: float
+    time: float
+
+
+@dataclass
+class Scenario:
+    name: str
+    waypoints: list[Waypoint]
+
+
+def coordinated_turn(n: int, h: float = 0.02, v: float = 230.0, bank: float = math.radians(25.0),
+                     columns: list[str] = COLUMNS) -> tuple[np.ndarray, np.ndarray]:
+    """A steady level coordinated turn (ψ̇ = g·tanφ / V), a reference 30 m ahead, and events on the way."""
+    t = np.arange(n) * h
+    omega = G * math.tan(bank) / v
+    radius = v / omega
+    psi = omega * t
+    alpha = math.radians(2.5)
+    s = {
+        "aircraft.north": radius * np.sin(psi), "aircraft.east": radius * (1 - np.cos(psi)),
+        "aircraft.down": np.full(n, -5000.0), "aircraft.altitude": np.full(n, 5000.0),
+        "aircraft.v_north": v * np.cos(psi), "aircraft.v_east": v * np.sin(psi), "aircraft.v_down": np.zeros(n),
+        "aircraft.phi": np.full(n, bank), "aircraft.theta": np.full(n, alpha),
+        "aircraft.psi": np.angle(np.exp(1j * psi)),
+        "aircraft.p": -omega * math.sin(alpha) * np.ones(n),
+        "aircraft.q": omega * math.sin(bank) * math.cos(alpha) * np.ones(n),
+        "aircraft.r": omega * math.cos(bank) * math.cos(alpha) * np.ones(n),
+        "aircraft.airspeed": np.full(n, v), "aircraft.alpha": np.full(n, alpha), "aircraft.beta": np.zeros(n),
+        "aircraft.elevator": np.radians(-3.0) + 0.01 * np.sin(t), "aircraft.aileron": 0.002 * np.sin(3 * t),
+        "aircraft.rudder": 0.001 * np.cos(t), "aircraft.throttle": 0.6 + 0.01 * np.sin(0.2 * t),
+        "aircraft.thrust": 180e3 + 1e3 * np.sin(0.2 * t),
+        "guidance.elevator_cmd": np.radians(-3.0) + 0.01 * np.sin(t + 0.1),
+        "guidance.throttle_cmd": 0.6 + 0.01 * np.sin(0.2 * t + 0.1),
+        "guidance.phi_ref": np.full(n, bank + 0.01), "guidance.theta_ref": np.full(n, alpha),
+        "guidance.psi_ref": np.angle(np.exp(1j * (psi + 0.001))),
+        "guidance.north_ref": radius * np.sin(psi + 30.0 / radius),
+        "guidance.east_ref": radius * (1 - np.cos(psi + 30.0 / radius)),
+        "guidance.down_ref": np.full(n, -5010.0),
+        "guidance.lateral_deviation": 3.0 * np.sin(0.1 * t), "guidance.vertical_deviation": np.full(n, -10.0),
+        "guidance.along_track_error": np.full(n, 30.0),
+        "guidance.waypoint_index": np.searchsorted([0.3 * n * h, 0.7 * n * h], t, side="right").astype(float),
+        "guidance.eta_error": 0.5 + 0.01 * t,
+        "guidance.plan_status": np.where(t < 0.5 * n * h, 1.0, 2.0),
+        "turbulence.gust_u": np.sin(1.3 * t), "turbulence.gust_v": np.cos(0.7 * t), "turbulence.gust_w": 0.5 * np.sin(t),
+        "turbulence.gust_p": 1e-3 * np.sin(t), "turbulence.gust_q": 1e-3 * np.cos(t), "turbulence.gust_r": 0 * t,
+        "turbulence.wind_north": np.full(n, 5.0), "turbulence.wind_east": np.full(n, -3.0),
+        "turbulence.wind_down": np.zeros(n),
+    }
+    rows = np.column_stack([s.get(c, 0.01 * np.sin(t + k)) for k, c in enumerate(columns)])
+    return t, rows
+
+
+def drive(path: Path, n: int = 3000, h: float = 0.02, stop_at: int | None = None, reason: str = "finished",
+          columns: list[str] = COLUMNS, **kwargs) -> tuple[RerunLogger, np.ndarray, np.ndarray]:
+    t, rows = coordinated_turn(n, h, columns=columns)
+    wps = Scenario("turn", [Waypoint(0, 0, 5000, 0), Waypoint(8000, 3000, 5000, 0.3 * n * h),
+                            Waypoint(9000, 12000, 5100, 0.7 * n * h), Waypoint(2000, 16000, 5000, n * h)])
+    run = RunInfo(columns=columns, step_size=h, start_time=0.0, stop_time=(n - 1) * h, scenario=wps)
+    logger = RerunLogger.from_target(str(path), **kwargs)
+    logger.start(run)
+    m = n if stop_at is None else stop_at
+    for i in range(m):
+        logger.step(float(t[i]), rows[i])
+    logger.stop(reason)
+    return logger, t[:m], rows[:m]
+
+
+def read_column(path: Path, entity: str, component: str) -> tuple[np.ndarray, np.ndarray]:
+    """All temporal rows of one component, sorted by sim_time: (times s, values (rows, ...))."""
+    ts, vals = [], []
+    for chunk in RrdReader(str(path)).stream().filter(content=entity, has_timeline="sim_time").to_chunks():
+        rb = chunk.to_record_batch()
+        if component not in rb.schema.names:
+            continue
+        ts.append(rb.column("sim_time").cast(pa.int64()).to_numpy() / 1e9)
+        vals.extend(rb.column(component).to_pylist())
+    if not ts:
+        return np.empty(0), np.empty((0,))
+    t = np.concatenate(ts)
+    order = np.argsort(t, kind="stable")
+    return t[order], [vals[i] for i in order]
+
+
+def scalars(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
+    t, v = read_column(path, entity, "Scalars:scalars")
+    return t, np.asarray(v, dtype=float)
+
+
+@pytest.fixture(autouse=True)
+def strict():
+    rr.set_strict_mode(True)
+    yield
+    rr.set_strict_mode(False)
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rr") / "x.rrd"
+    logger, t, rows = drive(path, block_rows=256)
+    return path, logger, t, rows
+
+
+def col(rows: np.ndarray, name: str) -> np.ndarray:
+    return rows[:, COLUMNS.index(name)]
+
+
+# ------------------------------------------------------------------------------------------------
+
+def test_quaternion_matches_scipy_zyx_euler():
+    rng = np.random.default_rng(1)
+    phi, theta, psi = rng.uniform(-3, 3, 50), rng.uniform(-1.5, 1.5, 50), rng.uniform(-3, 3, 50)
+    q = euler_to_quaternion_xyzw(phi, theta, psi)
+    ref = Rotation.from_euler("ZYX", np.column_stack([psi, theta, phi])).as_quat()   # scalar-last, body→NED
+    sign = np.sign(np.sum(q * ref, axis=1))[:, None]
+    np.testing.assert_allclose(q, ref * sign, atol=1e-12)
+
+
+@pytest.mark.parametrize("text, kind, where", [
+    ("out/run.rrd", "file", "out/run.rrd"), ("spawn", "spawn", None),
+    ("connect", "connect", "rerun+http://127.0.0.1:9876/proxy"),
+    ("connect=10.0.0.5:9000", "connect", "rerun+http://10.0.0.5:9000/proxy"),
+    ("connect=rerun+http://h:1/proxy", "connect", "rerun+http://h:1/proxy")])
+def test_parse_target_accepts_file_spawn_and_connect(text, kind, where):
+    tgt = parse_target(text)
+    assert (tgt.kind, tgt.where) == (kind, where)
+
+
+@pytest.mark.parametrize("text, fragment", [("run.csv", "'run.csv'"), ("connect=host", "'host'"),
+                                            ("connect=h:99999", "'h:99999'"), ("", "''"),
+                                            ("connect=http://x:1", "'http://x:1'")])
+def test_parse_target_rejects_bad_target_naming_it(text, fragment):
+    with pytest.raises(ValueError, match="rerun target") as exc:
+        parse_target(text)
+    assert fragment in str(exc.value) and "expected" in str(exc.value)
+
+
+def test_bad_constructor_argument_names_field():
+    with pytest.raises(ValueError, match=r"block_rows: got 0, expected an integer >= 1"):
+        RerunLogger("x.rrd", block_rows=0)
+
+
+def test_file_has_own_recording_and_a_default_blueprint(flight):
+    path, logger, _, _ = flight
+    r = RrdReader(str(path))
+    recs = r.recordings()
+    assert len(recs) == 1 and recs[0].application_id == "fourd_cosim"
+    assert recs[0].recording_id == logger.recording_id
+    assert logger.recording_id != rr.get_recording_id()     # not the global stream
+    assert len(r.blueprints()) == 1 and r.blueprints()[0].application_id == "fourd_cosim"
+
+
+def test_other_run_gets_other_recording_id(tmp_path):
+    a, _, _ = drive(tmp_path / "a.rrd", n=10)
+    b, _, _ = drive(tmp_path / "b.rrd", n=10)
+    assert a.recording_id != b.recording_id
+
+
+def test_entity_paths_cover_scene_plots_and_events(flight):
+    path, logger, _, _ = flight
+    paths = set(RrdReader(str(path)).store().schema().entity_paths())
+    expected = {"/world", "/world/aircraft", "/world/aircraft/airframe", "/world/velocity", "/world/trajectory/flown",
+                "/world/trajectory/desired", "/world/plan/waypoints", "/world/plan/preview",
+                "/events/guidance", "/events/master"} | {f"/{p.entity}" for p in PANELS}
+    assert expected <= paths, expected - paths
+    assert logger.missing == []
+
+
+def test_every_plot_has_one_sample_per_row_equal_to_the_fed_values(flight):
+    path, _, t, rows = flight
+    for panel in PANELS:
+        tt, v = scalars(path, panel.entity)
+        assert len(tt) == len(t), panel.entity
+        np.testing.assert_allclose(tt, t, atol=1e-9)
+        v = v.reshape(len(t), -1)
+        for j, s in enumerate(panel.series):
+            if s.column.startswith("derived."):
+                continue
+            np.testing.assert_array_equal(v[:, j], col(rows, s.column) * s.scale, err_msg=s.column)
+
+
+def test_derived_errors_are_computed_from_flown_and_reference(flight):
+    path, _, t, rows = flight
+    _, v = scalars(path, "plots/errors/position")
+    horiz = np.hypot(col(rows, "aircraft.north") - col(rows, "guidance.north_ref"),
+                     col(rows, "aircraft.east") - col(rows, "guidance.east_ref"))
+    np.testing.assert_allclose(v[:, 0], horiz, rtol=1e-12)
+    np.testing.assert_allclose(v[:, 0], 30.0, rtol=1e-3)              # the reference leads by a 30 m arc
+    np.testing.assert_allclose(v[:, 1], -10.0)                         # 5000 m flown, 5010 m desired: h - h_ref
+    _, alt = scalars(path, "plots/air/altitude")
+    np.testing.assert_allclose(alt[:, 1], 5010.0)
+
+
+def test_angles_are_shown_in_degrees(flight):
+    path, _, _, rows = flight
+    _, v = scalars(path, "plots/attitude/phi")
+    np.testing.assert_allclose(v[:, 0], 25.0, rtol=1e-12)
+
+
+def test_pose_translation_and_quaternion_match_rows(flight):
+    path, _, t, rows = flight
+    tt, tr = read_column(path, "/world/aircraft", "Transform3D:translation")
+    assert len(tt) == len(t)
+    tr = np.asarray([x[0] for x in tr])
+    ned = np.column_stack([col(rows, f"aircraft.{c}") for c in ("north", "east", "down")])
+    np.testing.assert_allclose(tr, ned, rtol=1e-6, atol=1e-3)          # stored as float32
+    _, q = read_column(path, "/world/aircraft", "Transform3D:quaternion")
+    q = np.asarray([x[0] for x in q])
+    ref = Rotation.from_euler("ZYX", np.column_stack([col(rows, "aircraft.psi"), col(rows, "aircraft.theta"),
+                                                     col(rows, "aircraft.phi")])).as_quat()
+    np.testing.assert_allclose(np.abs(np.sum(q * ref, axis=1)), 1.0, atol=1e-6)
+
+
+def test_velocity_arrow_starts_at_aircraft_and_points_along_ned_velocity(flight):
+    path, _, t, rows = flight
+    _, vec = read_column(path, "/world/velocity", "Arrows3D:vectors")
+    vec = np.asarray([x[0] for x in vec])
+    vel = np.column_stack([col(rows, f"aircraft.v_{c}") for c in ("north", "east", "down")])
+    np.testing.assert_allclose(vec, vel, atol=1e-3)
+
+
+def test_flown_trail_ends_at_the_aircraft_and_grows(flight):
+    path, _, t, rows = flight
+    tt, strips = read_column(path, "/world/trajectory/flown", "LineStrips3D:strips")
+    assert 10 <= len(tt) <= 1000
+    lengths = [len(s[0]) for s in strips]
+    assert lengths == sorted(lengths) and lengths[-1] > lengths[0]
+    for ti, s in zip(tt, strips):
+        i = int(round(ti / 0.02))
+        np.testing.assert_allclose(s[0][-1], [col(rows, "aircraft.north")[i], col(rows, "aircraft.east")[i], -5000.0],
+                                   atol=1e-2)
+    last = np.asarray(strips[-1][0])
+    np.testing.assert_allclose(last[0], [0.0, 0.0, -5000.0], atol=1e-3)
+
+
+def text_events(path: Path, entity: str) -> list[tuple[float, str, str]]:
+    t, text = read_column(path, entity, "TextLog:text")
+    _, lvl = read_column(path, entity, "TextLog:level")
+    return [(a, b[0], c[0]) for a, b, c in zip(t, text, lvl)]
+
+
+def test_waypoint_passed_events_carry_arrival_time_error(flight):
+    path, _, t, rows = flight
+    evs = [e for e in text_events(path, "/events/guidance") if "waypoint" in e[1]]
+    wp = col(rows, "guidance.waypoint_index")
+    switch = np.flatnonzero(np.diff(wp) > 0) + 1
+    assert [round(e[0], 6) for e in evs] == [round(float(t[i]), 6) for i in switch]
+    for e, i in zip(evs, switch):
+        assert f"waypoint {int(wp[i - 1])} passed" in e[1]
+        assert f"arrival-time error {col(rows, 'guidance.eta_error')[i - 1]:+.2f} s" in e[1]
+
+
+def test_plan_status_changes_are_events_with_rejection_as_warning(flight):
+    path, _, t, _ = flight
+    evs = [e for e in text_events(path, "/events/guidance") if e[1].startswith("plan ")]
+    assert [e[2] for e in evs] == ["INFO", "WARN"]
+    assert "accepted" in evs[0][1] and "rejected" in evs[1][1]
+    assert evs[1][0] == pytest.approx(t[len(t) // 2], abs=1e-9)
+
+
+def test_fmu_messages_become_text_events_with_levels(tmp_path):
+    path = tmp_path / "m.rrd"
+    t, rows = coordinated_turn(100)
+    logger = RerunLogger(str(path))
+    logger.start(RunInfo(columns=COLUMNS, step_size=0.02, start_time=0.0, stop_time=2.0))
+    for i in range(100):
+        logger.step(float(t[i]), rows[i])
+        if i == 40:
+            logger.log(float(t[i]), "aircraft", "warning", "alpha above stall")
+            logger.log(None, "guidance", "error", "plan leg 2: load factor 3.1 > 2.5")
+    logger.log(1.5, "master", "info", "plan uploaded by GCS")
+    logger.stop("finished")
+    assert text_events(path, "/events/aircraft") == [(pytest.approx(0.8), "alpha above stall", "WARN")]
+    assert (pytest.approx(0.8), "plan leg 2: load factor 3.1 > 2.5", "ERROR") in text_events(path, "/events/guidance")
+    master = text_events(path, "/events/master")
+    assert ("plan uploaded by GCS", "INFO") in [(m[1], m[2]) for m in master]
+    assert "run ended: finished (100 rows recorded)" in master[-1][1]
+
+
+def test_missing_columns_are_skipped_and_reported_once(tmp_path, caplog):
+    cols = [c for c in COLUMNS if not c.startswith("turbulence.") and c != "guidance.eta_error"]
+    with caplog.at_level("WARNING", logger="fourd_cosim.rerun_log"):
+        logger, t, _ = drive(tmp_path / "p.rrd", n=200, columns=cols)
+    assert "turbulence.gust_u" in logger.missing and "guidance.eta_error" in logger.missing
+    assert len([r for r in caplog.records if "not in this run" in r.message]) == 1
+    paths = RrdReader(str(tmp_path / "p.rrd")).store().schema().entity_paths()
+    assert "/plots/gusts/velocity" not in paths and "/plots/errors/eta" not in paths
+    assert len(scalars(tmp_path / "p.rrd", "plots/attitude/phi")[0]) == 200
+
+
+def test_file_is_complete_after_interrupted_stop(tmp_path):
+    path = tmp_path / "i.rrd"
+    logger, t, _ = drive(path, n=3000, stop_at=1234, reason="interrupted", block_rows=500)
+    r = RrdReader(str(path))
+    r.store()                                                         # needs the footer
+    tt, _ = scalars(path, "plots/attitude/theta")
+    assert len(tt) == 1234 and tt[-1] == pytest.approx(t[-1])
+    assert "run ended: interrupted (1234 rows recorded)" in text_events(path, "/events/master")[-1][1]
+
+
+def test_rerun_cli_verifies_the_file(flight):
+    import rerun_cli
+    exe = Path(rerun_cli.__file__).with_name("rerun")
+    out = subprocess.run([str(exe), "rrd", "verify", str(flight[0])], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+
+
+HARD_KILL = textwrap.dedent("""
+    import sys, time
+    sys.path[:0] = [sys.argv[2], sys.argv[3]]
+    from test_rerun_log import coordinated_turn, COLUMNS
+    from fourd_cosim.observer import RunInfo
+    from fourd_cosim.rerun_log import RerunLogger
+    t, rows = coordinated_turn(100000)
+    lg = RerunLogger(sys.argv[1], block_rows=100000, flush_seconds=0.2)
+    lg.start(RunInfo(columns=COLUMNS, step_size=0.02, start_time=0.0, stop_time=2000.0))
+    for i in range(100000):
+        lg.step(float(t[i]), rows[i])
+        if i == 2000:
+            print("ready", flush=True)
+        time.sleep(0.0005)
+""")
+
+
+def test_hard_kill_loses_only_the_last_fraction_of_a_second(tmp_path):
+    path = tmp_path / "k.rrd"
+    proc = subprocess.Popen([sys.executable, "-c", HARD_KILL, str(path), str(ROOT / "tests"), str(ROOT)],
+                            stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "ready"
+    time.sleep(1.0)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=10)
+    with pytest.warns(Warning):
+        tt, _ = scalars(path, "plots/attitude/theta")             # no footer: the stream reader still reads it
+    assert len(tt) >= 2000                                        # rows flushed by wall time, not by block size
+    np.testing.assert_allclose(np.diff(tt), 0.02, atol=1e-9)      # contiguous from the start
