@@ -1,0 +1,232 @@
+"""Scenario files: the catalogue of bad files, the default scenario, geodetic and flight-level conversions."""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import pytest
+
+from fourd_cosim import scenario as sc
+
+ROOT = Path(__file__).resolve().parents[1]
+BAD = ROOT / "tests" / "data" / "bad_scenarios"
+SCENARIOS = ROOT / "fourd_cosim" / "data" / "scenarios"
+REAL_DATA_SET = sc.AIRCRAFT_DIR / "b747_cruise_low.toml"
+
+
+@pytest.fixture()
+def aircraft_dir(tmp_path: Path) -> Path:
+    """A stand-in data set with an explicit envelope, so these tests do not depend on the plant's values."""
+    d = tmp_path / "aircraft"
+    d.mkdir()
+    (d / "b747_cruise_low.toml").write_text(
+        "mass = 288773.0\nwingspan = 59.74\n[aero]\nCL0 = 0.21\n"
+        "[envelope]\nairspeed_min = 80.0\nairspeed_max = 290.0\naltitude_min = 0.0\naltitude_max = 13700.0\n")
+    return d
+
+
+def _expectation(path: Path) -> tuple[str, str]:
+    text = path.read_text()
+    field = re.search(r"^# expect-field: (.*)$", text, re.M).group(1).strip()
+    value = re.search(r"^# expect-value: (.*)$", text, re.M).group(1).strip()
+    return field, value
+
+
+BAD_FILES = sorted(BAD.glob("*.toml"))
+
+
+def test_catalogue_of_bad_scenarios_is_not_empty():
+    assert len(BAD_FILES) >= 30
+
+
+@pytest.mark.parametrize("path", BAD_FILES, ids=[p.stem for p in BAD_FILES])
+def test_bad_scenario_gives_one_line_error_naming_file_field_and_value(path: Path, aircraft_dir: Path):
+    field, value = _expectation(path)
+    with pytest.raises(sc.ScenarioError) as info:
+        sc.load_scenario(path, aircraft_dir)
+    err = info.value
+    message = str(err)
+    assert err.field == field, message
+    assert "\n" not in message
+    assert message.startswith(f"{path}: {field} = "), message
+    assert value in message, message
+    assert ": expected " in message
+
+
+def test_default_scenario_is_the_papers_test_case(aircraft_dir: Path):
+    s = sc.default_scenario(aircraft_dir)
+    assert s.source == "<default>"
+    assert [(w.north, w.east, w.altitude, w.time) for w in s.waypoints] == [
+        (0, 0, 5000, 0), (24000, 6000, 5300, 125), (44000, 22000, 5700, 255), (60000, 44000, 6000, 395)]
+    assert s.initial == sc.InitialCondition(0.0, 0.0, 5000.0, 200.0, 0.2450, 0.0)
+    assert (s.step_size, s.stop_time, s.controller, s.aircraft) == (0.02, 420.0, "NID", "b747_cruise_low")
+    assert s.turbulence == sc.TurbulenceSettings("moderate", 1, None)
+    assert math.degrees(s.origin_lat) == pytest.approx(43.6) and math.degrees(s.origin_lon) == pytest.approx(1.4)
+    # the data set's tables only group parameters; the envelope is not a parameter
+    assert s.aircraft_parameters == {"mass": 288773.0, "wingspan": 59.74, "CL0": 0.21}
+
+
+@pytest.mark.skipif(not REAL_DATA_SET.is_file(), reason="aircraft data set b747_cruise_low.toml not written yet")
+def test_default_scenario_loads_with_the_shipped_data_set():
+    s = sc.default_scenario()
+    assert Path(s.aircraft_file) == REAL_DATA_SET
+    assert s.aircraft_parameters, "the data set binds at least one FMU parameter"
+    assert s.envelope.airspeed_min < s.initial.airspeed < s.envelope.airspeed_max
+
+
+@pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.toml")), ids=lambda p: p.stem)
+def test_every_shipped_scenario_loads(path: Path, aircraft_dir: Path):
+    s = sc.load_scenario(path, aircraft_dir)
+    assert len(s.waypoints) >= 2 and s.stop_time >= s.waypoints[-1].time
+
+
+def test_stop_time_defaults_to_last_arrival_plus_margin(tmp_path: Path, aircraft_dir: Path):
+    text = (SCENARIOS / "default.toml").read_text().replace("stop_time = 420.0", "")
+    (tmp_path / "s.toml").write_text(text)
+    s = sc.load_scenario(tmp_path / "s.toml", aircraft_dir)
+    assert s.stop_time == 395.0 + sc.STOP_MARGIN
+
+
+def test_degree_keys_are_converted_to_radians(tmp_path: Path, aircraft_dir: Path):
+    text = (SCENARIOS / "default.toml").read_text().replace("heading = 0.2450", "heading_deg = 90.0") \
+        .replace("flight_path_angle = 0.0 ", "flight_path_angle_deg = 2.0 ")
+    (tmp_path / "s.toml").write_text(text)
+    s = sc.load_scenario(tmp_path / "s.toml", aircraft_dir)
+    assert s.initial.heading == pytest.approx(math.pi / 2, abs=1e-15)
+    assert s.initial.flight_path_angle == pytest.approx(math.radians(2.0), abs=1e-15)
+
+
+def test_aircraft_given_as_a_file_next_to_the_scenario(tmp_path: Path, aircraft_dir: Path):
+    (tmp_path / "my_plane.toml").write_text((aircraft_dir / "b747_cruise_low.toml").read_text())
+    text = (SCENARIOS / "default.toml").read_text().replace('aircraft = "b747_cruise_low"', 'aircraft = "my_plane.toml"')
+    (tmp_path / "s.toml").write_text(text)
+    s = sc.load_scenario(tmp_path / "s.toml")
+    assert Path(s.aircraft_file) == tmp_path / "my_plane.toml"
+
+
+def test_data_set_without_envelope_uses_the_documented_fallback(tmp_path: Path):
+    (tmp_path / "plain.toml").write_text("mass = 1.0\n")
+    data = sc.load_aircraft("plain", tmp_path)
+    assert data.envelope == sc.FALLBACK_ENVELOPE
+
+
+def test_data_set_defining_a_parameter_twice_is_rejected(tmp_path: Path):
+    (tmp_path / "dup.toml").write_text("mass = 1.0\n[group]\nmass = 2.0\n")
+    with pytest.raises(sc.ScenarioError, match=r"group\.mass = 2\.0: expected each parameter defined once"):
+        sc.load_aircraft("dup", tmp_path)
+
+
+# ---- overrides ----------------------------------------------------------------------------------------
+
+def test_overrides_replace_controller_turbulence_seed_and_stop(aircraft_dir: Path):
+    s = sc.default_scenario(aircraft_dir)
+    o = sc.with_overrides(s, controller="mpc", turbulence="SEVERE", seed=42, stop_time=10.0)
+    assert (o.controller, o.turbulence.intensity, o.turbulence.seed, o.stop_time) == ("MPC", "severe", 42, 10.0)
+    assert s.controller == "NID" and s.turbulence.seed == 1          # the original is untouched
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    (dict(controller="LQR"), "controller"),
+    (dict(turbulence="hurricane"), "turbulence.intensity"),
+    (dict(seed=-1), "turbulence.seed"),
+    (dict(stop_time=0.0), "simulation.stop_time"),
+    (dict(step_size=5.0), "simulation.step_size"),
+])
+def test_bad_override_names_its_field(aircraft_dir: Path, kwargs, field):
+    with pytest.raises(sc.ScenarioError) as info:
+        sc.with_overrides(sc.default_scenario(aircraft_dir), **kwargs)
+    assert info.value.field == field
+    assert str(list(kwargs.values())[0]) in str(info.value)
+
+
+# ---- flight levels: against the published ICAO standard atmosphere -----------------------------------
+
+def _isa_pressure(h: float) -> float:
+    """ICAO standard atmosphere, troposphere and lower stratosphere (Pa) at geopotential altitude h (m)."""
+    if h <= 11000.0:
+        return 101325.0 * (1.0 - 0.0065 * h / 288.15) ** 5.255877
+    return 22632.06 * math.exp(-9.80665 * (h - 11000.0) / (287.05287 * 216.65))
+
+
+@pytest.mark.parametrize("level, hpa", [(50, 843.07), (200, 465.63), (350, 238.42), (450, 147.48)])
+def test_flight_level_altitude_has_the_isa_table_pressure(level: int, hpa: float):
+    # pressures at 5000, 20 000, 35 000, 45 000 ft from the ICAO standard atmosphere table (Doc 7488)
+    assert _isa_pressure(sc.flight_level_to_altitude(level)) / 100.0 == pytest.approx(hpa, abs=0.02)
+
+
+def test_flight_level_strings_are_parsed(tmp_path: Path, aircraft_dir: Path):
+    text = (SCENARIOS / "default.toml").read_text().replace("altitude = 5300.0", 'altitude = "FL180"') \
+        .replace("altitude = 5700.0", 'altitude = "fl 190"')
+    (tmp_path / "s.toml").write_text(text)
+    s = sc.load_scenario(tmp_path / "s.toml", aircraft_dir)
+    assert s.waypoints[1].altitude == pytest.approx(18000 * 0.3048, abs=1e-9)
+    assert s.waypoints[2].altitude == pytest.approx(19000 * 0.3048, abs=1e-9)
+
+
+# ---- latitude/longitude: against Vincenty's geodesic inverse on WGS-84 --------------------------------
+
+def _vincenty(lat1: float, lon1: float, lat2: float, lon2: float) -> tuple[float, float]:
+    """Geodesic distance (m) and forward azimuth (rad) on WGS-84 (Vincenty 1975, inverse formula)."""
+    a, f = 6378137.0, 1 / 298.257223563
+    b = a * (1 - f)
+    u1, u2 = math.atan((1 - f) * math.tan(lat1)), math.atan((1 - f) * math.tan(lat2))
+    lam = big_l = lon2 - lon1
+    for _ in range(200):
+        sl, cl = math.sin(lam), math.cos(lam)
+        ss = math.hypot(math.cos(u2) * sl, math.cos(u1) * math.sin(u2) - math.sin(u1) * math.cos(u2) * cl)
+        cs = math.sin(u1) * math.sin(u2) + math.cos(u1) * math.cos(u2) * cl
+        sigma = math.atan2(ss, cs)
+        sa = math.cos(u1) * math.cos(u2) * sl / ss
+        c2a = 1 - sa * sa
+        c2sm = cs - 2 * math.sin(u1) * math.sin(u2) / c2a
+        c = f / 16 * c2a * (4 + f * (4 - 3 * c2a))
+        prev = lam
+        lam = big_l + (1 - c) * f * sa * (sigma + c * ss * (c2sm + c * cs * (-1 + 2 * c2sm ** 2)))
+        if abs(lam - prev) < 1e-13:
+            break
+    u_sq = c2a * (a * a - b * b) / (b * b)
+    aa = 1 + u_sq / 16384 * (4096 + u_sq * (-768 + u_sq * (320 - 175 * u_sq)))
+    bb = u_sq / 1024 * (256 + u_sq * (-128 + u_sq * (74 - 47 * u_sq)))
+    ds = bb * ss * (c2sm + bb / 4 * (cs * (-1 + 2 * c2sm ** 2) - bb / 6 * c2sm * (-3 + 4 * ss ** 2) * (-3 + 4 * c2sm ** 2)))
+    s = b * aa * (sigma - ds)
+    az = math.atan2(math.cos(u2) * math.sin(lam), math.cos(u1) * math.sin(u2) - math.sin(u1) * math.cos(u2) * math.cos(lam))
+    return s, az
+
+
+@pytest.mark.parametrize("dlat, dlon", [(0.2, 0.0), (0.0, 0.3), (0.54, 0.55), (-0.4, -0.2), (0.05, -0.6)])
+def test_latlon_to_local_matches_the_geodesic_from_the_origin(dlat: float, dlon: float):
+    lat0, lon0 = math.radians(43.6), math.radians(1.4)
+    lat, lon = lat0 + math.radians(dlat), lon0 + math.radians(dlon)
+    north, east = sc.geodetic_to_local(lat, lon, (lat0, lon0, 0.0))
+    s, az = _vincenty(lat0, lon0, lat, lon)
+    # tangent-plane projection vs the geodesic: shorter by about s^3/(6 R^2) (1.7 m at 75 km)
+    tol = 0.5 + s ** 3 / (6 * 6.371e6 ** 2) * 1.5
+    assert north == pytest.approx(s * math.cos(az), abs=tol)
+    assert east == pytest.approx(s * math.sin(az), abs=tol)
+
+
+@pytest.mark.parametrize("north, east, alt", [(60000.0, 44000.0, 6000.0), (-12345.6, 789.0, 0.0), (0.0, 0.0, 5000.0)])
+def test_local_to_geodetic_inverts_geodetic_to_local(north: float, east: float, alt: float):
+    origin = (math.radians(43.6), math.radians(1.4), 0.0)
+    lat, lon, h = sc.local_to_geodetic(north, east, alt, origin)
+    assert h == alt
+    n2, e2 = sc.geodetic_to_local(lat, lon, origin)
+    assert (n2, e2) == pytest.approx((north, east), abs=1e-6)
+
+
+def test_ecef_round_trip_is_exact_to_micrometres():
+    for lat, lon, h in [(0.7609, 0.0244, 6000.0), (-1.2, 2.9, 0.0), (0.0, -3.1, 12000.0)]:
+        back = sc.ecef_to_geodetic(*sc.geodetic_to_ecef(lat, lon, h))
+        assert back == pytest.approx((lat, lon, h), abs=1e-9)
+
+
+def test_latlon_example_scenario_converts_waypoints(aircraft_dir: Path):
+    s = sc.load_scenario(SCENARIOS / "example_latlon_flight_levels.toml", aircraft_dir)
+    dist, az = _vincenty(math.radians(43.6), math.radians(1.4), math.radians(43.78), math.radians(1.55))
+    w = s.waypoints[1]
+    assert math.hypot(w.north, w.east) == pytest.approx(dist, abs=2.0)
+    assert math.atan2(w.east, w.north) == pytest.approx(az, abs=1e-4)
+    assert w.altitude == pytest.approx(180 * 100 * 0.3048)
+    assert s.stop_time == s.waypoints[-1].time + sc.STOP_MARGIN
