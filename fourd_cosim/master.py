@@ -1,0 +1,902 @@
+"""The co-simulation master: runs a :class:`fourd_cosim.system.System` of FMI 2.0 Co-Simulation FMUs.
+
+Built on FMPy's low-level ``FMU2Slave`` (FMPy's ``simulate_ssp`` is example-level, see
+docs/architecture.md). Fixed communication step h, time t_k = t0 + k*h with an integer k, one get and
+one set per type per component per step, Gauss-Seidel (default) or Jacobi coupling, per-component step
+multiples, observers, a command queue, real-time pacing and clean shutdown on SIGINT/SIGTERM.
+
+Coupling (both documented in docs/cli.md):
+
+* ``gauss-seidel`` steps the components one after the other in ``order`` and each one reads the newest
+  outputs. The default order for our system is guidance -> turbulence -> aircraft: the guidance samples
+  the aircraft's measured state at t_k (a sampled-data controller reads its sensors at the sample
+  instant), the turbulence reads airspeed/altitude at t_k, and the plant then integrates over
+  [t_k, t_k+h] with the commands and gusts computed for that very interval, so actuation has no extra
+  delay. Other systems step in declaration order unless ``order`` is given.
+* ``jacobi`` sets every input from the outputs at t_k, steps every component, then reads every
+  output: libcosim's fixed-step algorithm (and its initialisation: N = number of components
+  iterations of set/get in initialisation mode, then exit), so the two agree value for value.
+
+A component with step multiple m steps over m*h at every k with k % m == 0 and publishes its outputs
+when its macro step ends (k + 1 multiple of m): nobody sees a value from the future.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import itertools
+import logging
+import math
+import shutil
+import signal
+import tempfile
+import threading
+import time as _time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+from fmpy import extract
+from fmpy.fmi2 import (
+    FMU2Slave,
+    defaultCallbacks,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2Integer,
+    fmi2Real,
+    fmi2String,
+    fmi2ValueReference,
+    printLogMessage,
+)
+from fmpy.model_description import read_model_description
+
+from .observer import CommandQueue, Observer, RunInfo
+
+log = logging.getLogger(__name__)
+
+COUPLINGS = ("gauss-seidel", "jacobi")
+DEFAULT_ORDER = ("guidance", "turbulence", "aircraft")
+EXIT_CODES = {"finished": 0, "error": 1, "interrupted": 130}
+_STATUS_NAMES = ("ok", "warning", "discard", "error", "fatal", "pending")
+_LEVELS = {0: "info", 1: "warning", 2: "warning", 3: "error", 4: "error", 5: "info"}
+_GS_INIT_PASSES = 4  # Gauss-Seidel passes in initialisation: plant trim -> turbulence -> guidance spline
+
+
+@dataclass
+class RunResult:
+    """How a run ended: status "finished" | "interrupted" | "error", and what it cost."""
+
+    status: str
+    steps: int
+    final_time: float
+    wall_time: float
+    error: str | None = None
+    start_time: float = 0.0
+    max_lag: float = 0.0  # worst lag behind the real-time target, s (0 when not paced)
+
+    @property
+    def exit_code(self) -> int:
+        """0 finished, 1 error, 130 interrupted (SIGINT or SIGTERM)."""
+        return EXIT_CODES[self.status]
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per wall-clock second."""
+        return (self.final_time - self.start_time) / self.wall_time if self.wall_time > 0 else math.inf
+
+
+class FmuError(RuntimeError):
+    """An FMU refused a call: carries the instance, the call, the status, the time and the FMU's own message."""
+
+    def __init__(self, instance: str, call: str, status: int, time: float, message: str):
+        self.instance, self.call, self.status, self.time, self.message = instance, call, status, time, message
+        name = _STATUS_NAMES[status] if 0 <= status < len(_STATUS_NAMES) else str(status)
+        super().__init__(f"{instance}: {call} returned {name} at t={time:.6g} s: {message}")
+
+
+# ---- FMU logging ------------------------------------------------------------------------------------
+# FMPy's native proxy (fmpy.logging.addLoggerProxy) formats the variadic message and forwards it to ONE
+# process-wide Python logger, so that logger is this module-level function: it finds the instance by the
+# componentEnvironment we gave it, and passes anything else (FMPy's default callbacks) to FMPy's printer.
+
+_LOG_TARGETS: dict[int, "_Instance"] = {}
+_ENV_IDS = itertools.count(1)
+_LOG_LOCK = threading.Lock()
+
+
+def _fmu_logger(env, instance_name, status, category, message) -> None:
+    """Receives every message an FMU logs (already formatted by the proxy)."""
+    try:
+        target = _LOG_TARGETS.get(env or 0)
+        if target is None:
+            printLogMessage(env, instance_name, status, category, message)
+            return
+        text = message.decode("utf-8", "replace") if message else ""
+        cat = category.decode("utf-8", "replace") if category else ""
+        target.on_log(int(status), cat, text)
+    except Exception:  # never let an exception unwind into C
+        log.exception("FMU logger failed")
+
+
+_LOGGER_CB = fmi2CallbackLoggerTYPE(_fmu_logger)
+
+
+def _make_callbacks(env_id: int) -> fmi2CallbackFunctions:
+    """A callbacks struct whose logger reaches the instance registered under ``env_id``."""
+    from fmpy.logging import addLoggerProxy
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = _LOGGER_CB
+    cb.allocateMemory = defaultCallbacks.allocateMemory
+    cb.freeMemory = defaultCallbacks.freeMemory
+    cb.componentEnvironment = env_id
+    addLoggerProxy(ctypes.byref(cb))
+    return cb
+
+
+# ---- one FMU instance -------------------------------------------------------------------------------
+
+
+@dataclass
+class _Io:
+    """Pre-allocated value references and values of one type of one component."""
+
+    vrs: Any        # (fmi2ValueReference * n)
+    values: Any     # (fmi2Real|fmi2Integer * n)
+    view: np.ndarray  # numpy view of values
+    n: int
+    src: np.ndarray | None = None  # for inputs: row index of each connected source
+    row: slice | None = None       # for outputs: where the values go in the row
+
+
+class _Instance:
+    """One component: its FMU2Slave, variables, pre-allocated I/O arrays and logged messages."""
+
+    def __init__(self, name: str, unzip_dir: str, md, step_multiple: int, fmu_path: Path):
+        self.name = name
+        self.fmu_path = fmu_path
+        self.md = md
+        self.step_multiple = int(step_multiple)
+        self.variables = {v.name: v for v in md.modelVariables}
+        self.env_id = next(_ENV_IDS)
+        self.messages: deque[tuple[int, str, str]] = deque(maxlen=64)
+        self.sinks: list = []  # callables (instance, level, message)
+        self.state = "loaded"  # loaded | instantiated | initializing | stepping | terminated | freed | failed
+        self.slave = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=unzip_dir,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
+        self.dll = self.slave.dll
+        self.ptr = None
+        self.callbacks = _make_callbacks(self.env_id)
+        self.real_in: _Io | None = None
+        self.int_in: _Io | None = None
+        self.real_out: _Io | None = None
+        self.int_out: _Io | None = None
+
+    def on_log(self, status: int, category: str, text: str) -> None:
+        """Keep the message (error reports quote it) and hand it on."""
+        self.messages.append((status, category, text))
+        level = _LEVELS.get(status, "info")
+        log.log({"info": logging.INFO, "warning": logging.WARNING}.get(level, logging.ERROR),
+                "[%s] %s: %s", self.name, category, text)
+        for sink in self.sinks:
+            sink(self.name, level, text)
+
+    def last_message(self, since: int = 0) -> str:
+        """The FMU's most relevant message: the last error-level one, else the last one logged."""
+        msgs = list(self.messages)[since:] or list(self.messages)
+        for status, _, text in reversed(msgs):
+            if status >= 2:
+                return text
+        return msgs[-1][2] if msgs else "(the FMU logged no message)"
+
+    def check(self, call: str, status: int, t: float) -> None:
+        """Raise FmuError (with the FMU's message) when ``status`` is worse than warning."""
+        if status > 1:
+            if status >= 3:
+                self.state = "failed" if status == 3 else "fatal"
+            raise FmuError(self.name, call, status, t, self.last_message())
+
+    def instantiate(self) -> None:
+        """fmi2Instantiate with our callbacks (logging on so warnings reach us)."""
+        with _LOG_LOCK:
+            _LOG_TARGETS[self.env_id] = self
+        try:
+            self.slave.instantiate(callbacks=self.callbacks, loggingOn=True)
+        except Exception:
+            raise FmuError(self.name, "fmi2Instantiate", 3, 0.0, self.last_message()) from None
+        self.ptr = self.slave.component
+        self.state = "instantiated"
+
+    def variable(self, name: str):
+        """The model variable ``name`` (ValueError naming the component and the variable if absent)."""
+        try:
+            return self.variables[name]
+        except KeyError:
+            raise ValueError(f"component {self.name!r} ({self.fmu_path.name}) has no variable {name!r}") from None
+
+    def set_value(self, var, value, t: float, call_prefix: str = "fmi2Set") -> None:
+        """Set one variable of any type (slow path: parameters, commands)."""
+        vr = (fmi2ValueReference * 1)(var.valueReference)
+        kind = var.type
+        if kind == "Real":
+            st = self.dll.fmi2SetReal(self.ptr, vr, 1, (fmi2Real * 1)(float(value)))
+        elif kind in ("Integer", "Enumeration"):
+            st = self.dll.fmi2SetInteger(self.ptr, vr, 1, (fmi2Integer * 1)(int(value)))
+        elif kind == "Boolean":
+            st = self.dll.fmi2SetBoolean(self.ptr, vr, 1, (fmi2Integer * 1)(1 if value else 0))
+        elif kind == "String":
+            st = self.dll.fmi2SetString(self.ptr, vr, 1, (fmi2String * 1)(str(value).encode("utf-8")))
+        else:
+            raise ValueError(f"{self.name}.{var.name}: cannot set a variable of type {kind}")
+        self.check(f"{call_prefix}{kind if kind != 'Enumeration' else 'Integer'}({var.name}={value!r})", st, t)
+
+    def get_value(self, var, t: float):
+        """Read one variable of any type (slow path)."""
+        vr = (fmi2ValueReference * 1)(var.valueReference)
+        kind = var.type
+        if kind == "Real":
+            out = (fmi2Real * 1)()
+            self.check(f"fmi2GetReal({var.name})", self.dll.fmi2GetReal(self.ptr, vr, 1, out), t)
+            return float(out[0])
+        if kind in ("Integer", "Enumeration", "Boolean"):
+            out = (fmi2Integer * 1)()
+            fn = self.dll.fmi2GetBoolean if kind == "Boolean" else self.dll.fmi2GetInteger
+            self.check(f"fmi2Get{kind}({var.name})", fn(self.ptr, vr, 1, out), t)
+            return bool(out[0]) if kind == "Boolean" else int(out[0])
+        if kind == "String":
+            out = (fmi2String * 1)()
+            self.check(f"fmi2GetString({var.name})", self.dll.fmi2GetString(self.ptr, vr, 1, out), t)
+            return (out[0] or b"").decode("utf-8", "replace")
+        raise ValueError(f"{self.name}.{var.name}: cannot get a variable of type {kind}")
+
+    def shutdown(self) -> None:
+        """Terminate (only if healthy) and free; after fmi2Error the instance is freed, not terminated."""
+        try:
+            if self.state in ("initializing", "stepping"):
+                try:
+                    st = self.dll.fmi2Terminate(self.ptr)
+                    if st > 1:
+                        log.warning("%s: fmi2Terminate returned %d: %s", self.name, st, self.last_message())
+                except Exception as exc:  # pragma: no cover - defensive
+                    log.warning("%s: fmi2Terminate failed: %s", self.name, exc)
+            if self.ptr is not None and self.state != "fatal":  # FMI 2.0: no call at all after fmi2Fatal
+                self.slave.freeInstance()  # fmi2FreeInstance + dlclose (reference counted)
+            self.state = "freed"
+            self.ptr = None
+        finally:
+            with _LOG_LOCK:
+                _LOG_TARGETS.pop(self.env_id, None)
+
+
+# ---- the master -------------------------------------------------------------------------------------
+
+
+class _Control:
+    """The MasterControl handed to commands: get/set by instance and variable name, between steps."""
+
+    def __init__(self, master: "Master"):
+        self._m = master
+        self.time = master.time
+
+    def get(self, instance: str, variable: str):
+        inst = self._m.instance(instance)
+        return inst.get_value(inst.variable(variable), self.time)
+
+    def set(self, instance: str, variable: str, value) -> None:
+        m = self._m
+        inst = m.instance(instance)
+        var = inst.variable(variable)
+        if var.causality == "input":
+            src = m.input_sources.get((instance, variable))
+            if src is not None:
+                raise ValueError(f"{instance}.{variable} is connected from {src}; set the source instead")
+        elif not (var.causality == "parameter" and var.variability == "tunable"):
+            raise ValueError(f"{instance}.{variable} is a {var.variability} {var.causality}: "
+                             "only inputs and tunable parameters can be set during a run")
+        _check_range(instance, var, value)
+        try:
+            inst.set_value(var, value, self.time)
+        except FmuError as exc:
+            raise ValueError(f"{instance}.{variable} = {value!r} refused: {exc.message}") from None
+
+
+def _check_range(instance: str, var, value) -> None:
+    """ValueError naming the variable, the value and its declared range if ``value`` is outside it."""
+    if var.type not in ("Real", "Integer", "Enumeration"):
+        return
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{instance}.{var.name}: expected a number, got {value!r}") from None
+    lo = float(var.min) if var.min not in (None, "") else -math.inf
+    hi = float(var.max) if var.max not in (None, "") else math.inf
+    if not (lo <= x <= hi) or math.isnan(x):
+        raise ValueError(f"{instance}.{var.name} = {value!r} is outside its range [{lo:g}, {hi:g}]"
+                         + (f" {var.unit}" if getattr(var, "unit", None) else ""))
+
+
+def _coerce(instance: str, var, value):
+    """Parameter value converted to the variable's type, or ValueError naming field, value and type."""
+    kind = var.type
+    where = f"{instance}.{var.name}"
+    if kind == "Real":
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+            raise ValueError(f"{where}: expected a real number, got {value!r}")
+        return float(value)
+    if kind in ("Integer", "Enumeration"):
+        if isinstance(value, bool) or not (isinstance(value, (int, np.integer)) or
+                                           (isinstance(value, float) and value.is_integer())):
+            raise ValueError(f"{where}: expected an integer, got {value!r}")
+        return int(value)
+    if kind == "Boolean":
+        if isinstance(value, str) and value.lower() in ("true", "false", "1", "0"):
+            return value.lower() in ("true", "1")
+        if isinstance(value, (bool, np.bool_)) or value in (0, 1):
+            return bool(value)
+        raise ValueError(f"{where}: expected a boolean, got {value!r}")
+    if kind == "String":
+        if not isinstance(value, str):
+            raise ValueError(f"{where}: expected a string, got {value!r}")
+        return value
+    raise ValueError(f"{where}: variables of type {kind} cannot be parameters")
+
+
+class Master:
+    """Loads a System, initialises it and advances it one communication step at a time."""
+
+    def __init__(self, system, coupling: str = "gauss-seidel", order: Sequence[str] | None = None):
+        if coupling not in COUPLINGS:
+            raise ValueError(f"coupling: expected one of {', '.join(COUPLINGS)}, got {coupling!r}")
+        h = float(system.step_size)
+        if not (h > 0 and math.isfinite(h)):
+            raise ValueError(f"step_size: expected a positive number of seconds, got {system.step_size!r}")
+        self.system = system
+        self.coupling = coupling
+        self.h = h
+        self.t0 = float(system.start_time)
+        self.n_steps = _count_steps(self.t0, float(system.stop_time), h)
+        self.k = 0
+        self.time = self.t0
+        self._tmp = tempfile.mkdtemp(prefix="fourd_cosim_")
+        self.instances: dict[str, _Instance] = {}
+        self.input_sources: dict[tuple[str, str], str] = {}
+        self.sinks: list = []
+        try:
+            self._load()
+            self.order = self._resolve_order(order)
+            self._allocate()
+            self.parameters = self._check_parameters()
+        except BaseException:
+            self.close()
+            raise
+
+    # -- set-up ----------------------------------------------------------------------------------
+
+    def _load(self) -> None:
+        unzipped: dict[Path, tuple[str, Any]] = {}
+        names = [c.name for c in self.system.components]
+        if len(set(names)) != len(names):
+            raise ValueError(f"components: instance names must be unique, got {names}")
+        for comp in self.system.components:
+            path = Path(comp.fmu).resolve()
+            if not path.is_file():
+                raise ValueError(f"component {comp.name!r}: FMU file {str(comp.fmu)!r} does not exist")
+            m = int(getattr(comp, "step_multiple", 1) or 1)
+            if m < 1:
+                raise ValueError(f"component {comp.name!r}: step_multiple must be >= 1, got {m}")
+            if path not in unzipped:
+                unzip_dir = extract(str(path), unzipdir=tempfile.mkdtemp(dir=self._tmp))
+                md = read_model_description(unzip_dir, validate=False)
+                if md.coSimulation is None:
+                    raise ValueError(f"component {comp.name!r}: {path.name} is not a Co-Simulation FMU")
+                unzipped[path] = (unzip_dir, md)
+            unzip_dir, md = unzipped[path]
+            self.instances[comp.name] = _Instance(comp.name, unzip_dir, md, m, path)
+
+    def _resolve_order(self, order: Sequence[str] | None) -> list[str]:
+        names = list(self.instances)
+        if order is None:
+            preferred = [n for n in DEFAULT_ORDER if n in self.instances]
+            return preferred + [n for n in names if n not in preferred]
+        order = list(order)
+        if sorted(order) != sorted(names):
+            raise ValueError(f"order: expected a permutation of {names}, got {order}")
+        return order
+
+    def _allocate(self) -> None:
+        """Columns, the shared values row, and per-component ctypes arrays that alias it."""
+        columns: list[str] = []
+        layout: dict[str, tuple[list, list]] = {}
+        for name in self.order:
+            inst = self.instances[name]
+            outs = [v for v in inst.md.modelVariables if v.causality == "output"]
+            reals = [v for v in outs if v.type == "Real"]
+            ints = [v for v in outs if v.type in ("Integer", "Enumeration", "Boolean")]
+            layout[name] = (reals, ints)
+            columns += [f"{name}.{v.name}" for v in reals + ints]
+        self.columns = columns
+        self.row = np.zeros(len(columns))
+        col_index = {c: i for i, c in enumerate(columns)}
+        offset = 0
+        for name in self.order:
+            inst = self.instances[name]
+            reals, ints = layout[name]
+            if reals:
+                vals = (fmi2Real * len(reals)).from_buffer(self.row, offset * 8)
+                inst.real_out = _Io(_vrs(reals), vals, np.frombuffer(vals), len(reals),
+                                    row=slice(offset, offset + len(reals)))
+            offset += len(reals)
+            if ints:
+                inst.int_out = _int_io(ints, row=slice(offset, offset + len(ints)))
+                inst.int_bool_out = ints
+            offset += len(ints)
+        # connections: every connected input gathers from the row
+        per_inst: dict[str, list[tuple[Any, int]]] = {n: [] for n in self.instances}
+        for c in self.system.connections:
+            src_inst = self._inst_for(c.start_component, "start_component")
+            dst_inst = self._inst_for(c.end_component, "end_component")
+            sv = src_inst.variable(c.start_connector)
+            dv = dst_inst.variable(c.end_connector)
+            where = f"connection {c.start_component}.{c.start_connector} -> {c.end_component}.{c.end_connector}"
+            if sv.causality != "output":
+                raise ValueError(f"{where}: the start connector is a {sv.causality}, expected an output")
+            if dv.causality != "input":
+                raise ValueError(f"{where}: the end connector is a {dv.causality}, expected an input")
+            if (sv.type == "Real") != (dv.type == "Real") or "String" in (sv.type, dv.type):
+                raise ValueError(f"{where}: types differ or are unsupported ({sv.type} -> {dv.type})")
+            key = (c.end_component, c.end_connector)
+            if key in self.input_sources:
+                raise ValueError(f"{where}: the input is already connected from {self.input_sources[key]}")
+            self.input_sources[key] = f"{c.start_component}.{c.start_connector}"
+            per_inst[c.end_component].append((dv, col_index[f"{c.start_component}.{c.start_connector}"]))
+        for name, conns in per_inst.items():
+            inst = self.instances[name]
+            reals = [(v, i) for v, i in conns if v.type == "Real"]
+            others = [(v, i) for v, i in conns if v.type != "Real"]
+            if reals:
+                vals = (fmi2Real * len(reals))()
+                inst.real_in = _Io(_vrs([v for v, _ in reals]), vals, np.frombuffer(vals), len(reals),
+                                   src=np.array([i for _, i in reals], dtype=np.intp))
+            if others:
+                inst.int_in = _int_io([v for v, _ in others], src=np.array([i for _, i in others], dtype=np.intp))
+                inst.int_in_kinds = [v.type for v, _ in others]
+
+    def _check_parameters(self) -> list[tuple[_Instance, Any, Any]]:
+        """Every parameter binding checked and converted now, so that nothing runs on a bad one."""
+        out = []
+        for comp in self.system.components:
+            inst = self.instances[comp.name]
+            for pname, value in (getattr(comp, "parameters", None) or {}).items():
+                var = inst.variable(pname)
+                if var.causality not in ("parameter", "input") or var.variability == "constant":
+                    raise ValueError(f"parameter {comp.name}.{pname}: a {var.variability} {var.causality} "
+                                     "cannot be set (expected a parameter or an input)")
+                value = _coerce(comp.name, var, value)
+                _check_range(comp.name, var, value)
+                out.append((inst, var, value))
+        return out
+
+    def _inst_for(self, name: str, field_name: str) -> _Instance:
+        try:
+            return self.instances[name]
+        except KeyError:
+            raise ValueError(f"{field_name}: no component named {name!r} (have {', '.join(self.instances)})") from None
+
+    def instance(self, name: str) -> _Instance:
+        """The loaded component ``name`` (ValueError listing the components if absent)."""
+        return self._inst_for(name, "instance")
+
+    # -- initialisation ----------------------------------------------------------------------------
+
+    def initialize(self) -> None:
+        """Instantiate, set parameters, propagate outputs to inputs in initialisation mode, exit it."""
+        for inst in self.instances.values():
+            inst.sinks = self.sinks
+            inst.instantiate()
+        for inst, var, value in self.parameters:
+            inst.set_value(var, value, self.t0)
+        stop = self.t0 + self.n_steps * self.h
+        for name in self.order:
+            inst = self.instances[name]
+            inst.check("fmi2SetupExperiment",
+                       inst.dll.fmi2SetupExperiment(inst.ptr, 0, 0.0, self.t0, 1, stop), self.t0)
+            inst.check("fmi2EnterInitializationMode", inst.dll.fmi2EnterInitializationMode(inst.ptr), self.t0)
+            inst.state = "initializing"
+        insts = [self.instances[n] for n in self.order]
+        if self.coupling == "jacobi":
+            # libcosim: get after setup, then N iterations (set pending, get; transfer), then exit.
+            for inst in insts:
+                self._get_outputs(inst, self.t0)
+            for i in range(len(insts)):
+                if i > 0:
+                    for inst in insts:
+                        self._set_inputs(inst, self.t0)
+                for inst in insts:
+                    self._get_outputs(inst, self.t0)
+            for inst in insts:
+                self._set_inputs(inst, self.t0)
+        else:
+            for _ in range(_GS_INIT_PASSES):
+                for inst in insts:
+                    self._set_inputs(inst, self.t0)
+                    self._get_outputs(inst, self.t0)
+            for inst in insts:
+                self._set_inputs(inst, self.t0)
+        for inst in insts:
+            inst.check("fmi2ExitInitializationMode", inst.dll.fmi2ExitInitializationMode(inst.ptr), self.t0)
+            inst.state = "stepping"
+        for inst in insts:
+            self._get_outputs(inst, self.t0)
+
+    def _set_inputs(self, inst: _Instance, t: float) -> None:
+        if inst.real_in is not None:
+            io = inst.real_in
+            self.row.take(io.src, None, io.view, "clip")
+            inst.check("fmi2SetReal", inst.dll.fmi2SetReal(inst.ptr, io.vrs, io.n, io.values), t)
+        if inst.int_in is not None:
+            self._set_int_inputs(inst, t)
+
+    def _set_int_inputs(self, inst: _Instance, t: float) -> None:
+        io = inst.int_in
+        io.view[:] = np.rint(self.row[io.src])
+        _call_by_kind(inst, io, inst.int_in_kinds, "Set", t)
+
+    def _get_outputs(self, inst: _Instance, t: float) -> None:
+        if inst.real_out is not None:
+            io = inst.real_out
+            inst.check("fmi2GetReal", inst.dll.fmi2GetReal(inst.ptr, io.vrs, io.n, io.values), t)
+        if inst.int_out is not None:
+            self._get_int_outputs(inst, t)
+
+    def _get_int_outputs(self, inst: _Instance, t: float) -> None:
+        io = inst.int_out
+        _call_by_kind(inst, io, [v.type for v in inst.int_bool_out], "Get", t)
+        self.row[io.row] = io.view
+
+    # -- stepping ----------------------------------------------------------------------------------
+
+    def schedule(self, first: int, count: int) -> list[list[tuple]]:
+        """Per base step k in [first, first+count): the (instance, set, step, get) actions, in order."""
+        insts = [self.instances[n] for n in self.order]
+        phases = []
+        for k in range(first, first + count):
+            acts = []
+            for inst in insts:
+                m = inst.step_multiple
+                stepping = k % m == 0 and k + m <= self.n_steps
+                finishing = (k + 1) % m == 0 and k + 1 - m >= 0
+                acts.append((inst, stepping, finishing, m * self.h))
+            phases.append(acts)
+        return phases
+
+    def run_steps(self, k_end: int, stop_flag: list | None = None, after_step=None) -> int:
+        """Advance from step self.k to k_end (exclusive). Returns the steps done; raises FmuError."""
+        period = math.lcm(*(i.step_multiple for i in self.instances.values()))
+        if period == 1:
+            return self._run_uniform(k_end, stop_flag, after_step)
+        done = 0
+        while self.k < k_end:
+            phase = self.schedule(self.k, 1)[0]
+            self._step_general(phase)
+            self.k += 1
+            self.time = self.t0 + self.k * self.h
+            done += 1
+            if after_step is not None:
+                after_step(self.k, self.time)
+            if stop_flag is not None and stop_flag[0]:
+                break
+        return done
+
+    def _step_general(self, acts) -> None:
+        t = self.t0 + self.k * self.h
+        if self.coupling == "jacobi":
+            for inst, stepping, _, _ in acts:
+                if stepping:
+                    self._set_inputs(inst, t)
+            for inst, stepping, _, hc in acts:
+                if stepping:
+                    inst.check("fmi2DoStep", inst.dll.fmi2DoStep(inst.ptr, t, hc, 1), t)
+            for inst, _, finishing, _ in acts:
+                if finishing:
+                    self._get_outputs(inst, t + self.h)
+        else:
+            for inst, stepping, finishing, hc in acts:
+                if stepping:
+                    self._set_inputs(inst, t)
+                    inst.check("fmi2DoStep", inst.dll.fmi2DoStep(inst.ptr, t, hc, 1), t)
+                if finishing:
+                    self._get_outputs(inst, t + self.h)
+
+    def _run_uniform(self, k_end: int, stop_flag, after_step) -> int:
+        """The hot loop when every component steps every base step: plain ctypes calls, no allocation."""
+        row_take = self.row.take
+        h, t0 = self.h, self.t0
+        ops = []
+        for name in self.order:
+            inst = self.instances[name]
+            ri, ro = inst.real_in, inst.real_out
+            ops.append((inst, inst.ptr,
+                        ri.src if ri else None, ri.view if ri else None, inst.dll.fmi2SetReal,
+                        ri.vrs if ri else None, ri.n if ri else 0, ri.values if ri else None,
+                        inst.dll.fmi2DoStep,
+                        inst.dll.fmi2GetReal, ro.vrs if ro else None, ro.n if ro else 0, ro.values if ro else None,
+                        inst.int_in is not None, inst.int_out is not None))
+        ops = tuple(ops)
+        flag = stop_flag if stop_flag is not None else [False]
+        k = self.k
+        k_start = k
+        jacobi = self.coupling == "jacobi"
+        try:
+            while k < k_end:
+                t = t0 + k * h
+                if jacobi:
+                    for inst, ptr, src, view, set_r, ivr, n_in, ivals, _, _, _, _, _, has_ii, _ in ops:
+                        if n_in:
+                            row_take(src, None, view, "clip")
+                            st = set_r(ptr, ivr, n_in, ivals)
+                            if st > 1:
+                                inst.check("fmi2SetReal", st, t)
+                        if has_ii:
+                            self._set_int_inputs(inst, t)
+                    for inst, ptr, _, _, _, _, _, _, do_step, _, _, _, _, _, _ in ops:
+                        st = do_step(ptr, t, h, 1)
+                        if st > 1:
+                            inst.check("fmi2DoStep", st, t)
+                    for inst, ptr, _, _, _, _, _, _, _, get_r, ovr, n_out, ovals, _, has_io in ops:
+                        if n_out:
+                            st = get_r(ptr, ovr, n_out, ovals)
+                            if st > 1:
+                                inst.check("fmi2GetReal", st, t + h)
+                        if has_io:
+                            self._get_int_outputs(inst, t + h)
+                else:
+                    for (inst, ptr, src, view, set_r, ivr, n_in, ivals, do_step,
+                         get_r, ovr, n_out, ovals, has_ii, has_io) in ops:
+                        if n_in:
+                            row_take(src, None, view, "clip")
+                            st = set_r(ptr, ivr, n_in, ivals)
+                            if st > 1:
+                                inst.check("fmi2SetReal", st, t)
+                        if has_ii:
+                            self._set_int_inputs(inst, t)
+                        st = do_step(ptr, t, h, 1)
+                        if st > 1:
+                            inst.check("fmi2DoStep", st, t)
+                        if n_out:
+                            st = get_r(ptr, ovr, n_out, ovals)
+                            if st > 1:
+                                inst.check("fmi2GetReal", st, t + h)
+                        if has_io:
+                            self._get_int_outputs(inst, t + h)
+                k += 1
+                self.k = k
+                if after_step is not None:
+                    after_step(k, t0 + k * h)
+                if flag[0]:
+                    break
+        finally:
+            self.k = k
+            self.time = t0 + k * h
+        return k - k_start
+
+    # -- shutdown ----------------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Terminate healthy instances, free all, remove the extracted FMUs. Safe to call twice."""
+        for inst in list(self.instances.values()):
+            try:
+                inst.shutdown()
+            except Exception as exc:
+                log.warning("%s: shutdown failed: %s", inst.name, exc)
+        self.instances.clear()
+        if self._tmp:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            self._tmp = None
+
+    def __enter__(self) -> "Master":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _vrs(variables) -> Any:
+    return (fmi2ValueReference * len(variables))(*[v.valueReference for v in variables])
+
+
+def _int_io(variables, src=None, row=None) -> _Io:
+    vals = (fmi2Integer * len(variables))()
+    return _Io(_vrs(variables), vals, np.frombuffer(vals, dtype=np.int32), len(variables), src=src, row=row)
+
+
+def _call_by_kind(inst: _Instance, io: _Io, kinds: list[str], verb: str, t: float) -> None:
+    """fmi2{Get,Set}Integer for Integer/Enumeration and fmi2{Get,Set}Boolean for Boolean entries of ``io``."""
+    for kind_group, fname in ((("Integer", "Enumeration"), "Integer"), (("Boolean",), "Boolean")):
+        idx = [i for i, k in enumerate(kinds) if k in kind_group]
+        if not idx:
+            continue
+        if len(idx) == len(kinds):
+            st = getattr(inst.dll, f"fmi2{verb}{fname}")(inst.ptr, io.vrs, io.n, io.values)
+            inst.check(f"fmi2{verb}{fname}", st, t)
+            continue
+        vrs = (fmi2ValueReference * len(idx))(*[io.vrs[i] for i in idx])
+        vals = (fmi2Integer * len(idx))(*[io.values[i] for i in idx])
+        st = getattr(inst.dll, f"fmi2{verb}{fname}")(inst.ptr, vrs, len(idx), vals)
+        inst.check(f"fmi2{verb}{fname}", st, t)
+        if verb == "Get":
+            for j, i in enumerate(idx):
+                io.values[i] = vals[j]
+
+
+def _count_steps(t0: float, stop: float, h: float) -> int:
+    """Number of whole communication steps in [t0, stop] (never beyond stop; 1e-9 relative slack)."""
+    if not (math.isfinite(t0) and math.isfinite(stop)) or stop <= t0:
+        raise ValueError(f"stop_time: expected a time after start_time {t0!r} s, got {stop!r}")
+    n = math.floor((stop - t0) / h * (1 + 1e-12) + 1e-9)
+    if n < 1:
+        raise ValueError(f"stop_time: {stop!r} s leaves no whole step of {h!r} s after start_time {t0!r} s")
+    return n
+
+
+# ---- running a system with observers, commands, pacing and signals ------------------------------
+
+
+class _Pacer:
+    """Keeps sim time at ``factor`` x wall time by sleeping when ahead; records the worst lag."""
+
+    def __init__(self, factor: float, t0: float):
+        if not (factor > 0 and math.isfinite(factor)):
+            raise ValueError(f"realtime: expected a positive factor, got {factor!r}")
+        self.factor, self.t0 = factor, t0
+        self.wall0 = _time.perf_counter()
+        self.max_lag = 0.0
+        self.warned_at = 1.0  # warn once lag first exceeds 1 s, then at each doubling
+
+    def __call__(self, sim_time: float) -> float:
+        """Sleep until ``sim_time`` is due; returns the current lag (s, >= 0)."""
+        due = self.wall0 + (sim_time - self.t0) / self.factor
+        ahead = due - _time.perf_counter()
+        if ahead > 0.001:
+            _time.sleep(ahead)
+            return 0.0
+        lag = max(0.0, -ahead)
+        if lag > self.max_lag:
+            self.max_lag = lag
+        return lag
+
+
+@dataclass
+class _Signals:
+    """SIGINT/SIGTERM handlers that ask the loop to stop after the current step."""
+
+    flag: list = field(default_factory=lambda: [False])
+    signum: int | None = None
+    _old: dict = field(default_factory=dict)
+
+    def install(self) -> None:
+        if threading.current_thread() is not threading.main_thread():
+            return
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._old[sig] = signal.signal(sig, self._handler)
+
+    def _handler(self, signum, frame) -> None:
+        self.signum = signum
+        self.flag[0] = True
+
+    def restore(self) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old.clear()
+
+
+def run(system, observers: Iterable[Observer] = (), *, coupling: str = "gauss-seidel",
+        order: Sequence[str] | None = None, commands: CommandQueue | None = None,
+        realtime: float | None = None, out_dir: str | None = None, scenario: Any = None,
+        handle_signals: bool = True, extra: dict | None = None) -> RunResult:
+    """Run ``system`` from start to stop time. Never raises for an FMU failure: see RunResult.status.
+
+    Bad arguments or a bad system (unknown connector, unknown parameter, wrong type) raise ValueError
+    before anything runs. SIGINT/SIGTERM finish the current step and end with status "interrupted".
+    """
+    observers = list(observers)
+    for obs in observers:
+        dec = getattr(obs, "decimation", 1)
+        if not isinstance(dec, int) or dec < 1:
+            raise ValueError(f"observer {type(obs).__name__}: decimation must be an integer >= 1, got {dec!r}")
+    pacer_factor = realtime
+    if realtime is not None and not (realtime > 0 and math.isfinite(realtime)):
+        raise ValueError(f"realtime: expected a positive factor, got {realtime!r}")
+    wall0 = _time.perf_counter()
+    master = Master(system, coupling=coupling, order=order)
+    log_sinks = [obs.log for obs in observers if callable(getattr(obs, "log", None))]
+
+    def sink(instance: str, level: str, message: str) -> None:
+        for fn in log_sinks:
+            try:
+                fn(master.time, instance, level, message)
+            except Exception:
+                log.exception("observer log() failed")
+
+    master.sinks.append(sink)
+    signals = _Signals()
+    if handle_signals:
+        signals.install()
+    status, error, started = "finished", None, []
+    pacer = None
+    try:
+        info = RunInfo(columns=tuple(master.columns), step_size=master.h, start_time=master.t0,
+                       stop_time=master.t0 + master.n_steps * master.h, out_dir=out_dir, scenario=scenario,
+                       extra={"coupling": coupling, "order": list(master.order), "realtime": realtime,
+                              "components": {n: str(i.fmu_path) for n, i in master.instances.items()},
+                              **(extra or {})})
+        for obs in observers:
+            obs.start(info)
+            started.append(obs)
+        master.initialize()
+        row = master.row
+        steppers = tuple((obs.step, obs.decimation) for obs in observers)
+        for fn, _ in steppers:
+            fn(master.t0, row)
+        if pacer_factor is not None:
+            pacer = _Pacer(pacer_factor, master.t0)
+        after = _make_after_step(master, steppers, commands, pacer, sink)
+        master.run_steps(master.n_steps, signals.flag, after)
+        if signals.flag[0]:
+            status = "interrupted"
+            sink("master", "warning", f"interrupted by signal {signals.signum} at t={master.time:.6g} s")
+    except FmuError as exc:
+        status, error = "error", str(exc)
+        sink("master", "error", error)
+    except KeyboardInterrupt:
+        status = "interrupted"
+    except Exception as exc:
+        status, error = "error", f"{type(exc).__name__}: {exc}"
+        log.exception("run failed")
+    finally:
+        master.close()
+        reason = {"finished": "finished", "interrupted": "interrupted"}.get(status, f"error: {error}")
+        for obs in started:
+            try:
+                obs.stop(reason)
+            except Exception:
+                log.exception("observer %s stop() failed", type(obs).__name__)
+        signals.restore()
+    return RunResult(status=status, steps=master.k, final_time=master.t0 + master.k * master.h,
+                     wall_time=_time.perf_counter() - wall0, error=error, start_time=master.t0,
+                     max_lag=pacer.max_lag if pacer else 0.0)
+
+
+def _make_after_step(master: Master, steppers: tuple, commands: CommandQueue | None, pacer, sink):
+    """The per-step callback (observers, commands, pacing), or None when there is nothing to do."""
+    if not steppers and commands is None and pacer is None:
+        return None
+    row = master.row
+    control = _Control(master)
+    warn = [1.0]
+
+    def after(k: int, t: float) -> None:
+        for fn, dec in steppers:
+            if k % dec == 0:
+                fn(t, row)
+        if commands is not None:
+            pending = commands.drain()
+            if pending:
+                control.time = t
+                for cmd in pending:
+                    try:
+                        cmd(control)
+                    except Exception as exc:
+                        sink("master", "warning", f"command failed at t={t:.6g} s: {exc}")
+        if pacer is not None:
+            lag = pacer(t)
+            if lag > warn[0]:
+                sink("master", "warning", f"running {lag:.2f} s behind real time at t={t:.6g} s")
+                warn[0] = lag * 2
+
+    return after
