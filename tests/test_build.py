@@ -1,0 +1,176 @@
+"""fourd_cosim.build: the variable table parser, FMU packaging, staleness, recompilation from the
+shipped sources, and loading in a second engine (libcosim)."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description, simulate_fmu
+
+from conftest import cleanup, drive, models_with_sources
+from fourd_cosim import build
+from fourd_cosim.build import BuildError, parse_variables
+
+MODELS = models_with_sources()
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "variables.h"
+    p.write_text(text)
+    return p
+
+
+def test_parse_variables_numbers_scalars_and_arrays_in_declaration_order(tmp_path):
+    p = _write(tmp_path, """
+/* comment lines and blank lines are ignored */
+FMU_REAL(a, parameter, fixed, 25.0*DEG, -90*DEG, 90*DEG, "rad", "first")
+FMU_REAL_ARRAY(w, 3, parameter, tunable, 0.5, NOMIN, NOMAX, "m", "array, with a comma")
+FMU_INT(n, input, discrete, 2, 0, 10, "an integer")
+FMU_BOOL(on, parameter, tunable, 1, "a flag")
+FMU_STRING(mode, parameter, fixed, "NID", "a string")
+FMU_REAL(y, output, continuous, 0, NOMIN, NOMAX, "m/s", "an output")  /* trailing comment */
+""")
+    vs = parse_variables(p)
+    assert [v.name for v in vs] == ["a", "w[1]", "w[2]", "w[3]", "n", "on", "mode", "y"]
+    assert [v.value_reference for v in vs] == list(range(1, 9))
+    assert vs[0].start == pytest.approx(np.deg2rad(25.0)) and vs[0].max == pytest.approx(np.pi / 2)
+    assert vs[1].min is None and vs[1].description == "array, with a comma"
+    assert vs[5].start is True and vs[6].start == "NID"
+
+
+@pytest.mark.parametrize("line, message", [
+    ('FMU_REAL(a, parameter, fixed, 1.0, 0, 10, "m")', "takes 8 arguments"),
+    ('FMU_REAL(a, parameter, continuous, 1.0, 0, 10, "m", "d")', "must be fixed or tunable"),
+    ('FMU_INT(a, output, continuous, 1, 0, 10, "d")', "cannot be continuous"),
+    ('FMU_REAL(a, parameter, fixed, 11.0, 0, 10, "m", "d")', "outside"),
+    ('FMU_REAL(a, parameter, fixed, sqrt(2), 0, 10, "m", "d")', "not a numeric"),
+    ('FMU_REAL(a, sideways, fixed, 1, 0, 10, "m", "d")', "unknown"),
+])
+def test_parse_variables_names_the_line_of_a_bad_declaration(tmp_path, line, message):
+    p = _write(tmp_path, "\n" + line + "\n")
+    with pytest.raises(BuildError) as e:
+        parse_variables(p)
+    assert f"{p}:2" in str(e.value) and message in str(e.value)
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_fmu_carries_binary_description_sources_and_documentation(model, fmu_of):
+    fmu = fmu_of(model)
+    ident = build.MODELS[model].identifier
+    with zipfile.ZipFile(fmu) as z:
+        names = set(z.namelist())
+    assert f"binaries/linux64/{ident}.so" in names
+    assert {"modelDescription.xml", "sources/all.c", "sources/fmi2_layer.c", "sources/fmi2Functions.h",
+            "documentation/index.html"} <= names
+    assert all(not n.startswith(("/", "./")) and "\\" not in n for n in names)
+    md = read_model_description(str(fmu))
+    assert md.coSimulation.modelIdentifier == ident
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    reals = [v for v in md.modelVariables if v.type == "Real" and v.causality != "local"]
+    assert all(v.description for v in md.modelVariables)
+    units = {v.unit for v in reals if v.unit}
+    declared = {u.name for u in md.unitDefinitions}
+    assert units <= declared
+
+
+def test_fmu_is_rebuilt_only_when_its_sources_change(tmp_path, monkeypatch):
+    src = tmp_path / "fmu_sources"
+    for folder in ("common", "selftest"):
+        shutil.copytree(build.sources_dir() / folder, src / folder)
+    monkeypatch.setattr(build, "sources_dir", lambda: src)
+    out = tmp_path / "out"
+    fmu = build.build_fmu("selftest", out)
+    guid = read_model_description(str(fmu)).guid
+    stamp = fmu.stat().st_mtime_ns
+    assert not build.is_stale("selftest", out)
+    assert build.build_fmu("selftest", out).stat().st_mtime_ns == stamp
+    model_c = src / "selftest" / "selftest_model.c"
+    model_c.write_text(model_c.read_text() + "\n/* changed */\n")
+    assert build.is_stale("selftest", out)
+    fmu = build.build_fmu("selftest", out)
+    assert read_model_description(str(fmu)).guid != guid
+
+
+def test_compile_error_is_reported_with_the_compiler_message(tmp_path, monkeypatch):
+    src = tmp_path / "fmu_sources"
+    for folder in ("common", "selftest"):
+        shutil.copytree(build.sources_dir() / folder, src / folder)
+    (src / "selftest" / "broken.c").write_text("int broken(void) { return undeclared_thing; }\n")
+    monkeypatch.setattr(build, "sources_dir", lambda: src)
+    with pytest.raises(BuildError) as e:
+        build.build_fmu("selftest", tmp_path / "out")
+    assert "undeclared_thing" in str(e.value)
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_build_is_free_of_compiler_warnings(model, fmu_of):
+    fmu_of(model)
+    assert build.compiler_warnings(model) == ""
+
+
+def test_shipped_sources_recompile_into_an_equivalent_binary(fmu_of, tmp_path):
+    """Other tools rebuild from sources/ (FMI 2.0 SourceFiles: all.c): strip the binary, recompile, compare."""
+    fmu = fmu_of("selftest")
+    stripped = tmp_path / "Selftest.fmu"
+    with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(stripped, "w") as zout:
+        for info in zin.infolist():
+            if not info.filename.startswith("binaries/"):
+                zout.writestr(info, zin.read(info))
+    if shutil.which("cmake"):
+        subprocess.run([sys.executable, "-m", "fmpy", "compile", str(stripped)], check=True, capture_output=True,
+                       timeout=300)
+    else:  # the same thing by hand: one translation unit, all.c
+        work = tmp_path / "x"
+        with zipfile.ZipFile(stripped) as z:
+            z.extractall(work)
+        (work / "binaries" / "linux64").mkdir(parents=True)
+        subprocess.run(["cc", "-shared", "-fPIC", "-O2", "-I", str(work / "sources"), "-o",
+                        str(work / "binaries/linux64/Selftest.so"), str(work / "sources/all.c"), "-lm"], check=True)
+        stripped = tmp_path / "rebuilt.fmu"
+        shutil.make_archive(str(stripped.with_suffix("")), "zip", work)
+        stripped = stripped.with_suffix(".zip").rename(stripped)
+    a = simulate_fmu(str(fmu), stop_time=1.0, output_interval=0.1, start_values={"u": 1.0})
+    b = simulate_fmu(str(stripped), stop_time=1.0, output_interval=0.1, start_values={"u": 1.0})
+    assert np.allclose(a["y"], b["y"], rtol=1e-12, atol=0)
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_fmu_loads_and_steps_in_libcosim(model, fmu_of):
+    """A second engine (libcosim, via libcosimpy; times are integer nanoseconds) runs every FMU."""
+    libcosim = pytest.importorskip("libcosimpy.CosimExecution", reason="libcosimpy is a test dependency")
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    log_output_level(CosimLogLevel.ERROR)
+    fmu = fmu_of(model)
+    h_ns = 20_000_000
+    ex = libcosim.CosimExecution.from_step_size(step_size=h_ns)
+    slave = CosimLocalSlave(fmu_path=str(fmu), instance_name="x")
+    assert slave.ptr(), "libcosim could not load the FMU"
+    idx = ex.add_local_slave(local_slave=slave)
+    assert idx >= 0
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(observer=obs)
+    assert ex.step(step_count=50)
+    md = read_model_description(str(fmu))
+    outs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    got = obs.last_real_values(slave_index=idx, variable_references=[v.valueReference for v in outs])
+    # The same 50 steps through FMPy give the same outputs.
+    d = drive(fmu)
+    try:
+        d.slave.setupExperiment(startTime=0.0)
+        d.slave.enterInitializationMode()
+        d.slave.exitInitializationMode()
+        for k in range(50):
+            d.slave.doStep(k * 0.02, 0.02)
+        ref = d.slave.getReal([v.valueReference for v in outs])
+    finally:
+        cleanup(d)
+    assert np.allclose(got, ref, rtol=1e-9, atol=1e-12)
