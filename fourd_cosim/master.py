@@ -445,9 +445,9 @@ class Master:
             dv = dst_inst.variable(c.end_connector)
             where = f"connection {c.start_component}.{c.start_connector} -> {c.end_component}.{c.end_connector}"
             if sv.causality != "output":
-                raise ValueError(f"{where}: the start connector is a {sv.causality}, expected an output")
+                raise ValueError(f"{where}: the start connector is {_a(sv.causality)}, expected an output")
             if dv.causality != "input":
-                raise ValueError(f"{where}: the end connector is a {dv.causality}, expected an input")
+                raise ValueError(f"{where}: the end connector is {_a(dv.causality)}, expected an input")
             if (sv.type == "Real") != (dv.type == "Real") or "String" in (sv.type, dv.type):
                 raise ValueError(f"{where}: types differ or are unsupported ({sv.type} -> {dv.type})")
             key = (c.end_component, c.end_connector)
@@ -704,6 +704,11 @@ class Master:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _a(word: str) -> str:
+    """'an input', 'a parameter'."""
+    return ("an " if word[:1] in "aeiou" else "a ") + word
 
 
 def _vrs(variables) -> Any:
