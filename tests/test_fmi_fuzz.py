@@ -1,0 +1,48 @@
+"""Runtime conformance fuzzing (fourd_cosim.fmi_fuzz): a seeded subset on every FMU, and proof that the
+fuzzer catches the failures it looks for (a silent rejection, a crash of the host)."""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+
+from conftest import models_with_sources
+from fourd_cosim import build
+from fourd_cosim.fmi_fuzz import fuzz_fmu
+
+
+@pytest.mark.parametrize("model", models_with_sources())
+def test_seeded_fuzz_subset_never_crashes_and_every_rejection_has_a_reason(model, fmu_of):
+    report = fuzz_fmu(fmu_of(model), sequences=120, seed=20261213, batch=120)
+    assert report.sequences == 120
+    assert report.rejected > 100, "the fuzzer must actually provoke rejections"
+    assert report.crashes == 0, report.failures
+    assert report.rejected_without_reason == 0, report.failures
+    assert report.reference_mismatches == 0, report.failures
+
+
+def _mutant(tmp_path, monkeypatch, old: str, new: str):
+    src = tmp_path / "fmu_sources"
+    for folder in ("common", "selftest"):
+        shutil.copytree(build.sources_dir() / folder, src / folder)
+    layer = src / "common" / "fmi2_layer.c"
+    text = layer.read_text()
+    assert old in text
+    layer.write_text(text.replace(old, new))
+    monkeypatch.setattr(build, "sources_dir", lambda: src)
+    return build.build_fmu("selftest", tmp_path / "out")
+
+
+def test_fuzzer_detects_a_rejection_without_a_logged_reason(tmp_path, monkeypatch):
+    fmu = _mutant(tmp_path, monkeypatch, 'fmu_log_error(c, "%s: unknown value reference %u.", fname, (unsigned)vr);',
+                  "(void)fname;")
+    report = fuzz_fmu(fmu, sequences=60, seed=5, batch=60)
+    assert report.rejected_without_reason > 0
+
+
+def test_fuzzer_detects_a_crash_of_the_host(tmp_path, monkeypatch):
+    fmu = _mutant(tmp_path, monkeypatch, "if (!isfinite(t) || !isfinite(h) || h <= 0.0) {",
+                  "if (isnan(h)) { volatile int *p = 0; *p = 1; }\n    if (!isfinite(t) || !isfinite(h) || h <= 0.0) {")
+    report = fuzz_fmu(fmu, sequences=200, seed=5, batch=100)
+    assert report.crashes > 0
