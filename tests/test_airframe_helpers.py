@@ -1,0 +1,167 @@
+"""ctypes access to the airframe C module, compiled into a test-only shared library.
+
+Used by tests/test_airframe*.py (no tests here). The struct layouts are read from airframe.h so the
+Python side cannot drift from the C side.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import re
+import subprocess
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "fmu_sources"
+DATA = ROOT / "fourd_cosim" / "data" / "aircraft"
+AF_NX = 18
+AF_NL = 12
+AF_NLU = 4
+
+
+def param_names() -> list[str]:
+    """Field names of AfParams, in order, from the AF_PARAM_LIST X-macro in airframe.h."""
+    text = (SRC / "airframe" / "airframe.h").read_text()
+    block = text.split("#define AF_PARAM_LIST(X)", 1)[1].split("typedef struct", 1)[0]
+    return re.findall(r"X\((\w+)\)", block)
+
+
+def _struct(name: str, fields: list[str]) -> type[ctypes.Structure]:
+    return type(name, (ctypes.Structure,), {"_fields_": [(f, ctypes.c_double) for f in fields]})
+
+
+AfParams = _struct("AfParams", param_names())
+AfInputs = _struct("AfInputs", ["elevator_cmd", "aileron_cmd", "rudder_cmd", "throttle_cmd", "gust_u", "gust_v",
+                                "gust_w", "gust_p", "gust_q", "gust_r", "wind_north", "wind_east", "wind_down"])
+AfOutputs = _struct("AfOutputs", ["airspeed", "alpha", "beta", "mach", "alpha_dot", "rho", "pressure",
+                                  "temperature", "sound_speed", "qbar", "phi", "theta", "psi", "v_north",
+                                  "v_east", "v_down", "accel_x", "accel_y", "accel_z", "load_factor",
+                                  "thrust_max", "CL", "CD"])
+AfTrimSpec = _struct("AfTrimSpec", ["airspeed", "altitude", "heading", "flight_path_angle", "north", "east",
+                                    "wind_north", "wind_east", "wind_down"])
+
+
+class AfTrimResult(ctypes.Structure):
+    _fields_ = [("x", ctypes.c_double * AF_NX), ("u", AfInputs)] + [
+        (f, ctypes.c_double) for f in ("alpha", "beta", "theta", "phi", "psi", "elevator", "aileron", "rudder",
+                                       "throttle", "thrust", "CL")
+    ] + [("iterations", ctypes.c_int), ("residual", ctypes.c_double)]
+
+
+def build_library(out_dir: Path) -> ctypes.CDLL:
+    """Compile fmu_vec.c + airframe.c (C99, -Wall -Wextra -Werror) into out_dir and load it."""
+    lib_path = out_dir / "libairframe_test.so"
+    cmd = ["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fPIC",
+           f"-I{SRC / 'common'}", f"-I{SRC / 'airframe'}", str(SRC / "common" / "fmu_vec.c"),
+           str(SRC / "airframe" / "airframe.c"), "-o", str(lib_path), "-lm"]
+    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    lib = ctypes.CDLL(str(lib_path))
+    dp = ctypes.POINTER(ctypes.c_double)
+    lib.af_trim.argtypes = [ctypes.POINTER(AfParams), ctypes.POINTER(AfTrimSpec), ctypes.POINTER(AfTrimResult),
+                            ctypes.c_char_p, ctypes.c_size_t]
+    lib.af_trim.restype = ctypes.c_int
+    lib.af_derivatives.argtypes = [ctypes.POINTER(AfParams), dp, ctypes.POINTER(AfInputs), dp,
+                                   ctypes.POINTER(AfOutputs)]
+    lib.af_derivatives.restype = ctypes.c_int
+    lib.af_step.argtypes = [ctypes.POINTER(AfParams), dp, ctypes.POINTER(AfInputs), ctypes.c_double]
+    lib.af_step.restype = ctypes.c_int
+    lib.af_linearize.argtypes = [ctypes.POINTER(AfParams), dp, ctypes.POINTER(AfInputs), dp, dp]
+    lib.af_linearize.restype = ctypes.c_int
+    lib.af_atmosphere.argtypes = [ctypes.c_double, dp, dp, dp, dp]
+    lib.af_atmosphere.restype = ctypes.c_int
+    lib.af_check_params.argtypes = [ctypes.POINTER(AfParams), ctypes.c_char_p, ctypes.c_size_t]
+    lib.af_check_params.restype = ctypes.c_int
+    return lib
+
+
+def load_dataset(name: str) -> dict[str, float]:
+    """The aircraft data set fourd_cosim/data/aircraft/<name>.toml as a flat dict of floats."""
+    with open(DATA / f"{name}.toml", "rb") as f:
+        return {k: float(v) for k, v in tomllib.load(f).items()}
+
+
+def make_params(values: dict[str, float]) -> AfParams:
+    """AfParams from a dict that names every field exactly once (KeyError names a missing one)."""
+    names = param_names()
+    extra = set(values) - set(names)
+    if extra:
+        raise KeyError(f"unknown aircraft parameters: {sorted(extra)}")
+    return AfParams(**{n: values[n] for n in names})
+
+
+@dataclass
+class Trim:
+    status: int
+    reason: str
+    result: AfTrimResult
+
+
+def trim(lib: ctypes.CDLL, params: AfParams, airspeed: float, altitude: float, heading: float = 0.0,
+         gamma: float = 0.0, wind: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Trim:
+    """Run af_trim and return status, reason and result."""
+    spec = AfTrimSpec(airspeed=airspeed, altitude=altitude, heading=heading, flight_path_angle=gamma,
+                      north=0.0, east=0.0, wind_north=wind[0], wind_east=wind[1], wind_down=wind[2])
+    res = AfTrimResult()
+    buf = ctypes.create_string_buffer(512)
+    status = lib.af_trim(ctypes.byref(params), ctypes.byref(spec), ctypes.byref(res), buf, 512)
+    return Trim(status, buf.value.decode(), res)
+
+
+def as_ptr(a: np.ndarray):
+    """Pointer to a contiguous float64 numpy array."""
+    return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+
+def linearize(lib: ctypes.CDLL, params: AfParams, t: Trim) -> tuple[np.ndarray, np.ndarray]:
+    """A (12x12) and B (12x4) about a trim, states N E D u v w phi theta psi p q r."""
+    x = np.array(t.result.x[:], dtype=float)
+    A = np.zeros((AF_NL, AF_NL))
+    B = np.zeros((AF_NL, AF_NLU))
+    rc = lib.af_linearize(ctypes.byref(params), as_ptr(x), ctypes.byref(t.result.u), as_ptr(A), as_ptr(B))
+    assert rc == 0
+    return A, B
+
+
+def isa_sound_speed(lib: ctypes.CDLL, altitude: float) -> float:
+    """Speed of sound from the C atmosphere."""
+    T, p, rho, a = (ctypes.c_double() for _ in range(4))
+    lib.af_atmosphere(altitude, ctypes.byref(T), ctypes.byref(p), ctypes.byref(rho), ctypes.byref(a))
+    return a.value
+
+
+LON = [3, 5, 7, 10]     # u, w, theta, q
+LAT = [4, 6, 8, 9, 11]  # v, phi, psi, p, r
+
+
+def modes(A: np.ndarray) -> dict[str, tuple[float, float]]:
+    """The five classical modes from the rigid-body A (12x12), via python-control's ``damp``.
+
+    Position states are left out (constant-density modes, as CR-2144 and Etkin compute them); the
+    longitudinal and lateral blocks are taken separately (they decouple in straight, wings-level
+    flight; ``coupling`` says how well). Returns {"phugoid": (wn, zeta), "short_period": ...,
+    "dutch_roll": ..., "roll": (1/T, nan), "spiral": (1/T, nan)}.
+    """
+    import control
+
+    out: dict[str, tuple[float, float]] = {}
+    lon = A[np.ix_(LON, LON)]
+    lat = A[np.ix_(LAT, LAT)]
+    wn, zeta, poles = control.damp(control.ss(lon, np.zeros((4, 1)), np.eye(4), np.zeros((4, 1))), doprint=False)
+    osc = sorted({(round(float(w), 12), round(float(z), 12)) for w, z, pl in zip(wn, zeta, poles) if abs(pl.imag) > 1e-9})
+    out["phugoid"], out["short_period"] = osc[0], osc[1]
+    wn, zeta, poles = control.damp(control.ss(lat, np.zeros((5, 1)), np.eye(5), np.zeros((5, 1))), doprint=False)
+    osc = sorted({(round(float(w), 12), round(float(z), 12)) for w, z, pl in zip(wn, zeta, poles) if abs(pl.imag) > 1e-9})
+    out["dutch_roll"] = osc[0]
+    real = sorted(-float(pl.real) for pl in poles if abs(pl.imag) <= 1e-9 and abs(pl) > 1e-8)
+    out["spiral"], out["roll"] = (real[0], math.nan), (real[-1], math.nan)
+    return out
+
+
+def coupling(A: np.ndarray) -> float:
+    """Largest |A| entry linking the longitudinal and lateral blocks (0 in symmetric straight flight)."""
+    return float(max(np.abs(A[np.ix_(LON, LAT)]).max(), np.abs(A[np.ix_(LAT, LON)]).max()))
