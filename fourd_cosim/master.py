@@ -173,10 +173,8 @@ class _Instance:
         self.dll = self.slave.dll
         self.ptr = None
         self.callbacks = _make_callbacks(self.env_id)
-        self.real_in: _Io | None = None
-        self.int_in: _Io | None = None
-        self.real_out: _Io | None = None
-        self.int_out: _Io | None = None
+        self.ins: dict[str, _Io] = {}   # kind (Real | Integer | Boolean) -> connected inputs
+        self.outs: dict[str, _Io] = {}  # kind -> outputs (Real ones alias the master's row)
 
     def on_log(self, status: int, category: str, text: str) -> None:
         """Keep the message (error reports quote it) and hand it on."""
@@ -410,32 +408,34 @@ class Master:
         return order
 
     def _allocate(self) -> None:
-        """Columns, the shared values row, and per-component ctypes arrays that alias it."""
+        """Columns, the shared values row, and per-component, per-type ctypes arrays (Real outputs alias the row)."""
         columns: list[str] = []
-        layout: dict[str, tuple[list, list]] = {}
+        layout: dict[str, dict[str, list]] = {}
         for name in self.order:
             inst = self.instances[name]
-            outs = [v for v in inst.md.modelVariables if v.causality == "output"]
-            reals = [v for v in outs if v.type == "Real"]
-            ints = [v for v in outs if v.type in ("Integer", "Enumeration", "Boolean")]
-            layout[name] = (reals, ints)
-            columns += [f"{name}.{v.name}" for v in reals + ints]
+            by_kind = {k: [] for k in _KINDS}
+            for v in inst.md.modelVariables:
+                if v.causality == "output" and _kind(v) in by_kind:
+                    by_kind[_kind(v)].append(v)
+            layout[name] = by_kind
+            columns += [f"{name}.{v.name}" for k in _KINDS for v in by_kind[k]]
         self.columns = columns
         self.row = np.zeros(len(columns))
         col_index = {c: i for i, c in enumerate(columns)}
         offset = 0
         for name in self.order:
             inst = self.instances[name]
-            reals, ints = layout[name]
-            if reals:
-                vals = (fmi2Real * len(reals)).from_buffer(self.row, offset * 8)
-                inst.real_out = _Io(_vrs(reals), vals, np.frombuffer(vals), len(reals),
-                                    row=slice(offset, offset + len(reals)))
-            offset += len(reals)
-            if ints:
-                inst.int_out = _int_io(ints, row=slice(offset, offset + len(ints)))
-                inst.int_bool_out = ints
-            offset += len(ints)
+            for kind in _KINDS:
+                vs = layout[name][kind]
+                if not vs:
+                    continue
+                sl = slice(offset, offset + len(vs))
+                if kind == "Real":
+                    vals = (fmi2Real * len(vs)).from_buffer(self.row, offset * 8)
+                    inst.outs[kind] = _Io(_vrs(vs), vals, np.frombuffer(vals), len(vs), row=sl)
+                else:
+                    inst.outs[kind] = _new_io(kind, vs, row=sl)
+                offset += len(vs)
         # connections: every connected input gathers from the row
         per_inst: dict[str, list[tuple[Any, int]]] = {n: [] for n in self.instances}
         for c in self.system.connections:
@@ -448,8 +448,9 @@ class Master:
                 raise ValueError(f"{where}: the start connector is {_a(sv.causality)}, expected an output")
             if dv.causality != "input":
                 raise ValueError(f"{where}: the end connector is {_a(dv.causality)}, expected an input")
-            if (sv.type == "Real") != (dv.type == "Real") or "String" in (sv.type, dv.type):
-                raise ValueError(f"{where}: types differ or are unsupported ({sv.type} -> {dv.type})")
+            if _kind(sv) != _kind(dv) or _kind(sv) not in _KINDS:
+                raise ValueError(f"{where}: types differ or are unsupported ({sv.type} -> {dv.type}); "
+                                 "expected Real, Integer or Boolean on both ends")
             key = (c.end_component, c.end_connector)
             if key in self.input_sources:
                 raise ValueError(f"{where}: the input is already connected from {self.input_sources[key]}")
@@ -457,15 +458,11 @@ class Master:
             per_inst[c.end_component].append((dv, col_index[f"{c.start_component}.{c.start_connector}"]))
         for name, conns in per_inst.items():
             inst = self.instances[name]
-            reals = [(v, i) for v, i in conns if v.type == "Real"]
-            others = [(v, i) for v, i in conns if v.type != "Real"]
-            if reals:
-                vals = (fmi2Real * len(reals))()
-                inst.real_in = _Io(_vrs([v for v, _ in reals]), vals, np.frombuffer(vals), len(reals),
-                                   src=np.array([i for _, i in reals], dtype=np.intp))
-            if others:
-                inst.int_in = _int_io([v for v, _ in others], src=np.array([i for _, i in others], dtype=np.intp))
-                inst.int_in_kinds = [v.type for v, _ in others]
+            for kind in _KINDS:
+                sel = [(v, i) for v, i in conns if _kind(v) == kind]
+                if sel:
+                    inst.ins[kind] = _new_io(kind, [v for v, _ in sel],
+                                             src=np.array([i for _, i in sel], dtype=np.intp))
 
     def _check_parameters(self) -> list[tuple[_Instance, Any, Any]]:
         """Every parameter binding checked and converted now, so that nothing runs on a bad one."""
@@ -535,29 +532,20 @@ class Master:
             self._get_outputs(inst, self.t0)
 
     def _set_inputs(self, inst: _Instance, t: float) -> None:
-        if inst.real_in is not None:
-            io = inst.real_in
-            self.row.take(io.src, None, io.view, "clip")
-            inst.check("fmi2SetReal", inst.dll.fmi2SetReal(inst.ptr, io.vrs, io.n, io.values), t)
-        if inst.int_in is not None:
-            self._set_int_inputs(inst, t)
-
-    def _set_int_inputs(self, inst: _Instance, t: float) -> None:
-        io = inst.int_in
-        io.view[:] = np.rint(self.row[io.src])
-        _call_by_kind(inst, io, inst.int_in_kinds, "Set", t)
+        """Gather every connected input from the row and set it (one call per type)."""
+        for kind, io in inst.ins.items():
+            if kind == "Real":
+                self.row.take(io.src, None, io.view, "clip")
+            else:
+                io.view[:] = self.row.take(io.src)
+            inst.check(f"fmi2Set{kind}", getattr(inst.dll, f"fmi2Set{kind}")(inst.ptr, io.vrs, io.n, io.values), t)
 
     def _get_outputs(self, inst: _Instance, t: float) -> None:
-        if inst.real_out is not None:
-            io = inst.real_out
-            inst.check("fmi2GetReal", inst.dll.fmi2GetReal(inst.ptr, io.vrs, io.n, io.values), t)
-        if inst.int_out is not None:
-            self._get_int_outputs(inst, t)
-
-    def _get_int_outputs(self, inst: _Instance, t: float) -> None:
-        io = inst.int_out
-        _call_by_kind(inst, io, [v.type for v in inst.int_bool_out], "Get", t)
-        self.row[io.row] = io.view
+        """Get every output (one call per type); Real ones land in the row directly."""
+        for kind, io in inst.outs.items():
+            inst.check(f"fmi2Get{kind}", getattr(inst.dll, f"fmi2Get{kind}")(inst.ptr, io.vrs, io.n, io.values), t)
+            if kind != "Real":
+                self.row[io.row] = io.view
 
     # -- stepping ----------------------------------------------------------------------------------
 
@@ -614,76 +602,77 @@ class Master:
                     self._get_outputs(inst, t + self.h)
 
     def _run_uniform(self, k_end: int, stop_flag, after_step) -> int:
-        """The hot loop when every component steps every base step: plain ctypes calls, no allocation."""
-        row_take = self.row.take
-        h, t0 = self.h, self.t0
-        ops = []
-        for name in self.order:
-            inst = self.instances[name]
-            ri, ro = inst.real_in, inst.real_out
-            ops.append((inst, inst.ptr,
-                        ri.src if ri else None, ri.view if ri else None, inst.dll.fmi2SetReal,
-                        ri.vrs if ri else None, ri.n if ri else 0, ri.values if ri else None,
-                        inst.dll.fmi2DoStep,
-                        inst.dll.fmi2GetReal, ro.vrs if ro else None, ro.n if ro else 0, ro.values if ro else None,
-                        inst.int_in is not None, inst.int_out is not None))
-        ops = tuple(ops)
+        """The hot loop when every component steps every base step (see :meth:`_compile_uniform`)."""
+        if getattr(self, "_uniform_loop", None) is None:
+            self._uniform_loop = self._compile_uniform()
         flag = stop_flag if stop_flag is not None else [False]
-        k = self.k
-        k_start = k
-        jacobi = self.coupling == "jacobi"
+        k_start = self.k
+        box = [k_start]
         try:
-            while k < k_end:
-                t = t0 + k * h
-                if jacobi:
-                    for inst, ptr, src, view, set_r, ivr, n_in, ivals, _, _, _, _, _, has_ii, _ in ops:
-                        if n_in:
-                            row_take(src, None, view, "clip")
-                            st = set_r(ptr, ivr, n_in, ivals)
-                            if st > 1:
-                                inst.check("fmi2SetReal", st, t)
-                        if has_ii:
-                            self._set_int_inputs(inst, t)
-                    for inst, ptr, _, _, _, _, _, _, do_step, _, _, _, _, _, _ in ops:
-                        st = do_step(ptr, t, h, 1)
-                        if st > 1:
-                            inst.check("fmi2DoStep", st, t)
-                    for inst, ptr, _, _, _, _, _, _, _, get_r, ovr, n_out, ovals, _, has_io in ops:
-                        if n_out:
-                            st = get_r(ptr, ovr, n_out, ovals)
-                            if st > 1:
-                                inst.check("fmi2GetReal", st, t + h)
-                        if has_io:
-                            self._get_int_outputs(inst, t + h)
-                else:
-                    for (inst, ptr, src, view, set_r, ivr, n_in, ivals, do_step,
-                         get_r, ovr, n_out, ovals, has_ii, has_io) in ops:
-                        if n_in:
-                            row_take(src, None, view, "clip")
-                            st = set_r(ptr, ivr, n_in, ivals)
-                            if st > 1:
-                                inst.check("fmi2SetReal", st, t)
-                        if has_ii:
-                            self._set_int_inputs(inst, t)
-                        st = do_step(ptr, t, h, 1)
-                        if st > 1:
-                            inst.check("fmi2DoStep", st, t)
-                        if n_out:
-                            st = get_r(ptr, ovr, n_out, ovals)
-                            if st > 1:
-                                inst.check("fmi2GetReal", st, t + h)
-                        if has_io:
-                            self._get_int_outputs(inst, t + h)
-                k += 1
-                self.k = k
-                if after_step is not None:
-                    after_step(k, t0 + k * h)
-                if flag[0]:
-                    break
+            self._uniform_loop(k_start, k_end, flag, after_step, box)
         finally:
-            self.k = k
-            self.time = t0 + k * h
-        return k - k_start
+            self.k = box[0]
+            self.time = self.t0 + self.k * self.h
+        return self.k - k_start
+
+    def _compile_uniform(self):
+        """Generate the step loop for this system: unrolled per component, every name a fast local.
+
+        This is the project's hot path: per component and step it does one numpy gather, one
+        fmi2SetReal, one fmi2DoStep and one fmi2GetReal (straight into the shared row) and three status
+        compares, nothing else. Integer/Boolean I/O, when present, adds one call each way.
+        """
+        env: dict[str, Any] = {"take": self.row.take, "put": self.row.__setitem__, "t0": self.t0, "h": self.h}
+        sets, steps, gets = [], [], []
+        for i, name in enumerate(self.order):
+            inst = self.instances[name]
+            env[f"inst{i}"] = inst
+            env[f"ptr{i}"] = inst.ptr
+            env[f"step{i}"] = inst.dll.fmi2DoStep
+            code = []
+            for j, (kind, io) in enumerate(inst.ins.items()):
+                v = f"{i}_{j}"
+                env.update({f"src{v}": io.src, f"view{v}": io.view, f"set{v}": getattr(inst.dll, f"fmi2Set{kind}"),
+                            f"ivr{v}": io.vrs, f"nin{v}": io.n, f"ival{v}": io.values})
+                if kind == "Real":
+                    code.append(f"take(src{v}, None, view{v}, 'clip')")
+                else:
+                    code.append(f"view{v}[:] = take(src{v})")
+                code += [f"st = set{v}(ptr{i}, ivr{v}, nin{v}, ival{v})",
+                         f"if st > 1: inst{i}.check('fmi2Set{kind}', st, t)"]
+            sets.append(code)
+            steps.append([f"st = step{i}(ptr{i}, t, h, 1)",
+                          f"if st > 1: inst{i}.check('fmi2DoStep', st, t)"])
+            code = []
+            for j, (kind, io) in enumerate(inst.outs.items()):
+                v = f"{i}_{j}"
+                env.update({f"get{v}": getattr(inst.dll, f"fmi2Get{kind}"), f"ovr{v}": io.vrs, f"nout{v}": io.n,
+                            f"oval{v}": io.values, f"oview{v}": io.view, f"orow{v}": io.row})
+                code += [f"st = get{v}(ptr{i}, ovr{v}, nout{v}, oval{v})",
+                         f"if st > 1: inst{i}.check('fmi2Get{kind}', st, t + h)"]
+                if kind != "Real":
+                    code.append(f"put(orow{v}, oview{v})")
+            gets.append(code)
+        if self.coupling == "jacobi":
+            body = [ln for c in sets for ln in c] + [ln for c in steps for ln in c] + [ln for c in gets for ln in c]
+        else:
+            body = [ln for s_, st_, g_ in zip(sets, steps, gets) for ln in s_ + st_ + g_]
+        defaults = ", ".join(f"{n}={n}" for n in env)
+        src = "\n".join(
+            [f"def loop(k, k_end, flag, after, box, {defaults}):",
+             "    while k < k_end:",
+             "        t = t0 + k * h"]
+            + [f"        {ln}" for ln in body]
+            + ["        k += 1",
+               "        box[0] = k",
+               "        if after is not None:",
+               "            after(k, t0 + k * h)",
+               "        if flag[0]:",
+               "            break"])
+        scope: dict[str, Any] = {}
+        exec(compile(src, f"<fourd_cosim step loop {self.coupling}>", "exec"), dict(env), scope)
+        self.loop_source = src
+        return scope["loop"]
 
     # -- shutdown ----------------------------------------------------------------------------------
 
@@ -715,28 +704,19 @@ def _vrs(variables) -> Any:
     return (fmi2ValueReference * len(variables))(*[v.valueReference for v in variables])
 
 
-def _int_io(variables, src=None, row=None) -> _Io:
-    vals = (fmi2Integer * len(variables))()
-    return _Io(_vrs(variables), vals, np.frombuffer(vals, dtype=np.int32), len(variables), src=src, row=row)
+_KINDS = ("Real", "Integer", "Boolean")
 
 
-def _call_by_kind(inst: _Instance, io: _Io, kinds: list[str], verb: str, t: float) -> None:
-    """fmi2{Get,Set}Integer for Integer/Enumeration and fmi2{Get,Set}Boolean for Boolean entries of ``io``."""
-    for kind_group, fname in ((("Integer", "Enumeration"), "Integer"), (("Boolean",), "Boolean")):
-        idx = [i for i, k in enumerate(kinds) if k in kind_group]
-        if not idx:
-            continue
-        if len(idx) == len(kinds):
-            st = getattr(inst.dll, f"fmi2{verb}{fname}")(inst.ptr, io.vrs, io.n, io.values)
-            inst.check(f"fmi2{verb}{fname}", st, t)
-            continue
-        vrs = (fmi2ValueReference * len(idx))(*[io.vrs[i] for i in idx])
-        vals = (fmi2Integer * len(idx))(*[io.values[i] for i in idx])
-        st = getattr(inst.dll, f"fmi2{verb}{fname}")(inst.ptr, vrs, len(idx), vals)
-        inst.check(f"fmi2{verb}{fname}", st, t)
-        if verb == "Get":
-            for j, i in enumerate(idx):
-                io.values[i] = vals[j]
+def _kind(var) -> str:
+    """FMI type as transferred: Enumeration travels as Integer."""
+    return "Integer" if var.type == "Enumeration" else var.type
+
+
+def _new_io(kind: str, variables, src=None, row=None) -> _Io:
+    """Fresh ctypes arrays for ``variables`` of ``kind`` (fmi2Integer also carries fmi2Boolean)."""
+    ctype, dtype = (fmi2Real, np.float64) if kind == "Real" else (fmi2Integer, np.int32)
+    vals = (ctype * len(variables))()
+    return _Io(_vrs(variables), vals, np.frombuffer(vals, dtype=dtype), len(variables), src=src, row=row)
 
 
 def _count_steps(t0: float, stop: float, h: float) -> int:
