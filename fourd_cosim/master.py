@@ -148,6 +148,8 @@ class _Io:
     view: np.ndarray  # numpy view of values
     n: int
     src: np.ndarray | None = None  # for inputs: row index of each connected source
+    scale: np.ndarray | None = None  # for inputs: SSP LinearTransformation factor (None when all 1)
+    shift: np.ndarray | None = None  # ... and offset (None when all 0)
     row: slice | None = None       # for outputs: where the values go in the row
 
 
@@ -348,7 +350,8 @@ def _coerce(instance: str, var, value):
 class Master:
     """Loads a System, initialises it and advances it one communication step at a time."""
 
-    def __init__(self, system, coupling: str = "gauss-seidel", order: Sequence[str] | None = None):
+    def __init__(self, system, coupling: str = "gauss-seidel", order: Sequence[str] | None = None,
+                 stop_time: float | None = None):
         if coupling not in COUPLINGS:
             raise ValueError(f"coupling: expected one of {', '.join(COUPLINGS)}, got {coupling!r}")
         h = float(system.step_size)
@@ -358,7 +361,10 @@ class Master:
         self.coupling = coupling
         self.h = h
         self.t0 = float(system.start_time)
-        self.n_steps = _count_steps(self.t0, float(system.stop_time), h)
+        stop = system.stop_time if stop_time is None else stop_time
+        if stop is None:
+            raise ValueError("stop_time: the system has none and none was given; expected a time in s")
+        self.n_steps = _count_steps(self.t0, float(stop), h)
         self.k = 0
         self.time = self.t0
         self._tmp = tempfile.mkdtemp(prefix="fourd_cosim_")
@@ -451,18 +457,26 @@ class Master:
             if _kind(sv) != _kind(dv) or _kind(sv) not in _KINDS:
                 raise ValueError(f"{where}: types differ or are unsupported ({sv.type} -> {dv.type}); "
                                  "expected Real, Integer or Boolean on both ends")
+            factor, offset = float(getattr(c, "factor", 1.0)), float(getattr(c, "offset", 0.0))
+            if (factor, offset) != (1.0, 0.0) and _kind(dv) != "Real":
+                raise ValueError(f"{where}: a linear transformation (factor {factor:g}, offset {offset:g}) "
+                                 "applies to Real connections only")
             key = (c.end_component, c.end_connector)
             if key in self.input_sources:
                 raise ValueError(f"{where}: the input is already connected from {self.input_sources[key]}")
             self.input_sources[key] = f"{c.start_component}.{c.start_connector}"
-            per_inst[c.end_component].append((dv, col_index[f"{c.start_component}.{c.start_connector}"]))
+            per_inst[c.end_component].append((dv, col_index[f"{c.start_component}.{c.start_connector}"],
+                                              factor, offset))
         for name, conns in per_inst.items():
             inst = self.instances[name]
             for kind in _KINDS:
-                sel = [(v, i) for v, i in conns if _kind(v) == kind]
+                sel = [x for x in conns if _kind(x[0]) == kind]
                 if sel:
-                    inst.ins[kind] = _new_io(kind, [v for v, _ in sel],
-                                             src=np.array([i for _, i in sel], dtype=np.intp))
+                    io = _new_io(kind, [x[0] for x in sel], src=np.array([x[1] for x in sel], dtype=np.intp))
+                    factors, offsets = np.array([x[2] for x in sel]), np.array([x[3] for x in sel])
+                    io.scale = factors if np.any(factors != 1.0) else None
+                    io.shift = offsets if np.any(offsets != 0.0) else None
+                    inst.ins[kind] = io
 
     def _check_parameters(self) -> list[tuple[_Instance, Any, Any]]:
         """Every parameter binding checked and converted now, so that nothing runs on a bad one."""
@@ -536,6 +550,10 @@ class Master:
         for kind, io in inst.ins.items():
             if kind == "Real":
                 self.row.take(io.src, None, io.view, "clip")
+                if io.scale is not None:
+                    np.multiply(io.view, io.scale, io.view)
+                if io.shift is not None:
+                    np.add(io.view, io.shift, io.view)
             else:
                 io.view[:] = self.row.take(io.src)
             inst.check(f"fmi2Set{kind}", getattr(inst.dll, f"fmi2Set{kind}")(inst.ptr, io.vrs, io.n, io.values), t)
@@ -636,6 +654,12 @@ class Master:
                             f"ivr{v}": io.vrs, f"nin{v}": io.n, f"ival{v}": io.values})
                 if kind == "Real":
                     code.append(f"take(src{v}, None, view{v}, 'clip')")
+                    if io.scale is not None:
+                        env[f"scale{v}"], env["mul"] = io.scale, np.multiply
+                        code.append(f"mul(view{v}, scale{v}, view{v})")
+                    if io.shift is not None:
+                        env[f"shift{v}"], env["add"] = io.shift, np.add
+                        code.append(f"add(view{v}, shift{v}, view{v})")
                 else:
                     code.append(f"view{v}[:] = take(src{v})")
                 code += [f"st = set{v}(ptr{i}, ivr{v}, nin{v}, ival{v})",
@@ -783,7 +807,7 @@ class _Signals:
 def run(system, observers: Iterable[Observer] = (), *, coupling: str = "gauss-seidel",
         order: Sequence[str] | None = None, commands: CommandQueue | None = None,
         realtime: float | None = None, out_dir: str | None = None, scenario: Any = None,
-        handle_signals: bool = True, extra: dict | None = None) -> RunResult:
+        handle_signals: bool = True, extra: dict | None = None, stop_time: float | None = None) -> RunResult:
     """Run ``system`` from start to stop time. Never raises for an FMU failure: see RunResult.status.
 
     Bad arguments or a bad system (unknown connector, unknown parameter, wrong type) raise ValueError
@@ -798,7 +822,7 @@ def run(system, observers: Iterable[Observer] = (), *, coupling: str = "gauss-se
     if realtime is not None and not (realtime > 0 and math.isfinite(realtime)):
         raise ValueError(f"realtime: expected a positive factor, got {realtime!r}")
     wall0 = _time.perf_counter()
-    master = Master(system, coupling=coupling, order=order)
+    master = Master(system, coupling=coupling, order=order, stop_time=stop_time)
     log_sinks = [obs.log for obs in observers if callable(getattr(obs, "log", None))]
 
     def sink(instance: str, level: str, message: str) -> None:

@@ -236,6 +236,8 @@ class Connection:
     start_connector: str
     end_component: str
     end_connector: str
+    factor: float = 1.0
+    offset: float = 0.0
 
 
 @dataclass
@@ -377,6 +379,20 @@ def test_integer_outputs_reach_integer_inputs_and_the_row(lag_fmu):
     np.testing.assert_array_equal(rec.col("A.count"), np.arange(11))
     # Jacobi: during step k, B's input holds A.count after step k-1 (= k); B records it in its step
     np.testing.assert_array_equal(rec.col("B.ticks_seen"), np.r_[0, np.arange(10)])
+
+
+def test_linear_transformation_of_a_connection_is_applied_to_the_input(lag_fmu):
+    comps = [Component("A", lag_fmu, dict(PA)), Component("B", lag_fmu, dict(PB))]
+    sysm = System(comps, [Connection("A", "y", "B", "u", factor=2.0, offset=0.5)], H, 0.0, 20 * H)
+    rec = Recorder()
+    assert run(sysm, [rec], coupling="jacobi").status == "finished"
+    eA, eB = math.exp(-PA["a"] * H), math.exp(-PB["a"] * H)
+    xa = PA["x0"] * eA ** np.arange(21)
+    xb = [PB["x0"]]
+    for k in range(20):
+        xb.append(eB * xb[-1] + (1 - eB) * PB["k"] * (2.0 * xa[k] + 0.5))
+    np.testing.assert_allclose(rec.col("A.y"), xa, rtol=1e-13)
+    np.testing.assert_allclose(rec.col("B.y"), xb, rtol=1e-13)
 
 
 def test_observer_decimation_and_run_info_columns(lag_fmu):
