@@ -30,9 +30,18 @@ TIMELINE = "sim_time"           # duration timeline, seconds of simulated time
 DEFAULT_PORT = 9876             # the Rerun viewer's gRPC port
 RAD2DEG = 180.0 / math.pi
 
-# guidance.plan_status values, as the guidance FMU defines them (unknown values are shown as numbers).
-PLAN_STATUS_NAMES: dict[int, str] = {0: "none", 1: "accepted", 2: "rejected"}
-PLAN_STATUS_REJECTED = {2}
+# guidance.plan_status values as fmu_sources/guidance/gd_plan.h defines them: 1 accepted, 0 no plan,
+# negative = the plan was rejected (the previous plan keeps flying); the guidance logs the leg and why.
+PLAN_STATUS_NAMES: dict[int, str] = {
+    1: "accepted", 0: "none (straight flight)",
+    -1: "rejected: fewer than two waypoints or more than 32",
+    -2: "rejected: waypoint times not strictly increasing",
+    -3: "rejected: a waypoint value is NaN or infinite",
+    -4: "rejected: required airspeed below the envelope on a leg",
+    -5: "rejected: required airspeed above the envelope on a leg",
+    -6: "rejected: required load factor above the limit on a leg",
+    -7: "rejected: re-plan with no waypoint far enough ahead",
+}
 
 
 # --------------------------------------------------------------------------------------------------
@@ -87,12 +96,12 @@ PANELS: tuple[Panel, ...] = (
         Series("vertical deviation [m]", "guidance.vertical_deviation", 1.0, _P),
         Series("along-track [m]", "guidance.along_track_error", 1.0, _G))),
     Panel("plots/errors/eta", (Series("ETA error [s]", "guidance.eta_error", 1.0, _Y),)),
-    Panel("plots/attitude/phi", (Series("φ [deg]", "aircraft.phi", RAD2DEG, _R),
-                                 Series("φ ref [deg]", "guidance.phi_ref", RAD2DEG, _REF))),
-    Panel("plots/attitude/theta", (Series("θ [deg]", "aircraft.theta", RAD2DEG, _G),
-                                   Series("θ ref [deg]", "guidance.theta_ref", RAD2DEG, _REF))),
-    Panel("plots/attitude/psi", (Series("ψ [deg]", "aircraft.psi", RAD2DEG, _B),
-                                 Series("ψ ref [deg]", "guidance.psi_ref", RAD2DEG, _REF))),
+    Panel("plots/attitude", (Series("φ [deg]", "aircraft.phi", RAD2DEG, _R),
+                             Series("φ ref [deg]", "guidance.phi_ref", RAD2DEG, _REF),
+                             Series("θ [deg]", "aircraft.theta", RAD2DEG, _G),
+                             Series("θ ref [deg]", "guidance.theta_ref", RAD2DEG, _REF),
+                             Series("ψ [deg]", "aircraft.psi", RAD2DEG, _B),
+                             Series("ψ ref [deg]", "guidance.psi_ref", RAD2DEG, _REF))),
     Panel("plots/rates", (Series("p [deg/s]", "aircraft.p", RAD2DEG, _R),
                           Series("q [deg/s]", "aircraft.q", RAD2DEG, _G),
                           Series("r [deg/s]", "aircraft.r", RAD2DEG, _B))),
@@ -101,39 +110,38 @@ PANELS: tuple[Panel, ...] = (
     Panel("plots/air/airspeed", (Series("airspeed [m/s]", "aircraft.airspeed", 1.0, _Y),)),
     Panel("plots/air/altitude", (Series("altitude [m]", "aircraft.altitude", 1.0, _B),
                                  Series("altitude ref [m]", "derived.altitude_ref", 1.0, _REF))),
-    Panel("plots/controls/elevator", (Series("elevator [deg]", "aircraft.elevator", RAD2DEG, _G),
-                                      Series("elevator cmd [deg]", "guidance.elevator_cmd", RAD2DEG, _REF))),
-    Panel("plots/controls/aileron", (Series("aileron [deg]", "aircraft.aileron", RAD2DEG, _R),
-                                     Series("aileron cmd [deg]", "guidance.aileron_cmd", RAD2DEG, _REF))),
-    Panel("plots/controls/rudder", (Series("rudder [deg]", "aircraft.rudder", RAD2DEG, _B),
-                                    Series("rudder cmd [deg]", "guidance.rudder_cmd", RAD2DEG, _REF))),
+    Panel("plots/controls/surfaces", (Series("elevator [deg]", "aircraft.elevator", RAD2DEG, _G),
+                                      Series("elevator cmd [deg]", "guidance.elevator_cmd", RAD2DEG, _REF),
+                                      Series("aileron [deg]", "aircraft.aileron", RAD2DEG, _R),
+                                      Series("aileron cmd [deg]", "guidance.aileron_cmd", RAD2DEG, _REF),
+                                      Series("rudder [deg]", "aircraft.rudder", RAD2DEG, _B),
+                                      Series("rudder cmd [deg]", "guidance.rudder_cmd", RAD2DEG, _REF))),
     Panel("plots/engine/throttle", (Series("throttle [-]", "aircraft.throttle", 1.0, _O),
                                     Series("throttle cmd [-]", "guidance.throttle_cmd", 1.0, _REF))),
     Panel("plots/engine/thrust", (Series("thrust [kN]", "aircraft.thrust", 1e-3, _Y),)),
     Panel("plots/gusts/velocity", (Series("gust u [m/s]", "turbulence.gust_u", 1.0, _R),
                                    Series("gust v [m/s]", "turbulence.gust_v", 1.0, _G),
-                                   Series("gust w [m/s]", "turbulence.gust_w", 1.0, _B))),
+                                   Series("gust w [m/s]", "turbulence.gust_w", 1.0, _B),
+                                   Series("wind north [m/s]", "turbulence.wind_north", 1.0, _O),
+                                   Series("wind east [m/s]", "turbulence.wind_east", 1.0, _P),
+                                   Series("wind down [m/s]", "turbulence.wind_down", 1.0, _Y))),
     Panel("plots/gusts/rates", (Series("gust p [deg/s]", "turbulence.gust_p", RAD2DEG, _R),
                                 Series("gust q [deg/s]", "turbulence.gust_q", RAD2DEG, _G),
                                 Series("gust r [deg/s]", "turbulence.gust_r", RAD2DEG, _B))),
-    Panel("plots/gusts/wind", (Series("wind north [m/s]", "turbulence.wind_north", 1.0, _O),
-                               Series("wind east [m/s]", "turbulence.wind_east", 1.0, _P),
-                               Series("wind down [m/s]", "turbulence.wind_down", 1.0, _Y))),
 )
 
 VIEWS: tuple[View, ...] = (
     View("Tracking errors [m]", ("plots/errors/position",)),
     View("ETA error [s]", ("plots/errors/eta",)),
     View("Altitude [m]", ("plots/air/altitude",)),
-    View("Attitude vs reference [deg]", ("plots/attitude/phi", "plots/attitude/theta", "plots/attitude/psi")),
+    View("Attitude vs reference [deg]", ("plots/attitude",)),
     View("Body rates p q r [deg/s]", ("plots/rates",)),
     View("α, β [deg]", ("plots/air/aero_angles",)),
     View("Airspeed [m/s]", ("plots/air/airspeed",)),
-    View("Surfaces: actual vs command [deg]", ("plots/controls/elevator", "plots/controls/aileron",
-                                               "plots/controls/rudder")),
+    View("Surfaces: actual vs command [deg]", ("plots/controls/surfaces",)),
     View("Throttle: actual vs command", ("plots/engine/throttle",)),
     View("Thrust [kN]", ("plots/engine/thrust",)),
-    View("Gusts [m/s]", ("plots/gusts/velocity", "plots/gusts/wind")),
+    View("Gusts and wind [m/s]", ("plots/gusts/velocity",)),
     View("Gust rates [deg/s]", ("plots/gusts/rates",)),
 )
 
@@ -226,6 +234,16 @@ def waypoints_of(scenario: Any) -> np.ndarray | None:
     return np.asarray(rows, dtype=float)
 
 
+_SCALARS = rr.Scalars.descriptor_scalars()
+
+
+def scalars_column(data: np.ndarray) -> rr.ComponentColumn:
+    """(rows, k) float64 → a ``Scalars`` column of k values per row (what ``Scalars.columns`` makes, 10× cheaper)."""
+    rows, k = data.shape
+    return rr.ComponentColumn(_SCALARS, rr.components.ScalarBatch(data.reshape(-1)),
+                              offsets=np.arange(0, rows * k + 1, k, dtype=np.int32))
+
+
 @dataclass(frozen=True)
 class Target:
     """Where a recording goes: ``kind`` is "file", "spawn" or "connect"; ``where`` a path or gRPC URL."""
@@ -298,8 +316,8 @@ class RerunLogger:
     ``flush_seconds`` of wall time have passed, so a live viewer stays current and a hard kill loses little.
     """
 
-    def __init__(self, target: str | Target, *, decimation: int = 1, block_rows: int = 1024,
-                 flush_seconds: float = 1.0, trail_points: int = 3000, trail_frames: int = 400,
+    def __init__(self, target: str | Target, *, decimation: int = 1, block_rows: int = 4096,
+                 flush_seconds: float = 1.0, trail_points: int = 1000, trail_frames: int = 100,
                  airframe_length: float = 70.0, airframe_span: float = 60.0, velocity_arrow_s: float = 1.0,
                  recording_id: str | None = None, recording_name: str | None = None) -> None:
         self.target = target if isinstance(target, Target) else parse_target(target)
@@ -354,7 +372,7 @@ class RerunLogger:
         self._last_time = run.start_time
         expected = max(2, int(math.ceil((run.stop_time - run.start_time) / (run.step_size * self.decimation))) + 1)
         self._trail_stride = max(1, expected // self.trail_points)
-        self._frame_stride = max(1, expected // self.trail_frames)
+        self._frame_stride = self._trail_stride * max(1, math.ceil(expected / self._trail_stride / self.trail_frames))
         self._row_index = 0
         self._flown: list[np.ndarray] = []
         self._desired: list[np.ndarray] = []
@@ -482,8 +500,7 @@ class RerunLogger:
                 for j, s in enumerate(series):
                     src = derived[s.column] if s.column in derived else rows[:, col[s.column]]
                     np.multiply(src, s.scale, out=data[:, j])
-                self.rec.send_columns(entity, indexes=tc,
-                                      columns=rr.Scalars.columns(scalars=data[:, 0] if len(series) == 1 else data))
+                self.rec.send_columns(entity, indexes=tc, columns=[scalars_column(data)])
             if self._pose:
                 self._send_pose(t, rows, tc)
             self._send_events_from_rows(t, rows)
@@ -507,7 +524,7 @@ class RerunLogger:
         k = np.arange(self._row_index, self._row_index + len(t))
         keep = (k % self._trail_stride) == 0
         keep[-1] = True   # always end the strip at the newest position
-        frames = np.flatnonzero((k % self._frame_stride) == 0)
+        frames = np.flatnonzero((k % self._frame_stride) == 0)   # a subset of the kept rows
         if frames.size == 0 or frames[-1] != len(t) - 1:
             frames = np.append(frames, len(t) - 1)
         self._send_trail(ENT_FLOWN, self._flown, pos, keep, frames, t, [255, 140, 0])
@@ -517,16 +534,17 @@ class RerunLogger:
 
     def _send_trail(self, entity: str, history: list[np.ndarray], pos: np.ndarray, keep: np.ndarray,
                     frames: np.ndarray, t: np.ndarray, color: list[int]) -> None:
-        """Log the path up to each frame row as one line strip per frame (history is decimated)."""
+        """Log the (decimated) path up to each frame row as one line strip per frame.
+
+        Every frame row is also a kept row, so each strip is a prefix (a view) of one array.
+        """
         base = history[0] if history else np.empty((0, 3))
         kept_idx = np.flatnonzero(keep)
-        strips = []
-        for f in frames:
-            upto = kept_idx[kept_idx < f]
-            strips.append(np.concatenate([base, pos[upto], pos[f:f + 1]]))
-        history[:] = [np.concatenate([base, pos[kept_idx]])]
+        path = np.concatenate([base, pos[kept_idx]])
+        ends = len(base) + np.searchsorted(kept_idx, frames) + 1
+        history[:] = [path]
         self.rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=t[frames])],
-                              columns=rr.LineStrips3D.columns(strips=strips))
+                              columns=rr.LineStrips3D.columns(strips=[path[:e] for e in ends]))
         if entity not in self._styled:   # colour and width: static styling, logged once
             self.rec.log(entity, rr.LineStrips3D.from_fields(colors=[color], radii=[6.0]), static=True)
             self._styled.add(entity)
@@ -561,7 +579,9 @@ class RerunLogger:
                 new = float(st[i])
                 known = math.isfinite(new) and int(new) == new
                 name = PLAN_STATUS_NAMES.get(int(new), f"status {new:g}") if known else f"status {new}"
-                lvl = "WARN" if known and int(new) in PLAN_STATUS_REJECTED else "INFO"
+                if known and new < 0 and int(new) not in PLAN_STATUS_NAMES:
+                    name = f"rejected (status {new:g})"
+                lvl = "WARN" if not known or new < 0 else "INFO"
                 self._events.append((float(t[i]), "guidance", lvl,
                                      f"plan {name} (guidance.plan_status = {new:g}) at t={t[i]:.2f} s"))
             self._prev_status = float(st[-1])

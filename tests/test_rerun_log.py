@@ -81,7 +81,7 @@ def coordinated_turn(n: int, h: float = 0.02, v: float = 230.0, bank: float = ma
         "guidance.along_track_error": np.full(n, 30.0),
         "guidance.waypoint_index": np.searchsorted([0.3 * n * h, 0.7 * n * h], t, side="right").astype(float),
         "guidance.eta_error": 0.5 + 0.01 * t,
-        "guidance.plan_status": np.where(t < 0.5 * n * h, 1.0, 2.0),
+        "guidance.plan_status": np.where(t < 0.5 * n * h, 1.0, -6.0),   # accepted, then a re-plan rejected
         "turbulence.gust_u": np.sin(1.3 * t), "turbulence.gust_v": np.cos(0.7 * t), "turbulence.gust_w": 0.5 * np.sin(t),
         "turbulence.gust_p": 1e-3 * np.sin(t), "turbulence.gust_q": 1e-3 * np.cos(t), "turbulence.gust_r": 0 * t,
         "turbulence.wind_north": np.full(n, 5.0), "turbulence.wind_east": np.full(n, -3.0),
@@ -233,7 +233,7 @@ def test_derived_errors_are_computed_from_flown_and_reference(flight):
 
 def test_angles_are_shown_in_degrees(flight):
     path, _, _, rows = flight
-    _, v = scalars(path, "plots/attitude/phi")
+    _, v = scalars(path, "plots/attitude")
     np.testing.assert_allclose(v[:, 0], 25.0, rtol=1e-12)
 
 
@@ -294,7 +294,7 @@ def test_plan_status_changes_are_events_with_rejection_as_warning(flight):
     path, _, t, _ = flight
     evs = [e for e in text_events(path, "/events/guidance") if e[1].startswith("plan ")]
     assert [e[2] for e in evs] == ["INFO", "WARN"]
-    assert "accepted" in evs[0][1] and "rejected" in evs[1][1]
+    assert "plan accepted" in evs[0][1] and "plan rejected: required load factor" in evs[1][1]
     assert evs[1][0] == pytest.approx(t[len(t) // 2], abs=1e-9)
 
 
@@ -325,7 +325,7 @@ def test_missing_columns_are_skipped_and_reported_once(tmp_path, caplog):
     assert len([r for r in caplog.records if "not in this run" in r.message]) == 1
     paths = RrdReader(str(tmp_path / "p.rrd")).store().schema().entity_paths()
     assert "/plots/gusts/velocity" not in paths and "/plots/errors/eta" not in paths
-    assert len(scalars(tmp_path / "p.rrd", "plots/attitude/phi")[0]) == 200
+    assert len(scalars(tmp_path / "p.rrd", "plots/attitude")[0]) == 200
 
 
 def test_file_is_complete_after_interrupted_stop(tmp_path):
@@ -333,7 +333,7 @@ def test_file_is_complete_after_interrupted_stop(tmp_path):
     logger, t, _ = drive(path, n=3000, stop_at=1234, reason="interrupted", block_rows=500)
     r = RrdReader(str(path))
     r.store()                                                         # needs the footer
-    tt, _ = scalars(path, "plots/attitude/theta")
+    tt, _ = scalars(path, "plots/attitude")
     assert len(tt) == 1234 and tt[-1] == pytest.approx(t[-1])
     assert "run ended: interrupted (1234 rows recorded)" in text_events(path, "/events/master")[-1][1]
 
@@ -371,6 +371,6 @@ def test_hard_kill_loses_only_the_last_fraction_of_a_second(tmp_path):
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=10)
     with pytest.warns(Warning):
-        tt, _ = scalars(path, "plots/attitude/theta")             # no footer: the stream reader still reads it
+        tt, _ = scalars(path, "plots/attitude")             # no footer: the stream reader still reads it
     assert len(tt) >= 2000                                        # rows flushed by wall time, not by block size
     np.testing.assert_allclose(np.diff(tt), 0.02, atol=1e-9)      # contiguous from the start
