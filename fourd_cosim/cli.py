@@ -1,0 +1,380 @@
+"""The ``fourd-cosim`` command: build, fly, compare, export, validate, info (docs/cli.md).
+
+Exit codes: 0 ok, 1 the run or a check failed, 2 user error (bad scenario, option or file: one line on
+stderr, no traceback), 130 interrupted (SIGINT or SIGTERM; results so far are written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+PROG = "fourd-cosim"
+
+
+class UserError(Exception):
+    """A mistake in what the user asked for: reported as one line, exit code 2."""
+
+
+# ---- helpers ----------------------------------------------------------------------------------------
+
+
+def _err(msg: str) -> None:
+    print(f"{PROG}: error: {msg}", file=sys.stderr)
+
+
+def _positive_float(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not (x > 0 and math.isfinite(x)):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return x
+
+
+def _seed(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+
+
+def _load_scenario(path: str | None, controller: str | None = None, turbulence: str | None = None,
+                   seed: int | None = None, stop_time: float | None = None):
+    """The scenario file (or the built-in default) with command-line overrides applied."""
+    from .scenario import default_scenario, load_scenario, with_overrides
+
+    scn = default_scenario() if path is None else load_scenario(path)
+    return with_overrides(scn, controller=controller, turbulence=turbulence, seed=seed, stop_time=stop_time)
+
+
+def _fmus(force: bool = False) -> dict[str, Path]:
+    """Every public FMU, rebuilt only when stale."""
+    from .build import build_all
+
+    return build_all(force=force)
+
+
+def _system(scenario):
+    from .system import system_from_scenario
+
+    return system_from_scenario(scenario, _fmus())
+
+
+def _default_out(kind: str) -> Path:
+    return Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{kind}"
+
+
+def _exit_for(result) -> int:
+    return {"finished": EXIT_OK, "interrupted": EXIT_INTERRUPTED}.get(result.status, EXIT_FAILED)
+
+
+# ---- fly --------------------------------------------------------------------------------------------
+
+
+def _observers(args, out_dir: Path, commands) -> list:
+    """Results writer, progress bar, Rerun and MAVLink as asked (mavlink_bridge is imported only if asked)."""
+    from .results import ResultsWriter
+
+    obs: list = [ResultsWriter(out_dir)]
+    if args.realtime is None and not args.quiet:
+        from .progress import ProgressBar
+
+        obs.append(ProgressBar())
+    if args.rerun:
+        from .rerun_log import RerunLogger
+
+        obs.append(RerunLogger(args.rerun))
+    if args.mavlink:
+        import mavlink_bridge
+
+        obs.append(mavlink_bridge.attach(args.mavlink, commands))
+    return obs
+
+
+def fly_once(scenario, out_dir: Path, args, label: str | None = None):
+    """Fly ``scenario`` into ``out_dir`` with the options in ``args``; returns the RunResult."""
+    from .master import run
+    from .observer import CommandQueue
+
+    system = _system(scenario)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    commands = CommandQueue() if args.mavlink else None
+    observers = _observers(args, out_dir, commands)
+    if not args.quiet:
+        what = f"{label}: " if label else ""
+        print(f"{what}{scenario.name}: controller {scenario.controller}, turbulence "
+              f"{scenario.turbulence.intensity} (seed {scenario.turbulence.seed}), {system.stop_time:g} s "
+              f"at h = {system.step_size:g} s, {args.coupling} -> {out_dir}", file=sys.stderr)
+    return run(system, observers, coupling=args.coupling, commands=commands, realtime=args.realtime,
+               out_dir=str(out_dir), scenario=scenario)
+
+
+def _summary_rows(out_dir: Path) -> list[tuple[str, str]]:
+    """Headline numbers of summary.json (flat numeric entries, SI units shown as written)."""
+    path = out_dir / "summary.json"
+    if not path.is_file():
+        return []
+    data = json.loads(path.read_text())
+    rows = []
+
+    def walk(prefix: str, d: Any) -> None:
+        if isinstance(d, dict):
+            for k, v in d.items():
+                walk(f"{prefix}.{k}" if prefix else str(k), v)
+        elif isinstance(d, (int, float)) and not isinstance(d, bool):
+            rows.append((prefix, f"{d:.6g}"))
+        elif isinstance(d, str) and len(d) < 60:
+            rows.append((prefix, d))
+
+    walk("", data.get("metrics", data))
+    return rows
+
+
+def _print_run(result, out_dir: Path) -> None:
+    rows = [("status", result.status + (f" ({result.error})" if result.error else "")),
+            ("simulated", f"{result.final_time - result.start_time:.3f} s in {result.steps} steps"),
+            ("wall time", f"{result.wall_time:.3f} s ({result.real_time_factor:.0f}x real time)")]
+    if result.max_lag:
+        rows.append(("max lag behind real time", f"{result.max_lag:.3f} s"))
+    rows += _summary_rows(out_dir)
+    rows.append(("results", str(out_dir)))
+    width = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        print(f"  {k:<{width}}  {v}")
+
+
+def cmd_fly(args) -> int:
+    scn = _load_scenario(args.scenario, args.controller, args.turbulence, args.seed, args.stop_time)
+    out_dir = Path(args.out) if args.out else _default_out(scn.controller.lower())
+    result = fly_once(scn, out_dir, args)
+    _print_run(result, out_dir)
+    if result.status == "error":
+        _err(f"run failed: {result.error}")
+    return _exit_for(result)
+
+
+# ---- compare ----------------------------------------------------------------------------------------
+
+
+def cmd_compare(args) -> int:
+    from .master import run  # noqa: F401  (fail early if the master is broken)
+
+    base = Path(args.out) if args.out else _default_out("compare")
+    results = {}
+    for controller in ("NID", "MPC"):
+        scn = _load_scenario(args.scenario, controller, args.turbulence, args.seed, args.stop_time)
+        try:
+            res = fly_once(scn, base / controller.lower(), args, label=controller)
+        except ValueError as exc:
+            if controller == "MPC":
+                _err(f"the guidance FMU does not support MPC yet: {exc}")
+                return EXIT_FAILED
+            raise
+        results[controller] = res
+        print(f"{controller}:")
+        _print_run(res, base / controller.lower())
+        if res.status != "finished":
+            if controller == "MPC" and res.status == "error":
+                _err(f"the MPC run failed ({res.error}); if the guidance FMU does not implement MPC yet, "
+                     "this is why")
+            return _exit_for(res)
+    from .report import write_comparison
+
+    written = write_comparison({c: base / c.lower() for c in results}, base)
+    print(f"comparison written to {base}")
+    if written:
+        for p in (written if isinstance(written, (list, tuple)) else [written]):
+            print(f"  {p}")
+    return EXIT_OK
+
+
+# ---- build / export / validate / info -----------------------------------------------------------
+
+
+def cmd_build(args) -> int:
+    for model, path in _fmus(force=args.force).items():
+        print(f"{model:<11} {path}")
+    return EXIT_OK
+
+
+def cmd_export(args) -> int:
+    from .system import write_ssp
+
+    out = Path(args.dir)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"export: {out} exists and is not a directory")
+    scn = _load_scenario(args.scenario, args.controller, args.turbulence, args.seed, args.stop_time)
+    system = _system(scn)
+    out.mkdir(parents=True, exist_ok=True)
+    ssp = write_ssp(system, out / f"{_safe(system.name)}.ssp")
+    ssd_dir = write_ssp(system, out / "ssp")
+    import shutil
+
+    for comp in system.components:
+        shutil.copyfile(comp.fmu, out / Path(comp.fmu).name)
+    print(f"{ssp}\n{ssd_dir / 'SystemStructure.ssd'}")
+    for comp in system.components:
+        print(out / Path(comp.fmu).name)
+    return EXIT_OK
+
+
+def _safe(name: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name) or "system"
+
+
+def cmd_validate(args) -> int:
+    from fmpy.validation import validate_fmu
+
+    bad = 0
+    for model, path in _fmus().items():
+        problems = validate_fmu(str(path))
+        print(f"{model:<11} {path}: {'OK' if not problems else f'{len(problems)} problem(s)'}")
+        for p in problems:
+            print(f"    {p}")
+        bad += len(problems)
+    return EXIT_FAILED if bad else EXIT_OK
+
+
+def cmd_info(args) -> int:
+    import platform
+
+    import fmpy
+    import numpy
+
+    from . import __version__
+    from .build import MODELS, fmu_file, is_stale
+
+    print(f"fourd-cosim {__version__}")
+    print(f"python {platform.python_version()} ({sys.executable})")
+    print(f"fmpy {fmpy.__version__}, numpy {numpy.__version__}")
+    for mod in ("libcosimpy", "rerun", "pymavlink"):
+        try:
+            m = __import__(mod)
+            print(f"{mod} {getattr(m, '__version__', 'installed')}")
+        except Exception:
+            print(f"{mod} not installed")
+    for model, spec in MODELS.items():
+        if not spec.public:
+            continue
+        path = fmu_file(model)
+        try:
+            state = "stale (rebuilt on next use)" if is_stale(model) else "up to date"
+        except Exception as exc:
+            state = f"sources unavailable ({exc})"
+        line = f"{model:<11} {path} [{state if path.is_file() else 'not built'}]"
+        if path.is_file():
+            from fmpy import read_model_description
+
+            md = read_model_description(str(path), validate=False)
+            counts: dict[str, int] = {}
+            for v in md.modelVariables:
+                counts[v.causality] = counts.get(v.causality, 0) + 1
+            line += f": {len(md.modelVariables)} variables (" + ", ".join(
+                f"{n} {c}" for c, n in sorted(counts.items())) + ")"
+        print(line)
+    return EXIT_OK
+
+
+# ---- argument parsing -------------------------------------------------------------------------------
+
+
+def _run_options(p: argparse.ArgumentParser, fly: bool = True) -> None:
+    p.add_argument("scenario", nargs="?", help="scenario TOML file (default: the built-in paper test case)")
+    if fly:
+        p.add_argument("--controller", choices=("NID", "MPC", "nid", "mpc"), help="fast-loop controller")
+    p.add_argument("--turbulence", help="turbulence intensity: none, light, moderate or severe")
+    p.add_argument("--seed", type=_seed, help="turbulence random seed (0..2147483647)")
+    p.add_argument("--stop-time", type=_positive_float, metavar="S", help="stop time in seconds")
+    p.add_argument("--out", metavar="DIR", help="output directory (default: runs/<timestamp>-<what>)")
+    p.add_argument("--realtime", type=_positive_float, metavar="X",
+                   help="pace the run at X times real time (1 = real time)")
+    p.add_argument("--coupling", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
+                   help="coupling scheme (default gauss-seidel: guidance -> turbulence -> aircraft)")
+    p.add_argument("--rerun", metavar="TARGET", help="Rerun recording: FILE.rrd, spawn, connect or connect=ADDR")
+    p.add_argument("--mavlink", metavar="URL", help="serve the vehicle over MAVLink, e.g. udpout:127.0.0.1:14550")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or banner")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argparse tree of the ``fourd-cosim`` command."""
+    parser = argparse.ArgumentParser(
+        prog=PROG, description="4-D guidance co-simulation of a transport aircraft (FMI 2.0 FMUs, SSP).",
+        epilog="exit codes: 0 ok, 1 run or check failed, 2 user error, 130 interrupted")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p = sub.add_parser("build", help="build the FMUs (only stale ones unless --force)")
+    p.add_argument("--force", action="store_true", help="rebuild every FMU")
+    p.set_defaults(func=cmd_build)
+
+    p = sub.add_parser("fly", help="fly a scenario and write results.csv and summary.json")
+    _run_options(p)
+    p.set_defaults(func=cmd_fly)
+
+    p = sub.add_parser("compare", help="fly NID and MPC on one scenario; table and Fig. 5 plots")
+    _run_options(p, fly=False)
+    p.set_defaults(func=cmd_compare, controller=None)
+
+    p = sub.add_parser("export", help="write the FMUs and an SSP (.ssp and directory) other tools run")
+    p.add_argument("dir", metavar="DIR", help="output directory")
+    p.add_argument("--scenario", dest="scenario", help="scenario TOML file (default: the built-in one)")
+    p.add_argument("--controller", choices=("NID", "MPC", "nid", "mpc"))
+    p.add_argument("--turbulence")
+    p.add_argument("--seed", type=_seed)
+    p.add_argument("--stop-time", type=_positive_float, metavar="S")
+    p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("validate", help="FMI checks (fmpy validate) of the built FMUs")
+    p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("info", help="versions, FMU paths and variable counts")
+    p.set_defaults(func=cmd_info)
+    return parser
+
+
+def _version() -> str:
+    from . import __version__
+
+    return __version__
+
+
+def _user_error_types() -> tuple[type, ...]:
+    """Exceptions that mean "the user asked for something wrong" (exit 2, one line)."""
+    types: list[type] = [UserError, ValueError, FileNotFoundError, IsADirectoryError, NotADirectoryError,
+                         PermissionError]
+    return tuple(types)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point: parse, dispatch, map failures to exit codes (no traceback for user errors)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)  # exits 2 with argparse's one-line message on bad usage
+    if getattr(args, "controller", None):
+        args.controller = args.controller.upper()
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        _err("interrupted")
+        return EXIT_INTERRUPTED
+    except _user_error_types() as exc:
+        _err(str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+        return EXIT_USAGE
+    except Exception as exc:
+        from .build import BuildError
+
+        if isinstance(exc, BuildError):
+            _err(f"build failed: {exc}")
+            return EXIT_FAILED
+        raise
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
