@@ -1,0 +1,119 @@
+"""The parameter table: MAVLink param ids (<= 16 chars) -> guidance FMU variables and bridge settings.
+
+Every value travels as MAV_PARAM_TYPE_REAL32 (C-cast encoding, advertised in AUTOPILOT_VERSION), so
+integers and the controller choice are sent as their numeric value. The table is fixed for the life of
+the bridge (GCSs cache parameters by index); a row whose FMU variable does not exist in this run reads
+as NaN and refuses writes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .streams import DEFAULT_RATES
+
+CONTROLLERS = ("NID", "MPC")      # CONTROLLER = 0 / 1 <-> guidance.controller "NID" / "MPC"
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: where it lives, its kind (real | int | enum), bounds, and a one-line meaning."""
+
+    param_id: str
+    target: str                    # "guidance.<variable>" | "stream.<MESSAGE>" | "bridge.<setting>"
+    kind: str = "real"
+    minimum: float = -math.inf
+    maximum: float = math.inf
+    doc: str = ""
+
+    @property
+    def instance(self) -> str:
+        return self.target.split(".", 1)[0]
+
+    @property
+    def variable(self) -> str:
+        return self.target.split(".", 1)[1]
+
+
+STREAM_PARAM_IDS = {
+    "HEARTBEAT": "SR_HEARTBEAT", "SYS_STATUS": "SR_SYS_STATUS", "SYSTEM_TIME": "SR_SYSTEM_TIME",
+    "GPS_RAW_INT": "SR_GPS_RAW", "GLOBAL_POSITION_INT": "SR_GLOBAL_POS", "ATTITUDE": "SR_ATTITUDE",
+    "ATTITUDE_QUATERNION": "SR_ATT_QUAT", "VFR_HUD": "SR_VFR_HUD", "LOCAL_POSITION_NED": "SR_LOCAL_POS",
+    "NAV_CONTROLLER_OUTPUT": "SR_NAV_CTRL", "ATTITUDE_TARGET": "SR_ATT_TARGET",
+    "POSITION_TARGET_LOCAL_NED": "SR_POS_TARGET", "MISSION_CURRENT": "SR_MIS_CURRENT",
+    "HOME_POSITION": "SR_HOME", "WIND_COV": "SR_WIND_COV", "EXTENDED_SYS_STATE": "SR_EXT_STATE",
+    "NAMED_VALUE_FLOAT": "SR_NAMED_VALUE",
+}
+
+# Bounds as in fmu_sources/guidance/variables.h (a test checks they agree).
+GUIDANCE_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("CONTROLLER", "guidance.controller", "enum", 0, len(CONTROLLERS) - 1,
+              "fast-loop controller: 0 = NID, 1 = MPC (fixed for a run: writes are refused by the FMU)"),
+    ParamSpec("K_L", "guidance.K_L", "real", 0.0, 0.1, "heading correction per metre of lateral deviation, rad/m (Eq. 21)"),
+    ParamSpec("K_V", "guidance.K_V", "real", 0.0, 0.1, "path correction per metre of vertical deviation, rad/m (Eq. 22)"),
+    ParamSpec("K_S", "guidance.K_S", "real", 0.0, 10.0, "speed correction per metre of along-track error, 1/s"),
+    ParamSpec("TAU_V", "guidance.tau_v", "real", 0.0, 1000.0, "velocity turn-in time constant, s (0 = off)"),
+    ParamSpec("MAX_HDG_CORR", "guidance.max_heading_correction", "real", 0.0, 1.5, "bound on heading correction, rad"),
+    ParamSpec("MAX_PATH_CORR", "guidance.max_path_correction", "real", 0.0, 0.5, "bound on path correction, rad"),
+    ParamSpec("MAX_SPD_CORR", "guidance.max_speed_correction", "real", 0.0, 100.0, "bound on speed correction, m/s"),
+    ParamSpec("PLAN_NZ_MAX", "guidance.load_factor_max", "real", 1.0, 4.0, "admissible load factor of a plan"),
+    ParamSpec("PLAN_TAS_MIN", "guidance.airspeed_min", "real", 1.0, 400.0, "lowest airspeed a plan may need, m/s"),
+    ParamSpec("PLAN_TAS_MAX", "guidance.airspeed_max", "real", 1.0, 400.0, "highest airspeed a plan may need, m/s"),
+    ParamSpec("NID_ZETA", "guidance.nid_zeta", "real", 0.05, 5.0, "NID damping ratio of the attitude dynamics (Eq. 38)"),
+    ParamSpec("NID_T_RESP", "guidance.nid_response_time", "real", 0.05, 30.0, "NID response time T = 1/omega_n, s"),
+)
+
+BRIDGE_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("MIS_HOME_ITEM", "bridge.home_item", "int", 0, 2,
+              "seq 0 of an upload is home: 0 never, 1 always, 2 when within 50 m of home"),
+)
+
+
+def default_table(extra_guidance: tuple[ParamSpec, ...] = ()) -> tuple[ParamSpec, ...]:
+    """Guidance parameters, bridge settings, then one SR_* stream rate (Hz, 0 = off) per stream."""
+    streams = tuple(ParamSpec(STREAM_PARAM_IDS[name], f"stream.{name}", "real", 0.0, 50.0,
+                              f"{name} rate, Hz (0 = off)") for name in DEFAULT_RATES)
+    table = GUIDANCE_PARAMS + tuple(extra_guidance) + BRIDGE_PARAMS + streams
+    ids = [p.param_id for p in table]
+    if len(set(ids)) != len(ids) or any(len(i) > 16 for i in ids):
+        raise ValueError(f"parameter ids must be unique and at most 16 characters: {ids}")
+    return table
+
+
+def check_value(spec: ParamSpec, value: float) -> float:
+    """The value to write for ``spec`` or ValueError naming the parameter, the value and the range."""
+    if not math.isfinite(value):
+        raise ValueError(f"{spec.param_id} = {value!r}: expected a finite number")
+    if spec.kind in ("int", "enum") and value != round(value):
+        raise ValueError(f"{spec.param_id} = {value:g}: expected an integer")
+    if not spec.minimum <= value <= spec.maximum:
+        raise ValueError(f"{spec.param_id} = {value:g}: expected {spec.minimum:g}..{spec.maximum:g}")
+    return float(round(value)) if spec.kind in ("int", "enum") else float(value)
+
+
+def to_fmu(spec: ParamSpec, value: float) -> float | int | str:
+    """MAVLink float -> the FMU variable's value (controller index -> its name)."""
+    if spec.kind == "enum":
+        return CONTROLLERS[int(value)]
+    if spec.kind == "int":
+        return int(value)
+    return float(value)
+
+
+def from_fmu(spec: ParamSpec, value: object) -> float:
+    """FMU value -> MAVLink float (controller name -> its index; unknown -> NaN)."""
+    if spec.kind == "enum":
+        text = str(value).strip().upper()
+        return float(CONTROLLERS.index(text)) if text in CONTROLLERS else math.nan
+    try:
+        return float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def param_id_text(raw: bytes | str) -> str:
+    """PARAM_* param_id field (NUL-padded, maybe bytes) -> str."""
+    if isinstance(raw, bytes):
+        raw = raw.split(b"\0", 1)[0].decode("ascii", "replace")
+    return raw.split("\0", 1)[0]

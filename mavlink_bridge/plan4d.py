@@ -1,0 +1,269 @@
+"""MAVLink mission items <-> the guidance's 4-D flight plan (waypoints with times of arrival).
+
+MAVLink has no time-of-arrival field. The encoding (docs/mavlink.md, "4-D missions"):
+
+* ``MAV_CMD_WAYPOINT_USER_1`` (31000), the *4-D waypoint*: x/y/z = latitude/longitude/altitude,
+  param1 = required time of arrival (s), param2 = its time base: 0 = mission clock (seconds since the
+  simulation start, the clock of SYSTEM_TIME.time_boot_ms and of the guidance's ``wp_time``),
+  1 = seconds after the moment the mission is accepted. param3/param4 are unused.
+* ``MAV_CMD_NAV_WAYPOINT`` (16): a waypoint without a time constraint. Its arrival time follows from
+  the speed schedule: the previous point's time plus the leg length over the ground speed in force.
+* ``MAV_CMD_DO_CHANGE_SPEED`` (178): the speed schedule for the NAV_WAYPOINT legs that follow;
+  param1 = 0 airspeed (converted to ground speed along the leg with the current mean wind: wind
+  triangle) or 1 ground speed, param2 = speed in m/s (-1 no change, -2 back to the default, which is
+  the ground speed at the moment of upload).
+
+A mission becomes the guidance plan as a whole; the guidance re-plans from the aircraft's current
+state (its spline's first knot is the present position and time, fmu_sources/guidance/gd_plan.h).
+Everything that can be checked here is checked before the guidance sees the plan, with the
+MAV_MISSION_RESULT that names the offending item and parameter; the guidance then has the last word
+(its airspeed/load-factor checks), reported through plan_status.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from .geo import GeoOrigin, lla_to_ned, ned_to_lla
+
+CMD_4D_WAYPOINT = mavlink.MAV_CMD_WAYPOINT_USER_1
+TIME_BASE_MISSION_CLOCK = 0
+TIME_BASE_AFTER_ACCEPT = 1
+MAX_WAYPOINTS = 32            # guidance wp_* arrays (GD_MAX_WP)
+REPLAN_MIN_LEAD = 5.0         # s: the guidance drops waypoints closer than this ahead (GD_REPLAN_MIN_LEAD)
+POSITIONAL = {mavlink.MAV_CMD_NAV_WAYPOINT, CMD_4D_WAYPOINT}
+ABSOLUTE_FRAMES = {mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT}
+RELATIVE_FRAMES = {mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
+
+
+@dataclass(frozen=True)
+class Item:
+    """A stored mission item, MISSION_ITEM_INT semantics (x, y in degE7 for positional items)."""
+
+    seq: int
+    frame: int
+    command: int
+    current: int
+    autocontinue: int
+    param1: float
+    param2: float
+    param3: float
+    param4: float
+    x: int
+    y: int
+    z: float
+    mission_type: int = mavlink.MAV_MISSION_TYPE_MISSION
+
+
+@dataclass(frozen=True)
+class PlanPoint:
+    """One guidance waypoint: local north/east (m), altitude AMSL (m), time (mission clock, s), its item."""
+
+    north: float
+    east: float
+    altitude: float
+    time: float
+    seq: int
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Pre-screen limits: true-airspeed envelope (m/s), altitude band (m), range from home (m)."""
+
+    airspeed_min: float = 80.0
+    airspeed_max: float = 290.0
+    altitude_min: float = 0.0
+    altitude_max: float = 13700.0
+    max_range: float = 500e3
+    min_leg: float = 50.0
+
+
+@dataclass(frozen=True)
+class AircraftState:
+    """Where the aircraft is when the plan is made (mission clock s, m, m/s)."""
+
+    time: float
+    north: float
+    east: float
+    altitude: float
+    v_north: float
+    v_east: float
+    wind_north: float = 0.0
+    wind_east: float = 0.0
+
+
+class MissionRejected(ValueError):
+    """A mission that cannot become the plan: the MAV_MISSION_RESULT, the item at fault and why."""
+
+    def __init__(self, result: int, seq: int | None, reason: str) -> None:
+        self.result, self.seq, self.reason = result, seq, reason
+        where = f"item {seq}: " if seq is not None else ""
+        super().__init__(f"{where}{reason}")
+
+
+def _ground_speed_from_airspeed(tas: float, track: float, wn: float, we: float) -> float:
+    """Wind triangle: ground speed along ``track`` (rad) flying true airspeed ``tas`` in wind (wn, we)."""
+    along = wn * math.cos(track) + we * math.sin(track)
+    cross = -wn * math.sin(track) + we * math.cos(track)
+    if tas <= abs(cross):
+        return math.nan
+    return math.sqrt(tas * tas - cross * cross) + along
+
+
+def is_home_item(item: Item, origin: GeoOrigin, radius: float = 50.0) -> bool:
+    """seq 0 as the home position (the ArduPilot/MAVProxy/Mission Planner convention)."""
+    if item.seq != 0 or item.command != mavlink.MAV_CMD_NAV_WAYPOINT:
+        return False
+    n, e, _ = lla_to_ned(origin, math.radians(item.x / 1e7), math.radians(item.y / 1e7), 0.0)
+    return math.hypot(n, e) <= radius
+
+
+def _position(item: Item, origin: GeoOrigin, limits: Limits) -> tuple[float, float, float]:
+    if item.frame in ABSOLUTE_FRAMES:
+        alt = float(item.z)
+    elif item.frame in RELATIVE_FRAMES:
+        alt = float(item.z) + origin.alt
+    else:
+        raise MissionRejected(mavlink.MAV_MISSION_UNSUPPORTED_FRAME, item.seq,
+                              f"frame = {item.frame}: expected 0/5 (GLOBAL, AMSL) or 3/6 (GLOBAL_RELATIVE_ALT)")
+    lat_deg, lon_deg = item.x / 1e7, item.y / 1e7
+    if not -90.0 < lat_deg < 90.0:
+        raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM5_X, item.seq,
+                              f"latitude = {lat_deg:g} deg: expected -90..90")
+    if not -180.0 <= lon_deg <= 180.0:
+        raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM6_Y, item.seq,
+                              f"longitude = {lon_deg:g} deg: expected -180..180")
+    if not (math.isfinite(alt) and limits.altitude_min <= alt <= limits.altitude_max):
+        raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM7, item.seq,
+                              f"altitude = {alt:g} m AMSL: expected {limits.altitude_min:g}..{limits.altitude_max:g} m")
+    n, e, _ = lla_to_ned(origin, math.radians(lat_deg), math.radians(lon_deg), alt)
+    if math.hypot(n, e) > limits.max_range:
+        raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM5_X, item.seq,
+                              f"position {math.hypot(n, e) / 1e3:.0f} km from home: expected within "
+                              f"{limits.max_range / 1e3:.0f} km (local flat-Earth frame)")
+    return n, e, alt
+
+
+def plan_from_items(items: list[Item], origin: GeoOrigin, state: AircraftState, limits: Limits,
+                    skip_home: bool = False, start_seq: int = 0) -> list[PlanPoint]:
+    """The guidance waypoints for ``items`` (from ``start_seq`` on), flown from ``state``.
+
+    Raises MissionRejected with the MAV_MISSION_RESULT for the first problem found.
+    """
+    speed_gs = math.hypot(state.v_north, state.v_east)    # default: the ground speed of the moment
+    default_gs = speed_gs
+    speed_type = 1
+    points: list[PlanPoint] = []
+    prev_n, prev_e, prev_alt, prev_t = state.north, state.east, state.altitude, state.time
+    for item in items:
+        if item.seq < start_seq or (skip_home and item.seq == 0):
+            continue
+        if item.command == mavlink.MAV_CMD_DO_CHANGE_SPEED:
+            if item.param1 not in (0, 1):
+                raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM1, item.seq,
+                                      f"speed type = {item.param1:g}: expected 0 (airspeed) or 1 (ground speed)")
+            if item.param2 == -1:
+                continue
+            if item.param2 == -2:
+                speed_gs, speed_type = default_gs, 1
+                continue
+            lo, hi = limits.airspeed_min, limits.airspeed_max
+            if not (math.isfinite(item.param2) and lo <= item.param2 <= hi):
+                raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM2, item.seq,
+                                      f"speed = {item.param2:g} m/s: expected {lo:g}..{hi:g} m/s, -1 or -2")
+            speed_gs, speed_type = float(item.param2), int(item.param1)
+            continue
+        if item.command not in POSITIONAL:
+            raise MissionRejected(mavlink.MAV_MISSION_UNSUPPORTED, item.seq,
+                                  f"command = {item.command}: expected 16 NAV_WAYPOINT, 31000 WAYPOINT_USER_1 "
+                                  "(4-D waypoint) or 178 DO_CHANGE_SPEED")
+        n, e, alt = _position(item, origin, limits)
+        leg = math.hypot(n - prev_n, e - prev_e)
+        if leg < limits.min_leg:
+            raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM5_X, item.seq,
+                                  f"leg length = {leg:.1f} m: expected at least {limits.min_leg:g} m "
+                                  "from the previous point")
+        track = math.atan2(e - prev_e, n - prev_n)
+        if item.command == CMD_4D_WAYPOINT:
+            if item.param2 not in (TIME_BASE_MISSION_CLOCK, TIME_BASE_AFTER_ACCEPT):
+                raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM2, item.seq,
+                                      f"time base = {item.param2:g}: expected 0 (mission clock) or 1 "
+                                      "(seconds after acceptance)")
+            if not math.isfinite(item.param1):
+                raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM1, item.seq,
+                                      f"time of arrival = {item.param1!r}: expected a finite time in s")
+            t = float(item.param1) + (state.time if item.param2 == TIME_BASE_AFTER_ACCEPT else 0.0)
+            if not points and t < state.time + REPLAN_MIN_LEAD:
+                raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM1, item.seq,
+                                      f"time of arrival = {t:.1f} s: expected at least {REPLAN_MIN_LEAD:g} s after "
+                                      f"now ({state.time:.1f} s)")
+            if t <= prev_t:
+                raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM1, item.seq,
+                                      f"time of arrival = {t:.1f} s: expected later than the previous point's "
+                                      f"{prev_t:.1f} s")
+        else:
+            gs = speed_gs if speed_type == 1 else _ground_speed_from_airspeed(speed_gs, track, state.wind_north,
+                                                                              state.wind_east)
+            if not (math.isfinite(gs) and gs > 1.0):
+                raise MissionRejected(mavlink.MAV_MISSION_INVALID, item.seq,
+                                      f"ground speed = {gs:g} m/s on the leg to this waypoint: expected > 1 m/s "
+                                      "(set one with DO_CHANGE_SPEED)")
+            t = prev_t + leg / gs
+        # required true airspeed on the leg (straight line, constant ground velocity, mean wind)
+        dt = t - prev_t
+        vg_n, vg_e = (n - prev_n) / dt, (e - prev_e) / dt
+        vz = (alt - prev_alt) / dt
+        tas = math.sqrt((vg_n - state.wind_north) ** 2 + (vg_e - state.wind_east) ** 2 + vz * vz)
+        if not limits.airspeed_min <= tas <= limits.airspeed_max:
+            bad = mavlink.MAV_MISSION_INVALID_PARAM1 if item.command == CMD_4D_WAYPOINT else mavlink.MAV_MISSION_INVALID
+            raise MissionRejected(bad, item.seq,
+                                  f"leg needs {tas:.1f} m/s true airspeed to arrive at {t:.1f} s: expected "
+                                  f"{limits.airspeed_min:g}..{limits.airspeed_max:g} m/s")
+        points.append(PlanPoint(n, e, alt, t, item.seq))
+        prev_n, prev_e, prev_alt, prev_t = n, e, alt, t
+    if not points:
+        raise MissionRejected(mavlink.MAV_MISSION_INVALID, None,
+                              "no waypoint to fly: expected at least one NAV_WAYPOINT or 4-D waypoint (31000)")
+    if len(points) > MAX_WAYPOINTS - 1:
+        raise MissionRejected(mavlink.MAV_MISSION_NO_SPACE, points[MAX_WAYPOINTS - 1].seq,
+                              f"{len(points)} waypoints: at most {MAX_WAYPOINTS - 1} (the guidance holds "
+                              f"{MAX_WAYPOINTS}, one is the present position)")
+    return points
+
+
+def items_from_plan(points: list[tuple[float, float, float, float]], origin: GeoOrigin) -> list[Item]:
+    """(north, east, altitude, time) waypoints -> 4-D waypoint items (GLOBAL_INT, mission-clock times)."""
+    out = []
+    for seq, (n, e, alt, t) in enumerate(points):
+        lat, lon, _ = ned_to_lla(origin, n, e, alt)
+        out.append(Item(seq, mavlink.MAV_FRAME_GLOBAL_INT, CMD_4D_WAYPOINT, 1 if seq == 0 else 0, 1,
+                        float(t), float(TIME_BASE_MISSION_CLOCK), 0.0, 0.0,
+                        int(round(math.degrees(lat) * 1e7)), int(round(math.degrees(lon) * 1e7)), float(alt)))
+    return out
+
+
+def renumber(items: list[Item]) -> list[Item]:
+    """Items with seq = position (after storage)."""
+    return [replace(it, seq=i) for i, it in enumerate(items)]
+
+
+# guidance plan_status (gd_plan.h) -> MAV_MISSION_RESULT and a reason
+PLAN_STATUS_RESULTS: dict[int, tuple[int, str]] = {
+    -1: (mavlink.MAV_MISSION_NO_SPACE, "waypoint count out of range"),
+    -2: (mavlink.MAV_MISSION_INVALID_PARAM1, "waypoint times not strictly increasing"),
+    -3: (mavlink.MAV_MISSION_INVALID, "a waypoint value is not finite"),
+    -4: (mavlink.MAV_MISSION_INVALID_PARAM1, "required airspeed below the envelope"),
+    -5: (mavlink.MAV_MISSION_INVALID_PARAM1, "required airspeed above the envelope"),
+    -6: (mavlink.MAV_MISSION_INVALID_PARAM1, "required load factor above the limit"),
+    -7: (mavlink.MAV_MISSION_INVALID_PARAM1, "no waypoint far enough ahead"),
+}
+
+
+def guidance_verdict(status: int) -> tuple[int, str]:
+    """MAV_MISSION_RESULT and reason for a guidance plan_status (1 = accepted)."""
+    if status == 1:
+        return mavlink.MAV_MISSION_ACCEPTED, "accepted"
+    return PLAN_STATUS_RESULTS.get(status, (mavlink.MAV_MISSION_ERROR, f"plan_status {status}"))
