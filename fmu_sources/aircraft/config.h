@@ -1,0 +1,26 @@
+/* Aircraft FMU: model state (plain data, saved byte for byte in FMU states). docs/aircraft.md */
+#ifndef AIRCRAFT_CONFIG_H
+#define AIRCRAFT_CONFIG_H
+
+#include <stdint.h>
+#include "airframe.h"
+
+#define AC_NMEAS 21 /* measured channels passing through the sensor model (see model.c) */
+
+struct ModelState {
+    AfParams par;             /* the aircraft constants, copied from the parameters at initialisation */
+    double x[AF_NX];          /* the airframe state (airframe.h) */
+    AfTrimResult trim;        /* the trim found at initialisation */
+    double meas[AC_NMEAS];    /* sensor-lag filter states */
+    uint64_t rng[4];          /* xoshiro256** state of the sensor noise */
+    double gauss_spare;       /* second Box-Muller sample */
+    int32_t has_spare;
+    int32_t trimmed;          /* a trim succeeded for the current parameters */
+    int32_t warned_alt;       /* a warning about leaving the modelled atmosphere was logged */
+    int32_t warned_cmd;       /* a warning about commands far from trim was logged */
+};
+
+#define MODEL_VARIABLES "variables.h"
+#include "fmu_model.h"
+
+#endif
