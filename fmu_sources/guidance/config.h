@@ -1,0 +1,31 @@
+/* Guidance FMU: 4-D flight plan, IKP slow loop, NID fast loop (docs/guidance.md). */
+#ifndef GUIDANCE_CONFIG_H
+#define GUIDANCE_CONFIG_H
+
+#include "gd_plan.h"
+#include "gd_ikp.h"
+#include "gd_nid.h"
+
+#define MODEL_DESCRIPTION "4-D guidance: flight plan, inverse-kinematics slow loop, NID/MPC fast loop"
+
+enum { GD_CONTROLLER_NID = 1, GD_CONTROLLER_MPC = 2 };
+
+/* Everything the guidance keeps between steps: plain data, no pointers (saved FMU states copy it). */
+struct ModelState {
+    GdPlan plan;             /* the plan being flown */
+    GdModel model;           /* internal model (aircraft data with the mismatch factors applied) */
+    GdIkp ikp;               /* last slow-loop solution (warm start of the trim) */
+    GdNid nid;               /* last fast-loop sample */
+    double cmd[4];           /* elevator, aileron, rudder, throttle held between samples */
+    double t0;               /* start time: sample instants are t0 + k * period */
+    int64_t n_slow, n_fast;  /* index of the next slow / fast sample */
+    int32_t controller;      /* GD_CONTROLLER_* */
+    int32_t initialized;     /* model_initialize succeeded */
+    int32_t nid_failures;    /* fast-loop samples that held the previous command */
+    int32_t revision_seen;   /* plan_revision last taken (accepted or rejected) */
+};
+
+#define MODEL_VARIABLES "variables.h"
+#include "fmu_model.h"
+
+#endif

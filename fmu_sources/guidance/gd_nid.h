@@ -1,0 +1,42 @@
+/*
+ * gd_nid.h -- fast time-scale loop: nonlinear inverse dynamics on Y = (Theta, Phi, Psi) (paper
+ * Section V.A, Eqs. 27-38; derivation of A*, B* in docs/guidance.md, "NID").
+ *
+ *   Y''  = A* + B* Delta_m                          (Eqs. 29, 37)
+ *   v    = -P1 Y' - P0 (Y - Y^D)                     (Eqs. 32, 38; Psi error wrapped to (-pi, pi])
+ *   Delta_m = B*^+ (v - A*)                          (Eq. 31 with G = B*^+, F = B*^+ A*)
+ * with A*, B* from the internal model: A* = J (w_dot(x) - B_w delta) + J_dot w, B* = J B_w, where
+ * J is the Euler kinematics of Eq. (7), w_dot the internal model's angular acceleration at the
+ * measured state and B_w = d w_dot / d delta by one-sided differences at the actual surfaces.
+ */
+#ifndef GD_NID_H
+#define GD_NID_H
+
+#include "gd_model.h"
+
+typedef struct {
+    double P1[3], P0[3];  /* prescribed dynamics per axis (Theta, Phi, Psi): 1/s and 1/s^2 */
+    double pinv_rtol;     /* singular values below rtol * s_max are dropped in B*^+ */
+    double lo[3], hi[3];  /* command limits (elevator, aileron, rudder), rad */
+} GdNidGains;
+
+typedef struct {
+    double ydot[3];       /* Theta', Phi', Psi' (Eq. 7) */
+    double astar[3];      /* A* (Eq. 37) */
+    double bstar[9];      /* B* row-major, rows Theta, Phi, Psi; columns elevator, aileron, rudder */
+    double v[3];          /* prescribed Y'' (Eq. 38) */
+    double cmd[3];        /* elevator, aileron, rudder commands after the limits, rad */
+    int rank;             /* numerical rank of B* */
+    int saturated;        /* bit i set when command i hit a limit */
+} GdNid;
+
+/* One NID sample at the internal-model state x (gd_model_state) with reference yref = (Theta_bar,
+ * Phi_bar, Psi_bar). Returns 0, or nonzero when the internal model or the pseudo-inverse failed (the
+ * previous command should then be held). */
+int gd_nid_step(const GdModel *m, const double x[AF_NX], const double yref[3], const GdNidGains *g, GdNid *o);
+
+/* Euler-angle rates and their time-derivative terms: ydot = J w, jdw = J_dot w, J row-major 3x3
+ * (rows Theta, Phi, Psi). Exposed for the tests. */
+void gd_nid_kinematics(double phi, double theta, const double w[3], double J[9], double ydot[3], double jdw[3]);
+
+#endif

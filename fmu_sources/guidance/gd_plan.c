@@ -1,0 +1,176 @@
+/*
+ * gd_plan.c -- flight plan -> cubic spline, feasibility checks (see gd_plan.h, docs/guidance.md).
+ */
+#include "gd_plan.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+static void gd_plan_describe_leg(char *buf, size_t len, const GdPlan *q, int seg) {
+    /* knot seg -> knot seg+1 of the plan q being built */
+    int wp_end = q->first_wp + seg + (q->start_knot ? 0 : 1); /* 0-based waypoint that ends the leg */
+    if (q->start_knot && seg == 0)
+        snprintf(buf, len, "leg from the aircraft (t = %.3f s) to waypoint %d (t = %.3f s)", q->sp.t[0],
+                 wp_end + 1, q->wp_time[wp_end]);
+    else
+        snprintf(buf, len, "leg %d -> %d (t = %.3f s to %.3f s)", wp_end, wp_end + 1, q->wp_time[wp_end - 1],
+                 q->wp_time[wp_end]);
+}
+
+static int gd_plan_leg_end_wp(const GdPlan *q, int seg) {
+    return q->first_wp + seg + (q->start_knot ? 0 : 1) + 1; /* 1-based */
+}
+
+void gd_plan_hold(GdPlan *p, double t_now, const double pos[3], const double vel[3]) {
+    double t[2] = {t_now, t_now + 1.0};
+    double y[6];
+    int k;
+    for (k = 0; k < 3; k++) {
+        y[k] = pos[k];
+        y[3 + k] = pos[k] + vel[k];
+    }
+    memset(p, 0, sizeof(*p));
+    p->t_built = t_now;
+    /* both ends clamped at vel through points one second apart: an exact straight line */
+    (void)fmu_spline_build(&p->sp, 2, 3, t, y, FMU_SPLINE_CLAMPED, vel, FMU_SPLINE_CLAMPED, vel, NULL);
+}
+
+int gd_plan_build(GdPlan *p, int n, const double *wp_north, const double *wp_east, const double *wp_alt,
+                  const double *wp_time, double t_now, const double pos[3], const double vel[3],
+                  const GdPlanLimits *lim, int *bad_leg, char *msg, size_t msg_len) {
+    GdPlan q;
+    double kt[FMU_SPLINE_MAX_KNOTS], ky[FMU_SPLINE_MAX_KNOTS * 3];
+    char leg[160];
+    int i, nk = 0, seg, rc, bad = -1;
+
+    *bad_leg = 0;
+    if (msg_len) msg[0] = '\0';
+    if (n == 0) {
+        gd_plan_hold(p, t_now, pos, vel);
+        return GD_PLAN_NONE;
+    }
+    if (n < 2 || n > GD_MAX_WP) {
+        snprintf(msg, msg_len, "n_waypoints = %d: expected 2 <= n_waypoints <= %d (or 0 for no plan).", n,
+                 GD_MAX_WP);
+        return GD_PLAN_E_COUNT;
+    }
+    for (i = 0; i < n; i++) {
+        if (!isfinite(wp_north[i]) || !isfinite(wp_east[i]) || !isfinite(wp_alt[i]) || !isfinite(wp_time[i])) {
+            *bad_leg = i + 1;
+            snprintf(msg, msg_len, "waypoint %d has a non-finite value (wp_north/wp_east/wp_altitude/wp_time[%d]).",
+                     i + 1, i + 1);
+            return GD_PLAN_E_VALUE;
+        }
+        if (i > 0 && !(wp_time[i] > wp_time[i - 1])) {
+            *bad_leg = i + 1;
+            snprintf(msg, msg_len,
+                     "leg %d -> %d: wp_time[%d] = %.6g s is not later than wp_time[%d] = %.6g s "
+                     "(waypoint times must increase strictly).",
+                     i, i + 1, i + 1, wp_time[i], i, wp_time[i - 1]);
+            return GD_PLAN_E_TIMES;
+        }
+    }
+
+    memset(&q, 0, sizeof(q));
+    q.n_wp = n;
+    q.t_built = t_now;
+    for (i = 0; i < n; i++) {
+        q.wp_north[i] = wp_north[i];
+        q.wp_east[i] = wp_east[i];
+        q.wp_alt[i] = wp_alt[i];
+        q.wp_time[i] = wp_time[i];
+    }
+    if (t_now <= wp_time[0]) {
+        q.first_wp = 0;
+        q.start_knot = 0;
+    } else {
+        q.start_knot = 1;
+        q.first_wp = n;
+        for (i = 0; i < n; i++)
+            if (wp_time[i] > t_now + GD_REPLAN_MIN_LEAD) {
+                q.first_wp = i;
+                break;
+            }
+        if (q.first_wp >= n) {
+            *bad_leg = n;
+            snprintf(msg, msg_len,
+                     "re-plan at t = %.3f s: no waypoint is more than %.1f s ahead (last wp_time[%d] = %.6g s).",
+                     t_now, GD_REPLAN_MIN_LEAD, n, wp_time[n - 1]);
+            return GD_PLAN_E_PAST;
+        }
+        kt[0] = t_now;
+        ky[0] = pos[0];
+        ky[1] = pos[1];
+        ky[2] = pos[2];
+        nk = 1;
+    }
+    for (i = q.first_wp; i < n; i++, nk++) {
+        kt[nk] = wp_time[i];
+        ky[3 * nk + 0] = wp_north[i];
+        ky[3 * nk + 1] = wp_east[i];
+        ky[3 * nk + 2] = -wp_alt[i];
+    }
+    rc = fmu_spline_build(&q.sp, nk, 3, kt, ky, FMU_SPLINE_CLAMPED, vel, FMU_SPLINE_NATURAL, NULL, &bad);
+    if (rc != FMU_SPLINE_OK) { /* times and values were checked above: only a bad velocity gets here */
+        snprintf(msg, msg_len, "cannot build the spline (code %d at knot %d): aircraft velocity not finite?", rc,
+                 bad);
+        return GD_PLAN_E_VALUE;
+    }
+
+    /* envelope: ground speed on each leg (sampled), load factor at the leg ends (exact: the specific
+     * force a - g is linear in t on a leg, so its norm is largest at an end) */
+    for (seg = 0; seg < nk - 1; seg++) {
+        double t0 = q.sp.t[seg], t1 = q.sp.t[seg + 1];
+        int j;
+        for (j = 0; j <= GD_SPEED_SAMPLES; j++) {
+            double v[3], a[3], tt = t0 + (t1 - t0) * (double)j / GD_SPEED_SAMPLES, spd, f[3], nz;
+            /* evaluate inside the leg (the knot itself belongs to the next segment otherwise) */
+            int s = seg, k;
+            double dt = tt - t0;
+            for (k = 0; k < 3; k++) {
+                const double *c = q.sp.c[s][k];
+                v[k] = c[1] + dt * (2.0 * c[2] + 3.0 * dt * c[3]);
+                a[k] = 2.0 * c[2] + 6.0 * dt * c[3];
+            }
+            spd = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+            if (spd < lim->v_min || spd > lim->v_max) {
+                gd_plan_describe_leg(leg, sizeof(leg), &q, seg);
+                *bad_leg = gd_plan_leg_end_wp(&q, seg);
+                snprintf(msg, msg_len,
+                         "%s: required airspeed %.1f m/s at t = %.2f s is outside the envelope "
+                         "[airspeed_min = %.1f, airspeed_max = %.1f] m/s.",
+                         leg, spd, tt, lim->v_min, lim->v_max);
+                return spd < lim->v_min ? GD_PLAN_E_SLOW : GD_PLAN_E_FAST;
+            }
+            if (j == 0 || j == GD_SPEED_SAMPLES) {
+                f[0] = a[0];
+                f[1] = a[1];
+                f[2] = a[2] - lim->g;
+                nz = sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]) / lim->g;
+                if (nz > lim->n_max) {
+                    gd_plan_describe_leg(leg, sizeof(leg), &q, seg);
+                    *bad_leg = gd_plan_leg_end_wp(&q, seg);
+                    snprintf(msg, msg_len,
+                             "%s: required load factor %.3f at t = %.2f s exceeds load_factor_max = %.3f.", leg,
+                             nz, tt, lim->n_max);
+                    return GD_PLAN_E_LOAD;
+                }
+            }
+        }
+    }
+    *p = q;
+    return GD_PLAN_OK;
+}
+
+void gd_plan_eval(const GdPlan *p, double t, double pos[3], double vel[3], double acc[3]) {
+    (void)fmu_spline_eval(&p->sp, t, pos, vel, acc);
+}
+
+int gd_plan_next_wp(const GdPlan *p, double t) {
+    int i;
+    if (p->n_wp <= 0) return 0;
+    for (i = 0; i < p->n_wp; i++)
+        if (p->wp_time[i] > t) return i + 1;
+    return p->n_wp;
+}

@@ -1,0 +1,294 @@
+/*
+ * model.c -- Guidance FMU callbacks: flight plan (gd_plan), slow loop IKP (gd_ikp), fast loop NID
+ * (gd_nid) on the internal model (gd_model over airframe.h). docs/guidance.md describes the whole.
+ *
+ * Multi-rate: the slow loop samples at t0 + k slow_period, the fast loop at t0 + k fast_period. A
+ * communication step [t, t+h) that contains one or more sample instants of a loop runs that loop once
+ * with the inputs at t (the inputs cannot change inside a step, so further samples would repeat the
+ * same computation). Commands are held between samples.
+ */
+#include <stdio.h>
+#include <string.h>
+
+#include "config.h"
+
+#define GD_FAST_LOG_LIMIT 5 /* fast-loop failures logged individually */
+
+static void guidance_af_params(FmuInstance *c, AfParams *p) {
+#define GD_COPY_PARAM(name) p->name = M(name);
+    AF_PARAM_LIST(GD_COPY_PARAM)
+#undef GD_COPY_PARAM
+}
+
+static void guidance_ikp_gains(FmuInstance *c, GdIkpGains *k) {
+    k->K_L = M(K_L);
+    k->K_V = M(K_V);
+    k->K_S = M(K_S);
+    k->tau_v = M(tau_v);
+    k->dpsi_max = M(max_heading_correction);
+    k->dgam_max = M(max_path_correction);
+    k->dv_max = M(max_speed_correction);
+    k->n_max = M(load_factor_max);
+    k->g = AF_G0;
+}
+
+static void guidance_nid_gains(FmuInstance *c, GdNidGains *g) {
+    const AfParams *p = &S(model).af;
+    double T = M(nid_response_time);
+    int i;
+    for (i = 0; i < 3; i++) { /* Eq. (38): omega_n = 1/T, P1 = 2 zeta omega_n, P0 = omega_n^2 */
+        g->P1[i] = 2.0 * M(nid_zeta) / T;
+        g->P0[i] = 1.0 / (T * T);
+    }
+    g->pinv_rtol = M(nid_pinv_rtol);
+    g->lo[0] = p->elevator_min;
+    g->hi[0] = p->elevator_max;
+    g->lo[1] = p->aileron_min;
+    g->hi[1] = p->aileron_max;
+    g->lo[2] = p->rudder_min;
+    g->hi[2] = p->rudder_max;
+}
+
+static void guidance_plan_limits(FmuInstance *c, GdPlanLimits *lim) {
+    lim->v_min = M(airspeed_min);
+    lim->v_max = M(airspeed_max);
+    lim->n_max = M(load_factor_max);
+    lim->g = AF_G0;
+}
+
+/* Parameters that make the FMU unusable: fmi2Error with a message naming the field. */
+static fmi2Status guidance_check(FmuInstance *c) {
+    AfParams p;
+    char reason[256];
+    if (strcmp(M(controller), "NID") == 0) {
+        S(controller) = GD_CONTROLLER_NID;
+    } else if (strcmp(M(controller), "MPC") == 0) {
+        fmu_log_error(c, "controller = 'MPC' is not available in this build yet (issue 5); expected 'NID'.");
+        return fmi2Error;
+    } else {
+        fmu_log_error(c, "controller = '%s' is not valid: expected 'NID' (or 'MPC' once issue 5 lands).",
+                      M(controller));
+        return fmi2Error;
+    }
+    if (!(M(airspeed_min) < M(airspeed_max))) {
+        fmu_log_error(c, "airspeed_min = %g m/s must be below airspeed_max = %g m/s.", M(airspeed_min),
+                      M(airspeed_max));
+        return fmi2Error;
+    }
+    guidance_af_params(c, &p);
+    if (af_check_params(&p, reason, sizeof(reason)) != 0) {
+        fmu_log_error(c, "internal model: %s", reason);
+        return fmi2Error;
+    }
+    return fmi2OK;
+}
+
+static void guidance_setup_model(FmuInstance *c) {
+    AfParams p;
+    GdMismatch mm;
+    guidance_af_params(c, &p);
+    mm.force = M(mismatch_force);
+    mm.moment = M(mismatch_moment);
+    mm.control = M(mismatch_control);
+    mm.inertia = M(mismatch_inertia);
+    mm.thrust = M(mismatch_thrust);
+    gd_model_setup(&S(model), &p, &mm);
+}
+
+/* Take the submitted plan (wp_*, n_waypoints) at time t from the aircraft's current state. */
+static void guidance_take_plan(FmuInstance *c, double t, int initial) {
+    GdPlanLimits lim;
+    GdPlan fresh;
+    char msg[320];
+    int bad = 0, rc;
+    double pos[3] = {M(north), M(east), M(down)};
+    double vel[3] = {M(v_north), M(v_east), M(v_down)};
+    guidance_plan_limits(c, &lim);
+    S(revision_seen) = M(plan_revision);
+    rc = gd_plan_build(&fresh, M(n_waypoints), M(wp_north), M(wp_east), M(wp_altitude), M(wp_time), t, pos, vel,
+                       &lim, &bad, msg, sizeof(msg));
+    if (rc == GD_PLAN_OK || rc == GD_PLAN_NONE) {
+        fresh.revision = M(plan_revision);
+        S(plan) = fresh;
+        M(plan_status) = rc;
+        M(plan_rejected_leg) = 0;
+        if (!initial || rc == GD_PLAN_NONE)
+            fmu_log_info(c, "t = %.3f s: plan revision %d %s (%d waypoints).", t, (int)M(plan_revision),
+                         rc == GD_PLAN_OK ? "accepted" : "is empty: straight flight", (int)M(n_waypoints));
+    } else {
+        M(plan_status) = rc;
+        M(plan_rejected_leg) = bad;
+        if (initial) {
+            gd_plan_hold(&S(plan), t, pos, vel);
+            S(plan).revision = -1;
+            fmu_log_warning(c, "plan revision %d rejected (plan_status %d): %s Flying straight at the initial "
+                               "velocity (plan_revision_active = -1).", (int)M(plan_revision), rc, msg);
+        } else {
+            fmu_log_warning(c, "t = %.3f s: plan revision %d rejected (plan_status %d): %s Still flying revision %d.",
+                            t, (int)M(plan_revision), rc, msg, (int)S(plan).revision);
+        }
+    }
+    M(plan_revision_active) = S(plan).revision;
+}
+
+/* Slow loop at time t: reference, deviations (Eqs. 19-20), IKP (Eqs. 13-26), thrust command. */
+static void guidance_slow(FmuInstance *c, double t) {
+    GdIkpGains k;
+    double RD[3], VD[3], aD[3];
+    double R[3] = {M(north), M(east), M(down)};
+    double V[3] = {M(v_north), M(v_east), M(v_down)};
+    guidance_ikp_gains(c, &k);
+    gd_plan_eval(&S(plan), t, RD, VD, aD);
+    gd_ikp_kinematics(&k, RD, VD, aD, R, V, 0.0, &S(ikp));
+    gd_ikp_solve(&S(model), M(airspeed), M(altitude), &S(ikp));
+    S(cmd[3]) = gd_model_throttle_for(&S(model), S(ikp).thrust, M(altitude));
+    M(lateral_deviation) = S(ikp).ld;
+    M(vertical_deviation) = S(ikp).vd;
+    M(along_track_error) = S(ikp).at;
+    /* arrival-time error: the along-track lag flown at the reference speed (late > 0) */
+    M(eta_error) = S(plan).n_wp > 0 ? S(ikp).at / (S(ikp).v_des > 1.0 ? S(ikp).v_des : 1.0) : 0.0;
+    M(phi_ref) = S(ikp).phi;
+    M(theta_ref) = S(ikp).theta;
+    M(psi_ref) = S(ikp).psi;
+    M(alpha_ref) = S(ikp).alpha;
+    M(thrust_ref) = S(ikp).thrust;
+}
+
+/* Fast loop at time t: attitude tracking of the IKP pseudocontrols. */
+static void guidance_fast(FmuInstance *c, double t) {
+    double x[AF_NX], yref[3];
+    GdNidGains g;
+    int rc;
+    gd_model_state(M(airspeed), M(alpha), M(beta), M(altitude), M(phi), M(theta), M(psi), M(p), M(q), M(r),
+                   M(elevator), M(aileron), M(rudder), M(thrust), x);
+    yref[0] = S(ikp).theta;
+    yref[1] = S(ikp).phi;
+    yref[2] = S(ikp).psi;
+    switch (S(controller)) {
+    case GD_CONTROLLER_NID:
+    default:
+        guidance_nid_gains(c, &g);
+        rc = gd_nid_step(&S(model), x, yref, &g, &S(nid));
+        break;
+        /* GD_CONTROLLER_MPC (issue 5): same x and yref, its own module gd_mpc.c */
+    }
+    if (rc == 0) {
+        S(cmd[0]) = S(nid).cmd[0];
+        S(cmd[1]) = S(nid).cmd[1];
+        S(cmd[2]) = S(nid).cmd[2];
+        M(nid_saturated) = S(nid).saturated;
+    } else {
+        S(nid_failures)++;
+        if (S(nid_failures) <= GD_FAST_LOG_LIMIT)
+            fmu_log_warning(c, "t = %.3f s: fast loop could not evaluate the internal model (code %d, airspeed = "
+                               "%g m/s); holding the previous commands.%s",
+                            t, rc, M(airspeed), S(nid_failures) == GD_FAST_LOG_LIMIT ? " (further ones not logged)" : "");
+    }
+}
+
+/* Outputs that describe time t: reference, next waypoint, held commands. */
+static void guidance_outputs(FmuInstance *c, double t) {
+    double RD[3], VD[3];
+    gd_plan_eval(&S(plan), t, RD, VD, NULL);
+    M(north_ref) = RD[0];
+    M(east_ref) = RD[1];
+    M(down_ref) = RD[2];
+    M(v_north_ref) = VD[0];
+    M(v_east_ref) = VD[1];
+    M(v_down_ref) = VD[2];
+    M(waypoint_index) = gd_plan_next_wp(&S(plan), t);
+    M(elevator_cmd) = S(cmd[0]);
+    M(aileron_cmd) = S(cmd[1]);
+    M(rudder_cmd) = S(cmd[2]);
+    M(throttle_cmd) = S(cmd[3]);
+}
+
+void model_reset(FmuInstance *c) {
+    memset(&c->d.s, 0, sizeof(c->d.s));
+    S(controller) = GD_CONTROLLER_NID;
+    S(revision_seen) = M(plan_revision);
+}
+
+/* Plan, IKP and NID from the current inputs at the start time (shared by init_outputs/initialize). */
+static fmi2Status guidance_start(FmuInstance *c, int final) {
+    double t0 = c->d.start_time;
+    if (guidance_check(c) != fmi2OK) return fmi2Error;
+    guidance_setup_model(c);
+    memset(&S(ikp), 0, sizeof(S(ikp)));
+    memset(&S(nid), 0, sizeof(S(nid)));
+    S(ikp).alpha = M(alpha);
+    S(ikp).thrust = M(thrust) > 0.0 ? M(thrust) : 1e5;
+    S(ikp).de_trim = M(elevator);
+    S(ikp).phi = M(phi);
+    S(ikp).theta = M(theta);
+    S(ikp).psi = M(psi);
+    S(t0) = t0;
+    S(n_slow) = 0;
+    S(n_fast) = 0;
+    S(nid_failures) = 0;
+    if (!(M(airspeed) >= 1.0)) {
+        if (final) {
+            fmu_log_error(c, "airspeed = %g m/s at the end of initialization: the guidance builds its plan from "
+                             "the aircraft's state, so its inputs (north ... thrust) must be connected to the "
+                             "aircraft's outputs (expected airspeed >= 1 m/s).", M(airspeed));
+            return fmi2Error;
+        }
+        /* inputs not propagated yet: neutral outputs, nothing built */
+        S(cmd[0]) = S(cmd[1]) = S(cmd[2]) = 0.0;
+        S(cmd[3]) = 0.0;
+        M(elevator_cmd) = M(aileron_cmd) = M(rudder_cmd) = M(throttle_cmd) = 0.0;
+        return fmi2OK;
+    }
+    S(cmd[0]) = M(elevator);
+    S(cmd[1]) = M(aileron);
+    S(cmd[2]) = M(rudder);
+    S(cmd[3]) = M(throttle);
+    guidance_take_plan(c, t0, 1);
+    guidance_slow(c, t0);
+    guidance_fast(c, t0);
+    guidance_outputs(c, t0);
+    return fmi2OK;
+}
+
+fmi2Status model_init_outputs(FmuInstance *c) { return guidance_start(c, 0); }
+
+fmi2Status model_initialize(FmuInstance *c) {
+    fmi2Status s = guidance_start(c, 1);
+    if (s == fmi2OK) S(initialized) = 1;
+    return s;
+}
+
+/* Index of the first sample instant t0 + k T at or after time t (with a tolerance for rounding). */
+static int64_t guidance_next_sample(double t0, double T, double t) {
+    double k = ceil((t - t0) / T - 1e-9);
+    return (int64_t)(k < 0.0 ? 0.0 : k);
+}
+
+fmi2Status model_do_step(FmuInstance *c, double t, double h) {
+    double t_end = t + h;
+    int run_slow = (S(t0) + (double)S(n_slow) * M(slow_period)) < t_end - 1e-9 * fmax(1.0, fabs(t_end));
+    int run_fast = (S(t0) + (double)S(n_fast) * M(fast_period)) < t_end - 1e-9 * fmax(1.0, fabs(t_end));
+    if (!(M(airspeed) >= 1.0) || !isfinite(M(airspeed))) {
+        fmu_log_error(c, "t = %.3f s: airspeed input = %g m/s; the guidance needs a flying aircraft "
+                         "(expected airspeed >= 1 m/s).", t, M(airspeed));
+        return fmi2Error;
+    }
+    if (run_slow) {
+        guidance_slow(c, t);
+        S(n_slow) = guidance_next_sample(S(t0), M(slow_period), t_end);
+    }
+    if (run_fast) {
+        guidance_fast(c, t);
+        S(n_fast) = guidance_next_sample(S(t0), M(fast_period), t_end);
+    }
+    guidance_outputs(c, t_end);
+    return fmi2OK;
+}
+
+fmi2Status model_parameters_changed(FmuInstance *c) {
+    if (M(plan_revision) != S(revision_seen)) guidance_take_plan(c, c->d.time, 0);
+    if (!(M(airspeed_min) < M(airspeed_max)))
+        fmu_log_warning(c, "airspeed_min = %g m/s is not below airspeed_max = %g m/s: the next plan will be "
+                           "rejected.", M(airspeed_min), M(airspeed_max));
+    return fmi2OK;
+}
