@@ -151,6 +151,7 @@ REF_POSITION_COLUMNS = ("guidance.north_ref", "guidance.east_ref", "guidance.dow
 WAYPOINT_INDEX = "guidance.waypoint_index"
 ETA_ERROR = "guidance.eta_error"
 PLAN_STATUS = "guidance.plan_status"
+REJECTED_LEG = "guidance.plan_rejected_leg"
 
 ENT_AIRCRAFT = "world/aircraft"
 ENT_AIRFRAME = "world/aircraft/airframe"
@@ -291,8 +292,8 @@ def make_blueprint(views: Sequence[View] = VIEWS) -> rrb.Blueprint:
         rrb.Spatial3DView(name="Flight (NED: x north, y east, z down)", origin="world",
                           line_grid=rrb.LineGrid3D(visible=True, spacing=1000.0)),
         rrb.Spatial3DView(name="Chase (body axes, to scale)", origin=ENT_AIRCRAFT, contents=["/world/**"],
-                          eye_controls=rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=[-140.0, -90.0, -45.0],
-                                                         look_target=[0.0, 0.0, 0.0], eye_up=[0.0, 0.0, -1.0])),
+                          eye_controls=rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=[-150.0, -35.0, -45.0],
+                                                         look_target=[10.0, 0.0, 0.0], eye_up=[0.0, 0.0, -1.0])),
         rrb.TextLogView(name="Events", origin=ENT_EVENTS),
         row_shares=[5, 3, 2])
     return rrb.Blueprint(
@@ -437,10 +438,10 @@ class RerunLogger:
         wps = waypoints_of(scen)
         if wps is not None:
             pts = np.column_stack([wps[:, 0], wps[:, 1], -wps[:, 2]])
-            labels = [f"WP{i} t={t:.0f} s" for i, t in enumerate(wps[:, 3])]
-            rec.log(ENT_WAYPOINTS, rr.Points3D(pts, radii=60.0, colors=[255, 200, 0], labels=labels,
+            labels = [f"WP{i + 1} t={t:.0f} s" for i, t in enumerate(wps[:, 3])]   # 1-based, as the guidance
+            rec.log(ENT_WAYPOINTS, rr.Points3D(pts, radii=-6.0, colors=[255, 200, 0], labels=labels,
                                                show_labels=True), static=True)
-            rec.log(ENT_PLAN, rr.LineStrips3D([self._plan_preview(wps)], colors=[[120, 120, 255]], radii=8.0),
+            rec.log(ENT_PLAN, rr.LineStrips3D([self._plan_preview(wps)], colors=[[120, 120, 255]], radii=-1.0),
                     static=True)
             self._wp_times = wps[:, 3]
         else:
@@ -520,6 +521,9 @@ class RerunLogger:
         if self._velocity:
             vel = rows[:, [col[c] for c in VELOCITY_COLUMNS]] * self.velocity_arrow_s
             self.rec.send_columns(ENT_VELOCITY, indexes=tc, columns=rr.Arrows3D.columns(origins=pos, vectors=vel))
+            if ENT_VELOCITY not in self._styled:
+                self.rec.log(ENT_VELOCITY, rr.Arrows3D.from_fields(colors=[[80, 255, 120]], radii=[-2.0]), static=True)
+                self._styled.add(ENT_VELOCITY)
         # Trails: positions every _trail_stride rows (counted over the run), a strip frame every _frame_stride.
         k = np.arange(self._row_index, self._row_index + len(t))
         keep = (k % self._trail_stride) == 0
@@ -546,7 +550,7 @@ class RerunLogger:
         self.rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=t[frames])],
                               columns=rr.LineStrips3D.columns(strips=[path[:e] for e in ends]))
         if entity not in self._styled:   # colour and width: static styling, logged once
-            self.rec.log(entity, rr.LineStrips3D.from_fields(colors=[color], radii=[6.0]), static=True)
+            self.rec.log(entity, rr.LineStrips3D.from_fields(colors=[color], radii=[-1.5]), static=True)  # < 0: UI points
             self._styled.add(entity)
 
     def _send_events_from_rows(self, t: np.ndarray, rows: np.ndarray) -> None:
@@ -558,12 +562,14 @@ class RerunLogger:
             prev_wp = wp[0] if self._prev_wp is None else self._prev_wp
             wp_all = np.concatenate([[prev_wp], wp])
             eta_all = np.concatenate([[self._prev_eta], eta])
+            # guidance.waypoint_index is the 1-based next waypoint (gd_plan_next_wp): k -> k+1 means
+            # waypoint k was passed; eta_error just before the switch is its arrival-time error.
             for i in np.flatnonzero(np.diff(wp_all) > 0):
                 passed = int(round(wp_all[i]))
-                err = eta_all[i]     # the last prediction before the switch: the arrival-time error
+                err = eta_all[i]
                 planned = ""
-                if self._wp_times is not None and 0 <= passed < len(self._wp_times):
-                    planned = f", planned t={self._wp_times[passed]:.1f} s"
+                if self._wp_times is not None and 1 <= passed <= len(self._wp_times):
+                    planned = f", planned t={self._wp_times[passed - 1]:.1f} s"
                 err_txt = "n/a" if not math.isfinite(err) else f"{err:+.2f} s"
                 self._events.append((float(t[i]), "guidance", "INFO",
                                      f"waypoint {passed} passed at t={t[i]:.2f} s{planned}, arrival-time error {err_txt}"))
@@ -582,8 +588,11 @@ class RerunLogger:
                 if known and new < 0 and int(new) not in PLAN_STATUS_NAMES:
                     name = f"rejected (status {new:g})"
                 lvl = "WARN" if not known or new < 0 else "INFO"
+                leg = ""
+                if new < 0 and REJECTED_LEG in col and rows[i, col[REJECTED_LEG]] > 0:
+                    leg = f", leg ending at waypoint {rows[i, col[REJECTED_LEG]]:g}"
                 self._events.append((float(t[i]), "guidance", lvl,
-                                     f"plan {name} (guidance.plan_status = {new:g}) at t={t[i]:.2f} s"))
+                                     f"plan {name}{leg} (guidance.plan_status = {new:g}) at t={t[i]:.2f} s"))
             self._prev_status = float(st[-1])
 
     def _send_events(self) -> None:

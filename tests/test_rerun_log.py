@@ -30,7 +30,7 @@ AIRCRAFT = ("north east down altitude v_north v_east v_down u v w p q r phi thet
             "load_factor accel_x accel_y accel_z elevator aileron rudder throttle thrust").split()
 GUIDANCE = ("elevator_cmd aileron_cmd rudder_cmd throttle_cmd phi_ref theta_ref psi_ref north_ref east_ref down_ref "
             "v_north_ref v_east_ref v_down_ref lateral_deviation vertical_deviation along_track_error "
-            "waypoint_index eta_error plan_status").split()
+            "waypoint_index eta_error plan_status plan_rejected_leg").split()
 TURB = "gust_u gust_v gust_w gust_p gust_q gust_r wind_north wind_east wind_down".split()
 COLUMNS = [f"aircraft.{c}" for c in AIRCRAFT] + [f"guidance.{c}" for c in GUIDANCE] + [f"turbulence.{c}" for c in TURB]
 
@@ -79,9 +79,10 @@ def coordinated_turn(n: int, h: float = 0.02, v: float = 230.0, bank: float = ma
         "guidance.down_ref": np.full(n, -5010.0),
         "guidance.lateral_deviation": 3.0 * np.sin(0.1 * t), "guidance.vertical_deviation": np.full(n, -10.0),
         "guidance.along_track_error": np.full(n, 30.0),
-        "guidance.waypoint_index": np.searchsorted([0.3 * n * h, 0.7 * n * h], t, side="right").astype(float),
+        "guidance.waypoint_index": 2.0 + np.searchsorted([0.3 * n * h, 0.7 * n * h], t, side="right"),  # 1-based next
         "guidance.eta_error": 0.5 + 0.01 * t,
         "guidance.plan_status": np.where(t < 0.5 * n * h, 1.0, -6.0),   # accepted, then a re-plan rejected
+        "guidance.plan_rejected_leg": np.where(t < 0.5 * n * h, 0.0, 3.0),
         "turbulence.gust_u": np.sin(1.3 * t), "turbulence.gust_v": np.cos(0.7 * t), "turbulence.gust_w": 0.5 * np.sin(t),
         "turbulence.gust_p": 1e-3 * np.sin(t), "turbulence.gust_q": 1e-3 * np.cos(t), "turbulence.gust_r": 0 * t,
         "turbulence.wind_north": np.full(n, 5.0), "turbulence.wind_east": np.full(n, -3.0),
@@ -281,12 +282,13 @@ def text_events(path: Path, entity: str) -> list[tuple[float, str, str]]:
 
 def test_waypoint_passed_events_carry_arrival_time_error(flight):
     path, _, t, rows = flight
-    evs = [e for e in text_events(path, "/events/guidance") if "waypoint" in e[1]]
+    evs = [e for e in text_events(path, "/events/guidance") if e[1].startswith("waypoint ")]
     wp = col(rows, "guidance.waypoint_index")
     switch = np.flatnonzero(np.diff(wp) > 0) + 1
     assert [round(e[0], 6) for e in evs] == [round(float(t[i]), 6) for i in switch]
     for e, i in zip(evs, switch):
         assert f"waypoint {int(wp[i - 1])} passed" in e[1]
+        assert f"planned t={(0.3 if wp[i - 1] == 2 else 0.7) * 3000 * 0.02:.1f} s" in e[1]
         assert f"arrival-time error {col(rows, 'guidance.eta_error')[i - 1]:+.2f} s" in e[1]
 
 
@@ -295,6 +297,7 @@ def test_plan_status_changes_are_events_with_rejection_as_warning(flight):
     evs = [e for e in text_events(path, "/events/guidance") if e[1].startswith("plan ")]
     assert [e[2] for e in evs] == ["INFO", "WARN"]
     assert "plan accepted" in evs[0][1] and "plan rejected: required load factor" in evs[1][1]
+    assert "leg ending at waypoint 3" in evs[1][1]
     assert evs[1][0] == pytest.approx(t[len(t) // 2], abs=1e-9)
 
 
