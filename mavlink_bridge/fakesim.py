@@ -199,9 +199,10 @@ class FakeSim:
         status, bad = self._check(wps)
         if status == 1:
             ahead = [w for w in wps if w[0] > self.t + REPLAN_MIN_LEAD]
+            v_now = self._velocity()
             self.plan = [(self.t, self.north, self.east, self.alt)] + ahead
             self.submitted = wps
-            self.leg_velocity = self._velocity()
+            self.leg_velocity = v_now
             self.row[self.col["guidance.plan_revision_active"]] = rev
             bad = 0
         self.row[self.col["guidance.plan_status"]] = status

@@ -153,6 +153,11 @@ def plan_from_items(items: list[Item], origin: GeoOrigin, state: AircraftState, 
 
     Raises MissionRejected with the MAV_MISSION_RESULT for the first problem found.
     """
+    flown = [it for it in items if it.command in POSITIONAL and it.seq >= start_seq and not (skip_home and it.seq == 0)]
+    if len(flown) > MAX_WAYPOINTS - 1:
+        raise MissionRejected(mavlink.MAV_MISSION_NO_SPACE, flown[MAX_WAYPOINTS - 1].seq,
+                              f"{len(flown)} waypoints: at most {MAX_WAYPOINTS - 1} (the guidance holds "
+                              f"{MAX_WAYPOINTS}, one is the present position)")
     speed_gs = math.hypot(state.v_north, state.v_east)    # default: the ground speed of the moment
     default_gs = speed_gs
     speed_type = 1
@@ -227,10 +232,6 @@ def plan_from_items(items: list[Item], origin: GeoOrigin, state: AircraftState, 
     if not points:
         raise MissionRejected(mavlink.MAV_MISSION_INVALID, None,
                               "no waypoint to fly: expected at least one NAV_WAYPOINT or 4-D waypoint (31000)")
-    if len(points) > MAX_WAYPOINTS - 1:
-        raise MissionRejected(mavlink.MAV_MISSION_NO_SPACE, points[MAX_WAYPOINTS - 1].seq,
-                              f"{len(points)} waypoints: at most {MAX_WAYPOINTS - 1} (the guidance holds "
-                              f"{MAX_WAYPOINTS}, one is the present position)")
     return points
 
 
