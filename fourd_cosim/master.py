@@ -39,6 +39,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 from fmpy import extract
+from fmpy import freeLibrary as fmpy_free_library
 from fmpy.fmi2 import (
     FMU2Slave,
     defaultCallbacks,
@@ -172,7 +173,11 @@ class _Instance:
             modelIdentifier=md.coSimulation.modelIdentifier,
             instanceName=name,
         )
-        self.dll = self.slave.dll
+        self.dll = self.slave.dll  # FMPy's functions (argtypes set): the slow path
+        # The hot path calls the same functions through a second handle without argtypes, with every
+        # argument a pre-built ctypes object: half the per-call cost (docs/performance.md).
+        self.raw = ctypes.CDLL(self.slave.dll._name)
+        self.cptr = None
         self.ptr = None
         self.callbacks = _make_callbacks(self.env_id)
         self.ins: dict[str, _Io] = {}   # kind (Real | Integer | Boolean) -> connected inputs
@@ -211,6 +216,7 @@ class _Instance:
         except Exception:
             raise FmuError(self.name, "fmi2Instantiate", 3, 0.0, self.last_message()) from None
         self.ptr = self.slave.component
+        self.cptr = ctypes.c_void_p(self.ptr)
         self.state = "instantiated"
 
     def variable(self, name: str):
@@ -268,8 +274,11 @@ class _Instance:
             if self.ptr is not None and self.state != "fatal":  # FMI 2.0: no call at all after fmi2Fatal
                 self.slave.freeInstance()  # fmi2FreeInstance + dlclose (reference counted)
             self.state = "freed"
-            self.ptr = None
+            self.ptr = self.cptr = None
         finally:
+            if self.raw is not None:
+                fmpy_free_library(self.raw._handle)  # the second handle taken for the hot path
+                self.raw = None
             with _LOG_LOCK:
                 _LOG_TARGETS.pop(self.env_id, None)
 
@@ -640,18 +649,19 @@ class Master:
         fmi2SetReal, one fmi2DoStep and one fmi2GetReal (straight into the shared row) and three status
         compares, nothing else. Integer/Boolean I/O, when present, adds one call each way.
         """
-        env: dict[str, Any] = {"take": self.row.take, "put": self.row.__setitem__, "t0": self.t0, "h": self.h}
+        env: dict[str, Any] = {"take": self.row.take, "put": self.row.__setitem__, "t0": self.t0, "h": self.h,
+                               "tc": ctypes.c_double(), "hc": ctypes.c_double(self.h), "one": ctypes.c_int(1)}
         sets, steps, gets = [], [], []
         for i, name in enumerate(self.order):
             inst = self.instances[name]
             env[f"inst{i}"] = inst
-            env[f"ptr{i}"] = inst.ptr
-            env[f"step{i}"] = inst.dll.fmi2DoStep
+            env[f"ptr{i}"] = inst.cptr
+            env[f"step{i}"] = inst.raw.fmi2DoStep
             code = []
             for j, (kind, io) in enumerate(inst.ins.items()):
                 v = f"{i}_{j}"
-                env.update({f"src{v}": io.src, f"view{v}": io.view, f"set{v}": getattr(inst.dll, f"fmi2Set{kind}"),
-                            f"ivr{v}": io.vrs, f"nin{v}": io.n, f"ival{v}": io.values})
+                env.update({f"src{v}": io.src, f"view{v}": io.view, f"set{v}": getattr(inst.raw, f"fmi2Set{kind}"),
+                            f"ivr{v}": io.vrs, f"nin{v}": ctypes.c_size_t(io.n), f"ival{v}": io.values})
                 if kind == "Real":
                     code.append(f"take(src{v}, None, view{v}, 'clip')")
                     if io.scale is not None:
@@ -665,13 +675,14 @@ class Master:
                 code += [f"st = set{v}(ptr{i}, ivr{v}, nin{v}, ival{v})",
                          f"if st > 1: inst{i}.check('fmi2Set{kind}', st, t)"]
             sets.append(code)
-            steps.append([f"st = step{i}(ptr{i}, t, h, 1)",
+            steps.append([f"st = step{i}(ptr{i}, tc, hc, one)",
                           f"if st > 1: inst{i}.check('fmi2DoStep', st, t)"])
             code = []
             for j, (kind, io) in enumerate(inst.outs.items()):
                 v = f"{i}_{j}"
-                env.update({f"get{v}": getattr(inst.dll, f"fmi2Get{kind}"), f"ovr{v}": io.vrs, f"nout{v}": io.n,
-                            f"oval{v}": io.values, f"oview{v}": io.view, f"orow{v}": io.row})
+                env.update({f"get{v}": getattr(inst.raw, f"fmi2Get{kind}"), f"ovr{v}": io.vrs,
+                            f"nout{v}": ctypes.c_size_t(io.n), f"oval{v}": io.values, f"oview{v}": io.view,
+                            f"orow{v}": io.row})
                 code += [f"st = get{v}(ptr{i}, ovr{v}, nout{v}, oval{v})",
                          f"if st > 1: inst{i}.check('fmi2Get{kind}', st, t + h)"]
                 if kind != "Real":
@@ -685,7 +696,8 @@ class Master:
         src = "\n".join(
             [f"def loop(k, k_end, flag, after, box, {defaults}):",
              "    while k < k_end:",
-             "        t = t0 + k * h"]
+             "        t = t0 + k * h",
+             "        tc.value = t"]
             + [f"        {ln}" for ln in body]
             + ["        k += 1",
                "        box[0] = k",
