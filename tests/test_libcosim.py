@@ -158,10 +158,11 @@ def test_default_scenario_exported_ssp_runs_in_libcosim_and_agrees_with_jacobi_v
     theirs = run_libcosim(ssp, n, system.step_size, tmp_path)
     compared = assert_agree(ours, theirs, n)
     assert compared > 30  # every output of all three components
-    # the aircraft really flew (a frozen system would also "agree")
-    alt = np.array(ours.rows)[:, ours.info.index("aircraft.altitude")]
-    assert np.ptp(alt) > 1.0 or np.max(np.abs(np.diff(np.array(ours.rows)[:, ours.info.index("aircraft.north")]))) > 0
-
+    # the aircraft really flew (a frozen system would also "agree"): ~200 m/s for 40 s, guidance active
+    rows = np.array(ours.rows)
+    track = np.hypot(rows[-1, ours.info.index("aircraft.north")], rows[-1, ours.info.index("aircraft.east")])
+    assert track > 5000.0
+    assert np.ptp(rows[:, ours.info.index("guidance.elevator_cmd")]) > 1e-4
 
 if __name__ == "__main__":
     ssp_dir, n_steps, h, out = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
