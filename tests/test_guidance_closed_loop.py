@@ -1,0 +1,79 @@
+"""Closed loop on the default 4-D scenario: Guidance + Aircraft (+ Dryden turbulence) FMUs on FMPy.
+
+The paper's NID figures (Section VI, Fig. 5): max altitude error about 120 m; pitch tracked within
+3 deg, roll within 4 deg, heading within 2 deg. Ours must be at least as good (docs/guidance.md has the
+table these tests produce: `python -m pytest tests/test_guidance_closed_loop.py -s` prints it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from test_guidance_helpers import WAYPOINTS, arrival_errors, closed_loop, tracking_metrics
+
+PAPER_NID = {"vertical_max": 120.0, "theta_error_max": 3.0, "phi_error_max": 4.0, "psi_error_max": 2.0}
+
+
+def _report(name: str, run) -> dict:
+    m = tracking_metrics(run)
+    eta = arrival_errors(run)
+    print(f"\n{name}: " + ", ".join(f"{k} {v:.3g}" for k, v in m.items()) +
+          f"; arrival errors at waypoints 2-4: {', '.join(f'{e:+.3f} s' for e in eta)}; wall {run.wall:.2f} s")
+    return m
+
+
+@pytest.fixture(scope="module")
+def still_air():
+    return closed_loop(turbulence=None)
+
+
+@pytest.fixture(scope="module")
+def moderate():
+    return closed_loop(turbulence="moderate", seed=1)
+
+
+def test_still_air_default_scenario_is_tracked_to_metres_and_arrives_on_time(still_air):
+    m = _report("still air", still_air)
+    assert still_air.init_status == 1
+    assert np.all(still_air["plan_status"] == 1)
+    assert m["horizontal_max"] < 10.0 and m["vertical_max"] < 2.0
+    assert all(abs(e) < 0.1 for e in arrival_errors(still_air))
+    # the waypoint counter walks 2 -> 3 -> 4 at the planned times
+    idx = still_air["waypoint_index"]
+    t = still_air["t"]
+    for k, (_, _, _, tw) in enumerate(WAYPOINTS[1:], start=2):
+        assert np.all(idx[(t > tw - (125 if k == 2 else 130) + 0.1) & (t < tw - 0.05)] == k)
+
+
+def test_moderate_turbulence_tracking_is_at_least_as_good_as_the_papers_nid(moderate):
+    m = _report("moderate turbulence", moderate)
+    for key, paper in PAPER_NID.items():
+        assert m[key] < paper, f"{key} = {m[key]:.3g} is not better than the paper's {paper}"
+    assert m["horizontal_max"] < 50.0
+    assert all(abs(e) < 1.0 for e in arrival_errors(moderate))
+    # turbulence really acted: the attitude errors are larger than in still air
+    assert m["theta_error_rms"] > 0.05
+
+
+def test_eta_error_output_predicts_the_measured_arrival_error(moderate):
+    """eta_error shortly before each waypoint matches the measured crossing-time error within 0.1 s."""
+    t = moderate["t"]
+    for (n, e, alt, tw), measured in zip(WAYPOINTS[1:], arrival_errors(moderate)):
+        i = int(np.argmin(np.abs(t - (tw - 1.0))))
+        assert abs(moderate["eta_error"][i] - measured) < 0.1
+
+
+def test_deviation_outputs_follow_eqs_19_and_20(moderate):
+    """lateral_deviation / vertical_deviation equal Eqs. (19)-(20) recomputed from the logged reference and
+    plant position. The slow loop samples every slow_period = 0.1 s (5 steps) at the step's start t_k;
+    its outputs appear at t_k + h, so row k + 1 holds the values computed from row k when k % 5 == 0."""
+    d = moderate.data
+    psi_w = np.arctan2(d["v_east_ref"], d["v_north_ref"])
+    ld = -(d["north_ref"] - d["north"]) * np.sin(psi_w) + (d["east_ref"] - d["east"]) * np.cos(psi_w)
+    vd = d["down_ref"] - d["down"]
+    k = np.arange(0, len(ld) - 1, 5)
+    assert np.max(np.abs(d["lateral_deviation"][k + 1] - ld[k])) < 1e-6
+    assert np.max(np.abs(d["vertical_deviation"][k + 1] - vd[k])) < 1e-6
+    # between samples the outputs are held
+    assert np.all(d["vertical_deviation"][k[:-1] + 2] == d["vertical_deviation"][k[:-1] + 1])
