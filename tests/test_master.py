@@ -512,3 +512,26 @@ def test_sigint_finishes_the_current_step_and_reports_interrupted(lag_fmu):
     assert 0 < res.steps < 100000 and rec.reason == "interrupted"
     assert len(rec.rows) == res.steps + 1  # every completed step was observed
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handlers restored
+
+
+# ---- the real system ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("coupling", ["gauss-seidel", "jacobi"])
+def test_both_couplings_fly_the_default_scenario_through_every_waypoint_on_time(coupling):
+    """4-D tracking: at each waypoint's time of arrival the aircraft is within 50 m of it (whole run)."""
+    from fourd_cosim.build import build_all
+    from fourd_cosim.scenario import default_scenario
+    from fourd_cosim.system import system_from_scenario
+
+    scn = default_scenario()
+    rec = Recorder()
+    res = run(system_from_scenario(scn, build_all()), [rec], coupling=coupling)
+    assert res.status == "finished", res.error
+    assert res.steps == round(scn.stop_time / scn.step_size) and len(rec.rows) == res.steps + 1
+    north, east, alt = rec.col("aircraft.north"), rec.col("aircraft.east"), rec.col("aircraft.altitude")
+    for w in scn.waypoints:
+        k = round((w.time - rec.info.start_time) / scn.step_size)
+        miss = math.dist((north[k], east[k], alt[k]), (w.north, w.east, w.altitude))
+        assert miss < 50.0, f"{coupling}: {miss:.1f} m from the waypoint due at {w.time} s"
+    assert rec.col("guidance.plan_status")[-1] == 1
