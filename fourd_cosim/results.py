@@ -272,9 +272,9 @@ def _waypoints(scenario: Any) -> list[tuple[float, float, float, float]]:
 
 
 def eta_errors(t: np.ndarray, pos: np.ndarray, waypoints: Sequence[tuple[float, float, float, float]]) -> list[dict]:
-    """Per waypoint: the sample time of closest 3-D approach within the waypoint's window (midpoints
-    between neighbouring arrival times) and its difference from the planned time (positive = late).
-    ``None`` when the run ended before the window closed."""
+    """Per waypoint: the time of closest 3-D approach within the waypoint's window (midpoints between
+    neighbouring arrival times; between samples by a parabola through the squared distances) and its
+    difference from the planned time (positive = late). ``None`` when the run ended before the window closed."""
     out = []
     times = [w[3] for w in waypoints]
     for i, (n, e, alt, tp) in enumerate(waypoints):
@@ -285,10 +285,23 @@ def eta_errors(t: np.ndarray, pos: np.ndarray, waypoints: Sequence[tuple[float, 
         reached = t.size and (t[-1] >= hi if math.isfinite(hi) else t[-1] > tp)
         mask = (t >= lo) & (t <= hi)
         if reached and mask.any():
-            d = np.sqrt(np.sum((pos[mask] - np.array([n, e, alt])) ** 2, axis=1))
-            k = int(np.argmin(d))
-            tk = float(t[mask][k])
-            entry.update(passage_time=tk, eta_error=tk - tp, miss_distance=float(d[k]))
+            tw = t[mask]
+            d2 = np.sum((pos[mask] - np.array([n, e, alt])) ** 2, axis=1)
+            k = int(np.argmin(d2))
+            tk, dk2 = float(tw[k]), float(d2[k])
+            if 0 < k < len(tw) - 1:
+                # d^2 is quadratic in t for locally straight flight: the parabola through k-1, k, k+1
+                # gives the closest approach between samples (exact for uniform straight motion)
+                (t0, t1, t2), (y0, y1, y2) = tw[k - 1:k + 2], d2[k - 1:k + 2]
+                den = (t0 - t1) * (t0 - t2) * (t1 - t2)
+                a = (t2 * (y1 - y0) + t1 * (y0 - y2) + t0 * (y2 - y1)) / den
+                b = (t2 * t2 * (y0 - y1) + t1 * t1 * (y2 - y0) + t0 * t0 * (y1 - y2)) / den
+                if a > 0:
+                    tv = -b / (2 * a)
+                    if t0 <= tv <= t2:
+                        c = y1 - a * t1 * t1 - b * t1
+                        tk, dk2 = float(tv), max(0.0, float(c - b * b / (4 * a)))
+            entry.update(passage_time=tk, eta_error=tk - tp, miss_distance=math.sqrt(dk2))
         out.append(entry)
     return out
 

@@ -149,6 +149,23 @@ def test_eta_error_is_the_delay_of_the_flown_trajectory():
     assert eta[0]["passage_time"] == 2.0          # the window of the first waypoint starts at -inf
 
 
+def test_eta_error_between_samples_and_miss_distance_are_exact_for_straight_flight():
+    delay, offset = 2.013, 7.0                      # not a multiple of the 0.02 s step; 7 m to the side
+    tab, wps = _table()
+    t = tab["time"] - delay
+    tab["aircraft.north"], tab["aircraft.east"] = 200.0 * t, 50.0 * t + offset
+    tab["aircraft.altitude"] = 5000.0 + 2.0 * t
+    eta = rs.compute_metrics(tab, wps)["eta_error"]
+    # independent: closest approach of the line p(t) = v (t - delay) + o to w = v t_w
+    v, o = np.array([200.0, 50.0, 2.0]), np.array([0.0, offset, 0.0])
+    for e in eta[1:]:
+        tw = e["planned_time"]
+        t_star = tw + delay - o @ v / (v @ v)
+        miss = np.linalg.norm(v * (t_star - delay) + o - v * tw)
+        assert e["passage_time"] == pytest.approx(t_star, abs=1e-6)
+        assert e["miss_distance"] == pytest.approx(miss, abs=1e-6)
+
+
 def test_eta_of_waypoints_not_reached_is_none():
     tab, wps = _table(stop=30.0)
     eta = rs.compute_metrics(tab, wps)["eta_error"]
