@@ -117,24 +117,41 @@ def fly_once(scenario, out_dir: Path, args, label: str | None = None):
                out_dir=str(out_dir), scenario=scenario)
 
 
+_RAD2DEG = 180.0 / math.pi
+
+
 def _summary_rows(out_dir: Path) -> list[tuple[str, str]]:
-    """Headline numbers of summary.json (flat numeric entries, SI units shown as written)."""
+    """Headline tracking numbers of summary.json (metrics defined in docs/scenarios.md)."""
     path = out_dir / "summary.json"
     if not path.is_file():
         return []
-    data = json.loads(path.read_text())
-    rows = []
+    m = json.loads(path.read_text()).get("metrics") or {}
+    rows: list[tuple[str, str]] = []
 
-    def walk(prefix: str, d: Any) -> None:
-        if isinstance(d, dict):
-            for k, v in d.items():
-                walk(f"{prefix}.{k}" if prefix else str(k), v)
-        elif isinstance(d, (int, float)) and not isinstance(d, bool):
-            rows.append((prefix, f"{d:.6g}"))
-        elif isinstance(d, str) and len(d) < 60:
-            rows.append((prefix, d))
+    def get(*keys):
+        d: Any = m
+        for k in keys:
+            if not isinstance(d, dict) or k not in d:
+                return None
+            d = d[k]
+        return d if isinstance(d, (int, float)) and not isinstance(d, bool) else None
 
-    walk("", data.get("metrics", data))
+    h_max, h_rms = get("horizontal_error", "max"), get("horizontal_error", "rms")
+    if h_max is not None:
+        rows.append(("horizontal error max / RMS", f"{h_max:.2f} / {h_rms:.2f} m"))
+    v_max, v_rms = get("vertical_error", "max_abs"), get("vertical_error", "rms")
+    if v_max is not None:
+        rows.append(("vertical error max / RMS", f"{v_max:.2f} / {v_rms:.2f} m"))
+    att = [(a, get("attitude_error", a, "max_abs")) for a in ("phi", "theta", "psi")]
+    if all(v is not None for _, v in att):
+        rows.append(("attitude error max (phi theta psi)",
+                     " ".join(f"{v * _RAD2DEG:.2f}" for _, v in att) + " deg"))
+    etas = [e for e in m.get("eta_error") or [] if isinstance(e, dict)]
+    if etas:
+        worst = max(etas, key=lambda e: abs(e.get("eta_error") or 0.0))
+        miss = max(float(e.get("miss_distance") or 0.0) for e in etas)
+        rows.append(("ETA error worst / miss distance max",
+                     f"{worst.get('eta_error', 0.0):+.2f} s (waypoint {worst.get('waypoint')}) / {miss:.1f} m"))
     return rows
 
 
