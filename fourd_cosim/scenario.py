@@ -199,6 +199,27 @@ def scenario_origin(scenario: Scenario) -> tuple[float, float, float]:
     return (scenario.origin_lat, scenario.origin_lon, scenario.origin_alt)
 
 
+def isa_density(altitude: float) -> float:
+    """ICAO standard atmosphere density (kg/m^3), troposphere and lower stratosphere (to 20 km)."""
+    g0, r_air = 9.80665, 287.05287
+    if altitude <= 11000.0:
+        temp = 288.15 - 0.0065 * altitude
+        return 1.225 * (temp / 288.15) ** (g0 / (0.0065 * r_air) - 1.0)
+    rho11 = 1.225 * (216.65 / 288.15) ** (g0 / (0.0065 * r_air) - 1.0)
+    return rho11 * math.exp(-g0 * (altitude - 11000.0) / (r_air * 216.65))
+
+
+def stall_speed(parameters: Mapping[str, Value], altitude: float) -> float | None:
+    """1-g stall true airspeed sqrt(2 m g / (rho S CL_max)), when the data set has mass, wing_area, CL_max."""
+    try:
+        m, s, cl = (float(parameters[k]) for k in ("mass", "wing_area", "CL_max"))
+    except (KeyError, TypeError, ValueError):
+        return None
+    if m <= 0 or s <= 0 or cl <= 0:
+        return None
+    return math.sqrt(2.0 * m * 9.80665 / (isa_density(altitude) * s * cl))
+
+
 # ---- flight levels ----------------------------------------------------------------------------------
 
 _FL = re.compile(r"^FL\s*(\d{1,3})$", re.IGNORECASE)
@@ -431,6 +452,11 @@ def parse_scenario(data: Mapping[str, Any], file: str, base: Path, aircraft_dir:
         raise ini.error("altitude", initial.altitude,
                         f"an altitude within the envelope of data set {data_set.name!r} "
                         f"[{env.altitude_min:g}, {env.altitude_max:g}] m")
+    v_stall = stall_speed(data_set.parameters, initial.altitude)
+    if v_stall is not None and initial.airspeed < v_stall:
+        raise ini.error("airspeed", initial.airspeed,
+                        f"an airspeed above the 1-g stall speed of data set {data_set.name!r} at "
+                        f"{initial.altitude:g} m: {v_stall:.1f} m/s (from mass, wing_area, CL_max)")
     if abs(initial.flight_path_angle) > MAX_FLIGHT_PATH_ANGLE:
         raise ini.error("flight_path_angle", initial.flight_path_angle,
                         f"|flight path angle| <= {MAX_FLIGHT_PATH_ANGLE:.4f} rad (20 deg)")

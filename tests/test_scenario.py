@@ -106,6 +106,18 @@ def test_aircraft_given_as_a_file_next_to_the_scenario(tmp_path: Path, aircraft_
     assert Path(s.aircraft_file) == tmp_path / "my_plane.toml"
 
 
+def test_initial_airspeed_below_the_data_sets_stall_speed_is_rejected(tmp_path: Path, aircraft_dir: Path):
+    (aircraft_dir / "heavy.toml").write_text("mass = 288773.0\nwing_area = 510.97\nCL_max = 1.2\n")
+    text = (SCENARIOS / "default.toml").read_text().replace('aircraft = "b747_cruise_low"', 'aircraft = "heavy"') \
+        .replace("airspeed = 200.0", "airspeed = 100.0")
+    (tmp_path / "s.toml").write_text(text)
+    rho = 1.225 * (1 - 0.0065 * 5000.0 / 288.15) ** 4.255877          # ISA density at 5000 m
+    v_s = math.sqrt(2 * 288773.0 * 9.80665 / (rho * 510.97 * 1.2))
+    with pytest.raises(sc.ScenarioError, match=rf"initial\.airspeed = 100\.0: expected an airspeed above the "
+                                               rf"1-g stall speed .* {v_s:.1f} m/s"):
+        sc.load_scenario(tmp_path / "s.toml", aircraft_dir)
+
+
 def test_data_set_without_envelope_uses_the_documented_fallback(tmp_path: Path):
     (tmp_path / "plain.toml").write_text("mass = 1.0\n")
     data = sc.load_aircraft("plain", tmp_path)
