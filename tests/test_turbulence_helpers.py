@@ -29,9 +29,9 @@ POE_SIGMA_FTS = {
 W20_KT = {"none": 0.0, "light": 15.0, "moderate": 30.0, "severe": 45.0}
 
 
-def open_turbulence(fmu: Path, start_time: float = 0.0, **values) -> Driven:
+def open_turbulence(fmu: Path, start_time: float = 0.0, logging_on: bool = False, **values) -> Driven:
     """Instantiate Turbulence.fmu, apply ``values`` (name -> value) and initialise it."""
-    drv = drive(fmu)
+    drv = drive(fmu, logging_on=logging_on)
     drv.slave.setupExperiment(startTime=start_time)
     for name, value in values.items():
         drv.set(name, value)
