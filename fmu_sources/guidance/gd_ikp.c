@@ -72,15 +72,29 @@ void gd_ikp_kinematics(const GdIkpGains *k, const double RD[3], const double VD[
     f[1] = a[1];
     f[2] = a[2] - k->g;
 
-    /* admissible load factor: bound the part normal to the corrected velocity so |f| <= n_max g */
+    /* admissible load factor: |f| <= n_max g. The part of f normal to the corrected velocity is
+     * bounded by scaling the acceleration demand a (never gravity), so that the aircraft keeps holding
+     * itself up: f_perp(s) = s a_perp - g_perp with the largest s in [0, 1] meeting the bound. */
     fpar = gd_ikp_dot(f, xw);
     fperp2 = gd_ikp_dot(f, f) - fpar * fpar;
     lim2 = k->n_max * k->n_max * k->g * k->g - fpar * fpar;
     o->alf_limited = 0;
     if (lim2 < 0.0) lim2 = 0.0;
-    if (fperp2 > lim2 && fperp2 > 0.0) {
-        double s = sqrt(lim2 / fperp2);
-        for (i = 0; i < 3; i++) f[i] = fpar * xw[i] + s * (f[i] - fpar * xw[i]);
+    if (fperp2 > lim2) {
+        double gd[3] = {0.0, 0.0, k->g}, ap[3], gp[3], aa, ag, gg, disc, s;
+        double apar = gd_ikp_dot(a, xw), gpar = gd_ikp_dot(gd, xw);
+        for (i = 0; i < 3; i++) {
+            ap[i] = a[i] - apar * xw[i];
+            gp[i] = gd[i] - gpar * xw[i];
+        }
+        aa = gd_ikp_dot(ap, ap);
+        ag = gd_ikp_dot(ap, gp);
+        gg = gd_ikp_dot(gp, gp);
+        disc = ag * ag - aa * (gg - lim2);
+        s = (aa > 0.0 && disc >= 0.0) ? (ag + sqrt(disc)) / aa : 0.0;
+        if (s < 0.0) s = 0.0;
+        if (s > 1.0) s = 1.0;
+        for (i = 0; i < 3; i++) f[i] = fpar * xw[i] + s * ap[i] - gp[i];
         o->alf_limited = 1;
     }
     for (i = 0; i < 3; i++) o->f_ned[i] = f[i];

@@ -1,0 +1,232 @@
+"""The IKP slow loop (fmu_sources/guidance/gd_ikp.c, paper Eqs. 13-26) against independent oracles.
+
+gd_ikp.c, gd_model.c and the airframe are compiled into a ctypes library in tmp_path. The oracle
+re-implements, in Python, the force and pitch-moment balance of the documented aerodynamic model
+(airframe.h: stability-axis CL, CD polar, Cm, thrust line) and solves it with scipy.optimize.fsolve;
+the attitudes come from scipy's Rotation (wind axes turned by alpha), not from Eq. (26).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import re
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import fsolve
+from scipy.spatial.transform import Rotation
+
+from fourd_cosim.build import parse_variables
+
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "fmu_sources"
+G0 = 9.80665
+AF_NAMES = re.findall(r"X\((\w+)\)", (SRC / "airframe" / "airframe.h").read_text()
+                      .split("AF_PARAM_LIST(X)")[1].split("typedef")[0])
+
+
+class AfParams(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_double) for n in AF_NAMES]
+
+
+class GdMismatch(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_double) for n in ("force", "moment", "control", "inertia", "thrust")]
+
+
+class GdModel(ctypes.Structure):
+    _fields_ = [("af", AfParams)]
+
+
+class GdIkpGains(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_double) for n in ("K_L", "K_V", "K_S", "tau_v", "dpsi_max", "dgam_max", "dv_max",
+                                               "n_max", "g")]
+
+
+D3 = ctypes.c_double * 3
+
+
+class GdIkp(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_double) for n in ("v_des", "psi_w", "theta_w", "psi_wc", "theta_wc", "v_cmd", "ld",
+                                               "vd", "at")] + \
+               [("f_ned", D3)] + [(n, ctypes.c_double) for n in ("f_xw", "f_yw", "f_zw", "phi_w")] + \
+               [("alf_limited", ctypes.c_int), ("w_turn", D3)] + \
+               [(n, ctypes.c_double) for n in ("alpha", "thrust", "de_trim")] + [("w_body", D3)] + \
+               [(n, ctypes.c_double) for n in ("phi", "theta", "psi")] + \
+               [("iterations", ctypes.c_int), ("converged", ctypes.c_int)]
+
+
+def guidance_defaults() -> dict:
+    """Start values of the guidance FMU (its internal-model parameters equal the plant's)."""
+    return {v.name: v.start for v in parse_variables(SRC / "guidance" / "variables.h")}
+
+
+@pytest.fixture(scope="module")
+def lib(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ikp") / "libikp.so"
+    files = [SRC / "common" / "fmu_vec.c", SRC / "airframe" / "airframe.c", SRC / "guidance" / "gd_model.c",
+             SRC / "guidance" / "gd_ikp.c"]
+    inc = [f"-I{SRC / d}" for d in ("common", "airframe", "guidance")]
+    subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fPIC", *inc,
+                    *map(str, files), "-o", str(out), "-lm"], check=True, capture_output=True, text=True)
+    so = ctypes.CDLL(str(out))
+    so.gd_ikp_kinematics.argtypes = [ctypes.POINTER(GdIkpGains), D3, D3, D3, D3, D3, ctypes.c_double,
+                                     ctypes.POINTER(GdIkp)]
+    so.gd_ikp_solve.argtypes = [ctypes.POINTER(GdModel), ctypes.c_double, ctypes.c_double, ctypes.POINTER(GdIkp)]
+    so.gd_model_throttle_for.argtypes = [ctypes.POINTER(GdModel), ctypes.c_double, ctypes.c_double]
+    so.gd_model_throttle_for.restype = ctypes.c_double
+    return so
+
+
+@pytest.fixture(scope="module")
+def model(lib):
+    d = guidance_defaults()
+    p = AfParams(**{n: float(d[n]) for n in AF_NAMES})
+    m = GdModel()
+    lib.gd_model_setup(ctypes.byref(m), ctypes.byref(p), ctypes.byref(GdMismatch(1, 1, 1, 1, 1)))
+    return m, d
+
+
+def gains(**kw) -> GdIkpGains:
+    base = dict(K_L=5e-4, K_V=5e-4, K_S=0.02, tau_v=5.0, dpsi_max=0.35, dgam_max=0.1, dv_max=15.0, n_max=1.3, g=G0)
+    base.update(kw)
+    return GdIkpGains(**base)
+
+
+def run_ikp(lib, model, RD, VD, aD, R, V, airspeed, altitude, k=None, passes=3) -> GdIkp:
+    """Kinematics + trim; a few passes so that the body rates use the converged attitude."""
+    o = GdIkp(alpha=0.03, thrust=2e5, de_trim=0.0, phi=0.0, theta=0.0, psi=0.0)
+    for _ in range(passes):
+        lib.gd_ikp_kinematics(ctypes.byref(k or gains()), D3(*RD), D3(*VD), D3(*aD), D3(*R), D3(*V), 0.0,
+                              ctypes.byref(o))
+        lib.gd_ikp_solve(ctypes.byref(model), airspeed, altitude, ctypes.byref(o))
+    return o
+
+
+# ---- independent oracle -------------------------------------------------------------------------------
+
+def isa(h: float) -> tuple[float, float]:
+    """ISA troposphere density and speed of sound."""
+    T = 288.15 - 0.0065 * h
+    return 1.225 * (T / 288.15) ** 4.25588, math.sqrt(1.4 * 287.05287 * T)
+
+
+def oracle_trim(d: dict, V: float, h: float, f_xw: float, f_zw: float, w_body_of) -> tuple[float, float, float]:
+    """alpha, thrust, elevator with the wind-axis specific force (f_xw, f_zw) and zero steady pitch acceleration."""
+    rho, a = isa(h)
+    qS = 0.5 * rho * V * V * d["wing_area"]
+    dM = V / a - d["mach_ref"]
+    m, it, zt = d["mass"], d["thrust_incidence"], d["thrust_offset_z"]
+
+    def res(x):
+        al, T, de = x
+        p, q, r = w_body_of(al)
+        cls = d["CL_0"] + d["CL_alpha"] * al + d["CL_de"] * de + d["CL_mach"] * dM
+        cl = cls + d["CL_q"] * q * d["chord"] / (2 * V)
+        cd = d["CD_0"] + d["CD_k"] * cls ** 2 + d["CD_de"] * de + d["CD_mach"] * dM
+        cm = d["Cm_0"] + d["Cm_alpha"] * al + d["Cm_q"] * q * d["chord"] / (2 * V) + d["Cm_de"] * de + d["Cm_mach"] * dM
+        My = qS * d["chord"] * cm + zt * T * math.cos(it)
+        gyro = (d["Izz"] - d["Ixx"]) * p * r + d["Ixz"] * (r * r - p * p)
+        return [(T * math.cos(al + it) - qS * cd) / m - f_xw, (-T * math.sin(al + it) - qS * cl) / m - f_zw,
+                (My + gyro) / d["Iyy"]]
+
+    sol, info, ok, msg = fsolve(res, [0.04, 2e5, 0.0], full_output=True, xtol=1e-13)
+    assert ok == 1, msg
+    return tuple(sol)
+
+
+def oracle_attitude(psi_w: float, gamma: float, phi_w: float, alpha: float) -> tuple[float, float, float]:
+    """Body Euler angles (phi, theta, psi) of the wind frame turned nose-up by alpha (beta = 0)."""
+    wind = Rotation.from_euler("ZYX", [psi_w, gamma, phi_w])
+    body = wind * Rotation.from_euler("Y", alpha)
+    yaw, pitch, roll = body.as_euler("ZYX")
+    return roll, pitch, yaw
+
+
+def throttle_oracle(d: dict, T: float, h: float) -> float:
+    rho, _ = isa(h)
+    return T / (d["thrust_max_sl"] * (rho / 1.225) ** d["thrust_lapse"])
+
+
+# ---- tests --------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("bank_deg", [15.0, 30.0])
+def test_steady_level_turn_gives_the_analytic_attitudes_and_thrust(lib, model, bank_deg):
+    m, d = model
+    V, h, psi, phi = 200.0, 5000.0, 0.4, math.radians(bank_deg)
+    omega = G0 * math.tan(phi) / V                    # coordinated level turn rate
+    vel = [V * math.cos(psi), V * math.sin(psi), 0.0]
+    acc = [-V * omega * math.sin(psi), V * omega * math.cos(psi), 0.0]  # centripetal, turning right
+    pos = [1000.0, 2000.0, -h]
+    o = run_ikp(lib, m, pos, vel, acc, pos, vel, V, h, gains(n_max=2.0))
+    assert o.converged == 1
+    assert o.phi_w == pytest.approx(phi, abs=1e-12)
+    assert o.f_xw == pytest.approx(0.0, abs=1e-9)
+    assert o.f_zw == pytest.approx(-G0 / math.cos(phi), rel=1e-12)
+
+    def w_body(alpha):  # turn rate about NED down resolved in body axes of the oracle attitude
+        roll, pitch, _ = oracle_attitude(psi, 0.0, phi, alpha)
+        return (-omega * math.sin(pitch), omega * math.sin(roll) * math.cos(pitch),
+                omega * math.cos(roll) * math.cos(pitch))
+
+    alpha, T, de = oracle_trim(d, V, h, 0.0, -G0 / math.cos(phi), w_body)
+    roll, pitch, yaw = oracle_attitude(psi, 0.0, phi, alpha)
+    assert o.alpha == pytest.approx(alpha, abs=1e-8)
+    assert o.thrust == pytest.approx(T, rel=1e-7)
+    assert o.de_trim == pytest.approx(de, abs=1e-8)
+    assert (o.phi, o.theta, o.psi) == pytest.approx((roll, pitch, yaw), abs=1e-8)
+    assert lib.gd_model_throttle_for(ctypes.byref(m), o.thrust, h) == pytest.approx(throttle_oracle(d, T, h), rel=1e-6)
+
+
+@pytest.mark.parametrize("gamma_deg", [3.0, -2.0])
+def test_steady_climb_and_descent_give_the_analytic_attitudes_and_thrust(lib, model, gamma_deg):
+    m, d = model
+    V, h, psi, gam = 190.0, 5500.0, -1.2, math.radians(gamma_deg)
+    vel = [V * math.cos(gam) * math.cos(psi), V * math.cos(gam) * math.sin(psi), -V * math.sin(gam)]
+    pos = [0.0, 0.0, -h]
+    o = run_ikp(lib, m, pos, vel, [0.0, 0.0, 0.0], pos, vel, V, h)
+    assert o.converged == 1
+    assert o.theta_w == pytest.approx(gam, abs=1e-12)   # Eq. (17), climb positive
+    assert o.f_xw == pytest.approx(G0 * math.sin(gam), rel=1e-12)
+    assert o.f_zw == pytest.approx(-G0 * math.cos(gam), rel=1e-12)
+    alpha, T, de = oracle_trim(d, V, h, G0 * math.sin(gam), -G0 * math.cos(gam), lambda a: (0.0, 0.0, 0.0))
+    assert o.alpha == pytest.approx(alpha, abs=1e-8)
+    assert o.thrust == pytest.approx(T, rel=1e-7)
+    assert o.phi == pytest.approx(0.0, abs=1e-12)
+    assert o.theta == pytest.approx(gam + alpha, abs=1e-8)
+    assert o.psi == pytest.approx(psi, abs=1e-12)
+
+
+def test_lateral_and_vertical_deviations_correct_heading_and_path_angle_per_eqs_19_to_22(lib, model):
+    m, _ = model
+    V, h, psi = 200.0, 5000.0, 0.3
+    vel = [V * math.cos(psi), V * math.sin(psi), 0.0]
+    RD = [0.0, 0.0, -h]
+    # aircraft 40 m left of the reference (reference on its right) and 20 m below it
+    left = [40.0 * math.sin(psi), -40.0 * math.cos(psi), 0.0]
+    R = [RD[0] + left[0], RD[1] + left[1], RD[2] + 20.0]
+    k = gains(K_L=5e-4, K_V=5e-4)
+    o = run_ikp(lib, m, RD, vel, [0, 0, 0], R, vel, V, h, k, passes=1)
+    assert o.ld == pytest.approx(40.0, abs=1e-9)                       # Eq. (19)
+    assert o.vd == pytest.approx(-20.0, abs=1e-9)                      # Eq. (20)
+    assert o.psi_wc - o.psi_w == pytest.approx(5e-4 * 40.0, abs=1e-12)  # Eq. (21): turn right
+    assert o.theta_wc - o.theta_w == pytest.approx(5e-4 * 20.0, abs=1e-12)  # Eq. (22): climb
+    assert o.phi > 0.0 and o.theta > o.alpha   # banks right and pitches up to come back
+    # bounds on the corrections
+    far = [RD[0] + 1e4 * math.sin(psi), RD[1] - 1e4 * math.cos(psi), RD[2] + 1e4]
+    o = run_ikp(lib, m, RD, vel, [0, 0, 0], far, vel, V, h, k, passes=1)
+    assert o.psi_wc - o.psi_w == pytest.approx(0.35) and o.theta_wc - o.theta_w == pytest.approx(0.1)
+
+
+def test_reference_acceleration_is_bounded_by_the_admissible_load_factor(lib, model):
+    m, _ = model
+    V, h = 200.0, 5000.0
+    vel = [V, 0.0, 0.0]
+    acc = [0.0, 3.0 * G0, 0.0]   # a 3 g horizontal turn demand
+    pos = [0.0, 0.0, -h]
+    o = run_ikp(lib, m, pos, vel, acc, pos, vel, V, h, gains(n_max=1.5), passes=1)
+    assert o.alf_limited == 1
+    assert np.linalg.norm(list(o.f_ned)) == pytest.approx(1.5 * G0, rel=1e-12)
+    assert o.phi_w == pytest.approx(math.acos(1.0 / 1.5), abs=1e-9)  # level turn at n = 1.5
