@@ -1,0 +1,271 @@
+"""The Aircraft plant FMU through FMPy: data-set start values, trim hold, trim failures, sub-steps,
+sensor model, wind and gust signs, output consistency."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.fmi1 import FMICallException
+
+from conftest import cleanup, drive
+from fourd_cosim.build import parse_variables, sources_dir
+import test_airframe_helpers as h
+
+H = 0.02  # communication step, s
+
+
+@pytest.fixture(scope="module")
+def fmu(fmu_of):
+    return fmu_of("aircraft")
+
+
+def start(fmu, params: dict | None = None, inputs: dict | None = None, name: str = "ac", connect_trim=False):
+    """Instantiate, set parameters/inputs, initialise; optionally set the commands to the *_trim outputs."""
+    d = drive(fmu, name=name, logging_on=True)
+    d.slave.setupExperiment(startTime=0.0)
+    for k, v in (params or {}).items():
+        d.set(k, v)
+    for k, v in (inputs or {}).items():
+        d.set(k, v)
+    d.slave.enterInitializationMode()
+    if connect_trim:
+        for cmd in ("elevator", "aileron", "rudder", "throttle"):
+            d.set(f"{cmd}_cmd", d.get(f"{cmd}_trim"))
+    d.slave.exitInitializationMode()
+    return d
+
+
+def run(d, seconds: float, names: list[str], h: float = H) -> np.ndarray:
+    """Step for `seconds` and return the outputs `names` after every step (row 0 = initial)."""
+    vrs = [d.vr[n] for n in names]
+    n = int(round(seconds / h))
+    rows = [d.slave.getReal(vrs)]
+    for k in range(n):
+        d.slave.doStep(k * h, h)
+        rows.append(d.slave.getReal(vrs))
+    return np.array(rows)
+
+
+# ---- the data set is the start values --------------------------------------------------------------
+
+
+def test_fmu_parameter_start_values_equal_the_default_data_set_file(fmu):
+    values = h.load_dataset("b747_cruise_low")
+    assert list(values) == h.param_names()  # the file names every AfParams field, in order
+    md = read_model_description(str(fmu))
+    starts = {v.name: v for v in md.modelVariables}
+    declared = {v.name: v for v in parse_variables(sources_dir() / "aircraft" / "variables.h")}
+    for key, value in values.items():
+        assert starts[key].causality == "parameter", key
+        assert float(starts[key].start) == value, key
+        assert declared[key].start == value, key
+
+
+def test_the_fc9_data_set_names_exactly_the_fmu_aircraft_parameters(fmu):
+    with open(h.DATA / "b747_fc9_etkin.toml", "rb") as f:
+        fc9 = tomllib.load(f)
+    assert list(fc9) == h.param_names()
+    md = read_model_description(str(fmu))
+    params = {v.name for v in md.modelVariables if v.causality == "parameter"}
+    assert set(fc9) <= params
+
+
+# ---- trim hold -------------------------------------------------------------------------------------
+
+
+def test_an_unconnected_default_plant_holds_trim_for_300_s(fmu):
+    d = start(fmu)
+    try:
+        for cmd in ("elevator", "aileron", "rudder", "throttle"):  # input start values are the trim
+            assert d.get(f"{cmd}_cmd") == pytest.approx(d.get(f"{cmd}_trim"), abs=1e-12)
+        y = run(d, 300.0, ["altitude", "airspeed", "north", "theta"])
+        assert np.max(np.abs(y[:, 0] - 6000.0)) < 1.0
+        assert np.max(np.abs(y[:, 1] - 205.0)) < 0.1
+        assert y[-1, 2] == pytest.approx(205.0 * 300.0, rel=1e-6)  # it flew, north along heading 0
+        assert not d.errors()
+    finally:
+        cleanup(d)
+
+
+@pytest.mark.parametrize("dataset, airspeed, altitude, heading", [
+    ("b747_cruise_low", 180.0, 5000.0, 1.0),
+    ("b747_fc9_etkin", 0.8 * 295.0695, 12192.0, -2.0),
+])
+def test_a_data_set_file_trims_and_holds_300_s_with_commands_from_the_trim_outputs(fmu, dataset, airspeed,
+                                                                                   altitude, heading):
+    params = h.load_dataset(dataset) | {"airspeed_0": airspeed, "altitude_0": altitude, "heading_0": heading}
+    d = start(fmu, params, connect_trim=True)
+    try:
+        y = run(d, 300.0, ["altitude", "airspeed", "psi", "phi"])
+        assert np.max(np.abs(y[:, 0] - altitude)) < 1.0
+        assert np.max(np.abs(y[:, 1] - airspeed)) < 0.1
+        assert np.max(np.abs(y[:, 2] - heading)) < 1e-6 and np.max(np.abs(y[:, 3])) < 1e-6
+    finally:
+        cleanup(d)
+
+
+def test_commands_off_trim_are_reported_at_initialisation(fmu):
+    d = start(fmu, {"airspeed_0": 170.0})
+    try:
+        assert any("will leave trim" in m for s, _, m in d.logs if s == 1)
+    finally:
+        cleanup(d)
+
+
+# ---- trim failures -----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("params, words", [
+    ({"airspeed_0": 100.0}, ["stall", "CL_max"]),
+    ({"airspeed_0": 205.0, "flight_path_angle_0": 0.3}, ["maximum thrust"]),
+    ({"airspeed_0": 205.0, "flight_path_angle_0": -0.2}, ["negative thrust"]),
+    ({"Ixz": 5e7}, ["Ixz", "5e+07"]),
+])
+def test_no_trim_fails_initialisation_with_the_reason(fmu, params, words):
+    d = drive(fmu, name="bad", logging_on=True)
+    try:
+        d.slave.setupExperiment(startTime=0.0)
+        for k, v in params.items():
+            d.set(k, v)
+        d.slave.enterInitializationMode()
+        with pytest.raises(FMICallException):
+            d.slave.exitInitializationMode()
+        msg = " ".join(d.errors())
+        for w in words:
+            assert w in msg, msg
+    finally:
+        cleanup(d)
+
+
+# ---- integration ---------------------------------------------------------------------------------------
+
+
+def test_communication_steps_split_into_equal_internal_rk4_sub_steps(fmu):
+    """h = 0.02 with dt_internal = 0.01 is two 0.01 sub-steps: bit-identical to h = 0.01 twice."""
+    names = ["altitude", "q", "theta", "airspeed", "elevator"]
+    runs = []
+    for h_comm in (0.02, 0.01):
+        d = start(fmu, {"dt_internal": 0.01}, {"elevator_cmd": -0.03})
+        try:
+            runs.append(run(d, 10.0, names, h=h_comm))
+        finally:
+            cleanup(d)
+    assert np.array_equal(runs[0][-1], runs[1][-1])
+    assert abs(runs[0][-1][1]) > 1e-3  # it manoeuvred
+    d = start(fmu, {"dt_internal": 0.02}, {"elevator_cmd": -0.03})
+    try:
+        coarse = run(d, 10.0, names)
+    finally:
+        cleanup(d)
+    assert not np.array_equal(coarse[-1], runs[0][-1])  # dt_internal is really used ...
+    assert coarse[-1] == pytest.approx(runs[0][-1], rel=1e-4)  # ... and RK4 converges
+
+
+# ---- outputs --------------------------------------------------------------------------------------------
+
+
+def test_outputs_are_consistent_with_each_other(fmu):
+    d = start(fmu, {"heading_0": 0.7}, {"aileron_cmd": 0.05, "rudder_cmd": -0.01, "wind_east": 15.0})
+    try:
+        names = ["altitude", "down", "load_factor", "accel_z", "mach", "airspeed", "phi", "theta", "psi",
+                 "u", "v", "w", "v_north", "v_east", "v_down", "alpha", "beta"]
+        y = dict(zip(names, run(d, 20.0, names)[-1]))
+        assert y["altitude"] == -y["down"]
+        assert y["load_factor"] == pytest.approx(-y["accel_z"] / 9.80665, rel=1e-12)
+        a = math.sqrt(1.4 * 287.05287 * (288.15 - 0.0065 * y["altitude"]))
+        assert y["mach"] == pytest.approx(y["airspeed"] / a, rel=1e-9)
+        from scipy.spatial.transform import Rotation
+
+        C = Rotation.from_euler("ZYX", [y["psi"], y["theta"], y["phi"]]).as_matrix()  # body -> NED
+        v_ned = C @ np.array([y["u"], y["v"], y["w"]])
+        assert v_ned == pytest.approx([y["v_north"], y["v_east"], y["v_down"]], abs=1e-9)
+        va = C.T @ (v_ned - np.array([0.0, 15.0, 0.0]))
+        assert y["airspeed"] == pytest.approx(np.linalg.norm(va), rel=1e-12)
+        assert y["alpha"] == pytest.approx(math.atan2(va[2], va[0]), abs=1e-12)
+        assert y["beta"] == pytest.approx(math.asin(va[1] / np.linalg.norm(va)), abs=1e-12)
+        assert abs(y["phi"]) > 0.1  # the aileron rolled it
+    finally:
+        cleanup(d)
+
+
+def test_a_steady_wind_at_initialisation_is_trimmed_into_the_ground_speed(fmu):
+    d = start(fmu, {}, {"wind_north": -20.0, "wind_east": 5.0})
+    try:
+        y = run(d, 60.0, ["airspeed", "v_north", "v_east", "altitude"])
+        assert np.max(np.abs(y[:, 0] - 205.0)) < 0.01
+        assert y[-1, 1] == pytest.approx(205.0 - 20.0, abs=0.01)
+        assert y[-1, 2] == pytest.approx(5.0, abs=0.01)
+        assert np.max(np.abs(y[:, 3] - 6000.0)) < 0.1
+    finally:
+        cleanup(d)
+
+
+def test_gust_inputs_enter_the_air_relative_velocity_with_the_documented_sign(fmu):
+    d = start(fmu)
+    try:
+        a0, b0, v0 = d.get("alpha"), d.get("beta"), d.get("airspeed")
+        d.set("gust_w", 3.0)   # air moving down relative to the body: the wing sees less incidence
+        d.set("gust_v", -2.0)  # air moving left: the aircraft slips right (beta > 0)
+        d.set("gust_u", 4.0)   # tail wind gust: less airspeed
+        d.slave.doStep(0.0, 0.001)
+        assert d.get("alpha") - a0 == pytest.approx(-3.0 / 205.0, rel=0.05)
+        assert d.get("beta") - b0 == pytest.approx(2.0 / 205.0, rel=0.05)
+        assert d.get("airspeed") - v0 == pytest.approx(-4.0, rel=0.05)
+    finally:
+        cleanup(d)
+
+
+def test_a_pitch_gust_rate_acts_like_a_nose_down_pitch_rate_of_the_air(fmu):
+    """Aerodynamic q = q - gust_q: gust_q > 0 looks like the aircraft pitching down, so the pitch
+    damping term (Cm_q < 0) pushes the nose up."""
+    d = start(fmu)
+    try:
+        d.set("gust_q", 0.01)
+        d.slave.doStep(0.0, 0.05)
+        assert d.get("q") > 0.0
+    finally:
+        cleanup(d)
+
+
+# ---- sensor model ----------------------------------------------------------------------------------------
+
+
+def test_sensor_noise_is_off_by_default_seeded_and_of_the_set_size(fmu):
+    names = ["north", "altitude", "q", "theta", "airspeed", "alpha"]
+    clean = start(fmu)
+    noisy = [start(fmu, {"sensor_noise": True, "noise_seed": s}, name=f"n{s}") for s in (7, 7, 8)]
+    try:
+        truth = run(clean, 40.0, names)
+        got = [run(d, 40.0, names) for d in noisy]
+    finally:
+        for d in [clean, *noisy]:
+            cleanup(d)
+    assert np.array_equal(got[0], got[1])
+    assert not np.array_equal(got[0][1:], got[2][1:])
+    err = got[0][1:] - truth[1:]
+    stds = [1.0, 1.0, 0.001, 0.001, 0.3, 0.002]  # the parameter defaults
+    for j, s in enumerate(stds):
+        assert np.std(err[:, j]) == pytest.approx(s, rel=0.1), names[j]
+        assert abs(np.mean(err[:, j])) < 4 * s / math.sqrt(len(err)), names[j]
+
+
+def test_sensor_lag_is_an_exact_first_order_filter_of_the_true_outputs(fmu):
+    names = ["altitude", "theta", "q", "airspeed"]
+    true_d = start(fmu, {}, {"elevator_cmd": -0.03})
+    lag_d = start(fmu, {"sensor_tau": 0.8}, {"elevator_cmd": -0.03}, name="lag")
+    try:
+        truth = run(true_d, 10.0, names)
+        lagged = run(lag_d, 10.0, names)
+    finally:
+        cleanup(true_d)
+        cleanup(lag_d)
+    k = 1.0 - math.exp(-H / 0.8)
+    yf = truth[0].copy()
+    for i in range(1, len(truth)):
+        yf = yf + k * (truth[i] - yf)
+        assert lagged[i] == pytest.approx(yf, rel=1e-12, abs=1e-12)
+    assert np.max(np.abs(lagged[:, 2] - truth[:, 2])) > 1e-4  # the lag is visible on q
