@@ -146,12 +146,16 @@ def _summary_rows(out_dir: Path) -> list[tuple[str, str]]:
     if all(v is not None for _, v in att):
         rows.append(("attitude error max (phi theta psi)",
                      " ".join(f"{v * _RAD2DEG:.2f}" for _, v in att) + " deg"))
-    etas = [e for e in m.get("eta_error") or [] if isinstance(e, dict)]
+    etas = [e for e in m.get("eta_error") or []
+            if isinstance(e, dict) and isinstance(e.get("eta_error"), (int, float))]
     if etas:
-        worst = max(etas, key=lambda e: abs(e.get("eta_error") or 0.0))
-        miss = max(float(e.get("miss_distance") or 0.0) for e in etas)
+        worst = max(etas, key=lambda e: abs(e["eta_error"]))
+        misses = [e["miss_distance"] for e in etas if isinstance(e.get("miss_distance"), (int, float))]
         rows.append(("ETA error worst / miss distance max",
-                     f"{worst.get('eta_error', 0.0):+.2f} s (waypoint {worst.get('waypoint')}) / {miss:.1f} m"))
+                     f"{worst['eta_error']:+.2f} s (waypoint {worst.get('waypoint')}) / "
+                     + (f"{max(misses):.1f} m" if misses else "-")
+                     + (f" ({len(etas)} of {len(m['eta_error'])} waypoints passed)"
+                        if len(etas) < len(m["eta_error"]) else "")))
     return rows
 
 

@@ -1,0 +1,164 @@
+"""The ``fourd-cosim`` command: exit codes, one-line user errors, fly, export, validate, info, SIGINT.
+
+Most cases call :func:`fourd_cosim.cli.main` in-process; the interrupt, the no-traceback check and the
+lazy MAVLink import run ``python -m fourd_cosim`` in a subprocess, as a user would.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fourd_cosim.cli import main
+from fourd_cosim.results import read_results
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def cli(*args: str, cwd: Path, **kw) -> subprocess.Popen:
+    """``python -m fourd_cosim ARGS`` with the checkout on PYTHONPATH."""
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.Popen([sys.executable, "-m", "fourd_cosim", *args], cwd=cwd, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+
+
+def one_error_line(err: str) -> str:
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert lines[0].startswith("fourd-cosim: error: "), lines[0]
+    return lines[0]
+
+
+# ---- user errors: exit 2, one line, no traceback ----------------------------------------------
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["fly", "no/such/scenario.toml"], "no/such/scenario.toml: <file> = 'no/such/scenario.toml': expected an existing"),
+    (["fly", "--turbulence", "hurricane"], "turbulence.intensity = 'hurricane': expected one of none, light"),
+    (["fly", "--seed", "-4"], "turbulence.seed = -4: expected an integer in [0, 2147483647]"),
+    (["fly", "--stop-time", "0.001"], "simulation.stop_time = 0.001: expected a stop time of at least one step"),
+])
+def test_user_errors_exit_2_with_one_line_naming_field_and_value(argv, expected, capsys, tmp_path):
+    code = main([*argv, "--out", str(tmp_path / "out"), "-q"])
+    assert code == 2
+    assert expected in one_error_line(capsys.readouterr().err)
+    assert not (tmp_path / "out").exists()  # nothing ran
+
+
+def test_a_broken_scenario_file_is_a_user_error(capsys, tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[[waypoints]\nnorth = 1\n")
+    assert main(["fly", str(bad), "--out", str(tmp_path / "o"), "-q"]) == 2
+    assert "bad.toml: <toml syntax>" in one_error_line(capsys.readouterr().err)
+
+
+@pytest.mark.parametrize("argv", [["fly", "--realtime", "-1"], ["fly", "--coupling", "newton"], ["frobnicate"], []])
+def test_bad_options_exit_2_through_argparse(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    assert "Traceback" not in capsys.readouterr().err
+
+
+def test_user_error_in_a_real_process_prints_no_traceback(tmp_path):
+    p = cli("fly", "missing.toml", cwd=tmp_path)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 2
+    assert "missing.toml" in one_error_line(err)
+
+
+# ---- commands ------------------------------------------------------------------------------------
+
+
+def test_fly_writes_readable_results_and_prints_a_summary_without_importing_mavlink(tmp_path):
+    code = ("import sys; from fourd_cosim.cli import main; "
+            f"rc = main(['fly', '--stop-time', '30', '--out', {str(tmp_path / 'run')!r}, '--coupling', 'jacobi']); "
+            "print('MAVLINK_IMPORTED' if 'mavlink_bridge' in sys.modules else 'NO_MAVLINK'); sys.exit(rc)")
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    p = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert "NO_MAVLINK" in p.stdout
+    assert "horizontal error max / RMS" in p.stdout and "finished" in p.stdout
+    columns, data = read_results(tmp_path / "run")
+    assert columns[0] == "time" and data.shape[0] == 1501  # t0 + 1500 steps of 0.02 s
+    np.testing.assert_allclose(data[:, 0], np.arange(1501) * 0.02, atol=1e-9)
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["completed"] is True and summary["reason"] == "finished"
+
+
+def test_sigint_during_fly_exits_130_and_leaves_readable_results(tmp_path):
+    out = tmp_path / "run"
+    p = cli("fly", "--realtime", "20", "--out", str(out), cwd=tmp_path)
+    try:
+        deadline = time.monotonic() + 120
+        while not (out / "summary.json").is_file():  # the run has started
+            assert p.poll() is None and time.monotonic() < deadline, p.stderr.read() if p.poll() else "timeout"
+            time.sleep(0.1)
+        time.sleep(1.5)  # ~30 s of simulated time at 20x
+        p.send_signal(signal.SIGINT)
+        stdout, stderr = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130, stderr
+    assert "Traceback" not in stderr and "interrupted" in stdout
+    columns, data = read_results(out)
+    assert 200 < data.shape[0] < 21001  # some, not all, of the 420 s run
+    np.testing.assert_allclose(np.diff(data[:, 0]), 0.02, atol=1e-9)  # every completed step, in order
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["reason"] == "interrupted" and summary["steps"] == data.shape[0]
+
+
+def test_export_writes_an_ssp_and_the_fmus_that_read_back_into_the_same_system(tmp_path, capsys):
+    from fourd_cosim.system import read_ssp
+
+    assert main(["export", str(tmp_path / "x"), "--stop-time", "60"]) == 0
+    out = capsys.readouterr().out
+    ssp = next((tmp_path / "x").glob("*.ssp"))
+    assert str(ssp) in out
+    for fmu in ("Aircraft.fmu", "Turbulence.fmu", "Guidance.fmu"):
+        assert (tmp_path / "x" / fmu).is_file()
+    for path in (ssp, tmp_path / "x" / "ssp"):
+        system = read_ssp(path)
+        assert sorted(c.name for c in system.components) == ["aircraft", "guidance", "turbulence"]
+        assert system.stop_time == 60.0 and system.step_size == 0.02 and len(system.connections) > 30
+
+
+def test_validate_exit_code_follows_fmpy_validate(capsys):
+    from fmpy.validation import validate_fmu
+
+    from fourd_cosim.build import build_all
+
+    problems = {m: validate_fmu(str(p)) for m, p in build_all().items()}
+    code = main(["validate"])
+    out = capsys.readouterr().out
+    assert code == (1 if any(problems.values()) else 0)
+    for model, probs in problems.items():
+        assert model in out
+        for prob in probs:
+            assert prob in out
+
+
+def test_info_lists_versions_and_each_fmu_with_its_variable_count(capsys):
+    import fmpy
+    from fmpy import read_model_description
+
+    from fourd_cosim.build import build_all
+
+    fmus = build_all()
+    assert main(["info"]) == 0
+    out = capsys.readouterr().out
+    assert f"fmpy {fmpy.__version__}" in out
+    for model, path in fmus.items():
+        n = len(read_model_description(str(path), validate=False).modelVariables)
+        assert any(line.startswith(model) and f"{n} variables" in line and str(path) in line
+                   for line in out.splitlines()), out
