@@ -385,7 +385,9 @@ class MavlinkBridge:
                 pending.result = fn(ctl)
             except MissionRejected as exc:
                 pending.error, pending.result = str(exc), exc
-            except Exception as exc:   # ValueError from MasterControl.set carries the FMU's reason
+            except ValueError as exc:  # MasterControl.set: the FMU's reason
+                pending.error = str(exc)
+            except Exception as exc:
                 pending.error = f"{type(exc).__name__}: {exc}"
             pending.state = "done"
             self._events.put(("done", pending))
