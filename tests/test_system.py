@@ -313,10 +313,9 @@ def test_libcosim_runs_our_ssp_with_its_parameter_sets_and_connections(selftest_
 
 
 @pytest.fixture(scope="module")
-def real_fmus(tmp_path_factory) -> dict[str, Path]:
-    out = tmp_path_factory.mktemp("fmus")
-    try:
-        return {m: build.build_fmu(m, out) for m in ("aircraft", "turbulence", "guidance")}
+def real_fmus() -> dict[str, Path]:
+    try:     # the shared build directory: rebuilt only when the sources changed
+        return {m: build.build_fmu(m) for m in ("aircraft", "turbulence", "guidance")}
     except (build.BuildError, FileNotFoundError, OSError) as exc:
         pytest.skip(f"the three FMUs do not build yet: {str(exc).splitlines()[0]}")
 
