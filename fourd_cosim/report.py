@@ -42,7 +42,12 @@ class Run:
         self.summary: dict[str, Any] = json.loads(summary_file.read_text()) if summary_file.is_file() else {}
         scen = self.summary.get("scenario") or {}
         self.waypoints = [tuple(w) for w in scen.get("waypoints", [])]
-        self.metrics = self.summary.get("metrics") or compute_metrics(self.table, self.waypoints or None)
+        self.empty = data.shape[0] == 0
+        self.reason = self.summary.get("reason", "")
+        if self.summary.get("metrics"):
+            self.metrics = self.summary["metrics"]
+        else:
+            self.metrics = {} if self.empty else compute_metrics(self.table, self.waypoints or None)
 
     def col(self, name: str) -> np.ndarray | None:
         return self.table.get(name)
@@ -212,8 +217,10 @@ def write_comparison(runs: Mapping[str, Path], out_dir: str | Path) -> list[Path
     files = []
     md = out / "comparison.md"
     scen = (loaded[0].summary.get("scenario") or {}).get("name", "?")
-    md.write_text(f"# Tracking comparison: scenario {scen}\n\n" + metrics_table(metrics) + "\n" + PAPER_NOTE + "\n",
-                  encoding="utf-8")
+    notes = "".join(f"Run {r.label} has no data ({r.reason or 'empty results'}).\n\n" for r in loaded if r.empty)
+    md.write_text(f"# Tracking comparison: scenario {scen}\n\n" + metrics_table(metrics) + "\n" + notes
+                  + PAPER_NOTE + "\n", encoding="utf-8")
+    loaded = [r for r in loaded if not r.empty] or loaded[:1]
     files.append(md)
     js = out / "comparison.json"
     write_json(js, {"runs": {r.label: str(r.folder) for r in loaded}, "metrics": metrics, "paper": PAPER})

@@ -97,6 +97,18 @@ def test_a_run_without_summary_is_measured_from_its_csv(two_runs, tmp_path: Path
     assert data["metrics"]["MPC"]["vertical_error"]["max_abs"] == pytest.approx(ev, rel=1e-12)
 
 
+def test_a_failed_run_without_rows_is_noted_and_left_out_of_the_plots(two_runs, tmp_path: Path):
+    runs, _ = two_runs
+    failed = tmp_path / "failed"
+    w = ResultsWriter(failed)
+    w.start(RunInfo(columns=["aircraft.north"], step_size=0.05, start_time=0.0, stop_time=45.0))
+    w.stop("error: guidance: controller 'MPC' is not available")
+    files = report.write_comparison({"NID": runs["NID"], "MPC": failed}, tmp_path / "cmp")
+    md = (tmp_path / "cmp" / "comparison.md").read_text()
+    assert "Run MPC has no data (error: guidance: controller 'MPC' is not available)" in md
+    assert len([p for p in files if p.suffix == ".png"]) == 6
+
+
 def test_no_runs_is_an_error(tmp_path: Path):
     with pytest.raises(ValueError, match="at least one run"):
         report.write_comparison({}, tmp_path)
