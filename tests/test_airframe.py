@@ -419,3 +419,48 @@ def test_an_rk4_step_costs_a_few_microseconds(tmp_path):
     us = float(subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout)
     print(f"af_step (RK4, 4 derivative evaluations): {us:.3f} us")
     assert us < 10.0
+
+
+# ---- the mode tables in docs/aircraft.md are the model's ------------------------------------------------
+
+
+def _doc_table(marker: str) -> dict[str, list[str]]:
+    text = (h.ROOT / "docs" / "aircraft.md").read_text()
+    lines = text.split(f"<!-- {marker} -->", 1)[1].strip().splitlines()
+    rows = {}
+    for line in lines[2:]:
+        if not line.startswith("|"):
+            break
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        rows[cells[0]] = cells[1:]
+    return rows
+
+
+def _printed_equal(printed: str, value: float) -> bool:
+    decimals = len(printed.split(".")[1]) if "." in printed else 0
+    return abs(float(printed) - value) <= 0.5 * 10 ** -decimals + 1e-12
+
+
+def _mode_values(m: dict) -> dict[str, float]:
+    return {"short period ωn (rad/s)": m["short_period"][0], "short period ζ": m["short_period"][1],
+            "phugoid ωn (rad/s)": m["phugoid"][0], "phugoid ζ": m["phugoid"][1],
+            "Dutch roll ωn (rad/s)": m["dutch_roll"][0], "Dutch roll ζ": m["dutch_roll"][1],
+            "roll T (s)": 1 / m["roll"][0], "spiral T (s)": 1 / m["spiral"][0],
+            "roll 1/T (1/s)": m["roll"][0], "spiral 1/T (1/s)": m["spiral"][0]}
+
+
+def test_the_mode_tables_printed_in_docs_aircraft_md_are_what_the_model_gives(lib, default_params, fc9_params):
+    at6000 = _mode_values(h.modes(h.linearize(lib, default_params, h.trim(lib, default_params, 205.0, 6000.0))[0]))
+    t = h.trim(lib, default_params, 0.65 * h.isa_sound_speed(lib, 6096.0), 6096.0)
+    at6096 = _mode_values(h.modes(h.linearize(lib, default_params, t)[0]))
+    rows = _doc_table("default-modes")
+    assert len(rows) == 8
+    for name, cells in rows.items():
+        assert _printed_equal(cells[0], at6000[name]), (name, cells[0], at6000[name])
+        assert _printed_equal(cells[1], at6096[name]), (name, cells[1], at6096[name])
+    t = h.trim(lib, fc9_params, 0.8 * h.isa_sound_speed(lib, 12192.0), 12192.0)
+    fc9 = _mode_values(h.modes(h.linearize(lib, fc9_params, t)[0]))
+    rows = _doc_table("fc9-modes")
+    assert len(rows) == 8
+    for name, cells in rows.items():
+        assert _printed_equal(cells[0], fc9[name]), (name, cells[0], fc9[name])
