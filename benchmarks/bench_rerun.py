@@ -74,10 +74,10 @@ def synthetic(rows: int, block_rows: int, repeat: int, step_work_us: float) -> l
 
 def master_run(repeat: int, block_rows: int) -> list[tuple[str, float, int]]:
     """The default scenario on the real master, without and with the logger (needs the built FMUs)."""
-    from fourd_cosim import master, scenario, system
+    from fourd_cosim import build, master, scenario, system
 
     scen = scenario.default_scenario()
-    sys_ = system.system_from_scenario(scen)
+    sys_ = system.system_from_scenario(scen, build.build_all())
 
     def once(obs) -> float:
         t0 = time.perf_counter()

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -235,14 +236,113 @@ def waypoints_of(scenario: Any) -> np.ndarray | None:
     return np.asarray(rows, dtype=float)
 
 
+def natural_cubic(x: np.ndarray, y: np.ndarray, xq: np.ndarray) -> np.ndarray:
+    """Natural cubic spline through (x, y) (y: (n, d)) evaluated at xq; numpy only (no scipy import in a run).
+
+    Second derivatives M solve the tridiagonal system h[i-1]M[i-1] + 2(h[i-1]+h[i])M[i] + h[i]M[i+1] =
+    6(Δy[i]/h[i] - Δy[i-1]/h[i-1]) with M[0] = M[n-1] = 0 (de Boor, *A Practical Guide to Splines*, ch. IV).
+    """
+    x = np.asarray(x, float)
+    y = np.asarray(y, float).reshape(len(x), -1)
+    n = len(x)
+    h = np.diff(x)
+    slope = np.diff(y, axis=0) / h[:, None]
+    m = np.zeros_like(y)
+    if n > 2:
+        a = np.diag(2.0 * (h[:-1] + h[1:])) + np.diag(h[1:-1], 1) + np.diag(h[1:-1], -1)
+        m[1:-1] = np.linalg.solve(a, 6.0 * np.diff(slope, axis=0))
+    i = np.clip(np.searchsorted(x, xq, side="right") - 1, 0, n - 2)
+    hi = h[i][:, None]
+    u = (np.asarray(xq, float) - x[i])[:, None]
+    w = hi - u
+    return ((m[i] * w**3 + m[i + 1] * u**3) / (6.0 * hi)
+            + (y[i] / hi - m[i] * hi / 6.0) * w + (y[i + 1] / hi - m[i + 1] * hi / 6.0) * u)
+
+
+def plan_preview(wps: np.ndarray, per_leg: int = 50) -> np.ndarray:
+    """NED points along a natural cubic in time through the waypoints: a preview of the plan only.
+
+    The guidance's own spline (its boundary conditions) is what ``world/trajectory/desired`` shows.
+    """
+    ned = np.column_stack([wps[:, 0], wps[:, 1], -wps[:, 2]])
+    if len(wps) < 3 or np.any(np.diff(wps[:, 3]) <= 0):
+        return ned
+    t = wps[:, 3]
+    tq = np.concatenate([np.linspace(a, b, per_leg, endpoint=False) for a, b in zip(t[:-1], t[1:])] + [t[-1:]])
+    return natural_cubic(t, ned, tq)   # every per_leg-th point is a waypoint
+
+
+# Columns are built straight from numpy as Arrow arrays of the exact types Rerun's own batch classes
+# make (read off them below), behind its ComponentBatchLike protocol: the archetype ``columns()``
+# helpers convert element by element and cost 10-20x more per flush.
 _SCALARS = rr.Scalars.descriptor_scalars()
+_VEC3 = rr.components.Translation3DBatch([[0.0, 0.0, 0.0]]).as_arrow_array().type
+_QUAT = rr.components.RotationQuatBatch([[0.0, 0.0, 0.0, 1.0]]).as_arrow_array().type
+_STRIP = rr.components.LineStrip3DBatch([np.zeros((2, 3))]).as_arrow_array().type
+
+
+class _Arrow:
+    """A ready Arrow array presented as a Rerun ComponentBatchLike."""
+
+    def __init__(self, descriptor: rr.ComponentDescriptor, array: pa.Array) -> None:
+        self._d, self._a = descriptor, array
+
+    def component_descriptor(self) -> rr.ComponentDescriptor:
+        return self._d
+
+    def as_arrow_array(self) -> pa.Array:
+        return self._a
+
+
+def _fixed(values: np.ndarray, type_: pa.DataType) -> pa.Array:
+    """(n, k) numbers → a FixedSizeList<float32, k> array of n elements."""
+    flat = pa.array(np.ascontiguousarray(values, dtype=np.float32).reshape(-1))
+    return pa.FixedSizeListArray.from_arrays(flat, type=type_)
+
+
+def _unit_rows(descriptor: rr.ComponentDescriptor, array: pa.Array) -> rr.ComponentColumn:
+    """One element per row."""
+    return rr.ComponentColumn(descriptor, _Arrow(descriptor, array), offsets=np.arange(len(array) + 1, dtype=np.int32))
 
 
 def scalars_column(data: np.ndarray) -> rr.ComponentColumn:
-    """(rows, k) float64 → a ``Scalars`` column of k values per row (what ``Scalars.columns`` makes, 10× cheaper)."""
+    """(rows, k) float64 → a ``Scalars`` column of k values per row."""
     rows, k = data.shape
     return rr.ComponentColumn(_SCALARS, rr.components.ScalarBatch(data.reshape(-1)),
                               offsets=np.arange(0, rows * k + 1, k, dtype=np.int32))
+
+
+def vec3_column(descriptor: rr.ComponentDescriptor, values: np.ndarray) -> rr.ComponentColumn:
+    """(rows, 3) → one 3-vector per row (translations, positions, vectors)."""
+    return _unit_rows(descriptor, _fixed(values, _VEC3))
+
+
+def quat_column(descriptor: rr.ComponentDescriptor, xyzw: np.ndarray) -> rr.ComponentColumn:
+    """(rows, 4) scalar-last quaternions → one rotation per row."""
+    return _unit_rows(descriptor, _fixed(xyzw, _QUAT))
+
+
+def strips_column(points: np.ndarray, ends: np.ndarray) -> rr.ComponentColumn:
+    """Row i holds one line strip, the prefix ``points[:ends[i]]`` (a growing trail)."""
+    ends = np.asarray(ends, dtype=np.int64)
+    used = int(ends.max()) if len(ends) else 0
+    base = _fixed(points[:used], _STRIP.value_type)
+    # each row's strip repeats its prefix: gather the prefixes into one values array
+    take = np.concatenate([np.arange(e) for e in ends]) if len(ends) else np.empty(0, np.int64)
+    offsets = np.concatenate([[0], np.cumsum(ends)]).astype(np.int32)
+    strips = pa.ListArray.from_arrays(pa.array(offsets), base.take(pa.array(take)), type=_STRIP)
+    d = rr.LineStrips3D.descriptor_strips()
+    return _unit_rows(d, strips)
+
+
+_BLUEPRINT: list[rrb.Blueprint] = []   # built once per process (it is a constant layout)
+
+
+def default_blueprint() -> rrb.Blueprint:
+    """The layout of :func:`make_blueprint`, built on first use and then reused."""
+    if not _BLUEPRINT:
+        _BLUEPRINT.append(make_blueprint())
+    return _BLUEPRINT[0]
 
 
 @dataclass(frozen=True)
@@ -344,6 +444,7 @@ class RerunLogger:
         self.rec: rr.RecordingStream | None = None
         self._open = False
         self._events: list[tuple[float, str, str, str]] = []   # (time, instance, level, text), sent at flush
+        default_blueprint()   # the layout is prepared with the logger, not inside the timed run
 
     @classmethod
     def from_target(cls, target: str, **kwargs: Any) -> "RerunLogger":
@@ -413,7 +514,7 @@ class RerunLogger:
     def _open_stream(self) -> None:
         """A recording stream of our own (never the global one), connected to the target before logging."""
         self.rec = rr.RecordingStream(APP_ID, recording_id=self.recording_id)
-        bp = make_blueprint()
+        bp = default_blueprint()
         kind, where = self.target.kind, self.target.where
         if kind == "file":
             path = Path(where)
@@ -441,7 +542,7 @@ class RerunLogger:
             labels = [f"WP{i + 1} t={t:.0f} s" for i, t in enumerate(wps[:, 3])]   # 1-based, as the guidance
             rec.log(ENT_WAYPOINTS, rr.Points3D(pts, radii=-6.0, colors=[255, 200, 0], labels=labels,
                                                show_labels=True), static=True)
-            rec.log(ENT_PLAN, rr.LineStrips3D([self._plan_preview(wps)], colors=[[120, 120, 255]], radii=-1.0),
+            rec.log(ENT_PLAN, rr.LineStrips3D([plan_preview(wps)], colors=[[120, 120, 255]], radii=-1.0),
                     static=True)
             self._wp_times = wps[:, 3]
         else:
@@ -449,19 +550,6 @@ class RerunLogger:
         for entity, series in self._panels:
             rec.log(entity, rr.SeriesLines(names=[s.name for s in series], colors=[s.color for s in series],
                                            widths=[1.0 if s.color == _REF else 1.5 for s in series]), static=True)
-
-    @staticmethod
-    def _plan_preview(wps: np.ndarray) -> np.ndarray:
-        """Points along a time-parameterised cubic through the waypoints: a preview of the plan only.
-
-        The guidance's own spline (its boundary conditions) is what ``world/trajectory/desired`` shows.
-        """
-        if len(wps) < 3 or np.any(np.diff(wps[:, 3]) <= 0):
-            return np.column_stack([wps[:, 0], wps[:, 1], -wps[:, 2]])
-        from scipy.interpolate import CubicSpline
-        t = np.linspace(wps[0, 3], wps[-1, 3], 50 * len(wps))
-        cs = CubicSpline(wps[:, 3], np.column_stack([wps[:, 0], wps[:, 1], -wps[:, 2]]), bc_type="natural")
-        return cs(t)
 
     # ----------------------------------------------------------------------------------------- step
     def step(self, time: float, values: np.ndarray) -> None:
@@ -516,11 +604,13 @@ class RerunLogger:
         col = self._col
         pos = rows[:, [col[c] for c in POSE_COLUMNS[:3]]]
         phi, theta, psi = (rows[:, col[c]] for c in POSE_COLUMNS[3:])
-        self.rec.send_columns(ENT_AIRCRAFT, indexes=tc, columns=rr.Transform3D.columns(
-            translation=pos, quaternion=euler_to_quaternion_xyzw(phi, theta, psi)))
+        self.rec.send_columns(ENT_AIRCRAFT, indexes=tc, columns=[
+            vec3_column(rr.Transform3D.descriptor_translation(), pos),
+            quat_column(rr.Transform3D.descriptor_quaternion(), euler_to_quaternion_xyzw(phi, theta, psi))])
         if self._velocity:
             vel = rows[:, [col[c] for c in VELOCITY_COLUMNS]] * self.velocity_arrow_s
-            self.rec.send_columns(ENT_VELOCITY, indexes=tc, columns=rr.Arrows3D.columns(origins=pos, vectors=vel))
+            self.rec.send_columns(ENT_VELOCITY, indexes=tc, columns=[
+                vec3_column(rr.Arrows3D.descriptor_origins(), pos), vec3_column(rr.Arrows3D.descriptor_vectors(), vel)])
             if ENT_VELOCITY not in self._styled:
                 self.rec.log(ENT_VELOCITY, rr.Arrows3D.from_fields(colors=[[80, 255, 120]], radii=[-2.0]), static=True)
                 self._styled.add(ENT_VELOCITY)
@@ -548,7 +638,7 @@ class RerunLogger:
         ends = len(base) + np.searchsorted(kept_idx, frames) + 1
         history[:] = [path]
         self.rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=t[frames])],
-                              columns=rr.LineStrips3D.columns(strips=[path[:e] for e in ends]))
+                              columns=[strips_column(path, ends)])
         if entity not in self._styled:   # colour and width: static styling, logged once
             self.rec.log(entity, rr.LineStrips3D.from_fields(colors=[color], radii=[-1.5]), static=True)  # < 0: UI points
             self._styled.add(entity)

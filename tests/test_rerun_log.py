@@ -377,3 +377,24 @@ def test_hard_kill_loses_only_the_last_fraction_of_a_second(tmp_path):
         tt, _ = scalars(path, "plots/attitude")             # no footer: the stream reader still reads it
     assert len(tt) >= 2000                                        # rows flushed by wall time, not by block size
     np.testing.assert_allclose(np.diff(tt), 0.02, atol=1e-9)      # contiguous from the start
+
+
+def test_plan_preview_spline_equals_scipy_natural_cubic():
+    from scipy.interpolate import CubicSpline
+
+    from fourd_cosim.rerun_log import natural_cubic
+
+    x = np.array([0.0, 60.0, 150.0, 200.0, 420.0])
+    y = np.random.default_rng(3).normal(0, 5000, (5, 3))
+    xq = np.linspace(0, 420, 997)
+    np.testing.assert_allclose(natural_cubic(x, y, xq), CubicSpline(x, y, bc_type="natural")(xq), atol=1e-8)
+
+
+def test_plan_preview_passes_through_the_waypoints(flight):
+    path, _, _, _ = flight
+    pts = []   # static, so read directly (no sim_time)
+    for chunk in RrdReader(str(path)).stream().filter(content="/world/plan/preview").to_chunks():
+        rb = chunk.to_record_batch()
+        pts = np.asarray(rb.column("LineStrips3D:strips").to_pylist()[0][0])
+    np.testing.assert_allclose(pts[::50], [[0, 0, -5000], [8000, 3000, -5000], [9000, 12000, -5100],
+                                           [2000, 16000, -5000]], atol=1e-2)
