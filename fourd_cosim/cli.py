@@ -162,7 +162,8 @@ def _summary_rows(out_dir: Path) -> list[tuple[str, str]]:
 def _print_run(result, out_dir: Path) -> None:
     rows = [("status", result.status + (f" ({result.error})" if result.error else "")),
             ("simulated", f"{result.final_time - result.start_time:.3f} s in {result.steps} steps"),
-            ("wall time", f"{result.wall_time:.3f} s ({result.real_time_factor:.0f}x real time)")]
+            ("wall time", f"{result.wall_time:.3f} s" + (f" ({result.real_time_factor:.0f}x real time)"
+                                                          if result.steps else ""))]
     if result.max_lag:
         rows.append(("max lag behind real time", f"{result.max_lag:.3f} s"))
     rows += _summary_rows(out_dir)
@@ -186,35 +187,34 @@ def cmd_fly(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from .master import run  # noqa: F401  (fail early if the master is broken)
-
-    base = Path(args.out) if args.out else _default_out("compare")
-    results = {}
-    for controller in ("NID", "MPC"):
-        scn = _load_scenario(args.scenario, controller, args.turbulence, args.seed, args.stop_time)
-        try:
-            res = fly_once(scn, base / controller.lower(), args, label=controller)
-        except ValueError as exc:
-            if controller == "MPC":
-                _err(f"the guidance FMU does not support MPC yet: {exc}")
-                return EXIT_FAILED
-            raise
-        results[controller] = res
-        print(f"{controller}:")
-        _print_run(res, base / controller.lower())
-        if res.status != "finished":
-            if controller == "MPC" and res.status == "error":
-                _err(f"the MPC run failed ({res.error}); if the guidance FMU does not implement MPC yet, "
-                     "this is why")
-            return _exit_for(res)
+    """NID then MPC on one scenario; the table and Fig. 5a-f plots of the runs that finished."""
     from .report import write_comparison
 
-    written = write_comparison({c: base / c.lower() for c in results}, base)
-    print(f"comparison written to {base}")
-    if written:
-        for p in (written if isinstance(written, (list, tuple)) else [written]):
+    base = Path(args.out) if args.out else _default_out("compare")
+    finished: dict[str, Path] = {}
+    failures: list[str] = []
+    for controller in ("NID", "MPC"):
+        scn = _load_scenario(args.scenario, controller, args.turbulence, args.seed, args.stop_time)
+        out = base / controller.lower()
+        res = fly_once(scn, out, args, label=controller)
+        print(f"{controller}:")
+        _print_run(res, out)
+        if res.status == "interrupted":
+            return EXIT_INTERRUPTED
+        if res.status == "finished":
+            finished[controller] = out
+        elif controller == "MPC" and res.steps == 0 and "MPC" in (res.error or ""):
+            failures.append(f"the guidance FMU does not support MPC yet: {res.error}")
+        else:
+            failures.append(f"the {controller} run failed: {res.error}")
+    if finished:
+        written = write_comparison(finished, base)
+        print(f"comparison of {' and '.join(finished)} written to {base}:")
+        for p in written:
             print(f"  {p}")
-    return EXIT_OK
+    for msg in failures:
+        _err(msg)
+    return EXIT_FAILED if failures else EXIT_OK
 
 
 # ---- build / export / validate / info -----------------------------------------------------------

@@ -165,6 +165,7 @@ class _Instance:
         self.variables = {v.name: v for v in md.modelVariables}
         self.env_id = next(_ENV_IDS)
         self.messages: deque[tuple[int, str, str]] = deque(maxlen=64)
+        self.unreported: deque[str] = deque(maxlen=16)  # error-level messages not yet quoted in an error
         self.sinks: list = []  # callables (instance, level, message)
         self.state = "loaded"  # loaded | instantiated | initializing | stepping | terminated | freed | failed
         self.slave = FMU2Slave(
@@ -186,19 +187,21 @@ class _Instance:
     def on_log(self, status: int, category: str, text: str) -> None:
         """Keep the message (error reports quote it) and hand it on."""
         self.messages.append((status, category, text))
+        if status >= 2:
+            self.unreported.append(text)
         level = _LEVELS.get(status, "info")
         log.log({"info": logging.INFO, "warning": logging.WARNING}.get(level, logging.ERROR),
                 "[%s] %s: %s", self.name, category, text)
         for sink in self.sinks:
             sink(self.name, level, text)
 
-    def last_message(self, since: int = 0) -> str:
-        """The FMU's most relevant message: the last error-level one, else the last one logged."""
-        msgs = list(self.messages)[since:] or list(self.messages)
-        for status, _, text in reversed(msgs):
-            if status >= 2:
-                return text
-        return msgs[-1][2] if msgs else "(the FMU logged no message)"
+    def last_message(self) -> str:
+        """The FMU's own reason: the error messages it logged since the last report (root cause first)."""
+        if self.unreported:
+            msgs = list(self.unreported)[-4:]
+            self.unreported.clear()
+            return " / ".join(msgs)
+        return self.messages[-1][2] if self.messages else "(the FMU logged no message)"
 
     def check(self, call: str, status: int, t: float) -> None:
         """Raise FmuError (with the FMU's message) when ``status`` is worse than warning."""
@@ -264,7 +267,7 @@ class _Instance:
     def shutdown(self) -> None:
         """Terminate (only if healthy) and free; after fmi2Error the instance is freed, not terminated."""
         try:
-            if self.state in ("initializing", "stepping"):
+            if self.state == "stepping":  # FMI 2.0: not allowed in initialisation mode nor after an error
                 try:
                     st = self.dll.fmi2Terminate(self.ptr)
                     if st > 1:

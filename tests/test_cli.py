@@ -162,3 +162,26 @@ def test_info_lists_versions_and_each_fmu_with_its_variable_count(capsys):
         n = len(read_model_description(str(path), validate=False).modelVariables)
         assert any(line.startswith(model) and f"{n} variables" in line and str(path) in line
                    for line in out.splitlines()), out
+
+
+def test_compare_writes_the_table_and_fig5_plots_and_says_clearly_when_mpc_is_missing(tmp_path, capsys):
+    from fourd_cosim.build import build_all
+    from fourd_cosim.system import variables
+
+    code = main(["compare", "--stop-time", "60", "--out", str(tmp_path / "cmp"), "-q"])
+    out, err = capsys.readouterr()
+    files = ["comparison.md", "comparison.json"] + [f"fig5{c}_{n}.png" for c, n in
+                                                    zip("abcdef", ("trajectory", "horizontal_error", "vertical_error",
+                                                                   "pitch", "roll", "yaw"))]
+    for f in files:
+        assert (tmp_path / "cmp" / f).is_file(), f
+    mpc_declared = "MPC" in variables(build_all()["guidance"])["controller"].description
+    table = (tmp_path / "cmp" / "comparison.md").read_text()
+    assert "NID" in table
+    if code == 0:
+        assert "MPC" in table
+    else:
+        assert code == 1
+        assert "fourd-cosim: error: the guidance FMU does not support MPC yet:" in err
+        assert "controller = 'MPC'" in err  # the FMU's own reason is quoted
+    assert mpc_declared  # the guidance documents the MPC option (the run decides whether it works)
