@@ -535,3 +535,18 @@ def test_both_couplings_fly_the_default_scenario_through_every_waypoint_on_time(
         miss = math.dist((north[k], east[k], alt[k]), (w.north, w.east, w.altitude))
         assert miss < 50.0, f"{coupling}: {miss:.1f} m from the waypoint due at {w.time} s"
     assert rec.col("guidance.plan_status")[-1] == 1
+
+
+def test_failure_in_initialisation_quotes_the_fmu_and_makes_no_illegal_calls(lag_fmu):
+    """The shared FMI layer's selftest model fails initialisation with mode = 3 (by design)."""
+    from fourd_cosim.build import build_fmu
+
+    selftest = build_fmu("selftest")
+    comps = [Component("lag", lag_fmu, dict(PA)), Component("st", selftest, {"mode": 3})]
+    rec = Recorder()
+    res = run(System(comps, [Connection("lag", "y", "st", "u")], H, 0.0, 10 * H), [rec])
+    assert res.status == "error" and res.steps == 0
+    assert res.error.startswith("st: ") and "mode = 3 makes initialization fail" in res.error
+    logged = " | ".join(m for *_, m in rec.logs)
+    assert "illegal call sequence" not in logged.lower() and "fmi2Terminate called" not in logged
+    assert rec.reason.startswith("error: st: ")
