@@ -18,6 +18,7 @@ struct ModelState {
     GdNid nid;               /* last fast-loop sample */
     double cmd[4];           /* elevator, aileron, rudder, throttle held between samples */
     double t0;               /* start time: sample instants are t0 + k * period */
+    double t_fast, dt_fast;  /* last fast sample time and the interval before it */
     int64_t n_slow, n_fast;  /* index of the next slow / fast sample */
     int32_t controller;      /* GD_CONTROLLER_* */
     int32_t initialized;     /* model_initialize succeeded */

@@ -75,9 +75,15 @@ int gd_nid_step(const GdModel *m, const double x[AF_NX], const double yref[3], c
     o->rank = rank;
     o->saturated = 0;
     for (i = 0; i < 3; i++) {
+        double c;
         if (!isfinite(sol[i])) return 3;
-        o->cmd[i] = fv_clamp(sol[i], g->lo[i], g->hi[i]);
-        if (o->cmd[i] != sol[i]) o->saturated |= 1 << i;
+        /* the servo d(delta)/dt = (cmd - delta)/tau lags the inverse's demand: lead by tau d/dt */
+        c = sol[i];
+        if (o->have_des && g->dt > 0.0) c += g->servo_tau[i] * (sol[i] - o->des[i]) / g->dt;
+        o->des[i] = sol[i];
+        o->cmd[i] = fv_clamp(c, g->lo[i], g->hi[i]);
+        if (o->cmd[i] != c) o->saturated |= 1 << i;
     }
+    o->have_des = 1;
     return 0;
 }

@@ -5,6 +5,7 @@
  *   Y''  = A* + B* Delta_m                          (Eqs. 29, 37)
  *   v    = -P1 Y' - P0 (Y - Y^D)                     (Eqs. 32, 38; Psi error wrapped to (-pi, pi])
  *   Delta_m = B*^+ (v - A*)                          (Eq. 31 with G = B*^+, F = B*^+ A*)
+ *   cmd = Delta_m + tau_s (Delta_m - Delta_m_prev) / dt   (first-order servo lag inverted; extension)
  * with A*, B* from the internal model: A* = J (w_dot(x) - B_w delta) + J_dot w, B* = J B_w, where
  * J is the Euler kinematics of Eq. (7), w_dot the internal model's angular acceleration at the
  * measured state and B_w = d w_dot / d delta by one-sided differences at the actual surfaces.
@@ -18,6 +19,8 @@ typedef struct {
     double P1[3], P0[3];  /* prescribed dynamics per axis (Theta, Phi, Psi): 1/s and 1/s^2 */
     double pinv_rtol;     /* singular values below rtol * s_max are dropped in B*^+ */
     double lo[3], hi[3];  /* command limits (elevator, aileron, rudder), rad */
+    double servo_tau[3];  /* servo time constants to compensate (0 = none), s */
+    double dt;            /* fast-loop sample period, s (for the servo compensation) */
 } GdNidGains;
 
 typedef struct {
@@ -25,7 +28,9 @@ typedef struct {
     double astar[3];      /* A* (Eq. 37) */
     double bstar[9];      /* B* row-major, rows Theta, Phi, Psi; columns elevator, aileron, rudder */
     double v[3];          /* prescribed Y'' (Eq. 38) */
-    double cmd[3];        /* elevator, aileron, rudder commands after the limits, rad */
+    double des[3];        /* surface positions the inverse asks for, Eq. (31), rad */
+    double cmd[3];        /* commands after the servo compensation and the limits, rad */
+    int have_des;         /* des holds the previous sample (servo compensation) */
     int rank;             /* numerical rank of B* */
     int saturated;        /* bit i set when command i hit a limit */
 } GdNid;

@@ -47,6 +47,10 @@ static void guidance_nid_gains(FmuInstance *c, GdNidGains *g) {
     g->hi[1] = p->aileron_max;
     g->lo[2] = p->rudder_min;
     g->hi[2] = p->rudder_max;
+    g->servo_tau[0] = M(nid_servo_compensation) ? p->elevator_tau : 0.0;
+    g->servo_tau[1] = M(nid_servo_compensation) ? p->aileron_tau : 0.0;
+    g->servo_tau[2] = M(nid_servo_compensation) ? p->rudder_tau : 0.0;
+    g->dt = S(dt_fast);
 }
 
 static void guidance_plan_limits(FmuInstance *c, GdPlanLimits *lim) {
@@ -226,6 +230,8 @@ static fmi2Status guidance_start(FmuInstance *c, int final) {
     S(n_slow) = 0;
     S(n_fast) = 0;
     S(nid_failures) = 0;
+    S(t_fast) = t0;
+    S(dt_fast) = 0.0; /* no servo lead on the first sample */
     if (!(M(airspeed) >= 1.0)) {
         if (final) {
             fmu_log_error(c, "airspeed = %g m/s at the end of initialization: the guidance builds its plan from "
@@ -278,6 +284,8 @@ fmi2Status model_do_step(FmuInstance *c, double t, double h) {
         S(n_slow) = guidance_next_sample(S(t0), M(slow_period), t_end);
     }
     if (run_fast) {
+        S(dt_fast) = t - S(t_fast);
+        S(t_fast) = t;
         guidance_fast(c, t);
         S(n_fast) = guidance_next_sample(S(t0), M(fast_period), t_end);
     }

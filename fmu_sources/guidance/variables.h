@@ -28,7 +28,8 @@ FMU_REAL(airspeed_max, parameter, tunable, 260.0, 1.0, 400.0, "m/s", "Envelope: 
 
 /* ---- fast loop, NID (Eqs. 27-38): P1 = 2 zeta / T, P0 = 1 / T^2 */
 FMU_REAL(nid_zeta, parameter, tunable, 0.7, 0.05, 5.0, "", "Damping ratio of the prescribed attitude dynamics (Eq. 38)")
-FMU_REAL(nid_response_time, parameter, tunable, 1.0, 0.05, 30.0, "s", "Response time T = 1/omega_n of the prescribed dynamics (paper: P1 = 1.4, P0 = 1 -> T = 1 s)")
+FMU_REAL(nid_response_time, parameter, tunable, 0.8, 0.05, 30.0, "s", "Response time T = 1/omega_n of the prescribed dynamics (paper example P1 = 1.4, P0 = 1 is T = 1 s)")
+FMU_BOOL(nid_servo_compensation, parameter, tunable, 1, "Lead the commands by the internal model's servo time constants (inverts the first-order servo lag)")
 FMU_REAL(nid_pinv_rtol, parameter, fixed, 1e-3, 0.0, 0.5, "", "Singular values of B* below rtol * s_max are dropped in the pseudo-inverse")
 
 /* ---- internal-model mismatch (robustness studies; 1 = perfect model) */

@@ -1,0 +1,203 @@
+"""The NID fast loop (fmu_sources/guidance/gd_nid.c, paper Eqs. 27-38) flying the airframe model.
+
+gd_nid.c and the internal-model adapter are compiled with the airframe into a ctypes library; the plant
+is the same airframe integrated by its RK4 (af_step), with servo lags and rate limits. With a perfect
+internal model, attitude steps must follow the prescribed second-order dynamics of Eq. (38) (the
+oracle is scipy.signal's step response of omega_n^2 / (s^2 + 2 zeta omega_n s + omega_n^2)); with 20 %
+model mismatch the loop must stay stable.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from test_guidance_ikp import AF_NAMES, AfParams, GdMismatch, GdModel, guidance_defaults
+
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "fmu_sources"
+NX = 18
+D3 = ctypes.c_double * 3
+XA = ctypes.c_double * NX
+
+
+class AfInputs(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_double) for n in ("elevator_cmd", "aileron_cmd", "rudder_cmd", "throttle_cmd",
+                                               "gust_u", "gust_v", "gust_w", "gust_p", "gust_q", "gust_r",
+                                               "wind_north", "wind_east", "wind_down")]
+
+
+class AfOutputs(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_double) for n in (
+        "airspeed alpha beta mach alpha_dot rho pressure temperature sound_speed qbar phi theta psi v_north v_east "
+        "v_down accel_x accel_y accel_z load_factor thrust_max CL CD").split()]
+
+
+class AfTrimSpec(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_double) for n in ("airspeed", "altitude", "heading", "flight_path_angle", "north",
+                                               "east", "wind_north", "wind_east", "wind_down")]
+
+
+class AfTrimResult(ctypes.Structure):
+    _fields_ = [("x", XA), ("u", AfInputs)] + \
+               [(n, ctypes.c_double) for n in "alpha beta theta phi psi elevator aileron rudder throttle thrust CL".split()] + \
+               [("iterations", ctypes.c_int), ("residual", ctypes.c_double)]
+
+
+class GdNidGains(ctypes.Structure):
+    _fields_ = [("P1", D3), ("P0", D3), ("pinv_rtol", ctypes.c_double), ("lo", D3), ("hi", D3),
+                ("servo_tau", D3), ("dt", ctypes.c_double)]
+
+
+class GdNid(ctypes.Structure):
+    _fields_ = [("ydot", D3), ("astar", D3), ("bstar", ctypes.c_double * 9), ("v", D3), ("des", D3), ("cmd", D3),
+                ("have_des", ctypes.c_int), ("rank", ctypes.c_int), ("saturated", ctypes.c_int)]
+
+
+@pytest.fixture(scope="module")
+def lib(tmp_path_factory):
+    out = tmp_path_factory.mktemp("nid") / "libnid.so"
+    files = [SRC / "common" / "fmu_vec.c", SRC / "common" / "fmu_linalg.c", SRC / "airframe" / "airframe.c",
+             SRC / "guidance" / "gd_model.c", SRC / "guidance" / "gd_nid.c"]
+    inc = [f"-I{SRC / d}" for d in ("common", "airframe", "guidance")]
+    subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fPIC", *inc,
+                    *map(str, files), "-o", str(out), "-lm"], check=True, capture_output=True, text=True)
+    so = ctypes.CDLL(str(out))
+    so.af_step.argtypes = [ctypes.POINTER(AfParams), XA, ctypes.POINTER(AfInputs), ctypes.c_double]
+    so.af_derivatives.argtypes = [ctypes.POINTER(AfParams), XA, ctypes.POINTER(AfInputs), XA,
+                                  ctypes.POINTER(AfOutputs)]
+    so.gd_model_state.argtypes = [ctypes.c_double] * 14 + [XA]
+    so.gd_nid_step.argtypes = [ctypes.POINTER(GdModel), XA, D3, ctypes.POINTER(GdNidGains), ctypes.POINTER(GdNid)]
+    so.gd_nid_kinematics.argtypes = [ctypes.c_double, ctypes.c_double, D3, ctypes.c_double * 9, D3, D3]
+    return so
+
+
+def plant_params() -> AfParams:
+    d = guidance_defaults()
+    return AfParams(**{n: float(d[n]) for n in AF_NAMES})
+
+
+def internal_model(lib, p: AfParams, scale: float = 1.0) -> GdModel:
+    m = GdModel()
+    mm = GdMismatch(scale, scale, scale, scale, scale)
+    lib.gd_model_setup(ctypes.byref(m), ctypes.byref(p), ctypes.byref(mm))
+    return m
+
+
+def trimmed(lib, p: AfParams):
+    spec = AfTrimSpec(airspeed=200.0, altitude=5000.0, heading=0.245)
+    res = AfTrimResult()
+    reason = ctypes.create_string_buffer(256)
+    assert lib.af_trim(ctypes.byref(p), ctypes.byref(spec), ctypes.byref(res), reason, 256) == 0, reason.value
+    return res
+
+
+def nid_gains(p: AfParams, zeta=0.7, T=1.0, h=0.02, servo=True) -> GdNidGains:
+    tau = (p.elevator_tau, p.aileron_tau, p.rudder_tau) if servo else (0.0, 0.0, 0.0)
+    return GdNidGains(P1=D3(*[2 * zeta / T] * 3), P0=D3(*[1 / T ** 2] * 3), pinv_rtol=1e-3,
+                      lo=D3(p.elevator_min, p.aileron_min, p.rudder_min),
+                      hi=D3(p.elevator_max, p.aileron_max, p.rudder_max), servo_tau=D3(*tau), dt=h)
+
+
+def fly(lib, p, model, yref_of, duration=15.0, h=0.02, zeta=0.7, T=1.0):
+    """Fast loop at h on the RK4 plant from trim; returns time and (theta, phi, psi) arrays."""
+    res = trimmed(lib, p)
+    x = XA(*res.x)
+    u = res.u
+    out, xd, xm, o = AfOutputs(), XA(), XA(), GdNid()
+    g = nid_gains(p, zeta, T, h)
+    n = int(round(duration / h))
+    ys = np.empty((n + 1, 3))
+    for k in range(n + 1):
+        lib.af_derivatives(ctypes.byref(p), x, ctypes.byref(u), xd, ctypes.byref(out))
+        ys[k] = out.theta, out.phi, out.psi
+        if k == n:
+            break
+        lib.gd_model_state(out.airspeed, out.alpha, out.beta, -x[2], out.phi, out.theta, out.psi, x[10], x[11],
+                           x[12], x[13], x[14], x[15], x[17], xm)
+        assert lib.gd_nid_step(ctypes.byref(model), xm, D3(*yref_of(res)), ctypes.byref(g), ctypes.byref(o)) == 0
+        u.elevator_cmd, u.aileron_cmd, u.rudder_cmd = o.cmd
+        assert lib.af_step(ctypes.byref(p), x, ctypes.byref(u), h) == 0
+    return np.arange(n + 1) * h, ys, res
+
+
+def rise_and_overshoot(t, y):
+    """10-90 % rise time (s) and overshoot (fraction) of a unit-normalised step response."""
+    t10 = np.interp(0.1, y[: np.argmax(y >= 0.9) + 1], t[: np.argmax(y >= 0.9) + 1])
+    t90 = t[np.argmax(y >= 0.9)]
+    return t90 - t10, max(y.max() - 1.0, 0.0)
+
+
+def prescribed(zeta=0.7, T=1.0, t=None):
+    wn = 1.0 / T
+    _, y = signal.step(signal.TransferFunction([wn * wn], [1, 2 * zeta * wn, wn * wn]), T=t)
+    return rise_and_overshoot(t, y)
+
+
+@pytest.mark.parametrize("T", [1.0, 0.8])
+@pytest.mark.parametrize("axis,amp_deg", [(0, 2.0), (1, 3.0), (2, 2.0)])
+def test_attitude_steps_follow_the_prescribed_second_order_dynamics(lib, axis, amp_deg, T):
+    p = plant_params()
+    m = internal_model(lib, p)
+    amp = math.radians(amp_deg)
+
+    def yref(res):
+        y = [res.theta, res.phi, res.psi]
+        y[axis] += amp
+        return y
+
+    t, ys, res = fly(lib, p, m, yref, T=T)
+    y0 = [res.theta, res.phi, res.psi][axis]
+    resp = (ys[:, axis] - y0) / amp
+    tr, os_ = rise_and_overshoot(t, resp)
+    tr0, os0 = prescribed(T=T, t=t)
+    print(f"T {T} axis {axis}: rise {tr:.3f} s (prescribed {tr0:.3f}), overshoot {100 * os_:.2f} % (prescribed {100 * os0:.2f} %)")
+    assert tr == pytest.approx(tr0, rel=0.10)
+    assert os_ == pytest.approx(os0, rel=0.10)
+    assert abs(resp[-1] - 1.0) < 0.02
+    # the other two attitudes stay decoupled
+    others = [i for i in range(3) if i != axis]
+    y_other0 = np.array([res.theta, res.phi, res.psi])[others]
+    assert np.max(np.abs(ys[:, others] - y_other0)) < 0.1 * amp + math.radians(0.2)
+
+
+@pytest.mark.parametrize("scale", [0.8, 1.2])
+def test_nid_stays_stable_with_20_percent_model_mismatch(lib, scale):
+    p = plant_params()
+    m = internal_model(lib, p, scale)
+
+    def yref(res):
+        return [res.theta + math.radians(2.0), res.phi + math.radians(3.0), res.psi + math.radians(2.0)]
+
+    t, ys, res = fly(lib, p, m, yref, duration=40.0)
+    target = np.array(yref(res))
+    err = np.abs(ys - target)
+    late = t > 30.0
+    assert np.all(np.isfinite(ys))
+    assert np.max(err[late]) < math.radians(1.5)           # settles near the reference
+    assert np.ptp(ys[late], axis=0).max() < math.radians(0.2)  # and stays there: no oscillation growth
+
+
+def test_euler_kinematics_and_their_derivative_match_finite_differences(lib):
+    """J w (Eq. 7) and J' w of gd_nid_kinematics against numerical differentiation of Eq. (7)."""
+    def euler_rates(phi, theta, w):
+        P, Q, R = w
+        return np.array([Q * math.cos(phi) - R * math.sin(phi),
+                         P + (Q * math.sin(phi) + R * math.cos(phi)) * math.tan(theta),
+                         (Q * math.sin(phi) + R * math.cos(phi)) / math.cos(theta)])
+
+    phi, theta, w = 0.4, -0.3, np.array([0.05, -0.02, 0.03])
+    J, yd, jdw = (ctypes.c_double * 9)(), D3(), D3()
+    lib.gd_nid_kinematics(phi, theta, D3(*w), J, yd, jdw)
+    assert np.allclose(list(yd), euler_rates(phi, theta, w), atol=1e-15)
+    # J' w = d/dt(J) w along the attitude motion (theta' = yd[0], phi' = yd[1]) at fixed w
+    eps = 1e-6
+    rate = (euler_rates(phi + eps * yd[1], theta + eps * yd[0], w) -
+            euler_rates(phi - eps * yd[1], theta - eps * yd[0], w)) / (2 * eps)
+    assert np.allclose(list(jdw), rate, atol=1e-10)
