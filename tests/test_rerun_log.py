@@ -398,3 +398,91 @@ def test_plan_preview_passes_through_the_waypoints(flight):
         pts = np.asarray(rb.column("LineStrips3D:strips").to_pylist()[0][0])
     np.testing.assert_allclose(pts[::50], [[0, 0, -5000], [8000, 3000, -5000], [9000, 12000, -5100],
                                            [2000, 16000, -5000]], atol=1e-2)
+
+
+# ---- a real flight through the CLI: the .rrd against results.csv -----------------------------------
+
+def fly(out: Path, *extra: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.run([sys.executable, "-m", "fourd_cosim", "fly", "-q", "--out", str(out),
+                           "--rerun", str(out / "flight.rrd"), *extra],
+                          capture_output=True, text=True, timeout=timeout, env=env, cwd=str(out.parent))
+
+
+@pytest.fixture(scope="module")
+def real_flight(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fly") / "run"
+    proc = fly(out, "--stop-time", "60")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    from fourd_cosim.results import read_results
+
+    columns, data = read_results(out)
+    return out / "flight.rrd", columns, data
+
+
+def test_real_flight_plots_equal_results_csv(real_flight):
+    path, columns, data = real_flight
+    idx = {c: i for i, c in enumerate(columns)}
+    t = data[:, idx["time"]]
+    assert t[-1] == pytest.approx(60.0) and len(t) == 3001
+    checked = 0
+    for panel in PANELS:
+        tt, v = scalars(path, panel.entity)
+        assert len(tt) == len(t), panel.entity
+        np.testing.assert_allclose(tt, t, atol=1e-9)
+        v = v.reshape(len(t), -1)
+        for j, s in enumerate(panel.series):
+            if s.column in idx:
+                np.testing.assert_array_equal(v[:, j], data[:, idx[s.column]] * s.scale, err_msg=s.column)
+                checked += 1
+    assert checked >= 30
+
+
+def test_real_flight_pose_and_trails_follow_results_csv(real_flight):
+    path, columns, data = real_flight
+    idx = {c: i for i, c in enumerate(columns)}
+    _, tr = read_column(path, "/world/aircraft", "Transform3D:translation")
+    ned = data[:, [idx[f"aircraft.{c}"] for c in ("north", "east", "down")]]
+    np.testing.assert_allclose(np.asarray([x[0] for x in tr]), ned, rtol=1e-6, atol=5e-3)
+    _, q = read_column(path, "/world/aircraft", "Transform3D:quaternion")
+    ref = Rotation.from_euler("ZYX", data[:, [idx[f"aircraft.{c}"] for c in ("psi", "theta", "phi")]]).as_quat()
+    np.testing.assert_allclose(np.abs(np.sum(np.asarray([x[0] for x in q]) * ref, axis=1)), 1.0, atol=1e-6)
+    tt, strips = read_column(path, "/world/trajectory/desired", "LineStrips3D:strips")
+    last = np.asarray(strips[-1][0])
+    ref_end = data[-1, [idx[f"guidance.{c}_ref"] for c in ("north", "east", "down")]]
+    np.testing.assert_allclose(last[-1], ref_end, rtol=1e-6, atol=5e-3)
+
+
+def test_real_flight_has_waypoints_and_a_clean_end(real_flight):
+    path, _, _ = real_flight
+    r = RrdReader(str(path))
+    assert len(r.blueprints()) == 1
+    paths = set(r.store().schema().entity_paths())
+    assert {"/world/plan/waypoints", "/world/plan/preview", "/events/master", "/events/guidance"} <= paths
+    master = text_events(path, "/events/master")
+    assert "run ended: finished (3001 rows recorded)" in master[-1][1]
+    assert any(e[1].startswith("plan accepted") for e in text_events(path, "/events/guidance"))
+
+
+def test_real_flight_interrupted_by_sigint_leaves_a_complete_file(tmp_path):
+    out = tmp_path / "run"
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.Popen([sys.executable, "-m", "fourd_cosim", "fly", "-q", "--out", str(out), "--realtime", "20",
+                             "--rerun", str(out / "flight.rrd")], env=env, cwd=str(tmp_path),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out / "flight.rrd").exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(2.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err[-2000:]
+    from fourd_cosim.results import read_results
+
+    columns, data = read_results(out)
+    r = RrdReader(str(path := out / "flight.rrd"))
+    r.store()                                                          # footer written
+    tt, _ = scalars(path, "plots/attitude")
+    assert 20 < len(tt) == len(data)
+    np.testing.assert_allclose(tt, data[:, 0], atol=1e-9)
+    assert "run ended: interrupted" in text_events(path, "/events/master")[-1][1]
