@@ -81,7 +81,9 @@ def test_an_unconnected_default_plant_holds_trim_for_300_s(fmu):
     d = start(fmu)
     try:
         for cmd in ("elevator", "aileron", "rudder", "throttle"):  # input start values are the trim
-            assert d.get(f"{cmd}_cmd") == pytest.approx(d.get(f"{cmd}_trim"), abs=1e-12)
+            trim = d.get(f"{cmd}_trim")
+            assert d.get(f"{cmd}_cmd") == pytest.approx(trim, abs=1e-12), \
+                f"set the start value of {cmd}_cmd in fmu_sources/aircraft/variables.h to {trim!r}"
         y = run(d, 300.0, ["altitude", "airspeed", "north", "theta"])
         assert np.max(np.abs(y[:, 0] - 6000.0)) < 1.0
         assert np.max(np.abs(y[:, 1] - 205.0)) < 0.1
