@@ -345,6 +345,7 @@ static int gd_mpc_local_model(const GdMpc *m, const AfParams *p, const double x[
         row[GD_MPC_Z_V] = cb / V;
         row[GD_MPC_Z_W] = -ww * vv / (V * V * V * cb);
         pb->y0[GD_MPC_Y_BETA] = beta;
+        if (m->cfg.decoupled) row[GD_MPC_Z_U] = row[GD_MPC_Z_W] = 0.0; /* beta is a lateral output */
     }
     pb->y0[GD_MPC_Y_THETA] = xl[AF_L_THETA];
     pb->y0[GD_MPC_Y_H] = -x[AF_X_D];
@@ -570,7 +571,7 @@ int gd_mpc_step(GdMpc *m, const AfParams *p, const double x[AF_NX], const double
         for (j = 0; j < GD_MPC_NU; j++) {
             diag->du_unc[j] = du_unc[j];
             diag->du[j] = du[j];
-            if (u_out[j] <= m->lo[j] || u_out[j] >= m->hi[j]) diag->saturated |= 1 << j;
+            if (u_out[j] <= m->lo[j] + 1e-9 || u_out[j] >= m->hi[j] - 1e-9) diag->saturated |= 1 << j;
         }
     }
     return GD_MPC_OK;

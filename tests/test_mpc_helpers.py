@@ -1,0 +1,174 @@
+"""ctypes access to the MPC C module (fmu_sources/guidance/gd_mpc.c), compiled with the airframe and
+linear-algebra modules into a test-only shared library. No tests here: used by tests/test_mpc*.py and
+benchmarks/bench_mpc.py.
+
+Struct layouts are declared once below; `build_library` checks sizeof(GdMpc) against the C side so the
+Python mirror cannot silently drift.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import re
+import subprocess
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "fmu_sources"
+DATA = ROOT / "fourd_cosim" / "data" / "aircraft"
+AF_NX = 18
+NY, NU, NZ, P_MAX, M_MAX = 5, 3, 14, 80, 5
+NV = NU * M_MAX
+NB = NU + 1
+DP = ctypes.POINTER(ctypes.c_double)
+IP = ctypes.POINTER(ctypes.c_int)
+X_D, X_U, X_V, X_W, X_Q0, X_P, X_Q, X_R, X_DE, X_DA, X_DR, X_DT, X_THRUST = 2, 3, 4, 5, 6, 10, 11, 12, 13, 14, 15, 16, 17
+
+
+def param_names() -> list[str]:
+    """Field names of AfParams, in order, from the AF_PARAM_LIST X-macro in airframe.h."""
+    text = (SRC / "airframe" / "airframe.h").read_text()
+    block = text.split("#define AF_PARAM_LIST(X)", 1)[1].split("typedef struct", 1)[0]
+    return re.findall(r"X\((\w+)\)", block)
+
+
+def _struct(name: str, fields: list[str]) -> type[ctypes.Structure]:
+    return type(name, (ctypes.Structure,), {"_fields_": [(f, ctypes.c_double) for f in fields]})
+
+
+AfParams = _struct("AfParams", param_names())
+AfInputs = _struct("AfInputs", ["elevator_cmd", "aileron_cmd", "rudder_cmd", "throttle_cmd", "gust_u", "gust_v",
+                                "gust_w", "gust_p", "gust_q", "gust_r", "wind_north", "wind_east", "wind_down"])
+AfTrimSpec = _struct("AfTrimSpec", ["airspeed", "altitude", "heading", "flight_path_angle", "north", "east",
+                                    "wind_north", "wind_east", "wind_down"])
+
+
+class AfTrimResult(ctypes.Structure):
+    _fields_ = [("x", ctypes.c_double * AF_NX), ("u", AfInputs)] + [
+        (f, ctypes.c_double) for f in ("alpha", "beta", "theta", "phi", "psi", "elevator", "aileron", "rudder",
+                                       "throttle", "thrust", "CL")
+    ] + [("iterations", ctypes.c_int), ("residual", ctypes.c_double)]
+
+
+class GdMpcConfig(ctypes.Structure):
+    _fields_ = [("sample_time", ctypes.c_double), ("P", ctypes.c_int32), ("M", ctypes.c_int32),
+                ("gamma", ctypes.c_double * NY), ("lambda_", ctypes.c_double * NU), ("tau", ctypes.c_double * NY),
+                ("decoupled", ctypes.c_int32), ("constrained", ctypes.c_int32), ("qp_max_iter", ctypes.c_int32),
+                ("rate_scale", ctypes.c_double)]
+
+
+GdMpcTargets = _struct("GdMpcTargets", ["theta", "h", "h_rate", "phi", "psi", "throttle"])
+
+
+class GdMpcDiag(ctypes.Structure):
+    _fields_ = [("y", ctypes.c_double * NY), ("y_pred1", ctypes.c_double * NY), ("y_free_end", ctypes.c_double * NY),
+                ("du_unc", ctypes.c_double * NU), ("du", ctypes.c_double * NU), ("cost", ctypes.c_double),
+                ("qp_iterations", ctypes.c_int32), ("qp_active", ctypes.c_int32), ("qp_converged", ctypes.c_int32),
+                ("saturated", ctypes.c_int32)]
+
+
+class GdMpc(ctypes.Structure):
+    _fields_ = [("cfg", GdMpcConfig), ("lo", ctypes.c_double * NU), ("hi", ctypes.c_double * NU),
+                ("rate", ctypes.c_double * NU), ("u", ctypes.c_double * NU), ("du_last", ctypes.c_double * NV),
+                ("n_samples", ctypes.c_int64), ("n_failures", ctypes.c_int32), ("last_status", ctypes.c_int32),
+                ("initialized", ctypes.c_int32)]
+
+
+SOURCES = [SRC / "common" / "fmu_linalg.c", SRC / "common" / "fmu_vec.c", SRC / "airframe" / "airframe.c",
+           SRC / "guidance" / "gd_mpc.c"]
+
+
+def compile_cmd(out: Path, extra: list[str] | None = None) -> list[str]:
+    """gcc command for the test library (project warning flags, -Werror)."""
+    return ["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-DGD_MPC_TEST", "-shared",
+            "-fPIC", f"-I{SRC / 'common'}", f"-I{SRC / 'airframe'}", f"-I{SRC / 'guidance'}",
+            *[str(s) for s in SOURCES], *(extra or []), "-o", str(out), "-lm"]
+
+
+def build_library(out_dir: Path) -> ctypes.CDLL:
+    """Compile the MPC, airframe and linear-algebra modules into out_dir and load them."""
+    out = out_dir / "libgd_mpc_test.so"
+    subprocess.run(compile_cmd(out), check=True, capture_output=True, text=True)
+    lib = ctypes.CDLL(str(out))
+    P = ctypes.POINTER
+    lib.gd_mpc_test_sizeof.restype = ctypes.c_size_t
+    if lib.gd_mpc_test_sizeof() != ctypes.sizeof(GdMpc):
+        raise RuntimeError(f"GdMpc layout drifted: C {lib.gd_mpc_test_sizeof()} B, Python {ctypes.sizeof(GdMpc)} B")
+    lib.gd_mpc_config_default.argtypes = [P(GdMpcConfig)]
+    lib.gd_mpc_check_config.argtypes = [P(GdMpcConfig), ctypes.c_char_p, ctypes.c_size_t]
+    lib.gd_mpc_init.argtypes = [P(GdMpc), P(GdMpcConfig), P(AfParams), DP, DP, ctypes.c_char_p, ctypes.c_size_t]
+    lib.gd_mpc_step.argtypes = [P(GdMpc), P(AfParams), DP, DP, P(GdMpcTargets), DP, P(GdMpcDiag)]
+    lib.gd_mpc_status_str.restype = ctypes.c_char_p
+    lib.gd_mpc_test_model.argtypes = [P(GdMpc), P(AfParams), DP, DP, P(GdMpcTargets), DP, DP, DP, DP, DP, DP]
+    lib.gd_mpc_test_problem.argtypes = [P(GdMpc), P(AfParams), DP, DP, P(GdMpcTargets), DP, DP, DP, DP, DP, DP, DP,
+                                        DP, IP, DP, DP, IP]
+    lib.gd_mpc_test_qp.argtypes = [ctypes.c_int, DP, DP, ctypes.c_int, DP, DP, ctypes.c_int, DP, IP, IP]
+    lib.af_trim.argtypes = [P(AfParams), P(AfTrimSpec), P(AfTrimResult), ctypes.c_char_p, ctypes.c_size_t]
+    lib.af_step.argtypes = [P(AfParams), DP, P(AfInputs), ctypes.c_double]
+    lib.fv_quat_to_euler.argtypes = [DP, DP, DP, DP]
+    lib.fv_quat_from_euler.argtypes = [ctypes.c_double, ctypes.c_double, ctypes.c_double, DP]
+    return lib
+
+
+def ptr(a: np.ndarray):
+    """ctypes double pointer to a C-contiguous float64 array."""
+    assert a.dtype == np.float64 and a.flags["C_CONTIGUOUS"]
+    return a.ctypes.data_as(DP)
+
+
+def load_params(name: str = "b747_cruise_low") -> AfParams:
+    """The aircraft data set fourd_cosim/data/aircraft/<name>.toml as AfParams (every field required)."""
+    data = tomllib.loads((DATA / f"{name}.toml").read_text())
+    p = AfParams()
+    for f in param_names():
+        setattr(p, f, float(data[f]))
+    return p
+
+
+def trim(lib: ctypes.CDLL, p: AfParams, airspeed: float = 200.0, altitude: float = 5000.0, heading: float = 0.0,
+         gamma: float = 0.0) -> AfTrimResult:
+    """Steady straight flight of the airframe model (raises with the C reason if there is none)."""
+    spec = AfTrimSpec(airspeed=airspeed, altitude=altitude, heading=heading, flight_path_angle=gamma)
+    res = AfTrimResult()
+    msg = ctypes.create_string_buffer(256)
+    rc = lib.af_trim(ctypes.byref(p), ctypes.byref(spec), ctypes.byref(res), msg, 256)
+    if rc != 0:
+        raise RuntimeError(msg.value.decode())
+    return res
+
+
+def config(lib: ctypes.CDLL, **overrides) -> GdMpcConfig:
+    """The C defaults with field overrides (arrays as sequences; 'lambda_' for lambda)."""
+    c = GdMpcConfig()
+    lib.gd_mpc_config_default(ctypes.byref(c))
+    for k, v in overrides.items():
+        if isinstance(v, (list, tuple, np.ndarray)):
+            arr = getattr(c, k)
+            for i, x in enumerate(v):
+                arr[i] = x
+        else:
+            setattr(c, k, v)
+    return c
+
+
+def init(lib: ctypes.CDLL, cfg: GdMpcConfig, p: AfParams, tr: AfTrimResult) -> GdMpc:
+    """gd_mpc_init at a trim point (raises with the C reason on failure)."""
+    m = GdMpc()
+    x = np.ascontiguousarray(tr.x[:], dtype=float)
+    u = np.array([tr.elevator, tr.aileron, tr.rudder])
+    msg = ctypes.create_string_buffer(256)
+    rc = lib.gd_mpc_init(ctypes.byref(m), ctypes.byref(cfg), ctypes.byref(p), ptr(x), ptr(u), msg, 256)
+    if rc != 0:
+        raise RuntimeError(msg.value.decode())
+    return m
+
+
+def euler(lib: ctypes.CDLL, x: np.ndarray) -> tuple[float, float, float]:
+    """(phi, theta, psi) of an airframe state."""
+    q = np.ascontiguousarray(x[X_Q0:X_Q0 + 4], dtype=float)
+    out = [ctypes.c_double() for _ in range(3)]
+    lib.fv_quat_to_euler(ptr(q), *[ctypes.byref(o) for o in out])
+    return out[0].value, out[1].value, out[2].value
