@@ -85,12 +85,13 @@ static void ac_seed(FmuInstance *c) {
 }
 
 /* ---- outputs ------------------------------------------------------------------------------------- */
+/* True values of the measured channels; returns 0 when the state is unusable. */
 static int ac_true_outputs(FmuInstance *c, double y[AC_NMEAS]) {
     AfInputs u;
     AfOutputs o;
     double xdot[AF_NX];
     ac_inputs(c, &u);
-    int rc = af_derivatives(&S(par), S(x), &u, xdot, &o);
+    if (af_derivatives(&S(par), S(x), &u, xdot, &o) != 0) return 0;
     y[AC_M_N] = S(x[AF_X_N]);
     y[AC_M_E] = S(x[AF_X_E]);
     y[AC_M_D] = S(x[AF_X_D]);
@@ -118,7 +119,7 @@ static int ac_true_outputs(FmuInstance *c, double y[AC_NMEAS]) {
     M(rudder) = S(x[AF_X_DR]);
     M(throttle) = S(x[AF_X_DT]);
     M(thrust) = S(x[AF_X_THRUST]);
-    return rc == 0 ? (int)(o.airspeed > 0.0) : 0;
+    return 1;
 }
 
 static int ac_is_angle(int i) { return i == AC_M_PHI || i == AC_M_PSI; }
