@@ -83,7 +83,8 @@ int fla_pinv(int r, int c, const double *A, double rtol, double *Apinv, int *ran
 int fla_expm(int n, const double *A, double *E);
 
 /* Exact zero-order-hold discretisation of x' = A x + B u over a step h: x[k+1] = Ad x[k] + Bd u[k]
- * with u held constant over the step. A n x n, B n x m, Ad n x n, Bd n x m; needs n + m <= FLA_MAX. */
+ * with u held constant over the step. A n x n, B n x m, Ad n x n, Bd n x m; needs n + m <= FLA_MAX.
+ * Stack: fla_expm's work arrays plus 2 * FLA_MAX^2 doubles (88 KiB in all for FLA_MAX = 32). */
 int fla_c2d_zoh(int n, int m, const double *A, const double *B, double h, double *Ad, double *Bd);
 
 #endif
