@@ -3,6 +3,9 @@
     python benchmarks/bench_rerun.py                 # synthetic loop (the rows of a coordinated turn)
     python benchmarks/bench_rerun.py --master        # the default scenario on the co-simulation master
 
+Ratios are against the same loop without the logger: for --master that is the run as ``fourd-cosim fly``
+does it (ResultsWriter attached); the bare master is printed too.
+
 Not a test: prints a table for docs/rerun.md. Each variant runs ``--repeat`` times; the best is kept.
 """
 
@@ -72,31 +75,41 @@ def synthetic(rows: int, block_rows: int, repeat: int, step_work_us: float) -> l
     return out
 
 
-def master_run(repeat: int, block_rows: int) -> list[tuple[str, float, int]]:
-    """The default scenario on the real master, without and with the logger (needs the built FMUs)."""
+def master_run(repeat: int, block_rows: int, decimation: int) -> list[tuple[str, float, int]]:
+    """The default scenario on the real master: bare, as ``fly`` runs it (ResultsWriter), and with Rerun.
+
+    Variants are interleaved in each repeat, so a busy machine slows them alike; the best of each is kept.
+    """
     from fourd_cosim import build, master, scenario, system
+    from fourd_cosim.results import ResultsWriter
 
     scen = scenario.default_scenario()
     sys_ = system.system_from_scenario(scen, build.build_all())
 
-    def once(obs) -> float:
-        t0 = time.perf_counter()
-        res = master.run(sys_, obs, scenario=scen, handle_signals=False)
+    def once(make) -> float:
+        with tempfile.TemporaryDirectory() as tmp:
+            obs = make(Path(tmp))
+            t0 = time.perf_counter()
+            res = master.run(sys_, obs, scenario=scen, handle_signals=False)
+            sec = time.perf_counter() - t0
+            size = sum(f.stat().st_size for f in Path(tmp).glob("*.rrd"))
         if res.status != "finished":
             raise SystemExit(f"run did not finish: {res.status} {res.error}")
-        return time.perf_counter() - t0
+        return sec, size
 
-    out = []
-    with tempfile.TemporaryDirectory() as tmp:
-        base = min(once([NullObserver()]) for _ in range(repeat))
-        out.append(("master, no recording", base, 0))
-        best = 1e99
-        for k in range(repeat):
-            path = Path(tmp) / f"m{k}.rrd"
-            best = min(best, once([NullObserver(), RerunLogger(str(path), block_rows=block_rows)]))
-            size = path.stat().st_size
-        out.append((f"master + RerunLogger (block {block_rows})", best, size))
-    return out
+    variants = [
+        ("master, no observer", lambda d: []),
+        ("master + ResultsWriter (= fly)", lambda d: [ResultsWriter(d)]),
+        (f"fly + RerunLogger (block {block_rows}, dec {decimation})",
+         lambda d: [ResultsWriter(d), RerunLogger(str(d / "f.rrd"), block_rows=block_rows, decimation=decimation)]),
+    ]
+    best = {name: (1e99, 0) for name, _ in variants}
+    for _ in range(repeat):
+        for name, make in variants:
+            sec, size = once(make)
+            if sec < best[name][0]:
+                best[name] = (sec, size)
+    return [(name, *best[name]) for name, _ in variants]
 
 
 def main() -> None:
@@ -106,15 +119,19 @@ def main() -> None:
     ap.add_argument("--step-work-us", type=float, default=20.0,
                     help="synthetic busy work per step, µs (20 µs = 1000x real time at h = 0.02 s)")
     ap.add_argument("--block-rows", type=int, default=4096)
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--decimation", type=int, default=1, help="RerunLogger decimation (--master only)")
+    ap.add_argument("--repeat", type=int, default=5)
     a = ap.parse_args()
-    res = master_run(a.repeat, a.block_rows) if a.master else synthetic(a.rows, a.block_rows, a.repeat, a.step_work_us)
-    base = res[0][1]
+    res = (master_run(a.repeat, a.block_rows, a.decimation) if a.master
+           else synthetic(a.rows, a.block_rows, a.repeat, a.step_work_us))
+    base = res[-2][1]   # the same loop without the logger
     print(f"cpus={os.cpu_count()}  " + ("master default scenario" if a.master else
           f"synthetic rows={a.rows} step_work={a.step_work_us} µs"))
-    print(f"{'variant':44s} {'best s':>8s} {'ratio':>7s} {'overhead':>9s} {'file MB':>8s}")
+    print(f"{'variant':48s} {'best s':>8s} {'ratio':>7s} {'overhead':>9s} {'file MB':>8s}")
     for name, sec, size in res:
-        print(f"{name:44s} {sec:8.3f} {sec / base:7.3f} {100 * (sec / base - 1):8.1f}% {size / 1e6:8.2f}")
+        print(f"{name:48s} {sec:8.3f} {sec / base:7.3f} {100 * (sec / base - 1):8.1f}% {size / 1e6:8.2f}")
+    if a.master:
+        print(f"recording cost as a share of the bare master run: {100 * (res[2][1] - res[1][1]) / res[0][1]:.1f}%")
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """Render a .rrd recording in a headless Rerun viewer and save a PNG (the screenshot in docs/rerun.md).
 
-    fourd-cosim fly --rerun flight.rrd --out run/           # a real flight (or --synthetic below)
-    WGPU_BACKEND=vulkan python docs/scripts/rerun_screenshot.py flight.rrd docs/img/rerun_flight.png --time 200
+    fourd-cosim fly -q --out run --rerun run/flight.rrd       # a real flight (or --synthetic below)
+    python docs/scripts/rerun_screenshot.py run/flight.rrd docs/img/rerun_flight.png --time 250 --quantize
 
 Needs a Vulkan driver; without a GPU, Mesa's lavapipe: ``apt-get install mesa-vulkan-drivers libvulkan1``.
 The viewer is the rerun-sdk wheel's own binary (same version as the file), bound to 127.0.0.1 only,
@@ -82,10 +82,16 @@ def main() -> None:
     ap.add_argument("--time", type=float, default=None, help="sim_time of the cursor, s (default: the end)")
     ap.add_argument("--size", default="1920x1080")
     ap.add_argument("--synthetic", action="store_true", help="write the tests' coordinated-turn flight to RRD first")
+    ap.add_argument("--quantize", action="store_true", help="256-colour PNG (about 1/4 of the size, for docs/)")
     a = ap.parse_args()
     if a.synthetic:
         synthetic_flight(a.rrd)
     screenshot(a.rrd, a.png, a.time, a.size)
+    if a.quantize:
+        from PIL import Image
+
+        img = Image.open(a.png).convert("RGB")
+        img.quantize(colors=256, method=Image.Quantize.MEDIANCUT).save(a.png, optimize=True)
     print(f"wrote {a.png}")
 
 
