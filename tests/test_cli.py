@@ -95,7 +95,8 @@ def test_fly_writes_readable_results_and_prints_a_summary_without_importing_mavl
     assert summary["completed"] is True and summary["reason"] == "finished"
 
 
-def test_sigint_during_fly_exits_130_and_leaves_readable_results(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_sigint_or_sigterm_during_fly_exits_130_and_leaves_readable_results(tmp_path, sig):
     out = tmp_path / "run"
     p = cli("fly", "--realtime", "20", "--out", str(out), cwd=tmp_path)
     try:
@@ -104,7 +105,7 @@ def test_sigint_during_fly_exits_130_and_leaves_readable_results(tmp_path):
             assert p.poll() is None and time.monotonic() < deadline, p.stderr.read() if p.poll() else "timeout"
             time.sleep(0.1)
         time.sleep(1.5)  # ~30 s of simulated time at 20x
-        p.send_signal(signal.SIGINT)
+        p.send_signal(sig)
         stdout, stderr = p.communicate(timeout=60)
     finally:
         if p.poll() is None:
@@ -131,6 +132,12 @@ def test_export_writes_an_ssp_and_the_fmus_that_read_back_into_the_same_system(t
         system = read_ssp(path)
         assert sorted(c.name for c in system.components) == ["aircraft", "guidance", "turbulence"]
         assert system.stop_time == 60.0 and system.step_size == 0.02 and len(system.connections) > 30
+    # the .ssp zip itself runs in another engine (libcosim, in a subprocess) and the aircraft moves
+    sys.path.insert(0, str(REPO / "tests"))
+    from test_libcosim import run_libcosim
+
+    values = run_libcosim(ssp, 100, 0.02, tmp_path)
+    assert values["aircraft.north"][-1] > 300.0  # 2 s at about 200 m/s
 
 
 def test_validate_exit_code_follows_fmpy_validate(capsys):
@@ -185,3 +192,67 @@ def test_compare_writes_the_table_and_fig5_plots_and_says_clearly_when_mpc_is_mi
         assert "fourd-cosim: error: the guidance FMU does not support MPC yet:" in err
         assert "controller = 'MPC'" in err  # the FMU's own reason is quoted
     assert mpc_declared  # the guidance documents the MPC option (the run decides whether it works)
+
+
+def test_rerun_option_records_the_flight_into_an_rrd_file(tmp_path, capsys):
+    rrd = tmp_path / "flight.rrd"
+    assert main(["fly", "--stop-time", "10", "--out", str(tmp_path / "run"), "--rerun", str(rrd), "-q"]) == 0
+    assert rrd.is_file() and rrd.stat().st_size > 10_000
+
+
+def test_bad_rerun_and_mavlink_targets_are_user_errors(tmp_path, capsys):
+    assert main(["fly", "--rerun", "flight.txt", "--out", str(tmp_path / "a"), "-q"]) == 2
+    assert "rerun target" in one_error_line(capsys.readouterr().err)
+    assert main(["fly", "--mavlink", "tcp:1.2.3.4", "--out", str(tmp_path / "b"), "-q"]) == 2
+    assert "mavlink url" in one_error_line(capsys.readouterr().err)
+
+
+def test_mavlink_option_streams_mavlink2_to_a_ground_station_port(tmp_path, capsys):
+    import socket
+
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gcs.bind(("127.0.0.1", 0))
+    gcs.settimeout(0.2)
+    port = gcs.getsockname()[1]
+    got: list[bytes] = []
+    import threading
+
+    stop = threading.Event()
+
+    def listen():
+        while not stop.is_set():
+            try:
+                got.append(gcs.recv(4096))
+            except OSError:
+                pass
+
+    th = threading.Thread(target=listen, daemon=True)
+    th.start()
+    try:
+        code = main(["fly", "--stop-time", "4", "--realtime", "4", "--out", str(tmp_path / "run"),
+                     "--mavlink", f"udpout:127.0.0.1:{port}", "-q"])
+    finally:
+        stop.set()
+        th.join()
+        gcs.close()
+    assert code == 0
+    assert got and all(pkt[0] == 0xFD for pkt in got)  # MAVLink 2 frames
+    msg_ids = {int.from_bytes(p[7:10], "little") for p in got if len(p) >= 10}
+    assert 0 in msg_ids  # HEARTBEAT
+
+
+def test_progress_bar_reaches_the_whole_run(tmp_path):
+    import io
+
+    from fourd_cosim.observer import RunInfo
+    from fourd_cosim.progress import ProgressBar
+
+    buf = io.StringIO()
+    bar = ProgressBar(updates=10, file=buf, disable=False)  # None = off when not a terminal
+    bar.start(RunInfo(columns=("a",), step_size=0.5, start_time=0.0, stop_time=100.0))
+    assert bar.decimation == 20
+    for k in range(0, 201, bar.decimation):
+        bar.step(k * 0.5, np.zeros(1))
+    bar.stop("finished")
+    text = buf.getvalue()
+    assert "100%" in text and "100.0/100.0 s" in text
