@@ -9,6 +9,7 @@ Python mirror cannot silently drift.
 from __future__ import annotations
 
 import ctypes
+import math
 import re
 import subprocess
 import tomllib
@@ -60,7 +61,7 @@ class GdMpcConfig(ctypes.Structure):
                 ("rate_scale", ctypes.c_double)]
 
 
-GdMpcTargets = _struct("GdMpcTargets", ["theta", "h", "h_rate", "phi", "psi", "throttle"])
+GdMpcTargets = _struct("GdMpcTargets", ["theta", "h", "h_rate", "phi", "psi", "psi_rate", "throttle"])
 
 
 class GdMpcDiag(ctypes.Structure):
@@ -172,3 +173,53 @@ def euler(lib: ctypes.CDLL, x: np.ndarray) -> tuple[float, float, float]:
     out = [ctypes.c_double() for _ in range(3)]
     lib.fv_quat_to_euler(ptr(q), *[ctypes.byref(o) for o in out])
     return out[0].value, out[1].value, out[2].value
+
+
+def simulate(lib, p: AfParams, cfg: GdMpcConfig, target, t_end: float, dt: float = 0.01, p_model: AfParams | None = None,
+             gust_sigma: float = 0.0, gust_length: float = 533.0, seed: int = 1) -> dict[str, np.ndarray]:
+    """Closed loop: the airframe model (RK4, step dt) as plant, gd_mpc_step every cfg.sample_time.
+
+    target(t, tr) -> dict of GdMpcTargets fields. Optional internal-model mismatch (p_model) and
+    first-order Gauss-Markov body gusts u, v, w of standard deviation gust_sigma (m/s, correlation length
+    gust_length m; a simple stand-in for the Dryden FMU). Trim: 200 m/s, 5000 m, level, heading 0.
+    Returns time series t, theta, h, phi, psi, beta, de, da, dr, qp_iterations, qp_converged and the
+    trim result under 'trim'.
+    """
+    tr = trim(lib, p, 200.0, 5000.0, 0.0)
+    pm = p_model if p_model is not None else p
+    m = init(lib, cfg, pm, tr)
+    x = np.ascontiguousarray(tr.x[:], dtype=float)
+    u = np.array([tr.elevator, tr.aileron, tr.rudder])
+    uin = AfInputs(elevator_cmd=u[0], aileron_cmd=u[1], rudder_cmd=u[2], throttle_cmd=tr.throttle)
+    T = cfg.sample_time
+    nsub = int(round(T / dt))
+    rng = np.random.default_rng(seed)
+    gust = np.zeros(3)
+    a = math.exp(-200.0 * dt / gust_length)
+    diag = GdMpcDiag()
+    out = np.zeros(3)
+    rows = []
+    for k in range(int(round(t_end / T))):
+        spec = {"throttle": tr.throttle, **target(k * T, tr)}
+        yd = GdMpcTargets(**spec)
+        rc = lib.gd_mpc_step(ctypes.byref(m), ctypes.byref(pm), ptr(x), ptr(u), ctypes.byref(yd), ptr(out),
+                             ctypes.byref(diag))
+        if rc != 0:
+            raise RuntimeError(f"gd_mpc_step at t = {k * T:.2f} s: {lib.gd_mpc_status_str(rc).decode()}")
+        u = out.copy()
+        uin.elevator_cmd, uin.aileron_cmd, uin.rudder_cmd = u
+        uin.throttle_cmd = yd.throttle
+        for _ in range(nsub):
+            if gust_sigma > 0.0:
+                gust = a * gust + math.sqrt(1.0 - a * a) * gust_sigma * rng.normal(size=3)
+                uin.gust_u, uin.gust_v, uin.gust_w = gust
+            if lib.af_step(ctypes.byref(p), ptr(x), ctypes.byref(uin), dt) != 0:
+                raise RuntimeError(f"plant failed at t = {k * T:.2f} s")
+        phi, theta, psi = euler(lib, x)
+        beta = math.asin(x[X_V] / np.linalg.norm(x[X_U:X_W + 1]))
+        rows.append(((k + 1) * T, theta, -x[X_D], phi, psi, beta, *u, diag.qp_iterations, diag.qp_converged))
+    arr = np.array(rows)
+    keys = ["t", "theta", "h", "phi", "psi", "beta", "de", "da", "dr", "qp_iterations", "qp_converged"]
+    res = {k: arr[:, i] for i, k in enumerate(keys)}
+    res["trim"] = tr
+    return res

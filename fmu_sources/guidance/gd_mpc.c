@@ -397,7 +397,8 @@ static int gd_mpc_build(const GdMpc *m, const AfParams *p, const double x[AF_NX]
 
     /* Eqs. (53)-(54): Ytr(k) = Y(k); Ytr(k+p) = Yd(k+p) - E^p (Yd(k) - Y(k)), E = diag(exp(-T/tau)):
      * the closed form of Ytr(k+1) = E Ytr(k) + (I - E) Yd for a constant Yd, written on the error so a
-     * moving altitude reference (h_rate) is followed without lag. Deviation coordinates: Y(k) = 0. */
+     * moving altitude or heading reference (h_rate, psi_rate) is followed without lag. Deviation
+     * coordinates: Y(k) = 0. */
     yd_dev[GD_MPC_Y_THETA] = yd->theta - pb->y0[GD_MPC_Y_THETA];
     yd_dev[GD_MPC_Y_H] = yd->h - pb->y0[GD_MPC_Y_H];
     yd_dev[GD_MPC_Y_PHI] = yd->phi - pb->y0[GD_MPC_Y_PHI];
@@ -410,7 +411,8 @@ static int gd_mpc_build(const GdMpc *m, const AfParams *p, const double x[AF_NX]
     }
     for (q = 0; q < P; q++) {
         for (o = 0; o < GD_MPC_NY; o++) {
-            double ydp = yd_dev[o] + (o == GD_MPC_Y_H ? yd->h_rate * T * (q + 1) : 0.0);
+            double ydp = yd_dev[o] + (o == GD_MPC_Y_H ? yd->h_rate * T * (q + 1) : 0.0) +
+                         (o == GD_MPC_Y_PSI ? yd->psi_rate * T * (q + 1) : 0.0);
             edec[o] *= decay[o];
             pb->ytr[q * GD_MPC_NY + o] = ydp - edec[o] * e0[o];
             pb->qw[q * GD_MPC_NY + o] = c->gamma[o] * c->gamma[o];
@@ -544,7 +546,7 @@ int gd_mpc_step(GdMpc *m, const AfParams *p, const double x[AF_NX], const double
     if (diag) memset(diag, 0, sizeof(*diag));
     if (!m->initialized) rc = GD_MPC_E_CONFIG;
     else if (!fla_all_finite(AF_NX, 1, x) || !fla_all_finite(GD_MPC_NU, 1, u_prev) || !isfinite(yd->theta) ||
-             !isfinite(yd->h) || !isfinite(yd->h_rate) || !isfinite(yd->phi) || !isfinite(yd->psi) ||
+             !isfinite(yd->h) || !isfinite(yd->h_rate) || !isfinite(yd->phi) || !isfinite(yd->psi) || !isfinite(yd->psi_rate) ||
              !isfinite(yd->throttle))
         rc = GD_MPC_E_INPUT;
     else if ((rc = gd_mpc_build(m, p, x, u_prev, yd, &pb)) == GD_MPC_OK)

@@ -74,6 +74,7 @@ typedef struct {
     double h_rate;   /* desired climb rate, m/s: h_d(k+p) = h + h_rate p T over the horizon */
     double phi;      /* desired roll attitude Phi_bar, rad */
     double psi;      /* desired heading Psi_bar, rad (errors wrapped to (-pi, pi]) */
+    double psi_rate; /* desired turn rate, rad/s: psi_d(k+p) = psi + psi_rate p T over the horizon */
     double throttle; /* IKP throttle command 0..1 (engine-lag prediction); < 0: hold the actual one */
 } GdMpcTargets;
 

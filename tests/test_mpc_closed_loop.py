@@ -1,0 +1,139 @@
+"""Closed-loop behaviour of the MPC fast loop with the nonlinear airframe model as plant (ctypes).
+
+B747 Airplane J (the default data set), trimmed at 200 m/s, 5000 m. Attitude and altitude steps, a
+climbing coordinated turn with body gusts, and a 20 % internal-model mismatch. The bounds are the
+ones stated in docs/mpc.md; the measured values are printed there too.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+
+import numpy as np
+import pytest
+
+import test_mpc_helpers as h
+
+D = math.radians
+
+
+@pytest.fixture(scope="module")
+def lib(tmp_path_factory):
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc not available")
+    return h.build_library(tmp_path_factory.mktemp("mpc_cl"))
+
+
+@pytest.fixture(scope="module")
+def params():
+    return h.load_params()
+
+
+def level(tr, **kw):
+    base = dict(theta=tr.theta, h=5000.0, h_rate=0.0, phi=0.0, psi=0.0, psi_rate=0.0)
+    base.update(kw)
+    return base
+
+
+def step_metrics(t, y, y0, y1, t_settle):
+    """Overshoot as a fraction of the step and the worst error after t_settle."""
+    sgn = 1.0 if y1 >= y0 else -1.0
+    overshoot = max(0.0, sgn * (y.max() if sgn > 0 else y.min()) - sgn * y1) / abs(y1 - y0)
+    late = np.abs(y[t >= t_settle] - y1).max()
+    return overshoot, late
+
+
+def test_pitch_step_converges_without_overshoot_beyond_10_percent(lib, params):
+    cfg = h.config(lib, gamma=[2.0, 0.0, 4.0, 8.0, 8.0])  # theta alone (no altitude weight)
+    r = h.simulate(lib, params, cfg, lambda t, tr: level(tr, theta=tr.theta + D(2.0)), 20.0)
+    th0 = r["trim"].theta
+    over, late = step_metrics(r["t"], r["theta"], th0, th0 + D(2.0), 8.0)
+    assert over <= 0.10
+    assert late <= D(0.1)
+    i90 = np.argmax(r["theta"] - th0 >= 0.9 * D(2.0))
+    assert 0.3 <= r["t"][i90] <= 3.0  # rise time to 90 %
+    assert np.abs(r["phi"]).max() < D(0.05) and np.abs(r["psi"]).max() < D(0.05)
+
+
+def test_roll_step_converges_without_overshoot_beyond_5_percent(lib, params):
+    cfg = h.config(lib, gamma=[2.0, 0.2, 4.0, 0.0, 8.0])  # phi alone (no heading weight)
+    r = h.simulate(lib, params, cfg, lambda t, tr: level(tr, phi=D(20.0)), 20.0)
+    over, late = step_metrics(r["t"], r["phi"], 0.0, D(20.0), 10.0)
+    assert over <= 0.05
+    assert late <= D(0.5)
+    assert np.abs(r["beta"]).max() < D(2.0)  # the sideslip weight keeps beta small (adverse yaw ~1.5 deg)
+    assert np.abs(r["da"]).max() <= params.aileron_max + 1e-12
+
+
+def test_heading_step_converges_through_bank_without_overshoot_beyond_5_percent(lib, params):
+    cfg = h.config(lib, gamma=[2.0, 0.2, 0.5, 8.0, 8.0])  # low roll weight: the MPC may bank to turn
+    r = h.simulate(lib, params, cfg, lambda t, tr: level(tr, psi=D(10.0)), 30.0)
+    over, late = step_metrics(r["t"], r["psi"], 0.0, D(10.0), 15.0)
+    assert over <= 0.05
+    assert late <= D(0.2)
+    assert np.abs(r["phi"]).max() > D(5.0)  # it turned by banking, not by skidding
+    assert np.abs(r["beta"]).max() < D(4.0)
+    assert abs(r["phi"][-1]) < D(1.0)
+
+
+def test_altitude_step_converges_without_overshoot_with_limits_honoured(lib, params):
+    cfg = h.config(lib)
+    r = h.simulate(lib, params, cfg, lambda t, tr: level(tr, h=5050.0), 30.0)
+    over, late = step_metrics(r["t"], r["h"], 5000.0, 5050.0, 20.0)
+    assert over <= 0.05
+    assert late <= 2.0
+    de = r["de"]
+    rate = np.abs(np.diff(np.concatenate([[r["trim"].elevator], de]))) / cfg.sample_time
+    assert rate.max() <= params.elevator_rate * cfg.rate_scale + 1e-9
+    assert np.all(r["qp_converged"] == 1)
+
+
+def climbing_turn(omega=D(0.4), climb=2.5, V=200.0):
+    """A climbing coordinated turn starting at t = 10 s, as the IKP would command it (Theta_bar = trim
+    theta + gamma, Phi_bar = atan(V omega / g), Psi_bar and h ramps with their rates)."""
+    gam = math.asin(climb / V)
+    phi_t = math.atan(V * omega / 9.80665)
+
+    def target(t, tr):
+        on = 1.0 if t >= 10.0 else 0.0
+        dt = max(0.0, t - 10.0)
+        return dict(theta=tr.theta + on * gam, h=5000.0 + climb * dt, h_rate=on * climb, phi=on * phi_t,
+                    psi=omega * dt, psi_rate=on * omega, throttle=tr.throttle + on * 0.08)
+
+    return target
+
+
+def tracking_errors(r, target):
+    """Max |error| of theta, h, phi, psi from 20 s on (10 s after the manoeuvre starts)."""
+    tr = r["trim"]
+    ref = [target(t, tr) for t in r["t"]]
+    sel = r["t"] >= 20.0
+    e = {k: np.abs(r[k] - np.array([d[k] for d in ref]))[sel].max() for k in ("theta", "h", "phi", "psi")}
+    return e
+
+
+def test_climbing_turn_in_gusts_tracks_better_than_the_papers_mpc(lib, params):
+    """Paper Fig. 5 (MPC): altitude within ~20 m, pitch 4 deg, roll 2 deg, heading 1 deg. Here with body
+    gusts of 2 m/s rms (not the Dryden FMU: the full comparison runs in the co-simulation)."""
+    target = climbing_turn()
+    r = h.simulate(lib, params, h.config(lib), target, 100.0, dt=0.02, gust_sigma=2.0)
+    e = tracking_errors(r, target)
+    assert e["h"] < 10.0
+    assert e["theta"] < D(4.0)
+    assert e["phi"] < D(2.0)
+    assert e["psi"] < D(1.0)
+    assert np.all(r["qp_converged"] == 1)
+
+
+@pytest.mark.parametrize("scale", [0.8, 1.2])
+def test_twenty_percent_model_mismatch_stays_stable_and_close(lib, params, scale):
+    pm = h.load_params()
+    for f in ("Cm_de", "Cl_da", "Cn_dr", "Cl_dr", "Cn_da", "CL_de"):
+        setattr(pm, f, getattr(pm, f) * scale)
+    for f in ("Cm_alpha", "Cm_q", "Cl_p", "Cn_r", "Cn_beta", "Cl_beta", "CL_alpha"):
+        setattr(pm, f, getattr(pm, f) * (2.0 - scale))
+    target = climbing_turn()
+    r = h.simulate(lib, params, h.config(lib), target, 80.0, dt=0.02, p_model=pm)
+    e = tracking_errors(r, target)
+    assert e["h"] < 5.0 and e["theta"] < D(1.0) and e["phi"] < D(1.0) and e["psi"] < D(1.0)
