@@ -62,7 +62,9 @@ DEFAULT_ORDER = ("guidance", "turbulence", "aircraft")
 EXIT_CODES = {"finished": 0, "error": 1, "interrupted": 130}
 _STATUS_NAMES = ("ok", "warning", "discard", "error", "fatal", "pending")
 _LEVELS = {0: "info", 1: "warning", 2: "warning", 3: "error", 4: "error", 5: "info"}
-_GS_INIT_PASSES = 4  # Gauss-Seidel passes in initialisation: plant trim -> turbulence -> guidance spline
+# Gauss-Seidel set/get passes in initialisation mode: enough for the chain aircraft trim -> turbulence
+# (airspeed, altitude) -> guidance (initial state, spline) -> aircraft (initial commands) to settle.
+_GS_INIT_PASSES = 4
 
 
 @dataclass
@@ -579,19 +581,17 @@ class Master:
 
     # -- stepping ----------------------------------------------------------------------------------
 
-    def schedule(self, first: int, count: int) -> list[list[tuple]]:
-        """Per base step k in [first, first+count): the (instance, set, step, get) actions, in order."""
-        insts = [self.instances[n] for n in self.order]
-        phases = []
-        for k in range(first, first + count):
-            acts = []
-            for inst in insts:
-                m = inst.step_multiple
-                stepping = k % m == 0 and k + m <= self.n_steps
-                finishing = (k + 1) % m == 0 and k + 1 - m >= 0
-                acts.append((inst, stepping, finishing, m * self.h))
-            phases.append(acts)
-        return phases
+    def _actions(self, k: int) -> list[tuple]:
+        """(instance, steps now, publishes now, its step size) at base step k, in coupling order.
+
+        A component steps at k % m == 0 (unless its macro step would pass the stop time) and publishes
+        its outputs at the end of that macro step, (k + 1) % m == 0."""
+        acts = []
+        for name in self.order:
+            inst = self.instances[name]
+            m = inst.step_multiple
+            acts.append((inst, k % m == 0 and k + m <= self.n_steps, (k + 1) % m == 0, m * self.h))
+        return acts
 
     def run_steps(self, k_end: int, stop_flag: list | None = None, after_step=None) -> int:
         """Advance from step self.k to k_end (exclusive). Returns the steps done; raises FmuError."""
@@ -600,8 +600,7 @@ class Master:
             return self._run_uniform(k_end, stop_flag, after_step)
         done = 0
         while self.k < k_end:
-            phase = self.schedule(self.k, 1)[0]
-            self._step_general(phase)
+            self._step_general(self._actions(self.k))
             self.k += 1
             self.time = self.t0 + self.k * self.h
             done += 1
@@ -780,7 +779,6 @@ class _Pacer:
         self.factor, self.t0 = factor, t0
         self.wall0 = _time.perf_counter()
         self.max_lag = 0.0
-        self.warned_at = 1.0  # warn once lag first exceeds 1 s, then at each doubling
 
     def __call__(self, sim_time: float) -> float:
         """Sleep until ``sim_time`` is due; returns the current lag (s, >= 0)."""
