@@ -140,28 +140,43 @@ def test_shipped_sources_recompile_into_an_equivalent_binary(fmu_of, tmp_path):
     assert np.allclose(a["y"], b["y"], rtol=1e-12, atol=0)
 
 
+_LIBCOSIM = """
+import json, sys
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+from libcosimpy.CosimObserver import CosimObserver
+from libcosimpy.CosimSlave import CosimLocalSlave
+from libcosimpy._internal import get_last_error_message
+log_output_level(CosimLogLevel.ERROR)
+fmu, vrs = sys.argv[1], json.loads(sys.argv[2])
+ex = CosimExecution.from_step_size(step_size=20_000_000)   # integer nanoseconds
+slave = CosimLocalSlave(fmu_path=fmu, instance_name="x")
+if not slave.ptr():
+    sys.exit("load failed: " + get_last_error_message())
+idx = ex.add_local_slave(local_slave=slave)
+obs = CosimObserver.create_last_value()
+ex.add_observer(observer=obs)
+if not ex.step(step_count=50):
+    sys.exit("step failed: " + get_last_error_message())
+print(json.dumps(obs.last_real_values(slave_index=idx, variable_references=vrs)))
+"""
+
+
 @pytest.mark.parametrize("model", MODELS)
 def test_fmu_loads_and_steps_in_libcosim(model, fmu_of):
-    """A second engine (libcosim, via libcosimpy; times are integer nanoseconds) runs every FMU."""
-    libcosim = pytest.importorskip("libcosimpy.CosimExecution", reason="libcosimpy is a test dependency")
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimObserver import CosimObserver
-    from libcosimpy.CosimSlave import CosimLocalSlave
+    """A second engine (libcosim, via libcosimpy; times are integer nanoseconds) runs every FMU and
+    agrees with FMPy. It runs in a child process: libcosim aborts its host on some FMU errors."""
+    pytest.importorskip("libcosimpy", reason="libcosimpy is a test dependency")
+    import json
 
-    log_output_level(CosimLogLevel.ERROR)
     fmu = fmu_of(model)
-    h_ns = 20_000_000
-    ex = libcosim.CosimExecution.from_step_size(step_size=h_ns)
-    slave = CosimLocalSlave(fmu_path=str(fmu), instance_name="x")
-    assert slave.ptr(), "libcosim could not load the FMU"
-    idx = ex.add_local_slave(local_slave=slave)
-    assert idx >= 0
-    obs = CosimObserver.create_last_value()
-    ex.add_observer(observer=obs)
-    assert ex.step(step_count=50)
     md = read_model_description(str(fmu))
     outs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
-    got = obs.last_real_values(slave_index=idx, variable_references=[v.valueReference for v in outs])
+    vrs = [v.valueReference for v in outs]
+    proc = subprocess.run([sys.executable, "-c", _LIBCOSIM, str(fmu), json.dumps(vrs)], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, f"libcosim failed ({proc.returncode}): {proc.stderr.strip()[-500:]}"
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
     # The same 50 steps through FMPy give the same outputs.
     d = drive(fmu)
     try:
@@ -170,7 +185,7 @@ def test_fmu_loads_and_steps_in_libcosim(model, fmu_of):
         d.slave.exitInitializationMode()
         for k in range(50):
             d.slave.doStep(k * 0.02, 0.02)
-        ref = d.slave.getReal([v.valueReference for v in outs])
+        ref = d.slave.getReal(vrs)
     finally:
         cleanup(d)
     assert np.allclose(got, ref, rtol=1e-9, atol=1e-12)
