@@ -550,3 +550,21 @@ def test_failure_in_initialisation_quotes_the_fmu_and_makes_no_illegal_calls(lag
     logged = " | ".join(m for *_, m in rec.logs)
     assert "illegal call sequence" not in logged.lower() and "fmi2Terminate called" not in logged
     assert rec.reason.startswith("error: st: ")
+
+
+def test_gauss_seidel_initialisation_passes_reach_a_fixed_point_on_the_real_system(monkeypatch):
+    """More passes change nothing (4 vs 8: identical first 10 s); none at all does."""
+    from fourd_cosim.build import build_all
+    from fourd_cosim.scenario import default_scenario, with_overrides
+    from fourd_cosim.system import system_from_scenario
+
+    system = system_from_scenario(with_overrides(default_scenario(), stop_time=10.0), build_all())
+    rows = {}
+    for passes in (0, 4, 8):
+        monkeypatch.setattr(master_mod, "_GS_INIT_PASSES", passes)
+        rec = Recorder()
+        res = run(system, [rec])
+        rows[passes] = np.array(rec.rows) if res.status == "finished" else None
+    np.testing.assert_array_equal(rows[4], rows[8])
+    # without propagation the guidance would start from an all-zero aircraft state: the test is sharp
+    assert rows[0] is None or not np.array_equal(rows[0], rows[4])
