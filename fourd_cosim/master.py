@@ -313,10 +313,15 @@ class _Control:
         elif not (var.causality == "parameter" and var.variability == "tunable"):
             raise ValueError(f"{instance}.{variable} is a {var.variability} {var.causality}: "
                              "only inputs and tunable parameters can be set during a run")
-        _check_range(instance, var, value)
+        _check_range(instance, var, _coerce(instance, var, value))
+        state = inst.state
         try:
-            inst.set_value(var, value, self.time)
+            inst.set_value(var, _coerce(instance, var, value), self.time)
         except FmuError as exc:
+            # Our FMI layer guarantees that a rejected set changes nothing, so the run goes on; should
+            # a foreign FMU really be broken, its next fmi2DoStep fails and ends the run.
+            if exc.status == 3:
+                inst.state = state
             raise ValueError(f"{instance}.{variable} = {value!r} refused: {exc.message}") from None
 
 
@@ -328,9 +333,11 @@ def _check_range(instance: str, var, value) -> None:
         x = float(value)
     except (TypeError, ValueError):
         raise ValueError(f"{instance}.{var.name}: expected a number, got {value!r}") from None
+    if not math.isfinite(x):
+        raise ValueError(f"{instance}.{var.name} = {value!r}: expected a finite number")
     lo = float(var.min) if var.min not in (None, "") else -math.inf
     hi = float(var.max) if var.max not in (None, "") else math.inf
-    if not (lo <= x <= hi) or math.isnan(x):
+    if not (lo <= x <= hi):
         raise ValueError(f"{instance}.{var.name} = {value!r} is outside its range [{lo:g}, {hi:g}]"
                          + (f" {var.unit}" if getattr(var, "unit", None) else ""))
 
