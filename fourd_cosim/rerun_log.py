@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import logging
 import math
+import shutil
+import socket
+import subprocess
 import time as _time
 import uuid
 from dataclasses import dataclass
@@ -335,6 +338,64 @@ def strips_column(points: np.ndarray, ends: np.ndarray) -> rr.ComponentColumn:
     return _unit_rows(d, strips)
 
 
+def grpc_host_port(url: str) -> tuple[str, int]:
+    """Host and port of a ``rerun+http://HOST:PORT/proxy`` URL."""
+    rest = url.split("://", 1)[-1].split("/", 1)[0]
+    host, _, port = rest.rpartition(":")
+    return host.strip("[]") or "127.0.0.1", int(port) if port.isdigit() else DEFAULT_PORT
+
+
+def port_open(host: str, port: int, timeout: float = 1.0) -> bool:
+    """True when something accepts TCP connections at host:port."""
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            return True
+    except OSError:
+        return False
+
+
+def viewer_executable() -> str:
+    """The rerun-sdk wheel's own viewer binary (same version as the SDK), else ``rerun`` on PATH."""
+    try:
+        import rerun_cli
+
+        exe = Path(rerun_cli.__file__).with_name("rerun")
+        if exe.is_file():
+            return str(exe)
+    except ImportError:
+        pass
+    found = shutil.which("rerun")
+    if not found:
+        raise RuntimeError("rerun target spawn: no Rerun viewer executable found (expected rerun-sdk's "
+                           "rerun_cli/rerun or `rerun` on PATH)")
+    return found
+
+
+def spawn_viewer(port: int = DEFAULT_PORT, memory_limit: str = "2GiB", wait_s: float = 15.0) -> str:
+    """Reuse a viewer already on 127.0.0.1:port, else start one there (loopback only, detached); its URL.
+
+    The viewer is started in its own session so it outlives the run; the user closes it.
+    """
+    url = f"rerun+http://127.0.0.1:{port}/proxy"
+    if port_open("127.0.0.1", port):
+        return url
+    proc = subprocess.Popen([viewer_executable(), "--port", str(port), "--bind", "127.0.0.1",
+                             "--memory-limit", memory_limit], start_new_session=True,
+                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = _time.monotonic() + wait_s
+    while _time.monotonic() < deadline:
+        if proc.poll() is not None:
+            err = proc.stderr.read().decode(errors="replace").strip().splitlines()[-1:] if proc.stderr else []
+            raise RuntimeError(f"rerun target spawn: the viewer exited at once (exit code {proc.returncode}"
+                               f"{': ' + err[0] if err else ''}); without a display use --rerun FILE.rrd "
+                               "and open the file with `rerun FILE.rrd` where there is one")
+        if port_open("127.0.0.1", port, timeout=0.2):
+            proc.stderr.close()
+            return url
+        _time.sleep(0.1)
+    raise RuntimeError(f"rerun target spawn: the viewer did not listen on 127.0.0.1:{port} within {wait_s:g} s")
+
+
 _BLUEPRINT: list[rrb.Blueprint] = []   # built once per process (it is a constant layout)
 
 
@@ -520,10 +581,15 @@ class RerunLogger:
             path = Path(where)
             path.parent.mkdir(parents=True, exist_ok=True)
             self.rec.save(path, default_blueprint=bp)
-        elif kind == "spawn":
-            self.rec.spawn(memory_limit="2GiB", default_blueprint=bp)
+            return
+        if kind == "spawn":
+            where = spawn_viewer()
         else:
-            self.rec.connect_grpc(where, default_blueprint=bp)
+            host, port = grpc_host_port(where)
+            if not port_open(host, port):
+                raise ConnectionError(f"rerun target connect: got {where!r}, expected a running Rerun viewer there "
+                                      "(start one with `rerun`, or use --rerun spawn or --rerun FILE.rrd)")
+        self.rec.connect_grpc(where, default_blueprint=bp)
 
     def _log_static(self, run: RunInfo) -> None:
         rec = self.rec
@@ -705,7 +771,7 @@ class RerunLogger:
         self.log(None, "master", lvl.lower(), f"run ended: {reason} ({self.rows_logged + self._n} rows recorded)")
         try:
             self.flush()
-            self.rec.flush(timeout_sec=30.0)
+            self.rec.flush(timeout_sec=60.0 if self.target.kind == "file" else 5.0)
         except Exception as exc:  # a wedged viewer must not hide the run's own outcome
             log.warning("rerun: flushing the recording failed: %s", exc)
         finally:

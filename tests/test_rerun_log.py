@@ -486,3 +486,70 @@ def test_real_flight_interrupted_by_sigint_leaves_a_complete_file(tmp_path):
     assert 20 < len(tt) == len(data)
     np.testing.assert_allclose(tt, data[:, 0], atol=1e-9)
     assert "run ended: interrupted" in text_events(path, "/events/master")[-1][1]
+
+
+def test_connect_without_a_viewer_fails_at_start_naming_the_target():
+    import socket as _s
+
+    with _s.socket() as sock:                      # a port nobody listens on
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    logger = RerunLogger(f"connect=127.0.0.1:{port}")
+    t0 = time.monotonic()
+    with pytest.raises(ConnectionError, match=rf"connect: got 'rerun\+http://127.0.0.1:{port}/proxy', expected a running"):
+        logger.start(RunInfo(columns=COLUMNS, step_size=0.02, start_time=0.0, stop_time=1.0))
+    assert time.monotonic() - t0 < 5
+
+
+def test_connect_streams_to_a_live_viewer_process(tmp_path):
+    """A real (headless) Rerun viewer on loopback receives the run; the viewer's own client sees it."""
+    import rerun_cli
+    import rerun.experimental as rx
+
+    from fourd_cosim.rerun_log import port_open
+
+    exe = Path(rerun_cli.__file__).with_name("rerun")
+    import socket as _s
+
+    with _s.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    viewer = subprocess.Popen([str(exe), "--headless", "--bind", "127.0.0.1", "--port", str(port)],
+                              start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              env=dict(os.environ, WGPU_BACKEND=os.environ.get("WGPU_BACKEND", "vulkan")))
+    try:
+        deadline = time.monotonic() + 30
+        while not port_open("127.0.0.1", port, 0.2):
+            if viewer.poll() is not None or time.monotonic() > deadline:
+                pytest.skip("headless Rerun viewer could not start here (no Vulkan driver?)")
+            time.sleep(0.2)
+        logger, t, _ = drive(f"connect=127.0.0.1:{port}", n=500)
+        client = rx.ViewerClient(f"rerun+http://127.0.0.1:{port}/proxy")
+        deadline = time.monotonic() + 20
+        while True:   # the viewer ingests asynchronously
+            schema = client.get_recording_schema()
+            paths = {e.entity_path for e in schema.entities}
+            end = {tl.name: tl.end for tl in schema.timelines}.get("sim_time")
+            if end == round(t[-1] * 1e9) or time.monotonic() > deadline:
+                break
+            time.sleep(0.5)
+        assert {"/plots/attitude", "/world/aircraft", "/events/master"} <= paths, paths
+        assert end == round(t[-1] * 1e9)
+        assert logger.recording_id in str(schema.store_id)
+    finally:
+        os.killpg(viewer.pid, signal.SIGKILL)
+        viewer.wait(timeout=10)
+
+
+@pytest.mark.skipif(bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")),
+                    reason="with a display, spawning opens a real viewer window")
+def test_spawn_without_a_display_fails_with_a_clear_error():
+    import socket as _s
+
+    from fourd_cosim.rerun_log import spawn_viewer
+
+    with _s.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    with pytest.raises(RuntimeError, match=r"spawn: the viewer exited at once .*use --rerun FILE.rrd"):
+        spawn_viewer(port=port)
