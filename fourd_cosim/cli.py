@@ -160,7 +160,7 @@ def _summary_rows(out_dir: Path) -> list[tuple[str, str]]:
 
 
 def _print_run(result, out_dir: Path) -> None:
-    rows = [("status", result.status + (f" ({result.error})" if result.error else "")),
+    rows = [("status", result.status + (" (see below)" if result.error else "")),
             ("simulated", f"{result.final_time - result.start_time:.3f} s in {result.steps} steps"),
             ("wall time", f"{result.wall_time:.3f} s" + (f" ({result.real_time_factor:.0f}x real time)"
                                                           if result.steps else ""))]
