@@ -241,6 +241,7 @@ def parse_variables(path: Path) -> list[Variable]:
 
 # SI base-unit exponents for the units our models use (FMI 2.0 section 2.2.2).
 _BASE_UNITS: dict[str, dict[str, int]] = {
+    "1": {},  # dimensionless (BaseUnit with all exponents zero)
     "m": {"m": 1}, "m/s": {"m": 1, "s": -1}, "m/s2": {"m": 1, "s": -2}, "s": {"s": 1}, "1/s": {"s": -1},
     "rad": {"rad": 1}, "rad/s": {"rad": 1, "s": -1}, "rad/s2": {"rad": 1, "s": -2}, "1/rad": {"rad": -1},
     "rad/m": {"rad": 1, "m": -1}, "1/m": {"m": -1}, "N": {"kg": 1, "m": 1, "s": -2}, "kg": {"kg": 1},

@@ -515,8 +515,10 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
         const FmuVarInfo *e = fmu_find(c, "fmi2SetReal", vr[i], FMU_T_REAL, &idx);
         if (!e || !fmu_may_set(c, "fmi2SetReal", e, idx)) return fmi2Error;
         if (!isfinite(value[i])) {
-            fmu_log_error(c, "fmi2SetReal: %s%s = %g is not a finite number.", e->name, e->n > 1 ? "[i]" : "",
-                          value[i]);
+            if (e->n > 1)
+                fmu_log_error(c, "fmi2SetReal: %s[%d] = %g is not a finite number.", e->name, idx + 1, value[i]);
+            else
+                fmu_log_error(c, "fmi2SetReal: %s = %g is not a finite number.", e->name, value[i]);
             return fmi2Error;
         }
         if (value[i] < e->min || value[i] > e->max) {

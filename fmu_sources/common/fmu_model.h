@@ -149,7 +149,9 @@ fmi2Status model_initialize(FmuInstance *c);
 fmi2Status model_do_step(FmuInstance *c, double t, double h);
 
 /* A tunable parameter was set in StepComplete (called at the start of the next doStep, once).
- * Return fmi2Error to refuse the new value set; the model keeps its previous behaviour. */
+ * fmi2Error means the model cannot go on (the instance enters the Error state). A model that
+ * declines a new value set (e.g. an unflyable flight plan) logs why, keeps its previous behaviour,
+ * reports it through its outputs and returns fmi2OK or fmi2Warning. */
 fmi2Status model_parameters_changed(FmuInstance *c);
 
 #endif
