@@ -409,3 +409,18 @@ def test_non_finite_input_or_failed_model_holds_the_previous_command(lib, params
     un = h.GdMpc()  # never initialised
     rc, out, _ = step_once(lib, un, params, x, u_prev, targets(trimmed))
     assert rc == 1
+
+
+def test_heading_error_is_wrapped_across_plus_minus_pi(lib, params):
+    """Heading 179 deg with target -179 deg asks for the same +2 deg turn as 0 -> 2 deg (no wind: the
+    dynamics do not depend on the heading)."""
+    moves = []
+    a179 = math.radians(179.0)
+    for psi0, psid in ((a179, -a179), (0.0, math.radians(2.0))):
+        tr = h.trim(lib, params, 200.0, 5000.0, psi0)
+        m = h.init(lib, h.config(lib), params, tr)
+        x = np.ascontiguousarray(tr.x[:], dtype=float)
+        pb = problem(lib, m, params, x, [tr.elevator, tr.aileron, tr.rudder], targets(tr, psi=psid))
+        moves.append(pb["du_unc"])
+    assert np.abs(moves[1]).max() > 1e-3
+    np.testing.assert_allclose(moves[0], moves[1], rtol=1e-6, atol=1e-9)
