@@ -600,17 +600,25 @@ class Master:
             acts.append((inst, k % m == 0 and k + m <= self.n_steps, (k + 1) % m == 0, m * self.h))
         return acts
 
-    def run_steps(self, k_end: int, stop_flag: list | None = None, after_step=None) -> int:
-        """Advance from step self.k to k_end (exclusive). Returns the steps done; raises FmuError."""
+    def run_steps(self, k_end: int, stop_flag: list | None = None, after_step=None,
+                  observers: Sequence[tuple] = ()) -> int:
+        """Advance from step self.k to k_end (exclusive). Returns the steps done; raises FmuError.
+
+        After step k: every ``(fn, decimation)`` of ``observers`` with k % decimation == 0 gets
+        fn(t_k, row), then ``after_step(k, t_k)``; ``stop_flag[0]`` true ends the loop."""
+        observers = tuple(observers)
         period = math.lcm(*(i.step_multiple for i in self.instances.values()))
         if period == 1:
-            return self._run_uniform(k_end, stop_flag, after_step)
+            return self._run_uniform(k_end, stop_flag, after_step, observers)
         done = 0
         while self.k < k_end:
             self._step_general(self._actions(self.k))
             self.k += 1
             self.time = self.t0 + self.k * self.h
             done += 1
+            for fn, dec in observers:
+                if self.k % dec == 0:
+                    fn(self.time, self.row)
             if after_step is not None:
                 after_step(self.k, self.time)
             if stop_flag is not None and stop_flag[0]:
@@ -637,10 +645,12 @@ class Master:
                 if finishing:
                     self._get_outputs(inst, t + self.h)
 
-    def _run_uniform(self, k_end: int, stop_flag, after_step) -> int:
+    def _run_uniform(self, k_end: int, stop_flag, after_step, observers: tuple = ()) -> int:
         """The hot loop when every component steps every base step (see :meth:`_compile_uniform`)."""
-        if getattr(self, "_uniform_loop", None) is None:
-            self._uniform_loop = self._compile_uniform()
+        key = tuple((id(fn), dec) for fn, dec in observers)
+        if getattr(self, "_uniform_key", None) != key:
+            self._uniform_loop = self._compile_uniform(observers)
+            self._uniform_key = key
         flag = stop_flag if stop_flag is not None else [False]
         k_start = self.k
         box = [k_start]
@@ -651,7 +661,7 @@ class Master:
             self.time = self.t0 + self.k * self.h
         return self.k - k_start
 
-    def _compile_uniform(self):
+    def _compile_uniform(self, observers: tuple = ()):
         """Generate the step loop for this system: unrolled per component, every name a fast local.
 
         This is the project's hot path: per component and step it does one numpy gather, one
@@ -697,6 +707,12 @@ class Master:
                 if kind != "Real":
                     code.append(f"put(orow{v}, oview{v})")
             gets.append(code)
+        obs_lines = []
+        for j, (fn, dec) in enumerate(observers):
+            env[f"obs{j}"] = fn
+            env["row"] = self.row
+            call = f"obs{j}(t0 + k * h, row)"
+            obs_lines.append(call if dec == 1 else f"if k % {int(dec)} == 0: {call}")
         if self.coupling == "jacobi":
             body = [ln for c in sets for ln in c] + [ln for c in steps for ln in c] + [ln for c in gets for ln in c]
         else:
@@ -709,8 +725,9 @@ class Master:
              "        tc.value = t"]
             + [f"        {ln}" for ln in body]
             + ["        k += 1",
-               "        box[0] = k",
-               "        if after is not None:",
+               "        box[0] = k"]
+            + [f"        {ln}" for ln in obs_lines]
+            + ["        if after is not None:",
                "            after(k, t0 + k * h)",
                "        if flag[0]:",
                "            break"])
@@ -874,8 +891,8 @@ def run(system, observers: Iterable[Observer] = (), *, coupling: str = "gauss-se
             fn(master.t0, row)
         if pacer_factor is not None:
             pacer = _Pacer(pacer_factor, master.t0)
-        after = _make_after_step(master, steppers, commands, pacer, sink)
-        master.run_steps(master.n_steps, signals.flag, after)
+        after = _make_after_step(master, commands, pacer, sink)
+        master.run_steps(master.n_steps, signals.flag, after, steppers)
         if signals.flag[0]:
             status = "interrupted"
             sink("master", "warning", f"interrupted by signal {signals.signum} at t={master.time:.6g} s")
@@ -901,18 +918,14 @@ def run(system, observers: Iterable[Observer] = (), *, coupling: str = "gauss-se
                      max_lag=pacer.max_lag if pacer else 0.0)
 
 
-def _make_after_step(master: Master, steppers: tuple, commands: CommandQueue | None, pacer, sink):
-    """The per-step callback (observers, commands, pacing), or None when there is nothing to do."""
-    if not steppers and commands is None and pacer is None:
+def _make_after_step(master: Master, commands: CommandQueue | None, pacer, sink):
+    """The per-step callback (commands, pacing), or None when there is nothing to do."""
+    if commands is None and pacer is None:
         return None
-    row = master.row
     control = _Control(master)
     warn = [1.0]
 
     def after(k: int, t: float) -> None:
-        for fn, dec in steppers:
-            if k % dec == 0:
-                fn(t, row)
         if commands is not None:
             pending = commands.drain()
             if pending:
