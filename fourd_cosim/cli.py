@@ -271,27 +271,27 @@ def cmd_info(args) -> int:
     import numpy
 
     from . import __version__
-    from .build import MODELS, fmu_file, is_stale
+    from .build import MODELS, BuildError, build_fmu, fmu_file
 
     print(f"fourd-cosim {__version__}")
     print(f"python {platform.python_version()} ({sys.executable})")
     print(f"fmpy {fmpy.__version__}, numpy {numpy.__version__}")
-    for mod in ("libcosimpy", "rerun", "pymavlink"):
+    from importlib.metadata import PackageNotFoundError, version
+
+    for dist in ("libcosimpy", "rerun-sdk", "pymavlink", "tqdm"):
         try:
-            m = __import__(mod)
-            print(f"{mod} {getattr(m, '__version__', 'installed')}")
-        except Exception:
-            print(f"{mod} not installed")
+            print(f"{dist} {version(dist)}")
+        except PackageNotFoundError:
+            print(f"{dist} not installed")
     for model, spec in MODELS.items():
         if not spec.public:
             continue
-        path = fmu_file(model)
         try:
-            state = "stale (rebuilt on next use)" if is_stale(model) else "up to date"
-        except Exception as exc:
-            state = f"sources unavailable ({exc})"
-        line = f"{model:<11} {path} [{state if path.is_file() else 'not built'}]"
-        if path.is_file():
+            path, state = build_fmu(model), "up to date"
+        except BuildError as exc:
+            path, state = fmu_file(model), f"build failed: {str(exc).splitlines()[0]}"
+        line = f"{model:<11} {path} [{state}]"
+        if path.is_file() and state == "up to date":
             from fmpy import read_model_description
 
             md = read_model_description(str(path), validate=False)
@@ -356,7 +356,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("validate", help="FMI checks (fmpy validate) of the built FMUs")
     p.set_defaults(func=cmd_validate)
 
-    p = sub.add_parser("info", help="versions, FMU paths and variable counts")
+    p = sub.add_parser("info", help="versions, FMU paths and variable counts (builds stale FMUs)")
     p.set_defaults(func=cmd_info)
     return parser
 
