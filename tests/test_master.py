@@ -104,6 +104,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     for (size_t i = 0; i < n; i++) switch (vr[i]) {
         case VR_k:
             if (v[i] < -10 || v[i] > 10) return lag_fail(l, "k = %g is outside [-10, 10]", v[i]);
+            if (v[i] == 7.0) { lag_log(l, fmi2Error, "k = %g is refused by the model (a rule the XML cannot express)", v[i]); return fmi2Error; }
             l->k = v[i]; break;
         case VR_a: case VR_x0: case VR_fail_at:
             if (l->state >= 2) return lag_fail(l, "fixed parameter (vr %g) set after initialisation", vr[i]);
@@ -463,7 +464,7 @@ def test_commands_run_between_steps_and_refusals_raise_value_error_with_the_reas
         outcomes.append(("time", ctl.time))
         ctl.set("A", "k", 3.0)  # tunable: takes effect from the next step
         outcomes.append(("k", ctl.get("A", "k")))
-        for inst, var, value in (("A", "k", 50.0), ("A", "u", 1.0), ("A", "a", 2.0)):
+        for inst, var, value in (("A", "k", 50.0), ("A", "u", 1.0), ("A", "a", 2.0), ("A", "k", 7.0)):
             try:
                 ctl.set(inst, var, value)
             except ValueError as exc:
@@ -478,6 +479,8 @@ def test_commands_run_between_steps_and_refusals_raise_value_error_with_the_reas
     assert "A.k = 50.0 is outside its range [-10, 10]" in refusals[0]
     assert "A.u is connected from B.y" in refusals[1]
     assert "A.a is a fixed parameter" in refusals[2]
+    # refused by the FMU itself: its own reason, and the run goes on (k stays 3)
+    assert refusals[3] == "A.k = 7.0 refused: k = 7 is refused by the model (a rule the XML cannot express)"
     ya, _ = lag_oracle(40, "jacobi", ka_change=(1, 3.0))
     np.testing.assert_allclose(rec.col("A.y"), ya, rtol=1e-13, atol=1e-15)
 
