@@ -159,7 +159,7 @@ REJECTED_LEG = "guidance.plan_rejected_leg"
 
 ENT_AIRCRAFT = "world/aircraft"
 ENT_AIRFRAME = "world/aircraft/airframe"
-ENT_VELOCITY = "world/velocity"
+ENT_VELOCITY = ENT_AIRCRAFT     # Arrows3D in body axes on the pose entity: shares its rows (cheaper)
 ENT_FLOWN = "world/trajectory/flown"
 ENT_DESIRED = "world/trajectory/desired"
 ENT_WAYPOINTS = "world/plan/waypoints"
@@ -173,8 +173,8 @@ ENT_EVENTS = "events"
 def euler_to_quaternion_xyzw(phi: np.ndarray, theta: np.ndarray, psi: np.ndarray) -> np.ndarray:
     """Body→NED attitude quaternion, scalar-last (Rerun's order), from 3-2-1 Euler angles (rad).
 
-    The standard yaw-pitch-roll product q = q_z(ψ)·q_y(θ)·q_x(φ) (Stevens, Lewis & Johnson,
-    *Aircraft Control and Simulation*, 3rd ed., §1.8, Euler angles to quaternion).
+    The yaw-pitch-roll product q = q_z(ψ)·q_y(θ)·q_x(φ) (Stevens, Lewis & Johnson, *Aircraft Control
+    and Simulation*, 3rd ed., ch. 1, Euler angles to quaternion; tested against scipy's Rotation).
     """
     cf, sf = np.cos(0.5 * phi), np.sin(0.5 * phi)
     ct, st = np.cos(0.5 * theta), np.sin(0.5 * theta)
@@ -185,6 +185,18 @@ def euler_to_quaternion_xyzw(phi: np.ndarray, theta: np.ndarray, psi: np.ndarray
     q[..., 2] = cf * ct * sp - sf * st * cp
     q[..., 3] = cf * ct * cp + sf * st * sp
     return q
+
+
+def ned_to_body(v: np.ndarray, phi: np.ndarray, theta: np.ndarray, psi: np.ndarray) -> np.ndarray:
+    """(n, 3) NED vectors → body axes, v_b = C_bn · v_n with the 3-2-1 (ψ, θ, φ) direction cosine matrix
+    (Stevens, Lewis & Johnson, *Aircraft Control and Simulation*, 3rd ed., ch. 1; tested against scipy)."""
+    cf, sf, ct, st, cp, sp = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta), np.cos(psi), np.sin(psi)
+    vn, ve, vd = v[:, 0], v[:, 1], v[:, 2]
+    out = np.empty_like(v)
+    out[:, 0] = ct * cp * vn + ct * sp * ve - st * vd
+    out[:, 1] = (sf * st * cp - cf * sp) * vn + (sf * st * sp + cf * cp) * ve + sf * ct * vd
+    out[:, 2] = (cf * st * cp + sf * sp) * vn + (cf * st * sp - sf * cp) * ve + cf * ct * vd
+    return out
 
 
 def airframe_boxes(length: float = 70.0, span: float = 60.0) -> rr.Boxes3D:
@@ -670,16 +682,15 @@ class RerunLogger:
         col = self._col
         pos = rows[:, [col[c] for c in POSE_COLUMNS[:3]]]
         phi, theta, psi = (rows[:, col[c]] for c in POSE_COLUMNS[3:])
-        self.rec.send_columns(ENT_AIRCRAFT, indexes=tc, columns=[
-            vec3_column(rr.Transform3D.descriptor_translation(), pos),
-            quat_column(rr.Transform3D.descriptor_quaternion(), euler_to_quaternion_xyzw(phi, theta, psi))])
+        cols = [vec3_column(rr.Transform3D.descriptor_translation(), pos),
+                quat_column(rr.Transform3D.descriptor_quaternion(), euler_to_quaternion_xyzw(phi, theta, psi))]
         if self._velocity:
-            vel = rows[:, [col[c] for c in VELOCITY_COLUMNS]] * self.velocity_arrow_s
-            self.rec.send_columns(ENT_VELOCITY, indexes=tc, columns=[
-                vec3_column(rr.Arrows3D.descriptor_origins(), pos), vec3_column(rr.Arrows3D.descriptor_vectors(), vel)])
-            if ENT_VELOCITY not in self._styled:
+            v_ned = rows[:, [col[c] for c in VELOCITY_COLUMNS]] * self.velocity_arrow_s
+            cols.append(vec3_column(rr.Arrows3D.descriptor_vectors(), ned_to_body(v_ned, phi, theta, psi)))
+            if "velocity" not in self._styled:
                 self.rec.log(ENT_VELOCITY, rr.Arrows3D.from_fields(colors=[[80, 255, 120]], radii=[-2.0]), static=True)
-                self._styled.add(ENT_VELOCITY)
+                self._styled.add("velocity")
+        self.rec.send_columns(ENT_AIRCRAFT, indexes=tc, columns=cols)
         # Trails: positions every _trail_stride rows (counted over the run), a strip frame every _frame_stride.
         k = np.arange(self._row_index, self._row_index + len(t))
         keep = (k % self._trail_stride) == 0

@@ -200,7 +200,7 @@ def test_other_run_gets_other_recording_id(tmp_path):
 def test_entity_paths_cover_scene_plots_and_events(flight):
     path, logger, _, _ = flight
     paths = set(RrdReader(str(path)).store().schema().entity_paths())
-    expected = {"/world", "/world/aircraft", "/world/aircraft/airframe", "/world/velocity", "/world/trajectory/flown",
+    expected = {"/world", "/world/aircraft", "/world/aircraft/airframe", "/world/trajectory/flown",
                 "/world/trajectory/desired", "/world/plan/waypoints", "/world/plan/preview",
                 "/events/guidance", "/events/master"} | {f"/{p.entity}" for p in PANELS}
     assert expected <= paths, expected - paths
@@ -252,12 +252,25 @@ def test_pose_translation_and_quaternion_match_rows(flight):
     np.testing.assert_allclose(np.abs(np.sum(q * ref, axis=1)), 1.0, atol=1e-6)
 
 
-def test_velocity_arrow_starts_at_aircraft_and_points_along_ned_velocity(flight):
+def test_velocity_arrow_on_the_aircraft_rotates_back_to_the_ned_velocity(flight):
     path, _, t, rows = flight
-    _, vec = read_column(path, "/world/velocity", "Arrows3D:vectors")
-    vec = np.asarray([x[0] for x in vec])
+    tt, vec = read_column(path, "/world/aircraft", "Arrows3D:vectors")
+    assert len(tt) == len(t)
+    body = np.asarray([x[0] for x in vec])
+    rot = Rotation.from_euler("ZYX", np.column_stack([col(rows, "aircraft.psi"), col(rows, "aircraft.theta"),
+                                                     col(rows, "aircraft.phi")]))   # body -> NED, as the pose
     vel = np.column_stack([col(rows, f"aircraft.v_{c}") for c in ("north", "east", "down")])
-    np.testing.assert_allclose(vec, vel, atol=1e-3)
+    np.testing.assert_allclose(rot.apply(body), vel, atol=1e-3)
+
+
+def test_ned_to_body_is_the_inverse_of_the_pose_rotation():
+    from fourd_cosim.rerun_log import ned_to_body
+
+    rng = np.random.default_rng(7)
+    e = rng.uniform(-1.4, 1.4, (100, 3))
+    v = rng.normal(0, 100, (100, 3))
+    ref = Rotation.from_euler("ZYX", e[:, ::-1]).inv().apply(v)
+    np.testing.assert_allclose(ned_to_body(v, e[:, 0], e[:, 1], e[:, 2]), ref, atol=1e-9)
 
 
 def test_flown_trail_ends_at_the_aircraft_and_grows(flight):
