@@ -416,13 +416,21 @@ class Master:
             if m < 1:
                 raise ValueError(f"component {comp.name!r}: step_multiple must be >= 1, got {m}")
             if path not in unzipped:
-                unzip_dir = extract(str(path), unzipdir=tempfile.mkdtemp(dir=self._tmp))
-                md = read_model_description(unzip_dir, validate=False)
-                if md.coSimulation is None:
-                    raise ValueError(f"component {comp.name!r}: {path.name} is not a Co-Simulation FMU")
+                try:
+                    unzip_dir = extract(str(path), unzipdir=tempfile.mkdtemp(dir=self._tmp))
+                    md = read_model_description(unzip_dir, validate=False)
+                except Exception as exc:
+                    raise ValueError(f"component {comp.name!r}: {path} is not a readable FMU ({exc})") from None
+                if md.fmiVersion != "2.0" or md.coSimulation is None:
+                    raise ValueError(f"component {comp.name!r}: {path.name} is FMI {md.fmiVersion} "
+                                     f"{'CS' if md.coSimulation else 'without Co-Simulation'}: expected an "
+                                     "FMI 2.0 Co-Simulation FMU")
                 unzipped[path] = (unzip_dir, md)
             unzip_dir, md = unzipped[path]
-            self.instances[comp.name] = _Instance(comp.name, unzip_dir, md, m, path)
+            try:
+                self.instances[comp.name] = _Instance(comp.name, unzip_dir, md, m, path)
+            except Exception as exc:
+                raise ValueError(f"component {comp.name!r}: cannot load the binary of {path.name} ({exc})") from None
 
     def _resolve_order(self, order: Sequence[str] | None) -> list[str]:
         names = list(self.instances)

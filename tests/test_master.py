@@ -434,6 +434,20 @@ def test_unknown_parameter_wrong_type_and_out_of_range_are_refused_before_anythi
     assert rec.info is None  # no observer was started
 
 
+def test_unreadable_or_unloadable_fmus_are_value_errors_naming_the_component(lag_fmu, tmp_path):
+    junk = tmp_path / "junk.fmu"
+    junk.write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match=r"component 'A': .*junk.fmu is not a readable FMU"):
+        Master(System([Component("A", junk)], [], H, 0.0, 1.0))
+    nobin = tmp_path / "nobin.fmu"
+    with zipfile.ZipFile(lag_fmu) as src, zipfile.ZipFile(nobin, "w") as dst:
+        dst.writestr("modelDescription.xml", src.read("modelDescription.xml"))
+    with pytest.raises(ValueError, match=r"component 'A': cannot load the binary of nobin.fmu"):
+        Master(System([Component("A", nobin)], [], H, 0.0, 1.0))
+    with pytest.raises(ValueError, match="stop_time: the system has none"):
+        Master(System([Component("A", lag_fmu)], [], H, 0.0, None))
+
+
 def test_bad_connections_and_settings_name_what_is_wrong(lag_fmu):
     bad = two_lags(lag_fmu, extra_conn=[Connection("A", "nope", "B", "ticks_in")])
     with pytest.raises(ValueError, match="'A'.*no variable 'nope'"):
