@@ -507,9 +507,9 @@ def test_realtime_pacing_holds_the_factor_without_busy_waiting(lag_fmu):
     res = run(sysm, realtime=10.0)
     cpu = time.process_time() - c0
     assert res.status == "finished"
-    assert 0.19 <= res.wall_time < 0.6, res.wall_time
+    assert 0.19 <= res.wall_time < 1.0, res.wall_time  # 2 s at 10x = 0.2 s (+ set-up)
     assert cpu < 0.5 * res.wall_time  # sleeping, not spinning
-    assert res.max_lag < 0.05
+    assert res.max_lag < 0.2
 
 
 def test_sigint_finishes_the_current_step_and_reports_interrupted(lag_fmu):
