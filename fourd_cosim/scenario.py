@@ -548,6 +548,8 @@ def load_scenario(path: str | Path, aircraft_dir: Path | None = None) -> Scenari
         raise ScenarioError(file, "<file>", str(exc), "a UTF-8 text file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(file, "<toml syntax>", str(exc), "valid TOML") from None
+    except RecursionError:  # tomllib recurses per nesting level of arrays / inline tables
+        raise ScenarioError(file, "<toml syntax>", "arrays or tables nested too deep", "valid TOML") from None
     return parse_scenario(data, file, p.resolve().parent, aircraft_dir)
 
 
