@@ -320,6 +320,12 @@ def _unit_rows(descriptor: rr.ComponentDescriptor, array: pa.Array) -> rr.Compon
     return rr.ComponentColumn(descriptor, _Arrow(descriptor, array), offsets=np.arange(len(array) + 1, dtype=np.int32))
 
 
+def time_column(seconds: Sequence[float] | np.ndarray) -> rr.TimeColumn:
+    """``sim_time`` index in whole nanoseconds, rounded (Rerun's own float conversion truncates: 0.29 s → 289999999 ns)."""
+    ns = np.round(np.asarray(seconds, dtype=float) * 1e9).astype(np.int64)
+    return rr.TimeColumn(TIMELINE, duration=ns.astype("timedelta64[ns]"))
+
+
 def scalars_column(data: np.ndarray) -> rr.ComponentColumn:
     """(rows, k) float64 → a ``Scalars`` column of k values per row."""
     rows, k = data.shape
@@ -659,7 +665,7 @@ class RerunLogger:
             t = self._t[:n]
             rows = self._buf[:n]
             self._last_time = float(t[-1])
-            tc = [rr.TimeColumn(TIMELINE, duration=t)]
+            tc = [time_column(t)]
             col = self._col
             derived = {name: fn(*(rows[:, i] for i in idx)) for name, (idx, fn) in self._derived.items()}
             for entity, series in self._panels:
@@ -714,7 +720,7 @@ class RerunLogger:
         path = np.concatenate([base, pos[kept_idx]])
         ends = len(base) + np.searchsorted(kept_idx, frames) + 1
         history[:] = [path]
-        self.rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=t[frames])],
+        self.rec.send_columns(entity, indexes=[time_column(t[frames])],
                               columns=[strips_column(path, ends)])
         if entity not in self._styled:   # colour and width: static styling, logged once
             self.rec.log(entity, rr.LineStrips3D.from_fields(colors=[color], radii=[-1.5]), static=True)  # < 0: UI points
@@ -770,7 +776,7 @@ class RerunLogger:
             by_entity.setdefault(f"{ENT_EVENTS}/{inst}", []).append((tt, text, lvl))
         for entity, evs in by_entity.items():
             evs.sort(key=lambda e: e[0])
-            self.rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=[e[0] for e in evs])],
+            self.rec.send_columns(entity, indexes=[time_column([e[0] for e in evs])],
                                   columns=rr.TextLog.columns(text=[e[1] for e in evs], level=[e[2] for e in evs]))
 
     # ----------------------------------------------------------------------------------------- stop

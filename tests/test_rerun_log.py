@@ -212,7 +212,7 @@ def test_every_plot_has_one_sample_per_row_equal_to_the_fed_values(flight):
     for panel in PANELS:
         tt, v = scalars(path, panel.entity)
         assert len(tt) == len(t), panel.entity
-        np.testing.assert_allclose(tt, t, atol=1e-9)
+        np.testing.assert_array_equal(np.round(tt * 1e9), np.round(t * 1e9))   # whole ns, rounded
         v = v.reshape(len(t), -1)
         for j, s in enumerate(panel.series):
             if s.column.startswith("derived."):
@@ -442,7 +442,7 @@ def test_real_flight_plots_equal_results_csv(real_flight):
     for panel in PANELS:
         tt, v = scalars(path, panel.entity)
         assert len(tt) == len(t), panel.entity
-        np.testing.assert_allclose(tt, t, atol=1e-9)
+        np.testing.assert_array_equal(np.round(tt * 1e9), np.round(t * 1e9))   # whole ns, rounded
         v = v.reshape(len(t), -1)
         for j, s in enumerate(panel.series):
             if s.column in idx:
