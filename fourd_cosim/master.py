@@ -615,23 +615,22 @@ class Master:
         After step k: every ``(fn, decimation)`` of ``observers`` with k % decimation == 0 gets
         fn(t_k, row), then ``after_step(k, t_k)``; ``stop_flag[0]`` true ends the loop."""
         observers = tuple(observers)
-        period = math.lcm(*(i.step_multiple for i in self.instances.values()))
-        if period == 1:
-            return self._run_uniform(k_end, stop_flag, after_step, observers)
-        done = 0
-        while self.k < k_end:
+        flag = stop_flag if stop_flag is not None else [False]
+        k_start = self.k
+        # the generated loop covers every step whose macro steps all end by the stop time
+        k_fast = min(k_end, self.n_steps - max(i.step_multiple for i in self.instances.values()) + 1)
+        if self.k < k_fast:
+            self._run_compiled(k_fast, flag, after_step, observers)
+        while self.k < k_end and not flag[0]:  # the last few steps of a multi-rate system
             self._step_general(self._actions(self.k))
             self.k += 1
             self.time = self.t0 + self.k * self.h
-            done += 1
             for fn, dec in observers:
                 if self.k % dec == 0:
                     fn(self.time, self.row)
             if after_step is not None:
                 after_step(self.k, self.time)
-            if stop_flag is not None and stop_flag[0]:
-                break
-        return done
+        return self.k - k_start
 
     def _step_general(self, acts) -> None:
         t = self.t0 + self.k * self.h
@@ -653,37 +652,38 @@ class Master:
                 if finishing:
                     self._get_outputs(inst, t + self.h)
 
-    def _run_uniform(self, k_end: int, stop_flag, after_step, observers: tuple = ()) -> int:
-        """The hot loop when every component steps every base step (see :meth:`_compile_uniform`)."""
+    def _run_compiled(self, k_end: int, flag: list, after_step, observers: tuple = ()) -> int:
+        """Run the generated loop (see :meth:`_compile_loop`) from self.k to k_end."""
         key = tuple((id(fn), dec) for fn, dec in observers)
-        if getattr(self, "_uniform_key", None) != key:
-            self._uniform_loop = self._compile_uniform(observers)
-            self._uniform_key = key
-        flag = stop_flag if stop_flag is not None else [False]
+        if getattr(self, "_loop_key", None) != key:
+            self._loop = self._compile_loop(observers)
+            self._loop_key = key
         k_start = self.k
         box = [k_start]
         try:
-            self._uniform_loop(k_start, k_end, flag, after_step, box)
+            self._loop(k_start, k_end, flag, after_step, box)
         finally:
             self.k = box[0]
             self.time = self.t0 + self.k * self.h
         return self.k - k_start
 
-    def _compile_uniform(self, observers: tuple = ()):
+    def _compile_loop(self, observers: tuple = ()):
         """Generate the step loop for this system: unrolled per component, every name a fast local.
 
         This is the project's hot path: per component and step it does one numpy gather, one
         fmi2SetReal, one fmi2DoStep and one fmi2GetReal (straight into the shared row) and three status
-        compares, nothing else. Integer/Boolean I/O, when present, adds one call each way.
+        compares, nothing else. Integer/Boolean I/O, when present, adds one call each way. With step
+        multiples the body has one branch per phase of their least common multiple (see _actions).
         """
         env: dict[str, Any] = {"take": self.row.take, "put": self.row.__setitem__, "t0": self.t0, "h": self.h,
-                               "tc": ctypes.c_double(), "hc": ctypes.c_double(self.h), "one": ctypes.c_int(1)}
+                               "tc": ctypes.c_double(), "one": ctypes.c_int(1)}
         sets, steps, gets = [], [], []
         for i, name in enumerate(self.order):
             inst = self.instances[name]
             env[f"inst{i}"] = inst
             env[f"ptr{i}"] = inst.cptr
             env[f"step{i}"] = inst.raw.fmi2DoStep
+            env[f"hc{i}"] = ctypes.c_double(inst.step_multiple * self.h)
             code = []
             for j, (kind, io) in enumerate(inst.ins.items()):
                 v = f"{i}_{j}"
@@ -702,7 +702,7 @@ class Master:
                 code += [f"st = set{v}(ptr{i}, ivr{v}, nin{v}, ival{v})",
                          f"if st > 1: inst{i}.check('fmi2Set{kind}', st, t)"]
             sets.append(code)
-            steps.append([f"st = step{i}(ptr{i}, tc, hc, one)",
+            steps.append([f"st = step{i}(ptr{i}, tc, hc{i}, one)",
                           f"if st > 1: inst{i}.check('fmi2DoStep', st, t)"])
             code = []
             for j, (kind, io) in enumerate(inst.outs.items()):
@@ -721,10 +721,28 @@ class Master:
             env["row"] = self.row
             call = f"obs{j}(t0 + k * h, row)"
             obs_lines.append(call if dec == 1 else f"if k % {int(dec)} == 0: {call}")
-        if self.coupling == "jacobi":
-            body = [ln for c in sets for ln in c] + [ln for c in steps for ln in c] + [ln for c in gets for ln in c]
+        ms = [self.instances[n].step_multiple for n in self.order]
+        period = math.lcm(*ms)
+
+        def phase(p: int) -> list[str]:
+            on = [p % m == 0 for m in ms]
+            end = [(p + 1) % m == 0 for m in ms]
+            if self.coupling == "jacobi":
+                lines = [ln for i, c in enumerate(sets) if on[i] for ln in c]
+                lines += [ln for i, c in enumerate(steps) if on[i] for ln in c]
+                lines += [ln for i, c in enumerate(gets) if end[i] for ln in c]
+            else:
+                lines = [ln for i in range(len(ms))
+                         for ln in (sets[i] + steps[i] if on[i] else []) + (gets[i] if end[i] else [])]
+            return lines or ["pass"]
+
+        if period == 1:
+            body = phase(0)
         else:
-            body = [ln for s_, st_, g_ in zip(sets, steps, gets) for ln in s_ + st_ + g_]
+            body = ["ph = k % " + str(period)]
+            for p in range(period):
+                body.append(("if" if p == 0 else "elif") + f" ph == {p}:")
+                body += [f"    {ln}" for ln in phase(p)]
         defaults = ", ".join(f"{n}={n}" for n in env)
         src = "\n".join(
             [f"def loop(k, k_end, flag, after, box, {defaults}):",

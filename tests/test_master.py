@@ -356,14 +356,16 @@ def test_gauss_seidel_feeds_each_component_the_newest_outputs_in_order(lag_fmu, 
 
 
 @pytest.mark.parametrize("scheme", ["jacobi", "gauss-seidel"])
-def test_step_multiple_steps_over_m_h_and_publishes_when_its_macro_step_ends(lag_fmu, scheme):
+@pytest.mark.parametrize("n", [40, 41])
+def test_step_multiple_steps_over_m_h_and_publishes_when_its_macro_step_ends(lag_fmu, scheme, n):
     rec = Recorder()
-    res = run(two_lags(lag_fmu, n=40, mb=2), [rec], coupling=scheme, order=("A", "B"))
-    assert res.status == "finished"
-    ya, yb = lag_oracle(40, "jacobi" if scheme == "jacobi" else "gs", mb=2)
+    res = run(two_lags(lag_fmu, n=n, mb=2), [rec], coupling=scheme, order=("A", "B"))
+    assert res.status == "finished" and res.steps == n
+    ya, yb = lag_oracle(n, "jacobi" if scheme == "jacobi" else "gs", mb=2)
     np.testing.assert_allclose(rec.col("A.y"), ya, rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(rec.col("B.y"), yb, rtol=1e-13, atol=1e-15)
-    assert rec.col("B.count")[-1] == 20 and rec.col("A.count")[-1] == 40
+    # with n = 41, B's macro step from t_40 would end past the stop time: it is not taken
+    assert rec.col("B.count")[-1] == 20 and rec.col("A.count")[-1] == n
 
 
 def test_initialisation_propagates_outputs_to_inputs_before_the_first_step(lag_fmu):
