@@ -173,9 +173,16 @@ def _print_run(result, out_dir: Path) -> None:
         print(f"  {k:<{width}}  {v}")
 
 
+def _out_dir(path: Path) -> Path:
+    """``path`` as an output directory (UserError naming it if it is a file)."""
+    if path.exists() and not path.is_dir():
+        raise UserError(f"--out {path}: exists and is not a directory")
+    return path
+
+
 def cmd_fly(args) -> int:
     scn = _load_scenario(args.scenario, args.controller, args.turbulence, args.seed, args.stop_time)
-    out_dir = Path(args.out) if args.out else _default_out(scn.controller.lower())
+    out_dir = _out_dir(Path(args.out) if args.out else _default_out(scn.controller.lower()))
     result = fly_once(scn, out_dir, args)
     _print_run(result, out_dir)
     if result.status == "error":
@@ -190,7 +197,7 @@ def cmd_compare(args) -> int:
     """NID then MPC on one scenario; the table and Fig. 5a-f plots of the runs that finished."""
     from .report import write_comparison
 
-    base = Path(args.out) if args.out else _default_out("compare")
+    base = _out_dir(Path(args.out) if args.out else _default_out("compare"))
     finished: dict[str, Path] = {}
     failures: list[str] = []
     for controller in ("NID", "MPC"):
@@ -369,8 +376,7 @@ def _version() -> str:
 
 def _user_error_types() -> tuple[type, ...]:
     """Exceptions that mean "the user asked for something wrong" (exit 2, one line)."""
-    types: list[type] = [UserError, ValueError, FileNotFoundError, IsADirectoryError, NotADirectoryError,
-                         PermissionError]
+    types: list[type] = [UserError, ValueError, OSError]  # OSError: e.g. --out names an existing file
     return tuple(types)
 
 

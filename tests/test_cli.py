@@ -53,6 +53,15 @@ def test_user_errors_exit_2_with_one_line_naming_field_and_value(argv, expected,
     assert not (tmp_path / "out").exists()  # nothing ran
 
 
+def test_an_output_path_that_is_a_file_is_a_user_error(capsys, tmp_path):
+    f = tmp_path / "afile"
+    f.write_text("x")
+    assert main(["fly", "--out", str(f), "-q"]) == 2
+    assert "exists and is not a directory" in one_error_line(capsys.readouterr().err)
+    assert main(["export", str(f)]) == 2
+    assert "exists and is not a directory" in one_error_line(capsys.readouterr().err)
+
+
 def test_a_broken_scenario_file_is_a_user_error(capsys, tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[[waypoints]\nnorth = 1\n")
