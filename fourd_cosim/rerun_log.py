@@ -156,6 +156,7 @@ WAYPOINT_INDEX = "guidance.waypoint_index"
 ETA_ERROR = "guidance.eta_error"
 PLAN_STATUS = "guidance.plan_status"
 REJECTED_LEG = "guidance.plan_rejected_leg"
+PLAN_REVISION = "guidance.plan_revision_active"
 
 ENT_AIRCRAFT = "world/aircraft"
 ENT_AIRFRAME = "world/aircraft/airframe"
@@ -318,6 +319,15 @@ def _fixed(values: np.ndarray, type_: pa.DataType) -> pa.Array:
 def _unit_rows(descriptor: rr.ComponentDescriptor, array: pa.Array) -> rr.ComponentColumn:
     """One element per row."""
     return rr.ComponentColumn(descriptor, _Arrow(descriptor, array), offsets=np.arange(len(array) + 1, dtype=np.int32))
+
+
+def changes(values: np.ndarray, previous: float | None) -> np.ndarray:
+    """Rows where ``values`` differs from the row before (``previous`` before the first; None: row 0 counts)."""
+    before = np.concatenate([[values[0] if previous is None else previous], values[:-1]])
+    changed = ~((values == before) | (np.isnan(values) & np.isnan(before)))
+    if previous is None and len(values):
+        changed[0] = True
+    return np.flatnonzero(changed)
 
 
 def time_column(seconds: Sequence[float] | np.ndarray) -> rr.TimeColumn:
@@ -547,9 +557,7 @@ class RerunLogger:
         self._buf = np.empty((n, len(cols)))
         self._n = 0
         self._last_flush = _time.monotonic()
-        self._prev_wp: float | None = None
-        self._prev_eta: float = math.nan
-        self._prev_status: float | None = None
+        self._prev: dict[str, float] = {}   # last value of each event column, carried across blocks
         self._last_time = run.start_time
         expected = max(2, int(math.ceil((run.stop_time - run.start_time) / (run.step_size * self.decimation))) + 1)
         self._trail_stride = max(1, expected // self.trail_points)
@@ -727,46 +735,52 @@ class RerunLogger:
             self._styled.add(entity)
 
     def _send_events_from_rows(self, t: np.ndarray, rows: np.ndarray) -> None:
-        """Waypoint passed (waypoint_index increments) and plan status changes, found vectorised."""
+        """Waypoint passed, plan status and plan revision changes, found vectorised over the block."""
         col = self._col
         if WAYPOINT_INDEX in col:
-            wp = rows[:, col[WAYPOINT_INDEX]]
-            eta = rows[:, col[ETA_ERROR]] if ETA_ERROR in col else np.full(len(t), math.nan)
-            prev_wp = wp[0] if self._prev_wp is None else self._prev_wp
-            wp_all = np.concatenate([[prev_wp], wp])
-            eta_all = np.concatenate([[self._prev_eta], eta])
-            # guidance.waypoint_index is the 1-based next waypoint (gd_plan_next_wp): k -> k+1 means
-            # waypoint k was passed; eta_error just before the switch is its arrival-time error.
-            for i in np.flatnonzero(np.diff(wp_all) > 0):
-                passed = int(round(wp_all[i]))
-                err = eta_all[i]
-                planned = ""
-                if self._wp_times is not None and 1 <= passed <= len(self._wp_times):
-                    planned = f", planned t={self._wp_times[passed - 1]:.1f} s"
-                err_txt = "n/a" if not math.isfinite(err) else f"{err:+.2f} s"
-                self._events.append((float(t[i]), "guidance", "INFO",
-                                     f"waypoint {passed} passed at t={t[i]:.2f} s{planned}, arrival-time error {err_txt}"))
-            self._prev_wp = float(wp[-1])
-            self._prev_eta = float(eta[-1])
+            self._waypoint_events(t, rows)
         if PLAN_STATUS in col:
             st = rows[:, col[PLAN_STATUS]]
-            before = np.concatenate([[st[0] if self._prev_status is None else self._prev_status], st[:-1]])
-            changed = ~((st == before) | (np.isnan(st) & np.isnan(before)))
-            if self._prev_status is None:   # the first value is an event too: the initial plan's status
-                changed[0] = True
-            for i in np.flatnonzero(changed):
-                new = float(st[i])
-                known = math.isfinite(new) and int(new) == new
-                name = PLAN_STATUS_NAMES.get(int(new), f"status {new:g}") if known else f"status {new}"
-                if known and new < 0 and int(new) not in PLAN_STATUS_NAMES:
-                    name = f"rejected (status {new:g})"
-                lvl = "WARN" if not known or new < 0 else "INFO"
-                leg = ""
-                if new < 0 and REJECTED_LEG in col and rows[i, col[REJECTED_LEG]] > 0:
-                    leg = f", leg ending at waypoint {rows[i, col[REJECTED_LEG]]:g}"
-                self._events.append((float(t[i]), "guidance", lvl,
-                                     f"plan {name}{leg} (guidance.plan_status = {new:g}) at t={t[i]:.2f} s"))
-            self._prev_status = float(st[-1])
+            for i in changes(st, self._prev.get(PLAN_STATUS)):   # the first row counts: the initial status
+                self._events.append(self._plan_event(float(t[i]), float(st[i]), rows[i]))
+            self._prev[PLAN_STATUS] = float(st[-1])
+        if PLAN_REVISION in col:
+            rev = rows[:, col[PLAN_REVISION]]
+            first = self._prev.get(PLAN_REVISION, rev[0])    # the initial revision is not news
+            for i in changes(rev, first):
+                self._events.append((float(t[i]), "guidance", "INFO",
+                                     f"plan revision {rev[i]:g} now flying (guidance.plan_revision_active) "
+                                     f"at t={t[i]:.2f} s"))
+            self._prev[PLAN_REVISION] = float(rev[-1])
+
+    def _waypoint_events(self, t: np.ndarray, rows: np.ndarray) -> None:
+        """``guidance.waypoint_index`` is the 1-based next waypoint (``gd_plan_next_wp``): k → k+1 means
+        waypoint k was passed; ``eta_error`` on the last row before the switch is its arrival-time error."""
+        col = self._col
+        wp = rows[:, col[WAYPOINT_INDEX]]
+        eta = rows[:, col[ETA_ERROR]] if ETA_ERROR in col else np.full(len(t), math.nan)
+        wp_all = np.concatenate([[self._prev.get(WAYPOINT_INDEX, wp[0])], wp])
+        eta_all = np.concatenate([[self._prev.get(ETA_ERROR, math.nan)], eta])
+        for i in np.flatnonzero(np.diff(wp_all) > 0):
+            passed, err = int(round(wp_all[i])), eta_all[i]
+            planned = ""
+            if self._wp_times is not None and 1 <= passed <= len(self._wp_times):
+                planned = f", planned t={self._wp_times[passed - 1]:.1f} s"
+            err_txt = "n/a" if not math.isfinite(err) else f"{err:+.2f} s"
+            self._events.append((float(t[i]), "guidance", "INFO",
+                                 f"waypoint {passed} passed at t={t[i]:.2f} s{planned}, arrival-time error {err_txt}"))
+        self._prev[WAYPOINT_INDEX], self._prev[ETA_ERROR] = float(wp[-1]), float(eta[-1])
+
+    def _plan_event(self, t: float, status: float, row: np.ndarray) -> tuple[float, str, str, str]:
+        """The text event for a new ``guidance.plan_status`` (codes of gd_plan.h; negative = rejected)."""
+        known = math.isfinite(status) and int(status) == status
+        name = PLAN_STATUS_NAMES.get(int(status), f"rejected (status {status:g})" if status < 0 else
+                                     f"status {status:g}") if known else f"status {status}"
+        leg = ""
+        if known and status < 0 and REJECTED_LEG in self._col and row[self._col[REJECTED_LEG]] > 0:
+            leg = f", leg ending at waypoint {row[self._col[REJECTED_LEG]]:g}"
+        lvl = "WARN" if not known or status < 0 else "INFO"
+        return t, "guidance", lvl, f"plan {name}{leg} (guidance.plan_status = {status:g}) at t={t:.2f} s"
 
     def _send_events(self) -> None:
         events, self._events = self._events, []

@@ -30,7 +30,7 @@ AIRCRAFT = ("north east down altitude v_north v_east v_down u v w p q r phi thet
             "load_factor accel_x accel_y accel_z elevator aileron rudder throttle thrust").split()
 GUIDANCE = ("elevator_cmd aileron_cmd rudder_cmd throttle_cmd phi_ref theta_ref psi_ref north_ref east_ref down_ref "
             "v_north_ref v_east_ref v_down_ref lateral_deviation vertical_deviation along_track_error "
-            "waypoint_index eta_error plan_status plan_rejected_leg").split()
+            "waypoint_index eta_error plan_status plan_rejected_leg plan_revision_active").split()
 TURB = "gust_u gust_v gust_w gust_p gust_q gust_r wind_north wind_east wind_down".split()
 COLUMNS = [f"aircraft.{c}" for c in AIRCRAFT] + [f"guidance.{c}" for c in GUIDANCE] + [f"turbulence.{c}" for c in TURB]
 
@@ -83,6 +83,7 @@ def coordinated_turn(n: int, h: float = 0.02, v: float = 230.0, bank: float = ma
         "guidance.eta_error": 0.5 + 0.01 * t,
         "guidance.plan_status": np.where(t < 0.5 * n * h, 1.0, -6.0),   # accepted, then a re-plan rejected
         "guidance.plan_rejected_leg": np.where(t < 0.5 * n * h, 0.0, 3.0),
+        "guidance.plan_revision_active": np.where(t < 0.2 * n * h, 1.0, 2.0),   # a GCS re-plan accepted
         "turbulence.gust_u": np.sin(1.3 * t), "turbulence.gust_v": np.cos(0.7 * t), "turbulence.gust_w": 0.5 * np.sin(t),
         "turbulence.gust_p": 1e-3 * np.sin(t), "turbulence.gust_q": 1e-3 * np.cos(t), "turbulence.gust_r": 0 * t,
         "turbulence.wind_north": np.full(n, 5.0), "turbulence.wind_east": np.full(n, -3.0),
@@ -307,11 +308,18 @@ def test_waypoint_passed_events_carry_arrival_time_error(flight):
 
 def test_plan_status_changes_are_events_with_rejection_as_warning(flight):
     path, _, t, _ = flight
-    evs = [e for e in text_events(path, "/events/guidance") if e[1].startswith("plan ")]
+    evs = [e for e in text_events(path, "/events/guidance") if e[1].startswith("plan ") and "revision" not in e[1]]
     assert [e[2] for e in evs] == ["INFO", "WARN"]
     assert "plan accepted" in evs[0][1] and "plan rejected: required load factor" in evs[1][1]
     assert "leg ending at waypoint 3" in evs[1][1]
     assert evs[1][0] == pytest.approx(t[len(t) // 2], abs=1e-9)
+
+
+def test_accepted_replan_is_an_event_even_when_status_stays_accepted(flight):
+    path, _, t, _ = flight
+    evs = [e for e in text_events(path, "/events/guidance") if e[1].startswith("plan revision")]
+    assert [(round(e[0], 6), e[2]) for e in evs] == [(round(float(t[len(t) // 5]), 6), "INFO")]
+    assert "plan revision 2 now flying" in evs[0][1]
 
 
 def test_fmu_messages_become_text_events_with_levels(tmp_path):
