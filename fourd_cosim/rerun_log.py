@@ -553,8 +553,9 @@ class RerunLogger:
         self._open = True
         self._log_static(run)
         n = self.block_rows
-        self._t = np.empty(n)
+        self._t: list[float] = [0.0] * n                  # times: a list is the cheapest per-step store
         self._buf = np.empty((n, len(cols)))
+        self._rows = [self._buf[i] for i in range(n)]     # one view per row, made once: step() only copies
         self._n = 0
         self._last_flush = _time.monotonic()
         self._prev: dict[str, float] = {}   # last value of each event column, carried across blocks
@@ -647,10 +648,11 @@ class RerunLogger:
     def step(self, time: float, values: np.ndarray) -> None:
         """Copy one row into the block; send the block when full or when ``flush_seconds`` have passed."""
         n = self._n
+        self._rows[n][:] = values
         self._t[n] = time
-        self._buf[n] = values
-        self._n = n + 1
-        if self._n == self.block_rows or (n & 63) == 63 and _time.monotonic() - self._last_flush > self.flush_seconds:
+        n += 1
+        self._n = n
+        if n == self.block_rows or not n & 63 and _time.monotonic() - self._last_flush > self.flush_seconds:
             self.flush()
 
     def log(self, time: float | None, instance: str, level: str, message: str) -> None:
@@ -670,7 +672,7 @@ class RerunLogger:
             return
         n = self._n
         if n:
-            t = self._t[:n]
+            t = np.array(self._t[:n], dtype=float)
             rows = self._buf[:n]
             self._last_time = float(t[-1])
             tc = [time_column(t)]
