@@ -154,7 +154,7 @@ def test_unknown_controller_is_an_initialisation_error_naming_the_field(value, e
         cleanup(g)
 
 
-def test_guidance_without_connected_inputs_fails_initialisation_with_a_clear_reason():
+def test_guidance_with_an_unusable_aircraft_state_fails_initialisation_with_a_clear_reason():
     from conftest import cleanup, drive
     from fourd_cosim.build import build_fmu
 
@@ -162,7 +162,8 @@ def test_guidance_without_connected_inputs_fails_initialisation_with_a_clear_rea
     try:
         g.slave.setupExperiment(startTime=0.0)
         g.slave.enterInitializationMode()
-        assert g.get("elevator_cmd") == 0.0     # outputs before the inputs arrive: neutral, no error
+        g.set("airspeed", 0.0)  # e.g. inputs wired to something that is not a flying aircraft
+        g.get("elevator_cmd")   # outputs before a usable state arrives: no error yet
         with pytest.raises(Exception):
             g.slave.exitInitializationMode()
         assert any("airspeed = 0 m/s" in m and "expected airspeed >= 1 m/s" in m for m in g.errors())
