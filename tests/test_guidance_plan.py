@@ -135,8 +135,8 @@ def test_rejected_replan_keeps_flying_the_previous_plan():
     assert msg and "leg 2 -> 3" in msg[0] and "Still flying revision 0" in msg[0]
 
 
-@pytest.mark.parametrize("value,expect", [("XYZ", "controller = 'XYZ' is not valid"),
-                                          ("MPC", "controller = 'MPC' is not available")])
+@pytest.mark.parametrize("value,expect", [("XYZ", "controller = 'XYZ' is not valid: expected 'NID' or 'MPC'"),
+                                          ("mpc", "controller = 'mpc' is not valid: expected 'NID' or 'MPC'")])
 def test_unknown_controller_is_an_initialisation_error_naming_the_field(value, expect):
     from conftest import cleanup, drive
     from fourd_cosim.build import build_fmu

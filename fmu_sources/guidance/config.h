@@ -1,10 +1,11 @@
-/* Guidance FMU: 4-D flight plan, IKP slow loop, NID fast loop (docs/guidance.md). */
+/* Guidance FMU: 4-D flight plan, IKP slow loop, NID or MPC fast loop (docs/guidance.md, docs/mpc.md). */
 #ifndef GUIDANCE_CONFIG_H
 #define GUIDANCE_CONFIG_H
 
 #include "gd_plan.h"
 #include "gd_ikp.h"
 #include "gd_nid.h"
+#include "gd_mpc.h"
 
 #define MODEL_DESCRIPTION "4-D guidance: flight plan, inverse-kinematics slow loop, NID/MPC fast loop"
 
@@ -15,14 +16,18 @@ struct ModelState {
     GdPlan plan;             /* the plan being flown */
     GdModel model;           /* internal model (aircraft data with the mismatch factors applied) */
     GdIkp ikp;               /* last slow-loop solution (warm start of the trim) */
-    GdNid nid;               /* last fast-loop sample */
+    GdNid nid;               /* last NID sample */
+    GdMpc mpc;               /* MPC state (valid while controller == GD_CONTROLLER_MPC) */
+    GdMpcConfig mpc_cfg;     /* last accepted mpc_* parameter set */
     double cmd[4];           /* elevator, aileron, rudder, throttle held between samples */
     double t0;               /* start time: sample instants are t0 + k * period */
     double t_fast, dt_fast;  /* last fast sample time and the interval before it */
+    double t_mpc0;           /* MPC (re)start time: MPC samples at t_mpc0 + k * mpc_sample_time */
     int64_t n_slow, n_fast;  /* index of the next slow / fast sample */
-    int32_t controller;      /* GD_CONTROLLER_* */
+    int64_t n_mpc;           /* index of the next MPC sample */
+    int32_t controller;      /* GD_CONTROLLER_* flying */
     int32_t initialized;     /* model_initialize succeeded */
-    int32_t nid_failures;    /* fast-loop samples that held the previous command */
+    int32_t nid_failures;    /* fast-loop samples (either controller) that held the previous command */
     int32_t revision_seen;   /* plan_revision last taken (accepted or rejected) */
 };
 

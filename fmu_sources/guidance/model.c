@@ -1,11 +1,17 @@
 /*
  * model.c -- Guidance FMU callbacks: flight plan (gd_plan), slow loop IKP (gd_ikp), fast loop NID
- * (gd_nid) on the internal model (gd_model over airframe.h). docs/guidance.md describes the whole.
+ * (gd_nid) or MPC (gd_mpc) on the internal model (gd_model over airframe.h). docs/guidance.md and
+ * docs/mpc.md describe the whole.
  *
- * Multi-rate: the slow loop samples at t0 + k slow_period, the fast loop at t0 + k fast_period. A
+ * Multi-rate: the slow loop samples at t0 + k slow_period, the NID at t0 + k fast_period, the MPC at
+ * t_mpc0 + k mpc_sample_time (t_mpc0: the start, or the time it was switched on / re-configured). A
  * communication step [t, t+h) that contains one or more sample instants of a loop runs that loop once
  * with the inputs at t (the inputs cannot change inside a step, so further samples would repeat the
  * same computation). Commands are held between samples.
+ *
+ * Controller switch (tunable `controller`, taken at the next doStep): the other fast loop starts from
+ * the current state and the commands being held (MPC: gd_mpc_init there, incremental moves from those
+ * commands; NID: no servo lead on its first sample), so the commands do not jump at the switch.
  */
 #include <stdio.h>
 #include <string.h>
@@ -60,20 +66,105 @@ static void guidance_plan_limits(FmuInstance *c, GdPlanLimits *lim) {
     lim->g = AF_G0;
 }
 
+static int guidance_controller_code(const char *name) {
+    if (strcmp(name, "NID") == 0) return GD_CONTROLLER_NID;
+    if (strcmp(name, "MPC") == 0) return GD_CONTROLLER_MPC;
+    return 0;
+}
+
+static const char *guidance_controller_name(int code) { return code == GD_CONTROLLER_MPC ? "MPC" : "NID"; }
+
+/* The mpc_* parameters as a gd_mpc configuration (docs/mpc.md, "Defaults"). */
+static void guidance_mpc_config(FmuInstance *c, GdMpcConfig *k) {
+    gd_mpc_config_default(k);
+    k->sample_time = M(mpc_sample_time);
+    k->P = M(mpc_P);
+    k->M = M(mpc_M);
+    k->gamma[GD_MPC_Y_THETA] = M(mpc_gamma_theta);
+    k->gamma[GD_MPC_Y_H] = M(mpc_gamma_h);
+    k->gamma[GD_MPC_Y_PHI] = M(mpc_gamma_phi);
+    k->gamma[GD_MPC_Y_PSI] = M(mpc_gamma_psi);
+    k->gamma[GD_MPC_Y_BETA] = M(mpc_gamma_beta);
+    k->lambda[GD_MPC_U_DE] = M(mpc_lambda_elevator);
+    k->lambda[GD_MPC_U_DA] = M(mpc_lambda_aileron);
+    k->lambda[GD_MPC_U_DR] = M(mpc_lambda_rudder);
+    k->tau[GD_MPC_Y_THETA] = M(mpc_tau_theta);
+    k->tau[GD_MPC_Y_H] = M(mpc_tau_h);
+    k->tau[GD_MPC_Y_PHI] = M(mpc_tau_phi);
+    k->tau[GD_MPC_Y_PSI] = M(mpc_tau_psi);
+    k->tau[GD_MPC_Y_BETA] = M(mpc_tau_beta);
+    k->decoupled = M(mpc_decoupled) ? 1 : 0;
+    k->constrained = M(mpc_constrained) ? 1 : 0;
+    k->qp_max_iter = M(mpc_qp_max_iter);
+    k->rate_scale = M(mpc_rate_scale);
+}
+
+/* Write a configuration back into the mpc_* parameters (a refused set is reverted). */
+static void guidance_mpc_config_write(FmuInstance *c, const GdMpcConfig *k) {
+    M(mpc_sample_time) = k->sample_time;
+    M(mpc_P) = k->P;
+    M(mpc_M) = k->M;
+    M(mpc_gamma_theta) = k->gamma[GD_MPC_Y_THETA];
+    M(mpc_gamma_h) = k->gamma[GD_MPC_Y_H];
+    M(mpc_gamma_phi) = k->gamma[GD_MPC_Y_PHI];
+    M(mpc_gamma_psi) = k->gamma[GD_MPC_Y_PSI];
+    M(mpc_gamma_beta) = k->gamma[GD_MPC_Y_BETA];
+    M(mpc_lambda_elevator) = k->lambda[GD_MPC_U_DE];
+    M(mpc_lambda_aileron) = k->lambda[GD_MPC_U_DA];
+    M(mpc_lambda_rudder) = k->lambda[GD_MPC_U_DR];
+    M(mpc_tau_theta) = k->tau[GD_MPC_Y_THETA];
+    M(mpc_tau_h) = k->tau[GD_MPC_Y_H];
+    M(mpc_tau_phi) = k->tau[GD_MPC_Y_PHI];
+    M(mpc_tau_psi) = k->tau[GD_MPC_Y_PSI];
+    M(mpc_tau_beta) = k->tau[GD_MPC_Y_BETA];
+    M(mpc_decoupled) = k->decoupled;
+    M(mpc_constrained) = k->constrained;
+    M(mpc_qp_max_iter) = k->qp_max_iter;
+    M(mpc_rate_scale) = k->rate_scale;
+}
+
+static int guidance_mpc_config_equal(const GdMpcConfig *a, const GdMpcConfig *b) {
+    int i;
+    if (a->sample_time != b->sample_time || a->P != b->P || a->M != b->M || a->decoupled != b->decoupled ||
+        a->constrained != b->constrained || a->qp_max_iter != b->qp_max_iter || a->rate_scale != b->rate_scale)
+        return 0;
+    for (i = 0; i < GD_MPC_NY; i++)
+        if (a->gamma[i] != b->gamma[i] || a->tau[i] != b->tau[i]) return 0;
+    for (i = 0; i < GD_MPC_NU; i++)
+        if (a->lambda[i] != b->lambda[i]) return 0;
+    return 1;
+}
+
+/* 0 when the configuration is usable in this FMU, else 1 with a sentence naming the field and value. */
+static int guidance_mpc_config_check(FmuInstance *c, const GdMpcConfig *k, char *reason, size_t n) {
+    double ratio, whole;
+    if (gd_mpc_check_config(k, reason, n)) return 1;
+    ratio = k->sample_time / M(fast_period);
+    whole = floor(ratio + 0.5);
+    if (whole < 1.0 || fabs(ratio - whole) > 1e-9 * whole) {
+        snprintf(reason, n, "mpc_sample_time = %g s is not usable: expected a whole multiple of fast_period = %g s",
+                 k->sample_time, M(fast_period));
+        return 1;
+    }
+    return 0;
+}
+
 /* Parameters that make the FMU unusable: fmi2Error with a message naming the field. */
 static fmi2Status guidance_check(FmuInstance *c) {
     AfParams p;
+    GdMpcConfig k;
     char reason[256];
-    if (strcmp(M(controller), "NID") == 0) {
-        S(controller) = GD_CONTROLLER_NID;
-    } else if (strcmp(M(controller), "MPC") == 0) {
-        fmu_log_error(c, "controller = 'MPC' is not available in this build yet (issue 5); expected 'NID'.");
-        return fmi2Error;
-    } else {
-        fmu_log_error(c, "controller = '%s' is not valid: expected 'NID' (or 'MPC' once issue 5 lands).",
-                      M(controller));
+    S(controller) = guidance_controller_code(M(controller));
+    if (S(controller) == 0) {
+        fmu_log_error(c, "controller = '%s' is not valid: expected 'NID' or 'MPC'.", M(controller));
         return fmi2Error;
     }
+    guidance_mpc_config(c, &k);
+    if (guidance_mpc_config_check(c, &k, reason, sizeof(reason))) {
+        fmu_log_error(c, "mpc_* parameters: %s.", reason);
+        return fmi2Error;
+    }
+    S(mpc_cfg) = k;
     if (!(M(airspeed_min) < M(airspeed_max))) {
         fmu_log_error(c, "airspeed_min = %g m/s must be below airspeed_max = %g m/s.", M(airspeed_min),
                       M(airspeed_max));
@@ -158,35 +249,81 @@ static void guidance_slow(FmuInstance *c, double t) {
     M(thrust_ref) = S(ikp).thrust;
 }
 
-/* Fast loop at time t: attitude tracking of the IKP pseudocontrols. */
+/* Internal-model state for the measured flight condition (the inputs). */
+static void guidance_state(FmuInstance *c, double x[AF_NX]) {
+    gd_model_state(M(airspeed), M(alpha), M(beta), M(altitude), M(phi), M(theta), M(psi), M(p), M(q), M(r),
+                   M(elevator), M(aileron), M(rudder), M(thrust), x);
+}
+
+static void guidance_fast_failed(FmuInstance *c, double t, const char *what, int rc) {
+    S(nid_failures)++;
+    M(fast_loop_failures) = S(nid_failures);
+    if (S(nid_failures) <= GD_FAST_LOG_LIMIT)
+        fmu_log_warning(c, "t = %.3f s: %s fast loop failed (code %d: %s; airspeed = %g m/s); holding the previous "
+                           "commands.%s", t, guidance_controller_name(S(controller)), rc, what, M(airspeed),
+                        S(nid_failures) == GD_FAST_LOG_LIMIT ? " (further ones not logged)" : "");
+}
+
+/* NID sample at time t: attitude tracking of the IKP pseudocontrols (Eqs. 27-38). */
 static void guidance_fast(FmuInstance *c, double t) {
     double x[AF_NX], yref[3];
     GdNidGains g;
     int rc;
-    gd_model_state(M(airspeed), M(alpha), M(beta), M(altitude), M(phi), M(theta), M(psi), M(p), M(q), M(r),
-                   M(elevator), M(aileron), M(rudder), M(thrust), x);
+    guidance_state(c, x);
     yref[0] = S(ikp).theta;
     yref[1] = S(ikp).phi;
     yref[2] = S(ikp).psi;
-    switch (S(controller)) {
-    case GD_CONTROLLER_NID:
-    default:
-        guidance_nid_gains(c, &g);
-        rc = gd_nid_step(&S(model), x, yref, &g, &S(nid));
-        break;
-        /* GD_CONTROLLER_MPC (issue 5): same x and yref, its own module gd_mpc.c */
-    }
+    guidance_nid_gains(c, &g);
+    rc = gd_nid_step(&S(model), x, yref, &g, &S(nid));
     if (rc == 0) {
         S(cmd[0]) = S(nid).cmd[0];
         S(cmd[1]) = S(nid).cmd[1];
         S(cmd[2]) = S(nid).cmd[2];
         M(nid_saturated) = S(nid).saturated;
     } else {
-        S(nid_failures)++;
-        if (S(nid_failures) <= GD_FAST_LOG_LIMIT)
-            fmu_log_warning(c, "t = %.3f s: fast loop could not evaluate the internal model (code %d, airspeed = "
-                               "%g m/s); holding the previous commands.%s",
-                            t, rc, M(airspeed), S(nid_failures) == GD_FAST_LOG_LIMIT ? " (further ones not logged)" : "");
+        guidance_fast_failed(c, t, "internal model or pseudo-inverse", rc);
+    }
+}
+
+/* MPC (re)start at time t from the current state and the commands being held. The running MPC is
+ * replaced only on success. Returns 0, or 1 with the reason. */
+static int guidance_mpc_start(FmuInstance *c, double t, char *reason, size_t n) {
+    double x[AF_NX];
+    GdMpc fresh;
+    guidance_state(c, x);
+    if (gd_mpc_init(&fresh, &S(mpc_cfg), &S(model).af, x, S(cmd), reason, n) != GD_MPC_OK) return 1;
+    S(mpc) = fresh;
+    S(t_mpc0) = t;
+    S(n_mpc) = 0;
+    return 0;
+}
+
+/* MPC sample at time t (docs/mpc.md, "Wiring"): targets from the IKP (Theta_bar, Phi_bar, Psi_bar,
+ * throttle) and the plan (h = -R_D^D, its rate, the reference turn rate). */
+static void guidance_mpc_sample(FmuInstance *c, double t) {
+    double x[AF_NX], RD[3], VD[3], aD[3], u[GD_MPC_NU], vh2;
+    GdMpcTargets yd;
+    GdMpcDiag d;
+    int rc;
+    guidance_state(c, x);
+    gd_plan_eval(&S(plan), t, RD, VD, aD);
+    yd.theta = S(ikp).theta;
+    yd.phi = S(ikp).phi;
+    yd.psi = S(ikp).psi;
+    yd.h = -RD[2];
+    yd.h_rate = -VD[2];
+    vh2 = VD[0] * VD[0] + VD[1] * VD[1];
+    yd.psi_rate = vh2 > 1.0 ? (VD[0] * aD[1] - VD[1] * aD[0]) / vh2 : 0.0; /* d/dt atan2(V_E, V_N) */
+    yd.throttle = S(cmd[3]);
+    rc = gd_mpc_step(&S(mpc), &S(model).af, x, S(cmd), &yd, u, &d);
+    if (rc == GD_MPC_OK) {
+        S(cmd[0]) = u[0];
+        S(cmd[1]) = u[1];
+        S(cmd[2]) = u[2];
+        M(mpc_saturated) = d.saturated;
+        M(mpc_qp_iterations) = d.qp_iterations;
+    } else {
+        guidance_fast_failed(c, t, gd_mpc_status_str(rc), rc);
     }
 }
 
@@ -211,15 +348,22 @@ void model_reset(FmuInstance *c) {
     memset(&c->d.s, 0, sizeof(c->d.s));
     S(controller) = GD_CONTROLLER_NID;
     S(revision_seen) = M(plan_revision);
+    gd_mpc_config_default(&S(mpc_cfg));
 }
 
-/* Plan, IKP and NID from the current inputs at the start time (shared by init_outputs/initialize). */
+/* Plan, IKP and the fast loop from the current inputs at the start time (shared by init_outputs /
+ * initialize). The NID computes its first command here; the MPC starts from the actual surfaces
+ * (the paper's initialisation at trim) and takes its first sample at the first doStep. */
 static fmi2Status guidance_start(FmuInstance *c, int final) {
     double t0 = c->d.start_time;
+    char reason[256];
     if (guidance_check(c) != fmi2OK) return fmi2Error;
     guidance_setup_model(c);
     memset(&S(ikp), 0, sizeof(S(ikp)));
     memset(&S(nid), 0, sizeof(S(nid)));
+    memset(&S(mpc), 0, sizeof(S(mpc)));
+    M(controller_active) = 0;
+    M(nid_saturated) = M(mpc_saturated) = M(mpc_qp_iterations) = M(fast_loop_failures) = 0;
     S(ikp).alpha = M(alpha);
     S(ikp).thrust = M(thrust) > 0.0 ? M(thrust) : 1e5;
     S(ikp).de_trim = M(elevator);
@@ -230,6 +374,8 @@ static fmi2Status guidance_start(FmuInstance *c, int final) {
     S(n_slow) = 0;
     S(n_fast) = 0;
     S(nid_failures) = 0;
+    S(t_mpc0) = t0;
+    S(n_mpc) = 0;
     S(t_fast) = t0;
     S(dt_fast) = 0.0; /* no servo lead on the first sample */
     if (!(M(airspeed) >= 1.0)) {
@@ -251,7 +397,15 @@ static fmi2Status guidance_start(FmuInstance *c, int final) {
     S(cmd[3]) = M(throttle);
     guidance_take_plan(c, t0, 1);
     guidance_slow(c, t0);
-    guidance_fast(c, t0);
+    if (S(controller) == GD_CONTROLLER_MPC) {
+        if (guidance_mpc_start(c, t0, reason, sizeof(reason))) {
+            fmu_log_error(c, "controller = 'MPC': %s.", reason);
+            return fmi2Error;
+        }
+    } else {
+        guidance_fast(c, t0);
+    }
+    M(controller_active) = S(controller);
     guidance_outputs(c, t0);
     return fmi2OK;
 }
@@ -274,6 +428,8 @@ fmi2Status model_do_step(FmuInstance *c, double t, double h) {
     double t_end = t + h;
     int run_slow = (S(t0) + (double)S(n_slow) * M(slow_period)) < t_end - 1e-9 * fmax(1.0, fabs(t_end));
     int run_fast = (S(t0) + (double)S(n_fast) * M(fast_period)) < t_end - 1e-9 * fmax(1.0, fabs(t_end));
+    int run_mpc = S(controller) == GD_CONTROLLER_MPC &&
+                  (S(t_mpc0) + (double)S(n_mpc) * S(mpc_cfg).sample_time) < t_end - 1e-9 * fmax(1.0, fabs(t_end));
     if (!(M(airspeed) >= 1.0) || !isfinite(M(airspeed))) {
         fmu_log_error(c, "t = %.3f s: airspeed input = %g m/s; the guidance needs a flying aircraft "
                          "(expected airspeed >= 1 m/s).", t, M(airspeed));
@@ -283,20 +439,90 @@ fmi2Status model_do_step(FmuInstance *c, double t, double h) {
         guidance_slow(c, t);
         S(n_slow) = guidance_next_sample(S(t0), M(slow_period), t_end);
     }
-    if (run_fast) {
+    if (run_fast) { /* the fast-loop clock runs under either controller (dt_fast stays valid at a switch) */
         S(dt_fast) = t - S(t_fast);
         S(t_fast) = t;
-        guidance_fast(c, t);
+        if (S(controller) == GD_CONTROLLER_NID) guidance_fast(c, t);
         S(n_fast) = guidance_next_sample(S(t0), M(fast_period), t_end);
+    }
+    if (run_mpc) {
+        guidance_mpc_sample(c, t);
+        S(n_mpc) = guidance_next_sample(S(t_mpc0), S(mpc_cfg).sample_time, t_end);
     }
     guidance_outputs(c, t_end);
     return fmi2OK;
 }
 
+/* New mpc_* values in flight: take a usable set (restarting a flying MPC from the current state), or
+ * refuse it with a logged reason and revert the parameters. */
+static fmi2Status guidance_mpc_params_changed(FmuInstance *c, double t) {
+    GdMpcConfig k, prev;
+    char reason[256];
+    guidance_mpc_config(c, &k);
+    if (guidance_mpc_config_equal(&k, &S(mpc_cfg))) return fmi2OK;
+    if (guidance_mpc_config_check(c, &k, reason, sizeof(reason))) {
+        fmu_log_warning(c, "t = %.3f s: new mpc_* parameters refused: %s. The previous MPC configuration stays "
+                           "(parameters reverted).", t, reason);
+        guidance_mpc_config_write(c, &S(mpc_cfg));
+        return fmi2Warning;
+    }
+    prev = S(mpc_cfg);
+    S(mpc_cfg) = k;
+    if (S(controller) == GD_CONTROLLER_MPC) {
+        if (guidance_mpc_start(c, t, reason, sizeof(reason))) {
+            S(mpc_cfg) = prev;
+            guidance_mpc_config_write(c, &prev);
+            fmu_log_warning(c, "t = %.3f s: new mpc_* parameters refused: %s. The previous MPC configuration "
+                               "stays (parameters reverted).", t, reason);
+            return fmi2Warning;
+        }
+        fmu_log_info(c, "t = %.3f s: MPC restarted with the new mpc_* parameters.", t);
+    }
+    return fmi2OK;
+}
+
+/* A new `controller` value in flight: switch fast loops without a bump, or refuse and keep flying. */
+static fmi2Status guidance_controller_changed(FmuInstance *c, double t) {
+    int code = guidance_controller_code(M(controller));
+    char reason[256];
+    if (code == S(controller)) return fmi2OK;
+    if (code == 0) {
+        fmu_log_warning(c, "t = %.3f s: controller = '%s' refused: expected 'NID' or 'MPC'. Still flying %s "
+                           "(parameter reverted).", t, M(controller), guidance_controller_name(S(controller)));
+        snprintf(M(controller), FMU_STRING_MAX, "%s", guidance_controller_name(S(controller)));
+        return fmi2Warning;
+    }
+    if (code == GD_CONTROLLER_MPC) {
+        if (guidance_mpc_start(c, t, reason, sizeof(reason))) {
+            fmu_log_warning(c, "t = %.3f s: switch to MPC refused: %s. Still flying NID (parameter reverted).", t,
+                            reason);
+            snprintf(M(controller), FMU_STRING_MAX, "%s", "NID");
+            return fmi2Warning;
+        }
+        M(nid_saturated) = 0;
+    } else {
+        memset(&S(nid), 0, sizeof(S(nid))); /* first NID sample without servo lead */
+        M(mpc_saturated) = 0;
+        M(mpc_qp_iterations) = 0;
+    }
+    fmu_log_info(c, "t = %.3f s: fast loop switched from %s to %s; commands continue from elevator %.5f, aileron "
+                    "%.5f, rudder %.5f rad.", t, guidance_controller_name(S(controller)), guidance_controller_name(code),
+                 S(cmd[0]), S(cmd[1]), S(cmd[2]));
+    S(controller) = code;
+    M(controller_active) = code;
+    return fmi2OK;
+}
+
 fmi2Status model_parameters_changed(FmuInstance *c) {
+    fmi2Status s = fmi2OK, r;
     if (M(plan_revision) != S(revision_seen)) guidance_take_plan(c, c->d.time, 0);
     if (!(M(airspeed_min) < M(airspeed_max)))
         fmu_log_warning(c, "airspeed_min = %g m/s is not below airspeed_max = %g m/s: the next plan will be "
                            "rejected.", M(airspeed_min), M(airspeed_max));
-    return fmi2OK;
+    /* the configuration first, so that a switch to MPC in the same step uses the new one */
+    r = guidance_mpc_params_changed(c, c->d.time);
+    if (r > s) s = r;
+    r = guidance_controller_changed(c, c->d.time);
+    if (r > s) s = r;
+    return s;
 }

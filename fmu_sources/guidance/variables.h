@@ -10,7 +10,7 @@ FMU_REAL_ARRAY(wp_time, 32, parameter, tunable, 0.0, NOMIN, NOMAX, "s", "Waypoin
 FMU_INT(plan_revision, parameter, tunable, 0, NOMIN, NOMAX, "Plan revision: a change makes the FMU take the wp_* values atomically at the next doStep")
 
 /* ---- structure and timing */
-FMU_STRING(controller, parameter, fixed, "NID", "Fast-loop algorithm: NID (MPC: issue 5)")
+FMU_STRING(controller, parameter, tunable, "NID", "Fast-loop algorithm: NID or MPC; tunable: a change is taken at the next doStep without a bump, an unknown value is refused (logged) and the current one keeps flying")
 FMU_REAL(slow_period, parameter, fixed, 0.1, 1e-3, 10.0, "s", "Slow loop (IKP) sample period")
 FMU_REAL(fast_period, parameter, fixed, 0.02, 1e-3, 1.0, "s", "Fast loop (NID) sample period")
 
@@ -31,6 +31,29 @@ FMU_REAL(nid_zeta, parameter, tunable, 0.7, 0.05, 5.0, "1", "Damping ratio of th
 FMU_REAL(nid_response_time, parameter, tunable, 0.8, 0.05, 30.0, "s", "Response time T = 1/omega_n of the prescribed dynamics (paper example P1 = 1.4, P0 = 1 is T = 1 s)")
 FMU_BOOL(nid_servo_compensation, parameter, tunable, 1, "Lead the commands by the internal model's servo time constants (inverts the first-order servo lag)")
 FMU_REAL(nid_pinv_rtol, parameter, fixed, 1e-3, 0.0, 0.5, "1", "Singular values of B* below rtol * s_max are dropped in the pseudo-inverse")
+
+/* ---- fast loop, MPC (Eqs. 39-56, docs/mpc.md). Tunable: a usable new set is taken at the next doStep (the
+ *      MPC restarts from the current state and commands); an unusable one is refused (logged) and reverted */
+FMU_REAL(mpc_sample_time, parameter, tunable, 0.1, 1e-3, 10.0, "s", "MPC sample time T (a whole multiple of fast_period)")
+FMU_INT(mpc_P, parameter, tunable, 40, 1, 80, "MPC prediction horizon P, samples")
+FMU_INT(mpc_M, parameter, tunable, 4, 1, 5, "MPC control horizon M, samples (M <= P)")
+FMU_REAL(mpc_gamma_theta, parameter, tunable, 2.0, 0.0, NOMAX, "1/rad", "MPC output weight gamma (Q = diag(gamma)) on pitch")
+FMU_REAL(mpc_gamma_h, parameter, tunable, 0.2, 0.0, NOMAX, "1/m", "MPC output weight on altitude")
+FMU_REAL(mpc_gamma_phi, parameter, tunable, 8.0, 0.0, NOMAX, "1/rad", "MPC output weight on roll")
+FMU_REAL(mpc_gamma_psi, parameter, tunable, 8.0, 0.0, NOMAX, "1/rad", "MPC output weight on heading")
+FMU_REAL(mpc_gamma_beta, parameter, tunable, 8.0, 0.0, NOMAX, "1/rad", "MPC output weight on sideslip (target 0; 0 = the paper's four outputs)")
+FMU_REAL(mpc_lambda_elevator, parameter, tunable, 1.0, 0.0, NOMAX, "1/rad", "MPC move weight lambda (R = diag(lambda), > 0) on the elevator command")
+FMU_REAL(mpc_lambda_aileron, parameter, tunable, 1.0, 0.0, NOMAX, "1/rad", "MPC move weight on the aileron command (> 0)")
+FMU_REAL(mpc_lambda_rudder, parameter, tunable, 1.0, 0.0, NOMAX, "1/rad", "MPC move weight on the rudder command (> 0)")
+FMU_REAL(mpc_tau_theta, parameter, tunable, 1.0, 0.0, NOMAX, "s", "MPC reference-trajectory time constant (Eq. 53, > 0) for pitch")
+FMU_REAL(mpc_tau_h, parameter, tunable, 3.0, 0.0, NOMAX, "s", "MPC reference-trajectory time constant for altitude (> 0)")
+FMU_REAL(mpc_tau_phi, parameter, tunable, 1.0, 0.0, NOMAX, "s", "MPC reference-trajectory time constant for roll (> 0)")
+FMU_REAL(mpc_tau_psi, parameter, tunable, 2.0, 0.0, NOMAX, "s", "MPC reference-trajectory time constant for heading (> 0)")
+FMU_REAL(mpc_tau_beta, parameter, tunable, 1.0, 0.0, NOMAX, "s", "MPC reference-trajectory time constant for sideslip (> 0)")
+FMU_BOOL(mpc_decoupled, parameter, tunable, 0, "MPC on separate longitudinal and lateral models (the paper's); false: the full coupled linearisation")
+FMU_BOOL(mpc_constrained, parameter, tunable, 1, "MPC limits by a box QP (active set); false: Eq. (56) with the first move clipped to the limits")
+FMU_INT(mpc_qp_max_iter, parameter, tunable, 60, 1, 200, "MPC active-set QP iteration budget per sample")
+FMU_REAL(mpc_rate_scale, parameter, tunable, 1.0, 0.0, 1.0, "1", "Fraction (0, 1] of the servo rate limit an MPC command move may use")
 
 /* ---- internal-model mismatch (robustness studies; 1 = perfect model) */
 FMU_REAL(mismatch_force, parameter, fixed, 1.0, 0.1, 10.0, "1", "Scale on the internal model's force coefficients CL_*, CD_*, CY_*")
@@ -158,4 +181,8 @@ FMU_INT(plan_revision_active, output, discrete, 0, NOMIN, NOMAX, "plan_revision 
 FMU_INT(plan_rejected_leg, output, discrete, 0, NOMIN, NOMAX, "Waypoint (1-based) ending the leg of the last rejection (0 = none / not leg-specific)")
 FMU_REAL(alpha_ref, output, continuous, 0.0, NOMIN, NOMAX, "rad", "IKP angle of attack")
 FMU_REAL(thrust_ref, output, continuous, 0.0, NOMIN, NOMAX, "N", "IKP thrust (Delta_f)")
-FMU_INT(nid_saturated, output, discrete, 0, NOMIN, NOMAX, "Bit set of NID commands at a limit (1 elevator, 2 aileron, 4 rudder)")
+FMU_INT(nid_saturated, output, discrete, 0, NOMIN, NOMAX, "Bit set of NID commands at a limit (1 elevator, 2 aileron, 4 rudder; 0 while MPC flies)")
+FMU_INT(controller_active, output, discrete, 0, NOMIN, NOMAX, "Fast loop flying: 1 NID, 2 MPC (0 before initialisation)")
+FMU_INT(mpc_saturated, output, discrete, 0, NOMIN, NOMAX, "Bit set of MPC commands at a position limit after the last sample (1 elevator, 2 aileron, 4 rudder; 0 while NID flies)")
+FMU_INT(mpc_qp_iterations, output, discrete, 0, NOMIN, NOMAX, "Active-set QP iterations of the last MPC sample")
+FMU_INT(fast_loop_failures, output, discrete, 0, NOMIN, NOMAX, "Fast-loop samples (either controller) that held the previous commands because the computation failed")
