@@ -919,7 +919,7 @@ def run(system, observers: Iterable[Observer] = (), *, coupling: str = "gauss-se
             pacer = _Pacer(pacer_factor, master.t0)
         after = _make_after_step(master, commands, pacer, sink)
         master.run_steps(master.n_steps, signals.flag, after, steppers)
-        if signals.flag[0]:
+        if signals.flag[0] and master.k < master.n_steps:  # a signal during the last step changes nothing
             status = "interrupted"
             sink("master", "warning", f"interrupted by signal {signals.signum} at t={master.time:.6g} s")
     except FmuError as exc:
