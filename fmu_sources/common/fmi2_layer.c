@@ -98,6 +98,7 @@ static void fmu_apply_start_values(FmuValues *v) {
 /* Binary search: entries are in value-reference order because the enum follows declaration order. */
 static const FmuVarInfo *fmu_lookup(fmi2ValueReference vr, int *index) {
     int lo = 0, hi = FMU_NVARS - 1;
+    *index = 0;
     while (lo <= hi) {
         int mid = (lo + hi) / 2;
         const FmuVarInfo *e = &fmu_vars[mid];
@@ -442,68 +443,46 @@ static void fmu_mark_set(FmuInstance *c, const FmuVarInfo *e) {
 
 #define VALUE_PTR(T, e, idx) ((T *)((char *)&c->d.v + (e)->offset) + (idx))
 
-fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
-    BEGIN("fmi2GetReal", MASK_GET)
-    if (fmu_check_vrs(c, "fmi2GetReal", vr, nvr, value)) return fmi2Error;
+/* One body for the four getters: check every value reference first (a rejected call writes
+ * nothing), make the outputs current, then copy by type. */
+static fmi2Status fmu_get(fmi2Component comp, const char *fname, FmuType type, const fmi2ValueReference vr[],
+                          size_t nvr, void *value) {
+    BEGIN(fname, MASK_GET)
+    if (fmu_check_vrs(c, fname, vr, nvr, value)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
         int idx;
-        if (!fmu_find(c, "fmi2GetReal", vr[i], FMU_T_REAL, &idx)) return fmi2Error;
+        if (!fmu_find(c, fname, vr[i], type, &idx)) return fmi2Error;
     }
-    if (fmu_ensure_outputs(c, "fmi2GetReal") > fmi2Warning) return fmi2Error;
+    if (fmu_ensure_outputs(c, fname) > fmi2Warning) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
-        int idx;
+        int idx = 0;
         const FmuVarInfo *e = fmu_lookup(vr[i], &idx);
-        value[i] = *VALUE_PTR(double, e, idx);
+        switch (type) {
+        case FMU_T_REAL: ((fmi2Real *)value)[i] = *VALUE_PTR(double, e, idx); break;
+        case FMU_T_INT: ((fmi2Integer *)value)[i] = *VALUE_PTR(int32_t, e, idx); break;
+        case FMU_T_BOOL: ((fmi2Boolean *)value)[i] = *VALUE_PTR(int32_t, e, idx) ? fmi2True : fmi2False; break;
+        case FMU_T_STRING: /* valid until the next set on this instance */
+            ((fmi2String *)value)[i] = (const char *)&c->d.v + e->offset;
+            break;
+        }
     }
     return fmi2OK;
+}
+
+fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+    return fmu_get(comp, "fmi2GetReal", FMU_T_REAL, vr, nvr, value);
 }
 
 fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
-    BEGIN("fmi2GetInteger", MASK_GET)
-    if (fmu_check_vrs(c, "fmi2GetInteger", vr, nvr, value)) return fmi2Error;
-    for (size_t i = 0; i < nvr; i++) {
-        int idx;
-        if (!fmu_find(c, "fmi2GetInteger", vr[i], FMU_T_INT, &idx)) return fmi2Error;
-    }
-    if (fmu_ensure_outputs(c, "fmi2GetInteger") > fmi2Warning) return fmi2Error;
-    for (size_t i = 0; i < nvr; i++) {
-        int idx;
-        const FmuVarInfo *e = fmu_lookup(vr[i], &idx);
-        value[i] = *VALUE_PTR(int32_t, e, idx);
-    }
-    return fmi2OK;
+    return fmu_get(comp, "fmi2GetInteger", FMU_T_INT, vr, nvr, value);
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
-    BEGIN("fmi2GetBoolean", MASK_GET)
-    if (fmu_check_vrs(c, "fmi2GetBoolean", vr, nvr, value)) return fmi2Error;
-    for (size_t i = 0; i < nvr; i++) {
-        int idx;
-        if (!fmu_find(c, "fmi2GetBoolean", vr[i], FMU_T_BOOL, &idx)) return fmi2Error;
-    }
-    if (fmu_ensure_outputs(c, "fmi2GetBoolean") > fmi2Warning) return fmi2Error;
-    for (size_t i = 0; i < nvr; i++) {
-        int idx;
-        const FmuVarInfo *e = fmu_lookup(vr[i], &idx);
-        value[i] = *VALUE_PTR(int32_t, e, idx) ? fmi2True : fmi2False;
-    }
-    return fmi2OK;
+    return fmu_get(comp, "fmi2GetBoolean", FMU_T_BOOL, vr, nvr, value);
 }
 
 fmi2Status fmi2GetString(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
-    BEGIN("fmi2GetString", MASK_GET)
-    if (fmu_check_vrs(c, "fmi2GetString", vr, nvr, value)) return fmi2Error;
-    for (size_t i = 0; i < nvr; i++) {
-        int idx;
-        if (!fmu_find(c, "fmi2GetString", vr[i], FMU_T_STRING, &idx)) return fmi2Error;
-    }
-    if (fmu_ensure_outputs(c, "fmi2GetString") > fmi2Warning) return fmi2Error;
-    for (size_t i = 0; i < nvr; i++) {
-        int idx;
-        const FmuVarInfo *e = fmu_lookup(vr[i], &idx);
-        value[i] = (const char *)&c->d.v + e->offset; /* valid until the next set on this instance */
-    }
-    return fmi2OK;
+    return fmu_get(comp, "fmi2GetString", FMU_T_STRING, vr, nvr, (void *)value);
 }
 
 fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
