@@ -28,7 +28,8 @@ GUST = ["gust_u", "gust_v", "gust_w", "gust_p", "gust_q", "gust_r", "wind_north"
 GUIDANCE_LOG = ["phi_ref", "theta_ref", "psi_ref", "north_ref", "east_ref", "down_ref", "v_north_ref", "v_east_ref",
                 "v_down_ref", "lateral_deviation", "vertical_deviation", "along_track_error", "eta_error",
                 "alpha_ref", "thrust_ref"]
-GUIDANCE_INT = ["waypoint_index", "plan_status", "plan_revision_active", "plan_rejected_leg", "nid_saturated"]
+GUIDANCE_INT = ["waypoint_index", "plan_status", "plan_revision_active", "plan_rejected_leg", "nid_saturated",
+                "controller_active", "mpc_saturated", "mpc_qp_iterations", "fast_loop_failures"]
 
 
 def set_plan(g, waypoints, revision: int | None = None) -> None:
@@ -124,7 +125,10 @@ def closed_loop(stop: float = 420.0, h: float = 0.02, turbulence: str | None = N
         wall = time.perf_counter() - t0
         cols = ["t", *PLANT_OUTPUTS, *COMMANDS, *GUIDANCE_LOG, *GUIDANCE_INT]
         data = {c: rows[:, i] for i, c in enumerate(cols)}
-        return Run(data, list(g.logs), wall, init_status)
+        # FMPy's native logger proxy is process-wide (the last instance's callback receives every message),
+        # so the guidance's lines may sit in another instance's list: gather them all
+        logs = [entry for x in insts for entry in x.logs]
+        return Run(data, logs, wall, init_status)
     finally:
         for x in insts:
             try:

@@ -73,7 +73,7 @@ void gd_mpc_config_default(GdMpcConfig *c) {
     c->gamma[GD_MPC_Y_THETA] = 2.0;  /* per rad */
     c->gamma[GD_MPC_Y_H] = 0.2;      /* per m */
     c->gamma[GD_MPC_Y_PHI] = 8.0;    /* per rad (4 before the FMU scenario tuning, docs/mpc.md) */
-    c->gamma[GD_MPC_Y_PSI] = 8.0;    /* per rad */
+    c->gamma[GD_MPC_Y_PSI] = 12.0;   /* per rad (8 before the FMU scenario tuning) */
     c->gamma[GD_MPC_Y_BETA] = 8.0;   /* per rad */
     c->lambda[GD_MPC_U_DE] = 1.0;    /* per rad */
     c->lambda[GD_MPC_U_DA] = 1.0;

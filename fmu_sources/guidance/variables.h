@@ -40,7 +40,7 @@ FMU_INT(mpc_M, parameter, tunable, 4, 1, 5, "MPC control horizon M, samples (M <
 FMU_REAL(mpc_gamma_theta, parameter, tunable, 2.0, 0.0, NOMAX, "1/rad", "MPC output weight gamma (Q = diag(gamma)) on pitch")
 FMU_REAL(mpc_gamma_h, parameter, tunable, 0.2, 0.0, NOMAX, "1/m", "MPC output weight on altitude")
 FMU_REAL(mpc_gamma_phi, parameter, tunable, 8.0, 0.0, NOMAX, "1/rad", "MPC output weight on roll")
-FMU_REAL(mpc_gamma_psi, parameter, tunable, 8.0, 0.0, NOMAX, "1/rad", "MPC output weight on heading")
+FMU_REAL(mpc_gamma_psi, parameter, tunable, 12.0, 0.0, NOMAX, "1/rad", "MPC output weight on heading")
 FMU_REAL(mpc_gamma_beta, parameter, tunable, 8.0, 0.0, NOMAX, "1/rad", "MPC output weight on sideslip (target 0; 0 = the paper's four outputs)")
 FMU_REAL(mpc_lambda_elevator, parameter, tunable, 1.0, 0.0, NOMAX, "1/rad", "MPC move weight lambda (R = diag(lambda), > 0) on the elevator command")
 FMU_REAL(mpc_lambda_aileron, parameter, tunable, 1.0, 0.0, NOMAX, "1/rad", "MPC move weight on the aileron command (> 0)")
