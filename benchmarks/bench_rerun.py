@@ -99,6 +99,8 @@ def master_run(repeat: int, block_rows: int, decimation: int) -> list[tuple[str,
 
     variants = [
         ("master, no observer", lambda d: []),
+        (f"master + RerunLogger (block {block_rows}, dec {decimation})",
+         lambda d: [RerunLogger(str(d / "f.rrd"), block_rows=block_rows, decimation=decimation)]),
         ("master + ResultsWriter (= fly)", lambda d: [ResultsWriter(d)]),
         (f"fly + RerunLogger (block {block_rows}, dec {decimation})",
          lambda d: [ResultsWriter(d), RerunLogger(str(d / "f.rrd"), block_rows=block_rows, decimation=decimation)]),
@@ -121,17 +123,22 @@ def main() -> None:
     ap.add_argument("--block-rows", type=int, default=4096)
     ap.add_argument("--decimation", type=int, default=1, help="RerunLogger decimation (--master only)")
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--cpu", type=int, default=None,
+                    help="pin the process (and Rerun's threads) to this CPU: every thread's cost then counts")
     a = ap.parse_args()
+    if a.cpu is not None:
+        os.sched_setaffinity(0, {a.cpu})
     res = (master_run(a.repeat, a.block_rows, a.decimation) if a.master
            else synthetic(a.rows, a.block_rows, a.repeat, a.step_work_us))
-    base = res[-2][1]   # the same loop without the logger
-    print(f"cpus={os.cpu_count()}  " + ("master default scenario" if a.master else
+    base = res[-2][1]   # the same loop without the logger (for --master: as fly runs it)
+    print(f"cpus={os.cpu_count()} pinned={a.cpu}  " + ("master default scenario" if a.master else
           f"synthetic rows={a.rows} step_work={a.step_work_us} µs"))
     print(f"{'variant':48s} {'best s':>8s} {'ratio':>7s} {'overhead':>9s} {'file MB':>8s}")
     for name, sec, size in res:
         print(f"{name:48s} {sec:8.3f} {sec / base:7.3f} {100 * (sec / base - 1):8.1f}% {size / 1e6:8.2f}")
     if a.master:
-        print(f"recording cost as a share of the bare master run: {100 * (res[2][1] - res[1][1]) / res[0][1]:.1f}%")
+        print(f"recording cost, bare master: {100 * (res[1][1] / res[0][1] - 1):.1f}%   "
+              f"with ResultsWriter (fly): {100 * (res[3][1] / res[2][1] - 1):.1f}%")
 
 
 if __name__ == "__main__":

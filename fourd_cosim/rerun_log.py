@@ -474,8 +474,7 @@ def make_blueprint(views: Sequence[View] = VIEWS) -> rrb.Blueprint:
     """Default layout: the NED scene and a chase view on the left, the grouped time series on the right."""
     full = rr.TimeRange(start=rr.TimeRangeBoundary.infinite(), end=rr.TimeRangeBoundary.infinite())
     plots = [rrb.TimeSeriesView(name=v.title, contents=[f"/{e}/**" for e in v.entities],
-                                axis_x=rrb.TimeAxis(view_range=full),
-                                plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.LeftTop))
+                                axis_x=rrb.TimeAxis(view_range=full))   # the whole run, not a window
              for v in views]
     scene = rrb.Vertical(
         rrb.Spatial3DView(name="Flight (NED: x north, y east, z down)", origin="world",
