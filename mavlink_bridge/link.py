@@ -267,6 +267,7 @@ class Link:
             self.peers[addr] = time.monotonic()
         # Keep a parser from holding half a packet forever: UDP datagrams carry whole packets.
         if parser.buf_len() > 0:
+            self.stats["rx_bad"] += 1           # a truncated packet at the end of the datagram: dropped
             self._parsers.pop(addr, None)
         return out
 
