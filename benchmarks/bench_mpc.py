@@ -3,6 +3,7 @@
     python benchmarks/bench_mpc.py                  # default MPC configuration
     python benchmarks/bench_mpc.py --P 60 --M 5     # other horizons
     python benchmarks/bench_mpc.py --closed-loop    # also the closed-loop figures of docs/mpc.md
+    python benchmarks/bench_mpc.py --cosim          # also the whole FMUs: real-time factor, doStep cost
 
 A small C driver (written to a temporary folder, compiled with the FMU build's -O2) flies the airframe
 model through a climbing coordinated turn under MPC and records the state at every 0.1 s sample; it
@@ -161,6 +162,50 @@ def closed_loop_figures() -> None:
                       f"{e['h']:.2f} | {math.degrees(e['phi']):.2f} | {math.degrees(e['psi']):.2f}")
 
 
+def cosim_figures(runs: int) -> None:
+    """Whole-FMU figures: the default scenario (3 FMUs, fourd_cosim.master, Gauss-Seidel) real-time factor
+    with NID and MPC (best of ``runs``), and one Guidance.fmu doStep alone (inputs held at the default
+    trim, 21 000 steps of 0.02 s: an MPC sample every fifth step)."""
+    import time
+
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from fourd_cosim.build import build_all
+    from fourd_cosim.master import run
+    from fourd_cosim.scenario import default_scenario, with_overrides
+    from fourd_cosim.system import system_from_scenario
+
+    fmus = build_all()
+    print(f"default scenario, 420 s, 3 FMUs through fourd_cosim.master (best of {runs})")
+    print(f"{'':5s} {'wall s':>8s} {'x real time':>12s}")
+    for ctl in ("NID", "MPC"):
+        system = system_from_scenario(with_overrides(default_scenario(), controller=ctl), fmus)
+        best = min((run(system, [], handle_signals=False) for _ in range(runs)), key=lambda r: r.wall_time)
+        assert best.status == "finished", best.error
+        print(f"{ctl:5s} {best.wall_time:8.3f} {best.real_time_factor:12.0f}")
+    md = read_model_description(str(fmus["guidance"]))
+    d = extract(str(fmus["guidance"]))
+    print("Guidance.fmu doStep alone (FMPy, inputs at the default trim), us per step")
+    for ctl in ("NID", "MPC"):
+        s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName="bench")
+        s.instantiate()
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        s.setString([vr["controller"]], [ctl])
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        s.exitInitializationMode()
+        n = 21000
+        t0 = time.perf_counter()
+        for k in range(n):
+            s.doStep(k * 0.02, 0.02)
+        dt = time.perf_counter() - t0
+        s.terminate()
+        s.freeInstance()
+        print(f"{ctl:5s} {1e6 * dt / n:8.2f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--P", type=int, default=40)
@@ -169,9 +214,14 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=600, help="0.1 s samples of the climbing turn")
     ap.add_argument("--repeat", type=int, default=5, help="timings per state; the fastest is kept")
     ap.add_argument("--closed-loop", action="store_true", help="print the step / tracking figures of docs/mpc.md")
+    ap.add_argument("--cosim", action="store_true", help="also time the FMUs: co-simulation and doStep")
+    ap.add_argument("--runs", type=int, default=3, help="co-simulation runs per controller (--cosim)")
     a = ap.parse_args()
     if a.closed_loop:
         closed_loop_figures()
+    if a.cosim:
+        sys.path[:0] = [str(ROOT)]
+        cosim_figures(a.runs)
     p = h.load_params()
     params = ", ".join(repr(getattr(p, f)) for f in h.param_names())
     code = DRIVER % dict(params=params, nsamples=a.samples, P=a.P, M=a.M, constrained=0 if a.unconstrained else 1,

@@ -87,6 +87,9 @@ def test_mpc_on_the_default_scenario_in_moderate_turbulence_is_at_least_as_good_
     assert mpc["horizontal_max"] < 50.0
     assert all(abs(e) < 1.0 for e in mpc["eta"]) and len(mpc["eta"]) == 3
     assert mpc["theta_rms"] > 0.05  # the turbulence really acted
+    # 3 FMUs with an MPC sample every 0.1 s: measured 630x on an idle machine (bench_mpc.py --cosim); the
+    # bound only catches a gross regression (e.g. an MPC every step) on a loaded one
+    assert mpc["result"].real_time_factor > 100.0
 
 
 def test_the_whole_run_roll_maximum_is_the_reference_step_at_t0_not_tracking(mpc, nid):
