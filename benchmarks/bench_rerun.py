@@ -121,7 +121,7 @@ def main() -> None:
     ap.add_argument("--step-work-us", type=float, default=20.0,
                     help="synthetic busy work per step, µs (20 µs = 1000x real time at h = 0.02 s)")
     ap.add_argument("--block-rows", type=int, default=4096)
-    ap.add_argument("--decimation", type=int, default=1, help="RerunLogger decimation (--master only)")
+    ap.add_argument("--decimation", type=int, default=2, help="RerunLogger decimation (--master only; default as RerunLogger)")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--cpu", type=int, default=None,
                     help="pin the process (and Rerun's threads) to this CPU: every thread's cost then counts")

@@ -33,6 +33,9 @@ APP_ID = "fourd_cosim"          # blueprints are matched by application id: keep
 TIMELINE = "sim_time"           # duration timeline, seconds of simulated time
 DEFAULT_PORT = 9876             # the Rerun viewer's gRPC port
 RAD2DEG = 180.0 / math.pi
+# Every 2nd communication step (25 Hz at the default h = 0.02 s): Rerun's cost is per entity and row,
+# and at every step the recording cost about 35 % of a bare run (docs/rerun.md); results.csv keeps every step.
+DEFAULT_DECIMATION = 2
 
 # guidance.plan_status values as fmu_sources/guidance/gd_plan.h defines them: 1 accepted, 0 no plan,
 # negative = the plan was rejected (the previous plan keeps flying); the guidance logs the leg and why.
@@ -411,13 +414,17 @@ def spawn_viewer(port: int = DEFAULT_PORT, memory_limit: str = "2GiB", wait_s: f
                              "--memory-limit", memory_limit], start_new_session=True,
                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = _time.monotonic() + wait_s
+    listening_since = None
     while _time.monotonic() < deadline:
         if proc.poll() is not None:
             err = proc.stderr.read().decode(errors="replace").strip().splitlines()[-1:] if proc.stderr else []
             raise RuntimeError(f"rerun target spawn: the viewer exited at once (exit code {proc.returncode}"
                                f"{': ' + err[0] if err else ''}); without a display use --rerun FILE.rrd "
                                "and open the file with `rerun FILE.rrd` where there is one")
-        if port_open("127.0.0.1", port, timeout=0.2):
+        if listening_since is None and port_open("127.0.0.1", port, timeout=0.2):
+            listening_since = _time.monotonic()
+        # the viewer listens before it opens its window: only trust it once it has stayed up a moment
+        if listening_since is not None and _time.monotonic() - listening_since > 1.0:
             proc.stderr.close()
             return url
         _time.sleep(0.1)
@@ -501,11 +508,13 @@ _LEVELS = {"info": "INFO", "warning": "WARN", "warn": "WARN", "error": "ERROR", 
 class RerunLogger:
     """Observer that records a run in Rerun: one recording stream (own id) per run, timeline ``sim_time``.
 
+    The master calls ``step`` every ``decimation`` communication steps (default 2; 1 records every step).
+
     ``block_rows`` rows are buffered before a ``send_columns`` flush; a flush also happens when
     ``flush_seconds`` of wall time have passed, so a live viewer stays current and a hard kill loses little.
     """
 
-    def __init__(self, target: str | Target, *, decimation: int = 1, block_rows: int = 4096,
+    def __init__(self, target: str | Target, *, decimation: int = DEFAULT_DECIMATION, block_rows: int = 4096,
                  flush_seconds: float = 1.0, trail_points: int = 1000, trail_frames: int = 100,
                  airframe_length: float = 70.0, airframe_span: float = 60.0, velocity_arrow_s: float = 1.0,
                  recording_id: str | None = None, recording_name: str | None = None) -> None:
@@ -532,6 +541,7 @@ class RerunLogger:
         self.rec: rr.RecordingStream | None = None
         self._open = False
         self._events: list[tuple[float, str, str, str]] = []   # (time, instance, level, text), sent at flush
+        self._latest_event = -math.inf   # so that an event without a time never sorts before an earlier one
         default_blueprint()   # the layout is prepared with the logger, not inside the timed run
 
     @classmethod
@@ -658,8 +668,10 @@ class RerunLogger:
         """An FMU's or the master's message, shown under ``events/<instance>`` with the next flush."""
         lvl = _LEVELS.get(str(level).lower(), "INFO")
         text = str(message) if str(level).lower() in _LEVELS else f"[{level}] {message}"
-        if time is None or not math.isfinite(time):   # no time given: the newest step seen
-            time = float(self._t[self._n - 1]) if self._open and self._n else getattr(self, "_last_time", 0.0)
+        if time is None or not math.isfinite(time):   # no time given: the newest time seen
+            newest = float(self._t[self._n - 1]) if self._open and self._n else getattr(self, "_last_time", 0.0)
+            time = max(newest, self._latest_event)
+        self._latest_event = max(self._latest_event, float(time))
         self._events.append((float(time), str(instance), lvl, text))
         if lvl in ("ERROR", "CRITICAL") and self._open:
             self.flush()

@@ -21,7 +21,8 @@ from rerun.chunk import RrdReader
 from scipy.spatial.transform import Rotation
 
 from fourd_cosim.observer import RunInfo
-from fourd_cosim.rerun_log import (PANELS, RerunLogger, euler_to_quaternion_xyzw, parse_target)
+from fourd_cosim.rerun_log import (DEFAULT_DECIMATION, PANELS, RerunLogger, euler_to_quaternion_xyzw,
+                                   parse_target)
 
 ROOT = Path(__file__).resolve().parents[1]
 G = 9.80665
@@ -102,10 +103,11 @@ def drive(path: Path, n: int = 3000, h: float = 0.02, stop_at: int | None = None
     logger = RerunLogger.from_target(str(path), **kwargs)
     logger.start(run)
     m = n if stop_at is None else stop_at
-    for i in range(m):
+    fed = np.arange(0, m, logger.decimation)       # as the master does: every `decimation`-th step
+    for i in fed:
         logger.step(float(t[i]), rows[i])
     logger.stop(reason)
-    return logger, t[:m], rows[:m]
+    return logger, t[fed], rows[fed]
 
 
 def read_column(path: Path, entity: str, component: str) -> tuple[np.ndarray, np.ndarray]:
@@ -281,7 +283,7 @@ def test_flown_trail_ends_at_the_aircraft_and_grows(flight):
     lengths = [len(s[0]) for s in strips]
     assert lengths == sorted(lengths) and lengths[-1] > lengths[0]
     for ti, s in zip(tt, strips):
-        i = int(round(ti / 0.02))
+        i = int(np.argmin(np.abs(t - ti)))
         np.testing.assert_allclose(s[0][-1], [col(rows, "aircraft.north")[i], col(rows, "aircraft.east")[i], -5000.0],
                                    atol=1e-2)
     last = np.asarray(strips[-1][0])
@@ -325,7 +327,7 @@ def test_accepted_replan_is_an_event_even_when_status_stays_accepted(flight):
 def test_fmu_messages_become_text_events_with_levels(tmp_path):
     path = tmp_path / "m.rrd"
     t, rows = coordinated_turn(100)
-    logger = RerunLogger(str(path))
+    logger = RerunLogger(str(path), decimation=1)
     logger.start(RunInfo(columns=COLUMNS, step_size=0.02, start_time=0.0, stop_time=2.0))
     for i in range(100):
         logger.step(float(t[i]), rows[i])
@@ -349,7 +351,7 @@ def test_missing_columns_are_skipped_and_reported_once(tmp_path, caplog):
     assert len([r for r in caplog.records if "not in this run" in r.message]) == 1
     paths = RrdReader(str(tmp_path / "p.rrd")).store().schema().entity_paths()
     assert "/plots/gusts/velocity" not in paths and "/plots/errors/eta" not in paths
-    assert len(scalars(tmp_path / "p.rrd", "plots/attitude")[0]) == 200
+    assert len(scalars(tmp_path / "p.rrd", "plots/attitude")[0]) == len(t) == 100
 
 
 def test_file_is_complete_after_interrupted_stop(tmp_path):
@@ -358,8 +360,8 @@ def test_file_is_complete_after_interrupted_stop(tmp_path):
     r = RrdReader(str(path))
     r.store()                                                         # needs the footer
     tt, _ = scalars(path, "plots/attitude")
-    assert len(tt) == 1234 and tt[-1] == pytest.approx(t[-1])
-    assert "run ended: interrupted (1234 rows recorded)" in text_events(path, "/events/master")[-1][1]
+    assert len(tt) == len(t) == 617 and tt[-1] == pytest.approx(t[-1])     # every 2nd of 1234 steps
+    assert "run ended: interrupted (617 rows recorded)" in text_events(path, "/events/master")[-1][1]
 
 
 def test_rerun_cli_verifies_the_file(flight):
@@ -438,14 +440,14 @@ def real_flight(tmp_path_factory):
     from fourd_cosim.results import read_results
 
     columns, data = read_results(out)
-    return out / "flight.rrd", columns, data
+    return out / "flight.rrd", columns, data[::DEFAULT_DECIMATION]   # the CLI's logger: every 2nd step
 
 
 def test_real_flight_plots_equal_results_csv(real_flight):
     path, columns, data = real_flight
     idx = {c: i for i, c in enumerate(columns)}
     t = data[:, idx["time"]]
-    assert t[-1] == pytest.approx(60.0) and len(t) == 3001
+    assert t[-1] == pytest.approx(60.0) and len(t) == 3000 // DEFAULT_DECIMATION + 1
     checked = 0
     for panel in PANELS:
         tt, v = scalars(path, panel.entity)
@@ -481,7 +483,7 @@ def test_real_flight_has_waypoints_and_a_clean_end(real_flight):
     paths = set(r.store().schema().entity_paths())
     assert {"/world/plan/waypoints", "/world/plan/preview", "/events/master", "/events/guidance"} <= paths
     master = text_events(path, "/events/master")
-    assert "run ended: finished (3001 rows recorded)" in master[-1][1]
+    assert f"run ended: finished ({3000 // DEFAULT_DECIMATION + 1} rows recorded)" in master[-1][1]
     assert any(e[1].startswith("plan accepted") for e in text_events(path, "/events/guidance"))
 
 
@@ -501,6 +503,7 @@ def test_real_flight_interrupted_by_sigint_leaves_a_complete_file(tmp_path):
     from fourd_cosim.results import read_results
 
     columns, data = read_results(out)
+    data = data[::DEFAULT_DECIMATION]
     r = RrdReader(str(path := out / "flight.rrd"))
     r.store()                                                          # footer written
     tt, _ = scalars(path, "plots/attitude")
