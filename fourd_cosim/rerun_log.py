@@ -14,6 +14,7 @@ import math
 import shutil
 import socket
 import subprocess
+import tempfile
 import time as _time
 import uuid
 from dataclasses import dataclass
@@ -402,22 +403,27 @@ def viewer_executable() -> str:
     return found
 
 
-def spawn_viewer(port: int = DEFAULT_PORT, memory_limit: str = "2GiB", wait_s: float = 15.0) -> str:
-    """Reuse a viewer already on 127.0.0.1:port, else start one there (loopback only, detached); its URL.
+def spawn_viewer(port: int = DEFAULT_PORT, memory_limit: str = "2GiB", wait_s: float = 15.0,
+                 extra_args: Sequence[str] = ()) -> tuple[str, int | None]:
+    """Reuse a viewer already on 127.0.0.1:port, else start one there (loopback only, detached).
 
-    The viewer is started in its own session so it outlives the run; the user closes it.
+    Returns its URL and the pid of a viewer we started (None when reused). The viewer runs in its own
+    session so it outlives the run; the user closes it.
     """
     url = f"rerun+http://127.0.0.1:{port}/proxy"
     if port_open("127.0.0.1", port):
-        return url
+        return url, None
+    err_file = tempfile.TemporaryFile()   # anonymous: the viewer keeps writing to it, nothing is left behind
     proc = subprocess.Popen([viewer_executable(), "--port", str(port), "--bind", "127.0.0.1",
-                             "--memory-limit", memory_limit], start_new_session=True,
-                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                             "--memory-limit", memory_limit, *extra_args], start_new_session=True,
+                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err_file)
     deadline = _time.monotonic() + wait_s
     listening_since = None
     while _time.monotonic() < deadline:
         if proc.poll() is not None:
-            err = proc.stderr.read().decode(errors="replace").strip().splitlines()[-1:] if proc.stderr else []
+            err_file.seek(0)
+            err = err_file.read().decode(errors="replace").strip().splitlines()[-1:]
+            err_file.close()
             raise RuntimeError(f"rerun target spawn: the viewer exited at once (exit code {proc.returncode}"
                                f"{': ' + err[0] if err else ''}); without a display use --rerun FILE.rrd "
                                "and open the file with `rerun FILE.rrd` where there is one")
@@ -425,9 +431,10 @@ def spawn_viewer(port: int = DEFAULT_PORT, memory_limit: str = "2GiB", wait_s: f
             listening_since = _time.monotonic()
         # the viewer listens before it opens its window: only trust it once it has stayed up a moment
         if listening_since is not None and _time.monotonic() - listening_since > 1.0:
-            proc.stderr.close()
-            return url
+            err_file.close()
+            return url, proc.pid
         _time.sleep(0.1)
+    err_file.close()
     raise RuntimeError(f"rerun target spawn: the viewer did not listen on 127.0.0.1:{port} within {wait_s:g} s")
 
 
@@ -539,6 +546,7 @@ class RerunLogger:
         self.missing: list[str] = []     # columns this run lacks (so their plots are skipped)
         self.rows_logged = 0
         self.rec: rr.RecordingStream | None = None
+        self.viewer_pid: int | None = None   # a viewer started by target "spawn" (left running for the user)
         self._open = False
         self._events: list[tuple[float, str, str, str]] = []   # (time, instance, level, text), sent at flush
         self._latest_event = -math.inf   # so that an event without a time never sorts before an earlier one
@@ -619,7 +627,7 @@ class RerunLogger:
             self.rec.save(path, default_blueprint=bp)
             return
         if kind == "spawn":
-            where = spawn_viewer()
+            where, self.viewer_pid = spawn_viewer()
         else:
             host, port = grpc_host_port(where)
             if not port_open(host, port):

@@ -577,3 +577,25 @@ def test_spawn_without_a_display_fails_with_a_clear_error():
         port = sock.getsockname()[1]
     with pytest.raises(RuntimeError, match=r"spawn: the viewer exited at once .*use --rerun FILE.rrd"):
         spawn_viewer(port=port)
+
+
+def test_spawn_starts_a_loopback_viewer_that_stays_up():
+    import socket as _s
+
+    from fourd_cosim.rerun_log import port_open, spawn_viewer
+
+    with _s.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    try:
+        url, pid = spawn_viewer(port=port, extra_args=["--headless"])
+    except RuntimeError as exc:
+        pytest.skip(f"no headless viewer here: {exc}")
+    try:
+        assert url == f"rerun+http://127.0.0.1:{port}/proxy" and pid
+        assert port_open("127.0.0.1", port)
+        assert spawn_viewer(port=port) == (url, None)          # a second spawn reuses it
+        out = subprocess.run(["ss", "-ltn"], capture_output=True, text=True).stdout
+        assert f"127.0.0.1:{port}" in out and f"0.0.0.0:{port}" not in out   # loopback only
+    finally:
+        os.killpg(pid, signal.SIGKILL)
