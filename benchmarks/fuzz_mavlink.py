@@ -617,6 +617,7 @@ def attack(t: Target, packets: int, seed: int, batch: int = 100, time_limit: flo
         changed=_diff(before, after) + [f"FMU {k}: {fmu_before[k]} -> {fmu_after.get(k)}"
                                         for k in fmu_before if not _same({k: fmu_before[k]}, {k: fmu_after.get(k)})],
         fmu_unchanged=_same(fmu_before, fmu_after),
+        fence_rally_items_after={k: len(v) for k, v in bridge.missions.stores.items() if k != 0},
         gcs_answered=_answers(t.gcs))
     if signing:
         result["control_signed_write_accepted"] = _signed_control(t)

@@ -3,7 +3,7 @@
 Each run must exit with code 130 (docs/cli.md) without a traceback, leave ``results.csv`` with complete
 lines only and one row per completed step (t_k = k*h, no gap), ``summary.json`` that says
 "interrupted" and counts those rows, a Rerun recording that rerun's own reader opens (footer written)
-and that holds the same steps, and nothing running after it (own process group empty). In process,
+and that holds the same steps (every ``DEFAULT_DECIMATION``-th one, as fly records), and nothing running after it (own process group empty). In process,
 the master frees every FMU: its shared libraries are unmapped and no thread is left behind.
 benchmarks/reliability.py runs many more random points with the same checks.
 """
@@ -128,9 +128,12 @@ def check_interrupted_run(out: Path, rc: int, stdout: str, stderr: str, rrd: boo
     assert summary["columns"] == len(columns)
     assert n < 2 or summary["metrics"] is not None, summary["metrics_error"]
     if rrd:
+        from fourd_cosim.rerun_log import DEFAULT_DECIMATION as d   # fly records every d-th step
+
         t, v = read_rrd_series(out / "flight.rrd", RRD_ENTITY)
-        np.testing.assert_allclose(t, data[:, 0], rtol=0, atol=1e-9)             # the same steps...
-        np.testing.assert_array_equal(v, data[:, columns.index(RRD_COLUMN)])     # ... and values
+        steps = np.arange(0, n, d)                 # every d-th step up to the last completed one
+        np.testing.assert_allclose(t, data[steps, 0], rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(v, data[steps, columns.index(RRD_COLUMN)])   # ... with its values
     return n
 
 
