@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import shutil
 from ctypes import byref
 from dataclasses import dataclass, field
@@ -72,6 +73,19 @@ class Driven:
         return [m for s, _, m in self.logs if s >= 3]
 
 
+# FMPy's native logger proxy forwards every instance's messages to the Python logger registered last,
+# so the logger is one function that routes by the componentEnvironment each instance was given.
+_LOGS: dict[int, list] = {}
+_ENV_IDS = itertools.count(1)
+
+
+def _route(env, instance, status, category, message):
+    _LOGS.get(env or 0, []).append((status, category.decode() if category else "", message.decode()))
+
+
+_LOGGER = fmi2CallbackLoggerTYPE(_route)
+
+
 def drive(fmu: Path, unzip_dir: Path | None = None, name: str = "inst", logging_on: bool = False) -> Driven:
     """Instantiate ``fmu`` with a logger that records (status, category, message)."""
     md = read_model_description(str(fmu))
@@ -79,19 +93,18 @@ def drive(fmu: Path, unzip_dir: Path | None = None, name: str = "inst", logging_
     slave = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
                       instanceName=name)
     logs: list[tuple[int, str, str]] = []
-
-    def logger(env, instance, status, category, message):
-        logs.append((status, category.decode() if category else "", message.decode()))
-
+    env_id = next(_ENV_IDS)
+    _LOGS[env_id] = logs
     cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(logger)
+    cb.logger = _LOGGER
     cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
     cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    cb.componentEnvironment = env_id
     addLoggerProxy(byref(cb))
     slave.instantiate(callbacks=cb, loggingOn=logging_on)
     vr = {v.name: v.valueReference for v in md.modelVariables}
     types = {v.name: v.type for v in md.modelVariables}
-    return Driven(slave, md, vr, types, logs, [cb, logger, d])
+    return Driven(slave, md, vr, types, logs, [cb, None, d])
 
 
 def cleanup(drv: Driven) -> None:

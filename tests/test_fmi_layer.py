@@ -403,3 +403,17 @@ def test_selftest_lag_matches_the_analytic_solution(fmu_of):
         assert d.get("steps") == 100
     finally:
         cleanup(d)
+
+
+def test_each_instance_logs_through_its_own_component_environment(fmu_of, tmp_path):
+    """fmi2CallbackFunctions.componentEnvironment is passed back unchanged with every message."""
+    a = drive(fmu_of("selftest"), unzip_dir=tmp_path / "a", name="a")
+    b = drive(fmu_of("selftest"), unzip_dir=tmp_path / "b", name="b")
+    try:
+        _expect_error(a, a.slave.doStep, 0.0, H)
+        assert a.errors() and not b.errors()
+        _expect_error(b, b.slave.terminate)
+        assert len(a.errors()) == 1 and len(b.errors()) == 1
+    finally:
+        cleanup(a)
+        cleanup(b)
