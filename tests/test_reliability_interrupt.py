@@ -241,3 +241,21 @@ def test_interrupted_run_frees_every_fmu_unmaps_their_libraries_and_leaves_no_th
     assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == old_handlers
     n = check_interrupted_run(tmp_path / "run", 130, "interrupted", "", rrd=False)
     assert n == result.steps + 1                      # t0 row + one per completed step
+
+
+def test_sigterm_before_the_run_has_started_also_exits_130_without_a_traceback(tmp_path):
+    """docs/cli.md: 130 for SIGTERM like SIGINT. While fly still loads the scenario and the FMUs (before
+    the master installs its handlers) SIGTERM must not kill the process with the default action (-15)."""
+    out = tmp_path / "run"
+    p = start_fly(out)
+    try:
+        time.sleep(0.35)                          # inside fourd_cosim.cli.main, before the run
+        if (out / "summary.json").is_file():
+            pytest.skip("the run had already started: the case above covers it")
+        rc, _, stderr, _ = interrupt(p, signal.SIGTERM)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    assert rc == 130, f"exit code {rc} (-15: killed by SIGTERM's default action)"
+    assert "Traceback" not in stderr, stderr
