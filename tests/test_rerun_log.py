@@ -194,6 +194,22 @@ def test_file_has_own_recording_and_a_default_blueprint(flight):
     assert len(r.blueprints()) == 1 and r.blueprints()[0].application_id == "fourd_cosim"
 
 
+def test_embedded_blueprint_has_the_3d_views_the_event_log_and_one_plot_per_group(flight):
+    from fourd_cosim.rerun_log import VIEWS
+
+    r = RrdReader(str(flight[0]))
+    views = {}
+    for chunk in r.stream(store=r.blueprints()[0]).to_chunks():
+        rb = chunk.to_record_batch()
+        if "ViewBlueprint:class_identifier" in rb.schema.names:
+            kind = rb.column("ViewBlueprint:class_identifier").to_pylist()[0][0]
+            name = rb.column("ViewBlueprint:display_name").to_pylist()[0][0]
+            views[name] = kind
+    assert sorted(k for k in views.values()) == sorted(["3D", "3D", "TextLog"] + ["TimeSeries"] * len(VIEWS))
+    assert all(views[v.title] == "TimeSeries" for v in VIEWS)
+    assert views["Flight (NED: x north, y east, z down)"] == "3D"
+
+
 def test_other_run_gets_other_recording_id(tmp_path):
     a, _, _ = drive(tmp_path / "a.rrd", n=10)
     b, _, _ = drive(tmp_path / "b.rrd", n=10)
