@@ -16,7 +16,7 @@ import pytest
 from test_guidance_helpers import closed_loop, wrap
 
 PAPER_MPC = {"vertical_max": 20.0, "theta_max": 4.0, "phi_max": 2.0, "psi_max": 1.0}  # m, deg
-ROLL_SETTLE = 5.0  # s: the roll reference steps at t = 0 (see test below); roll is judged after this
+ROLL_SETTLE = 5.0  # s: also reported: the roll error after the first seconds
 
 
 class _Recorder:
@@ -83,7 +83,7 @@ def test_mpc_on_the_default_scenario_in_moderate_turbulence_is_at_least_as_good_
     assert mpc["vertical_max"] <= PAPER_MPC["vertical_max"]
     assert mpc["theta_max"] <= PAPER_MPC["theta_max"]
     assert mpc["psi_max"] <= PAPER_MPC["psi_max"]          # half the paper's NID heading error
-    assert mpc["phi_after_settle"] <= PAPER_MPC["phi_max"]  # half the paper's NID roll error
+    assert mpc["phi_max"] <= PAPER_MPC["phi_max"]  # half the paper's NID roll error, over the whole run
     assert mpc["horizontal_max"] < 50.0
     assert all(abs(e) < 1.0 for e in mpc["eta"]) and len(mpc["eta"]) == 3
     assert mpc["theta_rms"] > 0.05  # the turbulence really acted
@@ -92,18 +92,13 @@ def test_mpc_on_the_default_scenario_in_moderate_turbulence_is_at_least_as_good_
     assert mpc["result"].real_time_factor > 100.0
 
 
-def test_the_whole_run_roll_maximum_is_the_reference_step_at_t0_not_tracking(mpc, nid):
-    """The plan's spline starts with the aircraft's velocity but not its zero acceleration, so Phi_bar
-    steps to about -3 deg at t = 0 while the trimmed aircraft flies wings level: no controller can have
-    a smaller roll error there. The maximum over the whole run is that step (plus the first 0.3 s)."""
+def test_the_roll_reference_starts_at_the_trimmed_aircrafts_wings_level(mpc, nid):
+    """The plan's spline starts with the aircraft's velocity and its zero acceleration (the shaping knot
+    of gd_plan.c), so the attitude reference does not step at t = 0 and no command saturates there."""
     for run in (mpc, nid):
-        t, tab = run["tab"]["time"], run["tab"]
-        step = abs(math.degrees(tab["guidance.phi_ref"][0] - tab["aircraft.phi"][0]))
-        assert step > 2.5
-        if run is mpc:
-            err = np.degrees(np.abs(tab["aircraft.phi"] - tab["guidance.phi_ref"]))
-            assert t[int(np.argmax(err))] < 1.0
-            assert run["phi_max"] <= step + 0.3
+        tab = run["tab"]
+        assert abs(math.degrees(tab["guidance.phi_ref"][0] - tab["aircraft.phi"][0])) < 0.05
+        assert abs(math.degrees(tab["guidance.aileron_cmd"][0])) < 1.0
 
 
 def test_mpc_was_flying_every_sample_and_holds_its_commands_between_samples(mpc):

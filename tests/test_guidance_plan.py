@@ -27,18 +27,36 @@ def oracle_check(waypoints, v0=V0, v_min=120.0, v_max=260.0, n_max=1.3):
         return -1, 0
     if np.any(np.diff(w[:, 3]) <= 0):
         return -2, int(np.nonzero(np.diff(w[:, 3]) <= 0)[0][0]) + 2
-    cs = CubicSpline(w[:, 3], np.c_[w[:, 0], w[:, 1], -w[:, 2]], bc_type=((1, v0), "natural"))
+    cs = plan_spline(w, v0)
     for leg in range(len(w) - 1):
+        # the first leg holds the shaping knot: check its two pieces' ends too
+        ends = [w[leg, 3], w[leg + 1, 3]] if leg else [cs.x[0], cs.x[1], cs.x[2]]
         tt = np.linspace(w[leg, 3], w[leg + 1, 3], 33)
         spd = np.linalg.norm(cs(tt, 1), axis=1)
         if np.any((spd < v_min) | (spd > v_max)):
             bad = spd[np.nonzero((spd < v_min) | (spd > v_max))[0][0]]
             return (-4 if bad < v_min else -5), leg + 2
-        for te in (w[leg, 3], w[leg + 1, 3]):
+        for te in ends:
             a = cs(te, 2) if te < w[-1, 3] else cs(te - 1e-12, 2)
             if np.linalg.norm(a - [0, 0, G0]) / G0 > n_max:
                 return -6, leg + 2
     return 1, 0
+
+
+def plan_spline(w, v0=V0, a0=(0.0, 0.0, 0.0)):
+    """The guidance's spline, independently: scipy CubicSpline (clamped start velocity, natural end)
+    through the waypoints plus the shaping knot halfway along the first leg (at most 30 s in) whose
+    position fsolve finds so that the start acceleration is a0."""
+    from scipy.optimize import fsolve
+
+    t, y = w[:, 3], np.c_[w[:, 0], w[:, 1], -w[:, 2]]
+    ts = t[0] + min(0.5 * (t[1] - t[0]), 30.0)
+
+    def spline(ys):
+        return CubicSpline(np.r_[t[0], ts, t[1:]], np.vstack([y[0], ys, y[1:]]), bc_type=((1, v0), "natural"))
+
+    ys = fsolve(lambda ys: spline(ys)(t[0], 2) - a0, 0.5 * (y[0] + y[1]), xtol=1e-13)
+    return spline(ys)
 
 
 def first_plan_status(waypoints, **guidance):
@@ -76,6 +94,21 @@ def test_the_default_plan_is_accepted_by_the_fmu_and_the_oracle():
     assert oracle_check(WAYPOINTS) == (1, 0)
     run = first_plan_status(WAYPOINTS)
     assert run.init_status == 1 and run["plan_rejected_leg"][-1] == 0 and run["plan_revision_active"][-1] == 0
+
+
+def test_reference_trajectory_is_the_spline_through_the_waypoints_starting_with_zero_acceleration():
+    """north_ref/east_ref/down_ref (and v_*_ref) equal an independent scipy construction of the plan:
+    through every waypoint, start velocity = aircraft velocity, start acceleration = 0 (trimmed)."""
+    run = closed_loop(stop=130.0, waypoints=WAYPOINTS)
+    t = run["t"]
+    cs = plan_spline(np.array(WAYPOINTS, float))
+    ref = np.c_[run["north_ref"], run["east_ref"], run["down_ref"]]
+    assert np.max(np.abs(ref - cs(t))) < 1e-6
+    vref = np.c_[run["v_north_ref"], run["v_east_ref"], run["v_down_ref"]]
+    assert np.max(np.abs(vref - cs(t, 1))) < 1e-8
+    assert np.allclose(cs(0.0, 2), 0.0, atol=1e-9)
+    i = int(np.argmin(np.abs(t - 125.0)))
+    assert np.allclose(ref[i], [24000.0, 6000.0, -5300.0], atol=1e-6)  # waypoint 2 on time
 
 
 def test_no_plan_flies_straight_at_the_initial_velocity():

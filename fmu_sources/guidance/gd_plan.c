@@ -8,7 +8,8 @@
 #include <string.h>
 
 static void gd_plan_describe_leg(char *buf, size_t len, const GdPlan *q, int seg) {
-    /* knot seg -> knot seg+1 of the plan q being built */
+    /* knot seg -> knot seg+1 of the plan q being built; the shaping knot splits the first leg */
+    if (q->shape_knot && seg >= 1) seg--;
     int wp_end = q->first_wp + seg + (q->start_knot ? 0 : 1); /* 0-based waypoint that ends the leg */
     if (q->start_knot && seg == 0)
         snprintf(buf, len, "leg from the aircraft (t = %.3f s) to waypoint %d (t = %.3f s)", q->sp.t[0],
@@ -19,6 +20,7 @@ static void gd_plan_describe_leg(char *buf, size_t len, const GdPlan *q, int seg
 }
 
 static int gd_plan_leg_end_wp(const GdPlan *q, int seg) {
+    if (q->shape_knot && seg >= 1) seg--;
     return q->first_wp + seg + (q->start_knot ? 0 : 1) + 1; /* 1-based */
 }
 
@@ -38,7 +40,7 @@ void gd_plan_hold(GdPlan *p, double t_now, const double pos[3], const double vel
 
 int gd_plan_build(GdPlan *p, int n, const double *wp_north, const double *wp_east, const double *wp_alt,
                   const double *wp_time, double t_now, const double pos[3], const double vel[3],
-                  const GdPlanLimits *lim, int *bad_leg, char *msg, size_t msg_len) {
+                  const double *acc, const GdPlanLimits *lim, int *bad_leg, char *msg, size_t msg_len) {
     GdPlan q;
     double kt[FMU_SPLINE_MAX_KNOTS], ky[FMU_SPLINE_MAX_KNOTS * 3];
     char leg[160];
@@ -110,6 +112,29 @@ int gd_plan_build(GdPlan *p, int n, const double *wp_north, const double *wp_eas
         ky[3 * nk + 0] = wp_north[i];
         ky[3 * nk + 1] = wp_east[i];
         ky[3 * nk + 2] = -wp_alt[i];
+    }
+    if (acc && nk < FMU_SPLINE_MAX_KNOTS) {
+        /* Shaping knot between knots 0 and 1. y''(t_0) is affine in its position (the spline is linear
+         * in its data), so two trial builds give the position that makes y''(t_0) = acc, per axis. */
+        double a0[3], a1[3];
+        int k;
+        for (i = nk; i > 1; i--) {
+            kt[i] = kt[i - 1];
+            for (k = 0; k < 3; k++) ky[3 * i + k] = ky[3 * (i - 1) + k];
+        }
+        kt[1] = kt[0] + fmin(GD_SHAPE_FRACTION * (kt[2] - kt[0]), GD_SHAPE_MAX_TIME);
+        nk++;
+        q.shape_knot = 1;
+        for (k = 0; k < 3; k++) ky[3 + k] = 0.0;
+        rc = fmu_spline_build(&q.sp, nk, 3, kt, ky, FMU_SPLINE_CLAMPED, vel, FMU_SPLINE_NATURAL, NULL, &bad);
+        for (k = 0; k < 3 && rc == FMU_SPLINE_OK; k++) a0[k] = 2.0 * q.sp.c[0][k][2];
+        for (k = 0; k < 3; k++) ky[3 + k] = 1.0;
+        if (rc == FMU_SPLINE_OK)
+            rc = fmu_spline_build(&q.sp, nk, 3, kt, ky, FMU_SPLINE_CLAMPED, vel, FMU_SPLINE_NATURAL, NULL, &bad);
+        for (k = 0; k < 3 && rc == FMU_SPLINE_OK; k++) {
+            a1[k] = 2.0 * q.sp.c[0][k][2];
+            ky[3 + k] = (acc[k] - a0[k]) / (a1[k] - a0[k]);
+        }
     }
     rc = fmu_spline_build(&q.sp, nk, 3, kt, ky, FMU_SPLINE_CLAMPED, vel, FMU_SPLINE_NATURAL, NULL, &bad);
     if (rc != FMU_SPLINE_OK) { /* times and values were checked above: only a bad velocity gets here */

@@ -21,6 +21,8 @@
 #define GD_MAX_WP 32
 #define GD_REPLAN_MIN_LEAD 5.0 /* s: a waypoint closer than this ahead of a re-plan counts as passed */
 #define GD_SPEED_SAMPLES 32    /* ground-speed checks per leg (speed is quadratic in t on a leg) */
+#define GD_SHAPE_FRACTION 0.5  /* where in the first leg the shaping knot sits */
+#define GD_SHAPE_MAX_TIME 30.0 /* s: ... but at most this long after the start */
 
 /* plan_status values (also the return codes of gd_plan_build) */
 enum {
@@ -45,6 +47,7 @@ typedef struct {
     int32_t n_wp;        /* waypoints of the accepted plan (0 = no plan, straight flight) */
     int32_t first_wp;    /* 0-based waypoint index of the first waypoint knot */
     int32_t start_knot;  /* 1 when knot 0 is the aircraft's state at a re-plan */
+    int32_t shape_knot;  /* 1 when knot 1 is the shaping knot that matches the start acceleration */
     int32_t revision;    /* plan_revision this plan was accepted under */
     double t_built;      /* time the plan was built */
     double wp_north[GD_MAX_WP], wp_east[GD_MAX_WP], wp_alt[GD_MAX_WP], wp_time[GD_MAX_WP];
@@ -52,12 +55,16 @@ typedef struct {
 } GdPlan;
 
 /* Build and check a plan from n waypoints at time t_now with the aircraft at pos (NED, m) flying vel
- * (NED, m/s). Returns GD_PLAN_OK, GD_PLAN_NONE (n == 0: a straight-flight plan is built) or a negative
+ * (NED, m/s). When acc (NED, m/s^2) is not NULL the spline also starts with that acceleration: a
+ * shaping knot (not a waypoint) is inserted in the first leg, GD_SHAPE_FRACTION of the way along it
+ * (at most GD_SHAPE_MAX_TIME after its start), at the position that gives y''(t_0) = acc. The
+ * guidance passes the current reference acceleration (zero from trim), so the attitude reference
+ * does not step when a plan starts. Returns GD_PLAN_OK, GD_PLAN_NONE (n == 0: a straight-flight plan is built) or a negative
  * code; then *p is untouched, *bad_leg is the 1-based index of the waypoint that ends the rejected
  * leg (0 when no leg is at fault) and msg holds a sentence naming the leg. */
 int gd_plan_build(GdPlan *p, int n, const double *wp_north, const double *wp_east, const double *wp_alt,
                   const double *wp_time, double t_now, const double pos[3], const double vel[3],
-                  const GdPlanLimits *lim, int *bad_leg, char *msg, size_t msg_len);
+                  const double *acc, const GdPlanLimits *lim, int *bad_leg, char *msg, size_t msg_len);
 
 /* Straight flight from pos at vel from t_now on (no plan). */
 void gd_plan_hold(GdPlan *p, double t_now, const double pos[3], const double vel[3]);

@@ -198,10 +198,14 @@ static void guidance_take_plan(FmuInstance *c, double t, int initial) {
     int bad = 0, rc;
     double pos[3] = {M(north), M(east), M(down)};
     double vel[3] = {M(v_north), M(v_east), M(v_down)};
+    double acc[3] = {0.0, 0.0, 0.0}; /* from trim: steady flight */
+    double ref_pos[3], ref_vel[3];
+    if (!initial) /* keep the reference acceleration continuous, so the attitude reference does not step */
+        gd_plan_eval(&S(plan), t, ref_pos, ref_vel, acc);
     guidance_plan_limits(c, &lim);
     S(revision_seen) = M(plan_revision);
     rc = gd_plan_build(&fresh, M(n_waypoints), M(wp_north), M(wp_east), M(wp_altitude), M(wp_time), t, pos, vel,
-                       &lim, &bad, msg, sizeof(msg));
+                       acc, &lim, &bad, msg, sizeof(msg));
     if (rc == GD_PLAN_OK || rc == GD_PLAN_NONE) {
         fresh.revision = M(plan_revision);
         S(plan) = fresh;
