@@ -9,6 +9,7 @@ API notes followed: ``docs/rerun.md`` (rerun-sdk 0.41).
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import shutil
@@ -438,14 +439,10 @@ def spawn_viewer(port: int = DEFAULT_PORT, memory_limit: str = "2GiB", wait_s: f
     raise RuntimeError(f"rerun target spawn: the viewer did not listen on 127.0.0.1:{port} within {wait_s:g} s")
 
 
-_BLUEPRINT: list[rrb.Blueprint] = []   # built once per process (it is a constant layout)
-
-
+@functools.lru_cache(maxsize=1)
 def default_blueprint() -> rrb.Blueprint:
-    """The layout of :func:`make_blueprint`, built on first use and then reused."""
-    if not _BLUEPRINT:
-        _BLUEPRINT.append(make_blueprint())
-    return _BLUEPRINT[0]
+    """The layout of :func:`make_blueprint`, built once per process (it is a constant) and then reused."""
+    return make_blueprint()
 
 
 @dataclass(frozen=True)
@@ -508,8 +505,7 @@ def make_blueprint(views: Sequence[View] = VIEWS) -> rrb.Blueprint:
 # --------------------------------------------------------------------------------------------------
 
 _LEVELS = {"info": "INFO", "warning": "WARN", "warn": "WARN", "error": "ERROR", "fatal": "CRITICAL",
-           "critical": "CRITICAL",
-           "debug": "DEBUG"}
+           "critical": "CRITICAL", "debug": "DEBUG"}   # FMU / master level -> Rerun TextLogLevel
 
 
 class RerunLogger:
