@@ -67,7 +67,7 @@ class FakeScenario:
 
 
 def guidance_parameters() -> dict[str, Any]:
-    """Tunable guidance parameters with their variables.h defaults (plus the fixed controller)."""
+    """Tunable guidance parameters with their variables.h defaults (controller included)."""
     p: dict[str, Any] = {"n_waypoints": 0, "plan_revision": 0, "controller": "NID", "K_L": 5e-4, "K_V": 5e-4,
                          "K_S": 0.02, "tau_v": 5.0, "max_heading_correction": 0.35, "max_path_correction": 0.1,
                          "max_speed_correction": 15.0, "load_factor_max": 1.3, "airspeed_min": 120.0,
@@ -78,7 +78,7 @@ def guidance_parameters() -> dict[str, Any]:
     return p
 
 
-FIXED = {"controller"}
+FIXED: set[str] = set()  # parameters the fake FMU refuses after initialisation (none in the real guidance)
 BOUNDS = {"K_L": (0.0, 0.1), "K_V": (0.0, 0.1), "n_waypoints": (0, 32), "airspeed_min": (1.0, 400.0),
           "airspeed_max": (1.0, 400.0), "wp_altitude": (-1000.0, 20000.0)}
 

@@ -49,7 +49,7 @@ STREAM_PARAM_IDS = {
 # Bounds as in fmu_sources/guidance/variables.h (a test checks they agree).
 GUIDANCE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("CONTROLLER", "guidance.controller", "enum", 0, len(CONTROLLERS) - 1,
-              "fast-loop controller: 0 = NID, 1 = MPC (fixed for a run: writes are refused by the FMU)"),
+              "fast-loop controller: 0 = NID, 1 = MPC (switches in flight at the next step)"),
     ParamSpec("K_L", "guidance.K_L", "real", 0.0, 0.1, "heading correction per metre of lateral deviation, rad/m (Eq. 21)"),
     ParamSpec("K_V", "guidance.K_V", "real", 0.0, 0.1, "path correction per metre of vertical deviation, rad/m (Eq. 22)"),
     ParamSpec("K_S", "guidance.K_S", "real", 0.0, 10.0, "speed correction per metre of along-track error, 1/s"),

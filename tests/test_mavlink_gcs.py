@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from fourd_cosim.observer import CommandQueue
-from mavlink_bridge import attach
+from mavlink_bridge import attach, fakesim
 from mavlink_bridge.fakesim import FakeSim
 from mavlink_bridge.geo import GeoOrigin, ned_to_lla
 from mavlink_bridge.link import SignatureChecker
@@ -185,12 +185,18 @@ def test_parameters_list_read_and_set_always_answered_with_param_value(rig: Rig)
     assert rig.gcs.param_set("K_L", 5.0).param_value == pytest.approx(1e-3)
     texts = [x for x in rig.gcs.statustexts() if "K_L" in x]
     assert texts and "expected 0..0.1" in texts[0]
-    # the FMU refuses (controller is fixed for a run): old value back, the FMU's reason shown
-    rig.gcs.seen.clear()
-    assert rig.gcs.param_set("CONTROLLER", 1.0).param_value == 0.0
-    assert rig.sim.ctl.params["controller"] == "NID"
-    texts = [x for x in rig.gcs.statustexts() if x.startswith("CONTROLLER")]
-    assert texts and "fixed" in texts[0]
+    # the controller switches in flight (guidance.controller is tunable)
+    assert rig.gcs.param_set("CONTROLLER", 1.0).param_value == 1.0
+    assert rig.sim.ctl.params["controller"] == "MPC"
+    # the FMU refuses a write: old value back, the FMU's reason shown
+    fakesim.FIXED.add("K_V")
+    try:
+        rig.gcs.seen.clear()
+        assert rig.gcs.param_set("K_V", 1e-3).param_value == pytest.approx(5e-4)
+        texts = [x for x in rig.gcs.statustexts() if x.startswith("K_V")]
+        assert texts and "fixed" in texts[0]
+    finally:
+        fakesim.FIXED.discard("K_V")
 
 
 def test_timesync_request_gets_our_clock_and_its_own_stamp_back(rig: Rig) -> None:
