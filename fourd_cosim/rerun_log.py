@@ -16,6 +16,7 @@ import shutil
 import socket
 import subprocess
 import tempfile
+import threading
 import time as _time
 import uuid
 from dataclasses import dataclass
@@ -546,6 +547,8 @@ class RerunLogger:
         self._open = False
         self._events: list[tuple[float, str, str, str]] = []   # (time, instance, level, text), sent at flush
         self._latest_event = -math.inf   # so that an event without a time never sorts before an earlier one
+        self._events_lock = threading.Lock()
+        self._owner: int | None = None   # the thread that runs start/step/stop (the master's)
         default_blueprint()   # the layout is prepared with the logger, not inside the timed run
 
     @classmethod
@@ -559,6 +562,7 @@ class RerunLogger:
         if self._open:
             raise RuntimeError("RerunLogger.start: already started; use one RerunLogger per run")
         self.run = run
+        self._owner = threading.get_ident()
         cols = list(run.columns)
         self._col = {c: i for i, c in enumerate(cols)}
         self._plan_columns(cols)
@@ -669,15 +673,19 @@ class RerunLogger:
             self.flush()
 
     def log(self, time: float | None, instance: str, level: str, message: str) -> None:
-        """An FMU's or the master's message, shown under ``events/<instance>`` with the next flush."""
+        """An FMU's or the master's message, shown under ``events/<instance>`` with the next flush.
+
+        Safe from any thread; an error is flushed at once when logged from the master's own thread.
+        """
         lvl = _LEVELS.get(str(level).lower(), "INFO")
         text = str(message) if str(level).lower() in _LEVELS else f"[{level}] {message}"
-        if time is None or not math.isfinite(time):   # no time given: the newest time seen
-            newest = float(self._t[self._n - 1]) if self._open and self._n else getattr(self, "_last_time", 0.0)
-            time = max(newest, self._latest_event)
-        self._latest_event = max(self._latest_event, float(time))
-        self._events.append((float(time), str(instance), lvl, text))
-        if lvl in ("ERROR", "CRITICAL") and self._open:
+        with self._events_lock:
+            if time is None or not math.isfinite(time):   # no time given: the newest time seen
+                newest = float(self._t[self._n - 1]) if self._open and self._n else getattr(self, "_last_time", 0.0)
+                time = max(newest, self._latest_event)
+            self._latest_event = max(self._latest_event, float(time))
+            self._events.append((float(time), str(instance), lvl, text))
+        if lvl in ("ERROR", "CRITICAL") and self._open and threading.get_ident() == self._owner:
             self.flush()
 
     # ---------------------------------------------------------------------------------------- flush
@@ -800,7 +808,8 @@ class RerunLogger:
         return t, "guidance", lvl, f"plan {name}{leg} (guidance.plan_status = {status:g}) at t={t:.2f} s"
 
     def _send_events(self) -> None:
-        events, self._events = self._events, []
+        with self._events_lock:
+            events, self._events = self._events, []
         by_entity: dict[str, list[tuple[float, str, str]]] = {}
         for t, inst, lvl, text in events:
             tt = self._last_time if t is None or not math.isfinite(t) else float(t)

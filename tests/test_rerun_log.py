@@ -358,6 +358,33 @@ def test_fmu_messages_become_text_events_with_levels(tmp_path):
     assert "run ended: finished (100 rows recorded)" in master[-1][1]
 
 
+def test_messages_from_another_thread_are_kept_and_do_not_flush_there(tmp_path):
+    import threading
+
+    path = tmp_path / "th.rrd"
+    t, rows = coordinated_turn(400)
+    logger = RerunLogger(str(path), decimation=1)
+    logger.start(RunInfo(columns=COLUMNS, step_size=0.02, start_time=0.0, stop_time=8.0))
+    flushed = []
+    original = logger.flush
+    logger.flush = lambda: (flushed.append(threading.get_ident()), original())[1]
+
+    def gcs():
+        for k in range(50):
+            logger.log(None, "mavlink", "error" if k == 0 else "info", f"gcs message {k}")
+
+    worker = threading.Thread(target=gcs)
+    for i in range(400):
+        logger.step(float(t[i]), rows[i])
+        if i == 100:
+            worker.start()
+    worker.join()
+    logger.stop("finished")
+    assert threading.main_thread().ident in flushed and worker.ident not in flushed
+    texts = [e[1] for e in text_events(path, "/events/mavlink")]
+    assert sorted(texts) == sorted(f"gcs message {k}" for k in range(50))
+
+
 def test_missing_columns_are_skipped_and_reported_once(tmp_path, caplog):
     cols = [c for c in COLUMNS if not c.startswith("turbulence.") and c != "guidance.eta_error"]
     with caplog.at_level("WARNING", logger="fourd_cosim.rerun_log"):
