@@ -176,16 +176,48 @@ def _string(expr: str, where: str) -> str:
     return ast.literal_eval(expr)
 
 
+_INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"')
+_DESC_PREFIX = re.compile(r'^\s*#\s*define\s+FMU_DESC_PREFIX\s+("(?:[^"\\]|\\.)*")\s*$')
+_UNDEF_PREFIX = re.compile(r"^\s*#\s*undef\s+FMU_DESC_PREFIX\b")
+
+
+def _find_include(name: str, including: Path) -> Path:
+    """An included variable table: next to the including file, else in a sibling source folder."""
+    candidates = [including.parent / name] + sorted(d / name for d in including.parent.parent.iterdir() if d.is_dir())
+    for c in candidates:
+        if c.is_file():
+            return c
+    raise BuildError(f"{including}: included file '{name}' not found in the source folders")
+
+
 def parse_variables(path: Path) -> list[Variable]:
-    """Read a model's variables.h into scalars with value references in declaration order from 1."""
+    """Read a model's variables.h into scalars with value references in declaration order from 1.
+
+    ``#include "x.h"`` pulls in a shared table (the airframe constants that plant and guidance both
+    declare); ``#define FMU_DESC_PREFIX "..."`` / ``#undef`` prefix the descriptions in between."""
     out: list[Variable] = []
-    vr = 1
     names: set[str] = set()
-    for lineno, raw in enumerate(Path(path).read_text().splitlines(), start=1):
+    _parse_into(Path(path), out, names, "", depth=0)
+    return out
+
+
+def _parse_into(path: Path, out: list[Variable], names: set[str], prefix: str, depth: int) -> str:
+    if depth > 4:
+        raise BuildError(f"{path}: variable tables nested too deeply")
+    for lineno, raw in enumerate(path.read_text().splitlines(), start=1):
         stripped = raw.strip()
+        where = f"{path}:{lineno}"
+        if m := _INCLUDE.match(raw):
+            prefix = _parse_into(_find_include(m.group(1), path), out, names, prefix, depth + 1)
+            continue
+        if m := _DESC_PREFIX.match(raw):
+            prefix = _string(m.group(1), where)
+            continue
+        if _UNDEF_PREFIX.match(raw):
+            prefix = ""
+            continue
         if not stripped.startswith("FMU_"):
             continue
-        where = f"{path}:{lineno}"
         m = _LINE.match(raw)
         if not m:
             raise BuildError(f"{where}: cannot parse variable line: {stripped}")
@@ -232,9 +264,8 @@ def parse_variables(path: Path) -> list[Variable]:
                 raise BuildError(f"{where}: start {start} of '{name}' is outside [{lo}, {hi}]")
         for k in range(count):
             out.append(Variable(name if count == 1 and kind != "FMU_REAL_ARRAY" else f"{name}[{k + 1}]",
-                                vr, vtype, caus, vari, start, lo, hi, unit, desc, lineno))
-            vr += 1
-    return out
+                                len(out) + 1, vtype, caus, vari, start, lo, hi, unit, prefix + desc, lineno))
+    return prefix
 
 
 # ---- model description ---------------------------------------------------------------------------------

@@ -44,6 +44,35 @@ FMU_REAL(y, output, continuous, 0, NOMIN, NOMAX, "m/s", "an output")  /* trailin
     assert vs[5].start is True and vs[6].start == "NID"
 
 
+def test_parse_variables_follows_includes_and_prefixes_their_descriptions(tmp_path):
+    (tmp_path / "shared").mkdir()
+    (tmp_path / "model").mkdir()
+    (tmp_path / "shared" / "common_vars.h").write_text('FMU_REAL(mass, parameter, fixed, 2.0, 0, NOMAX, "kg", "Mass")\n')
+    (tmp_path / "model" / "variables.h").write_text(
+        'FMU_REAL(a, input, continuous, 0, NOMIN, NOMAX, "m", "first")\n'
+        '#define FMU_DESC_PREFIX "Internal model: "\n#include "common_vars.h"\n#undef FMU_DESC_PREFIX\n'
+        'FMU_REAL(b, output, continuous, 0, NOMIN, NOMAX, "m", "last")\n')
+    vs = parse_variables(tmp_path / "model" / "variables.h")
+    assert [(v.name, v.value_reference, v.description) for v in vs] == [
+        ("a", 1, "first"), ("mass", 2, "Internal model: Mass"), ("b", 3, "last")]
+    (tmp_path / "model" / "variables.h").write_text('#include "missing.h"\n')
+    with pytest.raises(BuildError, match="missing.h"):
+        parse_variables(tmp_path / "model" / "variables.h")
+
+
+def test_plant_and_guidance_declare_the_same_airframe_constants(fmu_of):
+    """One table (airframe/airframe_variables.h) for both: same names, starts, ranges, units."""
+    from fourd_cosim.build import sources_dir
+
+    a = {v.name: v for v in parse_variables(sources_dir() / "aircraft" / "variables.h")}
+    g = {v.name: v for v in parse_variables(sources_dir() / "guidance" / "variables.h")}
+    shared = [v.name for v in parse_variables(sources_dir() / "airframe" / "airframe_variables.h")]
+    assert len(shared) > 50
+    for n in shared:
+        assert (a[n].start, a[n].min, a[n].max, a[n].unit) == (g[n].start, g[n].min, g[n].max, g[n].unit)
+        assert g[n].description == "Internal model: " + a[n].description
+
+
 @pytest.mark.parametrize("line, message", [
     ('FMU_REAL(a, parameter, fixed, 1.0, 0, 10, "m")', "takes 8 arguments"),
     ('FMU_REAL(a, parameter, continuous, 1.0, 0, 10, "m", "d")', "must be fixed or tunable"),
