@@ -406,6 +406,15 @@ def test_file_is_complete_after_interrupted_stop(tmp_path):
     assert "run ended: interrupted (617 rows recorded)" in text_events(path, "/events/master")[-1][1]
 
 
+def test_run_ended_by_an_fmu_error_is_an_error_event_in_a_complete_file(tmp_path):
+    path = tmp_path / "e.rrd"
+    reason = "error: aircraft: fmi2DoStep returned error at t=3 s: state is NaN"
+    logger, t, _ = drive(path, n=300, stop_at=150, reason=reason)
+    RrdReader(str(path)).store()                                       # footer written
+    last = text_events(path, "/events/master")[-1]
+    assert last[1] == f"run ended: {reason} ({len(t)} rows recorded)" and last[2] == "ERROR"
+
+
 def test_rerun_cli_verifies_the_file(flight):
     import rerun_cli
     exe = Path(rerun_cli.__file__).with_name("rerun")
