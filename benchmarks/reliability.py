@@ -115,24 +115,25 @@ def determinism_section(processes: int, stop_time: float, restore_points: int, s
     FMU states saved at random steps and restored (in place and serialised into fresh instances)."""
     runs: dict[str, Any] = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for coupling in ("gauss-seidel", "jacobi"):
+        for controller, coupling in (("NID", "gauss-seidel"), ("NID", "jacobi"), ("MPC", "gauss-seidel")):
             digests = []
             for i in range(processes):
-                out = Path(tmp) / f"{coupling}-{i}" / "run"
+                out = Path(tmp) / f"{controller}-{coupling}-{i}" / "run"
                 out.parent.mkdir(parents=True)
                 p = _fly(out, "--seed", "7", "--turbulence", "severe", "--stop-time", f"{stop_time:g}",
-                         "--coupling", coupling, hash_seed=str(i + 1))
+                         "--coupling", coupling, "--controller", controller, hash_seed=str(i + 1))
                 if p.returncode != 0:
                     digests.append(f"rc {p.returncode}: {p.stderr[-200:]}")
                     continue
                 digests.append(hashlib.sha256((out / "results.csv").read_bytes()).hexdigest())
-            runs[coupling] = {"processes": processes, "distinct_sha256": len(set(digests)), "sha256": digests[0]}
+            runs[f"{controller} {coupling}"] = {"processes": processes, "distinct_sha256": len(set(digests)),
+                                                "sha256": digests[0]}
         print(f"determinism across processes: {runs}", flush=True)
-    runs["state_restore"] = _restore_points(stop_time, restore_points, seed)
+    runs["state_restore"] = {c: _restore_points(stop_time, restore_points, seed, c) for c in ("NID", "MPC")}
     return runs
 
 
-def _restore_points(stop_time: float, points: int, seed: int) -> dict[str, Any]:
+def _restore_points(stop_time: float, points: int, seed: int, controller: str = "NID") -> dict[str, Any]:
     import test_reliability_determinism as td
 
     from fourd_cosim.build import build_all
@@ -140,8 +141,8 @@ def _restore_points(stop_time: float, points: int, seed: int) -> dict[str, Any]:
     from fourd_cosim.scenario import default_scenario, with_overrides
     from fourd_cosim.system import system_from_scenario
 
-    system = system_from_scenario(with_overrides(default_scenario(), turbulence="severe", seed=3,
-                                                 stop_time=stop_time), build_all())
+    system = system_from_scenario(with_overrides(default_scenario(), controller=controller, turbulence="severe",
+                                                 seed=3, stop_time=stop_time), build_all())
     rng = np.random.default_rng(seed)
     n_steps = int(round(stop_time / system.step_size))
     ks = sorted(int(k) for k in rng.integers(1, n_steps - 1, points))
@@ -163,7 +164,7 @@ def _restore_points(stop_time: float, points: int, seed: int) -> dict[str, Any]:
         finally:
             m.close()
             fresh.close()
-    r = {"points": len(ks), "steps": ks, "identical_in_place": identical_in_place,
+    r = {"controller": controller, "points": len(ks), "steps": ks, "identical_in_place": identical_in_place,
          "identical_in_fresh_instances": identical_fresh, "stop_time": stop_time}
     print(f"state restore: {r}", flush=True)
     return r
@@ -199,8 +200,13 @@ def interrupt_section(runs: int, seed: int, early_runs: int) -> dict[str, Any]:
                 time.sleep(delay)
                 finished_first = p.poll() is not None
                 rc, so, se, took = ti.interrupt(p, sig) if not finished_first else (p.returncode, *p.communicate(), 0.0)
+                summary = json.loads((out / "summary.json").read_text())
+                finished_first = finished_first or summary["reason"] == "finished"
                 entry.update(rc=rc, exit_s=round(took, 3), finished_before_signal=finished_first)
-                if not finished_first:
+                if finished_first:       # the signal came after the last step: complete results expected
+                    _, data = ti.read_csv_strict(out / "results.csv")
+                    entry["ok"] = data.shape[0] == ti.FULL_STEPS + 1 and summary["completed"] is True
+                else:
                     entry["steps"] = ti.check_interrupted_run(out, rc, so, se)
                     entry["rerun_verify"] = ti.rerun_verify(out / "flight.rrd").returncode == 0
                     entry["group_empty"] = ti.group_is_empty(p.pid)
@@ -223,7 +229,10 @@ def interrupt_section(runs: int, seed: int, early_runs: int) -> dict[str, Any]:
             rc, so, se, _ = ti.interrupt(p, sig) if p.poll() is None else (p.returncode, *p.communicate(), 0.0)
             entry = {"signal": signal.Signals(sig).name, "delay_from_spawn_s": round(delay, 3), "rc": rc,
                      "run_had_started": started, "traceback": "Traceback" in se}
-            if (out / "results.csv").is_file():
+            if (out / "summary.json").is_file() and json.loads((out / "summary.json").read_text())["reason"] == "finished":
+                _, data = ti.read_csv_strict(out / "results.csv")     # the signal came after the last step
+                entry.update(finished_before_signal=True, consistent=data.shape[0] == ti.FULL_STEPS + 1)
+            elif (out / "results.csv").is_file():
                 try:
                     entry["steps"] = ti.check_interrupted_run(out, rc, so, se)
                     entry["consistent"] = True
@@ -232,8 +241,10 @@ def interrupt_section(runs: int, seed: int, early_runs: int) -> dict[str, Any]:
                     entry["error"] = str(exc)[:200]
             early.append(entry)
             print(f"early {i}: {entry}", flush=True)
-    ok = [e for e in during if e.get("ok")]
-    return {"full_flight_wall_s": round(full, 2), "runs": len(during), "ok": len(ok),
+    ok = [e for e in during if e.get("ok") and not e.get("finished_before_signal")]
+    return {"full_flight_wall_s": round(full, 2), "runs": len(during), "interrupted_ok": len(ok),
+            "finished_before_signal": sum(bool(e.get("finished_before_signal")) for e in during),
+            "failed": sum(not e.get("ok") for e in during),
             "signals": {s: sum(e["signal"] == s for e in during) for s in ("SIGINT", "SIGTERM")},
             "steps_min_max": [min((e["steps"] for e in ok), default=None), max((e["steps"] for e in ok), default=None)],
             "exit_s_max": max((e["exit_s"] for e in during if "exit_s" in e), default=None),
@@ -263,7 +274,7 @@ def main(argv: list[str] | None = None) -> int:
     if "mavlink" in only:
         figures["mavlink"] = mavlink_section(args.mavlink_packets, args.seed)
     if "determinism" in only:
-        figures["determinism"] = determinism_section(args.processes, 420.0, 3 if args.quick else 8, args.seed)
+        figures["determinism"] = determinism_section(args.processes, 420.0, 2 if args.quick else 6, args.seed)
     if "interrupt" in only:
         figures["interrupt"] = interrupt_section(args.interrupts, args.seed, 4 if args.quick else 10)
     figures["wall_s"] = round(time.monotonic() - t0, 1)
