@@ -386,6 +386,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)  # exits 2 with argparse's one-line message on bad usage
     if getattr(args, "controller", None):
         args.controller = args.controller.upper()
+    import signal
+
+    def terminate(signum, frame):  # SIGTERM before (or after) the master's own handlers: like Ctrl-C
+        raise KeyboardInterrupt
+
+    import threading
+
+    on_main = threading.current_thread() is threading.main_thread()
+    old_term = signal.signal(signal.SIGTERM, terminate) if on_main else None
     try:
         return args.func(args)
     except KeyboardInterrupt:
@@ -406,6 +415,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             _err(f"build failed: {exc}")
             return EXIT_FAILED
         raise
+    finally:
+        if on_main:
+            signal.signal(signal.SIGTERM, old_term)
 
 
 if __name__ == "__main__":  # pragma: no cover

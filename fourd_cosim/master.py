@@ -386,6 +386,7 @@ class Master:
         if stop is None:
             raise ValueError("stop_time: the system has none and none was given; expected a time in s")
         self.n_steps = _count_steps(self.t0, float(stop), h)
+        self.grid = _ns_grid(self.t0, h)
         self.k = 0
         self.time = self.t0
         self._tmp = tempfile.mkdtemp(prefix="fourd_cosim_")
@@ -541,7 +542,7 @@ class Master:
             inst.instantiate()
         for inst, var, value in self.parameters:
             inst.set_value(var, value, self.t0)
-        stop = self.t0 + self.n_steps * self.h
+        stop = self.time_at(self.n_steps)
         for name in self.order:
             inst = self.instances[name]
             inst.check("fmi2SetupExperiment",
@@ -596,6 +597,13 @@ class Master:
 
     # -- stepping ----------------------------------------------------------------------------------
 
+    def time_at(self, k: int) -> float:
+        """t_k: (t0_ns + k h_ns) / 1e9 on a whole-nanosecond grid (libcosim's arithmetic), else t0 + k h."""
+        if self.grid is None:
+            return self.t0 + k * self.h
+        t0_ns, h_ns = self.grid
+        return (t0_ns + k * h_ns) / 1e9
+
     def _actions(self, k: int) -> list[tuple]:
         """(instance, steps now, publishes now, its step size) at base step k, in coupling order.
 
@@ -605,7 +613,8 @@ class Master:
         for name in self.order:
             inst = self.instances[name]
             m = inst.step_multiple
-            acts.append((inst, k % m == 0 and k + m <= self.n_steps, (k + 1) % m == 0, m * self.h))
+            acts.append((inst, k % m == 0 and k + m <= self.n_steps, (k + 1) % m == 0,
+                         self.time_at(k + m) - self.time_at(k)))
         return acts
 
     def run_steps(self, k_end: int, stop_flag: list | None = None, after_step=None,
@@ -624,7 +633,7 @@ class Master:
         while self.k < k_end and not flag[0]:  # the last few steps of a multi-rate system
             self._step_general(self._actions(self.k))
             self.k += 1
-            self.time = self.t0 + self.k * self.h
+            self.time = self.time_at(self.k)
             for fn, dec in observers:
                 if self.k % dec == 0:
                     fn(self.time, self.row)
@@ -633,7 +642,7 @@ class Master:
         return self.k - k_start
 
     def _step_general(self, acts) -> None:
-        t = self.t0 + self.k * self.h
+        t, t_next = self.time_at(self.k), self.time_at(self.k + 1)
         if self.coupling == "jacobi":
             for inst, stepping, _, _ in acts:
                 if stepping:
@@ -643,14 +652,14 @@ class Master:
                     inst.check("fmi2DoStep", inst.dll.fmi2DoStep(inst.ptr, t, hc, 1), t)
             for inst, _, finishing, _ in acts:
                 if finishing:
-                    self._get_outputs(inst, t + self.h)
+                    self._get_outputs(inst, t_next)
         else:
             for inst, stepping, finishing, hc in acts:
                 if stepping:
                     self._set_inputs(inst, t)
                     inst.check("fmi2DoStep", inst.dll.fmi2DoStep(inst.ptr, t, hc, 1), t)
                 if finishing:
-                    self._get_outputs(inst, t + self.h)
+                    self._get_outputs(inst, t_next)
 
     def _run_compiled(self, k_end: int, flag: list, after_step, observers: tuple = ()) -> int:
         """Run the generated loop (see :meth:`_compile_loop`) from self.k to k_end."""
@@ -664,7 +673,7 @@ class Master:
             self._loop(k_start, k_end, flag, after_step, box)
         finally:
             self.k = box[0]
-            self.time = self.t0 + self.k * self.h
+            self.time = self.time_at(self.k)
         return self.k - k_start
 
     def _compile_loop(self, observers: tuple = ()):
@@ -676,14 +685,22 @@ class Master:
         multiples the body has one branch per phase of their least common multiple (see _actions).
         """
         env: dict[str, Any] = {"take": self.row.take, "put": self.row.__setitem__, "t0": self.t0, "h": self.h,
-                               "tc": ctypes.c_double(), "one": ctypes.c_int(1)}
+                               "tc": ctypes.c_double(), "one": ctypes.c_int(1), "hc": ctypes.c_double(self.h)}
+        if self.grid is not None:
+            env["T0"], env["HN"] = self.grid
+
+        def time_of(expr: str) -> str:
+            """Source of t at base step ``expr`` (see time_at)."""
+            return f"(T0 + ({expr}) * HN) / 1e9" if self.grid is not None else f"t0 + ({expr}) * h"
+
         sets, steps, gets = [], [], []
         for i, name in enumerate(self.order):
             inst = self.instances[name]
             env[f"inst{i}"] = inst
             env[f"ptr{i}"] = inst.cptr
             env[f"step{i}"] = inst.raw.fmi2DoStep
-            env[f"hc{i}"] = ctypes.c_double(inst.step_multiple * self.h)
+            m = inst.step_multiple
+            env[f"hc{i}"] = ctypes.c_double(m * self.h)
             code = []
             for j, (kind, io) in enumerate(inst.ins.items()):
                 v = f"{i}_{j}"
@@ -702,8 +719,12 @@ class Master:
                 code += [f"st = set{v}(ptr{i}, ivr{v}, nin{v}, ival{v})",
                          f"if st > 1: inst{i}.check('fmi2Set{kind}', st, t)"]
             sets.append(code)
-            steps.append([f"st = step{i}(ptr{i}, tc, hc{i}, one)",
-                          f"if st > 1: inst{i}.check('fmi2DoStep', st, t)"])
+            if m == 1:  # the shared step size, updated once per step
+                steps.append([f"st = step{i}(ptr{i}, tc, hc, one)"])
+            else:
+                steps.append(([f"hc{i}.value = {time_of(f'k + {m}')} - t"] if self.grid is not None else [])
+                             + [f"st = step{i}(ptr{i}, tc, hc{i}, one)"])
+            steps[-1].append(f"if st > 1: inst{i}.check('fmi2DoStep', st, t)")
             code = []
             for j, (kind, io) in enumerate(inst.outs.items()):
                 v = f"{i}_{j}"
@@ -719,7 +740,7 @@ class Master:
         for j, (fn, dec) in enumerate(observers):
             env[f"obs{j}"] = fn
             env["row"] = self.row
-            call = f"obs{j}(t0 + k * h, row)"
+            call = f"obs{j}(tk, row)"
             obs_lines.append(call if dec == 1 else f"if k % {int(dec)} == 0: {call}")
         ms = [self.instances[n].step_multiple for n in self.order]
         period = math.lcm(*ms)
@@ -747,14 +768,16 @@ class Master:
         src = "\n".join(
             [f"def loop(k, k_end, flag, after, box, {defaults}):",
              "    while k < k_end:",
-             "        t = t0 + k * h",
+             f"        t = {time_of('k')}",
              "        tc.value = t"]
+            + ([f"        tk = {time_of('k + 1')}", "        hc.value = tk - t"] if self.grid is not None
+               else ["        tk = t + h"])
             + [f"        {ln}" for ln in body]
             + ["        k += 1",
                "        box[0] = k"]
             + [f"        {ln}" for ln in obs_lines]
             + ["        if after is not None:",
-               "            after(k, t0 + k * h)",
+               "            after(k, tk)",
                "        if flag[0]:",
                "            break"])
         scope: dict[str, Any] = {}
@@ -805,6 +828,19 @@ def _new_io(kind: str, variables, src=None, row=None) -> _Io:
     ctype, dtype = (fmi2Real, np.float64) if kind == "Real" else (fmi2Integer, np.int32)
     vals = (ctype * len(variables))()
     return _Io(_vrs(variables), vals, np.frombuffer(vals, dtype=dtype), len(variables), src=src, row=row)
+
+
+def _ns_grid(t0: float, h: float) -> tuple[int, int] | None:
+    """(t0, h) in whole nanoseconds when both are exactly that (0.02 s is), else None.
+
+    On that grid t_k = (t0_ns + k h_ns) / 1e9 is the double nearest the exact time, and the step passed
+    to the FMUs is h_k = t_(k+1) - t_k, so that t_k + h_k == t_(k+1) exactly: libcosim's arithmetic
+    (integer-nanosecond time points converted by one division), hence bit-identical results with it.
+    """
+    t0_ns, h_ns = round(t0 * 1e9), round(h * 1e9)
+    if h_ns > 0 and h_ns / 1e9 == h and t0_ns / 1e9 == t0 and abs(t0_ns) + h_ns < 2**52:
+        return t0_ns, h_ns
+    return None
 
 
 def _count_steps(t0: float, stop: float, h: float) -> int:
@@ -903,7 +939,7 @@ def run(system, observers: Iterable[Observer] = (), *, coupling: str = "gauss-se
     pacer = None
     try:
         info = RunInfo(columns=tuple(master.columns), step_size=master.h, start_time=master.t0,
-                       stop_time=master.t0 + master.n_steps * master.h, out_dir=out_dir, scenario=scenario,
+                       stop_time=master.time_at(master.n_steps), out_dir=out_dir, scenario=scenario,
                        extra={"coupling": coupling, "order": list(master.order), "realtime": realtime,
                               "components": {n: str(i.fmu_path) for n, i in master.instances.items()},
                               **(extra or {})})
@@ -939,7 +975,7 @@ def run(system, observers: Iterable[Observer] = (), *, coupling: str = "gauss-se
             except Exception:
                 log.exception("observer %s stop() failed", type(obs).__name__)
         signals.restore()
-    return RunResult(status=status, steps=master.k, final_time=master.t0 + master.k * master.h,
+    return RunResult(status=status, steps=master.k, final_time=master.time_at(master.k),
                      wall_time=_time.perf_counter() - wall0, error=error, start_time=master.t0,
                      max_lag=pacer.max_lag if pacer else 0.0)
 

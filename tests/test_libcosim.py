@@ -2,7 +2,9 @@
 
 libcosim's fixed-step algorithm steps every simulator, then transfers (Jacobi), after N = number of
 simulators set/get iterations in initialisation mode; our master's Jacobi mode follows the same
-sequence, so the two must agree value for value (<= 1e-9 relative, per column scale). libcosim runs in
+sequence and the same time arithmetic (integer-nanosecond time points, h_k = t_(k+1) - t_k), so the two
+must agree value for value: the contract is <= 1e-9 relative per column scale, and in fact they are
+bit-identical, which the tests also check (a difference there means the call sequences diverged). libcosim runs in
 a subprocess: it dereferences unchecked NULL pointers on some errors (see docs/performance.md), and a
 segfault there must fail a test, not end the test session. Times passed to libcosim are integer ns.
 
@@ -91,8 +93,8 @@ class Recorder:
         self.reason = reason
 
 
-def assert_agree(ours: Recorder, theirs: dict[str, np.ndarray], n_steps: int) -> int:
-    """Every common column equal to RTOL relative to the column's scale; returns the columns compared."""
+def assert_agree(ours: Recorder, theirs: dict[str, np.ndarray], n_steps: int) -> tuple[int, float]:
+    """Every column equal to RTOL relative to the column's scale; returns (columns, worst relative error)."""
     rows = np.array(ours.rows[1:n_steps + 1])  # our row 0 is t0 (libcosim has no t0 sample)
     common = [c for c in ours.info.columns if c in theirs]
     assert len(common) == len(ours.info.columns), set(ours.info.columns) - set(theirs)
@@ -104,7 +106,7 @@ def assert_agree(ours: Recorder, theirs: dict[str, np.ndarray], n_steps: int) ->
         worst.append((err, c))
     worst.sort(reverse=True)
     assert worst[0][0] <= RTOL, f"largest relative differences: {worst[:5]}"
-    return len(common)
+    return len(common), worst[0][0]
 
 
 def test_stand_in_feedback_loop_with_step_multiple_and_integer_link_agrees_with_libcosim(tmp_path):
@@ -123,7 +125,7 @@ def test_stand_in_feedback_loop_with_step_multiple_and_integer_link_agrees_with_
     rec = Recorder()
     assert run(read_ssp(ssp), [rec], coupling="jacobi").status == "finished"
     theirs = run_libcosim(ssp, n, h, tmp_path)
-    assert assert_agree(rec, theirs, n) == 8
+    assert assert_agree(rec, theirs, n) == (8, 0.0)  # bit-identical
     # libcosim propagated initial outputs to inputs during initialisation exactly as we did
     assert theirs["A.u_at_init"][0] == PB["x0"] and theirs["B.u_at_init"][0] == PA["x0"]
     # the comparison is sharp: Gauss-Seidel (a different scheme) is far from libcosim
@@ -133,22 +135,16 @@ def test_stand_in_feedback_loop_with_step_multiple_and_integer_link_agrees_with_
         assert_agree(gs, theirs, n)
 
 
-@pytest.fixture(scope="module")
-def default_system(tmp_path_factory):
-    from fourd_cosim.build import build_all
-    from fourd_cosim.scenario import default_scenario, with_overrides
-    from fourd_cosim.system import system_from_scenario
-
-    scn = with_overrides(default_scenario(), stop_time=SHORT_STOP)
-    return scn, system_from_scenario(scn, build_all())
-
-
+@pytest.mark.parametrize("controller", ["NID", "MPC"])
 def test_default_scenario_exported_ssp_runs_in_libcosim_and_agrees_with_jacobi_value_for_value(
-        default_system, tmp_path):
+        controller, tmp_path):
+    from fourd_cosim.build import build_all
     from fourd_cosim.master import run
-    from fourd_cosim.system import read_ssp, write_ssp
+    from fourd_cosim.scenario import default_scenario, with_overrides
+    from fourd_cosim.system import read_ssp, system_from_scenario, write_ssp
 
-    scn, system = default_system
+    scn = with_overrides(default_scenario(), controller=controller, stop_time=SHORT_STOP)
+    system = system_from_scenario(scn, build_all())
     ssp = write_ssp(system, tmp_path / "ssp")
     ours = Recorder()
     res = run(read_ssp(ssp), [ours], coupling="jacobi")
@@ -156,8 +152,9 @@ def test_default_scenario_exported_ssp_runs_in_libcosim_and_agrees_with_jacobi_v
     n = res.steps
     assert n == round(SHORT_STOP / system.step_size)
     theirs = run_libcosim(ssp, n, system.step_size, tmp_path)
-    compared = assert_agree(ours, theirs, n)
+    compared, worst = assert_agree(ours, theirs, n)
     assert compared > 30  # every output of all three components
+    assert worst == 0.0  # bit-identical: same calls, same values, same time arithmetic
     # the aircraft really flew (a frozen system would also "agree"): ~200 m/s for 40 s, guidance active
     rows = np.array(ours.rows)
     track = np.hypot(rows[-1, ours.info.index("aircraft.north")], rows[-1, ours.info.index("aircraft.east")])
