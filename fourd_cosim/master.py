@@ -1,9 +1,14 @@
 """The co-simulation master: runs a :class:`fourd_cosim.system.System` of FMI 2.0 Co-Simulation FMUs.
 
 Built on FMPy's low-level ``FMU2Slave`` (FMPy's ``simulate_ssp`` is example-level, see
-docs/architecture.md). Fixed communication step h, time t_k = t0 + k*h with an integer k, one get and
-one set per type per component per step, Gauss-Seidel (default) or Jacobi coupling, per-component step
-multiples, observers, a command queue, real-time pacing and clean shutdown on SIGINT/SIGTERM.
+docs/architecture.md). Fixed communication step h, one get and one set per type per component per step,
+Gauss-Seidel (default) or Jacobi coupling, per-component step multiples, observers, a command queue,
+real-time pacing and clean shutdown on SIGINT/SIGTERM.
+
+Time: t_k is computed from the integer k, never accumulated. When t0 and h are whole nanoseconds
+(0.02 s is) t_k = (t0_ns + k h_ns) / 1e9 and the step passed to fmi2DoStep is h_k = t_(k+1) - t_k, so
+that t_k + h_k == t_(k+1) exactly; this is libcosim's arithmetic and makes Jacobi runs bit-identical
+with it. Otherwise t_k = t0 + k h with the constant h.
 
 Coupling (both documented in docs/cli.md):
 
