@@ -261,9 +261,11 @@ def render(results: list[dict], cpu: int, repeat: int) -> str:
                   f"master vs libcosim: **{lc / m:.2f}×** faster on the minima (target > 1); real-time factor "
                   f"**{r['master']['rtf_min']:.0f}×** on the median (target ≥ {target}×).",
                   f"* libcosim set-up (load, instantiate): {r['libcosim_setup_ms']:.1f} ms.",
-                  f"* Full-length agreement, libcosim vs our Jacobi: {a['steps']} steps, largest relative "
-                  f"difference {a['max_rel']:.2e} (column `{a['column']}`, relative to the column's largest "
-                  "magnitude; the CI test checks ≤ 1e-9 over the first 40 s).", ""]
+                  (f"* Full-length agreement, libcosim vs our Jacobi: {a['steps']} steps, "
+                   + ("**bit-identical** (every output of every component, every step)" if a["max_rel"] == 0 else
+                      f"largest relative difference {a['max_rel']:.2e} (column `{a['column']}`, relative to "
+                      "the column's largest magnitude)")
+                   + "; the CI test checks the first 40 s."), ""]
     lines.append(MARK_END)
     return "\n".join(lines)
 
