@@ -180,28 +180,43 @@ def test_info_lists_versions_and_each_fmu_with_its_variable_count(capsys):
                    for line in out.splitlines()), out
 
 
-def test_compare_writes_the_table_and_fig5_plots_and_says_clearly_when_mpc_is_missing(tmp_path, capsys):
-    from fourd_cosim.build import build_all
-    from fourd_cosim.system import variables
+FIG5 = ["comparison.md", "comparison.json"] + [f"fig5{c}_{n}.png" for c, n in zip(
+    "abcdef", ("trajectory", "horizontal_error", "vertical_error", "pitch", "roll", "yaw"))]
 
+
+def test_compare_flies_nid_and_mpc_and_writes_the_table_and_fig5_plots(tmp_path, capsys):
     code = main(["compare", "--stop-time", "60", "--out", str(tmp_path / "cmp"), "-q"])
     out, err = capsys.readouterr()
-    files = ["comparison.md", "comparison.json"] + [f"fig5{c}_{n}.png" for c, n in
-                                                    zip("abcdef", ("trajectory", "horizontal_error", "vertical_error",
-                                                                   "pitch", "roll", "yaw"))]
-    for f in files:
+    assert code == 0, err
+    for f in FIG5:
         assert (tmp_path / "cmp" / f).is_file(), f
-    mpc_declared = "MPC" in variables(build_all()["guidance"])["controller"].description
-    table = (tmp_path / "cmp" / "comparison.md").read_text()
-    assert "NID" in table
-    if code == 0:
-        assert "MPC" in table
-    else:
-        assert code == 1
-        assert "fourd-cosim: error: the guidance FMU does not support MPC yet:" in err
-        assert "controller = 'MPC'" in err  # the FMU's own reason is quoted
-    assert mpc_declared  # the guidance documents the MPC option (the run decides whether it works)
+    header = (tmp_path / "cmp" / "comparison.md").read_text().splitlines()
+    assert any("| NID | MPC |" in line for line in header)
+    for c in ("nid", "mpc"):
+        assert json.loads((tmp_path / "cmp" / c / "summary.json").read_text())["reason"] == "finished"
 
+
+def test_compare_says_clearly_when_the_guidance_has_no_mpc_and_still_reports_nid(tmp_path, capsys, monkeypatch):
+    """The MPC run is replaced by the failure an FMU without MPC gives (the guidance's own message)."""
+    from fourd_cosim import cli as cli_mod
+    from fourd_cosim.master import RunResult
+
+    real = cli_mod.fly_once
+
+    def fly_once(scenario, out_dir, args, label=None):
+        if scenario.controller != "MPC":
+            return real(scenario, out_dir, args, label)
+        return RunResult("error", 0, 0.0, 0.01, "guidance: fmi2GetReal returned error at t=0 s: "
+                         "controller = 'MPC' is not available in this build yet (issue 5); expected 'NID'.")
+
+    monkeypatch.setattr(cli_mod, "fly_once", fly_once)
+    code = main(["compare", "--stop-time", "30", "--out", str(tmp_path / "cmp"), "-q"])
+    out, err = capsys.readouterr()
+    assert code == 1
+    assert "fourd-cosim: error: the guidance FMU does not support MPC yet: guidance: " in err
+    assert "controller = 'MPC' is not available" in err  # the FMU's own reason is quoted
+    for f in FIG5:
+        assert (tmp_path / "cmp" / f).is_file(), f  # the NID report is still written
 
 def test_rerun_option_records_the_flight_into_an_rrd_file(tmp_path, capsys):
     rrd = tmp_path / "flight.rrd"
