@@ -5,7 +5,7 @@ benchmarks/fuzz_mavlink.py against mavlink_bridge.fakesim with the same generato
 After each campaign: the bridge's I/O thread and the flight are still running, the flight plan (the
 bridge's, the stored mission, the guidance FMU's own wp_* / plan_revision) and every tunable
 parameter are exactly as before, the link's counters equal an independent per-datagram decode
-(packets, bad, unknown, truncated), every message type was seen, and with signing on every write
+(packets, bad, unknown, truncated) and its per-type counts, and with signing on every write
 addressed to the vehicle (valid ones included) was rejected and counted. Controls show the checks
 can fail: a valid mission (unsigned) or a correctly signed write still takes effect afterwards.
 Loopback only; every wait bounded; every thread and socket closed.
