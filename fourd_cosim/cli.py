@@ -39,6 +39,26 @@ def _positive_float(text: str) -> float:
     return x
 
 
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return n
+
+
+def _sysid(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a MAVLink system id 1..255, got {text!r}") from None
+    if not 1 <= n <= 255:
+        raise argparse.ArgumentTypeError(f"expected a MAVLink system id 1..255, got {text!r}")
+    return n
+
+
 def _seed(text: str) -> int:
     try:
         return int(text)
@@ -91,11 +111,14 @@ def _observers(args, out_dir: Path, commands) -> list:
     if args.rerun:
         from .rerun_log import RerunLogger
 
-        obs.append(RerunLogger(args.rerun))
+        obs.append(RerunLogger.from_target(args.rerun, decimation=args.rerun_decimation))
     if args.mavlink:
         import mavlink_bridge
 
-        obs.append(mavlink_bridge.attach(args.mavlink, commands))
+        obs.append(mavlink_bridge.attach(args.mavlink, commands, system_id=args.mavlink_sysid,
+                                         signing_key_file=args.mavlink_key_file,
+                                         signing_key_env=args.mavlink_key_env,
+                                         allow_remote=args.mavlink_allow_remote))
     return obs
 
 
@@ -210,8 +233,6 @@ def cmd_compare(args) -> int:
             return EXIT_INTERRUPTED
         if res.status == "finished":
             finished[controller] = out
-        elif controller == "MPC" and res.steps == 0 and "MPC" in (res.error or ""):
-            failures.append(f"the guidance FMU does not support MPC yet: {res.error}")
         else:
             failures.append(f"the {controller} run failed: {res.error}")
     if finished:
@@ -327,7 +348,16 @@ def _run_options(p: argparse.ArgumentParser, fly: bool = True) -> None:
     p.add_argument("--coupling", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
                    help="coupling scheme (default gauss-seidel: guidance -> turbulence -> aircraft)")
     p.add_argument("--rerun", metavar="TARGET", help="Rerun recording: FILE.rrd, spawn, connect or connect=ADDR")
+    p.add_argument("--rerun-decimation", type=_positive_int, default=2, metavar="N",
+                   help="record every N-th communication step in Rerun (default 2; results.csv has every step)")
     p.add_argument("--mavlink", metavar="URL", help="serve the vehicle over MAVLink, e.g. udpout:127.0.0.1:14550")
+    p.add_argument("--mavlink-sysid", type=_sysid, default=1, metavar="ID", help="MAVLink system id (1..255, default 1)")
+    p.add_argument("--mavlink-key-file", metavar="FILE",
+                   help="turn on MAVLink 2 signing with the key in FILE (64 hex digits or a passphrase)")
+    p.add_argument("--mavlink-key-env", metavar="VAR",
+                   help="turn on MAVLink 2 signing with the key in environment variable VAR")
+    p.add_argument("--mavlink-allow-remote", action="store_true",
+                   help="serve a ground station on another machine (default: loopback only)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or banner")
 
 

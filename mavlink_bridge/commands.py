@@ -57,7 +57,9 @@ def handle(bridge: "MavlinkBridge", command: int, p: tuple[float, ...], partner:
         if msg_id == R.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             after.append(lambda: bridge.send(autopilot_version(bridge)))
         elif msg_id == R.MAVLINK_MSG_ID_MESSAGE_INTERVAL:
-            name = STREAM_NAMES.get(int(p[1]) if math.isfinite(p[1]) else -1)
+            if not (math.isfinite(p[1]) and 0 <= p[1] <= 65535):   # MESSAGE_INTERVAL.message_id is uint16
+                return R.MAV_RESULT_DENIED
+            name = STREAM_NAMES.get(int(p[1]))
             interval = bridge.schedule.interval_us(name) if name else 0
             after.append(lambda: bridge.send(bridge.link.mav.message_interval_encode(int(p[1]), interval)))
         else:
@@ -78,6 +80,8 @@ def handle(bridge: "MavlinkBridge", command: int, p: tuple[float, ...], partner:
         return R.MAV_RESULT_ACCEPTED
     if command == R.MAV_CMD_GET_MESSAGE_INTERVAL:
         msg_id = int(p[0]) if math.isfinite(p[0]) else -1
+        if not 0 <= msg_id <= 65535:   # MESSAGE_INTERVAL.message_id is uint16
+            return R.MAV_RESULT_DENIED
         name = STREAM_NAMES.get(msg_id)
         interval = bridge.schedule.interval_us(name) if name else 0     # 0 = not available
         after.append(lambda: bridge.send(bridge.link.mav.message_interval_encode(msg_id, interval)))

@@ -158,7 +158,7 @@ class Link:
                  peer_timeout: float = 10.0) -> None:
         if not is_loopback(endpoint.host) and not allow_remote:
             raise ValueError(f"mavlink host = {endpoint.host!r}: expected a loopback address (127.0.0.1, ::1, "
-                             "localhost); pass allow_remote=True to serve other machines")
+                             "localhost); use --mavlink-allow-remote (allow_remote=True) to serve other machines")
         if not 1 <= system_id <= 254:
             raise ValueError(f"system_id = {system_id!r}: expected 1..254 (0 is broadcast, 255 is usually the GCS)")
         if signing_key is not None and len(signing_key) != 32:

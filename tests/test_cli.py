@@ -196,8 +196,8 @@ def test_compare_flies_nid_and_mpc_and_writes_the_table_and_fig5_plots(tmp_path,
         assert json.loads((tmp_path / "cmp" / c / "summary.json").read_text())["reason"] == "finished"
 
 
-def test_compare_says_clearly_when_the_guidance_has_no_mpc_and_still_reports_nid(tmp_path, capsys, monkeypatch):
-    """The MPC run is replaced by the failure an FMU without MPC gives (the guidance's own message)."""
+def test_compare_quotes_a_failed_mpc_run_and_still_reports_nid(tmp_path, capsys, monkeypatch):
+    """A failing MPC run ends compare with exit 1 and the FMU's own message; the NID report is written."""
     from fourd_cosim import cli as cli_mod
     from fourd_cosim.master import RunResult
 
@@ -206,17 +206,18 @@ def test_compare_says_clearly_when_the_guidance_has_no_mpc_and_still_reports_nid
     def fly_once(scenario, out_dir, args, label=None):
         if scenario.controller != "MPC":
             return real(scenario, out_dir, args, label)
-        return RunResult("error", 0, 0.0, 0.01, "guidance: fmi2GetReal returned error at t=0 s: "
-                         "controller = 'MPC' is not available in this build yet (issue 5); expected 'NID'.")
+        return RunResult("error", 0, 0.0, 0.01, "guidance: fmi2ExitInitializationMode returned error at t=0 s: "
+                         "mpc_horizon = 0: expected 1..60.")
 
     monkeypatch.setattr(cli_mod, "fly_once", fly_once)
     code = main(["compare", "--stop-time", "30", "--out", str(tmp_path / "cmp"), "-q"])
     out, err = capsys.readouterr()
     assert code == 1
-    assert "fourd-cosim: error: the guidance FMU does not support MPC yet: guidance: " in err
-    assert "controller = 'MPC' is not available" in err  # the FMU's own reason is quoted
+    assert "fourd-cosim: error: the MPC run failed: guidance: " in err
+    assert "mpc_horizon = 0: expected 1..60." in err  # the FMU's own reason is quoted
     for f in FIG5:
         assert (tmp_path / "cmp" / f).is_file(), f  # the NID report is still written
+
 
 def test_rerun_option_records_the_flight_into_an_rrd_file(tmp_path, capsys):
     rrd = tmp_path / "flight.rrd"
@@ -280,3 +281,17 @@ def test_progress_bar_reaches_the_whole_run(tmp_path):
     bar.stop("finished")
     text = buf.getvalue()
     assert "100%" in text and "100.0/100.0 s" in text
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--rerun-decimation", "0"], "--rerun-decimation: expected a whole number >= 1"),
+    (["--mavlink-sysid", "300"], "--mavlink-sysid: expected a MAVLink system id 1..255"),
+    (["--mavlink", "udpout:127.0.0.1:14599", "--mavlink-key-file", "/nonexistent/key"], "key_file"),
+    (["--mavlink", "udpout:192.0.2.1:14550"], "expected a loopback address"),
+])
+def test_bad_rerun_and_mavlink_options_are_user_errors(args, message, tmp_path):
+    """Refused before anything runs (the remote address is rejected before a socket is opened)."""
+    proc = subprocess.run([sys.executable, "-m", "fourd_cosim", "fly", "--stop-time", "1", "-q", "--out",
+                           str(tmp_path / "x"), *args], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert message in proc.stderr and "Traceback" not in proc.stderr

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from fourd_cosim.build import build_all
-from fourd_cosim.master import FmuError, Master
+from fourd_cosim.master import Master
 from fourd_cosim.scenario import default_scenario, with_overrides
 from fourd_cosim.system import system_from_scenario
 
@@ -83,12 +83,7 @@ def saved_flight(request):
     """One flight to K_MID, its FMU states (live and serialised), the row there, and the remainder."""
     m = Master(_system(request.param))
     try:
-        try:
-            m.initialize()
-        except FmuError as exc:
-            if request.param == "MPC" and "not available" in exc.message:
-                pytest.skip(f"the guidance FMU refuses MPC: {exc.message}")
-            raise
+        m.initialize()
         m.run_steps(K_MID)
         states = {n: i.slave.getFMUstate() for n, i in m.instances.items()}
         blobs = {n: bytes(m.instances[n].slave.serializeFMUstate(s)) for n, s in states.items()}

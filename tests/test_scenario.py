@@ -68,7 +68,6 @@ def test_default_scenario_is_the_papers_test_case(aircraft_dir: Path):
     assert s.aircraft_parameters == {"mass": 288773.0, "wingspan": 59.74, "CL0": 0.21}
 
 
-@pytest.mark.skipif(not REAL_DATA_SET.is_file(), reason="aircraft data set b747_cruise_low.toml not written yet")
 def test_default_scenario_loads_with_the_shipped_data_set():
     s = sc.default_scenario()
     assert Path(s.aircraft_file) == REAL_DATA_SET

@@ -275,10 +275,7 @@ def test_ssv_with_unknown_parameter_is_rejected_on_read(fakes, scen, tmp_path):
 
 @pytest.fixture(scope="module")
 def selftest_fmu(tmp_path_factory) -> Path:
-    try:
-        return build.build_fmu("selftest", tmp_path_factory.mktemp("fmu"))
-    except build.BuildError as exc:
-        pytest.skip(f"cannot build the selftest FMU: {exc}")
+    return build.build_fmu("selftest", tmp_path_factory.mktemp("fmu"))
 
 
 def test_libcosim_runs_our_ssp_with_its_parameter_sets_and_connections(selftest_fmu, tmp_path):
@@ -314,13 +311,10 @@ def test_libcosim_runs_our_ssp_with_its_parameter_sets_and_connections(selftest_
 
 @pytest.fixture(scope="module")
 def real_fmus() -> dict[str, Path]:
-    try:     # the shared build directory: rebuilt only when the sources changed
-        return {m: build.build_fmu(m) for m in ("aircraft", "turbulence", "guidance")}
-    except (build.BuildError, FileNotFoundError, OSError) as exc:
-        pytest.skip(f"the three FMUs do not build yet: {str(exc).splitlines()[0]}")
+    # the shared build directory: rebuilt only when the sources changed
+    return {m: build.build_fmu(m) for m in ("aircraft", "turbulence", "guidance")}
 
 
-@pytest.mark.skipif(not (sc.AIRCRAFT_DIR / "b747_cruise_low.toml").is_file(), reason="no aircraft data set yet")
 def test_default_scenario_binds_to_the_real_fmus_and_validates(real_fmus, tmp_path):
     from fmpy.ssp.ssd import read_ssd
 
