@@ -550,9 +550,7 @@ int af_rigid_derivatives(const AfParams *p, const double xl[AF_NL], const double
     return 0;
 }
 
-int af_linearize(const AfParams *p, const double x[AF_NX], const AfInputs *u, double *A, double *B) {
-    double xl[AF_NL], ul[AF_NLU], fp[AF_NL], fm[AF_NL];
-    int rc;
+void af_linear_coords(const double x[AF_NX], double xl[AF_NL], double ul[AF_NLU]) {
     xl[AF_L_N] = x[AF_X_N];
     xl[AF_L_E] = x[AF_X_E];
     xl[AF_L_D] = x[AF_X_D];
@@ -567,6 +565,12 @@ int af_linearize(const AfParams *p, const double x[AF_NX], const AfInputs *u, do
     ul[AF_LU_DA] = x[AF_X_DA];
     ul[AF_LU_DR] = x[AF_X_DR];
     ul[AF_LU_THRUST] = x[AF_X_THRUST];
+}
+
+int af_linearize(const AfParams *p, const double x[AF_NX], const AfInputs *u, double *A, double *B) {
+    double xl[AF_NL], ul[AF_NLU], fp[AF_NL], fm[AF_NL];
+    int rc;
+    af_linear_coords(x, xl, ul);
     for (int j = 0; j < AF_NL + AF_NLU; j++) {
         double *v = j < AF_NL ? &xl[j] : &ul[j - AF_NL];
         double v0 = *v;

@@ -170,6 +170,10 @@ enum { AF_LU_DE = 0, AF_LU_DA, AF_LU_DR, AF_LU_THRUST, AF_NLU };
  * dynamics are excluded (surfaces and thrust are the inputs). Returns 0 or the af_derivatives code. */
 int af_linearize(const AfParams *p, const double x[AF_NX], const AfInputs *u, double *A, double *B);
 
+/* The linear-model coordinates of a full state: position, body velocity, Euler angles, rates (xl) and
+ * the actual surfaces and thrust (ul). */
+void af_linear_coords(const double x[AF_NX], double xl[AF_NL], double ul[AF_NLU]);
+
 /* Rigid-body derivative in the linear-model coordinates (the function af_linearize differentiates). */
 int af_rigid_derivatives(const AfParams *p, const double xl[AF_NL], const double ul[AF_NLU],
                          const double x_ref[AF_NX], const AfInputs *u, double xl_dot[AF_NL]);

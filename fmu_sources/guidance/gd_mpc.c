@@ -253,24 +253,6 @@ static int gd_mpc_qp_solve(int n, const double *W, const double *g, int m, const
 
 /* ---- model and problem -------------------------------------------------------------------------- */
 
-/* Euler angles and linear-model coordinates of an airframe state (as af_linearize maps them). */
-static void gd_mpc_coords(const double x[AF_NX], double xl[AF_NL], double ul[AF_NLU]) {
-    xl[AF_L_N] = x[AF_X_N];
-    xl[AF_L_E] = x[AF_X_E];
-    xl[AF_L_D] = x[AF_X_D];
-    xl[AF_L_U] = x[AF_X_U];
-    xl[AF_L_V] = x[AF_X_V];
-    xl[AF_L_W] = x[AF_X_W];
-    fv_quat_to_euler(&x[AF_X_Q0], &xl[AF_L_PHI], &xl[AF_L_THETA], &xl[AF_L_PSI]);
-    xl[AF_L_P] = x[AF_X_P];
-    xl[AF_L_Q] = x[AF_X_Q];
-    xl[AF_L_R] = x[AF_X_R];
-    ul[AF_LU_DE] = x[AF_X_DE];
-    ul[AF_LU_DA] = x[AF_X_DA];
-    ul[AF_LU_DR] = x[AF_X_DR];
-    ul[AF_LU_THRUST] = x[AF_X_THRUST];
-}
-
 static double gd_mpc_servo_tau(const AfParams *p, int j) {
     return j == 0 ? p->elevator_tau : (j == 1 ? p->aileron_tau : p->rudder_tau);
 }
@@ -291,7 +273,7 @@ static int gd_mpc_local_model(const GdMpc *m, const AfParams *p, const double x[
     u.rudder_cmd = pb->c0[2];
     u.throttle_cmd = (yd->throttle >= 0.0) ? yd->throttle : x[AF_X_DT];
     if ((rc = af_linearize(p, x, &u, AL, BL)) != 0) return GD_MPC_E_MODEL;
-    gd_mpc_coords(x, xl, ul);
+    af_linear_coords(x, xl, ul);
     if ((rc = af_rigid_derivatives(p, xl, ul, x, &u, fl)) != 0) return GD_MPC_E_MODEL;
     if (!fla_all_finite(AF_NL, AF_NL, AL) || !fla_all_finite(AF_NL, AF_NLU, BL) || !fla_all_finite(AF_NL, 1, fl))
         return GD_MPC_E_MODEL;
