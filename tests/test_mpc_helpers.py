@@ -10,48 +10,21 @@ from __future__ import annotations
 
 import ctypes
 import math
-import re
 import subprocess
 import tomllib
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-SRC = ROOT / "fmu_sources"
-DATA = ROOT / "fourd_cosim" / "data" / "aircraft"
-AF_NX = 18
+# The airframe structs are mirrored once, in test_airframe_helpers.
+from test_airframe_helpers import (AF_NX, DATA, ROOT, SRC, AfInputs, AfParams, AfTrimResult,  # noqa: F401
+                                   AfTrimSpec, _struct, param_names)
 NY, NU, NZ, P_MAX, M_MAX = 5, 3, 14, 80, 5
 NV = NU * M_MAX
 NB = NU + 1
 DP = ctypes.POINTER(ctypes.c_double)
 IP = ctypes.POINTER(ctypes.c_int)
 X_D, X_U, X_V, X_W, X_Q0, X_P, X_Q, X_R, X_DE, X_DA, X_DR, X_DT, X_THRUST = 2, 3, 4, 5, 6, 10, 11, 12, 13, 14, 15, 16, 17
-
-
-def param_names() -> list[str]:
-    """Field names of AfParams, in order, from the AF_PARAM_LIST X-macro in airframe.h."""
-    text = (SRC / "airframe" / "airframe.h").read_text()
-    block = text.split("#define AF_PARAM_LIST(X)", 1)[1].split("typedef struct", 1)[0]
-    return re.findall(r"X\((\w+)\)", block)
-
-
-def _struct(name: str, fields: list[str]) -> type[ctypes.Structure]:
-    return type(name, (ctypes.Structure,), {"_fields_": [(f, ctypes.c_double) for f in fields]})
-
-
-AfParams = _struct("AfParams", param_names())
-AfInputs = _struct("AfInputs", ["elevator_cmd", "aileron_cmd", "rudder_cmd", "throttle_cmd", "gust_u", "gust_v",
-                                "gust_w", "gust_p", "gust_q", "gust_r", "wind_north", "wind_east", "wind_down"])
-AfTrimSpec = _struct("AfTrimSpec", ["airspeed", "altitude", "heading", "flight_path_angle", "north", "east",
-                                    "wind_north", "wind_east", "wind_down"])
-
-
-class AfTrimResult(ctypes.Structure):
-    _fields_ = [("x", ctypes.c_double * AF_NX), ("u", AfInputs)] + [
-        (f, ctypes.c_double) for f in ("alpha", "beta", "theta", "phi", "psi", "elevator", "aileron", "rudder",
-                                       "throttle", "thrust", "CL")
-    ] + [("iterations", ctypes.c_int), ("residual", ctypes.c_double)]
 
 
 class GdMpcConfig(ctypes.Structure):
