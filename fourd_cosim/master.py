@@ -29,7 +29,6 @@ when its macro step ends (k + 1 multiple of m): nobody sees a value from the fut
 from __future__ import annotations
 
 import ctypes
-import itertools
 import logging
 import math
 import shutil
@@ -37,27 +36,17 @@ import signal
 import tempfile
 import threading
 import time as _time
-from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 import numpy as np
 from fmpy import extract
-from fmpy import freeLibrary as fmpy_free_library
-from fmpy.fmi2 import (
-    FMU2Slave,
-    defaultCallbacks,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-    fmi2Integer,
-    fmi2Real,
-    fmi2String,
-    fmi2ValueReference,
-    printLogMessage,
-)
+from fmpy.fmi2 import fmi2Real
 from fmpy.model_description import read_model_description
 
+from .fmu_instance import (KINDS, FmuError, Instance, IoArrays, article, check_range, coerce, new_io, transfer_kind,
+                           value_references)
 from .observer import CommandQueue, Observer, RunInfo
 
 log = logging.getLogger(__name__)
@@ -65,8 +54,6 @@ log = logging.getLogger(__name__)
 COUPLINGS = ("gauss-seidel", "jacobi")
 DEFAULT_ORDER = ("guidance", "turbulence", "aircraft")
 EXIT_CODES = {"finished": 0, "error": 1, "interrupted": 130}
-_STATUS_NAMES = ("ok", "warning", "discard", "error", "fatal", "pending")
-_LEVELS = {0: "info", 1: "warning", 2: "warning", 3: "error", 4: "error", 5: "info"}
 # Gauss-Seidel set/get passes in initialisation mode: enough for the chain aircraft trim -> turbulence
 # (airspeed, altitude) -> guidance (initial state, spline) -> aircraft (initial commands) to settle.
 _GS_INIT_PASSES = 4
@@ -95,204 +82,6 @@ class RunResult:
         return (self.final_time - self.start_time) / self.wall_time if self.wall_time > 0 else math.inf
 
 
-class FmuError(RuntimeError):
-    """An FMU refused a call: carries the instance, the call, the status, the time and the FMU's own message."""
-
-    def __init__(self, instance: str, call: str, status: int, time: float, message: str):
-        self.instance, self.call, self.status, self.time, self.message = instance, call, status, time, message
-        name = _STATUS_NAMES[status] if 0 <= status < len(_STATUS_NAMES) else str(status)
-        super().__init__(f"{instance}: {call} returned {name} at t={time:.6g} s: {message}")
-
-
-# ---- FMU logging ------------------------------------------------------------------------------------
-# FMPy's native proxy (fmpy.logging.addLoggerProxy) formats the variadic message and forwards it to ONE
-# process-wide Python logger, so that logger is this module-level function: it finds the instance by the
-# componentEnvironment we gave it, and passes anything else (FMPy's default callbacks) to FMPy's printer.
-
-_LOG_TARGETS: dict[int, "_Instance"] = {}
-_ENV_IDS = itertools.count(1)
-_LOG_LOCK = threading.Lock()
-
-
-def _fmu_logger(env, instance_name, status, category, message) -> None:
-    """Receives every message an FMU logs (already formatted by the proxy)."""
-    try:
-        target = _LOG_TARGETS.get(env or 0)
-        if target is None:
-            printLogMessage(env, instance_name, status, category, message)
-            return
-        text = message.decode("utf-8", "replace") if message else ""
-        cat = category.decode("utf-8", "replace") if category else ""
-        target.on_log(int(status), cat, text)
-    except Exception:  # never let an exception unwind into C
-        log.exception("FMU logger failed")
-
-
-_LOGGER_CB = fmi2CallbackLoggerTYPE(_fmu_logger)
-
-
-def _make_callbacks(env_id: int) -> fmi2CallbackFunctions:
-    """A callbacks struct whose logger reaches the instance registered under ``env_id``."""
-    from fmpy.logging import addLoggerProxy
-
-    cb = fmi2CallbackFunctions()
-    cb.logger = _LOGGER_CB
-    cb.allocateMemory = defaultCallbacks.allocateMemory
-    cb.freeMemory = defaultCallbacks.freeMemory
-    cb.componentEnvironment = env_id
-    addLoggerProxy(ctypes.byref(cb))
-    return cb
-
-
-# ---- one FMU instance -------------------------------------------------------------------------------
-
-
-@dataclass
-class _Io:
-    """Pre-allocated value references and values of one type of one component."""
-
-    vrs: Any        # (fmi2ValueReference * n)
-    values: Any     # (fmi2Real|fmi2Integer * n)
-    view: np.ndarray  # numpy view of values
-    n: int
-    src: np.ndarray | None = None  # for inputs: row index of each connected source
-    scale: np.ndarray | None = None  # for inputs: SSP LinearTransformation factor (None when all 1)
-    shift: np.ndarray | None = None  # ... and offset (None when all 0)
-    row: slice | None = None       # for outputs: where the values go in the row
-
-
-class _Instance:
-    """One component: its FMU2Slave, variables, pre-allocated I/O arrays and logged messages."""
-
-    def __init__(self, name: str, unzip_dir: str, md, step_multiple: int, fmu_path: Path):
-        self.name = name
-        self.fmu_path = fmu_path
-        self.md = md
-        self.step_multiple = int(step_multiple)
-        self.variables = {v.name: v for v in md.modelVariables}
-        self.env_id = next(_ENV_IDS)
-        self.messages: deque[tuple[int, str, str]] = deque(maxlen=64)
-        self.unreported: deque[str] = deque(maxlen=16)  # error-level messages not yet quoted in an error
-        self.sinks: list = []  # callables (instance, level, message)
-        self.state = "loaded"  # loaded | instantiated | initializing | stepping | terminated | freed | failed
-        self.slave = FMU2Slave(
-            guid=md.guid,
-            unzipDirectory=unzip_dir,
-            modelIdentifier=md.coSimulation.modelIdentifier,
-            instanceName=name,
-        )
-        self.dll = self.slave.dll  # FMPy's functions (argtypes set): the slow path
-        # The hot path calls the same functions through a second handle without argtypes, with every
-        # argument a pre-built ctypes object: half the per-call cost (docs/performance.md).
-        self.raw = ctypes.CDLL(self.slave.dll._name)
-        self.cptr = None
-        self.ptr = None
-        self.callbacks = _make_callbacks(self.env_id)
-        self.ins: dict[str, _Io] = {}   # kind (Real | Integer | Boolean) -> connected inputs
-        self.outs: dict[str, _Io] = {}  # kind -> outputs (Real ones alias the master's row)
-
-    def on_log(self, status: int, category: str, text: str) -> None:
-        """Keep the message (error reports quote it) and hand it on."""
-        self.messages.append((status, category, text))
-        if status >= 2:
-            self.unreported.append(text)
-        level = _LEVELS.get(status, "info")
-        log.log({"info": logging.INFO, "warning": logging.WARNING}.get(level, logging.ERROR),
-                "[%s] %s: %s", self.name, category, text)
-        for sink in self.sinks:
-            sink(self.name, level, text)
-
-    def last_message(self) -> str:
-        """The FMU's own reason: the error messages it logged since the last report (root cause first)."""
-        if self.unreported:
-            msgs = list(self.unreported)[-4:]
-            self.unreported.clear()
-            return " / ".join(msgs)
-        return self.messages[-1][2] if self.messages else "(the FMU logged no message)"
-
-    def check(self, call: str, status: int, t: float) -> None:
-        """Raise FmuError (with the FMU's message) when ``status`` is worse than warning."""
-        if status > 1:
-            if status >= 3:
-                self.state = "failed" if status == 3 else "fatal"
-            raise FmuError(self.name, call, status, t, self.last_message())
-
-    def instantiate(self) -> None:
-        """fmi2Instantiate with our callbacks (logging on so warnings reach us)."""
-        with _LOG_LOCK:
-            _LOG_TARGETS[self.env_id] = self
-        try:
-            self.slave.instantiate(callbacks=self.callbacks, loggingOn=True)
-        except Exception:
-            raise FmuError(self.name, "fmi2Instantiate", 3, 0.0, self.last_message()) from None
-        self.ptr = self.slave.component
-        self.cptr = ctypes.c_void_p(self.ptr)
-        self.state = "instantiated"
-
-    def variable(self, name: str):
-        """The model variable ``name`` (ValueError naming the component and the variable if absent)."""
-        try:
-            return self.variables[name]
-        except KeyError:
-            raise ValueError(f"component {self.name!r} ({self.fmu_path.name}) has no variable {name!r}") from None
-
-    def set_value(self, var, value, t: float, call_prefix: str = "fmi2Set") -> None:
-        """Set one variable of any type (slow path: parameters, commands)."""
-        vr = (fmi2ValueReference * 1)(var.valueReference)
-        kind = var.type
-        if kind == "Real":
-            st = self.dll.fmi2SetReal(self.ptr, vr, 1, (fmi2Real * 1)(float(value)))
-        elif kind in ("Integer", "Enumeration"):
-            st = self.dll.fmi2SetInteger(self.ptr, vr, 1, (fmi2Integer * 1)(int(value)))
-        elif kind == "Boolean":
-            st = self.dll.fmi2SetBoolean(self.ptr, vr, 1, (fmi2Integer * 1)(1 if value else 0))
-        elif kind == "String":
-            st = self.dll.fmi2SetString(self.ptr, vr, 1, (fmi2String * 1)(str(value).encode("utf-8")))
-        else:
-            raise ValueError(f"{self.name}.{var.name}: cannot set a variable of type {kind}")
-        self.check(f"{call_prefix}{kind if kind != 'Enumeration' else 'Integer'}({var.name}={value!r})", st, t)
-
-    def get_value(self, var, t: float):
-        """Read one variable of any type (slow path)."""
-        vr = (fmi2ValueReference * 1)(var.valueReference)
-        kind = var.type
-        if kind == "Real":
-            out = (fmi2Real * 1)()
-            self.check(f"fmi2GetReal({var.name})", self.dll.fmi2GetReal(self.ptr, vr, 1, out), t)
-            return float(out[0])
-        if kind in ("Integer", "Enumeration", "Boolean"):
-            out = (fmi2Integer * 1)()
-            fn = self.dll.fmi2GetBoolean if kind == "Boolean" else self.dll.fmi2GetInteger
-            self.check(f"fmi2Get{kind}({var.name})", fn(self.ptr, vr, 1, out), t)
-            return bool(out[0]) if kind == "Boolean" else int(out[0])
-        if kind == "String":
-            out = (fmi2String * 1)()
-            self.check(f"fmi2GetString({var.name})", self.dll.fmi2GetString(self.ptr, vr, 1, out), t)
-            return (out[0] or b"").decode("utf-8", "replace")
-        raise ValueError(f"{self.name}.{var.name}: cannot get a variable of type {kind}")
-
-    def shutdown(self) -> None:
-        """Terminate (only if healthy) and free; after fmi2Error the instance is freed, not terminated."""
-        try:
-            if self.state == "stepping":  # FMI 2.0: not allowed in initialisation mode nor after an error
-                try:
-                    st = self.dll.fmi2Terminate(self.ptr)
-                    if st > 1:
-                        log.warning("%s: fmi2Terminate returned %d: %s", self.name, st, self.last_message())
-                except Exception as exc:  # pragma: no cover - defensive
-                    log.warning("%s: fmi2Terminate failed: %s", self.name, exc)
-            if self.ptr is not None and self.state != "fatal":  # FMI 2.0: no call at all after fmi2Fatal
-                self.slave.freeInstance()  # fmi2FreeInstance + dlclose (reference counted)
-            self.state = "freed"
-            self.ptr = self.cptr = None
-        finally:
-            if self.raw is not None:
-                fmpy_free_library(self.raw._handle)  # the second handle taken for the hot path
-                self.raw = None
-            with _LOG_LOCK:
-                _LOG_TARGETS.pop(self.env_id, None)
-
-
 # ---- the master -------------------------------------------------------------------------------------
 
 
@@ -318,59 +107,16 @@ class _Control:
         elif not (var.causality == "parameter" and var.variability == "tunable"):
             raise ValueError(f"{instance}.{variable} is a {var.variability} {var.causality}: "
                              "only inputs and tunable parameters can be set during a run")
-        _check_range(instance, var, _coerce(instance, var, value))
+        check_range(instance, var, coerce(instance, var, value))
         state = inst.state
         try:
-            inst.set_value(var, _coerce(instance, var, value), self.time)
+            inst.set_value(var, coerce(instance, var, value), self.time)
         except FmuError as exc:
             # Our FMI layer guarantees that a rejected set changes nothing, so the run goes on; should
             # a foreign FMU really be broken, its next fmi2DoStep fails and ends the run.
             if exc.status == 3:
                 inst.state = state
             raise ValueError(f"{instance}.{variable} = {value!r} refused: {exc.message}") from None
-
-
-def _check_range(instance: str, var, value) -> None:
-    """ValueError naming the variable, the value and its declared range if ``value`` is outside it."""
-    if var.type not in ("Real", "Integer", "Enumeration"):
-        return
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{instance}.{var.name}: expected a number, got {value!r}") from None
-    if not math.isfinite(x):
-        raise ValueError(f"{instance}.{var.name} = {value!r}: expected a finite number")
-    lo = float(var.min) if var.min not in (None, "") else -math.inf
-    hi = float(var.max) if var.max not in (None, "") else math.inf
-    if not (lo <= x <= hi):
-        raise ValueError(f"{instance}.{var.name} = {value!r} is outside its range [{lo:g}, {hi:g}]"
-                         + (f" {var.unit}" if getattr(var, "unit", None) else ""))
-
-
-def _coerce(instance: str, var, value):
-    """Parameter value converted to the variable's type, or ValueError naming field, value and type."""
-    kind = var.type
-    where = f"{instance}.{var.name}"
-    if kind == "Real":
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-            raise ValueError(f"{where}: expected a real number, got {value!r}")
-        return float(value)
-    if kind in ("Integer", "Enumeration"):
-        if isinstance(value, bool) or not (isinstance(value, (int, np.integer)) or
-                                           (isinstance(value, float) and value.is_integer())):
-            raise ValueError(f"{where}: expected an integer, got {value!r}")
-        return int(value)
-    if kind == "Boolean":
-        if isinstance(value, str) and value.lower() in ("true", "false", "1", "0"):
-            return value.lower() in ("true", "1")
-        if isinstance(value, (bool, np.bool_)) or value in (0, 1):
-            return bool(value)
-        raise ValueError(f"{where}: expected a boolean, got {value!r}")
-    if kind == "String":
-        if not isinstance(value, str):
-            raise ValueError(f"{where}: expected a string, got {value!r}")
-        return value
-    raise ValueError(f"{where}: variables of type {kind} cannot be parameters")
 
 
 class Master:
@@ -395,7 +141,7 @@ class Master:
         self.k = 0
         self.time = self.t0
         self._tmp = tempfile.mkdtemp(prefix="fourd_cosim_")
-        self.instances: dict[str, _Instance] = {}
+        self.instances: dict[str, Instance] = {}
         self.input_sources: dict[tuple[str, str], str] = {}
         self.sinks: list = []
         try:
@@ -434,7 +180,7 @@ class Master:
                 unzipped[path] = (unzip_dir, md)
             unzip_dir, md = unzipped[path]
             try:
-                self.instances[comp.name] = _Instance(comp.name, unzip_dir, md, m, path)
+                self.instances[comp.name] = Instance(comp.name, unzip_dir, md, m, path)
             except Exception as exc:
                 raise ValueError(f"component {comp.name!r}: cannot load the binary of {path.name} ({exc})") from None
 
@@ -454,28 +200,28 @@ class Master:
         layout: dict[str, dict[str, list]] = {}
         for name in self.order:
             inst = self.instances[name]
-            by_kind = {k: [] for k in _KINDS}
+            by_kind = {k: [] for k in KINDS}
             for v in inst.md.modelVariables:
-                if v.causality == "output" and _kind(v) in by_kind:
-                    by_kind[_kind(v)].append(v)
+                if v.causality == "output" and transfer_kind(v) in by_kind:
+                    by_kind[transfer_kind(v)].append(v)
             layout[name] = by_kind
-            columns += [f"{name}.{v.name}" for k in _KINDS for v in by_kind[k]]
+            columns += [f"{name}.{v.name}" for k in KINDS for v in by_kind[k]]
         self.columns = columns
         self.row = np.zeros(len(columns))
         col_index = {c: i for i, c in enumerate(columns)}
         offset = 0
         for name in self.order:
             inst = self.instances[name]
-            for kind in _KINDS:
+            for kind in KINDS:
                 vs = layout[name][kind]
                 if not vs:
                     continue
                 sl = slice(offset, offset + len(vs))
                 if kind == "Real":
                     vals = (fmi2Real * len(vs)).from_buffer(self.row, offset * 8)
-                    inst.outs[kind] = _Io(_vrs(vs), vals, np.frombuffer(vals), len(vs), row=sl)
+                    inst.outs[kind] = IoArrays(value_references(vs), vals, np.frombuffer(vals), len(vs), row=sl)
                 else:
-                    inst.outs[kind] = _new_io(kind, vs, row=sl)
+                    inst.outs[kind] = new_io(kind, vs, row=sl)
                 offset += len(vs)
         # connections: every connected input gathers from the row
         per_inst: dict[str, list[tuple[Any, int]]] = {n: [] for n in self.instances}
@@ -486,14 +232,14 @@ class Master:
             dv = dst_inst.variable(c.end_connector)
             where = f"connection {c.start_component}.{c.start_connector} -> {c.end_component}.{c.end_connector}"
             if sv.causality != "output":
-                raise ValueError(f"{where}: the start connector is {_a(sv.causality)}, expected an output")
+                raise ValueError(f"{where}: the start connector is {article(sv.causality)}, expected an output")
             if dv.causality != "input":
-                raise ValueError(f"{where}: the end connector is {_a(dv.causality)}, expected an input")
-            if _kind(sv) != _kind(dv) or _kind(sv) not in _KINDS:
+                raise ValueError(f"{where}: the end connector is {article(dv.causality)}, expected an input")
+            if transfer_kind(sv) != transfer_kind(dv) or transfer_kind(sv) not in KINDS:
                 raise ValueError(f"{where}: types differ or are unsupported ({sv.type} -> {dv.type}); "
                                  "expected Real, Integer or Boolean on both ends")
             factor, offset = float(getattr(c, "factor", 1.0)), float(getattr(c, "offset", 0.0))
-            if (factor, offset) != (1.0, 0.0) and _kind(dv) != "Real":
+            if (factor, offset) != (1.0, 0.0) and transfer_kind(dv) != "Real":
                 raise ValueError(f"{where}: a linear transformation (factor {factor:g}, offset {offset:g}) "
                                  "applies to Real connections only")
             key = (c.end_component, c.end_connector)
@@ -504,16 +250,16 @@ class Master:
                                               factor, offset))
         for name, conns in per_inst.items():
             inst = self.instances[name]
-            for kind in _KINDS:
-                sel = [x for x in conns if _kind(x[0]) == kind]
+            for kind in KINDS:
+                sel = [x for x in conns if transfer_kind(x[0]) == kind]
                 if sel:
-                    io = _new_io(kind, [x[0] for x in sel], src=np.array([x[1] for x in sel], dtype=np.intp))
+                    io = new_io(kind, [x[0] for x in sel], src=np.array([x[1] for x in sel], dtype=np.intp))
                     factors, offsets = np.array([x[2] for x in sel]), np.array([x[3] for x in sel])
                     io.scale = factors if np.any(factors != 1.0) else None
                     io.shift = offsets if np.any(offsets != 0.0) else None
                     inst.ins[kind] = io
 
-    def _check_parameters(self) -> list[tuple[_Instance, Any, Any]]:
+    def _check_parameters(self) -> list[tuple[Instance, Any, Any]]:
         """Every parameter binding checked and converted now, so that nothing runs on a bad one."""
         out = []
         for comp in self.system.components:
@@ -523,18 +269,18 @@ class Master:
                 if var.causality not in ("parameter", "input") or var.variability == "constant":
                     raise ValueError(f"parameter {comp.name}.{pname}: a {var.variability} {var.causality} "
                                      "cannot be set (expected a parameter or an input)")
-                value = _coerce(comp.name, var, value)
-                _check_range(comp.name, var, value)
+                value = coerce(comp.name, var, value)
+                check_range(comp.name, var, value)
                 out.append((inst, var, value))
         return out
 
-    def _inst_for(self, name: str, field_name: str) -> _Instance:
+    def _inst_for(self, name: str, field_name: str) -> Instance:
         try:
             return self.instances[name]
         except KeyError:
             raise ValueError(f"{field_name}: no component named {name!r} (have {', '.join(self.instances)})") from None
 
-    def instance(self, name: str) -> _Instance:
+    def instance(self, name: str) -> Instance:
         """The loaded component ``name`` (ValueError listing the components if absent)."""
         return self._inst_for(name, "instance")
 
@@ -580,7 +326,7 @@ class Master:
         for inst in insts:
             self._get_outputs(inst, self.t0)
 
-    def _set_inputs(self, inst: _Instance, t: float) -> None:
+    def _set_inputs(self, inst: Instance, t: float) -> None:
         """Gather every connected input from the row and set it (one call per type)."""
         for kind, io in inst.ins.items():
             if kind == "Real":
@@ -593,7 +339,7 @@ class Master:
                 io.view[:] = self.row.take(io.src)
             inst.check(f"fmi2Set{kind}", getattr(inst.dll, f"fmi2Set{kind}")(inst.ptr, io.vrs, io.n, io.values), t)
 
-    def _get_outputs(self, inst: _Instance, t: float) -> None:
+    def _get_outputs(self, inst: Instance, t: float) -> None:
         """Get every output (one call per type); Real ones land in the row directly."""
         for kind, io in inst.outs.items():
             inst.check(f"fmi2Get{kind}", getattr(inst.dll, f"fmi2Get{kind}")(inst.ptr, io.vrs, io.n, io.values), t)
@@ -809,30 +555,6 @@ class Master:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-def _a(word: str) -> str:
-    """'an input', 'a parameter'."""
-    return ("an " if word[:1] in "aeiou" else "a ") + word
-
-
-def _vrs(variables) -> Any:
-    return (fmi2ValueReference * len(variables))(*[v.valueReference for v in variables])
-
-
-_KINDS = ("Real", "Integer", "Boolean")
-
-
-def _kind(var) -> str:
-    """FMI type as transferred: Enumeration travels as Integer."""
-    return "Integer" if var.type == "Enumeration" else var.type
-
-
-def _new_io(kind: str, variables, src=None, row=None) -> _Io:
-    """Fresh ctypes arrays for ``variables`` of ``kind`` (fmi2Integer also carries fmi2Boolean)."""
-    ctype, dtype = (fmi2Real, np.float64) if kind == "Real" else (fmi2Integer, np.int32)
-    vals = (ctype * len(variables))()
-    return _Io(_vrs(variables), vals, np.frombuffer(vals, dtype=dtype), len(variables), src=src, row=row)
 
 
 def _ns_grid(t0: float, h: float) -> tuple[int, int] | None:
