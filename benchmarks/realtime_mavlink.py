@@ -66,8 +66,11 @@ def main() -> int:
     base = min(o for t, o in offsets if t - t0 < 10.0)  # the earliest, least delayed sample
     dev = [o - base for t, o in offsets if t - t0 >= 10.0]
     print(f"flight: {seconds:.0f} s at --realtime 1, {sum(map(len, arrivals.values()))} messages received")
+    over = sum(abs(x) > 0.05 for x in dev)
+    q = sorted(abs(x) for x in dev)
     print(f"sim time vs wall time after the first 10 s: max deviation {max(dev) * 1e3:.1f} ms, "
-          f"min {min(dev) * 1e3:.1f} ms (target: within 50 ms)")
+          f"min {min(dev) * 1e3:.1f} ms, 99th percentile {q[int(0.99 * (len(q) - 1))] * 1e3:.1f} ms; "
+          f"{over} of {len(dev)} ATTITUDE samples beyond 50 ms (target: within 50 ms)")
     lag = [line.strip() for line in text.splitlines() if "lag" in line]
     print("master:", lag[0] if lag else "(no lag reported: never behind)")
     worst = 0.0
