@@ -154,7 +154,9 @@ def modes(A: np.ndarray) -> dict[str, tuple[float, float]]:
     wn, zeta, poles = control.damp(control.ss(lon, np.zeros((4, 1)), np.eye(4), np.zeros((4, 1))), doprint=False)
     osc = sorted({(round(float(w), 12), round(float(z), 12)) for w, z, pl in zip(wn, zeta, poles) if abs(pl.imag) > 1e-9})
     out["phugoid"], out["short_period"] = osc[0], osc[1]
-    wn, zeta, poles = control.damp(control.ss(lat, np.zeros((5, 1)), np.eye(5), np.zeros((5, 1))), doprint=False)
+    with np.errstate(invalid="ignore", divide="ignore"):  # the heading integrator's zero pole has no zeta
+        wn, zeta, poles = control.damp(control.ss(lat, np.zeros((5, 1)), np.eye(5), np.zeros((5, 1))),
+                                       doprint=False)
     osc = sorted({(round(float(w), 12), round(float(z), 12)) for w, z, pl in zip(wn, zeta, poles) if abs(pl.imag) > 1e-9})
     out["dutch_roll"] = osc[0]
     real = sorted(-float(pl.real) for pl in poles if abs(pl.imag) <= 1e-9 and abs(pl) > 1e-8)
