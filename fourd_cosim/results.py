@@ -62,7 +62,7 @@ class ResultsWriter:
     background thread (Arrow's formatter releases the GIL), so the master is not slowed down."""
 
     def __init__(self, out_dir: str | Path | None = None, scenario: Any = None, decimation: int = 1,
-                 block_rows: int = 500) -> None:
+                 block_rows: int = 2000) -> None:
         if decimation < 1 or block_rows < 1:
             raise ValueError(f"decimation = {decimation}, block_rows = {block_rows}: expected integers >= 1")
         self.out_dir = Path(out_dir) if out_dir is not None else None
