@@ -7,7 +7,6 @@ temporary folder and called through ctypes, so these tests need only gcc, not th
 from __future__ import annotations
 
 import ctypes
-import shutil
 import subprocess
 from pathlib import Path
 
@@ -27,8 +26,6 @@ IP = ctypes.POINTER(ctypes.c_int)
 @pytest.fixture(scope="module")
 def lib(tmp_path_factory):
     """Compile fmu_linalg.c into a ctypes library (-Werror: it must compile clean)."""
-    if shutil.which("gcc") is None:
-        pytest.skip("gcc not available")
     out = tmp_path_factory.mktemp("linalg") / "liblinalg.so"
     cmd = ["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-shared", "-fPIC",
            str(COMMON / "fmu_linalg.c"), "-o", str(out), "-lm"]

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-import shutil
 
 import control
 import numpy as np
@@ -23,8 +22,6 @@ T = 0.1
 
 @pytest.fixture(scope="module")
 def lib(tmp_path_factory):
-    if shutil.which("gcc") is None:
-        pytest.skip("gcc not available")
     return h.build_library(tmp_path_factory.mktemp("mpc"))
 
 

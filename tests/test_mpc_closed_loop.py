@@ -8,7 +8,6 @@ ones stated in docs/mpc.md; the measured values are printed there too.
 from __future__ import annotations
 
 import math
-import shutil
 
 import numpy as np
 import pytest
@@ -20,8 +19,6 @@ D = math.radians
 
 @pytest.fixture(scope="module")
 def lib(tmp_path_factory):
-    if shutil.which("gcc") is None:
-        pytest.skip("gcc not available")
     return h.build_library(tmp_path_factory.mktemp("mpc_cl"))
 
 

@@ -7,7 +7,6 @@ tests need only gcc, not the FMU build.
 from __future__ import annotations
 
 import ctypes
-import shutil
 import subprocess
 from pathlib import Path
 
@@ -34,8 +33,6 @@ class FmuSpline(ctypes.Structure):
 @pytest.fixture(scope="module")
 def lib(tmp_path_factory):
     """Compile fmu_spline.c with the project's warning flags into a ctypes library."""
-    if shutil.which("gcc") is None:
-        pytest.skip("gcc not available")
     out = tmp_path_factory.mktemp("spline") / "libspline.so"
     cmd = ["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fPIC",
            str(COMMON / "fmu_spline.c"), "-o", str(out), "-lm"]

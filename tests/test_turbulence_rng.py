@@ -8,7 +8,6 @@ through ctypes.
 from __future__ import annotations
 
 import ctypes
-import shutil
 import subprocess
 from pathlib import Path
 
@@ -28,8 +27,6 @@ class TurbRng(ctypes.Structure):
 
 @pytest.fixture(scope="module")
 def lib(tmp_path_factory):
-    if shutil.which("gcc") is None:
-        pytest.skip("gcc not available")
     out = tmp_path_factory.mktemp("rng") / "librng.so"
     subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-shared", "-fPIC",
                     str(SRC / "turb_rng.c"), "-o", str(out), "-lm"], check=True, capture_output=True, text=True)
