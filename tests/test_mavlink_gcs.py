@@ -4,7 +4,6 @@ parameters, TIMESYNC, signing, garbage, reconnection. Loopback only; every wait 
 from __future__ import annotations
 
 import math
-import os
 import socket
 import statistics
 import time
@@ -18,24 +17,9 @@ from mavlink_bridge.fakesim import FakeSim
 from mavlink_bridge.geo import GeoOrigin, ned_to_lla
 from mavlink_bridge.link import SignatureChecker
 from mavlink_bridge.probe import Gcs, mav
+from mavlink_rig import Rig
 
 KEY = bytes(range(1, 33))
-
-
-class Rig:
-    """GCS listening, bridge udpout to it, fake simulation in real time."""
-
-    def __init__(self, speed: float = 1.0, **options) -> None:
-        self.gcs = Gcs.listen()
-        self.q = CommandQueue()
-        self.bridge = attach(f"udpout:127.0.0.1:{self.gcs.port}", self.q, **options)
-        self.sim = FakeSim([self.bridge], self.q, stop_time=300.0, speed=speed).start()
-        assert self.gcs.recv("HEARTBEAT", 5.0) is not None, "no heartbeat from the bridge"
-
-    def close(self) -> None:
-        self.sim.stop()
-        self.bridge.close()
-        self.gcs.close()
 
 
 @pytest.fixture

@@ -9,21 +9,17 @@ import time
 
 import pytest
 
-from fourd_cosim.observer import CommandQueue
-from mavlink_bridge import attach
-from mavlink_bridge.fakesim import FakeSim
+import mavlink_rig
 from mavlink_bridge.geo import GeoOrigin, ned_to_lla
-from mavlink_bridge.probe import Gcs, mav
+from mavlink_bridge.probe import mav
 
 
-class Rig:
+class Rig(mavlink_rig.Rig):
+    """The shared rig for a 600 s flight, with mission items built relative to the aircraft."""
+
     def __init__(self, speed: float = 1.0, **options) -> None:
-        self.gcs = Gcs.listen()
-        self.q = CommandQueue()
-        self.bridge = attach(f"udpout:127.0.0.1:{self.gcs.port}", self.q, **options)
-        self.sim = FakeSim([self.bridge], self.q, stop_time=600.0, speed=speed).start()
+        super().__init__(speed, stop_time=600.0, **options)
         self.origin = GeoOrigin(self.sim.scenario.origin_lat, self.sim.scenario.origin_lon, 0.0)
-        assert self.gcs.recv("HEARTBEAT", 5.0) is not None
         time.sleep(0.2)     # first step boundary: the bridge has read the FMU parameters
 
     def item(self, seq: int, dn: float, de: float, alt: float, rta: float | None, base: int = 1,
@@ -34,11 +30,6 @@ class Rig:
         cmd = 31000 if rta is not None else mav.MAV_CMD_NAV_WAYPOINT
         return (seq, frame, cmd, rta if rta is not None else 0.0, float(base), 0.0, 0.0,
                 int(round(math.degrees(lat) * 1e7)), int(round(math.degrees(lon) * 1e7)), alt)
-
-    def close(self) -> None:
-        self.sim.stop()
-        self.bridge.close()
-        self.gcs.close()
 
 
 @pytest.fixture
