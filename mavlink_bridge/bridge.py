@@ -1,7 +1,7 @@
 """The MAVLink vehicle: an observer of the co-simulation and a source of commands for it.
 
 Threads: the master's thread calls ``start/step/stop/log`` (``step`` only copies the row into a
-lock-protected buffer and, rarely, posts an event); one background I/O thread owns the socket,
+lock-protected buffer and, rarely, posts an event: a plan verdict, a waypoint arrival); one background I/O thread owns the socket,
 answers every protocol, paces the streams in wall-clock time and hands changes to the master as
 callables on its CommandQueue. A command's outcome comes back through ``_events``; a command the
 master has not picked up within ``command_timeout`` is withdrawn (it will not run later) and answered
@@ -23,20 +23,23 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from . import commands as cmds
-from .geo import GeoOrigin
+from .geo import GeoOrigin, lla_to_ned
 from .link import Link, Received
+from .manoeuvres import (change_altitude, direct_to, ground_speed, hold, remaining, resume, retime, speed_schedule,
+                         then_orbit)
 from .missions import FENCE_COMMANDS, MISSION, RALLY_COMMANDS, MissionServer
-from .params import CONTROLLERS, ParamSpec, check_value, default_table, from_fmu, param_id_text, to_fmu
-from .plan4d import (AircraftState, Item, Limits, MissionRejected, PlanPoint, guidance_verdict, is_home_item,
+from .modes import Mode, custom_mode, decode
+from .params import CONTROLLERS, STREAM_PARAM_IDS, ParamServer, ParamSpec, from_fmu, to_fmu
+from .plan4d import (POSITIONAL, AircraftState, Item, Limits, MissionRejected, PlanPoint, is_home_item,
                      items_from_plan, plan_from_items)
 from .streams import DEFAULT_RATES, Schedule, Snapshot, View, build
+from .submit import LogSink, PlanLog, PlanSubmitter, Submission, state_from_row
 
 log = logging.getLogger("mavlink_bridge")
 
 WRITE_MESSAGES = {"MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT",
                   "MISSION_WRITE_PARTIAL_LIST", "PARAM_SET", "PARAM_EXT_SET", "SET_MODE",
                   "SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT", "SET_ATTITUDE_TARGET"}
-PLAN_COLUMNS = ("guidance.plan_status", "guidance.plan_revision_active", "guidance.plan_rejected_leg")
 
 
 @dataclass
@@ -87,33 +90,34 @@ class Pending:
 
 
 class MavlinkBridge:
-    """Observer + command source that shows the simulated aircraft to ground stations."""
+    """Observer + command source that shows the simulated aircraft to ground stations (and the Vehicle
+    that commands.py acts on)."""
 
     decimation = 1
 
-    def __init__(self, link: Link, commands: Any, options: BridgeOptions | None = None) -> None:
+    def __init__(self, link: Link, commands: Any, options: BridgeOptions | None = None,
+                 plan_history: PlanLog | None = None, log_sinks: tuple[LogSink, ...] = ()) -> None:
         self.link = link
         self.commands = commands
         self.options = options or BridgeOptions()
         self.schedule = Schedule()
         for name, hz in self.options.rates.items():
             self.schedule.set_rate(name, hz)
-        self.params: tuple[ParamSpec, ...] = default_table()
-        self.param_values: dict[str, float] = {p.param_id: math.nan for p in self.params}
-        self._param_index = {p.param_id: i for i, p in enumerate(self.params)}
-        self.limits = Limits()
-        self.param_values["MIS_HOME_ITEM"] = float(self.options.home_item)
+        self.params = ParamServer(link.mav, self.send, self.statustext, self._set_stream_rate,
+                                  self.options.params_per_tick)
+        self.params.values["MIS_HOME_ITEM"] = float(self.options.home_item)
         for name in DEFAULT_RATES:
-            self._sync_rate_param(name)
+            self.params.values[STREAM_PARAM_IDS[name]] = self.schedule.rates.get(name, 0.0)
+        self.limits = Limits()
         self.missions = MissionServer(link.mav, self.send, self._commit_mission, self.options.item_timeout,
                                       self.options.item_retries)
+        self.submitter = PlanSubmitter(plan_history, tuple(log_sinks))
         self.stats: collections.Counter[str] = collections.Counter()
         # shared with the master thread
         self._lock = threading.Lock()
         self._row: np.ndarray | None = None
         self._row_time = math.nan
         self._events: queue.SimpleQueue = queue.SimpleQueue()
-        self._watch: tuple | None = None              # (pending, t_apply, revision), master thread only
         self._arrivals: tuple[int, tuple[float, ...]] | None = None   # (plan id, times), set by I/O thread
         self._arrival_state = (-1, 0)                  # (plan id, next index), master thread only
         # I/O-thread state
@@ -124,16 +128,29 @@ class MavlinkBridge:
         self.origin = GeoOrigin(0.0, 0.0, 0.0)
         self.start_time = 0.0
         self.epoch_unix = 0.0
-        self.plan: list[PlanPoint] = []
+        self.plan: list[PlanPoint] = []               # the plan the guidance flies (seq -1: not a mission item)
+        self.mode = Mode.MISSION
+        self._mission_ahead: list[PlanPoint] = []     # mission waypoints to resume after a hold, RTL, go-to
         self._plan_id = 0
         self._skip_home = False
         self._pending: list[Pending] = []
-        self._param_queue: collections.deque[int] = collections.deque()
+        self._in_progress: set[tuple] = set()          # commands waiting for their ACK (retries are ignored)
         self._statustext_id = 0
-        self._last_snapshot: Snapshot | None = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="mavlink-bridge", daemon=True)
         self._thread.start()
+
+    @property
+    def param_values(self) -> dict[str, float]:
+        return self.params.values
+
+    @property
+    def system_id(self) -> int:
+        return self.options.system_id
+
+    @property
+    def mav(self) -> Any:
+        return self.link.mav
 
     # ---- observer interface (master thread) --------------------------------------------------------
     def start(self, run: Any) -> None:
@@ -149,10 +166,8 @@ class MavlinkBridge:
             else:
                 np.copyto(self._row, values)
             self._row_time = time_s
-        watch = self._watch
-        if watch is not None and time_s > watch[1]:
-            self._watch = None
-            self._events.put(("verdict", watch[0], watch[2], self._pick(values, PLAN_COLUMNS), time_s))
+        for sub, outcome in self.submitter.on_step(time_s, values, self.index):
+            self._events.put(("verdict", sub, outcome))
         arrivals = self._arrivals
         if arrivals is not None:
             pid, times = arrivals
@@ -172,7 +187,7 @@ class MavlinkBridge:
         return tuple(float(values[idx[n]]) if n in idx else math.nan for n in names)
 
     def stop(self, reason: str) -> None:
-        """End of the run: tell the GCS, then close (unless close_on_stop is False)."""
+        """End of the run: tell the GCS, then close (unless close_on_stop is False: see linger)."""
         self._events.put(("stop", reason))
         if self.options.close_on_stop:
             deadline = time.monotonic() + 2.0
@@ -180,9 +195,18 @@ class MavlinkBridge:
                 time.sleep(0.01)
             self.close()
 
+    def linger(self, seconds: float) -> None:
+        """Keep serving the stopped vehicle (heartbeat, last state, status) for ``seconds``, then close."""
+        deadline = time.monotonic() + seconds
+        try:
+            while self._thread.is_alive() and time.monotonic() < deadline:
+                time.sleep(min(0.1, max(0.0, deadline - time.monotonic())))
+        finally:
+            self.close()
+
     def log(self, time_s: float, instance: str, level: str, message: str) -> None:
         """FMU warnings and errors become STATUSTEXT."""
-        if level in ("warning", "error"):
+        if level in ("warning", "error") and instance != "mavlink":
             self._events.put(("log", instance, level, message))
 
     def close(self) -> None:
@@ -204,7 +228,7 @@ class MavlinkBridge:
 
     def _tick(self) -> None:
         wait = min(0.01, self.schedule.seconds_to_next())
-        for rx in self.link.recv(wait if not self._param_queue else 0.0):
+        for rx in self.link.recv(0.0 if self.params.busy else wait):
             try:
                 self._dispatch(rx)
             except Exception:
@@ -213,7 +237,7 @@ class MavlinkBridge:
         self._drain_events()
         self._expire_pending()
         self.missions.tick()
-        self._send_params()
+        self.params.tick()
         self._send_streams()
 
     def send(self, msg: object) -> None:
@@ -238,24 +262,28 @@ class MavlinkBridge:
             if self._row is None:
                 return None
             row, t = self._row.copy(), self._row_time
-        self._last_snapshot = Snapshot(t, row, self.index)
-        return self._last_snapshot
+        return Snapshot(t, row, self.index)
 
     def view(self) -> View:
         snap = self.snapshot() if self.running or self.finished else None
         v = View(snap, self.origin, self.start_time, self.epoch_unix, self.running and not self.finished)
+        v.custom_mode = custom_mode(self.mode)
         total = len(self.missions.stores[MISSION])
         v.mission_total = total
         if not self.plan or snap is None:
             v.mission_state = mavlink.MISSION_STATE_NOT_STARTED if total else mavlink.MISSION_STATE_NO_MISSION
             return v
         k = self._target_index(snap)
-        if k >= len(self.plan):
+        if k < len(self.plan):
+            p = self.plan[k]
+            v.target = (p.north, p.east, p.altitude)
+        if self.mode != Mode.MISSION:
+            v.mission_seq = self._mission_ahead[0].seq if self._mission_ahead else max(0, total - 1)
+            v.mission_state = mavlink.MISSION_STATE_PAUSED
+        elif k >= len(self.plan):
             v.mission_seq, v.mission_state = self.plan[-1].seq, mavlink.MISSION_STATE_COMPLETE
         else:
-            p = self.plan[k]
-            v.mission_seq, v.mission_state = p.seq, mavlink.MISSION_STATE_ACTIVE
-            v.target = (p.north, p.east, p.altitude)
+            v.mission_seq, v.mission_state = self.plan[k].seq, mavlink.MISSION_STATE_ACTIVE
         return v
 
     def _target_index(self, snap: Snapshot) -> int:
@@ -283,13 +311,15 @@ class MavlinkBridge:
                 self.send(msg)
                 self.stats[f"tx_{name}"] += 1
 
-    def set_stream_rate_interval(self, name: str, interval_us: float) -> None:
-        self.schedule.set_interval_us(name, interval_us)
-        self._sync_rate_param(name)
+    def stream_interval_us(self, name: str) -> int:
+        return self.schedule.interval_us(name)
 
-    def _sync_rate_param(self, name: str) -> None:
-        from .params import STREAM_PARAM_IDS
-        self.param_values[STREAM_PARAM_IDS[name]] = self.schedule.rates.get(name, 0.0)
+    def set_stream_interval(self, name: str, interval_us: float) -> None:
+        self.schedule.set_interval_us(name, interval_us)
+        self.params.values[STREAM_PARAM_IDS[name]] = self.schedule.rates.get(name, 0.0)
+
+    def _set_stream_rate(self, name: str, hz: float) -> float:
+        return self.schedule.set_rate(name, hz)
 
     # ---- events from the master thread -------------------------------------------------------------
     def _drain_events(self) -> None:
@@ -309,7 +339,7 @@ class MavlinkBridge:
                 if pending in self._pending and pending.kind != "plan":
                     self._pending.remove(pending)
             elif kind == "verdict":
-                self._on_verdict(*ev[1:])
+                self._on_verdict(ev[1], *ev[2])
             elif kind == "arrival":
                 self._on_arrival(*ev[1:])
             elif kind == "log":
@@ -328,17 +358,16 @@ class MavlinkBridge:
             if env is not None:
                 self.limits = Limits(env.airspeed_min, env.airspeed_max, env.altitude_min, env.altitude_max)
             wps = [(w.north, w.east, w.altitude, w.time) for w in sc.waypoints]
-            items = items_from_plan(wps, self.origin)
-            self.missions.stores[MISSION] = items
-            self._set_plan([PlanPoint(n, e, a, t, i) for i, (n, e, a, t) in enumerate(wps)])
+            self.missions.stores[MISSION] = items_from_plan(wps, self.origin)
+            self._set_plan([PlanPoint(n, e, a, t, i) for i, (n, e, a, t) in enumerate(wps)], Mode.MISSION)
             ctrl = str(getattr(sc, "controller", "")).upper()
             if ctrl in CONTROLLERS:
-                self.param_values["CONTROLLER"] = float(CONTROLLERS.index(ctrl))
+                self.params.values["CONTROLLER"] = float(CONTROLLERS.index(ctrl))
             for pid, value in dict(getattr(sc, "gains", {}) or {}).items():
-                if pid in self.param_values:
-                    self.param_values[pid] = float(value)
+                if pid in self.params.values:
+                    self.params.values[pid] = float(value)
         self.running = True
-        self._submit("refresh", self._read_fmu_params, self._on_params_read, self.options.command_timeout * 5)
+        self._queue("refresh", self.params.read_guidance, self._on_params_read, self.options.command_timeout * 5)
         self.statustext(mavlink.MAV_SEVERITY_INFO, "fourd-cosim: simulation started")
 
     def _on_stop(self, reason: str) -> None:
@@ -350,19 +379,19 @@ class MavlinkBridge:
             if p.cancel():
                 self._pending.remove(p)
                 self._fail_pending(p, "the simulation stopped")
-            elif p.kind == "plan" and p.context.get("waiting"):
+            elif p.kind == "plan" and p.context.waiting:
                 self._pending.remove(p)
-                p.context["waiting"] = False
-                p.context["finish"](mavlink.MAV_MISSION_ERROR, "the simulation stopped")
+                self._finish(p.context, mavlink.MAV_MISSION_ERROR, "the simulation stopped")
         self.finished = True
 
-    def _set_plan(self, points: list[PlanPoint]) -> None:
+    def _set_plan(self, points: list[PlanPoint], mode: Mode) -> None:
         self.plan = points
+        self.mode = mode
         self._plan_id += 1
         self._arrivals = (self._plan_id, tuple(p.time for p in points))
 
     def _on_arrival(self, plan_id: int, k: int, t: float, vals: tuple[float, ...]) -> None:
-        if plan_id != self._plan_id or k >= len(self.plan):
+        if plan_id != self._plan_id or k >= len(self.plan) or self.plan[k].seq < 0:
             return
         p = self.plan[k]
         n, e, alt, eta = vals
@@ -373,8 +402,8 @@ class MavlinkBridge:
         self.stats["arrivals"] += 1
 
     # ---- commands to the master --------------------------------------------------------------------
-    def _submit(self, kind: str, fn: Callable[[Any], Any], on_done: Callable[[Pending], None],
-                timeout: float | None = None, context: Any = None) -> Pending:
+    def _queue(self, kind: str, fn: Callable[[Any], Any], on_done: Callable[[Pending], None],
+               timeout: float | None = None, context: Any = None) -> Pending:
         pending = Pending(kind, fn, on_done, timeout if timeout is not None else self.options.command_timeout,
                           context)
 
@@ -404,89 +433,81 @@ class MavlinkBridge:
             if p.state == "queued" and p.cancel():
                 self._pending.remove(p)
                 self._fail_pending(p, "the simulation did not take the command in time")
-            elif p.kind == "plan" and p.state == "done" and p.context.get("waiting"):
+            elif p.kind == "plan" and p.state == "done" and p.context.waiting:
                 self._pending.remove(p)
-                p.context["waiting"] = False
-                p.context["finish"](mavlink.MAV_MISSION_ERROR, "the guidance did not answer the new plan in time")
+                self._finish(p.context, mavlink.MAV_MISSION_ERROR, "the guidance did not answer the new plan in time")
 
     def _fail_pending(self, p: Pending, reason: str) -> None:
         p.error = reason
         self.stats["commands_timed_out"] += 1
         if p.kind == "plan":
-            p.context["finish"](mavlink.MAV_MISSION_ERROR, reason)
+            self._finish(p.context, mavlink.MAV_MISSION_ERROR, reason)
         else:
             p.on_done(p)
 
-    # ---- parameters --------------------------------------------------------------------------------
-    def _read_fmu_params(self, ctl: Any) -> dict[str, float]:
-        out = {}
-        for spec in self.params:
-            if spec.instance == "guidance":
-                try:
-                    out[spec.param_id] = from_fmu(spec, ctl.get(spec.instance, spec.variable))
-                except Exception:
-                    out[spec.param_id] = math.nan
-        return out
-
     def _on_params_read(self, p: Pending) -> None:
         if isinstance(p.result, dict):
-            self.param_values.update(p.result)
+            self.params.values.update(p.result)
 
-    def _send_param(self, i: int) -> None:
-        spec = self.params[i]
-        value = self.param_values.get(spec.param_id, math.nan)
-        self.send(self.link.mav.param_value_encode(spec.param_id.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32,
-                                                   len(self.params), i))
+    def _write_param(self, spec: ParamSpec, value: float, done: Callable[[float | None, str | None], None]) -> None:
+        def write(ctl: Any) -> float:
+            ctl.set(spec.instance, spec.variable, to_fmu(spec, value))
+            return from_fmu(spec, ctl.get(spec.instance, spec.variable))
 
-    def _send_params(self) -> None:
-        for _ in range(min(self.options.params_per_tick, len(self._param_queue))):
-            self._send_param(self._param_queue.popleft())
+        self._queue("param", write, lambda p: done(p.result if p.error is None else None, p.error))
 
-    def _param_lookup(self, msg: object) -> int | None:
-        index = getattr(msg, "param_index", -1)
-        if index is not None and index >= 0:
-            return index if index < len(self.params) else None
-        return self._param_index.get(param_id_text(msg.param_id))
-
-    def _on_param_set(self, msg: object, allowed: bool) -> None:
-        pid = param_id_text(msg.param_id)
-        i = self._param_index.get(pid)
-        if i is None:
-            self.statustext(mavlink.MAV_SEVERITY_WARNING, f"PARAM_SET {pid!r}: no such parameter")
-            return
-        spec = self.params[i]
-        if not allowed:
-            self._send_param(i)
+    # ---- plans: submission and verdict (submit.py) -------------------------------------------------
+    def _submit(self, sub: Submission) -> None:
+        """Pre-screen ``sub`` with the latest row, then hand it to the master; its finish() follows."""
+        snap = self.snapshot()
+        if snap is None or not self.running:
+            sub.finish(mavlink.MAV_MISSION_DENIED, "no simulation running", sub)
             return
         try:
-            value = check_value(spec, float(msg.param_value))
-        except ValueError as exc:
-            self.statustext(mavlink.MAV_SEVERITY_WARNING, str(exc))
-            self._send_param(i)
+            sub.build(state_from_row(snap.time, snap.__getitem__))
+        except MissionRejected as exc:
+            sub.finish(exc.result, str(exc), sub)
             return
-        if spec.instance == "stream":
-            self.schedule.set_rate(spec.variable, value)
-            self._sync_rate_param(spec.variable)
-            self._send_param(i)
-        elif spec.instance == "bridge":
-            self.param_values[pid] = value
-            self._send_param(i)
-        elif not self.running:
-            self.statustext(mavlink.MAV_SEVERITY_WARNING, f"{pid}: no simulation running")
-            self._send_param(i)
-        else:
-            def write(ctl: Any) -> float:
-                ctl.set(spec.instance, spec.variable, to_fmu(spec, value))
-                return from_fmu(spec, ctl.get(spec.instance, spec.variable))
 
-            def done(p: Pending) -> None:
-                if p.error is None:
-                    self.param_values[pid] = float(p.result)
-                else:
-                    self.statustext(mavlink.MAV_SEVERITY_WARNING, f"{pid} not set: {p.error}")
-                self._send_param(i)
+        def done(p: Pending) -> None:
+            if p.error is not None:
+                if p in self._pending:
+                    self._pending.remove(p)
+                result = p.result.result if isinstance(p.result, MissionRejected) else mavlink.MAV_MISSION_ERROR
+                self._finish(sub, result, p.error)
+                return
+            sub.waiting = True
+            p.deadline = time.monotonic() + self.options.verdict_timeout
 
-            self._submit("param", write, done)
+        self._queue("plan", lambda ctl: self.submitter.apply(sub, ctl), done, context=sub)
+
+    def _on_verdict(self, sub: Submission, result: int, reason: str) -> None:
+        for p in [p for p in self._pending if p.context is sub]:
+            self._pending.remove(p)
+        if sub.waiting:
+            self._finish(sub, result, reason)
+
+    def _finish(self, sub: Submission, result: int, reason: str) -> None:
+        if sub.done:
+            return
+        sub.waiting, sub.done = False, True
+        sub.finish(result, reason, sub)
+
+    def _fly_plan(self, what: str, mode: Mode, build: Callable[[AircraftState], list[PlanPoint]],
+                  on_result: Callable[[int, str], None]) -> None:
+        """Submit a manoeuvre; on acceptance it becomes the flown plan in ``mode``."""
+        leaving_mission = self.mode == Mode.MISSION and mode != Mode.MISSION
+
+        def finish(result: int, reason: str, sub: Submission) -> None:
+            if result == mavlink.MAV_MISSION_ACCEPTED and sub.points is not None:
+                if leaving_mission:
+                    self._mission_ahead = [p for p in self.plan if p.seq >= 0 and p.time > sub.t_apply]
+                self._set_plan(sub.points, mode)
+                self.statustext(mavlink.MAV_SEVERITY_INFO, f"{mode.value}: {what}, r{sub.revision}, "
+                                f"{len(sub.points)} waypoints, last ETA {sub.points[-1].time:.1f} s")
+            on_result(result, reason)
+
+        self._submit(Submission(what, build, finish))
 
     # ---- missions ----------------------------------------------------------------------------------
     def _commit_mission(self, mission_type: int, items: list[Item], partner: tuple[int, int]) -> int | None:
@@ -504,132 +525,151 @@ class MavlinkBridge:
         if not self.running:
             self.statustext(mavlink.MAV_SEVERITY_WARNING, "mission refused: no simulation running")
             return mavlink.MAV_MISSION_DENIED
-        policy = int(self.param_values.get("MIS_HOME_ITEM", 2))
+        policy = int(self.params.value("MIS_HOME_ITEM", 2))
         skip_home = policy == 1 or (policy == 2 and is_home_item(items[0], self.origin))
 
-        def finish(result: int, reason: str) -> None:
-            if result == mavlink.MAV_MISSION_ACCEPTED:
+        def finish(result: int, reason: str, sub: Submission) -> None:
+            if result == mavlink.MAV_MISSION_ACCEPTED and sub.points is not None:
                 self._skip_home = skip_home
+                self._set_plan(sub.points, Mode.MISSION)
+                self.statustext(mavlink.MAV_SEVERITY_INFO, f"new 4-D plan r{sub.revision}: {len(sub.points)} "
+                                f"waypoints, last ETA {sub.points[-1].time:.1f} s")
             else:
                 self.statustext(mavlink.MAV_SEVERITY_WARNING, f"mission refused: {reason}")
             self.missions.finish(result)
 
-        return self._submit_plan(items, skip_home, 0, finish)
+        self._submit(Submission(f"mission of {len(items)} items", self._mission_builder(items, skip_home, 0), finish))
+        return None
+
+    def _mission_builder(self, items: list[Item], skip_home: bool, start_seq: int) -> Callable[[AircraftState],
+                                                                                               list[PlanPoint]]:
+        limits = self.plan_limits()
+        return lambda state: plan_from_items(items, self.origin, state, limits, skip_home, start_seq)
 
     def plan_limits(self) -> Limits:
         """Pre-screen limits: the guidance's own airspeed envelope when read, else the scenario's."""
-        lo, hi = self.param_values.get("PLAN_TAS_MIN", math.nan), self.param_values.get("PLAN_TAS_MAX", math.nan)
         lim = self.limits
-        return replace(lim, airspeed_min=lo if math.isfinite(lo) else lim.airspeed_min,
-                       airspeed_max=hi if math.isfinite(hi) else lim.airspeed_max)
+        return replace(lim, airspeed_min=self.params.value("PLAN_TAS_MIN", lim.airspeed_min),
+                       airspeed_max=self.params.value("PLAN_TAS_MAX", lim.airspeed_max))
 
-    def _submit_plan(self, items: list[Item], skip_home: bool, start_seq: int,
-                     finish: Callable[[int, str], None]) -> int | None:
-        """Pre-screen with the latest row, then hand the plan to the master; None = answer later."""
-        snap = self.snapshot()
-        if snap is None:
-            finish(mavlink.MAV_MISSION_DENIED, "no simulation state yet")
-            return None
-        limits = self.plan_limits()
-        try:
-            plan_from_items(items, self.origin, self._state_from_snapshot(snap), limits, skip_home, start_seq)
-        except MissionRejected as exc:
-            finish(exc.result, str(exc))
-            return None
-        context: dict[str, Any] = {"finish": finish, "waiting": False}
-
-        def apply(ctl: Any) -> tuple[list[PlanPoint], int, float]:
-            state = self._state_from_control(ctl)
-            points = plan_from_items(items, self.origin, state, limits, skip_home, start_seq)
-            # waypoint 1 = where the aircraft is now (the guidance treats it as passed and starts its
-            # spline from the current state); the mission's waypoints follow.
-            here = PlanPoint(state.north, state.east, state.altitude, state.time, -1)
-            rev = int(ctl.get("guidance", "plan_revision")) + 1
-            ctl.set("guidance", "n_waypoints", len(points) + 1)
-            for i, p in enumerate([here] + points, 1):
-                ctl.set("guidance", f"wp_north[{i}]", p.north)
-                ctl.set("guidance", f"wp_east[{i}]", p.east)
-                ctl.set("guidance", f"wp_altitude[{i}]", p.altitude)
-                ctl.set("guidance", f"wp_time[{i}]", p.time)
-            ctl.set("guidance", "plan_revision", rev)
-            t_apply = float(ctl.time)
-            self._watch = (pending, t_apply, rev)       # step() reports the guidance's answer
-            return points, rev, t_apply
-
-        def done(p: Pending) -> None:
-            if p.error is not None:
-                self._pending.remove(p) if p in self._pending else None
-                result = p.result.result if isinstance(p.result, MissionRejected) else mavlink.MAV_MISSION_ERROR
-                finish(result, p.error)
-                return
-            context["waiting"] = True
-            p.deadline = time.monotonic() + self.options.verdict_timeout
-
-        pending = self._submit("plan", apply, done, context=context)
-        return None
-
-    def _on_verdict(self, pending: Pending, revision: int, vals: tuple[float, ...], t: float) -> None:
-        if pending in self._pending:
-            self._pending.remove(pending)
-        ctx = pending.context
-        if not ctx.get("waiting"):
-            return
-        ctx["waiting"] = False
-        status, active, bad_leg = vals
-        points, rev, _ = pending.result
-        if math.isfinite(status) and int(status) == 1 and math.isfinite(active) and int(active) == rev:
-            self._set_plan(points)
-            self.statustext(mavlink.MAV_SEVERITY_INFO, f"new 4-D plan r{rev}: {len(points)} waypoints, "
-                            f"last ETA {points[-1].time:.1f} s")
-            ctx["finish"](mavlink.MAV_MISSION_ACCEPTED, "accepted")
-            return
-        result, reason = guidance_verdict(int(status) if math.isfinite(status) else 0)
-        if result == mavlink.MAV_MISSION_ACCEPTED:
-            result, reason = mavlink.MAV_MISSION_ERROR, f"guidance kept revision {active:g}, not {rev}"
-        leg = int(bad_leg) if math.isfinite(bad_leg) else 0
-        if 2 <= leg <= len(points) + 1:
-            reason += f" (leg to item {points[leg - 2].seq})"
-        ctx["finish"](result, f"guidance: {reason}")
-
-    def set_mission_current(self, seq: int, partner: tuple[int, int], command: int | None) -> int | None:
+    def set_mission_current(self, seq: int, ack: cmds.Ack | None) -> int | None:
         """Fly to item ``seq`` next: re-plan from it on (ACK/MISSION_CURRENT when the guidance accepts)."""
         items = self.missions.stores[MISSION]
-        if not 0 <= seq < len(items) or items[seq].command not in (16, 31000) or (self._skip_home and seq == 0):
+        if not 0 <= seq < len(items) or items[seq].command not in POSITIONAL or (self._skip_home and seq == 0):
             self.statustext(mavlink.MAV_SEVERITY_WARNING, f"set current: seq {seq} is not a waypoint of the mission")
             return mavlink.MAV_RESULT_DENIED
         if not self.running:
             return mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+        mission = self._mission_builder(items, self._skip_home, seq)
 
-        def finish(result: int, reason: str) -> None:
-            if result != mavlink.MAV_MISSION_ACCEPTED:
-                self.statustext(mavlink.MAV_SEVERITY_WARNING, f"set current {seq} refused: {reason}")
-            if command is not None:
-                ack = mavlink.MAV_RESULT_ACCEPTED if result == mavlink.MAV_MISSION_ACCEPTED else mavlink.MAV_RESULT_FAILED
-                self.send(self.link.mav.command_ack_encode(command, ack, 0, 0, partner[0], partner[1]))
-            if result == mavlink.MAV_MISSION_ACCEPTED:
+        def build(state: AircraftState) -> list[PlanPoint]:
+            try:
+                return mission(state)                    # the mission's own times when they can be flown
+            except MissionRejected as exc:              # past or unflyable times: re-timed from here
+                if exc.result not in (mavlink.MAV_MISSION_INVALID_PARAM1, mavlink.MAV_MISSION_INVALID):
+                    raise
+                whole = plan_from_items(items, self.origin, replace(state, time=-1e9), replace(
+                    self.plan_limits(), airspeed_min=0.0, airspeed_max=math.inf), self._skip_home, 0)
+                return resume([p for p in whole if p.seq >= seq], state, self._load_factor_max())
+
+        def finish(result: int, reason: str, sub: Submission) -> None:
+            if result == mavlink.MAV_MISSION_ACCEPTED and sub.points is not None:
+                self._set_plan(sub.points, Mode.MISSION)
                 self.send_stream("MISSION_CURRENT")
+            else:
+                self.statustext(mavlink.MAV_SEVERITY_WARNING, f"set current {seq} refused: {reason}")
+            if ack is not None:
+                ack(command_result(result))
 
-        self._submit_plan(items, self._skip_home, seq, finish)
+        self._submit(Submission(f"fly to mission item {seq}", build, finish))
         return None
 
-    def _state_from_snapshot(self, s: Snapshot) -> AircraftState:
-        alt = s["aircraft.altitude"]
-        return AircraftState(s.time, s["aircraft.north"], s["aircraft.east"],
-                             alt if math.isfinite(alt) else -s["aircraft.down"], s["aircraft.v_north"],
-                             s["aircraft.v_east"], _zero(s["turbulence.wind_north"]), _zero(s["turbulence.wind_east"]))
+    # ---- 4-D manoeuvres (commands.py decodes, manoeuvres.py builds) -----------------------------------
+    def _load_factor_max(self) -> float:
+        nz = self.params.value("PLAN_NZ_MAX")
+        if not nz >= 1.0:
+            raise MissionRejected(mavlink.MAV_MISSION_ERROR, None, "the guidance's load_factor_max is not known yet")
+        return nz
 
-    @staticmethod
-    def _state_from_control(ctl: Any) -> AircraftState:
-        def get(inst: str, var: str, default: float | None = None) -> float:
-            try:
-                return float(ctl.get(inst, var))
-            except Exception:
-                if default is None:
-                    raise
-                return default
-        return AircraftState(float(ctl.time), get("aircraft", "north"), get("aircraft", "east"),
-                             get("aircraft", "altitude"), get("aircraft", "v_north"), get("aircraft", "v_east"),
-                             get("turbulence", "wind_north", 0.0), get("turbulence", "wind_east", 0.0))
+    def fly(self, request: cmds.Request, ack: cmds.Ack) -> int | None:
+        """Carry out a flight command as a new 4-D plan; ``ack`` gets ACCEPTED once the guidance took it."""
+        lim = self.plan_limits()
+        plan = list(self.plan)
+        R = mavlink
+
+        def answer(result: int, reason: str) -> None:
+            if result != R.MAV_MISSION_ACCEPTED:
+                self.statustext(R.MAV_SEVERITY_WARNING, f"{what} refused: {reason}")
+            ack(command_result(result))
+
+        if isinstance(request, cmds.ChangeSpeed):
+            lo, hi = (lim.airspeed_min, lim.airspeed_max) if request.airspeed else (1.0, lim.airspeed_max + 100.0)
+            what = f"change {'air' if request.airspeed else 'ground '}speed to {request.speed:g} m/s"
+            if not lo <= request.speed <= hi:
+                return _deny(self, f"{what}: expected {lo:g}..{hi:g} m/s")
+
+            def build(st: AircraftState) -> list[PlanPoint]:
+                return retime(remaining(plan, st.time), st, speed_schedule(request.speed, request.airspeed, st))
+            mode = self.mode
+        elif isinstance(request, cmds.ChangeAltitude):
+            alt = request.altitude + (self.origin.alt if request.relative_alt else 0.0)
+            what = f"change altitude to {alt:g} m"
+            if not lim.altitude_min <= alt <= lim.altitude_max:
+                return _deny(self, f"{what}: expected {lim.altitude_min:g}..{lim.altitude_max:g} m AMSL")
+
+            def build(st: AircraftState) -> list[PlanPoint]:
+                return change_altitude(remaining(plan, st.time), st, alt)
+            mode = self.mode
+        elif isinstance(request, cmds.GoTo):
+            n, e, _ = lla_to_ned(self.origin, request.lat, request.lon, 0.0)
+            what = f"go to {math.degrees(request.lat):.5f}, {math.degrees(request.lon):.5f}"
+            if math.hypot(n, e) > lim.max_range:
+                return _deny(self, f"{what}: {math.hypot(n, e) / 1e3:.0f} km from home, expected within "
+                                   f"{lim.max_range / 1e3:.0f} km")
+            alt_req = request.altitude + (self.origin.alt if request.relative_alt else 0.0)
+            if math.isfinite(alt_req) and not lim.altitude_min <= alt_req <= lim.altitude_max:
+                return _deny(self, f"{what}: altitude {alt_req:g} m, expected {lim.altitude_min:g}.."
+                                   f"{lim.altitude_max:g} m AMSL")
+            if request.speed is not None and not 1.0 < request.speed <= lim.airspeed_max + 100.0:
+                return _deny(self, f"{what}: ground speed {request.speed:g} m/s, expected 1..{lim.airspeed_max:g}")
+
+            def build(st: AircraftState) -> list[PlanPoint]:
+                gs = request.speed if request.speed is not None else max(ground_speed(st), 1.0)
+                alt = alt_req if math.isfinite(alt_req) else st.altitude
+                arrival = st.time + request.arrival_after if request.arrival_after is not None else None
+                leg = direct_to(st, (n, e, alt), lambda _t: gs, self._load_factor_max(), arrival)
+                return then_orbit(leg, gs, self._load_factor_max())
+            mode = Mode.GUIDED
+        elif isinstance(request, cmds.SetMode):
+            mode = request.mode
+            what = f"mode {mode.value}"
+            if mode == self.mode and request.first_item is None:
+                return R.MAV_RESULT_ACCEPTED
+            if mode == Mode.MISSION:
+                ahead = self._mission_ahead if self.mode != Mode.MISSION else [p for p in plan if p.seq >= 0]
+                if request.first_item is not None:
+                    return self.set_mission_current(request.first_item, ack)
+                if not ahead:
+                    return _deny(self, "continue: no mission waypoint left to fly")
+
+                def build(st: AircraftState) -> list[PlanPoint]:
+                    return resume([p for p in ahead if p.seq >= ahead[0].seq], st, self._load_factor_max())
+                what = f"continue the mission at item {ahead[0].seq}"
+            elif mode == Mode.RTL:
+                def build(st: AircraftState) -> list[PlanPoint]:
+                    gs = max(ground_speed(st), 1.0)
+                    home = (0.0, 0.0, st.altitude)
+                    return then_orbit(direct_to(st, home, lambda _t: gs, self._load_factor_max()), gs,
+                                      self._load_factor_max())
+                what = "return to launch"
+            else:
+                def build(st: AircraftState) -> list[PlanPoint]:
+                    return hold(st, self._load_factor_max())
+                what = "hold (orbit)" if mode == Mode.HOLD else "guided: orbit until a go-to"
+        else:
+            return R.MAV_RESULT_UNSUPPORTED
+        self._fly_plan(what, mode, build, answer)
+        return None
 
     # ---- incoming messages -------------------------------------------------------------------------
     def _dispatch(self, rx: Received) -> None:
@@ -639,7 +679,7 @@ class MavlinkBridge:
         self.stats[f"rx_{kind}"] += 1
         ts, tc = getattr(msg, "target_system", 0), getattr(msg, "target_component", 0)
         me = self.options.system_id, self.options.component_id
-        if ts not in (0, me[0]) or tc not in (0, me[1]):
+        if ts not in (0, me[0]) or (tc not in (0, me[1]) and kind != "SET_MODE"):
             return
         allowed = True
         if self.link.checker is not None:
@@ -652,17 +692,15 @@ class MavlinkBridge:
                 self.stats["rejected_bad_signature" if signed_flag or bad else "rejected_unsigned"] += 1
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
             self._on_command(msg, kind, partner, allowed)
+        elif kind == "SET_MODE":
+            if allowed:
+                self._on_set_mode(msg)
         elif kind == "PARAM_REQUEST_LIST":
-            self._param_queue.extend(i for i in range(len(self.params)) if i not in self._param_queue)
+            self.params.on_request_list()
         elif kind == "PARAM_REQUEST_READ":
-            i = self._param_lookup(msg)
-            if i is None:
-                self.statustext(mavlink.MAV_SEVERITY_WARNING,
-                                f"PARAM_REQUEST_READ {param_id_text(msg.param_id)!r}/{msg.param_index}: no such parameter")
-            else:
-                self._send_param(i)
+            self.params.on_request_read(msg)
         elif kind == "PARAM_SET":
-            self._on_param_set(msg, allowed)
+            self.params.on_set(msg, allowed, self._write_param if self.running else None)
         elif kind == "TIMESYNC":
             if msg.tc1 == 0:
                 self.send(self.link.mav.timesync_encode(time.monotonic_ns(), msg.ts1))
@@ -671,22 +709,43 @@ class MavlinkBridge:
         elif kind == "REQUEST_DATA_STREAM":
             pass        # legacy (MAVProxy, Mission Planner): accepted, per-message rates stay as they are
 
-    def _on_command(self, msg: object, kind: str, partner: tuple[int, int], allowed: bool) -> None:
-        if kind == "COMMAND_INT":
+    def _on_command(self, msg: Any, kind: str, partner: tuple[int, int], allowed: bool) -> None:
+        is_int = kind == "COMMAND_INT"
+        if is_int:
             p = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
         else:
             p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
+        command = msg.command
+        key = (partner, command, tuple(x if math.isfinite(x) else None for x in p))
+        if key in self._in_progress:
+            return                        # a retry of a command still being carried out: its ACK follows
+
+        def ack(result: int) -> None:
+            self._in_progress.discard(key)
+            self.send(self.link.mav.command_ack_encode(command, result, 0, 0, partner[0], partner[1]))
+
         after: list[cmds.After] = []
         if not allowed:
             result: int | None = mavlink.MAV_RESULT_DENIED
         else:
-            result = cmds.handle(self, msg.command, p, partner, after)
+            self._in_progress.add(key)
+            result = cmds.handle(self, command, p, ack, after, is_int, getattr(msg, "frame", 0))
         if result is not None:
-            self.send(self.link.mav.command_ack_encode(msg.command, result, 0, 0, partner[0], partner[1]))
+            ack(result)
         for fn in after:
             fn()
 
-    def _on_mission(self, msg: object, kind: str, partner: tuple[int, int], allowed: bool) -> None:
+    def _on_set_mode(self, msg: Any) -> None:
+        """SET_MODE (no ACK: the HEARTBEAT shows the mode in force; a refusal gets a STATUSTEXT)."""
+        try:
+            request = cmds.SetMode(decode(msg.base_mode, msg.custom_mode))
+        except ValueError as exc:
+            self.statustext(mavlink.MAV_SEVERITY_WARNING, str(exc))
+            return
+        if self.running:
+            self.fly(request, lambda result: None)
+
+    def _on_mission(self, msg: Any, kind: str, partner: tuple[int, int], allowed: bool) -> None:
         mtype = getattr(msg, "mission_type", MISSION)
         if not allowed:
             if kind != "MISSION_SET_CURRENT":
@@ -704,10 +763,18 @@ class MavlinkBridge:
         elif kind == "MISSION_CLEAR_ALL":
             self.missions.on_clear_all(msg, partner)
         elif kind == "MISSION_SET_CURRENT":
-            self.set_mission_current(int(msg.seq), partner, None)
+            self.set_mission_current(int(msg.seq), None)
         elif kind == "MISSION_WRITE_PARTIAL_LIST":
             self.send(self.link.mav.mission_ack_encode(partner[0], partner[1], mavlink.MAV_MISSION_UNSUPPORTED, mtype))
 
 
-def _zero(x: float) -> float:
-    return x if math.isfinite(x) else 0.0
+def command_result(mission_result: int) -> int:
+    """MAV_RESULT for a re-plan's MAV_MISSION_RESULT: accepted, failed (no answer, stopped) or denied."""
+    if mission_result == mavlink.MAV_MISSION_ACCEPTED:
+        return mavlink.MAV_RESULT_ACCEPTED
+    return mavlink.MAV_RESULT_FAILED if mission_result == mavlink.MAV_MISSION_ERROR else mavlink.MAV_RESULT_DENIED
+
+
+def _deny(vehicle: MavlinkBridge, text: str) -> int:
+    vehicle.statustext(mavlink.MAV_SEVERITY_WARNING, f"refused: {text}")
+    return mavlink.MAV_RESULT_DENIED

@@ -1,25 +1,26 @@
 """COMMAND_LONG / COMMAND_INT handling: every command gets exactly one COMMAND_ACK.
 
-``handle`` returns a MAV_RESULT to acknowledge now, or None when the command was handed to the
-simulation and its ACK follows once the outcome is known (DO_SET_MISSION_CURRENT re-plans).
-Messages a command asks for are sent after its ACK (the order QGC and MAVSDK expect).
+``handle`` decodes a command and returns a MAV_RESULT to acknowledge now, or None when the command
+was handed to the simulation: the vehicle then calls ``ack(result)`` once the guidance has answered
+(a re-plan) or the master has taken it. Messages a command asks for are sent after its ACK (the order
+QGC and MAVSDK expect). The vehicle is whatever offers :class:`Vehicle` (the bridge); this module
+does not import it.
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Callable
+from dataclasses import dataclass
+from typing import Callable, Protocol
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from .modes import Mode, decode
 from .streams import STREAM_NAMES
-
-if TYPE_CHECKING:
-    from .bridge import MavlinkBridge
 
 CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
-SW_VERSION = (0, 1, 0)
+SW_VERSION = (0, 2, 0)
 FIRMWARE_VERSION_TYPE_DEV = 0
 
 # Commands that only read: allowed from unsigned peers when signing is on. Everything else writes.
@@ -28,68 +29,202 @@ READ_ONLY_COMMANDS = {mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAV_CMD_GET_MESSA
                       mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION}
 SERVED_ON_REQUEST = {mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, mavlink.MAVLINK_MSG_ID_HOME_POSITION,
                      mavlink.MAVLINK_MSG_ID_MESSAGE_INTERVAL} | set(STREAM_NAMES)
+SPEED_AIR, SPEED_GROUND = 0, 1                   # DO_CHANGE_SPEED param1 (SPEED_TYPE)
 
 After = Callable[[], None]     # sent after the ACK
+Ack = Callable[[int], None]    # the deferred COMMAND_ACK
 
 
-def autopilot_version(bridge: "MavlinkBridge") -> object:
+@dataclass(frozen=True)
+class ChangeSpeed:
+    """DO_CHANGE_SPEED: re-time the rest of the plan at ``speed`` (m/s, true airspeed or ground speed)."""
+
+    speed: float
+    airspeed: bool
+
+
+@dataclass(frozen=True)
+class ChangeAltitude:
+    """DO_CHANGE_ALTITUDE, or DO_REPOSITION without a position: the rest of the plan at ``altitude`` (m AMSL)."""
+
+    altitude: float
+    relative_alt: bool = False
+
+
+@dataclass(frozen=True)
+class GoTo:
+    """DO_REPOSITION: a direct-to (lat, lon in rad; altitude m AMSL or NaN = keep), then an orbit there."""
+
+    lat: float
+    lon: float
+    altitude: float
+    speed: float | None          # ground speed, m/s (None: the present one)
+    arrival_after: float | None  # s after acceptance (param3 > 0, our 4-D extension), else from the speed
+    relative_alt: bool = False   # altitude above home (frames 3, 6) instead of AMSL
+
+
+@dataclass(frozen=True)
+class SetMode:
+    """DO_SET_MODE / SET_MODE, NAV_RETURN_TO_LAUNCH, NAV_LOITER_UNLIM, DO_PAUSE_CONTINUE, MISSION_START."""
+
+    mode: Mode
+    first_item: int | None = None     # MISSION_START: resume the mission at this item
+
+
+Request = ChangeSpeed | ChangeAltitude | GoTo | SetMode
+
+
+class Vehicle(Protocol):
+    """What command handling needs from the vehicle (the bridge implements it)."""
+
+    running: bool
+
+    @property
+    def system_id(self) -> int: ...
+
+    @property
+    def mav(self) -> mavlink.MAVLink: ...
+
+    def send(self, msg: object) -> None: ...
+
+    def statustext(self, severity: int, text: str) -> None: ...
+
+    def can_build(self, name: str) -> bool: ...
+
+    def send_stream(self, name: str) -> None: ...
+
+    def stream_interval_us(self, name: str) -> int: ...
+
+    def set_stream_interval(self, name: str, interval_us: float) -> None: ...
+
+    def set_mission_current(self, seq: int, ack: Ack | None) -> int | None: ...
+
+    def fly(self, request: Request, ack: Ack) -> int | None: ...
+
+
+def autopilot_version(vehicle: Vehicle) -> object:
     major, minor, patch = SW_VERSION
     sw = (major << 24) | (minor << 16) | (patch << 8) | FIRMWARE_VERSION_TYPE_DEV
-    return bridge.link.mav.autopilot_version_encode(CAPABILITIES, sw, 0, 0, 0, b"4dcosim\0", b"\0" * 8, b"\0" * 8,
-                                                    0, 0, 0x4D000000 + bridge.options.system_id)
+    return vehicle.mav.autopilot_version_encode(CAPABILITIES, sw, 0, 0, 0, b"4dcosim\0", b"\0" * 8, b"\0" * 8,
+                                                0, 0, 0x4D000000 + vehicle.system_id)
 
 
-def handle(bridge: "MavlinkBridge", command: int, p: tuple[float, ...], partner: tuple[int, int],
-           after: list[After]) -> int | None:
-    """Act on one command; returns the MAV_RESULT (or None: ACK deferred). ``after`` collects replies."""
+def _refuse(vehicle: Vehicle, text: str, result: int = mavlink.MAV_RESULT_DENIED) -> int:
+    vehicle.statustext(mavlink.MAV_SEVERITY_WARNING, text)
+    return result
+
+
+def _requests(vehicle: Vehicle, command: int, p: tuple[float, ...], after: list[After]) -> int:
+    R = mavlink
+    if command == R.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+        msg_id = R.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+    elif command == R.MAV_CMD_GET_HOME_POSITION:
+        msg_id = R.MAVLINK_MSG_ID_HOME_POSITION
+    else:
+        if not math.isfinite(p[0]):
+            return R.MAV_RESULT_DENIED
+        msg_id = int(p[0])
+    if msg_id not in SERVED_ON_REQUEST:
+        return R.MAV_RESULT_UNSUPPORTED
+    if msg_id == R.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+        after.append(lambda: vehicle.send(autopilot_version(vehicle)))
+    elif msg_id == R.MAVLINK_MSG_ID_MESSAGE_INTERVAL:
+        if not (math.isfinite(p[1]) and 0 <= p[1] <= 65535):   # MESSAGE_INTERVAL.message_id is uint16
+            return R.MAV_RESULT_DENIED
+        name = STREAM_NAMES.get(int(p[1]))
+        interval = vehicle.stream_interval_us(name) if name else 0
+        after.append(lambda: vehicle.send(vehicle.mav.message_interval_encode(int(p[1]), interval)))
+    else:
+        name = STREAM_NAMES.get(msg_id) or "HOME_POSITION"
+        if not vehicle.can_build(name):
+            return R.MAV_RESULT_TEMPORARILY_REJECTED      # no simulation state yet
+        after.append(lambda: vehicle.send_stream(name))
+    return R.MAV_RESULT_ACCEPTED
+
+
+RELATIVE_FRAMES = (mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+
+
+def decode_flight(command: int, p: tuple[float, ...], is_int: bool, frame: int = 0) -> Request | None:
+    """The 4-D request a flight command asks for (None: not a flight command); ValueError names a bad field."""
+    R = mavlink
+    if command == R.MAV_CMD_DO_CHANGE_SPEED:
+        if p[0] not in (SPEED_AIR, SPEED_GROUND):
+            raise ValueError(f"DO_CHANGE_SPEED speed type = {p[0]:g}: expected 0 (airspeed) or 1 (ground speed)")
+        if not (math.isfinite(p[1]) and p[1] > 0):
+            raise ValueError(f"DO_CHANGE_SPEED speed = {p[1]:g} m/s: expected a speed > 0")
+        return ChangeSpeed(float(p[1]), p[0] == SPEED_AIR)
+    if command == R.MAV_CMD_DO_CHANGE_ALTITUDE:
+        if p[1] not in (R.MAV_FRAME_GLOBAL, R.MAV_FRAME_GLOBAL_INT) or not math.isfinite(p[0]):
+            raise ValueError(f"DO_CHANGE_ALTITUDE altitude = {p[0]:g} m, frame = {p[1]:g}: expected a finite "
+                             "altitude AMSL, frame 0 (GLOBAL) or 5 (GLOBAL_INT)")
+        return ChangeAltitude(float(p[0]))
+    if command == R.MAV_CMD_DO_REPOSITION:
+        scale = 1e-7 if is_int else 1.0
+        lat, lon, alt = p[4] * scale, p[5] * scale, p[6]
+        no_position = (not (math.isfinite(lat) and math.isfinite(lon))) or (is_int and p[4] == p[5] == 0)
+        if no_position:
+            if not math.isfinite(alt):
+                raise ValueError("DO_REPOSITION: no latitude/longitude and no altitude: expected a position or "
+                                 "an altitude")
+            return ChangeAltitude(float(alt), frame in RELATIVE_FRAMES)
+        if not (-90 < lat < 90 and -180 <= lon <= 180):
+            raise ValueError(f"DO_REPOSITION position = ({lat:g}, {lon:g}) deg: expected latitude -90..90, "
+                             "longitude -180..180")
+        speed = float(p[0]) if math.isfinite(p[0]) and p[0] > 0 else None
+        arrival = float(p[2]) if math.isfinite(p[2]) and p[2] > 0 else None
+        return GoTo(math.radians(lat), math.radians(lon), float(alt), speed, arrival, frame in RELATIVE_FRAMES)
+    if command == R.MAV_CMD_DO_SET_MODE:
+        return SetMode(decode(p[0], p[1], p[2] if math.isfinite(p[2]) else 0.0))
+    if command == R.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+        return SetMode(Mode.RTL)
+    if command == R.MAV_CMD_NAV_LOITER_UNLIM:
+        return SetMode(Mode.HOLD)
+    if command == R.MAV_CMD_DO_PAUSE_CONTINUE:
+        if p[0] not in (0, 1):
+            raise ValueError(f"DO_PAUSE_CONTINUE = {p[0]:g}: expected 0 (pause: hold) or 1 (continue)")
+        return SetMode(Mode.HOLD if p[0] == 0 else Mode.MISSION)
+    if command == R.MAV_CMD_MISSION_START:
+        first = int(p[0]) if math.isfinite(p[0]) and p[0] > 0 else None
+        return SetMode(Mode.MISSION, first)
+    return None
+
+
+def handle(vehicle: Vehicle, command: int, p: tuple[float, ...], ack: Ack, after: list[After],
+           is_int: bool = False, frame: int = 0) -> int | None:
+    """Act on one command; returns the MAV_RESULT (or None: ``ack`` follows). ``after`` collects replies."""
     R = mavlink
     if command in (R.MAV_CMD_REQUEST_MESSAGE, R.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, R.MAV_CMD_GET_HOME_POSITION):
-        if command == R.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-            msg_id = R.MAVLINK_MSG_ID_AUTOPILOT_VERSION
-        elif command == R.MAV_CMD_GET_HOME_POSITION:
-            msg_id = R.MAVLINK_MSG_ID_HOME_POSITION
-        else:
-            if not math.isfinite(p[0]):
-                return R.MAV_RESULT_DENIED
-            msg_id = int(p[0])
-        if msg_id not in SERVED_ON_REQUEST:
-            return R.MAV_RESULT_UNSUPPORTED
-        if msg_id == R.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-            after.append(lambda: bridge.send(autopilot_version(bridge)))
-        elif msg_id == R.MAVLINK_MSG_ID_MESSAGE_INTERVAL:
-            if not (math.isfinite(p[1]) and 0 <= p[1] <= 65535):   # MESSAGE_INTERVAL.message_id is uint16
-                return R.MAV_RESULT_DENIED
-            name = STREAM_NAMES.get(int(p[1]))
-            interval = bridge.schedule.interval_us(name) if name else 0
-            after.append(lambda: bridge.send(bridge.link.mav.message_interval_encode(int(p[1]), interval)))
-        else:
-            name = STREAM_NAMES.get(msg_id) or "HOME_POSITION"
-            if not bridge.can_build(name):
-                return R.MAV_RESULT_TEMPORARILY_REJECTED      # no simulation state yet
-            after.append(lambda: bridge.send_stream(name))
-        return R.MAV_RESULT_ACCEPTED
+        return _requests(vehicle, command, p, after)
     if command == R.MAV_CMD_SET_MESSAGE_INTERVAL:
         name = STREAM_NAMES.get(int(p[0]) if math.isfinite(p[0]) else -1)
         if name is None:
             return R.MAV_RESULT_UNSUPPORTED
         try:
-            bridge.set_stream_rate_interval(name, p[1])
+            vehicle.set_stream_interval(name, p[1])
         except ValueError as exc:
-            bridge.statustext(mavlink.MAV_SEVERITY_WARNING, str(exc))
-            return R.MAV_RESULT_DENIED
+            return _refuse(vehicle, str(exc))
         return R.MAV_RESULT_ACCEPTED
     if command == R.MAV_CMD_GET_MESSAGE_INTERVAL:
         msg_id = int(p[0]) if math.isfinite(p[0]) else -1
         if not 0 <= msg_id <= 65535:   # MESSAGE_INTERVAL.message_id is uint16
             return R.MAV_RESULT_DENIED
         name = STREAM_NAMES.get(msg_id)
-        interval = bridge.schedule.interval_us(name) if name else 0     # 0 = not available
-        after.append(lambda: bridge.send(bridge.link.mav.message_interval_encode(msg_id, interval)))
+        interval = vehicle.stream_interval_us(name) if name else 0     # 0 = not available
+        after.append(lambda: vehicle.send(vehicle.mav.message_interval_encode(msg_id, interval)))
         return R.MAV_RESULT_ACCEPTED
     if command == R.MAV_CMD_DO_SET_MISSION_CURRENT:
-        return bridge.set_mission_current(int(p[0]) if math.isfinite(p[0]) else -1, partner, command)
-    if command == R.MAV_CMD_MISSION_START:
-        return R.MAV_RESULT_ACCEPTED if bridge.running else R.MAV_RESULT_TEMPORARILY_REJECTED
+        return vehicle.set_mission_current(int(p[0]) if math.isfinite(p[0]) else -1, ack)
     if command == R.MAV_CMD_COMPONENT_ARM_DISARM:
-        return R.MAV_RESULT_ACCEPTED if p[0] == 1 else R.MAV_RESULT_DENIED   # in flight: cannot disarm
-    return R.MAV_RESULT_UNSUPPORTED
+        if p[0] == 1:
+            return R.MAV_RESULT_ACCEPTED
+        return _refuse(vehicle, "disarm refused: the aircraft is in flight")
+    try:
+        request = decode_flight(command, p, is_int, frame)
+    except ValueError as exc:
+        return _refuse(vehicle, str(exc))
+    if request is None:
+        return R.MAV_RESULT_UNSUPPORTED
+    if not vehicle.running:
+        return _refuse(vehicle, "command refused: no simulation running", R.MAV_RESULT_TEMPORARILY_REJECTED)
+    return vehicle.fly(request, ack)

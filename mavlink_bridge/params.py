@@ -8,8 +8,12 @@ as NaN and refuses writes.
 
 from __future__ import annotations
 
+import collections
 import math
 from dataclasses import dataclass
+from typing import Any, Callable
+
+from pymavlink.dialects.v20 import common as mavlink
 
 from .streams import DEFAULT_RATES
 
@@ -49,7 +53,7 @@ STREAM_PARAM_IDS = {
 # Bounds as in fmu_sources/guidance/variables.h (a test checks they agree).
 GUIDANCE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("CONTROLLER", "guidance.controller", "enum", 0, len(CONTROLLERS) - 1,
-              "fast-loop controller: 0 = NID, 1 = MPC (switches in flight at the next step)"),
+              "fast-loop controller: 0 = NID, 1 = MPC (a write switches it in flight at the next step)"),
     ParamSpec("K_L", "guidance.K_L", "real", 0.0, 0.1, "heading correction per metre of lateral deviation, rad/m (Eq. 21)"),
     ParamSpec("K_V", "guidance.K_V", "real", 0.0, 0.1, "path correction per metre of vertical deviation, rad/m (Eq. 22)"),
     ParamSpec("K_S", "guidance.K_S", "real", 0.0, 10.0, "speed correction per metre of along-track error, 1/s"),
@@ -117,3 +121,103 @@ def param_id_text(raw: bytes | str) -> str:
     if isinstance(raw, bytes):
         raw = raw.split(b"\0", 1)[0].decode("ascii", "replace")
     return raw.split("\0", 1)[0]
+
+
+# ---- the parameter protocol, vehicle side (devguide services/parameter.md) ---------------------------
+
+Write = Callable[[ParamSpec, float, Callable[[float | None, str | None], None]], None]
+"""write(spec, value, done): set the FMU variable between two steps; done(value read back, error)."""
+
+
+class ParamServer:
+    """PARAM_REQUEST_LIST (paced), PARAM_REQUEST_READ (by index or name), PARAM_SET: every write answered
+    with PARAM_VALUE carrying the value in force (read back from the FMU, or the old one and a STATUSTEXT)."""
+
+    def __init__(self, mav: Any, send: Callable[[object], None], statustext: Callable[[int, str], None],
+                 set_stream_rate: Callable[[str, float], float], per_tick: int = 4) -> None:
+        self.mav, self.send, self.statustext = mav, send, statustext
+        self.set_stream_rate = set_stream_rate
+        self.per_tick = per_tick
+        self.table: tuple[ParamSpec, ...] = default_table()
+        self.values: dict[str, float] = {p.param_id: math.nan for p in self.table}
+        self._index = {p.param_id: i for i, p in enumerate(self.table)}
+        self._queue: collections.deque[int] = collections.deque()
+
+    @property
+    def busy(self) -> bool:
+        return bool(self._queue)
+
+    def value(self, param_id: str, default: float = math.nan) -> float:
+        v = self.values.get(param_id, math.nan)
+        return v if math.isfinite(v) else default
+
+    def send_value(self, i: int) -> None:
+        spec = self.table[i]
+        self.send(self.mav.param_value_encode(spec.param_id.encode(), self.values.get(spec.param_id, math.nan),
+                                              mavlink.MAV_PARAM_TYPE_REAL32, len(self.table), i))
+
+    def tick(self) -> None:
+        for _ in range(min(self.per_tick, len(self._queue))):
+            self.send_value(self._queue.popleft())
+
+    def on_request_list(self) -> None:
+        self._queue.extend(i for i in range(len(self.table)) if i not in self._queue)
+
+    def on_request_read(self, msg: Any) -> None:
+        index = getattr(msg, "param_index", -1)
+        if index is not None and index >= 0:
+            i = index if index < len(self.table) else None
+        else:
+            i = self._index.get(param_id_text(msg.param_id))
+        if i is None:
+            self.statustext(mavlink.MAV_SEVERITY_WARNING,
+                            f"PARAM_REQUEST_READ {param_id_text(msg.param_id)!r}/{msg.param_index}: no such parameter")
+        else:
+            self.send_value(i)
+
+    def on_set(self, msg: Any, allowed: bool, write: Write | None) -> None:
+        """``write`` is None when no simulation runs (FMU parameters then refuse writes)."""
+        pid = param_id_text(msg.param_id)
+        i = self._index.get(pid)
+        if i is None:
+            self.statustext(mavlink.MAV_SEVERITY_WARNING, f"PARAM_SET {pid!r}: no such parameter")
+            return
+        spec = self.table[i]
+        if not allowed:
+            self.send_value(i)
+            return
+        try:
+            value = check_value(spec, float(msg.param_value))
+        except ValueError as exc:
+            self.statustext(mavlink.MAV_SEVERITY_WARNING, str(exc))
+            self.send_value(i)
+            return
+        if spec.instance == "stream":
+            self.values[pid] = self.set_stream_rate(spec.variable, value)
+            self.send_value(i)
+        elif spec.instance == "bridge":
+            self.values[pid] = value
+            self.send_value(i)
+        elif write is None:
+            self.statustext(mavlink.MAV_SEVERITY_WARNING, f"{pid}: no simulation running")
+            self.send_value(i)
+        else:
+            def done(read_back: float | None, error: str | None) -> None:
+                if error is None and read_back is not None:
+                    self.values[pid] = float(read_back)
+                else:
+                    self.statustext(mavlink.MAV_SEVERITY_WARNING, f"{pid} not set: {error}")
+                self.send_value(i)
+
+            write(spec, value, done)
+
+    def read_guidance(self, ctl: Any) -> dict[str, float]:
+        """Every guidance parameter's value now (master thread)."""
+        out = {}
+        for spec in self.table:
+            if spec.instance == "guidance":
+                try:
+                    out[spec.param_id] = from_fmu(spec, ctl.get(spec.instance, spec.variable))
+                except Exception:
+                    out[spec.param_id] = math.nan
+        return out

@@ -104,7 +104,7 @@ class MissionRejected(ValueError):
         super().__init__(f"{where}{reason}")
 
 
-def _ground_speed_from_airspeed(tas: float, track: float, wn: float, we: float) -> float:
+def ground_speed_from_airspeed(tas: float, track: float, wn: float, we: float) -> float:
     """Wind triangle: ground speed along ``track`` (rad) flying true airspeed ``tas`` in wind (wn, we)."""
     along = wn * math.cos(track) + we * math.sin(track)
     cross = -wn * math.sin(track) + we * math.cos(track)
@@ -210,7 +210,7 @@ def plan_from_items(items: list[Item], origin: GeoOrigin, state: AircraftState, 
                                       f"time of arrival = {t:.1f} s: expected later than the previous point's "
                                       f"{prev_t:.1f} s")
         else:
-            gs = speed_gs if speed_type == 1 else _ground_speed_from_airspeed(speed_gs, track, state.wind_north,
+            gs = speed_gs if speed_type == 1 else ground_speed_from_airspeed(speed_gs, track, state.wind_north,
                                                                               state.wind_east)
             if not (math.isfinite(gs) and gs > 1.0):
                 raise MissionRejected(mavlink.MAV_MISSION_INVALID, item.seq,

@@ -42,7 +42,8 @@ STREAM_IDS: dict[str, int] = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") f
 STREAM_NAMES: dict[int, str] = {v: k for k, v in STREAM_IDS.items()}
 
 BASE_MODE_FLYING = (mavlink.MAV_MODE_FLAG_SAFETY_ARMED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
-                    | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED | mavlink.MAV_MODE_FLAG_AUTO_ENABLED)   # 0x9C
+                    | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED | mavlink.MAV_MODE_FLAG_AUTO_ENABLED
+                    | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)   # 0x9D
 SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
            | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | mavlink.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE
            | mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
@@ -80,6 +81,7 @@ class View:
     mission_total: int = 0
     mission_state: int = mavlink.MISSION_STATE_NO_MISSION
     target: tuple[float, float, float] | None = None   # target waypoint north, east, altitude (m)
+    custom_mode: int = 0             # HEARTBEAT.custom_mode of the mode in force (modes.py)
 
 
 def time_boot_ms(view: View) -> int:
@@ -131,7 +133,7 @@ def position(view: View) -> tuple[float, float, float]:
 def heartbeat(mav: mavlink.MAVLink, view: View) -> list:
     flying = view.running and view.snap is not None
     return [mav.heartbeat_encode(mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_GENERIC,
-                                 BASE_MODE_FLYING if flying else 0, 0,
+                                 BASE_MODE_FLYING if flying else 0, view.custom_mode if flying else 0,
                                  mavlink.MAV_STATE_ACTIVE if flying else mavlink.MAV_STATE_STANDBY)]
 
 

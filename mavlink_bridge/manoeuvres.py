@@ -1,0 +1,185 @@
+"""4-D plans for what a ground station asks in flight: re-timing, altitude change, direct-to, hold, return.
+
+Every function returns guidance waypoints (PlanPoint: north, east, altitude AMSL, time of arrival) that
+follow the aircraft's present state; the bridge hands them to the Guidance FMU, which builds its spline
+from the present state and has the last word on flyability (airspeed envelope, load factor:
+fmu_sources/guidance/gd_plan.h). Geometry is the local flat-Earth NED frame of the plan.
+
+Turns (hold orbits, the turn onto a direct-to) are flown at a radius where the steady turn needs half
+of the admissible lateral acceleration, a = V^2 / R = 0.5 g sqrt(n_max^2 - 1) (level coordinated turn,
+n = 1 / cos(phi)), with knots every 45 deg of orbit or 30 deg of turn: the cubic spline through them
+stays within a few per cent of the circle's acceleration, well inside the margin.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Callable
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from .plan4d import MAX_WAYPOINTS, AircraftState, MissionRejected, PlanPoint, ground_speed_from_airspeed
+
+G = 9.80665
+TURN_ACCEL_FRACTION = 0.5          # of the admissible lateral acceleration g sqrt(n_max^2 - 1)
+ORBIT_STEP = math.radians(45.0)    # knot spacing on a hold orbit
+TURN_STEP = math.radians(30.0)     # knot spacing on the turn onto a direct-to
+ALIGNED = math.radians(15.0)       # a direct-to needs no turn when the target is this close to the track
+AHEAD_TIME = 120.0                 # s: where a change goes when no waypoint is left (straight flight)
+MIN_SPEED = 1.0                    # m/s: ground speeds below this cannot time a leg
+
+Point = tuple[float, float, float]          # north, east, altitude (m)
+SpeedOnTrack = Callable[[float], float]     # track (rad) -> ground speed (m/s)
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def ground_speed(state: AircraftState) -> float:
+    """Horizontal speed over the ground now, m/s."""
+    return math.hypot(state.v_north, state.v_east)
+
+
+def track(state: AircraftState) -> float:
+    """Course over the ground now, rad from north."""
+    return math.atan2(state.v_east, state.v_north)
+
+
+def turn_radius(speed: float, load_factor_max: float) -> float:
+    """Radius (m) of a steady turn at ``speed`` that uses TURN_ACCEL_FRACTION of the admissible load factor."""
+    lateral = TURN_ACCEL_FRACTION * G * math.sqrt(max(load_factor_max ** 2 - 1.0, 1e-6))
+    return speed * speed / lateral
+
+
+def speed_schedule(speed: float, airspeed: bool, state: AircraftState) -> SpeedOnTrack:
+    """Ground speed along a track for a commanded speed: as given (ground) or through the wind triangle (air)."""
+    if not airspeed:
+        return lambda _track: speed
+    return lambda trk: ground_speed_from_airspeed(speed, trk, state.wind_north, state.wind_east)
+
+
+def _leg_time(dn: float, de: float, speed_on: SpeedOnTrack, seq: int | None) -> float:
+    gs = speed_on(math.atan2(de, dn))
+    if not (math.isfinite(gs) and gs > MIN_SPEED):
+        raise MissionRejected(mavlink.MAV_MISSION_INVALID, seq,
+                              f"ground speed = {gs:g} m/s on a leg: expected > {MIN_SPEED:g} m/s (wind too strong?)")
+    return math.hypot(dn, de) / gs
+
+
+def remaining(plan: list[PlanPoint], now: float) -> list[PlanPoint]:
+    """The plan's waypoints still ahead at ``now``."""
+    return [p for p in plan if p.time > now]
+
+
+def ahead(state: AircraftState, altitude: float | None = None, seconds: float = AHEAD_TIME) -> list[PlanPoint]:
+    """One waypoint on the present track ``seconds`` ahead (when a plan has no waypoint left)."""
+    gs = max(ground_speed(state), MIN_SPEED)
+    trk = track(state)
+    return [PlanPoint(state.north + gs * seconds * math.cos(trk), state.east + gs * seconds * math.sin(trk),
+                      state.altitude if altitude is None else altitude, state.time + seconds, -1)]
+
+
+def retime(points: list[PlanPoint], state: AircraftState, speed_on: SpeedOnTrack) -> list[PlanPoint]:
+    """The same waypoints with new times of arrival: every leg, from the present position on, at the new speed."""
+    if not points:
+        points = ahead(state)
+    out = []
+    prev_n, prev_e, prev_t = state.north, state.east, state.time
+    for p in points:
+        t = prev_t + _leg_time(p.north - prev_n, p.east - prev_e, speed_on, p.seq if p.seq >= 0 else None)
+        out.append(replace(p, time=t))
+        prev_n, prev_e, prev_t = p.north, p.east, t
+    return out
+
+
+def change_altitude(points: list[PlanPoint], state: AircraftState, altitude: float) -> list[PlanPoint]:
+    """The remaining waypoints at ``altitude`` with their times kept (the guidance checks the climb)."""
+    return [replace(p, altitude=altitude) for p in (points or ahead(state, altitude))]
+
+
+def orbit(start: tuple[float, float, float, float], heading: float, speed: float, radius: float, count: int,
+          right: bool = True) -> list[PlanPoint]:
+    """``count`` knots of a circle entered at ``start`` (n, e, alt, t) on ``heading``, flown at ``speed``."""
+    n0, e0, alt, t0 = start
+    side = 1.0 if right else -1.0
+    cn, ce = n0 + radius * math.cos(heading + side * math.pi / 2), e0 + radius * math.sin(heading + side * math.pi / 2)
+    a0 = math.atan2(e0 - ce, n0 - cn)
+    dt = ORBIT_STEP * radius / speed
+    return [PlanPoint(cn + radius * math.cos(a0 + side * k * ORBIT_STEP), ce + radius * math.sin(a0 + side * k * ORBIT_STEP),
+                      alt, t0 + k * dt, -1) for k in range(1, count + 1)]
+
+
+def hold(state: AircraftState, load_factor_max: float, slots: int = MAX_WAYPOINTS - 1) -> list[PlanPoint]:
+    """An orbit to the right from the present position at the present ground speed (a holding pattern)."""
+    gs = max(ground_speed(state), MIN_SPEED)
+    return orbit((state.north, state.east, state.altitude, state.time), track(state), gs,
+                 turn_radius(gs, load_factor_max), slots)
+
+
+def direct_to(state: AircraftState, target: Point, speed_on: SpeedOnTrack, load_factor_max: float,
+              arrival: float | None = None, seq: int = -1) -> list[PlanPoint]:
+    """Turn towards ``target`` (knots every TURN_STEP at the turn radius) and fly straight to it.
+
+    The time of arrival is ``arrival`` when given (the guidance checks the speed it needs), else the
+    path length over the ground speed of ``speed_on``.
+    """
+    tn, te, talt = target
+    gs_now = max(ground_speed(state), MIN_SPEED)
+    radius = turn_radius(gs_now, load_factor_max)
+    heading = track(state)
+    n, e, t = state.north, state.east, state.time
+    turn: list[tuple[float, float, float]] = []
+    for _ in range(int(math.pi / TURN_STEP)):
+        off = _wrap(math.atan2(te - e, tn - n) - heading)
+        if abs(off) <= ALIGNED or math.hypot(tn - n, te - e) < 2 * radius:
+            break
+        side = 1.0 if off > 0 else -1.0
+        cn, ce = n + radius * math.cos(heading + side * math.pi / 2), e + radius * math.sin(heading + side * math.pi / 2)
+        a = math.atan2(e - ce, n - cn) + side * TURN_STEP
+        n, e = cn + radius * math.cos(a), ce + radius * math.sin(a)
+        heading += side * TURN_STEP
+        t += TURN_STEP * radius / gs_now
+        turn.append((n, e, t))
+    t_end = t + _leg_time(tn - n, te - e, speed_on, seq if seq >= 0 else None)
+    if arrival is not None:
+        if turn and arrival <= turn[-1][2]:
+            raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM1, None,
+                                  f"time of arrival = {arrival:.1f} s: expected after the turn towards the "
+                                  f"target ends at {turn[-1][2]:.1f} s")
+        scale = (arrival - state.time) / (t_end - state.time)
+        turn = [(pn, pe, state.time + (pt - state.time) * scale) for pn, pe, pt in turn]
+        t_end = arrival
+    path = [state.north, state.east]
+    total = sum(math.dist(a, b) for a, b in zip([(state.north, state.east)] + [(p[0], p[1]) for p in turn],
+                                                [(p[0], p[1]) for p in turn] + [(tn, te)]))
+    out, done = [], 0.0
+    for pn, pe, pt in turn:
+        done += math.dist(path, (pn, pe))
+        path = [pn, pe]
+        out.append(PlanPoint(pn, pe, state.altitude + (talt - state.altitude) * done / max(total, 1e-9), pt, -1))
+    out.append(PlanPoint(tn, te, talt, t_end, seq))
+    return out
+
+
+def then_orbit(points: list[PlanPoint], speed: float, load_factor_max: float) -> list[PlanPoint]:
+    """``points`` followed by an orbit entered at the last one (hold there, as PX4 and ArduPilot do)."""
+    last = points[-1]
+    before = points[-2] if len(points) > 1 else None
+    heading = math.atan2(last.east - before.east, last.north - before.north) if before else 0.0
+    slots = MAX_WAYPOINTS - 1 - len(points)
+    return points + orbit((last.north, last.east, last.altitude, last.time), heading, speed,
+                          turn_radius(speed, load_factor_max), slots) if slots > 0 else points
+
+
+def resume(mission: list[PlanPoint], state: AircraftState, load_factor_max: float) -> list[PlanPoint]:
+    """Back onto ``mission`` (its waypoints from the one to fly to): direct-to the first at the present
+    ground speed, then every later leg with the duration the mission gave it."""
+    if not mission:
+        raise MissionRejected(mavlink.MAV_MISSION_INVALID, None, "no mission waypoint left to resume")
+    gs = max(ground_speed(state), MIN_SPEED)
+    first = mission[0]
+    out = direct_to(state, (first.north, first.east, first.altitude), lambda _t: gs, load_factor_max, seq=first.seq)
+    shift = out[-1].time - first.time
+    return out + [replace(p, time=p.time + shift) for p in mission[1:]]
