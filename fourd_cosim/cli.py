@@ -39,6 +39,16 @@ def _positive_float(text: str) -> float:
     return x
 
 
+def _nonnegative_float(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds >= 0, got {text!r}") from None
+    if not (x >= 0 and math.isfinite(x)):
+        raise argparse.ArgumentTypeError(f"expected a number of seconds >= 0, got {text!r}")
+    return x
+
+
 def _positive_int(text: str) -> int:
     try:
         n = int(text)
@@ -99,7 +109,7 @@ def _exit_for(result) -> int:
 # ---- fly --------------------------------------------------------------------------------------------
 
 
-def _observers(args, out_dir: Path, commands) -> list:
+def _observers(args, out_dir: Path, commands, plan_history=None) -> list:
     """Results writer, progress bar, Rerun and MAVLink as asked (mavlink_bridge is imported only if asked)."""
     from .results import ResultsWriter
 
@@ -115,10 +125,16 @@ def _observers(args, out_dir: Path, commands) -> list:
     if args.mavlink:
         import mavlink_bridge
 
-        obs.append(mavlink_bridge.attach(args.mavlink, commands, system_id=args.mavlink_sysid,
-                                         signing_key_file=args.mavlink_key_file,
-                                         signing_key_env=args.mavlink_key_env,
-                                         allow_remote=args.mavlink_allow_remote))
+        linger = getattr(args, "mavlink_linger", None)
+        bridge = mavlink_bridge.attach(args.mavlink, commands, system_id=args.mavlink_sysid,
+                                       signing_key_file=args.mavlink_key_file, signing_key_env=args.mavlink_key_env,
+                                       allow_remote=args.mavlink_allow_remote, plan_history=plan_history,
+                                       log_sinks=tuple(o.log for o in obs if callable(getattr(o, "log", None))),
+                                       close_on_stop=linger is None)
+        host, port = bridge.link.local_address[:2]
+        print(f"MAVLink: vehicle system id {args.mavlink_sysid}, component 1, serving {args.mavlink} "
+              f"(bridge socket {host}:{port}, {'signed' if bridge.link.checker else 'unsigned'})", file=sys.stderr)
+        obs.append(bridge)
     return obs
 
 
@@ -130,14 +146,38 @@ def fly_once(scenario, out_dir: Path, args, label: str | None = None):
     system = _system(scenario)
     out_dir.mkdir(parents=True, exist_ok=True)
     commands = CommandQueue() if args.mavlink else None
-    observers = _observers(args, out_dir, commands)
+    plan_history = _plan_history(scenario)
+    observers = _observers(args, out_dir, commands, plan_history)
     if not args.quiet:
         what = f"{label}: " if label else ""
         print(f"{what}{scenario.name}: controller {scenario.controller}, turbulence "
               f"{scenario.turbulence.intensity} (seed {scenario.turbulence.seed}), {system.stop_time:g} s "
               f"at h = {system.step_size:g} s, {args.coupling} -> {out_dir}", file=sys.stderr)
-    return run(system, observers, coupling=args.coupling, commands=commands, realtime=args.realtime,
-               out_dir=str(out_dir), scenario=scenario)
+    result = run(system, observers, coupling=args.coupling, commands=commands, realtime=args.realtime,
+                 out_dir=str(out_dir), scenario=scenario)
+    _linger(args, observers)
+    return result
+
+
+def _plan_history(scenario):
+    """The run's PlanHistory with the scenario's plan as revision 0 (contract 2, docs/architecture.md)."""
+    from .plans import PlanHistory
+
+    history = PlanHistory()
+    history.submit(0, [(w.north, w.east, w.altitude, w.time) for w in scenario.waypoints], 0.0, "scenario")
+    return history
+
+
+def _linger(args, observers) -> None:
+    """--linger S: the MAVLink vehicle stays on the link after the stop (heartbeat, last state)."""
+    seconds = getattr(args, "mavlink_linger", None)
+    for obs in observers:
+        if seconds is not None and callable(getattr(obs, "linger", None)):
+            print(f"MAVLink: the vehicle stays on the link for {seconds:g} s (Ctrl-C ends it)", file=sys.stderr)
+            try:
+                obs.linger(seconds)
+            except KeyboardInterrupt:
+                obs.close()
 
 
 _RAD2DEG = 180.0 / math.pi
@@ -203,7 +243,18 @@ def _out_dir(path: Path) -> Path:
     return path
 
 
+def _mavlink_pacing(args) -> None:
+    """--mavlink without --realtime flies in real time: a ground station needs the aircraft at its pace."""
+    if getattr(args, "mavlink_linger", None) is not None and not args.mavlink:
+        raise UserError(f"--linger {args.mavlink_linger:g}: expected --mavlink URL as well (it keeps that vehicle)")
+    if args.mavlink and args.realtime is None:
+        args.realtime = 1.0
+        if not args.quiet:
+            print("MAVLink: --realtime 1 (implied by --mavlink; give --realtime X to change it)", file=sys.stderr)
+
+
 def cmd_fly(args) -> int:
+    _mavlink_pacing(args)
     scn = _load_scenario(args.scenario, args.controller, args.turbulence, args.seed, args.stop_time)
     out_dir = _out_dir(Path(args.out) if args.out else _default_out(scn.controller.lower()))
     result = fly_once(scn, out_dir, args)
@@ -220,6 +271,7 @@ def cmd_compare(args) -> int:
     """NID then MPC on one scenario; the table and Fig. 5a-f plots of the runs that finished."""
     from .report import write_comparison
 
+    _mavlink_pacing(args)
     base = _out_dir(Path(args.out) if args.out else _default_out("compare"))
     finished: dict[str, Path] = {}
     failures: list[str] = []
@@ -358,6 +410,8 @@ def _run_options(p: argparse.ArgumentParser, fly: bool = True) -> None:
                    help="turn on MAVLink 2 signing with the key in environment variable VAR")
     p.add_argument("--mavlink-allow-remote", action="store_true",
                    help="serve a ground station on another machine (default: loopback only)")
+    p.add_argument("--linger", dest="mavlink_linger", type=_nonnegative_float, metavar="S",
+                   help="with --mavlink: keep the vehicle on the link S seconds after the stop")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or banner")
 
 

@@ -17,11 +17,14 @@ __all__ = ["attach", "MavlinkBridge", "BridgeOptions"]
 
 def attach(url: str, commands: Any, *, system_id: int = 1, signing_key_file: str | os.PathLike | None = None,
            signing_key_env: str | None = None, rates: dict[str, float] | None = None,
-           allow_remote: bool = False, **options: Any) -> MavlinkBridge:
+           allow_remote: bool = False, plan_history: Any = None, log_sinks: tuple = (),
+           **options: Any) -> MavlinkBridge:
     """Open ``url`` (``udpout:127.0.0.1:14550`` or ``udpin:127.0.0.1:14551``) and start serving GCSs.
 
     ``commands`` is the master's CommandQueue. ``signing_key_file``/``signing_key_env`` turn on MAVLink 2
     signing (64 hex digits or a passphrase). ``rates`` overrides stream rates in Hz by message name.
+    ``plan_history`` (fourd_cosim.plans.PlanHistory) records every plan the bridge submits;
+    ``log_sinks`` (other observers' ``log`` methods) receive its events with their simulation time.
     Other keyword arguments are :class:`BridgeOptions` fields.
     """
     key = load_signing_key(signing_key_file, signing_key_env)
@@ -32,4 +35,4 @@ def attach(url: str, commands: Any, *, system_id: int = 1, signing_key_file: str
     opts = BridgeOptions(system_id=system_id, signing_key=key, allow_remote=allow_remote, rates=dict(rates or {}),
                          **options)
     link = Link(parse_url(url), opts.system_id, opts.component_id, key, allow_remote, opts.peer_timeout)
-    return MavlinkBridge(link, commands, opts)
+    return MavlinkBridge(link, commands, opts, plan_history, tuple(log_sinks))
