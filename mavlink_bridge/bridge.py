@@ -280,10 +280,13 @@ class MavlinkBridge:
         if self.mode != Mode.MISSION:
             v.mission_seq = self._mission_ahead[0].seq if self._mission_ahead else max(0, total - 1)
             v.mission_state = mavlink.MISSION_STATE_PAUSED
-        elif k >= len(self.plan):
-            v.mission_seq, v.mission_state = self.plan[-1].seq, mavlink.MISSION_STATE_COMPLETE
         else:
-            v.mission_seq, v.mission_state = self.plan[k].seq, mavlink.MISSION_STATE_ACTIVE
+            items = [p.seq for p in self.plan[k:] if p.seq >= 0]
+            if items:
+                v.mission_seq, v.mission_state = items[0], mavlink.MISSION_STATE_ACTIVE
+            else:
+                last = [p.seq for p in self.plan if p.seq >= 0]
+                v.mission_seq, v.mission_state = (last[-1] if last else 0), mavlink.MISSION_STATE_COMPLETE
         return v
 
     def _target_index(self, snap: Snapshot) -> int:

@@ -19,7 +19,7 @@ from typing import Callable
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from .plan4d import MAX_WAYPOINTS, AircraftState, MissionRejected, PlanPoint, ground_speed_from_airspeed
+from .plan4d import MAX_WAYPOINTS, REPLAN_MIN_LEAD, AircraftState, MissionRejected, PlanPoint, ground_speed_from_airspeed
 
 G = 9.80665
 TURN_ACCEL_FRACTION = 0.5          # of the admissible lateral acceleration g sqrt(n_max^2 - 1)
@@ -118,47 +118,73 @@ def hold(state: AircraftState, load_factor_max: float, slots: int = MAX_WAYPOINT
                  turn_radius(gs, load_factor_max), slots)
 
 
+def _turn_centre(n: float, e: float, heading: float, radius: float, side: float) -> tuple[float, float]:
+    return n + radius * math.cos(heading + side * math.pi / 2), e + radius * math.sin(heading + side * math.pi / 2)
+
+
+def turn_towards(n: float, e: float, heading: float, target: tuple[float, float], radius: float
+                 ) -> list[tuple[float, float, float]]:
+    """Knots (north, east, path length) of a turn at ``radius`` from (n, e, heading) until the target is ahead.
+
+    The turn goes to the target's side unless the target lies inside that turn circle, then the other way;
+    when it lies inside both, the aircraft first flies straight for one radius (a teardrop).
+    """
+    tn, te = target
+    out: list[tuple[float, float, float]] = []
+    path = 0.0
+    for _ in range(2):
+        off = _wrap(math.atan2(te - e, tn - n) - heading)
+        if abs(off) <= ALIGNED:
+            return out
+        sides = [1.0 if off > 0 else -1.0]
+        sides.append(-sides[0])
+        side = next((sd for sd in sides if math.dist(_turn_centre(n, e, heading, radius, sd), target) > 1.05 * radius),
+                    None)
+        if side is not None:
+            break
+        n, e = n + radius * math.cos(heading), e + radius * math.sin(heading)
+        path += radius
+        out.append((n, e, path))
+    else:
+        return out
+    cn, ce = _turn_centre(n, e, heading, radius, side)
+    a = math.atan2(e - ce, n - cn)
+    for _ in range(int(2 * math.pi / TURN_STEP)):
+        if abs(_wrap(math.atan2(te - e, tn - n) - heading)) <= ALIGNED:
+            break
+        a += side * TURN_STEP
+        heading += side * TURN_STEP
+        n, e = cn + radius * math.cos(a), ce + radius * math.sin(a)
+        path += TURN_STEP * radius
+        out.append((n, e, path))
+    return out
+
+
 def direct_to(state: AircraftState, target: Point, speed_on: SpeedOnTrack, load_factor_max: float,
               arrival: float | None = None, seq: int = -1) -> list[PlanPoint]:
     """Turn towards ``target`` (knots every TURN_STEP at the turn radius) and fly straight to it.
 
-    The time of arrival is ``arrival`` when given (the guidance checks the speed it needs), else the
-    path length over the ground speed of ``speed_on``.
+    The turn is flown at the present ground speed; the time of arrival is ``arrival`` when given (the
+    whole path re-timed to it; the guidance checks the speed it needs), else the straight leg's length
+    over the ground speed of ``speed_on``. The altitude changes evenly along the path.
     """
     tn, te, talt = target
     gs_now = max(ground_speed(state), MIN_SPEED)
-    radius = turn_radius(gs_now, load_factor_max)
-    heading = track(state)
-    n, e, t = state.north, state.east, state.time
-    turn: list[tuple[float, float, float]] = []
-    for _ in range(int(math.pi / TURN_STEP)):
-        off = _wrap(math.atan2(te - e, tn - n) - heading)
-        if abs(off) <= ALIGNED or math.hypot(tn - n, te - e) < 2 * radius:
-            break
-        side = 1.0 if off > 0 else -1.0
-        cn, ce = n + radius * math.cos(heading + side * math.pi / 2), e + radius * math.sin(heading + side * math.pi / 2)
-        a = math.atan2(e - ce, n - cn) + side * TURN_STEP
-        n, e = cn + radius * math.cos(a), ce + radius * math.sin(a)
-        heading += side * TURN_STEP
-        t += TURN_STEP * radius / gs_now
-        turn.append((n, e, t))
-    t_end = t + _leg_time(tn - n, te - e, speed_on, seq if seq >= 0 else None)
+    turn = turn_towards(state.north, state.east, track(state), (tn, te), turn_radius(gs_now, load_factor_max))
+    n, e, path = (turn[-1] if turn else (state.north, state.east, 0.0))
+    t_turn = state.time + path / gs_now
+    t_end = t_turn + _leg_time(tn - n, te - e, speed_on, seq if seq >= 0 else None)
+    total = path + math.hypot(tn - n, te - e)
+    scale = 1.0
     if arrival is not None:
-        if turn and arrival <= turn[-1][2]:
+        if arrival <= state.time + REPLAN_MIN_LEAD:
             raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM1, None,
-                                  f"time of arrival = {arrival:.1f} s: expected after the turn towards the "
-                                  f"target ends at {turn[-1][2]:.1f} s")
+                                  f"time of arrival = {arrival:.1f} s: expected at least {REPLAN_MIN_LEAD:g} s "
+                                  f"after now ({state.time:.1f} s)")
         scale = (arrival - state.time) / (t_end - state.time)
-        turn = [(pn, pe, state.time + (pt - state.time) * scale) for pn, pe, pt in turn]
         t_end = arrival
-    path = [state.north, state.east]
-    total = sum(math.dist(a, b) for a, b in zip([(state.north, state.east)] + [(p[0], p[1]) for p in turn],
-                                                [(p[0], p[1]) for p in turn] + [(tn, te)]))
-    out, done = [], 0.0
-    for pn, pe, pt in turn:
-        done += math.dist(path, (pn, pe))
-        path = [pn, pe]
-        out.append(PlanPoint(pn, pe, state.altitude + (talt - state.altitude) * done / max(total, 1e-9), pt, -1))
+    out = [PlanPoint(pn, pe, state.altitude + (talt - state.altitude) * d / max(total, 1e-9),
+                     state.time + (d / gs_now) * scale, -1) for pn, pe, d in turn]
     out.append(PlanPoint(tn, te, talt, t_end, seq))
     return out
 
