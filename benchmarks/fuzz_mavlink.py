@@ -572,7 +572,7 @@ class Target:
     """What a campaign attacks: a running bridge, a well-behaved GCS, and probes of the simulation."""
 
     bridge: Any
-    gcs: Any                                  # mavlink_bridge.probe.Gcs listening to the bridge
+    gcs: Any                                  # fourd_cosim.testing.mavlink_gcs.Gcs listening to the bridge
     key: bytes | None                         # the bridge's signing key (None: signing off)
     sim_time: Callable[[], float]             # current simulation time, s
     alive: Callable[[], bool]                 # the simulation is still running
@@ -626,13 +626,13 @@ def attack(t: Target, packets: int, seed: int, batch: int = 100, time_limit: flo
 
 def fakesim_campaign(packets: int, seed: int, signing: bool, batch: int = 100,
                      time_limit: float = 600.0) -> dict[str, Any]:
-    """``packets`` fuzz datagrams at a bridge flown by mavlink_bridge.fakesim (at 1x real time)."""
+    """``packets`` fuzz datagrams at a bridge flown by fourd_cosim.testing.mavlink_fakesim (at 1x real time)."""
     import tempfile
 
     from fourd_cosim.observer import CommandQueue
     from mavlink_bridge import attach
-    from mavlink_bridge.fakesim import FakeSim
-    from mavlink_bridge.probe import Gcs
+    from fourd_cosim.testing.mavlink_fakesim import FakeSim
+    from fourd_cosim.testing.mavlink_gcs import Gcs
 
     key = hashlib.sha256(b"fuzz campaign key").digest() if signing else None
     gcs = Gcs.listen()

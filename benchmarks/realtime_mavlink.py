@@ -2,7 +2,7 @@
 
     python benchmarks/realtime_mavlink.py [--minutes 10]
 
-An independent pymavlink ground station (mavlink_bridge.probe, on pymavlink's own mavutil) listens on a
+An independent pymavlink ground station (fourd_cosim.testing.mavlink_gcs, on pymavlink's own mavutil) listens on a
 loopback port while the CLI flies the default scenario paced at real time. It measures
   * how far simulated time (ATTITUDE.time_boot_ms, the bridge's simulation clock) strays from wall time
     (after subtracting the offset of the first seconds: start-up and transport latency),
@@ -20,7 +20,7 @@ import tempfile
 import time
 from collections import defaultdict
 
-from mavlink_bridge.probe import Gcs
+from fourd_cosim.testing.mavlink_gcs import Gcs
 from mavlink_bridge.streams import DEFAULT_RATES
 
 CHECKED = ("HEARTBEAT", "GLOBAL_POSITION_INT", "ATTITUDE", "ATTITUDE_QUATERNION", "VFR_HUD", "GPS_RAW_INT",

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from fourd_cosim.observer import CommandQueue
 from mavlink_bridge import attach
-from mavlink_bridge.fakesim import FakeSim
-from mavlink_bridge.probe import Gcs
+from fourd_cosim.testing.mavlink_fakesim import FakeSim
+from fourd_cosim.testing.mavlink_gcs import Gcs
 
 
 class Rig:

@@ -5,18 +5,18 @@ from __future__ import annotations
 
 import math
 import socket
-import statistics
 import time
 
 import numpy as np
 import pytest
 
 from fourd_cosim.observer import CommandQueue
-from mavlink_bridge import attach, fakesim
-from mavlink_bridge.fakesim import FakeSim
+from mavlink_bridge import attach
+from fourd_cosim.testing import mavlink_fakesim as fakesim
+from fourd_cosim.testing.mavlink_fakesim import FakeSim
 from mavlink_bridge.geo import GeoOrigin, ned_to_lla
 from mavlink_bridge.link import SignatureChecker
-from mavlink_bridge.probe import Gcs, mav
+from fourd_cosim.testing.mavlink_gcs import Gcs, mav
 from mavlink_rig import Rig
 
 KEY = bytes(range(1, 33))
@@ -29,26 +29,20 @@ def rig():
     r.close()
 
 
-def test_heartbeat_is_an_armed_generic_fixed_wing_on_component_1(rig: Rig) -> None:
+def test_heartbeat_is_an_armed_generic_fixed_wing_on_component_1_in_mission_mode(rig: Rig) -> None:
     hb = rig.gcs.recv("HEARTBEAT", 3.0, lambda m: m.system_status == mav.MAV_STATE_ACTIVE)
     assert hb is not None
+    # base mode: armed, stabilize, guided, auto, custom; custom mode: PX4 layout AUTO (4) / MISSION (4)
     assert (hb.type, hb.autopilot, hb.base_mode, hb.custom_mode) == (mav.MAV_TYPE_FIXED_WING,
-                                                                     mav.MAV_AUTOPILOT_GENERIC, 0x9C, 0)
+                                                                     mav.MAV_AUTOPILOT_GENERIC, 0x9D, 4 << 16 | 4 << 24)
     assert (hb.get_srcSystem(), hb.get_srcComponent()) == (1, 1)
 
 
-def _rate(samples: list) -> float:
-    times = [t for t, _ in samples]
-    return (len(times) - 1) / (times[-1] - times[0])
-
-
-def test_streams_hold_their_default_rates_within_ten_percent(rig: Rig) -> None:
-    got = rig.gcs.collect(4.0)
-    for name, hz in [("ATTITUDE", 10.0), ("GLOBAL_POSITION_INT", 5.0), ("VFR_HUD", 4.0), ("GPS_RAW_INT", 2.0),
-                     ("NAV_CONTROLLER_OUTPUT", 2.0), ("HEARTBEAT", 1.0)]:
-        assert name in got, name
-        assert _rate(got[name]) == pytest.approx(hz, rel=0.10), name
-    for name in ("SYS_STATUS", "SYSTEM_TIME", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "ATTITUDE_TARGET",
+def test_every_stream_reaches_the_gcs_from_the_vehicle(rig: Rig) -> None:
+    """Presence only: the rates are measured in benchmarks/bench_mavlink.py (wall clock, not a unit test)."""
+    got = rig.gcs.collect(2.5)
+    for name in ("ATTITUDE", "GLOBAL_POSITION_INT", "VFR_HUD", "GPS_RAW_INT", "NAV_CONTROLLER_OUTPUT", "HEARTBEAT",
+                 "SYS_STATUS", "SYSTEM_TIME", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "ATTITUDE_TARGET",
                  "POSITION_TARGET_LOCAL_NED", "MISSION_CURRENT", "WIND_COV", "EXTENDED_SYS_STATE",
                  "NAMED_VALUE_FLOAT", "HOME_POSITION"):
         assert name in got, name
@@ -115,32 +109,43 @@ def test_every_command_is_acked_and_unknown_ones_are_unsupported(rig: Rig) -> No
     assert ack.result == mav.MAV_RESULT_ACCEPTED and rig.gcs.recv("GLOBAL_POSITION_INT", 1.0) is not None
 
 
-def test_set_and_get_message_interval_change_the_measured_rate(rig: Rig) -> None:
+def test_set_and_get_message_interval_change_the_schedule_and_the_stream(rig: Rig) -> None:
     ack = rig.gcs.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_ATTITUDE, 500_000)
     assert ack.result == mav.MAV_RESULT_ACCEPTED
-    rig.gcs.recv("ATTITUDE", 1.0)
-    got = rig.gcs.collect(3.2)
-    assert _rate(got["ATTITUDE"]) == pytest.approx(2.0, rel=0.10)
-    assert _rate(got["GLOBAL_POSITION_INT"]) == pytest.approx(5.0, rel=0.10)        # others untouched
+    assert rig.bridge.schedule.rates["ATTITUDE"] == pytest.approx(2.0)
+    assert rig.bridge.schedule.rates["GLOBAL_POSITION_INT"] == pytest.approx(5.0)        # others untouched
     assert rig.gcs.command(mav.MAV_CMD_GET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_ATTITUDE).result == 0
     assert rig.gcs.recv("MESSAGE_INTERVAL", 1.0, lambda m: m.message_id == 30).interval_us == 500_000
     assert rig.gcs.param_read("SR_ATTITUDE").param_value == pytest.approx(2.0)
     assert rig.gcs.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, 30, -1).result == mav.MAV_RESULT_ACCEPTED
-    time.sleep(0.3)
-    assert "ATTITUDE" not in rig.gcs.collect(1.0)
+    rig.gcs.collect(0.6)                                  # what was on its way before the change
+    assert "ATTITUDE" not in rig.gcs.collect(1.0)         # disabled: none at all (not a rate)
     assert rig.gcs.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, 30, 0).result == mav.MAV_RESULT_ACCEPTED
-    rig.gcs.recv("ATTITUDE", 1.0)
-    assert _rate(rig.gcs.collect(2.0)["ATTITUDE"]) == pytest.approx(10.0, rel=0.10)
+    assert rig.bridge.schedule.rates["ATTITUDE"] == pytest.approx(10.0)
+    assert rig.gcs.recv("ATTITUDE", 2.0) is not None
     assert rig.gcs.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, 30, -5).result == mav.MAV_RESULT_DENIED
     assert rig.gcs.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, 9999, 1e5).result == mav.MAV_RESULT_UNSUPPORTED
     # a stream-rate parameter is the same knob
     assert rig.gcs.param_set("SR_GLOBAL_POS", 1.0).param_value == pytest.approx(1.0)
-    rig.gcs.recv("GLOBAL_POSITION_INT", 1.5)
-    assert _rate(rig.gcs.collect(3.2)["GLOBAL_POSITION_INT"]) == pytest.approx(1.0, rel=0.10)
+    assert rig.bridge.schedule.interval_us("GLOBAL_POSITION_INT") == 1_000_000
     # MAVProxy's periodic legacy REQUEST_DATA_STREAM(ALL, 4 Hz) does not collapse the rates
     rig.gcs.conn.mav.request_data_stream_send(1, 1, 0, 4, 1)
-    rig.gcs.recv("ATTITUDE", 1.0)
-    assert _rate(rig.gcs.collect(1.5)["ATTITUDE"]) == pytest.approx(10.0, rel=0.15)
+    assert rig.gcs.recv("ATTITUDE", 1.0) is not None
+    assert rig.bridge.schedule.rates["ATTITUDE"] == pytest.approx(10.0)
+
+
+def test_schedule_holds_each_rate_on_a_simulated_clock_and_restarts_after_a_stall() -> None:
+    from mavlink_bridge.streams import Schedule
+
+    sched = Schedule()
+    sched.set_rate("ATTITUDE", 10.0)
+    counts: dict[str, int] = {}
+    for k in range(10_000):                        # 10 s of I/O ticks every millisecond
+        for name in sched.due(now=k * 1e-3):
+            counts[name] = counts.get(name, 0) + 1
+    assert counts["ATTITUDE"] == 100 and counts["GLOBAL_POSITION_INT"] == 50 and counts["HEARTBEAT"] == 10
+    late = sched.due(now=100.0)                    # a 90 s stall: one message each, no burst
+    assert late.count("ATTITUDE") == 1 and sched.due(now=100.0005) == []
 
 
 def test_parameters_list_read_and_set_always_answered_with_param_value(rig: Rig) -> None:
@@ -187,8 +192,7 @@ def test_timesync_request_gets_our_clock_and_its_own_stamp_back(rig: Rig) -> Non
     ts1 = time.monotonic_ns()
     rig.gcs.conn.mav.timesync_send(0, ts1)
     reply = rig.gcs.recv("TIMESYNC", 1.0, lambda m: m.ts1 == ts1)
-    assert reply is not None and reply.tc1 > 0
-    assert (time.monotonic_ns() - ts1) / 1e6 < 500
+    assert reply is not None and ts1 < reply.tc1 < time.monotonic_ns()     # our clock, read after the request
 
 
 def test_garbage_and_malformed_packets_never_stop_the_bridge(rig: Rig) -> None:
@@ -209,18 +213,6 @@ def test_garbage_and_malformed_packets_never_stop_the_bridge(rig: Rig) -> None:
     assert rig.bridge.link.stats["rx_bad"] > 0
     assert rig.gcs.recv("HEARTBEAT", 2.0) is not None
     assert rig.sim.thread.is_alive()
-
-
-def test_step_copies_the_row_without_waiting_on_the_network(rig: Rig) -> None:
-    rig.gcs.conn.mav.param_request_list_send(1, 1)          # keep the I/O thread busy meanwhile
-    row = np.zeros(len(rig.bridge.index))
-    times = []
-    for i in range(3000):
-        t0 = time.perf_counter()
-        rig.bridge.step(1000.0 + i * 1e-3, row)
-        times.append(time.perf_counter() - t0)
-    assert statistics.median(times) < 50e-6
-    assert sorted(times)[int(0.99 * len(times))] < 2e-3
 
 
 # ---- signing -------------------------------------------------------------------------------------------

@@ -17,7 +17,7 @@ from fourd_cosim.scenario import default_scenario
 from fourd_cosim.system import system_from_scenario
 from mavlink_bridge import attach
 from mavlink_bridge.geo import GeoOrigin, ned_to_lla
-from mavlink_bridge.probe import Gcs, mav
+from fourd_cosim.testing.mavlink_gcs import Gcs, mav
 
 ETA_TOLERANCE = 1.0      # s: at the required time the aircraft is within 1 s of flight of the waypoint
 

@@ -18,7 +18,7 @@ from mavsdk.plugins.telemetry import Telemetry  # noqa: E402
 
 from fourd_cosim.observer import CommandQueue  # noqa: E402
 from mavlink_bridge import attach  # noqa: E402
-from mavlink_bridge.fakesim import FakeSim  # noqa: E402
+from fourd_cosim.testing.mavlink_fakesim import FakeSim  # noqa: E402
 from mavlink_bridge.geo import GeoOrigin, ned_to_lla  # noqa: E402
 
 R_MEAN = 6371008.8

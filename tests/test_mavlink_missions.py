@@ -11,7 +11,7 @@ import pytest
 
 import mavlink_rig
 from mavlink_bridge.geo import GeoOrigin, ned_to_lla
-from mavlink_bridge.probe import mav
+from fourd_cosim.testing.mavlink_gcs import mav
 
 
 class Rig(mavlink_rig.Rig):
@@ -87,10 +87,10 @@ def test_lost_requests_and_out_of_sequence_items_are_recovered_by_retries(rig: R
 
 def test_a_gcs_that_stops_sending_items_gets_the_upload_cancelled_and_the_plan_kept(rig: Rig) -> None:
     rig.gcs.conn.mav.mission_count_send(1, 1, 3, 0)
-    t0 = time.monotonic()
-    ack = rig.gcs.recv("MISSION_ACK", 6.0)
+    ack = rig.gcs.recv("MISSION_ACK", 8.0)
     assert ack.type == mav.MAV_MISSION_OPERATION_CANCELLED
-    assert 2.5 < time.monotonic() - t0 < 4.5                     # 0.5 s x (1 + 5 retries)
+    requests = [m for m in rig.gcs.seen if m.get_type() == "MISSION_REQUEST_INT" and m.seq == 0]
+    assert len(requests) == 1 + 5                                 # the first request and 5 retries, then cancel
     assert rig.sim.ctl.params["plan_revision"] == 0
 
 

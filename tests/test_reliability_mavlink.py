@@ -1,6 +1,6 @@
 """MAVLink fuzz (issue 9): seeded random and mutated datagrams at the bridge during a real flight (the
 master with the three FMUs), with and without signing; the 100 000-packet campaigns run in
-benchmarks/fuzz_mavlink.py against mavlink_bridge.fakesim with the same generator and checks.
+benchmarks/fuzz_mavlink.py against fourd_cosim.testing.mavlink_fakesim with the same generator and checks.
 
 After each campaign: the bridge's I/O thread and the flight are still running, the flight plan (the
 bridge's, the stored mission, the guidance FMU's own wp_* / plan_revision) and every tunable
@@ -32,9 +32,9 @@ from fourd_cosim.observer import CommandQueue  # noqa: E402
 from fourd_cosim.scenario import default_scenario  # noqa: E402
 from fourd_cosim.system import system_from_scenario  # noqa: E402
 from mavlink_bridge import attach  # noqa: E402
-from mavlink_bridge.fakesim import FakeSim  # noqa: E402
+from fourd_cosim.testing.mavlink_fakesim import FakeSim  # noqa: E402
 from mavlink_bridge.geo import GeoOrigin, ned_to_lla  # noqa: E402
-from mavlink_bridge.probe import Gcs, mav  # noqa: E402
+from fourd_cosim.testing.mavlink_gcs import Gcs, mav  # noqa: E402
 
 PACKETS = 2500
 GUIDANCE_VARS = (["plan_revision", "n_waypoints", "K_L", "K_V", "K_S", "tau_v", "max_heading_correction",

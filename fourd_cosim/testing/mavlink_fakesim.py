@@ -8,12 +8,15 @@ increasing times, waypoints ahead, straight-leg airspeed inside [airspeed_min, a
 accepted plan is then flown exactly on time (straight legs, constant speed), a rejected one leaves
 the current motion and plan_revision_active alone and sets plan_status < 0 and plan_rejected_leg.
 
-Run ``python -m mavlink_bridge.fakesim udpout:127.0.0.1:14550`` to show it to a ground station.
+Its guidance parameters, their start values and bounds are read from fmu_sources/guidance/variables.h.
+
+Run ``python -m fourd_cosim.testing.mavlink_fakesim udpout:127.0.0.1:14550`` to show it to a ground station.
 """
 
 from __future__ import annotations
 
 import math
+import re
 import threading
 import time
 from dataclasses import dataclass, field
@@ -22,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from fourd_cosim.observer import CommandQueue, RunInfo
+from fourd_cosim.scenario import FALLBACK_ENVELOPE
 
 G = 9.80665
 REPLAN_MIN_LEAD = 5.0
@@ -46,14 +50,6 @@ class FakeWaypoint:
 
 
 @dataclass(frozen=True)
-class FakeEnvelope:
-    airspeed_min: float = 120.0
-    airspeed_max: float = 260.0
-    altitude_min: float = 0.0
-    altitude_max: float = 13700.0
-
-
-@dataclass(frozen=True)
 class FakeScenario:
     """The scenario fields the bridge reads (fourd_cosim.scenario.Scenario has the same names)."""
 
@@ -63,24 +59,54 @@ class FakeScenario:
     waypoints: tuple = (FakeWaypoint(0.0, 0.0, 5000.0, 0.0), FakeWaypoint(24000.0, 6000.0, 5300.0, 125.0))
     controller: str = "NID"
     gains: dict = field(default_factory=dict)
-    envelope: FakeEnvelope = FakeEnvelope()
+    envelope: Any = FALLBACK_ENVELOPE
+
+
+@dataclass(frozen=True)
+class GuidanceVariable:
+    """One tunable guidance parameter as declared in fmu_sources/guidance/variables.h."""
+
+    name: str
+    start: Any
+    minimum: float
+    maximum: float
+    length: int = 0            # array length (0: a scalar)
+
+
+def guidance_variables() -> dict[str, GuidanceVariable]:
+    """The tunable parameters of the Guidance FMU, read from its variable table (one home for the values)."""
+    from fourd_cosim.build import sources_dir
+
+    text = (sources_dir() / "guidance" / "variables.h").read_text()
+    out = {}
+    for kind, inner in re.findall(r"^FMU_(REAL_ARRAY|REAL|INT|STRING)\((.*)\)\s*$", text, re.M):
+        args = [a.strip() for a in re.findall(r'"[^"]*"|[^,]+', inner)]
+        length = int(args.pop(1)) if kind == "REAL_ARRAY" else 0
+        name, causality, variability = args[:3]
+        if (causality, variability) != ("parameter", "tunable"):
+            continue
+        if kind == "STRING":
+            out[name] = GuidanceVariable(name, args[3].strip('"'), -math.inf, math.inf)
+            continue
+        num = int if kind == "INT" else float
+        bound = lambda x, inf: inf if x in ("NOMIN", "NOMAX") else float(x)   # noqa: E731
+        out[name] = GuidanceVariable(name, num(float(args[3])), bound(args[4], -math.inf), bound(args[5], math.inf),
+                                     length)
+    return out
 
 
 def guidance_parameters() -> dict[str, Any]:
-    """Tunable guidance parameters with their variables.h defaults (controller included)."""
-    p: dict[str, Any] = {"n_waypoints": 0, "plan_revision": 0, "controller": "NID", "K_L": 5e-4, "K_V": 5e-4,
-                         "K_S": 0.02, "tau_v": 5.0, "max_heading_correction": 0.35, "max_path_correction": 0.1,
-                         "max_speed_correction": 15.0, "load_factor_max": 1.3, "airspeed_min": 120.0,
-                         "airspeed_max": 260.0, "nid_zeta": 0.7, "nid_response_time": 1.0}
-    for i in range(1, 33):
-        for name in ("wp_north", "wp_east", "wp_altitude", "wp_time"):
-            p[f"{name}[{i}]"] = 0.0
+    """Tunable guidance parameters at their variables.h start values (arrays element by element, 1-based)."""
+    p: dict[str, Any] = {}
+    for v in guidance_variables().values():
+        if v.length:
+            p.update({f"{v.name}[{i}]": v.start for i in range(1, v.length + 1)})
+        else:
+            p[v.name] = v.start
     return p
 
 
 FIXED: set[str] = set()  # parameters the fake FMU refuses after initialisation (none in the real guidance)
-BOUNDS = {"K_L": (0.0, 0.1), "K_V": (0.0, 0.1), "n_waypoints": (0, 32), "airspeed_min": (1.0, 400.0),
-          "airspeed_max": (1.0, 400.0), "wp_altitude": (-1000.0, 20000.0)}
 
 
 class FakeControl:
@@ -90,6 +116,7 @@ class FakeControl:
         self.sim = sim
         self.time = sim.t
         self.params = guidance_parameters()
+        self.variables = guidance_variables()
         self.log: list[tuple[str, str, Any]] = []
 
     def get(self, instance: str, variable: str) -> Any:
@@ -105,11 +132,9 @@ class FakeControl:
             raise ValueError(f"{instance}.{variable}: not a tunable parameter")
         if variable in FIXED:
             raise ValueError(f"{instance}.{variable}: variability fixed, cannot be set after initialization")
-        base = variable.split("[", 1)[0]
-        if base in BOUNDS:
-            lo, hi = BOUNDS[base]
-            if not lo <= value <= hi:
-                raise ValueError(f"{instance}.{variable} = {value!r}: expected {lo}..{hi}")
+        var = self.variables[variable.split("[", 1)[0]]
+        if isinstance(value, (int, float)) and not var.minimum <= value <= var.maximum:
+            raise ValueError(f"{instance}.{variable} = {value!r}: expected {var.minimum:g}..{var.maximum:g}")
         self.params[variable] = value
         self.log.append((instance, variable, value))
 
@@ -294,7 +319,7 @@ class FakeSim:
 def main(argv: list[str] | None = None) -> int:
     import argparse
 
-    from . import attach
+    from mavlink_bridge import attach
 
     ap = argparse.ArgumentParser(description="Fly the fake coordinated-turn simulation for a ground station.")
     ap.add_argument("url", nargs="?", default="udpout:127.0.0.1:14550")
