@@ -146,7 +146,7 @@ def fly_once(scenario, out_dir: Path, args, label: str | None = None):
     system = _system(scenario)
     out_dir.mkdir(parents=True, exist_ok=True)
     commands = CommandQueue() if args.mavlink else None
-    plan_history = _plan_history(scenario)
+    plan_history = _plan_history(scenario, system)
     observers = _observers(args, out_dir, commands, plan_history)
     if not args.quiet:
         what = f"{label}: " if label else ""
@@ -159,12 +159,14 @@ def fly_once(scenario, out_dir: Path, args, label: str | None = None):
     return result
 
 
-def _plan_history(scenario):
-    """The run's PlanHistory with the scenario's plan as revision 0 (contract 2, docs/architecture.md)."""
+def _plan_history(scenario, system):
+    """The run's PlanHistory with the scenario's plan under the revision the system gives the guidance."""
     from .plans import PlanHistory
 
+    guidance = next((c for c in system.components if "plan_revision" in c.parameters), None)
+    revision = int(guidance.parameters["plan_revision"]) if guidance is not None else 0
     history = PlanHistory()
-    history.submit(0, [(w.north, w.east, w.altitude, w.time) for w in scenario.waypoints], 0.0, "scenario")
+    history.submit(revision, [(w.north, w.east, w.altitude, w.time) for w in scenario.waypoints], 0.0, "scenario")
     return history
 
 

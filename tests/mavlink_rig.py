@@ -1,12 +1,30 @@
-"""Shared by the MAVLink tests: a pymavlink GCS listening, the bridge sending to it (udpout), and the
-fake simulation flying in (a multiple of) real time. No tests here."""
+"""Shared by the MAVLink tests: a pymavlink GCS listening, the bridge sending to it (udpout), and either the
+fake simulation (fast unit tests of the bridge) or the real master with the three FMUs (real clients).
+No tests here."""
 
 from __future__ import annotations
 
+import math
+import re
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from fourd_cosim import master
+from fourd_cosim.build import build_all
+from fourd_cosim.cli import _plan_history
 from fourd_cosim.observer import CommandQueue
-from mavlink_bridge import attach
+from fourd_cosim.scenario import default_scenario
+from fourd_cosim.system import system_from_scenario
 from fourd_cosim.testing.mavlink_fakesim import FakeSim
 from fourd_cosim.testing.mavlink_gcs import Gcs
+from mavlink_bridge import attach
+
+TRACK = ("aircraft.north", "aircraft.east", "aircraft.altitude", "aircraft.v_north", "aircraft.v_east",
+         "guidance.plan_revision_active")
 
 
 class Rig:
@@ -23,3 +41,91 @@ class Rig:
         self.sim.stop()
         self.bridge.close()
         self.gcs.close()
+
+
+@dataclass
+class Recorder:
+    """An observer keeping a few columns of every step and every log line (with the time it was stamped)."""
+
+    decimation: int = 1
+    rows: list[tuple[float, ...]] = field(default_factory=list)
+    logs: list[tuple[float, str, str, str]] = field(default_factory=list)
+    _idx: list[int] = field(default_factory=list)
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def start(self, run: Any) -> None:
+        cols = list(run.columns)
+        self._idx = [cols.index(c) for c in TRACK]
+
+    def step(self, t: float, values: np.ndarray) -> None:
+        with self._lock:
+            self.rows.append((t,) + tuple(float(values[i]) for i in self._idx))
+
+    def stop(self, reason: str) -> None:
+        pass
+
+    def log(self, t: float, instance: str, level: str, message: str) -> None:
+        with self._lock:
+            self.logs.append((t, instance, level, message))
+
+    def at(self, t: float) -> dict[str, float]:
+        """The recorded row at the first step at or after ``t`` (by column name, plus "time")."""
+        with self._lock:
+            row = next((r for r in self.rows if r[0] >= t - 1e-9), self.rows[-1])
+        return dict(zip(("time",) + TRACK, row))
+
+    def fmu_message_times(self, pattern: str) -> list[tuple[float, float]]:
+        """(time the log line was stamped with, the FMU's own ``t = ...`` in it) for guidance lines matching."""
+        out = []
+        with self._lock:
+            for t, inst, _, msg in self.logs:
+                m = re.match(r"t = ([0-9.]+) s: (.*)", msg)
+                if inst == "guidance" and m and re.search(pattern, m.group(2)):
+                    out.append((t, float(m.group(1))))
+        return out
+
+
+class RealFlight:
+    """The default scenario flown by the real master and FMUs at ``realtime`` x real time, with the bridge
+    (``url``: udpin for clients that send first, udpout to a listening pymavlink GCS), a PlanHistory and a
+    Recorder; the plan history starts with the scenario's plan, as the CLI records it."""
+
+    def __init__(self, realtime: float = 10.0, stop_time: float = 420.0, udpin: bool = True, **options) -> None:
+        self.sc = default_scenario()
+        system = system_from_scenario(self.sc, build_all())
+        self.history = _plan_history(self.sc, system)
+        self.recorder = Recorder()
+        self.gcs = None if udpin else Gcs.listen()
+        url = "udpin:127.0.0.1:0" if udpin else f"udpout:127.0.0.1:{self.gcs.port}"
+        self.q = CommandQueue()
+        self.bridge = attach(url, self.q, plan_history=self.history, log_sinks=(self.recorder.log,), **options)
+        self.out: dict = {}
+        self.thread = threading.Thread(target=lambda: self.out.setdefault("r", master.run(
+            system, [self.recorder, self.bridge], commands=self.q, realtime=realtime, scenario=self.sc,
+            handle_signals=False, stop_time=stop_time)), daemon=True)
+        self.thread.start()
+        deadline = time.monotonic() + 20.0
+        while self.bridge.snapshot() is None or not math.isfinite(self.bridge.param_values["PLAN_NZ_MAX"]):
+            assert time.monotonic() < deadline, "the flight did not start"
+            time.sleep(0.05)
+
+    @property
+    def port(self) -> int:
+        return self.bridge.link.local_address[1]
+
+    def now(self) -> float:
+        return self.bridge.snapshot().time
+
+    def wait_until(self, t: float, timeout: float = 60.0) -> None:
+        """Until the simulation has passed time ``t`` (bounded in wall time)."""
+        deadline = time.monotonic() + timeout
+        while self.now() < t:
+            assert time.monotonic() < deadline, f"simulation did not reach t = {t} s"
+            time.sleep(0.02)
+
+    def close(self) -> master.RunResult | None:
+        self.thread.join(120.0)
+        self.bridge.close()
+        if self.gcs is not None:
+            self.gcs.close()
+        return self.out.get("r")
