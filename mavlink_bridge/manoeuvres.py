@@ -28,6 +28,8 @@ TURN_STEP = math.radians(30.0)     # knot spacing on the turn onto a direct-to
 ALIGNED = math.radians(15.0)       # a direct-to needs no turn when the target is this close to the track
 AHEAD_TIME = 120.0                 # s: where a change goes when no waypoint is left (straight flight)
 MIN_SPEED = 1.0                    # m/s: ground speeds below this cannot time a leg
+SPEED_CHANGE_ACCEL = 0.5           # m/s^2: speed changes are timed at this rate (about 0.05 g, what a transport
+                                   # aircraft's excess thrust or drag gives at cruise), so the plan asks no jump
 
 Point = tuple[float, float, float]          # north, east, altitude (m)
 SpeedOnTrack = Callable[[float], float]     # track (rad) -> ground speed (m/s)
@@ -81,14 +83,33 @@ def ahead(state: AircraftState, altitude: float | None = None, seconds: float = 
                       state.altitude if altitude is None else altitude, state.time + seconds, -1)]
 
 
+def travel(distance: float, v0: float, v1: float, accel: float = SPEED_CHANGE_ACCEL) -> tuple[float, float]:
+    """(time, end speed) to cover ``distance`` starting at ``v0`` and changing speed towards ``v1`` at ``accel``
+    (constant acceleration until v1, then constant speed: s = v0 t + a t^2 / 2)."""
+    if abs(v1 - v0) < 1e-9:
+        return distance / v1, v1
+    sign = 1.0 if v1 > v0 else -1.0
+    ramp_time = abs(v1 - v0) / accel
+    ramp_length = 0.5 * (v0 + v1) * ramp_time
+    if distance >= ramp_length:
+        return ramp_time + (distance - ramp_length) / v1, v1
+    t = (math.sqrt(v0 * v0 + 2.0 * sign * accel * distance) - v0) / (sign * accel)
+    return t, v0 + sign * accel * t
+
+
 def retime(points: list[PlanPoint], state: AircraftState, speed_on: SpeedOnTrack) -> list[PlanPoint]:
-    """The same waypoints with new times of arrival: every leg, from the present position on, at the new speed."""
+    """The same waypoints with new times of arrival: from the present position and ground speed on, the
+    speed changes at SPEED_CHANGE_ACCEL to the new speed of each leg and holds it."""
     if not points:
         points = ahead(state)
     out = []
     prev_n, prev_e, prev_t = state.north, state.east, state.time
+    v = max(ground_speed(state), MIN_SPEED)
     for p in points:
-        t = prev_t + _leg_time(p.north - prev_n, p.east - prev_e, speed_on, p.seq if p.seq >= 0 else None)
+        dn, de = p.north - prev_n, p.east - prev_e
+        target = _leg_time(dn, de, speed_on, p.seq if p.seq >= 0 else None)   # checks the leg's speed
+        dt, v = travel(math.hypot(dn, de), v, math.hypot(dn, de) / target if target > 0 else v)
+        t = prev_t + dt
         out.append(replace(p, time=t))
         prev_n, prev_e, prev_t = p.north, p.east, t
     return out
@@ -138,7 +159,7 @@ def turn_towards(n: float, e: float, heading: float, target: tuple[float, float]
             return out
         sides = [1.0 if off > 0 else -1.0]
         sides.append(-sides[0])
-        side = next((sd for sd in sides if math.dist(_turn_centre(n, e, heading, radius, sd), target) > 1.05 * radius),
+        side = next((sd for sd in sides if math.dist(_turn_centre(n, e, heading, radius, sd), target) > 1.5 * radius),
                     None)
         if side is not None:
             break
@@ -149,13 +170,18 @@ def turn_towards(n: float, e: float, heading: float, target: tuple[float, float]
         return out
     cn, ce = _turn_centre(n, e, heading, radius, side)
     a = math.atan2(e - ce, n - cn)
+    first = True
     for _ in range(int(2 * math.pi / TURN_STEP)):
-        if abs(_wrap(math.atan2(te - e, tn - n) - heading)) <= ALIGNED:
+        off = abs(_wrap(math.atan2(te - e, tn - n) - heading))
+        if off <= ALIGNED:
             break
-        a += side * TURN_STEP
-        heading += side * TURN_STEP
+        # the first knot two steps on (when the turn is that long): room to reverse a turn the aircraft is in
+        step = 2 * TURN_STEP if first and off > 2 * TURN_STEP else TURN_STEP
+        first = False
+        a += side * step
+        heading += side * step
         n, e = cn + radius * math.cos(a), ce + radius * math.sin(a)
-        path += TURN_STEP * radius
+        path += step * radius
         out.append((n, e, path))
     return out
 
@@ -165,15 +191,17 @@ def direct_to(state: AircraftState, target: Point, speed_on: SpeedOnTrack, load_
     """Turn towards ``target`` (knots every TURN_STEP at the turn radius) and fly straight to it.
 
     The turn is flown at the present ground speed; the time of arrival is ``arrival`` when given (the
-    whole path re-timed to it; the guidance checks the speed it needs), else the straight leg's length
-    over the ground speed of ``speed_on``. The altitude changes evenly along the path.
+    whole path re-timed to it; the guidance checks the speed it needs), else the straight leg flown at
+    the ground speed of ``speed_on`` (reached at SPEED_CHANGE_ACCEL). The altitude changes evenly.
     """
     tn, te, talt = target
     gs_now = max(ground_speed(state), MIN_SPEED)
     turn = turn_towards(state.north, state.east, track(state), (tn, te), turn_radius(gs_now, load_factor_max))
     n, e, path = (turn[-1] if turn else (state.north, state.east, 0.0))
     t_turn = state.time + path / gs_now
-    t_end = t_turn + _leg_time(tn - n, te - e, speed_on, seq if seq >= 0 else None)
+    leg = math.hypot(tn - n, te - e)
+    at_speed = _leg_time(tn - n, te - e, speed_on, seq if seq >= 0 else None)
+    t_end = t_turn + travel(leg, gs_now, leg / at_speed if at_speed > 0 else gs_now)[0]
     total = path + math.hypot(tn - n, te - e)
     scale = 1.0
     if arrival is not None:

@@ -24,7 +24,7 @@ from fourd_cosim.testing.mavlink_gcs import Gcs
 from mavlink_bridge import attach
 
 TRACK = ("aircraft.north", "aircraft.east", "aircraft.altitude", "aircraft.v_north", "aircraft.v_east",
-         "guidance.plan_revision_active")
+         "aircraft.airspeed", "guidance.plan_revision_active")
 
 
 class Rig:
@@ -73,6 +73,14 @@ class Recorder:
         with self._lock:
             row = next((r for r in self.rows if r[0] >= t - 1e-9), self.rows[-1])
         return dict(zip(("time",) + TRACK, row))
+
+    def mean(self, column: str, t0: float, t1: float) -> float:
+        """Mean of a recorded column over [t0, t1] (``ground_speed``: the horizontal speed)."""
+        with self._lock:
+            rows = [dict(zip(("time",) + TRACK, r)) for r in self.rows if t0 <= r[0] <= t1]
+        if column == "ground_speed":
+            return float(np.mean([math.hypot(r["aircraft.v_north"], r["aircraft.v_east"]) for r in rows]))
+        return float(np.mean([r[column] for r in rows]))
 
     def fmu_message_times(self, pattern: str) -> list[tuple[float, float]]:
         """(time the log line was stamped with, the FMU's own ``t = ...`` in it) for guidance lines matching."""

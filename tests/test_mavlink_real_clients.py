@@ -61,6 +61,21 @@ def wait_mode(tel: Telemetry, mode: FlightMode, timeout: float = 5.0) -> bool:
     return False
 
 
+def assert_flies_the_new_times(flight: RealFlight, rec, speed: str) -> None:
+    """At the new time of the next waypoint the aircraft is there (within one second of flight), and once
+    the speed change is done (at 0.5 m/s^2) the mean ``speed`` is the commanded 230 m/s (was 200;
+    turbulence: +-3 m/s)."""
+    n1, e1, a1, t1 = rec.waypoints[1]
+    flight.wait_until(t1 + 1.0, timeout=90.0)
+    at = flight.recorder.at(t1)
+    assert at["guidance.plan_revision_active"] == rec.revision
+    miss = math.dist((at["aircraft.north"], at["aircraft.east"], at["aircraft.altitude"]), (n1, e1, a1))
+    assert miss < 230.0 * 1.0
+    ramp_end = rec.submitted_at + abs(230.0 - ground_speed(flight.recorder.at(rec.submitted_at))) / 0.5
+    assert ramp_end + 10.0 < t1
+    assert flight.recorder.mean(speed, ramp_end + 5.0, t1) == pytest.approx(230.0, abs=3.0)
+
+
 @pytest.fixture(scope="module")
 def mavsdk_flight():
     flight = RealFlight(realtime=REALTIME, stop_time=900.0)
@@ -84,13 +99,16 @@ def test_mavsdk_set_current_speed_retimes_the_plan_and_the_aircraft_flies_it(mav
     assert rec.source == "mavlink" and rec.revision >= 1
     legs = list(zip(rec.waypoints, rec.waypoints[1:]))
     assert len(legs) == 3                                    # present position + the three waypoints left
-    for (n0, e0, _, t0), (n1, e1, _, t1) in legs:           # every leg re-timed at 230 m/s over the ground
+    # first leg: from the ground speed of the moment to 230 m/s at 0.5 m/s^2 (docs/mavlink.md), then 230 m/s
+    v0 = ground_speed(flight.recorder.at(rec.submitted_at))
+    (n0, e0, _, t0), (n1, e1, _, t1) = legs[0]
+    ramp_time = (230.0 - v0) / 0.5
+    ramp_length = (v0 + 230.0) / 2 * ramp_time
+    assert t1 - t0 == pytest.approx(ramp_time + (math.hypot(n1 - n0, e1 - e0) - ramp_length) / 230.0, rel=1e-9)
+    for (n0, e0, _, t0), (n1, e1, _, t1) in legs[1:]:       # every later leg at 230 m/s over the ground
         assert math.hypot(n1 - n0, e1 - e0) / (t1 - t0) == pytest.approx(230.0, rel=1e-9)
     assert [w[:3] for w in rec.waypoints[1:]] == [(w.north, w.east, w.altitude) for w in flight.sc.waypoints[1:]]
-    flight.wait_until(rec.submitted_at + 45.0)
-    row = flight.recorder.at(rec.submitted_at + 45.0)
-    assert row["guidance.plan_revision_active"] == rec.revision
-    assert ground_speed(row) == pytest.approx(230.0, abs=6.0)     # was 200 m/s
+    assert_flies_the_new_times(flight, rec, "ground_speed")
     # the re-plan is an event at its simulation time, the same the guidance FMU gives in its own message
     events = [(t, m) for t, inst, _, m in flight.recorder.logs if inst == "mavlink" and f"revision {rec.revision} "
               in m and "submitted" in m]
@@ -243,11 +261,7 @@ def test_mavproxy_setspeed_retimes_the_plan_at_that_true_airspeed(mavproxy_fligh
     mp.send("setspeed 230")                                   # DO_CHANGE_SPEED, airspeed (param1 = 0)
     mp.expect("DO_CHANGE_SPEED: ACCEPTED")
     rec = latest(flight)
-    flight.wait_until(rec.submitted_at + 45.0)
-    row = flight.recorder.at(rec.submitted_at + 45.0)
-    assert row["guidance.plan_revision_active"] == rec.revision
-    snap = flight.bridge.snapshot()
-    assert snap["aircraft.airspeed"] == pytest.approx(230.0, abs=6.0)   # true airspeed, wind included
+    assert_flies_the_new_times(flight, rec, "aircraft.airspeed")
 
 
 def test_mavproxy_wp_set_makes_that_item_the_next_waypoint(mavproxy_flight) -> None:
@@ -258,7 +272,8 @@ def test_mavproxy_wp_set_makes_that_item_the_next_waypoint(mavproxy_flight) -> N
         time.sleep(0.05)
     rec = latest(flight)
     last = flight.sc.waypoints[3]
-    assert [w[:3] for w in rec.waypoints[1:]] == [(last.north, last.east, last.altitude)]
+    assert len(rec.waypoints) == 2                            # present position, then item 3 (degE7: 1 cm)
+    assert rec.waypoints[1][:3] == pytest.approx((last.north, last.east, last.altitude), abs=0.02)
     assert flight.bridge.plan[0].seq == 3
 
 
