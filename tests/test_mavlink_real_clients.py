@@ -255,13 +255,15 @@ def mavproxy_flight(tmp_path_factory):
         assert result is not None and result.status == "finished", result
 
 
-def test_mavproxy_setspeed_retimes_the_plan_at_that_true_airspeed(mavproxy_flight) -> None:
+def test_mavproxy_setspeed_retimes_the_plan_at_that_airspeed_and_the_aircraft_flies_it(mavproxy_flight) -> None:
     flight, mp = mavproxy_flight
     flight.wait_until(20.0)
     mp.send("setspeed 230")                                   # DO_CHANGE_SPEED, airspeed (param1 = 0)
     mp.expect("DO_CHANGE_SPEED: ACCEPTED")
     rec = latest(flight)
-    assert_flies_the_new_times(flight, rec, "aircraft.airspeed")
+    # the default scenario has no steady wind: 230 m/s true airspeed is 230 m/s over the ground on every leg
+    # (the wind triangle of a true-airspeed change is tested in test_mavlink_units.py)
+    assert_flies_the_new_times(flight, rec, "ground_speed")
 
 
 def test_mavproxy_wp_set_makes_that_item_the_next_waypoint(mavproxy_flight) -> None:
