@@ -400,7 +400,7 @@ class MavlinkBridge:
         n, e, alt, eta = vals
         miss = math.dist((n, e, alt), (p.north, p.east, p.altitude)) if math.isfinite(n) else math.nan
         self.send(self.link.mav.mission_item_reached_encode(p.seq))
-        eta_txt = f", ETA err {eta:+.1f} s" if math.isfinite(eta) else ""
+        eta_txt = f", ETA err {eta:+.2f} s" if math.isfinite(eta) else ""
         self.statustext(mavlink.MAV_SEVERITY_INFO, f"WP seq {p.seq} at t={t:.1f} s: {miss:.0f} m off{eta_txt}")
         self.stats["arrivals"] += 1
 
