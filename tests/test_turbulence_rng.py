@@ -1,4 +1,4 @@
-"""The turbulence generator (fmu_sources/turbulence/turb_rng.c) against a Python transcription of the
+"""The FMUs' generator (fmu_sources/common/fmu_rng.c, turbulence and sensor noise) against a Python transcription of the
 published xoshiro256** / splitmix64 algorithms (prng.di.unimi.it) and against scipy.stats.norm.
 
 The C file is compiled (-Werror) into a small shared library in a temporary folder and called
@@ -16,11 +16,11 @@ import pytest
 import scipy.stats
 
 ROOT = Path(__file__).resolve().parents[1]
-SRC = ROOT / "fmu_sources" / "turbulence"
+SRC = ROOT / "fmu_sources" / "common"
 MASK = (1 << 64) - 1
 
 
-class TurbRng(ctypes.Structure):
+class FmuRng(ctypes.Structure):
     _fields_ = [("s", ctypes.c_uint64 * 4), ("spare", ctypes.c_double), ("has_spare", ctypes.c_int32),
                 ("reserved", ctypes.c_int32)]
 
@@ -29,16 +29,16 @@ class TurbRng(ctypes.Structure):
 def lib(tmp_path_factory):
     out = tmp_path_factory.mktemp("rng") / "librng.so"
     subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-shared", "-fPIC",
-                    str(SRC / "turb_rng.c"), "-o", str(out), "-lm"], check=True, capture_output=True, text=True)
+                    str(SRC / "fmu_rng.c"), "-o", str(out), "-lm"], check=True, capture_output=True, text=True)
     so = ctypes.CDLL(str(out))
-    p = ctypes.POINTER(TurbRng)
-    so.turb_rng_seed.argtypes = [p, ctypes.c_uint64, ctypes.c_uint]
-    so.turb_rng_next.argtypes = [p]
-    so.turb_rng_next.restype = ctypes.c_uint64
-    so.turb_rng_uniform.argtypes = [p]
-    so.turb_rng_uniform.restype = ctypes.c_double
-    so.turb_rng_normal.argtypes = [p]
-    so.turb_rng_normal.restype = ctypes.c_double
+    p = ctypes.POINTER(FmuRng)
+    so.fmu_rng_seed.argtypes = [p, ctypes.c_uint64, ctypes.c_uint]
+    so.fmu_rng_next.argtypes = [p]
+    so.fmu_rng_next.restype = ctypes.c_uint64
+    so.fmu_rng_uniform.argtypes = [p]
+    so.fmu_rng_uniform.restype = ctypes.c_double
+    so.fmu_rng_normal.argtypes = [p]
+    so.fmu_rng_normal.restype = ctypes.c_double
     return so
 
 
@@ -89,9 +89,9 @@ def py_seeded(seed: int, stream: int) -> list[int]:
     return s
 
 
-def c_seeded(lib, seed: int, stream: int) -> TurbRng:
-    r = TurbRng()
-    lib.turb_rng_seed(ctypes.byref(r), seed, stream)
+def c_seeded(lib, seed: int, stream: int) -> FmuRng:
+    r = FmuRng()
+    lib.fmu_rng_seed(ctypes.byref(r), seed, stream)
     return r
 
 
@@ -104,7 +104,7 @@ def test_integer_sequence_matches_the_reference_algorithm(lib, seed, stream):
     r = c_seeded(lib, seed, stream)
     s = py_seeded(seed, stream)
     assert list(r.s) == s
-    assert [lib.turb_rng_next(ctypes.byref(r)) for _ in range(200)] == [xoshiro_next(s) for _ in range(200)]
+    assert [lib.fmu_rng_next(ctypes.byref(r)) for _ in range(200)] == [xoshiro_next(s) for _ in range(200)]
 
 
 def test_splitmix64_matches_the_published_first_outputs():
@@ -125,14 +125,14 @@ def test_streams_differ_and_seeding_is_deterministic(lib):
 def test_uniforms_lie_in_unit_interval_with_53_bit_resolution(lib):
     r = c_seeded(lib, 99, 0)
     s = py_seeded(99, 0)
-    u = np.array([lib.turb_rng_uniform(ctypes.byref(r)) for _ in range(5000)])
+    u = np.array([lib.fmu_rng_uniform(ctypes.byref(r)) for _ in range(5000)])
     assert np.all((u >= 0) & (u < 1))
     np.testing.assert_array_equal(u, [(xoshiro_next(s) >> 11) * 2.0 ** -53 for _ in range(5000)])
 
 
 def test_normals_are_standard_normal(lib):
     r = c_seeded(lib, 2024, 1)
-    z = np.array([lib.turb_rng_normal(ctypes.byref(r)) for _ in range(200000)])
+    z = np.array([lib.fmu_rng_normal(ctypes.byref(r)) for _ in range(200000)])
     assert abs(z.mean()) < 4 / np.sqrt(len(z))
     assert abs(z.std() - 1) < 4 * np.sqrt(0.5 / len(z))
     assert scipy.stats.kstest(z, "norm").pvalue > 1e-3

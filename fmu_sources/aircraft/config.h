@@ -4,6 +4,7 @@
 
 #include <stdint.h>
 #include "airframe.h"
+#include "fmu_rng.h"
 
 #define AC_NMEAS 21 /* measured channels passing through the sensor model (see model.c) */
 
@@ -12,9 +13,7 @@ struct ModelState {
     double x[AF_NX];          /* the airframe state (airframe.h) */
     AfTrimResult trim;        /* the trim found at initialisation */
     double meas[AC_NMEAS];    /* sensor-lag filter states */
-    uint64_t rng[4];          /* xoshiro256** state of the sensor noise */
-    double gauss_spare;       /* second Box-Muller sample */
-    int32_t has_spare;
+    FmuRng rng;               /* the sensor-noise generator (fmu_rng.h) */
     int32_t trimmed;          /* a trim succeeded for the current parameters */
     int32_t warned_alt;       /* a warning about leaving the modelled atmosphere was logged */
     int32_t warned_cmd;       /* a warning about commands far from trim was logged */

@@ -41,48 +41,8 @@ static void ac_inputs(FmuInstance *c, AfInputs *u) {
     u->wind_down = M(wind_down);
 }
 
-/* ---- sensor noise: xoshiro256** (Blackman & Vigna 2018) seeded by splitmix64, Box-Muller -------- */
-static uint64_t ac_splitmix64(uint64_t *s) {
-    uint64_t z = (*s += 0x9E3779B97F4A7C15ULL);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-    return z ^ (z >> 31);
-}
-
-static uint64_t ac_rotl(uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
-
-static uint64_t ac_next(uint64_t s[4]) {
-    uint64_t result = ac_rotl(s[1] * 5, 7) * 9;
-    uint64_t t = s[1] << 17;
-    s[2] ^= s[0];
-    s[3] ^= s[1];
-    s[1] ^= s[2];
-    s[0] ^= s[3];
-    s[2] ^= t;
-    s[3] = ac_rotl(s[3], 45);
-    return result;
-}
-
-static double ac_uniform(uint64_t s[4]) { return ((double)(ac_next(s) >> 11) + 0.5) * (1.0 / 9007199254740992.0); }
-
-static double ac_gauss(FmuInstance *c) {
-    if (S(has_spare)) {
-        S(has_spare) = 0;
-        return S(gauss_spare);
-    }
-    double u1 = ac_uniform(S(rng)), u2 = ac_uniform(S(rng));
-    double rad = sqrt(-2.0 * log(u1));
-    S(gauss_spare) = rad * sin(2.0 * M_PI * u2);
-    S(has_spare) = 1;
-    return rad * cos(2.0 * M_PI * u2);
-}
-
-static void ac_seed(FmuInstance *c) {
-    uint64_t sm = (uint64_t)(int64_t)M(noise_seed);
-    for (int i = 0; i < 4; i++) S(rng[i]) = ac_splitmix64(&sm);
-    S(has_spare) = 0;
-    S(gauss_spare) = 0.0;
-}
+/* ---- sensor noise: one fmu_rng stream (xoshiro256** seeded by splitmix64, polar normals) -------- */
+static void ac_seed(FmuInstance *c) { fmu_rng_seed(&S(rng), (uint64_t)(int64_t)M(noise_seed), 0); }
 
 /* ---- outputs ------------------------------------------------------------------------------------- */
 /* True values of the measured channels; returns 0 when the state is unusable. */
@@ -186,7 +146,7 @@ static fmi2Status ac_outputs(FmuInstance *c, double h) {
     double out[AC_NMEAS];
     memcpy(out, S(meas), sizeof(out));
     if (h > 0.0 && M(sensor_noise)) {
-        for (int i = 0; i < AC_NMEAS; i++) out[i] += ac_noise_std(c, i) * ac_gauss(c);
+        for (int i = 0; i < AC_NMEAS; i++) out[i] += ac_noise_std(c, i) * fmu_rng_normal(&S(rng));
     }
     ac_write_outputs(c, out, sound_ratio);
     return fmi2OK;
@@ -247,15 +207,16 @@ fmi2Status model_initialize(FmuInstance *c) {
     return fmi2OK;
 }
 
+double model_internal_step(const FmuInstance *c, const char **name) {
+    *name = "dt_internal";
+    return M(dt_internal);
+}
+
 fmi2Status model_do_step(FmuInstance *c, double t, double h) {
     AfInputs u;
+    /* at most FMU_MAX_STEPS_PER_CALL + 1 sub-steps: the layer refused longer steps */
     double nd = ceil(h / M(dt_internal) - 1e-9);
     if (nd < 1.0) nd = 1.0;
-    if (nd > 1e7) {
-        fmu_log_error(c, "communication step %g s needs %g sub-steps of dt_internal = %g s: expected at most 1e7.",
-                      h, nd, M(dt_internal));
-        return fmi2Error;
-    }
     int n = (int)nd;
     double hs = h / n;
     ac_inputs(c, &u);

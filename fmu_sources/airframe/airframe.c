@@ -9,6 +9,7 @@
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
+#include "fmu_linalg.h"
 #include "fmu_vec.h"
 #include "airframe.h"
 
@@ -333,37 +334,6 @@ static int af_trim_residual(const AfParams *p, const AfTrimSpec *s, const double
     return rc;
 }
 
-/* Solve A x = b (n x n, row-major, destroyed) by Gaussian elimination with partial pivoting. */
-static int af_solve(int n, double *A, double *b) {
-    for (int k = 0; k < n; k++) {
-        int piv = k;
-        for (int i = k + 1; i < n; i++)
-            if (fabs(A[i * n + k]) > fabs(A[piv * n + k])) piv = i;
-        if (!(fabs(A[piv * n + k]) > 1e-300)) return 1;
-        if (piv != k) {
-            for (int j = 0; j < n; j++) {
-                double t = A[k * n + j];
-                A[k * n + j] = A[piv * n + j];
-                A[piv * n + j] = t;
-            }
-            double t = b[k];
-            b[k] = b[piv];
-            b[piv] = t;
-        }
-        for (int i = k + 1; i < n; i++) {
-            double f = A[i * n + k] / A[k * n + k];
-            for (int j = k; j < n; j++) A[i * n + j] -= f * A[k * n + j];
-            b[i] -= f * b[k];
-        }
-    }
-    for (int k = n - 1; k >= 0; k--) {
-        double s = b[k];
-        for (int j = k + 1; j < n; j++) s -= A[k * n + j] * b[j];
-        b[k] = s / A[k * n + k];
-    }
-    return 0;
-}
-
 static double af_max_abs(const double *v, int n) {
     double m = 0.0;
     for (int i = 0; i < n; i++)
@@ -439,7 +409,7 @@ AfTrimStatus af_trim(const AfParams *p, const AfTrimSpec *s, AfTrimResult *res, 
             for (int i = 0; i < AF_TRIM_NZ; i++) J[i * AF_TRIM_NZ + j] = (rp[i] - rm[i]) / (2.0 * hstep);
         }
         for (int i = 0; i < AF_TRIM_NZ; i++) dz[i] = -r[i];
-        if (af_solve(AF_TRIM_NZ, J, dz)) break;
+        if (fla_solve(AF_TRIM_NZ, J, 1, dz) != FLA_OK) break;
         /* keep angle updates modest so a poor start cannot throw alpha across the polar */
         double smax = 0.0;
         for (int i = 0; i < AF_TRIM_NZ; i++)

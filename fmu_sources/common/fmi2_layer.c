@@ -780,6 +780,14 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
                       c->d.time, t);
         return fmi2Error;
     }
+    const char *step_name = "";
+    const double dt = model_internal_step(c, &step_name);
+    if (!(h <= (double)FMU_MAX_STEPS_PER_CALL * dt * (1.0 + 1e-9))) {
+        fmu_log_error(c, "fmi2DoStep: communicationStepSize h = %g s is %.3g internal steps of %s = %g s: "
+                         "expected at most %d internal steps per call (h <= %g s); split the step.",
+                      h, h / dt, step_name, dt, FMU_MAX_STEPS_PER_CALL, (double)FMU_MAX_STEPS_PER_CALL * dt);
+        return fmi2Error;
+    }
     if (c->d.stop_time_defined && c->d.time + h > c->d.stop_time + 1e-9 * fmax(1.0, fabs(c->d.stop_time))) {
         fmu_log_error(c, "fmi2DoStep: step to %.17g goes past stopTime = %.17g.", c->d.time + h, c->d.stop_time);
         return fmi2Error;

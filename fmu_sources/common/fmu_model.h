@@ -148,6 +148,19 @@ fmi2Status model_initialize(FmuInstance *c);
  * Returning fmi2Error (with a logged reason) puts the instance in the Error state. */
 fmi2Status model_do_step(FmuInstance *c, double t, double h);
 
+/* The bound on the work of one call (issue 18), the same rule for every model: one fmi2DoStep covers
+ * at most FMU_MAX_STEPS_PER_CALL of the model's internal steps. The layer refuses a longer
+ * communication step with fmi2Error and a message naming the limit, before the model does anything;
+ * the host splits it into several calls. The count is one figure for every model so that the time
+ * of the longest call is known in advance (docs/reliability.md measures it). */
+#define FMU_MAX_STEPS_PER_CALL 100000
+
+/* The model's internal step (s, > 0) under the current parameters: the shortest period on which it
+ * computes (the aircraft's RK4 step, the turbulence's sample time, the guidance's fastest loop).
+ * Stores the name of the parameter that sets it in *name (for the refusal message). Called only in
+ * StepComplete, after model_initialize accepted the parameters. */
+double model_internal_step(const FmuInstance *c, const char **name);
+
 /* A tunable parameter was set in StepComplete (called at the start of the next doStep, once).
  * fmi2Error means the model cannot go on (the instance enters the Error state). A model that
  * declines a new value set (e.g. an unflyable flight plan) logs why, keeps its previous behaviour,

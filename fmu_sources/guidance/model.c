@@ -422,6 +422,12 @@ fmi2Status model_initialize(FmuInstance *c) {
     return s;
 }
 
+/* The fastest loop bounds the work of one doStep (fmu_model.h); the MPC period is a multiple of it. */
+double model_internal_step(const FmuInstance *c, const char **name) {
+    *name = M(fast_period) <= M(slow_period) ? "fast_period" : "slow_period";
+    return fmin(M(fast_period), M(slow_period));
+}
+
 /* Index of the first sample instant t0 + k T at or after time t (with a tolerance for rounding). */
 static int64_t guidance_next_sample(double t0, double T, double t) {
     double k = ceil((t - t0) / T - 1e-9);

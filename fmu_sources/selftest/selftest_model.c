@@ -39,6 +39,11 @@ fmi2Status model_initialize(FmuInstance *c) {
 
 static double selftest_f(const FmuInstance *c, double x) { return (c->d.v.k * c->d.v.u - x) / c->d.v.tau; }
 
+double model_internal_step(const FmuInstance *c, const char **name) {
+    *name = "dt_internal";
+    return M(dt_internal);
+}
+
 fmi2Status model_do_step(FmuInstance *c, double t, double h) {
     int n = (int)ceil(h / M(dt_internal) - 1e-9);
     double dt = h / (n < 1 ? 1 : n);

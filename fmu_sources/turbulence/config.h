@@ -4,10 +4,10 @@
 
 #include <stdint.h>
 #include "dryden.h"
-#include "turb_rng.h"
+#include "fmu_rng.h"
 
 struct ModelState {
-    TurbRng rng[4];        /* one stream per noise channel: u, v, w, p */
+    FmuRng rng[4];        /* one stream per noise channel: u, v, w, p */
     DrydenStates x;        /* filter states */
     DrydenCoeffs k;        /* discrete filters for the last (intensity, V, b, Ts) */
     int64_t n_samples;     /* internal samples taken since the start time */

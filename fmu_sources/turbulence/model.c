@@ -1,6 +1,6 @@
 /*
  * model.c -- Turbulence FMU: Dryden gusts in body axes (dryden.c) driven by the FMU's own generator
- * (turb_rng.c) or by external noise inputs, plus the steady wind with an optional MIL-F-8785C
+ * (fmu_rng.c) or by external noise inputs, plus the steady wind with an optional MIL-F-8785C
  * logarithmic shear. Method, frames and sources: docs/turbulence.md.
  *
  * Time grid: the noise is drawn and the filters advance on the fixed internal grid
@@ -157,7 +157,7 @@ fmi2Status model_initialize(FmuInstance *c) {
                          "frozen-field model needs forward speed).", M(airspeed));
         return fmi2Error;
     }
-    for (unsigned i = 0; i < 4; i++) turb_rng_seed(&S(rng[i]), (uint64_t)(uint32_t)M(seed), i);
+    for (unsigned i = 0; i < 4; i++) fmu_rng_seed(&S(rng[i]), (uint64_t)(uint32_t)M(seed), i);
     memset(&S(x), 0, sizeof S(x));
     S(n_samples) = 0;
     S(warned_slow) = 0;
@@ -167,16 +167,22 @@ fmi2Status model_initialize(FmuInstance *c) {
     return fmi2OK;
 }
 
+double model_internal_step(const FmuInstance *c, const char **name) {
+    *name = "sample_time";
+    return M(sample_time);
+}
+
 fmi2Status model_do_step(FmuInstance *c, double t, double h) {
     const double Ts = M(sample_time);
-    /* last grid index at or before t + h (tolerant to rounding of t + h) */
+    /* last grid index at or before t + h (tolerant to rounding of t + h); the layer bounds h to
+     * FMU_MAX_STEPS_PER_CALL samples, so at most that many + 1 are drawn here */
     const int64_t target = (int64_t)floor((t + h - c->d.start_time) / Ts + 1e-6);
     if (target > S(n_samples)) {
         if (turb_update_filters(c, turb_airspeed(c)) != fmi2OK) return fmi2Error;
         const double ext[4] = {M(noise_u), M(noise_v), M(noise_w), M(noise_p)};
         while (S(n_samples) < target) {
             double eta[4];
-            for (int i = 0; i < 4; i++) eta[i] = M(noise_input) ? ext[i] : turb_rng_normal(&S(rng[i]));
+            for (int i = 0; i < 4; i++) eta[i] = M(noise_input) ? ext[i] : fmu_rng_normal(&S(rng[i]));
             dryden_step(&S(k), &S(x), eta);
             S(n_samples)++;
         }
