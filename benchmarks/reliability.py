@@ -56,6 +56,8 @@ def fmi_section(sequences: int, seed: int) -> dict[str, Any]:
         out[fmu.stem] = {"sequences": r.sequences, "calls": r.calls, "rejected": r.rejected,
                          "rejected_without_reason": r.rejected_without_reason, "host_crashes": r.crashes,
                          "reference_mismatches": r.reference_mismatches, "ok": r.ok(),
+                         "long_steps": r.long_steps, "max_call_s": round(r.max_call_s, 4), "max_call": r.max_call,
+                         "slow_calls": r.slow_calls,
                          "seconds": round(time.perf_counter() - t0, 1), "failures": r.failures[:5]}
         print(f"fmi {fmu.stem}: {out[fmu.stem]}", flush=True)
     return out

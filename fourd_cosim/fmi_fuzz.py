@@ -5,7 +5,9 @@ sequence is random calls of the API in random order with random value references
 (NaN, Inf, huge numbers, bad step sizes and times, reset and FMU-state calls in odd places). Batches run
 in child processes so that a crash of the host is observed, not suffered. For every sequence we check:
 the host survived, every call that returned fmi2Error logged a reason, and a legal run after the
-sequence (reset, initialise, step) reproduces the reference result bit for bit.
+sequence (reset, initialise, step) reproduces the reference result bit for bit. Communication steps are
+drawn log-uniformly from 1e-300 to 1e300 s, at the FMU's own time or far from it, and every call is
+timed: the longest call is reported (issue 18: every call answers in bounded time).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import time
 from ctypes import byref, c_char_p, c_double, c_int, c_uint
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,6 +31,7 @@ OPS = ["setupExperiment", "enterInit", "exitInit", "doStep", "getReal", "getInte
        "deserializeGarbage", "reset", "terminate", "setDebugLogging", "getStatus", "nullComponent"]
 REFERENCE_STEPS = 25
 H = 0.02
+CALL_LIMIT_S = 1.0  # a call longer than this is counted in `slow_calls` (the target of issue 18)
 
 
 @dataclass
@@ -41,14 +45,22 @@ class FuzzReport:
     rejected_without_reason: int = 0
     crashes: int = 0
     reference_mismatches: int = 0
+    long_steps: int = 0             # doStep calls accepted with h >= 100 s (the fuzzer reaches long steps)
+    max_call_s: float = 0.0         # the longest single call (wall clock, host included)
+    max_call: str = ""              # which call that was
+    slow_calls: int = 0             # calls longer than CALL_LIMIT_S
     failures: list[str] = field(default_factory=list)
 
     def ok(self) -> bool:
+        """Correctness only; call durations are measured (max_call_s, slow_calls), not judged here."""
         return not (self.crashes or self.rejected_without_reason or self.reference_mismatches)
 
     def merge(self, other: dict) -> None:
-        for k in ("sequences", "calls", "rejected", "rejected_without_reason", "crashes", "reference_mismatches"):
+        for k in ("sequences", "calls", "rejected", "rejected_without_reason", "crashes", "reference_mismatches",
+                  "long_steps", "slow_calls"):
             setattr(self, k, getattr(self, k) + other[k])
+        if other["max_call_s"] > self.max_call_s:
+            self.max_call_s, self.max_call = other["max_call_s"], other["max_call"]
         self.failures.extend(other["failures"][: max(0, 20 - len(self.failures))])
 
 
@@ -67,6 +79,7 @@ class _Target:
         self.md = read_model_description(fmu)
         self.dir = extract(fmu)
         self.logs: list[tuple[int, str]] = []
+        self.last_h = 0.0  # communicationStepSize of the last fuzzed doStep
 
         def logger(env, instance, status, category, message):
             self.logs.append((status, message.decode(errors="replace")))
@@ -124,6 +137,33 @@ def _real_value(rng: random.Random, v=None) -> float:
     return rng.choice(HOSTILE_REALS) if rng.random() < 0.6 else rng.uniform(-1e4, 1e4)
 
 
+def _log_uniform(rng: random.Random) -> float:
+    """A positive number between 1e-300 and 1e300, uniform in its exponent."""
+    return 10.0 ** rng.uniform(-300.0, 300.0)
+
+
+def _fmu_time(t: _Target) -> float:
+    """The FMU's current time (fmi2LastSuccessfulTime), 0 when it cannot say (e.g. before initialisation)."""
+    v = c_double()
+    return v.value if t.raw("fmi2GetRealStatus", t.slave.component, 2, byref(v)) == 0 else 0.0
+
+
+def _step_arguments(rng: random.Random, t: _Target) -> tuple[float, float]:
+    """(currentCommunicationPoint, communicationStepSize): often legal, often huge or tiny, or far off."""
+    now = _fmu_time(t)
+    r = rng.random()
+    if r < 0.5:
+        tc = now
+    elif r < 0.75:
+        tc = now + rng.choice([-1.0, 1.0]) * _log_uniform(rng)
+    else:
+        tc = rng.choice([0.0, H, -H, math.nan, 1e9, rng.uniform(0, 1)])
+    near_bound = [999.0, 1000.0, 1000.001, 2000.0, 1e4]  # around 1e5 internal steps at the default steps
+    h = _log_uniform(rng) if rng.random() < 0.5 else rng.choice([H, 0.0, -H, math.nan, math.inf, 1e-12, 100.0,
+                                                                  *near_bound])
+    return tc, h
+
+
 def _one_call(rng: random.Random, t: _Target, states: list) -> tuple[str, int, bool]:
     """Make one random call; return (op, status, reason_required)."""
     import ctypes
@@ -137,7 +177,7 @@ def _one_call(rng: random.Random, t: _Target, states: list) -> tuple[str, int, b
         "Boolean": (c_int, lambda r, v=None: r.choice([0, 1, 2, -5])),
         "String": (c_char_p, lambda r, v=None: r.choice([b"", b"NID", b"MPC", b"moderate", b"x" * 200, b"%s%n"]))}
     if op == "setupExperiment":
-        st = rng.choice([0.0, 0.0, -1.0, math.nan, 5.0])
+        st = rng.choice([0.0, 0.0, -1.0, math.nan, 5.0, 1e300, -1e300, _log_uniform(rng)])
         return op, t.raw("fmi2SetupExperiment", c, rng.randint(0, 1), c_double(1e-6), c_double(st),
                          rng.randint(0, 1), c_double(rng.choice([10.0, -1.0, math.nan, 1e9, st]))), True
     if op == "enterInit":
@@ -145,9 +185,9 @@ def _one_call(rng: random.Random, t: _Target, states: list) -> tuple[str, int, b
     if op == "exitInit":
         return op, t.raw("fmi2ExitInitializationMode", c), True
     if op == "doStep":
-        tc = rng.choice([0.0, H, -H, math.nan, 1e9, rng.uniform(0, 1)])
-        h = rng.choice([H, 0.0, -H, math.nan, math.inf, 1e-12, 100.0])
-        return op, t.raw("fmi2DoStep", c, c_double(tc), c_double(h), 1), True
+        tc, h = _step_arguments(rng, t)
+        t.last_h = h
+        return f"doStep(t={tc:.3g}, h={h:.3g})", t.raw("fmi2DoStep", c, c_double(tc), c_double(h), 1), True
     if op.startswith("get") and op[3:] in vtypes:
         kind = op[3:]
         vrs = _random_vrs(rng, t, kind)
@@ -230,7 +270,8 @@ def run_batch(fmu: str, seed: int, count: int, progress=None) -> dict:
     t = _Target(fmu)
     ref = t.reference()
     out = {"sequences": 0, "calls": 0, "rejected": 0, "rejected_without_reason": 0, "crashes": 0,
-           "reference_mismatches": 0, "failures": []}
+           "reference_mismatches": 0, "long_steps": 0, "max_call_s": 0.0, "max_call": "", "slow_calls": 0,
+           "failures": []}
     for i in range(count):
         rng = random.Random(seed * 1_000_003 + i)
         if progress:
@@ -239,8 +280,15 @@ def run_batch(fmu: str, seed: int, count: int, progress=None) -> dict:
         states: list = []
         for _ in range(rng.randint(5, 60)):
             before = len(t.logs)
+            t0 = time.perf_counter()
             op, status, need_reason = _one_call(rng, t, states)
+            took = time.perf_counter() - t0
             out["calls"] += 1
+            if took > out["max_call_s"]:
+                out["max_call_s"], out["max_call"] = took, f"{op} -> status {status}"
+            out["slow_calls"] += took > CALL_LIMIT_S
+            if op.startswith("doStep") and status == 0 and t.last_h >= 100.0:
+                out["long_steps"] += 1
             if status >= 2:  # discard, error, fatal
                 out["rejected"] += 1
                 if need_reason and not any(s >= 2 for s, _ in t.logs[before:]):

@@ -20,6 +20,7 @@ def test_seeded_fuzz_subset_never_crashes_and_every_rejection_has_a_reason(model
     assert report.crashes == 0, report.failures
     assert report.rejected_without_reason == 0, report.failures
     assert report.reference_mismatches == 0, report.failures
+    assert report.long_steps > 0, "the fuzzer must reach accepted steps of 100 s or more"
 
 
 def _mutant(tmp_path, monkeypatch, old: str, new: str):
@@ -43,6 +44,6 @@ def test_fuzzer_detects_a_rejection_without_a_logged_reason(tmp_path, monkeypatc
 
 def test_fuzzer_detects_a_crash_of_the_host(tmp_path, monkeypatch):
     fmu = _mutant(tmp_path, monkeypatch, "if (!isfinite(t) || !isfinite(h) || h <= 0.0) {",
-                  "if (isnan(h)) { volatile int *p = 0; *p = 1; }\n    if (!isfinite(t) || !isfinite(h) || h <= 0.0) {")
+                  "if (!(h < 1e100)) { volatile int *p = 0; *p = 1; }\n    if (!isfinite(t) || !isfinite(h) || h <= 0.0) {")
     report = fuzz_fmu(fmu, sequences=200, seed=5, batch=100)
     assert report.crashes > 0
