@@ -1,12 +1,14 @@
 """Turbulence.fmu in noise-input mode against two external engines fed the same white noise:
 
 - MATLAB's Aerospace Blockset "Dryden Wind Turbulence Model (Continuous (-q +r))", whose recorded
-  noise and outputs sit in ../shared/reference/data/matlab-dryden/ (AtmosphereTools.jl, MIT);
+  noise and outputs are in tests/data/matlab-dryden/ (AtmosphereTools.jl f62ea47, MIT; README there);
 - scipy: the MIL-F-8785C transfer functions written out as polynomials, scipy.signal.tf2ss and
   cont2discrete(method="zoh"), for settings MATLAB did not record (high altitude, MIL-HDBK-1797).
 """
 
 from __future__ import annotations
+
+import hashlib
 
 import numpy as np
 import pytest
@@ -15,7 +17,10 @@ import scipy.signal
 from conftest import REPO, cleanup
 from test_turbulence_helpers import FT, GUSTS, NOISES, open_turbulence, reference_intensity
 
-MATLAB = REPO.parent / "shared" / "reference" / "data" / "matlab-dryden"
+MATLAB = REPO / "tests" / "data" / "matlab-dryden"
+# the f62ea47 recording (h = 5 m); the 2030588 versions of V.csv and omega.csv are all zero (h = 20000 m)
+MATLAB_MD5 = {"noise.csv": "763452e0e7e433faffeca1937311e991", "V.csv": "1e5a4d67a9dba0191a31c072e8bd11ec",
+              "omega.csv": "c519d0ac3701aae898673fe32f7d099f"}
 # The block's settings (validation/test_dryden.m at AtmosphereTools.jl f62ea47): MIL-F-8785C, light,
 # W20 = 15 m/s, wingspan 1 m, ts = 1 ms, h = 5 m, V = 10 m/s, DCM = identity.
 M_TS, M_H, M_V, M_B, M_W20 = 1e-3, 5.0, 10.0, 1.0, 15.0
@@ -78,33 +83,37 @@ def scipy_reference(eta: np.ndarray, ts: float, V: float, b: float, s: dict[str,
 
 
 def load_matlab():
-    if not MATLAB.is_dir():
-        pytest.skip(f"MATLAB reference data not found at {MATLAB} (CI keeps shared/ beside the clone)")
+    """The recorded noise (n, 5: t and four channels) and the block's six outputs (n, 6)."""
     noise = np.loadtxt(MATLAB / "noise.csv", delimiter=",", skiprows=1)
     vel = np.loadtxt(MATLAB / "V.csv", delimiter=",", skiprows=1)
     omega = np.loadtxt(MATLAB / "omega.csv", delimiter=",", skiprows=1)
-    assert np.array_equal(noise[:, 0], vel[:, 0]) and np.array_equal(noise[:, 0], omega[:, 0])
+    return noise, np.hstack([vel[:, 1:], omega[:, 1:]]), vel[:, 0], omega[:, 0]
+
+
+def test_reference_data_is_the_f62ea47_recording_on_a_1_ms_grid():
+    """A check of the reference data, not of the FMU: the files the golden test needs, unchanged."""
+    got = {name: hashlib.md5((MATLAB / name).read_bytes()).hexdigest() for name in MATLAB_MD5}
+    assert got == MATLAB_MD5, "tests/data/matlab-dryden differs from the f62ea47 recording (README there)"
+    noise, ref, t_vel, t_omega = load_matlab()
+    assert np.array_equal(noise[:, 0], t_vel) and np.array_equal(noise[:, 0], t_omega)
     np.testing.assert_allclose(np.diff(noise[:, 0]), M_TS, atol=1e-9)
-    return noise, np.hstack([vel[:, 1:], omega[:, 1:]])
+    assert np.all(ref.std(axis=0) > 0), "every output channel of the recording must be non-zero"
+
+
+def test_reference_data_noise_has_the_std_sqrt_pi_over_ts_the_replay_divides_by():
+    """A check of the reference data: the block's noise is N(0, pi/ts), so eta = noise / sqrt(pi/ts)."""
+    noise = load_matlab()[0]
+    np.testing.assert_allclose(noise[:, 1:].std(axis=0), np.sqrt(np.pi / M_TS), rtol=0.02)
 
 
 def test_matlab_dryden_block_reproduced_within_1e_6_of_each_channel_std(fmu_of):
-    noise, ref = load_matlab()
-    if not np.any(ref):
-        pytest.skip("shared/reference/data/matlab-dryden: V.csv and omega.csv are all zero. They are the "
-                    "AtmosphereTools.jl 2030588 versions (h = 20000 m, where light turbulence is 0), not the "
-                    "f62ea47 versions recorded with this noise.csv (h = 5 m); the shared copy needs "
-                    "V.csv md5 1e5a4d67... and omega.csv md5 c519d0ac... from f62ea47.")
+    noise, ref, _, _ = load_matlab()
+    assert np.all(ref.std(axis=0) > 0), "the recorded outputs are zero: not the f62ea47 files"
     eta = noise[:-1, 1:] / np.sqrt(np.pi / M_TS)  # the block's noise has std sqrt(pi/ts); inputs are N(0,1)
     got = replay(fmu_of("turbulence"), eta, M_TS, explicit_intensity=True, airspeed=M_V, altitude=M_H,
                  wingspan=M_B, **matlab_low_altitude_intensity(M_W20, M_H))
     err = np.max(np.abs(got - ref), axis=0) / ref.std(axis=0)
     assert np.all(err < 1e-6), dict(zip(GUSTS, err))
-
-
-def test_matlab_noise_has_the_documented_sqrt_pi_over_ts_scaling():
-    noise, _ = load_matlab()
-    np.testing.assert_allclose(noise[:, 1:].std(axis=0), np.sqrt(np.pi / M_TS), rtol=0.02)
 
 
 @pytest.mark.parametrize("case", ["matlab-low-altitude", "mission-table", "hdbk-1797-explicit", "severe-1500m"])
