@@ -10,7 +10,6 @@ import argparse
 import json
 import math
 import sys
-import time
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -86,10 +85,6 @@ def _system(scenario):
     from .system import system_from_scenario
 
     return system_from_scenario(scenario, _fmus())
-
-
-def _default_out(kind: str) -> Path:
-    return Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{kind}"
 
 
 def _exit_for(result) -> int:
@@ -196,17 +191,37 @@ def _print_run(result, out_dir: Path) -> None:
         print(f"  {k:<{width}}  {v}")
 
 
-def _out_dir(path: Path) -> Path:
-    """``path`` as an output directory (UserError naming it if it is a file)."""
-    if path.exists() and not path.is_dir():
-        raise UserError(f"--out {path}: exists and is not a directory")
-    return path
+def _out_dir(args, kind: str) -> tuple[Path, bool]:
+    """The run's output directory, created and probed for writing (fourd_cosim/rundir.py: never
+    overwritten or merged); True when this process created it (removed again if left empty)."""
+    from . import rundir
+
+    if args.out:
+        path = Path(args.out)
+        created = not path.exists()
+        rundir.prepare_out(path, overwrite=args.overwrite)
+    else:
+        path, created = rundir.claim_default(kind), True
+    try:
+        rundir.check_writable(path)
+    except rundir.RunDirError:
+        if created:
+            rundir.release_if_empty(path)
+        raise
+    return path, created
 
 
 def cmd_fly(args) -> int:
+    from .rundir import release_if_empty
+
     scn = _load_scenario(args.scenario, args.controller, args.turbulence, args.seed, args.stop_time)
-    out_dir = _out_dir(Path(args.out) if args.out else _default_out(scn.controller.lower()))
-    result = fly_once(scn, out_dir, args)
+    out_dir, created = _out_dir(args, scn.controller.lower())
+    try:
+        result = fly_once(scn, out_dir, args)
+    except BaseException:
+        if created:
+            release_if_empty(out_dir)  # nothing of this run was written: leave no empty run directory
+        raise
     _print_run(result, out_dir)
     if result.status == "error":
         _err(f"run failed: {result.error}")
@@ -220,7 +235,7 @@ def cmd_compare(args) -> int:
     """NID then MPC on one scenario; the table and Fig. 5a-f plots of the runs that finished."""
     from .report import write_comparison
 
-    base = _out_dir(Path(args.out) if args.out else _default_out("compare"))
+    base, _ = _out_dir(args, "compare")
     finished: dict[str, Path] = {}
     failures: list[str] = []
     for controller in ("NID", "MPC"):
@@ -342,7 +357,9 @@ def _run_options(p: argparse.ArgumentParser, fly: bool = True) -> None:
     p.add_argument("--turbulence", help="turbulence intensity: none, light, moderate or severe")
     p.add_argument("--seed", type=_seed, help="turbulence random seed (0..2147483647)")
     p.add_argument("--stop-time", type=_positive_float, metavar="S", help="stop time in seconds")
-    p.add_argument("--out", metavar="DIR", help="output directory (default: runs/<timestamp>-<what>)")
+    p.add_argument("--out", metavar="DIR", help="output directory (default: a new runs/<timestamp>-<what>[-N])")
+    p.add_argument("--overwrite", action="store_true",
+                   help="let --out replace an earlier run in DIR (its files are removed first)")
     p.add_argument("--realtime", type=_positive_float, metavar="X",
                    help="pace the run at X times real time (1 = real time)")
     p.add_argument("--coupling", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",

@@ -690,6 +690,9 @@ def run(system, observers: Iterable[Observer] = (), *, coupling: str = "gauss-se
         sink("master", "error", error)
     except KeyboardInterrupt:
         status = "interrupted"
+    except OSError as exc:  # an output could not be written (disk full ...): a clean stop, said in one line
+        status, error = "error", f"{type(exc).__name__}: {exc}"
+        sink("master", "error", error)
     except Exception as exc:
         status, error = "error", f"{type(exc).__name__}: {exc}"
         log.exception("run failed")

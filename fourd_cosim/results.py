@@ -54,6 +54,10 @@ def _formatter():
         return _format_python
 
 
+class ResultsWriteError(OSError):
+    """results.csv could not be written (disk full, file too large): the run stops, the rows before stay."""
+
+
 class ResultsWriter:
     """Observer writing ``results.csv`` (``time`` then ``<instance>.<variable>``, full float precision)
     and ``summary.json`` into ``out_dir`` (default: the run's ``RunInfo.out_dir``).
@@ -94,8 +98,10 @@ class ResultsWriter:
         self._messages = []
         self._error: BaseException | None = None
         self._file = open(out / RESULTS_CSV, "wb")
-        self._file.write((",".join(self.columns) + "\n").encode())
+        header = (",".join(self.columns) + "\n").encode()
+        self._file.write(header)
         self._file.flush()
+        self._good_bytes, self._good_rows = len(header), 0  # what is on disk in complete lines
         self._events = open(out / EVENTS_LOG, "w", encoding="utf-8")
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._thread = threading.Thread(target=self._writer, name="results-writer", daemon=True)
@@ -123,11 +129,18 @@ class ResultsWriter:
         """Write the last rows, close the CSV and write the final summary with the metrics."""
         if self._file is None:
             return
-        self._hand_over()
+        self._hand_over(check=False)
         self._queue.put(None)
         self._thread.join()
-        self._file.close()
+        try:
+            self._file.close()
+        except OSError:  # the buffer of a failed write: dropped, the file is cut back below
+            pass
         self._file = None
+        if self._error is not None:  # keep, and summarise, only the rows on disk
+            os.truncate(self.out_dir / RESULTS_CSV, self._good_bytes)
+            self._rows = self._good_rows
+            self._blocks = [np.concatenate(self._blocks)[: self._good_rows]] if self._blocks else []
         if self._events is not None:
             self._events.close()
             self._events = None
@@ -143,7 +156,10 @@ class ResultsWriter:
                             metrics=metrics, metrics_error=error)
 
     # -- internals --
-    def _hand_over(self) -> None:
+    def _hand_over(self, check: bool = True) -> None:
+        if check and self._error is not None:  # stop the run cleanly: the master ends it with status "error"
+            raise ResultsWriteError(f"writing {self.out_dir / RESULTS_CSV} failed ({self._error}); "
+                                    f"the first {self._good_rows} rows are kept")
         if self._n == 0:
             return
         block = self._block[: self._n]
@@ -161,10 +177,17 @@ class ResultsWriter:
             if self._error is not None:
                 continue
             try:
-                self._file.write(self._format(block))
+                data = self._format(block)
+                self._file.write(data)
                 self._file.flush()
-            except BaseException as exc:      # keep the run going; stop() reports it
+                self._good_bytes += len(data)
+                self._good_rows += len(block)
+            except BaseException as exc:      # the next hand-over stops the run; stop() cuts the file back
                 self._error = exc
+                try:
+                    os.ftruncate(self._file.fileno(), self._good_bytes)  # no partial line, even if killed now
+                except OSError:
+                    pass
 
     def _write_summary(self, completed: bool, reason: str, metrics: Any, metrics_error: str | None) -> None:
         s = self.scenario
