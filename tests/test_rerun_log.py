@@ -35,6 +35,56 @@ TURB = "gust_u gust_v gust_w gust_p gust_q gust_r wind_north wind_east wind_down
 COLUMNS = [f"aircraft.{c}" for c in AIRCRAFT] + [f"guidance.{c}" for c in GUIDANCE] + [f"turbulence.{c}" for c in TURB]
 
 
+def vulkan_driver_missing() -> str | None:
+    """Why no Vulkan driver is usable here (the headless viewer renders through wgpu on Vulkan), or None.
+
+    Detected from the system, independently of the code under test: the Vulkan loader must load and an
+    installable-client-driver manifest must exist where the loader looks (VK_ICD_FILENAMES /
+    VK_DRIVER_FILES, else the icd.d folders of the Vulkan loader's search path)."""
+    import ctypes
+
+    if os.environ.get("WGPU_BACKEND", "vulkan").lower() != "vulkan":
+        return None  # another backend was chosen on purpose: let the viewer try it
+    try:
+        ctypes.CDLL("libvulkan.so.1")
+    except OSError:
+        return "no Vulkan loader (libvulkan.so.1; Debian: libvulkan1 mesa-vulkan-drivers)"
+    listed = os.environ.get("VK_DRIVER_FILES") or os.environ.get("VK_ICD_FILENAMES")
+    if listed:
+        manifests = [Path(f) for f in listed.split(os.pathsep) if Path(f).is_file()]
+    else:
+        data = os.environ.get("XDG_DATA_DIRS", "/usr/local/share:/usr/share").split(os.pathsep)
+        dirs = [Path(d) / "vulkan" / "icd.d" for d in [*data, "/etc", str(Path.home() / ".local/share")]]
+        manifests = [f for d in dirs if d.is_dir() for f in d.glob("*.json")]
+    return None if manifests else "no Vulkan driver (ICD manifest; Debian: mesa-vulkan-drivers)"
+
+
+def listening_tcp(port: int) -> set[str]:
+    """Local addresses listening on TCP ``port``, read from /proc/net/tcp{,6} (no `ss` needed)."""
+    import ipaddress
+
+    found = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for line in Path(table).read_text().splitlines()[1:]:
+            local, state = line.split()[1], line.split()[3]
+            addr, p = local.split(":")
+            if state != "0A" or int(p, 16) != port:  # 0A = LISTEN
+                continue
+            raw = bytes.fromhex(addr)
+            # the kernel prints each 32-bit word in host (little-endian) order
+            raw = b"".join(raw[i:i + 4][::-1] for i in range(0, len(raw), 4))
+            found.add(f"{ipaddress.ip_address(raw)}:{port}")
+    return found
+
+
+def kill_group(pid: int) -> None:
+    """SIGKILL a process group that may already be gone."""
+    try:
+        os.killpg(pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+
+
 @dataclass
 class Waypoint:
     north: float
@@ -433,24 +483,45 @@ HARD_KILL = textwrap.dedent("""
     lg.start(RunInfo(columns=COLUMNS, step_size=0.02, start_time=0.0, stop_time=2000.0))
     for i in range(100000):
         lg.step(float(t[i]), rows[i])
-        if i == 2000:
-            print("ready", flush=True)
+        if i % 50 == 0:
+            print(i, time.monotonic(), flush=True)   # rows stepped so far, on the child's clock
         time.sleep(0.0005)
 """)
+FLUSH_SECONDS = 0.2
 
 
-def test_hard_kill_loses_only_the_last_fraction_of_a_second(tmp_path):
-    path = tmp_path / "k.rrd"
+def hard_killed_recording(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Run HARD_KILL, SIGKILL it 1 s after row 2000; (times read back, row times, progress rows, their clock)."""
     proc = subprocess.Popen([sys.executable, "-c", HARD_KILL, str(path), str(ROOT / "tests"), str(ROOT)],
                             stdout=subprocess.PIPE, text=True)
-    assert proc.stdout.readline().strip() == "ready"
+    progress = []
+    for line in proc.stdout:
+        progress.append([float(x) for x in line.split()])
+        if progress[-1][0] >= 2000:
+            break
     time.sleep(1.0)
     os.kill(proc.pid, signal.SIGKILL)
+    progress += [[float(x) for x in line.split()] for line in proc.stdout]  # what it printed before it died
     proc.wait(timeout=10)
     with pytest.warns(Warning):
         tt, _ = scalars(path, "plots/attitude")             # no footer: the stream reader still reads it
-    assert len(tt) >= 2000                                        # rows flushed by wall time, not by block size
-    np.testing.assert_allclose(np.diff(tt), 0.02, atol=1e-9)      # contiguous from the start
+    prog = np.array(progress)
+    return tt, coordinated_turn(100000)[0], prog[:, 0], prog[:, 1]
+
+
+def test_hard_kill_leaves_a_readable_contiguous_prefix_of_the_rows_stepped(tmp_path):
+    tt, t, stepped, _ = hard_killed_recording(tmp_path / "k.rrd")
+    assert 0 < len(tt) <= stepped[-1] + 51                          # only rows that were stepped
+    np.testing.assert_allclose(tt, t[: len(tt)], rtol=0, atol=1e-9)  # contiguous from the start (ns timeline)
+
+
+@pytest.mark.timing
+def test_hard_kill_loses_only_the_last_fraction_of_a_second(tmp_path):
+    """Rows are flushed every FLUSH_SECONDS of wall time: a SIGKILL loses at most about that much."""
+    tt, _, stepped, clock = hard_killed_recording(tmp_path / "k.rrd")
+    kept_at = np.interp(len(tt) - 1, stepped, clock)                # when the last kept row was stepped
+    lost_s = clock[-1] - kept_at                                     # stepped after it, before the kill
+    assert lost_s <= FLUSH_SECONDS + 0.3, (len(tt), stepped[-1], lost_s)
 
 
 def test_plan_preview_spline_equals_scipy_natural_cubic():
@@ -576,6 +647,7 @@ def test_connect_without_a_viewer_fails_at_start_naming_the_target():
     assert time.monotonic() - t0 < 5
 
 
+@pytest.mark.skipif(bool(vulkan_driver_missing()), reason=f"headless Rerun viewer: {vulkan_driver_missing()}")
 def test_connect_streams_to_a_live_viewer_process(tmp_path):
     """A real (headless) Rerun viewer on loopback receives the run; the viewer's own client sees it."""
     import rerun_cli
@@ -589,14 +661,13 @@ def test_connect_streams_to_a_live_viewer_process(tmp_path):
     with _s.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]
+    log = open(tmp_path / "viewer.log", "wb")
     viewer = subprocess.Popen([str(exe), "--headless", "--bind", "127.0.0.1", "--port", str(port)],
-                              start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              start_new_session=True, stdout=log, stderr=log,
                               env=dict(os.environ, WGPU_BACKEND=os.environ.get("WGPU_BACKEND", "vulkan")))
     try:
-        deadline = time.monotonic() + 30
-        while not port_open("127.0.0.1", port, 0.2):
-            if viewer.poll() is not None or time.monotonic() > deadline:
-                pytest.skip("headless Rerun viewer could not start here (no Vulkan driver?)")
+        while not port_open("127.0.0.1", port, 0.2):   # with a driver present, a viewer that dies is a failure
+            assert viewer.poll() is None, (tmp_path / "viewer.log").read_text(errors="replace")[-2000:]
             time.sleep(0.2)
         logger, t, _ = drive(f"connect=127.0.0.1:{port}", n=500)
         client = rx.ViewerClient(f"rerun+http://127.0.0.1:{port}/proxy")
@@ -612,8 +683,9 @@ def test_connect_streams_to_a_live_viewer_process(tmp_path):
         assert end == round(t[-1] * 1e9)
         assert logger.recording_id in str(schema.store_id)
     finally:
-        os.killpg(viewer.pid, signal.SIGKILL)
+        kill_group(viewer.pid)
         viewer.wait(timeout=10)
+        log.close()
 
 
 @pytest.mark.skipif(bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")),
@@ -630,6 +702,7 @@ def test_spawn_without_a_display_fails_with_a_clear_error():
         spawn_viewer(port=port)
 
 
+@pytest.mark.skipif(bool(vulkan_driver_missing()), reason=f"headless Rerun viewer: {vulkan_driver_missing()}")
 def test_spawn_starts_a_loopback_viewer_that_stays_up():
     import socket as _s
 
@@ -638,15 +711,11 @@ def test_spawn_starts_a_loopback_viewer_that_stays_up():
     with _s.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]
-    try:
-        url, pid = spawn_viewer(port=port, extra_args=["--headless"])
-    except RuntimeError as exc:
-        pytest.skip(f"no headless viewer here: {exc}")
+    url, pid = spawn_viewer(port=port, extra_args=["--headless"])  # a RuntimeError here is a failure
     try:
         assert url == f"rerun+http://127.0.0.1:{port}/proxy" and pid
         assert port_open("127.0.0.1", port)
         assert spawn_viewer(port=port) == (url, None)          # a second spawn reuses it
-        out = subprocess.run(["ss", "-ltn"], capture_output=True, text=True).stdout
-        assert f"127.0.0.1:{port}" in out and f"0.0.0.0:{port}" not in out   # loopback only
+        assert listening_tcp(port) == {f"127.0.0.1:{port}"}                  # loopback only
     finally:
-        os.killpg(pid, signal.SIGKILL)
+        kill_group(pid)
