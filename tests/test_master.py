@@ -501,6 +501,15 @@ def test_commands_run_between_steps_and_refusals_raise_value_error_with_the_reas
     np.testing.assert_allclose(rec.col("A.y"), ya, rtol=1e-13, atol=1e-15)
 
 
+def test_realtime_pacing_never_runs_ahead_of_the_factor(lag_fmu):
+    """A lower bound only: a loaded machine makes a run slower, never faster, so this cannot flake."""
+    sysm = two_lags(lag_fmu, n=40)  # 2 s of simulated time
+    res = run(sysm, realtime=10.0)
+    assert res.status == "finished" and res.steps == 40
+    assert res.wall_time >= 0.19, res.wall_time  # 2 s at 10x = 0.2 s
+
+
+@pytest.mark.timing
 def test_realtime_pacing_holds_the_factor_without_busy_waiting(lag_fmu):
     import time
 

@@ -243,19 +243,36 @@ def test_interrupted_run_frees_every_fmu_unmaps_their_libraries_and_leaves_no_th
     assert n == result.steps + 1                      # t0 row + one per completed step
 
 
+# `fly` whose scenario loading says so and then takes long: a signal then lands inside fourd_cosim.cli.main,
+# before the run, at a known point (no sleep deciding where it lands).
+SLOW_LOAD = """
+import sys, time
+import fourd_cosim.scenario as scenario
+real = scenario.default_scenario
+def slow_default():
+    print("loading", flush=True)
+    time.sleep(120)
+    return real()
+scenario.default_scenario = slow_default
+from fourd_cosim.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
 def test_sigterm_before_the_run_has_started_also_exits_130_without_a_traceback(tmp_path):
     """docs/cli.md: 130 for SIGTERM like SIGINT. While fly still loads the scenario and the FMUs (before
     the master installs its handlers) SIGTERM must not kill the process with the default action (-15)."""
     out = tmp_path / "run"
-    p = start_fly(out)
+    p = subprocess.Popen([sys.executable, "-c", SLOW_LOAD, "fly", "-q", "--out", str(out)], cwd=tmp_path,
+                         env=dict(os.environ, PYTHONPATH=str(REPO)), stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
-        time.sleep(0.35)                          # inside fourd_cosim.cli.main, before the run
-        if (out / "summary.json").is_file():
-            pytest.skip("the run had already started: the case above covers it")
+        assert p.stdout.readline().strip() == "loading"   # inside fourd_cosim.cli.main, before the run
         rc, _, stderr, _ = interrupt(p, signal.SIGTERM)
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
             p.wait()
     assert rc == 130, f"exit code {rc} (-15: killed by SIGTERM's default action)"
+    assert not (out / "summary.json").exists()           # the run had not started
     assert "Traceback" not in stderr, stderr
