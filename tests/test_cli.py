@@ -197,24 +197,30 @@ def test_compare_flies_nid_and_mpc_and_writes_the_table_and_fig5_plots(tmp_path,
 
 
 def test_compare_quotes_a_failed_mpc_run_and_still_reports_nid(tmp_path, capsys, monkeypatch):
-    """A failing MPC run ends compare with exit 1 and the FMU's own message; the NID report is written."""
+    """A failing MPC run ends compare with exit 1 and the FMU's own message; the NID report is written.
+
+    The MPC run gets a move weight the Guidance FMU refuses (lambda = 0 is inside the XML range [0, inf)
+    but makes the MPC's Hessian singular): the message compared is the one the FMU logged."""
+    import dataclasses
+
     from fourd_cosim import cli as cli_mod
-    from fourd_cosim.master import RunResult
 
     real = cli_mod.fly_once
 
     def fly_once(scenario, out_dir, args, label=None):
-        if scenario.controller != "MPC":
-            return real(scenario, out_dir, args, label)
-        return RunResult("error", 0, 0.0, 0.01, "guidance: fmi2ExitInitializationMode returned error at t=0 s: "
-                         "mpc_horizon = 0: expected 1..60.")
+        if scenario.controller == "MPC":
+            scenario = dataclasses.replace(scenario, gains={**scenario.gains, "mpc_lambda_elevator": 0.0})
+        return real(scenario, out_dir, args, label)
 
     monkeypatch.setattr(cli_mod, "fly_once", fly_once)
     code = main(["compare", "--stop-time", "30", "--out", str(tmp_path / "cmp"), "-q"])
     out, err = capsys.readouterr()
     assert code == 1
+    logged = [line.split("\t")[3] for line in (tmp_path / "cmp" / "mpc" / "events.log").read_text().splitlines()
+              if line.split("\t")[1:3] == ["guidance", "error"]]
+    assert logged and "lambda[elevator] = 0" in logged[0]  # the refusal of the value given above
     assert "fourd-cosim: error: the MPC run failed: guidance: " in err
-    assert "mpc_horizon = 0: expected 1..60." in err  # the FMU's own reason is quoted
+    assert logged[0] in err  # the FMU's own reason is quoted
     for f in FIG5:
         assert (tmp_path / "cmp" / f).is_file(), f  # the NID report is still written
 
