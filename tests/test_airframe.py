@@ -23,6 +23,22 @@ DEG = math.pi / 180.0
 # CR-2144 FC9 (40 000 ft, M 0.8) published modes: Tables IX-5, IX-9/IX-10 (via the reference notes §4)
 FC9_PUBLISHED = {"phugoid": (0.0673, 0.0489), "short_period": (0.964, 0.387), "dutch_roll": (0.947, 0.0349),
                  "roll": (0.562, None), "spiral": (0.00730, None)}
+# Tolerances (issue 19: from the physics and the reference's precision, not from what passes):
+# - the published values have 3 significant figures: half a unit of the last one (HALF_UNIT below);
+# - the test flies ISA density at 40 000 ft, 0.30156 kg/m3, Etkin's set uses 0.3045 (-0.97 %): every
+#   mode frequency and damping here scales with at most rho^1 (short period, Dutch roll ~ rho^1/2; roll
+#   and spiral 1/T ~ rho), so the density alone moves them by at most 0.97 % -> FC9_REL = 1.1 %;
+# - the phugoid damping is the one mode set by the speed derivative X_u, which this data set derives
+#   ([D] CD_mach, CD_k in b747_fc9_etkin.toml, thrust held fixed): the model is 0.0046 above the
+#   published 0.0489; FC9_PHUGOID_ZETA_ABS = 0.006 admits that derived-X_u offset and no more (was 0.02,
+#   i.e. +-41 %).
+FC9_REL = 0.011
+FC9_PHUGOID_ZETA_ABS = 0.006
+
+
+def half_unit(published: float, figures: int = 3) -> float:
+    """Half a unit in the last of ``figures`` significant figures of a published value."""
+    return 0.5 * 10.0 ** (math.floor(math.log10(abs(published))) - figures + 1)
 
 
 @pytest.fixture(scope="module")
@@ -52,9 +68,11 @@ def test_fc9_trim_and_numeric_linearisation_reproduce_cr2144_published_modes(lib
     got = h.modes(A)
     for name, (ref, zeta_ref) in FC9_PUBLISHED.items():
         value, zeta = got[name]
-        assert value == pytest.approx(ref, rel=0.02), f"{name}: {value} vs published {ref}"
-        if zeta_ref is not None:
-            assert abs(zeta - zeta_ref) < 0.02, f"{name} damping: {zeta} vs published {zeta_ref}"
+        assert value == pytest.approx(ref, rel=FC9_REL, abs=half_unit(ref)), f"{name}: {value} vs published {ref}"
+        if zeta_ref is None:
+            continue
+        tol = FC9_PHUGOID_ZETA_ABS if name == "phugoid" else FC9_REL * zeta_ref + half_unit(zeta_ref)
+        assert abs(zeta - zeta_ref) <= tol, f"{name} damping: {zeta} vs published {zeta_ref}"
 
 
 def test_default_set_modes_at_6096_m_agree_with_the_reference_notes_derived_values(lib, default_params):
@@ -63,15 +81,25 @@ def test_default_set_modes_at_6096_m_agree_with_the_reference_notes_derived_valu
     t = h.trim(lib, default_params, 0.65 * h.isa_sound_speed(lib, alt), alt)
     assert t.status == 0, t.reason
     got = h.modes(h.linearize(lib, default_params, t)[0])
-    assert got["short_period"][0] == pytest.approx(1.241, rel=0.02)
-    assert got["short_period"][1] == pytest.approx(0.468, abs=0.02)
-    assert got["dutch_roll"][0] == pytest.approx(1.050, rel=0.02)
-    assert got["dutch_roll"][1] == pytest.approx(0.119, abs=0.02)
-    assert 1.0 / got["roll"][0] == pytest.approx(1.06, rel=0.03)
-    assert 1.0 / got["spiral"][0] == pytest.approx(58.5, rel=0.05)
-    # the notes use Roskam's C_Txu = -0.055; this model's fixed-throttle jet thrust gives -2 C_Tx1 = -0.05
+
+    # Tolerance: half a unit of the notes' last figure (their precision) plus 0.5 % for the form of their
+    # model (stability-axis small-perturbation equations, Roskam/Nelson) against this model's numerical
+    # linearisation of the full equations; same data, so nothing else may differ.
+    def notes(value: float, figures: int) -> object:
+        return pytest.approx(value, rel=0.005, abs=half_unit(value, figures))
+
+    assert got["short_period"][0] == notes(1.241, 4)
+    assert got["short_period"][1] == notes(0.468, 3)
+    assert got["dutch_roll"][0] == notes(1.050, 4)
+    assert got["dutch_roll"][1] == notes(0.119, 3)
+    assert 1.0 / got["roll"][0] == notes(1.06, 3)
+    assert 1.0 / got["spiral"][0] == notes(58.5, 3)
+    # The phugoid is set by the speed derivatives, where the two models differ on purpose: the notes use
+    # Roskam's C_Txu = -0.055, this model's fixed-throttle jet thrust gives -2 C_Tx1 = -0.05 (and its
+    # thrust lags, thrust_tau). Measured: omega -4.2 %, zeta +0.002; allowed: 6 % and 0.003 (the notes'
+    # 2-figure 0.033 is itself +-0.0005), not the former +-0.02 (+-60 %).
     assert got["phugoid"][0] == pytest.approx(0.0682, rel=0.06)
-    assert got["phugoid"][1] == pytest.approx(0.033, abs=0.02)
+    assert got["phugoid"][1] == pytest.approx(0.033, abs=0.003)
 
 
 @pytest.mark.parametrize("alt, T_ref, p_ref, rho_ref, a_ref", [
@@ -408,6 +436,7 @@ int main(void) {
 """
 
 
+@pytest.mark.timing
 def test_an_rk4_step_costs_a_few_microseconds(tmp_path):
     values = h.load_dataset("b747_cruise_low")
     init = "\n    ".join(f"p.{k} = {v!r};" for k, v in values.items())
@@ -415,7 +444,7 @@ def test_an_rk4_step_costs_a_few_microseconds(tmp_path):
     exe = tmp_path / "bench"
     subprocess.run(["gcc", "-std=c99", "-O2", "-D_POSIX_C_SOURCE=199309L", f"-I{h.SRC / 'common'}",
                     f"-I{h.SRC / 'airframe'}", str(tmp_path / "bench.c"), str(h.SRC / "common" / "fmu_vec.c"),
-                    str(h.SRC / "airframe" / "airframe.c"), "-o", str(exe), "-lm"], check=True)
+                    str(h.SRC / "common" / "fmu_linalg.c"), str(h.SRC / "airframe" / "airframe.c"), "-o", str(exe), "-lm"], check=True)
     us = float(subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout)
     print(f"af_step (RK4, 4 derivative evaluations): {us:.3f} us")
     assert us < 10.0

@@ -54,11 +54,11 @@ class AfTrimResult(ctypes.Structure):
 
 
 def build_library(out_dir: Path) -> ctypes.CDLL:
-    """Compile fmu_vec.c + airframe.c (C99, -Wall -Wextra -Werror) into out_dir and load it."""
+    """Compile fmu_vec.c + fmu_linalg.c + airframe.c (C99, -Wall -Wextra -Werror) into out_dir and load it."""
     lib_path = out_dir / "libairframe_test.so"
     cmd = ["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fPIC",
            f"-I{SRC / 'common'}", f"-I{SRC / 'airframe'}", str(SRC / "common" / "fmu_vec.c"),
-           str(SRC / "airframe" / "airframe.c"), "-o", str(lib_path), "-lm"]
+           str(SRC / "common" / "fmu_linalg.c"), str(SRC / "airframe" / "airframe.c"), "-o", str(lib_path), "-lm"]
     subprocess.run(cmd, check=True, capture_output=True, text=True)
     lib = ctypes.CDLL(str(lib_path))
     dp = ctypes.POINTER(ctypes.c_double)

@@ -66,7 +66,7 @@ def guidance_defaults() -> dict:
 @pytest.fixture(scope="module")
 def lib(tmp_path_factory):
     out = tmp_path_factory.mktemp("ikp") / "libikp.so"
-    files = [SRC / "common" / "fmu_vec.c", SRC / "airframe" / "airframe.c", SRC / "guidance" / "gd_model.c",
+    files = [SRC / "common" / "fmu_vec.c", SRC / "common" / "fmu_linalg.c", SRC / "airframe" / "airframe.c", SRC / "guidance" / "gd_model.c",
              SRC / "guidance" / "gd_ikp.c"]
     inc = [f"-I{SRC / d}" for d in ("common", "airframe", "guidance")]
     subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fPIC", *inc,
