@@ -196,6 +196,7 @@ def test_noise_input_mode_uses_the_inputs_not_the_generator(fmu):
     assert not np.any(x)
 
 
+@pytest.mark.timing
 def test_step_cost_is_small_with_changing_airspeed_and_altitude(fmu):
     drv = open_turbulence(fmu, **MISSION)
     try:
@@ -237,20 +238,55 @@ def test_intensity_and_scale_lengths_follow_the_mil_tables(fmu, level, spec):
         cleanup(drv)
 
 
-def test_tables_are_continuous_at_1000_and_2000_ft():
+def fmu_intensities(fmu, level: str, altitudes: list[float]) -> list[dict[str, float]]:
+    """The FMU's eff_* outputs (8785C lengths) at each altitude, one internal sample per altitude."""
+    drv = open_turbulence(fmu, **{**MISSION, "intensity": level})
+    try:
+        out = []
+        for i, h in enumerate(altitudes):
+            drv.set("altitude", h)
+            drv.slave.doStep(i * TS, TS)
+            out.append({k: drv.get(f"eff_{k}") for k in ("sigma_u", "sigma_w", "length_u", "length_w")})
+        return out
+    finally:
+        cleanup(drv)
+
+
+def test_reference_oracle_tables_are_continuous_at_1000_and_2000_ft():
+    """A check of the test oracle (test_turbulence_helpers.reference_intensity), not of the FMU."""
     for edge in (1000 * FT, 2000 * FT):
         lo, hi = reference_intensity("severe", edge - 1e-6), reference_intensity("severe", edge + 1e-6)
         for k in lo:
             assert lo[k] == pytest.approx(hi[k], rel=1e-6), (edge, k)
 
 
-def test_low_altitude_values_match_the_published_table():
-    # shared/reference/dryden-turbulence.md section 3.1 table (ft, ft/s), moderate column
-    for h_ft, L_u, ratio in [(10, 75.6, 1.9630), (100, 505.2, 1.7158), (500, 944.7, 1.2362)]:
+def test_fmu_intensity_is_continuous_at_1000_and_2000_ft(fmu):
+    for edge in (1000 * FT, 2000 * FT):
+        lo, hi = fmu_intensities(fmu, "severe", [edge - 1e-6, edge + 1e-6])
+        for k in lo:
+            assert lo[k] == pytest.approx(hi[k], rel=1e-6), (edge, k)
+
+
+# shared/reference/dryden-turbulence.md section 3.1 table (ft, ft/s), moderate column: h, L_u, sigma_u/sigma_w
+LOW_ALTITUDE_TABLE = [(10, 75.6, 1.9630), (100, 505.2, 1.7158), (500, 944.7, 1.2362)]
+
+
+def test_reference_oracle_low_altitude_values_match_the_published_table():
+    """A check of the test oracle against the published table, not of the FMU."""
+    for h_ft, L_u, ratio in LOW_ALTITUDE_TABLE:
         r = reference_intensity("moderate", h_ft * FT)
         assert r["L_u"] / FT == pytest.approx(L_u, abs=0.06)
         assert r["sigma_u"] / r["sigma_w"] == pytest.approx(ratio, abs=1e-4)
         assert r["sigma_w"] / FT == pytest.approx(5.063, abs=1e-3)
+
+
+def test_fmu_low_altitude_values_match_the_published_table(fmu):
+    # the table gives L_u to 0.1 ft (abs 0.06 ft) and the ratio to 4 decimals (abs 1e-4)
+    got = fmu_intensities(fmu, "moderate", [h_ft * FT for h_ft, _, _ in LOW_ALTITUDE_TABLE])
+    for (h_ft, L_u, ratio), r in zip(LOW_ALTITUDE_TABLE, got):
+        assert r["length_u"] / FT == pytest.approx(L_u, abs=0.06), h_ft
+        assert r["sigma_u"] / r["sigma_w"] == pytest.approx(ratio, abs=1e-4), h_ft
+        assert r["sigma_w"] / FT == pytest.approx(5.063, abs=1e-3), h_ft
 
 
 # ---- steady wind and shear ------------------------------------------------------------------------

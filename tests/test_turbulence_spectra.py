@@ -36,13 +36,27 @@ def long_record(fmu_of):
         cleanup(drv)
 
 
-def test_reference_intensity_at_6000_m_moderate_is_the_poe_table_value():
-    # 6000 m = 19685 ft, between the 15000 ft (8.0 ft/s) and 25000 ft (6.6 ft/s) entries of fig. 7
+# 6000 m = 19685 ft, between the 15000 ft (8.0 ft/s) and 25000 ft (6.6 ft/s) entries of fig. 7
+POE_MODERATE_6000_M = (8.0 + (6000.0 / 0.3048 - 15000.0) / 10000.0 * (6.6 - 8.0)) * 0.3048
+
+
+def test_reference_oracle_intensity_at_6000_m_moderate_is_the_poe_table_value():
+    """A check of the test oracle (reference_intensity) against the table, not of the FMU."""
     ref = reference_intensity("moderate", H)
-    expected = (8.0 + (H / 0.3048 - 15000.0) / 10000.0 * (6.6 - 8.0)) * 0.3048
-    assert ref["sigma_u"] == pytest.approx(expected, rel=1e-12)
+    assert ref["sigma_u"] == pytest.approx(POE_MODERATE_6000_M, rel=1e-12)
     assert ref["sigma_u"] == pytest.approx(2.2385, abs=1e-4)
     assert ref["L_u"] == ref["L_w"] == pytest.approx(533.4)
+
+
+def test_fmu_intensity_at_6000_m_moderate_is_the_poe_table_value(fmu_of):
+    drv = open_turbulence(fmu_of("turbulence"), intensity="moderate", airspeed=V, altitude=H, wingspan=B,
+                          sample_time=TS)
+    try:
+        for k in ("sigma_u", "sigma_v", "sigma_w"):
+            assert drv.get(f"eff_{k}") == pytest.approx(POE_MODERATE_6000_M, rel=1e-12), k
+        assert drv.get("eff_length_u") == drv.get("eff_length_w") == pytest.approx(533.4)
+    finally:
+        cleanup(drv)
 
 
 def test_sigma_of_every_channel_within_5_percent_of_the_specified_intensity(long_record):
