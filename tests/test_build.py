@@ -195,8 +195,11 @@ print(json.dumps(obs.last_real_values(slave_index=idx, variable_references=vrs))
 def test_fmu_loads_and_steps_in_libcosim(model, fmu_of):
     """A second engine (libcosim, via libcosimpy; times are integer nanoseconds) runs every FMU and
     agrees with FMPy. It runs in a child process: libcosim aborts its host on some FMU errors."""
-    pytest.importorskip("libcosimpy", reason="libcosimpy is a test dependency")
+    # libcosimpy is a declared test dependency ([test] extra): missing means a broken install, so the test
+    # fails (ModuleNotFoundError) as tests/test_libcosim.py does, instead of skipping
     import json
+
+    import libcosimpy  # noqa: F401
 
     fmu = fmu_of(model)
     md = read_model_description(str(fmu))
