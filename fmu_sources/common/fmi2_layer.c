@@ -10,6 +10,9 @@
  *    NaN/Inf, out-of-range value, read-only variable): logged, and the instance is left as it was;
  *  - a failure while computing (initialisation, doStep): the instance goes to the Error state, in
  *    which only Get*, GetStatus, SetFMUstate, Reset and FreeInstance are accepted.
+ *
+ * Every call answers in bounded time: fmi2DoStep takes at most FMU_MAX_STEPS_PER_CALL of the model's
+ * internal steps (fmu_model.h) and refuses a longer communication step before the model runs.
  */
 #include <stdio.h>
 #include <stdlib.h>
