@@ -191,6 +191,16 @@ def _print_run(result, out_dir: Path) -> None:
         print(f"  {k:<{width}}  {v}")
 
 
+def _check_rerun_target(args) -> None:
+    """--rerun: a bad target, or no viewer at a connect address, is a user error before anything is made."""
+    if args.rerun:
+        from .rerun_log import parse_target, require_viewer
+
+        target = parse_target(args.rerun)  # ValueError naming the target
+        if target.kind == "connect":
+            require_viewer(target.where)   # ConnectionError (an OSError: exit 2)
+
+
 def _out_dir(args, kind: str) -> tuple[Path, bool]:
     """The run's output directory, created and probed for writing (fourd_cosim/rundir.py: never
     overwritten or merged); True when this process created it (removed again if left empty)."""
@@ -215,6 +225,7 @@ def cmd_fly(args) -> int:
     from .rundir import release_if_empty
 
     scn = _load_scenario(args.scenario, args.controller, args.turbulence, args.seed, args.stop_time)
+    _check_rerun_target(args)
     out_dir, created = _out_dir(args, scn.controller.lower())
     try:
         result = fly_once(scn, out_dir, args)
@@ -235,6 +246,7 @@ def cmd_compare(args) -> int:
     """NID then MPC on one scenario; the table and Fig. 5a-f plots of the runs that finished."""
     from .report import write_comparison
 
+    _check_rerun_target(args)
     base, _ = _out_dir(args, "compare")
     finished: dict[str, Path] = {}
     failures: list[str] = []

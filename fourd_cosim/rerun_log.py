@@ -454,6 +454,14 @@ class Target:
     where: str | None = None
 
 
+def require_viewer(where: str) -> None:
+    """A ``connect`` target's viewer must be listening: ConnectionError naming the address otherwise."""
+    host, port = grpc_host_port(where)
+    if not port_open(host, port):
+        raise ConnectionError(f"rerun target connect: got {where!r}, expected a running Rerun viewer there "
+                              "(start one with `rerun`, or use --rerun spawn or --rerun FILE.rrd)")
+
+
 def parse_target(target: str) -> Target:
     """Parse ``FILE.rrd``, ``spawn``, ``connect`` or ``connect=ADDR`` (ADDR: HOST:PORT or a rerun+http URL)."""
     if not isinstance(target, (str, Path)) or not str(target).strip():
@@ -629,10 +637,7 @@ class RerunLogger:
         if kind == "spawn":
             where, self.viewer_pid = spawn_viewer()
         else:
-            host, port = grpc_host_port(where)
-            if not port_open(host, port):
-                raise ConnectionError(f"rerun target connect: got {where!r}, expected a running Rerun viewer there "
-                                      "(start one with `rerun`, or use --rerun spawn or --rerun FILE.rrd)")
+            require_viewer(where)
         self.rec.connect_grpc(where, default_blueprint=bp)
 
     def _log_static(self, run: RunInfo) -> None:

@@ -122,3 +122,17 @@ def test_a_disk_filling_up_during_the_run_stops_it_cleanly_keeping_the_rows_befo
     assert rows == summary["steps"] == 2000 and summary["completed"] is False
     assert summary["final_time"] == pytest.approx(1999 * 0.02)
     assert summary["reason"].startswith("error: ResultsWriteError")
+
+
+@pytest.mark.parametrize("target", ["connect=127.0.0.1:{port}", "bogus"])
+def test_a_bad_rerun_target_is_exit_2_before_anything_is_created(tmp_path, target):
+    import socket
+
+    with socket.socket() as sock:  # a port nobody listens on
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    p = fly(tmp_path, "--rerun", target.format(port=port))
+    assert p.returncode == 2
+    [line] = p.stderr.strip().splitlines()
+    assert line.startswith("fourd-cosim: error: rerun target")
+    assert list(tmp_path.iterdir()) == []
