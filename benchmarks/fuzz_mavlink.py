@@ -26,9 +26,13 @@ The oracle for the counters decodes each datagram on its own with a fresh pymavl
 keeps one parser per peer and drops it after a datagram with bytes left over, so each datagram parses
 independently) and classifies writes from docs/mavlink.md's list, not from the bridge's code.
 
+Against the real master and FMUs (``--target real``, the default) the flight under fuzz is also compared
+with the same flight without MAVLink: with nothing valid accepted, results are bit-identical up to the
+end of the fuzz. ``--target fakesim`` runs against fourd_cosim.testing.mavlink_fakesim instead.
+
 Run (loopback only, bounded in packets and time, every thread and socket closed):
 
-    PYTHONPATH=. python benchmarks/fuzz_mavlink.py --packets 100000 --json fuzz_mavlink.json
+    python benchmarks/fuzz_mavlink.py --packets 100000 --json fuzz_mavlink.json
 """
 
 from __future__ import annotations
@@ -130,6 +134,8 @@ def payload_of(msg) -> tuple[int, bytes, int]:
 
 # ---- the generator -----------------------------------------------------------------------------------
 
+# commands that change the flight or the vehicle (docs/mavlink.md, "Commands"): never formed by chance
+FLIGHT_COMMANDS = (224, 511, 400, 176, 178, 186, 192, 20, 17, 193, 300)
 CATEGORIES = ("random", "truncated", "bad_crc", "wrong_length", "refit_length", "unknown_id", "mavlink1",
               "random_payload", "absurd", "out_of_order", "bad_signature", "replayed")
 WEIGHTS = (8, 8, 8, 6, 6, 5, 5, 14, 20, 12, 4, 4)
@@ -345,8 +351,10 @@ class Generator:
             if cmd in (16, CMD_4D, 178):
                 setv("command", 21)
         elif kind in ("COMMAND_LONG", "COMMAND_INT"):
-            if values[slots[names.index("command")]] in (224, 511, 400):
+            if values[slots[names.index("command")]] in FLIGHT_COMMANDS:
                 setv("command", 65000)
+        elif kind == "SET_MODE":
+            setv("base_mode", 0)                       # no custom-mode flag: refused
         elif kind == "MISSION_SET_CURRENT":
             setv("seq", 1000 + values[slots[names.index("seq")]] % 60000)
         elif kind == "PARAM_SET":
@@ -376,6 +384,8 @@ class Generator:
                 p[1] = self._pick(NONFINITE + (-2.0, -1e30, -3.4e38))    # no legal interval (not -1/0/>0)
             if cmd == 400:
                 p[0] = self._pick((0.0, math.nan, 2.0))                   # disarm in flight / nonsense
+            if cmd == 224:
+                p[0] = self._pick((math.nan, math.inf, 1e9, -1.0, 0.5))   # no item of the mission (0..3 are)
             if k == 2:
                 return [self._frame(mavlink.MAVLink_command_long_message(*tgt, cmd, self._r(256), *p))]
             return [self._frame(mavlink.MAVLink_command_int_message(
@@ -609,7 +619,9 @@ def attack(t: Target, packets: int, seed: int, batch: int = 100, time_limit: flo
         sock.close()
     wall = time.monotonic() - t0
     time.sleep(0.5)                          # answers and timeouts of the last episodes
+    sim_end = t.sim_time()                   # nothing the fuzz sent may have changed the flight before this
     result = _figures(bridge, exp, gen, sent, wall, stats0, link0)
+    result["sim_time_fuzz_end"] = sim_end
     after, fmu_after = plan_state(bridge), t.fmu_state()
     result.update(
         signing=signing, seed=seed, bridge_alive=bridge._thread.is_alive(), sim_alive=t.alive(),
@@ -657,6 +669,85 @@ def fakesim_campaign(packets: int, seed: int, signing: bool, batch: int = 100,
         sim.stop()
         bridge.close()
         gcs.close()
+
+
+def real_campaign(packets: int, seed: int, signing: bool, batch: int = 100, time_limit: float = 600.0,
+                  realtime: float = 4.0, stop_time: float = 420.0) -> dict[str, Any]:
+    """``packets`` fuzz datagrams at a bridge on the real master and FMUs (the default scenario paced at
+    ``realtime``), then the same flight without MAVLink: when nothing valid was accepted, the two runs'
+    results are bit-identical up to the end of the fuzz (fourd_cosim.testing.row_digest)."""
+    import tempfile
+    import threading
+
+    from fourd_cosim import master
+    from fourd_cosim.build import build_all
+    from fourd_cosim.observer import CommandQueue
+    from fourd_cosim.scenario import default_scenario
+    from fourd_cosim.system import system_from_scenario
+    from fourd_cosim.testing.mavlink_gcs import Gcs
+    from fourd_cosim.testing.row_digest import RowDigest
+    from mavlink_bridge import attach
+
+    sc = default_scenario()
+    fmus = build_all()
+    key = hashlib.sha256(b"fuzz campaign key").digest() if signing else None
+    gcs = Gcs.listen()
+    q = CommandQueue()
+    with tempfile.TemporaryDirectory() as tmp:
+        opts = {}
+        if key is not None:
+            kf = os.path.join(tmp, "key")
+            with open(kf, "w") as f:
+                f.write(key.hex())
+            opts["signing_key_file"] = kf
+        bridge = attach(f"udpout:127.0.0.1:{gcs.port}", q, **opts)
+    fuzzed, out = RowDigest(), {}
+    run = threading.Thread(target=lambda: out.setdefault("r", master.run(
+        system_from_scenario(sc, fmus), [fuzzed, bridge], commands=q, realtime=realtime, scenario=sc,
+        handle_signals=False, stop_time=stop_time)), daemon=True)
+    run.start()
+
+    def sim_time() -> float:
+        snap = bridge.snapshot()
+        return snap.time if snap is not None else math.nan
+
+    def fmu_state() -> dict:
+        box: dict = {}
+        done = threading.Event()
+
+        def read(ctl) -> None:
+            try:
+                box.update({v: ctl.get("guidance", v) for v in GUIDANCE_STATE})
+            finally:
+                done.set()
+
+        q.put(read)
+        if not done.wait(10.0):
+            raise RuntimeError("the master did not run the read command")
+        return box
+
+    try:
+        if gcs.recv("HEARTBEAT", 20.0) is None:
+            raise RuntimeError("no heartbeat from the bridge")
+        result = attack(Target(bridge, gcs, key, sim_time, run.is_alive, fmu_state), packets, seed, batch,
+                        time_limit)
+    finally:
+        run.join(stop_time / realtime + 120.0)
+        bridge.close()
+        gcs.close()
+    plain = RowDigest()
+    master.run(system_from_scenario(sc, fmus), [plain], scenario=sc, handle_signals=False, stop_time=stop_time)
+    t_cmp = result["sim_time_fuzz_end"]
+    result.update(campaign="real master", run_status=out["r"].status if "r" in out else None,
+                  results_identical=plain.until(t_cmp) is not None and fuzzed.until(t_cmp) == plain.until(t_cmp),
+                  results_compared_until=t_cmp)
+    return result
+
+
+GUIDANCE_STATE = (["plan_revision", "n_waypoints", "controller", "K_L", "K_V", "K_S", "tau_v",
+                   "max_heading_correction", "max_path_correction", "max_speed_correction", "load_factor_max",
+                   "airspeed_min", "airspeed_max", "nid_zeta", "nid_response_time"]
+                  + [f"wp_{c}[{i}]" for c in ("north", "east", "altitude", "time") for i in range(1, 6)])
 
 
 def _answers(gcs) -> bool:
@@ -723,13 +814,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--signing", choices=("both", "on", "off"), default="both")
     ap.add_argument("--time-limit", type=float, default=900.0, help="wall seconds per campaign at most")
     ap.add_argument("--json", help="write the figures here")
+    ap.add_argument("--target", choices=("real", "fakesim", "both"), default="real",
+                    help="the real master and FMUs (default), the fake simulation, or both")
     args = ap.parse_args(argv)
     modes = {"both": (False, True), "on": (True,), "off": (False,)}[args.signing]
+    targets = {"both": ("real", "fakesim"), "real": ("real",), "fakesim": ("fakesim",)}[args.target]
     results = []
-    for signing in modes:
-        r = fakesim_campaign(args.packets, args.seed + int(signing), signing, time_limit=args.time_limit)
-        results.append(r)
-        print(json.dumps(r, indent=1), flush=True)
+    for target in targets:
+        for signing in modes:
+            campaign = real_campaign if target == "real" else fakesim_campaign
+            r = campaign(args.packets, args.seed + int(signing), signing, time_limit=args.time_limit)
+            results.append(r)
+            print(json.dumps(r, indent=1), flush=True)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=1)
@@ -746,6 +842,8 @@ def _campaign_ok(r: dict) -> bool:
           and link["rx_unknown"] == exp["unknown"] and link["rx_bad"] == exp["bad"] + exp["leftover_datagrams"]
           and r["kinds_match"]
           and r["handler_errors"] == 0 and r["internal_errors"] == 0)
+    if r.get("campaign") == "real master":
+        ok = ok and r["results_identical"] and r["run_status"] == "finished"
     if r["signing"]:
         ok = ok and (r["rejected_unsigned"] == exp["writes_unsigned"]
                      and r["rejected_bad_signature"] == exp["writes_signed"] and r["control_signed_write_accepted"])

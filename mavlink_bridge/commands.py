@@ -145,6 +145,11 @@ def _requests(vehicle: Vehicle, command: int, p: tuple[float, ...], after: list[
 RELATIVE_FRAMES = (mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
 
 
+def whole(x: float) -> bool:
+    """A float parameter that carries an integer (a sequence number, a mode) must be one."""
+    return math.isfinite(x) and x == round(x) and abs(x) < 2**31
+
+
 def decode_flight(command: int, p: tuple[float, ...], is_int: bool, frame: int = 0) -> Request | None:
     """The 4-D request a flight command asks for (None: not a flight command); ValueError names a bad field."""
     R = mavlink
@@ -185,8 +190,9 @@ def decode_flight(command: int, p: tuple[float, ...], is_int: bool, frame: int =
             raise ValueError(f"DO_PAUSE_CONTINUE = {p[0]:g}: expected 0 (pause: hold) or 1 (continue)")
         return SetMode(Mode.HOLD if p[0] == 0 else Mode.MISSION)
     if command == R.MAV_CMD_MISSION_START:
-        first = int(p[0]) if math.isfinite(p[0]) and p[0] > 0 else None
-        return SetMode(Mode.MISSION, first)
+        if not (p[0] == 0 or whole(p[0]) and p[0] > 0) and math.isfinite(p[0]):
+            raise ValueError(f"MISSION_START first item = {p[0]:g}: expected an item number (0: go on)")
+        return SetMode(Mode.MISSION, int(p[0]) if whole(p[0]) and p[0] > 0 else None)
     return None
 
 
@@ -214,7 +220,9 @@ def handle(vehicle: Vehicle, command: int, p: tuple[float, ...], ack: Ack, after
         after.append(lambda: vehicle.send(vehicle.mav.message_interval_encode(msg_id, interval)))
         return R.MAV_RESULT_ACCEPTED
     if command == R.MAV_CMD_DO_SET_MISSION_CURRENT:
-        return vehicle.set_mission_current(int(p[0]) if math.isfinite(p[0]) else -1, ack)
+        if not whole(p[0]):
+            return _refuse(vehicle, f"DO_SET_MISSION_CURRENT seq = {p[0]:g}: expected an item number")
+        return vehicle.set_mission_current(int(p[0]), ack)
     if command == R.MAV_CMD_COMPONENT_ARM_DISARM:
         if p[0] == 1:
             return R.MAV_RESULT_ACCEPTED

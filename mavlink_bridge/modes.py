@@ -50,8 +50,8 @@ def custom_mode(mode: Mode) -> int:
 def decode(base_mode: float, main: float, sub: float = 0.0) -> Mode:
     """The mode a SET_MODE / DO_SET_MODE asks for; ValueError naming the fields otherwise."""
     values = (base_mode, main, sub)
-    if not all(math.isfinite(v) for v in values):
-        raise ValueError(f"mode = {values!r}: expected finite numbers")
+    if not all(math.isfinite(v) and v == round(v) and 0 <= v < 2**32 for v in values) or base_mode > 255:
+        raise ValueError(f"mode = {values!r}: expected whole numbers (base mode 0..255, custom mode >= 0)")
     if not int(base_mode) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
         raise ValueError(f"base mode = {int(base_mode)}: expected the custom-mode flag (1); the vehicle is always "
                          "armed and flying a 4-D plan, only its custom modes can be set")

@@ -39,7 +39,7 @@ def test_heartbeat_is_an_armed_generic_fixed_wing_on_component_1_in_mission_mode
 
 
 def test_every_stream_reaches_the_gcs_from_the_vehicle(rig: Rig) -> None:
-    """Presence only: the rates are measured in benchmarks/bench_mavlink.py (wall clock, not a unit test)."""
+    """Presence only: the rates are measured per minute by benchmarks/realtime_mavlink.py (wall clock, not a unit test)."""
     got = rig.gcs.collect(2.5)
     for name in ("ATTITUDE", "GLOBAL_POSITION_INT", "VFR_HUD", "GPS_RAW_INT", "NAV_CONTROLLER_OUTPUT", "HEARTBEAT",
                  "SYS_STATUS", "SYSTEM_TIME", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "ATTITUDE_TARGET",

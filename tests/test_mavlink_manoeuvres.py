@@ -128,7 +128,8 @@ def test_modes_decode_both_numberings_and_round_trip_the_heartbeat_word(base, ma
 
 
 @pytest.mark.parametrize("base,main,sub,text", [(0, 4, 3, "custom-mode flag"), (1, 2, 0, "custom mode 2/0"),
-                                                (1, 4, 9, "custom mode 4/9"), (1, math.nan, 0, "finite")])
+                                                (1, 4, 9, "custom mode 4/9"), (1, math.nan, 0, "whole numbers"),
+                                                (-1, 4, 3, "whole numbers"), (1, 4.5, 3, "whole numbers")])
 def test_modes_refuse_others_naming_what_is_expected(base, main, sub, text) -> None:
     with pytest.raises(ValueError, match=text):
         decode(base, main, sub)

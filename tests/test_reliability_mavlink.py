@@ -1,8 +1,10 @@
 """MAVLink fuzz (issue 9): seeded random and mutated datagrams at the bridge during a real flight (the
 master with the three FMUs), with and without signing; the 100 000-packet campaigns run in
-benchmarks/fuzz_mavlink.py against fourd_cosim.testing.mavlink_fakesim with the same generator and checks.
+benchmarks/fuzz_mavlink.py against the real master too (and against fourd_cosim.testing.mavlink_fakesim),
+with the same generator and checks.
 
-After each campaign: the bridge's I/O thread and the flight are still running, the flight plan (the
+After each campaign: the flight's results up to the end of the fuzz are bit-identical to the same flight
+without MAVLink, the bridge's I/O thread and the flight are still running, the flight plan (the
 bridge's, the stored mission, the guidance FMU's own wp_* / plan_revision) and every tunable
 parameter are exactly as before, the link's counters equal an independent per-datagram decode
 (packets, bad, unknown, truncated) and its per-type counts, and with signing on every write
@@ -31,6 +33,7 @@ from fourd_cosim.build import build_all  # noqa: E402
 from fourd_cosim.observer import CommandQueue  # noqa: E402
 from fourd_cosim.scenario import default_scenario  # noqa: E402
 from fourd_cosim.system import system_from_scenario  # noqa: E402
+from fourd_cosim.testing.row_digest import RowDigest  # noqa: E402
 from mavlink_bridge import attach  # noqa: E402
 from fourd_cosim.testing.mavlink_fakesim import FakeSim  # noqa: E402
 from mavlink_bridge.geo import GeoOrigin, ned_to_lla  # noqa: E402
@@ -57,10 +60,11 @@ class Flight:
         self.gcs = Gcs.listen()
         self.q = CommandQueue()
         self.bridge = attach(f"udpout:127.0.0.1:{self.gcs.port}", self.q, **opts)
+        self.digest = RowDigest()
         self.out: dict = {}
         self.thread = threading.Thread(target=lambda: self.out.setdefault("r", master.run(
-            system, [self.bridge], commands=self.q, realtime=6.0, scenario=self.sc, handle_signals=False,
-            stop_time=stop_time)), daemon=True)
+            system, [self.digest, self.bridge], commands=self.q, realtime=6.0, scenario=self.sc,
+            handle_signals=False, stop_time=stop_time)), daemon=True)
         self.thread.start()
         assert self.gcs.recv("HEARTBEAT", 20.0, lambda m: m.system_status == mav.MAV_STATE_ACTIVE) is not None
 
@@ -111,6 +115,23 @@ def assert_campaign(r: dict) -> None:
     assert r["handler_errors"] == 0, "a handler raised (see the log): bridge bug, reported in docs/reliability.md"
 
 
+@pytest.fixture(scope="module")
+def without_mavlink() -> RowDigest:
+    """The same flight with no bridge and no command queue (unpaced): the reference results."""
+    sc = default_scenario()
+    digest = RowDigest()
+    master.run(system_from_scenario(sc, build_all()), [digest], scenario=sc, handle_signals=False, stop_time=60.0)
+    return digest
+
+
+def assert_results_identical(flight: Flight, r: dict, reference: RowDigest) -> None:
+    """Nothing valid was accepted during the fuzz: every row up to its end is bit-identical to the flight
+    without MAVLink."""
+    t_end = r["sim_time_fuzz_end"]
+    assert t_end > 1.0 and reference.until(t_end) is not None
+    assert flight.digest.until(t_end) == reference.until(t_end), f"results differ before t = {t_end} s"
+
+
 def mission_ahead(flight: Flight) -> list[tuple]:
     """Two 4-D waypoints 10 and 20 km ahead, 50 and 100 s after acceptance (a mission the guidance takes)."""
     s = flight.bridge.snapshot()
@@ -137,10 +158,12 @@ def upload_when_free(flight: Flight, timeout: float = 10.0):
         time.sleep(0.5)
 
 
-def test_fuzz_during_a_real_flight_leaves_plan_and_parameters_alone_and_counts_every_drop(tmp_path):
+def test_fuzz_during_a_real_flight_leaves_plan_parameters_and_results_alone_and_counts_every_drop(
+        tmp_path, without_mavlink):
     flight = Flight(tmp_path, signing=False)
     try:
         r = fz.attack(flight.target(), PACKETS, seed=11)
+        assert_results_identical(flight, r, without_mavlink)
         revision = flight.fmu_state()["plan_revision"]
         # control: the bridge still takes a valid mission, and the plan checks above would see it
         before = fz.plan_state(flight.bridge)
@@ -151,13 +174,16 @@ def test_fuzz_during_a_real_flight_leaves_plan_and_parameters_alone_and_counts_e
     finally:
         result = flight.close()
     assert result is not None and result.status == "finished", result
+    assert flight.digest.until(59.0) != without_mavlink.until(59.0)    # the accepted mission did change them
     assert_campaign(r)
 
 
-def test_with_signing_every_unsigned_or_badly_signed_write_is_rejected_and_counted(tmp_path):
+def test_with_signing_every_unsigned_or_badly_signed_write_is_rejected_and_the_results_unchanged(
+        tmp_path, without_mavlink):
     flight = Flight(tmp_path, signing=True)
     try:
         r = fz.attack(flight.target(), PACKETS, seed=12)      # valid writes included, none signed right
+        assert_results_identical(flight, r, without_mavlink)
     finally:
         result = flight.close()
     assert result is not None and result.status == "finished", result
