@@ -738,6 +738,26 @@ class MavlinkBridge:
         for fn in after:
             fn()
 
+    def _on_guided_item(self, msg: Any, is_int: bool, partner: tuple[int, int]) -> None:
+        """ArduPilot's guided-mode item (current 2: go to, 3: change altitude), answered with MISSION_ACK."""
+        def ack(result: int) -> None:
+            mission = mavlink.MAV_MISSION_ACCEPTED if result == mavlink.MAV_RESULT_ACCEPTED else mavlink.MAV_MISSION_DENIED
+            self.send(self.link.mav.mission_ack_encode(partner[0], partner[1], mission, MISSION))
+
+        try:
+            request = cmds.guided_item(msg, is_int)
+        except ValueError as exc:
+            self.statustext(mavlink.MAV_SEVERITY_WARNING, str(exc))
+            ack(mavlink.MAV_RESULT_DENIED)
+            return
+        if not self.running:
+            self.statustext(mavlink.MAV_SEVERITY_WARNING, "guided request refused: no simulation running")
+            ack(mavlink.MAV_RESULT_DENIED)
+            return
+        result = self.fly(request, ack)
+        if result is not None:
+            ack(result)
+
     def _on_set_mode(self, msg: Any) -> None:
         """SET_MODE (no ACK: the HEARTBEAT shows the mode in force; a refusal gets a STATUSTEXT)."""
         try:
@@ -756,6 +776,9 @@ class MavlinkBridge:
             return
         if kind == "MISSION_COUNT":
             self.missions.on_count(msg, partner)
+        elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM") and msg.current in (cmds.GUIDED_GOTO, cmds.GUIDED_ALTITUDE) \
+                and mtype == MISSION and self.missions.upload is None:
+            self._on_guided_item(msg, kind == "MISSION_ITEM_INT", partner)
         elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
             self.missions.on_item(msg, partner, kind == "MISSION_ITEM_INT")
         elif kind == "MISSION_REQUEST_LIST":

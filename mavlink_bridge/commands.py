@@ -143,6 +143,8 @@ def _requests(vehicle: Vehicle, command: int, p: tuple[float, ...], after: list[
 
 
 RELATIVE_FRAMES = (mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+ABSOLUTE_FRAMES = (mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT)
+GUIDED_GOTO, GUIDED_ALTITUDE = 2, 3     # MISSION_ITEM(_INT).current of ArduPilot's guided-mode requests
 
 
 def whole(x: float) -> bool:
@@ -160,10 +162,10 @@ def decode_flight(command: int, p: tuple[float, ...], is_int: bool, frame: int =
             raise ValueError(f"DO_CHANGE_SPEED speed = {p[1]:g} m/s: expected a speed > 0")
         return ChangeSpeed(float(p[1]), p[0] == SPEED_AIR)
     if command == R.MAV_CMD_DO_CHANGE_ALTITUDE:
-        if p[1] not in (R.MAV_FRAME_GLOBAL, R.MAV_FRAME_GLOBAL_INT) or not math.isfinite(p[0]):
+        if p[1] not in ABSOLUTE_FRAMES + RELATIVE_FRAMES or not math.isfinite(p[0]):
             raise ValueError(f"DO_CHANGE_ALTITUDE altitude = {p[0]:g} m, frame = {p[1]:g}: expected a finite "
-                             "altitude AMSL, frame 0 (GLOBAL) or 5 (GLOBAL_INT)")
-        return ChangeAltitude(float(p[0]))
+                             "altitude, frame 0/5 (AMSL) or 3/6 (above home)")
+        return ChangeAltitude(float(p[0]), p[1] in RELATIVE_FRAMES)
     if command == R.MAV_CMD_DO_REPOSITION:
         scale = 1e-7 if is_int else 1.0
         lat, lon, alt = p[4] * scale, p[5] * scale, p[6]
@@ -194,6 +196,23 @@ def decode_flight(command: int, p: tuple[float, ...], is_int: bool, frame: int =
             raise ValueError(f"MISSION_START first item = {p[0]:g}: expected an item number (0: go on)")
         return SetMode(Mode.MISSION, int(p[0]) if whole(p[0]) and p[0] > 0 else None)
     return None
+
+
+def guided_item(msg: object, is_int: bool) -> Request:
+    """ArduPilot's guided-mode request (what MAVProxy's ``guided`` and ``changealt`` send): a MISSION_ITEM or
+    MISSION_ITEM_INT outside an upload with current = 2 (fly to x/y/z) or 3 (change altitude to z)."""
+    frame, z = int(msg.frame), float(msg.z)
+    if frame not in ABSOLUTE_FRAMES + RELATIVE_FRAMES:
+        raise ValueError(f"guided item frame = {frame}: expected 0/5 (AMSL) or 3/6 (above home)")
+    if msg.current == GUIDED_ALTITUDE:
+        if not math.isfinite(z):
+            raise ValueError(f"guided altitude = {z!r}: expected a finite altitude")
+        return ChangeAltitude(z, frame in RELATIVE_FRAMES)
+    scale = 1e-7 if is_int else 1.0           # MISSION_ITEM_INT: degE7 whatever the frame (QGC, MAVProxy)
+    request = decode_flight(mavlink.MAV_CMD_DO_REPOSITION, (-1.0, 0.0, 0.0, 0.0, float(msg.x) * scale,
+                                                            float(msg.y) * scale, z), False, frame)
+    assert request is not None
+    return request
 
 
 def handle(vehicle: Vehicle, command: int, p: tuple[float, ...], ack: Ack, after: list[After],

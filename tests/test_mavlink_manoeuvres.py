@@ -162,6 +162,19 @@ def test_flight_commands_decode_to_requests_and_bad_fields_are_named() -> None:
             cmds.decode_flight(command, p, False)
 
 
+def test_ardupilot_guided_items_are_go_to_and_change_altitude_requests() -> None:
+    R = mavlink
+    goto = R.MAVLink_mission_item_int_message(1, 1, 0, R.MAV_FRAME_GLOBAL_RELATIVE_ALT, 16, 2, 0, 0, 0, 0, 0,
+                                             437000000, 15000000, 800.0)
+    req = cmds.guided_item(goto, True)
+    assert isinstance(req, cmds.GoTo) and req.relative_alt and req.altitude == 800.0
+    assert math.degrees(req.lat) == pytest.approx(43.7) and math.degrees(req.lon) == pytest.approx(1.5)
+    alt = R.MAVLink_mission_item_message(1, 1, 0, R.MAV_FRAME_GLOBAL, 16, 3, 1, 0, 0, 0, 0, 0, 0, 6000.0)
+    assert cmds.guided_item(alt, False) == cmds.ChangeAltitude(6000.0, False)
+    with pytest.raises(ValueError, match="frame = 10"):
+        cmds.guided_item(R.MAVLink_mission_item_message(1, 1, 0, 10, 16, 2, 1, 0, 0, 0, 0, 43.7, 1.5, 100.0), False)
+
+
 def test_the_bridge_modules_import_no_circle() -> None:
     """Every import between mavlink_bridge modules, from their source: the graph has no cycle."""
     pkg = ROOT / "mavlink_bridge"

@@ -279,6 +279,34 @@ def test_mavproxy_wp_set_makes_that_item_the_next_waypoint(mavproxy_flight) -> N
     assert flight.bridge.plan[0].seq == 3
 
 
+def test_mavproxy_changealt_and_guided_change_the_plan(mavproxy_flight) -> None:
+    flight, mp = mavproxy_flight
+    before = latest(flight).revision
+    # DO_CHANGE_ALTITUDE, 6200 m above home; MAVProxy also sends ArduPilot's guided altitude item (current 3)
+    # until it has seen the command accepted: two re-plans to the same altitude
+    mp.send("changealt 6200")
+    deadline = time.monotonic() + 10.0
+    while latest(flight).revision < before + 2 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.5)
+    rec = latest(flight)
+    assert rec.revision == before + 2
+    assert all(w[2] == flight.sc.origin_alt + 6200.0 for w in rec.waypoints[1:])
+    assert [w[3] for w in rec.waypoints[2:]] == [p.time for p in flight.bridge.plan[1:]]   # times kept
+    row = flight.recorder.at(flight.now())
+    n = row["aircraft.north"] + 30000 * math.cos(track(row) - 0.2)
+    e = row["aircraft.east"] + 30000 * math.sin(track(row) - 0.2)
+    lat, lon, _ = ned_to_lla(flight.bridge.origin, n, e, 0.0)
+    mp.send(f"guided {math.degrees(lat):.7f} {math.degrees(lon):.7f} 5500")   # ArduPilot guided item
+    deadline = time.monotonic() + 10.0
+    while flight.bridge.mode != Mode.GUIDED and time.monotonic() < deadline:
+        time.sleep(0.05)
+    rec = latest(flight)
+    assert flight.bridge.mode == Mode.GUIDED
+    target = [w for w in rec.waypoints if math.hypot(w[0] - n, w[1] - e) < 2.0]
+    assert target and target[0][2] == pytest.approx(flight.sc.origin_alt + 5500.0)     # MAVProxy: above home
+
+
 def test_mavproxy_mode_switches_hold_mission_and_rtl(mavproxy_flight) -> None:
     flight, mp = mavproxy_flight
     for name, mode in (("LOITER", Mode.HOLD), ("AUTO", Mode.MISSION), ("RTL", Mode.RTL)):
