@@ -19,6 +19,8 @@ from fourd_cosim.cli import _plan_history
 from fourd_cosim.observer import CommandQueue
 from fourd_cosim.scenario import default_scenario
 from fourd_cosim.system import system_from_scenario
+import pytest
+
 from fourd_cosim.testing.mavlink_fakesim import FakeSim
 from fourd_cosim.testing.mavlink_gcs import Gcs
 from mavlink_bridge import attach
@@ -137,3 +139,34 @@ class RealFlight:
         if self.gcs is not None:
             self.gcs.close()
         return self.out.get("r")
+
+
+def latest(flight: RealFlight):
+    """The newest plan the bridge submitted (PlanHistory record)."""
+    rev = 1
+    while flight.history.get(rev + 1) is not None:
+        rev += 1
+    return flight.history.get(rev)
+
+
+def ground_speed(row: dict) -> float:
+    return math.hypot(row["aircraft.v_north"], row["aircraft.v_east"])
+
+
+def track(row: dict) -> float:
+    return math.atan2(row["aircraft.v_east"], row["aircraft.v_north"])
+
+
+def assert_flies_the_new_times(flight: RealFlight, rec, speed: str) -> None:
+    """At the new time of the next waypoint the aircraft is there (within one second of flight), and once
+    the speed change is done (at 0.5 m/s^2) the mean ``speed`` is the commanded 230 m/s (was 200;
+    turbulence: +-3 m/s)."""
+    n1, e1, a1, t1 = rec.waypoints[1]
+    flight.wait_until(t1 + 1.0, timeout=90.0)
+    at = flight.recorder.at(t1)
+    assert at["guidance.plan_revision_active"] == rec.revision
+    miss = math.dist((at["aircraft.north"], at["aircraft.east"], at["aircraft.altitude"]), (n1, e1, a1))
+    assert miss < 230.0 * 1.0
+    ramp_end = rec.submitted_at + abs(230.0 - ground_speed(flight.recorder.at(rec.submitted_at))) / 0.5
+    assert ramp_end + 10.0 < t1
+    assert flight.recorder.mean(speed, ramp_end + 5.0, t1) == pytest.approx(230.0, abs=3.0)

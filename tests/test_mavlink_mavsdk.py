@@ -1,6 +1,7 @@
 """A real client, MAVSDK 4.x (native library, offline, loopback), against the bridge and the fake
-simulation: it finds a generic fixed-wing autopilot, its position and attitude match the
-simulation, it reads and sets a parameter and uploads a 4-D mission that changes the guidance plan."""
+simulation (fast checks of the protocols; tests/test_mavlink_real_clients.py flies the real master and
+FMUs): it finds a generic fixed-wing autopilot, its position and attitude match the simulation, it reads
+and sets a parameter and uploads a 4-D mission that the stand-in's guidance parameters take."""
 
 from __future__ import annotations
 
@@ -10,16 +11,15 @@ import time
 
 import pytest
 
-mavsdk = pytest.importorskip("mavsdk")
-from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402
-from mavsdk.plugins.mission_raw import MissionItem, MissionRaw, MissionRawError  # noqa: E402
-from mavsdk.plugins.param import Param  # noqa: E402
-from mavsdk.plugins.telemetry import Telemetry  # noqa: E402
+from mavsdk import ComponentType, Configuration, Mavsdk
+from mavsdk.plugins.mission_raw import MissionItem, MissionRaw, MissionRawError
+from mavsdk.plugins.param import Param
+from mavsdk.plugins.telemetry import Telemetry
 
-from fourd_cosim.observer import CommandQueue  # noqa: E402
-from mavlink_bridge import attach  # noqa: E402
-from fourd_cosim.testing.mavlink_fakesim import FakeSim  # noqa: E402
-from mavlink_bridge.geo import GeoOrigin, ned_to_lla  # noqa: E402
+from fourd_cosim.observer import CommandQueue
+from mavlink_bridge import attach
+from fourd_cosim.testing.mavlink_fakesim import FakeSim
+from mavlink_bridge.geo import GeoOrigin, ned_to_lla
 
 R_MEAN = 6371008.8
 
@@ -97,7 +97,8 @@ def test_mavsdk_reads_and_sets_a_guidance_parameter(flight) -> None:
     assert par.get_param_float("K_L") == pytest.approx(0.002, rel=1e-6)
 
 
-def test_mavsdk_uploads_a_4d_mission_that_becomes_the_guidance_plan(flight) -> None:
+def test_mavsdk_uploads_a_4d_mission_that_the_stand_in_takes_as_its_guidance_plan(flight) -> None:
+    """The stand-in's guidance parameters get the waypoints (the real guidance: test_mavlink_real_clients)."""
     sim, bridge, system = flight
     origin = GeoOrigin(sim.scenario.origin_lat, sim.scenario.origin_lon, 0.0)
     st = sim.state()
