@@ -1,5 +1,5 @@
 """A real client, MAVSDK 4.x (native library, offline, loopback), against the bridge and the fake
-simulation (fast checks of the protocols; tests/test_mavlink_real_clients.py flies the real master and
+simulation (fast checks of the protocols; tests/test_mavlink_mavsdk_master.py flies the real master and
 FMUs): it finds a generic fixed-wing autopilot, its position and attitude match the simulation, it reads
 and sets a parameter and uploads a 4-D mission that the stand-in's guidance parameters take."""
 
@@ -98,7 +98,7 @@ def test_mavsdk_reads_and_sets_a_guidance_parameter(flight) -> None:
 
 
 def test_mavsdk_uploads_a_4d_mission_that_the_stand_in_takes_as_its_guidance_plan(flight) -> None:
-    """The stand-in's guidance parameters get the waypoints (the real guidance: test_mavlink_real_clients)."""
+    """The stand-in's guidance parameters get the waypoints (the real guidance: test_mavlink_mavsdk_master.py)."""
     sim, bridge, system = flight
     origin = GeoOrigin(sim.scenario.origin_lat, sim.scenario.origin_lon, 0.0)
     st = sim.state()
