@@ -55,7 +55,8 @@ class GdIkp(ctypes.Structure):
                [("alf_limited", ctypes.c_int), ("w_turn", D3)] + \
                [(n, ctypes.c_double) for n in ("alpha", "thrust", "de_trim")] + [("w_body", D3)] + \
                [(n, ctypes.c_double) for n in ("phi", "theta", "psi")] + \
-               [("iterations", ctypes.c_int), ("converged", ctypes.c_int)]
+               [("iterations", ctypes.c_int), ("converged", ctypes.c_int)] + \
+               [(n, ctypes.c_double) for n in ("psi_gc", "theta_gc", "v_air_cmd")] + [("wind", D3)]
 
 
 def guidance_defaults() -> dict:
@@ -72,8 +73,8 @@ def lib(tmp_path_factory):
     subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fPIC", *inc,
                     *map(str, files), "-o", str(out), "-lm"], check=True, capture_output=True, text=True)
     so = ctypes.CDLL(str(out))
-    so.gd_ikp_kinematics.argtypes = [ctypes.POINTER(GdIkpGains), D3, D3, D3, D3, D3, ctypes.c_double,
-                                     ctypes.POINTER(GdIkp)]
+    so.gd_ikp_kinematics.argtypes = [ctypes.POINTER(GdIkpGains), D3, D3, D3, D3, D3, ctypes.c_void_p,
+                                     ctypes.c_double, ctypes.POINTER(GdIkp)]
     so.gd_ikp_solve.argtypes = [ctypes.POINTER(GdModel), ctypes.c_double, ctypes.c_double, ctypes.POINTER(GdIkp)]
     so.gd_model_throttle_for.argtypes = [ctypes.POINTER(GdModel), ctypes.c_double, ctypes.c_double]
     so.gd_model_throttle_for.restype = ctypes.c_double
@@ -95,11 +96,13 @@ def gains(**kw) -> GdIkpGains:
     return GdIkpGains(**base)
 
 
-def run_ikp(lib, model, RD, VD, aD, R, V, airspeed, altitude, k=None, passes=3) -> GdIkp:
+def run_ikp(lib, model, RD, VD, aD, R, V, airspeed, altitude, k=None, passes=3, wind=None) -> GdIkp:
     """Kinematics + trim; a few passes so that the body rates use the converged attitude."""
     o = GdIkp(alpha=0.03, thrust=2e5, de_trim=0.0, phi=0.0, theta=0.0, psi=0.0)
+    wbuf = None if wind is None else D3(*wind)  # kept alive through the calls
+    w = None if wbuf is None else ctypes.cast(wbuf, ctypes.c_void_p)
     for _ in range(passes):
-        lib.gd_ikp_kinematics(ctypes.byref(k or gains()), D3(*RD), D3(*VD), D3(*aD), D3(*R), D3(*V), 0.0,
+        lib.gd_ikp_kinematics(ctypes.byref(k or gains()), D3(*RD), D3(*VD), D3(*aD), D3(*R), D3(*V), w, 0.0,
                               ctypes.byref(o))
         lib.gd_ikp_solve(ctypes.byref(model), airspeed, altitude, ctypes.byref(o))
     return o

@@ -187,18 +187,33 @@ def test_unknown_controller_is_an_initialisation_error_naming_the_field(value, e
         cleanup(g)
 
 
-def test_guidance_with_an_unusable_aircraft_state_fails_initialisation_with_a_clear_reason():
+def test_guidance_without_a_measurement_holds_trim_warns_once_and_starts_at_the_first_valid_input():
+    """A master that does not propagate outputs during initialisation (fmpy.ssp.simulate_ssp) leaves the
+    guidance at airspeed 0: it holds the trim commands (its input start values) and begins later."""
     from conftest import cleanup, drive
     from fourd_cosim.build import build_fmu
 
-    g = drive(build_fmu("guidance"), name="guidance")
+    from fourd_cosim.build import parse_variables, sources_dir
+
+    starts = {v.name: v.start for v in parse_variables(sources_dir() / "guidance" / "variables.h")}
+    trim = {n: float(starts[n]) for n in ("elevator", "throttle")}
+    g = drive(build_fmu("guidance"), name="guidance", logging_on=True)
     try:
+        set_plan(g, WAYPOINTS)
         g.slave.setupExperiment(startTime=0.0)
         g.slave.enterInitializationMode()
-        g.set("airspeed", 0.0)  # e.g. inputs wired to something that is not a flying aircraft
-        g.get("elevator_cmd")   # outputs before a usable state arrives: no error yet
-        with pytest.raises(Exception):
-            g.slave.exitInitializationMode()
-        assert any("airspeed = 0 m/s" in m and "expected airspeed >= 1 m/s" in m for m in g.errors())
+        g.set("airspeed", 0.0)
+        g.slave.exitInitializationMode()
+        assert g.get("plan_status") == 0
+        for k in range(3):  # still no measurement: keep holding, no new message
+            g.slave.doStep(currentCommunicationPoint=0.02 * k, communicationStepSize=0.02)
+            assert g.get("elevator_cmd") == trim["elevator"] and g.get("throttle_cmd") == trim["throttle"]
+        waits = [m for _, _, m in g.logs if "no valid aircraft measurement" in m]
+        assert len(waits) == 1, g.logs
+        g.set("airspeed", 205.0)
+        g.slave.doStep(currentCommunicationPoint=0.06, communicationStepSize=0.02)
+        assert g.get("plan_status") == 1 and g.get("controller_active") == 1
+        assert any("first valid measurement" in m for _, _, m in g.logs)
     finally:
         cleanup(g)
+

@@ -19,11 +19,7 @@ enum {
     AC_M_PHI, AC_M_THETA, AC_M_PSI, AC_M_TAS, AC_M_ALPHA, AC_M_BETA, AC_M_AX, AC_M_AY, AC_M_AZ
 };
 
-static void ac_params(FmuInstance *c, AfParams *p) {
-#define AC_COPY(name) p->name = M(name);
-    AF_PARAM_LIST(AC_COPY)
-#undef AC_COPY
-}
+static void ac_params(FmuInstance *c, AfParams *p) { AF_PARAMS_FROM_FMU(p); }
 
 static void ac_inputs(FmuInstance *c, AfInputs *u) {
     u->elevator_cmd = M(elevator_cmd);

@@ -48,6 +48,16 @@ typedef struct {
 #undef AF_PARAM_FIELD
 } AfParams;
 
+/* Fill *dst from the FMU parameters of the same names (both FMUs declare them once through
+ * airframe_variables.h). A macro for the FMUs' model.c: it expands M(name) at the call site, where
+ * `FmuInstance *c` is in scope. */
+#define AF_PARAM_FROM_FMU_(name) af_dst_->name = M(name);
+#define AF_PARAMS_FROM_FMU(dst)                     \
+    do {                                            \
+        AfParams *af_dst_ = (dst);                  \
+        AF_PARAM_LIST(AF_PARAM_FROM_FMU_)           \
+    } while (0)
+
 /* ---- the state: one flat array ------------------------------------------------------------------ */
 enum {
     AF_X_N = 0, AF_X_E, AF_X_D,         /* position, NED, m (Eq. 1) */

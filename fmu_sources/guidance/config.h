@@ -6,6 +6,7 @@
 #include "gd_ikp.h"
 #include "gd_nid.h"
 #include "gd_mpc.h"
+#include "gd_wind.h"
 
 #define MODEL_DESCRIPTION "4-D guidance: flight plan, inverse-kinematics slow loop, NID/MPC fast loop"
 
@@ -19,6 +20,9 @@ struct ModelState {
     GdNid nid;               /* last NID sample */
     GdMpc mpc;               /* MPC state (valid while controller == GD_CONTROLLER_MPC) */
     GdMpcConfig mpc_cfg;     /* last accepted mpc_* parameter set */
+    GdWind wind;             /* wind estimate (gd_wind.h) */
+    double t_wind;           /* time of the last wind-estimate update */
+    double trim_cmd[4];      /* the commands held while waiting for a measurement (input start values) */
     double cmd[4];           /* elevator, aileron, rudder, throttle held between samples */
     double t0;               /* start time: sample instants are t0 + k * period */
     double t_fast, dt_fast;  /* last fast sample time and the interval before it */
@@ -29,6 +33,7 @@ struct ModelState {
     int32_t initialized;     /* model_initialize succeeded */
     int32_t nid_failures;    /* fast-loop samples (either controller) that held the previous command */
     int32_t revision_seen;   /* plan_revision last taken (accepted or rejected) */
+    int32_t waiting;         /* 1: initialised without a valid measurement, holding trim until one comes */
 };
 
 #define MODEL_VARIABLES "variables.h"

@@ -10,13 +10,13 @@
 
 #include <math.h>
 
+#include "fmu_vec.h"
+
 typedef struct {
     double airspeed, altitude, w[3];
 } GdIkpTrimCond;
 
-static double gd_ikp_clamp(double x, double lim) { return x > lim ? lim : (x < -lim ? -lim : x); }
-
-static double gd_ikp_dot(const double a[3], const double b[3]) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+static double gd_ikp_clamp(double x, double lim) { return fv_clamp(x, -lim, lim); }
 
 /* Wind axes in NED for heading psi, flight-path angle theta, bank phi (rows of L_WI, Eq. 15). */
 static void gd_ikp_wind_axes(double psi, double theta, double phi, double xw[3], double yw[3], double zw[3]) {
@@ -33,40 +33,54 @@ static void gd_ikp_wind_axes(double psi, double theta, double phi, double xw[3],
 }
 
 void gd_ikp_kinematics(const GdIkpGains *k, const double RD[3], const double VD[3], const double aD[3],
-                       const double R[3], const double V[3], double f_yw, GdIkp *o) {
-    double e[3], u[3], vc[3], a[3], f[3], xw[3], y0[3], z0[3], yw[3], zw[3];
-    double vd = sqrt(gd_ikp_dot(VD, VD)); /* Eq. (16) */
-    double fpar, fperp2, lim2, A, B, r, phi0;
+                       const double R[3], const double V[3], const double *wind, double f_yw, GdIkp *o) {
+    double e[3], u[3], vc[3], va[3], a[3], f[3], xg[3], xw[3], y0[3], z0[3], yw[3], zw[3];
+    double vd = fv_norm(VD); /* Eq. (16), ground speed of the plan */
+    double fpar, fperp2, lim2, A, B, r, phi0, vam;
     int i;
 
+    for (i = 0; i < 3; i++) o->wind[i] = wind ? wind[i] : 0.0;
     if (vd < 1.0) { /* degenerate reference (hover is not a fixed-wing case): keep the current velocity */
-        double va = sqrt(gd_ikp_dot(V, V));
-        for (i = 0; i < 3; i++) u[i] = va > 1.0 ? V[i] / va : (i == 0 ? 1.0 : 0.0);
+        double vg = fv_norm(V);
+        for (i = 0; i < 3; i++) u[i] = vg > 1.0 ? V[i] / vg : (i == 0 ? 1.0 : 0.0);
     } else {
         for (i = 0; i < 3; i++) u[i] = VD[i] / vd;
     }
     o->v_des = vd;
-    o->psi_w = atan2(u[1], u[0]);                        /* Eq. (18) */
+    o->psi_w = atan2(u[1], u[0]);                        /* Eq. (18) on the ground velocity: track */
     o->theta_w = asin(gd_ikp_clamp(-u[2], 1.0));         /* Eq. (17), positive climbing */
 
     for (i = 0; i < 3; i++) e[i] = RD[i] - R[i];
     o->ld = -e[0] * sin(o->psi_w) + e[1] * cos(o->psi_w); /* Eq. (19) */
     o->vd = e[2];                                          /* Eq. (20) */
-    o->at = gd_ikp_dot(e, u);                              /* > 0: the aircraft is behind the reference */
+    o->at = fv_dot(e, u);                                  /* > 0: the aircraft is behind the reference */
 
-    o->psi_wc = o->psi_w + gd_ikp_clamp(k->K_L * o->ld, k->dpsi_max);       /* Eq. (21) */
-    o->theta_wc = o->theta_w + gd_ikp_clamp(-k->K_V * o->vd, k->dgam_max);  /* Eq. (22) */
+    o->psi_gc = o->psi_w + gd_ikp_clamp(k->K_L * o->ld, k->dpsi_max);       /* Eq. (21) */
+    o->theta_gc = o->theta_w + gd_ikp_clamp(-k->K_V * o->vd, k->dgam_max);  /* Eq. (22) */
     o->v_cmd = vd + gd_ikp_clamp(k->K_S * o->at, k->dv_max);
 
-    /* corrected velocity and the acceleration that turns the aircraft's velocity onto it: the
+    /* corrected ground velocity V^C and the acceleration that turns the aircraft's velocity onto it: the
      * "small corrections due to the instantaneous rotation on the transient comeback trajectory" */
-    xw[0] = cos(o->theta_wc) * cos(o->psi_wc);
-    xw[1] = cos(o->theta_wc) * sin(o->psi_wc);
-    xw[2] = -sin(o->theta_wc);
+    xg[0] = cos(o->theta_gc) * cos(o->psi_gc);
+    xg[1] = cos(o->theta_gc) * sin(o->psi_gc);
+    xg[2] = -sin(o->theta_gc);
     for (i = 0; i < 3; i++) {
-        vc[i] = o->v_cmd * xw[i];
+        vc[i] = o->v_cmd * xg[i];
         a[i] = aD[i] + (k->tau_v > 0.0 ? (vc[i] - V[i]) / k->tau_v : 0.0);
+        va[i] = vc[i] - o->wind[i]; /* wind triangle: air-relative velocity = ground velocity - wind */
     }
+    /* wind axes: Eqs. (16)-(18) applied to the air-relative velocity (the paper's still air is W = 0).
+     * A steady wind leaves the acceleration unchanged: d(V - W)/dt = dV/dt. */
+    vam = fv_norm(va);
+    if (vam < 1.0) { /* wind as fast as the commanded ground velocity: keep the ground direction */
+        for (i = 0; i < 3; i++) xw[i] = xg[i];
+        vam = 1.0;
+    } else {
+        for (i = 0; i < 3; i++) xw[i] = va[i] / vam;
+    }
+    o->v_air_cmd = vam;
+    o->psi_wc = atan2(xw[1], xw[0]);
+    o->theta_wc = asin(gd_ikp_clamp(-xw[2], 1.0));
     /* Eq. (13): specific force a - g (NED) */
     f[0] = a[0];
     f[1] = a[1];
@@ -75,21 +89,21 @@ void gd_ikp_kinematics(const GdIkpGains *k, const double RD[3], const double VD[
     /* admissible load factor: |f| <= n_max g. The part of f normal to the corrected velocity is
      * bounded by scaling the acceleration demand a (never gravity), so that the aircraft keeps holding
      * itself up: f_perp(s) = s a_perp - g_perp with the largest s in [0, 1] meeting the bound. */
-    fpar = gd_ikp_dot(f, xw);
-    fperp2 = gd_ikp_dot(f, f) - fpar * fpar;
+    fpar = fv_dot(f, xw);
+    fperp2 = fv_dot(f, f) - fpar * fpar;
     lim2 = k->n_max * k->n_max * k->g * k->g - fpar * fpar;
     o->alf_limited = 0;
     if (lim2 < 0.0) lim2 = 0.0;
     if (fperp2 > lim2) {
         double gd[3] = {0.0, 0.0, k->g}, ap[3], gp[3], aa, ag, gg, disc, s;
-        double apar = gd_ikp_dot(a, xw), gpar = gd_ikp_dot(gd, xw);
+        double apar = fv_dot(a, xw), gpar = fv_dot(gd, xw);
         for (i = 0; i < 3; i++) {
             ap[i] = a[i] - apar * xw[i];
             gp[i] = gd[i] - gpar * xw[i];
         }
-        aa = gd_ikp_dot(ap, ap);
-        ag = gd_ikp_dot(ap, gp);
-        gg = gd_ikp_dot(gp, gp);
+        aa = fv_dot(ap, ap);
+        ag = fv_dot(ap, gp);
+        gg = fv_dot(gp, gp);
         disc = ag * ag - aa * (gg - lim2);
         s = (aa > 0.0 && disc >= 0.0) ? (ag + sqrt(disc)) / aa : 0.0;
         if (s < 0.0) s = 0.0;
@@ -98,9 +112,9 @@ void gd_ikp_kinematics(const GdIkpGains *k, const double RD[3], const double VD[
         o->alf_limited = 1;
     }
     for (i = 0; i < 3; i++) o->f_ned[i] = f[i];
-    /* the corrected velocity turns at w = x_w x a / V (a = f + g, its part normal to x_w) */
+    /* the corrected air-relative velocity turns at w = x_w x a / V_a (a = f + g, its part normal to x_w) */
     {
-        double acc[3] = {f[0], f[1], f[2] + k->g}, vv = o->v_cmd > 1.0 ? o->v_cmd : 1.0;
+        double acc[3] = {f[0], f[1], f[2] + k->g}, vv = vam;
         o->w_turn[0] = (xw[1] * acc[2] - xw[2] * acc[1]) / vv;
         o->w_turn[1] = (xw[2] * acc[0] - xw[0] * acc[2]) / vv;
         o->w_turn[2] = (xw[0] * acc[1] - xw[1] * acc[0]) / vv;
@@ -108,15 +122,15 @@ void gd_ikp_kinematics(const GdIkpGains *k, const double RD[3], const double VD[
 
     /* Eqs. (23)-(25) in the corrected frame; Phi_w from Eq. (24) with the given f_yw */
     gd_ikp_wind_axes(o->psi_wc, o->theta_wc, 0.0, xw, y0, z0);
-    o->f_xw = gd_ikp_dot(f, xw);                  /* Eq. (23) */
-    A = gd_ikp_dot(f, z0);
-    B = gd_ikp_dot(f, y0);
+    o->f_xw = fv_dot(f, xw);                  /* Eq. (23) */
+    A = fv_dot(f, z0);
+    B = fv_dot(f, y0);
     r = sqrt(A * A + B * B);
     phi0 = atan2(B, -A); /* bank that puts the whole normal force on -z_w */
     o->phi_w = r > 1e-9 ? phi0 - asin(gd_ikp_clamp(f_yw / r, 1.0)) : 0.0;
     gd_ikp_wind_axes(o->psi_wc, o->theta_wc, o->phi_w, xw, yw, zw);
-    o->f_yw = gd_ikp_dot(f, yw);                  /* Eq. (24) */
-    o->f_zw = gd_ikp_dot(f, zw);                  /* Eq. (25) */
+    o->f_yw = fv_dot(f, yw);                  /* Eq. (24) */
+    o->f_zw = fv_dot(f, zw);                  /* Eq. (25) */
 }
 
 void gd_ikp_attitude(double psi_w, double theta_w, double phi_w, double alpha, double *phi, double *theta,

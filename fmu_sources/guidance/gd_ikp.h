@@ -25,11 +25,11 @@ typedef struct {
 } GdIkpGains;
 
 typedef struct {
-    /* kinematics (Eqs. 16-25) */
-    double v_des;               /* |V^D|, m/s (Eq. 16) */
-    double psi_w, theta_w;      /* desired heading and flight-path angle (Eqs. 17-18), rad */
-    double psi_wc, theta_wc;    /* corrected (Eqs. 21-22), rad */
-    double v_cmd;               /* corrected speed, m/s */
+    /* kinematics (Eqs. 16-25); the plan is ground-referenced, the wind axes air-relative */
+    double v_des;               /* |V^D|, ground speed of the reference, m/s (Eq. 16) */
+    double psi_w, theta_w;      /* desired ground track and ground flight-path angle (Eqs. 17-18), rad */
+    double psi_wc, theta_wc;    /* wind axes of the corrected air-relative velocity V^C - W, rad */
+    double v_cmd;               /* corrected ground speed, m/s */
     double ld, vd, at;          /* lateral (Eq. 19), vertical (Eq. 20), along-track deviations, m */
     double f_ned[3];            /* specific force after the ALF bound, NED, m/s^2 (Eq. 13) */
     double f_xw, f_yw, f_zw;    /* wind-axis specific force (Eqs. 23-25), m/s^2 */
@@ -42,12 +42,19 @@ typedef struct {
     double phi, theta, psi;     /* Eq. (26), rad */
     int iterations;             /* Newton iterations of the trim */
     int converged;              /* 1 when the trim residuals met the tolerance */
+    /* wind (appended: the layout above is shared with the tests' ctypes mirror) */
+    double psi_gc, theta_gc;    /* corrected ground track and ground flight-path angle (Eqs. 21-22), rad */
+    double v_air_cmd;           /* |V^C - W|: commanded airspeed, m/s */
+    double wind[3];             /* wind used (NED air-mass velocity), m/s */
 } GdIkp;
 
-/* Kinematic part, Eqs. (13)-(25): R, V are the aircraft's NED position and inertial velocity. f_yw is
- * the side specific force to keep (0 for beta = 0). */
+/* Kinematic part, Eqs. (13)-(25): RD, VD, aD the ground-referenced plan, R, V the aircraft's NED
+ * position and inertial velocity, wind the (estimated, steady) air-mass velocity in NED (NULL = still
+ * air). The corrections of Eqs. (19)-(22) act on the ground track; the wind axes are those of the
+ * corrected air-relative velocity V^C - W (docs/guidance.md, "Wind"). f_yw is the side specific force
+ * to keep (0 for beta = 0). */
 void gd_ikp_kinematics(const GdIkpGains *k, const double RD[3], const double VD[3], const double aD[3],
-                       const double R[3], const double V[3], double f_yw, GdIkp *o);
+                       const double R[3], const double V[3], const double *wind, double f_yw, GdIkp *o);
 
 /* Angle of attack, thrust and trim elevator from f_xw, f_zw at the current airspeed and altitude
  * (Newton on the internal model, warm-started from o->alpha, o->thrust, o->de_trim), then the

@@ -7,6 +7,8 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "fmu_vec.h"
+
 static void gd_plan_describe_leg(char *buf, size_t len, const GdPlan *q, int seg) {
     /* knot seg -> knot seg+1 of the plan q being built; the shaping knot splits the first leg */
     if (q->shape_knot && seg >= 1) seg--;
@@ -83,14 +85,28 @@ int gd_plan_build(GdPlan *p, int n, const double *wp_north, const double *wp_eas
         q.wp_alt[i] = wp_alt[i];
         q.wp_time[i] = wp_time[i];
     }
-    if (t_now <= wp_time[0]) {
+    if (t_now >= wp_time[0] - GD_CAPTURE_MIN_LEAD && t_now <= wp_time[0]) {
+        /* the first waypoint is due now: it must be where the aircraft is (no time to capture it) */
+        double dn = wp_north[0] - pos[0], de = wp_east[0] - pos[1], dd = -wp_alt[0] - pos[2];
+        double dist = sqrt(dn * dn + de * de + dd * dd);
+        if (dist > lim->capture_radius) {
+            *bad_leg = 1;
+            snprintf(msg, msg_len,
+                     "waypoint 1 (t = %.3f s) is %.1f m from the aircraft (%.1f m horizontally, %.1f m "
+                     "vertically), more than capture_radius = %.1f m: start the plan at the aircraft, or "
+                     "give waypoint 1 a later time (a capture leg is then built and checked).",
+                     wp_time[0], dist, sqrt(dn * dn + de * de), fabs(dd), lim->capture_radius);
+            return GD_PLAN_E_START;
+        }
         q.first_wp = 0;
         q.start_knot = 0;
     } else {
+        /* capture leg from the aircraft to a later first waypoint, or a re-plan in flight */
+        double lead = t_now < wp_time[0] ? 0.0 : GD_REPLAN_MIN_LEAD;
         q.start_knot = 1;
         q.first_wp = n;
         for (i = 0; i < n; i++)
-            if (wp_time[i] > t_now + GD_REPLAN_MIN_LEAD) {
+            if (wp_time[i] > t_now + lead) {
                 q.first_wp = i;
                 break;
             }
@@ -149,7 +165,7 @@ int gd_plan_build(GdPlan *p, int n, const double *wp_north, const double *wp_eas
         double t0 = q.sp.t[seg], t1 = q.sp.t[seg + 1];
         int j;
         for (j = 0; j <= GD_SPEED_SAMPLES; j++) {
-            double v[3], a[3], tt = t0 + (t1 - t0) * (double)j / GD_SPEED_SAMPLES, spd, f[3], nz;
+            double v[3], a[3], tt = t0 + (t1 - t0) * (double)j / GD_SPEED_SAMPLES, spd, gs, f[3], nz;
             /* evaluate inside the leg (the knot itself belongs to the next segment otherwise) */
             int s = seg, k;
             double dt = tt - t0;
@@ -158,14 +174,17 @@ int gd_plan_build(GdPlan *p, int n, const double *wp_north, const double *wp_eas
                 v[k] = c[1] + dt * (2.0 * c[2] + 3.0 * dt * c[3]);
                 a[k] = 2.0 * c[2] + 6.0 * dt * c[3];
             }
+            gs = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+            for (k = 0; k < 3; k++) v[k] -= lim->wind[k]; /* wind triangle: airspeed = |V - W| */
             spd = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
             if (spd < lim->v_min || spd > lim->v_max) {
                 gd_plan_describe_leg(leg, sizeof(leg), &q, seg);
                 *bad_leg = gd_plan_leg_end_wp(&q, seg);
                 snprintf(msg, msg_len,
-                         "%s: required airspeed %.1f m/s at t = %.2f s is outside the envelope "
-                         "[airspeed_min = %.1f, airspeed_max = %.1f] m/s.",
-                         leg, spd, tt, lim->v_min, lim->v_max);
+                         "%s: required airspeed %.1f m/s at t = %.2f s (ground speed %.1f m/s in the wind "
+                         "N %.1f, E %.1f, D %.1f m/s) is outside the envelope [airspeed_min = %.1f, "
+                         "airspeed_max = %.1f] m/s.",
+                         leg, spd, tt, gs, lim->wind[0], lim->wind[1], lim->wind[2], lim->v_min, lim->v_max);
                 return spd < lim->v_min ? GD_PLAN_E_SLOW : GD_PLAN_E_FAST;
             }
             if (j == 0 || j == GD_SPEED_SAMPLES) {
@@ -188,8 +207,80 @@ int gd_plan_build(GdPlan *p, int n, const double *wp_north, const double *wp_eas
     return GD_PLAN_OK;
 }
 
+int gd_plan_check_thrust(const GdPlan *p, const GdModel *m, const GdIkpGains *k, const GdPlanLimits *lim,
+                         double thrust_margin, int *bad_leg, char *msg, size_t msg_len) {
+    const AfParams *af = &m->af;
+    GdIkp o;
+    char leg[160];
+    int seg, j, pass;
+    *bad_leg = 0;
+    memset(&o, 0, sizeof(o));
+    o.alpha = 0.05;
+    o.thrust = 1e5;
+    for (seg = 0; seg < p->sp.n - 1; seg++) {
+        double t0 = p->sp.t[seg], t1 = p->sp.t[seg + 1];
+        for (j = 0; j <= GD_SPEED_SAMPLES; j++) {
+            /* inside the leg: the last sample just before the knot */
+            double tt = j == GD_SPEED_SAMPLES ? t1 - 1e-6 * (t1 - t0) : t0 + (t1 - t0) * (double)j / GD_SPEED_SAMPLES;
+            double RD[3], VD[3], aD[3], T, P, rho, a_s, tmax, h, cl;
+            gd_plan_eval(p, tt, RD, VD, aD);
+            h = -RD[2];
+            for (pass = 0; pass < 2; pass++) { /* second pass: body rates from the converged attitude */
+                gd_ikp_kinematics(k, RD, VD, aD, RD, VD, lim->wind, 0.0, &o);
+                gd_ikp_solve(m, o.v_air_cmd, h, &o);
+            }
+            af_atmosphere(h, &T, &P, &rho, &a_s);
+            tmax = af_thrust_max(af, rho);
+            cl = af_cl_static(af, o.alpha, o.de_trim, o.v_air_cmd / a_s);
+            if (!o.converged || cl > af->CL_max) {
+                gd_plan_describe_leg(leg, sizeof(leg), p, seg);
+                *bad_leg = gd_plan_leg_end_wp(p, seg);
+                snprintf(msg, msg_len,
+                         "%s: at t = %.2f s (altitude %.0f m, airspeed %.1f m/s, load factor %.3f) the required "
+                         "lift coefficient %.3f exceeds CL_max = %.3f%s.",
+                         leg, tt, h, o.v_air_cmd, fv_norm(o.f_ned) / lim->g, cl, af->CL_max,
+                         o.converged ? "" : " (no trim found)");
+                return GD_PLAN_E_STALL;
+            }
+            if (o.thrust > (1.0 - thrust_margin) * tmax || o.thrust < 0.0) {
+                int climb = o.thrust > 0.0;
+                gd_plan_describe_leg(leg, sizeof(leg), p, seg);
+                *bad_leg = gd_plan_leg_end_wp(p, seg);
+                snprintf(msg, msg_len,
+                         "%s: at t = %.2f s (altitude %.0f m, airspeed %.1f m/s, %s gradient %.1f %%, along-path "
+                         "acceleration %.2f m/s^2) the plan needs thrust %.1f kN, %s %.1f kN (%s).",
+                         leg, tt, h, o.v_air_cmd, climb ? "climb" : "descent", 100.0 * tan(o.theta_wc),
+                         fv_dot(aD, VD) / fmax(fv_norm(VD), 1.0), o.thrust / 1e3,
+                         climb ? "above the available" : "below idle", climb ? (1.0 - thrust_margin) * tmax / 1e3 : 0.0,
+                         climb ? "maximum thrust at that density less plan_thrust_margin" : "no speed brakes");
+                return climb ? GD_PLAN_E_CLIMB : GD_PLAN_E_DESCENT;
+            }
+        }
+    }
+    return GD_PLAN_OK;
+}
+
 void gd_plan_eval(const GdPlan *p, double t, double pos[3], double vel[3], double acc[3]) {
-    (void)fmu_spline_eval(&p->sp, t, pos, vel, acc);
+    double te, pe[3], ve[3], x;
+    int k;
+    if (p->n_wp <= 0 || p->sp.n < 2 || !(t > p->sp.t[p->sp.n - 1])) {
+        (void)fmu_spline_eval(&p->sp, t, pos, vel, acc);
+        return;
+    }
+    /* after the last waypoint: straight and level on the last horizontal ground velocity. The vertical
+     * speed levels off exponentially (GD_LEVEL_OFF_TAU) so that position and velocity stay continuous
+     * and the acceleration steps by only v_D / tau (a step in v_D would step the pitch reference). */
+    te = p->sp.t[p->sp.n - 1];
+    (void)fmu_spline_eval(&p->sp, te, pe, ve, NULL);
+    x = exp(-(t - te) / GD_LEVEL_OFF_TAU);
+    for (k = 0; k < 2; k++) {
+        if (pos) pos[k] = pe[k] + ve[k] * (t - te);
+        if (vel) vel[k] = ve[k];
+        if (acc) acc[k] = 0.0;
+    }
+    if (pos) pos[2] = pe[2] + ve[2] * GD_LEVEL_OFF_TAU * (1.0 - x);
+    if (vel) vel[2] = ve[2] * x;
+    if (acc) acc[2] = -ve[2] * x / GD_LEVEL_OFF_TAU;
 }
 
 int gd_plan_next_wp(const GdPlan *p, double t) {

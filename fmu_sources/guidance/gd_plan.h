@@ -3,10 +3,11 @@
  * arrival) -> time-parameterised cubic spline R^D(t), V^D(t), a^D(t) in NED (docs/guidance.md, "Flight
  * plan"), feasibility checks, the next-waypoint index.
  *
- * Knots: at initialisation (and for any re-plan taken before the first waypoint's time) the knots are
- * the waypoints as given. A re-plan taken later starts from the aircraft's current state: knot 0 is
- * (t_now, current position) and the remaining knots are the waypoints more than GD_REPLAN_MIN_LEAD
- * seconds ahead. Start: clamped to the aircraft's current inertial velocity. End: natural (zero
+ * Knots: when the first waypoint is due now (within GD_CAPTURE_MIN_LEAD s) the knots are the
+ * waypoints as given and the aircraft must be within capture_radius of the first. Otherwise the plan
+ * starts from the aircraft's current state: knot 0 is (t_now, current position) and the remaining knots
+ * are the waypoints ahead (a capture leg to a later first waypoint; at a re-plan after the first
+ * waypoint's time, those more than GD_REPLAN_MIN_LEAD seconds ahead). Start: clamped to the aircraft's current inertial velocity. End: natural (zero
  * acceleration), which joins C2-continuously the straight flight at the last velocity that follows.
  *
  * Plain data (fits in ModelState, copied into saved FMU states); no allocation.
@@ -17,12 +18,15 @@
 #include <stddef.h>
 #include <stdint.h>
 #include "fmu_spline.h"
+#include "gd_ikp.h"
 
 #define GD_MAX_WP 32
 #define GD_REPLAN_MIN_LEAD 5.0 /* s: a waypoint closer than this ahead of a re-plan counts as passed */
 #define GD_SPEED_SAMPLES 32    /* ground-speed checks per leg (speed is quadratic in t on a leg) */
 #define GD_SHAPE_FRACTION 0.5  /* where in the first leg the shaping knot sits */
 #define GD_SHAPE_MAX_TIME 30.0 /* s: ... but at most this long after the start */
+#define GD_LEVEL_OFF_TAU 10.0  /* s: after the last waypoint the vertical speed decays with this time constant */
+#define GD_CAPTURE_MIN_LEAD 1.0 /* s: a first waypoint at least this far ahead in time gets a capture leg */
 
 /* plan_status values (also the return codes of gd_plan_build) */
 enum {
@@ -34,13 +38,19 @@ enum {
     GD_PLAN_E_SLOW = -4,    /* required airspeed below the envelope (airspeed_min) on a leg */
     GD_PLAN_E_FAST = -5,    /* required airspeed above the envelope (airspeed_max) on a leg */
     GD_PLAN_E_LOAD = -6,    /* required load factor above load_factor_max on a leg */
-    GD_PLAN_E_PAST = -7     /* re-plan: no waypoint lies more than GD_REPLAN_MIN_LEAD s ahead */
+    GD_PLAN_E_PAST = -7,    /* re-plan: no waypoint lies more than GD_REPLAN_MIN_LEAD s ahead */
+    GD_PLAN_E_START = -8,   /* first waypoint due now but away from the aircraft (beyond capture_radius) */
+    GD_PLAN_E_CLIMB = -9,   /* climb (or acceleration) needs more thrust than the engine gives there */
+    GD_PLAN_E_DESCENT = -10, /* descent (or deceleration) needs less than idle thrust */
+    GD_PLAN_E_STALL = -11   /* required lift coefficient above CL_max (or no trim) on a leg */
 };
 
 typedef struct {
-    double v_min, v_max; /* airspeed envelope, m/s (still air: airspeed = ground speed, Eq. 16) */
+    double v_min, v_max; /* airspeed envelope, m/s: airspeed = |ground velocity - wind| */
     double n_max;        /* admissible load factor |a - g|/g */
     double g;            /* m/s^2 */
+    double wind[3];      /* the wind the plan is checked in (the FMU's estimate), NED, m/s */
+    double capture_radius; /* m: largest distance to a first waypoint due now (no capture leg) */
 } GdPlanLimits;
 
 typedef struct {
@@ -66,10 +76,21 @@ int gd_plan_build(GdPlan *p, int n, const double *wp_north, const double *wp_eas
                   const double *wp_time, double t_now, const double pos[3], const double vel[3],
                   const double *acc, const GdPlanLimits *lim, int *bad_leg, char *msg, size_t msg_len);
 
+/* Can the internal model fly the accepted plan p in the steady wind lim->wind? On every leg (sampled as
+ * the speed check) the IKP of the aircraft on the reference (zero deviation) is trimmed: the required
+ * thrust must lie within [0, (1 - thrust_margin) T_max(altitude)] (climb / descent gradients and
+ * accelerations from the engine and drag model) and the lift coefficient within CL_max. Returns
+ * GD_PLAN_OK or GD_PLAN_E_CLIMB / _DESCENT / _STALL with *bad_leg and msg as gd_plan_build. */
+int gd_plan_check_thrust(const GdPlan *p, const GdModel *m, const GdIkpGains *k, const GdPlanLimits *lim,
+                         double thrust_margin, int *bad_leg, char *msg, size_t msg_len);
+
 /* Straight flight from pos at vel from t_now on (no plan). */
 void gd_plan_hold(GdPlan *p, double t_now, const double pos[3], const double vel[3]);
 
-/* Reference position, velocity, acceleration (NED) at time t; any output may be NULL. */
+/* Reference position, velocity, acceleration (NED) at time t; any output may be NULL. After the last
+ * knot of a plan with waypoints the reference flies straight and level: the last horizontal ground
+ * velocity, the vertical speed levelled off with time constant GD_LEVEL_OFF_TAU (a straight-flight
+ * hold keeps its velocity). */
 void gd_plan_eval(const GdPlan *p, double t, double pos[3], double vel[3], double acc[3]);
 
 /* 1-based index (in the submitted numbering) of the next waypoint at time t: the first one whose time

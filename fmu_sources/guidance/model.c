@@ -20,11 +20,7 @@
 
 #define GD_FAST_LOG_LIMIT 5 /* fast-loop failures logged individually */
 
-static void guidance_af_params(FmuInstance *c, AfParams *p) {
-#define GD_COPY_PARAM(name) p->name = M(name);
-    AF_PARAM_LIST(GD_COPY_PARAM)
-#undef GD_COPY_PARAM
-}
+static void guidance_af_params(FmuInstance *c, AfParams *p) { AF_PARAMS_FROM_FMU(p); }
 
 static void guidance_ikp_gains(FmuInstance *c, GdIkpGains *k) {
     k->K_L = M(K_L);
@@ -60,10 +56,25 @@ static void guidance_nid_gains(FmuInstance *c, GdNidGains *g) {
 }
 
 static void guidance_plan_limits(FmuInstance *c, GdPlanLimits *lim) {
+    int i;
     lim->v_min = M(airspeed_min);
     lim->v_max = M(airspeed_max);
     lim->n_max = M(load_factor_max);
     lim->g = AF_G0;
+    lim->capture_radius = M(capture_radius);
+    for (i = 0; i < 3; i++) lim->wind[i] = S(wind).valid ? S(wind).w[i] : 0.0; /* the FMU's own estimate */
+}
+
+/* The unfiltered wind of the current inputs (gd_wind.h). */
+static void guidance_wind_measure(FmuInstance *c, double w[3]) {
+    double v[3] = {M(v_north), M(v_east), M(v_down)};
+    gd_wind_measure(v, M(airspeed), M(alpha), M(beta), M(phi), M(theta), M(psi), w);
+}
+
+static void guidance_wind_outputs(FmuInstance *c) {
+    M(wind_north_est) = S(wind).w[0];
+    M(wind_east_est) = S(wind).w[1];
+    M(wind_down_est) = S(wind).w[2];
 }
 
 static int guidance_controller_code(const char *name) {
@@ -190,9 +201,11 @@ static void guidance_setup_model(FmuInstance *c) {
     gd_model_setup(&S(model), &p, &mm);
 }
 
-/* Take the submitted plan (wp_*, n_waypoints) at time t from the aircraft's current state. */
-static void guidance_take_plan(FmuInstance *c, double t, int initial) {
+/* Take the submitted plan (wp_*, n_waypoints) at time t from the aircraft's current state; `log` = 0
+ * computes the outcome silently (initialisation outputs: the one message comes at the end). */
+static void guidance_take_plan(FmuInstance *c, double t, int initial, int log) {
     GdPlanLimits lim;
+    GdIkpGains k;
     GdPlan fresh;
     char msg[320];
     int bad = 0, rc;
@@ -206,12 +219,16 @@ static void guidance_take_plan(FmuInstance *c, double t, int initial) {
     S(revision_seen) = M(plan_revision);
     rc = gd_plan_build(&fresh, M(n_waypoints), M(wp_north), M(wp_east), M(wp_altitude), M(wp_time), t, pos, vel,
                        acc, &lim, &bad, msg, sizeof(msg));
+    if (rc == GD_PLAN_OK) { /* climb / descent gradients and lift on the internal model, in the wind */
+        guidance_ikp_gains(c, &k);
+        rc = gd_plan_check_thrust(&fresh, &S(model), &k, &lim, M(plan_thrust_margin), &bad, msg, sizeof(msg));
+    }
     if (rc == GD_PLAN_OK || rc == GD_PLAN_NONE) {
         fresh.revision = M(plan_revision);
         S(plan) = fresh;
         M(plan_status) = rc;
         M(plan_rejected_leg) = 0;
-        if (!initial || rc == GD_PLAN_NONE)
+        if (log && (!initial || rc == GD_PLAN_NONE))
             fmu_log_info(c, "t = %.3f s: plan revision %d %s (%d waypoints).", t, (int)M(plan_revision),
                          rc == GD_PLAN_OK ? "accepted" : "is empty: straight flight", (int)M(n_waypoints));
     } else {
@@ -220,9 +237,10 @@ static void guidance_take_plan(FmuInstance *c, double t, int initial) {
         if (initial) {
             gd_plan_hold(&S(plan), t, pos, vel);
             S(plan).revision = -1;
-            fmu_log_warning(c, "plan revision %d rejected (plan_status %d): %s Flying straight at the initial "
+            if (log)
+                fmu_log_warning(c, "plan revision %d rejected (plan_status %d): %s Flying straight at the initial "
                                "velocity (plan_revision_active = -1).", (int)M(plan_revision), rc, msg);
-        } else {
+        } else if (log) {
             fmu_log_warning(c, "t = %.3f s: plan revision %d rejected (plan_status %d): %s Still flying revision %d.",
                             t, (int)M(plan_revision), rc, msg, (int)S(plan).revision);
         }
@@ -236,9 +254,14 @@ static void guidance_slow(FmuInstance *c, double t) {
     double RD[3], VD[3], aD[3];
     double R[3] = {M(north), M(east), M(down)};
     double V[3] = {M(v_north), M(v_east), M(v_down)};
+    double w_raw[3];
     guidance_ikp_gains(c, &k);
+    guidance_wind_measure(c, w_raw);
+    gd_wind_update(&S(wind), w_raw, t - S(t_wind), M(wind_filter_tau));
+    S(t_wind) = t;
+    guidance_wind_outputs(c);
     gd_plan_eval(&S(plan), t, RD, VD, aD);
-    gd_ikp_kinematics(&k, RD, VD, aD, R, V, 0.0, &S(ikp));
+    gd_ikp_kinematics(&k, RD, VD, aD, R, V, S(wind).w, 0.0, &S(ikp));
     gd_ikp_solve(&S(model), M(airspeed), M(altitude), &S(ikp));
     S(cmd[3]) = gd_model_throttle_for(&S(model), S(ikp).thrust, M(altitude));
     M(lateral_deviation) = S(ikp).ld;
@@ -353,65 +376,97 @@ void model_reset(FmuInstance *c) {
     S(controller) = GD_CONTROLLER_NID;
     S(revision_seen) = M(plan_revision);
     gd_mpc_config_default(&S(mpc_cfg));
+    /* the input start values are the default plant's trim: held while no measurement has come */
+    S(trim_cmd[0]) = M(elevator);
+    S(trim_cmd[1]) = M(aileron);
+    S(trim_cmd[2]) = M(rudder);
+    S(trim_cmd[3]) = M(throttle);
 }
 
-/* Plan, IKP and the fast loop from the current inputs at the start time (shared by init_outputs /
- * initialize). The NID computes its first command here; the MPC starts from the actual surfaces
- * (the paper's initialisation at trim) and takes its first sample at the first doStep. */
-static fmi2Status guidance_start(FmuInstance *c, int final) {
-    double t0 = c->d.start_time;
+/* Plan, wind estimate, IKP and the fast loop from the current inputs at time t (the start, or the first
+ * valid measurement after a start without one). The NID computes its first command here; the MPC starts
+ * from the actual surfaces (the paper's initialisation at trim) and takes its first sample at the next
+ * doStep. `log` = 0: silent (initialisation outputs). */
+static fmi2Status guidance_begin(FmuInstance *c, double t, int log) {
     char reason[256];
-    if (guidance_check(c) != fmi2OK) return fmi2Error;
-    guidance_setup_model(c);
+    double w_raw[3];
     memset(&S(ikp), 0, sizeof(S(ikp)));
     memset(&S(nid), 0, sizeof(S(nid)));
     memset(&S(mpc), 0, sizeof(S(mpc)));
-    M(controller_active) = 0;
-    M(nid_saturated) = M(mpc_saturated) = M(mpc_qp_iterations) = M(fast_loop_failures) = 0;
     S(ikp).alpha = M(alpha);
     S(ikp).thrust = M(thrust) > 0.0 ? M(thrust) : 1e5;
     S(ikp).de_trim = M(elevator);
     S(ikp).phi = M(phi);
     S(ikp).theta = M(theta);
     S(ikp).psi = M(psi);
-    S(t0) = t0;
+    S(t0) = t;
     S(n_slow) = 0;
     S(n_fast) = 0;
-    S(nid_failures) = 0;
-    S(t_mpc0) = t0;
+    S(t_mpc0) = t;
     S(n_mpc) = 0;
-    S(t_fast) = t0;
+    S(t_fast) = t;
     S(dt_fast) = 0.0; /* no servo lead on the first sample */
-    if (!(M(airspeed) >= 1.0)) {
-        if (final) {
-            fmu_log_error(c, "airspeed = %g m/s at the end of initialization: the guidance builds its plan from "
-                             "the aircraft's state, so its inputs (north ... thrust) must be connected to the "
-                             "aircraft's outputs (expected airspeed >= 1 m/s).", M(airspeed));
-            return fmi2Error;
-        }
-        /* inputs not propagated yet: neutral outputs, nothing built */
-        S(cmd[0]) = S(cmd[1]) = S(cmd[2]) = 0.0;
-        S(cmd[3]) = 0.0;
-        M(elevator_cmd) = M(aileron_cmd) = M(rudder_cmd) = M(throttle_cmd) = 0.0;
-        return fmi2OK;
-    }
+    S(waiting) = 0;
+    /* the wind estimate starts at the measured steady wind (inertial minus air-relative velocity) */
+    guidance_wind_measure(c, w_raw);
+    gd_wind_init(&S(wind), w_raw);
+    S(t_wind) = t;
+    guidance_wind_outputs(c);
     S(cmd[0]) = M(elevator);
     S(cmd[1]) = M(aileron);
     S(cmd[2]) = M(rudder);
     S(cmd[3]) = M(throttle);
-    guidance_take_plan(c, t0, 1);
-    guidance_slow(c, t0);
+    guidance_take_plan(c, t, 1, log);
+    guidance_slow(c, t);
     if (S(controller) == GD_CONTROLLER_MPC) {
-        if (guidance_mpc_start(c, t0, reason, sizeof(reason))) {
+        if (guidance_mpc_start(c, t, reason, sizeof(reason))) {
             fmu_log_error(c, "controller = 'MPC': %s.", reason);
             return fmi2Error;
         }
     } else {
-        guidance_fast(c, t0);
+        guidance_fast(c, t);
     }
     M(controller_active) = S(controller);
-    guidance_outputs(c, t0);
+    guidance_outputs(c, t);
     return fmi2OK;
+}
+
+/* Hold the trim commands (no measurement yet): outputs only, nothing built. */
+static void guidance_hold_trim(FmuInstance *c) {
+    int i;
+    for (i = 0; i < 4; i++) S(cmd[i]) = S(trim_cmd[i]);
+    M(elevator_cmd) = S(cmd[0]);
+    M(aileron_cmd) = S(cmd[1]);
+    M(rudder_cmd) = S(cmd[2]);
+    M(throttle_cmd) = S(cmd[3]);
+}
+
+static fmi2Status guidance_start(FmuInstance *c, int final) {
+    double t0 = c->d.start_time;
+    if (guidance_check(c) != fmi2OK) return fmi2Error;
+    guidance_setup_model(c);
+    M(controller_active) = 0;
+    M(nid_saturated) = M(mpc_saturated) = M(mpc_qp_iterations) = M(fast_loop_failures) = 0;
+    S(nid_failures) = 0;
+    S(t0) = t0;
+    if (!isfinite(M(airspeed))) {
+        fmu_log_error(c, "airspeed = %g m/s at initialization: the guidance needs a finite measurement "
+                         "(its inputs north ... thrust are the aircraft's outputs).", M(airspeed));
+        return fmi2Error;
+    }
+    if (!(M(airspeed) >= 1.0)) {
+        /* no valid measurement (a master that does not propagate outputs during initialisation, e.g.
+         * fmpy.ssp.simulate_ssp): hold the trim commands and begin at the first valid doStep input */
+        S(waiting) = 1;
+        guidance_hold_trim(c);
+        if (final)
+            fmu_log_warning(c, "airspeed = %g m/s at the end of initialization: no valid aircraft measurement "
+                               "yet (inputs not propagated, or not connected). Holding the trim commands and "
+                               "taking the plan at the first step whose inputs show airspeed >= 1 m/s.",
+                            M(airspeed));
+        return fmi2OK;
+    }
+    return guidance_begin(c, t0, final);
 }
 
 fmi2Status model_init_outputs(FmuInstance *c) { return guidance_start(c, 0); }
@@ -434,6 +489,20 @@ fmi2Status model_do_step(FmuInstance *c, double t, double h) {
     int run_fast = (S(t0) + (double)S(n_fast) * M(fast_period)) < t_end - 1e-9 * fmax(1.0, fabs(t_end));
     int run_mpc = S(controller) == GD_CONTROLLER_MPC &&
                   (S(t_mpc0) + (double)S(n_mpc) * S(mpc_cfg).sample_time) < t_end - 1e-9 * fmax(1.0, fabs(t_end));
+    if (S(waiting)) {
+        if (!(M(airspeed) >= 1.0) || !isfinite(M(airspeed))) { /* still no measurement: keep holding */
+            guidance_hold_trim(c);
+            return fmi2OK;
+        }
+        fmu_log_info(c, "t = %.3f s: first valid measurement (airspeed %.2f m/s): plan, wind estimate and "
+                        "loops start now.", t, M(airspeed));
+        if (guidance_begin(c, t, 1) != fmi2OK) return fmi2Error;
+        M(controller_active) = S(controller);
+        S(n_slow) = guidance_next_sample(S(t0), M(slow_period), t_end);
+        S(n_fast) = guidance_next_sample(S(t0), M(fast_period), t_end);
+        guidance_outputs(c, t_end);
+        return fmi2OK;
+    }
     if (!(M(airspeed) >= 1.0) || !isfinite(M(airspeed))) {
         fmu_log_error(c, "t = %.3f s: airspeed input = %g m/s; the guidance needs a flying aircraft "
                          "(expected airspeed >= 1 m/s).", t, M(airspeed));
@@ -519,7 +588,7 @@ static fmi2Status guidance_controller_changed(FmuInstance *c, double t) {
 
 fmi2Status model_parameters_changed(FmuInstance *c) {
     fmi2Status s = fmi2OK, r;
-    if (M(plan_revision) != S(revision_seen)) guidance_take_plan(c, c->d.time, 0);
+    if (M(plan_revision) != S(revision_seen) && !S(waiting)) guidance_take_plan(c, c->d.time, 0, 1);
     if (!(M(airspeed_min) < M(airspeed_max)))
         fmu_log_warning(c, "airspeed_min = %g m/s is not below airspeed_max = %g m/s: the next plan will be "
                            "rejected.", M(airspeed_min), M(airspeed_max));

@@ -25,6 +25,9 @@ FMU_REAL(max_speed_correction, parameter, tunable, 15.0, 0.0, 100.0, "m/s", "Bou
 FMU_REAL(load_factor_max, parameter, tunable, 1.3, 1.0, 4.0, "1", "Admissible load factor |a - g|/g (plan check and reference bound)")
 FMU_REAL(airspeed_min, parameter, tunable, 120.0, 1.0, 400.0, "m/s", "Envelope: lowest airspeed a plan may require")
 FMU_REAL(airspeed_max, parameter, tunable, 260.0, 1.0, 400.0, "m/s", "Envelope: highest airspeed a plan may require")
+FMU_REAL(capture_radius, parameter, tunable, 100.0, 0.0, NOMAX, "m", "Largest distance from the aircraft to a first waypoint due at the plan's start (a later first waypoint gets a capture leg)")
+FMU_REAL(plan_thrust_margin, parameter, tunable, 0.05, 0.0, 0.9, "1", "Fraction of the available thrust a plan may not use (kept for control): climb-gradient check")
+FMU_REAL(wind_filter_tau, parameter, tunable, 20.0, 0.0, 1000.0, "s", "Time constant of the wind estimate's low-pass filter (0 = unfiltered)")
 
 /* ---- fast loop, NID (Eqs. 27-38): P1 = 2 zeta / T, P0 = 1 / T^2 */
 FMU_REAL(nid_zeta, parameter, tunable, 0.7, 0.05, 5.0, "1", "Damping ratio of the prescribed attitude dynamics (Eq. 38)")
@@ -128,4 +131,7 @@ FMU_INT(nid_saturated, output, discrete, 0, NOMIN, NOMAX, "Bit set of NID comman
 FMU_INT(controller_active, output, discrete, 0, NOMIN, NOMAX, "Fast loop flying: 1 NID, 2 MPC (0 before initialisation)")
 FMU_INT(mpc_saturated, output, discrete, 0, NOMIN, NOMAX, "Bit set of MPC commands at a position limit after the last sample (1 elevator, 2 aileron, 4 rudder; 0 while NID flies)")
 FMU_INT(mpc_qp_iterations, output, discrete, 0, NOMIN, NOMAX, "Active-set QP iterations of the last MPC sample")
+FMU_REAL(wind_north_est, output, continuous, 0.0, NOMIN, NOMAX, "m/s", "Estimated steady wind (air-mass velocity), north: inertial minus air-relative velocity, low-passed")
+FMU_REAL(wind_east_est, output, continuous, 0.0, NOMIN, NOMAX, "m/s", "Estimated steady wind, east")
+FMU_REAL(wind_down_est, output, continuous, 0.0, NOMIN, NOMAX, "m/s", "Estimated steady wind, down")
 FMU_INT(fast_loop_failures, output, discrete, 0, NOMIN, NOMAX, "Fast-loop samples (either controller) that held the previous commands because the computation failed")
