@@ -233,3 +233,73 @@ def test_reference_acceleration_is_bounded_by_the_admissible_load_factor(lib, mo
     assert o.alf_limited == 1
     assert np.linalg.norm(list(o.f_ned)) == pytest.approx(1.5 * G0, rel=1e-12)
     assert o.phi_w == pytest.approx(math.acos(1.0 / 1.5), abs=1e-9)  # level turn at n = 1.5
+
+
+# ---- wind: the plan is ground-referenced, the wind axes air-relative (docs/guidance.md, "Wind") ----------
+
+def oracle_wind_ikp(d: dict, VD, aD, W, h: float):
+    """Independent wind-aware IKP: fsolve on the wind triangle (heading, flight-path angle, airspeed of the
+    air-relative velocity that, plus the wind, gives the ground velocity), fsolve for the wind-axis bank
+    that puts the specific force in the x_w-z_w plane, then the trim and the Rotation-built attitude."""
+    VD, aD, W = (np.asarray(x, float) for x in (VD, aD, W))
+
+    def triangle(x):
+        psi, gam, va = x
+        air = va * np.array([math.cos(gam) * math.cos(psi), math.cos(gam) * math.sin(psi), -math.sin(gam)])
+        return air + W - VD
+
+    psi_a, gam_a, va = fsolve(triangle, [math.atan2(VD[1], VD[0]), 0.0, np.linalg.norm(VD)], xtol=1e-14)
+    f = aD - np.array([0.0, 0.0, G0])
+
+    def side(phi):
+        R = Rotation.from_euler("ZYX", [psi_a, gam_a, phi[0]]).as_matrix()  # columns: wind axes in NED
+        return [f @ R[:, 1]]
+
+    phi_w = float(fsolve(side, [0.0], xtol=1e-12)[0])
+    Rw = Rotation.from_euler("ZYX", [psi_a, gam_a, phi_w]).as_matrix()
+    f_xw, f_zw = f @ Rw[:, 0], f @ Rw[:, 2]
+    omega_ned = np.cross(Rw[:, 0], aD) / va      # the air-relative velocity turns with the ground one
+
+    def w_body(alpha):
+        roll, pitch, yaw = oracle_attitude(psi_a, gam_a, phi_w, alpha)
+        Cnb = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_matrix()
+        return tuple(Cnb.T @ omega_ned)
+
+    alpha, T, de = oracle_trim(d, va, h, f_xw, f_zw, w_body)
+    return dict(psi_a=psi_a, gam_a=gam_a, va=va, phi_w=phi_w, alpha=alpha, thrust=T,
+                attitude=oracle_attitude(psi_a, gam_a, phi_w, alpha))
+
+
+WIND_CASES = {
+    "crosswind_level": ([200.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, -20.0, 0.0]),           # from the east
+    "quartering_climb": ([150.0, 130.0, -6.0], [0.0, 0.0, 0.0], [12.0, -25.0, 1.5]),
+    "turn_in_headwind": ([0.0, 190.0, 0.0], [-2.5, 0.0, 0.0], [-5.0, -30.0, 0.0]),         # turning left
+}
+
+
+@pytest.mark.parametrize("name", list(WIND_CASES))
+def test_wind_aware_ikp_flies_the_crab_and_air_relative_trim_of_an_independent_oracle(lib, model, name):
+    m, d = model
+    VD, aD, W = WIND_CASES[name]
+    h = 5000.0
+    want = oracle_wind_ikp(d, VD, aD, W, h)
+    pos = [0.0, 0.0, -h]
+    o = run_ikp(lib, m, pos, VD, aD, pos, VD, want["va"], h, passes=4, wind=W)
+    assert o.converged == 1
+    assert o.v_air_cmd == pytest.approx(want["va"], rel=1e-12)
+    assert o.psi_wc == pytest.approx(want["psi_a"], abs=1e-10)     # heading carries the crab angle
+    assert o.theta_wc == pytest.approx(want["gam_a"], abs=1e-10)   # air-relative flight-path angle
+    assert o.phi_w == pytest.approx(want["phi_w"], abs=1e-9)
+    assert o.alpha == pytest.approx(want["alpha"], abs=1e-8)
+    assert o.thrust == pytest.approx(want["thrust"], rel=1e-7)
+    assert (o.phi, o.theta, o.psi) == pytest.approx(want["attitude"], abs=1e-8)
+    # the ground track and its corrections stay those of the plan (Eqs. 17-19 on the ground velocity)
+    assert o.psi_w == pytest.approx(math.atan2(VD[1], VD[0]), abs=1e-12)
+
+
+def test_still_air_is_the_wind_aware_ikp_with_zero_wind(lib, model):
+    m, _ = model
+    VD, pos = [150.0, 130.0, -6.0], [0.0, 0.0, -5000.0]
+    a = run_ikp(lib, m, pos, VD, [0.0, 0.0, 0.0], pos, VD, 198.5, 5000.0)
+    b = run_ikp(lib, m, pos, VD, [0.0, 0.0, 0.0], pos, VD, 198.5, 5000.0, wind=[0.0, 0.0, 0.0])
+    assert (a.phi, a.theta, a.psi, a.thrust) == (b.phi, b.theta, b.psi, b.thrust)

@@ -24,11 +24,13 @@ void gd_wind_init(GdWind *e, const double w_raw[3]) {
     int i;
     for (i = 0; i < 3; i++) e->w[i] = e->raw[i] = w_raw[i];
     e->valid = 1;
+    e->age = 0.0;
 }
 
 void gd_wind_update(GdWind *e, const double w_raw[3], double dt, double tau) {
-    /* exact discretisation of w' = (w_raw - w) / tau for a sample held over dt */
-    double k = tau > 0.0 ? 1.0 - exp(-dt / tau) : 1.0;
+    /* exact discretisation of w' = (w_raw - w) / tau for a sample held over dt, or the running mean of
+     * the samples so far while it has the larger gain (age < about tau) */
+    double k = tau > 0.0 ? 1.0 - exp(-dt / tau) : 1.0, k_mean;
     int i;
     if (!e->valid) {
         gd_wind_init(e, w_raw);
@@ -38,6 +40,9 @@ void gd_wind_update(GdWind *e, const double w_raw[3], double dt, double tau) {
     for (i = 0; i < 3; i++) {
         if (!isfinite(w_raw[i])) return; /* a bad sample does not poison the estimate */
     }
+    k_mean = dt / (e->age + 2.0 * dt); /* the initial sample counts as one held over dt */
+    if (k_mean > k) k = k_mean;
+    e->age += dt;
     for (i = 0; i < 3; i++) {
         e->raw[i] = w_raw[i];
         e->w[i] += k * (w_raw[i] - e->w[i]);

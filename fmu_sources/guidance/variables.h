@@ -27,7 +27,7 @@ FMU_REAL(airspeed_min, parameter, tunable, 120.0, 1.0, 400.0, "m/s", "Envelope: 
 FMU_REAL(airspeed_max, parameter, tunable, 260.0, 1.0, 400.0, "m/s", "Envelope: highest airspeed a plan may require")
 FMU_REAL(capture_radius, parameter, tunable, 100.0, 0.0, NOMAX, "m", "Largest distance from the aircraft to a first waypoint due at the plan's start (a later first waypoint gets a capture leg)")
 FMU_REAL(plan_thrust_margin, parameter, tunable, 0.05, 0.0, 0.9, "1", "Fraction of the available thrust a plan may not use (kept for control): climb-gradient check")
-FMU_REAL(wind_filter_tau, parameter, tunable, 20.0, 0.0, 1000.0, "s", "Time constant of the wind estimate's low-pass filter (0 = unfiltered)")
+FMU_REAL(wind_filter_tau, parameter, tunable, 60.0, 0.0, 1000.0, "s", "Wind estimate: running mean of the samples while younger than this, then a first-order low-pass of this time constant (0 = unfiltered)")
 
 /* ---- fast loop, NID (Eqs. 27-38): P1 = 2 zeta / T, P0 = 1 / T^2 */
 FMU_REAL(nid_zeta, parameter, tunable, 0.7, 0.05, 5.0, "1", "Damping ratio of the prescribed attitude dynamics (Eq. 38)")
