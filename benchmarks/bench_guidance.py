@@ -18,6 +18,7 @@ import json
 import math
 import shutil
 import sys
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -274,7 +275,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--set", action="append", default=[], help="guidance parameter NAME=V1,V2,... (tradeoff)")
     ap.add_argument("--json", type=Path, help="write every run's metrics here")
     args = ap.parse_args(argv)
-    fmus = {n: build_fmu(n) for n in ("aircraft", "guidance", "turbulence")}
+    keep = Path(tempfile.mkdtemp(prefix="bench-guidance-"))   # a rebuild during the sweep does not mix in
+    fmus = {n: Path(shutil.copy(build_fmu(n), keep)) for n in ("aircraft", "guidance", "turbulence")}
     controllers = args.controllers.split(",")
     seeds = [int(s) for s in parse_range(args.seeds)]
     record: list[dict] = []
@@ -315,6 +317,7 @@ def main(argv: list[str] | None = None) -> int:
                             for s in seeds], ctl)
     if args.json:
         args.json.write_text(json.dumps(record, indent=1))
+    shutil.rmtree(keep, ignore_errors=True)
     return 0
 
 

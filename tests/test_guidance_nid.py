@@ -52,12 +52,13 @@ class AfTrimResult(ctypes.Structure):
 
 class GdNidGains(ctypes.Structure):
     _fields_ = [("P1", D3), ("P0", D3), ("pinv_rtol", ctypes.c_double), ("lo", D3), ("hi", D3),
-                ("servo_tau", D3), ("dt", ctypes.c_double)]
+                ("servo_tau", D3), ("dt", ctypes.c_double), ("sideslip", ctypes.c_int)]
 
 
 class GdNid(ctypes.Structure):
     _fields_ = [("ydot", D3), ("astar", D3), ("bstar", ctypes.c_double * 9), ("v", D3), ("des", D3), ("cmd", D3),
-                ("have_des", ctypes.c_int), ("rank", ctypes.c_int), ("saturated", ctypes.c_int)]
+                ("have_des", ctypes.c_int), ("rank", ctypes.c_int), ("saturated", ctypes.c_int),
+                ("beta", ctypes.c_double), ("beta_dot", ctypes.c_double)]
 
 
 @pytest.fixture(scope="module")
@@ -105,18 +106,21 @@ def nid_gains(p: AfParams, zeta=0.7, T=1.0, h=0.02, servo=True) -> GdNidGains:
                       hi=D3(p.elevator_max, p.aileron_max, p.rudder_max), servo_tau=D3(*tau), dt=h)
 
 
-def fly(lib, p, model, yref_of, duration=15.0, h=0.02, zeta=0.7, T=1.0):
+def fly(lib, p, model, yref_of, duration=15.0, h=0.02, zeta=0.7, T=1.0, sideslip=False, betas=None):
     """Fast loop at h on the RK4 plant from trim; returns time and (theta, phi, psi) arrays."""
     res = trimmed(lib, p)
     x = XA(*res.x)
     u = res.u
     out, xd, xm, o = AfOutputs(), XA(), XA(), GdNid()
     g = nid_gains(p, zeta, T, h)
+    g.sideslip = int(sideslip)
     n = int(round(duration / h))
     ys = np.empty((n + 1, 3))
     for k in range(n + 1):
         lib.af_derivatives(ctypes.byref(p), x, ctypes.byref(u), xd, ctypes.byref(out))
         ys[k] = out.theta, out.phi, out.psi
+        if betas is not None:
+            betas.append(out.beta)
         if k == n:
             break
         lib.gd_model_state(out.airspeed, out.alpha, out.beta, -x[2], out.phi, out.theta, out.psi, x[10], x[11],
@@ -165,6 +169,29 @@ def test_attitude_steps_follow_the_prescribed_second_order_dynamics(lib, axis, a
     others = [i for i in range(3) if i != axis]
     y_other0 = np.array([res.theta, res.phi, res.psi])[others]
     assert np.max(np.abs(ys[:, others] - y_other0)) < 0.1 * amp + math.radians(0.2)
+
+
+@pytest.mark.parametrize("T", [1.0, 0.8])
+def test_sideslip_mode_rolls_into_a_coordinated_turn_with_the_prescribed_roll_response(lib, T):
+    """nid_sideslip: the third output is beta -> 0 (rudder coordinates); a 5 deg roll step then follows the
+    prescribed second order while the sideslip stays near zero and the heading turns (no heading hold)."""
+    p = plant_params()
+    m = internal_model(lib, p)
+    amp = math.radians(5.0)
+    betas: list[float] = []
+    t, ys, res = fly(lib, p, m, lambda r: [r.theta, r.phi + amp, r.psi], T=T, sideslip=True, betas=betas)
+    resp = (ys[:, 1] - res.phi) / amp
+    tr, os_ = rise_and_overshoot(t, resp)
+    tr0, os0 = prescribed(T=T, t=t)
+    assert tr == pytest.approx(tr0, rel=0.10) and os_ == pytest.approx(os0, abs=0.02)
+    assert np.max(np.abs(betas)) < math.radians(0.3)
+    print(f"T {T}: rise {tr:.3f} s ({tr0:.3f}), overshoot {100 * os_:.2f} % ({100 * os0:.2f}), max beta "
+          f"{math.degrees(max(np.abs(betas))):.3f} deg, heading change {math.degrees(ys[-1, 2] - res.psi):.2f} deg")
+    assert ys[-1, 2] - res.psi > math.radians(2.0)     # a coordinated turn, not a heading hold
+    # heading mode on the same step holds the heading with the rudder and slips instead
+    betas_h: list[float] = []
+    fly(lib, p, m, lambda r: [r.theta, r.phi + amp, r.psi], T=T, betas=betas_h)
+    assert np.max(np.abs(betas_h)) > 3 * np.max(np.abs(betas))
 
 
 @pytest.mark.parametrize("scale", [0.8, 1.2])

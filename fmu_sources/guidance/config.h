@@ -21,7 +21,9 @@ struct ModelState {
     GdMpc mpc;               /* MPC state (valid while controller == GD_CONTROLLER_MPC) */
     GdMpcConfig mpc_cfg;     /* last accepted mpc_* parameter set */
     GdWind wind;             /* wind estimate (gd_wind.h) */
-    double t_wind;           /* time of the last wind-estimate update */
+    double t_wind;           /* time of the last wind-estimate update (= slow sample) */
+    double t_wind_prev;      /* the slow sample before it */
+    double phi_ref;          /* roll reference given to the fast loop: IKP bank, bank- and roll-rate-limited */
     double trim_cmd[4];      /* the commands held while waiting for a measurement (input start values) */
     double cmd[4];           /* elevator, aileron, rudder, throttle held between samples */
     double t0;               /* start time: sample instants are t0 + k * period */

@@ -36,6 +36,53 @@ void gd_nid_kinematics(double phi, double theta, const double w[3], double J[9],
     jdw[2] = ydot[1] * qc / ct + ydot[0] * qs * tt / ct;
 }
 
+/* Sideslip rate of the internal model at x (air-relative body velocity = the state's, no wind inside). */
+static int gd_nid_beta_rate(const GdModel *m, const double x[AF_NX], double xdot[AF_NX], double *beta,
+                            double *beta_dot) {
+    AfInputs u;
+    double uu = x[AF_X_U], vv = x[AF_X_V], ww = x[AF_X_W], V, Vd;
+    memset(&u, 0, sizeof(u));
+    u.elevator_cmd = x[AF_X_DE];
+    u.aileron_cmd = x[AF_X_DA];
+    u.rudder_cmd = x[AF_X_DR];
+    u.throttle_cmd = x[AF_X_DT];
+    if (af_derivatives(&m->af, x, &u, xdot, NULL) != 0) return 1;
+    V = sqrt(uu * uu + vv * vv + ww * ww);
+    *beta = asin(vv / V);
+    Vd = (uu * xdot[AF_X_U] + vv * xdot[AF_X_V] + ww * xdot[AF_X_W]) / V;
+    *beta_dot = (xdot[AF_X_V] * V - vv * Vd) / (V * V * cos(*beta));
+    return 0;
+}
+
+/* beta'' = A + B Delta_m at x: beta'(x + h f(x)) - beta'(x) over h, and its change per surface. */
+static int gd_nid_beta_row(const GdModel *m, const double x[AF_NX], double *a, double b[3], double *beta,
+                           double *beta_dot) {
+    const double h = 1e-3;
+    double xdot[AF_NX], x2[AF_NX], xd2[AF_NX], bd2, bb, bdd[4], xs[AF_NX];
+    int i, j;
+    for (j = -1; j < 3; j++) { /* j = -1: actual surfaces; j: surface j + GD_NID_DELTA */
+        memcpy(xs, x, sizeof(xs));
+        if (j >= 0) xs[AF_X_DE + j] += GD_NID_DELTA;
+        if (gd_nid_beta_rate(m, xs, xdot, &bb, &bd2) != 0) return 1;
+        if (j < 0) {
+            *beta = bb;
+            *beta_dot = bd2;
+        }
+        for (i = 0; i < AF_NX; i++) x2[i] = xs[i] + h * xdot[i];
+        x2[AF_X_DE] = xs[AF_X_DE]; /* the surfaces are inputs here, not states that move */
+        x2[AF_X_DA] = xs[AF_X_DA];
+        x2[AF_X_DR] = xs[AF_X_DR];
+        {
+            double b2, bd3;
+            if (gd_nid_beta_rate(m, x2, xd2, &b2, &bd3) != 0) return 1;
+            bdd[j + 1] = (bd3 - bd2) / h;
+        }
+    }
+    for (j = 0; j < 3; j++) b[j] = (bdd[j + 1] - bdd[0]) / GD_NID_DELTA;
+    *a = bdd[0] - (b[0] * x[AF_X_DE] + b[1] * x[AF_X_DA] + b[2] * x[AF_X_DR]);
+    return 0;
+}
+
 int gd_nid_step(const GdModel *m, const double x[AF_NX], const double yref[3], const GdNidGains *g, GdNid *o) {
     double phi, theta, psi, J[9], jdw[3], wd0[3], bw[9], xp[AF_NX], wdp[3], act[3], rhs[3], pinv[9], y[3];
     double e[3], sol[3];
@@ -66,6 +113,11 @@ int gd_nid_step(const GdModel *m, const double x[AF_NX], const double yref[3], c
     e[0] = y[0] - yref[0];
     e[1] = y[1] - yref[1];
     e[2] = fv_wrap_pi(y[2] - yref[2]);
+    if (g->sideslip) { /* third row: beta -> 0 instead of Psi -> Psi_bar */
+        if (gd_nid_beta_row(m, x, &o->astar[2], &o->bstar[6], &o->beta, &o->beta_dot) != 0) return 1;
+        o->ydot[2] = o->beta_dot;
+        e[2] = o->beta;
+    }
     for (i = 0; i < 3; i++) {
         o->v[i] = -g->P1[i] * o->ydot[i] - g->P0[i] * e[i]; /* Eq. (38) */
         rhs[i] = o->v[i] - o->astar[i];

@@ -9,6 +9,11 @@
  * with A*, B* from the internal model: A* = J (w_dot(x) - B_w delta) + J_dot w, B* = J B_w, where
  * J is the Euler kinematics of Eq. (7), w_dot the internal model's angular acceleration at the
  * measured state and B_w = d w_dot / d delta by one-sided differences at the actual surfaces.
+ *
+ * Sideslip mode (gains.sideslip): the third output is beta with the target 0 -- the rudder coordinates
+ * (turn coordinator / yaw damper of transport autopilots), the heading follows from the IKP's bank:
+ *   beta'' = A_beta + B_beta Delta_m,  v_beta = -P1 beta' - P0 beta
+ * with A_beta, B_beta by differences of beta'(x) along the internal model's state derivative.
  */
 #ifndef GD_NID_H
 #define GD_NID_H
@@ -21,6 +26,7 @@ typedef struct {
     double lo[3], hi[3];  /* command limits (elevator, aileron, rudder), rad */
     double servo_tau[3];  /* servo time constants to compensate (0 = none), s */
     double dt;            /* fast-loop sample period, s (for the servo compensation) */
+    int sideslip;         /* 1: third output is the sideslip beta -> 0 (turn coordination) instead of Psi */
 } GdNidGains;
 
 typedef struct {
@@ -33,6 +39,7 @@ typedef struct {
     int have_des;         /* des holds the previous sample (servo compensation) */
     int rank;             /* numerical rank of B* */
     int saturated;        /* bit i set when command i hit a limit */
+    double beta, beta_dot; /* internal model's sideslip and its rate at the last sample (sideslip mode) */
 } GdNid;
 
 /* One NID sample at the internal-model state x (gd_model_state) with reference yref = (Theta_bar,

@@ -18,7 +18,7 @@
 
 #include "config.h"
 
-#define GD_FAST_LOG_LIMIT 5 /* fast-loop failures logged individually */
+#define GD_FAST_LOG_LIMIT 1 /* fast-loop failures logged: the first one (the rest are counted in fast_loop_failures) */
 
 static void guidance_af_params(FmuInstance *c, AfParams *p) { AF_PARAMS_FROM_FMU(p); }
 
@@ -53,6 +53,7 @@ static void guidance_nid_gains(FmuInstance *c, GdNidGains *g) {
     g->servo_tau[1] = M(nid_servo_compensation) ? p->aileron_tau : 0.0;
     g->servo_tau[2] = M(nid_servo_compensation) ? p->rudder_tau : 0.0;
     g->dt = S(dt_fast);
+    g->sideslip = M(nid_sideslip) ? 1 : 0;
 }
 
 static void guidance_plan_limits(FmuInstance *c, GdPlanLimits *lim) {
@@ -255,6 +256,7 @@ static void guidance_slow(FmuInstance *c, double t) {
     double R[3] = {M(north), M(east), M(down)};
     double V[3] = {M(v_north), M(v_east), M(v_down)};
     double w_raw[3];
+    S(t_wind_prev) = S(t_wind);
     guidance_ikp_gains(c, &k);
     guidance_wind_measure(c, w_raw);
     gd_wind_update(&S(wind), w_raw, t - S(t_wind), M(wind_filter_tau));
@@ -269,7 +271,14 @@ static void guidance_slow(FmuInstance *c, double t) {
     M(along_track_error) = S(ikp).at;
     /* arrival-time error: the along-track lag flown at the reference speed (late > 0) */
     M(eta_error) = S(plan).n_wp > 0 ? S(ikp).at / (S(ikp).v_des > 1.0 ? S(ikp).v_des : 1.0) : 0.0;
-    M(phi_ref) = S(ikp).phi;
+    /* reference shaping (docs/guidance.md, "Saturation"): the fast loop gets the IKP bank within bank_max,
+     * moving at most roll_rate_max, so that an outer loop does not ask for more roll than the ailerons give */
+    {
+        double dt = t - S(t_wind_prev), want = fv_clamp(S(ikp).phi, -M(bank_max), M(bank_max));
+        double step = M(roll_rate_max) > 0.0 ? M(roll_rate_max) * dt : 1e9;
+        S(phi_ref) += fv_clamp(want - S(phi_ref), -step, step);
+    }
+    M(phi_ref) = S(phi_ref);
     M(theta_ref) = S(ikp).theta;
     M(psi_ref) = S(ikp).psi;
     M(alpha_ref) = S(ikp).alpha;
@@ -287,8 +296,10 @@ static void guidance_fast_failed(FmuInstance *c, double t, const char *what, int
     M(fast_loop_failures) = S(nid_failures);
     if (S(nid_failures) <= GD_FAST_LOG_LIMIT)
         fmu_log_warning(c, "t = %.3f s: %s fast loop failed (code %d: %s; airspeed = %g m/s); holding the previous "
-                           "commands.%s", t, guidance_controller_name(S(controller)), rc, what, M(airspeed),
-                        S(nid_failures) == GD_FAST_LOG_LIMIT ? " (further ones not logged)" : "");
+                           "commands (no bump) until the next good sample.%s", t,
+                        guidance_controller_name(S(controller)), rc, what, M(airspeed),
+                        S(nid_failures) == GD_FAST_LOG_LIMIT ? " Further failures are counted in fast_loop_failures, "
+                                                               "not logged." : "");
 }
 
 /* NID sample at time t: attitude tracking of the IKP pseudocontrols (Eqs. 27-38). */
@@ -298,7 +309,7 @@ static void guidance_fast(FmuInstance *c, double t) {
     int rc;
     guidance_state(c, x);
     yref[0] = S(ikp).theta;
-    yref[1] = S(ikp).phi;
+    yref[1] = S(phi_ref);
     yref[2] = S(ikp).psi;
     guidance_nid_gains(c, &g);
     rc = gd_nid_step(&S(model), x, yref, &g, &S(nid));
@@ -335,7 +346,7 @@ static void guidance_mpc_sample(FmuInstance *c, double t) {
     guidance_state(c, x);
     gd_plan_eval(&S(plan), t, RD, VD, aD);
     yd.theta = S(ikp).theta;
-    yd.phi = S(ikp).phi;
+    yd.phi = S(phi_ref);
     yd.psi = S(ikp).psi;
     yd.h = -RD[2];
     yd.h_rate = -VD[2];
@@ -399,6 +410,7 @@ static fmi2Status guidance_begin(FmuInstance *c, double t, int log) {
     S(ikp).phi = M(phi);
     S(ikp).theta = M(theta);
     S(ikp).psi = M(psi);
+    S(phi_ref) = M(phi);
     S(t0) = t;
     S(n_slow) = 0;
     S(n_fast) = 0;

@@ -25,6 +25,8 @@ FMU_REAL(max_speed_correction, parameter, tunable, 15.0, 0.0, 100.0, "m/s", "Bou
 FMU_REAL(load_factor_max, parameter, tunable, 1.3, 1.0, 4.0, "1", "Admissible load factor |a - g|/g (plan check and reference bound)")
 FMU_REAL(airspeed_min, parameter, tunable, 120.0, 1.0, 400.0, "m/s", "Envelope: lowest airspeed a plan may require")
 FMU_REAL(airspeed_max, parameter, tunable, 260.0, 1.0, 400.0, "m/s", "Envelope: highest airspeed a plan may require")
+FMU_REAL(bank_max, parameter, tunable, 0.5236, 0.0, 1.4, "rad", "Bank-angle limit of the roll reference given to the fast loop (transport aircraft: 30 deg)")
+FMU_REAL(roll_rate_max, parameter, tunable, 0.0873, 0.0, 2.0, "rad/s", "Rate limit of the roll reference given to the fast loop (5 deg/s; 0 = no limit)")
 FMU_REAL(capture_radius, parameter, tunable, 100.0, 0.0, NOMAX, "m", "Largest distance from the aircraft to a first waypoint due at the plan's start (a later first waypoint gets a capture leg)")
 FMU_REAL(plan_thrust_margin, parameter, tunable, 0.05, 0.0, 0.9, "1", "Fraction of the available thrust a plan may not use (kept for control): climb-gradient check")
 FMU_REAL(wind_filter_tau, parameter, tunable, 60.0, 0.0, 1000.0, "s", "Wind estimate: running mean of the samples while younger than this, then a first-order low-pass of this time constant (0 = unfiltered)")
@@ -33,6 +35,7 @@ FMU_REAL(wind_filter_tau, parameter, tunable, 60.0, 0.0, 1000.0, "s", "Wind esti
 FMU_REAL(nid_zeta, parameter, tunable, 0.7, 0.05, 5.0, "1", "Damping ratio of the prescribed attitude dynamics (Eq. 38)")
 FMU_REAL(nid_response_time, parameter, tunable, 0.8, 0.05, 30.0, "s", "Response time T = 1/omega_n of the prescribed dynamics (paper example P1 = 1.4, P0 = 1 is T = 1 s)")
 FMU_BOOL(nid_servo_compensation, parameter, tunable, 1, "Lead the commands by the internal model's servo time constants (inverts the first-order servo lag)")
+FMU_BOOL(nid_sideslip, parameter, tunable, 1, "NID third output: sideslip beta -> 0 with the rudder (turn coordination; heading through the IKP bank) instead of the heading Psi (the paper's)")
 FMU_REAL(nid_pinv_rtol, parameter, fixed, 1e-3, 0.0, 0.5, "1", "Singular values of B* below rtol * s_max are dropped in the pseudo-inverse")
 
 /* ---- fast loop, MPC (Eqs. 39-56, docs/mpc.md). Tunable: a usable new set is taken at the next doStep (the
