@@ -61,6 +61,7 @@ class Inst:
 
     def set(self, name: str, value) -> None:
         t = self.types[name]
+        value = int(value) if t == "Integer" else bool(value) if t == "Boolean" else value
         f = {"Real": self.s.setReal, "Integer": self.s.setInteger, "Boolean": self.s.setBoolean,
              "String": self.s.setString}[t]
         f([self.vr[name]], [value])
@@ -273,12 +274,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--directions", default="0-315/45", help="deg the wind blows from")
     ap.add_argument("--plans", default="straight,turn45,turn90")
     ap.add_argument("--set", action="append", default=[], help="guidance parameter NAME=V1,V2,... (tradeoff)")
+    ap.add_argument("--fixed", action="append", default=[], help="guidance parameter NAME=V for every run")
     ap.add_argument("--json", type=Path, help="write every run's metrics here")
     args = ap.parse_args(argv)
     keep = Path(tempfile.mkdtemp(prefix="bench-guidance-"))   # a rebuild during the sweep does not mix in
     fmus = {n: Path(shutil.copy(build_fmu(n), keep)) for n in ("aircraft", "guidance", "turbulence")}
     controllers = args.controllers.split(",")
     seeds = [int(s) for s in parse_range(args.seeds)]
+    fixed = tuple((f.split("=")[0], float(f.split("=")[1])) for f in args.fixed)
     record: list[dict] = []
 
     def report(label: str, cases: list[Case], controller: str) -> None:
@@ -294,8 +297,8 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.sweep == "seeds":
         for ctl in controllers:
-            report(f"{args.intensity} seeds {args.seeds}", [Case(controller=ctl, intensity=args.intensity, seed=s)
-                                                           for s in seeds], ctl)
+            report(f"{args.intensity} seeds {args.seeds}", [Case(controller=ctl, intensity=args.intensity, seed=s,
+                                                                guidance=fixed) for s in seeds], ctl)
     elif args.sweep == "wind":
         for ctl in controllers:
             for name in args.plans.split(","):
@@ -304,6 +307,7 @@ def main(argv: list[str] | None = None) -> int:
                     for dr in parse_range(args.directions):
                         plan, heading = wind_plan(name, v, math.radians(dr))
                         cases.append(Case(controller=ctl, plan=tuple(plan), intensity=args.intensity, wind_speed=v,
+                                          guidance=fixed,
                                           wind_from=math.radians(dr), stop=math.ceil(plan[-1][3]) + 20.0,
                                           initial=tuple(dict(DEFAULT_INITIAL, heading_0=heading).items())))
                 report(f"wind {name} {args.intensity} speeds {args.speeds} from {args.directions}", cases, ctl)
@@ -312,8 +316,8 @@ def main(argv: list[str] | None = None) -> int:
         for name, values in grids:
             for v in values:
                 for ctl in controllers:
-                    report(f"{args.intensity} seeds {args.seeds} {name}={v:g}",
-                           [Case(controller=ctl, intensity=args.intensity, seed=s, guidance=((name, v),))
+                    report(f"{args.intensity} seeds {args.seeds} {name}={v:g}" + "".join(f" {a}={b:g}" for a, b in fixed),
+                           [Case(controller=ctl, intensity=args.intensity, seed=s, guidance=fixed + ((name, v),))
                             for s in seeds], ctl)
     if args.json:
         args.json.write_text(json.dumps(record, indent=1))

@@ -116,11 +116,14 @@ def test_mpc_was_flying_every_sample_and_holds_its_commands_between_samples(mpc)
 def test_mpc_beside_our_nid_on_the_same_seed(mpc, nid):
     """MPC is better on altitude, heading and (after the t = 0 roll step) roll. It is *worse* on pitch: the
     elevator is the one move for both theta and h and serves the altitude first (gamma_h = 0.2 /m against
-    gamma_theta = 2 /rad: 10 m cost as much as 1 rad), and it samples at 10 Hz against the NID's 50 Hz."""
+    gamma_theta = 2 /rad: 10 m cost as much as 1 rad), and it samples at 10 Hz against the NID's 50 Hz.
+    The paper's "50 % smaller roll error" no longer holds against our NID since its rudder coordinates
+    (nid_sideslip, docs/guidance.md "Saturation"): the NID's roll error fell from about 3.1 to 2.0 deg,
+    the MPC's is 1.3 deg (seed 1); the MPC is still the better of the two on roll."""
     assert mpc["vertical_max"] < nid["vertical_max"]
     assert mpc["vertical_rms"] < nid["vertical_rms"]
     assert mpc["psi_max"] < nid["psi_max"]
-    assert mpc["phi_after_settle"] < 0.5 * nid["phi_after_settle"]
+    assert mpc["phi_after_settle"] < nid["phi_after_settle"]
     assert nid["theta_max"] < mpc["theta_max"] <= PAPER_MPC["theta_max"]
 
 

@@ -31,10 +31,10 @@ class GdMpcConfig(ctypes.Structure):
     _fields_ = [("sample_time", ctypes.c_double), ("P", ctypes.c_int32), ("M", ctypes.c_int32),
                 ("gamma", ctypes.c_double * NY), ("lambda_", ctypes.c_double * NU), ("tau", ctypes.c_double * NY),
                 ("decoupled", ctypes.c_int32), ("constrained", ctypes.c_int32), ("qp_max_iter", ctypes.c_int32),
-                ("rate_scale", ctypes.c_double)]
+                ("rate_scale", ctypes.c_double), ("nz_band", ctypes.c_double), ("q_max", ctypes.c_double)]
 
 
-GdMpcTargets = _struct("GdMpcTargets", ["theta", "h", "h_rate", "phi", "psi", "psi_rate", "throttle"])
+GdMpcTargets = _struct("GdMpcTargets", ["theta", "h", "h_rate", "phi", "psi", "psi_rate", "throttle", "load_factor"])
 
 
 class GdMpcDiag(ctypes.Structure):

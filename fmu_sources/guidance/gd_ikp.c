@@ -79,12 +79,12 @@ void gd_ikp_kinematics(const GdIkpGains *k, const double RD[3], const double VD[
         for (i = 0; i < 3; i++) xw[i] = va[i] / vam;
     }
     o->v_air_cmd = vam;
-    /* the wind axes of Eqs. (23)-(26) stay within dpsi_max of the aircraft's own air-relative velocity
-     * V - W: after an upset (or in severe turbulence) the comeback is then flown as a bounded turn from
-     * where the aircraft points, not as a bank computed in a frame it is far from (no effect while the
-     * aircraft is near the reference: the angle is then well below the bound) */
+    /* the wind axes of Eqs. (23)-(26) stay within dpsi_max + dgam_max (the largest correction) of the
+     * aircraft's own air-relative velocity V - W: after an upset (or in severe turbulence) the comeback is
+     * then flown as a bounded turn from where the aircraft points, not as a bank computed in a frame it is
+     * far from (no effect near the reference: the angle is then well below the bound) */
     {
-        double xa[3], ca, d[3], dn, van = 0.0, cl = cos(k->dpsi_max), sl = sin(k->dpsi_max);
+        double bound = k->dpsi_max + k->dgam_max, xa[3], ca, d[3], dn, van = 0.0, cl = cos(bound), sl = sin(bound);
         for (i = 0; i < 3; i++) xa[i] = V[i] - o->wind[i];
         van = fv_norm(xa);
         if (van > 1.0) {

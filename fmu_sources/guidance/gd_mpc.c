@@ -19,7 +19,7 @@
 
 #define GD_MPC_NB (GD_MPC_NU + 1)                 /* inputs + drift column */
 #define GD_MPC_NROW (GD_MPC_P_MAX * GD_MPC_NY)    /* rows of Y */
-#define GD_MPC_NCON (4 * GD_MPC_NV)              /* rate and position rows, upper and lower */
+#define GD_MPC_NCON (4 * GD_MPC_NV + 4 * GD_MPC_NC) /* rate and position rows, load factor and pitch rate */
 #define GD_MPC_KKT (2 * GD_MPC_NV)               /* largest KKT system */
 
 enum { GD_MPC_Z_U = 0, GD_MPC_Z_V, GD_MPC_Z_W, GD_MPC_Z_PHI, GD_MPC_Z_THETA, GD_MPC_Z_PSI, GD_MPC_Z_P, GD_MPC_Z_Q,
@@ -51,6 +51,10 @@ typedef struct {
     double g[GD_MPC_NV];                  /* H^T Q^2 (Ytr - Y*) */
     double A[GD_MPC_NCON * GD_MPC_NV];    /* constraint rows A dU <= b */
     double b[GD_MPC_NCON];
+    double Cn[GD_MPC_NZ];                 /* load factor n = n0 + Cn dz (linearised -a_z / g) */
+    double n0;                            /* load factor now */
+    double nstar[GD_MPC_P_MAX], qstar[GD_MPC_P_MAX]; /* free response of n and of the pitch rate q */
+    double Sn[GD_MPC_P_MAX * GD_MPC_NU], Sq[GD_MPC_P_MAX * GD_MPC_NU]; /* their step responses */
 } GdMpcProblem;
 
 const char *gd_mpc_status_str(int status) {
@@ -87,6 +91,8 @@ void gd_mpc_config_default(GdMpcConfig *c) {
     c->constrained = 1;
     c->qp_max_iter = 60;
     c->rate_scale = 1.0;
+    c->nz_band = 0.0;
+    c->q_max = 0.0;
 }
 
 static const char *const gd_mpc_yname[GD_MPC_NY] = {"theta", "h", "phi", "psi", "beta"};
@@ -149,6 +155,14 @@ int gd_mpc_check_config(const GdMpcConfig *c, char *reason, size_t n) {
     }
     if (!(c->rate_scale > 0.0 && c->rate_scale <= 1.0)) {
         snprintf(reason, n, "MPC rate_scale = %g is not usable: expected 0 < rate_scale <= 1", c->rate_scale);
+        return 1;
+    }
+    if (!(c->nz_band >= 0.0 && c->nz_band < 10.0)) {
+        snprintf(reason, n, "MPC nz_band = %g is not usable: expected 0 (off) <= nz_band < 10 g", c->nz_band);
+        return 1;
+    }
+    if (!(c->q_max >= 0.0 && c->q_max < 10.0)) {
+        snprintf(reason, n, "MPC q_max = %g rad/s is not usable: expected 0 (off) <= q_max < 10 rad/s", c->q_max);
         return 1;
     }
     return 0;
@@ -329,6 +343,22 @@ static int gd_mpc_local_model(const GdMpc *m, const AfParams *p, const double x[
         pb->y0[GD_MPC_Y_BETA] = beta;
         if (m->cfg.decoupled) row[GD_MPC_Z_U] = row[GD_MPC_Z_W] = 0.0; /* beta is a lateral output */
     }
+    /* load factor n = -a_z / g with a_z = w' - q u + p v - g cos(theta) cos(phi) (body axes, no wind
+     * inside): its linearisation from the w' row of Ac and the kinematic terms */
+    {
+        double u0 = x[AF_X_U], v0 = x[AF_X_V], p0 = x[AF_X_P], q0 = x[AF_X_Q];
+        double th = xl[AF_L_THETA], ph = xl[AF_L_PHI], gz = AF_G0;
+        double az0 = fl[AF_L_W] - q0 * u0 + p0 * v0 - gz * cos(th) * cos(ph);
+        for (j = 0; j < GD_MPC_NZ; j++) pb->Cn[j] = pb->Ac[GD_MPC_Z_W * GD_MPC_NZ + j];
+        pb->Cn[GD_MPC_Z_U] -= q0;
+        pb->Cn[GD_MPC_Z_Q] -= u0;
+        pb->Cn[GD_MPC_Z_P] += v0;
+        pb->Cn[GD_MPC_Z_V] += p0;
+        pb->Cn[GD_MPC_Z_THETA] += gz * sin(th) * cos(ph);
+        pb->Cn[GD_MPC_Z_PHI] += gz * cos(th) * sin(ph);
+        for (j = 0; j < GD_MPC_NZ; j++) pb->Cn[j] /= -gz;
+        pb->n0 = -az0 / gz;
+    }
     pb->y0[GD_MPC_Y_THETA] = xl[AF_L_THETA];
     pb->y0[GD_MPC_Y_H] = -x[AF_X_D];
     pb->y0[GD_MPC_Y_PHI] = xl[AF_L_PHI];
@@ -367,6 +397,15 @@ static int gd_mpc_build(const GdMpc *m, const AfParams *p, const double x[AF_NX]
             for (j = 0; j < GD_MPC_NU; j++) X[i * GD_MPC_NU + j] = Xt[i * GD_MPC_NU + j] + pb->Gd[i * GD_MPC_NB + j];
         fla_matvec(GD_MPC_NY, GD_MPC_NZ, pb->C, zf, &pb->ystar[q * GD_MPC_NY]);
         fla_matmul(GD_MPC_NY, GD_MPC_NZ, GD_MPC_NU, pb->C, X, &pb->S[q * GD_MPC_NY * GD_MPC_NU]);
+        pb->nstar[q] = pb->n0;
+        pb->qstar[q] = x[AF_X_Q] + zf[GD_MPC_Z_Q];
+        for (i = 0; i < GD_MPC_NZ; i++) pb->nstar[q] += pb->Cn[i] * zf[i];
+        for (j = 0; j < GD_MPC_NU; j++) {
+            double sn = 0.0;
+            for (i = 0; i < GD_MPC_NZ; i++) sn += pb->Cn[i] * X[i * GD_MPC_NU + j];
+            pb->Sn[q * GD_MPC_NU + j] = sn;
+            pb->Sq[q * GD_MPC_NU + j] = X[GD_MPC_Z_Q * GD_MPC_NU + j];
+        }
     }
     /* Eq. (52): H block (p, i) = h_{p-i} (p = 1..P, move i = 0..M-1), zero above the diagonal */
     for (q = 0; q < P; q++)
@@ -441,7 +480,32 @@ static int gd_mpc_build(const GdMpc *m, const AfParams *p, const double x[AF_NX]
                 pb->b[pb->ncon++] = pb->c0[j] - m->lo[j];
             }
         }
+    /* civil limits at GD_MPC_NC points spread over the horizon: |n - n_ref| <= nz_band, |q| <= q_max.
+     * Row for point q: sum over moves k <= q of S(q - k) dU_k. A bound the free response (dU = 0)
+     * already breaks is relaxed to that response (b = 0: no worse), so dU = 0 stays feasible. */
+    {
+        double nref = yd->load_factor > 0.0 ? yd->load_factor : 1.0;
+        int pt;
+        for (pt = 1; pt <= GD_MPC_NC; pt++) {
+            int qq = (pt * P) / GD_MPC_NC - 1, lim;
+            if (qq < 0) continue;
+            for (lim = 0; lim < 2; lim++) {
+                const double *S = lim == 0 ? pb->Sn : pb->Sq;
+                double bound = lim == 0 ? c->nz_band : c->q_max;
+                double free = lim == 0 ? pb->nstar[qq] - nref : pb->qstar[qq];
+                int sgn;
+                if (!(bound > 0.0)) continue;
+                for (sgn = 1; sgn >= -1; sgn -= 2) { /* sgn (free + S dU) <= bound */
+                    double *row = &pb->A[pb->ncon * nv];
+                    for (k = 0; k < M && k <= qq; k++)
+                        for (j = 0; j < GD_MPC_NU; j++) row[k * GD_MPC_NU + j] = sgn * S[(qq - k) * GD_MPC_NU + j];
+                    pb->b[pb->ncon++] = fmax(bound - sgn * free, 0.0);
+                }
+            }
+        }
+    }
     if (!fla_all_finite(nv, nv, pb->W) || !fla_all_finite(nv, 1, pb->g)) return GD_MPC_E_SOLVE;
+    if (!fla_all_finite(pb->ncon, nv, pb->A) || !fla_all_finite(pb->ncon, 1, pb->b)) return GD_MPC_E_SOLVE;
     return GD_MPC_OK;
 }
 
@@ -529,7 +593,7 @@ int gd_mpc_step(GdMpc *m, const AfParams *p, const double x[AF_NX], const double
     if (!m->initialized) rc = GD_MPC_E_CONFIG;
     else if (!fla_all_finite(AF_NX, 1, x) || !fla_all_finite(GD_MPC_NU, 1, u_prev) || !isfinite(yd->theta) ||
              !isfinite(yd->h) || !isfinite(yd->h_rate) || !isfinite(yd->phi) || !isfinite(yd->psi) || !isfinite(yd->psi_rate) ||
-             !isfinite(yd->throttle))
+             !isfinite(yd->throttle) || !isfinite(yd->load_factor))
         rc = GD_MPC_E_INPUT;
     else if ((rc = gd_mpc_build(m, p, x, u_prev, yd, &pb)) == GD_MPC_OK)
         rc = gd_mpc_solve(m, &pb, du_unc, du, diag);

@@ -15,7 +15,10 @@
  *  5. minimise Eq. (55), J = |Q (H dU + Y* - Ytr)|^2 + |R dU|^2, Q = diag(gamma), R = diag(lambda),
  *     either unconstrained (Eq. 56, first move clipped to the limits) or as a small QP with the
  *     actuator position and rate limits solved by a primal active-set method to a fixed iteration
- *     budget (every iterate is feasible, so a truncated solve is still a safe command);
+ *     budget (every iterate is feasible, so a truncated solve is still a safe command), and the civil
+ *     limits: the predicted load factor within nz_band of the reference's and the pitch rate within
+ *     q_max at GD_MPC_NC points of the horizon (a row the free response already violates is relaxed
+ *     to "no worse than the free response", so holding the commands stays feasible);
  *  6. apply the first move only; next sample starts again from step 1.
  *
  * Outputs (paper: Y = (theta, h | phi, psi)): theta, h, phi, psi, plus the sideslip beta (target 0,
@@ -41,6 +44,7 @@
 #define GD_MPC_P_MAX 80   /* largest prediction horizon (samples) */
 #define GD_MPC_M_MAX 5    /* largest control horizon (samples): GD_MPC_NU * M <= 15 keeps the KKT <= 30 */
 #define GD_MPC_NV (GD_MPC_NU * GD_MPC_M_MAX)
+#define GD_MPC_NC 8       /* horizon points carrying the load-factor and pitch-rate rows */
 
 enum { GD_MPC_Y_THETA = 0, GD_MPC_Y_H, GD_MPC_Y_PHI, GD_MPC_Y_PSI, GD_MPC_Y_BETA };
 enum { GD_MPC_U_DE = 0, GD_MPC_U_DA, GD_MPC_U_DR };
@@ -66,6 +70,9 @@ typedef struct {
     int32_t constrained;         /* 1: active-set QP on the limits; 0: Eq. (56) + clipping */
     int32_t qp_max_iter;         /* active-set iteration budget (1..200) */
     double rate_scale;           /* fraction of the servo rate limit a command move may use (0, 1] */
+    /* civil limits as QP rows on the predicted response (0 = off; appended: tests mirror the layout) */
+    double nz_band;              /* |n(k+p) - n_ref| <= nz_band at GD_MPC_NC points of the horizon, g */
+    double q_max;                /* |pitch rate(k+p)| <= q_max at the same points, rad/s */
 } GdMpcConfig;
 
 typedef struct {
@@ -76,6 +83,7 @@ typedef struct {
     double psi;      /* desired heading Psi_bar, rad (errors wrapped to (-pi, pi]) */
     double psi_rate; /* desired turn rate, rad/s: psi_d(k+p) = psi + psi_rate p T over the horizon */
     double throttle; /* IKP throttle command 0..1 (engine-lag prediction); < 0: hold the actual one */
+    double load_factor; /* load factor the reference needs (IKP |f|/g), centre of the nz band; <= 0: 1 */
 } GdMpcTargets;
 
 typedef struct {

@@ -109,6 +109,8 @@ static void guidance_mpc_config(FmuInstance *c, GdMpcConfig *k) {
     k->constrained = M(mpc_constrained) ? 1 : 0;
     k->qp_max_iter = M(mpc_qp_max_iter);
     k->rate_scale = M(mpc_rate_scale);
+    k->nz_band = M(mpc_load_factor_band);
+    k->q_max = M(mpc_pitch_rate_max);
 }
 
 /* Write a configuration back into the mpc_* parameters (a refused set is reverted). */
@@ -133,12 +135,15 @@ static void guidance_mpc_config_write(FmuInstance *c, const GdMpcConfig *k) {
     M(mpc_constrained) = k->constrained;
     M(mpc_qp_max_iter) = k->qp_max_iter;
     M(mpc_rate_scale) = k->rate_scale;
+    M(mpc_load_factor_band) = k->nz_band;
+    M(mpc_pitch_rate_max) = k->q_max;
 }
 
 static int guidance_mpc_config_equal(const GdMpcConfig *a, const GdMpcConfig *b) {
     int i;
     if (a->sample_time != b->sample_time || a->P != b->P || a->M != b->M || a->decoupled != b->decoupled ||
-        a->constrained != b->constrained || a->qp_max_iter != b->qp_max_iter || a->rate_scale != b->rate_scale)
+        a->constrained != b->constrained || a->qp_max_iter != b->qp_max_iter || a->rate_scale != b->rate_scale ||
+        a->nz_band != b->nz_band || a->q_max != b->q_max)
         return 0;
     for (i = 0; i < GD_MPC_NY; i++)
         if (a->gamma[i] != b->gamma[i] || a->tau[i] != b->tau[i]) return 0;
@@ -353,6 +358,7 @@ static void guidance_mpc_sample(FmuInstance *c, double t) {
     vh2 = VD[0] * VD[0] + VD[1] * VD[1];
     yd.psi_rate = vh2 > 1.0 ? (VD[0] * aD[1] - VD[1] * aD[0]) / vh2 : 0.0; /* d/dt atan2(V_E, V_N) */
     yd.throttle = S(cmd[3]);
+    yd.load_factor = fv_norm(S(ikp).f_ned) / AF_G0; /* the reference's own load factor: centre of the band */
     rc = gd_mpc_step(&S(mpc), &S(model).af, x, S(cmd), &yd, u, &d);
     if (rc == GD_MPC_OK) {
         S(cmd[0]) = u[0];

@@ -16,7 +16,7 @@ FMU_REAL(fast_period, parameter, fixed, 0.02, 1e-3, 1.0, "s", "Fast loop (NID) s
 
 /* ---- slow loop, IKP (Eqs. 13-26) */
 FMU_REAL(K_L, parameter, tunable, 5e-4, 0.0, 0.1, "rad/m", "Heading correction per metre of lateral deviation (Eq. 21)")
-FMU_REAL(K_V, parameter, tunable, 5e-4, 0.0, 0.1, "rad/m", "Flight-path correction per metre of vertical deviation (Eq. 22)")
+FMU_REAL(K_V, parameter, tunable, 1e-3, 0.0, 0.1, "rad/m", "Flight-path correction per metre of vertical deviation (Eq. 22)")
 FMU_REAL(K_S, parameter, tunable, 0.02, 0.0, 10.0, "1/s", "Speed correction per metre of along-track error")
 FMU_REAL(tau_v, parameter, tunable, 5.0, 0.0, 1000.0, "s", "Time constant turning the velocity onto the corrected one (0 = off)")
 FMU_REAL(max_heading_correction, parameter, tunable, 0.35, 0.0, 1.5, "rad", "Bound on |Delta Psi_w| (Eq. 21)")
@@ -48,7 +48,7 @@ FMU_REAL(mpc_gamma_h, parameter, tunable, 0.2, 0.0, NOMAX, "1/m", "MPC output we
 FMU_REAL(mpc_gamma_phi, parameter, tunable, 8.0, 0.0, NOMAX, "1/rad", "MPC output weight on roll")
 FMU_REAL(mpc_gamma_psi, parameter, tunable, 12.0, 0.0, NOMAX, "1/rad", "MPC output weight on heading")
 FMU_REAL(mpc_gamma_beta, parameter, tunable, 8.0, 0.0, NOMAX, "1/rad", "MPC output weight on sideslip (target 0; 0 = the paper's four outputs)")
-FMU_REAL(mpc_lambda_elevator, parameter, tunable, 1.0, 0.0, NOMAX, "1/rad", "MPC move weight lambda (R = diag(lambda), > 0) on the elevator command")
+FMU_REAL(mpc_lambda_elevator, parameter, tunable, 16.0, 0.0, NOMAX, "1/rad", "MPC move weight lambda (R = diag(lambda), > 0) on the elevator command")
 FMU_REAL(mpc_lambda_aileron, parameter, tunable, 1.0, 0.0, NOMAX, "1/rad", "MPC move weight on the aileron command (> 0)")
 FMU_REAL(mpc_lambda_rudder, parameter, tunable, 1.0, 0.0, NOMAX, "1/rad", "MPC move weight on the rudder command (> 0)")
 FMU_REAL(mpc_tau_theta, parameter, tunable, 1.0, 0.0, NOMAX, "s", "MPC reference-trajectory time constant (Eq. 53, > 0) for pitch")
@@ -59,6 +59,8 @@ FMU_REAL(mpc_tau_beta, parameter, tunable, 1.0, 0.0, NOMAX, "s", "MPC reference-
 FMU_BOOL(mpc_decoupled, parameter, tunable, 0, "MPC on separate longitudinal and lateral models (the paper's); false: the full coupled linearisation")
 FMU_BOOL(mpc_constrained, parameter, tunable, 1, "MPC limits by a box QP (active set); false: Eq. (56) with the first move clipped to the limits")
 FMU_INT(mpc_qp_max_iter, parameter, tunable, 60, 1, 200, "MPC active-set QP iteration budget per sample")
+FMU_REAL(mpc_load_factor_band, parameter, tunable, 0.1, 0.0, 9.0, "1", "MPC civil limit: predicted load factor within this of the reference's, QP rows at 8 horizon points (0 = off)")
+FMU_REAL(mpc_pitch_rate_max, parameter, tunable, 0.0524, 0.0, 9.0, "rad/s", "MPC civil limit: predicted |pitch rate| below this (3 deg/s), QP rows at 8 horizon points (0 = off)")
 FMU_REAL(mpc_rate_scale, parameter, tunable, 1.0, 0.0, 1.0, "1", "Fraction (0, 1] of the servo rate limit an MPC command move may use")
 
 /* ---- internal-model mismatch (robustness studies; 1 = perfect model) */
