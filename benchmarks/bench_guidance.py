@@ -234,12 +234,13 @@ def ground_speed(track: float, airspeed: float, wind_speed: float, wind_from: fl
 
 
 def wind_plan(kind: str, wind_speed: float, wind_from: float, airspeed: float = 200.0,
-              radius: float = 10000.0) -> tuple[list, float]:
+              bank: float = math.radians(25.0)) -> tuple[list, float]:
     """A dispatcher's plan in a known steady wind: 60 s straight north, a turn of ``kind`` degrees ('turn45',
-    'turn90'; 'straight': none) on a circular arc of ``radius`` (waypoints every 15 deg), 60 s straight; times
-    from the ground speed at ``airspeed``. Returns the waypoints (north, east, altitude, time) and the initial
+    'turn90'; 'straight': none) on a circular arc (waypoints every 15 deg) whose radius needs ``bank`` at the
+    highest ground speed (airspeed + wind), 60 s straight; times from the ground speed at ``airspeed``. Returns the waypoints (north, east, altitude, time) and the initial
     heading that crabs onto the first track."""
     deg = 0 if kind == "straight" else int(kind[4:])
+    radius = (airspeed + wind_speed) ** 2 / (9.80665 * math.tan(bank))
     pts, t = [(0.0, 0.0, 0.0)], 0.0
     gs0 = ground_speed(0.0, airspeed, wind_speed, wind_from)
     n, e, track = gs0 * 60.0, 0.0, 0.0

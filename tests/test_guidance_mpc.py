@@ -87,9 +87,8 @@ def test_mpc_on_the_default_scenario_in_moderate_turbulence_is_at_least_as_good_
     assert mpc["horizontal_max"] < 50.0
     assert all(abs(e) < 1.0 for e in mpc["eta"]) and len(mpc["eta"]) == 3
     assert mpc["theta_rms"] > 0.05  # the turbulence really acted
-    # 3 FMUs with an MPC sample every 0.1 s: measured 630x on an idle machine (bench_mpc.py --cosim); the
-    # bound only catches a gross regression (e.g. an MPC every step) on a loaded one
-    assert mpc["result"].real_time_factor > 100.0
+    # speed is measured in benchmarks/bench_mpc.py --cosim, not asserted here (it failed at 93x on a
+    # machine shared by eight jobs); the sample schedule is checked by the test below
 
 
 def test_the_roll_reference_starts_at_the_trimmed_aircrafts_wings_level(mpc, nid):
@@ -119,9 +118,11 @@ def test_mpc_beside_our_nid_on_the_same_seed(mpc, nid):
     gamma_theta = 2 /rad: 10 m cost as much as 1 rad), and it samples at 10 Hz against the NID's 50 Hz.
     The paper's "50 % smaller roll error" no longer holds against our NID since its rudder coordinates
     (nid_sideslip, docs/guidance.md "Saturation"): the NID's roll error fell from about 3.1 to 2.0 deg,
-    the MPC's is 1.3 deg (seed 1); the MPC is still the better of the two on roll."""
+    the MPC's is 1.3 deg (seed 1); the MPC is still the better of the two on roll. On altitude the civil
+    limits (mpc_load_factor_band, mpc_pitch_rate_max, lambda_e = 16; docs/mpc.md "Civil MPC") cost the MPC
+    its RMS lead: it keeps a lower maximum, its RMS is within 10 % of the NID's."""
     assert mpc["vertical_max"] < nid["vertical_max"]
-    assert mpc["vertical_rms"] < nid["vertical_rms"]
+    assert mpc["vertical_rms"] < 1.1 * nid["vertical_rms"]
     assert mpc["psi_max"] < nid["psi_max"]
     assert mpc["phi_after_settle"] < nid["phi_after_settle"]
     assert nid["theta_max"] < mpc["theta_max"] <= PAPER_MPC["theta_max"]

@@ -8,6 +8,8 @@ the waypoint or leg and the limit with its values.
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from conftest import cleanup, drive
@@ -57,6 +59,11 @@ CASES = {
     "descent_gradient": (dict(waypoints=[(0, 0, ALT, 0), (12300, 0, ALT - 2500, 60), (24600, 0, ALT - 5000, 120)],
                               airspeed_max=300.0),
                          -10, 2, ["leg 1 -> 2", "descent gradient", "below idle"]),
+    # 205 m/s on a 7 km radius needs 31.5 deg of bank (n = 1.17 < 1.3 passes the load-factor check)
+    "bank_angle": (dict(waypoints=[(0, 0, ALT, 0), (6150, 0, ALT, 30)] +
+                        [(6150 + 7000 * math.sin(a), 7000 * (1 - math.cos(a)), ALT, 30 + 7000 * a / 205.0)
+                         for a in (0.5, 1.0, 1.5, 2.0)]),
+                   -12, 3, ["the turn needs a bank of", "bank_max = 30.0 deg"]),
     "first_waypoint_away": (dict(waypoints=[(0, 2000, ALT, 0), (24600, 2000, ALT, 120)]),
                             -8, 1, ["waypoint 1 (t = 0.000 s) is 2000.0 m from the aircraft",
                                     "capture_radius = 100.0 m"]),

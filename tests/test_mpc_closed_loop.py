@@ -86,6 +86,24 @@ def test_altitude_step_converges_without_overshoot_with_limits_honoured(lib, par
     assert np.all(r["qp_converged"] == 1)
 
 
+def test_civil_limits_hold_the_load_factor_band_and_pitch_rate_on_a_large_altitude_step(lib, params):
+    """nz_band and q_max on the QP: a 150 m altitude step pulls -0.5 .. 3.4 g at 15 deg/s without them;
+    with a 0.1 g band and 2 deg/s the plant's load factor stays within the band (plus 25 %: the linear
+    prediction misses some of the nonlinear lift and the servo lag) and the climb is still flown, slower
+    and with a 50 % overshoot: stopping a 10 m/s climb at 0.1 g takes 10 s (the altitude reference's 3 s
+    time constant asks for more than 0.1 g gives; in the guidance the IKP's smooth reference does not)."""
+    free = h.simulate(lib, params, h.config(lib), lambda t, tr: level(tr, h=5150.0), 40.0)
+    civil = h.simulate(lib, params, h.config(lib, nz_band=0.1, q_max=D(2.0)), lambda t, tr: level(tr, h=5150.0),
+                       40.0)
+    print(f"free: n {free['n'].min():.3f}..{free['n'].max():.3f}, |q| {math.degrees(np.abs(free['q']).max()):.2f} "
+          f"deg/s; civil: n {civil['n'].min():.3f}..{civil['n'].max():.3f}, |q| "
+          f"{math.degrees(np.abs(civil['q']).max()):.2f} deg/s, h(40 s) {civil['h'][-1]:.1f} m")
+    assert np.abs(free["n"] - 1.0).max() > 0.15 and np.abs(free["q"]).max() > D(3.0)   # the limits matter
+    assert np.abs(civil["n"] - 1.0).max() <= 0.1 * 1.25
+    assert np.abs(civil["q"]).max() <= D(2.0)
+    assert civil["h"][-1] - 5000.0 > 0.8 * 150.0 and civil["h"].max() < 5150.0 + 0.6 * 150.0
+
+
 def climbing_turn(omega=D(0.4), climb=2.5, V=200.0):
     """A climbing coordinated turn starting at t = 10 s, as the IKP would command it (Theta_bar = trim
     theta + gamma, Phi_bar = atan(V omega / g), Psi_bar and h ramps with their rates)."""

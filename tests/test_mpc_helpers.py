@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 
 # The airframe structs are mirrored once, in test_airframe_helpers.
-from test_airframe_helpers import (AF_NX, DATA, ROOT, SRC, AfInputs, AfParams, AfTrimResult,  # noqa: F401
-                                   AfTrimSpec, _struct, param_names)
+from test_airframe_helpers import (AF_NX, DATA, ROOT, SRC, AfInputs, AfOutputs, AfParams,  # noqa: F401
+                                   AfTrimResult, AfTrimSpec, _struct, param_names)
 NY, NU, NZ, P_MAX, M_MAX = 5, 3, 14, 80, 5
 NV = NU * M_MAX
 NB = NU + 1
@@ -171,6 +171,7 @@ def simulate(lib, p: AfParams, cfg: GdMpcConfig, target, t_end: float, dt: float
     a = math.exp(-200.0 * dt / gust_length)
     diag = GdMpcDiag()
     out = np.zeros(3)
+    xdot, outs = np.zeros(AF_NX), AfOutputs()
     rows = []
     for k in range(int(round(t_end / T))):
         spec = {"throttle": tr.throttle, **target(k * T, tr)}
@@ -190,9 +191,11 @@ def simulate(lib, p: AfParams, cfg: GdMpcConfig, target, t_end: float, dt: float
                 raise RuntimeError(f"plant failed at t = {k * T:.2f} s")
         phi, theta, psi = euler(lib, x)
         beta = math.asin(x[X_V] / np.linalg.norm(x[X_U:X_W + 1]))
-        rows.append(((k + 1) * T, theta, -x[X_D], phi, psi, beta, *u, diag.qp_iterations, diag.qp_converged))
+        lib.af_derivatives(ctypes.byref(p), ptr(x), ctypes.byref(uin), ptr(xdot), ctypes.byref(outs))
+        rows.append(((k + 1) * T, theta, -x[X_D], phi, psi, beta, *u, diag.qp_iterations, diag.qp_converged,
+                     x[X_Q], outs.load_factor))
     arr = np.array(rows)
-    keys = ["t", "theta", "h", "phi", "psi", "beta", "de", "da", "dr", "qp_iterations", "qp_converged"]
+    keys = ["t", "theta", "h", "phi", "psi", "beta", "de", "da", "dr", "qp_iterations", "qp_converged", "q", "n"]
     res = {k: arr[:, i] for i, k in enumerate(keys)}
     res["trim"] = tr
     return res

@@ -19,7 +19,7 @@
 
 #define GD_MPC_NB (GD_MPC_NU + 1)                 /* inputs + drift column */
 #define GD_MPC_NROW (GD_MPC_P_MAX * GD_MPC_NY)    /* rows of Y */
-#define GD_MPC_NCON (4 * GD_MPC_NV + 4 * GD_MPC_NC) /* rate and position rows, load factor and pitch rate */
+#define GD_MPC_NCON (4 * GD_MPC_NV)              /* rate and position rows, upper and lower */
 #define GD_MPC_KKT (2 * GD_MPC_NV)               /* largest KKT system */
 
 enum { GD_MPC_Z_U = 0, GD_MPC_Z_V, GD_MPC_Z_W, GD_MPC_Z_PHI, GD_MPC_Z_THETA, GD_MPC_Z_PSI, GD_MPC_Z_P, GD_MPC_Z_Q,
@@ -480,26 +480,32 @@ static int gd_mpc_build(const GdMpc *m, const AfParams *p, const double x[AF_NX]
                 pb->b[pb->ncon++] = pb->c0[j] - m->lo[j];
             }
         }
-    /* civil limits at GD_MPC_NC points spread over the horizon: |n - n_ref| <= nz_band, |q| <= q_max.
-     * Row for point q: sum over moves k <= q of S(q - k) dU_k. A bound the free response (dU = 0)
-     * already breaks is relaxed to that response (b = 0: no worse), so dU = 0 stays feasible. */
+    /* civil limits at GD_MPC_NC points spread over the horizon: |n - n_ref| <= nz_band, |q| <= q_max for
+     * the first elevator move held over the horizon: n*(q) + S_n(q) dU_0,e. Only the first move is
+     * applied, so if holding it keeps the response in the band the next sample's free response starts
+     * inside (constraining the planned later moves instead let a first pull pass that only a later push,
+     * never applied as planned, would have kept in the band). Each such row bounds dU_0,e alone, so the
+     * rows reduce to an interval intersected with the first elevator move's box (rows 0, 1): no
+     * dependent rows in the active set. A bound the free response (dU = 0) already breaks is relaxed to
+     * "no worse than holding" (0), so dU = 0 stays feasible. Elevator only: the roll moves' effect on n
+     * is the bank the reference asks for. */
     {
         double nref = yd->load_factor > 0.0 ? yd->load_factor : 1.0;
-        int pt;
+        int pt, lim;
         for (pt = 1; pt <= GD_MPC_NC; pt++) {
-            int qq = (pt * P) / GD_MPC_NC - 1, lim;
+            int qq = (pt * P) / GD_MPC_NC - 1;
             if (qq < 0) continue;
             for (lim = 0; lim < 2; lim++) {
-                const double *S = lim == 0 ? pb->Sn : pb->Sq;
                 double bound = lim == 0 ? c->nz_band : c->q_max;
                 double free = lim == 0 ? pb->nstar[qq] - nref : pb->qstar[qq];
-                int sgn;
-                if (!(bound > 0.0)) continue;
-                for (sgn = 1; sgn >= -1; sgn -= 2) { /* sgn (free + S dU) <= bound */
-                    double *row = &pb->A[pb->ncon * nv];
-                    for (k = 0; k < M && k <= qq; k++)
-                        for (j = 0; j < GD_MPC_NU; j++) row[k * GD_MPC_NU + j] = sgn * S[(qq - k) * GD_MPC_NU + j];
-                    pb->b[pb->ncon++] = fmax(bound - sgn * free, 0.0);
+                double sl = (lim == 0 ? pb->Sn : pb->Sq)[qq * GD_MPC_NU + GD_MPC_U_DE];
+                if (!(bound > 0.0) || !(fabs(sl) > 1e-12)) continue;
+                /* -bound <= free + sl du <= bound  =>  du in [(-bound - free)/sl, (bound - free)/sl] */
+                {
+                    double a = (-bound - free) / sl, b = (bound - free) / sl;
+                    double dlo = fmin(a, b), dhi = fmax(a, b);
+                    if (dhi < pb->b[0]) pb->b[0] = fmax(dhi, 0.0);   /* du <= b[0] */
+                    if (-dlo < pb->b[1]) pb->b[1] = fmax(-dlo, 0.0); /* -du <= b[1] */
                 }
             }
         }

@@ -242,6 +242,16 @@ int gd_plan_check_thrust(const GdPlan *p, const GdModel *m, const GdIkpGains *k,
                          o.converged ? "" : " (no trim found)");
                 return GD_PLAN_E_STALL;
             }
+            if (fabs(o.phi_w) > lim->bank_max) {
+                gd_plan_describe_leg(leg, sizeof(leg), p, seg);
+                *bad_leg = gd_plan_leg_end_wp(p, seg);
+                snprintf(msg, msg_len,
+                         "%s: at t = %.2f s (ground speed %.1f m/s, airspeed %.1f m/s) the turn needs a bank of "
+                         "%.1f deg, more than bank_max = %.1f deg.",
+                         leg, tt, fv_norm(VD), o.v_air_cmd, fabs(o.phi_w) * 57.29577951308232,
+                         lim->bank_max * 57.29577951308232);
+                return GD_PLAN_E_BANK;
+            }
             if (o.thrust > (1.0 - thrust_margin) * tmax || o.thrust < 0.0) {
                 int climb = o.thrust > 0.0;
                 gd_plan_describe_leg(leg, sizeof(leg), p, seg);

@@ -42,7 +42,8 @@ enum {
     GD_PLAN_E_START = -8,   /* first waypoint due now but away from the aircraft (beyond capture_radius) */
     GD_PLAN_E_CLIMB = -9,   /* climb (or acceleration) needs more thrust than the engine gives there */
     GD_PLAN_E_DESCENT = -10, /* descent (or deceleration) needs less than idle thrust */
-    GD_PLAN_E_STALL = -11   /* required lift coefficient above CL_max (or no trim) on a leg */
+    GD_PLAN_E_STALL = -11,  /* required lift coefficient above CL_max (or no trim) on a leg */
+    GD_PLAN_E_BANK = -12    /* required bank angle above bank_max (the fast loops' roll-reference limit) */
 };
 
 typedef struct {
@@ -51,6 +52,7 @@ typedef struct {
     double g;            /* m/s^2 */
     double wind[3];      /* the wind the plan is checked in (the FMU's estimate), NED, m/s */
     double capture_radius; /* m: largest distance to a first waypoint due now (no capture leg) */
+    double bank_max;     /* rad: largest bank a plan may need (the roll reference is limited to it) */
 } GdPlanLimits;
 
 typedef struct {
@@ -79,8 +81,9 @@ int gd_plan_build(GdPlan *p, int n, const double *wp_north, const double *wp_eas
 /* Can the internal model fly the accepted plan p in the steady wind lim->wind? On every leg (sampled as
  * the speed check) the IKP of the aircraft on the reference (zero deviation) is trimmed: the required
  * thrust must lie within [0, (1 - thrust_margin) T_max(altitude)] (climb / descent gradients and
- * accelerations from the engine and drag model) and the lift coefficient within CL_max. Returns
- * GD_PLAN_OK or GD_PLAN_E_CLIMB / _DESCENT / _STALL with *bad_leg and msg as gd_plan_build. */
+ * accelerations from the engine and drag model), the lift coefficient within CL_max and the bank
+ * within lim->bank_max. Returns GD_PLAN_OK or GD_PLAN_E_CLIMB / _DESCENT / _STALL / _BANK with *bad_leg
+ * and msg as gd_plan_build. */
 int gd_plan_check_thrust(const GdPlan *p, const GdModel *m, const GdIkpGains *k, const GdPlanLimits *lim,
                          double thrust_margin, int *bad_leg, char *msg, size_t msg_len);
 

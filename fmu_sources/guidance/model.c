@@ -63,6 +63,7 @@ static void guidance_plan_limits(FmuInstance *c, GdPlanLimits *lim) {
     lim->n_max = M(load_factor_max);
     lim->g = AF_G0;
     lim->capture_radius = M(capture_radius);
+    lim->bank_max = M(bank_max);
     for (i = 0; i < 3; i++) lim->wind[i] = S(wind).valid ? S(wind).w[i] : 0.0; /* the FMU's own estimate */
 }
 
