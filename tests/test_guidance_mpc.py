@@ -105,11 +105,13 @@ def test_mpc_was_flying_every_sample_and_holds_its_commands_between_samples(mpc)
     assert np.all(tab["guidance.controller_active"] == 2)
     assert tab["guidance.fast_loop_failures"][-1] == 0
     assert tab["guidance.mpc_qp_iterations"].max() >= 2     # the QP did work (an active limit or a check)
-    # mpc_sample_time = 0.1 s = 5 steps: a sample at t = 0.1 m shows at row 5 m + 1, held otherwise
-    d = np.diff(tab["guidance.elevator_cmd"])
-    j = np.nonzero(d)[0]
+    # mpc_sample_time = 0.1 s = 5 steps: a sample at t = 0.1 m shows at row 5 m + 1, held otherwise. The
+    # elevator may hold still at a sample (the civil load-factor interval can be [0, 0]), so count a
+    # sample when any surface moved
+    moved = sum(np.abs(np.diff(tab[f"guidance.{c}_cmd"])) > 0 for c in ("elevator", "aileron", "rudder"))
+    j = np.nonzero(moved)[0]
     assert np.all(j % 5 == 0)
-    assert len(j) > 0.9 * len(d) / 5
+    assert len(j) > 0.9 * len(moved) / 5
 
 
 def test_mpc_beside_our_nid_on_the_same_seed(mpc, nid):
