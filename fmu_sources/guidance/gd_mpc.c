@@ -21,6 +21,7 @@
 #define GD_MPC_NROW (GD_MPC_P_MAX * GD_MPC_NY)    /* rows of Y */
 #define GD_MPC_NCON (4 * GD_MPC_NV)              /* rate and position rows, upper and lower */
 #define GD_MPC_KKT (2 * GD_MPC_NV)               /* largest KKT system */
+#define GD_MPC_CIVIL_EPS 1e-9                    /* rad: least half-width of the civil elevator interval */
 
 enum { GD_MPC_Z_U = 0, GD_MPC_Z_V, GD_MPC_Z_W, GD_MPC_Z_PHI, GD_MPC_Z_THETA, GD_MPC_Z_PSI, GD_MPC_Z_P, GD_MPC_Z_Q,
        GD_MPC_Z_R, GD_MPC_Z_H, GD_MPC_Z_DE, GD_MPC_Z_DA, GD_MPC_Z_DR, GD_MPC_Z_T };
@@ -487,7 +488,7 @@ static int gd_mpc_build(const GdMpc *m, const AfParams *p, const double x[AF_NX]
      * never applied as planned, would have kept in the band). Each such row bounds dU_0,e alone, so the
      * rows reduce to an interval intersected with the first elevator move's box (rows 0, 1): no
      * dependent rows in the active set. A bound the free response (dU = 0) already breaks is relaxed to
-     * "no worse than holding" (0), so dU = 0 stays feasible. Elevator only: the roll moves' effect on n
+     * "no worse than holding" (0, in practice GD_MPC_CIVIL_EPS), so dU = 0 stays feasible. Elevator only: the roll moves' effect on n
      * is the bank the reference asks for. */
     {
         double nref = yd->load_factor > 0.0 ? yd->load_factor : 1.0;
@@ -504,8 +505,10 @@ static int gd_mpc_build(const GdMpc *m, const AfParams *p, const double x[AF_NX]
                 {
                     double a = (-bound - free) / sl, b = (bound - free) / sl;
                     double dlo = fmin(a, b), dhi = fmax(a, b);
-                    if (dhi < pb->b[0]) pb->b[0] = fmax(dhi, 0.0);   /* du <= b[0] */
-                    if (-dlo < pb->b[1]) pb->b[1] = fmax(-dlo, 0.0); /* -du <= b[1] */
+                    /* never exactly 0 on both sides: the two opposite rows active together would make
+                     * the KKT system singular (a collapsed interval holds the elevator within 1e-9 rad) */
+                    if (dhi < pb->b[0]) pb->b[0] = fmax(dhi, GD_MPC_CIVIL_EPS);   /* du <= b[0] */
+                    if (-dlo < pb->b[1]) pb->b[1] = fmax(-dlo, GD_MPC_CIVIL_EPS); /* -du <= b[1] */
                 }
             }
         }
