@@ -120,11 +120,10 @@ def test_mpc_beside_our_nid_on_the_same_seed(mpc, nid):
     gamma_theta = 2 /rad: 10 m cost as much as 1 rad), and it samples at 10 Hz against the NID's 50 Hz.
     The paper's "50 % smaller roll error" no longer holds against our NID since its rudder coordinates
     (nid_sideslip, docs/guidance.md "Saturation"): the NID's roll error fell from about 3.1 to 2.0 deg,
-    the MPC's is 1.3 deg (seed 1); the MPC is still the better of the two on roll. On altitude the civil
-    limits (mpc_load_factor_band, mpc_pitch_rate_max, lambda_e = 16; docs/mpc.md "Civil MPC") cost the MPC
-    its RMS lead: it keeps a lower maximum, its RMS is within 10 % of the NID's."""
+    the MPC's is 1.4 deg (seed 1); the MPC is still the better of the two on roll. With the civil limits
+    (docs/mpc.md "Civil MPC") the MPC's pitch error fell from 3.9 to 1.2 deg, still above the NID's."""
     assert mpc["vertical_max"] < nid["vertical_max"]
-    assert mpc["vertical_rms"] < 1.1 * nid["vertical_rms"]
+    assert mpc["vertical_rms"] < nid["vertical_rms"]
     assert mpc["psi_max"] < nid["psi_max"]
     assert mpc["phi_after_settle"] < nid["phi_after_settle"]
     assert nid["theta_max"] < mpc["theta_max"] <= PAPER_MPC["theta_max"]
