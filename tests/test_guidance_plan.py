@@ -217,3 +217,22 @@ def test_guidance_without_a_measurement_holds_trim_warns_once_and_starts_at_the_
     finally:
         cleanup(g)
 
+
+
+def test_after_the_last_waypoint_the_reference_flies_straight_and_level_at_the_last_ground_speed():
+    """No spline extrapolation past the plan: the vertical speed levels off (10 s time constant), the
+    horizontal velocity stays the last one, so the reference settles just above the last waypoint."""
+    climb = [(0.0, 0.0, 5000.0, 0.0), (12000.0, 2940.0, 5150.0, 60.0), (24000.0, 5880.0, 5300.0, 120.0)]
+    run = closed_loop(stop=200.0, waypoints=climb)
+    t = run["t"]
+    end = int(np.argmin(np.abs(t - 120.0)))
+    vd_end = run["v_down_ref"][end]
+    vh_end = np.hypot(run["v_north_ref"][end], run["v_east_ref"][end])
+    assert vd_end < -0.5                                   # the plan still climbs at its last waypoint
+    late = t >= 191.0
+    assert np.all(np.abs(run["v_down_ref"][late]) < abs(vd_end) * math.exp(-7.0))
+    assert np.allclose(np.hypot(run["v_north_ref"][late], run["v_east_ref"][late]), vh_end, rtol=1e-9)
+    alt = -run["down_ref"][late]
+    assert np.all(alt > 5300.0) and np.all(alt < 5300.0 + abs(vd_end) * 10.0 + 1e-6)
+    # and the aircraft follows it level
+    assert abs(run["v_down"][-1]) < 1.0 and abs(run["down"][-1] - run["down_ref"][-1]) < 5.0
