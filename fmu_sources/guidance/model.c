@@ -208,9 +208,9 @@ static void guidance_setup_model(FmuInstance *c) {
     gd_model_setup(&S(model), &p, &mm);
 }
 
-/* Take the submitted plan (wp_*, n_waypoints) at time t from the aircraft's current state; `log` = 0
+/* Take the submitted plan (wp_*, n_waypoints) at time t from the aircraft's current state; `verbose` = 0
  * computes the outcome silently (initialisation outputs: the one message comes at the end). */
-static void guidance_take_plan(FmuInstance *c, double t, int initial, int log) {
+static void guidance_take_plan(FmuInstance *c, double t, int initial, int verbose) {
     GdPlanLimits lim;
     GdIkpGains k;
     GdPlan fresh;
@@ -235,7 +235,7 @@ static void guidance_take_plan(FmuInstance *c, double t, int initial, int log) {
         S(plan) = fresh;
         M(plan_status) = rc;
         M(plan_rejected_leg) = 0;
-        if (log && (!initial || rc == GD_PLAN_NONE))
+        if (verbose && (!initial || rc == GD_PLAN_NONE))
             fmu_log_info(c, "t = %.3f s: plan revision %d %s (%d waypoints).", t, (int)M(plan_revision),
                          rc == GD_PLAN_OK ? "accepted" : "is empty: straight flight", (int)M(n_waypoints));
     } else {
@@ -244,10 +244,10 @@ static void guidance_take_plan(FmuInstance *c, double t, int initial, int log) {
         if (initial) {
             gd_plan_hold(&S(plan), t, pos, vel);
             S(plan).revision = -1;
-            if (log)
+            if (verbose)
                 fmu_log_warning(c, "plan revision %d rejected (plan_status %d): %s Flying straight at the initial "
                                "velocity (plan_revision_active = -1).", (int)M(plan_revision), rc, msg);
-        } else if (log) {
+        } else if (verbose) {
             fmu_log_warning(c, "t = %.3f s: plan revision %d rejected (plan_status %d): %s Still flying revision %d.",
                             t, (int)M(plan_revision), rc, msg, (int)S(plan).revision);
         }
@@ -404,8 +404,8 @@ void model_reset(FmuInstance *c) {
 /* Plan, wind estimate, IKP and the fast loop from the current inputs at time t (the start, or the first
  * valid measurement after a start without one). The NID computes its first command here; the MPC starts
  * from the actual surfaces (the paper's initialisation at trim) and takes its first sample at the next
- * doStep. `log` = 0: silent (initialisation outputs). */
-static fmi2Status guidance_begin(FmuInstance *c, double t, int log) {
+ * doStep. `verbose` = 0: silent (initialisation outputs). */
+static fmi2Status guidance_begin(FmuInstance *c, double t, int verbose) {
     char reason[256];
     double w_raw[3];
     memset(&S(ikp), 0, sizeof(S(ikp)));
@@ -435,7 +435,7 @@ static fmi2Status guidance_begin(FmuInstance *c, double t, int log) {
     S(cmd[1]) = M(aileron);
     S(cmd[2]) = M(rudder);
     S(cmd[3]) = M(throttle);
-    guidance_take_plan(c, t, 1, log);
+    guidance_take_plan(c, t, 1, verbose);
     guidance_slow(c, t);
     if (S(controller) == GD_CONTROLLER_MPC) {
         if (guidance_mpc_start(c, t, reason, sizeof(reason))) {
