@@ -40,7 +40,8 @@ PLANT = ["north", "east", "down", "altitude", "v_north", "v_east", "v_down", "u"
 COMMANDS = ["elevator_cmd", "aileron_cmd", "rudder_cmd", "throttle_cmd"]
 GUST = ["gust_u", "gust_v", "gust_w", "gust_p", "gust_q", "gust_r", "wind_north", "wind_east", "wind_down"]
 GLOG = ["phi_ref", "theta_ref", "psi_ref", "north_ref", "east_ref", "down_ref", "v_north_ref", "v_east_ref",
-        "v_down_ref", "wind_north_est", "wind_east_est", "wind_down_est"]
+        "v_down_ref", "wind_north_est", "wind_east_est", "wind_down_est", "alpha_ref", "thrust_ref",
+        "lateral_deviation", "vertical_deviation", "along_track_error"]
 GINT = ["fast_loop_failures", "plan_status"]
 # the paper's attitude bounds (Section VI), deg: pitch, roll, heading
 LOGGING = False
