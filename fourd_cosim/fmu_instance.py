@@ -1,7 +1,9 @@
-"""One FMU instance of a co-simulation: loading, logging, checked FMI calls and typed get/set.
+"""One FMU instance as a co-simulation slave: loading, logging, its FMI 2.0 state machine and I/O.
 
-The master (``fourd_cosim.master``) drives instances of this class; everything here is about a single
-FMU: its FMU2Slave, its model description, its pre-allocated I/O arrays and the messages it logged.
+The algorithm (``fourd_cosim.algorithm``) drives slaves through this interface only: setup, enter and
+exit initialisation, set inputs from the row, do step, get outputs into the row, save and restore
+state. Everything here is about a single FMU: its FMU2Slave, its pre-allocated I/O arrays, its state
+and the messages it logged. The state machine is that of FMI 2.0.4 Co-Simulation (section 4.2.4).
 """
 
 from __future__ import annotations
@@ -10,13 +12,15 @@ import ctypes
 import itertools
 import logging
 import math
+import tempfile
 import threading
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
+from fmpy import extract
 from fmpy import freeLibrary as fmpy_free_library
 from fmpy.fmi2 import (
     FMU2Slave,
@@ -30,20 +34,10 @@ from fmpy.fmi2 import (
     printLogMessage,
 )
 
+from .fmi import FmiStatus, FmuError, InstanceState, InstanceStateError
+from .system import KINDS, CheckedComponent, Value, transfer_kind
+
 log = logging.getLogger("fourd_cosim.master")
-
-_STATUS_NAMES = ("ok", "warning", "discard", "error", "fatal", "pending")
-_LEVELS = {0: "info", 1: "warning", 2: "warning", 3: "error", 4: "error", 5: "info"}
-
-
-class FmuError(RuntimeError):
-    """An FMU refused a call: carries the instance, the call, the status, the time and the FMU's own message."""
-
-    def __init__(self, instance: str, call: str, status: int, time: float, message: str):
-        self.instance, self.call, self.status, self.time, self.message = instance, call, status, time, message
-        name = _STATUS_NAMES[status] if 0 <= status < len(_STATUS_NAMES) else str(status)
-        super().__init__(f"{instance}: {call} returned {name} at t={time:.6g} s: {message}")
-
 
 # ---- FMU logging ------------------------------------------------------------------------------------
 # FMPy's native proxy (fmpy.logging.addLoggerProxy) formats the variadic message and forwards it to ONE
@@ -87,6 +81,8 @@ def _make_callbacks(env_id: int) -> fmi2CallbackFunctions:
 
 # ---- one FMU instance -------------------------------------------------------------------------------
 
+Sink = Callable[[str, str, str], None]  # (instance, level, message): where logged messages go
+
 
 @dataclass
 class IoArrays:
@@ -102,42 +98,59 @@ class IoArrays:
     row: slice | None = None       # for outputs: where the values go in the row
 
 
-class Instance:
-    """One component: its FMU2Slave, variables, pre-allocated I/O arrays and logged messages."""
+_S = InstanceState
+# Which calls the FMI 2.0 Co-Simulation state machine allows in which state (FMI 2.0.4, table 4.2.4).
+_ALLOWED: dict[str, frozenset[InstanceState]] = {
+    "instantiate": frozenset({_S.LOADED}),
+    "setup_experiment": frozenset({_S.INSTANTIATED}),
+    "enter_initialization": frozenset({_S.INSTANTIATED}),
+    "exit_initialization": frozenset({_S.INITIALIZING}),
+    "set": frozenset({_S.INSTANTIATED, _S.INITIALIZING, _S.STEPPING}),
+    "get": frozenset({_S.INITIALIZING, _S.STEPPING, _S.FAILED}),
+    "do_step": frozenset({_S.STEPPING}),
+    "state": frozenset({_S.INSTANTIATED, _S.INITIALIZING, _S.STEPPING}),
+}
 
-    def __init__(self, name: str, unzip_dir: str, md, step_multiple: int, fmu_path: Path):
-        self.name = name
-        self.fmu_path = fmu_path
+
+class Instance:
+    """One component as a slave: its FMU2Slave, state, pre-allocated I/O arrays and logged messages."""
+
+    def __init__(self, component: CheckedComponent, unzip_dir: str):
+        md = component.model
+        self.name = component.name
+        self.fmu_path = component.fmu
         self.md = md
-        self.step_multiple = int(step_multiple)
-        self.variables = {v.name: v for v in md.modelVariables}
+        self.step_multiple = component.step_multiple
+        self.variables = component.variables
         self.env_id = next(_ENV_IDS)
         self.messages: deque[tuple[int, str, str]] = deque(maxlen=64)
         self.unreported: deque[str] = deque(maxlen=16)  # error-level messages not yet quoted in an error
-        self.sinks: list = []  # callables (instance, level, message)
-        self.state = "loaded"  # loaded | instantiated | initializing | stepping | terminated | freed | failed
+        self.sinks: list[Sink] = []
+        self.state = InstanceState.LOADED
         self.slave = FMU2Slave(
             guid=md.guid,
             unzipDirectory=unzip_dir,
             modelIdentifier=md.coSimulation.modelIdentifier,
-            instanceName=name,
+            instanceName=self.name,
         )
         self.dll = self.slave.dll  # FMPy's functions (argtypes set): the slow path
         # The hot path calls the same functions through a second handle without argtypes, with every
         # argument a pre-built ctypes object: half the per-call cost (docs/performance.md).
-        self.raw = ctypes.CDLL(self.slave.dll._name)
-        self.cptr = None
-        self.ptr = None
+        self.raw: Any = ctypes.CDLL(self.slave.dll._name)
+        self.cptr: ctypes.c_void_p | None = None
+        self.ptr: Any = None
         self.callbacks = _make_callbacks(self.env_id)
         self.ins: dict[str, IoArrays] = {}   # kind (Real | Integer | Boolean) -> connected inputs
-        self.outs: dict[str, IoArrays] = {}  # kind -> outputs (Real ones alias the master's row)
+        self.outs: dict[str, IoArrays] = {}  # kind -> outputs (Real ones alias the row)
+
+    # -- messages ----------------------------------------------------------------------------------
 
     def on_log(self, status: int, category: str, text: str) -> None:
         """Keep the message (error reports quote it) and hand it on."""
         self.messages.append((status, category, text))
-        if status >= 2:
+        if status >= FmiStatus.DISCARD:
             self.unreported.append(text)
-        level = _LEVELS.get(status, "info")
+        level = FmiStatus(status).level if status in FmiStatus._value2member_map_ else "info"
         log.log({"info": logging.INFO, "warning": logging.WARNING}.get(level, logging.ERROR),
                 "[%s] %s: %s", self.name, category, text)
         for sink in self.sinks:
@@ -151,34 +164,118 @@ class Instance:
             return " / ".join(msgs)
         return self.messages[-1][2] if self.messages else "(the FMU logged no message)"
 
+    # -- the state machine -------------------------------------------------------------------------
+
     def check(self, call: str, status: int, t: float) -> None:
         """Raise FmuError (with the FMU's message) when ``status`` is worse than warning."""
-        if status > 1:
-            if status >= 3:
-                self.state = "failed" if status == 3 else "fatal"
+        if status > FmiStatus.WARNING:
+            if status == FmiStatus.ERROR:
+                self.state = InstanceState.FAILED
+            elif status >= FmiStatus.FATAL:
+                self.state = InstanceState.FATAL
             raise FmuError(self.name, call, status, t, self.last_message())
 
-    def instantiate(self) -> None:
-        """fmi2Instantiate with our callbacks (logging on so warnings reach us)."""
+    def _require(self, operation: str) -> None:
+        if self.state not in _ALLOWED[operation]:
+            raise InstanceStateError(f"{self.name}: {operation} is not allowed in state {self.state}")
+
+    def instantiate(self, sinks: list[Sink] | None = None) -> None:
+        """fmi2Instantiate with our callbacks (logging on so warnings reach us); messages go to ``sinks``."""
+        self._require("instantiate")
+        if sinks is not None:
+            self.sinks = sinks
         with _LOG_LOCK:
             _LOG_TARGETS[self.env_id] = self
         try:
             self.slave.instantiate(callbacks=self.callbacks, loggingOn=True)
         except Exception:
-            raise FmuError(self.name, "fmi2Instantiate", 3, 0.0, self.last_message()) from None
+            raise FmuError(self.name, "fmi2Instantiate", FmiStatus.ERROR, 0.0, self.last_message()) from None
         self.ptr = self.slave.component
         self.cptr = ctypes.c_void_p(self.ptr)
-        self.state = "instantiated"
+        self.state = InstanceState.INSTANTIATED
 
-    def variable(self, name: str):
+    def setup_experiment(self, start: float, stop: float) -> None:
+        """fmi2SetupExperiment without tolerance, with the run's stop time."""
+        self._require("setup_experiment")
+        self.check("fmi2SetupExperiment", self.dll.fmi2SetupExperiment(self.ptr, 0, 0.0, start, 1, stop), start)
+
+    def enter_initialization(self, t: float) -> None:
+        """fmi2EnterInitializationMode: inputs and outputs may now be exchanged."""
+        self._require("enter_initialization")
+        self.check("fmi2EnterInitializationMode", self.dll.fmi2EnterInitializationMode(self.ptr), t)
+        self.state = InstanceState.INITIALIZING
+
+    def exit_initialization(self, t: float) -> None:
+        """fmi2ExitInitializationMode: the slave may now step."""
+        self._require("exit_initialization")
+        self.check("fmi2ExitInitializationMode", self.dll.fmi2ExitInitializationMode(self.ptr), t)
+        self.state = InstanceState.STEPPING
+
+    # -- I/O against the row -----------------------------------------------------------------------
+
+    def bind_outputs(self, kind: str, variables: list[Any], row: np.ndarray, offset: int) -> None:
+        """Outputs of ``kind`` land in ``row[offset:offset + n]`` (Real ones directly: their array aliases it)."""
+        sl = slice(offset, offset + len(variables))
+        if kind == "Real":
+            vals = (fmi2Real * len(variables)).from_buffer(row, offset * 8)
+            self.outs[kind] = IoArrays(value_references(variables), vals, np.frombuffer(vals), len(variables),
+                                       row=sl)
+        else:
+            self.outs[kind] = new_io(kind, variables, row=sl)
+
+    def bind_inputs(self, kind: str, variables: list[Any], src: list[int], factors: list[float],
+                    offsets: list[float]) -> None:
+        """Inputs of ``kind`` gather ``row[src]`` (times factor plus offset: SSP LinearTransformation)."""
+        io = new_io(kind, variables, src=np.array(src, dtype=np.intp))
+        f, o = np.array(factors), np.array(offsets)
+        io.scale = f if np.any(f != 1.0) else None
+        io.shift = o if np.any(o != 0.0) else None
+        self.ins[kind] = io
+
+    def set_inputs(self, row: np.ndarray, t: float) -> None:
+        """Gather every connected input from the row and set it (one call per type)."""
+        self._require("set")
+        for kind, io in self.ins.items():
+            if kind == "Real":
+                row.take(io.src, None, io.view, "clip")
+                if io.scale is not None:
+                    np.multiply(io.view, io.scale, io.view)
+                if io.shift is not None:
+                    np.add(io.view, io.shift, io.view)
+            else:
+                io.view[:] = row.take(io.src)
+            self.check(f"fmi2Set{kind}", getattr(self.dll, f"fmi2Set{kind}")(self.ptr, io.vrs, io.n, io.values), t)
+
+    def get_outputs(self, row: np.ndarray, t: float) -> None:
+        """Get every output (one call per type); Real ones land in the row directly."""
+        self._require("get")
+        for kind, io in self.outs.items():
+            self.check(f"fmi2Get{kind}", getattr(self.dll, f"fmi2Get{kind}")(self.ptr, io.vrs, io.n, io.values), t)
+            if kind != "Real":
+                row[io.row] = io.view
+
+    def do_step(self, t: float, h: float) -> None:
+        """fmi2DoStep from communication point ``t`` over ``h`` (slow path; the compiled loop calls it raw)."""
+        self._require("do_step")
+        self.check("fmi2DoStep", self.dll.fmi2DoStep(self.ptr, t, h, 1), t)
+
+    # -- one variable (slow path: parameters, commands) --------------------------------------------
+
+    def variable(self, name: str) -> Any:
         """The model variable ``name`` (ValueError naming the component and the variable if absent)."""
         try:
             return self.variables[name]
         except KeyError:
             raise ValueError(f"component {self.name!r} ({self.fmu_path.name}) has no variable {name!r}") from None
 
-    def set_value(self, var, value, t: float, call_prefix: str = "fmi2Set") -> None:
-        """Set one variable of any type (slow path: parameters, commands)."""
+    def set_value(self, var: Any, value: Value, t: float, refusal_keeps_state: bool = False) -> None:
+        """Set one variable to ``value``, already converted by ``system.coerce_value``.
+
+        With ``refusal_keeps_state`` an fmi2Error from the set leaves the slave usable: our FMI layer
+        guarantees that a refused set changes nothing (a foreign FMU that is really broken fails its next
+        fmi2DoStep, which ends the run)."""
+        self._require("set")
+        state = self.state
         vr = (fmi2ValueReference * 1)(var.valueReference)
         kind = var.type
         if kind == "Real":
@@ -191,10 +288,16 @@ class Instance:
             st = self.dll.fmi2SetString(self.ptr, vr, 1, (fmi2String * 1)(str(value).encode("utf-8")))
         else:
             raise ValueError(f"{self.name}.{var.name}: cannot set a variable of type {kind}")
-        self.check(f"{call_prefix}{kind if kind != 'Enumeration' else 'Integer'}({var.name}={value!r})", st, t)
+        try:
+            self.check(f"fmi2Set{transfer_kind(var)}({var.name}={value!r})", st, t)
+        except FmuError as exc:
+            if refusal_keeps_state and exc.status == FmiStatus.ERROR:
+                self.state = state
+            raise
 
-    def get_value(self, var, t: float):
+    def get_value(self, var: Any, t: float) -> Value:
         """Read one variable of any type (slow path)."""
+        self._require("get")
         vr = (fmi2ValueReference * 1)(var.valueReference)
         kind = var.type
         if kind == "Real":
@@ -202,29 +305,65 @@ class Instance:
             self.check(f"fmi2GetReal({var.name})", self.dll.fmi2GetReal(self.ptr, vr, 1, out), t)
             return float(out[0])
         if kind in ("Integer", "Enumeration", "Boolean"):
-            out = (fmi2Integer * 1)()
+            iout = (fmi2Integer * 1)()
             fn = self.dll.fmi2GetBoolean if kind == "Boolean" else self.dll.fmi2GetInteger
-            self.check(f"fmi2Get{kind}({var.name})", fn(self.ptr, vr, 1, out), t)
-            return bool(out[0]) if kind == "Boolean" else int(out[0])
+            self.check(f"fmi2Get{kind}({var.name})", fn(self.ptr, vr, 1, iout), t)
+            return bool(iout[0]) if kind == "Boolean" else int(iout[0])
         if kind == "String":
-            out = (fmi2String * 1)()
-            self.check(f"fmi2GetString({var.name})", self.dll.fmi2GetString(self.ptr, vr, 1, out), t)
-            return (out[0] or b"").decode("utf-8", "replace")
+            sout = (fmi2String * 1)()
+            self.check(f"fmi2GetString({var.name})", self.dll.fmi2GetString(self.ptr, vr, 1, sout), t)
+            return (sout[0] or b"").decode("utf-8", "replace")
         raise ValueError(f"{self.name}.{var.name}: cannot get a variable of type {kind}")
+
+    # -- state save and restore (FMI 2.0 canGetAndSetFMUstate, canSerializeFMUstate) ----------------
+
+    def _state_call(self, call: str, fn: Callable[..., Any], *args: Any) -> Any:
+        self._require("state")
+        try:
+            return fn(*args)
+        except Exception as exc:
+            status = int(getattr(exc, "status", FmiStatus.ERROR))
+            self.check(call, status if status > FmiStatus.WARNING else FmiStatus.ERROR, math.nan)
+            raise  # pragma: no cover - check raised
+
+    def save_state(self) -> Any:
+        """fmi2GetFMUstate: a handle to the slave's whole state (free it with :meth:`free_state`)."""
+        return self._state_call("fmi2GetFMUstate", self.slave.getFMUstate)
+
+    def restore_state(self, state: Any) -> None:
+        """fmi2SetFMUstate: the slave continues from ``state``."""
+        self._state_call("fmi2SetFMUstate", self.slave.setFMUstate, state)
+
+    def free_state(self, state: Any) -> None:
+        """fmi2FreeFMUstate."""
+        self._state_call("fmi2FreeFMUstate", self.slave.freeFMUstate, state)
+
+    def serialize_state(self, state: Any) -> bytes:
+        """fmi2SerializeFMUstate: the state as bytes (another instance of the same FMU can load them)."""
+        return bytes(self._state_call("fmi2SerializeFMUstate", self.slave.serializeFMUstate, state))
+
+    def deserialize_state(self, blob: bytes) -> Any:
+        """fmi2DeSerializeFMUstate: a state handle from :meth:`serialize_state`'s bytes."""
+        return self._state_call("fmi2DeSerializeFMUstate", self.slave.deSerializeFMUstate, blob)
+
+    # -- shutdown ----------------------------------------------------------------------------------
 
     def shutdown(self) -> None:
         """Terminate (only if healthy) and free; after fmi2Error the instance is freed, not terminated."""
         try:
-            if self.state == "stepping":  # FMI 2.0: not allowed in initialisation mode nor after an error
+            if self.state == InstanceState.STEPPING:  # FMI 2.0: not in initialisation mode nor after an error
                 try:
                     st = self.dll.fmi2Terminate(self.ptr)
-                    if st > 1:
-                        log.warning("%s: fmi2Terminate returned %d: %s", self.name, st, self.last_message())
+                    if st > FmiStatus.WARNING:
+                        log.warning("%s: fmi2Terminate returned %s: %s", self.name, FmiStatus.name_of(st),
+                                    self.last_message())
+                    else:
+                        self.state = InstanceState.TERMINATED
                 except Exception as exc:  # pragma: no cover - defensive
                     log.warning("%s: fmi2Terminate failed: %s", self.name, exc)
-            if self.ptr is not None and self.state != "fatal":  # FMI 2.0: no call at all after fmi2Fatal
+            if self.ptr is not None and self.state != InstanceState.FATAL:  # FMI 2.0: no call after fmi2Fatal
                 self.slave.freeInstance()  # fmi2FreeInstance + dlclose (reference counted)
-            self.state = "freed"
+            self.state = InstanceState.FREED
             self.ptr = self.cptr = None
         finally:
             if self.raw is not None:
@@ -234,68 +373,42 @@ class Instance:
                 _LOG_TARGETS.pop(self.env_id, None)
 
 
-def check_range(instance: str, var, value) -> None:
-    """ValueError naming the variable, the value and its declared range if ``value`` is outside it."""
-    if var.type not in ("Real", "Integer", "Enumeration"):
-        return
+def load_instances(components: list[CheckedComponent], tmp_dir: str) -> dict[str, Instance]:
+    """One slave per component (each FMU file unzipped once under ``tmp_dir``); ValueError naming the
+    component when a binary cannot be loaded. On failure the slaves loaded so far are freed."""
+    unzipped: dict[Path, str] = {}
+    out: dict[str, Instance] = {}
     try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{instance}.{var.name}: expected a number, got {value!r}") from None
-    if not math.isfinite(x):
-        raise ValueError(f"{instance}.{var.name} = {value!r}: expected a finite number")
-    lo = float(var.min) if var.min not in (None, "") else -math.inf
-    hi = float(var.max) if var.max not in (None, "") else math.inf
-    if not (lo <= x <= hi):
-        raise ValueError(f"{instance}.{var.name} = {value!r} is outside its range [{lo:g}, {hi:g}]"
-                         + (f" {var.unit}" if getattr(var, "unit", None) else ""))
+        for comp in components:
+            if comp.fmu not in unzipped:
+                try:
+                    unzipped[comp.fmu] = extract(str(comp.fmu), unzipdir=tempfile.mkdtemp(dir=tmp_dir))
+                except Exception as exc:
+                    raise ValueError(f"component {comp.name!r}: {comp.fmu} is not a readable FMU ({exc})") from None
+            try:
+                out[comp.name] = Instance(comp, unzipped[comp.fmu])
+            except Exception as exc:
+                raise ValueError(f"component {comp.name!r}: cannot load the binary of {comp.fmu.name} "
+                                 f"({exc})") from None
+    except BaseException:
+        for inst in out.values():
+            inst.shutdown()
+        raise
+    return out
 
 
-def coerce(instance: str, var, value):
-    """Parameter value converted to the variable's type, or ValueError naming field, value and type."""
-    kind = var.type
-    where = f"{instance}.{var.name}"
-    if kind == "Real":
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-            raise ValueError(f"{where}: expected a real number, got {value!r}")
-        return float(value)
-    if kind in ("Integer", "Enumeration"):
-        if isinstance(value, bool) or not (isinstance(value, (int, np.integer)) or
-                                           (isinstance(value, float) and value.is_integer())):
-            raise ValueError(f"{where}: expected an integer, got {value!r}")
-        return int(value)
-    if kind == "Boolean":
-        if isinstance(value, str) and value.lower() in ("true", "false", "1", "0"):
-            return value.lower() in ("true", "1")
-        if isinstance(value, (bool, np.bool_)) or value in (0, 1):
-            return bool(value)
-        raise ValueError(f"{where}: expected a boolean, got {value!r}")
-    if kind == "String":
-        if not isinstance(value, str):
-            raise ValueError(f"{where}: expected a string, got {value!r}")
-        return value
-    raise ValueError(f"{where}: variables of type {kind} cannot be parameters")
-
-
-def article(word: str) -> str:
-    """'an input', 'a parameter'."""
-    return ("an " if word[:1] in "aeiou" else "a ") + word
-
-
-def value_references(variables) -> Any:
+def value_references(variables: list[Any]) -> Any:
+    """A ctypes array of the variables' value references."""
     return (fmi2ValueReference * len(variables))(*[v.valueReference for v in variables])
 
 
-KINDS = ("Real", "Integer", "Boolean")
-
-
-def transfer_kind(var) -> str:
-    """FMI type as transferred: Enumeration travels as Integer."""
-    return "Integer" if var.type == "Enumeration" else var.type
-
-
-def new_io(kind: str, variables, src=None, row=None) -> IoArrays:
+def new_io(kind: str, variables: list[Any], src: np.ndarray | None = None, row: slice | None = None) -> IoArrays:
     """Fresh ctypes arrays for ``variables`` of ``kind`` (fmi2Integer also carries fmi2Boolean)."""
     ctype, dtype = (fmi2Real, np.float64) if kind == "Real" else (fmi2Integer, np.int32)
     vals = (ctype * len(variables))()
-    return IoArrays(value_references(variables), vals, np.frombuffer(vals, dtype=dtype), len(variables), src=src, row=row)
+    return IoArrays(value_references(variables), vals, np.frombuffer(vals, dtype=dtype), len(variables),
+                    src=src, row=row)
+
+
+__all__ = ["KINDS", "FmuError", "Instance", "IoArrays", "Sink", "load_instances", "new_io", "transfer_kind",
+           "value_references"]

@@ -3,15 +3,52 @@
 Observers (results writer, Rerun logger, MAVLink bridge, progress bar) all see the same per-step
 values through ``start / step / stop``. Command sources (the MAVLink bridge) never touch an FMU:
 they put callables on the master's :class:`CommandQueue`, and the master runs them between steps.
+An observer that must end the run (an envelope monitor) calls :meth:`RunInfo.request_stop`.
 """
 
 from __future__ import annotations
 
+import logging
 import queue
+import threading
 from dataclasses import dataclass, field
-from typing import Any, Callable, Protocol, Sequence
+from enum import StrEnum
+from typing import Any, Callable, Iterable, Protocol, Sequence
 
 import numpy as np
+
+log = logging.getLogger("fourd_cosim.master")
+
+
+class RunStatus(StrEnum):
+    """How a run ended (compares equal to its string)."""
+
+    FINISHED = "finished"          # reached the stop time
+    INTERRUPTED = "interrupted"    # SIGINT/SIGTERM or KeyboardInterrupt
+    ERROR = "error"                # an FMU or the master failed
+    DEPARTED = "departed"          # an observer stopped the run: the aircraft left its envelope
+
+
+EXIT_CODES: dict[RunStatus, int] = {RunStatus.FINISHED: 0, RunStatus.ERROR: 1, RunStatus.DEPARTED: 1,
+                                    RunStatus.INTERRUPTED: 130}
+
+
+class StopRequest:
+    """A request to end the run after the step in progress; the first request wins. Thread-safe."""
+
+    def __init__(self, flag: list[bool] | None = None) -> None:
+        self.flag = flag if flag is not None else [False]   # the step loop polls flag[0] after every step
+        self.status: RunStatus | None = None
+        self.reason = ""
+        self._lock = threading.Lock()
+
+    def request(self, status: str, reason: str) -> None:
+        """Ask the master to stop with ``status`` (a RunStatus value, e.g. "departed") and a one-line reason."""
+        st = RunStatus(status)
+        with self._lock:
+            if self.status is None:
+                self.status, self.reason = st, str(reason)
+        self.flag[0] = True
 
 
 @dataclass(frozen=True)
@@ -25,6 +62,14 @@ class RunInfo:
     out_dir: str | None = None
     scenario: Any = None              # fourd_cosim.scenario.Scenario when run from a scenario
     extra: dict = field(default_factory=dict)
+    stop_request: StopRequest = field(default_factory=StopRequest, repr=False, compare=False)
+
+    def request_stop(self, status: str, reason: str) -> None:
+        """End the run after the current step with ``status`` ("departed": exit code 1) and ``reason``.
+
+        Observers call it from ``step``/``steps`` (or any thread); the run's result and every observer's
+        ``stop`` then carry "<status>: <reason>"."""
+        self.stop_request.request(status, reason)
 
     def index(self, column: str) -> int:
         """Position of ``column`` in the values row (KeyError names the column when absent)."""
@@ -45,11 +90,16 @@ class Observer(Protocol):
         """``values`` is the master's row buffer: read it or copy it, never keep a reference."""
 
     def stop(self, reason: str) -> None:
-        """``reason`` is "finished", "interrupted" or "error: <message>"."""
+        """``reason`` is "finished", "interrupted", "error: <message>" or "<status>: <reason>" after a
+        stop request (e.g. "departed: airspeed 75.2 m/s below 80 m/s at t=212.40 s")."""
 
-    # Optional: an observer that defines ``log(time, instance, level, message)`` also receives every
-    # message an FMU logged (level "info" | "warning" | "error") and the master's own events
-    # (instance "master"). The master checks with hasattr, so plain observers need not define it.
+    # Optional methods (the master looks them up with getattr, so plain observers need not define them):
+    # * ``log(time, instance, level, message)``: every message an FMU logged (level "info" | "warning" |
+    #   "error") and the master's own events (instance "master"), ``time`` the simulation time of the
+    #   FMI call that logged it.
+    # * ``steps(times, block)``: a block of steps at once (``times`` (n,), ``block`` (n, columns), the
+    #   rows this observer's decimation selects); a loop that runs blocks (the native one) calls it
+    #   instead of ``step`` per row. Read or copy ``block``, never keep it.
 
 
 class MasterControl(Protocol):
@@ -83,3 +133,66 @@ class CommandQueue:
                 out.append(self._q.get_nowait())
             except queue.Empty:
                 return out
+
+
+class ObserverSet:
+    """The observers of one run, as the loop sees them: start, per-row or per-block steps, log, stop.
+
+    ``log`` and ``stop`` never raise (a failing observer is logged and the run goes on)."""
+
+    def __init__(self, observers: Iterable[Observer]) -> None:
+        self.observers = list(observers)
+        for obs in self.observers:
+            dec = getattr(obs, "decimation", 1)
+            if isinstance(dec, bool) or not isinstance(dec, int) or dec < 1:
+                raise ValueError(f"observer {type(obs).__name__}: decimation must be an integer >= 1, got {dec!r}")
+        self.started: list[Observer] = []
+        self._loggers = [obs.log for obs in self.observers if callable(getattr(obs, "log", None))]
+
+    def start(self, info: RunInfo) -> None:
+        """``start`` in order; only started observers are stopped."""
+        for obs in self.observers:
+            obs.start(info)
+            self.started.append(obs)
+
+    def steppers(self) -> tuple[tuple[Callable[[float, np.ndarray], None], int], ...]:
+        """(step, decimation) of every observer: what a per-row loop calls after step k when k % decimation == 0."""
+        return tuple((obs.step, getattr(obs, "decimation", 1)) for obs in self.observers)
+
+    def first(self, time: float, row: np.ndarray) -> None:
+        """The row at the start time, to every observer whatever its decimation."""
+        for obs in self.observers:
+            obs.step(time, row)
+
+    def block(self, k_first: int, times: np.ndarray, block: np.ndarray) -> None:
+        """Rows after steps k_first, k_first + 1, ...: ``steps`` with the rows an observer's decimation
+        selects when it has one, else ``step`` per selected row (in observer order, block by block)."""
+        ks = np.arange(k_first, k_first + len(times))
+        for obs in self.observers:
+            dec = getattr(obs, "decimation", 1)
+            sel = ks % dec == 0
+            many = getattr(obs, "steps", None)
+            if callable(many):
+                if sel.all():
+                    many(times, block)
+                elif sel.any():
+                    many(times[sel], block[sel])
+            else:
+                for i in np.flatnonzero(sel):
+                    obs.step(float(times[i]), block[i])
+
+    def log(self, time: float, instance: str, level: str, message: str) -> None:
+        """A message to every observer that has ``log``."""
+        for fn in self._loggers:
+            try:
+                fn(time, instance, level, message)
+            except Exception:
+                log.exception("observer log() failed")
+
+    def stop(self, reason: str) -> None:
+        """``stop(reason)`` to every started observer."""
+        for obs in self.started:
+            try:
+                obs.stop(reason)
+            except Exception:
+                log.exception("observer %s stop() failed", type(obs).__name__)

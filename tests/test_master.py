@@ -8,6 +8,7 @@ closed-form expected trajectory. These tests need no other part of the project.
 from __future__ import annotations
 
 import math
+import re
 import shutil
 import subprocess
 import sys
@@ -19,7 +20,7 @@ import fmpy
 import numpy as np
 import pytest
 
-from fourd_cosim import master as master_mod
+from fourd_cosim import algorithm as algorithm_mod
 from fourd_cosim.master import FmuError, Master, run
 from fourd_cosim.observer import CommandQueue
 
@@ -427,9 +428,9 @@ def test_unknown_parameter_wrong_type_and_out_of_range_are_refused_before_anythi
     rec = Recorder()
     with pytest.raises(ValueError, match=r"'A'.*no variable 'kk'"):
         run(two_lags(lag_fmu, pa=dict(PA, kk=1.0)), [rec])
-    with pytest.raises(ValueError, match=r"A\.k: expected a real number, got 'fast'"):
+    with pytest.raises(ValueError, match=r"component A: k = 'fast': expected a finite number \(Real\)"):
         run(two_lags(lag_fmu, pa=dict(PA, k="fast")), [rec])
-    with pytest.raises(ValueError, match=r"A\.k = 20.0 is outside its range \[-10, 10\]"):
+    with pytest.raises(ValueError, match=r"component A: k = 20.0: expected a value in \[-10(\.0)?, 10(\.0)?\]"):
         run(two_lags(lag_fmu, pa=dict(PA, k=20.0)), [rec])
     with pytest.raises(ValueError, match=r"parameter A\.y: .*output cannot be set"):
         run(two_lags(lag_fmu, pa=dict(PA, y=1.0)), [rec])
@@ -492,7 +493,7 @@ def test_commands_run_between_steps_and_refusals_raise_value_error_with_the_reas
     assert res.status == "finished"
     assert outcomes[0] == ("time", pytest.approx(H)) and outcomes[1] == ("k", 3.0)
     refusals = [m for kind, m in outcomes if kind == "refused"]
-    assert "A.k = 50.0 is outside its range [-10, 10]" in refusals[0]
+    assert re.search(r"component A: k = 50.0: expected a value in \[-10(\.0)?, 10(\.0)?\]", refusals[0])
     assert "A.u is connected from B.y" in refusals[1]
     assert "A.a is a fixed parameter" in refusals[2]
     # refused by the FMU itself: its own reason, and the run goes on (k stays 3)
@@ -580,7 +581,7 @@ def test_gauss_seidel_initialisation_passes_reach_a_fixed_point_on_the_real_syst
     system = system_from_scenario(with_overrides(default_scenario(), stop_time=10.0), build_all())
     rows = {}
     for passes in (0, 4, 8):
-        monkeypatch.setattr(master_mod, "_GS_INIT_PASSES", passes)
+        monkeypatch.setattr(algorithm_mod, "_GS_INIT_PASSES", passes)
         rec = Recorder()
         res = run(system, [rec])
         rows[passes] = np.array(rec.rows) if res.status == "finished" else None

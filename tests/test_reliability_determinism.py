@@ -70,12 +70,8 @@ def _remainder(m: Master) -> np.ndarray:
 
 def _restore(m: Master, states: dict, k: int) -> None:
     """Put every FMU back to ``states`` and re-read the row from the FMUs themselves (not from a copy)."""
-    for name, state in states.items():
-        m.instances[name].slave.setFMUstate(state)
-    m.k, m.time = k, m.t0 + k * m.h
     m.row[:] = np.nan
-    for name in m.order:
-        m._get_outputs(m.instances[name], m.time)
+    m.restore_states(states, k)
 
 
 @pytest.fixture(scope="module", params=["NID", "MPC"])

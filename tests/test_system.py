@@ -248,7 +248,7 @@ def test_read_ssp_accepts_another_tools_conventions(fakes, tmp_path):
 
 
 @pytest.mark.parametrize("edit, pattern", [
-    (lambda t: t.replace('startConnector="gust_u"', 'startConnector="gust_x"'), r"turbulence's FMU has no output 'gust_x'"),
+    (lambda t: t.replace('startConnector="gust_u"', 'startConnector="gust_x"'), r"component 'turbulence' \(Turbulence.fmu\) has no variable 'gust_x'"),
     (lambda t: t.replace('source="resources/Guidance.fmu"', 'source="resources/Missing.fmu"'), r"FMU 'resources/Missing.fmu' not found"),
     (lambda t: t.replace('<osp:FixedStepAlgorithm baseStepSize="0.02" />', ""), r"no base step size"),
     (lambda t: t.replace('endElement="aircraft"', 'endElement="autopilot"', 1), r"no component 'autopilot'"),
@@ -267,7 +267,7 @@ def test_ssv_with_unknown_parameter_is_rejected_on_read(fakes, scen, tmp_path):
     d = sy.write_ssp(sy.system_from_scenario(scen, fakes), tmp_path / "dir")
     ssv = d / "resources" / "aircraft.ssv"
     ssv.write_text(ssv.read_text().replace('name="mass"', 'name="mas"'))
-    with pytest.raises(sy.SystemSpecError, match=r"component aircraft: 'mas' is not a parameter or input"):
+    with pytest.raises(sy.SystemSpecError, match=r"parameter aircraft\.mas: component 'aircraft' .*has no variable 'mas'"):
         sy.read_ssp(d)
 
 
