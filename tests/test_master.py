@@ -588,3 +588,67 @@ def test_gauss_seidel_initialisation_passes_reach_a_fixed_point_on_the_real_syst
     np.testing.assert_array_equal(rows[4], rows[8])
     # without propagation the guidance would start from an all-zero aircraft state: the test is sharp
     assert rows[0] is None or not np.array_equal(rows[0], rows[4])
+
+
+def test_fmu_messages_mid_run_carry_their_simulation_time_in_events_log_rerun_and_every_observer(tmp_path):
+    """Issue 16: a message the guidance logs in flight ("t = 10.000 s: fast loop switched ...") is
+    stamped with that time by the master, whatever observer records it (events.log, Rerun, log())."""
+    import pyarrow as pa
+    from rerun.chunk import RrdReader
+
+    from fourd_cosim.build import build_all
+    from fourd_cosim.rerun_log import RerunLogger
+    from fourd_cosim.results import EVENTS_LOG, ResultsWriter
+    from fourd_cosim.scenario import default_scenario, with_overrides
+    from fourd_cosim.system import system_from_scenario
+
+    system = system_from_scenario(with_overrides(default_scenario(), stop_time=30.0), build_all())
+    q = CommandQueue()
+
+    class Switcher:
+        """Switches the fast loop to MPC at t = 10 s and back to NID at t = 20.5 s (commands between steps)."""
+        decimation = 1
+        plan = [(10.0, "MPC"), (20.5, "NID")]
+
+        def start(self, info):
+            pass
+
+        def step(self, time, values):
+            if self.plan and time >= self.plan[0][0] - 1e-9:
+                value = self.plan.pop(0)[1]
+                q.put(lambda ctl: ctl.set("guidance", "controller", value))
+
+        def stop(self, reason):
+            pass
+
+    rec = Recorder(decimation=50)
+    rrd = tmp_path / "run.rrd"
+    res = run(system, [ResultsWriter(tmp_path), RerunLogger(str(rrd)), rec, Switcher()], commands=q)
+    assert res.status == "finished", res.error
+
+    def stamped(pairs):
+        """(logged time, the message's own t) of every message that states its time."""
+        out = []
+        for t, msg in pairs:
+            m = re.match(r"t = ([0-9.]+) s: ", msg)
+            if m:
+                out.append((t, float(m.group(1))))
+        return out
+
+    lines = [ln.split("\t") for ln in (tmp_path / EVENTS_LOG).read_text().splitlines()]
+    from_log = stamped((float(t), msg) for t, inst, _, msg in lines if inst == "guidance")
+    assert [round(own, 3) for _, own in from_log] == [10.0, 20.5]       # the two switches, as the FMU says
+    for t, own in from_log:
+        assert t == pytest.approx(own, abs=5e-4)
+    assert stamped((t, m) for t, inst, _, m in rec.logs if inst == "guidance") == from_log
+
+    times, texts = [], []
+    for chunk in RrdReader(str(rrd)).stream().filter(content="/events/guidance", has_timeline="sim_time").to_chunks():
+        rb = chunk.to_record_batch()
+        if "TextLog:text" in rb.schema.names:
+            times += list(rb.column("sim_time").cast(pa.int64()).to_numpy() / 1e9)
+            texts += [v[0] for v in rb.column("TextLog:text").to_pylist()]
+    from_rerun = stamped(zip(times, texts))
+    assert [own for _, own in from_rerun] == [own for _, own in from_log]
+    for t, own in from_rerun:
+        assert t == pytest.approx(own, abs=5e-4)
