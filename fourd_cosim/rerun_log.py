@@ -29,6 +29,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from fourd_cosim.observer import RunInfo
+from fourd_cosim.plan_status import PlanStatus
 
 log = logging.getLogger(__name__)
 
@@ -39,20 +40,6 @@ RAD2DEG = 180.0 / math.pi
 # Every 2nd communication step (25 Hz at the default h = 0.02 s): Rerun's cost is per entity and row,
 # and at every step the recording cost about 35 % of a bare run (docs/rerun.md); results.csv keeps every step.
 DEFAULT_DECIMATION = 2
-
-# guidance.plan_status values as fmu_sources/guidance/gd_plan.h defines them: 1 accepted, 0 no plan,
-# negative = the plan was rejected (the previous plan keeps flying); the guidance logs the leg and why.
-PLAN_STATUS_NAMES: dict[int, str] = {
-    1: "accepted", 0: "none (straight flight)",
-    -1: "rejected: fewer than two waypoints or more than 32",
-    -2: "rejected: waypoint times not strictly increasing",
-    -3: "rejected: a waypoint value is NaN or infinite",
-    -4: "rejected: required airspeed below the envelope on a leg",
-    -5: "rejected: required airspeed above the envelope on a leg",
-    -6: "rejected: required load factor above the limit on a leg",
-    -7: "rejected: re-plan with no waypoint far enough ahead",
-}
-
 
 # --------------------------------------------------------------------------------------------------
 # What is plotted: one entity per panel line group, each with named series.
@@ -799,8 +786,7 @@ class RerunLogger:
     def _plan_event(self, t: float, status: float, row: np.ndarray) -> tuple[float, str, str, str]:
         """The text event for a new ``guidance.plan_status`` (codes of gd_plan.h; negative = rejected)."""
         known = math.isfinite(status) and int(status) == status
-        name = PLAN_STATUS_NAMES.get(int(status), f"rejected (status {status:g})" if status < 0 else
-                                     f"status {status:g}") if known else f"status {status}"
+        name = PlanStatus.describe(status) if known else f"status {status}"
         leg = ""
         if known and status < 0 and REJECTED_LEG in self._col and row[self._col[REJECTED_LEG]] > 0:
             leg = f", leg ending at waypoint {row[self._col[REJECTED_LEG]]:g}"

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from fourd_cosim.observer import CommandQueue, RunInfo
+from fourd_cosim.plan_status import PlanStatus
 
 G = 9.80665
 REPLAN_MIN_LEAD = 5.0
@@ -197,7 +198,7 @@ class FakeSim:
         wps = [(p[f"wp_time[{i}]"], p[f"wp_north[{i}]"], p[f"wp_east[{i}]"], p[f"wp_altitude[{i}]"])
                for i in range(1, n + 1)]
         status, bad = self._check(wps)
-        if status == 1:
+        if status == PlanStatus.OK:
             ahead = [w for w in wps if w[0] > self.t + REPLAN_MIN_LEAD]
             v_now = self._velocity()
             self.plan = [(self.t, self.north, self.east, self.alt)] + ahead
@@ -211,26 +212,26 @@ class FakeSim:
     def _check(self, wps: list) -> tuple[int, int]:
         p = self.ctl.params
         if not 2 <= len(wps) <= 32:
-            return -1, 0
+            return PlanStatus.E_COUNT, 0
         for i, w in enumerate(wps):
             if not all(math.isfinite(x) for x in w):
-                return -3, i + 1
+                return PlanStatus.E_VALUE, i + 1
             if i and not w[0] > wps[i - 1][0]:
-                return -2, i + 1
+                return PlanStatus.E_TIMES, i + 1
         ahead = [i for i, w in enumerate(wps) if w[0] > self.t + REPLAN_MIN_LEAD]
         if not ahead:
-            return -7, len(wps)
+            return PlanStatus.E_PAST, len(wps)
         prev = (self.t, self.north, self.east, self.alt)
         for i in ahead:
             w = wps[i]
             dt = w[0] - prev[0]
             v = math.dist(w[1:], prev[1:]) / dt
             if v < p["airspeed_min"]:
-                return -4, i + 1
+                return PlanStatus.E_SLOW, i + 1
             if v > p["airspeed_max"]:
-                return -5, i + 1
+                return PlanStatus.E_FAST, i + 1
             prev = w
-        return 1, 0
+        return PlanStatus.OK, 0
 
     # -- the loop -----------------------------------------------------------------------------------
     def run_info(self) -> RunInfo:
@@ -242,7 +243,7 @@ class FakeSim:
         info = self.run_info()
         for ob in self.observers:
             ob.start(info)
-        self.row[self.col["guidance.plan_status"]] = 1
+        self.row[self.col["guidance.plan_status"]] = PlanStatus.OK
         t_wall0 = time.monotonic()
         n = 0
         reason = "finished"

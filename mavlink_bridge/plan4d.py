@@ -27,6 +27,8 @@ from dataclasses import dataclass, replace
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from fourd_cosim.plan_status import PlanStatus
+
 from .geo import GeoOrigin, lla_to_ned, ned_to_lla
 
 CMD_4D_WAYPOINT = mavlink.MAV_CMD_WAYPOINT_USER_1
@@ -251,20 +253,24 @@ def renumber(items: list[Item]) -> list[Item]:
     return [replace(it, seq=i) for i, it in enumerate(items)]
 
 
-# guidance plan_status (gd_plan.h) -> MAV_MISSION_RESULT and a reason
-PLAN_STATUS_RESULTS: dict[int, tuple[int, str]] = {
-    -1: (mavlink.MAV_MISSION_NO_SPACE, "waypoint count out of range"),
-    -2: (mavlink.MAV_MISSION_INVALID_PARAM1, "waypoint times not strictly increasing"),
-    -3: (mavlink.MAV_MISSION_INVALID, "a waypoint value is not finite"),
-    -4: (mavlink.MAV_MISSION_INVALID_PARAM1, "required airspeed below the envelope"),
-    -5: (mavlink.MAV_MISSION_INVALID_PARAM1, "required airspeed above the envelope"),
-    -6: (mavlink.MAV_MISSION_INVALID_PARAM1, "required load factor above the limit"),
-    -7: (mavlink.MAV_MISSION_INVALID_PARAM1, "no waypoint far enough ahead"),
+# guidance plan_status (fourd_cosim.plan_status, the codes of gd_plan.h) -> MAV_MISSION_RESULT
+PLAN_STATUS_RESULTS: dict[PlanStatus, int] = {
+    PlanStatus.E_COUNT: mavlink.MAV_MISSION_NO_SPACE,
+    PlanStatus.E_TIMES: mavlink.MAV_MISSION_INVALID_PARAM1,
+    PlanStatus.E_VALUE: mavlink.MAV_MISSION_INVALID,
+    PlanStatus.E_SLOW: mavlink.MAV_MISSION_INVALID_PARAM1,
+    PlanStatus.E_FAST: mavlink.MAV_MISSION_INVALID_PARAM1,
+    PlanStatus.E_LOAD: mavlink.MAV_MISSION_INVALID_PARAM1,
+    PlanStatus.E_PAST: mavlink.MAV_MISSION_INVALID_PARAM1,
 }
 
 
 def guidance_verdict(status: int) -> tuple[int, str]:
     """MAV_MISSION_RESULT and reason for a guidance plan_status (1 = accepted)."""
-    if status == 1:
+    if status == PlanStatus.OK:
         return mavlink.MAV_MISSION_ACCEPTED, "accepted"
-    return PLAN_STATUS_RESULTS.get(status, (mavlink.MAV_MISSION_ERROR, f"plan_status {status}"))
+    try:
+        code = PlanStatus(status)
+    except ValueError:
+        return mavlink.MAV_MISSION_ERROR, f"plan_status {status}"
+    return PLAN_STATUS_RESULTS.get(code, mavlink.MAV_MISSION_ERROR), code.reason

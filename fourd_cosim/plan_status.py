@@ -1,0 +1,60 @@
+"""``guidance.plan_status``: the Guidance FMU's verdict on a plan, one home for its codes in Python.
+
+The values are those of the enum in ``fmu_sources/guidance/gd_plan.h`` (tests/test_plan_status.py
+parses it, so the two cannot drift): 1 accepted, 0 no plan, negative = rejected (the previous plan
+keeps flying and the FMU logs the leg and the limit).
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+
+class PlanStatus(IntEnum):
+    """The codes of gd_plan.h's ``GD_PLAN_*`` enum (member name = the C name without ``GD_PLAN_``)."""
+
+    OK = 1
+    NONE = 0
+    E_COUNT = -1
+    E_TIMES = -2
+    E_VALUE = -3
+    E_SLOW = -4
+    E_FAST = -5
+    E_LOAD = -6
+    E_PAST = -7
+
+    @property
+    def rejected(self) -> bool:
+        """The plan was refused (the previous one keeps flying)."""
+        return self < 0
+
+    @property
+    def reason(self) -> str:
+        """What the code says, in a few words (no leg: the FMU's logged message names it)."""
+        return _REASONS[self]
+
+    @property
+    def description(self) -> str:
+        """"accepted", "none (straight flight)" or "rejected: <reason>"."""
+        return f"rejected: {self.reason}" if self.rejected else self.reason
+
+    @classmethod
+    def describe(cls, status: float) -> str:
+        """The description of a (float) ``guidance.plan_status`` value, also for a code this table lacks."""
+        try:
+            return cls(int(status)).description
+        except ValueError:
+            return f"rejected (status {status:g})" if status < 0 else f"status {status:g}"
+
+
+_REASONS = {
+    PlanStatus.OK: "accepted",
+    PlanStatus.NONE: "none (straight flight)",
+    PlanStatus.E_COUNT: "fewer than two waypoints or more than 32",
+    PlanStatus.E_TIMES: "waypoint times not strictly increasing",
+    PlanStatus.E_VALUE: "a waypoint value is NaN or infinite",
+    PlanStatus.E_SLOW: "required airspeed below the envelope on a leg",
+    PlanStatus.E_FAST: "required airspeed above the envelope on a leg",
+    PlanStatus.E_LOAD: "required load factor above the limit on a leg",
+    PlanStatus.E_PAST: "re-plan with no waypoint far enough ahead",
+}

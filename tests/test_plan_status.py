@@ -1,0 +1,30 @@
+"""PlanStatus mirrors the GD_PLAN_* enum of the Guidance FMU's C source exactly."""
+
+from __future__ import annotations
+
+import re
+
+from fourd_cosim.build import sources_dir
+from fourd_cosim.plan_status import PlanStatus
+
+
+def c_plan_codes() -> dict[str, int]:
+    """name -> value of every GD_PLAN_* enumerator in gd_plan.h."""
+    text = (sources_dir() / "guidance" / "gd_plan.h").read_text()
+    body = re.search(r"enum\s*\{([^}]*GD_PLAN_OK[^}]*)\}", text)
+    assert body, "gd_plan.h: no enum with GD_PLAN_OK"
+    return {m.group(1): int(m.group(2)) for m in re.finditer(r"GD_PLAN_(\w+)\s*=\s*(-?\d+)", body.group(1))}
+
+
+def test_plan_status_has_every_code_of_gd_plan_h_with_its_value():
+    codes = c_plan_codes()
+    assert len(codes) >= 9
+    assert {s.name: int(s) for s in PlanStatus} == codes
+
+
+def test_every_plan_status_has_a_description_and_only_negative_codes_are_rejections():
+    for s in PlanStatus:
+        assert s.description and s.rejected == (s < 0)
+        assert s.description.startswith("rejected: ") == s.rejected
+    assert PlanStatus.describe(-7.0) == "rejected: re-plan with no waypoint far enough ahead"
+    assert PlanStatus.describe(-42.0) == "rejected (status -42)"
