@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from fourd_cosim import scenario as sc
+from support.geodesy_reference import vincenty_inverse
 
 ROOT = Path(__file__).resolve().parents[1]
 BAD = ROOT / "tests" / "data" / "bad_scenarios"
@@ -176,66 +177,11 @@ def test_flight_level_strings_are_parsed(tmp_path: Path, aircraft_dir: Path):
     assert s.waypoints[2].altitude == pytest.approx(19000 * 0.3048, abs=1e-9)
 
 
-# ---- latitude/longitude: against Vincenty's geodesic inverse on WGS-84 --------------------------------
-
-def _vincenty(lat1: float, lon1: float, lat2: float, lon2: float) -> tuple[float, float]:
-    """Geodesic distance (m) and forward azimuth (rad) on WGS-84 (Vincenty 1975, inverse formula)."""
-    a, f = 6378137.0, 1 / 298.257223563
-    b = a * (1 - f)
-    u1, u2 = math.atan((1 - f) * math.tan(lat1)), math.atan((1 - f) * math.tan(lat2))
-    lam = big_l = lon2 - lon1
-    for _ in range(200):
-        sl, cl = math.sin(lam), math.cos(lam)
-        ss = math.hypot(math.cos(u2) * sl, math.cos(u1) * math.sin(u2) - math.sin(u1) * math.cos(u2) * cl)
-        cs = math.sin(u1) * math.sin(u2) + math.cos(u1) * math.cos(u2) * cl
-        sigma = math.atan2(ss, cs)
-        sa = math.cos(u1) * math.cos(u2) * sl / ss
-        c2a = 1 - sa * sa
-        c2sm = cs - 2 * math.sin(u1) * math.sin(u2) / c2a
-        c = f / 16 * c2a * (4 + f * (4 - 3 * c2a))
-        prev = lam
-        lam = big_l + (1 - c) * f * sa * (sigma + c * ss * (c2sm + c * cs * (-1 + 2 * c2sm ** 2)))
-        if abs(lam - prev) < 1e-13:
-            break
-    u_sq = c2a * (a * a - b * b) / (b * b)
-    aa = 1 + u_sq / 16384 * (4096 + u_sq * (-768 + u_sq * (320 - 175 * u_sq)))
-    bb = u_sq / 1024 * (256 + u_sq * (-128 + u_sq * (74 - 47 * u_sq)))
-    ds = bb * ss * (c2sm + bb / 4 * (cs * (-1 + 2 * c2sm ** 2) - bb / 6 * c2sm * (-3 + 4 * ss ** 2) * (-3 + 4 * c2sm ** 2)))
-    s = b * aa * (sigma - ds)
-    az = math.atan2(math.cos(u2) * math.sin(lam), math.cos(u1) * math.sin(u2) - math.sin(u1) * math.cos(u2) * math.cos(lam))
-    return s, az
-
-
-@pytest.mark.parametrize("dlat, dlon", [(0.2, 0.0), (0.0, 0.3), (0.54, 0.55), (-0.4, -0.2), (0.05, -0.6)])
-def test_latlon_to_local_matches_the_geodesic_from_the_origin(dlat: float, dlon: float):
-    lat0, lon0 = math.radians(43.6), math.radians(1.4)
-    lat, lon = lat0 + math.radians(dlat), lon0 + math.radians(dlon)
-    north, east = sc.geodetic_to_local(lat, lon, (lat0, lon0, 0.0))
-    s, az = _vincenty(lat0, lon0, lat, lon)
-    # tangent-plane projection vs the geodesic: shorter by about s^3/(6 R^2) (1.7 m at 75 km)
-    tol = 0.5 + s ** 3 / (6 * 6.371e6 ** 2) * 1.5
-    assert north == pytest.approx(s * math.cos(az), abs=tol)
-    assert east == pytest.approx(s * math.sin(az), abs=tol)
-
-
-@pytest.mark.parametrize("north, east, alt", [(60000.0, 44000.0, 6000.0), (-12345.6, 789.0, 0.0), (0.0, 0.0, 5000.0)])
-def test_local_to_geodetic_inverts_geodetic_to_local(north: float, east: float, alt: float):
-    origin = (math.radians(43.6), math.radians(1.4), 0.0)
-    lat, lon, h = sc.local_to_geodetic(north, east, alt, origin)
-    assert h == alt
-    n2, e2 = sc.geodetic_to_local(lat, lon, origin)
-    assert (n2, e2) == pytest.approx((north, east), abs=1e-6)
-
-
-def test_ecef_round_trip_is_exact_to_micrometres():
-    for lat, lon, h in [(0.7609, 0.0244, 6000.0), (-1.2, 2.9, 0.0), (0.0, -3.1, 12000.0)]:
-        back = sc.ecef_to_geodetic(*sc.geodetic_to_ecef(lat, lon, h))
-        assert back == pytest.approx((lat, lon, h), abs=1e-9)
-
+# ---- latitude/longitude waypoints (the conversion itself: tests/test_geodesy.py) ----------------------
 
 def test_latlon_example_scenario_converts_waypoints(aircraft_dir: Path):
     s = sc.load_scenario(SCENARIOS / "example_latlon_flight_levels.toml", aircraft_dir)
-    dist, az = _vincenty(math.radians(43.6), math.radians(1.4), math.radians(43.78), math.radians(1.55))
+    dist, az = vincenty_inverse(math.radians(43.6), math.radians(1.4), math.radians(43.78), math.radians(1.55))
     w = s.waypoints[1]
     assert math.hypot(w.north, w.east) == pytest.approx(dist, abs=2.0)
     assert math.atan2(w.east, w.north) == pytest.approx(az, abs=1e-4)
