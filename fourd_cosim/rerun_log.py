@@ -28,6 +28,7 @@ import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
+from fourd_cosim.frames import euler_to_quaternion_xyzw, ned_to_body
 from fourd_cosim.observer import RunInfo
 from fourd_cosim.plan_status import PlanStatus
 
@@ -163,35 +164,6 @@ ENT_EVENTS = "events"
 
 # --------------------------------------------------------------------------------------------------
 # Pure helpers (tested on their own).
-
-def euler_to_quaternion_xyzw(phi: np.ndarray, theta: np.ndarray, psi: np.ndarray) -> np.ndarray:
-    """Body→NED attitude quaternion, scalar-last (Rerun's order), from 3-2-1 Euler angles (rad).
-
-    The yaw-pitch-roll product q = q_z(ψ)·q_y(θ)·q_x(φ) (Stevens, Lewis & Johnson, *Aircraft Control
-    and Simulation*, 3rd ed., ch. 1, Euler angles to quaternion; tested against scipy's Rotation).
-    """
-    cf, sf = np.cos(0.5 * phi), np.sin(0.5 * phi)
-    ct, st = np.cos(0.5 * theta), np.sin(0.5 * theta)
-    cp, sp = np.cos(0.5 * psi), np.sin(0.5 * psi)
-    q = np.empty(np.broadcast(phi, theta, psi).shape + (4,))
-    q[..., 0] = sf * ct * cp - cf * st * sp
-    q[..., 1] = cf * st * cp + sf * ct * sp
-    q[..., 2] = cf * ct * sp - sf * st * cp
-    q[..., 3] = cf * ct * cp + sf * st * sp
-    return q
-
-
-def ned_to_body(v: np.ndarray, phi: np.ndarray, theta: np.ndarray, psi: np.ndarray) -> np.ndarray:
-    """(n, 3) NED vectors → body axes, v_b = C_bn · v_n with the 3-2-1 (ψ, θ, φ) direction cosine matrix
-    (Stevens, Lewis & Johnson, *Aircraft Control and Simulation*, 3rd ed., ch. 1; tested against scipy)."""
-    cf, sf, ct, st, cp, sp = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta), np.cos(psi), np.sin(psi)
-    vn, ve, vd = v[:, 0], v[:, 1], v[:, 2]
-    out = np.empty_like(v)
-    out[:, 0] = ct * cp * vn + ct * sp * ve - st * vd
-    out[:, 1] = (sf * st * cp - cf * sp) * vn + (sf * st * sp + cf * cp) * ve + sf * ct * vd
-    out[:, 2] = (cf * st * cp + sf * sp) * vn + (cf * st * sp - sf * cp) * ve + cf * ct * vd
-    return out
-
 
 def airframe_boxes(length: float = 70.0, span: float = 60.0) -> rr.Boxes3D:
     """A transport airframe to scale in body axes (x forward, y right, z down), origin near the CG.

@@ -19,6 +19,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from .frames import wrap_angle
+
 RESULTS_CSV = "results.csv"
 SUMMARY_JSON = "summary.json"
 EVENTS_LOG = "events.log"
@@ -257,11 +259,6 @@ def as_table(table: Table | tuple[Sequence[str], np.ndarray]) -> dict[str, np.nd
 
 def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(x)))) if x.size else math.nan
-
-
-def wrap_angle(x: np.ndarray) -> np.ndarray:
-    """Angles folded into [-pi, pi)."""
-    return (np.asarray(x) + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def _waypoints(scenario: Any) -> list[tuple[float, float, float, float]]:

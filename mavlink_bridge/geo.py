@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from fourd_cosim.frames import wrap_angle
 from fourd_cosim.geodesy import geodetic_to_local, local_to_geodetic
 
 
@@ -43,7 +44,7 @@ class GeoOrigin:
 def ned_to_lla(origin: GeoOrigin, north: float, east: float, altitude: float) -> tuple[float, float, float]:
     """Local north, east (m) and altitude AMSL (m) -> (latitude rad, longitude rad, altitude m)."""
     lat, lon, alt = local_to_geodetic(north, east, altitude, origin.triple)
-    return lat, (lon + math.pi) % (2 * math.pi) - math.pi, alt
+    return lat, float(wrap_angle(lon)), alt
 
 
 def lla_to_ned(origin: GeoOrigin, lat: float, lon: float, altitude: float) -> tuple[float, float, float]:

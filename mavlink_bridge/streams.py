@@ -15,6 +15,8 @@ from typing import Callable
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from fourd_cosim import frames
+
 from .geo import GeoOrigin, bearing_distance, ned_to_lla
 
 # Default rates (Hz), after PX4's MAVLINK_MODE_NORMAL (see docs/mavlink.md and the reference notes).
@@ -90,16 +92,13 @@ def time_boot_ms(view: View) -> int:
 
 
 def euler_to_quaternion(phi: float, theta: float, psi: float) -> tuple[float, float, float, float]:
-    """3-2-1 (yaw-pitch-roll) Euler angles -> unit quaternion (w, x, y, z), body-to-NED."""
-    cr, sr = math.cos(phi / 2), math.sin(phi / 2)
-    cp, sp = math.cos(theta / 2), math.sin(theta / 2)
-    cy, sy = math.cos(psi / 2), math.sin(psi / 2)
-    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+    """3-2-1 Euler angles -> unit quaternion (w, x, y, z), body-to-NED, as floats (fourd_cosim.frames)."""
+    w, x, y, z = frames.euler_to_quaternion(phi, theta, psi)
+    return float(w), float(x), float(y), float(z)
 
 
 def _wrap_pi(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi if math.isfinite(a) else 0.0
+    return float(frames.wrap_angle(a)) if math.isfinite(a) else 0.0
 
 
 def _clamp_int(x: float, lo: int, hi: int, default: int = 0) -> int:
