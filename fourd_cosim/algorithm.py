@@ -52,6 +52,9 @@ COUPLINGS = tuple(c.value for c in Coupling)
 _GS_INIT_PASSES = 4
 
 StepFn = Callable[[float, np.ndarray], None]        # an observer's step(time, row)
+# What run_steps takes per observer: (step, decimation) or (step, decimation, steps or None), the last
+# being the observer's block method for a loop that runs blocks (ObserverSet.steppers gives these).
+Stepper = tuple
 AfterStep = Callable[[int, float], None]            # after(k, t_k): commands and pacing
 
 
@@ -163,10 +166,10 @@ class FixedStepAlgorithm:
         return acts
 
     def run_steps(self, k_end: int, stop_flag: list | None = None, after_step: AfterStep | None = None,
-                  observers: Sequence[tuple[StepFn, int]] = ()) -> int:
+                  observers: Sequence[Stepper] = ()) -> int:
         """Advance from step self.k to k_end (exclusive). Returns the steps done; raises FmuError.
 
-        After step k: every ``(fn, decimation)`` of ``observers`` with k % decimation == 0 gets
+        After step k: every ``(fn, decimation, ...)`` of ``observers`` with k % decimation == 0 gets
         fn(t_k, row), then ``after_step(k, t_k)``; ``stop_flag[0]`` true ends the loop."""
         observers = tuple(observers)
         flag = stop_flag if stop_flag is not None else [False]
@@ -178,7 +181,7 @@ class FixedStepAlgorithm:
         while self.k < k_end and not flag[0]:  # the last few steps of a multi-rate system
             self.step_general()
             t = self.time
-            for fn, dec in observers:
+            for fn, dec, *_ in observers:
                 if self.k % dec == 0:
                     fn(t, self.row)
             if after_step is not None:
@@ -214,7 +217,7 @@ class FixedStepAlgorithm:
     def _run_compiled(self, k_end: int, flag: list, after_step: AfterStep | None,
                       observers: tuple = ()) -> int:
         """Run the generated loop (see :meth:`compile_loop`) from self.k to k_end."""
-        key = tuple((id(fn), dec) for fn, dec in observers)
+        key = tuple((id(fn), dec) for fn, dec, *_ in observers)
         if self._loop is None or self._loop_key != key:
             self._loop = self.compile_loop(observers)
             self._loop_key = key
@@ -287,7 +290,7 @@ class FixedStepAlgorithm:
                     code.append(f"put(orow{v}, oview{v})")
             gets.append(code)
         obs_lines = []
-        for j, (fn, dec) in enumerate(observers):
+        for j, (fn, dec, *_) in enumerate(observers):
             env[f"obs{j}"] = fn
             env["row"] = self.row
             call = f"obs{j}(tk, row)"

@@ -23,7 +23,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from .algorithm import COUPLINGS, AfterStep, FixedStepAlgorithm, StepFn, count_steps
+from .algorithm import COUPLINGS, AfterStep, FixedStepAlgorithm, Stepper, count_steps
 from .fmi import FmuError
 from .fmu_instance import Instance, load_instances
 from .observer import EXIT_CODES, CommandQueue, MasterControl, Observer, ObserverSet, RunInfo, RunStatus, StopRequest
@@ -187,7 +187,7 @@ class Master:
         self.algorithm.initialize()
 
     def run_steps(self, k_end: int, stop_flag: list | None = None, after_step: AfterStep | None = None,
-                  observers: Sequence[tuple[StepFn, int]] = ()) -> int:
+                  observers: Sequence[Stepper] = ()) -> int:
         """Advance to step k_end (see :meth:`FixedStepAlgorithm.run_steps`); returns the steps done."""
         return self.algorithm.run_steps(k_end, stop_flag, after_step, observers)
 

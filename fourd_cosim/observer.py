@@ -155,9 +155,10 @@ class ObserverSet:
             obs.start(info)
             self.started.append(obs)
 
-    def steppers(self) -> tuple[tuple[Callable[[float, np.ndarray], None], int], ...]:
-        """(step, decimation) of every observer: what a per-row loop calls after step k when k % decimation == 0."""
-        return tuple((obs.step, getattr(obs, "decimation", 1)) for obs in self.observers)
+    def steppers(self) -> tuple[tuple[Callable[[float, np.ndarray], None], int, Callable | None], ...]:
+        """(step, decimation, steps or None) of every observer: a per-row loop calls step(t_k, row) after
+        step k when k % decimation == 0; a block loop may call steps(times, block) instead."""
+        return tuple((obs.step, getattr(obs, "decimation", 1), getattr(obs, "steps", None)) for obs in self.observers)
 
     def first(self, time: float, row: np.ndarray) -> None:
         """The row at the start time, to every observer whatever its decimation."""

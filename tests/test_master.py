@@ -22,7 +22,7 @@ import pytest
 
 from fourd_cosim import algorithm as algorithm_mod
 from fourd_cosim.master import FmuError, Master, run
-from fourd_cosim.observer import CommandQueue
+from fourd_cosim.observer import CommandQueue, RunInfo, StopRequest
 
 LAG_GUID = "{8c4e810f-3df3-4a00-8276-176fa3c9f000}"
 
@@ -652,3 +652,81 @@ def test_fmu_messages_mid_run_carry_their_simulation_time_in_events_log_rerun_an
     assert [own for _, own in from_rerun] == [own for _, own in from_log]
     for t, own in from_rerun:
         assert t == pytest.approx(own, abs=5e-4)
+
+
+# ---- stop requests, the slave state machine, strict values ------------------------------------------
+
+
+class Departure(Recorder):
+    """Asks the master to stop ("departed") after the step at which it sees step ``at``."""
+
+    def __init__(self, at: int, decimation: int = 1):
+        super().__init__(decimation)
+        self.at = at
+
+    def step(self, time, values):
+        super().step(time, values)
+        if len(self.rows) == self.at + 1:
+            self.info.request_stop("departed", f"A.y = {values[self.info.index('A.y')]:.4f} left its band")
+
+
+def test_an_observer_stop_request_ends_the_run_after_that_step_with_its_status_and_reason(lag_fmu):
+    watcher, rec = Departure(at=12), Recorder()
+    res = run(two_lags(lag_fmu), [watcher, rec])
+    assert res.status == "departed" and res.exit_code == 1 and res.error is None
+    assert res.steps == 12 and res.final_time == pytest.approx(12 * H)
+    assert res.reason.startswith("A.y = ") and res.reason.endswith("left its band")
+    assert rec.reason == watcher.reason == f"departed: {res.reason}"
+    assert len(rec.rows) == 13                                          # t0 and the 12 steps done
+    assert any("run stopped (departed)" in m for _, inst, _, m in rec.logs if inst == "master")
+    ya, _ = lag_oracle(12, "gauss-seidel")
+    np.testing.assert_allclose(rec.col("A.y"), ya, rtol=1e-13, atol=1e-15)
+
+
+def test_a_stop_request_at_the_start_runs_no_step_and_an_unknown_status_is_refused(lag_fmu):
+    class AtStart(Recorder):
+        def start(self, info):
+            super().start(info)
+            info.request_stop("departed", "outside the envelope before take-off")
+
+    res = run(two_lags(lag_fmu), [AtStart()])
+    assert (res.status, res.steps, res.reason) == ("departed", 0, "outside the envelope before take-off")
+    with pytest.raises(ValueError, match="'landed' is not a valid RunStatus"):
+        RunInfo(columns=(), step_size=H, start_time=0.0, stop_time=1.0).request_stop("landed", "on the runway")
+    first = StopRequest()
+    first.request("departed", "too slow")
+    first.request("error", "later")
+    assert (first.status, first.reason, first.flag) == ("departed", "too slow", [True])     # the first one wins
+
+
+def test_slaves_follow_the_fmi_state_machine_and_refuse_calls_out_of_order(lag_fmu):
+    from fourd_cosim.fmi import InstanceState, InstanceStateError
+
+    with Master(two_lags(lag_fmu)) as m:
+        a = m.instance("A")
+        assert a.state == InstanceState.LOADED
+        with pytest.raises(InstanceStateError, match="A: do_step is not allowed in state loaded"):
+            a.do_step(0.0, H)
+        m.initialize()
+        assert {i.state for i in m.instances.values()} == {InstanceState.STEPPING}
+        with pytest.raises(InstanceStateError, match="exit_initialization is not allowed in state stepping"):
+            a.exit_initialization(0.0)
+        m.run_steps(3)
+        assert m.k == 3 and m.time == pytest.approx(3 * H)
+    assert a.state in (InstanceState.TERMINATED, InstanceState.FREED)
+    failing = two_lags(lag_fmu, pb=dict(PB, fail_at=0.1))
+    with Master(failing) as m:
+        m.initialize()
+        with pytest.raises(FmuError):
+            m.run_steps(m.n_steps)
+        assert m.instance("B").state == InstanceState.FAILED and m.instance("A").state == InstanceState.STEPPING
+
+
+def test_values_are_strict_an_integer_float_or_a_string_boolean_is_refused_before_the_run(lag_fmu):
+    with pytest.raises(ValueError, match=r"component A: ticks_in = 3\.0: expected an integer \(Integer\)"):
+        run(two_lags(lag_fmu, pa=dict(PA, ticks_in=3.0)))
+    with pytest.raises(ValueError, match=r"component A: k = True: expected a finite number \(Real\)"):
+        run(two_lags(lag_fmu, pa=dict(PA, k=True)))
+    with pytest.raises(ValueError, match=r"component A: label = 3: expected a string \(String\)"):
+        run(two_lags(lag_fmu, pa=dict(PA, label=3)))
+    assert run(two_lags(lag_fmu, pa=dict(PA, ticks_in=np.int64(3)), n=2)).status == "finished"

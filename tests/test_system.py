@@ -7,6 +7,7 @@ import zipfile
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from fourd_cosim import build, scenario as sc, system as sy
@@ -323,3 +324,41 @@ def test_default_scenario_binds_to_the_real_fmus_and_validates(real_fmus, tmp_pa
     back = sy.read_ssp(tmp_path / "default.ssp", extract_dir=tmp_path / "x")
     assert back.connections == system.connections
     assert [c.parameters for c in back.components] == [c.parameters for c in system.components]
+
+
+# ---- the one conversion of values: strict --------------------------------------------------------------
+
+def _var(vtype: str, vmin=None, vmax=None, unit=None):
+    from types import SimpleNamespace
+    return SimpleNamespace(name="v", type=vtype, min=vmin, max=vmax, unit=unit)
+
+
+@pytest.mark.parametrize("vtype, value, expected", [
+    ("Real", 2, 2.0), ("Real", np.float32(0.5), 0.5), ("Integer", 3, 3), ("Integer", np.int64(-4), -4),
+    ("Enumeration", 2, 2), ("Boolean", True, True), ("Boolean", np.bool_(False), False), ("String", "NID", "NID"),
+])
+def test_coerce_value_accepts_exactly_the_values_of_the_type(vtype, value, expected):
+    got = sy.coerce_value(_var(vtype), value, "here")
+    assert got == expected and type(got) is type(expected)
+
+
+@pytest.mark.parametrize("vtype, value, expected", [
+    ("Integer", 3.0, "an integer (Integer)"), ("Integer", True, "an integer (Integer)"),
+    ("Integer", "3", "an integer (Integer)"), ("Boolean", "true", "true or false (Boolean)"),
+    ("Boolean", 1, "true or false (Boolean)"), ("Real", True, "a finite number (Real)"),
+    ("Real", "1.0", "a finite number (Real)"), ("Real", float("nan"), "a finite number (Real)"),
+    ("String", 3, "a string (String)"),
+])
+def test_coerce_value_refuses_lookalikes_with_a_typed_error(vtype, value, expected):
+    with pytest.raises(sy.VariableValueError) as err:
+        sy.coerce_value(_var(vtype), value, "component A")
+    assert (err.value.where, err.value.variable, err.value.value, err.value.expected) == ("component A", "v", value,
+                                                                                         expected)
+    assert str(err.value) == f"component A: v = {value!r}: expected {expected}"
+
+
+def test_coerce_value_checks_the_declared_range_with_its_unit():
+    with pytest.raises(sy.VariableValueError, match=r"v = 5\.0: expected a value in \[0, 1\] s$"):
+        sy.coerce_value(_var("Real", "0", "1", "s"), 5.0, "here")
+    with pytest.raises(sy.VariableValueError, match=r"v = -1: expected a value >= 0$"):
+        sy.coerce_value(_var("Integer", "0"), -1, "here")
