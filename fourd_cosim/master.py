@@ -39,7 +39,9 @@ __all__ = ["COUPLINGS", "DEFAULT_ORDER", "EXIT_CODES", "Control", "FmuError", "M
 
 @dataclass
 class RunResult:
-    """How a run ended (a :class:`RunStatus`), why, and what it cost."""
+    """How a run ended (a :class:`RunStatus`), why, and what it cost.
+
+    ``error`` is the message of an error, or the observer's one-line reason for a requested stop."""
 
     status: RunStatus
     steps: int
@@ -48,7 +50,6 @@ class RunResult:
     error: str | None = None
     start_time: float = 0.0
     max_lag: float = 0.0  # worst lag behind the real-time target, s (0 when not paced)
-    reason: str = ""      # the stop request's reason (status "departed", ...), else ""
 
     @property
     def exit_code(self) -> int:
@@ -329,9 +330,8 @@ def run(system: System | CheckedSystem, observers: Iterable[Observer] = (), *, c
         if not stop.flag[0]:
             master.run_steps(master.n_steps, stop.flag, after, obs.steppers())
         if stop.status is not None:
-            status = stop.status
-            sink("master", "warning" if status != RunStatus.ERROR else "error",
-                 f"run stopped ({status}) at t={master.time:.6g} s: {stop.reason}")
+            status, error = stop.status, stop.reason
+            sink("master", "error", f"{status}: {error} (run stopped at t={master.time:.6g} s)")
         elif signals.flag[0] and master.k < master.n_steps:  # a signal during the last step changes nothing
             status = RunStatus.INTERRUPTED
             sink("master", "warning", f"interrupted by signal {signals.signum} at t={master.time:.6g} s")
@@ -345,18 +345,12 @@ def run(system: System | CheckedSystem, observers: Iterable[Observer] = (), *, c
         log.exception("run failed")
     finally:
         master.close()
-        if status == RunStatus.ERROR:
-            reason = f"error: {error}"
-        elif stop.status is not None and status == stop.status:
-            reason = f"{status}: {stop.reason}"
-        else:
-            reason = str(status)
+        reason = str(status) if status in (RunStatus.FINISHED, RunStatus.INTERRUPTED) else f"{status}: {error}"
         obs.stop(reason)
         signals.restore()
     return RunResult(status=status, steps=master.k, final_time=master.time_at(master.k),
                      wall_time=_time.perf_counter() - wall0, error=error, start_time=master.t0,
-                     max_lag=pacer.max_lag if pacer else 0.0,
-                     reason=stop.reason if stop.status is not None and status == stop.status else "")
+                     max_lag=pacer.max_lag if pacer else 0.0)
 
 
 def _make_after_step(master: Master, commands: CommandQueue | None, pacer: _Pacer | None,

@@ -33,8 +33,15 @@ EXIT_CODES: dict[RunStatus, int] = {RunStatus.FINISHED: 0, RunStatus.ERROR: 1, R
                                     RunStatus.INTERRUPTED: 130}
 
 
+# Statuses an observer may end a run with (RunInfo.request_stop); "finished" and "interrupted" are the
+# master's own (stop time reached, signal).
+STOP_STATUSES = (RunStatus.DEPARTED, RunStatus.ERROR)
+
+
 class StopRequest:
-    """A request to end the run after the step in progress; the first request wins. Thread-safe."""
+    """A request to end the run after the step in progress; the first request wins. Thread-safe.
+
+    The master makes one per run and hands it to observers as ``RunInfo.stop_request``."""
 
     def __init__(self, flag: list[bool] | None = None) -> None:
         self.flag = flag if flag is not None else [False]   # the step loop polls flag[0] after every step
@@ -42,12 +49,13 @@ class StopRequest:
         self.reason = ""
         self._lock = threading.Lock()
 
-    def request(self, status: str, reason: str) -> None:
-        """Ask the master to stop with ``status`` (a RunStatus value, e.g. "departed") and a one-line reason."""
-        st = RunStatus(status)
+    def __call__(self, status: str, reason: str) -> None:
+        """Ask the master to stop with ``status`` (one of STOP_STATUSES, e.g. "departed") and a one-line reason."""
+        if status not in STOP_STATUSES:
+            raise ValueError(f"request_stop: status {status!r}, expected one of {', '.join(STOP_STATUSES)}")
         with self._lock:
             if self.status is None:
-                self.status, self.reason = st, str(reason)
+                self.status, self.reason = RunStatus(status), str(reason)
         self.flag[0] = True
 
 
@@ -62,14 +70,16 @@ class RunInfo:
     out_dir: str | None = None
     scenario: Any = None              # fourd_cosim.scenario.Scenario when run from a scenario
     extra: dict = field(default_factory=dict)
-    stop_request: StopRequest = field(default_factory=StopRequest, repr=False, compare=False)
+    stop_request: Callable[[str, str], None] | None = field(default=None, repr=False, compare=False)
 
     def request_stop(self, status: str, reason: str) -> None:
         """End the run after the current step with ``status`` ("departed": exit code 1) and ``reason``.
 
-        Observers call it from ``step``/``steps`` (or any thread); the run's result and every observer's
-        ``stop`` then carry "<status>: <reason>"."""
-        self.stop_request.request(status, reason)
+        Observers call it from ``step``/``steps`` (or any thread); RunResult.error is then the reason
+        and every observer's ``stop`` gets "<status>: <reason>"."""
+        if self.stop_request is None:
+            raise RuntimeError("this run takes no stop requests (RunInfo made outside fourd_cosim.master.run)")
+        self.stop_request(status, reason)
 
     def index(self, column: str) -> int:
         """Position of ``column`` in the values row (KeyError names the column when absent)."""

@@ -28,6 +28,7 @@ from dataclasses import dataclass, replace
 from pymavlink.dialects.v20 import common as mavlink
 
 from fourd_cosim.plan_status import PlanStatus
+from fourd_cosim.scenario import FALLBACK_ENVELOPE
 
 from .geo import GeoOrigin, lla_to_ned, ned_to_lla
 
@@ -75,10 +76,10 @@ class PlanPoint:
 class Limits:
     """Pre-screen limits: true-airspeed envelope (m/s), altitude band (m), range from home (m)."""
 
-    airspeed_min: float = 80.0
-    airspeed_max: float = 290.0
-    altitude_min: float = 0.0
-    altitude_max: float = 13700.0
+    airspeed_min: float = FALLBACK_ENVELOPE.airspeed_min     # the scenario's default envelope, one home
+    airspeed_max: float = FALLBACK_ENVELOPE.airspeed_max
+    altitude_min: float = FALLBACK_ENVELOPE.altitude_min
+    altitude_max: float = FALLBACK_ENVELOPE.altitude_max
     max_range: float = 500e3
     min_leg: float = 50.0
 

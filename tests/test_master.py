@@ -673,12 +673,13 @@ class Departure(Recorder):
 def test_an_observer_stop_request_ends_the_run_after_that_step_with_its_status_and_reason(lag_fmu):
     watcher, rec = Departure(at=12), Recorder()
     res = run(two_lags(lag_fmu), [watcher, rec])
-    assert res.status == "departed" and res.exit_code == 1 and res.error is None
+    assert res.status == "departed" and res.exit_code == 1
     assert res.steps == 12 and res.final_time == pytest.approx(12 * H)
-    assert res.reason.startswith("A.y = ") and res.reason.endswith("left its band")
-    assert rec.reason == watcher.reason == f"departed: {res.reason}"
+    assert res.error.startswith("A.y = ") and res.error.endswith("left its band")
+    assert rec.reason == watcher.reason == f"departed: {res.error}"
     assert len(rec.rows) == 13                                          # t0 and the 12 steps done
-    assert any("run stopped (departed)" in m for _, inst, _, m in rec.logs if inst == "master")
+    assert [(lvl, m) for _, inst, lvl, m in rec.logs if inst == "master"] == [
+        ("error", f"departed: {res.error} (run stopped at t=0.6 s)")]
     ya, _ = lag_oracle(12, "gauss-seidel")
     np.testing.assert_allclose(rec.col("A.y"), ya, rtol=1e-13, atol=1e-15)
 
@@ -690,12 +691,14 @@ def test_a_stop_request_at_the_start_runs_no_step_and_an_unknown_status_is_refus
             info.request_stop("departed", "outside the envelope before take-off")
 
     res = run(two_lags(lag_fmu), [AtStart()])
-    assert (res.status, res.steps, res.reason) == ("departed", 0, "outside the envelope before take-off")
-    with pytest.raises(ValueError, match="'landed' is not a valid RunStatus"):
-        RunInfo(columns=(), step_size=H, start_time=0.0, stop_time=1.0).request_stop("landed", "on the runway")
+    assert (res.status, res.steps, res.error) == ("departed", 0, "outside the envelope before take-off")
+    with pytest.raises(ValueError, match="request_stop: status 'finished', expected one of departed, error"):
+        StopRequest()("finished", "landed")
+    with pytest.raises(RuntimeError, match="this run takes no stop requests"):
+        RunInfo(columns=(), step_size=H, start_time=0.0, stop_time=1.0).request_stop("departed", "no master")
     first = StopRequest()
-    first.request("departed", "too slow")
-    first.request("error", "later")
+    first("departed", "too slow")
+    first("error", "later")
     assert (first.status, first.reason, first.flag) == ("departed", "too slow", [True])     # the first one wins
 
 
