@@ -25,7 +25,7 @@ def main() -> int:
     bad = False
     print(f"{'FMU':<12} {'sequences':>9} {'calls':>9} {'rejected':>9} {'no reason':>9} {'crashes':>7} "
           f"{'mismatch':>8} {'seconds':>8}")
-    for model, fmu in build_all().items():
+    for fmu in build_all().values():
         t0 = time.perf_counter()
         r = fuzz_fmu(fmu, args.sequences, seed=args.seed, batch=args.batch)
         dt = time.perf_counter() - t0

@@ -50,7 +50,7 @@ def fmi_section(sequences: int, seed: int) -> dict[str, Any]:
     from fourd_cosim.fmi_fuzz import fuzz_fmu
 
     out = {}
-    for model, fmu in build_all().items():
+    for fmu in build_all().values():
         t0 = time.perf_counter()
         r = fuzz_fmu(fmu, sequences, seed=seed, batch=500)
         out[fmu.stem] = {"sequences": r.sequences, "calls": r.calls, "rejected": r.rejected,

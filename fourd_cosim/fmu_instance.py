@@ -17,7 +17,7 @@ import threading
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, cast
 
 import numpy as np
 from fmpy import extract
@@ -236,14 +236,15 @@ class Instance:
         """Gather every connected input from the row and set it (one call per type)."""
         self._require("set")
         for kind, io in self.ins.items():
+            src = cast(np.ndarray, io.src)
             if kind == "Real":
-                row.take(io.src, None, io.view, "clip")
+                row.take(src, None, io.view, "clip")
                 if io.scale is not None:
                     np.multiply(io.view, io.scale, io.view)
                 if io.shift is not None:
                     np.add(io.view, io.shift, io.view)
             else:
-                io.view[:] = row.take(io.src)
+                io.view[:] = row.take(src)
             self.check(f"fmi2Set{kind}", getattr(self.dll, f"fmi2Set{kind}")(self.ptr, io.vrs, io.n, io.values), t)
 
     def get_outputs(self, row: np.ndarray, t: float) -> None:

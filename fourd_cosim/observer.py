@@ -13,7 +13,7 @@ import queue
 import threading
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Any, Callable, Iterable, Protocol, Sequence
+from typing import Any, Callable, Iterable, Protocol, Sequence, cast
 
 import numpy as np
 
@@ -157,7 +157,7 @@ class ObserverSet:
             if isinstance(dec, bool) or not isinstance(dec, int) or dec < 1:
                 raise ValueError(f"observer {type(obs).__name__}: decimation must be an integer >= 1, got {dec!r}")
         self.started: list[Observer] = []
-        self._loggers = [obs.log for obs in self.observers if callable(getattr(obs, "log", None))]
+        self._loggers = [cast(Any, obs).log for obs in self.observers if callable(getattr(obs, "log", None))]
 
     def start(self, info: RunInfo) -> None:
         """``start`` in order; only started observers are stopped."""

@@ -567,7 +567,7 @@ def _bindings(el: ET.Element, base: Path, where: str) -> dict[str, Value]:
         prefix = b.get("prefix", "")
         sets: list[dict[str, Value]] = []
         if b.get("source"):
-            ssv = base / urllib.parse.unquote(b.get("source"))
+            ssv = base / urllib.parse.unquote(b.get("source", ""))
             if not ssv.is_file():
                 raise SystemSpecError(f"{where}: parameter set {b.get('source')!r} not found (looked for {ssv})")
             try:
@@ -591,9 +591,9 @@ def _step_from_annotations(el: ET.Element | None) -> float | None:
     for ann in el.findall(f"{_q('ssd', 'Annotations')}/{_q('ssc', 'Annotation')}"):
         for node in ann.iter():
             if _local(node.tag) == "FixedStepAlgorithm" and node.get("baseStepSize"):
-                return float(node.get("baseStepSize"))
+                return float(node.get("baseStepSize", ""))
             if _local(node.tag) == "FixedStepMaster" and node.get("stepSize"):
-                return float(node.get("stepSize"))
+                return float(node.get("stepSize", ""))
     return None
 
 
@@ -601,7 +601,7 @@ def _step_hint(el: ET.Element) -> float | None:
     for ann in el.findall(f"{_q('ssd', 'Annotations')}/{_q('ssc', 'Annotation')}"):
         for node in ann.iter():
             if _local(node.tag) == "StepSizeHint" and node.get("value"):
-                return float(node.get("value"))
+                return float(node.get("value", ""))
     return None
 
 
@@ -658,7 +658,7 @@ def read_ssp(path: str | Path, step_size: float | None = None, extract_dir: str 
     if not h or h <= 0:
         raise SystemSpecError(f"{ssd}: no base step size (no OSP FixedStepAlgorithm annotation): pass step_size")
     start = float(de.get("startTime", 0.0)) if de is not None else 0.0
-    stop = float(de.get("stopTime")) if de is not None and de.get("stopTime") else None
+    stop = float(de.get("stopTime", "")) if de is not None and de.get("stopTime") else None
 
     system_values = _bindings(sysel, base, f"{ssd}: system {sysel.get('name')!r}")
     components: list[Component] = []
@@ -670,13 +670,15 @@ def read_ssp(path: str | Path, step_size: float | None = None, extract_dir: str 
                                   "FMU components is supported")
         name = el.get("name")
         where = f"{ssd}: component {name!r}"
+        if not name:
+            raise SystemSpecError(f"{where}: no name attribute")
         if el.get("type", FMU_TYPE) != FMU_TYPE:
             raise SystemSpecError(f"{where}: type {el.get('type')!r}: expected {FMU_TYPE}")
         if el.get("implementation", "any") not in ("any", "CoSimulation"):
             raise SystemSpecError(f"{where}: implementation {el.get('implementation')!r}: expected CoSimulation")
         if not el.get("source"):
             raise SystemSpecError(f"{where}: no source attribute")
-        fmu = _resolve_source(el.get("source"), base, where)
+        fmu = _resolve_source(el.get("source", ""), base, where)
         if not fmu.exists():
             raise SystemSpecError(f"{where}: FMU {el.get('source')!r} not found (looked for {fmu})")
         params = _bindings(el, base, where)
@@ -698,6 +700,9 @@ def read_ssp(path: str | Path, step_size: float | None = None, extract_dir: str 
     conns = sysel.find(_q("ssd", "Connections"))
     for k in (list(conns) if conns is not None else []):
         se, sc_, ee, ec = (k.get(a) for a in ("startElement", "startConnector", "endElement", "endConnector"))
+        if not sc_ or not ec:
+            raise SystemSpecError(f"{ssd}: connection {se}.{sc_} -> {ee}.{ec}: expected startConnector and "
+                                  "endConnector")
         if not se or not ee:
             raise SystemSpecError(f"{ssd}: connection {sc_!r} -> {ec!r} uses system-level connectors; "
                                   "expected startElement and endElement")

@@ -61,7 +61,6 @@ def model(request):
 def test_library_exports_every_fmi2_function_and_nothing_else(model, fmu_of, tmp_path):
     import zipfile
 
-    from fmpy.fmi2 import FMU2Slave
 
     fmu = fmu_of(model)
     with zipfile.ZipFile(fmu) as z:
@@ -199,7 +198,7 @@ def test_time_is_kept_as_start_plus_n_times_h(model, fmu_of):
     d = drive(fmu_of(model))
     try:
         _init(d)
-        h, t = 0.1, 0.0
+        h = 0.1
         for k in range(1000):
             d.slave.doStep(k * h, h)  # the master's t = k*h, not an accumulated sum
         assert d.slave.getRealStatus(2) == 1000 * h

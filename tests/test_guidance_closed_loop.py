@@ -59,7 +59,7 @@ def test_moderate_turbulence_tracking_is_at_least_as_good_as_the_papers_nid(mode
 def test_eta_error_output_predicts_the_measured_arrival_error(moderate):
     """eta_error shortly before each waypoint matches the measured crossing-time error within 0.1 s."""
     t = moderate["t"]
-    for (n, e, alt, tw), measured in zip(WAYPOINTS[1:], arrival_errors(moderate)):
+    for (_, _, _, tw), measured in zip(WAYPOINTS[1:], arrival_errors(moderate)):
         i = int(np.argmin(np.abs(t - (tw - 1.0))))
         assert abs(moderate["eta_error"][i] - measured) < 0.1
 

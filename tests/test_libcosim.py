@@ -59,7 +59,7 @@ def libcosim_outputs(ssp: str, n_steps: int, h: float) -> dict[str, np.ndarray]:
         if not ex.step(step_count=1):
             raise RuntimeError(f"libcosim step {k} failed: {get_last_error_message()}")
         j = 0
-        for fn, idx, refs, cols in readers:
+        for fn, idx, refs, _ in readers:
             data[k, j:j + len(refs)] = fn(slave_index=idx, variable_references=refs)
             j += len(refs)
     return {c: data[:, i] for i, c in enumerate(columns)}

@@ -8,7 +8,6 @@ import re
 import threading
 import time
 
-import pytest
 
 from fourd_cosim import master
 from fourd_cosim.build import build_all
