@@ -23,7 +23,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / "tests")]
 
-import test_mpc_helpers as h  # noqa: E402
+from support import mpc as h  # noqa: E402
 
 SRC = ROOT / "fmu_sources"
 

@@ -1,31 +1,12 @@
-"""Shared fixtures: built FMUs (cached by content hash) and a small FMPy driver that records log lines."""
+"""Shared fixtures: built FMUs (cached by content hash). Shared code lives in tests/support/."""
 
 from __future__ import annotations
 
-import itertools
-import shutil
-from ctypes import byref
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, \
-    fmi2CallbackFreeMemoryTYPE
-from fmpy.fmi2 import calloc, free
-from fmpy.logging import addLoggerProxy
 
-from fourd_cosim.build import MODELS, build_fmu, sources_dir
-
-REPO = Path(__file__).resolve().parents[1]
-SHARED = REPO.parent / "shared"
-
-
-def models_with_sources(public_only: bool = False) -> list[str]:
-    """Models whose variable table exists in fmu_sources/ (all of them once the project is complete)."""
-    root = sources_dir()
-    return [m for m, spec in MODELS.items()
-            if (root / spec.folders[-1] / "variables.h").is_file() and (spec.public or not public_only)]
+from fourd_cosim.build import build_fmu
 
 
 @pytest.fixture(scope="session")
@@ -39,76 +20,3 @@ def fmu_of():
         return cache[model]
 
     return get
-
-
-@dataclass
-class Driven:
-    """An FMU2Slave with name-based access and the log lines it produced."""
-
-    slave: FMU2Slave
-    md: object
-    vr: dict[str, int]
-    types: dict[str, str]
-    logs: list[tuple[int, str, str]] = field(default_factory=list)
-    _keep: list = field(default_factory=list)
-
-    def get(self, name: str):
-        t = self.types[name]
-        vr = [self.vr[name]]
-        if t == "Real":
-            return self.slave.getReal(vr)[0]
-        if t == "Integer":
-            return self.slave.getInteger(vr)[0]
-        if t == "Boolean":
-            return self.slave.getBoolean(vr)[0]
-        return self.slave.getString(vr)[0].decode()
-
-    def set(self, name: str, value) -> None:
-        t = self.types[name]
-        vr = [self.vr[name]]
-        {"Real": self.slave.setReal, "Integer": self.slave.setInteger, "Boolean": self.slave.setBoolean,
-         "String": self.slave.setString}[t](vr, [value])
-
-    def errors(self) -> list[str]:
-        return [m for s, _, m in self.logs if s >= 3]
-
-
-# FMPy's native logger proxy forwards every instance's messages to the Python logger registered last,
-# so the logger is one function that routes by the componentEnvironment each instance was given.
-_LOGS: dict[int, list] = {}
-_ENV_IDS = itertools.count(1)
-
-
-def _route(env, instance, status, category, message):
-    _LOGS.get(env or 0, []).append((status, category.decode() if category else "", message.decode()))
-
-
-_LOGGER = fmi2CallbackLoggerTYPE(_route)
-
-
-def drive(fmu: Path, unzip_dir: Path | None = None, name: str = "inst", logging_on: bool = False) -> Driven:
-    """Instantiate ``fmu`` with a logger that records (status, category, message)."""
-    md = read_model_description(str(fmu))
-    d = extract(str(fmu), unzipdir=str(unzip_dir) if unzip_dir else None)
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
-                      instanceName=name)
-    logs: list[tuple[int, str, str]] = []
-    env_id = next(_ENV_IDS)
-    _LOGS[env_id] = logs
-    cb = fmi2CallbackFunctions()
-    cb.logger = _LOGGER
-    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    cb.componentEnvironment = env_id
-    addLoggerProxy(byref(cb))
-    slave.instantiate(callbacks=cb, loggingOn=logging_on)
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    types = {v.name: v.type for v in md.modelVariables}
-    return Driven(slave, md, vr, types, logs, [cb, None, d])
-
-
-def cleanup(drv: Driven) -> None:
-    try:
-        drv.slave.freeInstance()
-    finally:
-        shutil.rmtree(drv._keep[2], ignore_errors=True)

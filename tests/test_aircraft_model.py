@@ -11,9 +11,9 @@ import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 
-from conftest import cleanup, drive
+from support.fmu_driver import cleanup, drive
 from fourd_cosim.build import parse_variables, sources_dir
-import test_airframe_helpers as h
+from support import airframe as h
 
 H = 0.02  # communication step, s
 

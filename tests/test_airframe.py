@@ -16,7 +16,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
-import test_airframe_helpers as h
+from support import airframe as h
 
 DEG = math.pi / 180.0
 

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
 
-from conftest import cleanup, drive, models_with_sources
+from support.fmu_driver import cleanup, drive
+from support.models import models_with_sources
 from fourd_cosim import build
 from fourd_cosim.build import BuildError, parse_variables
 

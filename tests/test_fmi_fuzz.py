@@ -7,7 +7,7 @@ import shutil
 
 import pytest
 
-from conftest import models_with_sources
+from support.models import models_with_sources
 from fourd_cosim import build
 from fourd_cosim.fmi_fuzz import fuzz_fmu
 

@@ -15,7 +15,8 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2CoSimulation, fmi2ModelExchange
 
-from conftest import REPO, cleanup, drive, models_with_sources
+from support.fmu_driver import cleanup, drive
+from support.models import REPO, models_with_sources
 
 MODELS = models_with_sources()
 H = 0.02
@@ -276,7 +277,7 @@ _FRESH = textwrap.dedent("""
     import json, sys
     import numpy as np
     sys.path.insert(0, {tests!r})
-    from conftest import drive, cleanup
+    from support.fmu_driver import cleanup, drive
     from pathlib import Path
     d = drive(Path({fmu!r}))
     vrs = [v.valueReference for v in d.md.modelVariables if v.causality == "output" and v.type == "Real"]

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from test_guidance_helpers import WAYPOINTS, arrival_errors, closed_loop, tracking_metrics
+from support.guidance import WAYPOINTS, arrival_errors, closed_loop, tracking_metrics
 
 PAPER_NID = {"vertical_max": 120.0, "theta_error_max": 3.0, "phi_error_max": 4.0, "psi_error_max": 2.0}
 

@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from test_guidance_helpers import closed_loop, wrap
+from support.guidance import closed_loop, wrap
 
 PAPER_MPC = {"vertical_max": 20.0, "theta_max": 4.0, "phi_max": 2.0, "psi_max": 1.0}  # m, deg
 ROLL_SETTLE = 5.0  # s: also reported: the roll error after the first seconds
@@ -215,7 +215,7 @@ def test_unusable_mpc_parameters_in_flight_are_refused_reverted_and_a_usable_set
     ("mpc_M", 5, None),  # usable: M = 5 <= P = 40
 ])
 def test_mpc_parameters_are_checked_at_initialisation_naming_field_and_value(name, value, expect):
-    from conftest import cleanup, drive
+    from support.fmu_driver import cleanup, drive
     from fourd_cosim.build import build_fmu
 
     g = drive(build_fmu("guidance"), name="guidance")

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.interpolate import CubicSpline
 
-from test_guidance_helpers import WAYPOINTS, closed_loop, set_plan
+from support.guidance import WAYPOINTS, closed_loop, set_plan
 
 G0 = 9.80665
 V0 = 200.0 * np.array([math.cos(0.2450), math.sin(0.2450), 0.0])
@@ -171,7 +171,7 @@ def test_rejected_replan_keeps_flying_the_previous_plan():
 @pytest.mark.parametrize("value,expect", [("XYZ", "controller = 'XYZ' is not valid: expected 'NID' or 'MPC'"),
                                           ("mpc", "controller = 'mpc' is not valid: expected 'NID' or 'MPC'")])
 def test_unknown_controller_is_an_initialisation_error_naming_the_field(value, expect):
-    from conftest import cleanup, drive
+    from support.fmu_driver import cleanup, drive
     from fourd_cosim.build import build_fmu
 
     g = drive(build_fmu("guidance"), name="guidance")
@@ -188,7 +188,7 @@ def test_unknown_controller_is_an_initialisation_error_naming_the_field(value, e
 
 
 def test_guidance_with_an_unusable_aircraft_state_fails_initialisation_with_a_clear_reason():
-    from conftest import cleanup, drive
+    from support.fmu_driver import cleanup, drive
     from fourd_cosim.build import build_fmu
 
     g = drive(build_fmu("guidance"), name="guidance")

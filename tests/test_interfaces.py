@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 from fmpy import read_model_description
 
-from conftest import cleanup, drive
+from support.fmu_driver import cleanup, drive
 
 
 def _vars(path):

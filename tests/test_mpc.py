@@ -2,7 +2,7 @@
 ZOH discretisation, numpy recursions and least squares for Eqs. (47)-(56), scipy.optimize for the
 constrained QP, and the nonlinear airframe model for the one-step prediction.
 
-The C code is compiled with -Werror into a test-only library (tests/test_mpc_helpers.py).
+The C code is compiled with -Werror into a test-only library (tests/support/mpc.py).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from scipy.optimize import LinearConstraint, lsq_linear, minimize, nnls
 
-import test_mpc_helpers as h
+from support import mpc as h
 
 T = 0.1
 

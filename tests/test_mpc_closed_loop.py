@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-import test_mpc_helpers as h
+from support import mpc as h
 
 D = math.radians
 

@@ -7,7 +7,7 @@ import subprocess
 import sys
 import zipfile
 
-from conftest import REPO
+from support.models import REPO
 
 
 def test_wheel_carries_the_c_sources_and_builds_fmus_from_them(tmp_path):

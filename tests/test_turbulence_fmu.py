@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from conftest import cleanup, drive
-from test_turbulence_helpers import FT, GUSTS, open_turbulence, record, reference_intensity
+from support.fmu_driver import cleanup, drive
+from support.turbulence import FT, GUSTS, open_turbulence, record, reference_intensity
 
 TS = 0.02
 MISSION = dict(intensity="moderate", airspeed=200.0, altitude=6000.0, wingspan=59.64, sample_time=TS)

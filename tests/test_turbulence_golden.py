@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from conftest import REPO, cleanup
-from test_turbulence_helpers import FT, GUSTS, NOISES, open_turbulence, reference_intensity
+from support.fmu_driver import cleanup
+from support.models import REPO
+from support.turbulence import FT, GUSTS, NOISES, open_turbulence, reference_intensity
 
 MATLAB = REPO.parent / "shared" / "reference" / "data" / "matlab-dryden"
 # The block's settings (validation/test_dryden.m at AtmosphereTools.jl f62ea47): MIL-F-8785C, light,

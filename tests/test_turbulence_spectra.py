@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from test_turbulence_helpers import (analytic_sigmas, band_ratios, dryden_psd, open_turbulence, record,
+from support.turbulence import (analytic_sigmas, band_ratios, dryden_psd, open_turbulence, record,
                                      reference_intensity)
-from conftest import cleanup
+from support.fmu_driver import cleanup
 
 V, H, B = 200.0, 6000.0, 59.64
 TS = 0.02                  # 50 Hz, the plant's rate

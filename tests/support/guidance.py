@@ -13,8 +13,10 @@ from typing import Callable
 
 import numpy as np
 
-from conftest import cleanup, drive
 from fourd_cosim.build import build_fmu
+from fourd_cosim.frames import wrap_angle as wrap  # noqa: F401  (the tests' name for it)
+
+from .fmu_driver import cleanup, drive
 
 # default 4-D scenario (shared with the scenario engineer): north, east, altitude (m), time (s)
 WAYPOINTS = [(0.0, 0.0, 5000.0, 0.0), (24000.0, 6000.0, 5300.0, 125.0), (44000.0, 22000.0, 5700.0, 255.0),
@@ -136,11 +138,6 @@ def closed_loop(stop: float = 420.0, h: float = 0.02, turbulence: str | None = N
             except Exception:
                 pass
             cleanup(x)
-
-
-def wrap(a: np.ndarray) -> np.ndarray:
-    """Angles into (-pi, pi]."""
-    return (a + np.pi) % (2 * np.pi) - np.pi
 
 
 def tracking_metrics(run: Run) -> dict[str, float]:

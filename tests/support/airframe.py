@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SRC = ROOT / "fmu_sources"
 DATA = ROOT / "fourd_cosim" / "data" / "aircraft"
 AF_NX = 18

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-# The airframe structs are mirrored once, in test_airframe_helpers.
-from test_airframe_helpers import (AF_NX, DATA, ROOT, SRC, AfInputs, AfParams, AfTrimResult,  # noqa: F401
+# The airframe structs are mirrored once, in support/airframe.py.
+from .airframe import (AF_NX, DATA, ROOT, SRC, AfInputs, AfParams, AfTrimResult,  # noqa: F401
                                    AfTrimSpec, _struct, param_names)
 NY, NU, NZ, P_MAX, M_MAX = 5, 3, 14, 80, 5
 NV = NU * M_MAX

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import scipy.signal
 
-from conftest import Driven, drive
+from .fmu_driver import Driven, drive
 
 FT = 0.3048                 # m per ft
 KT = 1852.0 / 3600.0        # m/s per kt
