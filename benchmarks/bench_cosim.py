@@ -156,7 +156,7 @@ def time_libcosim(ssp_dir: Path, h: float, n: int) -> tuple[float, float]:
 
 def full_length_agreement(system, ssp_dir: Path) -> tuple[float, str, int]:
     """Worst relative difference (per column scale) of libcosim vs our Jacobi over the whole run."""
-    from test_libcosim import Recorder, libcosim_outputs
+    from support.libcosim import Recorder, libcosim_outputs
 
     rec = Recorder()
     res = run(read_ssp(ssp_dir), [rec], coupling="jacobi", handle_signals=False)
