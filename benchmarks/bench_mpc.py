@@ -129,7 +129,7 @@ def closed_loop_figures() -> None:
     """The figures behind tests/test_mpc_closed_loop.py, measured (not asserted)."""
     import math
     import numpy as np
-    import test_mpc_closed_loop as cl
+    from support import mpc as cl
     with tempfile.TemporaryDirectory() as tmp:
         lib = h.build_library(Path(tmp))
         p = h.load_params()

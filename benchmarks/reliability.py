@@ -134,12 +134,16 @@ def determinism_section(processes: int, stop_time: float, restore_points: int, s
 
 
 def _restore_points(stop_time: float, points: int, seed: int, controller: str = "NID") -> dict[str, Any]:
-    import test_reliability_determinism as td
-
     from fourd_cosim.build import build_all
     from fourd_cosim.master import Master
     from fourd_cosim.scenario import default_scenario, with_overrides
     from fourd_cosim.system import system_from_scenario
+
+    def remainder(m: Master) -> np.ndarray:
+        """Every row (time first) from the master's current step to the stop time."""
+        rows: list[np.ndarray] = []
+        m.run_steps(m.n_steps, None, None, [(lambda t, row: rows.append(np.concatenate([[t], row])), 1)])
+        return np.array(rows)
 
     system = system_from_scenario(with_overrides(default_scenario(), controller=controller, turbulence="severe",
                                                  seed=3, stop_time=stop_time), build_all())
@@ -153,14 +157,15 @@ def _restore_points(stop_time: float, points: int, seed: int, controller: str = 
         try:
             m.initialize()
             m.run_steps(k)
-            states = {n: i.slave.getFMUstate() for n, i in m.instances.items()}
-            blobs = {n: bytes(m.instances[n].slave.serializeFMUstate(s)) for n, s in states.items()}
-            ref = td._remainder(m)
-            td._restore(m, states, k)
-            identical_in_place += bool(np.array_equal(td._remainder(m), ref))
+            states = m.save_states()
+            blobs = {n: m.instances[n].serialize_state(s) for n, s in states.items()}
+            ref = remainder(m)
+            m.row[:] = np.nan                       # the restored row must come from the FMUs
+            m.restore_states(states, k)
+            identical_in_place += bool(np.array_equal(remainder(m), ref))
             fresh.initialize()
-            td._restore(fresh, {n: fresh.instances[n].slave.deSerializeFMUstate(b) for n, b in blobs.items()}, k)
-            identical_fresh += bool(np.array_equal(td._remainder(fresh), ref))
+            fresh.restore_states({n: fresh.instances[n].deserialize_state(b) for n, b in blobs.items()}, k)
+            identical_fresh += bool(np.array_equal(remainder(fresh), ref))
         finally:
             m.close()
             fresh.close()

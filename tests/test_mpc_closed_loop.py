@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from support import mpc as h
+from support.mpc import climbing_turn, level, step_metrics, tracking_errors
 
 D = math.radians
 
@@ -25,20 +26,6 @@ def lib(tmp_path_factory):
 @pytest.fixture(scope="module")
 def params():
     return h.load_params()
-
-
-def level(tr, **kw):
-    base = dict(theta=tr.theta, h=5000.0, h_rate=0.0, phi=0.0, psi=0.0, psi_rate=0.0)
-    base.update(kw)
-    return base
-
-
-def step_metrics(t, y, y0, y1, t_settle):
-    """Overshoot as a fraction of the step and the worst error after t_settle."""
-    sgn = 1.0 if y1 >= y0 else -1.0
-    overshoot = max(0.0, sgn * (y.max() if sgn > 0 else y.min()) - sgn * y1) / abs(y1 - y0)
-    late = np.abs(y[t >= t_settle] - y1).max()
-    return overshoot, late
 
 
 def test_pitch_step_converges_without_overshoot_beyond_10_percent(lib, params):
@@ -84,30 +71,6 @@ def test_altitude_step_converges_without_overshoot_with_limits_honoured(lib, par
     rate = np.abs(np.diff(np.concatenate([[r["trim"].elevator], de]))) / cfg.sample_time
     assert rate.max() <= params.elevator_rate * cfg.rate_scale + 1e-9
     assert np.all(r["qp_converged"] == 1)
-
-
-def climbing_turn(omega=D(0.4), climb=2.5, V=200.0):
-    """A climbing coordinated turn starting at t = 10 s, as the IKP would command it (Theta_bar = trim
-    theta + gamma, Phi_bar = atan(V omega / g), Psi_bar and h ramps with their rates)."""
-    gam = math.asin(climb / V)
-    phi_t = math.atan(V * omega / 9.80665)
-
-    def target(t, tr):
-        on = 1.0 if t >= 10.0 else 0.0
-        dt = max(0.0, t - 10.0)
-        return dict(theta=tr.theta + on * gam, h=5000.0 + climb * dt, h_rate=on * climb, phi=on * phi_t,
-                    psi=omega * dt, psi_rate=on * omega, throttle=tr.throttle + on * 0.08)
-
-    return target
-
-
-def tracking_errors(r, target):
-    """Max |error| of theta, h, phi, psi from 20 s on (10 s after the manoeuvre starts)."""
-    tr = r["trim"]
-    ref = [target(t, tr) for t in r["t"]]
-    sel = r["t"] >= 20.0
-    e = {k: np.abs(r[k] - np.array([d[k] for d in ref]))[sel].max() for k in ("theta", "h", "phi", "psi")}
-    return e
 
 
 def test_climbing_turn_in_gusts_tracks_better_than_the_papers_mpc(lib, params):

@@ -196,3 +196,43 @@ def simulate(lib, p: AfParams, cfg: GdMpcConfig, target, t_end: float, dt: float
     res = {k: arr[:, i] for i, k in enumerate(keys)}
     res["trim"] = tr
     return res
+
+
+# ---- closed-loop cases (tests/test_mpc_closed_loop.py, benchmarks/bench_mpc.py) ------------------------
+
+def level(tr, **kw):
+    base = dict(theta=tr.theta, h=5000.0, h_rate=0.0, phi=0.0, psi=0.0, psi_rate=0.0)
+    base.update(kw)
+    return base
+
+
+def step_metrics(t, y, y0, y1, t_settle):
+    """Overshoot as a fraction of the step and the worst error after t_settle."""
+    sgn = 1.0 if y1 >= y0 else -1.0
+    overshoot = max(0.0, sgn * (y.max() if sgn > 0 else y.min()) - sgn * y1) / abs(y1 - y0)
+    late = np.abs(y[t >= t_settle] - y1).max()
+    return overshoot, late
+
+
+def climbing_turn(omega=math.radians(0.4), climb=2.5, V=200.0):
+    """A climbing coordinated turn starting at t = 10 s, as the IKP would command it (Theta_bar = trim
+    theta + gamma, Phi_bar = atan(V omega / g), Psi_bar and h ramps with their rates)."""
+    gam = math.asin(climb / V)
+    phi_t = math.atan(V * omega / 9.80665)
+
+    def target(t, tr):
+        on = 1.0 if t >= 10.0 else 0.0
+        dt = max(0.0, t - 10.0)
+        return dict(theta=tr.theta + on * gam, h=5000.0 + climb * dt, h_rate=on * climb, phi=on * phi_t,
+                    psi=omega * dt, psi_rate=on * omega, throttle=tr.throttle + on * 0.08)
+
+    return target
+
+
+def tracking_errors(r, target):
+    """Max |error| of theta, h, phi, psi from 20 s on (10 s after the manoeuvre starts)."""
+    tr = r["trim"]
+    ref = [target(t, tr) for t in r["t"]]
+    sel = r["t"] >= 20.0
+    e = {k: np.abs(r[k] - np.array([d[k] for d in ref]))[sel].max() for k in ("theta", "h", "phi", "psi")}
+    return e
