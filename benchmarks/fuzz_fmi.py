@@ -13,7 +13,7 @@ import sys
 import time
 
 from fourd_cosim.build import build_all
-from fourd_cosim.fmi_fuzz import fuzz_fmu
+from fourd_cosim.testing.fmi_fuzz import fuzz_fmu
 
 
 def main() -> int:

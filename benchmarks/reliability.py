@@ -41,13 +41,13 @@ def _fly(out: Path, *args: str, hash_seed: str = "0", timeout: float = 600.0) ->
                           timeout=timeout)
 
 
-# ---- FMI runtime fuzz (the lead's fourd_cosim.fmi_fuzz) ------------------------------------------
+# ---- FMI runtime fuzz (the lead's fourd_cosim.testing.fmi_fuzz) ------------------------------------------
 
 
 def fmi_section(sequences: int, seed: int) -> dict[str, Any]:
     """fuzz_fmu on each public FMU: sequences, calls, rejections, silent rejections, crashes, mismatches."""
     from fourd_cosim.build import build_all
-    from fourd_cosim.fmi_fuzz import fuzz_fmu
+    from fourd_cosim.testing.fmi_fuzz import fuzz_fmu
 
     out = {}
     for fmu in build_all().values():

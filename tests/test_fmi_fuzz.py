@@ -1,4 +1,4 @@
-"""Runtime conformance fuzzing (fourd_cosim.fmi_fuzz): a seeded subset on every FMU, and proof that the
+"""Runtime conformance fuzzing (fourd_cosim.testing.fmi_fuzz): a seeded subset on every FMU, and proof that the
 fuzzer catches the failures it looks for (a silent rejection, a crash of the host)."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import pytest
 
 from support.models import models_with_sources
 from fourd_cosim import build
-from fourd_cosim.fmi_fuzz import fuzz_fmu
+from fourd_cosim.testing.fmi_fuzz import fuzz_fmu
 
 
 @pytest.mark.parametrize("model", models_with_sources())

@@ -276,12 +276,12 @@ def fuzz_fmu(fmu: Path, sequences: int, seed: int = 1, batch: int = 250, timeout
         n = min(batch, sequences - done)
         with tempfile.TemporaryDirectory() as tmp:
             progress_file = Path(tmp) / "progress"
-            code = ("import json, sys; from pathlib import Path; from fourd_cosim.fmi_fuzz import run_batch\n"
+            code = ("import json, sys; from pathlib import Path; from fourd_cosim.testing.fmi_fuzz import run_batch\n"
                     f"p = Path({str(progress_file)!r})\n"
                     f"r = run_batch({str(fmu)!r}, {seed + b}, {n}, progress=lambda i: p.write_text(str(i)))\n"
                     "print(json.dumps(r))\n")
             env = dict(os.environ)
-            env["PYTHONPATH"] = str(Path(__file__).resolve().parents[1]) + os.pathsep + env.get("PYTHONPATH", "")
+            env["PYTHONPATH"] = str(Path(__file__).resolve().parents[2]) + os.pathsep + env.get("PYTHONPATH", "")
             proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout,
                                   env=env)
             if proc.returncode != 0:
