@@ -7,8 +7,6 @@
 #include "gd_nid.h"
 #include "gd_mpc.h"
 
-#define MODEL_DESCRIPTION "4-D guidance: flight plan, inverse-kinematics slow loop, NID/MPC fast loop"
-
 enum { GD_CONTROLLER_NID = 1, GD_CONTROLLER_MPC = 2 };
 
 /* Everything the guidance keeps between steps: plain data, no pointers (saved FMU states copy it). */
