@@ -35,6 +35,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from .fmi import FmiStatus
 from .fmu_instance import Instance
 from .system import KINDS, CheckedConnection, transfer_kind
 
@@ -51,6 +52,7 @@ COUPLINGS = tuple(c.value for c in Coupling)
 # (airspeed, altitude) -> guidance (initial state, spline) -> aircraft (initial commands) to settle.
 _GS_INIT_PASSES = 4
 
+WORSE_THAN_WARNING = int(FmiStatus.WARNING)   # the generated loop checks a status only when it is above this
 StepFn = Callable[[float, np.ndarray], None]        # an observer's step(time, row)
 # What run_steps takes per observer: (step, decimation) or (step, decimation, steps or None), the last
 # being the observer's block method for a loop that runs blocks (ObserverSet.steppers gives these).
@@ -270,14 +272,14 @@ class FixedStepAlgorithm:
                 else:
                     code.append(f"view{v}[:] = take(src{v})")
                 code += [f"st = set{v}(ptr{i}, ivr{v}, nin{v}, ival{v})",
-                         f"if st > 1: inst{i}.check('fmi2Set{kind}', st, t)"]
+                         f"if st > {WORSE_THAN_WARNING}: inst{i}.check('fmi2Set{kind}', st, t)"]
             sets.append(code)
             if m == 1:  # the shared step size, updated once per step
                 steps.append([f"st = step{i}(ptr{i}, tc, hc, one)"])
             else:
                 steps.append(([f"hc{i}.value = {time_of(f'k + {m}')} - t"] if self.grid is not None else [])
                              + [f"st = step{i}(ptr{i}, tc, hc{i}, one)"])
-            steps[-1].append(f"if st > 1: inst{i}.check('fmi2DoStep', st, t)")
+            steps[-1].append(f"if st > {WORSE_THAN_WARNING}: inst{i}.check('fmi2DoStep', st, t)")
             code = []
             for j, (kind, io) in enumerate(inst.outs.items()):
                 v = f"{i}_{j}"
@@ -285,7 +287,7 @@ class FixedStepAlgorithm:
                             f"nout{v}": ctypes.c_size_t(io.n), f"oval{v}": io.values, f"oview{v}": io.view,
                             f"orow{v}": io.row})
                 code += [f"st = get{v}(ptr{i}, ovr{v}, nout{v}, oval{v})",
-                         f"if st > 1: inst{i}.check('fmi2Get{kind}', st, t + h)"]
+                         f"if st > {WORSE_THAN_WARNING}: inst{i}.check('fmi2Get{kind}', st, t + h)"]
                 if kind != "Real":
                     code.append(f"put(orow{v}, oview{v})")
             gets.append(code)
