@@ -11,6 +11,7 @@ requests and the :class:`RunResult`. Built on FMPy's low-level ``FMU2Slave`` (FM
 
 from __future__ import annotations
 
+import ctypes
 import logging
 import math
 import shutil
@@ -148,9 +149,9 @@ class Master:
         return self.algorithm.time
 
     @property
-    def clock(self) -> float:
-        """The simulation time of the FMI call in progress (what FMU messages are stamped with)."""
-        return self.algorithm.clock.value
+    def clock(self) -> ctypes.c_double:
+        """The simulation time of the FMI call in progress (``.value``; FMU messages are stamped with it)."""
+        return self.algorithm.clock
 
     @property
     def row(self) -> np.ndarray:
@@ -305,7 +306,7 @@ def run(system: System | CheckedSystem, observers: Iterable[Observer] = (), *, c
 
     def sink(instance: str, level: str, message: str) -> None:
         """FMU and master messages to the observers, stamped with the time of the FMI call in progress."""
-        obs.log(master.clock, instance, level, message)
+        obs.log(master.clock.value, instance, level, message)
 
     master.sinks.append(sink)
     signals = _Signals()
@@ -359,7 +360,7 @@ def _make_after_step(master: Master, commands: CommandQueue | None, pacer: _Pace
     if commands is None and pacer is None:
         return None
     control = master.control()
-    clock = master.algorithm.clock
+    clock = master.clock
     warn = [1.0]
 
     def after(k: int, t: float) -> None:
