@@ -117,6 +117,7 @@ class Instance:
 
     def __init__(self, component: CheckedComponent, unzip_dir: str):
         md = component.model
+        self.component = component
         self.name = component.name
         self.fmu_path = component.fmu
         self.md = md
@@ -263,11 +264,8 @@ class Instance:
     # -- one variable (slow path: parameters, commands) --------------------------------------------
 
     def variable(self, name: str) -> Any:
-        """The model variable ``name`` (ValueError naming the component and the variable if absent)."""
-        try:
-            return self.variables[name]
-        except KeyError:
-            raise ValueError(f"component {self.name!r} ({self.fmu_path.name}) has no variable {name!r}") from None
+        """The model variable ``name`` (SystemSpecError naming the component and the variable if absent)."""
+        return self.component.variable(name)
 
     def set_value(self, var: Any, value: Value, t: float, refusal_keeps_state: bool = False) -> None:
         """Set one variable to ``value``, already converted by ``system.coerce_value``.
