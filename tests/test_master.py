@@ -501,3 +501,18 @@ def test_values_are_strict_an_integer_float_or_a_string_boolean_is_refused_befor
     with pytest.raises(ValueError, match=r"component A: label = 3: expected a string \(String\)"):
         run(two_lags(lag_fmu, pa=dict(PA, label=3)))
     assert run(two_lags(lag_fmu, pa=dict(PA, ticks_in=np.int64(3)), n=2)).status == "finished"
+
+
+def test_a_checked_system_is_taken_as_it_is_and_holds_the_converted_values(lag_fmu):
+    from fourd_cosim.system import CheckedSystem, check_system
+
+    checked = check_system(two_lags(lag_fmu, pa=dict(PA, ticks_in=np.int64(4), label="lag A")))
+    assert isinstance(checked, CheckedSystem)
+    a = checked.component("A")
+    assert [(v.name, value, type(value)) for v, value in a.parameters] == [
+        ("k", 2.0, float), ("a", 1.5, float), ("x0", 1.0, float), ("ticks_in", 4, int), ("label", "lag A", str)]
+    assert checked.source_of("A", "u") == "B.y" and checked.source_of("A", "ticks_in") is None
+    rec = Recorder()
+    assert run(checked, [rec], coupling="jacobi").status == "finished"
+    ya, _ = lag_oracle(40, "jacobi")
+    np.testing.assert_allclose(rec.col("A.y"), ya, rtol=1e-13, atol=1e-15)
