@@ -341,6 +341,9 @@ def run(system: System | CheckedSystem, observers: Iterable[Observer] = (), *, c
         sink("master", "error", error)
     except KeyboardInterrupt:
         status = RunStatus.INTERRUPTED
+    except OSError as exc:  # an output could not be written (disk full ...): a clean stop, said in one line
+        status, error = RunStatus.ERROR, f"{type(exc).__name__}: {exc}"
+        sink("master", "error", error)
     except Exception as exc:
         status, error = RunStatus.ERROR, f"{type(exc).__name__}: {exc}"
         log.exception("run failed")
