@@ -25,6 +25,14 @@ class FmiStatus(IntEnum):
         return _LEVELS[self]
 
     @classmethod
+    def level_of(cls, status: int) -> str:
+        """:attr:`level` of a status as an FMU reported it ("info" for a code outside the standard)."""
+        try:
+            return cls(status).level
+        except ValueError:
+            return "info"
+
+    @classmethod
     def name_of(cls, status: int) -> str:
         """'ok', 'warning', ... for a known status, else the number (a foreign FMU may return anything)."""
         try:

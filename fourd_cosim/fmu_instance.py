@@ -151,7 +151,7 @@ class Instance:
         self.messages.append((status, category, text))
         if status >= FmiStatus.DISCARD:
             self.unreported.append(text)
-        level = FmiStatus(status).level if status in FmiStatus._value2member_map_ else "info"
+        level = FmiStatus.level_of(status)
         log.log({"info": logging.INFO, "warning": logging.WARNING}.get(level, logging.ERROR),
                 "[%s] %s: %s", self.name, category, text)
         for sink in self.sinks:
