@@ -316,8 +316,10 @@ class Instance:
 
     # -- state save and restore (FMI 2.0 canGetAndSetFMUstate, canSerializeFMUstate) ----------------
 
-    def _state_call(self, call: str, fn: Callable[..., Any], *args: Any) -> Any:
+    def _state_call(self, call: str, fn: Callable[..., Any], *args: Any, capability: str = "canGetAndSetFMUstate") -> Any:
         self._require("state")
+        if not getattr(self.md.coSimulation, capability, False):
+            raise ValueError(f"{self.name}: {self.fmu_path.name} does not declare {capability}: {call} is not available")
         try:
             return fn(*args)
         except Exception as exc:
@@ -339,11 +341,13 @@ class Instance:
 
     def serialize_state(self, state: Any) -> bytes:
         """fmi2SerializeFMUstate: the state as bytes (another instance of the same FMU can load them)."""
-        return bytes(self._state_call("fmi2SerializeFMUstate", self.slave.serializeFMUstate, state))
+        return bytes(self._state_call("fmi2SerializeFMUstate", self.slave.serializeFMUstate, state,
+                                      capability="canSerializeFMUstate"))
 
     def deserialize_state(self, blob: bytes) -> Any:
         """fmi2DeSerializeFMUstate: a state handle from :meth:`serialize_state`'s bytes."""
-        return self._state_call("fmi2DeSerializeFMUstate", self.slave.deSerializeFMUstate, blob)
+        return self._state_call("fmi2DeSerializeFMUstate", self.slave.deSerializeFMUstate, blob,
+                                capability="canSerializeFMUstate")
 
     # -- shutdown ----------------------------------------------------------------------------------
 

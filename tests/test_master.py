@@ -525,3 +525,12 @@ def test_a_checked_system_is_taken_as_it_is_and_holds_the_converted_values(lag_f
     assert run(checked, [rec], coupling="jacobi").status == "finished"
     ya, _ = lag_oracle(40, "jacobi")
     np.testing.assert_allclose(rec.col("A.y"), ya, rtol=1e-13, atol=1e-15)
+
+
+def test_state_save_is_refused_by_name_for_an_fmu_that_does_not_declare_it(lag_fmu):
+    with Master(two_lags(lag_fmu)) as m:
+        m.initialize()
+        with pytest.raises(ValueError, match="A: Lag.fmu does not declare canGetAndSetFMUstate"):
+            m.save_states()
+        m.run_steps(2)                      # the refusal reached no FMU: the run goes on
+        assert m.k == 2

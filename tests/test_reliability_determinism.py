@@ -81,8 +81,8 @@ def saved_flight(request):
     try:
         m.initialize()
         m.run_steps(K_MID)
-        states = {n: i.slave.getFMUstate() for n, i in m.instances.items()}
-        blobs = {n: bytes(m.instances[n].slave.serializeFMUstate(s)) for n, s in states.items()}
+        states = m.save_states()
+        blobs = {n: m.instances[n].serialize_state(s) for n, s in states.items()}
         row = m.row.copy()
         reference = _remainder(m)
         yield m, states, blobs, row, reference, request.param
@@ -105,12 +105,12 @@ def test_serialised_state_in_fresh_instances_replays_the_remainder_bit_for_bit(s
         fresh.initialize()
         states = {}
         for name, blob in blobs.items():
-            states[name] = fresh.instances[name].slave.deSerializeFMUstate(blob)
+            states[name] = fresh.instances[name].deserialize_state(blob)
         _restore(fresh, states, K_MID)
         np.testing.assert_array_equal(fresh.row, row)
         np.testing.assert_array_equal(_remainder(fresh), reference)
         for name, state in states.items():
-            fresh.instances[name].slave.freeFMUstate(state)
+            fresh.instances[name].free_state(state)
     finally:
         fresh.close()
 
@@ -124,13 +124,13 @@ def test_restoring_only_two_of_the_three_fmus_does_not_replay_the_remainder(save
     try:
         other.initialize()
         other.run_steps(K_MID)
-        states = {n: other.instances[n].slave.deSerializeFMUstate(blobs[n]) for n in ("aircraft", "guidance")}
+        states = {n: other.instances[n].deserialize_state(blobs[n]) for n in ("aircraft", "guidance")}
         _restore(other, states, K_MID)
         rest = _remainder(other)
         assert rest.shape == reference.shape
         assert not np.array_equal(rest, reference)
         np.testing.assert_array_equal(rest[:, 0], reference[:, 0])     # same times, other gusts
         for name, state in states.items():
-            other.instances[name].slave.freeFMUstate(state)
+            other.instances[name].free_state(state)
     finally:
         other.close()
