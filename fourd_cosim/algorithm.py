@@ -52,20 +52,27 @@ COUPLINGS = tuple(c.value for c in Coupling)
 # (airspeed, altitude) -> guidance (initial state, spline) -> aircraft (initial commands) to settle.
 _GS_INIT_PASSES = 4
 
-WORSE_THAN_WARNING = int(FmiStatus.WARNING)   # the generated loop checks a status only when it is above this
-StepFn = Callable[[float, np.ndarray], None]        # an observer's step(time, row)
+WORSE_THAN_WARNING = int(FmiStatus.WARNING)  # the generated loop checks a status only when it is above this
+StepFn = Callable[[float, np.ndarray], None]  # an observer's step(time, row)
 # What run_steps takes per observer: (step, decimation) or (step, decimation, steps or None), the last
 # being the observer's block method for a loop that runs blocks (ObserverSet.steppers gives these).
 Stepper = tuple
-AfterStep = Callable[[int, float], None]            # after(k, t_k): commands and pacing
+AfterStep = Callable[[int, float], None]  # after(k, t_k): commands and pacing
 
 
 class FixedStepAlgorithm:
     """Advances ordered slaves over a fixed communication step; owns the values row and step counter k."""
 
-    def __init__(self, slaves: Sequence[Instance], connections: Sequence[CheckedConnection], coupling: str,
-                 t0: float, h: float, n_steps: int):
-        self.slaves = list(slaves)              # in coupling order
+    def __init__(
+        self,
+        slaves: Sequence[Instance],
+        connections: Sequence[CheckedConnection],
+        coupling: str,
+        t0: float,
+        h: float,
+        n_steps: int,
+    ):
+        self.slaves = list(slaves)  # in coupling order
         self.coupling = Coupling(coupling)
         self.t0, self.h, self.n_steps = t0, h, n_steps
         self.grid = ns_grid(t0, h)
@@ -94,8 +101,13 @@ class FixedStepAlgorithm:
 
     def _layout(self, connections: Sequence[CheckedConnection]) -> None:
         """Columns, the shared values row, and each slave's outputs bound into it and inputs gathered from it."""
-        outputs = {s.name: {k: [v for v in s.md.modelVariables if v.causality == "output"
-                                and transfer_kind(v) == k] for k in KINDS} for s in self.slaves}
+        outputs = {
+            s.name: {
+                k: [v for v in s.md.modelVariables if v.causality == "output" and transfer_kind(v) == k]
+                for k in KINDS
+            }
+            for s in self.slaves
+        }
         self.columns = [f"{s.name}.{v.name}" for s in self.slaves for k in KINDS for v in outputs[s.name][k]]
         self.row = np.zeros(len(self.columns))
         col_index = {c: i for i, c in enumerate(self.columns)}
@@ -110,8 +122,13 @@ class FixedStepAlgorithm:
             for kind in KINDS:
                 sel = [c for c in connections if c.end_component == s.name and transfer_kind(c.end) == kind]
                 if sel:
-                    s.bind_inputs(kind, [c.end for c in sel], [col_index[c.source] for c in sel],
-                                  [c.factor for c in sel], [c.offset for c in sel])
+                    s.bind_inputs(
+                        kind,
+                        [c.end for c in sel],
+                        [col_index[c.source] for c in sel],
+                        [c.factor for c in sel],
+                        [c.offset for c in sel],
+                    )
 
     def refresh_outputs(self) -> None:
         """Read every slave's outputs into the row (after a state restore)."""
@@ -163,12 +180,23 @@ class FixedStepAlgorithm:
         acts = []
         for s in self.slaves:
             m = s.step_multiple
-            acts.append((s, k % m == 0 and k + m <= self.n_steps, (k + 1) % m == 0,
-                         self.time_at(k + m) - self.time_at(k)))
+            acts.append(
+                (
+                    s,
+                    k % m == 0 and k + m <= self.n_steps,
+                    (k + 1) % m == 0,
+                    self.time_at(k + m) - self.time_at(k),
+                )
+            )
         return acts
 
-    def run_steps(self, k_end: int, stop_flag: list | None = None, after_step: AfterStep | None = None,
-                  observers: Sequence[Stepper] = ()) -> int:
+    def run_steps(
+        self,
+        k_end: int,
+        stop_flag: list | None = None,
+        after_step: AfterStep | None = None,
+        observers: Sequence[Stepper] = (),
+    ) -> int:
         """Advance from step self.k to k_end (exclusive). Returns the steps done; raises FmuError.
 
         After step k: every ``(fn, decimation, ...)`` of ``observers`` with k % decimation == 0 gets
@@ -188,7 +216,7 @@ class FixedStepAlgorithm:
                     fn(t, self.row)
             if after_step is not None:
                 after_step(self.k, t)
-        self.clock.value = self.time   # no call in progress: what is logged now happens at t_k
+        self.clock.value = self.time  # no call in progress: what is logged now happens at t_k
         return self.k - k_start
 
     def step_general(self) -> None:
@@ -216,8 +244,9 @@ class FixedStepAlgorithm:
                     s.get_outputs(row, t_next)
         self.k += 1
 
-    def _run_compiled(self, k_end: int, flag: list, after_step: AfterStep | None,
-                      observers: tuple = ()) -> int:
+    def _run_compiled(
+        self, k_end: int, flag: list, after_step: AfterStep | None, observers: tuple = ()
+    ) -> int:
         """Run the generated loop (see :meth:`compile_loop`) from self.k to k_end."""
         key = tuple((id(fn), dec) for fn, dec, *_ in observers)
         if self._loop is None or self._loop_key != key:
@@ -240,8 +269,15 @@ class FixedStepAlgorithm:
         multiples the body has one branch per phase of their least common multiple (see _actions).
         The slaves' state is kept by their ``check`` (called only on a status worse than warning).
         """
-        env: dict[str, Any] = {"take": self.row.take, "put": self.row.__setitem__, "t0": self.t0, "h": self.h,
-                               "tc": self.clock, "one": ctypes.c_int(1), "hc": ctypes.c_double(self.h)}
+        env: dict[str, Any] = {
+            "take": self.row.take,
+            "put": self.row.__setitem__,
+            "t0": self.t0,
+            "h": self.h,
+            "tc": self.clock,
+            "one": ctypes.c_int(1),
+            "hc": ctypes.c_double(self.h),
+        }
         if self.grid is not None:
             env["T0"], env["HN"] = self.grid
 
@@ -259,8 +295,16 @@ class FixedStepAlgorithm:
             code = []
             for j, (kind, io) in enumerate(inst.ins.items()):
                 v = f"{i}_{j}"
-                env.update({f"src{v}": io.src, f"view{v}": io.view, f"set{v}": getattr(inst.raw, f"fmi2Set{kind}"),
-                            f"ivr{v}": io.vrs, f"nin{v}": ctypes.c_size_t(io.n), f"ival{v}": io.values})
+                env.update(
+                    {
+                        f"src{v}": io.src,
+                        f"view{v}": io.view,
+                        f"set{v}": getattr(inst.raw, f"fmi2Set{kind}"),
+                        f"ivr{v}": io.vrs,
+                        f"nin{v}": ctypes.c_size_t(io.n),
+                        f"ival{v}": io.values,
+                    }
+                )
                 if kind == "Real":
                     code.append(f"take(src{v}, None, view{v}, 'clip')")
                     if io.scale is not None:
@@ -271,23 +315,36 @@ class FixedStepAlgorithm:
                         code.append(f"add(view{v}, shift{v}, view{v})")
                 else:
                     code.append(f"view{v}[:] = take(src{v})")
-                code += [f"st = set{v}(ptr{i}, ivr{v}, nin{v}, ival{v})",
-                         f"if st > {WORSE_THAN_WARNING}: inst{i}.check('fmi2Set{kind}', st, t)"]
+                code += [
+                    f"st = set{v}(ptr{i}, ivr{v}, nin{v}, ival{v})",
+                    f"if st > {WORSE_THAN_WARNING}: inst{i}.check('fmi2Set{kind}', st, t)",
+                ]
             sets.append(code)
             if m == 1:  # the shared step size, updated once per step
                 steps.append([f"st = step{i}(ptr{i}, tc, hc, one)"])
             else:
-                steps.append(([f"hc{i}.value = {time_of(f'k + {m}')} - t"] if self.grid is not None else [])
-                             + [f"st = step{i}(ptr{i}, tc, hc{i}, one)"])
+                steps.append(
+                    ([f"hc{i}.value = {time_of(f'k + {m}')} - t"] if self.grid is not None else [])
+                    + [f"st = step{i}(ptr{i}, tc, hc{i}, one)"]
+                )
             steps[-1].append(f"if st > {WORSE_THAN_WARNING}: inst{i}.check('fmi2DoStep', st, t)")
             code = []
             for j, (kind, io) in enumerate(inst.outs.items()):
                 v = f"{i}_{j}"
-                env.update({f"get{v}": getattr(inst.raw, f"fmi2Get{kind}"), f"ovr{v}": io.vrs,
-                            f"nout{v}": ctypes.c_size_t(io.n), f"oval{v}": io.values, f"oview{v}": io.view,
-                            f"orow{v}": io.row})
-                code += [f"st = get{v}(ptr{i}, ovr{v}, nout{v}, oval{v})",
-                         f"if st > {WORSE_THAN_WARNING}: inst{i}.check('fmi2Get{kind}', st, t + h)"]
+                env.update(
+                    {
+                        f"get{v}": getattr(inst.raw, f"fmi2Get{kind}"),
+                        f"ovr{v}": io.vrs,
+                        f"nout{v}": ctypes.c_size_t(io.n),
+                        f"oval{v}": io.values,
+                        f"oview{v}": io.view,
+                        f"orow{v}": io.row,
+                    }
+                )
+                code += [
+                    f"st = get{v}(ptr{i}, ovr{v}, nout{v}, oval{v})",
+                    f"if st > {WORSE_THAN_WARNING}: inst{i}.check('fmi2Get{kind}', st, t + h)",
+                ]
                 if kind != "Real":
                     code.append(f"put(orow{v}, oview{v})")
             gets.append(code)
@@ -308,8 +365,11 @@ class FixedStepAlgorithm:
                 lines += [ln for i, c in enumerate(steps) if on[i] for ln in c]
                 lines += [ln for i, c in enumerate(gets) if end[i] for ln in c]
             else:
-                lines = [ln for i in range(len(ms))
-                         for ln in (sets[i] + steps[i] if on[i] else []) + (gets[i] if end[i] else [])]
+                lines = [
+                    ln
+                    for i in range(len(ms))
+                    for ln in (sets[i] + steps[i] if on[i] else []) + (gets[i] if end[i] else [])
+                ]
             return lines or ["pass"]
 
         if period == 1:
@@ -321,20 +381,27 @@ class FixedStepAlgorithm:
                 body += [f"    {ln}" for ln in phase(p)]
         defaults = ", ".join(f"{n}={n}" for n in env)
         src = "\n".join(
-            [f"def loop(k, k_end, flag, after, box, {defaults}):",
-             "    while k < k_end:",
-             f"        t = {time_of('k')}",
-             "        tc.value = t"]
-            + ([f"        tk = {time_of('k + 1')}", "        hc.value = tk - t"] if self.grid is not None
-               else ["        tk = t + h"])
+            [
+                f"def loop(k, k_end, flag, after, box, {defaults}):",
+                "    while k < k_end:",
+                f"        t = {time_of('k')}",
+                "        tc.value = t",
+            ]
+            + (
+                [f"        tk = {time_of('k + 1')}", "        hc.value = tk - t"]
+                if self.grid is not None
+                else ["        tk = t + h"]
+            )
             + [f"        {ln}" for ln in body]
-            + ["        k += 1",
-               "        box[0] = k"]
+            + ["        k += 1", "        box[0] = k"]
             + [f"        {ln}" for ln in obs_lines]
-            + ["        if after is not None:",
-               "            after(k, tk)",
-               "        if flag[0]:",
-               "            break"])
+            + [
+                "        if after is not None:",
+                "            after(k, tk)",
+                "        if flag[0]:",
+                "            break",
+            ]
+        )
         scope: dict[str, Any] = {}
         exec(compile(src, f"<fourd_cosim step loop {self.coupling}>", "exec"), dict(env), scope)
         self.loop_source = src
@@ -356,8 +423,12 @@ def ns_grid(t0: float, h: float) -> tuple[int, int] | None:
 
 def count_steps(t0: float, stop: float, h: float) -> int:
     """Number of whole communication steps in [t0, stop] (never beyond stop; 1e-9 relative slack)."""
-    if isinstance(stop, bool) or not isinstance(stop, (int, float)) or not (math.isfinite(t0) and math.isfinite(stop)) \
-            or stop <= t0:
+    if (
+        isinstance(stop, bool)
+        or not isinstance(stop, (int, float))
+        or not (math.isfinite(t0) and math.isfinite(stop))
+        or stop <= t0
+    ):
         raise ValueError(f"stop_time: expected a time after start_time {t0!r} s, got {stop!r}")
     n = math.floor((stop - t0) / h * (1 + 1e-12) + 1e-9)
     if n < 1:

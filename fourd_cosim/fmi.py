@@ -41,19 +41,25 @@ class FmiStatus(IntEnum):
             return str(status)
 
 
-_LEVELS = {FmiStatus.OK: "info", FmiStatus.WARNING: "warning", FmiStatus.DISCARD: "warning",
-           FmiStatus.ERROR: "error", FmiStatus.FATAL: "error", FmiStatus.PENDING: "info"}
+_LEVELS = {
+    FmiStatus.OK: "info",
+    FmiStatus.WARNING: "warning",
+    FmiStatus.DISCARD: "warning",
+    FmiStatus.ERROR: "error",
+    FmiStatus.FATAL: "error",
+    FmiStatus.PENDING: "info",
+}
 
 
 class InstanceState(StrEnum):
     """Where an instance is in the FMI 2.0 Co-Simulation state machine (plus loaded and freed)."""
 
-    LOADED = "loaded"                # binary loaded, not yet instantiated
+    LOADED = "loaded"  # binary loaded, not yet instantiated
     INSTANTIATED = "instantiated"
-    INITIALIZING = "initializing"    # between fmi2EnterInitializationMode and fmi2ExitInitializationMode
-    STEPPING = "stepping"            # slaveInitialized: fmi2DoStep allowed
-    FAILED = "failed"                # a call returned fmi2Error: only fmi2FreeInstance (and gets) allowed
-    FATAL = "fatal"                  # a call returned fmi2Fatal: no further call at all
+    INITIALIZING = "initializing"  # between fmi2EnterInitializationMode and fmi2ExitInitializationMode
+    STEPPING = "stepping"  # slaveInitialized: fmi2DoStep allowed
+    FAILED = "failed"  # a call returned fmi2Error: only fmi2FreeInstance (and gets) allowed
+    FATAL = "fatal"  # a call returned fmi2Fatal: no further call at all
     TERMINATED = "terminated"
     FREED = "freed"
 
@@ -63,7 +69,9 @@ class FmuError(RuntimeError):
 
     def __init__(self, instance: str, call: str, status: int, time: float, message: str):
         self.instance, self.call, self.status, self.time, self.message = instance, call, status, time, message
-        super().__init__(f"{instance}: {call} returned {FmiStatus.name_of(status)} at t={time:.6g} s: {message}")
+        super().__init__(
+            f"{instance}: {call} returned {FmiStatus.name_of(status)} at t={time:.6g} s: {message}"
+        )
 
 
 class InstanceStateError(RuntimeError):

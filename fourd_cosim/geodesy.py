@@ -52,15 +52,16 @@ def geodetic_to_local(lat: float, lon: float, origin: tuple[float, float, float]
     return (sum(a * b for a, b in zip(rn, d)), sum(a * b for a, b in zip(re_, d)))
 
 
-def local_to_geodetic(north: float, east: float, altitude: float,
-                      origin: tuple[float, float, float]) -> tuple[float, float, float]:
+def local_to_geodetic(
+    north: float, east: float, altitude: float, origin: tuple[float, float, float]
+) -> tuple[float, float, float]:
     """Inverse of :func:`geodetic_to_local`: local (north, east) m → (lat, lon) rad; altitude passes through."""
     lat0, lon0, h0 = origin
     o = geodetic_to_ecef(lat0, lon0, h0)
     rows = _ned_rows(lat0, lon0)
     down = 0.0
     lat = lon = 0.0
-    for _ in range(8):      # find `down` so that the point lies on the h0 surface (dh/d(down) ≈ -1)
+    for _ in range(8):  # find `down` so that the point lies on the h0 surface (dh/d(down) ≈ -1)
         v = (north, east, down)
         p = [o[i] + sum(rows[k][i] * v[k] for k in range(3)) for i in range(3)]
         lat, lon, h = ecef_to_geodetic(*p)

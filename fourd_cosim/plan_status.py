@@ -35,7 +35,7 @@ class PlanStatus(IntEnum):
 
     @property
     def description(self) -> str:
-        """"accepted", "none (straight flight)" or "rejected: <reason>"."""
+        """ "accepted", "none (straight flight)" or "rejected: <reason>"."""
         return f"rejected: {self.reason}" if self.rejected else self.reason
 
     @classmethod

@@ -19,12 +19,21 @@ def header_statuses() -> list[str]:
 
 
 def test_fmi_status_has_the_headers_names_and_values():
-    assert [f"fmi2{s.name.capitalize()}" if s.name != "OK" else "fmi2OK" for s in FmiStatus] == header_statuses()
+    assert [
+        f"fmi2{s.name.capitalize()}" if s.name != "OK" else "fmi2OK" for s in FmiStatus
+    ] == header_statuses()
     assert [int(s) for s in FmiStatus] == list(range(len(header_statuses())))
 
 
 def test_levels_names_and_the_error_message_of_a_refused_call():
-    assert [FmiStatus.level_of(s) for s in range(6)] == ["info", "warning", "warning", "error", "error", "info"]
+    assert [FmiStatus.level_of(s) for s in range(6)] == [
+        "info",
+        "warning",
+        "warning",
+        "error",
+        "error",
+        "info",
+    ]
     assert FmiStatus.level_of(17) == "info" and FmiStatus.name_of(17) == "17"
     err = FmuError("guidance", "fmi2DoStep", 3, 12.5, "airspeed input = 0 m/s")
     assert str(err) == "guidance: fmi2DoStep returned error at t=12.5 s: airspeed input = 0 m/s"

@@ -13,7 +13,7 @@ ANGLES = np.array([(0.3, -0.1, 2.0), (-1.2, 0.4, -2.9), (0.0, 0.0, 0.0), (0.2, 1
 
 def test_quaternion_is_scipys_zyx_rotation_up_to_sign_for_scalars_and_arrays():
     phi, theta, psi = ANGLES.T
-    ref = Rotation.from_euler("ZYX", np.c_[psi, theta, phi]).as_quat()     # x, y, z, w
+    ref = Rotation.from_euler("ZYX", np.c_[psi, theta, phi]).as_quat()  # x, y, z, w
     q = euler_to_quaternion_xyzw(phi, theta, psi)
     sign = np.sign(np.sum(q * ref, axis=1))[:, None]
     np.testing.assert_allclose(q, sign * ref, atol=1e-12)
@@ -32,4 +32,6 @@ def test_ned_to_body_is_the_inverse_of_scipys_body_to_ned_rotation():
 def test_wrap_angle_lands_in_minus_pi_to_pi_and_keeps_the_direction(x):
     w = float(wrap_angle(x))
     assert -np.pi <= w < np.pi
-    assert np.cos(w) == pytest.approx(np.cos(x), abs=1e-12) and np.sin(w) == pytest.approx(np.sin(x), abs=1e-12)
+    assert np.cos(w) == pytest.approx(np.cos(x), abs=1e-12) and np.sin(w) == pytest.approx(
+        np.sin(x), abs=1e-12
+    )

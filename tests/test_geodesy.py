@@ -17,12 +17,14 @@ def test_latlon_to_local_matches_the_geodesic_from_the_origin(dlat: float, dlon:
     north, east = geodesy.geodetic_to_local(lat, lon, (lat0, lon0, 0.0))
     s, az = vincenty_inverse(lat0, lon0, lat, lon)
     # tangent-plane projection vs the geodesic: shorter by about s^3/(6 R^2) (1.7 m at 75 km)
-    tol = 0.5 + s ** 3 / (6 * 6.371e6 ** 2) * 1.5
+    tol = 0.5 + s**3 / (6 * 6.371e6**2) * 1.5
     assert north == pytest.approx(s * math.cos(az), abs=tol)
     assert east == pytest.approx(s * math.sin(az), abs=tol)
 
 
-@pytest.mark.parametrize("north, east, alt", [(60000.0, 44000.0, 6000.0), (-12345.6, 789.0, 0.0), (0.0, 0.0, 5000.0)])
+@pytest.mark.parametrize(
+    "north, east, alt", [(60000.0, 44000.0, 6000.0), (-12345.6, 789.0, 0.0), (0.0, 0.0, 5000.0)]
+)
 def test_local_to_geodetic_inverts_geodetic_to_local(north: float, east: float, alt: float):
     origin = (math.radians(43.6), math.radians(1.4), 0.0)
     lat, lon, h = geodesy.local_to_geodetic(north, east, alt, origin)

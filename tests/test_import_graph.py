@@ -37,14 +37,14 @@ def imports_of(name: str, path: Path, known: set[str]) -> set[str]:
             targets = [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom):
             if node.level:
-                mod = ".".join(base[:len(base) - node.level + 1] + ([node.module] if node.module else []))
+                mod = ".".join(base[: len(base) - node.level + 1] + ([node.module] if node.module else []))
             else:
                 mod = node.module or ""
             targets = [f"{mod}.{a.name}" if f"{mod}.{a.name}" in known else mod for a in node.names]
         else:
             continue
         for t in targets:
-            while t and t not in known:   # fourd_cosim.observer.RunInfo -> fourd_cosim.observer
+            while t and t not in known:  # fourd_cosim.observer.RunInfo -> fourd_cosim.observer
                 t = t.rpartition(".")[0]
             if t and t != name:
                 found.add(t)
@@ -61,12 +61,15 @@ def test_the_graph_sees_the_imports_it_must_see():
     g = import_graph()
     assert {"fourd_cosim.algorithm", "fourd_cosim.observer", "fourd_cosim.system"} <= g["fourd_cosim.master"]
     assert "fourd_cosim.geodesy" in g["mavlink_bridge.geo"]
-    assert "fourd_cosim.scenario" not in g["mavlink_bridge.geo"]         # geodesy no longer needs the TOML parser
+    assert "fourd_cosim.scenario" not in g["mavlink_bridge.geo"]  # geodesy no longer needs the TOML parser
     assert len(g) > 30
 
 
-@pytest.mark.xfail(strict=True, reason="mavlink_bridge.bridge <-> commands until gcs's Vehicle protocol (w/gcs) "
-                                        "lands; remove this mark then (strict: an unexpected pass fails)")
+@pytest.mark.xfail(
+    strict=True,
+    reason="mavlink_bridge.bridge <-> commands until gcs's Vehicle protocol (w/gcs) "
+    "lands; remove this mark then (strict: an unexpected pass fails)",
+)
 def test_fourd_cosim_and_mavlink_bridge_have_no_import_circle():
     try:
         order = list(graphlib.TopologicalSorter(import_graph()).static_order())

@@ -42,7 +42,7 @@ def test_blocks_and_rows_deliver_the_same_steps_as_the_per_row_loop(decimation):
     times = np.arange(1, 11) * 0.02
     block = np.arange(30.0).reshape(10, 3)
     per_row, by_rows, by_blocks = Rows(decimation), Rows(decimation), Blocks(decimation)
-    for k, (t, r) in enumerate(zip(times, block), start=1):     # what the compiled loop does after step k
+    for k, (t, r) in enumerate(zip(times, block), start=1):  # what the compiled loop does after step k
         if k % decimation == 0:
             per_row.step(float(t), r)
     obs = ObserverSet([by_rows, by_blocks])

@@ -46,8 +46,12 @@ class Driven:
     def set(self, name: str, value) -> None:
         t = self.types[name]
         vr = [self.vr[name]]
-        {"Real": self.slave.setReal, "Integer": self.slave.setInteger, "Boolean": self.slave.setBoolean,
-         "String": self.slave.setString}[t](vr, [value])
+        {
+            "Real": self.slave.setReal,
+            "Integer": self.slave.setInteger,
+            "Boolean": self.slave.setBoolean,
+            "String": self.slave.setString,
+        }[t](vr, [value])
 
     def errors(self) -> list[str]:
         return [m for s, _, m in self.logs if s >= 3]
@@ -70,8 +74,9 @@ def drive(fmu: Path, unzip_dir: Path | None = None, name: str = "inst", logging_
     """Instantiate ``fmu`` with a logger that records (status, category, message)."""
     md = read_model_description(str(fmu))
     d = extract(str(fmu), unzipdir=str(unzip_dir) if unzip_dir else None)
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
-                      instanceName=name)
+    slave = FMU2Slave(
+        guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name
+    )
     logs: list[tuple[int, str, str]] = []
     env_id = next(_ENV_IDS)
     _LOGS[env_id] = logs

@@ -200,8 +200,24 @@ def build_lag_fmu(out_dir: Path) -> Path:
     c_file.write_text(LAG_C)
     so = out_dir / "Lag.so"
     headers = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fPIC",
-                    f"-I{headers}", str(c_file), "-o", str(so), "-lm"], check=True)
+    subprocess.run(
+        [
+            "gcc",
+            "-std=c99",
+            "-O2",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-shared",
+            "-fPIC",
+            f"-I{headers}",
+            str(c_file),
+            "-o",
+            str(so),
+            "-lm",
+        ],
+        check=True,
+    )
     fmu = out_dir / "Lag.fmu"
     with zipfile.ZipFile(fmu, "w") as z:
         z.writestr("modelDescription.xml", LAG_XML)
@@ -209,5 +225,5 @@ def build_lag_fmu(out_dir: Path) -> Path:
     return fmu
 
 
-PA = dict(k=2.0, a=1.5, x0=1.0)     # the parameters of stand-in A and B in the coupled tests
+PA = dict(k=2.0, a=1.5, x0=1.0)  # the parameters of stand-in A and B in the coupled tests
 PB = dict(k=-0.5, a=3.0, x0=0.2)

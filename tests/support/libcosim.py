@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-RTOL = 1e-9   # the agreement contract, relative to each column's scale (in fact they are bit-identical)
+RTOL = 1e-9  # the agreement contract, relative to each column's scale (in fact they are bit-identical)
 
 
 def libcosim_outputs(ssp: str, n_steps: int, h: float) -> dict[str, np.ndarray]:
@@ -38,12 +38,16 @@ def libcosim_outputs(ssp: str, n_steps: int, h: float) -> dict[str, np.ndarray]:
         for v in ex.slave_variables(idx):
             if v.causality == CosimVariableCausality.OUTPUT.value:
                 by_type.setdefault(v.type, []).append(v)
-        for vtype, fn in ((CosimVariableType.REAL.value, obs.last_real_values),
-                          (CosimVariableType.INTEGER.value, obs.last_integer_values),
-                          (CosimVariableType.BOOLEAN.value, obs.last_boolean_values)):
+        for vtype, fn in (
+            (CosimVariableType.REAL.value, obs.last_real_values),
+            (CosimVariableType.INTEGER.value, obs.last_integer_values),
+            (CosimVariableType.BOOLEAN.value, obs.last_boolean_values),
+        ):
             vs = by_type.get(vtype, [])
             if vs:
-                readers.append((fn, idx, [v.reference for v in vs], [f"{name}.{v.name.decode()}" for v in vs]))
+                readers.append(
+                    (fn, idx, [v.reference for v in vs], [f"{name}.{v.name.decode()}" for v in vs])
+                )
     columns = [c for *_, cols in readers for c in cols]
     data = np.empty((n_steps, len(columns)))
     for k in range(n_steps):
@@ -51,7 +55,7 @@ def libcosim_outputs(ssp: str, n_steps: int, h: float) -> dict[str, np.ndarray]:
             raise RuntimeError(f"libcosim step {k} failed: {get_last_error_message()}")
         j = 0
         for fn, idx, refs, _ in readers:
-            data[k, j:j + len(refs)] = fn(slave_index=idx, variable_references=refs)
+            data[k, j : j + len(refs)] = fn(slave_index=idx, variable_references=refs)
             j += len(refs)
     return {c: data[:, i] for i, c in enumerate(columns)}
 
@@ -59,8 +63,13 @@ def libcosim_outputs(ssp: str, n_steps: int, h: float) -> dict[str, np.ndarray]:
 def run_libcosim(ssp_dir: Path, n_steps: int, h: float, tmp: Path) -> dict[str, np.ndarray]:
     """libcosim_outputs in a subprocess; a crash fails with libcosim's exit code and stderr."""
     out = tmp / "libcosim.npz"
-    proc = subprocess.run([sys.executable, __file__, str(ssp_dir), str(n_steps), repr(h), str(out)],
-                          capture_output=True, text=True, timeout=600, cwd=tmp)
+    proc = subprocess.run(
+        [sys.executable, __file__, str(ssp_dir), str(n_steps), repr(h), str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=tmp,
+    )
     assert proc.returncode == 0, f"libcosim run exited {proc.returncode}:\n{proc.stderr[-3000:]}"
     with np.load(out) as z:
         return {k: z[k] for k in z.files}
@@ -86,7 +95,7 @@ class Recorder:
 
 def assert_agree(ours: Recorder, theirs: dict[str, np.ndarray], n_steps: int) -> tuple[int, float]:
     """Every column equal to RTOL relative to the column's scale; returns (columns, worst relative error)."""
-    rows = np.array(ours.rows[1:n_steps + 1])  # our row 0 is t0 (libcosim has no t0 sample)
+    rows = np.array(ours.rows[1 : n_steps + 1])  # our row 0 is t0 (libcosim has no t0 sample)
     common = [c for c in ours.info.columns if c in theirs]
     assert len(common) == len(ours.info.columns), set(ours.info.columns) - set(theirs)
     worst = []

@@ -12,5 +12,8 @@ REPO = Path(__file__).resolve().parents[2]
 def models_with_sources(public_only: bool = False) -> list[str]:
     """Models whose variable table exists in fmu_sources/ (all of them once the project is complete)."""
     root = sources_dir()
-    return [m for m, spec in MODELS.items()
-            if (root / spec.folders[-1] / "variables.h").is_file() and (spec.public or not public_only)]
+    return [
+        m
+        for m, spec in MODELS.items()
+        if (root / spec.folders[-1] / "variables.h").is_file() and (spec.public or not public_only)
+    ]
