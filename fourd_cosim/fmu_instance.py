@@ -88,14 +88,14 @@ Sink = Callable[[str, str, str], None]  # (instance, level, message): where logg
 class IoArrays:
     """Pre-allocated value references and values of one type of one component."""
 
-    vrs: Any        # (fmi2ValueReference * n)
-    values: Any     # (fmi2Real|fmi2Integer * n)
+    vrs: Any  # (fmi2ValueReference * n)
+    values: Any  # (fmi2Real|fmi2Integer * n)
     view: np.ndarray  # numpy view of values
     n: int
     src: np.ndarray | None = None  # for inputs: row index of each connected source
     scale: np.ndarray | None = None  # for inputs: SSP LinearTransformation factor (None when all 1)
     shift: np.ndarray | None = None  # ... and offset (None when all 0)
-    row: slice | None = None       # for outputs: where the values go in the row
+    row: slice | None = None  # for outputs: where the values go in the row
 
 
 _S = InstanceState
@@ -141,7 +141,7 @@ class Instance:
         self.cptr: ctypes.c_void_p | None = None
         self.ptr: Any = None
         self.callbacks = _make_callbacks(self.env_id)
-        self.ins: dict[str, IoArrays] = {}   # kind (Real | Integer | Boolean) -> connected inputs
+        self.ins: dict[str, IoArrays] = {}  # kind (Real | Integer | Boolean) -> connected inputs
         self.outs: dict[str, IoArrays] = {}  # kind -> outputs (Real ones alias the row)
 
     # -- messages ----------------------------------------------------------------------------------
@@ -152,8 +152,13 @@ class Instance:
         if status >= FmiStatus.DISCARD:
             self.unreported.append(text)
         level = FmiStatus.level_of(status)
-        log.log({"info": logging.INFO, "warning": logging.WARNING}.get(level, logging.ERROR),
-                "[%s] %s: %s", self.name, category, text)
+        log.log(
+            {"info": logging.INFO, "warning": logging.WARNING}.get(level, logging.ERROR),
+            "[%s] %s: %s",
+            self.name,
+            category,
+            text,
+        )
         for sink in self.sinks:
             sink(self.name, level, text)
 
@@ -198,7 +203,9 @@ class Instance:
     def setup_experiment(self, start: float, stop: float) -> None:
         """fmi2SetupExperiment without tolerance, with the run's stop time."""
         self._require("setup_experiment")
-        self.check("fmi2SetupExperiment", self.dll.fmi2SetupExperiment(self.ptr, 0, 0.0, start, 1, stop), start)
+        self.check(
+            "fmi2SetupExperiment", self.dll.fmi2SetupExperiment(self.ptr, 0, 0.0, start, 1, stop), start
+        )
 
     def enter_initialization(self, t: float) -> None:
         """fmi2EnterInitializationMode: inputs and outputs may now be exchanged."""
@@ -219,13 +226,15 @@ class Instance:
         sl = slice(offset, offset + len(variables))
         if kind == "Real":
             vals = (fmi2Real * len(variables)).from_buffer(row, offset * 8)
-            self.outs[kind] = IoArrays(value_references(variables), vals, np.frombuffer(vals), len(variables),
-                                       row=sl)
+            self.outs[kind] = IoArrays(
+                value_references(variables), vals, np.frombuffer(vals), len(variables), row=sl
+            )
         else:
             self.outs[kind] = new_io(kind, variables, row=sl)
 
-    def bind_inputs(self, kind: str, variables: list[Any], src: list[int], factors: list[float],
-                    offsets: list[float]) -> None:
+    def bind_inputs(
+        self, kind: str, variables: list[Any], src: list[int], factors: list[float], offsets: list[float]
+    ) -> None:
         """Inputs of ``kind`` gather ``row[src]`` (times factor plus offset: SSP LinearTransformation)."""
         io = new_io(kind, variables, src=np.array(src, dtype=np.intp))
         f, o = np.array(factors), np.array(offsets)
@@ -246,13 +255,17 @@ class Instance:
                     np.add(io.view, io.shift, io.view)
             else:
                 io.view[:] = row.take(src)
-            self.check(f"fmi2Set{kind}", getattr(self.dll, f"fmi2Set{kind}")(self.ptr, io.vrs, io.n, io.values), t)
+            self.check(
+                f"fmi2Set{kind}", getattr(self.dll, f"fmi2Set{kind}")(self.ptr, io.vrs, io.n, io.values), t
+            )
 
     def get_outputs(self, row: np.ndarray, t: float) -> None:
         """Get every output (one call per type); Real ones land in the row directly."""
         self._require("get")
         for kind, io in self.outs.items():
-            self.check(f"fmi2Get{kind}", getattr(self.dll, f"fmi2Get{kind}")(self.ptr, io.vrs, io.n, io.values), t)
+            self.check(
+                f"fmi2Get{kind}", getattr(self.dll, f"fmi2Get{kind}")(self.ptr, io.vrs, io.n, io.values), t
+            )
             if kind != "Real":
                 row[io.row] = io.view
 
@@ -316,10 +329,14 @@ class Instance:
 
     # -- state save and restore (FMI 2.0 canGetAndSetFMUstate, canSerializeFMUstate) ----------------
 
-    def _state_call(self, call: str, fn: Callable[..., Any], *args: Any, capability: str = "canGetAndSetFMUstate") -> Any:
+    def _state_call(
+        self, call: str, fn: Callable[..., Any], *args: Any, capability: str = "canGetAndSetFMUstate"
+    ) -> Any:
         self._require("state")
         if not getattr(self.md.coSimulation, capability, False):
-            raise ValueError(f"{self.name}: {self.fmu_path.name} does not declare {capability}: {call} is not available")
+            raise ValueError(
+                f"{self.name}: {self.fmu_path.name} does not declare {capability}: {call} is not available"
+            )
         try:
             return fn(*args)
         except Exception as exc:
@@ -341,13 +358,20 @@ class Instance:
 
     def serialize_state(self, state: Any) -> bytes:
         """fmi2SerializeFMUstate: the state as bytes (another instance of the same FMU can load them)."""
-        return bytes(self._state_call("fmi2SerializeFMUstate", self.slave.serializeFMUstate, state,
-                                      capability="canSerializeFMUstate"))
+        return bytes(
+            self._state_call(
+                "fmi2SerializeFMUstate",
+                self.slave.serializeFMUstate,
+                state,
+                capability="canSerializeFMUstate",
+            )
+        )
 
     def deserialize_state(self, blob: bytes) -> Any:
         """fmi2DeSerializeFMUstate: a state handle from :meth:`serialize_state`'s bytes."""
-        return self._state_call("fmi2DeSerializeFMUstate", self.slave.deSerializeFMUstate, blob,
-                                capability="canSerializeFMUstate")
+        return self._state_call(
+            "fmi2DeSerializeFMUstate", self.slave.deSerializeFMUstate, blob, capability="canSerializeFMUstate"
+        )
 
     # -- shutdown ----------------------------------------------------------------------------------
 
@@ -358,8 +382,12 @@ class Instance:
                 try:
                     st = self.dll.fmi2Terminate(self.ptr)
                     if st > FmiStatus.WARNING:
-                        log.warning("%s: fmi2Terminate returned %s: %s", self.name, FmiStatus.name_of(st),
-                                    self.last_message())
+                        log.warning(
+                            "%s: fmi2Terminate returned %s: %s",
+                            self.name,
+                            FmiStatus.name_of(st),
+                            self.last_message(),
+                        )
                     else:
                         self.state = InstanceState.TERMINATED
                 except Exception as exc:  # pragma: no cover - defensive
@@ -387,12 +415,15 @@ def load_instances(components: list[CheckedComponent], tmp_dir: str) -> dict[str
                 try:
                     unzipped[comp.fmu] = extract(str(comp.fmu), unzipdir=tempfile.mkdtemp(dir=tmp_dir))
                 except Exception as exc:
-                    raise ValueError(f"component {comp.name!r}: {comp.fmu} is not a readable FMU ({exc})") from None
+                    raise ValueError(
+                        f"component {comp.name!r}: {comp.fmu} is not a readable FMU ({exc})"
+                    ) from None
             try:
                 out[comp.name] = Instance(comp, unzipped[comp.fmu])
             except Exception as exc:
-                raise ValueError(f"component {comp.name!r}: cannot load the binary of {comp.fmu.name} "
-                                 f"({exc})") from None
+                raise ValueError(
+                    f"component {comp.name!r}: cannot load the binary of {comp.fmu.name} ({exc})"
+                ) from None
     except BaseException:
         for inst in out.values():
             inst.shutdown()
@@ -405,13 +436,25 @@ def value_references(variables: list[Any]) -> Any:
     return (fmi2ValueReference * len(variables))(*[v.valueReference for v in variables])
 
 
-def new_io(kind: str, variables: list[Any], src: np.ndarray | None = None, row: slice | None = None) -> IoArrays:
+def new_io(
+    kind: str, variables: list[Any], src: np.ndarray | None = None, row: slice | None = None
+) -> IoArrays:
     """Fresh ctypes arrays for ``variables`` of ``kind`` (fmi2Integer also carries fmi2Boolean)."""
     ctype, dtype = (fmi2Real, np.float64) if kind == "Real" else (fmi2Integer, np.int32)
     vals = (ctype * len(variables))()
-    return IoArrays(value_references(variables), vals, np.frombuffer(vals, dtype=dtype), len(variables),
-                    src=src, row=row)
+    return IoArrays(
+        value_references(variables), vals, np.frombuffer(vals, dtype=dtype), len(variables), src=src, row=row
+    )
 
 
-__all__ = ["KINDS", "FmuError", "Instance", "IoArrays", "Sink", "load_instances", "new_io", "transfer_kind",
-           "value_references"]
+__all__ = [
+    "KINDS",
+    "FmuError",
+    "Instance",
+    "IoArrays",
+    "Sink",
+    "load_instances",
+    "new_io",
+    "transfer_kind",
+    "value_references",
+]
