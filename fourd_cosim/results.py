@@ -1,31 +1,38 @@
-"""Run results: ``results.csv`` (every communication step), ``summary.json`` and the tracking metrics.
+"""Run results: ``results.csv`` or ``results.parquet`` (the communication steps), ``summary.json``,
+``events.log``.
 
-:class:`ResultsWriter` is an observer (``fourd_cosim.observer``). It writes rows in blocks, each block
-flushed to the OS, so after an interrupt the file holds complete lines up to the last written block
-and, once the master calls ``stop("interrupted")``, up to the last completed step. ``summary.json`` is
-written at start (``"completed": false``) and rewritten at stop with the metrics of
-:func:`compute_metrics`, defined in ``docs/scenarios.md``.
+:class:`ResultsWriter` is an observer (``fourd_cosim.observer``). It writes rows in blocks from a
+background thread, so after an interrupt the output holds every row up to the last written block and,
+once the master calls ``stop("interrupted")``, up to the last completed step. CSV (the default) is one
+file at full precision; Parquet is a directory with one complete, compressed Parquet file per block
+(a killed writer cannot write a footer, so no file is ever left without one: see docs/scenarios.md).
+``summary.json`` is written at start (``"completed": false``) and rewritten at stop with the metrics of
+:class:`fourd_cosim.metrics.StreamingMetrics`; no per-step array is kept.
 """
 
 from __future__ import annotations
 
+import fnmatch
 import json
 import math
 import os
 import queue
 import threading
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
+from fourd_cosim.metrics import StreamingMetrics, as_table, compute_metrics, wrap_angle  # noqa: F401 (re-exported)
+
 RESULTS_CSV = "results.csv"
+RESULTS_PARQUET = "results.parquet"       # a directory of part-NNNNNN.parquet files, one per block
 SUMMARY_JSON = "summary.json"
 EVENTS_LOG = "events.log"
-CONTROLS = ("elevator", "aileron", "rudder", "throttle")
-ATTITUDES = ("phi", "theta", "psi")
-
-Table = Mapping[str, np.ndarray]
+FORMATS = ("csv", "parquet")
+OUTPUT_FILES = {"csv": RESULTS_CSV, "parquet": RESULTS_PARQUET}
+DEFAULT_BLOCK_ROWS = {"csv": 2000, "parquet": 10000}
+PARQUET_COMPRESSION = "zstd"
 
 
 def _format_python(block: np.ndarray) -> bytes:
@@ -54,30 +61,115 @@ def _formatter():
         return _format_python
 
 
+class _CsvSink:
+    """``results.csv``: a header line, then each block's lines appended and flushed."""
+
+    def __init__(self, path: Path, columns: Sequence[str]) -> None:
+        self.path = path
+        self._file = open(path, "wb")
+        self._file.write((",".join(columns) + "\n").encode())
+        self._file.flush()
+        self._format = _formatter()
+
+    def write(self, block: np.ndarray) -> None:
+        self._file.write(self._format(block))
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+
+
+class _ParquetSink:
+    """``results.parquet/``: each block a complete Parquet file (zstd, one row group), written under a
+    hidden temporary name and renamed, so every visible part is whole whatever happens to the writer."""
+
+    def __init__(self, path: Path, columns: Sequence[str]) -> None:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        self.path, self._pa, self._pq = path, pa, pq
+        path.mkdir(parents=True, exist_ok=True)
+        for old in path.glob("part-*.parquet"):      # a previous run into the same directory
+            old.unlink()
+        self.schema = pa.schema([(c, pa.float64()) for c in columns])
+        self.parts = 0
+
+    def write(self, block: np.ndarray) -> None:
+        cols = np.ascontiguousarray(block.T)
+        table = self._pa.Table.from_arrays([self._pa.array(c) for c in cols], schema=self.schema)
+        name = f"part-{self.parts:06d}.parquet"
+        tmp = self.path / f".{name}.tmp"
+        self._pq.write_table(table, tmp, compression=PARQUET_COMPRESSION, row_group_size=len(block))
+        os.replace(tmp, self.path / name)
+        self.parts += 1
+
+    def close(self) -> None:
+        pass
+
+
+def select_columns(columns: Sequence[str], patterns: Sequence[str] | None) -> list[str]:
+    """The columns matching any of the glob ``patterns`` (fnmatch, case-sensitive), in run order.
+
+    ValueError naming the pattern when one matches nothing."""
+    if not patterns:
+        return list(columns)
+    for p in patterns:
+        if not any(fnmatch.fnmatchcase(c, p) for c in columns):
+            raise ValueError(f"output variables: pattern {p!r} matches no column; expected a glob over "
+                             f"<instance>.<variable> names such as 'aircraft.*' or 'guidance.*_ref'")
+    return [c for c in columns if any(fnmatch.fnmatchcase(c, p) for p in patterns)]
+
+
+def output_every(interval: float | None, step_size: float) -> int:
+    """Steps between written rows for an output interval of ``interval`` s (None: every step).
+
+    ValueError unless the interval is a positive whole multiple of the step size."""
+    if interval is None:
+        return 1
+    n = round(interval / step_size) if math.isfinite(interval) and interval > 0 else 0
+    if n < 1 or abs(n * step_size - interval) > 1e-9 * max(1.0, interval):
+        raise ValueError(f"output interval = {interval!r} s: expected a positive whole multiple of the step "
+                         f"size {step_size:g} s")
+    return n
+
+
 class ResultsWriter:
-    """Observer writing ``results.csv`` (``time`` then ``<instance>.<variable>``, full float precision)
+    """Observer writing the results (``time`` then ``<instance>.<variable>``, float64 at full precision)
     and ``summary.json`` into ``out_dir`` (default: the run's ``RunInfo.out_dir``).
 
-    The step loop only copies the row into a block; full blocks are formatted and written by a
-    background thread (Arrow's formatter releases the GIL), so the master is not slowed down."""
+    ``fmt`` "csv" or "parquet"; ``interval`` s between written rows (a multiple of the step; default
+    every step); ``variables`` glob patterns of the columns to write (default all). The metrics
+    (``metrics``, default a :class:`StreamingMetrics` of ``scenario`` and ``plan_history``) see every
+    step and every column whatever is written. The step loop only copies the row into a block; full
+    blocks are formatted and written by a background thread (Arrow releases the GIL)."""
 
-    def __init__(self, out_dir: str | Path | None = None, scenario: Any = None, decimation: int = 1,
-                 block_rows: int = 2000) -> None:
-        if decimation < 1 or block_rows < 1:
-            raise ValueError(f"decimation = {decimation}, block_rows = {block_rows}: expected integers >= 1")
+    decimation = 1
+
+    def __init__(self, out_dir: str | Path | None = None, scenario: Any = None, block_rows: int | None = None,
+                 *, fmt: str = "csv", interval: float | None = None, variables: Sequence[str] | None = None,
+                 metrics: StreamingMetrics | None = None, plan_history: Any = None) -> None:
+        if fmt not in FORMATS:
+            raise ValueError(f"format = {fmt!r}: expected one of {', '.join(FORMATS)}")
+        block_rows = DEFAULT_BLOCK_ROWS[fmt] if block_rows is None else block_rows
+        if block_rows < 1:
+            raise ValueError(f"block_rows = {block_rows}: expected an integer >= 1")
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.scenario = scenario
-        self.decimation = decimation
+        self.fmt = fmt
+        self.interval = interval
+        self.variables = list(variables) if variables else None
         self.block_rows = block_rows
-        self._file = None
-        self._blocks: list[np.ndarray] = []
+        self.plan_history = plan_history
+        self.metrics = metrics
+        self._sink: _CsvSink | _ParquetSink | None = None
         self._messages: list[dict[str, Any]] = []
         self._events = None
-        self._format = _formatter()
+        self._last_time: float | None = None
+        self._rows = 0
 
     # -- observer protocol --
     def start(self, run: Any) -> None:
-        """Open the files, write the header and a provisional summary, start the writer thread."""
+        """Open the output, write a provisional summary, start the writer thread."""
         out = self.out_dir or (Path(run.out_dir) if run.out_dir else None)
         if out is None:
             raise ValueError("ResultsWriter needs an output directory (out_dir or RunInfo.out_dir)")
@@ -86,16 +178,27 @@ class ResultsWriter:
         if self.scenario is None:
             self.scenario = run.scenario
         self.run = run
-        self.columns = ["time", *run.columns]
+        self.every = output_every(self.interval, run.step_size)
+        chosen = select_columns(run.columns, self.variables)
+        self.columns = ["time", *chosen]
+        index = {c: i for i, c in enumerate(run.columns)}
+        self._select = np.array([index[c] for c in chosen], dtype=np.intp)
+        self._all = len(chosen) == len(run.columns)
+        if self.metrics is None:
+            self.metrics = StreamingMetrics(self.scenario, self.plan_history)
+        if self.metrics.on_warning is None:
+            self.metrics.on_warning = lambda w: self.log(w.time, "metrics", "warning", w.message)
+        self.metrics.start(run)
+        self._plain = self._all and self.every == 1      # rows go to the metrics with the written block
         self._block = np.empty((self.block_rows, len(self.columns)))
         self._n = 0
+        self._k = 0
         self._rows = 0
-        self._blocks = []
+        self._last_time = None
         self._messages = []
         self._error: BaseException | None = None
-        self._file = open(out / RESULTS_CSV, "wb")
-        self._file.write((",".join(self.columns) + "\n").encode())
-        self._file.flush()
+        path = out / OUTPUT_FILES[self.fmt]
+        self._sink = _CsvSink(path, self.columns) if self.fmt == "csv" else _ParquetSink(path, self.columns)
         self._events = open(out / EVENTS_LOG, "w", encoding="utf-8")
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._thread = threading.Thread(target=self._writer, name="results-writer", daemon=True)
@@ -104,12 +207,39 @@ class ResultsWriter:
 
     def step(self, time: float, values: np.ndarray) -> None:
         """Copy one row into the current block; hand the block to the writer thread when it is full."""
-        row = self._block[self._n]
-        row[0] = time
-        row[1:] = values
+        if self._plain:
+            row = self._block[self._n]
+            row[0] = time
+            row[1:] = values
+        else:
+            self.metrics.step(time, values)
+            k = self._k
+            self._k = k + 1
+            if k % self.every:
+                return
+            row = self._block[self._n]
+            row[0] = time
+            values.take(self._select, out=row[1:])
         self._n += 1
         if self._n == self.block_rows:
             self._hand_over()
+
+    def steps(self, times: np.ndarray, block: np.ndarray) -> None:
+        """A block of steps at once (contract 1, rows x columns): metrics and output in numpy."""
+        self._hand_over()
+        times = np.asarray(times, dtype=float)
+        if not len(times):
+            return
+        self.metrics.steps(times, block)
+        first = (-self._k) % self.every
+        self._k += len(times)
+        keep = slice(first, None, self.every)
+        rows = np.column_stack([times[keep], np.asarray(block)[keep][:, self._select]])
+        for i in range(0, len(rows), self.block_rows):
+            part = rows[i:i + self.block_rows]
+            self._queue.put(part)
+            self._rows += len(part)
+            self._last_time = float(part[-1, 0])
 
     def log(self, time: float, instance: str, level: str, message: str) -> None:
         """FMU and master messages: one line each in events.log; warnings and errors also in the summary."""
@@ -120,25 +250,24 @@ class ResultsWriter:
             self._messages.append({"time": time, "instance": instance, "level": level, "message": message})
 
     def stop(self, reason: str) -> None:
-        """Write the last rows, close the CSV and write the final summary with the metrics."""
-        if self._file is None:
+        """Write the last rows, close the output and write the final summary with the metrics."""
+        if self._sink is None:
             return
         self._hand_over()
         self._queue.put(None)
         self._thread.join()
-        self._file.close()
-        self._file = None
+        self._sink.close()
+        self._sink = None
+        metrics, error = None, None
+        try:
+            metrics = self.metrics.result()     # may log re-plan warnings: events.log still open
+        except (KeyError, ValueError) as exc:
+            error = f"{type(exc).__name__}: {exc}"
         if self._events is not None:
             self._events.close()
             self._events = None
-        data = np.concatenate(self._blocks) if self._blocks else np.empty((0, len(self.columns)))
-        metrics, error = None, None
-        try:
-            metrics = compute_metrics((self.columns, data), self.scenario)
-        except (KeyError, ValueError) as exc:
-            error = f"{type(exc).__name__}: {exc}"
         if self._error is not None:
-            error = f"writing {RESULTS_CSV} failed: {self._error}"
+            error = f"writing {OUTPUT_FILES[self.fmt]} failed: {self._error}"
         self._write_summary(completed=(reason == "finished" and self._error is None), reason=reason,
                             metrics=metrics, metrics_error=error)
 
@@ -147,8 +276,10 @@ class ResultsWriter:
         if self._n == 0:
             return
         block = self._block[: self._n]
-        self._blocks.append(block)
+        if self._plain:
+            self.metrics.steps(block[:, 0], block[:, 1:])
         self._rows += self._n
+        self._last_time = float(block[-1, 0])
         self._queue.put(block)
         self._block = np.empty((self.block_rows, len(self.columns)))
         self._n = 0
@@ -161,23 +292,23 @@ class ResultsWriter:
             if self._error is not None:
                 continue
             try:
-                self._file.write(self._format(block))
-                self._file.flush()
+                self._sink.write(block)
             except BaseException as exc:      # keep the run going; stop() reports it
                 self._error = exc
 
     def _write_summary(self, completed: bool, reason: str, metrics: Any, metrics_error: str | None) -> None:
         s = self.scenario
-        last = float(self._blocks[-1][-1, 0]) if self._blocks else None
         summary = {
             "completed": completed,
             "reason": reason,
             "steps": self._rows,
-            "final_time": last,
+            "final_time": self._last_time,
             "start_time": self.run.start_time,
             "stop_time": self.run.stop_time,
             "step_size": self.run.step_size,
             "columns": len(self.columns),
+            "output": {"format": self.fmt, "path": OUTPUT_FILES[self.fmt], "interval": self.every * self.run.step_size,
+                       "variables": self.variables},
             "scenario": None if s is None else {
                 "name": s.name, "source": s.source, "controller": s.controller, "aircraft": s.aircraft,
                 "turbulence": {"intensity": s.turbulence.intensity, "seed": s.turbulence.seed},
@@ -188,6 +319,7 @@ class ResultsWriter:
             "messages": self._messages,
         }
         write_json(self.out_dir / SUMMARY_JSON, summary)
+
 
 def _clean(obj: Any) -> Any:
     """JSON-safe copy: NaN/inf → null, numpy scalars → Python numbers."""
@@ -211,13 +343,54 @@ def write_json(path: Path, obj: Any) -> None:
 
 # ---- reading ---------------------------------------------------------------------------------------------
 
-def read_results(path: str | Path) -> tuple[list[str], np.ndarray]:
-    """``results.csv`` (or its directory) → (columns including "time", array of shape (rows, columns)).
-
-    A last line without its newline (a writer killed mid-line) is ignored."""
+def results_path(path: str | Path) -> Path:
+    """The results of a run: ``path`` itself (a .csv file or a results.parquet directory) or, for a
+    run directory, the output its summary.json names (else whichever of the two exists)."""
     p = Path(path)
+    if not p.is_dir() or p.name.endswith(".parquet"):
+        return p
+    summary = p / SUMMARY_JSON
+    if summary.is_file():
+        try:
+            fmt = (json.loads(summary.read_text()).get("output") or {}).get("format")
+        except ValueError:
+            fmt = None
+        if fmt in OUTPUT_FILES:
+            return p / OUTPUT_FILES[fmt]
+    return p / RESULTS_PARQUET if (p / RESULTS_PARQUET).is_dir() and not (p / RESULTS_CSV).is_file() else p / RESULTS_CSV
+
+
+def read_results(path: str | Path) -> tuple[list[str], np.ndarray]:
+    """Results (a run directory, ``results.csv`` or ``results.parquet``) → (columns including "time",
+    array of shape (rows, columns)).
+
+    CSV: a last line without its newline (a writer killed mid-line) is ignored. Parquet: the parts in
+    order; a hidden temporary part (a writer killed mid-block) is ignored."""
+    p = results_path(path)
     if p.is_dir():
-        p = p / RESULTS_CSV
+        return _read_parquet(p)
+    return _read_csv(p)
+
+
+def _read_parquet(p: Path) -> tuple[list[str], np.ndarray]:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    parts = sorted(p.glob("part-*.parquet"))
+    if not parts:
+        raise ValueError(f"{p}: no part-*.parquet files")
+    try:
+        tables = [pq.read_table(f) for f in parts]
+        table = pa.concat_tables(tables)
+    except (pa.ArrowInvalid, OSError) as exc:
+        raise ValueError(f"{p}: {exc}") from None
+    columns = table.column_names
+    data = (np.column_stack([table.column(i).to_numpy() for i in range(len(columns))]) if table.num_rows
+            else np.empty((0, len(columns))))
+    return columns, data
+
+
+def _read_csv(p: Path) -> tuple[list[str], np.ndarray]:
     raw = p.read_bytes()
     head, sep, rest = raw.partition(b"\n")
     if not sep:
@@ -243,113 +416,3 @@ def read_results(path: str | Path) -> tuple[list[str], np.ndarray]:
     if data.shape[1] != len(columns):
         raise ValueError(f"{p}: {data.shape[1]} values per row, expected {len(columns)} (header)")
     return columns, data
-
-
-def as_table(table: Table | tuple[Sequence[str], np.ndarray]) -> dict[str, np.ndarray]:
-    """A name → column mapping from a mapping or a (columns, data) pair."""
-    if isinstance(table, tuple):
-        columns, data = table
-        return {c: data[:, i] for i, c in enumerate(columns)}
-    return {k: np.asarray(v, dtype=float) for k, v in table.items()}
-
-
-# ---- metrics -----------------------------------------------------------------------------------------------
-
-def _rms(x: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(np.square(x)))) if x.size else math.nan
-
-
-def wrap_angle(x: np.ndarray) -> np.ndarray:
-    """Angles folded into [-pi, pi)."""
-    return (np.asarray(x) + np.pi) % (2.0 * np.pi) - np.pi
-
-
-def _waypoints(scenario: Any) -> list[tuple[float, float, float, float]]:
-    if scenario is None:
-        return []
-    wps = getattr(scenario, "waypoints", scenario)
-    return [(w.north, w.east, w.altitude, w.time) if hasattr(w, "north") else tuple(w) for w in wps]
-
-
-def eta_errors(t: np.ndarray, pos: np.ndarray, waypoints: Sequence[tuple[float, float, float, float]]) -> list[dict]:
-    """Per waypoint: the time of closest 3-D approach within the waypoint's window (midpoints between
-    neighbouring arrival times; between samples by a parabola through the squared distances) and its
-    difference from the planned time (positive = late). ``None`` when the run ended before the window closed."""
-    out = []
-    times = [w[3] for w in waypoints]
-    for i, (n, e, alt, tp) in enumerate(waypoints):
-        lo = -math.inf if i == 0 else 0.5 * (times[i - 1] + tp)
-        hi = math.inf if i == len(waypoints) - 1 else 0.5 * (tp + times[i + 1])
-        entry: dict[str, Any] = {"waypoint": i + 1, "planned_time": tp, "passage_time": None,
-                                 "eta_error": None, "miss_distance": None}
-        reached = t.size and (t[-1] >= hi if math.isfinite(hi) else t[-1] > tp)
-        mask = (t >= lo) & (t <= hi)
-        if reached and mask.any():
-            tw = t[mask]
-            d2 = np.sum((pos[mask] - np.array([n, e, alt])) ** 2, axis=1)
-            k = int(np.argmin(d2))
-            tk, dk2 = float(tw[k]), float(d2[k])
-            if 0 < k < len(tw) - 1:
-                # d^2 is quadratic in t for locally straight flight: the parabola through k-1, k, k+1
-                # gives the closest approach between samples (exact for uniform straight motion)
-                (t0, t1, t2), (y0, y1, y2) = tw[k - 1:k + 2], d2[k - 1:k + 2]
-                den = (t0 - t1) * (t0 - t2) * (t1 - t2)
-                a = (t2 * (y1 - y0) + t1 * (y0 - y2) + t0 * (y2 - y1)) / den
-                b = (t2 * t2 * (y0 - y1) + t1 * t1 * (y2 - y0) + t0 * t0 * (y1 - y2)) / den
-                if a > 0:
-                    tv = -b / (2 * a)
-                    if t0 <= tv <= t2:
-                        c = y1 - a * t1 * t1 - b * t1
-                        tk, dk2 = float(tv), max(0.0, float(c - b * b / (4 * a)))
-            entry.update(passage_time=tk, eta_error=tk - tp, miss_distance=math.sqrt(dk2))
-        out.append(entry)
-    return out
-
-
-def compute_metrics(table: Table | tuple[Sequence[str], np.ndarray], scenario: Any = None,
-                    aircraft: str = "aircraft", guidance: str = "guidance") -> dict[str, Any]:
-    """Tracking metrics of one run (SI: m, s, rad), each section present when its columns are.
-
-    horizontal error e_h = |(n, e) - (n_ref, e_ref)|; vertical e_v = altitude - (-down_ref);
-    attitude errors φ - φ_ref, θ - θ_ref, wrap(ψ - ψ_ref); ETA errors from :func:`eta_errors`;
-    control usage of the actual surface/throttle positions about their initial (trim) values."""
-    tab = as_table(table)
-    if "time" not in tab:
-        raise KeyError("no 'time' column")
-    t = tab["time"]
-    if t.size == 0:
-        raise ValueError("no samples")
-    col = lambda inst, var: tab.get(f"{inst}.{var}")        # noqa: E731
-    m: dict[str, Any] = {"samples": int(t.size), "duration": float(t[-1] - t[0])}
-    n, e, alt = col(aircraft, "north"), col(aircraft, "east"), col(aircraft, "altitude")
-    nr, er, dr = col(guidance, "north_ref"), col(guidance, "east_ref"), col(guidance, "down_ref")
-    if n is not None and e is not None and nr is not None and er is not None:
-        eh = np.hypot(n - nr, e - er)
-        m["horizontal_error"] = {"max": float(eh.max()), "rms": _rms(eh), "final": float(eh[-1])}
-    if alt is not None and dr is not None:
-        ev = alt + dr
-        m["vertical_error"] = {"max_abs": float(np.abs(ev).max()), "rms": _rms(ev), "mean": float(ev.mean()),
-                               "final": float(ev[-1])}
-    att = {}
-    for a in ATTITUDES:
-        x, xr = col(aircraft, a), col(guidance, f"{a}_ref")
-        if x is not None and xr is not None:
-            err = wrap_angle(x - xr) if a == "psi" else x - xr
-            att[a] = {"max_abs": float(np.abs(err).max()), "rms": _rms(err)}
-    if att:
-        m["attitude_error"] = att
-    wps = _waypoints(scenario)
-    if wps and n is not None and e is not None and alt is not None:
-        m["eta_error"] = eta_errors(t, np.column_stack([n, e, alt]), wps)
-    usage = {}
-    for c in CONTROLS:
-        u = col(aircraft, c)
-        if u is None:
-            continue
-        dev = u - u[0]
-        rate = np.diff(u) / np.diff(t) if t.size > 1 else np.empty(0)
-        usage[c] = {"max_abs_deviation": float(np.abs(dev).max()), "rms_deviation": _rms(dev),
-                    "rms_rate": _rms(rate) if rate.size else 0.0, "total_variation": float(np.abs(np.diff(u)).sum())}
-    if usage:
-        m["control_usage"] = usage
-    return m
