@@ -99,11 +99,12 @@ def _exit_for(result) -> int:
 # ---- fly --------------------------------------------------------------------------------------------
 
 
-def _observers(args, out_dir: Path, commands) -> list:
+def _observers(args, out_dir: Path, commands, history=None) -> list:
     """Results writer, progress bar, Rerun and MAVLink as asked (mavlink_bridge is imported only if asked)."""
     from .results import ResultsWriter
 
-    obs: list = [ResultsWriter(out_dir)]
+    obs: list = [ResultsWriter(out_dir, fmt=args.format, interval=args.output_interval,
+                               variables=args.output_variables, plan_history=history)]
     if args.realtime is None and not args.quiet:
         from .progress import ProgressBar
 
@@ -111,7 +112,7 @@ def _observers(args, out_dir: Path, commands) -> list:
     if args.rerun:
         from .rerun_log import RerunLogger
 
-        obs.append(RerunLogger.from_target(args.rerun, decimation=args.rerun_decimation))
+        obs.append(RerunLogger.from_target(args.rerun, decimation=args.rerun_decimation, plan_history=history))
     if args.mavlink:
         import mavlink_bridge
 
@@ -122,15 +123,48 @@ def _observers(args, out_dir: Path, commands) -> list:
     return obs
 
 
+def _plan_history(scenario, system):
+    """One PlanHistory per run, holding the scenario's plan under the revision the system gives it."""
+    from .plans import PlanHistory
+
+    history = PlanHistory()
+    guidance = next((c for c in system.components if c.name == "guidance"), None)
+    revision = (guidance.parameters or {}).get("plan_revision") if guidance is not None else None
+    if revision is not None and scenario.waypoints:
+        history.submit(int(revision), [(w.north, w.east, w.altitude, w.time) for w in scenario.waypoints],
+                       system.start_time, "scenario")
+    return history
+
+
+def _check_output_options(args, system) -> None:
+    """--output-interval and --output-variables checked against the system before anything runs."""
+    from fmpy import read_model_description
+
+    from .results import output_every, select_columns
+
+    try:
+        output_every(args.output_interval, system.step_size)
+        if args.output_variables:
+            columns = [f"{c.name}.{v.name}" for c in system.components
+                       for v in read_model_description(str(c.fmu), validate=False).modelVariables
+                       if v.causality == "output"]
+            select_columns(columns, args.output_variables)
+    except ValueError as exc:
+        raise UserError(str(exc).replace("output interval", "--output-interval")
+                        .replace("output variables", "--output-variables")) from None
+
+
 def fly_once(scenario, out_dir: Path, args, label: str | None = None):
     """Fly ``scenario`` into ``out_dir`` with the options in ``args``; returns the RunResult."""
     from .master import run
     from .observer import CommandQueue
 
     system = _system(scenario)
+    _check_output_options(args, system)
+    history = _plan_history(scenario, system)
     out_dir.mkdir(parents=True, exist_ok=True)
     commands = CommandQueue() if args.mavlink else None
-    observers = _observers(args, out_dir, commands)
+    observers = _observers(args, out_dir, commands, history)
     if not args.quiet:
         what = f"{label}: " if label else ""
         print(f"{what}{scenario.name}: controller {scenario.controller}, turbulence "
@@ -358,6 +392,15 @@ def _run_options(p: argparse.ArgumentParser, fly: bool = True) -> None:
                    help="turn on MAVLink 2 signing with the key in environment variable VAR")
     p.add_argument("--mavlink-allow-remote", action="store_true",
                    help="serve a ground station on another machine (default: loopback only)")
+    p.add_argument("--format", choices=("csv", "parquet"), default="csv",
+                   help="results format: csv (results.csv, full precision; default) or parquet "
+                        "(results.parquet/, one compressed file per block)")
+    p.add_argument("--output-interval", type=_positive_float, metavar="S",
+                   help="write a row every S seconds of simulated time (a multiple of the step; default every "
+                        "step); the metrics still use every step")
+    p.add_argument("--output-variables", nargs="+", action="extend", metavar="GLOB",
+                   help="write only the columns matching these globs, e.g. 'aircraft.*' 'guidance.*_ref' "
+                        "(time is always written; the metrics still use every column)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or banner")
 
 

@@ -132,6 +132,21 @@ class ReplanWarning:
                 "limit": self.limit, "message": self.message}
 
 
+def first_exceedances(t: np.ndarray, revision: int, eh: np.ndarray | None, ev: np.ndarray | None,
+                      limits: tuple[float, float], warned: set) -> list[ReplanWarning]:
+    """Samples of a re-plan's flight (times ``t``, horizontal error ``eh``, vertical ``ev``, m): the first
+    one whose error is above its limit, once per quantity (``warned`` holds those already reported)."""
+    out = []
+    for quantity, err, limit in (("horizontal", eh, limits[0]), ("vertical", ev, limits[1])):
+        if err is None or quantity in warned:
+            continue
+        over = np.flatnonzero(np.abs(err) > limit)
+        if over.size:
+            warned.add(quantity)
+            out.append(ReplanWarning(float(t[over[0]]), revision, quantity, float(abs(err[over[0]])), limit))
+    return out
+
+
 def score_revisions(t: np.ndarray, pos: np.ndarray, rev: np.ndarray | None, scenario: Any,
                     plan_history: Any = None, eh: np.ndarray | None = None, ev: np.ndarray | None = None,
                     limits: tuple[float, float] = REPLAN_LIMITS) -> tuple[list[dict], list[ReplanWarning]]:
@@ -161,10 +176,7 @@ def score_revisions(t: np.ndarray, pos: np.ndarray, rev: np.ndarray | None, scen
         ehr = None if eh is None else eh[mask]
         evr = None if ev is None else np.abs(ev[mask])
         if i > 0:
-            for quantity, err, limit in (("horizontal", ehr, limits[0]), ("vertical", evr, limits[1])):
-                over = np.flatnonzero(err > limit) if err is not None else []
-                if len(over):
-                    warnings.append(ReplanWarning(float(tr[over[0]]), key, quantity, float(err[over[0]]), limit))
+            warnings += first_exceedances(tr, key, ehr, evr, limits, set())
         out.append({"revision": key, "active_from": starts[i], "active_until": starts[i + 1] if superseded else None,
                     "source": rec.source if rec else ("scenario" if i == 0 and wps else None),
                     "submitted_at": rec.submitted_at if rec else None,
@@ -503,7 +515,7 @@ class StreamingMetrics:
                 r.horizontal.add(eh[sl])
             if ev is not None:
                 r.vertical.add(np.abs(ev[sl]))
-            if len(self._order) > 1 and r.revision == self._order[-1] and r.revision != self._order[0]:
+            if r.revision != self._order[0]:
                 self._watch(r, t[sl], None if eh is None else eh[sl], None if ev is None else ev[sl])
 
     def _revision(self, rev: int | None, t: float) -> _Revision:
@@ -530,17 +542,10 @@ class StreamingMetrics:
         return r
 
     def _watch(self, r: _Revision, t: np.ndarray, eh: np.ndarray | None, ev: np.ndarray | None) -> None:
-        for quantity, err, limit in (("horizontal", eh, self.replan_limits[0]),
-                                     ("vertical", None if ev is None else np.abs(ev), self.replan_limits[1])):
-            if err is None or quantity in r.warned:
-                continue
-            over = np.flatnonzero(err > limit)
-            if over.size:
-                r.warned.add(quantity)
-                w = ReplanWarning(float(t[over[0]]), r.revision, quantity, float(err[over[0]]), limit)
-                self.warnings.append(w)
-                if self.on_warning is not None:
-                    self.on_warning(w)
+        for w in first_exceedances(t, r.revision, eh, ev, self.replan_limits, r.warned):
+            self.warnings.append(w)
+            if self.on_warning is not None:
+                self.on_warning(w)
 
     def _scored(self, key: int) -> dict[str, Any]:
         r = self._revisions[key]

@@ -28,6 +28,7 @@ import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
+from fourd_cosim.metrics import REPLAN_LIMITS, first_exceedances
 from fourd_cosim.observer import RunInfo
 
 log = logging.getLogger(__name__)
@@ -521,7 +522,8 @@ class RerunLogger:
     def __init__(self, target: str | Target, *, decimation: int = DEFAULT_DECIMATION, block_rows: int = 4096,
                  flush_seconds: float = 1.0, trail_points: int = 1000, trail_frames: int = 100,
                  airframe_length: float = 70.0, airframe_span: float = 60.0, velocity_arrow_s: float = 1.0,
-                 recording_id: str | None = None, recording_name: str | None = None) -> None:
+                 recording_id: str | None = None, recording_name: str | None = None, plan_history: Any = None,
+                 replan_limits: tuple[float, float] = REPLAN_LIMITS) -> None:
         self.target = target if isinstance(target, Target) else parse_target(target)
         for name, value, lo in (("decimation", decimation, 1), ("block_rows", block_rows, 1),
                                 ("trail_points", trail_points, 2), ("trail_frames", trail_frames, 1)):
@@ -540,6 +542,8 @@ class RerunLogger:
         self.velocity_arrow_s = float(velocity_arrow_s)
         self.recording_id = recording_id or str(uuid.uuid4())
         self.recording_name = recording_name
+        self.plan_history = plan_history      # fourd_cosim.plans.PlanHistory: the plans by revision
+        self.replan_limits = replan_limits
         self.missing: list[str] = []     # columns this run lacks (so their plots are skipped)
         self.rows_logged = 0
         self.rec: rr.RecordingStream | None = None
@@ -647,19 +651,40 @@ class RerunLogger:
         rec.log(ENT_AIRFRAME, airframe_boxes(*self.airframe), static=True)
         rec.log(ENT_AIRCRAFT, rr.TransformAxes3D(0.4 * self.airframe[0]), static=True)
         wps = waypoints_of(scen)
+        self._plans: dict[int, np.ndarray | None] = {}     # revision -> (n, 4) waypoints, as flown
+        self._first_revision: int | None = None
+        self._warned: dict[int, set] = {}
+        self._wp_times = None
         if wps is not None:
-            pts = np.column_stack([wps[:, 0], wps[:, 1], -wps[:, 2]])
-            labels = [f"WP{i + 1} t={t:.0f} s" for i, t in enumerate(wps[:, 3])]   # 1-based, as the guidance
-            rec.log(ENT_WAYPOINTS, rr.Points3D(pts, radii=-6.0, colors=[255, 200, 0], labels=labels,
-                                               show_labels=True), static=True)
-            rec.log(ENT_PLAN, rr.LineStrips3D([plan_preview(wps)], colors=[[120, 120, 255]], radii=-1.0),
-                    static=True)
-            self._wp_times = wps[:, 3]
-        else:
-            self._wp_times = None
+            self._show_plan(run.start_time, wps, "scenario")
+
         for entity, series in self._panels:
             rec.log(entity, rr.SeriesLines(names=[s.name for s in series], colors=[s.color for s in series],
                                            widths=[1.0 if s.color == _REF else 1.5 for s in series]), static=True)
+
+    def _show_plan(self, t: float, wps: np.ndarray, label: str) -> None:
+        """The waypoints (labelled with their times of arrival) and the plan preview in force from ``t``:
+        logged on the timeline, so scrubbing shows the plan that was being flown then."""
+        rec = self.rec
+        rec.set_time(TIMELINE, duration=np.timedelta64(int(round(t * 1e9)), "ns"))
+        pts = np.column_stack([wps[:, 0], wps[:, 1], -wps[:, 2]])
+        labels = [f"WP{i + 1} t={tp:.0f} s" for i, tp in enumerate(wps[:, 3])]   # 1-based, as the guidance
+        rec.log(ENT_WAYPOINTS, rr.Points3D(pts, radii=-6.0, colors=[255, 200, 0], labels=labels, show_labels=True))
+        rec.log(ENT_PLAN, rr.LineStrips3D([plan_preview(wps)], colors=[[120, 120, 255]], radii=-1.0))
+        rec.reset_time()
+        self._wp_times = wps[:, 3]
+
+    def _plan_of(self, revision: int) -> np.ndarray | None:
+        """Waypoints of ``revision`` (the plan history's; the scenario's for the first plan flown)."""
+        if revision not in self._plans:
+            rec = self.plan_history.get(revision) if self.plan_history is not None else None
+            if rec is not None:
+                self._plans[revision] = np.asarray(rec.waypoints, dtype=float) if rec.waypoints else None
+            elif self._first_revision in (None, revision) and revision >= 0:
+                self._plans[revision] = waypoints_of(self.run.scenario)
+            else:
+                self._plans[revision] = None
+        return self._plans[revision]
 
     # ----------------------------------------------------------------------------------------- step
     def step(self, time: float, values: np.ndarray) -> None:
@@ -709,7 +734,7 @@ class RerunLogger:
                 self.rec.send_columns(entity, indexes=tc, columns=[scalars_column(data)])
             if self._pose:
                 self._send_pose(t, rows, tc)
-            self._send_events_from_rows(t, rows)
+            self._send_events_from_rows(t, rows, derived)
             self._row_index += n
             self.rows_logged += n
             self._n = 0
@@ -759,9 +784,11 @@ class RerunLogger:
             self.rec.log(entity, rr.LineStrips3D.from_fields(colors=[color], radii=[-1.5]), static=True)  # < 0: UI points
             self._styled.add(entity)
 
-    def _send_events_from_rows(self, t: np.ndarray, rows: np.ndarray) -> None:
+    def _send_events_from_rows(self, t: np.ndarray, rows: np.ndarray, derived: dict | None = None) -> None:
         """Waypoint passed, plan status and plan revision changes, found vectorised over the block."""
         col = self._col
+        if PLAN_REVISION in col and self._first_revision is None:
+            self._first_revision = int(rows[0, col[PLAN_REVISION]])
         if WAYPOINT_INDEX in col:
             self._waypoint_events(t, rows)
         if PLAN_STATUS in col:
@@ -773,10 +800,31 @@ class RerunLogger:
             rev = rows[:, col[PLAN_REVISION]]
             first = self._prev.get(PLAN_REVISION, rev[0])    # the initial revision is not news
             for i in changes(rev, first):
+                r = int(rev[i])
+                rec = self.plan_history.get(r) if self.plan_history is not None else None
+                src = f" from {rec.source}, submitted at t={rec.submitted_at:.2f} s" if rec else ""
                 self._events.append((float(t[i]), "guidance", "INFO",
-                                     f"plan revision {rev[i]:g} now flying (guidance.plan_revision_active) "
+                                     f"plan revision {r} now flying{src} (guidance.plan_revision_active) "
                                      f"at t={t[i]:.2f} s"))
+                wps = self._plan_of(r)
+                if wps is not None:
+                    self._show_plan(float(t[i]), wps, f"revision {r}")
             self._prev[PLAN_REVISION] = float(rev[-1])
+            self._replan_watch(t, rev, derived or {})
+
+    def _replan_watch(self, t: np.ndarray, rev: np.ndarray, derived: dict) -> None:
+        """A WARN event when a re-plan is followed by a large tracking error (the summary's rule)."""
+        eh, ev = derived.get("derived.horizontal_error"), derived.get("derived.altitude_error")
+        if eh is None and ev is None:
+            return
+        starts = np.r_[0, np.flatnonzero(np.diff(rev)) + 1, len(rev)]
+        for a, b in zip(starts[:-1], starts[1:]):
+            r = int(rev[a])
+            if r == self._first_revision:
+                continue
+            for w in first_exceedances(t[a:b], r, None if eh is None else eh[a:b], None if ev is None else ev[a:b],
+                                       self.replan_limits, self._warned.setdefault(r, set())):
+                self._events.append((w.time, "metrics", "WARN", w.message))
 
     def _waypoint_events(self, t: np.ndarray, rows: np.ndarray) -> None:
         """``guidance.waypoint_index`` is the 1-based next waypoint (``gd_plan_next_wp``): k → k+1 means
@@ -786,11 +834,19 @@ class RerunLogger:
         eta = rows[:, col[ETA_ERROR]] if ETA_ERROR in col else np.full(len(t), math.nan)
         wp_all = np.concatenate([[self._prev.get(WAYPOINT_INDEX, wp[0])], wp])
         eta_all = np.concatenate([[self._prev.get(ETA_ERROR, math.nan)], eta])
+        rev = rows[:, col[PLAN_REVISION]] if PLAN_REVISION in col else None
         for i in np.flatnonzero(np.diff(wp_all) > 0):
             passed, err = int(round(wp_all[i])), eta_all[i]
             planned = ""
-            if self._wp_times is not None and 1 <= passed <= len(self._wp_times):
-                planned = f", planned t={self._wp_times[passed - 1]:.1f} s"
+            # the plan in force on the row before the switch (row i of the block is row i-1 of wp_all's rows)
+            before = None if rev is None else (rev[i - 1] if i > 0 else self._prev.get(PLAN_REVISION, rev[0]))
+            if rev is not None and before != rev[i]:
+                continue              # a new plan renumbers its waypoints: not a passage
+            r = None if rev is None else int(rev[i])
+            wps = self._plan_of(r) if r is not None else None
+            times = wps[:, 3] if wps is not None else (self._wp_times if r is None else None)
+            if times is not None and 1 <= passed <= len(times):
+                planned = f", planned t={times[passed - 1]:.1f} s" + (f" (revision {r})" if r is not None else "")
             err_txt = "n/a" if not math.isfinite(err) else f"{err:+.2f} s"
             self._events.append((float(t[i]), "guidance", "INFO",
                                  f"waypoint {passed} passed at t={t[i]:.2f} s{planned}, arrival-time error {err_txt}"))

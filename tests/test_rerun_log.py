@@ -20,6 +20,7 @@ from rerun.chunk import RrdReader
 from scipy.spatial.transform import Rotation
 
 from fourd_cosim.observer import RunInfo
+from fourd_cosim.plans import PlanHistory
 from fourd_cosim.rerun_log import (DEFAULT_DECIMATION, PANELS, RerunLogger, euler_to_quaternion_xyzw,
                                    parse_target)
 
@@ -137,10 +138,23 @@ def strict():
     rr.set_strict_mode(False)
 
 
+# the re-plan accepted at 0.2 n h (plan_revision_active 1 -> 2): waypoints 2 and 3 each 2 s later
+REPLAN_TIMES = (0.0, 0.3 * 3000 * 0.02 + 2.0, 0.7 * 3000 * 0.02 + 2.0, 3000 * 0.02)
+
+
+def replan_history() -> PlanHistory:
+    h = PlanHistory()
+    h.submit(1, [(0, 0, 5000, 0), (8000, 3000, 5000, 18.0), (9000, 12000, 5100, 42.0), (2000, 16000, 5000, 60.0)],
+             0.0, "scenario")
+    h.submit(2, [(0, 0, 5000, 0), (8000, 3000, 5000, REPLAN_TIMES[1]), (9000, 12000, 5100, REPLAN_TIMES[2]),
+                 (2000, 16000, 5000, REPLAN_TIMES[3])], 11.0, "mavlink")
+    return h
+
+
 @pytest.fixture(scope="module")
 def flight(tmp_path_factory):
     path = tmp_path_factory.mktemp("rr") / "x.rrd"
-    logger, t, rows = drive(path, block_rows=256)
+    logger, t, rows = drive(path, block_rows=256, plan_history=replan_history())
     return path, logger, t, rows
 
 
@@ -311,7 +325,7 @@ def text_events(path: Path, entity: str) -> list[tuple[float, str, str]]:
     return [(a, b[0], c[0]) for a, b, c in zip(t, text, lvl)]
 
 
-def test_waypoint_passed_events_carry_arrival_time_error(flight):
+def test_waypoint_passed_events_carry_the_planned_time_of_the_plan_in_force(flight):
     path, _, t, rows = flight
     evs = [e for e in text_events(path, "/events/guidance") if e[1].startswith("waypoint ")]
     wp = col(rows, "guidance.waypoint_index")
@@ -319,7 +333,7 @@ def test_waypoint_passed_events_carry_arrival_time_error(flight):
     assert [round(e[0], 6) for e in evs] == [round(float(t[i]), 6) for i in switch]
     for e, i in zip(evs, switch):
         assert f"waypoint {int(wp[i - 1])} passed" in e[1]
-        assert f"planned t={(0.3 if wp[i - 1] == 2 else 0.7) * 3000 * 0.02:.1f} s" in e[1]
+        assert f"planned t={REPLAN_TIMES[int(wp[i - 1]) - 1]:.1f} s (revision 2)" in e[1]
         assert f"arrival-time error {col(rows, 'guidance.eta_error')[i - 1]:+.2f} s" in e[1]
 
 
