@@ -81,8 +81,11 @@ def closest_approach(t3: Sequence[float], d3: Sequence[float], tk: float, dk2: f
 
 
 def eta_status(entry: Mapping[str, Any], flown: bool, reached: bool, superseded: bool) -> str:
-    """"passed", "not flown" (no sample of this plan in the window), "superseded" (a newer plan took
-    over before the window closed) or "not reached" (the run ended first)."""
+    """"passed", "before activation" (planned before this plan came into force: not scored), "not flown"
+    (no sample of this plan in the window), "superseded" (a newer plan took over before the window
+    closed) or "not reached" (the run ended first)."""
+    if entry.get("status") == "before activation":
+        return "before activation"
     if entry.get("eta_error") is not None:
         return "passed"
     if not flown and (reached or superseded):
@@ -169,6 +172,9 @@ def score_revisions(t: np.ndarray, pos: np.ndarray, rev: np.ndarray | None, scen
         tr, pr = t[mask], pos[mask]
         superseded = i + 1 < len(keys)
         entries = eta_errors(tr, pr, wps)
+        for entry in entries:
+            if i > 0 and entry["planned_time"] < starts[i]:
+                entry.update(passage_time=None, eta_error=None, miss_distance=None, status="before activation")
         for entry, (lo, hi) in zip(entries, eta_windows(wps)):
             reached = bool(tr.size) and (tr[-1] >= hi if math.isfinite(hi) else tr[-1] > entry["planned_time"])
             entry["revision"] = key
@@ -309,9 +315,10 @@ class _Closest:
     before: tuple[float, float] | None = None      # the in-window sample just before it
     after: tuple[float, float] | None = None       # ... and just after it (filled by a later sample)
     last: tuple[float, float] | None = None        # newest in-window sample
+    scored: bool = True                            # False: planned before its plan came into force
 
     def add(self, t: np.ndarray, pos: np.ndarray) -> None:
-        if not t.size or t[0] > self.hi or t[-1] < self.lo:
+        if not self.scored or not t.size or t[0] > self.hi or t[-1] < self.lo:
             return
         m = (t >= self.lo) & (t <= self.hi)
         if not m.any():
@@ -331,7 +338,9 @@ class _Closest:
     def entry(self, index: int, reached: bool) -> dict[str, Any]:
         out: dict[str, Any] = {"waypoint": index, "planned_time": self.planned, "passage_time": None,
                                "eta_error": None, "miss_distance": None}
-        if reached and self.best is not None:
+        if not self.scored:
+            out["status"] = "before activation"
+        elif reached and self.best is not None:
             tk, dk2 = self.best
             if self.before is not None and self.after is not None:
                 tk, dk2 = closest_approach((self.before[0], tk, self.after[0]),
@@ -535,7 +544,9 @@ class StreamingMetrics:
             wps = plan_points(self.scenario) or None     # the plan flown from the start: the scenario's
             if wps and self.plan_history is not None and rev is not None:
                 self.plan_history.submit(rev, wps, t, "scenario")
-        closest = [_Closest(*w, lo, hi) for w, (lo, hi) in zip(wps or [], eta_windows(wps or []))]
+        later = bool(self._order)            # a re-plan: its waypoints planned before now are not scored
+        closest = [_Closest(*w, lo, hi, scored=not (later and w[3] < t))
+                   for w, (lo, hi) in zip(wps or [], eta_windows(wps or []))]
         r = _Revision(key, wps, closest, first=t)
         self._revisions[key] = r
         self._order.append(key)

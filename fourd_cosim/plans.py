@@ -47,9 +47,11 @@ class PlanHistory:
             return self._records.get(int(revision))
 
     def activated(self, revision: int, time: float) -> None:
-        """Note that the guidance started flying ``revision`` at ``time`` (called by the metrics)."""
+        """Note that the guidance started flying ``revision`` at ``time`` (called by the metrics; a second
+        metrics observer of the same run replays the same activations, which are ignored)."""
         with self._lock:
-            if not self._activations or self._activations[-1][1] != int(revision):
+            last = self._activations[-1] if self._activations else None
+            if last is None or (last[1] != int(revision) and float(time) > last[0]):
                 self._activations.append((float(time), int(revision)))
 
     def activations(self) -> list[tuple[float, int]]:

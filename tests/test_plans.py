@@ -23,3 +23,11 @@ def test_unknown_revision_is_none_and_resubmission_replaces_the_record():
     h.submit(3, [(5.0, 6.0, 7.0, 8.0)], 2.0, "b")
     rec = h.get(3)
     assert rec is not None and rec.source == "b" and rec.waypoints == ((5.0, 6.0, 7.0, 8.0),)
+
+
+def test_activations_replayed_by_a_second_observer_are_not_recorded_twice():
+    h = PlanHistory()
+    for _ in range(2):
+        for t, rev in [(0.0, 1), (30.04, 2), (50.0, 3)]:
+            h.activated(rev, t)
+    assert h.activations() == [(0.0, 1), (30.04, 2), (50.0, 3)]
