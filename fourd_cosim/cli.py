@@ -270,13 +270,35 @@ def cmd_compare(args) -> int:
         else:
             failures.append(f"the {controller} run failed: {res.error}")
     if finished:
-        written = write_comparison(finished, base)
+        written = write_comparison(finished, base, fmt=args.plot_format, dpi=args.dpi)
         print(f"comparison of {' and '.join(finished)} written to {base}:")
         for p in written:
             print(f"  {p}")
     for msg in failures:
         _err(msg)
     return EXIT_FAILED if failures else EXIT_OK
+
+
+# ---- plot -------------------------------------------------------------------------------------------
+
+
+def cmd_plot(args) -> int:
+    """The paper's Fig. 5a-f for any run directories, overlaid."""
+    from .report import plot_runs
+
+    for d in args.runs:
+        if not Path(d).exists():
+            raise UserError(f"plot: run directory {d} does not exist")
+    out = _out_dir(Path(args.out) if args.out else Path(args.runs[0]) / "plots")
+    for p in plot_runs([Path(d) for d in args.runs], out, fmt=args.plot_format, dpi=args.dpi):
+        print(p)
+    return EXIT_OK
+
+
+def _plot_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--plot-format" if p.prog.endswith("compare") else "--format", dest="plot_format",
+                   choices=("png", "svg", "pdf"), default="png", help="figure file format (default png)")
+    p.add_argument("--dpi", type=_positive_int, default=150, help="resolution of PNG figures (default 150)")
 
 
 # ---- build / export / validate / info -----------------------------------------------------------
@@ -422,7 +444,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("compare", help="fly NID and MPC on one scenario; table and Fig. 5 plots")
     _run_options(p, fly=False)
+    _plot_options(p)
     p.set_defaults(func=cmd_compare, controller=None)
+
+    p = sub.add_parser("plot", help="the paper's Fig. 5a-f for any runs (csv or parquet), overlaid")
+    p.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run directories written by fly or compare")
+    p.add_argument("--out", metavar="DIR", help="where to write the figures (default: RUN_DIR/plots of the first)")
+    _plot_options(p)
+    p.set_defaults(func=cmd_plot)
 
     p = sub.add_parser("export", help="write the FMUs and an SSP (.ssp and directory) other tools run")
     p.add_argument("dir", metavar="DIR", help="output directory")

@@ -1,7 +1,8 @@
-"""Comparison of runs (NID vs MPC): a metrics table beside the paper's figures, and the paper's Fig. 5a–f.
+"""Comparison of runs: a metrics table beside the paper's figures, and the paper's Fig. 5a–f for any runs.
 
-:func:`write_comparison` reads run directories written by :class:`fourd_cosim.results.ResultsWriter` and
-writes ``comparison.md`` / ``comparison.json`` and six PNGs (matplotlib's Agg canvas, no pyplot state).
+:func:`plot_runs` draws Fig. 5a–f for any run directories (CSV or Parquet), overlaid and labelled, with
+error panels and the paper's bounds (matplotlib's Agg canvas, no pyplot state; PNG, SVG or PDF).
+:func:`write_comparison` adds ``comparison.md`` / ``comparison.json`` (``fourd-cosim compare``).
 Angles are shown in degrees here: this module is display only; the data stay SI.
 """
 
@@ -33,7 +34,7 @@ class Run:
 
     def __init__(self, label: str, path: Path) -> None:
         path = Path(path)
-        folder = path if path.is_dir() else path.parent
+        folder = path if path.is_dir() and not path.name.endswith(".parquet") else path.parent
         columns, data = read_results(path)
         self.label, self.folder = label, folder
         self.color = "C0"
@@ -103,109 +104,212 @@ def metrics_table(metrics: Mapping[str, Mapping[str, Any]], paper: bool = True) 
         if paper:
             row += [_fmt(PAPER["NID"].get(key)) if key else "—", _fmt(PAPER["MPC"].get(key)) if key else "—"]
         lines.append("| " + " | ".join(row) + " |")
-    etas = {r: metrics[r].get("eta_error") or [] for r in labels}
-    n_wp = max((len(v) for v in etas.values()), default=0)
-    for i in range(n_wp):
-        row = [f"ETA error at waypoint {i + 1}", "s"]
+    etas = {r: {(e.get("revision"), e.get("waypoint")): e for e in metrics[r].get("eta_error") or []}
+            for r in labels}
+    keys = list(dict.fromkeys(k for r in labels for k in etas[r]))
+    revisions = {k[0] for k in keys}
+    for rev, wp in keys:
+        which = f" (plan revision {rev})" if len(revisions) > 1 else ""
+        row = [f"ETA error at waypoint {wp}{which}", "s"]
         for r in labels:
-            e = etas[r][i] if i < len(etas[r]) else {}
-            row.append(_fmt(e.get("eta_error")))
+            row.append(_fmt(etas[r].get((rev, wp), {}).get("eta_error")))
         if paper:
             row += ["—", "—"]
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
 
 
+def replan_notes(metrics: Mapping[str, Mapping[str, Any]]) -> str:
+    """Markdown lines for runs that flew more than one plan: each revision's time in force and worst
+    errors, and the re-plan warnings (docs/scenarios.md, section 4)."""
+    out = []
+    for label, m in metrics.items():
+        revs = m.get("plan_revisions") or []
+        if len(revs) < 2 and not m.get("replan_warnings"):
+            continue
+        out.append(f"Run {label} flew {len(revs)} plan revisions:\n")
+        for r in revs:
+            until = "the end" if r.get("active_until") is None else f"t={r['active_until']:.2f} s"
+            h, v = r.get("horizontal_error_max"), r.get("vertical_error_max_abs")
+            out.append(f"- revision {r['revision']} ({r.get('source') or 'unrecorded plan'}) from "
+                       f"t={r['active_from']:.2f} s to {until}: max horizontal error {_fmt(h)} m, "
+                       f"max vertical error {_fmt(v)} m")
+        out += [f"- **warning**: {w['message']}" for w in m.get("replan_warnings") or []]
+        out.append("")
+    return "\n".join(out) + ("\n" if out else "")
+
+
 # ---- plots ------------------------------------------------------------------------------------------------
+
+PLOT_FORMATS = ("png", "svg", "pdf")
+# Paper bounds drawn on the error panels (Sec. VI text): (quantity, controller) -> bound in display units.
+BOUNDS = {("vertical", "NID"): 120.0, ("vertical", "MPC"): 20.0,
+          **{(a, c): PAPER[c][f"{a}_max_deg"] for a in ("theta", "phi", "psi") for c in ("NID", "MPC")}}
+BOUND_STYLE = {"NID": ":", "MPC": "-."}
+
 
 def _figure(size=(8.0, 4.5)):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=size, dpi=100)
+    fig = Figure(figsize=size)
     FigureCanvasAgg(fig)
     return fig
 
 
-def _save(fig, path: Path) -> Path:
+def _save(fig, path: Path, dpi: int) -> Path:
+    import matplotlib
+
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    with matplotlib.rc_context({"svg.fonttype": "none"}):     # SVG text stays text (editable, searchable)
+        fig.savefig(path, dpi=dpi)
     return path
 
 
-def _series(run: Run, name: str) -> np.ndarray | None:
-    return run.col(name)
+def _controllers(runs: list[Run]) -> list[str]:
+    """The controllers of the runs (from their summaries), for the paper's bounds; both when unknown."""
+    found = [(r.summary.get("scenario") or {}).get("controller") for r in runs]
+    known = [c for c in ("NID", "MPC") if c in found]
+    return known if known and None not in found else ["NID", "MPC"]
 
 
-def plot_trajectory(runs: list[Run], path: Path) -> Path:
+def _bounds(ax, runs: list[Run], quantity: str) -> None:
+    """The paper's +- bound of ``quantity`` for each controller flown, as horizontal lines."""
+    for c in _controllers(runs):
+        b = BOUNDS.get((quantity, c))
+        if b is None:
+            continue
+        unit = "m" if quantity == "vertical" else "deg"
+        ax.axhline(b, color="0.35", lw=0.9, ls=BOUND_STYLE[c], label=f"paper bound {c} ±{b:g} {unit}")
+        ax.axhline(-b, color="0.35", lw=0.9, ls=BOUND_STYLE[c])
+
+
+def plot_trajectory(runs: list[Run], path: Path, dpi: int = 150) -> Path:
     """Fig. 5a: desired vs flown 3-D trajectory (east, north, altitude) with the waypoints."""
     fig = _figure((7.5, 6.0))
     ax = fig.add_subplot(projection="3d")
-    ref = runs[0]
-    nr, er, dr = (_series(ref, f"guidance.{v}") for v in ("north_ref", "east_ref", "down_ref"))
-    if nr is not None and er is not None and dr is not None:
-        ax.plot(er / 1000.0, nr / 1000.0, -dr, "k--", lw=1.5, label="desired")
-    for run in runs:
-        n, e, a = (_series(run, f"aircraft.{v}") for v in ("north", "east", "altitude"))
+    for i, run in enumerate(runs):
+        nr, er, dr = (run.col(f"guidance.{v}") for v in ("north_ref", "east_ref", "down_ref"))
+        if nr is not None and er is not None and dr is not None:
+            ax.plot(er / 1000.0, nr / 1000.0, -dr, "--", color="k" if i == 0 else run.color, lw=1.2,
+                    label=f"desired ({run.label})")
+        n, e, a = (run.col(f"aircraft.{v}") for v in ("north", "east", "altitude"))
         if n is not None and e is not None and a is not None:
             ax.plot(e / 1000.0, n / 1000.0, a, lw=1.0, color=run.color, label=f"flown ({run.label})")
-    if ref.waypoints:
-        w = np.array(ref.waypoints)
+    if runs[0].waypoints:
+        w = np.array(runs[0].waypoints)
         ax.scatter(w[:, 1] / 1000.0, w[:, 0] / 1000.0, w[:, 2], color="r", marker="o", label="waypoints")
     ax.set_xlabel("east [km]")
     ax.set_ylabel("north [km]")
     ax.set_zlabel("altitude [m]")
     ax.set_title("Fig. 5a  Desired four-dimensional test trajectory")
-    ax.legend(loc="upper left", fontsize=8)
-    return _save(fig, path)
+    ax.legend(loc="upper left", fontsize=7)
+    return _save(fig, path, dpi)
 
 
-def _time_plot(runs: list[Run], path: Path, title: str, ylabel: str,
-               curves: Callable[[Run], list[tuple[np.ndarray, dict]]]) -> Path:
+def _horizontal(run: Run) -> np.ndarray | None:
+    cols = [run.col(c) for c in ("aircraft.north", "aircraft.east", "guidance.north_ref", "guidance.east_ref")]
+    return None if any(c is None for c in cols) else np.hypot(cols[0] - cols[2], cols[1] - cols[3])
+
+
+def _vertical(run: Run) -> np.ndarray | None:
+    a, d = run.col("aircraft.altitude"), run.col("guidance.down_ref")
+    return None if a is None or d is None else a + d
+
+
+def plot_error(runs: list[Run], path: Path, title: str, ylabel: str, error: Callable[[Run], np.ndarray | None],
+               bound: str | None, dpi: int = 150) -> Path:
+    """One error against time, every run overlaid, with the paper's bounds when it states them."""
     fig = _figure()
     ax = fig.add_subplot()
     for run in runs:
-        t = run.col("time")
-        for y, style in curves(run):
-            ax.plot(t, y, **style)
+        y = error(run)
+        if y is not None:
+            ax.plot(run.col("time"), y, lw=1.0, color=run.color, label=run.label)
+    if bound:
+        _bounds(ax, runs, bound)
     ax.set_xlabel("time [s]")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    return _save(fig, path)
+    ax.legend(fontsize=7)
+    return _save(fig, path, dpi)
 
 
-def _horizontal(run: Run) -> list[tuple[np.ndarray, dict]]:
-    cols = [run.col(c) for c in ("aircraft.north", "aircraft.east", "guidance.north_ref", "guidance.east_ref")]
-    if any(c is None for c in cols):
-        return []
-    return [(np.hypot(cols[0] - cols[2], cols[1] - cols[3]), {"label": run.label, "lw": 1.0, "color": run.color})]
+def plot_attitude(runs: list[Run], path: Path, name: str, title: str, dpi: int = 150) -> Path:
+    """Desired and flown attitude (top) and the tracking error flown - desired with the paper's bounds
+    (bottom; at the top panel's scale the difference is invisible)."""
+    fig = _figure((8.0, 6.0))
+    top, bottom = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 2]})
+    for run in runs:
+        t, ref, flown = run.col("time"), run.col(f"guidance.{name}_ref"), run.col(f"aircraft.{name}")
+        if ref is None:
+            continue
+        r = np.unwrap(ref) if name == "psi" else ref
+        top.plot(t, np.degrees(r), lw=1.2, color=run.color, label=f"desired ({run.label})")
+        if flown is not None:
+            err = wrap_angle(flown - ref) if name == "psi" else flown - ref
+            top.plot(t, np.degrees(r + err), lw=0.7, ls="--", color=run.color, label=f"flown ({run.label})")
+            bottom.plot(t, np.degrees(err), lw=0.8, color=run.color, label=run.label)
+    _bounds(bottom, runs, name)
+    symbol = {"theta": "θ", "phi": "φ", "psi": "ψ"}[name]
+    top.set_ylabel(f"{symbol} [deg]")
+    top.set_title(title)
+    bottom.set_ylabel(f"{symbol} - {symbol}_ref [deg]")
+    bottom.set_xlabel("time [s]")
+    for ax in (top, bottom):
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, ncol=2)
+    return _save(fig, path, dpi)
 
 
-def _vertical(run: Run) -> list[tuple[np.ndarray, dict]]:
-    a, d = run.col("aircraft.altitude"), run.col("guidance.down_ref")
-    return [] if a is None or d is None else [(a + d, {"label": run.label, "lw": 1.0, "color": run.color})]
+def plot_runs(runs: Mapping[str, Path] | list[Path], out_dir: str | Path, fmt: str = "png",
+              dpi: int = 150) -> list[Path]:
+    """The paper's Fig. 5a-f for any runs (run directories, CSV or Parquet), overlaid and labelled.
+
+    ``runs``: label -> run directory, or a list of directories (labelled by their names)."""
+    if fmt not in PLOT_FORMATS:
+        raise ValueError(f"plot format = {fmt!r}: expected one of {', '.join(PLOT_FORMATS)}")
+    if not isinstance(dpi, int) or not 10 <= dpi <= 2400:
+        raise ValueError(f"dpi = {dpi!r}: expected a whole number in 10..2400")
+    if not runs:
+        raise ValueError("plot needs at least one run directory")
+    if not isinstance(runs, Mapping):
+        runs = _labels([Path(p) for p in runs])
+    loaded = [Run(label, Path(p)) for label, p in runs.items()]
+    for i, run in enumerate(loaded):
+        run.color = f"C{i}"
+    return plot_loaded([r for r in loaded if not r.empty] or loaded[:1], out_dir, fmt, dpi)
 
 
-def _attitude(name: str) -> Callable[[Run], list[tuple[np.ndarray, dict]]]:
-    def curves(run: Run) -> list[tuple[np.ndarray, dict]]:
-        out = []
-        ref, flown = run.col(f"guidance.{name}_ref"), run.col(f"aircraft.{name}")
-        if ref is not None:
-            r = np.unwrap(ref) if name == "psi" else ref
-            out.append((np.degrees(r), {"label": f"desired ({run.label})", "lw": 1.2, "color": run.color}))
-            if flown is not None:
-                f = r + wrap_angle(flown - ref) if name == "psi" else flown
-                out.append((np.degrees(f), {"label": f"flown ({run.label})", "lw": 0.7, "ls": "--",
-                                            "color": run.color}))
-        return out
-    return curves
+def plot_loaded(loaded: list[Run], out_dir: str | Path, fmt: str = "png", dpi: int = 150) -> list[Path]:
+    """Fig. 5a-f of runs already loaded (see :func:`plot_runs`)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    f = lambda stem: out / f"{stem}.{fmt}"  # noqa: E731
+    return [plot_trajectory(loaded, f("fig5a_trajectory"), dpi),
+            plot_error(loaded, f("fig5b_horizontal_error"), "Fig. 5b  Horizontal plane error",
+                       "horizontal error [m]", _horizontal, None, dpi),
+            plot_error(loaded, f("fig5c_vertical_error"), "Fig. 5c  Vertical plane error",
+                       "altitude - desired altitude [m]", _vertical, "vertical", dpi),
+            plot_attitude(loaded, f("fig5d_pitch"), "theta", "Fig. 5d  Desired pitch attitude", dpi),
+            plot_attitude(loaded, f("fig5e_roll"), "phi", "Fig. 5e  Desired roll attitude", dpi),
+            plot_attitude(loaded, f("fig5f_yaw"), "psi", "Fig. 5f  Desired yaw attitude", dpi)]
 
 
-def write_comparison(runs: Mapping[str, Path], out_dir: str | Path) -> list[Path]:
-    """Table (comparison.md, comparison.json) and Fig. 5a–f PNGs for runs given as label → run directory
-    (or results.csv). Returns the written files."""
+def _labels(paths: list[Path]) -> dict[str, Path]:
+    """Labels for run directories: the directory name, with more of the path where names repeat."""
+    names = [p.resolve().name for p in paths]
+    out: dict[str, Path] = {}
+    for p, name in zip(paths, names):
+        label = name if names.count(name) == 1 else str(p)
+        out[label] = p
+    return out
+
+
+def write_comparison(runs: Mapping[str, Path], out_dir: str | Path, fmt: str = "png", dpi: int = 150) -> list[Path]:
+    """Table (comparison.md, comparison.json) and Fig. 5a–f (:func:`plot_runs`) for runs given as label →
+    run directory (or results file). Returns the written files."""
     if not runs:
         raise ValueError("write_comparison needs at least one run")
     out = Path(out_dir)
@@ -219,21 +323,11 @@ def write_comparison(runs: Mapping[str, Path], out_dir: str | Path) -> list[Path
     scen = (loaded[0].summary.get("scenario") or {}).get("name", "?")
     notes = "".join(f"Run {r.label} has no data ({r.reason or 'empty results'}).\n\n" for r in loaded if r.empty)
     md.write_text(f"# Tracking comparison: scenario {scen}\n\n" + metrics_table(metrics) + "\n" + notes
-                  + PAPER_NOTE + "\n", encoding="utf-8")
+                  + replan_notes(metrics) + PAPER_NOTE + "\n", encoding="utf-8")
     loaded = [r for r in loaded if not r.empty] or loaded[:1]
     files.append(md)
     js = out / "comparison.json"
     write_json(js, {"runs": {r.label: str(r.folder) for r in loaded}, "metrics": metrics, "paper": PAPER})
     files.append(js)
-    files.append(plot_trajectory(loaded, out / "fig5a_trajectory.png"))
-    files.append(_time_plot(loaded, out / "fig5b_horizontal_error.png", "Fig. 5b  Horizontal plane error",
-                            "horizontal error [m]", _horizontal))
-    files.append(_time_plot(loaded, out / "fig5c_vertical_error.png", "Fig. 5c  Vertical plane error",
-                            "altitude - desired altitude [m]", _vertical))
-    files.append(_time_plot(loaded, out / "fig5d_pitch.png", "Fig. 5d  Desired pitch attitude",
-                            "theta [deg]", _attitude("theta")))
-    files.append(_time_plot(loaded, out / "fig5e_roll.png", "Fig. 5e  Desired roll attitude",
-                            "phi [deg]", _attitude("phi")))
-    files.append(_time_plot(loaded, out / "fig5f_yaw.png", "Fig. 5f  Desired yaw attitude",
-                            "psi [deg]", _attitude("psi")))
+    files += plot_loaded(loaded, out, fmt=fmt, dpi=dpi)
     return files
