@@ -33,6 +33,9 @@ FORMATS = ("csv", "parquet")
 OUTPUT_FILES = {"csv": RESULTS_CSV, "parquet": RESULTS_PARQUET}
 DEFAULT_BLOCK_ROWS = {"csv": 2000, "parquet": 10000}
 PARQUET_COMPRESSION = "zstd"
+# Blocks waiting for the writer thread at most: beyond it the step loop waits (back-pressure), so a
+# writer slower than the loop costs time, never memory that grows with the flight.
+QUEUE_BLOCKS = 3
 
 
 def _format_python(block: np.ndarray) -> bytes:
@@ -200,7 +203,7 @@ class ResultsWriter:
         path = out / OUTPUT_FILES[self.fmt]
         self._sink = _CsvSink(path, self.columns) if self.fmt == "csv" else _ParquetSink(path, self.columns)
         self._events = open(out / EVENTS_LOG, "w", encoding="utf-8")
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._queue: queue.Queue = queue.Queue(maxsize=QUEUE_BLOCKS)
         self._thread = threading.Thread(target=self._writer, name="results-writer", daemon=True)
         self._thread.start()
         self._write_summary(completed=False, reason="running", metrics=None, metrics_error=None)
