@@ -697,6 +697,22 @@ class RerunLogger:
         if n == self.block_rows or not n & 63 and _time.monotonic() - self._last_flush > self.flush_seconds:
             self.flush()
 
+    def steps(self, times: np.ndarray, block: np.ndarray) -> None:
+        """A block of rows at once (contract 1: the rows ``step`` would have had), copied into the send
+        buffer; sent as ``step`` sends them (full buffer, or ``flush_seconds`` of wall time)."""
+        times = np.asarray(times, dtype=float)
+        i, total = 0, len(times)
+        while i < total:
+            k = min(self.block_rows - self._n, total - i)
+            self._buf[self._n:self._n + k] = block[i:i + k]
+            self._t[self._n:self._n + k] = times[i:i + k].tolist()
+            self._n += k
+            i += k
+            if self._n == self.block_rows:
+                self.flush()
+        if self._n and _time.monotonic() - self._last_flush > self.flush_seconds:
+            self.flush()
+
     def log(self, time: float | None, instance: str, level: str, message: str) -> None:
         """An FMU's or the master's message, shown under ``events/<instance>`` with the next flush.
 

@@ -95,7 +95,7 @@ def coordinated_turn(n: int, h: float = 0.02, v: float = 230.0, bank: float = ma
 
 
 def drive(path: Path, n: int = 3000, h: float = 0.02, stop_at: int | None = None, reason: str = "finished",
-          columns: list[str] = COLUMNS, **kwargs) -> tuple[RerunLogger, np.ndarray, np.ndarray]:
+          columns: list[str] = COLUMNS, blocks: int | None = None, **kwargs) -> tuple[RerunLogger, np.ndarray, np.ndarray]:
     t, rows = coordinated_turn(n, h, columns=columns)
     wps = Scenario("turn", [Waypoint(0, 0, 5000, 0), Waypoint(8000, 3000, 5000, 0.3 * n * h),
                             Waypoint(9000, 12000, 5100, 0.7 * n * h), Waypoint(2000, 16000, 5000, n * h)])
@@ -104,7 +104,10 @@ def drive(path: Path, n: int = 3000, h: float = 0.02, stop_at: int | None = None
     logger.start(run)
     m = n if stop_at is None else stop_at
     fed = np.arange(0, m, logger.decimation)       # as the master does: every `decimation`-th step
-    for i in fed:
+    if blocks:                                      # as the native loop does: blocks through steps()
+        for j in range(0, len(fed), blocks):
+            logger.steps(t[fed[j:j + blocks]], rows[fed[j:j + blocks]])
+    for i in ([] if blocks else fed):
         logger.step(float(t[i]), rows[i])
     logger.stop(reason)
     return logger, t[fed], rows[fed]
@@ -664,3 +667,28 @@ def test_spawn_starts_a_loopback_viewer_that_stays_up():
         assert f"127.0.0.1:{port}" in out and f"0.0.0.0:{port}" not in out   # loopback only
     finally:
         os.killpg(pid, signal.SIGKILL)
+
+
+def test_blocks_through_steps_record_what_step_by_step_records(flight, tmp_path):
+    path, _, t, rows = flight
+    other = tmp_path / "blocks.rrd"
+    drive(other, block_rows=256, blocks=700, plan_history=replan_history())
+    for entity in ("/plots/attitude", "/plots/errors/position"):
+        ta, va = scalars(path, entity)
+        tb, vb = scalars(other, entity)
+        np.testing.assert_array_equal(ta, tb)
+        np.testing.assert_array_equal(va, vb)
+    assert [e[1] for e in text_events(other, "/events/guidance")] == [e[1] for e in text_events(path, "/events/guidance")]
+
+
+def test_plan_in_force_is_shown_from_each_revision_and_a_large_error_after_a_replan_is_a_warning(tmp_path):
+    path = tmp_path / "w.rrd"
+    drive(path, block_rows=256, plan_history=replan_history(), replan_limits=(20.0, 50.0))
+    t_wp, labels = read_column(path, "/world/plan/waypoints", "Points3D:labels")
+    switch = 0.2 * 3000 * 0.02                      # plan_revision_active 1 -> 2 in coordinated_turn
+    assert list(t_wp) == [0.0, switch]
+    assert labels[0][1] == "WP2 t=18 s" and labels[1][1] == f"WP2 t={REPLAN_TIMES[1]:.0f} s"
+    warns = [e for e in text_events(path, "/events/metrics") if e[2] == "WARN"]
+    # the synthetic reference runs 30 m ahead of the aircraft: above 20 m from the re-plan's first row on
+    assert len(warns) == 1 and warns[0][0] == pytest.approx(switch)
+    assert "re-plan to revision 2: horizontal error 30.0 m" in warns[0][1] and "exceeds 20 m" in warns[0][1]
