@@ -213,6 +213,12 @@ def _summary_rows(out_dir: Path) -> list[tuple[str, str]]:
                      + (f"{max(misses):.1f} m" if misses else "-")
                      + (f" ({len(etas)} of {len(m['eta_error'])} waypoints passed)"
                         if len(etas) < len(m["eta_error"]) else "")))
+    revisions = m.get("plan_revisions") or []
+    if len(revisions) > 1:
+        rows.append(("plan revisions flown", ", ".join(f"{r.get('revision')} from t={r.get('active_from'):.2f} s"
+                                                       for r in revisions if isinstance(r.get("active_from"), float))))
+    for w in m.get("replan_warnings") or []:
+        rows.append(("warning", str(w.get("message"))))
     return rows
 
 
