@@ -25,28 +25,63 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "performance.md"
 BEGIN, END = "<!-- bench_memory: begin -->", "<!-- bench_memory: end -->"
-SIDE = 230_000.0           # m, side of the square circuit
-LEG_TIME = 36_000.0 / 31   # s: 31 legs make 10 h
+SIDE = 230_000.0  # m, side of the square circuit
+LEG_TIME = 36_000.0 / 31  # s: 31 legs make 10 h
 
 
 def long_plan(path: Path) -> Path:
     """A scenario of 32 waypoints round a square circuit (repeated legs), 10 h from first to last."""
     corners = [(0.0, 0.0), (SIDE, 0.0), (SIDE, SIDE), (0.0, SIDE)]
-    lines = ['name = "circuit_10h"', 'description = "230 km square circuit flown round for 10 h (bench_memory)"',
-             'controller = "NID"', "", "[initial]", "north = 0.0", "east = 0.0", "altitude = 5000.0",
-             "airspeed = 198.0", "heading = 0.0", "", "[turbulence]", 'intensity = "moderate"', "seed = 1", "",
-             "[simulation]", "step_size = 0.02", "stop_time = 36000.0", ""]
+    lines = [
+        'name = "circuit_10h"',
+        'description = "230 km square circuit flown round for 10 h (bench_memory)"',
+        'controller = "NID"',
+        "",
+        "[initial]",
+        "north = 0.0",
+        "east = 0.0",
+        "altitude = 5000.0",
+        "airspeed = 198.0",
+        "heading = 0.0",
+        "",
+        "[turbulence]",
+        'intensity = "moderate"',
+        "seed = 1",
+        "",
+        "[simulation]",
+        "step_size = 0.02",
+        "stop_time = 36000.0",
+        "",
+    ]
     for i in range(32):
         n, e = corners[i % 4]
-        lines += ["[[waypoints]]", f"north = {n}", f"east = {e}", "altitude = 5000.0", f"time = {i * LEG_TIME!r}", ""]
+        lines += [
+            "[[waypoints]]",
+            f"north = {n}",
+            f"east = {e}",
+            "altitude = 5000.0",
+            f"time = {i * LEG_TIME!r}",
+            "",
+        ]
     path.write_text("\n".join(lines), encoding="utf-8")
     return path
 
 
 def fly(scenario: Path, out: Path, stop: float, extra: list[str]) -> tuple[float, float, int]:
     """One `fourd-cosim fly` process: (peak RSS MiB, wall s, status)."""
-    cmd = [sys.executable, "-m", "fourd_cosim", "fly", str(scenario), "-q", "--stop-time", str(stop),
-           "--out", str(out), *extra]
+    cmd = [
+        sys.executable,
+        "-m",
+        "fourd_cosim",
+        "fly",
+        str(scenario),
+        "-q",
+        "--stop-time",
+        str(stop),
+        "--out",
+        str(out),
+        *extra,
+    ]
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL)
     _, status, usage = os.wait4(proc.pid, 0)
@@ -61,7 +96,9 @@ def size_of(path: Path) -> int:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--lengths", type=float, nargs="+", default=[420.0, 3600.0, 36000.0], help="stop times, s")
+    ap.add_argument(
+        "--lengths", type=float, nargs="+", default=[420.0, 3600.0, 36000.0], help="stop times, s"
+    )
     ap.add_argument("--no-write", action="store_true", help="print only; do not touch docs/performance.md")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="bench_memory_"))
@@ -76,13 +113,20 @@ def main() -> None:
                 if extra is None:
                     extra = ["--rerun", str(out / "flight.rrd")]
                 rss, wall, code = fly(scenario, out, stop, extra)
-                files = {"csv": out / "results.csv", "parquet": out / "results.parquet", "rrd": out / "flight.rrd"}
+                files = {
+                    "csv": out / "results.csv",
+                    "parquet": out / "results.parquet",
+                    "rrd": out / "flight.rrd",
+                }
                 got = {k: size_of(p) for k, p in files.items() if p.exists()}
                 rows.append((stop, name, rss, wall, code))
                 for k, b in got.items():
                     sizes.setdefault(k, {})[stop] = b
-                print(f"{stop:>7g} s  {name:<14} peak RSS {rss:7.1f} MiB  wall {wall:7.1f} s  exit {code}  "
-                      + "  ".join(f"{k} {b / 2**20:.1f} MiB" for k, b in got.items()), flush=True)
+                print(
+                    f"{stop:>7g} s  {name:<14} peak RSS {rss:7.1f} MiB  wall {wall:7.1f} s  exit {code}  "
+                    + "  ".join(f"{k} {b / 2**20:.1f} MiB" for k, b in got.items()),
+                    flush=True,
+                )
                 shutil.rmtree(out, ignore_errors=True)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -104,26 +148,45 @@ def _length(stop: float) -> str:
 def report(rows, sizes, load, lengths) -> str:
     cpu = platform.processor() or platform.machine()
     try:
-        cpu = next(l.split(":", 1)[1].strip() for l in Path("/proc/cpuinfo").read_text().splitlines()
-                   if l.startswith("model name"))
+        cpu = next(
+            line.split(":", 1)[1].strip()
+            for line in Path("/proc/cpuinfo").read_text().splitlines()
+            if line.startswith("model name")
+        )
     except (OSError, StopIteration):
         pass
-    lines = [BEGIN, "",
-             f"Measured {time.strftime('%Y-%m-%d')} with `nice -n 10 python benchmarks/bench_memory.py` "
-             f"({cpu}, {os.cpu_count()} logical CPUs, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} at the "
-             f"start; Python {platform.python_version()}). One `fourd-cosim fly` process per cell, NID, moderate "
-             "turbulence, h = 0.02 s, every step written; peak RSS from `wait4` (`ru_maxrss`).", "",
-             "| output | " + " | ".join(_length(s) for s in lengths) + " | longest / shortest |",
-             "|---|" + "---|" * (len(lengths) + 1)]
+    lines = [
+        BEGIN,
+        "",
+        f"Measured {time.strftime('%Y-%m-%d')} with `nice -n 10 python benchmarks/bench_memory.py` "
+        f"({cpu}, {os.cpu_count()} logical CPUs, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} at the "
+        f"start; Python {platform.python_version()}). One `fourd-cosim fly` process per cell, NID, moderate "
+        "turbulence, h = 0.02 s, every step written; peak RSS from `wait4` (`ru_maxrss`).",
+        "",
+        "| output | " + " | ".join(_length(s) for s in lengths) + " | longest / shortest |",
+        "|---|" + "---|" * (len(lengths) + 1),
+    ]
     for name in dict.fromkeys(r[1] for r in rows):
         rss = {r[0]: r[2] for r in rows if r[1] == name}
         walls = {r[0]: r[3] for r in rows if r[1] == name}
         cells = [f"{rss[s]:.0f} MiB ({walls[s]:.0f} s)" if s in rss else "—" for s in lengths]
-        ratio = rss[lengths[-1]] / rss[lengths[0]] if lengths[-1] in rss and lengths[0] in rss else float("nan")
+        ratio = (
+            rss[lengths[-1]] / rss[lengths[0]] if lengths[-1] in rss and lengths[0] in rss else float("nan")
+        )
         lines.append(f"| {name} | " + " | ".join(cells) + f" | **{ratio:.3f}** |")
-    lines += ["", "Peak RSS (wall time of the whole process in brackets). Output size per simulated hour, from "
-              "the longest flight of each:", "", "| file | MiB per simulated hour | bytes per step |", "|---|---|---|"]
-    names = {"csv": "results.csv", "parquet": "results.parquet/ (zstd)", "rrd": "flight.rrd (Rerun, every 2nd step)"}
+    lines += [
+        "",
+        "Peak RSS (wall time of the whole process in brackets). Output size per simulated hour, from "
+        "the longest flight of each:",
+        "",
+        "| file | MiB per simulated hour | bytes per step |",
+        "|---|---|---|",
+    ]
+    names = {
+        "csv": "results.csv",
+        "parquet": "results.parquet/ (zstd)",
+        "rrd": "flight.rrd (Rerun, every 2nd step)",
+    }
     for k, by_stop in sizes.items():
         s = max(by_stop)
         lines.append(f"| {names[k]} | {by_stop[s] / 2**20 * 3600 / s:.1f} | {by_stop[s] / (s / 0.02):.0f} |")

@@ -25,17 +25,21 @@ def main(out: Path) -> dict:
     scenario = with_overrides(scenario, stop_time=200.0)
     # 2. the system of three FMUs (built from fmu_sources/ on first use) and a flight
     system = system_from_scenario(scenario, build_all())
-    writer = ResultsWriter(out)                          # results.csv, summary.json, events.log
+    writer = ResultsWriter(out)  # results.csv, summary.json, events.log
     result = run(system, [writer], out_dir=str(out), scenario=scenario)
     print(f"{scenario.name}: {result.status}, {result.steps} steps in {result.wall_time:.2f} s")
     # 3. the metrics (SI: m, s, rad), computed while flying, also in summary.json
     m = writer.metrics.result()
-    print(f"horizontal error max {m['horizontal_error']['max']:.2f} m, "
-          f"vertical error max {m['vertical_error']['max_abs']:.2f} m, "
-          f"pitch error max {math.degrees(m['attitude_error']['theta']['max_abs']):.2f} deg")
+    print(
+        f"horizontal error max {m['horizontal_error']['max']:.2f} m, "
+        f"vertical error max {m['vertical_error']['max_abs']:.2f} m, "
+        f"pitch error max {math.degrees(m['attitude_error']['theta']['max_abs']):.2f} deg"
+    )
     for e in m["eta_error"]:
-        print(f"  waypoint {e['waypoint']} (t = {e['planned_time']:g} s): {e['status']}"
-              + (f", ETA error {e['eta_error']:+.3f} s" if e["eta_error"] is not None else ""))
+        print(
+            f"  waypoint {e['waypoint']} (t = {e['planned_time']:g} s): {e['status']}"
+            + (f", ETA error {e['eta_error']:+.3f} s" if e["eta_error"] is not None else "")
+        )
     # 4. the time series, and the paper's figures
     columns, data = read_results(out)
     print(f"{data.shape[0]} rows x {len(columns)} columns, e.g. {columns[1]} ... {columns[-1]}")

@@ -21,7 +21,7 @@ from fourd_cosim.plans import PlanHistory
 
 CONTROLS = ("elevator", "aileron", "rudder", "throttle")
 ATTITUDES = ("phi", "theta", "psi")
-PLAN_REVISION = "plan_revision_active"        # guidance output: the revision of the plan being flown
+PLAN_REVISION = "plan_revision_active"  # guidance output: the revision of the plan being flown
 # A re-plan followed by a tracking error above these (horizontal, vertical; m) is reported: about 10x the
 # default flight's worst horizontal error (11 m) and 3x its worst vertical error (18 m), moderate turbulence.
 REPLAN_LIMITS = (100.0, 50.0)
@@ -38,6 +38,7 @@ def as_table(table: Table | tuple[Sequence[str], np.ndarray]) -> dict[str, np.nd
 
 
 # ---- definitions (whole table) -----------------------------------------------------------------------------------------------
+
 
 def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(x)))) if x.size else math.nan
@@ -60,8 +61,13 @@ def eta_windows(waypoints: Sequence[tuple[float, float, float, float]]) -> list[
     """Each waypoint's window: midpoints between neighbouring arrival times (-inf / +inf at the ends)."""
     times = [w[3] for w in waypoints]
     n = len(times)
-    return [(-math.inf if i == 0 else 0.5 * (times[i - 1] + tp), math.inf if i == n - 1 else 0.5 * (tp + times[i + 1]))
-            for i, tp in enumerate(times)]
+    return [
+        (
+            -math.inf if i == 0 else 0.5 * (times[i - 1] + tp),
+            math.inf if i == n - 1 else 0.5 * (tp + times[i + 1]),
+        )
+        for i, tp in enumerate(times)
+    ]
 
 
 def closest_approach(t3: Sequence[float], d3: Sequence[float], tk: float, dk2: float) -> tuple[float, float]:
@@ -81,7 +87,7 @@ def closest_approach(t3: Sequence[float], d3: Sequence[float], tk: float, dk2: f
 
 
 def eta_status(entry: Mapping[str, Any], flown: bool, reached: bool, superseded: bool) -> str:
-    """"passed", "before activation" (planned before this plan came into force: not scored), "not flown"
+    """ "passed", "before activation" (planned before this plan came into force: not scored), "not flown"
     (no sample of this plan in the window), "superseded" (a newer plan took over before the window
     closed) or "not reached" (the run ended first)."""
     if entry.get("status") == "before activation":
@@ -93,14 +99,21 @@ def eta_status(entry: Mapping[str, Any], flown: bool, reached: bool, superseded:
     return "superseded" if superseded else "not reached"
 
 
-def eta_errors(t: np.ndarray, pos: np.ndarray, waypoints: Sequence[tuple[float, float, float, float]]) -> list[dict]:
+def eta_errors(
+    t: np.ndarray, pos: np.ndarray, waypoints: Sequence[tuple[float, float, float, float]]
+) -> list[dict]:
     """Per waypoint: the time of closest 3-D approach within the waypoint's window (midpoints between
     neighbouring arrival times; between samples by a parabola through the squared distances) and its
     difference from the planned time (positive = late). ``None`` when the run ended before the window closed."""
     out = []
     for i, ((n, e, alt, tp), (lo, hi)) in enumerate(zip(waypoints, eta_windows(waypoints))):
-        entry: dict[str, Any] = {"waypoint": i + 1, "planned_time": tp, "passage_time": None,
-                                 "eta_error": None, "miss_distance": None}
+        entry: dict[str, Any] = {
+            "waypoint": i + 1,
+            "planned_time": tp,
+            "passage_time": None,
+            "eta_error": None,
+            "miss_distance": None,
+        }
         reached = t.size and (t[-1] >= hi if math.isfinite(hi) else t[-1] > tp)
         mask = (t >= lo) & (t <= hi)
         if reached and mask.any():
@@ -109,7 +122,7 @@ def eta_errors(t: np.ndarray, pos: np.ndarray, waypoints: Sequence[tuple[float, 
             k = int(np.argmin(d2))
             tk, dk2 = float(tw[k]), float(d2[k])
             if 0 < k < len(tw) - 1:
-                tk, dk2 = closest_approach(tw[k - 1:k + 2], d2[k - 1:k + 2], tk, dk2)
+                tk, dk2 = closest_approach(tw[k - 1 : k + 2], d2[k - 1 : k + 2], tk, dk2)
             entry.update(passage_time=tk, eta_error=tk - tp, miss_distance=math.sqrt(dk2))
         out.append(entry)
     return out
@@ -121,22 +134,36 @@ class ReplanWarning:
 
     time: float
     revision: int
-    quantity: str          # "horizontal" | "vertical"
-    value: float           # m
-    limit: float           # m
+    quantity: str  # "horizontal" | "vertical"
+    value: float  # m
+    limit: float  # m
 
     @property
     def message(self) -> str:
-        return (f"re-plan to revision {self.revision}: {self.quantity} error {self.value:.1f} m at "
-                f"t={self.time:.2f} s exceeds {self.limit:g} m")
+        return (
+            f"re-plan to revision {self.revision}: {self.quantity} error {self.value:.1f} m at "
+            f"t={self.time:.2f} s exceeds {self.limit:g} m"
+        )
 
     def as_dict(self) -> dict[str, Any]:
-        return {"time": self.time, "revision": self.revision, "quantity": self.quantity, "value": self.value,
-                "limit": self.limit, "message": self.message}
+        return {
+            "time": self.time,
+            "revision": self.revision,
+            "quantity": self.quantity,
+            "value": self.value,
+            "limit": self.limit,
+            "message": self.message,
+        }
 
 
-def first_exceedances(t: np.ndarray, revision: int, eh: np.ndarray | None, ev: np.ndarray | None,
-                      limits: tuple[float, float], warned: set) -> list[ReplanWarning]:
+def first_exceedances(
+    t: np.ndarray,
+    revision: int,
+    eh: np.ndarray | None,
+    ev: np.ndarray | None,
+    limits: tuple[float, float],
+    warned: set,
+) -> list[ReplanWarning]:
     """Samples of a re-plan's flight (times ``t``, horizontal error ``eh``, vertical ``ev``, m): the first
     one whose error is above its limit, once per quantity (``warned`` holds those already reported)."""
     out = []
@@ -150,9 +177,16 @@ def first_exceedances(t: np.ndarray, revision: int, eh: np.ndarray | None, ev: n
     return out
 
 
-def score_revisions(t: np.ndarray, pos: np.ndarray, rev: np.ndarray | None, scenario: Any,
-                    plan_history: Any = None, eh: np.ndarray | None = None, ev: np.ndarray | None = None,
-                    limits: tuple[float, float] = REPLAN_LIMITS) -> tuple[list[dict], list[ReplanWarning]]:
+def score_revisions(
+    t: np.ndarray,
+    pos: np.ndarray,
+    rev: np.ndarray | None,
+    scenario: Any,
+    plan_history: Any = None,
+    eh: np.ndarray | None = None,
+    ev: np.ndarray | None = None,
+    limits: tuple[float, float] = REPLAN_LIMITS,
+) -> tuple[list[dict], list[ReplanWarning]]:
     """Each plan revision in force during the run (in order), scored over the samples it was in force:
     its waypoints' ETA errors, its worst errors, and warnings for a re-plan with large errors."""
     if rev is None:
@@ -174,27 +208,43 @@ def score_revisions(t: np.ndarray, pos: np.ndarray, rev: np.ndarray | None, scen
         entries = eta_errors(tr, pr, wps)
         for entry in entries:
             if i > 0 and entry["planned_time"] < starts[i]:
-                entry.update(passage_time=None, eta_error=None, miss_distance=None, status="before activation")
+                entry.update(
+                    passage_time=None, eta_error=None, miss_distance=None, status="before activation"
+                )
         for entry, (lo, hi) in zip(entries, eta_windows(wps)):
-            reached = bool(tr.size) and (tr[-1] >= hi if math.isfinite(hi) else tr[-1] > entry["planned_time"])
+            reached = bool(tr.size) and (
+                tr[-1] >= hi if math.isfinite(hi) else tr[-1] > entry["planned_time"]
+            )
             entry["revision"] = key
             entry["status"] = eta_status(entry, bool(((tr >= lo) & (tr <= hi)).any()), reached, superseded)
         ehr = None if eh is None else eh[mask]
         evr = None if ev is None else np.abs(ev[mask])
         if i > 0:
             warnings += first_exceedances(tr, key, ehr, evr, limits, set())
-        out.append({"revision": key, "active_from": starts[i], "active_until": starts[i + 1] if superseded else None,
-                    "source": rec.source if rec else ("scenario" if i == 0 and wps else None),
-                    "submitted_at": rec.submitted_at if rec else None,
-                    "waypoints": [list(w) for w in wps] if wps else None, "eta_error": entries,
-                    "horizontal_error_max": float(ehr.max()) if ehr is not None and ehr.size else None,
-                    "vertical_error_max_abs": float(evr.max()) if evr is not None and evr.size else None})
+        out.append(
+            {
+                "revision": key,
+                "active_from": starts[i],
+                "active_until": starts[i + 1] if superseded else None,
+                "source": rec.source if rec else ("scenario" if i == 0 and wps else None),
+                "submitted_at": rec.submitted_at if rec else None,
+                "waypoints": [list(w) for w in wps] if wps else None,
+                "eta_error": entries,
+                "horizontal_error_max": float(ehr.max()) if ehr is not None and ehr.size else None,
+                "vertical_error_max_abs": float(evr.max()) if evr is not None and evr.size else None,
+            }
+        )
     return out, warnings
 
 
-def compute_metrics(table: Table | tuple[Sequence[str], np.ndarray], scenario: Any = None,
-                    aircraft: str = "aircraft", guidance: str = "guidance", plan_history: Any = None,
-                    replan_limits: tuple[float, float] = REPLAN_LIMITS) -> dict[str, Any]:
+def compute_metrics(
+    table: Table | tuple[Sequence[str], np.ndarray],
+    scenario: Any = None,
+    aircraft: str = "aircraft",
+    guidance: str = "guidance",
+    plan_history: Any = None,
+    replan_limits: tuple[float, float] = REPLAN_LIMITS,
+) -> dict[str, Any]:
     """Tracking metrics of one run (SI: m, s, rad), each section present when its columns are.
 
     horizontal error e_h = |(n, e) - (n_ref, e_ref)|; vertical e_v = altitude - (-down_ref);
@@ -209,7 +259,7 @@ def compute_metrics(table: Table | tuple[Sequence[str], np.ndarray], scenario: A
     t = tab["time"]
     if t.size == 0:
         raise ValueError("no samples")
-    col = lambda inst, var: tab.get(f"{inst}.{var}")        # noqa: E731
+    col = lambda inst, var: tab.get(f"{inst}.{var}")  # noqa: E731
     m: dict[str, Any] = {"samples": int(t.size), "duration": float(t[-1] - t[0])}
     n, e, alt = col(aircraft, "north"), col(aircraft, "east"), col(aircraft, "altitude")
     nr, er, dr = col(guidance, "north_ref"), col(guidance, "east_ref"), col(guidance, "down_ref")
@@ -219,8 +269,12 @@ def compute_metrics(table: Table | tuple[Sequence[str], np.ndarray], scenario: A
         m["horizontal_error"] = {"max": float(eh.max()), "rms": _rms(eh), "final": float(eh[-1])}
     if alt is not None and dr is not None:
         ev = alt + dr
-        m["vertical_error"] = {"max_abs": float(np.abs(ev).max()), "rms": _rms(ev), "mean": float(ev.mean()),
-                               "final": float(ev[-1])}
+        m["vertical_error"] = {
+            "max_abs": float(np.abs(ev).max()),
+            "rms": _rms(ev),
+            "mean": float(ev.mean()),
+            "final": float(ev[-1]),
+        }
     att = {}
     for a in ATTITUDES:
         x, xr = col(aircraft, a), col(guidance, f"{a}_ref")
@@ -231,8 +285,16 @@ def compute_metrics(table: Table | tuple[Sequence[str], np.ndarray], scenario: A
         m["attitude_error"] = att
     revisions: list[dict] = []
     if n is not None and e is not None and alt is not None:
-        revisions, warnings = score_revisions(t, np.column_stack([n, e, alt]), col(guidance, PLAN_REVISION),
-                                              scenario, plan_history, eh, ev, replan_limits)
+        revisions, warnings = score_revisions(
+            t,
+            np.column_stack([n, e, alt]),
+            col(guidance, PLAN_REVISION),
+            scenario,
+            plan_history,
+            eh,
+            ev,
+            replan_limits,
+        )
         if any(r["waypoints"] for r in revisions):
             m["eta_error"] = [x for r in revisions for x in r["eta_error"]]
     usage = {}
@@ -242,8 +304,12 @@ def compute_metrics(table: Table | tuple[Sequence[str], np.ndarray], scenario: A
             continue
         dev = u - u[0]
         rate = np.diff(u) / np.diff(t) if t.size > 1 else np.empty(0)
-        usage[c] = {"max_abs_deviation": float(np.abs(dev).max()), "rms_deviation": _rms(dev),
-                    "rms_rate": _rms(rate) if rate.size else 0.0, "total_variation": float(np.abs(np.diff(u)).sum())}
+        usage[c] = {
+            "max_abs_deviation": float(np.abs(dev).max()),
+            "rms_deviation": _rms(dev),
+            "rms_rate": _rms(rate) if rate.size else 0.0,
+            "total_variation": float(np.abs(np.diff(u)).sum()),
+        }
     if usage:
         m["control_usage"] = usage
     if revisions:
@@ -254,6 +320,7 @@ def compute_metrics(table: Table | tuple[Sequence[str], np.ndarray], scenario: A
 
 
 # ---- streaming ---------------------------------------------------------------------------------------
+
 
 class _Sum:
     """A compensated (Neumaier) running sum of per-block partial sums."""
@@ -311,11 +378,11 @@ class _Closest:
     planned: float
     lo: float
     hi: float
-    best: tuple[float, float] | None = None        # (t, d²) of the first minimum
-    before: tuple[float, float] | None = None      # the in-window sample just before it
-    after: tuple[float, float] | None = None       # ... and just after it (filled by a later sample)
-    last: tuple[float, float] | None = None        # newest in-window sample
-    scored: bool = True                            # False: planned before its plan came into force
+    best: tuple[float, float] | None = None  # (t, d²) of the first minimum
+    before: tuple[float, float] | None = None  # the in-window sample just before it
+    after: tuple[float, float] | None = None  # ... and just after it (filled by a later sample)
+    last: tuple[float, float] | None = None  # newest in-window sample
+    scored: bool = True  # False: planned before its plan came into force
 
     def add(self, t: np.ndarray, pos: np.ndarray) -> None:
         if not self.scored or not t.size or t[0] > self.hi or t[-1] < self.lo:
@@ -336,15 +403,21 @@ class _Closest:
         self.last = (float(tw[-1]), float(d2[-1]))
 
     def entry(self, index: int, reached: bool) -> dict[str, Any]:
-        out: dict[str, Any] = {"waypoint": index, "planned_time": self.planned, "passage_time": None,
-                               "eta_error": None, "miss_distance": None}
+        out: dict[str, Any] = {
+            "waypoint": index,
+            "planned_time": self.planned,
+            "passage_time": None,
+            "eta_error": None,
+            "miss_distance": None,
+        }
         if not self.scored:
             out["status"] = "before activation"
         elif reached and self.best is not None:
             tk, dk2 = self.best
             if self.before is not None and self.after is not None:
-                tk, dk2 = closest_approach((self.before[0], tk, self.after[0]),
-                                           (self.before[1], dk2, self.after[1]), tk, dk2)
+                tk, dk2 = closest_approach(
+                    (self.before[0], tk, self.after[0]), (self.before[1], dk2, self.after[1]), tk, dk2
+                )
             out.update(passage_time=tk, eta_error=tk - self.planned, miss_distance=math.sqrt(dk2))
         return out
 
@@ -372,10 +445,17 @@ class StreamingMetrics:
 
     decimation = 1
 
-    def __init__(self, scenario: Any = None, plan_history: PlanHistory | None = None, *,
-                 aircraft: str = "aircraft", guidance: str = "guidance", block_rows: int = 4096,
-                 replan_limits: tuple[float, float] = REPLAN_LIMITS,
-                 on_warning: Callable[[ReplanWarning], None] | None = None) -> None:
+    def __init__(
+        self,
+        scenario: Any = None,
+        plan_history: PlanHistory | None = None,
+        *,
+        aircraft: str = "aircraft",
+        guidance: str = "guidance",
+        block_rows: int = 4096,
+        replan_limits: tuple[float, float] = REPLAN_LIMITS,
+        on_warning: Callable[[ReplanWarning], None] | None = None,
+    ) -> None:
         if block_rows < 1:
             raise ValueError(f"block_rows = {block_rows}: expected an integer >= 1")
         self.scenario = scenario
@@ -399,8 +479,15 @@ class StreamingMetrics:
         self._columns = list(columns)
         idx = {c: i for i, c in enumerate(columns)}
         a, g = self.aircraft, self.guidance
-        want = {"n": f"{a}.north", "e": f"{a}.east", "alt": f"{a}.altitude", "nr": f"{g}.north_ref",
-                "er": f"{g}.east_ref", "dr": f"{g}.down_ref", "rev": f"{g}.{PLAN_REVISION}"}
+        want = {
+            "n": f"{a}.north",
+            "e": f"{a}.east",
+            "alt": f"{a}.altitude",
+            "nr": f"{g}.north_ref",
+            "er": f"{g}.east_ref",
+            "dr": f"{g}.down_ref",
+            "rev": f"{g}.{PLAN_REVISION}",
+        }
         want.update({x: f"{a}.{x}" for x in ATTITUDES})
         want.update({f"{x}_ref": f"{g}.{x}_ref" for x in ATTITUDES})
         want.update({f"u_{c}": f"{a}.{c}" for c in CONTROLS})
@@ -417,8 +504,11 @@ class StreamingMetrics:
         self._horizontal = _Stat() if all(map(has, ("n", "e", "nr", "er"))) else None
         self._vertical = _Stat() if has("alt") and has("dr") else None
         self._attitude = {x: _Stat() for x in ATTITUDES if has(x) and has(f"{x}_ref")}
-        self._controls = {c: {"u0": math.nan, "prev": None, "dev": _Stat(), "rate": _Stat(), "tv": _Sum()}
-                          for c in CONTROLS if has(f"u_{c}")}
+        self._controls = {
+            c: {"u0": math.nan, "prev": None, "dev": _Stat(), "rate": _Stat(), "tv": _Sum()}
+            for c in CONTROLS
+            if has(f"u_{c}")
+        }
         self._eta = has("n") and has("e") and has("alt")
         self._revisions: dict[int, _Revision] = {}
         self._order: list[int] = []
@@ -464,9 +554,15 @@ class StreamingMetrics:
         if self._eta and any(r["waypoints"] for r in revs):
             m["eta_error"] = [e for r in revs for e in r["eta_error"]]
         if self._controls:
-            m["control_usage"] = {c: {"max_abs_deviation": s["dev"].max, "rms_deviation": s["dev"].rms,
-                                      "rms_rate": s["rate"].rms if s["rate"].n else 0.0,
-                                      "total_variation": s["tv"].value} for c, s in self._controls.items()}
+            m["control_usage"] = {
+                c: {
+                    "max_abs_deviation": s["dev"].max,
+                    "rms_deviation": s["dev"].rms,
+                    "rms_rate": s["rate"].rms if s["rate"].n else 0.0,
+                    "total_variation": s["tv"].value,
+                }
+                for c, s in self._controls.items()
+            }
         if revs:
             m["plan_revisions"] = revs
         if self.warnings:
@@ -541,12 +637,14 @@ class StreamingMetrics:
         if rec is not None:
             wps = [tuple(w) for w in rec.waypoints]
         elif not self._order and (rev is None or rev >= 0):
-            wps = plan_points(self.scenario) or None     # the plan flown from the start: the scenario's
+            wps = plan_points(self.scenario) or None  # the plan flown from the start: the scenario's
             if wps and self.plan_history is not None and rev is not None:
                 self.plan_history.submit(rev, wps, t, "scenario")
-        later = bool(self._order)            # a re-plan: its waypoints planned before now are not scored
-        closest = [_Closest(*w, lo, hi, scored=not (later and w[3] < t))
-                   for w, (lo, hi) in zip(wps or [], eta_windows(wps or []))]
+        later = bool(self._order)  # a re-plan: its waypoints planned before now are not scored
+        closest = [
+            _Closest(*w, lo, hi, scored=not (later and w[3] < t))
+            for w, (lo, hi) in zip(wps or [], eta_windows(wps or []))
+        ]
         r = _Revision(key, wps, closest, first=t)
         self._revisions[key] = r
         self._order.append(key)
@@ -570,11 +668,14 @@ class StreamingMetrics:
             e["status"] = eta_status(e, c.best is not None, reached, superseded)
             entries.append(e)
         rec = self.plan_history.get(key) if self.plan_history is not None else None
-        return {"revision": r.revision, "active_from": r.first,
-                "active_until": self._revisions[self._order[i + 1]].first if superseded else None,
-                "source": rec.source if rec else ("scenario" if i == 0 and r.waypoints else None),
-                "submitted_at": rec.submitted_at if rec else None,
-                "waypoints": [list(w) for w in r.waypoints] if r.waypoints else None,
-                "eta_error": entries,
-                "horizontal_error_max": r.horizontal.max if r.horizontal.n else None,
-                "vertical_error_max_abs": r.vertical.max if r.vertical.n else None}
+        return {
+            "revision": r.revision,
+            "active_from": r.first,
+            "active_until": self._revisions[self._order[i + 1]].first if superseded else None,
+            "source": rec.source if rec else ("scenario" if i == 0 and r.waypoints else None),
+            "submitted_at": rec.submitted_at if rec else None,
+            "waypoints": [list(w) for w in r.waypoints] if r.waypoints else None,
+            "eta_error": entries,
+            "horizontal_error_max": r.horizontal.max if r.horizontal.n else None,
+            "vertical_error_max_abs": r.vertical.max if r.vertical.n else None,
+        }

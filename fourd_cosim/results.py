@@ -313,8 +313,8 @@ class ResultsWriter:
             "stop_time": self.run.stop_time,
             "step_size": self.run.step_size,
             "columns": len(self.columns),
-            "output": {"format": self.fmt, "path": OUTPUT_FILES[self.fmt], "interval": self.every * self.run.step_size,
-                       "variables": self.variables},
+            "output": {"format": self.fmt, "path": OUTPUT_FILES[self.fmt],
+                       "interval": self.every * self.run.step_size, "variables": self.variables},
             "scenario": None if s is None else {
                 "name": s.name, "source": s.source, "controller": s.controller, "aircraft": s.aircraft,
                 "turbulence": {"intensity": s.turbulence.intensity, "seed": s.turbulence.seed},
@@ -363,7 +363,8 @@ def results_path(path: str | Path) -> Path:
             fmt = None
         if fmt in OUTPUT_FILES:
             return p / OUTPUT_FILES[fmt]
-    return p / RESULTS_PARQUET if (p / RESULTS_PARQUET).is_dir() and not (p / RESULTS_CSV).is_file() else p / RESULTS_CSV
+    parquet_only = (p / RESULTS_PARQUET).is_dir() and not (p / RESULTS_CSV).is_file()
+    return p / RESULTS_PARQUET if parquet_only else p / RESULTS_CSV
 
 
 def read_results(path: str | Path) -> tuple[list[str], np.ndarray]:

@@ -28,8 +28,15 @@ RTOL_SUMS = 1e-12
 
 
 def replanned(scenario):
-    return [(w.north + SHIFT.get(i, (0, 0, 0, 0))[0], w.east + SHIFT.get(i, (0, 0, 0, 0))[1],
-             w.altitude, w.time + SHIFT.get(i, (0, 0, 0, 0))[3]) for i, w in enumerate(scenario.waypoints, 1)]
+    return [
+        (
+            w.north + SHIFT.get(i, (0, 0, 0, 0))[0],
+            w.east + SHIFT.get(i, (0, 0, 0, 0))[1],
+            w.altitude,
+            w.time + SHIFT.get(i, (0, 0, 0, 0))[3],
+        )
+        for i, w in enumerate(scenario.waypoints, 1)
+    ]
 
 
 def fly(tmp_path, stop_time: float, replan: bool, streaming_kwargs=None, block_rows=None):
@@ -52,20 +59,33 @@ def fly(tmp_path, stop_time: float, replan: bool, streaming_kwargs=None, block_r
         decimation = 1
         done = False
 
-        def start(self, info): pass
+        def start(self, info):
+            pass
 
         def step(self, t, values):
             if replan and not self.done and t >= REPLAN_AT:
                 commands.put(send)
                 self.done = True
 
-        def stop(self, reason): pass
+        def stop(self, reason):
+            pass
 
     sm = StreamingMetrics(scn, history, **(streaming_kwargs or {}))
-    writer = ResultsWriter(tmp_path, scenario=scn, plan_history=history, block_rows=block_rows,
-                           metrics=StreamingMetrics(scn, history, **(streaming_kwargs or {})))
-    res = run(system, [writer, sm, Replanner()], commands=commands, out_dir=str(tmp_path), scenario=scn,
-              handle_signals=False)
+    writer = ResultsWriter(
+        tmp_path,
+        scenario=scn,
+        plan_history=history,
+        block_rows=block_rows,
+        metrics=StreamingMetrics(scn, history, **(streaming_kwargs or {})),
+    )
+    res = run(
+        system,
+        [writer, sm, Replanner()],
+        commands=commands,
+        out_dir=str(tmp_path),
+        scenario=scn,
+        handle_signals=False,
+    )
     assert res.status == "finished", res.error
     return scn, history, sm, read_results(tmp_path)
 
@@ -115,7 +135,7 @@ def test_streaming_metrics_equal_the_batch_metrics_across_a_replan_and_block_bou
     info.columns, info.scenario = columns[1:], scn
     blocks.start(info)
     for i in range(0, len(data), 777):
-        blocks.steps(data[i:i + 777, 0], data[i:i + 777, 1:])
+        blocks.steps(data[i : i + 777, 0], data[i : i + 777, 1:])
     assert_same(blocks.result(), sm.result())
 
 
@@ -131,10 +151,14 @@ def test_after_a_replan_waypoints_are_scored_against_the_plan_in_force(replan_fl
     assert revs[0]["active_until"] == t_switch and revs[1]["active_from"] == t_switch
     assert [w[3] for w in revs[1]["waypoints"]] == [w[3] for w in replanned(scn)]
     # waypoint 1's window (up to 62.5 s, halfway to waypoint 2) was still open at the re-plan
-    assert [e["status"] for e in revs[0]["eta_error"]] == ["superseded", "not flown", "not flown", "not flown"]
+    assert [e["status"] for e in revs[0]["eta_error"]] == ["superseded"] + ["not flown"] * 3
     # waypoint 2 (t = 125 s) is reached under revision 2; 3 and 4 are beyond the 200 s flight
-    assert [e["status"] for e in revs[1]["eta_error"]] == ["before activation", "passed", "not reached",
-                                                           "not reached"]
+    assert [e["status"] for e in revs[1]["eta_error"]] == [
+        "before activation",
+        "passed",
+        "not reached",
+        "not reached",
+    ]
     wp2 = revs[1]["eta_error"][1]
     assert wp2["planned_time"] == 125.0 and abs(wp2["eta_error"]) < 0.5
     # the ETA is the closest approach to revision 2's waypoint 2, found independently from the table
@@ -148,16 +172,18 @@ def test_after_a_replan_waypoints_are_scored_against_the_plan_in_force(replan_fl
 
 
 def test_a_replan_followed_by_large_errors_is_warned_about_once_at_the_first_sample_above(tmp_path):
-    limit = 2.0     # below this flight's turbulent errors, so that revision 2 must trip it
+    limit = 2.0  # below this flight's turbulent errors, so that revision 2 must trip it
     scn, history, sm, (columns, data) = fly(tmp_path, 120.0, True, {"replan_limits": (limit, limit)})
     warnings = sm.result()["replan_warnings"]
     assert {w["quantity"] for w in warnings} == {"horizontal", "vertical"}
     assert all(w["revision"] == 2 for w in warnings)
     t = data[:, 0]
     rev = data[:, columns.index("guidance.plan_revision_active")]
-    eh = np.hypot(data[:, columns.index("aircraft.north")] - data[:, columns.index("guidance.north_ref")],
-                  data[:, columns.index("aircraft.east")] - data[:, columns.index("guidance.east_ref")])
-    assert eh[rev == 1].max() > limit          # revision 1 also exceeds it: only the re-plan is warned about
+    eh = np.hypot(
+        data[:, columns.index("aircraft.north")] - data[:, columns.index("guidance.north_ref")],
+        data[:, columns.index("aircraft.east")] - data[:, columns.index("guidance.east_ref")],
+    )
+    assert eh[rev == 1].max() > limit  # revision 1 also exceeds it: only the re-plan is warned about
     first = t[(rev == 2) & (eh > limit)][0]
     h = next(w for w in warnings if w["quantity"] == "horizontal")
     assert h["time"] == first and "re-plan to revision 2" in h["message"]

@@ -39,7 +39,8 @@ def test_parquet_round_trip_equals_csv_bit_for_bit(csv_and_parquet):
     p_cols, p = read_results(pq)
     assert p_cols == c_cols and p.shape == c.shape == (1501, len(c_cols))
     np.testing.assert_array_equal(p, c)
-    assert json.loads((pq / "summary.json").read_text())["metrics"] == json.loads((csv / "summary.json").read_text())["metrics"]
+    metrics = [json.loads((d / "summary.json").read_text())["metrics"] for d in (csv, pq)]
+    assert metrics[0] == metrics[1]
 
 
 def test_parquet_is_compressed_and_read_by_pandas_polars_and_pyarrow(csv_and_parquet):
@@ -59,33 +60,60 @@ def test_parquet_is_compressed_and_read_by_pandas_polars_and_pyarrow(csv_and_par
     np.testing.assert_array_equal(df.to_numpy(), data)
     pdf = pl.read_parquet(folder / "*.parquet")
     np.testing.assert_array_equal(pdf.to_numpy(), data)
-    np.testing.assert_array_equal(papq.read_table(folder).column("aircraft.north").to_numpy(),
-                                  data[:, cols.index("aircraft.north")])
+    np.testing.assert_array_equal(
+        papq.read_table(folder).column("aircraft.north").to_numpy(), data[:, cols.index("aircraft.north")]
+    )
 
 
 def test_output_interval_and_variables_thin_the_output_but_not_the_metrics(csv_and_parquet, tmp_path):
     csv, _ = csv_and_parquet
-    assert fly(tmp_path, "--format", "parquet", "--output-interval", "0.5",
-               "--output-variables", "aircraft.*", "guidance.*_ref") == 0
+    assert (
+        fly(
+            tmp_path,
+            "--format",
+            "parquet",
+            "--output-interval",
+            "0.5",
+            "--output-variables",
+            "aircraft.*",
+            "guidance.*_ref",
+        )
+        == 0
+    )
     cols, data = read_results(tmp_path)
     full_cols, full = read_results(csv)
-    assert cols[0] == "time" and all(c.startswith("aircraft.") or (c.startswith("guidance.") and c.endswith("_ref"))
-                                     for c in cols[1:])
+    assert cols[0] == "time"
+    assert all(
+        c.startswith("aircraft.") or (c.startswith("guidance.") and c.endswith("_ref")) for c in cols[1:]
+    )
     assert {"aircraft.north", "guidance.psi_ref"} <= set(cols) and "guidance.eta_error" not in cols
     np.testing.assert_allclose(np.diff(data[:, 0]), 0.5, rtol=0, atol=1e-12)
     keep = np.isin(full[:, 0], data[:, 0])
     assert keep.sum() == len(data) == 61
     np.testing.assert_array_equal(data[:, 1:], full[keep][:, [full_cols.index(c) for c in cols[1:]]])
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["output"] == {"format": "parquet", "path": "results.parquet", "interval": 0.5,
-                                 "variables": ["aircraft.*", "guidance.*_ref"]}
+    assert summary["output"] == {
+        "format": "parquet",
+        "path": "results.parquet",
+        "interval": 0.5,
+        "variables": ["aircraft.*", "guidance.*_ref"],
+    }
     assert summary["metrics"] == json.loads((csv / "summary.json").read_text())["metrics"]
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--output-interval", "0.03"], "--output-interval = 0.03 s: expected a positive whole multiple of the step size 0.02 s"),
-    (["--output-variables", "aircraft.nothing*"], "--output-variables: pattern 'aircraft.nothing*' matches no column"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (
+            ["--output-interval", "0.03"],
+            "--output-interval = 0.03 s: expected a positive whole multiple of the step size 0.02 s",
+        ),
+        (
+            ["--output-variables", "aircraft.nothing*"],
+            "--output-variables: pattern 'aircraft.nothing*' matches no column",
+        ),
+    ],
+)
 def test_bad_output_options_are_one_line_errors_before_flying(tmp_path, capsys, args, message):
     assert fly(tmp_path / "run", *args) == 2
     err = capsys.readouterr().err
@@ -110,11 +138,12 @@ INTERRUPTED = textwrap.dedent("""
 
 
 def start_flight(out: Path) -> subprocess.Popen:
-    proc = subprocess.Popen([sys.executable, "-c", INTERRUPTED, str(out)], stdout=subprocess.PIPE, text=True,
-                            cwd=ROOT)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", INTERRUPTED, str(out)], stdout=subprocess.PIPE, text=True, cwd=ROOT
+    )
     assert proc.stdout.readline().strip() == "ready"
     deadline = time.monotonic() + 60
-    while len(list((out / "results.parquet").glob("part-*.parquet"))) < 3:   # 250 rows = 0.2 s of wall time
+    while len(list((out / "results.parquet").glob("part-*.parquet"))) < 3:  # 250 rows = 0.2 s of wall time
         assert proc.poll() is None and time.monotonic() < deadline
         time.sleep(0.05)
     return proc
@@ -130,11 +159,11 @@ def test_an_interrupted_parquet_run_is_readable_up_to_its_last_block(tmp_path, s
     cols, data = read_results(tmp_path)
     n = len(data)
     assert n > 500 and cols[0] == "time"
-    np.testing.assert_allclose(data[:, 0], np.arange(n) * 0.02, rtol=0, atol=1e-9)   # no gap, no repeat
+    np.testing.assert_allclose(data[:, 0], np.arange(n) * 0.02, rtol=0, atol=1e-9)  # no gap, no repeat
     assert len(pd.read_parquet(tmp_path / "results.parquet")) == n
     if sig == signal.SIGKILL:
-        assert n % 250 == 0                  # whole blocks: nothing of the block being written is visible
+        assert n % 250 == 0  # whole blocks: nothing of the block being written is visible
     else:
         status, steps = out.split()
-        assert status == "interrupted" and n == int(steps) + 1          # every step, up to the last one
+        assert status == "interrupted" and n == int(steps) + 1  # every step, up to the last one
         assert json.loads((tmp_path / "summary.json").read_text())["reason"] == "interrupted"

@@ -1,26 +1,52 @@
-"""`fourd-cosim plot` on real runs (NID as CSV, MPC as Parquet): the files, their panels, labels and bounds."""
+"""`fourd-cosim plot` on real runs (NID as CSV, MPC as Parquet): files, panels, labels and bounds."""
 
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
 import pytest
 
 from fourd_cosim.cli import main
 
-FIGURES = ["fig5a_trajectory", "fig5b_horizontal_error", "fig5c_vertical_error", "fig5d_pitch", "fig5e_roll",
-           "fig5f_yaw"]
-AXES = {"fig5a_trajectory": 1, "fig5b_horizontal_error": 1, "fig5c_vertical_error": 1, "fig5d_pitch": 2,
-        "fig5e_roll": 2, "fig5f_yaw": 2}
+FIGURES = [
+    "fig5a_trajectory",
+    "fig5b_horizontal_error",
+    "fig5c_vertical_error",
+    "fig5d_pitch",
+    "fig5e_roll",
+    "fig5f_yaw",
+]
+AXES = {
+    "fig5a_trajectory": 1,
+    "fig5b_horizontal_error": 1,
+    "fig5c_vertical_error": 1,
+    "fig5d_pitch": 2,
+    "fig5e_roll": 2,
+    "fig5f_yaw": 2,
+}
 
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     base = tmp_path_factory.mktemp("plot")
     assert main(["fly", "-q", "--stop-time", "40", "--out", str(base / "nid")]) == 0
-    assert main(["fly", "-q", "--stop-time", "40", "--controller", "MPC", "--format", "parquet",
-                 "--out", str(base / "mpc")]) == 0
+    assert (
+        main(
+            [
+                "fly",
+                "-q",
+                "--stop-time",
+                "40",
+                "--controller",
+                "MPC",
+                "--format",
+                "parquet",
+                "--out",
+                str(base / "mpc"),
+            ]
+        )
+        == 0
+    )
     return base
 
 
@@ -31,14 +57,14 @@ def test_svg_figures_overlay_both_runs_with_error_panels_and_the_papers_bounds(r
     for f in FIGURES:
         svg = (out / f"{f}.svg").read_text()
         assert len(set(re.findall(r'id="axes_(\d+)"', svg))) == AXES[f], f
-        assert "nid" in svg and "mpc" in svg, f           # both runs in the legend
+        assert "nid" in svg and "mpc" in svg, f  # both runs in the legend
     text = {f: (out / f"{f}.svg").read_text() for f in FIGURES}
     assert "paper bound NID ±120 m" in text["fig5c_vertical_error"]
     assert "paper bound MPC ±20 m" in text["fig5c_vertical_error"]
     for f, nid, mpc in (("fig5d_pitch", 3, 4), ("fig5e_roll", 4, 2), ("fig5f_yaw", 2, 1)):
         assert f"paper bound NID ±{nid} deg" in text[f] and f"paper bound MPC ±{mpc} deg" in text[f]
-        assert "_ref [deg]" in text[f]                    # the error subplot's axis label
-    assert "paper bound" not in text["fig5b_horizontal_error"]   # the paper gives no number for it
+        assert "_ref [deg]" in text[f]  # the error subplot's axis label
+    assert "paper bound" not in text["fig5b_horizontal_error"]  # the paper gives no number for it
 
 
 def test_png_size_follows_dpi_and_pdf_is_written(runs):
