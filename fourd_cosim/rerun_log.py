@@ -656,13 +656,13 @@ class RerunLogger:
         self._warned: dict[int, set] = {}
         self._wp_times = None
         if wps is not None:
-            self._show_plan(run.start_time, wps, "scenario")
+            self._show_plan(run.start_time, wps)
 
         for entity, series in self._panels:
             rec.log(entity, rr.SeriesLines(names=[s.name for s in series], colors=[s.color for s in series],
                                            widths=[1.0 if s.color == _REF else 1.5 for s in series]), static=True)
 
-    def _show_plan(self, t: float, wps: np.ndarray, label: str) -> None:
+    def _show_plan(self, t: float, wps: np.ndarray) -> None:
         """The waypoints (labelled with their times of arrival) and the plan preview in force from ``t``:
         logged on the timeline, so scrubbing shows the plan that was being flown then."""
         rec = self.rec
@@ -824,7 +824,7 @@ class RerunLogger:
                                      f"at t={t[i]:.2f} s"))
                 wps = self._plan_of(r)
                 if wps is not None:
-                    self._show_plan(float(t[i]), wps, f"revision {r}")
+                    self._show_plan(float(t[i]), wps)
             self._prev[PLAN_REVISION] = float(rev[-1])
             self._replan_watch(t, rev, derived or {})
 
