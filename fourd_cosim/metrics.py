@@ -440,8 +440,9 @@ class StreamingMetrics:
     """Observer computing ``compute_metrics``' dict incrementally (no per-step arrays).
 
     ``plan_history`` holds the plans by revision; without it the plan in force at the start is taken
-    to be the scenario's. ``on_warning(ReplanWarning)`` is called when a re-plan leads to a tracking
-    error above ``replan_limits`` (horizontal, vertical) in metres."""
+    to be the scenario's. ``on_event(time, level, message)`` hears of each change of plan in force
+    ("info") and of a re-plan that leads to a tracking error above ``replan_limits`` (horizontal,
+    vertical; m; "warning"), stamped with the simulated time of the row concerned."""
 
     decimation = 1
 
@@ -454,7 +455,7 @@ class StreamingMetrics:
         guidance: str = "guidance",
         block_rows: int = 4096,
         replan_limits: tuple[float, float] = REPLAN_LIMITS,
-        on_warning: Callable[[ReplanWarning], None] | None = None,
+        on_event: Callable[[float, str, str], None] | None = None,
     ) -> None:
         if block_rows < 1:
             raise ValueError(f"block_rows = {block_rows}: expected an integer >= 1")
@@ -463,7 +464,7 @@ class StreamingMetrics:
         self.aircraft, self.guidance = aircraft, guidance
         self.block_rows = int(block_rows)
         self.replan_limits = replan_limits
-        self.on_warning = on_warning
+        self.on_event = on_event
         self.warnings: list[ReplanWarning] = []
         self._columns: list[str] | None = None
 
@@ -627,9 +628,14 @@ class StreamingMetrics:
         """The record of the revision in force from ``t`` (created at its first sample)."""
         key = -1 if rev is None else rev
         if key != self._current:
+            first = self._current is None
             self._current = key
             if self.plan_history is not None and rev is not None:
                 self.plan_history.activated(rev, t)
+            if not first and self.on_event is not None:
+                rec = self.plan_history.get(key) if self.plan_history is not None else None
+                src = f" from {rec.source} (submitted at t={rec.submitted_at:.2f} s)" if rec else " (plan not recorded)"
+                self.on_event(t, "info", f"plan revision {key}{src} in force from t={t:.2f} s")
         if key in self._revisions:
             return self._revisions[key]
         wps = None
@@ -653,8 +659,8 @@ class StreamingMetrics:
     def _watch(self, r: _Revision, t: np.ndarray, eh: np.ndarray | None, ev: np.ndarray | None) -> None:
         for w in first_exceedances(t, r.revision, eh, ev, self.replan_limits, r.warned):
             self.warnings.append(w)
-            if self.on_warning is not None:
-                self.on_warning(w)
+            if self.on_event is not None:
+                self.on_event(w.time, "warning", w.message)
 
     def _scored(self, key: int) -> dict[str, Any]:
         r = self._revisions[key]

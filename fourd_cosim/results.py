@@ -192,8 +192,8 @@ class ResultsWriter:
         self._all = len(chosen) == len(run.columns)
         if self.metrics is None:
             self.metrics = StreamingMetrics(self.scenario, self.plan_history)
-        if self.metrics.on_warning is None:
-            self.metrics.on_warning = lambda w: self.log(w.time, "metrics", "warning", w.message)
+        if self.metrics.on_event is None:     # plan changes and re-plan warnings into events.log
+            self.metrics.on_event = lambda t, level, message: self.log(t, "metrics", level, message)
         self.metrics.start(run)
         self._plain = self._all and self.every == 1      # rows go to the metrics with the written block
         self._block = np.empty((self.block_rows, len(self.columns)))

@@ -110,7 +110,8 @@ def assert_same(stream, batch, path="metrics"):
 
 @pytest.fixture(scope="module")
 def replan_flight(tmp_path_factory):
-    return fly(tmp_path_factory.mktemp("replan"), 200.0, True, block_rows=333)
+    path = tmp_path_factory.mktemp("replan")
+    return (*fly(path, 200.0, True, block_rows=333), path)
 
 
 def test_streaming_metrics_equal_the_batch_metrics_on_a_real_flight(tmp_path):
@@ -122,7 +123,7 @@ def test_streaming_metrics_equal_the_batch_metrics_on_a_real_flight(tmp_path):
 
 
 def test_streaming_metrics_equal_the_batch_metrics_across_a_replan_and_block_boundaries(replan_flight):
-    scn, history, sm, table = replan_flight
+    scn, history, sm, table, _ = replan_flight
     assert_same(sm.result(), compute_metrics(table, scn, plan_history=history))
     # the same rows given as blocks (contract 1: steps(times, block)) of an awkward size
     columns, data = table
@@ -140,7 +141,7 @@ def test_streaming_metrics_equal_the_batch_metrics_across_a_replan_and_block_bou
 
 
 def test_after_a_replan_waypoints_are_scored_against_the_plan_in_force(replan_flight):
-    scn, history, sm, (columns, data) = replan_flight
+    scn, history, sm, (columns, data), _ = replan_flight
     m = sm.result()
     revs = m["plan_revisions"]
     assert [r["revision"] for r in revs] == [1, 2]
@@ -169,6 +170,17 @@ def test_after_a_replan_waypoints_are_scored_against_the_plan_in_force(replan_fl
     assert wp2["miss_distance"] <= d.min() + 1e-9
     assert m["eta_error"] == revs[0]["eta_error"] + revs[1]["eta_error"]
     assert history.activations() == [(0.0, 1), (t_switch, 2)]
+
+
+def test_a_replan_is_an_event_at_the_simulated_time_it_came_into_force(replan_flight):
+    scn, history, sm, (columns, data), path = replan_flight
+    t = data[:, 0]
+    t_switch = float(t[np.argmax(data[:, columns.index("guidance.plan_revision_active")] == 2)])
+    lines = [ln.split("\t") for ln in (path / "events.log").read_text().splitlines()]
+    ours = [ln for ln in lines if ln[1] == "metrics"]
+    assert ours == [[repr(t_switch), "metrics", "info",
+                     f"plan revision 2 from test (submitted at t={history.get(2).submitted_at:.2f} s) in force "
+                     f"from t={t_switch:.2f} s"]]
 
 
 def test_a_replan_followed_by_large_errors_is_warned_about_once_at_the_first_sample_above(tmp_path):
