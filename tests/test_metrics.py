@@ -3,6 +3,7 @@ and scoring against the plan in force after a re-plan accepted in flight."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -201,3 +202,16 @@ def test_a_replan_followed_by_large_errors_is_warned_about_once_at_the_first_sam
     assert h["time"] == first and "re-plan to revision 2" in h["message"]
     events = (tmp_path / "events.log").read_text()
     assert h["message"] in events
+
+
+def test_the_comparison_report_scores_each_revision_and_lists_the_plans_flown(replan_flight, tmp_path):
+    from fourd_cosim.report import write_comparison
+
+    *_, path = replan_flight
+    write_comparison({"replan": path}, tmp_path, dpi=40)
+    md = (tmp_path / "comparison.md").read_text()
+    assert "Run replan flew 2 plan revisions:" in md
+    assert "- revision 2 (test) from t=60.02 s to the end" in md
+    row = next(ln for ln in md.splitlines() if ln.startswith("| ETA error at waypoint 2 (plan revision 2) |"))
+    eta = json.loads((path / "summary.json").read_text())["metrics"]["plan_revisions"][1]["eta_error"][1]
+    assert f"| {eta['eta_error']:.3g} |" in row
