@@ -64,22 +64,44 @@ def _formatter():
         return _format_python
 
 
+class ResultsWriteError(OSError):
+    """The results could not be written (disk full, file too large): the run stops, the rows before stay."""
+
+
 class _CsvSink:
-    """``results.csv``: a header line, then each block's lines appended and flushed."""
+    """``results.csv``: a header line, then each block's lines appended and flushed. A failed write is
+    cut back to the last complete line at once (so even a kill right after leaves whole lines)."""
 
     def __init__(self, path: Path, columns: Sequence[str]) -> None:
         self.path = path
         self._file = open(path, "wb")
-        self._file.write((",".join(columns) + "\n").encode())
+        header = (",".join(columns) + "\n").encode()
+        self._file.write(header)
         self._file.flush()
         self._format = _formatter()
+        self.good_bytes, self.good_rows = len(header), 0  # what is on disk in complete lines
 
     def write(self, block: np.ndarray) -> None:
-        self._file.write(self._format(block))
-        self._file.flush()
+        data = self._format(block)
+        try:
+            self._file.write(data)
+            self._file.flush()
+        except BaseException:
+            try:
+                os.ftruncate(self._file.fileno(), self.good_bytes)  # no partial line, even if killed now
+            except OSError:
+                pass
+            raise
+        self.good_bytes += len(data)
+        self.good_rows += len(block)
 
-    def close(self) -> None:
-        self._file.close()
+    def close(self, failed: bool) -> None:
+        try:
+            self._file.close()
+        except OSError:  # the buffer of a failed write: dropped, the file is cut back below
+            pass
+        if failed:
+            os.truncate(self.path, self.good_bytes)
 
 
 class _ParquetSink:
@@ -96,6 +118,7 @@ class _ParquetSink:
             old.unlink()
         self.schema = pa.schema([(c, pa.float64()) for c in columns])
         self.parts = 0
+        self.good_rows = 0
 
     def write(self, block: np.ndarray) -> None:
         cols = np.ascontiguousarray(block.T)
@@ -104,12 +127,17 @@ class _ParquetSink:
         tmp = self.path / f".{name}.tmp"
         # byte-stream-split (float bytes grouped by significance) then zstd: 23 % smaller than zstd alone on
         # the default flight and 4x faster to write; dictionaries do not pay off for continuous signals
-        self._pq.write_table(table, tmp, compression=PARQUET_COMPRESSION, row_group_size=len(block),
-                             use_dictionary=False, use_byte_stream_split=True)
-        os.replace(tmp, self.path / name)
+        try:
+            self._pq.write_table(table, tmp, compression=PARQUET_COMPRESSION, row_group_size=len(block),
+                                 use_dictionary=False, use_byte_stream_split=True)
+            os.replace(tmp, self.path / name)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
         self.parts += 1
+        self.good_rows += len(block)
 
-    def close(self) -> None:
+    def close(self, failed: bool) -> None:
         pass
 
 
@@ -172,6 +200,7 @@ class ResultsWriter:
         self._events = None
         self._last_time: float | None = None
         self._rows = 0
+        self._good_last: float | None = None
 
     # -- observer protocol --
     def start(self, run: Any) -> None:
@@ -201,6 +230,7 @@ class ResultsWriter:
         self._k = 0
         self._rows = 0
         self._last_time = None
+        self._good_last = None
         self._messages = []
         self._error: BaseException | None = None
         path = out / OUTPUT_FILES[self.fmt]
@@ -242,6 +272,7 @@ class ResultsWriter:
         keep = slice(first, None, self.every)
         rows = np.column_stack([times[keep], np.asarray(block)[keep][:, self._select]])
         for i in range(0, len(rows), self.block_rows):
+            self._check()
             part = rows[i:i + self.block_rows]
             self._queue.put(part)
             self._rows += len(part)
@@ -259,10 +290,12 @@ class ResultsWriter:
         """Write the last rows, close the output and write the final summary with the metrics."""
         if self._sink is None:
             return
-        self._hand_over()
+        self._hand_over(check=False)
         self._queue.put(None)
         self._thread.join()
-        self._sink.close()
+        self._sink.close(failed=self._error is not None)
+        if self._error is not None:  # summarise only the rows on disk
+            self._rows, self._last_time = self._sink.good_rows, self._good_last
         self._sink = None
         metrics, error = None, None
         try:
@@ -273,12 +306,20 @@ class ResultsWriter:
             self._events.close()
             self._events = None
         if self._error is not None:
-            error = f"writing {OUTPUT_FILES[self.fmt]} failed: {self._error}"
+            error = f"writing {OUTPUT_FILES[self.fmt]} failed: {self._error} (the metrics cover every step flown)"
         self._write_summary(completed=(reason == "finished" and self._error is None), reason=reason,
                             metrics=metrics, metrics_error=error)
 
     # -- internals --
-    def _hand_over(self) -> None:
+    def _check(self) -> None:
+        """Stop the run cleanly when the writer thread failed: the master ends it with status "error"."""
+        if self._error is not None:
+            raise ResultsWriteError(f"writing {self.out_dir / OUTPUT_FILES[self.fmt]} failed ({self._error}); "
+                                    f"the first {self._sink.good_rows} rows are kept")
+
+    def _hand_over(self, check: bool = True) -> None:
+        if check:
+            self._check()
         if self._n == 0:
             return
         block = self._block[: self._n]
@@ -299,7 +340,8 @@ class ResultsWriter:
                 continue
             try:
                 self._sink.write(block)
-            except BaseException as exc:      # keep the run going; stop() reports it
+                self._good_last = float(block[-1, 0])
+            except BaseException as exc:      # the next hand-over stops the run; stop() cuts the output back
                 self._error = exc
 
     def _write_summary(self, completed: bool, reason: str, metrics: Any, metrics_error: str | None) -> None:
