@@ -322,7 +322,9 @@ def cmd_plot(args) -> int:
     for d in args.runs:
         if not Path(d).exists():
             raise UserError(f"plot: run directory {d} does not exist")
-    out = _out_dir(Path(args.out) if args.out else Path(args.runs[0]) / "plots")
+    out = Path(args.out) if args.out else Path(args.runs[0]) / "plots"
+    if out.exists() and not out.is_dir():
+        raise UserError(f"plot --out {out}: exists and is not a directory: expected a directory")
     for p in plot_runs([Path(d) for d in args.runs], out, fmt=args.plot_format, dpi=args.dpi):
         print(p)
     return EXIT_OK

@@ -79,6 +79,8 @@ class _CsvSink:
         self._file.write(header)
         self._file.flush()
         self._format = _formatter()
+        self._format(np.zeros((2, len(columns))))   # warm up here: a first call in the writer thread, starved
+        # of the GIL by the step loop, took 0.5 s, and a write error then came too late to stop the run
         self.good_bytes, self.good_rows = len(header), 0  # what is on disk in complete lines
 
     def write(self, block: np.ndarray) -> None:

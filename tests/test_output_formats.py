@@ -167,3 +167,11 @@ def test_an_interrupted_parquet_run_is_readable_up_to_its_last_block(tmp_path, s
         status, steps = out.split()
         assert status == "interrupted" and n == int(steps) + 1  # every step, up to the last one
         assert json.loads((tmp_path / "summary.json").read_text())["reason"] == "interrupted"
+
+
+def test_a_parquet_run_is_not_overwritten_unless_asked(csv_and_parquet, capsys):
+    _, pq = csv_and_parquet
+    before = sorted(p.name for p in (pq / "results.parquet").iterdir())
+    assert fly(pq, "--format", "parquet") == 2
+    assert "holds an earlier run" in capsys.readouterr().err
+    assert sorted(p.name for p in (pq / "results.parquet").iterdir()) == before
