@@ -177,7 +177,7 @@ def report(rows, sizes, load, lengths) -> str:
     lines += [
         "",
         "Peak RSS (wall time of the whole process in brackets). Output size per simulated hour, from "
-        "the longest flight of each:",
+        "the longest flight of each (same `python benchmarks/bench_memory.py` run):",
         "",
         "| file | MiB per simulated hour | bytes per step |",
         "|---|---|---|",
