@@ -17,7 +17,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from fourd_cosim.plans import PlanHistory
+from fourd_cosim.plans import PlanHistory, PlanPoint
 
 CONTROLS = ("elevator", "aileron", "rudder", "throttle")
 ATTITUDES = ("phi", "theta", "psi")
@@ -122,7 +122,7 @@ def eta_errors(
             k = int(np.argmin(d2))
             tk, dk2 = float(tw[k]), float(d2[k])
             if 0 < k < len(tw) - 1:
-                tk, dk2 = closest_approach(tw[k - 1 : k + 2], d2[k - 1 : k + 2], tk, dk2)
+                tk, dk2 = closest_approach(tw[k - 1 : k + 2].tolist(), d2[k - 1 : k + 2].tolist(), tk, dk2)
             entry.update(passage_time=tk, eta_error=tk - tp, miss_distance=math.sqrt(dk2))
         out.append(entry)
     return out
@@ -369,6 +369,27 @@ class _Stat:
 
 
 @dataclass
+class _Usage:
+    """Control usage of one surface or the throttle: deviation from the first value, rate, total variation."""
+
+    u0: float = math.nan
+    prev: tuple[float, float] | None = None  # (t, u) of the previous block's last sample
+    dev: _Stat = field(default_factory=_Stat)
+    rate: _Stat = field(default_factory=_Stat)
+    tv: _Sum = field(default_factory=_Sum)
+
+    def add(self, t: np.ndarray, u: np.ndarray) -> None:
+        if math.isnan(self.u0):
+            self.u0 = float(u[0])
+        self.dev.add(u - self.u0)
+        tt, uu = (t, u) if self.prev is None else (np.r_[self.prev[0], t], np.r_[self.prev[1], u])
+        du = np.diff(uu)
+        self.rate.add(du / np.diff(tt))
+        self.tv.add(float(np.abs(du).sum()))
+        self.prev = (float(t[-1]), float(u[-1]))
+
+
+@dataclass
 class _Closest:
     """Closest approach to one waypoint within its window: the best sample and its two neighbours."""
 
@@ -505,11 +526,7 @@ class StreamingMetrics:
         self._horizontal = _Stat() if all(map(has, ("n", "e", "nr", "er"))) else None
         self._vertical = _Stat() if has("alt") and has("dr") else None
         self._attitude = {x: _Stat() for x in ATTITUDES if has(x) and has(f"{x}_ref")}
-        self._controls = {
-            c: {"u0": math.nan, "prev": None, "dev": _Stat(), "rate": _Stat(), "tv": _Sum()}
-            for c in CONTROLS
-            if has(f"u_{c}")
-        }
+        self._controls = {c: _Usage() for c in CONTROLS if has(f"u_{c}")}
         self._eta = has("n") and has("e") and has("alt")
         self._revisions: dict[int, _Revision] = {}
         self._order: list[int] = []
@@ -557,12 +574,12 @@ class StreamingMetrics:
         if self._controls:
             m["control_usage"] = {
                 c: {
-                    "max_abs_deviation": s["dev"].max,
-                    "rms_deviation": s["dev"].rms,
-                    "rms_rate": s["rate"].rms if s["rate"].n else 0.0,
-                    "total_variation": s["tv"].value,
+                    "max_abs_deviation": u.dev.max,
+                    "rms_deviation": u.dev.rms,
+                    "rms_rate": u.rate.rms if u.rate.n else 0.0,
+                    "total_variation": u.tv.value,
                 }
-                for c, s in self._controls.items()
+                for c, u in self._controls.items()
             }
         if revs:
             m["plan_revisions"] = revs
@@ -588,23 +605,15 @@ class StreamingMetrics:
         col = lambda k: self._col(b, k)  # noqa: E731
         eh = np.hypot(col("n") - col("nr"), col("e") - col("er")) if self._horizontal is not None else None
         ev = col("alt") + col("dr") if self._vertical is not None else None
-        if eh is not None:
+        if eh is not None and self._horizontal is not None:
             self._horizontal.add(eh)
-        if ev is not None:
+        if ev is not None and self._vertical is not None:
             self._vertical.add(ev)
-        for x, s in self._attitude.items():
+        for x, stat in self._attitude.items():
             err = col(x) - col(f"{x}_ref")
-            s.add(wrap_angle(err) if x == "psi" else err)
-        for c, s in self._controls.items():
-            u = col(f"u_{c}")
-            if math.isnan(s["u0"]):
-                s["u0"] = float(u[0])
-            s["dev"].add(u - s["u0"])
-            tt, uu = (t, u) if s["prev"] is None else (np.r_[s["prev"][0], t], np.r_[s["prev"][1], u])
-            du = np.diff(uu)
-            s["rate"].add(du / np.diff(tt))
-            s["tv"].add(float(np.abs(du).sum()))
-            s["prev"] = (float(t[-1]), float(u[-1]))
+            stat.add(wrap_angle(err) if x == "psi" else err)
+        for c, usage in self._controls.items():
+            usage.add(t, col(f"u_{c}"))
         if not self._eta:
             return
         pos = b[:, [self._pos["n"], self._pos["e"], self._pos["alt"]]]
@@ -615,8 +624,8 @@ class StreamingMetrics:
             r = self._revision(None if rev is None else int(rev[s0]), float(t[s0]))
             sl = slice(s0, s1)
             r.last = float(t[s1 - 1])
-            for c in r.closest:
-                c.add(t[sl], pos[sl])
+            for closest in r.closest:
+                closest.add(t[sl], pos[sl])
             if eh is not None:
                 r.horizontal.add(eh[sl])
             if ev is not None:
@@ -638,18 +647,18 @@ class StreamingMetrics:
                 self.on_event(t, "info", f"plan revision {key}{src} in force from t={t:.2f} s")
         if key in self._revisions:
             return self._revisions[key]
-        wps = None
+        wps: list[PlanPoint] | None = None
         rec = self.plan_history.get(rev) if self.plan_history is not None and rev is not None else None
         if rec is not None:
-            wps = [tuple(w) for w in rec.waypoints]
+            wps = list(rec.waypoints)
         elif not self._order and (rev is None or rev >= 0):
             wps = plan_points(self.scenario) or None  # the plan flown from the start: the scenario's
             if wps and self.plan_history is not None and rev is not None:
                 self.plan_history.submit(rev, wps, t, "scenario")
         later = bool(self._order)  # a re-plan: its waypoints planned before now are not scored
         closest = [
-            _Closest(*w, lo, hi, scored=not (later and w[3] < t))
-            for w, (lo, hi) in zip(wps or [], eta_windows(wps or []))
+            _Closest(n, e, alt, tp, lo, hi, scored=not (later and tp < t))
+            for (n, e, alt, tp), (lo, hi) in zip(wps or [], eta_windows(wps or []))
         ]
         r = _Revision(key, wps, closest, first=t)
         self._revisions[key] = r
