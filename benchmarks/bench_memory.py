@@ -7,6 +7,7 @@ between the markers in docs/performance.md. A 10-hour flight is 1.8 million step
 
     nice -n 10 python benchmarks/bench_memory.py                 # 7 min, 1 h, 10 h
     nice -n 10 python benchmarks/bench_memory.py --lengths 420 3600 --no-write   # a quick look
+    nice -n 10 python benchmarks/bench_memory.py --writer-cost 7    # what the writer costs a run, per format
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "performance.md"
 BEGIN, END = "<!-- bench_memory: begin -->", "<!-- bench_memory: end -->"
+WBEGIN, WEND = "<!-- bench_memory writer: begin -->", "<!-- bench_memory writer: end -->"
 SIDE = 230_000.0  # m, side of the square circuit
 LEG_TIME = 36_000.0 / 31  # s: 31 legs make 10 h
 
@@ -100,7 +102,19 @@ def main() -> None:
         "--lengths", type=float, nargs="+", default=[420.0, 3600.0, 36000.0], help="stop times, s"
     )
     ap.add_argument("--no-write", action="store_true", help="print only; do not touch docs/performance.md")
+    ap.add_argument(
+        "--writer-cost",
+        type=int,
+        metavar="N",
+        help="instead: N interleaved run()s of the default flight per writer",
+    )
     args = ap.parse_args()
+    if args.writer_cost:
+        block = writer_cost(args.writer_cost)
+        print(block)
+        if not args.no_write:
+            write_block(block, WBEGIN, WEND)
+        return
     tmp = Path(tempfile.mkdtemp(prefix="bench_memory_"))
     scenario = long_plan(tmp / "circuit_10h.toml")
     cases = [("csv", []), ("parquet", ["--format", "parquet"]), ("csv + --rerun", None)]
@@ -133,12 +147,64 @@ def main() -> None:
     block = report(rows, sizes, load, args.lengths)
     print(block)
     if not args.no_write:
-        text = DOC.read_text(encoding="utf-8")
-        if BEGIN in text:
-            text = re.sub(re.escape(BEGIN) + ".*?" + re.escape(END), lambda _: block, text, flags=re.S)
-        else:
-            text = text.rstrip("\n") + "\n\n" + block + "\n"
-        DOC.write_text(text, encoding="utf-8")
+        write_block(block, BEGIN, END)
+
+
+def write_block(block: str, begin: str, end: str) -> None:
+    """Replace the block between ``begin`` and ``end`` in docs/performance.md (append it if absent)."""
+    text = DOC.read_text(encoding="utf-8")
+    if begin in text:
+        text = re.sub(re.escape(begin) + ".*?" + re.escape(end), lambda _: block, text, flags=re.S)
+    else:
+        text = text.rstrip("\n") + "\n\n" + block + "\n"
+    DOC.write_text(text, encoding="utf-8")
+
+
+def writer_cost(repeat: int) -> str:
+    """Wall time of ``master.run`` on the default flight (21 000 steps) without observers and with the
+    results writer in each format (metrics included), interleaved in one process."""
+    from fourd_cosim.build import build_all
+    from fourd_cosim.master import run
+    from fourd_cosim.results import ResultsWriter
+    from fourd_cosim.scenario import default_scenario
+    from fourd_cosim.system import system_from_scenario
+
+    scn = default_scenario()
+    system = system_from_scenario(scn, build_all())
+    cases = {
+        "no observer": lambda d: [],
+        "ResultsWriter, csv (every step, full precision, streaming metrics)": lambda d: [ResultsWriter(d)],
+        "ResultsWriter, parquet": lambda d: [ResultsWriter(d, fmt="parquet")],
+        "ResultsWriter, parquet, --output-interval 0.1": lambda d: [
+            ResultsWriter(d, fmt="parquet", interval=0.1)
+        ],
+    }
+    load = os.getloadavg()
+    times: dict[str, list[float]] = {k: [] for k in cases}
+    for _ in range(repeat):
+        for name, make in cases.items():
+            d = Path(tempfile.mkdtemp(prefix="bench_writer_"))
+            t0 = time.perf_counter()
+            res = run(system, make(d), out_dir=str(d), scenario=scn, handle_signals=False)
+            times[name].append(time.perf_counter() - t0)
+            shutil.rmtree(d, ignore_errors=True)
+            assert res.status == "finished", res.error
+    base = min(times["no observer"])
+    lines = [
+        WBEGIN,
+        "",
+        f"Measured {time.strftime('%Y-%m-%d')} with `nice -n 10 python benchmarks/bench_memory.py --writer-cost "
+        f"{repeat}` (load average {load[0]:.2f} at the start): `master.run` of the default flight, 21 000 steps, "
+        "set-up included, interleaved.",
+        "",
+        "| observers | s (min / median) | min / no observer |",
+        "|---|---|---|",
+    ]
+    for name, v in times.items():
+        v.sort()
+        lines.append(f"| {name} | {v[0]:.3f} / {v[len(v) // 2]:.3f} | {v[0] / base:.2f} |")
+    lines += ["", WEND]
+    return "\n".join(lines)
 
 
 def _length(stop: float) -> str:
