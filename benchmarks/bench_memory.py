@@ -242,7 +242,8 @@ def report(rows, sizes, load, lengths) -> str:
         lines.append(f"| {name} | " + " | ".join(cells) + f" | **{ratio:.3f}** |")
     lines += [
         "",
-        "Peak RSS (wall time of the whole process in brackets). Output size per simulated hour, from "
+        "Peak RSS (wall time of the whole process in brackets, under the shared machine's varying load: "
+        "not a speed figure). Output size per simulated hour, from "
         "the longest flight of each (same `python benchmarks/bench_memory.py` run):",
         "",
         "| file | MiB per simulated hour | bytes per step |",
