@@ -1,7 +1,7 @@
 """Guidance acceptance sweeps (issue 12): seeds in moderate/severe turbulence, steady winds, both controllers.
 
 Flies the real Aircraft, Turbulence and Guidance FMUs in a fixed-step Jacobi loop on FMPy (the same
-exchange as tests/test_guidance_helpers.py, kept here so the script stands alone) and prints one line per
+exchange as tests/support/guidance.py, kept here so the script stands alone) and prints one line per
 sweep with the figures docs/guidance.md and docs/mpc.md quote. Run it under ``nice``; a 420 s flight
 costs about 1-2 s of CPU.
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.interpolate import CubicSpline
 
-from test_guidance_helpers import WAYPOINTS, closed_loop, set_plan
+from support.guidance import WAYPOINTS, closed_loop, set_plan
 
 G0 = 9.80665
 V0 = 200.0 * np.array([math.cos(0.2450), math.sin(0.2450), 0.0])
@@ -171,7 +171,7 @@ def test_rejected_replan_keeps_flying_the_previous_plan():
 @pytest.mark.parametrize("value,expect", [("XYZ", "controller = 'XYZ' is not valid: expected 'NID' or 'MPC'"),
                                           ("mpc", "controller = 'mpc' is not valid: expected 'NID' or 'MPC'")])
 def test_unknown_controller_is_an_initialisation_error_naming_the_field(value, expect):
-    from conftest import cleanup, drive
+    from support.fmu_driver import cleanup, drive
     from fourd_cosim.build import build_fmu
 
     g = drive(build_fmu("guidance"), name="guidance")
@@ -190,7 +190,7 @@ def test_unknown_controller_is_an_initialisation_error_naming_the_field(value, e
 def test_guidance_without_a_measurement_holds_trim_warns_once_and_starts_at_the_first_valid_input():
     """A master that does not propagate outputs during initialisation (fmpy.ssp.simulate_ssp) leaves the
     guidance at airspeed 0: it holds the trim commands (its input start values) and begins later."""
-    from conftest import cleanup, drive
+    from support.fmu_driver import cleanup, drive
     from fourd_cosim.build import build_fmu
 
     from fourd_cosim.build import parse_variables, sources_dir

@@ -12,7 +12,7 @@ import math
 
 import pytest
 
-from conftest import cleanup, drive
+from support.fmu_driver import cleanup, drive
 from fourd_cosim.build import build_fmu
 
 ALT = 6000.0

@@ -20,6 +20,7 @@ from rerun.chunk import RrdReader
 from scipy.spatial.transform import Rotation
 
 from fourd_cosim.observer import RunInfo
+from fourd_cosim.plans import PlanHistory
 from fourd_cosim.rerun_log import (DEFAULT_DECIMATION, PANELS, RerunLogger, euler_to_quaternion_xyzw,
                                    parse_target)
 
@@ -144,7 +145,7 @@ def coordinated_turn(n: int, h: float = 0.02, v: float = 230.0, bank: float = ma
 
 
 def drive(path: Path, n: int = 3000, h: float = 0.02, stop_at: int | None = None, reason: str = "finished",
-          columns: list[str] = COLUMNS, **kwargs) -> tuple[RerunLogger, np.ndarray, np.ndarray]:
+          columns: list[str] = COLUMNS, blocks: int | None = None, **kwargs) -> tuple[RerunLogger, np.ndarray, np.ndarray]:
     t, rows = coordinated_turn(n, h, columns=columns)
     wps = Scenario("turn", [Waypoint(0, 0, 5000, 0), Waypoint(8000, 3000, 5000, 0.3 * n * h),
                             Waypoint(9000, 12000, 5100, 0.7 * n * h), Waypoint(2000, 16000, 5000, n * h)])
@@ -153,7 +154,10 @@ def drive(path: Path, n: int = 3000, h: float = 0.02, stop_at: int | None = None
     logger.start(run)
     m = n if stop_at is None else stop_at
     fed = np.arange(0, m, logger.decimation)       # as the master does: every `decimation`-th step
-    for i in fed:
+    if blocks:                                      # as the native loop does: blocks through steps()
+        for j in range(0, len(fed), blocks):
+            logger.steps(t[fed[j:j + blocks]], rows[fed[j:j + blocks]])
+    for i in ([] if blocks else fed):
         logger.step(float(t[i]), rows[i])
     logger.stop(reason)
     return logger, t[fed], rows[fed]
@@ -187,10 +191,23 @@ def strict():
     rr.set_strict_mode(False)
 
 
+# the re-plan accepted at 0.2 n h (plan_revision_active 1 -> 2): waypoints 2 and 3 each 2 s later
+REPLAN_TIMES = (0.0, 0.3 * 3000 * 0.02 + 2.0, 0.7 * 3000 * 0.02 + 2.0, 3000 * 0.02)
+
+
+def replan_history() -> PlanHistory:
+    h = PlanHistory()
+    h.submit(1, [(0, 0, 5000, 0), (8000, 3000, 5000, 18.0), (9000, 12000, 5100, 42.0), (2000, 16000, 5000, 60.0)],
+             0.0, "scenario")
+    h.submit(2, [(0, 0, 5000, 0), (8000, 3000, 5000, REPLAN_TIMES[1]), (9000, 12000, 5100, REPLAN_TIMES[2]),
+                 (2000, 16000, 5000, REPLAN_TIMES[3])], 11.0, "mavlink")
+    return h
+
+
 @pytest.fixture(scope="module")
 def flight(tmp_path_factory):
     path = tmp_path_factory.mktemp("rr") / "x.rrd"
-    logger, t, rows = drive(path, block_rows=256)
+    logger, t, rows = drive(path, block_rows=256, plan_history=replan_history())
     return path, logger, t, rows
 
 
@@ -361,7 +378,7 @@ def text_events(path: Path, entity: str) -> list[tuple[float, str, str]]:
     return [(a, b[0], c[0]) for a, b, c in zip(t, text, lvl)]
 
 
-def test_waypoint_passed_events_carry_arrival_time_error(flight):
+def test_waypoint_passed_events_carry_the_planned_time_of_the_plan_in_force(flight):
     path, _, t, rows = flight
     evs = [e for e in text_events(path, "/events/guidance") if e[1].startswith("waypoint ")]
     wp = col(rows, "guidance.waypoint_index")
@@ -369,7 +386,7 @@ def test_waypoint_passed_events_carry_arrival_time_error(flight):
     assert [round(e[0], 6) for e in evs] == [round(float(t[i]), 6) for i in switch]
     for e, i in zip(evs, switch):
         assert f"waypoint {int(wp[i - 1])} passed" in e[1]
-        assert f"planned t={(0.3 if wp[i - 1] == 2 else 0.7) * 3000 * 0.02:.1f} s" in e[1]
+        assert f"planned t={REPLAN_TIMES[int(wp[i - 1]) - 1]:.1f} s (revision 2)" in e[1]
         assert f"arrival-time error {col(rows, 'guidance.eta_error')[i - 1]:+.2f} s" in e[1]
 
 
@@ -719,3 +736,28 @@ def test_spawn_starts_a_loopback_viewer_that_stays_up():
         assert listening_tcp(port) == {f"127.0.0.1:{port}"}                  # loopback only
     finally:
         kill_group(pid)
+
+
+def test_blocks_through_steps_record_what_step_by_step_records(flight, tmp_path):
+    path, _, t, rows = flight
+    other = tmp_path / "blocks.rrd"
+    drive(other, block_rows=256, blocks=700, plan_history=replan_history())
+    for entity in ("/plots/attitude", "/plots/errors/position"):
+        ta, va = scalars(path, entity)
+        tb, vb = scalars(other, entity)
+        np.testing.assert_array_equal(ta, tb)
+        np.testing.assert_array_equal(va, vb)
+    assert [e[1] for e in text_events(other, "/events/guidance")] == [e[1] for e in text_events(path, "/events/guidance")]
+
+
+def test_plan_in_force_is_shown_from_each_revision_and_a_large_error_after_a_replan_is_a_warning(tmp_path):
+    path = tmp_path / "w.rrd"
+    drive(path, block_rows=256, plan_history=replan_history(), replan_limits=(20.0, 50.0))
+    t_wp, labels = read_column(path, "/world/plan/waypoints", "Points3D:labels")
+    switch = 0.2 * 3000 * 0.02                      # plan_revision_active 1 -> 2 in coordinated_turn
+    assert list(t_wp) == [0.0, switch]
+    assert labels[0][1] == "WP2 t=18 s" and labels[1][1] == f"WP2 t={REPLAN_TIMES[1]:.0f} s"
+    warns = [e for e in text_events(path, "/events/metrics") if e[2] == "WARN"]
+    # the synthetic reference runs 30 m ahead of the aircraft: above 20 m from the re-plan's first row on
+    assert len(warns) == 1 and warns[0][0] == pytest.approx(switch)
+    assert "re-plan to revision 2: horizontal error 30.0 m" in warns[0][1] and "exceeds 20 m" in warns[0][1]
