@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import REPO
+from support.models import REPO
 
 _spec = importlib.util.spec_from_file_location("check_figures", REPO / "docs" / "scripts" / "check_figures.py")
 check_figures = importlib.util.module_from_spec(_spec)

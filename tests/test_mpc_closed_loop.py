@@ -12,7 +12,8 @@ import math
 import numpy as np
 import pytest
 
-import test_mpc_helpers as h
+from support import mpc as h
+from support.mpc import climbing_turn, level, step_metrics, tracking_errors
 
 D = math.radians
 
@@ -25,20 +26,6 @@ def lib(tmp_path_factory):
 @pytest.fixture(scope="module")
 def params():
     return h.load_params()
-
-
-def level(tr, **kw):
-    base = dict(theta=tr.theta, h=5000.0, h_rate=0.0, phi=0.0, psi=0.0, psi_rate=0.0)
-    base.update(kw)
-    return base
-
-
-def step_metrics(t, y, y0, y1, t_settle):
-    """Overshoot as a fraction of the step and the worst error after t_settle."""
-    sgn = 1.0 if y1 >= y0 else -1.0
-    overshoot = max(0.0, sgn * (y.max() if sgn > 0 else y.min()) - sgn * y1) / abs(y1 - y0)
-    late = np.abs(y[t >= t_settle] - y1).max()
-    return overshoot, late
 
 
 def test_pitch_step_converges_without_overshoot_beyond_10_percent(lib, params):
@@ -86,28 +73,22 @@ def test_altitude_step_converges_without_overshoot_with_limits_honoured(lib, par
     assert np.all(r["qp_converged"] == 1)
 
 
-def climbing_turn(omega=D(0.4), climb=2.5, V=200.0):
-    """A climbing coordinated turn starting at t = 10 s, as the IKP would command it (Theta_bar = trim
-    theta + gamma, Phi_bar = atan(V omega / g), Psi_bar and h ramps with their rates)."""
-    gam = math.asin(climb / V)
-    phi_t = math.atan(V * omega / 9.80665)
-
-    def target(t, tr):
-        on = 1.0 if t >= 10.0 else 0.0
-        dt = max(0.0, t - 10.0)
-        return dict(theta=tr.theta + on * gam, h=5000.0 + climb * dt, h_rate=on * climb, phi=on * phi_t,
-                    psi=omega * dt, psi_rate=on * omega, throttle=tr.throttle + on * 0.08)
-
-    return target
-
-
-def tracking_errors(r, target):
-    """Max |error| of theta, h, phi, psi from 20 s on (10 s after the manoeuvre starts)."""
-    tr = r["trim"]
-    ref = [target(t, tr) for t in r["t"]]
-    sel = r["t"] >= 20.0
-    e = {k: np.abs(r[k] - np.array([d[k] for d in ref]))[sel].max() for k in ("theta", "h", "phi", "psi")}
-    return e
+def test_civil_limits_hold_the_load_factor_band_and_pitch_rate_on_a_large_altitude_step(lib, params):
+    """nz_band and q_max on the QP: a 150 m altitude step pulls -0.5 .. 3.4 g at 15 deg/s without them;
+    with a 0.1 g band and 2 deg/s the plant's load factor stays within the band (plus 25 %: the linear
+    prediction misses some of the nonlinear lift and the servo lag) and the climb is still flown, slower
+    and with a 50 % overshoot: stopping a 10 m/s climb at 0.1 g takes 10 s (the altitude reference's 3 s
+    time constant asks for more than 0.1 g gives; in the guidance the IKP's smooth reference does not)."""
+    free = h.simulate(lib, params, h.config(lib), lambda t, tr: level(tr, h=5150.0), 40.0)
+    civil = h.simulate(lib, params, h.config(lib, nz_band=0.1, q_max=D(2.0)), lambda t, tr: level(tr, h=5150.0),
+                       40.0)
+    print(f"free: n {free['n'].min():.3f}..{free['n'].max():.3f}, |q| {math.degrees(np.abs(free['q']).max()):.2f} "
+          f"deg/s; civil: n {civil['n'].min():.3f}..{civil['n'].max():.3f}, |q| "
+          f"{math.degrees(np.abs(civil['q']).max()):.2f} deg/s, h(40 s) {civil['h'][-1]:.1f} m")
+    assert np.abs(free["n"] - 1.0).max() > 0.15 and np.abs(free["q"]).max() > D(3.0)   # the limits matter
+    assert np.abs(civil["n"] - 1.0).max() <= 0.1 * 1.25
+    assert np.abs(civil["q"]).max() <= D(2.0)
+    assert civil["h"][-1] - 5000.0 > 0.8 * 150.0 and civil["h"].max() < 5150.0 + 0.6 * 150.0
 
 
 def test_climbing_turn_in_gusts_tracks_better_than_the_papers_mpc(lib, params):

@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from conftest import REPO, cleanup
-from test_turbulence_helpers import FT, GUSTS, NOISES, open_turbulence, reference_intensity
+from support.fmu_driver import cleanup
+from support.models import REPO
+from support.turbulence import FT, GUSTS, NOISES, open_turbulence, reference_intensity
 
 MATLAB = REPO / "tests" / "data" / "matlab-dryden"
 # the f62ea47 recording (h = 5 m); the 2030588 versions of V.csv and omega.csv are all zero (h = 20000 m)

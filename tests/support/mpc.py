@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-# The airframe structs are mirrored once, in test_airframe_helpers.
-from test_airframe_helpers import (AF_NX, DATA, ROOT, SRC, AfInputs, AfParams, AfTrimResult,  # noqa: F401
-                                   AfTrimSpec, _struct, param_names)
+# The airframe structs are mirrored once, in support/airframe.py.
+from .airframe import (AF_NX, DATA, ROOT, SRC, AfInputs, AfOutputs, AfParams, AfTrimResult,  # noqa: F401
+                       AfTrimSpec, _struct, param_names)
 NY, NU, NZ, P_MAX, M_MAX = 5, 3, 14, 80, 5
 NV = NU * M_MAX
 NB = NU + 1
@@ -31,10 +31,10 @@ class GdMpcConfig(ctypes.Structure):
     _fields_ = [("sample_time", ctypes.c_double), ("P", ctypes.c_int32), ("M", ctypes.c_int32),
                 ("gamma", ctypes.c_double * NY), ("lambda_", ctypes.c_double * NU), ("tau", ctypes.c_double * NY),
                 ("decoupled", ctypes.c_int32), ("constrained", ctypes.c_int32), ("qp_max_iter", ctypes.c_int32),
-                ("rate_scale", ctypes.c_double)]
+                ("rate_scale", ctypes.c_double), ("nz_band", ctypes.c_double), ("q_max", ctypes.c_double)]
 
 
-GdMpcTargets = _struct("GdMpcTargets", ["theta", "h", "h_rate", "phi", "psi", "psi_rate", "throttle"])
+GdMpcTargets = _struct("GdMpcTargets", ["theta", "h", "h_rate", "phi", "psi", "psi_rate", "throttle", "load_factor"])
 
 
 class GdMpcDiag(ctypes.Structure):
@@ -171,6 +171,7 @@ def simulate(lib, p: AfParams, cfg: GdMpcConfig, target, t_end: float, dt: float
     a = math.exp(-200.0 * dt / gust_length)
     diag = GdMpcDiag()
     out = np.zeros(3)
+    xdot, outs = np.zeros(AF_NX), AfOutputs()
     rows = []
     for k in range(int(round(t_end / T))):
         spec = {"throttle": tr.throttle, **target(k * T, tr)}
@@ -190,9 +191,51 @@ def simulate(lib, p: AfParams, cfg: GdMpcConfig, target, t_end: float, dt: float
                 raise RuntimeError(f"plant failed at t = {k * T:.2f} s")
         phi, theta, psi = euler(lib, x)
         beta = math.asin(x[X_V] / np.linalg.norm(x[X_U:X_W + 1]))
-        rows.append(((k + 1) * T, theta, -x[X_D], phi, psi, beta, *u, diag.qp_iterations, diag.qp_converged))
+        lib.af_derivatives(ctypes.byref(p), ptr(x), ctypes.byref(uin), ptr(xdot), ctypes.byref(outs))
+        rows.append(((k + 1) * T, theta, -x[X_D], phi, psi, beta, *u, diag.qp_iterations, diag.qp_converged,
+                     x[X_Q], outs.load_factor))
     arr = np.array(rows)
-    keys = ["t", "theta", "h", "phi", "psi", "beta", "de", "da", "dr", "qp_iterations", "qp_converged"]
+    keys = ["t", "theta", "h", "phi", "psi", "beta", "de", "da", "dr", "qp_iterations", "qp_converged", "q", "n"]
     res = {k: arr[:, i] for i, k in enumerate(keys)}
     res["trim"] = tr
     return res
+
+
+# ---- closed-loop cases (tests/test_mpc_closed_loop.py, benchmarks/bench_mpc.py) ------------------------
+
+def level(tr, **kw):
+    base = dict(theta=tr.theta, h=5000.0, h_rate=0.0, phi=0.0, psi=0.0, psi_rate=0.0)
+    base.update(kw)
+    return base
+
+
+def step_metrics(t, y, y0, y1, t_settle):
+    """Overshoot as a fraction of the step and the worst error after t_settle."""
+    sgn = 1.0 if y1 >= y0 else -1.0
+    overshoot = max(0.0, sgn * (y.max() if sgn > 0 else y.min()) - sgn * y1) / abs(y1 - y0)
+    late = np.abs(y[t >= t_settle] - y1).max()
+    return overshoot, late
+
+
+def climbing_turn(omega=math.radians(0.4), climb=2.5, V=200.0):
+    """A climbing coordinated turn starting at t = 10 s, as the IKP would command it (Theta_bar = trim
+    theta + gamma, Phi_bar = atan(V omega / g), Psi_bar and h ramps with their rates)."""
+    gam = math.asin(climb / V)
+    phi_t = math.atan(V * omega / 9.80665)
+
+    def target(t, tr):
+        on = 1.0 if t >= 10.0 else 0.0
+        dt = max(0.0, t - 10.0)
+        return dict(theta=tr.theta + on * gam, h=5000.0 + climb * dt, h_rate=on * climb, phi=on * phi_t,
+                    psi=omega * dt, psi_rate=on * omega, throttle=tr.throttle + on * 0.08)
+
+    return target
+
+
+def tracking_errors(r, target):
+    """Max |error| of theta, h, phi, psi from 20 s on (10 s after the manoeuvre starts)."""
+    tr = r["trim"]
+    ref = [target(t, tr) for t in r["t"]]
+    sel = r["t"] >= 20.0
+    e = {k: np.abs(r[k] - np.array([d[k] for d in ref]))[sel].max() for k in ("theta", "h", "phi", "psi")}
+    return e
