@@ -263,6 +263,11 @@ PLAN_STATUS_RESULTS: dict[PlanStatus, int] = {
     PlanStatus.E_FAST: mavlink.MAV_MISSION_INVALID_PARAM1,
     PlanStatus.E_LOAD: mavlink.MAV_MISSION_INVALID_PARAM1,
     PlanStatus.E_PAST: mavlink.MAV_MISSION_INVALID_PARAM1,
+    PlanStatus.E_START: mavlink.MAV_MISSION_INVALID_PARAM1,
+    PlanStatus.E_CLIMB: mavlink.MAV_MISSION_INVALID_PARAM1,
+    PlanStatus.E_DESCENT: mavlink.MAV_MISSION_INVALID_PARAM1,
+    PlanStatus.E_STALL: mavlink.MAV_MISSION_INVALID_PARAM1,
+    PlanStatus.E_BANK: mavlink.MAV_MISSION_INVALID_PARAM1,
 }
 
 

@@ -20,6 +20,7 @@ from fourd_cosim.testing.mavlink_gcs import Gcs, mav
 from mavlink_rig import Rig
 
 KEY = bytes(range(1, 33))
+DEFAULT = fakesim.guidance_parameters()          # the start values of fmu_sources/guidance/variables.h
 
 
 @pytest.fixture
@@ -163,7 +164,8 @@ def test_parameters_list_read_and_set_always_answered_with_param_value(rig: Rig)
     assert count is not None and sorted(values) == list(range(count))
     assert all(t == mav.MAV_PARAM_TYPE_REAL32 for _, _, t in values.values())
     by_id = {pid: v for pid, v, _ in values.values()}
-    assert by_id["K_L"] == pytest.approx(5e-4) and by_id["CONTROLLER"] == 0.0 and by_id["PLAN_TAS_MAX"] == 260.0
+    assert by_id["K_L"] == pytest.approx(DEFAULT["K_L"]) and by_id["CONTROLLER"] == 0.0
+    assert by_id["PLAN_TAS_MAX"] == DEFAULT["airspeed_max"]
     k_l_index = next(i for i, (pid, _, _) in values.items() if pid == "K_L")
     assert rig.gcs.param_read(index=k_l_index).param_id == "K_L"
     # a valid write reaches the FMU and is echoed with the value read back from it
@@ -181,7 +183,7 @@ def test_parameters_list_read_and_set_always_answered_with_param_value(rig: Rig)
     fakesim.FIXED.add("K_V")
     try:
         rig.gcs.seen.clear()
-        assert rig.gcs.param_set("K_V", 1e-3).param_value == pytest.approx(5e-4)
+        assert rig.gcs.param_set("K_V", 4e-3).param_value == pytest.approx(DEFAULT["K_V"])
         texts = [x for x in rig.gcs.statustexts() if x.startswith("K_V")]
         assert texts and "fixed" in texts[0]
     finally:
@@ -233,10 +235,10 @@ def signed_rig(tmp_path):
 def test_signing_rejects_unsigned_writes_but_serves_reads(signed_rig: Rig) -> None:
     r = signed_rig
     time.sleep(0.2)
-    assert r.gcs.param_read("K_L").param_value == pytest.approx(5e-4)            # reads stay open
+    assert r.gcs.param_read("K_L").param_value == pytest.approx(DEFAULT["K_L"])  # reads stay open
     assert r.gcs.command(mav.MAV_CMD_REQUEST_MESSAGE, 148).result == mav.MAV_RESULT_ACCEPTED
-    assert r.gcs.param_set("K_L", 2e-3).param_value == pytest.approx(5e-4)       # write refused
-    assert r.sim.ctl.params["K_L"] == pytest.approx(5e-4)
+    assert r.gcs.param_set("K_L", 2e-3).param_value == pytest.approx(DEFAULT["K_L"])   # write refused
+    assert r.sim.ctl.params["K_L"] == pytest.approx(DEFAULT["K_L"])
     assert r.gcs.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, 30, 1e6).result == mav.MAV_RESULT_DENIED
     r.gcs.conn.mav.mission_count_send(1, 1, 1, 0)
     assert r.gcs.recv("MISSION_ACK", 2.0).type == mav.MAV_MISSION_DENIED
@@ -250,7 +252,7 @@ def test_signing_rejects_a_wrong_key_and_accepts_the_right_one(signed_rig: Rig) 
     r = signed_rig
     time.sleep(0.2)
     _signed_gcs(r, bytes(32))
-    assert r.gcs.param_set("K_L", 2e-3).param_value == pytest.approx(5e-4)
+    assert r.gcs.param_set("K_L", 2e-3).param_value == pytest.approx(DEFAULT["K_L"])
     assert r.bridge.stats["rejected_bad_signature"] == 1
     _signed_gcs(r, KEY)
     assert r.gcs.param_set("K_L", 2e-3).param_value == pytest.approx(2e-3)

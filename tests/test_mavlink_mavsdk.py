@@ -17,7 +17,7 @@ from mavsdk.plugins.telemetry import Telemetry
 
 from fourd_cosim.observer import CommandQueue
 from mavlink_bridge import attach
-from fourd_cosim.testing.mavlink_fakesim import FakeSim
+from fourd_cosim.testing.mavlink_fakesim import FakeSim, guidance_parameters
 from mavlink_bridge.geo import GeoOrigin, ned_to_lla
 
 R_MEAN = 6371008.8
@@ -90,7 +90,7 @@ def test_mavsdk_position_and_attitude_match_the_simulation(flight) -> None:
 def test_mavsdk_reads_and_sets_a_guidance_parameter(flight) -> None:
     sim, _, system = flight
     par = Param(system)
-    assert par.get_param_float("K_L") == pytest.approx(5e-4, rel=1e-6)
+    assert par.get_param_float("K_L") == pytest.approx(guidance_parameters()["K_L"], rel=1e-6)
     par.set_param_float("K_L", 0.002)
     assert sim.ctl.params["K_L"] == pytest.approx(0.002, rel=1e-6)
     assert par.get_param_float("K_L") == pytest.approx(0.002, rel=1e-6)

@@ -80,14 +80,15 @@ def guidance_variables() -> dict[str, GuidanceVariable]:
 
     text = (sources_dir() / "guidance" / "variables.h").read_text()
     out = {}
-    for kind, inner in re.findall(r"^FMU_(REAL_ARRAY|REAL|INT|STRING)\((.*)\)\s*$", text, re.M):
+    for kind, inner in re.findall(r"^FMU_(REAL_ARRAY|REAL|INT|BOOL|STRING)\((.*)\)\s*$", text, re.M):
         args = [a.strip() for a in re.findall(r'"[^"]*"|[^,]+', inner)]
         length = int(args.pop(1)) if kind == "REAL_ARRAY" else 0
         name, causality, variability = args[:3]
         if (causality, variability) != ("parameter", "tunable"):
             continue
-        if kind == "STRING":
-            out[name] = GuidanceVariable(name, args[3].strip('"'), -math.inf, math.inf)
+        if kind in ("STRING", "BOOL"):
+            start = args[3].strip('"') if kind == "STRING" else args[3] not in ("0", "false")
+            out[name] = GuidanceVariable(name, start, -math.inf, math.inf)
             continue
         num = int if kind == "INT" else float
         bound = lambda x, inf: inf if x in ("NOMIN", "NOMAX") else float(x)   # noqa: E731
