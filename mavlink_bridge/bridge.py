@@ -25,8 +25,8 @@ from pymavlink.dialects.v20 import common as mavlink
 from . import commands as cmds
 from .geo import GeoOrigin, lla_to_ned
 from .link import Link, Received
-from .manoeuvres import (change_altitude, direct_to, ground_speed, hold, remaining, resume, retime, speed_schedule,
-                         then_orbit)
+from .manoeuvres import (TurnLimits, change_altitude, direct_to, ground_speed, hold, remaining, resume, retime,
+                         speed_schedule, then_orbit)
 from .missions import FENCE_COMMANDS, MISSION, RALLY_COMMANDS, MissionServer
 from .modes import Mode, custom_mode, decode
 from .params import CONTROLLERS, STREAM_PARAM_IDS, ParamServer, ParamSpec, from_fmu, to_fmu
@@ -573,7 +573,7 @@ class MavlinkBridge:
                     raise
                 whole = plan_from_items(items, self.origin, replace(state, time=-1e9), replace(
                     self.plan_limits(), airspeed_min=0.0, airspeed_max=math.inf), self._skip_home, 0)
-                return resume([p for p in whole if p.seq >= seq], state, self._load_factor_max())
+                return resume([p for p in whole if p.seq >= seq], state, self._turn())
 
         def finish(result: int, reason: str, sub: Submission) -> None:
             if result == mavlink.MAV_MISSION_ACCEPTED and sub.points is not None:
@@ -588,11 +588,12 @@ class MavlinkBridge:
         return None
 
     # ---- 4-D manoeuvres (commands.py decodes, manoeuvres.py builds) -----------------------------------
-    def _load_factor_max(self) -> float:
+    def _turn(self) -> TurnLimits:
+        """The guidance's turn limits as read from it (load factor; bank when the FMU has one)."""
         nz = self.params.value("PLAN_NZ_MAX")
         if not nz >= 1.0:
             raise MissionRejected(mavlink.MAV_MISSION_ERROR, None, "the guidance's load_factor_max is not known yet")
-        return nz
+        return TurnLimits(nz, self.params.value("PLAN_BANK_MAX", math.pi / 2))
 
     def fly(self, request: cmds.Request, ack: cmds.Ack) -> int | None:
         """Carry out a flight command as a new 4-D plan; ``ack`` gets ACCEPTED once the guidance took it."""
@@ -640,8 +641,8 @@ class MavlinkBridge:
                 gs = request.speed if request.speed is not None else max(ground_speed(st), 1.0)
                 alt = alt_req if math.isfinite(alt_req) else st.altitude
                 arrival = st.time + request.arrival_after if request.arrival_after is not None else None
-                leg = direct_to(st, (n, e, alt), lambda _t: gs, self._load_factor_max(), arrival)
-                return then_orbit(leg, gs, self._load_factor_max())
+                leg = direct_to(st, (n, e, alt), lambda _t: gs, self._turn(), arrival)
+                return then_orbit(leg, gs, self._turn())
             mode = Mode.GUIDED
         elif isinstance(request, cmds.SetMode):
             mode = request.mode
@@ -656,18 +657,18 @@ class MavlinkBridge:
                     return _deny(self, "continue: no mission waypoint left to fly")
 
                 def build(st: AircraftState) -> list[PlanPoint]:
-                    return resume([p for p in ahead if p.seq >= ahead[0].seq], st, self._load_factor_max())
+                    return resume([p for p in ahead if p.seq >= ahead[0].seq], st, self._turn())
                 what = f"continue the mission at item {ahead[0].seq}"
             elif mode == Mode.RTL:
                 def build(st: AircraftState) -> list[PlanPoint]:
                     gs = max(ground_speed(st), 1.0)
                     home = (0.0, 0.0, st.altitude)
-                    return then_orbit(direct_to(st, home, lambda _t: gs, self._load_factor_max()), gs,
-                                      self._load_factor_max())
+                    return then_orbit(direct_to(st, home, lambda _t: gs, self._turn()), gs,
+                                      self._turn())
                 what = "return to launch"
             else:
                 def build(st: AircraftState) -> list[PlanPoint]:
-                    return hold(st, self._load_factor_max())
+                    return hold(st, self._turn())
                 what = "hold (orbit)" if mode == Mode.HOLD else "guided: orbit until a go-to"
         else:
             return R.MAV_RESULT_UNSUPPORTED

@@ -6,15 +6,17 @@ from the present state and has the last word on flyability (airspeed envelope, l
 fmu_sources/guidance/gd_plan.h). Geometry is the local flat-Earth NED frame of the plan.
 
 Turns (hold orbits, the turn onto a direct-to) are flown at a radius where the steady turn needs half
-of the admissible lateral acceleration, a = V^2 / R = 0.5 g sqrt(n_max^2 - 1) (level coordinated turn,
-n = 1 / cos(phi)), with knots every 45 deg of orbit or 30 deg of turn: the cubic spline through them
-stays within a few per cent of the circle's acceleration, well inside the margin.
+of the admissible lateral acceleration, a = V^2 / R = 0.5 g tan(phi_max) (level coordinated turn:
+a = g tan(phi), n = 1 / cos(phi)), phi_max the smaller of the guidance's load-factor and bank limits,
+with knots every 45 deg of orbit or 30 deg of turn. The margin is for the spline: where it enters the
+orbit from straight flight its curvature overshoots the circle's (by up to about 40 %, seen as a 31 deg
+bank in a 22.5 deg orbit), so half the limit keeps entry and circle inside both checks.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Callable
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -28,8 +30,10 @@ TURN_STEP = math.radians(30.0)     # knot spacing on the turn onto a direct-to
 ALIGNED = math.radians(15.0)       # a direct-to needs no turn when the target is this close to the track
 AHEAD_TIME = 120.0                 # s: where a change goes when no waypoint is left (straight flight)
 MIN_SPEED = 1.0                    # m/s: ground speeds below this cannot time a leg
-SPEED_CHANGE_ACCEL = 0.5           # m/s^2: speed changes are timed at this rate (about 0.05 g, what a transport
-                                   # aircraft's excess thrust or drag gives at cruise), so the plan asks no jump
+# m/s^2: speed changes are timed at this mean rate (about 0.03 g). The cubic spline the guidance builds
+# through the re-timed waypoints peaks at about 1.7 times the mean along-path acceleration, so this keeps
+# a cruise speed change inside the guidance's thrust check (plan_status -9) with its margin.
+SPEED_CHANGE_ACCEL = 0.3
 
 Point = tuple[float, float, float]          # north, east, altitude (m)
 SpeedOnTrack = Callable[[float], float]     # track (rad) -> ground speed (m/s)
@@ -49,10 +53,18 @@ def track(state: AircraftState) -> float:
     return math.atan2(state.v_east, state.v_north)
 
 
-def turn_radius(speed: float, load_factor_max: float) -> float:
-    """Radius (m) of a steady turn at ``speed`` that uses TURN_ACCEL_FRACTION of the admissible load factor."""
-    lateral = TURN_ACCEL_FRACTION * G * math.sqrt(max(load_factor_max ** 2 - 1.0, 1e-6))
-    return speed * speed / lateral
+@dataclass(frozen=True)
+class TurnLimits:
+    """What bounds a steady level turn in the guidance's plan checks: load factor and bank angle (rad)."""
+
+    load_factor_max: float
+    bank_max: float = math.pi / 2
+
+    def radius(self, speed: float) -> float:
+        """Radius (m) of a turn at ``speed`` using TURN_ACCEL_FRACTION of the admissible lateral acceleration
+        g tan(phi_max), phi_max the smaller of the load-factor limit (n = 1 / cos phi) and bank_max."""
+        tan_phi = min(math.sqrt(max(self.load_factor_max ** 2 - 1.0, 1e-6)), math.tan(min(self.bank_max, 1.5)))
+        return speed * speed / (TURN_ACCEL_FRACTION * G * max(tan_phi, 1e-3))
 
 
 def speed_schedule(speed: float, airspeed: bool, state: AircraftState) -> SpeedOnTrack:
@@ -132,11 +144,11 @@ def orbit(start: tuple[float, float, float, float], heading: float, speed: float
                       alt, t0 + k * dt, -1) for k in range(1, count + 1)]
 
 
-def hold(state: AircraftState, load_factor_max: float, slots: int = MAX_WAYPOINTS - 1) -> list[PlanPoint]:
+def hold(state: AircraftState, turn: TurnLimits, slots: int = MAX_WAYPOINTS - 1) -> list[PlanPoint]:
     """An orbit to the right from the present position at the present ground speed (a holding pattern)."""
     gs = max(ground_speed(state), MIN_SPEED)
     return orbit((state.north, state.east, state.altitude, state.time), track(state), gs,
-                 turn_radius(gs, load_factor_max), slots)
+                 turn.radius(gs), slots)
 
 
 def _turn_centre(n: float, e: float, heading: float, radius: float, side: float) -> tuple[float, float]:
@@ -170,23 +182,18 @@ def turn_towards(n: float, e: float, heading: float, target: tuple[float, float]
         return out
     cn, ce = _turn_centre(n, e, heading, radius, side)
     a = math.atan2(e - ce, n - cn)
-    first = True
     for _ in range(int(2 * math.pi / TURN_STEP)):
-        off = abs(_wrap(math.atan2(te - e, tn - n) - heading))
-        if off <= ALIGNED:
+        if abs(_wrap(math.atan2(te - e, tn - n) - heading)) <= ALIGNED:
             break
-        # the first knot two steps on (when the turn is that long): room to reverse a turn the aircraft is in
-        step = 2 * TURN_STEP if first and off > 2 * TURN_STEP else TURN_STEP
-        first = False
-        a += side * step
-        heading += side * step
+        a += side * TURN_STEP
+        heading += side * TURN_STEP
         n, e = cn + radius * math.cos(a), ce + radius * math.sin(a)
-        path += step * radius
+        path += TURN_STEP * radius
         out.append((n, e, path))
     return out
 
 
-def direct_to(state: AircraftState, target: Point, speed_on: SpeedOnTrack, load_factor_max: float,
+def direct_to(state: AircraftState, target: Point, speed_on: SpeedOnTrack, turn: TurnLimits,
               arrival: float | None = None, seq: int = -1) -> list[PlanPoint]:
     """Turn towards ``target`` (knots every TURN_STEP at the turn radius) and fly straight to it.
 
@@ -196,7 +203,7 @@ def direct_to(state: AircraftState, target: Point, speed_on: SpeedOnTrack, load_
     """
     tn, te, talt = target
     gs_now = max(ground_speed(state), MIN_SPEED)
-    turn = turn_towards(state.north, state.east, track(state), (tn, te), turn_radius(gs_now, load_factor_max))
+    turn = turn_towards(state.north, state.east, track(state), (tn, te), turn.radius(gs_now))
     n, e, path = (turn[-1] if turn else (state.north, state.east, 0.0))
     t_turn = state.time + path / gs_now
     leg = math.hypot(tn - n, te - e)
@@ -217,23 +224,23 @@ def direct_to(state: AircraftState, target: Point, speed_on: SpeedOnTrack, load_
     return out
 
 
-def then_orbit(points: list[PlanPoint], speed: float, load_factor_max: float) -> list[PlanPoint]:
+def then_orbit(points: list[PlanPoint], speed: float, turn: TurnLimits) -> list[PlanPoint]:
     """``points`` followed by an orbit entered at the last one (hold there, as PX4 and ArduPilot do)."""
     last = points[-1]
     before = points[-2] if len(points) > 1 else None
     heading = math.atan2(last.east - before.east, last.north - before.north) if before else 0.0
     slots = MAX_WAYPOINTS - 1 - len(points)
     return points + orbit((last.north, last.east, last.altitude, last.time), heading, speed,
-                          turn_radius(speed, load_factor_max), slots) if slots > 0 else points
+                          turn.radius(speed), slots) if slots > 0 else points
 
 
-def resume(mission: list[PlanPoint], state: AircraftState, load_factor_max: float) -> list[PlanPoint]:
+def resume(mission: list[PlanPoint], state: AircraftState, turn: TurnLimits) -> list[PlanPoint]:
     """Back onto ``mission`` (its waypoints from the one to fly to): direct-to the first at the present
     ground speed, then every later leg with the duration the mission gave it."""
     if not mission:
         raise MissionRejected(mavlink.MAV_MISSION_INVALID, None, "no mission waypoint left to resume")
     gs = max(ground_speed(state), MIN_SPEED)
     first = mission[0]
-    out = direct_to(state, (first.north, first.east, first.altitude), lambda _t: gs, load_factor_max, seq=first.seq)
+    out = direct_to(state, (first.north, first.east, first.altitude), lambda _t: gs, turn, seq=first.seq)
     shift = out[-1].time - first.time
     return out + [replace(p, time=p.time + shift) for p in mission[1:]]

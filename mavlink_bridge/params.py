@@ -62,6 +62,7 @@ GUIDANCE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("MAX_PATH_CORR", "guidance.max_path_correction", "real", 0.0, 0.5, "bound on path correction, rad"),
     ParamSpec("MAX_SPD_CORR", "guidance.max_speed_correction", "real", 0.0, 100.0, "bound on speed correction, m/s"),
     ParamSpec("PLAN_NZ_MAX", "guidance.load_factor_max", "real", 1.0, 4.0, "admissible load factor of a plan"),
+    ParamSpec("PLAN_BANK_MAX", "guidance.bank_max", "real", 0.0, 1.4, "bank-angle limit of plans and roll reference, rad"),
     ParamSpec("PLAN_TAS_MIN", "guidance.airspeed_min", "real", 1.0, 400.0, "lowest airspeed a plan may need, m/s"),
     ParamSpec("PLAN_TAS_MAX", "guidance.airspeed_max", "real", 1.0, 400.0, "highest airspeed a plan may need, m/s"),
     ParamSpec("NID_ZETA", "guidance.nid_zeta", "real", 0.05, 5.0, "NID damping ratio of the attitude dynamics (Eq. 38)"),

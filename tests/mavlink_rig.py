@@ -157,16 +157,31 @@ def track(row: dict) -> float:
     return math.atan2(row["aircraft.v_east"], row["aircraft.v_north"])
 
 
+def ramp_times(waypoints, v0: float, v1: float, accel: float) -> list[float]:
+    """Times of arrival along the straight legs through ``waypoints`` (the first is the start) for a speed
+    that changes from v0 to v1 at ``accel`` and then holds: t = integral of ds / v(s) with
+    v(s)^2 = v0^2 + 2 a s until v1 (constant acceleration), integrated numerically on a 1 m grid."""
+    legs = [math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(waypoints, waypoints[1:])]
+    s = np.arange(0.0, sum(legs) + 1.0, 1.0)
+    sign = 1.0 if v1 >= v0 else -1.0
+    v = np.sqrt(np.maximum(v0 * v0 + sign * 2.0 * accel * s, 0.0))
+    v = np.minimum(v, v1) if sign > 0 else np.maximum(v, v1)
+    t = np.concatenate(([0.0], np.cumsum(0.5 * (1.0 / v[1:] + 1.0 / v[:-1]) * np.diff(s))))
+    return [float(waypoints[0][3] + np.interp(d, s, t)) for d in np.cumsum(legs)]
+
+
 def assert_flies_the_new_times(flight: RealFlight, rec, speed: str) -> None:
-    """At the new time of the next waypoint the aircraft is there (within one second of flight), and once
-    the speed change is done (at 0.5 m/s^2) the mean ``speed`` is the commanded 230 m/s (was 200;
-    turbulence: +-3 m/s)."""
-    n1, e1, a1, t1 = rec.waypoints[1]
-    flight.wait_until(t1 + 1.0, timeout=90.0)
-    at = flight.recorder.at(t1)
-    assert at["guidance.plan_revision_active"] == rec.revision
-    miss = math.dist((at["aircraft.north"], at["aircraft.east"], at["aircraft.altitude"]), (n1, e1, a1))
-    assert miss < 230.0 * 1.0
-    ramp_end = rec.submitted_at + abs(230.0 - ground_speed(flight.recorder.at(rec.submitted_at))) / 0.5
-    assert ramp_end + 10.0 < t1
-    assert flight.recorder.mean(speed, ramp_end + 5.0, t1) == pytest.approx(230.0, abs=3.0)
+    """At the new time of every waypoint up to the first one well after the speed change is done, the
+    aircraft is there (within one second of flight), and once the change is done the mean ``speed`` is the
+    commanded 230 m/s (was 200; turbulence: +-3 m/s)."""
+    from mavlink_bridge.manoeuvres import SPEED_CHANGE_ACCEL
+
+    ramp_end = rec.submitted_at + abs(230.0 - ground_speed(flight.recorder.at(rec.submitted_at))) / SPEED_CHANGE_ACCEL
+    last = next(k for k, w in enumerate(rec.waypoints) if w[3] > ramp_end + 20.0)
+    flight.wait_until(rec.waypoints[last][3] + 1.0, timeout=90.0)
+    for n, e, alt, t in rec.waypoints[1:last + 1]:
+        at = flight.recorder.at(t)
+        assert at["guidance.plan_revision_active"] == rec.revision
+        assert math.dist((at["aircraft.north"], at["aircraft.east"], at["aircraft.altitude"]), (n, e, alt)) < 230.0
+    mean = flight.recorder.mean(speed, ramp_end + 5.0, rec.waypoints[last][3])
+    assert mean == pytest.approx(230.0, abs=3.0)

@@ -13,13 +13,14 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from mavlink_bridge import commands as cmds
-from mavlink_bridge.manoeuvres import (ALIGNED, G, ORBIT_STEP, SPEED_CHANGE_ACCEL, change_altitude, direct_to, hold,
-                                       retime, speed_schedule, then_orbit, travel, turn_radius)
+from mavlink_bridge.manoeuvres import (ALIGNED, G, ORBIT_STEP, SPEED_CHANGE_ACCEL, TurnLimits, change_altitude,
+                                       direct_to, hold, retime, speed_schedule, then_orbit, travel)
 from mavlink_bridge.modes import Mode, custom_mode, decode
 from mavlink_bridge.plan4d import MAX_WAYPOINTS, AircraftState, MissionRejected, PlanPoint
 
 ROOT = Path(__file__).resolve().parents[1]
 STATE = AircraftState(100.0, 1000.0, -2000.0, 5000.0, 200.0, 0.0)
+TURN = TurnLimits(1.3)                      # load factor limit only (no bank limit)
 
 
 @pytest.mark.parametrize("distance,v0,v1", [(20000.0, 200.0, 230.0), (5000.0, 200.0, 230.0),
@@ -44,7 +45,7 @@ def test_retime_at_an_airspeed_gives_every_later_leg_that_airspeed_in_the_wind()
     out = retime(plan, state, speed_schedule(230.0, True, state))
     wind = np.array([-12.0, 7.0])
     prev, v, t = np.array([0.0, 0.0]), 230.0, 0.0
-    for p in out:                 # ground speed s on each track u: |s u - w| = 230 (vector sum), reached at 0.5 m/s^2
+    for p in out:                 # ground speed s on each track u: |s u - w| = 230 (vector sum), reached at SPEED_CHANGE_ACCEL
         d = np.array([p.north, p.east]) - prev
         u = d / np.linalg.norm(d)
         s_leg = u @ wind + math.sqrt(230.0 ** 2 - wind @ wind + (u @ wind) ** 2)
@@ -63,13 +64,17 @@ def test_change_altitude_keeps_positions_and_times_and_adds_a_point_when_none_is
     assert p.altitude == 7000.0 and p.time > STATE.time and p.east == STATE.east      # straight ahead (north)
 
 
-def test_hold_orbit_is_a_circle_tangent_to_the_track_at_the_turn_rate_of_half_the_load_limit() -> None:
-    nz = 1.3
-    knots = hold(STATE, nz)
-    r = turn_radius(200.0, nz)
+@pytest.mark.parametrize("nz,bank,phi_max", [(1.3, math.pi / 2, math.acos(1 / 1.3)), (1.3, math.radians(30), math.radians(30)),
+                                             (2.5, math.radians(45), math.radians(45)), (1.1, 1.0, math.acos(1 / 1.1))])
+def test_turn_radius_uses_half_the_lateral_acceleration_of_the_tighter_limit(nz, bank, phi_max) -> None:
     # level turn: n = 1 / cos(phi), lateral acceleration g tan(phi) = V^2 / R, here half of the admissible one
-    phi_max = math.acos(1.0 / nz)
+    r = TurnLimits(nz, bank).radius(200.0)
     assert 200.0 ** 2 / r == pytest.approx(0.5 * G * math.tan(phi_max), rel=1e-12)
+
+
+def test_hold_orbit_is_a_circle_tangent_to_the_track_at_the_holding_turn_rate() -> None:
+    knots = hold(STATE, TURN)
+    r = TURN.radius(200.0)
     centre = np.array([STATE.north, STATE.east + r])     # flying north, turning right: centre to the east
     for k, p in enumerate(knots, 1):
         assert math.dist((p.north, p.east), centre) == pytest.approx(r, rel=1e-12)
@@ -80,10 +85,9 @@ def test_hold_orbit_is_a_circle_tangent_to_the_track_at_the_turn_rate_of_half_th
 @pytest.mark.parametrize("target", [(40000.0, 30000.0), (-30000.0, 5000.0), (4000.0, 6000.0), (0.0, -9000.0),
                                     (60000.0, -1500.0)])
 def test_direct_to_turns_on_a_tangent_circle_until_the_target_is_ahead(target: tuple[float, float]) -> None:
-    nz = 1.3
-    out = direct_to(STATE, (*target, 6000.0), lambda _t: 200.0, nz, seq=7)
+    out = direct_to(STATE, (*target, 6000.0), lambda _t: 200.0, TURN, seq=7)
     assert (out[-1].north, out[-1].east, out[-1].altitude, out[-1].seq) == (*target, 6000.0, 7)
-    r = turn_radius(200.0, nz)
+    r = TURN.radius(200.0)
     turn = out[:-1]
     if turn:
         side = 1.0 if turn[0].east > STATE.east else -1.0
@@ -101,18 +105,18 @@ def test_direct_to_turns_on_a_tangent_circle_until_the_target_is_ahead(target: t
 
 
 def test_direct_to_with_a_time_of_arrival_takes_that_time_and_refuses_one_too_soon() -> None:
-    out = direct_to(STATE, (31000.0, -2000.0, 5000.0), lambda _t: 200.0, 1.3, arrival=STATE.time + 140.0)
+    out = direct_to(STATE, (31000.0, -2000.0, 5000.0), lambda _t: 200.0, TURN, arrival=STATE.time + 140.0)
     assert out == [PlanPoint(31000.0, -2000.0, 5000.0, STATE.time + 140.0, -1)]
     with pytest.raises(MissionRejected, match="time of arrival"):
-        direct_to(STATE, (31000.0, -2000.0, 5000.0), lambda _t: 200.0, 1.3, arrival=STATE.time + 2.0)
+        direct_to(STATE, (31000.0, -2000.0, 5000.0), lambda _t: 200.0, TURN, arrival=STATE.time + 2.0)
 
 
 def test_then_orbit_fills_the_guidance_plan_and_starts_on_the_arrival_track() -> None:
-    leg = direct_to(STATE, (31000.0, -2000.0, 5000.0), lambda _t: 200.0, 1.3)
-    plan = then_orbit(leg, 200.0, 1.3)
+    leg = direct_to(STATE, (31000.0, -2000.0, 5000.0), lambda _t: 200.0, TURN)
+    plan = then_orbit(leg, 200.0, TURN)
     assert len(plan) == MAX_WAYPOINTS - 1 and plan[0] == leg[0]
     # first orbit knot: 45 deg round a circle entered northbound at the target
-    r = turn_radius(200.0, 1.3)
+    r = TURN.radius(200.0)
     assert math.dist((plan[1].north, plan[1].east), (31000.0, -2000.0 + r)) == pytest.approx(r, rel=1e-9)
 
 

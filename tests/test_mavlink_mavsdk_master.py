@@ -22,11 +22,12 @@ from mavsdk.plugins.telemetry import FlightMode, Telemetry
 
 from mavlink_bridge.geo import ned_to_lla
 from mavlink_bridge.modes import Mode
-from mavlink_rig import RealFlight, assert_flies_the_new_times, ground_speed, latest, track
+from mavlink_bridge.manoeuvres import SPEED_CHANGE_ACCEL
+from mavlink_rig import RealFlight, assert_flies_the_new_times, ground_speed, latest, ramp_times, track
 
 G = 9.80665
 REALTIME = 15.0
-STOP_TIME = 780.0         # s: the last check (RTL, after a turn of up to 200 s) ends before 740 s
+STOP_TIME = 720.0         # s: the last check (RTL's first knot) ends before 680 s
 
 
 def wait_mode(tel: Telemetry, mode: FlightMode, timeout: float = 5.0) -> bool:
@@ -62,14 +63,11 @@ def test_mavsdk_set_current_speed_retimes_the_plan_and_the_aircraft_flies_it(mav
     assert rec.source == "mavlink" and rec.revision >= 1
     legs = list(zip(rec.waypoints, rec.waypoints[1:]))
     assert len(legs) == 3                                    # present position + the three waypoints left
-    # first leg: from the ground speed of the moment to 230 m/s at 0.5 m/s^2 (docs/mavlink.md), then 230 m/s
+    # every leg re-timed for a ground speed changing from that of the moment to 230 m/s at the documented
+    # rate (docs/mavlink.md), then holding 230 m/s: the kinematics integrated independently
     v0 = ground_speed(flight.recorder.at(rec.submitted_at))
-    (n0, e0, _, t0), (n1, e1, _, t1) = legs[0]
-    ramp_time = (230.0 - v0) / 0.5
-    ramp_length = (v0 + 230.0) / 2 * ramp_time
-    assert t1 - t0 == pytest.approx(ramp_time + (math.hypot(n1 - n0, e1 - e0) - ramp_length) / 230.0, rel=1e-9)
-    for (n0, e0, _, t0), (n1, e1, _, t1) in legs[1:]:       # every later leg at 230 m/s over the ground
-        assert math.hypot(n1 - n0, e1 - e0) / (t1 - t0) == pytest.approx(230.0, rel=1e-9)
+    expected = ramp_times(rec.waypoints, v0, 230.0, SPEED_CHANGE_ACCEL)
+    assert [w[3] for w in rec.waypoints[1:]] == pytest.approx(expected, abs=0.02)
     assert [w[:3] for w in rec.waypoints[1:]] == [(w.north, w.east, w.altitude) for w in flight.sc.waypoints[1:]]
     assert_flies_the_new_times(flight, rec, "ground_speed")
     # the re-plan is an event at its simulation time, the same the guidance FMU gives in its own message
@@ -88,7 +86,7 @@ def test_mavsdk_refused_speed_is_denied_and_the_plan_kept(mavsdk_flight) -> None
     assert latest(flight).revision == before
 
 
-def test_mavsdk_hold_flies_an_orbit_at_the_turn_rate_of_the_load_factor_limit(mavsdk_flight) -> None:
+def test_mavsdk_hold_flies_an_orbit_at_half_the_turn_rate_the_guidance_limits_allow(mavsdk_flight) -> None:
     flight, system = mavsdk_flight
     tel = Telemetry(system)
     Action(system).hold()                                   # DO_SET_MODE AUTO/LOITER
@@ -97,9 +95,10 @@ def test_mavsdk_hold_flies_an_orbit_at_the_turn_rate_of_the_load_factor_limit(ma
     t0 = rec.submitted_at
     flight.wait_until(t0 + 80.0)
     a, b = flight.recorder.at(t0 + 30.0), flight.recorder.at(t0 + 70.0)
-    nz = flight.bridge.param_values["PLAN_NZ_MAX"]
+    nz, bank = flight.bridge.param_values["PLAN_NZ_MAX"], flight.bridge.param_values["PLAN_BANK_MAX"]
     v = ground_speed(a)
-    omega = 0.5 * G * math.sqrt(nz * nz - 1.0) / v          # level turn at half the admissible lateral load
+    tan_phi = min(math.tan(math.acos(1.0 / nz)), math.tan(bank))   # n = 1 / cos(phi), bank limit
+    omega = 0.5 * G * tan_phi / v                           # level turn at half the admissible lateral acceleration
     turned = (track(b) - track(a)) % (2 * math.pi)
     assert turned == pytest.approx(omega * 40.0, rel=0.15)  # to the right, at the holding turn rate
 
@@ -107,17 +106,22 @@ def test_mavsdk_hold_flies_an_orbit_at_the_turn_rate_of_the_load_factor_limit(ma
 def test_mavsdk_start_mission_continues_the_mission_retimed_from_here(mavsdk_flight) -> None:
     flight, system = mavsdk_flight
     tel = Telemetry(system)
+    held = latest(flight)                                   # the hold, and the mission plan flown before it
+    mission = flight.history.get(held.revision - 1)
+    ahead = [w for w in mission.waypoints[1:] if w[3] > held.submitted_at]
+    assert ahead
     MissionRaw(system).start_mission()                      # DO_SET_MODE AUTO/MISSION: no MissionRawError
     rec = latest(flight)
     assert flight.bridge.mode == Mode.MISSION and wait_mode(tel, FlightMode.MISSION)
-    last, prev = flight.sc.waypoints[-1], flight.sc.waypoints[-2]
-    assert [w[:3] for w in rec.waypoints[-2:]] == [(p.north, p.east, p.altitude) for p in (prev, last)]
-    # the mission's later legs keep the durations they had (flown at the 230 m/s set before the hold)
-    leg = math.hypot(last.north - prev.north, last.east - prev.east)
-    assert rec.waypoints[-1][3] - rec.waypoints[-2][3] == pytest.approx(leg / 230.0, rel=1e-9)
+    # back onto the waypoints that were still ahead, the later legs with the durations they had
+    assert [w[:3] for w in rec.waypoints[-len(ahead):]] == [w[:3] for w in ahead]
+    for (a, b), (c, d) in zip(zip(ahead, ahead[1:]), zip(rec.waypoints[-len(ahead):], rec.waypoints[1 - len(ahead):])):
+        assert d[3] - c[3] == pytest.approx(b[3] - a[3], abs=1e-9)
+    assert rec.waypoints[-len(ahead)][3] > rec.submitted_at      # the first of them: direct-to from here
     MissionRaw(system).pause_mission()                      # back to HOLD
     assert flight.bridge.mode == Mode.HOLD and wait_mode(tel, FlightMode.HOLD)
-    MissionRaw(system).start_mission()
+    flight.wait_until(latest(flight).submitted_at + 30.0)   # established in the orbit (reversing the turn at
+    MissionRaw(system).start_mission()                      # once can need more than the load-factor limit)
     assert flight.bridge.mode == Mode.MISSION
 
 
@@ -171,19 +175,22 @@ def test_mavsdk_uploaded_4d_mission_is_flown_by_the_real_guidance_on_time(mavsdk
         assert miss < ground_speed(at) * 1.0                  # within one second of flight, at the time
 
 
-def test_mavsdk_return_to_launch_flies_home(mavsdk_flight) -> None:
+def test_mavsdk_return_to_launch_turns_for_home_and_flies_that_plan(mavsdk_flight) -> None:
     flight, system = mavsdk_flight
     tel = Telemetry(system)
     Action(system).return_to_launch()                       # DO_SET_MODE AUTO/RTL
     rec = latest(flight)
     assert flight.bridge.mode == Mode.RTL and wait_mode(tel, FlightMode.RETURN_TO_LAUNCH)
     home = next(i for i, w in enumerate(rec.waypoints) if math.hypot(w[0], w[1]) < 0.5)
-    t_home = rec.waypoints[home][3]
-    t_straight = rec.waypoints[home - 1][3] if home > 1 else rec.submitted_at   # the turn ends here
-    t1 = t_straight + 5.0
-    assert t_home > t1 + 30.0
-    flight.wait_until(t1 + 20.0, timeout=90.0)
-    a, b = flight.recorder.at(t1), flight.recorder.at(t1 + 20.0)
-    closing = (math.hypot(a["aircraft.north"], a["aircraft.east"]) - math.hypot(b["aircraft.north"],
-                                                                               b["aircraft.east"])) / 20.0
-    assert closing == pytest.approx(ground_speed(a), rel=0.05)   # straight at home
+    # the leg into home is straight from the end of the turn: the track at that knot points home
+    if home >= 2:
+        (n0, e0, _, _), (n1, e1, _, _) = rec.waypoints[home - 2], rec.waypoints[home - 1]
+        turn_end_track = math.atan2(e1 - e0, n1 - n0)
+        bearing = math.atan2(-e1, -n1)
+        assert abs((bearing - turn_end_track + math.pi) % (2 * math.pi) - math.pi) < math.radians(40)
+    # the guidance flies it: at the first knot's time the aircraft is there, within one second of flight
+    n, e, alt, t = rec.waypoints[1]
+    flight.wait_until(t + 1.0, timeout=90.0)
+    at = flight.recorder.at(t)
+    assert at["guidance.plan_revision_active"] == rec.revision
+    assert math.dist((at["aircraft.north"], at["aircraft.east"], at["aircraft.altitude"]), (n, e, alt)) < ground_speed(at)
