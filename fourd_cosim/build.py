@@ -523,3 +523,50 @@ def compiler_warnings(model: str, out_dir: Path | None = None) -> str:
     log = Path(out_dir or default_out_dir()) / f"{MODELS[model].identifier}.buildlog"
     lines = log.read_text().splitlines()[1:] if log.is_file() else []
     return "\n".join(lines).strip()
+
+
+# ---- the native stepping core of the master ----------------------------------------------------------
+
+CORE_NAME = "cosim_core"
+# -ffp-contract=off: no fused multiply-add, so the core's arithmetic is the Python loop's, bit for bit.
+CORE_CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-Wall", "-Wextra"]
+
+
+def core_file(out_dir: Path | None = None) -> Path:
+    """Where the master's native stepping core (a shared library) is (or will be) built."""
+    return Path(out_dir or default_out_dir()) / f"lib{CORE_NAME}.so"
+
+
+def core_hash() -> str:
+    """Content hash of the core's sources, flags and FMI headers."""
+    h = hashlib.sha256()
+    h.update(f"format {BUILD_FORMAT}\n{' '.join(CORE_CFLAGS)}\n{CORE_NAME}\n".encode())
+    for f in sorted((sources_dir() / CORE_NAME).glob("*.[ch]")):
+        h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
+    for f in sorted(fmi_headers_dir().glob("fmi2*.h")):
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def build_core(out_dir: Path | None = None, force: bool = False) -> Path:
+    """Build ``libcosim_core.so`` (fmu_sources/cosim_core/, see fourd_cosim/native_loop.py) if stale."""
+    out = Path(out_dir or default_out_dir())
+    lib = core_file(out)
+    stamp = lib.with_suffix(".hash")
+    with _locked(out):
+        digest = core_hash()
+        if not force and lib.is_file() and stamp.is_file() and stamp.read_text().strip() == digest:
+            return lib
+        src = sources_dir() / CORE_NAME / f"{CORE_NAME}.c"
+        tmp = out / f".{lib.name}.tmp"
+        cc = os.environ.get("CC", "cc")
+        cmd = [cc, *CORE_CFLAGS, "-I", str(fmi_headers_dir()), "-o", str(tmp), str(src)]
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+        except FileNotFoundError:
+            raise BuildError(f"C compiler '{cc}' not found (install gcc or set CC)") from None
+        if proc.returncode != 0:
+            raise BuildError(f"compiling the stepping core {src} failed:\n{proc.stderr.strip()}")
+        os.replace(tmp, lib)  # a new inode: a process that has the old one loaded keeps it
+        stamp.write_text(digest + "\n")
+    return lib

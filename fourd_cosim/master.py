@@ -47,6 +47,7 @@ from fmpy.model_description import read_model_description
 
 from .fmu_instance import (KINDS, FmuError, Instance, IoArrays, article, check_range, coerce, new_io, transfer_kind,
                            value_references)
+from .native_loop import check_loop, native_for
 from .observer import CommandQueue, Observer, RunInfo
 
 log = logging.getLogger(__name__)
@@ -123,7 +124,8 @@ class Master:
     """Loads a System, initialises it and advances it one communication step at a time."""
 
     def __init__(self, system, coupling: str = "gauss-seidel", order: Sequence[str] | None = None,
-                 stop_time: float | None = None):
+                 stop_time: float | None = None, loop: str = "native"):
+        self.loop = check_loop(loop)
         if coupling not in COUPLINGS:
             raise ValueError(f"coupling: expected one of {', '.join(COUPLINGS)}, got {coupling!r}")
         h = float(system.step_size)
@@ -372,20 +374,25 @@ class Master:
                   observers: Sequence[tuple] = ()) -> int:
         """Advance from step self.k to k_end (exclusive). Returns the steps done; raises FmuError.
 
-        After step k: every ``(fn, decimation)`` of ``observers`` with k % decimation == 0 gets
-        fn(t_k, row), then ``after_step(k, t_k)``; ``stop_flag[0]`` true ends the loop."""
+        After step k: every ``(fn, decimation[, steps])`` of ``observers`` with k % decimation == 0 gets
+        fn(t_k, row), then ``after_step(k, t_k)``; ``stop_flag[0]`` true ends the loop. With the native
+        loop (``loop="native"``, no ``after_step``) an observer with ``steps`` gets blocks of rows instead."""
         observers = tuple(observers)
         flag = stop_flag if stop_flag is not None else [False]
         k_start = self.k
         # the generated loop covers every step whose macro steps all end by the stop time
         k_fast = min(k_end, self.n_steps - max(i.step_multiple for i in self.instances.values()) + 1)
         if self.k < k_fast:
-            self._run_compiled(k_fast, flag, after_step, observers)
+            native = native_for(self) if self.loop == "native" and after_step is None else None
+            if native is not None:  # the C core (fourd_cosim/native_loop.py), bit-identical
+                native.run(k_fast, flag, observers)
+            else:
+                self._run_compiled(k_fast, flag, after_step, observers)
         while self.k < k_end and not flag[0]:  # the last few steps of a multi-rate system
             self._step_general(self._actions(self.k))
             self.k += 1
             self.time = self.time_at(self.k)
-            for fn, dec in observers:
+            for fn, dec, *_ in observers:
                 if self.k % dec == 0:
                     fn(self.time, self.row)
             if after_step is not None:
@@ -414,7 +421,7 @@ class Master:
 
     def _run_compiled(self, k_end: int, flag: list, after_step, observers: tuple = ()) -> int:
         """Run the generated loop (see :meth:`_compile_loop`) from self.k to k_end."""
-        key = tuple((id(fn), dec) for fn, dec in observers)
+        key = tuple((id(fn), dec) for fn, dec, *_ in observers)
         if getattr(self, "_loop_key", None) != key:
             self._loop = self._compile_loop(observers)
             self._loop_key = key
@@ -488,7 +495,7 @@ class Master:
                     code.append(f"put(orow{v}, oview{v})")
             gets.append(code)
         obs_lines = []
-        for j, (fn, dec) in enumerate(observers):
+        for j, (fn, dec, *_) in enumerate(observers):
             env[f"obs{j}"] = fn
             env["row"] = self.row
             call = f"obs{j}(tk, row)"
@@ -633,7 +640,8 @@ class _Signals:
 def run(system, observers: Iterable[Observer] = (), *, coupling: str = "gauss-seidel",
         order: Sequence[str] | None = None, commands: CommandQueue | None = None,
         realtime: float | None = None, out_dir: str | None = None, scenario: Any = None,
-        handle_signals: bool = True, extra: dict | None = None, stop_time: float | None = None) -> RunResult:
+        handle_signals: bool = True, extra: dict | None = None, stop_time: float | None = None,
+        loop: str = "native") -> RunResult:
     """Run ``system`` from start to stop time. Never raises for an FMU failure: see RunResult.status.
 
     Bad arguments or a bad system (unknown connector, unknown parameter, wrong type) raise ValueError
@@ -648,7 +656,7 @@ def run(system, observers: Iterable[Observer] = (), *, coupling: str = "gauss-se
     if realtime is not None and not (realtime > 0 and math.isfinite(realtime)):
         raise ValueError(f"realtime: expected a positive factor, got {realtime!r}")
     wall0 = _time.perf_counter()
-    master = Master(system, coupling=coupling, order=order, stop_time=stop_time)
+    master = Master(system, coupling=coupling, order=order, stop_time=stop_time, loop=loop)
     log_sinks = [obs.log for obs in observers if callable(getattr(obs, "log", None))]
 
     def sink(instance: str, level: str, message: str) -> None:
@@ -675,8 +683,8 @@ def run(system, observers: Iterable[Observer] = (), *, coupling: str = "gauss-se
             started.append(obs)
         master.initialize()
         row = master.row
-        steppers = tuple((obs.step, obs.decimation) for obs in observers)
-        for fn, _ in steppers:
+        steppers = tuple((obs.step, obs.decimation, getattr(obs, "steps", None)) for obs in observers)
+        for fn, *_ in steppers:
             fn(master.t0, row)
         if pacer_factor is not None:
             pacer = _Pacer(pacer_factor, master.t0)

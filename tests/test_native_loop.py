@@ -1,0 +1,173 @@
+"""The native stepping core (fourd_cosim/native_loop.py) against the generated Python loop: bit-identical.
+
+Every test runs the real master twice on the same system, once per loop, and compares every output of
+every component after every step with ``==`` (no tolerance), plus the times the observers saw.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from fourd_cosim import native_loop
+from fourd_cosim.master import Master, run
+from fourd_cosim.system import Component, Connection, System
+
+from test_master import PA, PB, Recorder, build_lag_fmu, two_lags  # noqa: F401  (fixture below)
+
+
+class BlockRecorder(Recorder):
+    """A Recorder that takes blocks (the optional ``steps`` of the Observer protocol)."""
+
+    def __init__(self, decimation: int = 1):
+        super().__init__(decimation)
+        self.calls = 0
+
+    def steps(self, times, block):
+        self.calls += 1
+        self.times.extend(times.tolist())
+        self.rows.extend(r.copy() for r in block)
+
+
+@pytest.fixture(scope="module")
+def lag_fmu(tmp_path_factory):
+    return build_lag_fmu(tmp_path_factory.mktemp("lag_native"))
+
+
+@pytest.fixture(scope="module")
+def fmus():
+    from fourd_cosim.build import build_all
+
+    return build_all()
+
+
+def fly(system, loop: str, coupling: str, observers_factory=lambda: [Recorder()], **kw):
+    obs = observers_factory()
+    res = run(system, obs, coupling=coupling, loop=loop, handle_signals=False, **kw)
+    return res, obs
+
+
+def assert_same(a: Recorder, b: Recorder) -> None:
+    assert a.info.columns == b.info.columns
+    assert len(a.rows) == len(b.rows) and a.times == b.times
+    ra, rb = np.array(a.rows), np.array(b.rows)
+    same = (ra == rb) | (np.isnan(ra) & np.isnan(rb))
+    if not same.all():
+        k, c = np.argwhere(~same)[0]
+        raise AssertionError(f"first difference at row {k}, column {a.info.columns[c]}: {ra[k, c]!r} vs {rb[k, c]!r}")
+
+
+def test_the_core_builds_and_loads():
+    assert native_loop.load_core() is not None, native_loop.core_error()
+
+
+@pytest.mark.parametrize("coupling", ["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("controller", ["NID", "MPC"])
+def test_native_and_python_loops_are_bit_identical_over_the_default_flight(fmus, controller, coupling):
+    from fourd_cosim.scenario import default_scenario, with_overrides
+    from fourd_cosim.system import system_from_scenario
+
+    system = system_from_scenario(with_overrides(default_scenario(), controller=controller), fmus)
+    res_py, (py,) = fly(system, "python", coupling)
+    res_c, (c, blk) = fly(system, "native", coupling, lambda: [Recorder(), BlockRecorder()])
+    assert res_py.status == res_c.status == "finished", (res_py.error, res_c.error)
+    assert res_c.steps == res_py.steps == 21000
+    assert_same(py, c)
+    assert_same(py, blk)
+    assert 1 < blk.calls < 21000  # blocks, not rows
+    # the flight really happened (a frozen system would also be "identical")
+    north = np.array(py.rows)[:, py.info.index("aircraft.north")]
+    assert np.ptp(north) > 10_000
+
+
+@pytest.mark.parametrize("coupling", ["gauss-seidel", "jacobi"])
+def test_step_multiples_are_bit_identical_including_the_last_partial_macro_steps(fmus, coupling):
+    from fourd_cosim.scenario import default_scenario, with_overrides
+    from fourd_cosim.system import system_from_scenario
+
+    # 61.3 s = 3065 steps: not a multiple of lcm(2, 5), so the last macro steps are skipped (Python tail)
+    system = system_from_scenario(with_overrides(default_scenario(), stop_time=61.3), fmus)
+    for comp in system.components:
+        comp.step_multiple = {"turbulence": 2, "guidance": 5}.get(comp.name, 1)
+    res_py, (py,) = fly(system, "python", coupling)
+    res_c, (c, blk) = fly(system, "native", coupling, lambda: [Recorder(), BlockRecorder(decimation=3)])
+    assert res_py.status == res_c.status == "finished"
+    assert res_c.steps == res_py.steps == 3065
+    assert_same(py, c)
+    dec = Recorder()
+    dec.info, dec.rows, dec.times = py.info, py.rows[:1] + py.rows[3::3], py.times[:1] + py.times[3::3]
+    assert_same(dec, blk)  # t0 (a step() call), then every third step
+    assert len(blk.rows) == 3065 // 3 + 1
+
+
+def test_off_grid_time_integer_links_and_linear_transformations_are_bit_identical(lag_fmu):
+    """h = 1/30 s is no whole number of nanoseconds: t_k = t0 + k h; Integer link; factor and offset."""
+    h = 1.0 / 30.0
+    comps = [Component("A", lag_fmu, dict(PA)), Component("B", lag_fmu, dict(PB), step_multiple=3)]
+    conns = [Connection("B", "y", "A", "u", factor=-1.25, offset=0.1), Connection("A", "y", "B", "u"),
+             Connection("A", "count", "B", "ticks_in")]
+    system = System(comps, conns, h, 0.1, 0.1 + 1000 * h, name="lags")
+    for coupling in ("gauss-seidel", "jacobi"):
+        _, (py,) = fly(system, "python", coupling)
+        _, (c,) = fly(system, "native", coupling)
+        assert_same(py, c)
+        assert len(c.rows) == 1001
+        assert np.ptp(c.col("B.ticks_seen")) > 100  # the Integer link carried changing values
+
+
+def test_an_fmu_error_stops_both_loops_at_the_same_step_with_the_same_message(lag_fmu):
+    pb = dict(PB, fail_at=13.37)
+    for coupling in ("gauss-seidel", "jacobi"):
+        res_py, (py,) = fly(two_lags(lag_fmu, n=1000, pb=pb), "python", coupling)
+        res_c, (c,) = fly(two_lags(lag_fmu, n=1000, pb=pb), "native", coupling)
+        assert res_py.status == res_c.status == "error"
+        assert res_c.error == res_py.error and "planned failure" in res_c.error
+        assert res_c.steps == res_py.steps == 267 and res_c.final_time == res_py.final_time
+        assert_same(py, c)  # the rows up to the failing step, none after
+        assert c.reason == py.reason
+
+
+def test_a_stop_request_during_a_block_ends_the_run_at_that_very_step(lag_fmu):
+    system = two_lags(lag_fmu, n=5000)
+    for loop in ("python", "native"):
+        m = Master(system, loop=loop)
+        try:
+            m.initialize()
+            flag = [False]
+            seen: list[float] = []
+
+            def watch(t, row, flag=flag, seen=seen):
+                seen.append(t)
+                if len(seen) == 777:
+                    flag[0] = True
+
+            done = m.run_steps(m.n_steps, flag, None, [(watch, 1)])
+            assert done == 777 and m.k == 777 and len(seen) == 777
+            assert m.time == m.time_at(777)
+        finally:
+            m.close()
+
+
+def test_commands_keep_the_python_loop_and_unknown_loops_are_refused(lag_fmu):
+    from fourd_cosim.observer import CommandQueue
+
+    system = two_lags(lag_fmu, n=50)
+    res = run(system, [], commands=CommandQueue(), loop="native", handle_signals=False)
+    assert res.status == "finished" and res.steps == 50
+    with pytest.raises(ValueError, match="loop: expected one of native, python, got 'fast'"):
+        run(system, [], loop="fast")
+
+
+def test_the_loops_agree_on_a_copy_of_the_system_run_twice(fmus):
+    """The NativeLoop is per master: a second run in the same process starts from its own row."""
+    from fourd_cosim.scenario import default_scenario, with_overrides
+    from fourd_cosim.system import system_from_scenario
+
+    system = system_from_scenario(with_overrides(default_scenario(), stop_time=20.0), fmus)
+    _, (a,) = fly(system, "native", "gauss-seidel")
+    _, (b,) = fly(dataclasses.replace(system), "native", "gauss-seidel")
+    _, (p,) = fly(system, "python", "gauss-seidel")
+    assert_same(a, b)
+    assert_same(a, p)
