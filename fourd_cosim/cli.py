@@ -122,22 +122,26 @@ def _observers(args, out_dir: Path, commands) -> list:
     return obs
 
 
-def fly_once(scenario, out_dir: Path, args, label: str | None = None):
-    """Fly ``scenario`` into ``out_dir`` with the options in ``args``; returns the RunResult."""
+def fly_once(scenario, out_dir: Path, args, label: str | None = None, system=None):
+    """Fly ``scenario`` (or an SSP ``system``) into ``out_dir`` with the options in ``args``; returns the RunResult."""
     from .master import run
     from .observer import CommandQueue
 
-    system = _system(scenario)
+    if system is None:
+        system = _system(scenario)
     out_dir.mkdir(parents=True, exist_ok=True)
     commands = CommandQueue() if args.mavlink else None
     observers = _observers(args, out_dir, commands)
-    if not args.quiet:
+    if not args.quiet and scenario is None:
+        print(f"{system.name}: {len(system.components)} components, {system.stop_time:g} s at "
+              f"h = {system.step_size:g} s, {args.coupling} -> {out_dir}", file=sys.stderr)
+    elif not args.quiet:
         what = f"{label}: " if label else ""
         print(f"{what}{scenario.name}: controller {scenario.controller}, turbulence "
               f"{scenario.turbulence.intensity} (seed {scenario.turbulence.seed}), {system.stop_time:g} s "
               f"at h = {system.step_size:g} s, {args.coupling} -> {out_dir}", file=sys.stderr)
     return run(system, observers, coupling=args.coupling, commands=commands, realtime=args.realtime,
-               out_dir=str(out_dir), scenario=scenario)
+               out_dir=str(out_dir), scenario=scenario, loop=getattr(args, "loop", "native"))
 
 
 _RAD2DEG = 180.0 / math.pi
@@ -203,7 +207,50 @@ def _out_dir(path: Path) -> Path:
     return path
 
 
+def _is_ssp(path: str | None) -> bool:
+    """True when ``path`` names an SSP system (.ssp, .ssd, or a directory holding SystemStructure.ssd)."""
+    if path is None:
+        return False
+    p = Path(path)
+    return p.suffix.lower() in (".ssp", ".ssd") or (p.is_dir() and (p / "SystemStructure.ssd").is_file())
+
+
+def _ssp_system(args):
+    """The SSP system named by ``args.scenario`` with --parameter-set, --step-size and --stop-time."""
+    from .system import read_ssp
+
+    for opt in ("controller", "turbulence", "seed"):
+        if getattr(args, opt, None) is not None:
+            raise UserError(f"--{opt} applies to scenarios; {args.scenario} is an SSP system "
+                            "(its parameter sets hold the values: --parameter-set NAME)")
+    path = Path(args.scenario)
+    if not path.exists():
+        raise UserError(f"{path}: no such SSP file or directory")
+    system = read_ssp(path, step_size=args.step_size, parameter_set=args.parameter_set)
+    if args.step_size is not None:
+        system.step_size = args.step_size  # the base step; step multiples stay multiples of it
+    if args.stop_time is not None:
+        system.stop_time = args.stop_time
+    if system.stop_time is None:
+        raise UserError(f"{path}: the SSP has no stopTime in its DefaultExperiment: expected --stop-time S")
+    if args.mavlink and not any(c.name == "aircraft" for c in system.components):
+        raise UserError(f"--mavlink: {path} has no component named 'aircraft' to serve")
+    return system
+
+
 def cmd_fly(args) -> int:
+    if _is_ssp(args.scenario):
+        system = _ssp_system(args)
+        out_dir = _out_dir(Path(args.out) if args.out else _default_out(_safe(system.name)))
+        result = fly_once(None, out_dir, args, system=system)
+        _print_run(result, out_dir)
+        if result.status == "error":
+            _err(f"run failed: {result.error}")
+        return _exit_for(result)
+    for opt in ("parameter_set", "step_size"):
+        if getattr(args, opt, None) is not None:
+            raise UserError(f"--{opt.replace('_', '-')} applies to SSP systems; {args.scenario or 'the default'} "
+                            "is a scenario (set its value in the scenario file)")
     scn = _load_scenario(args.scenario, args.controller, args.turbulence, args.seed, args.stop_time)
     out_dir = _out_dir(Path(args.out) if args.out else _default_out(scn.controller.lower()))
     result = fly_once(scn, out_dir, args)
@@ -254,17 +301,38 @@ def cmd_build(args) -> int:
     return EXIT_OK
 
 
+def _export_args(args) -> tuple[str | None, str]:
+    """(scenario, output directory) of ``export [SCENARIO] DIR`` or the deprecated ``export DIR --scenario FILE``."""
+    scenario, out = args.scenario, args.dir
+    if out is None and scenario is not None:  # one argument: the output directory
+        if scenario.lower().endswith(".toml") and Path(scenario).is_file():
+            raise UserError(f"export: expected an output directory after the scenario: "
+                            f"fourd-cosim export {scenario} DIR")
+        scenario, out = None, scenario
+    if out is None:
+        raise UserError("export: expected an output directory: fourd-cosim export [SCENARIO] DIR")
+    if args.scenario_option is not None:
+        if scenario is not None:
+            raise UserError(f"export: scenario given twice ({scenario} and --scenario {args.scenario_option})")
+        print(f"{PROG}: warning: --scenario is deprecated; give the scenario first: "
+              f"fourd-cosim export {args.scenario_option} {out}", file=sys.stderr)
+        scenario = args.scenario_option
+    return scenario, out
+
+
 def cmd_export(args) -> int:
     from .system import write_ssp
 
-    out = Path(args.dir)
+    scenario, out_arg = _export_args(args)
+    out = Path(out_arg)
     if out.exists() and not out.is_dir():
         raise UserError(f"export: {out} exists and is not a directory")
-    scn = _load_scenario(args.scenario, args.controller, args.turbulence, args.seed, args.stop_time)
+    scn = _load_scenario(scenario, args.controller, args.turbulence, args.seed, args.stop_time)
     system = _system(scn)
     out.mkdir(parents=True, exist_ok=True)
-    ssp = write_ssp(system, out / f"{_safe(system.name)}.ssp")
-    ssd_dir = write_ssp(system, out / "ssp")
+    set_name = args.parameter_set or system.name
+    ssp = write_ssp(system, out / f"{_safe(system.name)}.ssp", parameter_set=set_name)
+    ssd_dir = write_ssp(system, out / "ssp", parameter_set=set_name)
     import shutil
 
     for comp in system.components:
@@ -272,6 +340,8 @@ def cmd_export(args) -> int:
     print(f"{ssp}\n{ssd_dir / 'SystemStructure.ssd'}")
     for comp in system.components:
         print(out / Path(comp.fmu).name)
+    print(f"parameter set: {set_name} (Ecos: init(parameter_set={set_name!r}); libcosim and FMPy apply it "
+          "as bound)", file=sys.stderr)
     return EXIT_OK
 
 
@@ -336,7 +406,8 @@ def cmd_info(args) -> int:
 
 
 def _run_options(p: argparse.ArgumentParser, fly: bool = True) -> None:
-    p.add_argument("scenario", nargs="?", help="scenario TOML file (default: the built-in paper test case)")
+    p.add_argument("scenario", nargs="?", help="scenario TOML file (default: the built-in paper test case)"
+                   + ("; or an SSP system: SYSTEM.ssp, SystemStructure.ssd or a directory holding it" if fly else ""))
     if fly:
         p.add_argument("--controller", choices=("NID", "MPC", "nid", "mpc"), help="fast-loop controller")
     p.add_argument("--turbulence", help="turbulence intensity: none, light, moderate or severe")
@@ -358,6 +429,14 @@ def _run_options(p: argparse.ArgumentParser, fly: bool = True) -> None:
                    help="turn on MAVLink 2 signing with the key in environment variable VAR")
     p.add_argument("--mavlink-allow-remote", action="store_true",
                    help="serve a ground station on another machine (default: loopback only)")
+    p.add_argument("--loop", choices=("native", "python"), default="native",
+                   help="step loop: native (the C core, default when it builds) or python (the reference); "
+                        "bit-identical results")
+    if fly:
+        p.add_argument("--parameter-set", metavar="NAME",
+                       help="SSP systems only: apply only the parameter sets of this name (default: every binding)")
+        p.add_argument("--step-size", type=_positive_float, metavar="S",
+                       help="SSP systems only: base communication step in seconds (default: the SSP's own)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or banner")
 
 
@@ -381,13 +460,20 @@ def build_parser() -> argparse.ArgumentParser:
     _run_options(p, fly=False)
     p.set_defaults(func=cmd_compare, controller=None)
 
-    p = sub.add_parser("export", help="write the FMUs and an SSP (.ssp and directory) other tools run")
-    p.add_argument("dir", metavar="DIR", help="output directory")
-    p.add_argument("--scenario", dest="scenario", help="scenario TOML file (default: the built-in one)")
-    p.add_argument("--controller", choices=("NID", "MPC", "nid", "mpc"))
-    p.add_argument("--turbulence")
-    p.add_argument("--seed", type=_seed)
-    p.add_argument("--stop-time", type=_positive_float, metavar="S")
+    p = sub.add_parser("export", help="write the FMUs and an SSP (.ssp and directory) other tools run",
+                       description="Write the system of a scenario as SSP 1.0 (DIR/<name>.ssp and DIR/ssp/) "
+                                   "and its FMUs, for libcosim, Ecos, FMPy and `fourd-cosim fly` (docs/cli.md).")
+    p.add_argument("scenario", nargs="?", metavar="SCENARIO",
+                   help="scenario TOML file (default: the built-in paper test case)")
+    p.add_argument("dir", nargs="?", metavar="DIR", help="output directory")
+    p.add_argument("--scenario", dest="scenario_option", metavar="FILE",
+                   help="deprecated: give the scenario as the first argument")
+    p.add_argument("--controller", choices=("NID", "MPC", "nid", "mpc"), help="fast-loop controller")
+    p.add_argument("--turbulence", help="turbulence intensity: none, light, moderate or severe")
+    p.add_argument("--seed", type=_seed, help="turbulence random seed (0..2147483647)")
+    p.add_argument("--stop-time", type=_positive_float, metavar="S", help="stop time in seconds")
+    p.add_argument("--parameter-set", metavar="NAME",
+                   help="name of the one system-wide parameter set (default: the scenario's name)")
     p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("validate", help="FMI checks (fmpy validate) of the built FMUs")

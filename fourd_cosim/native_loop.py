@@ -83,6 +83,8 @@ def load_core() -> ctypes.CDLL | None:
         lib.cc_run.restype = ctypes.c_int64
         lib.cc_run.argtypes = [ctypes.POINTER(_System), ctypes.c_int64, ctypes.c_int64, ctypes.c_void_p,
                                ctypes.c_void_p]
+        lib.cc_bench.restype = ctypes.c_int64
+        lib.cc_bench.argtypes = [ctypes.POINTER(_System), ctypes.c_int64, ctypes.c_int64, ctypes.c_int32]
         _core = lib
     except Exception as exc:  # no compiler, a broken build: the Python loop remains
         _core_error = f"{type(exc).__name__}: {exc}"
@@ -157,6 +159,20 @@ class NativeLoop:
         arr = (_Io * max(1, len(items)))(*items)
         self._keep.append(arr)
         return arr
+
+    def bench(self, part: str, n_steps: int) -> float:
+        """Seconds for ``n_steps`` of one part of the loop done natively: "do_steps" (the FMUs' compute,
+        inputs frozen) or "transfers" (their fmi2Set/fmi2Get alone); for benchmarks/bench_cosim.py."""
+        import time
+
+        mode = {"do_steps": 1, "transfers": 2}[part]
+        k0 = self.master.k
+        t0 = time.perf_counter()
+        done = self.lib.cc_bench(ctypes.byref(self.system), k0, k0 + n_steps, mode)
+        dt = time.perf_counter() - t0
+        if self.system.fail_status > 1:
+            self._raise(k0 + done)
+        return dt
 
     @property
     def k(self) -> int:

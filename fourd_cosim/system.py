@@ -392,17 +392,22 @@ def ssd_xml(system: System, sources: Mapping[str, str], ssv_sources: Mapping[str
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
 
 
-def write_ssp(system: System, path: str | Path) -> Path:
+def write_ssp(system: System, path: str | Path, parameter_set: str | None = None) -> Path:
     """Write ``system`` as SSP 1.0: a ``.ssp`` zip when ``path`` ends in .ssp, else a directory holding
-    ``SystemStructure.ssd``, ``resources/<FMU>`` and ``resources/<component>.ssv``. Returns ``path``."""
+    ``SystemStructure.ssd``, ``resources/<FMU>`` and ``resources/<component>.ssv``. Returns ``path``.
+
+    Every component's .ssv is one ``ssv:ParameterSet`` named ``parameter_set`` (default: the system's
+    name): one system-wide set, which Ecos applies with ``init(parameter_set=NAME)`` and libcosim and
+    FMPy apply as bound."""
     path = Path(path)
+    set_name = parameter_set or system.name
     sources = _resource_names(system)
     ssv_sources = {c.name: f"resources/{c.name}.ssv" for c in system.components if c.parameters}
     files: dict[str, bytes | Path] = {SSD_NAME: ssd_xml(system, sources, ssv_sources)}
     for c in system.components:
         files[sources[c.name]] = Path(c.fmu)
         if c.name in ssv_sources:
-            files[ssv_sources[c.name]] = ssv_xml(c.name, c.parameters)
+            files[ssv_sources[c.name]] = ssv_xml(set_name, c.parameters)
     if path.suffix.lower() == ".ssp":
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.name}.tmp")
@@ -466,7 +471,10 @@ def _parameter_set(el: ET.Element, where: str) -> dict[str, Value]:
     return out
 
 
-def _bindings(el: ET.Element, base: Path, where: str) -> dict[str, Value]:
+def _bindings(el: ET.Element, base: Path, where: str, parameter_set: str | None = None,
+              seen: set[str] | None = None) -> dict[str, Value]:
+    """The parameter values bound to ``el``: every set, or only those named ``parameter_set`` (names
+    of all sets met are added to ``seen``)."""
     values: dict[str, Value] = {}
     for b in el.findall(f"{_q('ssd', 'ParameterBindings')}/{_q('ssd', 'ParameterBinding')}"):
         if b.find(_q("ssd", "ParameterMapping")) is not None:
@@ -476,7 +484,7 @@ def _bindings(el: ET.Element, base: Path, where: str) -> dict[str, Value]:
         if b.get("sourceBase", "SSD") != "SSD":
             raise SystemSpecError(f"{where}: ParameterBinding sourceBase {b.get('sourceBase')!r}: expected SSD")
         prefix = b.get("prefix", "")
-        sets: list[dict[str, Value]] = []
+        sets: list[tuple[str | None, dict[str, Value]]] = []
         if b.get("source"):
             ssv = base / urllib.parse.unquote(b.get("source"))
             if not ssv.is_file():
@@ -487,11 +495,14 @@ def _bindings(el: ET.Element, base: Path, where: str) -> dict[str, Value]:
                 raise SystemSpecError(f"{ssv}: not valid XML: {exc}") from None
             if root.tag != _q("ssv", "ParameterSet"):
                 raise SystemSpecError(f"{ssv}: root element {_local(root.tag)!r}: expected ssv:ParameterSet")
-            sets.append(_parameter_set(root, str(ssv)))
+            sets.append((root.get("name"), _parameter_set(root, str(ssv))))
         for inline in b.findall(f"{_q('ssd', 'ParameterValues')}/{_q('ssv', 'ParameterSet')}"):
-            sets.append(_parameter_set(inline, where))
-        for s in sets:
-            values.update({prefix + k: v for k, v in s.items()})
+            sets.append((inline.get("name"), _parameter_set(inline, where)))
+        for name, s in sets:
+            if seen is not None and name:
+                seen.add(name)
+            if parameter_set is None or name == parameter_set:
+                values.update({prefix + k: v for k, v in s.items()})
     return values
 
 
@@ -549,11 +560,13 @@ def _open_ssp(path: Path, extract_dir: Path | None) -> tuple[Path, Path]:
 
 
 def read_ssp(path: str | Path, step_size: float | None = None, extract_dir: str | Path | None = None,
-             check: bool = True) -> System:
+             check: bool = True, parameter_set: str | None = None) -> System:
     """Read a flat SSP 1.0 system (.ssp zip, .ssd or directory) into a :class:`System`.
 
     The base step comes from the OSP (or OMSimulator) annotation, else ``step_size``; components'
-    StepSizeHint become step multiples. With ``check``, connections are verified against the FMUs."""
+    StepSizeHint become step multiples. With ``check``, connections are verified against the FMUs.
+    Every parameter binding applies, or with ``parameter_set`` only the sets of that name (as Ecos's
+    ``init(parameter_set=NAME)``; SystemSpecError listing the names if the SSP has none of it)."""
     ssd, base = _open_ssp(Path(path), Path(extract_dir) if extract_dir else None)
     try:
         root = ET.parse(ssd).getroot()
@@ -571,7 +584,8 @@ def read_ssp(path: str | Path, step_size: float | None = None, extract_dir: str 
     start = float(de.get("startTime", 0.0)) if de is not None else 0.0
     stop = float(de.get("stopTime")) if de is not None and de.get("stopTime") else None
 
-    system_values = _bindings(sysel, base, f"{ssd}: system {sysel.get('name')!r}")
+    seen: set[str] = set()
+    system_values = _bindings(sysel, base, f"{ssd}: system {sysel.get('name')!r}", parameter_set, seen)
     components: list[Component] = []
     elements = sysel.find(_q("ssd", "Elements"))
     for el in (list(elements) if elements is not None else []):
@@ -590,7 +604,7 @@ def read_ssp(path: str | Path, step_size: float | None = None, extract_dir: str 
         fmu = _resolve_source(el.get("source"), base, where)
         if not fmu.exists():
             raise SystemSpecError(f"{where}: FMU {el.get('source')!r} not found (looked for {fmu})")
-        params = _bindings(el, base, where)
+        params = _bindings(el, base, where, parameter_set, seen)
         multiple = 1
         hint = _step_hint(el)
         if hint is not None:
@@ -598,6 +612,9 @@ def read_ssp(path: str | Path, step_size: float | None = None, extract_dir: str 
             if abs(multiple * h - hint) > 1e-9 * hint:
                 raise SystemSpecError(f"{where}: StepSizeHint {hint!r} is not a multiple of the base step {h!r}")
         components.append(Component(name, fmu, params, multiple))
+    if parameter_set is not None and parameter_set not in seen:
+        raise SystemSpecError(f"{ssd}: parameter set {parameter_set!r} not found: expected one of "
+                              f"{', '.join(sorted(seen)) or '(the SSP binds no named parameter set)'}")
     names = {c.name for c in components}
     for key, value in system_values.items():
         comp, _, var = key.partition(".")

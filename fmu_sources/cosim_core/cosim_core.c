@@ -200,3 +200,28 @@ CC_EXPORT int64_t cc_run(cc_system *s, int64_t k, int64_t k_end, double *block, 
     s->k = k;
     return done;
 }
+
+/* Parts of cc_run for benchmarks/bench_cosim.py, steps k .. k_end-1 with cc_run's time arithmetic:
+ * CC_BENCH_DO_STEPS calls only fmi2DoStep on every component (inputs frozen, no outputs read: the FMUs'
+ * own compute); CC_BENCH_TRANSFERS only the sets and gets (the FMUs' fmi2Set and fmi2Get cost).
+ * Returns the steps completed (fail_* set as in cc_run). */
+enum { CC_BENCH_DO_STEPS = 1, CC_BENCH_TRANSFERS = 2 };
+
+CC_EXPORT int64_t cc_bench(cc_system *s, int64_t k, int64_t k_end, int32_t mode) {
+    int64_t done = 0;
+    s->fail_status = fmi2OK;
+    for (; k < k_end; ++k, ++done) {
+        double t = time_at(s, k);
+        double h_k = s->grid ? time_at(s, k + 1) - t : s->h;
+        for (int32_t i = 0; i < s->n_components; ++i) {
+            int64_t m = s->components[i].step_multiple;
+            if (mode == CC_BENCH_DO_STEPS) {
+                if (k % m == 0 && do_step(s, i, k, t, h_k) > fmi2Warning) return done;
+            } else {
+                if (k % m == 0 && set_inputs(s, i) > fmi2Warning) return done;
+                if ((k + 1) % m == 0 && get_outputs(s, i) > fmi2Warning) return done;
+            }
+        }
+    }
+    return done;
+}
