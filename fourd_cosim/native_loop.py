@@ -30,7 +30,7 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-ABI_VERSION = 1
+ABI_VERSION = 2
 BLOCK_STEPS = 256     # rows per block handed to observers (about 140 kB for our 69 columns)
 CHUNK_STEPS = 4096    # steps per call when nobody watches (the stop flag is checked between calls)
 _KIND = {"Real": 0, "Integer": 1, "Boolean": 2}
@@ -51,9 +51,9 @@ class _Component(ctypes.Structure):
 
 
 class _System(ctypes.Structure):
-    _fields_ = [("n_components", ctypes.c_int32), ("jacobi", ctypes.c_int32), ("grid", ctypes.c_int32),
+    _fields_ = [("n_components", ctypes.c_int32), ("jacobi", ctypes.c_int32), ("clock", ctypes.c_int32),
                 ("reserved", ctypes.c_int32), ("t0_ns", ctypes.c_int64), ("h_ns", ctypes.c_int64),
-                ("t0", ctypes.c_double), ("h", ctypes.c_double), ("row", ctypes.c_void_p),
+                ("t0", ctypes.c_double), ("h", ctypes.c_double), ("t_now", ctypes.c_double), ("row", ctypes.c_void_p),
                 ("n_columns", ctypes.c_int64), ("components", ctypes.POINTER(_Component)),
                 ("k", ctypes.c_int64), ("fail_component", ctypes.c_int32), ("fail_call", ctypes.c_int32),
                 ("fail_kind", ctypes.c_int32), ("fail_status", ctypes.c_int32)]
@@ -123,7 +123,9 @@ class NativeLoop:
         s.n_components = len(insts)
         s.jacobi = master.coupling == "jacobi"
         if master.grid is not None:
-            s.grid, (s.t0_ns, s.h_ns) = 1, master.grid
+            s.clock, (s.t0_ns, s.h_ns) = 1, master.grid
+        elif master.clock == "sum":
+            s.clock = 2
         s.t0, s.h = master.t0, master.h
         row = master.row
         if not (row.dtype == np.float64 and row.flags.c_contiguous):
@@ -167,6 +169,7 @@ class NativeLoop:
 
         mode = {"do_steps": 1, "transfers": 2}[part]
         k0 = self.master.k
+        self.system.t_now = self.master.time_at(k0)
         t0 = time.perf_counter()
         done = self.lib.cc_bench(ctypes.byref(self.system), k0, k0 + n_steps, mode)
         dt = time.perf_counter() - t0
@@ -203,6 +206,7 @@ class NativeLoop:
         while m.k < k_end and not flag[0]:
             k0 = m.k
             n = min(chunk, k_end - k0)
+            self.system.t_now = m.time_at(k0)
             done = self.lib.cc_run(sref, k0, k0 + n, bptr, tptr)
             failed = self.system.fail_status > 1
             delivered = self._deliver(k0, done, per_row, blocks, flag) if watched else done
