@@ -55,7 +55,7 @@ log = logging.getLogger(__name__)
 COUPLINGS = ("gauss-seidel", "jacobi")
 # t_k: "ns" = (t0_ns + k h_ns) / 1e9 with h_k = t_(k+1) - t_k (libcosim's arithmetic; t0 + k h off the
 # nanosecond grid); "sum" = t_(k+1) = t_k + h with h constant (Ecos's arithmetic).
-CLOCKS = ("ns", "sum")
+TIME_ARITHMETICS = ("ns", "sum")
 DEFAULT_ORDER = ("guidance", "turbulence", "aircraft")
 EXIT_CODES = {"finished": 0, "error": 1, "interrupted": 130}
 # Gauss-Seidel set/get passes in initialisation mode: enough for the chain aircraft trim -> turbulence
@@ -127,11 +127,12 @@ class Master:
     """Loads a System, initialises it and advances it one communication step at a time."""
 
     def __init__(self, system, coupling: str = "gauss-seidel", order: Sequence[str] | None = None,
-                 stop_time: float | None = None, loop: str = "native", clock: str = "ns"):
+                 stop_time: float | None = None, loop: str = "native", time_arithmetic: str = "ns"):
         self.loop = check_loop(loop)
-        if clock not in CLOCKS:
-            raise ValueError(f"clock: expected one of {', '.join(CLOCKS)}, got {clock!r}")
-        self.clock = clock
+        if time_arithmetic not in TIME_ARITHMETICS:
+            raise ValueError(f"time_arithmetic: expected one of {', '.join(TIME_ARITHMETICS)}, "
+                             f"got {time_arithmetic!r}")
+        self.time_arithmetic = time_arithmetic
         if coupling not in COUPLINGS:
             raise ValueError(f"coupling: expected one of {', '.join(COUPLINGS)}, got {coupling!r}")
         h = float(system.step_size)
@@ -145,8 +146,8 @@ class Master:
         if stop is None:
             raise ValueError("stop_time: the system has none and none was given; expected a time in s")
         self.n_steps = _count_steps(self.t0, float(stop), h)
-        self.grid = _ns_grid(self.t0, h) if clock == "ns" else None
-        self._sum_at = (0, self.t0)  # clock "sum": the last (k, t_k) computed
+        self.grid = _ns_grid(self.t0, h) if time_arithmetic == "ns" else None
+        self._sum_at = (0, self.t0)  # time arithmetic "sum": the last (k, t_k) computed
         self.k = 0
         self.time = self.t0
         self._tmp = tempfile.mkdtemp(prefix="fourd_cosim_")
@@ -359,7 +360,7 @@ class Master:
 
     def time_at(self, k: int) -> float:
         """t_k: (t0_ns + k h_ns) / 1e9 on a whole-nanosecond grid (libcosim's arithmetic), else t0 + k h."""
-        if self.clock == "sum":
+        if self.time_arithmetic == "sum":
             ck, ct = self._sum_at if k >= self._sum_at[0] else (0, self.t0)
             h = self.h
             while ck < k:
@@ -382,7 +383,7 @@ class Master:
             inst = self.instances[name]
             m = inst.step_multiple
             acts.append((inst, k % m == 0 and k + m <= self.n_steps, (k + 1) % m == 0,
-                         m * self.h if self.clock == "sum" else self.time_at(k + m) - self.time_at(k)))
+                         m * self.h if self.time_arithmetic == "sum" else self.time_at(k + m) - self.time_at(k)))
         return acts
 
     def run_steps(self, k_end: int, stop_flag: list | None = None, after_step=None,
@@ -540,16 +541,16 @@ class Master:
         defaults = ", ".join(f"{n}={n}" for n in env)
         src = "\n".join(
             [f"def loop(k, k_end, flag, after, box, {defaults}):"]
-            + (["    t = box[1]"] if self.clock == "sum" else [])
+            + (["    t = box[1]"] if self.time_arithmetic == "sum" else [])
             + ["    while k < k_end:"]
-            + ([] if self.clock == "sum" else [f"        t = {time_of('k')}"])
+            + ([] if self.time_arithmetic == "sum" else [f"        t = {time_of('k')}"])
             + ["        tc.value = t"]
             + ([f"        tk = {time_of('k + 1')}", "        hc.value = tk - t"] if self.grid is not None
                else ["        tk = t + h"])
             + [f"        {ln}" for ln in body]
             + ["        k += 1",
                "        box[0] = k"]
-            + (["        t = tk"] if self.clock == "sum" else [])
+            + (["        t = tk"] if self.time_arithmetic == "sum" else [])
             + [f"        {ln}" for ln in obs_lines]
             + ["        if after is not None:",
                "            after(k, tk)",
@@ -658,7 +659,7 @@ def run(system, observers: Iterable[Observer] = (), *, coupling: str = "gauss-se
         order: Sequence[str] | None = None, commands: CommandQueue | None = None,
         realtime: float | None = None, out_dir: str | None = None, scenario: Any = None,
         handle_signals: bool = True, extra: dict | None = None, stop_time: float | None = None,
-        loop: str = "native", clock: str = "ns") -> RunResult:
+        loop: str = "native", time_arithmetic: str = "ns") -> RunResult:
     """Run ``system`` from start to stop time. Never raises for an FMU failure: see RunResult.status.
 
     Bad arguments or a bad system (unknown connector, unknown parameter, wrong type) raise ValueError
@@ -673,7 +674,8 @@ def run(system, observers: Iterable[Observer] = (), *, coupling: str = "gauss-se
     if realtime is not None and not (realtime > 0 and math.isfinite(realtime)):
         raise ValueError(f"realtime: expected a positive factor, got {realtime!r}")
     wall0 = _time.perf_counter()
-    master = Master(system, coupling=coupling, order=order, stop_time=stop_time, loop=loop, clock=clock)
+    master = Master(system, coupling=coupling, order=order, stop_time=stop_time, loop=loop,
+                    time_arithmetic=time_arithmetic)
     log_sinks = [obs.log for obs in observers if callable(getattr(obs, "log", None))]
 
     def sink(instance: str, level: str, message: str) -> None:

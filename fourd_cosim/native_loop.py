@@ -30,7 +30,7 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-ABI_VERSION = 2
+ABI_VERSION = 3
 BLOCK_STEPS = 256     # rows per block handed to observers (about 140 kB for our 69 columns)
 CHUNK_STEPS = 4096    # steps per call when nobody watches (the stop flag is checked between calls)
 _KIND = {"Real": 0, "Integer": 1, "Boolean": 2}
@@ -51,9 +51,10 @@ class _Component(ctypes.Structure):
 
 
 class _System(ctypes.Structure):
-    _fields_ = [("n_components", ctypes.c_int32), ("jacobi", ctypes.c_int32), ("clock", ctypes.c_int32),
+    _fields_ = [("n_components", ctypes.c_int32), ("jacobi", ctypes.c_int32), ("time_arithmetic", ctypes.c_int32),
                 ("reserved", ctypes.c_int32), ("t0_ns", ctypes.c_int64), ("h_ns", ctypes.c_int64),
-                ("t0", ctypes.c_double), ("h", ctypes.c_double), ("t_now", ctypes.c_double), ("row", ctypes.c_void_p),
+                ("t0", ctypes.c_double), ("h", ctypes.c_double), ("t_now", ctypes.c_double),
+                ("call_time", ctypes.c_void_p), ("row", ctypes.c_void_p),
                 ("n_columns", ctypes.c_int64), ("components", ctypes.POINTER(_Component)),
                 ("k", ctypes.c_int64), ("fail_component", ctypes.c_int32), ("fail_call", ctypes.c_int32),
                 ("fail_kind", ctypes.c_int32), ("fail_status", ctypes.c_int32)]
@@ -123,9 +124,13 @@ class NativeLoop:
         s.n_components = len(insts)
         s.jacobi = master.coupling == "jacobi"
         if master.grid is not None:
-            s.clock, (s.t0_ns, s.h_ns) = 1, master.grid
-        elif master.clock == "sum":
-            s.clock = 2
+            s.time_arithmetic, (s.t0_ns, s.h_ns) = 1, master.grid
+        elif master.time_arithmetic == "sum":
+            s.time_arithmetic = 2
+        clock = getattr(master, "clock", None)  # a ctypes double: the time of the FMI call in progress
+        if isinstance(clock, ctypes.c_double):
+            s.call_time = ctypes.addressof(clock)
+            self._keep.append(clock)
         s.t0, s.h = master.t0, master.h
         row = master.row
         if not (row.dtype == np.float64 and row.flags.c_contiguous):

@@ -4,7 +4,7 @@ Ecos applies parameter sets by name, only the one named at ``init(parameter_set=
 gives every component's set one system-wide name (the scenario's), so that one name applies all of
 them. Ecos's fixed-step algorithm sets, steps and gets every instance, then transfers (Jacobi), with
 the same N-pass initialisation as libcosim, and keeps time as t_(k+1) = t_k + h: our master's
-``clock="sum"`` does the same, and the two are bit-identical; with our default clock (libcosim's
+``time_arithmetic="sum"`` does the same, and the two are bit-identical; with our default clock (libcosim's
 integer nanoseconds) the contract is <= 1e-9 relative per column scale. Ecos runs in a subprocess (it
 is blind to FMU errors and crashes on some), reading every output every ``EVERY`` steps.
 
@@ -109,7 +109,7 @@ def test_default_flight_exported_ssp_runs_in_ecos_with_one_parameter_set_and_agr
     ssp = write_ssp(system, tmp_path / f"{system.name}.ssp")  # the zip, as `fourd-cosim export` writes it
     theirs = run_ecos(ssp, round(scn.stop_time / scn.step_size), system.step_size, system.name, tmp_path)
     exact, close = Recorder(), Recorder()
-    assert run(read_ssp(ssp), [exact], coupling="jacobi", clock="sum").status == "finished"
+    assert run(read_ssp(ssp), [exact], coupling="jacobi", time_arithmetic="sum").status == "finished"
     assert run(read_ssp(ssp), [close], coupling="jacobi").status == "finished"
     assert len(exact.rows) == 21001 and theirs["step"][-1] == 21000
     assert worst_difference(exact, theirs)[0] == 0.0  # bit-identical: same calls, same clock

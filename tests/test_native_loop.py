@@ -117,14 +117,14 @@ def test_off_grid_time_integer_links_and_linear_transformations_are_bit_identica
         assert np.ptp(c.col("B.ticks_seen")) > 100  # the Integer link carried changing values
 
 
-def test_the_summed_clock_of_ecos_is_bit_identical_in_both_loops(fmus):
-    """clock="sum": t_(k+1) = t_k + h (Ecos's arithmetic), and it really differs from the ns grid."""
+def test_the_summed_time_arithmetic_of_ecos_is_bit_identical_in_both_loops(fmus):
+    """time_arithmetic="sum": t_(k+1) = t_k + h (Ecos's arithmetic), and it really differs from the ns grid."""
     from fourd_cosim.scenario import default_scenario, with_overrides
     from fourd_cosim.system import system_from_scenario
 
     system = system_from_scenario(with_overrides(default_scenario(), stop_time=30.0), fmus)
-    _, (py,) = fly(system, "python", "jacobi", clock="sum")
-    _, (c,) = fly(system, "native", "jacobi", clock="sum")
+    _, (py,) = fly(system, "python", "jacobi", time_arithmetic="sum")
+    _, (c,) = fly(system, "native", "jacobi", time_arithmetic="sum")
     _, (ns,) = fly(system, "native", "jacobi")
     assert_same(py, c)
     assert py.times[-1] == sum([0.02] * 1500, 0.0) != ns.times[-1] == 30.0

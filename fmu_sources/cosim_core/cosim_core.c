@@ -31,12 +31,12 @@
 #define CC_EXPORT __attribute__((visibility("default")))
 #endif
 
-#define CC_ABI_VERSION 2
+#define CC_ABI_VERSION 3
 
 enum { CC_REAL = 0, CC_INTEGER = 1, CC_BOOLEAN = 2 };
 /* t_k = t0 + k h (h constant); (t0_ns + k h_ns) / 1e9 with h_k = t_(k+1) - t_k (libcosim's arithmetic);
  * t_(k+1) = t_k + h with h constant (Ecos's arithmetic). */
-enum { CC_CLOCK_LINEAR = 0, CC_CLOCK_NS = 1, CC_CLOCK_SUM = 2 };
+enum { CC_TIME_LINEAR = 0, CC_TIME_NS = 1, CC_TIME_SUM = 2 };
 enum { CC_CALL_NONE = 0, CC_CALL_SET = 1, CC_CALL_DO_STEP = 2, CC_CALL_GET = 3 };
 
 /* One type of one component's connected inputs or outputs (mirrored by ctypes in native_loop.py). */
@@ -64,11 +64,12 @@ typedef struct {
 typedef struct {
     int32_t n_components;  /* in coupling order */
     int32_t jacobi;        /* 0 Gauss-Seidel, 1 Jacobi */
-    int32_t clock;         /* CC_CLOCK_*: how t_k is computed */
+    int32_t time_arithmetic; /* CC_TIME_*: how t_k is computed */
     int32_t reserved;
     int64_t t0_ns, h_ns;
     double t0, h;
-    double t_now;          /* CC_CLOCK_SUM: t_k at the k cc_run starts from (updated when it returns) */
+    double t_now;          /* CC_TIME_SUM: t_k at the k cc_run starts from (updated when it returns) */
+    double *call_time;     /* if not NULL: set to t_k before the calls of step k (FMU log messages' time) */
     double *row;           /* the master's values row (every output, columns in coupling order) */
     int64_t n_columns;
     cc_component *components;
@@ -86,7 +87,7 @@ CC_EXPORT size_t cc_sizeof_component(void) { return sizeof(cc_component); }
 CC_EXPORT size_t cc_sizeof_io(void) { return sizeof(cc_io); }
 
 static double time_at(const cc_system *s, int64_t k) {
-    if (s->clock == CC_CLOCK_NS) return (double)(s->t0_ns + k * s->h_ns) / 1e9;
+    if (s->time_arithmetic == CC_TIME_NS) return (double)(s->t0_ns + k * s->h_ns) / 1e9;
     return s->t0 + (double)k * s->h;
 }
 
@@ -153,7 +154,7 @@ static int do_step(cc_system *s, int32_t i, int64_t k, double t, double h_k) {
     const cc_component *c = &s->components[i];
     int64_t m = c->step_multiple;
     double hc = h_k;
-    if (m != 1) hc = s->clock == CC_CLOCK_NS ? time_at(s, k + m) - t : (double)m * s->h;
+    if (m != 1) hc = s->time_arithmetic == CC_TIME_NS ? time_at(s, k + m) - t : (double)m * s->h;
     fmi2Status st = c->do_step(c->component, t, hc, fmi2True);
     if (st > fmi2Warning) return fail(s, i, CC_CALL_DO_STEP, CC_REAL, st);
     return fmi2OK;
@@ -172,8 +173,9 @@ CC_EXPORT int64_t cc_run(cc_system *s, int64_t k, int64_t k_end, double *block, 
     for (; k < k_end; ++k, ++done) {
         s->k = k;
         double tk, h_k;
-        if (s->clock != CC_CLOCK_SUM) t = time_at(s, k);
-        if (s->clock == CC_CLOCK_NS) {
+        if (s->time_arithmetic != CC_TIME_SUM) t = time_at(s, k);
+        if (s->call_time) *s->call_time = t;
+        if (s->time_arithmetic == CC_TIME_NS) {
             tk = time_at(s, k + 1);
             h_k = tk - t;
         } else {
@@ -221,8 +223,8 @@ CC_EXPORT int64_t cc_bench(cc_system *s, int64_t k, int64_t k_end, int32_t mode)
     s->fail_status = fmi2OK;
     double t = s->t_now;
     for (; k < k_end; ++k, ++done) {
-        if (s->clock != CC_CLOCK_SUM) t = time_at(s, k);
-        double h_k = s->clock == CC_CLOCK_NS ? time_at(s, k + 1) - t : s->h;
+        if (s->time_arithmetic != CC_TIME_SUM) t = time_at(s, k);
+        double h_k = s->time_arithmetic == CC_TIME_NS ? time_at(s, k + 1) - t : s->h;
         for (int32_t i = 0; i < s->n_components; ++i) {
             int64_t m = s->components[i].step_multiple;
             if (mode == CC_BENCH_DO_STEPS) {
