@@ -1,21 +1,24 @@
-"""Speed of the co-simulation: our master, a raw-ctypes floor and libcosim on the same FMUs, one run.
+"""Speed of the co-simulation: our native and Python loops, a raw-ctypes floor, libcosim and Ecos, one run.
 
-    python benchmarks/bench_cosim.py                  # default scenario, NID (and MPC if available)
+    python benchmarks/bench_cosim.py                  # default scenario, NID and MPC
     python benchmarks/bench_cosim.py --repeat 7 --cpu 1 --no-write
 
-Not a test. Every engine flies the built-in default scenario (420 s at h = 0.02 s = 21 000 steps) and
-the variants are interleaved ``--repeat`` times in one process pinned to one CPU (libcosim's worker
-threads inherit the pinning); minimum and median are reported. It also compares libcosim with our
-master in Jacobi mode value for value over the full scenario (the CI test flies a shorter one), and
-writes the figures into docs/performance.md unless --no-write.
+Not a test. Every engine flies the built-in default scenario (420 s at h = 0.02 s = 21 000 steps) on the
+same FMUs; the variants are interleaved ``--repeat`` times in one process pinned to one CPU (libcosim's
+and Ecos's worker threads inherit the pinning); minimum and median are reported. It also checks
+libcosim and Ecos against our master in Jacobi mode value for value over the whole flight, and writes
+the figures into docs/performance.md unless --no-write.
 
-* master:      fourd_cosim.master.Master.run_steps (the loop of every run; no observer)
-* master+csv:  fourd_cosim.master.run with the ResultsWriter (what ``fourd-cosim fly`` pays)
-* floor:       a hand-written loop over the same instantiated FMUs: per component one numpy gather,
-               fmi2SetReal, fmi2DoStep, fmi2Get* with pre-built ctypes arguments; no checks, no
-               observers, no time bookkeeping. The least a Python master can do per step.
-* doStep only: the three fmi2DoStep calls alone, inputs frozen (the FMUs' own compute, roughly)
-* libcosim:    libcosimpy on the exported SSP directory: ``execution.step(N)``, one native call
+* FMU compute:  the three fmi2DoStep calls alone, in C (the core's ``cc_bench``), inputs frozen
+* FMU get/set:  the FMUs' fmi2Set*/fmi2Get* calls of a step alone, in C (same data as the loop)
+* native:       Master.run_steps with the C stepping core (fourd_cosim/native_loop.py; the default)
+* python:       Master.run_steps with the generated Python loop (the reference, ``loop="python"``)
+* floor:        a hand-written Python loop over the same instantiated FMUs: per component one numpy
+                gather, fmi2SetReal, fmi2DoStep, fmi2Get* with pre-built ctypes arguments; no checks.
+                The least a Python master can do per step.
+* libcosim:     libcosimpy on the exported SSP directory: ``execution.step(N)``, one native call
+* Ecos:         ecospy on the exported SSP: ``init(parameter_set=NAME)`` then ``step(N)``, one native call
+* fly:          the whole ``fourd-cosim fly -q`` process (imports, build check, set-up, loop, results.csv)
 """
 
 from __future__ import annotations
@@ -49,9 +52,9 @@ MARK_END = "<!-- bench_cosim: end -->"
 # ---- the variants -----------------------------------------------------------------------------------
 
 
-def time_master(system, coupling: str) -> float:
-    """Seconds for the whole step loop of Master (set-up and initialisation excluded)."""
-    m = Master(system, coupling=coupling)
+def time_master(system, coupling: str, loop: str) -> float:
+    """Seconds for the whole step loop of Master (set-up and initialisation excluded), no observer."""
+    m = Master(system, coupling=coupling, loop=loop)
     try:
         m.initialize()
         t0 = time.perf_counter()
@@ -61,23 +64,19 @@ def time_master(system, coupling: str) -> float:
         m.close()
 
 
-def time_run(system) -> float:
-    """Seconds for run() without observers, set-up included (extract, load, instantiate, initialise)."""
-    res = run(system, handle_signals=False)
-    assert res.status == "finished", res.error
-    return res.wall_time
+def time_native_part(system, part: str) -> float:
+    """Seconds for one part of a step done in C over the whole flight: "do_steps" or "transfers"."""
+    from fourd_cosim.native_loop import native_for
+
+    m = Master(system)
+    try:
+        m.initialize()
+        return native_for(m).bench(part, m.n_steps)
+    finally:
+        m.close()
 
 
-def time_master_csv(system, tmp: Path) -> float:
-    """Seconds for run() with the ResultsWriter, set-up included (what a user waits for)."""
-    from fourd_cosim.results import ResultsWriter
-
-    res = run(system, [ResultsWriter(tmp / "run")], handle_signals=False)
-    assert res.status == "finished", res.error
-    return res.wall_time
-
-
-def time_floor(system, do_step_only: bool = False) -> float:
+def time_floor(system) -> float:
     """Seconds for the minimal raw-ctypes loop over the same FMUs (Gauss-Seidel order)."""
     m = Master(system)
     libs = []
@@ -98,14 +97,6 @@ def time_floor(system, do_step_only: bool = False) -> float:
                      None if k == "Real" else (io.row, io.view)) for k, io in inst.outs.items()]
             comps.append((ptr, ins, lib.fmi2DoStep, outs))
         n, t0s, hs = m.n_steps, m.t0, m.h
-        if do_step_only:
-            steps = [(ptr, step) for ptr, _, step, _ in comps]
-            t0 = time.perf_counter()
-            for k in range(n):
-                tc.value = t0s + k * hs
-                for ptr, step in steps:
-                    step(ptr, tc, h, one)
-            return time.perf_counter() - t0
         t0 = time.perf_counter()
         for k in range(n):
             tc.value = t0s + k * hs
@@ -171,44 +162,122 @@ def full_length_agreement(system, ssp_dir: Path) -> tuple[float, str, int]:
     return worst[0], worst[1], res.steps
 
 
+def ecos_simulation(ssp: Path, h: float):
+    """An Ecos simulation of the exported SSP (log level warn)."""
+    from ecospy import EcosLib, EcosSimulation
+
+    EcosLib.set_log_level("warn")
+    return EcosSimulation(ssp_path=str(ssp), step_size=h)
+
+
+def time_ecos(ssp: Path, h: float, n: int, parameter_set: str) -> tuple[float, float]:
+    """(set-up seconds: load and init, seconds for step(n)) on the exported SSP."""
+    t0 = time.perf_counter()
+    sim = ecos_simulation(ssp, h)
+    if not sim.init(parameter_set=parameter_set):
+        raise RuntimeError("Ecos init failed")
+    setup = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sim.step(n)
+    dt = time.perf_counter() - t0
+    sim.terminate()
+    sim.free()
+    return setup, dt
+
+
+def ecos_agreement(ssp: Path, system) -> tuple[float, float, int]:
+    """Worst relative difference of Ecos vs our Jacobi, with Ecos's time arithmetic and with ours."""
+    from test_ecos import Recorder as EcosRecorder
+    from test_ecos import ecos_outputs, worst_difference
+
+    n = round((system.stop_time - system.start_time) / system.step_size)
+    theirs = ecos_outputs(str(ssp), n, system.step_size, system.name, 10)
+    out = []
+    for arithmetic in ("sum", "ns"):
+        rec = EcosRecorder()
+        res = run(read_ssp(ssp), [rec], coupling="jacobi", time_arithmetic=arithmetic, handle_signals=False)
+        assert res.status == "finished", res.error
+        out.append(worst_difference(rec, theirs)[0])
+    return out[0], out[1], n
+
+
+def time_fly(controller: str, loop: str, tmp: Path, cpu: int) -> float:
+    """Wall seconds of the whole ``fourd-cosim fly -q`` process (pinned like the rest)."""
+    import subprocess
+
+    cmd = ["taskset", "-c", str(cpu), sys.executable, "-m", "fourd_cosim", "fly", "-q", "--controller",
+           controller, "--loop", loop, "--out", str(tmp)]
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    dt = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} exited {proc.returncode}: {proc.stderr[-2000:]}")
+    return dt
+
+
+def time_import() -> float:
+    """Wall seconds of a process that imports what ``fly`` imports before the first step (and exits)."""
+    import subprocess
+
+    code = ("import fourd_cosim.cli, fourd_cosim.master, fourd_cosim.results, fourd_cosim.scenario, "
+            "fourd_cosim.system, fourd_cosim.build")
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
+    return time.perf_counter() - t0
+
+
 # ---- driver -----------------------------------------------------------------------------------------
 
 
 def stats(samples: list[float], n: int, sim_s: float) -> dict:
     lo, med = min(samples), statistics.median(samples)
-    return {"us_min": lo / n * 1e6, "us_med": med / n * 1e6, "rtf_min": sim_s / med, "rtf_max": sim_s / lo}
+    return {"us_min": lo / n * 1e6, "us_med": med / n * 1e6, "rtf_min": sim_s / med, "rtf_max": sim_s / lo,
+            "s_min": lo, "s_med": med}
 
 
-def bench_controller(controller: str, repeat: int, tmp: Path) -> dict:
+KEYS = ("compute", "transfers", "native", "native_jacobi", "python", "python_jacobi", "floor", "libcosim",
+        "ecos", "fly_native", "fly_python")
+
+
+def bench_controller(controller: str, repeat: int, tmp: Path, cpu: int) -> dict:
     scn = with_overrides(default_scenario(), controller=controller)
     system = system_from_scenario(scn, build_all())
     probe = run(system, handle_signals=False)
     if probe.status != "finished":
         return {"controller": controller, "unavailable": probe.error}
     ssp_dir = write_ssp(system, tmp / f"ssp_{controller}")
+    ssp_zip = write_ssp(system, tmp / f"{controller}.ssp")
     n = probe.steps
     sim_s = n * system.step_size
-    samples: dict[str, list[float]] = {k: [] for k in
-                                       ("master", "master_jacobi", "master_run", "master_csv", "floor", "dostep",
-                                                 "libcosim")}
-    lc_setup = []
+    samples: dict[str, list[float]] = {k: [] for k in KEYS}
+    lc_setup, ecos_setup, imports = [], [], []
     for r in range(repeat):
-        samples["master"].append(time_master(system, "gauss-seidel"))
+        samples["native"].append(time_master(system, "gauss-seidel", "native"))
+        samples["python"].append(time_master(system, "gauss-seidel", "python"))
+        samples["compute"].append(time_native_part(system, "do_steps"))
         samples["floor"].append(time_floor(system))
-        samples["master_jacobi"].append(time_master(system, "jacobi"))
         s, dt = time_libcosim(ssp_dir, system.step_size, n)
         lc_setup.append(s)
         samples["libcosim"].append(dt)
-        samples["master_run"].append(time_run(system))
-        samples["master_csv"].append(time_master_csv(system, tmp / f"csv{r}"))
-        samples["dostep"].append(time_floor(system, do_step_only=True))
+        samples["native_jacobi"].append(time_master(system, "jacobi", "native"))
+        s, dt = time_ecos(ssp_zip, system.step_size, n, system.name)
+        ecos_setup.append(s)
+        samples["ecos"].append(dt)
+        samples["python_jacobi"].append(time_master(system, "jacobi", "python"))
+        samples["transfers"].append(time_native_part(system, "transfers"))
+        samples["fly_native"].append(time_fly(controller, "native", tmp / f"fly{r}n", cpu))
+        samples["fly_python"].append(time_fly(controller, "python", tmp / f"fly{r}p", cpu))
+        imports.append(time_import())
         print(f"  {controller} repeat {r + 1}/{repeat}: " + ", ".join(
             f"{k} {v[-1] / n * 1e6:.2f}" for k, v in samples.items()) + " us/step", file=sys.stderr)
     out = {"controller": controller, "steps": n, "sim_s": sim_s, "h": system.step_size,
-           "libcosim_setup_ms": min(lc_setup) * 1e3}
+           "libcosim_setup_ms": min(lc_setup) * 1e3, "ecos_setup_ms": min(ecos_setup) * 1e3,
+           "import_s": min(imports)}
     out.update({k: stats(v, n, sim_s) for k, v in samples.items()})
     err, col, steps = full_length_agreement(system, ssp_dir)
     out["agreement"] = {"max_rel": err, "column": col, "steps": steps}
+    e_sum, e_ns, e_steps = ecos_agreement(ssp_zip, system)
+    out["ecos_agreement"] = {"sum": e_sum, "ns": e_ns, "steps": e_steps}
     return out
 
 
@@ -223,16 +292,20 @@ def machine() -> str:
         pass
     import fmpy
     import libcosimpy.__about__ as lc
+    from importlib.metadata import version
 
     load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     return (f"{cpu}, {os.cpu_count()} logical CPUs, load average {load} at the start; Python "
-            f"{platform.python_version()}, FMPy {fmpy.__version__}, libcosimpy {getattr(lc, '__version__', '?')}")
+            f"{platform.python_version()}, FMPy {fmpy.__version__}, libcosimpy {getattr(lc, '__version__', '?')}, "
+            f"ecospy {version('ecospy')}")
 
 
 def render(results: list[dict], cpu: int, repeat: int) -> str:
     lines = [MARK_BEGIN, "",
              f"Measured {datetime.date.today().isoformat()} with `python benchmarks/bench_cosim.py --repeat {repeat}"
-             f" --cpu {cpu}` (pinned to CPU {cpu}): {machine()}.", ""]
+             f" --cpu {cpu}` (pinned to CPU {cpu}): {machine()}. The machine was shared with other work "
+             "while this ran: absolute figures carry that load; the ratios, measured side by side in one "
+             "process, are what count.", ""]
     for r in results:
         c = r["controller"]
         if "unavailable" in r:
@@ -241,31 +314,51 @@ def render(results: list[dict], cpu: int, repeat: int) -> str:
         lines += [f"**{c}**, default scenario: {r['steps']} steps of {r['h']:g} s ({r['sim_s']:g} s simulated).", "",
                   "| engine | µs per step (min / median) | real-time factor (median / best) |",
                   "|---|---|---|"]
-        names = [("master", "our master, Gauss-Seidel (loop only)"),
-                 ("master_jacobi", "our master, Jacobi (loop only)"),
-                 ("master_run", "our master, `run()` without observers (set-up included)"),
-                 ("master_csv", "our master + ResultsWriter (`run()`, set-up included)"),
-                 ("floor", "raw-ctypes floor (same FMUs, same data, no checks)"),
-                 ("dostep", "fmi2DoStep calls only (FMU compute, inputs frozen)"),
-                 ("libcosim", "libcosim on the exported SSP (`step(N)`, initialisation included)")]
+        names = [("compute", "FMU compute: the three fmi2DoStep calls alone, in C (inputs frozen)"),
+                 ("transfers", "FMU get/set: the step's fmi2Set*/fmi2Get* calls alone, in C"),
+                 ("native", "**our master, native loop**, Gauss-Seidel (loop only; the default)"),
+                 ("native_jacobi", "our master, native loop, Jacobi"),
+                 ("python", "our master, Python loop, Gauss-Seidel (`--loop python`)"),
+                 ("python_jacobi", "our master, Python loop, Jacobi"),
+                 ("floor", "raw-ctypes floor of a Python loop (same FMUs, same data, no checks)"),
+                 ("libcosim", "libcosim on the exported SSP (`step(N)`)"),
+                 ("ecos", "Ecos on the exported SSP (`step(N)` after `init(parameter_set=…)`)"),
+                 ("fly_native", "whole `fourd-cosim fly -q` process, native loop (per step of the flight)"),
+                 ("fly_python", "whole `fourd-cosim fly -q --loop python` process")]
         for key, label in names:
             s = r[key]
             lines.append(f"| {label} | {s['us_min']:.2f} / {s['us_med']:.2f} | "
                          f"{s['rtf_min']:.0f}× / {s['rtf_max']:.0f}× |")
-        m, f, lc = r["master"]["us_min"], r["floor"]["us_min"], r["libcosim"]["us_min"]
-        mm, fm = r["master"]["us_med"], r["floor"]["us_med"]
-        a = r["agreement"]
-        target = 1000 if c == "NID" else 300
+        g = {k: r[k]["us_min"] for k in KEYS}
+        gm = {k: r[k]["us_med"] for k in KEYS}
+        over = (g["native"] - g["compute"]) / g["compute"]
+        over_m = (gm["native"] - gm["compute"]) / gm["compute"]
+        a, e = r["agreement"], r["ecos_agreement"]
         lines += ["",
-                  f"* master / floor: **{m / f:.2f}** on the minima ({mm / fm:.2f} on the medians; target ≤ 1.5); "
-                  f"master vs libcosim: **{lc / m:.2f}×** faster on the minima (target > 1); real-time factor "
-                  f"**{r['master']['rtf_min']:.0f}×** on the median (target ≥ {target}×).",
-                  f"* libcosim set-up (load, instantiate): {r['libcosim_setup_ms']:.1f} ms.",
-                  (f"* Full-length agreement, libcosim vs our Jacobi: {a['steps']} steps, "
+                  f"* Master overhead (native loop − FMU compute) / FMU compute: **{over:.2f}** on the minima "
+                  f"({over_m:.2f} on the medians; target ≤ 0.5). Of the native loop's {g['native']:.2f} µs, "
+                  f"{g['compute']:.2f} µs are the FMUs' doStep and {g['transfers']:.2f} µs the FMUs' own "
+                  f"fmi2Set/fmi2Get work; the core itself is the remaining "
+                  f"{max(0.0, g['native'] - g['compute'] - g['transfers']):.2f} µs.",
+                  f"* Native loop vs Python loop: **{g['python'] / g['native']:.2f}×** faster on the minima "
+                  f"({gm['python'] / gm['native']:.2f}× on the medians; target ≥ 2.5×); vs the raw-ctypes floor "
+                  f"{g['floor'] / g['native']:.2f}×; vs libcosim **{g['libcosim'] / g['native']:.2f}×**, vs Ecos "
+                  f"**{g['ecos'] / g['native']:.2f}×** (Jacobi vs Jacobi: {g['libcosim'] / g['native_jacobi']:.2f}× "
+                  f"and {g['ecos'] / g['native_jacobi']:.2f}×).",
+                  f"* Whole `fly` / loop alone: **{g['fly_native'] / g['native']:.2f}** (target ≤ 2; "
+                  f"{r['fly_native']['s_min']:.2f} s for the process against {r['native']['s_min']:.2f} s of "
+                  f"loop; importing what `fly` imports takes {r['import_s']:.2f} s). With the Python loop: "
+                  f"{r['fly_python']['s_min']:.2f} s.",
+                  f"* Set-up: libcosim {r['libcosim_setup_ms']:.1f} ms (load, instantiate), Ecos "
+                  f"{r['ecos_setup_ms']:.1f} ms (load, instantiate, initialise).",
+                  (f"* Whole-flight agreement, libcosim vs our Jacobi: {a['steps']} steps, "
                    + ("**bit-identical** (every output of every component, every step)" if a["max_rel"] == 0 else
                       f"largest relative difference {a['max_rel']:.2e} (column `{a['column']}`, relative to "
-                      "the column's largest magnitude)")
-                   + "; the CI test checks the first 40 s."), ""]
+                      "the column's largest magnitude)") + ".")
+                  , (f"* Ecos vs our Jacobi, every 10th step of {e['steps']}: "
+                     + ("**bit-identical**" if e["sum"] == 0 else f"{e['sum']:.2e} relative")
+                     + f" with Ecos's time arithmetic (`time_arithmetic=\"sum\"`), {e['ns']:.2e} relative with "
+                     "libcosim's (our default)."), ""]
     lines.append(MARK_END)
     return "\n".join(lines)
 
@@ -294,7 +387,7 @@ def main() -> int:
 
     logging.getLogger("fourd_cosim.master").setLevel(logging.ERROR)  # FMU warnings are not the point here
     with tempfile.TemporaryDirectory(prefix="bench_cosim_") as tmp:
-        results = [bench_controller(c.strip().upper(), args.repeat, Path(tmp))
+        results = [bench_controller(c.strip().upper(), args.repeat, Path(tmp), args.cpu)
                    for c in args.controllers.split(",") if c.strip()]
     block = render(results, args.cpu, args.repeat)
     print(block)

@@ -95,10 +95,33 @@ static void fmu_apply_start_values(FmuValues *v) {
 #undef FMU_REAL_ARRAY
 }
 
+#if defined(__GNUC__)
+/* Entry of every value reference, filled when the library is loaded (before any call, so read-only
+ * afterwards): fmu_lookup in O(1). Every get and set looks up each value reference, and a binary search
+ * there cost as much as the models' doStep (docs/performance.md). Other compilers: the search below. */
+static short fmu_vr_entry[VR__end];
+static int fmu_vr_indexed;
+
+__attribute__((constructor)) static void fmu_index_value_references(void) {
+    for (int i = 0; i < FMU_NVARS; i++)
+        for (int j = 0; j < fmu_vars[i].n; j++) fmu_vr_entry[fmu_vars[i].vr + j] = (short)i;
+    fmu_vr_indexed = 1;
+}
+#endif
+
 /* Binary search: entries are in value-reference order because the enum follows declaration order. */
 static const FmuVarInfo *fmu_lookup(fmi2ValueReference vr, int *index) {
     int lo = 0, hi = FMU_NVARS - 1;
     *index = 0;
+#if defined(__GNUC__)
+    if (fmu_vr_indexed && vr < (fmi2ValueReference)VR__end && fmu_vars[fmu_vr_entry[vr]].vr <= (int)vr) {
+        const FmuVarInfo *e = &fmu_vars[fmu_vr_entry[vr]];
+        if ((int)vr < e->vr + e->n) {
+            *index = (int)vr - e->vr;
+            return e;
+        }
+    }
+#endif
     while (lo <= hi) {
         int mid = (lo + hi) / 2;
         const FmuVarInfo *e = &fmu_vars[mid];
