@@ -93,9 +93,6 @@ def worst_difference(ours: Recorder, theirs: dict[str, np.ndarray]) -> tuple[flo
     return worst
 
 
-pytest.importorskip("ecospy", reason="ecospy is a test dependency (pip install -e '.[test]')")
-
-
 @pytest.mark.parametrize("controller", ["NID", "MPC"])
 def test_default_flight_exported_ssp_runs_in_ecos_with_one_parameter_set_and_agrees_with_jacobi(
         controller, tmp_path):
