@@ -296,8 +296,11 @@ def cmd_compare(args) -> int:
 
 
 def cmd_build(args) -> int:
+    from .build import build_core
+
     for model, path in _fmus(force=args.force).items():
         print(f"{model:<11} {path}")
+    print(f"{'core':<11} {build_core(force=args.force)}")  # the master's native stepping core
     return EXIT_OK
 
 
@@ -448,7 +451,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    p = sub.add_parser("build", help="build the FMUs (only stale ones unless --force)")
+    p = sub.add_parser("build", help="build the FMUs and the master's stepping core (only stale ones unless --force)")
     p.add_argument("--force", action="store_true", help="rebuild every FMU")
     p.set_defaults(func=cmd_build)
 

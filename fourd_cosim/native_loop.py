@@ -108,7 +108,8 @@ class NativeLoop:
     def __init__(self, master: Any, lib: ctypes.CDLL):
         self.master, self.lib = master, lib
         self._keep: list[Any] = []   # every array the core points into
-        insts = [master.instances[n] for n in master.order]
+        slaves = getattr(master, "slaves", None)  # in coupling order
+        insts = list(slaves) if slaves is not None else [master.instances[n] for n in master.order]
         comps = (_Component * len(insts))()
         for c, inst in zip(comps, insts):
             if inst.ptr is None:
@@ -125,7 +126,7 @@ class NativeLoop:
         s.jacobi = master.coupling == "jacobi"
         if master.grid is not None:
             s.time_arithmetic, (s.t0_ns, s.h_ns) = 1, master.grid
-        elif master.time_arithmetic == "sum":
+        elif getattr(master, "time_arithmetic", "ns") == "sum":
             s.time_arithmetic = 2
         clock = getattr(master, "clock", None)  # a ctypes double: the time of the FMI call in progress
         if isinstance(clock, ctypes.c_double):

@@ -120,3 +120,26 @@ def test_every_export_option_has_help_text():
     export = sub.choices["export"]
     for action in export._actions:
         assert action.help, action.dest
+
+
+def test_fly_runs_any_fmi2_cosimulation_ssp_with_our_observers(tmp_path, capsys):
+    """Not our three FMUs: two first-order lags in a feedback loop, one with a step multiple."""
+    import numpy as np
+
+    from fourd_cosim.system import Component, Connection, System, write_ssp
+    from test_master import PA, PB, build_lag_fmu
+
+    fmu = build_lag_fmu(tmp_path / "lag")
+    comps = [Component("A", fmu, dict(PA)), Component("B", fmu, dict(PB), step_multiple=2)]
+    conns = [Connection("B", "y", "A", "u"), Connection("A", "y", "B", "u")]
+    ssp = write_ssp(System(comps, conns, 0.05, 0.0, 3.0, name="lags"), tmp_path / "lags.ssp")
+    out = tmp_path / "run"
+    assert main(["fly", str(ssp), "--coupling", "jacobi", "--out", str(out), "-q"]) == 0
+    header = (out / "results.csv").read_text().splitlines()[0].split(",")
+    assert header[0] == "time" and "A.y" in header and "B.y" in header
+    data = np.loadtxt(out / "results.csv", delimiter=",", skiprows=1)
+    assert data.shape[0] == 61 and data[-1, 0] == 3.0
+    y = data[:, header.index("A.y")]
+    assert np.ptp(y) > 0.1  # it ran
+    assert main(["fly", str(ssp), "--mavlink", "udpout:127.0.0.1:14550", "--out", str(tmp_path / "m"), "-q"]) == 2
+    assert "has no component named 'aircraft'" in one_error_line(capsys.readouterr().err)

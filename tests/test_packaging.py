@@ -20,13 +20,15 @@ def test_wheel_carries_the_c_sources_and_builds_fmus_from_them(tmp_path):
         z.extractall(tmp_path / "site")
     assert "fourd_cosim/fmu_sources/common/fmi2_layer.c" in names
     assert "fourd_cosim/fmu_sources/common/fmu_model.h" in names
+    assert "fourd_cosim/fmu_sources/cosim_core/cosim_core.c" in names
     assert any(n.startswith("fourd_cosim/data/scenarios/") for n in names)
     # Import the unpacked wheel (not the checkout) and build an FMU from the packaged sources.
     code = ("import fourd_cosim.build as b, sys; "
             "assert 'site' in str(b.sources_dir()), b.sources_dir(); "
-            "p = b.build_fmu('selftest'); print(p)")
+            "p = b.build_fmu('selftest'); print(p); print(b.build_core())")
     env = dict(os.environ, PYTHONPATH=str(tmp_path / "site"), FOURD_COSIM_BUILD_DIR=str(tmp_path / "fmus"))
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300,
                          cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "fmus" / "Selftest.fmu").is_file()
+    assert (tmp_path / "fmus" / "libcosim_core.so").is_file()  # the master's native stepping core too
