@@ -9,8 +9,9 @@ and Ecos's worker threads inherit the pinning); minimum and median are reported.
 libcosim and Ecos against our master in Jacobi mode value for value over the whole flight, and writes
 the figures into docs/performance.md unless --no-write.
 
-* FMU compute:  the three fmi2DoStep calls alone, in C (the core's ``cc_bench``), inputs frozen
-* FMU get/set:  the FMUs' fmi2Set*/fmi2Get* calls of a step alone, in C (same data as the loop)
+* FMU compute:  the time spent inside the three fmi2DoStep calls of a native run (clock read in C around
+                each call: the FMUs' own compute on the real flight)
+* FMU get/set:  the time spent inside the FMUs' fmi2Set*/fmi2Get* calls of the same run
 * native:       Master.run_steps with the C stepping core (fourd_cosim/native_loop.py; the default)
 * python:       Master.run_steps with the generated Python loop (the reference, ``loop="python"``)
 * floor:        a hand-written Python loop over the same instantiated FMUs: per component one numpy
@@ -64,14 +65,17 @@ def time_master(system, coupling: str, loop: str) -> float:
         m.close()
 
 
-def time_native_part(system, part: str) -> float:
-    """Seconds for one part of a step done in C over the whole flight: "do_steps" or "transfers"."""
+def time_fmu_calls(system, coupling: str = "gauss-seidel") -> tuple[float, float]:
+    """(seconds inside fmi2DoStep, inside fmi2Set*/fmi2Get*) over a native run, timed in C per call."""
     from fourd_cosim.native_loop import native_for
 
-    m = Master(system)
+    m = Master(system, coupling=coupling)
     try:
         m.initialize()
-        return native_for(m).bench(part, m.n_steps)
+        loop = native_for(m)
+        loop.profile()
+        m.run_steps(m.n_steps)
+        return loop.profiled
     finally:
         m.close()
 
@@ -254,7 +258,9 @@ def bench_controller(controller: str, repeat: int, tmp: Path, cpu: int) -> dict:
     for r in range(repeat):
         samples["native"].append(time_master(system, "gauss-seidel", "native"))
         samples["python"].append(time_master(system, "gauss-seidel", "python"))
-        samples["compute"].append(time_native_part(system, "do_steps"))
+        compute, transfers = time_fmu_calls(system)
+        samples["compute"].append(compute)
+        samples["transfers"].append(transfers)
         samples["floor"].append(time_floor(system))
         s, dt = time_libcosim(ssp_dir, system.step_size, n)
         lc_setup.append(s)
@@ -264,7 +270,6 @@ def bench_controller(controller: str, repeat: int, tmp: Path, cpu: int) -> dict:
         ecos_setup.append(s)
         samples["ecos"].append(dt)
         samples["python_jacobi"].append(time_master(system, "jacobi", "python"))
-        samples["transfers"].append(time_native_part(system, "transfers"))
         samples["fly_native"].append(time_fly(controller, "native", tmp / f"fly{r}n", cpu))
         samples["fly_python"].append(time_fly(controller, "python", tmp / f"fly{r}p", cpu))
         imports.append(time_import())
@@ -314,8 +319,8 @@ def render(results: list[dict], cpu: int, repeat: int) -> str:
         lines += [f"**{c}**, default scenario: {r['steps']} steps of {r['h']:g} s ({r['sim_s']:g} s simulated).", "",
                   "| engine | µs per step (min / median) | real-time factor (median / best) |",
                   "|---|---|---|"]
-        names = [("compute", "FMU compute: the three fmi2DoStep calls alone, in C (inputs frozen)"),
-                 ("transfers", "FMU get/set: the step's fmi2Set*/fmi2Get* calls alone, in C"),
+        names = [("compute", "FMU compute: inside the three fmi2DoStep calls (timed in C, real flight)"),
+                 ("transfers", "FMU get/set: inside the step's fmi2Set*/fmi2Get* calls (same run)"),
                  ("native", "**our master, native loop**, Gauss-Seidel (loop only; the default)"),
                  ("native_jacobi", "our master, native loop, Jacobi"),
                  ("python", "our master, Python loop, Gauss-Seidel (`--loop python`)"),

@@ -30,7 +30,7 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-ABI_VERSION = 3
+ABI_VERSION = 4
 BLOCK_STEPS = 256     # rows per block handed to observers (about 140 kB for our 69 columns)
 CHUNK_STEPS = 4096    # steps per call when nobody watches (the stop flag is checked between calls)
 _KIND = {"Real": 0, "Integer": 1, "Boolean": 2}
@@ -52,12 +52,13 @@ class _Component(ctypes.Structure):
 
 class _System(ctypes.Structure):
     _fields_ = [("n_components", ctypes.c_int32), ("jacobi", ctypes.c_int32), ("time_arithmetic", ctypes.c_int32),
-                ("reserved", ctypes.c_int32), ("t0_ns", ctypes.c_int64), ("h_ns", ctypes.c_int64),
+                ("profile", ctypes.c_int32), ("t0_ns", ctypes.c_int64), ("h_ns", ctypes.c_int64),
                 ("t0", ctypes.c_double), ("h", ctypes.c_double), ("t_now", ctypes.c_double),
                 ("call_time", ctypes.c_void_p), ("row", ctypes.c_void_p),
                 ("n_columns", ctypes.c_int64), ("components", ctypes.POINTER(_Component)),
                 ("k", ctypes.c_int64), ("fail_component", ctypes.c_int32), ("fail_call", ctypes.c_int32),
-                ("fail_kind", ctypes.c_int32), ("fail_status", ctypes.c_int32)]
+                ("fail_kind", ctypes.c_int32), ("fail_status", ctypes.c_int32),
+                ("ns_do_step", ctypes.c_int64), ("ns_transfer", ctypes.c_int64)]
 
 
 _core: ctypes.CDLL | None = None
@@ -84,8 +85,6 @@ def load_core() -> ctypes.CDLL | None:
         lib.cc_run.restype = ctypes.c_int64
         lib.cc_run.argtypes = [ctypes.POINTER(_System), ctypes.c_int64, ctypes.c_int64, ctypes.c_void_p,
                                ctypes.c_void_p]
-        lib.cc_bench.restype = ctypes.c_int64
-        lib.cc_bench.argtypes = [ctypes.POINTER(_System), ctypes.c_int64, ctypes.c_int64, ctypes.c_int32]
         _core = lib
     except Exception as exc:  # no compiler, a broken build: the Python loop remains
         _core_error = f"{type(exc).__name__}: {exc}"
@@ -168,20 +167,15 @@ class NativeLoop:
         self._keep.append(arr)
         return arr
 
-    def bench(self, part: str, n_steps: int) -> float:
-        """Seconds for ``n_steps`` of one part of the loop done natively: "do_steps" (the FMUs' compute,
-        inputs frozen) or "transfers" (their fmi2Set/fmi2Get alone); for benchmarks/bench_cosim.py."""
-        import time
+    def profile(self, on: bool = True) -> None:
+        """Time the FMUs' calls from now on (see ``profiled``): two clock reads per call, for benchmarks."""
+        self.system.profile = int(on)
+        self.system.ns_do_step = self.system.ns_transfer = 0
 
-        mode = {"do_steps": 1, "transfers": 2}[part]
-        k0 = self.master.k
-        self.system.t_now = self.master.time_at(k0)
-        t0 = time.perf_counter()
-        done = self.lib.cc_bench(ctypes.byref(self.system), k0, k0 + n_steps, mode)
-        dt = time.perf_counter() - t0
-        if self.system.fail_status > 1:
-            self._raise(k0 + done)
-        return dt
+    @property
+    def profiled(self) -> tuple[float, float]:
+        """(seconds inside fmi2DoStep, seconds inside fmi2Set*/fmi2Get*) since ``profile()``."""
+        return self.system.ns_do_step / 1e9, self.system.ns_transfer / 1e9
 
     @property
     def k(self) -> int:

@@ -19,9 +19,11 @@
  * call and status are left in the system struct and cc_run returns the number of steps completed.
  */
 
+#define _POSIX_C_SOURCE 199309L /* clock_gettime */
 #include <stddef.h>
 #include <stdint.h>
 #include <string.h>
+#include <time.h>
 
 #include "fmi2FunctionTypes.h"
 
@@ -31,7 +33,7 @@
 #define CC_EXPORT __attribute__((visibility("default")))
 #endif
 
-#define CC_ABI_VERSION 3
+#define CC_ABI_VERSION 4
 
 enum { CC_REAL = 0, CC_INTEGER = 1, CC_BOOLEAN = 2 };
 /* t_k = t0 + k h (h constant); (t0_ns + k h_ns) / 1e9 with h_k = t_(k+1) - t_k (libcosim's arithmetic);
@@ -65,7 +67,7 @@ typedef struct {
     int32_t n_components;  /* in coupling order */
     int32_t jacobi;        /* 0 Gauss-Seidel, 1 Jacobi */
     int32_t time_arithmetic; /* CC_TIME_*: how t_k is computed */
-    int32_t reserved;
+    int32_t profile;       /* 1: add the time spent in fmi2DoStep and in fmi2Set/Get to ns_* (benchmarks) */
     int64_t t0_ns, h_ns;
     double t0, h;
     double t_now;          /* CC_TIME_SUM: t_k at the k cc_run starts from (updated when it returns) */
@@ -76,6 +78,7 @@ typedef struct {
     /* progress and failure, read by Python */
     int64_t k;             /* the step being computed (the FMUs' log messages happen during it) */
     int32_t fail_component, fail_call, fail_kind, fail_status;
+    int64_t ns_do_step, ns_transfer; /* with profile: monotonic nanoseconds inside the FMUs' calls */
 } cc_system;
 
 CC_EXPORT int cc_abi_version(void) { return CC_ABI_VERSION; }
@@ -91,6 +94,12 @@ static double time_at(const cc_system *s, int64_t k) {
     return s->t0 + (double)k * s->h;
 }
 
+static int64_t now_ns(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (int64_t)ts.tv_sec * 1000000000 + ts.tv_nsec;
+}
+
 static int fail(cc_system *s, int32_t component, int32_t call, int32_t kind, int status) {
     s->fail_component = component;
     s->fail_call = call;
@@ -100,7 +109,7 @@ static int fail(cc_system *s, int32_t component, int32_t call, int32_t kind, int
 }
 
 /* Gather every connected input from the row (with its linear transformation) and set it. */
-static int set_inputs(cc_system *s, int32_t i) {
+static int set_inputs_(cc_system *s, int32_t i) {
     const cc_component *c = &s->components[i];
     const double *row = s->row;
     for (int32_t a = 0; a < c->n_in; ++a) {
@@ -129,7 +138,7 @@ static int set_inputs(cc_system *s, int32_t i) {
 }
 
 /* Get every output; Real ones land in the row directly, Integer/Boolean ones are converted into it. */
-static int get_outputs(cc_system *s, int32_t i) {
+static int get_outputs_(cc_system *s, int32_t i) {
     const cc_component *c = &s->components[i];
     for (int32_t a = 0; a < c->n_out; ++a) {
         const cc_io *io = &c->out[a];
@@ -150,7 +159,7 @@ static int get_outputs(cc_system *s, int32_t i) {
     return fmi2OK;
 }
 
-static int do_step(cc_system *s, int32_t i, int64_t k, double t, double h_k) {
+static int do_step_(cc_system *s, int32_t i, int64_t k, double t, double h_k) {
     const cc_component *c = &s->components[i];
     int64_t m = c->step_multiple;
     double hc = h_k;
@@ -158,6 +167,30 @@ static int do_step(cc_system *s, int32_t i, int64_t k, double t, double h_k) {
     fmi2Status st = c->do_step(c->component, t, hc, fmi2True);
     if (st > fmi2Warning) return fail(s, i, CC_CALL_DO_STEP, CC_REAL, st);
     return fmi2OK;
+}
+
+static int set_inputs(cc_system *s, int32_t i) {
+    if (!s->profile) return set_inputs_(s, i);
+    int64_t t0 = now_ns();
+    int st = set_inputs_(s, i);
+    s->ns_transfer += now_ns() - t0;
+    return st;
+}
+
+static int get_outputs(cc_system *s, int32_t i) {
+    if (!s->profile) return get_outputs_(s, i);
+    int64_t t0 = now_ns();
+    int st = get_outputs_(s, i);
+    s->ns_transfer += now_ns() - t0;
+    return st;
+}
+
+static int do_step(cc_system *s, int32_t i, int64_t k, double t, double h_k) {
+    if (!s->profile) return do_step_(s, i, k, t, h_k);
+    int64_t t0 = now_ns();
+    int st = do_step_(s, i, k, t, h_k);
+    s->ns_do_step += now_ns() - t0;
+    return st;
 }
 
 /* Advance steps k .. k_end-1. Every step whose macro steps would end past the stop time must be left
@@ -209,32 +242,5 @@ CC_EXPORT int64_t cc_run(cc_system *s, int64_t k, int64_t k_end, double *block, 
         s->t_now = t;
     }
     s->k = k;
-    return done;
-}
-
-/* Parts of cc_run for benchmarks/bench_cosim.py, steps k .. k_end-1 with cc_run's time arithmetic:
- * CC_BENCH_DO_STEPS calls only fmi2DoStep on every component (inputs frozen, no outputs read: the FMUs'
- * own compute); CC_BENCH_TRANSFERS only the sets and gets (the FMUs' fmi2Set and fmi2Get cost).
- * Returns the steps completed (fail_* set as in cc_run). */
-enum { CC_BENCH_DO_STEPS = 1, CC_BENCH_TRANSFERS = 2 };
-
-CC_EXPORT int64_t cc_bench(cc_system *s, int64_t k, int64_t k_end, int32_t mode) {
-    int64_t done = 0;
-    s->fail_status = fmi2OK;
-    double t = s->t_now;
-    for (; k < k_end; ++k, ++done) {
-        if (s->time_arithmetic != CC_TIME_SUM) t = time_at(s, k);
-        double h_k = s->time_arithmetic == CC_TIME_NS ? time_at(s, k + 1) - t : s->h;
-        for (int32_t i = 0; i < s->n_components; ++i) {
-            int64_t m = s->components[i].step_multiple;
-            if (mode == CC_BENCH_DO_STEPS) {
-                if (k % m == 0 && do_step(s, i, k, t, h_k) > fmi2Warning) return done;
-            } else {
-                if (k % m == 0 && set_inputs(s, i) > fmi2Warning) return done;
-                if ((k + 1) % m == 0 && get_outputs(s, i) > fmi2Warning) return done;
-            }
-        }
-        t = t + s->h;
-    }
     return done;
 }
