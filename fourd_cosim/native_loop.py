@@ -140,6 +140,7 @@ class NativeLoop:
         self._keep += [comps, row]
         self.system = s
         self.insts = insts
+        self._ahead = 0  # steps the FMUs computed beyond a stop (then the run cannot go on)
         self.block = np.empty((BLOCK_STEPS, max(1, row.size)))
         self.times = np.empty(BLOCK_STEPS)
 
@@ -196,6 +197,9 @@ class NativeLoop:
 
         Returns the steps done. Stops after the step in which ``flag[0]`` became true; raises FmuError."""
         m = self.master
+        if self._ahead:
+            raise RuntimeError(f"the FMUs computed {self._ahead} steps past the step at which the run was "
+                               "stopped; a stopped native run cannot go on (use loop='python' to resume runs)")
         per_row = [(o[0], o[1]) for o in observers if len(o) < 3 or o[2] is None]
         blocks = [(o[2], o[1]) for o in observers if len(o) >= 3 and o[2] is not None]
         watched = bool(per_row or blocks)
@@ -212,6 +216,7 @@ class NativeLoop:
             delivered = self._deliver(k0, done, per_row, blocks, flag) if watched else done
             m.k = k0 + delivered
             m.time = m.time_at(m.k)
+            self._ahead = done - delivered
             if failed and delivered == done:
                 self._raise(k0 + done)
         return m.k - k_start

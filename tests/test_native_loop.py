@@ -160,6 +160,12 @@ def test_a_stop_request_during_a_block_ends_the_run_at_that_very_step(lag_fmu):
             done = m.run_steps(m.n_steps, flag, None, [(watch, 1)])
             assert done == 777 and m.k == 777 and len(seen) == 777
             assert m.time == m.time_at(777)
+            flag[0] = False
+            if loop == "python":  # the reference loop can go on from there
+                assert m.run_steps(800, flag, None, [(watch, 1)]) == 23
+            else:  # the core computed the rest of its block: going on would desynchronise the FMUs
+                with pytest.raises(RuntimeError, match="steps past the step at which the run was stopped"):
+                    m.run_steps(800, flag, None, [(watch, 1)])
         finally:
             m.close()
 
