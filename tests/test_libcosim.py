@@ -22,11 +22,12 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 RTOL = 1e-9
-SHORT_STOP = 40.0  # s of the default scenario in CI (the benchmark flies the whole scenario)
+EVERY = 10  # the default flight is compared every 10th step (each sample carries the whole history)
 
 
-def libcosim_outputs(ssp: str, n_steps: int, h: float) -> dict[str, np.ndarray]:
-    """Every Real/Integer/Boolean output of every slave after each of ``n_steps`` libcosim steps."""
+def libcosim_outputs(ssp: str, n_steps: int, h: float, every: int = 1) -> dict[str, np.ndarray]:
+    """Every Real/Integer/Boolean output of every slave after every ``every``-th of ``n_steps`` libcosim
+    steps (rows for steps every, 2 every, ...; the values in between are not read)."""
     from libcosimpy.CosimEnums import CosimVariableCausality, CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
@@ -54,10 +55,10 @@ def libcosim_outputs(ssp: str, n_steps: int, h: float) -> dict[str, np.ndarray]:
             if vs:
                 readers.append((fn, idx, [v.reference for v in vs], [f"{name}.{v.name.decode()}" for v in vs]))
     columns = [c for *_, cols in readers for c in cols]
-    data = np.empty((n_steps, len(columns)))
-    for k in range(n_steps):
-        if not ex.step(step_count=1):
-            raise RuntimeError(f"libcosim step {k} failed: {get_last_error_message()}")
+    data = np.empty((n_steps // every, len(columns)))
+    for k in range(n_steps // every):
+        if not ex.step(step_count=every):
+            raise RuntimeError(f"libcosim step {(k + 1) * every} failed: {get_last_error_message()}")
         j = 0
         for fn, idx, refs, cols in readers:
             data[k, j:j + len(refs)] = fn(slave_index=idx, variable_references=refs)
@@ -65,10 +66,10 @@ def libcosim_outputs(ssp: str, n_steps: int, h: float) -> dict[str, np.ndarray]:
     return {c: data[:, i] for i, c in enumerate(columns)}
 
 
-def run_libcosim(ssp_dir: Path, n_steps: int, h: float, tmp: Path) -> dict[str, np.ndarray]:
+def run_libcosim(ssp_dir: Path, n_steps: int, h: float, tmp: Path, every: int = 1) -> dict[str, np.ndarray]:
     """libcosim_outputs in a subprocess; a crash fails with libcosim's exit code and stderr."""
     out = tmp / "libcosim.npz"
-    proc = subprocess.run([sys.executable, __file__, str(ssp_dir), str(n_steps), repr(h), str(out)],
+    proc = subprocess.run([sys.executable, __file__, str(ssp_dir), str(n_steps), repr(h), str(out), str(every)],
                           capture_output=True, text=True, timeout=600, cwd=tmp)
     assert proc.returncode == 0, f"libcosim run exited {proc.returncode}:\n{proc.stderr[-3000:]}"
     with np.load(out) as z:
@@ -93,14 +94,14 @@ class Recorder:
         self.reason = reason
 
 
-def assert_agree(ours: Recorder, theirs: dict[str, np.ndarray], n_steps: int) -> tuple[int, float]:
+def assert_agree(ours: Recorder, theirs: dict[str, np.ndarray], n_steps: int, every: int = 1) -> tuple[int, float]:
     """Every column equal to RTOL relative to the column's scale; returns (columns, worst relative error)."""
-    rows = np.array(ours.rows[1:n_steps + 1])  # our row 0 is t0 (libcosim has no t0 sample)
+    rows = np.array(ours.rows[every:n_steps + 1:every])  # our row k: after step k (row 0 is t0)
     common = [c for c in ours.info.columns if c in theirs]
     assert len(common) == len(ours.info.columns), set(ours.info.columns) - set(theirs)
     worst = []
     for c in common:
-        a, b = rows[:, ours.info.index(c)], theirs[c][:n_steps]
+        a, b = rows[:, ours.info.index(c)], theirs[c][:n_steps // every]
         scale = max(np.max(np.abs(b)), 1e-300)
         err = np.max(np.abs(a - b)) / scale
         worst.append((err, c))
@@ -143,25 +144,25 @@ def test_default_scenario_exported_ssp_runs_in_libcosim_and_agrees_with_jacobi_v
     from fourd_cosim.scenario import default_scenario, with_overrides
     from fourd_cosim.system import read_ssp, system_from_scenario, write_ssp
 
-    scn = with_overrides(default_scenario(), controller=controller, stop_time=SHORT_STOP)
+    scn = with_overrides(default_scenario(), controller=controller)
     system = system_from_scenario(scn, build_all())
     ssp = write_ssp(system, tmp_path / "ssp")
     ours = Recorder()
     res = run(read_ssp(ssp), [ours], coupling="jacobi")
     assert res.status == "finished", res.error
     n = res.steps
-    assert n == round(SHORT_STOP / system.step_size)
-    theirs = run_libcosim(ssp, n, system.step_size, tmp_path)
-    compared, worst = assert_agree(ours, theirs, n)
+    assert n == round(scn.stop_time / system.step_size) == 21000  # the whole default flight
+    theirs = run_libcosim(ssp, n, system.step_size, tmp_path, every=EVERY)
+    compared, worst = assert_agree(ours, theirs, n, every=EVERY)
     assert compared > 30  # every output of all three components
     assert worst == 0.0  # bit-identical: same calls, same values, same time arithmetic
-    # the aircraft really flew (a frozen system would also "agree"): ~200 m/s for 40 s, guidance active
+    # the aircraft really flew (a frozen system would also "agree"): ~200 m/s for 420 s, guidance active
     rows = np.array(ours.rows)
     track = np.hypot(rows[-1, ours.info.index("aircraft.north")], rows[-1, ours.info.index("aircraft.east")])
-    assert track > 5000.0
+    assert track > 50_000.0
     assert np.ptp(rows[:, ours.info.index("guidance.elevator_cmd")]) > 1e-4
 
 if __name__ == "__main__":
     ssp_dir, n_steps, h, out = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
-    values = libcosim_outputs(ssp_dir, n_steps, h)
+    values = libcosim_outputs(ssp_dir, n_steps, h, int(sys.argv[5]) if len(sys.argv) > 5 else 1)
     np.savez(out, **values)
