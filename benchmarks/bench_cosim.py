@@ -205,12 +205,21 @@ def ecos_agreement(ssp: Path, system) -> tuple[float, float, int]:
     return out[0], out[1], n
 
 
-def time_fly(controller: str, loop: str, tmp: Path, cpu: int) -> float:
+def fly_has_parquet() -> bool:
+    """True when ``fourd-cosim fly`` offers ``--format parquet`` (the results writer's option)."""
+    from fourd_cosim.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    return any("--format" in a.option_strings and "parquet" in (a.choices or ())
+               for a in sub.choices["fly"]._actions)
+
+
+def time_fly(controller: str, loop: str, tmp: Path, cpu: int, *extra: str) -> float:
     """Wall seconds of the whole ``fourd-cosim fly -q`` process (pinned like the rest)."""
     import subprocess
 
     cmd = ["taskset", "-c", str(cpu), sys.executable, "-m", "fourd_cosim", "fly", "-q", "--controller",
-           controller, "--loop", loop, "--out", str(tmp)]
+           controller, "--loop", loop, "--out", str(tmp), *extra]
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
     dt = time.perf_counter() - t0
@@ -240,7 +249,7 @@ def stats(samples: list[float], n: int, sim_s: float) -> dict:
 
 
 KEYS = ("compute", "transfers", "native", "native_jacobi", "python", "python_jacobi", "floor", "libcosim",
-        "ecos", "fly_native", "fly_python")
+        "ecos", "fly_native", "fly_parquet", "fly_python")
 
 
 def bench_controller(controller: str, repeat: int, tmp: Path, cpu: int) -> dict:
@@ -253,7 +262,8 @@ def bench_controller(controller: str, repeat: int, tmp: Path, cpu: int) -> dict:
     ssp_zip = write_ssp(system, tmp / f"{controller}.ssp")
     n = probe.steps
     sim_s = n * system.step_size
-    samples: dict[str, list[float]] = {k: [] for k in KEYS}
+    parquet = fly_has_parquet()
+    samples: dict[str, list[float]] = {k: [] for k in KEYS if parquet or k != "fly_parquet"}
     lc_setup, ecos_setup, imports = [], [], []
     for r in range(repeat):
         samples["native"].append(time_master(system, "gauss-seidel", "native"))
@@ -272,6 +282,9 @@ def bench_controller(controller: str, repeat: int, tmp: Path, cpu: int) -> dict:
         samples["python_jacobi"].append(time_master(system, "jacobi", "python"))
         samples["fly_native"].append(time_fly(controller, "native", tmp / f"fly{r}n", cpu))
         samples["fly_python"].append(time_fly(controller, "python", tmp / f"fly{r}p", cpu))
+        if parquet:
+            samples["fly_parquet"].append(time_fly(controller, "native", tmp / f"fly{r}q", cpu, "--format",
+                                                   "parquet"))
         imports.append(time_import())
         print(f"  {controller} repeat {r + 1}/{repeat}: " + ", ".join(
             f"{k} {v[-1] / n * 1e6:.2f}" for k, v in samples.items()) + " us/step", file=sys.stderr)
@@ -279,6 +292,7 @@ def bench_controller(controller: str, repeat: int, tmp: Path, cpu: int) -> dict:
            "libcosim_setup_ms": min(lc_setup) * 1e3, "ecos_setup_ms": min(ecos_setup) * 1e3,
            "import_s": min(imports)}
     out.update({k: stats(v, n, sim_s) for k, v in samples.items()})
+    out["parquet"] = parquet
     err, col, steps = full_length_agreement(system, ssp_dir)
     out["agreement"] = {"max_rel": err, "column": col, "steps": steps}
     e_sum, e_ns, e_steps = ecos_agreement(ssp_zip, system)
@@ -329,13 +343,16 @@ def render(results: list[dict], cpu: int, repeat: int) -> str:
                  ("libcosim", "libcosim on the exported SSP (`step(N)`)"),
                  ("ecos", "Ecos on the exported SSP (`step(N)` after `init(parameter_set=…)`)"),
                  ("fly_native", "whole `fourd-cosim fly -q` process, native loop (per step of the flight)"),
+                 ("fly_parquet", "whole `fourd-cosim fly -q --format parquet` process, native loop"),
                  ("fly_python", "whole `fourd-cosim fly -q --loop python` process")]
         for key, label in names:
+            if key not in r:
+                continue
             s = r[key]
             lines.append(f"| {label} | {s['us_min']:.2f} / {s['us_med']:.2f} | "
                          f"{s['rtf_min']:.0f}× / {s['rtf_max']:.0f}× |")
-        g = {k: r[k]["us_min"] for k in KEYS}
-        gm = {k: r[k]["us_med"] for k in KEYS}
+        g = {k: r[k]["us_min"] for k in KEYS if k in r}
+        gm = {k: r[k]["us_med"] for k in KEYS if k in r}
         over = (g["native"] - g["compute"]) / g["compute"]
         over_m = (gm["native"] - gm["compute"]) / gm["compute"]
         a, e = r["agreement"], r["ecos_agreement"]
@@ -353,7 +370,9 @@ def render(results: list[dict], cpu: int, repeat: int) -> str:
                   f"* Whole `fly` / loop alone: **{g['fly_native'] / g['native']:.2f}** (target ≤ 2; "
                   f"{r['fly_native']['s_min']:.2f} s for the process against {r['native']['s_min']:.2f} s of "
                   f"loop; importing what `fly` imports takes {r['import_s']:.2f} s). With the Python loop: "
-                  f"{r['fly_python']['s_min']:.2f} s.",
+                  f"{r['fly_python']['s_min']:.2f} s"
+                  + (f"; with `--format parquet`: {r['fly_parquet']['s_min']:.2f} s "
+                     f"({g['fly_parquet'] / g['native']:.2f}× the loop)." if "fly_parquet" in r else "."),
                   f"* Set-up: libcosim {r['libcosim_setup_ms']:.1f} ms (load, instantiate), Ecos "
                   f"{r['ecos_setup_ms']:.1f} ms (load, instantiate, initialise).",
                   (f"* Whole-flight agreement, libcosim vs our Jacobi: {a['steps']} steps, "
