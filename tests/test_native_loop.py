@@ -191,3 +191,20 @@ def test_the_loops_agree_on_a_copy_of_the_system_run_twice(fmus):
     _, (p,) = fly(system, "python", "gauss-seidel")
     assert_same(a, b)
     assert_same(a, p)
+
+
+def test_sigint_during_a_native_run_ends_it_at_an_observed_step(lag_fmu):
+    import os
+    import signal
+    import threading
+
+    rec = BlockRecorder()
+    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        res = run(two_lags(lag_fmu, n=2_000_000), [rec], loop="native")
+    finally:
+        timer.cancel()
+    assert res.status == "interrupted" and 0 < res.steps < 2_000_000
+    assert rec.calls > 1 and len(rec.rows) == res.steps + 1  # every completed step observed, none after
+    assert rec.times[-1] == res.final_time
