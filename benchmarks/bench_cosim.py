@@ -191,7 +191,7 @@ def time_ecos(ssp: Path, h: float, n: int, parameter_set: str) -> tuple[float, f
 
 def ecos_agreement(ssp: Path, system) -> tuple[float, float, int]:
     """Worst relative difference of Ecos vs our Jacobi, with Ecos's time arithmetic and with ours."""
-    from test_ecos import Recorder as EcosRecorder
+    from test_ecos import Recorder as EcosRecorder  # the libcosim test's, every row
     from test_ecos import ecos_outputs, worst_difference
 
     n = round((system.stop_time - system.start_time) / system.step_size)

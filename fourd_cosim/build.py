@@ -428,6 +428,19 @@ def _version() -> str:
         return "0.1.0"
 
 
+def _compile(args: list[str], what: str) -> tuple[list[str], subprocess.CompletedProcess]:
+    """Run ``$CC args`` (default cc); BuildError naming ``what`` with the compiler's output on failure."""
+    cc = os.environ.get("CC", "cc")
+    cmd = [cc, *args]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+    except FileNotFoundError:
+        raise BuildError(f"C compiler '{cc}' not found (install gcc or set CC)") from None
+    if proc.returncode != 0:
+        raise BuildError(f"compiling {what} failed:\n{proc.stderr.strip()}")
+    return cmd, proc
+
+
 @contextlib.contextmanager
 def _locked(out_dir: Path):
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -481,14 +494,8 @@ def build_fmu(model: str, out_dir: Path | None = None, force: bool = False) -> P
             binaries = stage / "binaries" / "linux64"
             binaries.mkdir(parents=True)
             so = binaries / f"{spec.identifier}.so"
-            cc = os.environ.get("CC", "cc")
-            cmd = [cc, *CFLAGS, "-I", str(src), "-o", str(so), str(src / "all.c"), "-lm"]
-            try:
-                proc = subprocess.run(cmd, capture_output=True, text=True)
-            except FileNotFoundError:
-                raise BuildError(f"C compiler '{cc}' not found (install gcc or set CC)") from None
-            if proc.returncode != 0:
-                raise BuildError(f"compiling {spec.identifier} failed:\n{proc.stderr.strip()}")
+            cmd, proc = _compile([*CFLAGS, "-I", str(src), "-o", str(so), str(src / "all.c"), "-lm"],
+                                 spec.identifier)
             (stage / "build.log").write_text(" ".join(cmd) + "\n" + proc.stderr)
             (stage / "modelDescription.xml").write_bytes(
                 model_description_xml(spec, variables, guid, _version()))
@@ -559,14 +566,7 @@ def build_core(out_dir: Path | None = None, force: bool = False) -> Path:
             return lib
         src = sources_dir() / CORE_NAME / f"{CORE_NAME}.c"
         tmp = out / f".{lib.name}.tmp"
-        cc = os.environ.get("CC", "cc")
-        cmd = [cc, *CORE_CFLAGS, "-I", str(fmi_headers_dir()), "-o", str(tmp), str(src)]
-        try:
-            proc = subprocess.run(cmd, capture_output=True, text=True)
-        except FileNotFoundError:
-            raise BuildError(f"C compiler '{cc}' not found (install gcc or set CC)") from None
-        if proc.returncode != 0:
-            raise BuildError(f"compiling the stepping core {src} failed:\n{proc.stderr.strip()}")
+        _compile([*CORE_CFLAGS, "-I", str(fmi_headers_dir()), "-o", str(tmp), str(src)], f"the stepping core {src}")
         os.replace(tmp, lib)  # a new inode: a process that has the old one loaded keeps it
         stamp.write_text(digest + "\n")
     return lib

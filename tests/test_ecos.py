@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_libcosim import Recorder
 
 RTOL = 1e-9
 EVERY = 10  # compare every 10th step (0.2 s) and the last one: each sample carries the whole history
@@ -62,24 +63,6 @@ def run_ecos(ssp: Path, n_steps: int, h: float, parameter_set: str, tmp: Path) -
     assert proc.returncode == 0, f"Ecos run exited {proc.returncode}:\n{proc.stderr[-3000:]}"
     with np.load(out) as z:
         return {k: z[k] for k in z.files}
-
-
-class Recorder:
-    """Observer keeping every row."""
-
-    decimation = 1
-
-    def __init__(self):
-        self.rows, self.info = [], None
-
-    def start(self, info):
-        self.info = info
-
-    def step(self, t, values):
-        self.rows.append(values.copy())
-
-    def stop(self, reason):
-        self.reason = reason
 
 
 def worst_difference(ours: Recorder, theirs: dict[str, np.ndarray]) -> tuple[float, str]:

@@ -169,21 +169,18 @@ static int do_step_(cc_system *s, int32_t i, int64_t k, double t, double h_k) {
     return fmi2OK;
 }
 
-static int set_inputs(cc_system *s, int32_t i) {
-    if (!s->profile) return set_inputs_(s, i);
+/* A set or get pass, timed when profiling. */
+static int transfer(cc_system *s, int32_t i, int (*pass)(cc_system *, int32_t)) {
+    if (!s->profile) return pass(s, i);
     int64_t t0 = now_ns();
-    int st = set_inputs_(s, i);
+    int st = pass(s, i);
     s->ns_transfer += now_ns() - t0;
     return st;
 }
 
-static int get_outputs(cc_system *s, int32_t i) {
-    if (!s->profile) return get_outputs_(s, i);
-    int64_t t0 = now_ns();
-    int st = get_outputs_(s, i);
-    s->ns_transfer += now_ns() - t0;
-    return st;
-}
+static int set_inputs(cc_system *s, int32_t i) { return transfer(s, i, set_inputs_); }
+
+static int get_outputs(cc_system *s, int32_t i) { return transfer(s, i, get_outputs_); }
 
 static int do_step(cc_system *s, int32_t i, int64_t k, double t, double h_k) {
     if (!s->profile) return do_step_(s, i, k, t, h_k);
