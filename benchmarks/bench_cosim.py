@@ -95,10 +95,28 @@ def time_floor(system) -> float:
             lib = ctypes.CDLL(inst.slave.dll._name)  # own handle, no argtypes
             libs.append(lib)
             ptr = ctypes.c_void_p(inst.ptr)
-            ins = [(io.src, io.view, getattr(lib, f"fmi2Set{k}"), io.vrs, ctypes.c_size_t(io.n), io.values,
-                    k == "Real") for k, io in inst.ins.items()]
-            outs = [(getattr(lib, f"fmi2Get{k}"), io.vrs, ctypes.c_size_t(io.n), io.values,
-                     None if k == "Real" else (io.row, io.view)) for k, io in inst.outs.items()]
+            ins = [
+                (
+                    io.src,
+                    io.view,
+                    getattr(lib, f"fmi2Set{k}"),
+                    io.vrs,
+                    ctypes.c_size_t(io.n),
+                    io.values,
+                    k == "Real",
+                )
+                for k, io in inst.ins.items()
+            ]
+            outs = [
+                (
+                    getattr(lib, f"fmi2Get{k}"),
+                    io.vrs,
+                    ctypes.c_size_t(io.n),
+                    io.values,
+                    None if k == "Real" else (io.row, io.view),
+                )
+                for k, io in inst.outs.items()
+            ]
             comps.append((ptr, ins, lib.fmi2DoStep, outs))
         n, t0s, hs = m.n_steps, m.t0, m.h
         t0 = time.perf_counter()
@@ -210,16 +228,32 @@ def fly_has_parquet() -> bool:
     from fourd_cosim.cli import build_parser
 
     sub = next(a for a in build_parser()._actions if a.dest == "command")
-    return any("--format" in a.option_strings and "parquet" in (a.choices or ())
-               for a in sub.choices["fly"]._actions)
+    return any(
+        "--format" in a.option_strings and "parquet" in (a.choices or ()) for a in sub.choices["fly"]._actions
+    )
 
 
 def time_fly(controller: str, loop: str, tmp: Path, cpu: int, *extra: str) -> float:
     """Wall seconds of the whole ``fourd-cosim fly -q`` process (pinned like the rest)."""
     import subprocess
 
-    cmd = ["taskset", "-c", str(cpu), sys.executable, "-m", "fourd_cosim", "fly", "-q", "--controller",
-           controller, "--loop", loop, "--out", str(tmp), *extra]
+    cmd = [
+        "taskset",
+        "-c",
+        str(cpu),
+        sys.executable,
+        "-m",
+        "fourd_cosim",
+        "fly",
+        "-q",
+        "--controller",
+        controller,
+        "--loop",
+        loop,
+        "--out",
+        str(tmp),
+        *extra,
+    ]
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
     dt = time.perf_counter() - t0
@@ -232,8 +266,10 @@ def time_import() -> float:
     """Wall seconds of a process that imports what ``fly`` imports before the first step (and exits)."""
     import subprocess
 
-    code = ("import fourd_cosim.cli, fourd_cosim.master, fourd_cosim.results, fourd_cosim.scenario, "
-            "fourd_cosim.system, fourd_cosim.build")
+    code = (
+        "import fourd_cosim.cli, fourd_cosim.master, fourd_cosim.results, fourd_cosim.scenario, "
+        "fourd_cosim.system, fourd_cosim.build"
+    )
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
     return time.perf_counter() - t0
@@ -244,12 +280,30 @@ def time_import() -> float:
 
 def stats(samples: list[float], n: int, sim_s: float) -> dict:
     lo, med = min(samples), statistics.median(samples)
-    return {"us_min": lo / n * 1e6, "us_med": med / n * 1e6, "rtf_min": sim_s / med, "rtf_max": sim_s / lo,
-            "s_min": lo, "s_med": med}
+    return {
+        "us_min": lo / n * 1e6,
+        "us_med": med / n * 1e6,
+        "rtf_min": sim_s / med,
+        "rtf_max": sim_s / lo,
+        "s_min": lo,
+        "s_med": med,
+    }
 
 
-KEYS = ("compute", "transfers", "native", "native_jacobi", "python", "python_jacobi", "floor", "libcosim",
-        "ecos", "fly_native", "fly_parquet", "fly_python")
+KEYS = (
+    "compute",
+    "transfers",
+    "native",
+    "native_jacobi",
+    "python",
+    "python_jacobi",
+    "floor",
+    "libcosim",
+    "ecos",
+    "fly_native",
+    "fly_parquet",
+    "fly_python",
+)
 
 
 def bench_controller(controller: str, repeat: int, tmp: Path, cpu: int) -> dict:
@@ -283,14 +337,25 @@ def bench_controller(controller: str, repeat: int, tmp: Path, cpu: int) -> dict:
         samples["fly_native"].append(time_fly(controller, "native", tmp / f"fly{r}n", cpu))
         samples["fly_python"].append(time_fly(controller, "python", tmp / f"fly{r}p", cpu))
         if parquet:
-            samples["fly_parquet"].append(time_fly(controller, "native", tmp / f"fly{r}q", cpu, "--format",
-                                                   "parquet"))
+            samples["fly_parquet"].append(
+                time_fly(controller, "native", tmp / f"fly{r}q", cpu, "--format", "parquet")
+            )
         imports.append(time_import())
-        print(f"  {controller} repeat {r + 1}/{repeat}: " + ", ".join(
-            f"{k} {v[-1] / n * 1e6:.2f}" for k, v in samples.items()) + " us/step", file=sys.stderr)
-    out = {"controller": controller, "steps": n, "sim_s": sim_s, "h": system.step_size,
-           "libcosim_setup_ms": min(lc_setup) * 1e3, "ecos_setup_ms": min(ecos_setup) * 1e3,
-           "import_s": min(imports)}
+        print(
+            f"  {controller} repeat {r + 1}/{repeat}: "
+            + ", ".join(f"{k} {v[-1] / n * 1e6:.2f}" for k, v in samples.items())
+            + " us/step",
+            file=sys.stderr,
+        )
+    out = {
+        "controller": controller,
+        "steps": n,
+        "sim_s": sim_s,
+        "h": system.step_size,
+        "libcosim_setup_ms": min(lc_setup) * 1e3,
+        "ecos_setup_ms": min(ecos_setup) * 1e3,
+        "import_s": min(imports),
+    }
     out.update({k: stats(v, n, sim_s) for k, v in samples.items()})
     out["parquet"] = parquet
     err, col, steps = full_length_agreement(system, ssp_dir)
@@ -314,75 +379,108 @@ def machine() -> str:
     from importlib.metadata import version
 
     load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
-    return (f"{cpu}, {os.cpu_count()} logical CPUs, load average {load} at the start; Python "
-            f"{platform.python_version()}, FMPy {fmpy.__version__}, libcosimpy {getattr(lc, '__version__', '?')}, "
-            f"ecospy {version('ecospy')}")
+    return (
+        f"{cpu}, {os.cpu_count()} logical CPUs, load average {load} at the start; Python "
+        f"{platform.python_version()}, FMPy {fmpy.__version__}, "
+        f"libcosimpy {getattr(lc, '__version__', '?')}, "
+        f"ecospy {version('ecospy')}"
+    )
 
 
 def render(results: list[dict], cpu: int, repeat: int) -> str:
-    lines = [MARK_BEGIN, "",
-             f"Measured {datetime.date.today().isoformat()} with `python benchmarks/bench_cosim.py --repeat {repeat}"
-             f" --cpu {cpu}` (pinned to CPU {cpu}): {machine()}. The machine was shared with other work "
-             "while this ran: absolute figures carry that load; the ratios, measured side by side in one "
-             "process, are what count.", ""]
+    lines = [
+        MARK_BEGIN,
+        "",
+        f"Measured {datetime.date.today().isoformat()} with "
+        f"`python benchmarks/bench_cosim.py --repeat {repeat}"
+        f" --cpu {cpu}` (pinned to CPU {cpu}): {machine()}. The machine was shared with other work "
+        "while this ran: absolute figures carry that load; the ratios, measured side by side in one "
+        "process, are what count.",
+        "",
+    ]
     for r in results:
         c = r["controller"]
         if "unavailable" in r:
             lines += [f"**{c}**: not measured: the run fails ({r['unavailable']}).", ""]
             continue
-        lines += [f"**{c}**, default scenario: {r['steps']} steps of {r['h']:g} s ({r['sim_s']:g} s simulated).", "",
-                  "| engine | µs per step (min / median) | real-time factor (median / best) |",
-                  "|---|---|---|"]
-        names = [("compute", "FMU compute: inside the three fmi2DoStep calls (timed in C, real flight)"),
-                 ("transfers", "FMU get/set: inside the step's fmi2Set*/fmi2Get* calls (same run)"),
-                 ("native", "**our master, native loop**, Gauss-Seidel (loop only; the default)"),
-                 ("native_jacobi", "our master, native loop, Jacobi"),
-                 ("python", "our master, Python loop, Gauss-Seidel (`--loop python`)"),
-                 ("python_jacobi", "our master, Python loop, Jacobi"),
-                 ("floor", "raw-ctypes floor of a Python loop (same FMUs, same data, no checks)"),
-                 ("libcosim", "libcosim on the exported SSP (`step(N)`)"),
-                 ("ecos", "Ecos on the exported SSP (`step(N)` after `init(parameter_set=…)`)"),
-                 ("fly_native", "whole `fourd-cosim fly -q` process, native loop (per step of the flight)"),
-                 ("fly_parquet", "whole `fourd-cosim fly -q --format parquet` process, native loop"),
-                 ("fly_python", "whole `fourd-cosim fly -q --loop python` process")]
+        lines += [
+            f"**{c}**, default scenario: {r['steps']} steps of {r['h']:g} s ({r['sim_s']:g} s simulated).",
+            "",
+            "| engine | µs per step (min / median) | real-time factor (median / best) |",
+            "|---|---|---|",
+        ]
+        names = [
+            ("compute", "FMU compute: inside the three fmi2DoStep calls (timed in C, real flight)"),
+            ("transfers", "FMU get/set: inside the step's fmi2Set*/fmi2Get* calls (same run)"),
+            ("native", "**our master, native loop**, Gauss-Seidel (loop only; the default)"),
+            ("native_jacobi", "our master, native loop, Jacobi"),
+            ("python", "our master, Python loop, Gauss-Seidel (`--loop python`)"),
+            ("python_jacobi", "our master, Python loop, Jacobi"),
+            ("floor", "raw-ctypes floor of a Python loop (same FMUs, same data, no checks)"),
+            ("libcosim", "libcosim on the exported SSP (`step(N)`)"),
+            ("ecos", "Ecos on the exported SSP (`step(N)` after `init(parameter_set=…)`)"),
+            ("fly_native", "whole `fourd-cosim fly -q` process, native loop (per step of the flight)"),
+            ("fly_parquet", "whole `fourd-cosim fly -q --format parquet` process, native loop"),
+            ("fly_python", "whole `fourd-cosim fly -q --loop python` process"),
+        ]
         for key, label in names:
             if key not in r:
                 continue
             s = r[key]
-            lines.append(f"| {label} | {s['us_min']:.2f} / {s['us_med']:.2f} | "
-                         f"{s['rtf_min']:.0f}× / {s['rtf_max']:.0f}× |")
+            lines.append(
+                f"| {label} | {s['us_min']:.2f} / {s['us_med']:.2f} | "
+                f"{s['rtf_min']:.0f}× / {s['rtf_max']:.0f}× |"
+            )
         g = {k: r[k]["us_min"] for k in KEYS if k in r}
         gm = {k: r[k]["us_med"] for k in KEYS if k in r}
         over = (g["native"] - g["compute"]) / g["compute"]
         over_m = (gm["native"] - gm["compute"]) / gm["compute"]
         a, e = r["agreement"], r["ecos_agreement"]
-        lines += ["",
-                  f"* Master overhead (native loop − FMU compute) / FMU compute: **{over:.2f}** on the minima "
-                  f"({over_m:.2f} on the medians; target ≤ 0.5). Of the native loop's {g['native']:.2f} µs, "
-                  f"{g['compute']:.2f} µs are the FMUs' doStep and {g['transfers']:.2f} µs the FMUs' own "
-                  f"fmi2Set/fmi2Get work; the core itself is the remaining "
-                  f"{max(0.0, g['native'] - g['compute'] - g['transfers']):.2f} µs.",
-                  f"* Native loop vs Python loop: **{g['python'] / g['native']:.2f}×** faster on the minima "
-                  f"({gm['python'] / gm['native']:.2f}× on the medians; target ≥ 2.5×); vs the raw-ctypes floor "
-                  f"{g['floor'] / g['native']:.2f}×; vs libcosim **{g['libcosim'] / g['native']:.2f}×**, vs Ecos "
-                  f"**{g['ecos'] / g['native']:.2f}×** (Jacobi vs Jacobi: {g['libcosim'] / g['native_jacobi']:.2f}× "
-                  f"and {g['ecos'] / g['native_jacobi']:.2f}×).",
-                  f"* Whole `fly` / loop alone: **{g['fly_native'] / g['native']:.2f}** (target ≤ 2; "
-                  f"{r['fly_native']['s_min']:.2f} s for the process against {r['native']['s_min']:.2f} s of "
-                  f"loop; importing what `fly` imports takes {r['import_s']:.2f} s). With the Python loop: "
-                  f"{r['fly_python']['s_min']:.2f} s"
-                  + (f"; with `--format parquet`: {r['fly_parquet']['s_min']:.2f} s "
-                     f"({g['fly_parquet'] / g['native']:.2f}× the loop)." if "fly_parquet" in r else "."),
-                  f"* Set-up: libcosim {r['libcosim_setup_ms']:.1f} ms (load, instantiate), Ecos "
-                  f"{r['ecos_setup_ms']:.1f} ms (load, instantiate, initialise).",
-                  (f"* Whole-flight agreement, libcosim vs our Jacobi: {a['steps']} steps, "
-                   + ("**bit-identical** (every output of every component, every step)" if a["max_rel"] == 0 else
-                      f"largest relative difference {a['max_rel']:.2e} (column `{a['column']}`, relative to "
-                      "the column's largest magnitude)") + ".")
-                  , (f"* Ecos vs our Jacobi, every 10th step of {e['steps']}: "
-                     + ("**bit-identical**" if e["sum"] == 0 else f"{e['sum']:.2e} relative")
-                     + f" with Ecos's time arithmetic (`time_arithmetic=\"sum\"`), {e['ns']:.2e} relative with "
-                     "libcosim's (our default)."), ""]
+        lines += [
+            "",
+            f"* Master overhead (native loop − FMU compute) / FMU compute: **{over:.2f}** on the minima "
+            f"({over_m:.2f} on the medians; target ≤ 0.5). Of the native loop's {g['native']:.2f} µs, "
+            f"{g['compute']:.2f} µs are the FMUs' doStep and {g['transfers']:.2f} µs the FMUs' own "
+            f"fmi2Set/fmi2Get work; the core itself is the remaining "
+            f"{max(0.0, g['native'] - g['compute'] - g['transfers']):.2f} µs.",
+            f"* Native loop vs Python loop: **{g['python'] / g['native']:.2f}×** faster on the minima "
+            f"({gm['python'] / gm['native']:.2f}× on the medians; target ≥ 2.5×); "
+            "vs the raw-ctypes floor "
+            f"{g['floor'] / g['native']:.2f}×; vs libcosim **{g['libcosim'] / g['native']:.2f}×**, vs Ecos "
+            f"**{g['ecos'] / g['native']:.2f}×** "
+            f"(Jacobi vs Jacobi: {g['libcosim'] / g['native_jacobi']:.2f}× "
+            f"and {g['ecos'] / g['native_jacobi']:.2f}×).",
+            f"* Whole `fly` / loop alone: **{g['fly_native'] / g['native']:.2f}** (target ≤ 2; "
+            f"{r['fly_native']['s_min']:.2f} s for the process against {r['native']['s_min']:.2f} s of "
+            f"loop; importing what `fly` imports takes {r['import_s']:.2f} s). With the Python loop: "
+            f"{r['fly_python']['s_min']:.2f} s"
+            + (
+                f"; with `--format parquet`: {r['fly_parquet']['s_min']:.2f} s "
+                f"({g['fly_parquet'] / g['native']:.2f}× the loop)."
+                if "fly_parquet" in r
+                else "."
+            ),
+            f"* Set-up: libcosim {r['libcosim_setup_ms']:.1f} ms (load, instantiate), Ecos "
+            f"{r['ecos_setup_ms']:.1f} ms (load, instantiate, initialise).",
+            (
+                f"* Whole-flight agreement, libcosim vs our Jacobi: {a['steps']} steps, "
+                + (
+                    "**bit-identical** (every output of every component, every step)"
+                    if a["max_rel"] == 0
+                    else f"largest relative difference {a['max_rel']:.2e} "
+                    f"(column `{a['column']}`, relative to "
+                    "the column's largest magnitude)"
+                )
+                + "."
+            ),
+            (
+                f"* Ecos vs our Jacobi, every 10th step of {e['steps']}: "
+                + ("**bit-identical**" if e["sum"] == 0 else f"{e['sum']:.2e} relative")
+                + f' with Ecos\'s time arithmetic (`time_arithmetic="sum"`), {e["ns"]:.2e} relative with '
+                "libcosim's (our default)."
+            ),
+            "",
+        ]
     lines.append(MARK_END)
     return "\n".join(lines)
 
@@ -411,8 +509,11 @@ def main() -> int:
 
     logging.getLogger("fourd_cosim.master").setLevel(logging.ERROR)  # FMU warnings are not the point here
     with tempfile.TemporaryDirectory(prefix="bench_cosim_") as tmp:
-        results = [bench_controller(c.strip().upper(), args.repeat, Path(tmp), args.cpu)
-                   for c in args.controllers.split(",") if c.strip()]
+        results = [
+            bench_controller(c.strip().upper(), args.repeat, Path(tmp), args.cpu)
+            for c in args.controllers.split(",")
+            if c.strip()
+        ]
     block = render(results, args.cpu, args.repeat)
     print(block)
     if not args.no_write:

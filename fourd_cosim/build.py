@@ -566,7 +566,8 @@ def build_core(out_dir: Path | None = None, force: bool = False) -> Path:
             return lib
         src = sources_dir() / CORE_NAME / f"{CORE_NAME}.c"
         tmp = out / f".{lib.name}.tmp"
-        _compile([*CORE_CFLAGS, "-I", str(fmi_headers_dir()), "-o", str(tmp), str(src)], f"the stepping core {src}")
+        _compile([*CORE_CFLAGS, "-I", str(fmi_headers_dir()), "-o", str(tmp), str(src)],
+                 f"the stepping core {src}")
         os.replace(tmp, lib)  # a new inode: a process that has the old one loaded keeps it
         stamp.write_text(digest + "\n")
     return lib

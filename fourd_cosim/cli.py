@@ -123,7 +123,7 @@ def _observers(args, out_dir: Path, commands) -> list:
 
 
 def fly_once(scenario, out_dir: Path, args, label: str | None = None, system=None):
-    """Fly ``scenario`` (or an SSP ``system``) into ``out_dir`` with the options in ``args``; returns the RunResult."""
+    """Fly ``scenario`` (or an SSP ``system``) into ``out_dir`` with the options in ``args``."""
     from .master import run
     from .observer import CommandQueue
 
@@ -249,8 +249,8 @@ def cmd_fly(args) -> int:
         return _exit_for(result)
     for opt in ("parameter_set", "step_size"):
         if getattr(args, opt, None) is not None:
-            raise UserError(f"--{opt.replace('_', '-')} applies to SSP systems; {args.scenario or 'the default'} "
-                            "is a scenario (set its value in the scenario file)")
+            raise UserError(f"--{opt.replace('_', '-')} applies to SSP systems; "
+                            f"{args.scenario or 'the default'} is a scenario (set the value in the file)")
     scn = _load_scenario(args.scenario, args.controller, args.turbulence, args.seed, args.stop_time)
     out_dir = _out_dir(Path(args.out) if args.out else _default_out(scn.controller.lower()))
     result = fly_once(scn, out_dir, args)
@@ -305,7 +305,7 @@ def cmd_build(args) -> int:
 
 
 def _export_args(args) -> tuple[str | None, str]:
-    """(scenario, output directory) of ``export [SCENARIO] DIR`` or the deprecated ``export DIR --scenario FILE``."""
+    """(scenario, output directory) of ``export [SCENARIO] DIR`` or the old ``export DIR --scenario F``."""
     scenario, out = args.scenario, args.dir
     if out is None and scenario is not None:  # one argument: the output directory
         if scenario.lower().endswith(".toml") and Path(scenario).is_file():
@@ -316,7 +316,8 @@ def _export_args(args) -> tuple[str | None, str]:
         raise UserError("export: expected an output directory: fourd-cosim export [SCENARIO] DIR")
     if args.scenario_option is not None:
         if scenario is not None:
-            raise UserError(f"export: scenario given twice ({scenario} and --scenario {args.scenario_option})")
+            raise UserError(f"export: scenario given twice ({scenario} and "
+                            f"--scenario {args.scenario_option})")
         print(f"{PROG}: warning: --scenario is deprecated; give the scenario first: "
               f"fourd-cosim export {args.scenario_option} {out}", file=sys.stderr)
         scenario = args.scenario_option
@@ -409,8 +410,9 @@ def cmd_info(args) -> int:
 
 
 def _run_options(p: argparse.ArgumentParser, fly: bool = True) -> None:
-    p.add_argument("scenario", nargs="?", help="scenario TOML file (default: the built-in paper test case)"
-                   + ("; or an SSP system: SYSTEM.ssp, SystemStructure.ssd or a directory holding it" if fly else ""))
+    ssp = "; or an SSP system: SYSTEM.ssp, SystemStructure.ssd or a directory holding it" if fly else ""
+    p.add_argument("scenario", nargs="?",
+                   help="scenario TOML file (default: the built-in paper test case)" + ssp)
     if fly:
         p.add_argument("--controller", choices=("NID", "MPC", "nid", "mpc"), help="fast-loop controller")
     p.add_argument("--turbulence", help="turbulence intensity: none, light, moderate or severe")
@@ -437,7 +439,8 @@ def _run_options(p: argparse.ArgumentParser, fly: bool = True) -> None:
                         "bit-identical results")
     if fly:
         p.add_argument("--parameter-set", metavar="NAME",
-                       help="SSP systems only: apply only the parameter sets of this name (default: every binding)")
+                       help="SSP systems only: apply only the parameter sets of this name "
+                            "(default: every binding)")
         p.add_argument("--step-size", type=_positive_float, metavar="S",
                        help="SSP systems only: base communication step in seconds (default: the SSP's own)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or banner")
@@ -451,7 +454,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    p = sub.add_parser("build", help="build the FMUs and the master's stepping core (only stale ones unless --force)")
+    p = sub.add_parser("build",
+                       help="build the FMUs and the master's stepping core (only stale ones unless --force)")
     p.add_argument("--force", action="store_true", help="rebuild every FMU")
     p.set_defaults(func=cmd_build)
 
@@ -465,7 +469,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("export", help="write the FMUs and an SSP (.ssp and directory) other tools run",
                        description="Write the system of a scenario as SSP 1.0 (DIR/<name>.ssp and DIR/ssp/) "
-                                   "and its FMUs, for libcosim, Ecos, FMPy and `fourd-cosim fly` (docs/cli.md).")
+                                   "and its FMUs, for libcosim, Ecos, FMPy and fly (docs/cli.md).")
     p.add_argument("scenario", nargs="?", metavar="SCENARIO",
                    help="scenario TOML file (default: the built-in paper test case)")
     p.add_argument("dir", nargs="?", metavar="DIR", help="output directory")

@@ -382,8 +382,8 @@ class Master:
         for name in self.order:
             inst = self.instances[name]
             m = inst.step_multiple
-            acts.append((inst, k % m == 0 and k + m <= self.n_steps, (k + 1) % m == 0,
-                         m * self.h if self.time_arithmetic == "sum" else self.time_at(k + m) - self.time_at(k)))
+            hc = m * self.h if self.time_arithmetic == "sum" else self.time_at(k + m) - self.time_at(k)
+            acts.append((inst, k % m == 0 and k + m <= self.n_steps, (k + 1) % m == 0, hc))
         return acts
 
     def run_steps(self, k_end: int, stop_flag: list | None = None, after_step=None,

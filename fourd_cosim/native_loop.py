@@ -31,34 +31,62 @@ import numpy as np
 log = logging.getLogger(__name__)
 
 ABI_VERSION = 4
-BLOCK_STEPS = 256     # rows per block handed to observers (about 140 kB for our 69 columns)
-CHUNK_STEPS = 4096    # steps per call when nobody watches (the stop flag is checked between calls)
+BLOCK_STEPS = 256  # rows per block handed to observers (about 140 kB for our 69 columns)
+CHUNK_STEPS = 4096  # steps per call when nobody watches (the stop flag is checked between calls)
 _KIND = {"Real": 0, "Integer": 1, "Boolean": 2}
 _CALLS = {1: "fmi2Set", 2: "fmi2DoStep", 3: "fmi2Get"}
 _KIND_NAMES = {v: k for k, v in _KIND.items()}
 
 
 class _Io(ctypes.Structure):
-    _fields_ = [("kind", ctypes.c_int32), ("n", ctypes.c_int32), ("fn", ctypes.c_void_p),
-                ("vrs", ctypes.c_void_p), ("values", ctypes.c_void_p), ("src", ctypes.c_void_p),
-                ("scale", ctypes.c_void_p), ("shift", ctypes.c_void_p), ("row_offset", ctypes.c_int64)]
+    _fields_ = [
+        ("kind", ctypes.c_int32),
+        ("n", ctypes.c_int32),
+        ("fn", ctypes.c_void_p),
+        ("vrs", ctypes.c_void_p),
+        ("values", ctypes.c_void_p),
+        ("src", ctypes.c_void_p),
+        ("scale", ctypes.c_void_p),
+        ("shift", ctypes.c_void_p),
+        ("row_offset", ctypes.c_int64),
+    ]
 
 
 class _Component(ctypes.Structure):
-    _fields_ = [("component", ctypes.c_void_p), ("do_step", ctypes.c_void_p), ("step_multiple", ctypes.c_int64),
-                ("n_in", ctypes.c_int32), ("n_out", ctypes.c_int32),
-                ("inputs", ctypes.POINTER(_Io)), ("outputs", ctypes.POINTER(_Io))]
+    _fields_ = [
+        ("component", ctypes.c_void_p),
+        ("do_step", ctypes.c_void_p),
+        ("step_multiple", ctypes.c_int64),
+        ("n_in", ctypes.c_int32),
+        ("n_out", ctypes.c_int32),
+        ("inputs", ctypes.POINTER(_Io)),
+        ("outputs", ctypes.POINTER(_Io)),
+    ]
 
 
 class _System(ctypes.Structure):
-    _fields_ = [("n_components", ctypes.c_int32), ("jacobi", ctypes.c_int32), ("time_arithmetic", ctypes.c_int32),
-                ("profile", ctypes.c_int32), ("t0_ns", ctypes.c_int64), ("h_ns", ctypes.c_int64),
-                ("t0", ctypes.c_double), ("h", ctypes.c_double), ("t_now", ctypes.c_double),
-                ("call_time", ctypes.c_void_p), ("row", ctypes.c_void_p),
-                ("n_columns", ctypes.c_int64), ("components", ctypes.POINTER(_Component)),
-                ("k", ctypes.c_int64), ("fail_component", ctypes.c_int32), ("fail_call", ctypes.c_int32),
-                ("fail_kind", ctypes.c_int32), ("fail_status", ctypes.c_int32),
-                ("ns_do_step", ctypes.c_int64), ("ns_transfer", ctypes.c_int64)]
+    _fields_ = [
+        ("n_components", ctypes.c_int32),
+        ("jacobi", ctypes.c_int32),
+        ("time_arithmetic", ctypes.c_int32),
+        ("profile", ctypes.c_int32),
+        ("t0_ns", ctypes.c_int64),
+        ("h_ns", ctypes.c_int64),
+        ("t0", ctypes.c_double),
+        ("h", ctypes.c_double),
+        ("t_now", ctypes.c_double),
+        ("call_time", ctypes.c_void_p),
+        ("row", ctypes.c_void_p),
+        ("n_columns", ctypes.c_int64),
+        ("components", ctypes.POINTER(_Component)),
+        ("k", ctypes.c_int64),
+        ("fail_component", ctypes.c_int32),
+        ("fail_call", ctypes.c_int32),
+        ("fail_kind", ctypes.c_int32),
+        ("fail_status", ctypes.c_int32),
+        ("ns_do_step", ctypes.c_int64),
+        ("ns_transfer", ctypes.c_int64),
+    ]
 
 
 _core: ctypes.CDLL | None = None
@@ -66,7 +94,7 @@ _core_error: str | None = None
 
 
 def load_core() -> ctypes.CDLL | None:
-    """The core library, built by fourd_cosim.build if stale; None (reason in core_error()) if it cannot be."""
+    """The core library, built by fourd_cosim.build if stale; None (reason: core_error()) if it cannot be."""
     global _core, _core_error
     if _core is not None or _core_error is not None:
         return _core
@@ -76,15 +104,23 @@ def load_core() -> ctypes.CDLL | None:
         lib = ctypes.CDLL(str(build_core()))
         if lib.cc_abi_version() != ABI_VERSION:
             raise RuntimeError(f"ABI version {lib.cc_abi_version()}, expected {ABI_VERSION}")
-        for name, cls in (("cc_sizeof_system", _System), ("cc_sizeof_component", _Component),
-                          ("cc_sizeof_io", _Io)):
+        for name, cls in (
+            ("cc_sizeof_system", _System),
+            ("cc_sizeof_component", _Component),
+            ("cc_sizeof_io", _Io),
+        ):
             fn = getattr(lib, name)
             fn.restype = ctypes.c_size_t
             if fn() != ctypes.sizeof(cls):
                 raise RuntimeError(f"{name}() = {fn()}, the binding has {ctypes.sizeof(cls)}")
         lib.cc_run.restype = ctypes.c_int64
-        lib.cc_run.argtypes = [ctypes.POINTER(_System), ctypes.c_int64, ctypes.c_int64, ctypes.c_void_p,
-                               ctypes.c_void_p]
+        lib.cc_run.argtypes = [
+            ctypes.POINTER(_System),
+            ctypes.c_int64,
+            ctypes.c_int64,
+            ctypes.c_void_p,
+            ctypes.c_void_p,
+        ]
         _core = lib
     except Exception as exc:  # no compiler, a broken build: the Python loop remains
         _core_error = f"{type(exc).__name__}: {exc}"
@@ -106,7 +142,7 @@ class NativeLoop:
 
     def __init__(self, master: Any, lib: ctypes.CDLL):
         self.master, self.lib = master, lib
-        self._keep: list[Any] = []   # every array the core points into
+        self._keep: list[Any] = []  # every array the core points into
         slaves = getattr(master, "slaves", None)  # in coupling order
         insts = list(slaves) if slaves is not None else [master.instances[n] for n in master.order]
         comps = (_Component * len(insts))()
@@ -198,8 +234,10 @@ class NativeLoop:
         Returns the steps done. Stops after the step in which ``flag[0]`` became true; raises FmuError."""
         m = self.master
         if self._ahead:
-            raise RuntimeError(f"the FMUs computed {self._ahead} steps past the step at which the run was "
-                               "stopped; a stopped native run cannot go on (use loop='python' to resume runs)")
+            raise RuntimeError(
+                f"the FMUs computed {self._ahead} steps past the step at which the run was "
+                "stopped; a stopped native run cannot go on (use loop='python' to resume runs)"
+            )
         per_row = [(o[0], o[1]) for o in observers if len(o) < 3 or o[2] is None]
         blocks = [(o[2], o[1]) for o in observers if len(o) >= 3 and o[2] is not None]
         watched = bool(per_row or blocks)
@@ -245,7 +283,7 @@ class NativeLoop:
 
 
 def native_for(master: Any) -> NativeLoop | None:
-    """The NativeLoop of ``master`` (made once, after initialisation), or None when the core is unavailable."""
+    """The NativeLoop of ``master`` (made once, after initialisation); None when the core is unavailable."""
     loop = getattr(master, "_native_loop", None)
     if loop is None:
         lib = load_core()
@@ -264,4 +302,3 @@ def check_loop(loop: str) -> str:
     if loop not in LOOPS:
         raise ValueError(f"loop: expected one of {', '.join(LOOPS)}, got {loop!r}")
     return loop
-

@@ -35,8 +35,12 @@ def ecos_outputs(ssp: str, n_steps: int, h: float, parameter_set: str, every: in
     system = read_ssp(ssp, check=False)
     readers = []
     sim = EcosSimulation(ssp_path=str(ssp), step_size=h)
-    get = {"Real": sim.get_real, "Integer": sim.get_integer, "Enumeration": sim.get_integer,
-           "Boolean": sim.get_bool}
+    get = {
+        "Real": sim.get_real,
+        "Integer": sim.get_integer,
+        "Enumeration": sim.get_integer,
+        "Boolean": sim.get_bool,
+    }
     for comp in system.components:
         for name, v in variables(comp.fmu).items():
             if v.causality == "output" and v.type in get:
@@ -58,8 +62,13 @@ def ecos_outputs(ssp: str, n_steps: int, h: float, parameter_set: str, every: in
 def run_ecos(ssp: Path, n_steps: int, h: float, parameter_set: str, tmp: Path) -> dict[str, np.ndarray]:
     """ecos_outputs in a subprocess; a crash fails with Ecos's exit code and stderr."""
     out = tmp / "ecos.npz"
-    proc = subprocess.run([sys.executable, __file__, str(ssp), str(n_steps), repr(h), parameter_set, str(EVERY),
-                           str(out)], capture_output=True, text=True, timeout=900, cwd=tmp)
+    proc = subprocess.run(
+        [sys.executable, __file__, str(ssp), str(n_steps), repr(h), parameter_set, str(EVERY), str(out)],
+        capture_output=True,
+        text=True,
+        timeout=900,
+        cwd=tmp,
+    )
     assert proc.returncode == 0, f"Ecos run exited {proc.returncode}:\n{proc.stderr[-3000:]}"
     with np.load(out) as z:
         return {k: z[k] for k in z.files}
@@ -78,7 +87,8 @@ def worst_difference(ours: Recorder, theirs: dict[str, np.ndarray]) -> tuple[flo
 
 @pytest.mark.parametrize("controller", ["NID", "MPC"])
 def test_default_flight_exported_ssp_runs_in_ecos_with_one_parameter_set_and_agrees_with_jacobi(
-        controller, tmp_path):
+    controller, tmp_path
+):
     from fourd_cosim.build import build_all
     from fourd_cosim.master import run
     from fourd_cosim.scenario import default_scenario, with_overrides
@@ -119,6 +129,7 @@ def test_ecos_without_the_parameter_set_name_does_not_fly_the_plan(tmp_path):
     # without the set the aircraft flies the FMU's default trim: north, at another altitude
     assert abs(other["aircraft.east"][-1]) < 10.0 < named["aircraft.east"][-1]
     assert abs(other["aircraft.altitude"][-1] - named["aircraft.altitude"][-1]) > 500.0
+
 
 if __name__ == "__main__":
     ssp_arg, n_arg, h_arg, set_arg, every_arg, out_arg = sys.argv[1:7]

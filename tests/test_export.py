@@ -64,8 +64,9 @@ def test_export_takes_the_scenario_first_and_the_old_option_still_works(tmp_path
     assert main(["export", str(tmp_path / "b"), "--scenario", str(example), "--stop-time", "5"]) == 0
     assert "--scenario is deprecated" in capsys.readouterr().err
     assert read_ssp(tmp_path / "b" / "ssp").name == read_ssp(tmp_path / "a" / "ssp").name == "mpc_still_air"
-    assert (tmp_path / "a" / "ssp" / "SystemStructure.ssd").read_bytes() == \
-        (tmp_path / "b" / "ssp" / "SystemStructure.ssd").read_bytes()
+    assert (tmp_path / "a" / "ssp" / "SystemStructure.ssd").read_bytes() == (
+        tmp_path / "b" / "ssp" / "SystemStructure.ssd"
+    ).read_bytes()
     assert main(["export", str(example)]) == 2
     assert "expected an output directory after the scenario" in one_error_line(capsys.readouterr().err)
     assert main(["export", str(example), str(tmp_path / "c"), "--scenario", str(example)]) == 2
@@ -79,9 +80,27 @@ def test_fly_on_the_exported_ssp_writes_the_same_results_as_fly_on_the_scenario(
         assert main(["fly", str(source), "--out", str(out), "-q"]) == 0
         assert (out / "results.csv").read_bytes() == (tmp_path / "scn" / "results.csv").read_bytes()
     # and in Jacobi mode, with the named set and the Python loop
-    assert main(["fly", "--stop-time", "30", "--coupling", "jacobi", "--out", str(tmp_path / "j1"), "-q"]) == 0
-    assert main(["fly", str(exported / "ssp"), "--coupling", "jacobi", "--parameter-set", "paper_fig5",
-                 "--loop", "python", "--out", str(tmp_path / "j2"), "-q"]) == 0
+    assert (
+        main(["fly", "--stop-time", "30", "--coupling", "jacobi", "--out", str(tmp_path / "j1"), "-q"]) == 0
+    )
+    assert (
+        main(
+            [
+                "fly",
+                str(exported / "ssp"),
+                "--coupling",
+                "jacobi",
+                "--parameter-set",
+                "paper_fig5",
+                "--loop",
+                "python",
+                "--out",
+                str(tmp_path / "j2"),
+                "-q",
+            ]
+        )
+        == 0
+    )
     assert (tmp_path / "j1" / "results.csv").read_bytes() == (tmp_path / "j2" / "results.csv").read_bytes()
 
 
@@ -89,17 +108,24 @@ def test_fly_ssp_options_stop_time_and_step_size(exported, tmp_path):
     import numpy as np
 
     out = tmp_path / "o"
-    assert main(["fly", str(exported / "ssp"), "--stop-time", "2", "--step-size", "0.01", "--out", str(out),
-                 "-q"]) == 0
+    assert (
+        main(
+            ["fly", str(exported / "ssp"), "--stop-time", "2", "--step-size", "0.01", "--out", str(out), "-q"]
+        )
+        == 0
+    )
     t = np.loadtxt(out / "results.csv", delimiter=",", skiprows=1, usecols=0)
     assert len(t) == 201 and t[-1] == 2.0
 
 
-@pytest.mark.parametrize("argv, expected", [
-    (["--controller", "MPC"], "--controller applies to scenarios"),
-    (["--parameter-set", "nope"], "parameter set 'nope' not found: expected one of paper_fig5"),
-    (["--seed", "3"], "--seed applies to scenarios"),
-])
+@pytest.mark.parametrize(
+    "argv, expected",
+    [
+        (["--controller", "MPC"], "--controller applies to scenarios"),
+        (["--parameter-set", "nope"], "parameter set 'nope' not found: expected one of paper_fig5"),
+        (["--seed", "3"], "--seed applies to scenarios"),
+    ],
+)
 def test_fly_ssp_user_errors_are_one_line(exported, tmp_path, capsys, argv, expected):
     assert main(["fly", str(exported / "ssp"), *argv, "--out", str(tmp_path / "o"), "-q"]) == 2
     assert expected in one_error_line(capsys.readouterr().err)
@@ -141,5 +167,8 @@ def test_fly_runs_any_fmi2_cosimulation_ssp_with_our_observers(tmp_path, capsys)
     assert data.shape[0] == 61 and data[-1, 0] == 3.0
     y = data[:, header.index("A.y")]
     assert np.ptp(y) > 0.1  # it ran
-    assert main(["fly", str(ssp), "--mavlink", "udpout:127.0.0.1:14550", "--out", str(tmp_path / "m"), "-q"]) == 2
+    assert (
+        main(["fly", str(ssp), "--mavlink", "udpout:127.0.0.1:14550", "--out", str(tmp_path / "m"), "-q"])
+        == 2
+    )
     assert "has no component named 'aircraft'" in one_error_line(capsys.readouterr().err)

@@ -69,7 +69,8 @@ def libcosim_outputs(ssp: str, n_steps: int, h: float, every: int = 1) -> dict[s
 def run_libcosim(ssp_dir: Path, n_steps: int, h: float, tmp: Path, every: int = 1) -> dict[str, np.ndarray]:
     """libcosim_outputs in a subprocess; a crash fails with libcosim's exit code and stderr."""
     out = tmp / "libcosim.npz"
-    proc = subprocess.run([sys.executable, __file__, str(ssp_dir), str(n_steps), repr(h), str(out), str(every)],
+    argv = [sys.executable, __file__, str(ssp_dir), str(n_steps), repr(h), str(out), str(every)]
+    proc = subprocess.run(argv,
                           capture_output=True, text=True, timeout=600, cwd=tmp)
     assert proc.returncode == 0, f"libcosim run exited {proc.returncode}:\n{proc.stderr[-3000:]}"
     with np.load(out) as z:
@@ -94,7 +95,8 @@ class Recorder:
         self.reason = reason
 
 
-def assert_agree(ours: Recorder, theirs: dict[str, np.ndarray], n_steps: int, every: int = 1) -> tuple[int, float]:
+def assert_agree(ours: Recorder, theirs: dict[str, np.ndarray], n_steps: int,
+                 every: int = 1) -> tuple[int, float]:
     """Every column equal to RTOL relative to the column's scale; returns (columns, worst relative error)."""
     rows = np.array(ours.rows[every:n_steps + 1:every])  # our row k: after step k (row 0 is t0)
     common = [c for c in ours.info.columns if c in theirs]

@@ -56,7 +56,9 @@ def assert_same(a: Recorder, b: Recorder) -> None:
     same = (ra == rb) | (np.isnan(ra) & np.isnan(rb))
     if not same.all():
         k, c = np.argwhere(~same)[0]
-        raise AssertionError(f"first difference at row {k}, column {a.info.columns[c]}: {ra[k, c]!r} vs {rb[k, c]!r}")
+        raise AssertionError(
+            f"first difference at row {k}, column {a.info.columns[c]}: {ra[k, c]!r} vs {rb[k, c]!r}"
+        )
 
 
 def test_the_core_builds_and_loads():
@@ -106,8 +108,11 @@ def test_off_grid_time_integer_links_and_linear_transformations_are_bit_identica
     """h = 1/30 s is no whole number of nanoseconds: t_k = t0 + k h; Integer link; factor and offset."""
     h = 1.0 / 30.0
     comps = [Component("A", lag_fmu, dict(PA)), Component("B", lag_fmu, dict(PB), step_multiple=3)]
-    conns = [Connection("B", "y", "A", "u", factor=-1.25, offset=0.1), Connection("A", "y", "B", "u"),
-             Connection("A", "count", "B", "ticks_in")]
+    conns = [
+        Connection("B", "y", "A", "u", factor=-1.25, offset=0.1),
+        Connection("A", "y", "B", "u"),
+        Connection("A", "count", "B", "ticks_in"),
+    ]
     system = System(comps, conns, h, 0.1, 0.1 + 1000 * h, name="lags")
     for coupling in ("gauss-seidel", "jacobi"):
         _, (py,) = fly(system, "python", coupling)
@@ -118,7 +123,7 @@ def test_off_grid_time_integer_links_and_linear_transformations_are_bit_identica
 
 
 def test_the_summed_time_arithmetic_of_ecos_is_bit_identical_in_both_loops(fmus):
-    """time_arithmetic="sum": t_(k+1) = t_k + h (Ecos's arithmetic), and it really differs from the ns grid."""
+    """time_arithmetic="sum": t_(k+1) = t_k + h (Ecos's arithmetic); it really differs from the ns grid."""
     from fourd_cosim.scenario import default_scenario, with_overrides
     from fourd_cosim.system import system_from_scenario
 

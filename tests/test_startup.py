@@ -22,8 +22,9 @@ print(json.dumps({"code": code, "modules": sorted({m.split('.')[0] for m in sys.
 
 
 def loaded(tmp_path: Path, *argv: str) -> tuple[int, set[str]]:
-    proc = subprocess.run([sys.executable, "-c", PROBE, "-", *argv], capture_output=True, text=True, cwd=tmp_path,
-                          timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-c", PROBE, "-", *argv], capture_output=True, text=True, cwd=tmp_path, timeout=300
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     return out["code"], set(out["modules"])
