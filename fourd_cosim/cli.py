@@ -305,7 +305,7 @@ def cmd_build(args) -> int:
 
 
 def _export_args(args) -> tuple[str | None, str]:
-    """(scenario, output directory) of ``export [SCENARIO] DIR`` or the old ``export DIR --scenario F``."""
+    """(scenario, out directory) of ``export [SCENARIO] DIR`` or the old ``export DIR --scenario F``."""
     scenario, out = args.scenario, args.dir
     if out is None and scenario is not None:  # one argument: the output directory
         if scenario.lower().endswith(".toml") and Path(scenario).is_file():
