@@ -10,6 +10,9 @@
  *    NaN/Inf, out-of-range value, read-only variable): logged, and the instance is left as it was;
  *  - a failure while computing (initialisation, doStep): the instance goes to the Error state, in
  *    which only Get*, GetStatus, SetFMUstate, Reset and FreeInstance are accepted.
+ *
+ * Every call answers in bounded time: fmi2DoStep takes at most FMU_MAX_STEPS_PER_CALL of the model's
+ * internal steps (fmu_model.h) and refuses a longer communication step before the model runs.
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -801,6 +804,14 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
     if (fabs(t - c->d.time) > tol) {
         fmu_log_error(c, "fmi2DoStep: expected currentCommunicationPoint = %.17g (the FMU's time), got %.17g.",
                       c->d.time, t);
+        return fmi2Error;
+    }
+    const char *step_name = "";
+    const double dt = model_internal_step(c, &step_name);
+    if (!(h <= (double)FMU_MAX_STEPS_PER_CALL * dt * (1.0 + 1e-9))) {
+        fmu_log_error(c, "fmi2DoStep: communicationStepSize h = %g s is %.3g internal steps of %s = %g s: "
+                         "expected at most %d internal steps per call (h <= %g s); split the step.",
+                      h, h / dt, step_name, dt, FMU_MAX_STEPS_PER_CALL, (double)FMU_MAX_STEPS_PER_CALL * dt);
         return fmi2Error;
     }
     if (c->d.stop_time_defined && c->d.time + h > c->d.stop_time + 1e-9 * fmax(1.0, fabs(c->d.stop_time))) {
