@@ -33,13 +33,6 @@ KNOWN_WITHOUT_COMMAND = {
     ("docs/mpc.md", "measured; at a few µs per 30 × 30"),
     ("docs/mpc.md", "| parameter | value | meaning |"),
     ("docs/mpc.md", "| case | θ (°) | h (m) | φ (°) | ψ (°) |"),
-    ("docs/performance.md", "1.85 µs per call with FMPy's argtypes"),
-    ("docs/performance.md", "10 µs per step, half the budget"),
-    ("docs/performance.md", "(≈ 0.4 µs for an empty call"),
-    ("docs/performance.md", "Going further would need the loop in C"),
-    ("docs/performance.md", "21.5 µs per step (minimum of 5)"),
-    ("docs/performance.md", "| engine | µs per step (min / median)"),
-    ("docs/performance.md", "* libcosim set-up (load, instantiate)"),
     ("docs/rerun.md", "![The default flight in the viewer]"),
     ("docs/rerun.md", "trail therefore lags the aircraft"),
     ("docs/rerun.md", "during these runs, up to 4 at other"),
@@ -54,8 +47,8 @@ KNOWN_WITHOUT_COMMAND = {
     ("docs/scenarios.md", "| waypoint | north (m) | east (m)"),
     ("docs/scenarios.md", "slowed (≈ 2 µs per step for 100"),
 }
-# pages whose figures must all name their command (the reliability helper's)
-OWN = ("docs/aircraft.md", "docs/reliability.md", "docs/turbulence.md")
+# pages whose figures must all name their command (the reliability and perf helpers')
+OWN = ("docs/aircraft.md", "docs/reliability.md", "docs/turbulence.md", "docs/performance.md")
 
 
 def flagged() -> list:
