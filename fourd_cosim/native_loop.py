@@ -267,7 +267,11 @@ class NativeLoop:
         stop = n
         if per_row:
             tl = times[:n].tolist()
-            for j in range(n):
+            decs = {dec for _, dec in per_row}
+            # the rows some observer is due at (the stop flag changes only in a call, or by a signal
+            # that arrived during the block, when any row boundary is as good as another)
+            rows = range(n) if 1 in decs else sorted({j for d in decs for j in range((-(k0 + 1)) % d, n, d)})
+            for j in rows:
                 kk, t, r = k0 + j + 1, tl[j], block[j]
                 for fn, dec in per_row:
                     if dec == 1 or kk % dec == 0:

@@ -94,7 +94,9 @@ def test_step_multiples_are_bit_identical_including_the_last_partial_macro_steps
     for comp in system.components:
         comp.step_multiple = {"turbulence": 2, "guidance": 5}.get(comp.name, 1)
     res_py, (py,) = fly(system, "python", coupling)
-    res_c, (c, blk) = fly(system, "native", coupling, lambda: [Recorder(), BlockRecorder(decimation=3)])
+    res_c, (c, blk, row7) = fly(
+        system, "native", coupling, lambda: [Recorder(), BlockRecorder(decimation=3), Recorder(decimation=7)]
+    )
     assert res_py.status == res_c.status == "finished"
     assert res_c.steps == res_py.steps == 3065
     assert_same(py, c)
@@ -102,6 +104,8 @@ def test_step_multiples_are_bit_identical_including_the_last_partial_macro_steps
     dec.info, dec.rows, dec.times = py.info, py.rows[:1] + py.rows[3::3], py.times[:1] + py.times[3::3]
     assert_same(dec, blk)  # t0 (a step() call), then every third step
     assert len(blk.rows) == 3065 // 3 + 1
+    dec.rows, dec.times = py.rows[:1] + py.rows[7::7], py.times[:1] + py.times[7::7]
+    assert_same(dec, row7)  # a per-row observer with a decimation: every seventh step
 
 
 def test_off_grid_time_integer_links_and_linear_transformations_are_bit_identical(lag_fmu):
