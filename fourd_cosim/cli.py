@@ -428,6 +428,12 @@ def cmd_info(args) -> int:
             line += f": {len(md.modelVariables)} variables (" + ", ".join(
                 f"{n} {c}" for c, n in sorted(counts.items())) + ")"
         print(line)
+    try:
+        from .build import build_core
+
+        print(f"{'core':<11} {build_core()} [up to date]: the native stepping loop (--loop native)")
+    except BuildError as exc:
+        print(f"{'core':<11} build failed: {str(exc).splitlines()[0]} (fly uses the Python loop)")
     return EXIT_OK
 
 
