@@ -169,7 +169,7 @@ def time_libcosim(ssp_dir: Path, h: float, n: int) -> tuple[float, float]:
 
 def full_length_agreement(system, ssp_dir: Path) -> tuple[float, str, int]:
     """Worst relative difference (per column scale) of libcosim vs our Jacobi over the whole run."""
-    from test_libcosim import Recorder, libcosim_outputs
+    from support.libcosim import Recorder, libcosim_outputs
 
     rec = Recorder()
     res = run(read_ssp(ssp_dir), [rec], coupling="jacobi", handle_signals=False)
@@ -209,8 +209,8 @@ def time_ecos(ssp: Path, h: float, n: int, parameter_set: str) -> tuple[float, f
 
 def ecos_agreement(ssp: Path, system) -> tuple[float, float, int]:
     """Worst relative difference of Ecos vs our Jacobi, with Ecos's time arithmetic and with ours."""
-    from test_ecos import Recorder as EcosRecorder  # the libcosim test's, every row
-    from test_ecos import ecos_outputs, worst_difference
+    from support.ecos import ecos_outputs, worst_difference
+    from support.libcosim import Recorder as EcosRecorder
 
     n = round((system.stop_time - system.start_time) / system.step_size)
     theirs = ecos_outputs(str(ssp), n, system.step_size, system.name, 10)

@@ -14,7 +14,7 @@ import sys
 import time
 
 from fourd_cosim.build import build_all
-from fourd_cosim.fmi_fuzz import fuzz_fmu
+from fourd_cosim.testing.fmi_fuzz import fuzz_fmu
 
 
 def main() -> int:
@@ -26,7 +26,7 @@ def main() -> int:
     bad = False
     print(f"{'FMU':<12} {'sequences':>9} {'calls':>9} {'rejected':>9} {'no reason':>9} {'crashes':>7} "
           f"{'mismatch':>8} {'h>=100s':>7} {'longest call s':>14} {'>1 s':>4} {'seconds':>8}  longest call")
-    for model, fmu in build_all().items():
+    for fmu in build_all().values():
         t0 = time.perf_counter()
         r = fuzz_fmu(fmu, args.sequences, seed=args.seed, batch=args.batch)
         dt = time.perf_counter() - t0

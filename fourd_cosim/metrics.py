@@ -17,6 +17,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from fourd_cosim.frames import wrap_angle
 from fourd_cosim.plans import PlanHistory, PlanPoint
 
 CONTROLS = ("elevator", "aileron", "rudder", "throttle")
@@ -42,11 +43,6 @@ def as_table(table: Table | tuple[Sequence[str], np.ndarray]) -> dict[str, np.nd
 
 def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(x)))) if x.size else math.nan
-
-
-def wrap_angle(x: np.ndarray) -> np.ndarray:
-    """Angles folded into [-pi, pi)."""
-    return (np.asarray(x) + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def plan_points(scenario: Any) -> list[tuple[float, float, float, float]]:

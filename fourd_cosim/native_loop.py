@@ -1,8 +1,9 @@
-"""The master's native stepping loop: the C core (fmu_sources/cosim_core/) bound to an initialised Master.
+"""The native stepping loop: the C core (fmu_sources/cosim_core/) bound to a FixedStepAlgorithm.
 
-The generated Python loop (``Master._compile_loop``) is the reference; this one does the same calls in
-the same order with the same arithmetic, in C, for blocks of steps, and returns to Python between
-blocks to hand the rows to the observers. The two are bit-identical (tests/test_native_loop.py).
+The generated Python loop (``FixedStepAlgorithm.compile_loop``) is the reference; this one does the
+same calls in the same order with the same arithmetic, in C, for blocks of steps, and returns to
+Python between blocks to hand the rows to the observers. The two are bit-identical
+(tests/test_native_loop.py).
 
 * The FMUs stay loaded, instantiated and initialised by FMPy (``fmu_instance.Instance``); the core gets
   their FMI function pointers (from the same second handle the Python loop calls through) and
@@ -17,16 +18,20 @@ blocks to hand the rows to the observers. The two are bit-identical (tests/test_
   ``FmuError`` as the Python loop's is raised (same step, call, status and message).
 
 Commands and real-time pacing act between every two steps, so the master keeps the Python loop for
-them (``Master.run_steps``). ctypes releases the GIL during a block: a writer thread runs meanwhile.
+them (``FixedStepAlgorithm.run_steps``). ctypes releases the GIL during a block: a writer thread runs
+meanwhile.
 """
 
 from __future__ import annotations
 
 import ctypes
 import logging
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
+
+if TYPE_CHECKING:  # the algorithm imports this module
+    from .algorithm import FixedStepAlgorithm
 
 log = logging.getLogger(__name__)
 
@@ -138,13 +143,12 @@ def _fn_address(fn) -> int:
 
 
 class NativeLoop:
-    """The C core set up for one initialised Master: its components, connection table and row."""
+    """The C core set up for one initialised FixedStepAlgorithm: its slaves, connection table and row."""
 
-    def __init__(self, master: Any, lib: ctypes.CDLL):
-        self.master, self.lib = master, lib
+    def __init__(self, algorithm: FixedStepAlgorithm, lib: ctypes.CDLL):
+        self.algorithm, self.lib = algorithm, lib
         self._keep: list[Any] = []  # every array the core points into
-        slaves = getattr(master, "slaves", None)  # in coupling order
-        insts = list(slaves) if slaves is not None else [master.instances[n] for n in master.order]
+        insts = list(algorithm.slaves)  # in coupling order
         comps = (_Component * len(insts))()
         for c, inst in zip(comps, insts):
             if inst.ptr is None:
@@ -158,19 +162,19 @@ class NativeLoop:
             c.inputs, c.outputs = self._array(ins), self._array(outs)
         s = _System()
         s.n_components = len(insts)
-        s.jacobi = master.coupling == "jacobi"
-        if master.grid is not None:
-            s.time_arithmetic, (s.t0_ns, s.h_ns) = 1, master.grid
-        elif getattr(master, "time_arithmetic", "ns") == "sum":
+        s.jacobi = algorithm.coupling == "jacobi"
+        if algorithm.grid is not None:
+            s.time_arithmetic, (s.t0_ns, s.h_ns) = 1, algorithm.grid
+        elif algorithm.time_arithmetic == "sum":
             s.time_arithmetic = 2
-        clock = getattr(master, "clock", None)  # a ctypes double: the time of the FMI call in progress
+        clock = getattr(algorithm, "clock", None)  # a ctypes double: the time of the FMI call in progress
         if isinstance(clock, ctypes.c_double):
             s.call_time = ctypes.addressof(clock)
             self._keep.append(clock)
-        s.t0, s.h = master.t0, master.h
-        row = master.row
+        s.t0, s.h = algorithm.t0, algorithm.h
+        row = algorithm.row
         if not (row.dtype == np.float64 and row.flags.c_contiguous):
-            raise RuntimeError("the master's row must be a contiguous float64 array")
+            raise RuntimeError("the algorithm's row must be a contiguous float64 array")
         s.row, s.n_columns = row.ctypes.data, row.size
         s.components = comps
         self._keep += [comps, row]
@@ -224,15 +228,15 @@ class NativeLoop:
         s = self.system
         inst = self.insts[s.fail_component]
         call = _CALLS[s.fail_call] + ("" if s.fail_call == 2 else _KIND_NAMES[s.fail_kind])
-        t = self.master.time_at(k)
-        inst.check(call, int(s.fail_status), t + self.master.h if s.fail_call == 3 else t)
+        t = self.algorithm.time_at(k)
+        inst.check(call, int(s.fail_status), t + self.algorithm.h if s.fail_call == 3 else t)
         raise RuntimeError(f"{inst.name}: {call} failed with status {s.fail_status}")  # pragma: no cover
 
     def run(self, k_end: int, flag: list, observers: Sequence[tuple]) -> int:
-        """Advance the master from master.k to k_end; observers are (step, decimation[, steps]) tuples.
+        """Advance the algorithm from its k to k_end; observers are (step, decimation[, steps]) tuples.
 
         Returns the steps done. Stops after the step in which ``flag[0]`` became true; raises FmuError."""
-        m = self.master
+        m = self.algorithm
         if self._ahead:
             raise RuntimeError(
                 f"the FMUs computed {self._ahead} steps past the step at which the run was "
@@ -253,7 +257,6 @@ class NativeLoop:
             failed = self.system.fail_status > 1
             delivered = self._deliver(k0, done, per_row, blocks, flag) if watched else done
             m.k = k0 + delivered
-            m.time = m.time_at(m.k)
             self._ahead = done - delivered
             if failed and delivered == done:
                 self._raise(k0 + done)
@@ -286,15 +289,15 @@ class NativeLoop:
         return stop
 
 
-def native_for(master: Any) -> NativeLoop | None:
-    """The NativeLoop of ``master`` (made once, after initialisation); None when the core is unavailable."""
-    loop = getattr(master, "_native_loop", None)
+def native_for(algorithm: FixedStepAlgorithm) -> NativeLoop | None:
+    """The NativeLoop of ``algorithm`` (made once, after initialisation); None if the core is unavailable."""
+    loop = getattr(algorithm, "_native_loop", None)
     if loop is None:
         lib = load_core()
         if lib is None:
             return None
-        loop = NativeLoop(master, lib)
-        master._native_loop = loop
+        loop = NativeLoop(algorithm, lib)
+        algorithm._native_loop = loop
     return loop
 
 

@@ -28,8 +28,10 @@ import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
+from fourd_cosim.frames import euler_to_quaternion_xyzw, ned_to_body
 from fourd_cosim.metrics import REPLAN_LIMITS, first_exceedances
 from fourd_cosim.observer import RunInfo
+from fourd_cosim.plan_status import PlanStatus
 
 log = logging.getLogger(__name__)
 
@@ -40,20 +42,6 @@ RAD2DEG = 180.0 / math.pi
 # Every 2nd communication step (25 Hz at the default h = 0.02 s): Rerun's cost is per entity and row,
 # and at every step the recording cost about 35 % of a bare run (docs/rerun.md); results.csv keeps every step.
 DEFAULT_DECIMATION = 2
-
-# guidance.plan_status values as fmu_sources/guidance/gd_plan.h defines them: 1 accepted, 0 no plan,
-# negative = the plan was rejected (the previous plan keeps flying); the guidance logs the leg and why.
-PLAN_STATUS_NAMES: dict[int, str] = {
-    1: "accepted", 0: "none (straight flight)",
-    -1: "rejected: fewer than two waypoints or more than 32",
-    -2: "rejected: waypoint times not strictly increasing",
-    -3: "rejected: a waypoint value is NaN or infinite",
-    -4: "rejected: required airspeed below the envelope on a leg",
-    -5: "rejected: required airspeed above the envelope on a leg",
-    -6: "rejected: required load factor above the limit on a leg",
-    -7: "rejected: re-plan with no waypoint far enough ahead",
-}
-
 
 # --------------------------------------------------------------------------------------------------
 # What is plotted: one entity per panel line group, each with named series.
@@ -177,35 +165,6 @@ ENT_EVENTS = "events"
 
 # --------------------------------------------------------------------------------------------------
 # Pure helpers (tested on their own).
-
-def euler_to_quaternion_xyzw(phi: np.ndarray, theta: np.ndarray, psi: np.ndarray) -> np.ndarray:
-    """Body→NED attitude quaternion, scalar-last (Rerun's order), from 3-2-1 Euler angles (rad).
-
-    The yaw-pitch-roll product q = q_z(ψ)·q_y(θ)·q_x(φ) (Stevens, Lewis & Johnson, *Aircraft Control
-    and Simulation*, 3rd ed., ch. 1, Euler angles to quaternion; tested against scipy's Rotation).
-    """
-    cf, sf = np.cos(0.5 * phi), np.sin(0.5 * phi)
-    ct, st = np.cos(0.5 * theta), np.sin(0.5 * theta)
-    cp, sp = np.cos(0.5 * psi), np.sin(0.5 * psi)
-    q = np.empty(np.broadcast(phi, theta, psi).shape + (4,))
-    q[..., 0] = sf * ct * cp - cf * st * sp
-    q[..., 1] = cf * st * cp + sf * ct * sp
-    q[..., 2] = cf * ct * sp - sf * st * cp
-    q[..., 3] = cf * ct * cp + sf * st * sp
-    return q
-
-
-def ned_to_body(v: np.ndarray, phi: np.ndarray, theta: np.ndarray, psi: np.ndarray) -> np.ndarray:
-    """(n, 3) NED vectors → body axes, v_b = C_bn · v_n with the 3-2-1 (ψ, θ, φ) direction cosine matrix
-    (Stevens, Lewis & Johnson, *Aircraft Control and Simulation*, 3rd ed., ch. 1; tested against scipy)."""
-    cf, sf, ct, st, cp, sp = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta), np.cos(psi), np.sin(psi)
-    vn, ve, vd = v[:, 0], v[:, 1], v[:, 2]
-    out = np.empty_like(v)
-    out[:, 0] = ct * cp * vn + ct * sp * ve - st * vd
-    out[:, 1] = (sf * st * cp - cf * sp) * vn + (sf * st * sp + cf * cp) * ve + sf * ct * vd
-    out[:, 2] = (cf * st * cp + sf * sp) * vn + (cf * st * sp - sf * cp) * ve + cf * ct * vd
-    return out
-
 
 def airframe_boxes(length: float = 70.0, span: float = 60.0) -> rr.Boxes3D:
     """A transport airframe to scale in body axes (x forward, y right, z down), origin near the CG.
@@ -876,8 +835,7 @@ class RerunLogger:
     def _plan_event(self, t: float, status: float, row: np.ndarray) -> tuple[float, str, str, str]:
         """The text event for a new ``guidance.plan_status`` (codes of gd_plan.h; negative = rejected)."""
         known = math.isfinite(status) and int(status) == status
-        name = PLAN_STATUS_NAMES.get(int(status), f"rejected (status {status:g})" if status < 0 else
-                                     f"status {status:g}") if known else f"status {status}"
+        name = PlanStatus.describe(status) if known else f"status {status}"
         leg = ""
         if known and status < 0 and REJECTED_LEG in self._col and row[self._col[REJECTED_LEG]] > 0:
             leg = f", leg ending at waypoint {row[self._col[REJECTED_LEG]]:g}"

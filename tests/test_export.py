@@ -153,7 +153,7 @@ def test_fly_runs_any_fmi2_cosimulation_ssp_with_our_observers(tmp_path, capsys)
     import numpy as np
 
     from fourd_cosim.system import Component, Connection, System, write_ssp
-    from test_master import PA, PB, build_lag_fmu
+    from support.lag_fmu import PA, PB, build_lag_fmu
 
     fmu = build_lag_fmu(tmp_path / "lag")
     comps = [Component("A", fmu, dict(PA)), Component("B", fmu, dict(PB), step_multiple=2)]

@@ -15,7 +15,8 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2CoSimulation, fmi2ModelExchange
 
-from conftest import REPO, cleanup, drive, models_with_sources
+from support.fmu_driver import cleanup, drive
+from support.models import REPO, models_with_sources
 
 MODELS = models_with_sources()
 H = 0.02
@@ -61,7 +62,6 @@ def model(request):
 def test_library_exports_every_fmi2_function_and_nothing_else(model, fmu_of, tmp_path):
     import zipfile
 
-    from fmpy.fmi2 import FMU2Slave
 
     fmu = fmu_of(model)
     with zipfile.ZipFile(fmu) as z:
@@ -199,7 +199,7 @@ def test_time_is_kept_as_start_plus_n_times_h(model, fmu_of):
     d = drive(fmu_of(model))
     try:
         _init(d)
-        h, t = 0.1, 0.0
+        h = 0.1
         for k in range(1000):
             d.slave.doStep(k * h, h)  # the master's t = k*h, not an accumulated sum
         assert d.slave.getRealStatus(2) == 1000 * h
@@ -277,7 +277,7 @@ _FRESH = textwrap.dedent("""
     import json, sys
     import numpy as np
     sys.path.insert(0, {tests!r})
-    from conftest import drive, cleanup
+    from support.fmu_driver import cleanup, drive
     from pathlib import Path
     d = drive(Path({fmu!r}))
     vrs = [v.valueReference for v in d.md.modelVariables if v.causality == "output" and v.type == "Real"]

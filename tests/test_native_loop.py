@@ -15,7 +15,8 @@ from fourd_cosim import native_loop
 from fourd_cosim.master import Master, run
 from fourd_cosim.system import Component, Connection, System
 
-from test_master import PA, PB, Recorder, build_lag_fmu, two_lags  # noqa: F401  (fixture below)
+from support.lag_fmu import PA, PB, build_lag_fmu
+from test_master import Recorder, two_lags
 
 
 class BlockRecorder(Recorder):

@@ -7,8 +7,8 @@ A *figure* is a measured result: a Markdown table with a numeric data cell, an i
 a measured cost or speed (µs, ms, MB, "× real time", "% faster" ...). It *names its command* when a
 command appears in the same section (between two headings) within WINDOW lines before it or
 AFTER lines after it: a code span or block holding `python`, `pytest`, `fourd-cosim`, a
-`benchmarks/` or `docs/scripts/` script, or a `tests/test_*.py` file (a test that regenerates or checks
-the figure). Content that only looks like a figure (a table of defaults, published reference values)
+`benchmarks/` or `docs/scripts/` script, a `tests/test_*.py` file (a test that regenerates or checks
+the figure) or a `tests/support/*.py` helper (the function that computes it, named beside it). Content that only looks like a figure (a table of defaults, published reference values)
 is marked with an HTML comment on the line before it: `<!-- not-a-figure: why -->`.
 """
 
@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
-COMMAND = re.compile(r"(`[^`]*(python|pytest|fourd-cosim|benchmarks/|docs/scripts/|tests/test_\w+\.py)[^`]*`"
+COMMAND = re.compile(r"(`[^`]*(python|pytest|fourd-cosim|benchmarks/|docs/scripts/|tests/test_\w+\.py|tests/support/\w+\.py)[^`]*`"
                      r"|^\s*(PYTHONPATH=\S+ )?(\.venv/bin/)?(python3?|pytest|fourd-cosim) )")
 NUMERIC_CELL = re.compile(r"^\**[~≈<>≤≥+−-]?\s*\**\d")
 MEASURED = re.compile(r"\d[\d.,  ]*\s*(µs|us\b|ms\b|MB\b|MiB\b|GB\b|kB\b|× real time|x real time|×\s*real"

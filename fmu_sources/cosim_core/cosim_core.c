@@ -4,8 +4,8 @@
  * hands this core the FMI function pointers and component pointers of each instance, the connection
  * table (row index of every connected input's source, optional SSP LinearTransformation) and the time
  * grid. cc_run() advances steps k .. k_end-1 doing exactly what the generated Python loop
- * (Master._compile_loop) does, call for call and in the same floating-point arithmetic, so that the two
- * loops give bit-identical results (compile with -ffp-contract=off: no fused multiply-add):
+ * (FixedStepAlgorithm.compile_loop) does, call for call and in the same floating-point arithmetic, so
+ * that the two loops give bit-identical results (compile with -ffp-contract=off: no fused multiply-add):
  *
  *   t_k = (t0_ns + k h_ns) / 1e9 on the integer-nanosecond grid (libcosim's arithmetic) with
  *   h_k = t_(k+1) - t_k, else t0 + k h, or t_(k+1) = t_k + h (Ecos's arithmetic), h_k = h; a component
