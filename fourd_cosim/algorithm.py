@@ -37,7 +37,7 @@ import numpy as np
 
 from .fmi import FmiStatus
 from .fmu_instance import Instance
-from .native_loop import check_loop, native_for
+from .native_loop import NativeLoop, check_loop, native_for
 from .system import KINDS, CheckedConnection, transfer_kind
 
 
@@ -96,6 +96,7 @@ class FixedStepAlgorithm:
         self.loop_source = ""
         self._loop: Callable[..., None] | None = None
         self._loop_key: tuple | None = None
+        self.native: NativeLoop | None = None  # the C core bound to this algorithm (native_for)
         self._layout(connections)
 
     @property
@@ -274,7 +275,7 @@ class FixedStepAlgorithm:
             self._loop = self.compile_loop(observers)
             self._loop_key = key
         k_start = self.k
-        box = [k_start, self.time_at(k_start)]
+        box: list[Any] = [k_start, self.time_at(k_start)]
         try:
             self._loop(k_start, k_end, flag, after_step, box)
         finally:

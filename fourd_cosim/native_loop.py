@@ -138,8 +138,12 @@ def core_error() -> str | None:
     return _core_error
 
 
-def _fn_address(fn) -> int:
-    return ctypes.cast(fn, ctypes.c_void_p).value
+def _fn_address(fn: Any) -> int:
+    """The address of a ctypes foreign function."""
+    address = ctypes.cast(fn, ctypes.c_void_p).value
+    if not address:
+        raise RuntimeError(f"no address for {fn!r}")
+    return address
 
 
 class NativeLoop:
@@ -291,14 +295,12 @@ class NativeLoop:
 
 def native_for(algorithm: FixedStepAlgorithm) -> NativeLoop | None:
     """The NativeLoop of ``algorithm`` (made once, after initialisation); None if the core is unavailable."""
-    loop = getattr(algorithm, "_native_loop", None)
-    if loop is None:
+    if algorithm.native is None:
         lib = load_core()
         if lib is None:
             return None
-        loop = NativeLoop(algorithm, lib)
-        algorithm._native_loop = loop
-    return loop
+        algorithm.native = NativeLoop(algorithm, lib)
+    return algorithm.native
 
 
 LOOPS = ("native", "python")
