@@ -72,7 +72,7 @@ def time_fmu_calls(system, coupling: str = "gauss-seidel") -> tuple[float, float
     m = Master(system, coupling=coupling)
     try:
         m.initialize()
-        loop = native_for(m)
+        loop = native_for(m.algorithm)
         loop.profile()
         m.run_steps(m.n_steps)
         return loop.profiled
