@@ -334,11 +334,11 @@ def bench_controller(controller: str, repeat: int, tmp: Path, cpu: int) -> dict:
         ecos_setup.append(s)
         samples["ecos"].append(dt)
         samples["python_jacobi"].append(time_master(system, "jacobi", "python"))
-        samples["fly_native"].append(time_fly(controller, "native", tmp / f"fly{r}n", cpu))
-        samples["fly_python"].append(time_fly(controller, "python", tmp / f"fly{r}p", cpu))
+        samples["fly_native"].append(time_fly(controller, "native", tmp / f"fly-{controller}-{r}n", cpu))
+        samples["fly_python"].append(time_fly(controller, "python", tmp / f"fly-{controller}-{r}p", cpu))
         if parquet:
             samples["fly_parquet"].append(
-                time_fly(controller, "native", tmp / f"fly{r}q", cpu, "--format", "parquet")
+                time_fly(controller, "native", tmp / f"fly-{controller}-{r}q", cpu, "--format", "parquet")
             )
         imports.append(time_import())
         print(
