@@ -35,7 +35,7 @@ if TYPE_CHECKING:  # the algorithm imports this module
 
 log = logging.getLogger(__name__)
 
-ABI_VERSION = 4
+ABI_VERSION = 5
 BLOCK_STEPS = 256  # rows per block handed to observers (about 140 kB for our 69 columns)
 CHUNK_STEPS = 4096  # steps per call when nobody watches (the stop flag is checked between calls)
 _KIND = {"Real": 0, "Integer": 1, "Boolean": 2}
@@ -91,6 +91,8 @@ class _System(ctypes.Structure):
         ("fail_status", ctypes.c_int32),
         ("ns_do_step", ctypes.c_int64),
         ("ns_transfer", ctypes.c_int64),
+        ("n_do_step", ctypes.c_int64),
+        ("n_transfer", ctypes.c_int64),
     ]
 
 
@@ -118,6 +120,8 @@ def load_core() -> ctypes.CDLL | None:
             fn.restype = ctypes.c_size_t
             if fn() != ctypes.sizeof(cls):
                 raise RuntimeError(f"{name}() = {fn()}, the binding has {ctypes.sizeof(cls)}")
+        lib.cc_clock_pair_ns.restype = ctypes.c_double
+        lib.cc_clock_pair_ns.argtypes = [ctypes.c_int32]
         lib.cc_run.restype = ctypes.c_int64
         lib.cc_run.argtypes = [
             ctypes.POINTER(_System),
@@ -215,12 +219,18 @@ class NativeLoop:
     def profile(self, on: bool = True) -> None:
         """Time the FMUs' calls from now on (see ``profiled``): two clock reads per call, for benchmarks."""
         self.system.profile = int(on)
-        self.system.ns_do_step = self.system.ns_transfer = 0
+        s = self.system
+        s.ns_do_step = s.ns_transfer = s.n_do_step = s.n_transfer = 0
 
     @property
     def profiled(self) -> tuple[float, float]:
-        """(seconds inside fmi2DoStep, seconds inside fmi2Set*/fmi2Get*) since ``profile()``."""
-        return self.system.ns_do_step / 1e9, self.system.ns_transfer / 1e9
+        """(seconds inside fmi2DoStep, seconds inside fmi2Set*/fmi2Get*) since ``profile()``, each less
+        the clock reads that timed it (one pair per call and per set or get pass)."""
+        s = self.system
+        pair = self.lib.cc_clock_pair_ns(10000)
+        return max(0.0, s.ns_do_step - s.n_do_step * pair) / 1e9, max(
+            0.0, s.ns_transfer - s.n_transfer * pair
+        ) / 1e9
 
     @property
     def k(self) -> int:

@@ -33,7 +33,7 @@
 #define CC_EXPORT __attribute__((visibility("default")))
 #endif
 
-#define CC_ABI_VERSION 4
+#define CC_ABI_VERSION 5
 
 enum { CC_REAL = 0, CC_INTEGER = 1, CC_BOOLEAN = 2 };
 /* t_k = t0 + k h (h constant); (t0_ns + k h_ns) / 1e9 with h_k = t_(k+1) - t_k (libcosim's arithmetic);
@@ -79,6 +79,7 @@ typedef struct {
     int64_t k;             /* the step being computed (the FMUs' log messages happen during it) */
     int32_t fail_component, fail_call, fail_kind, fail_status;
     int64_t ns_do_step, ns_transfer; /* with profile: monotonic nanoseconds inside the FMUs' calls */
+    int64_t n_do_step, n_transfer;   /* ... and how many timed intervals each holds */
 } cc_system;
 
 CC_EXPORT int cc_abi_version(void) { return CC_ABI_VERSION; }
@@ -98,6 +99,16 @@ static int64_t now_ns(void) {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return (int64_t)ts.tv_sec * 1000000000 + ts.tv_nsec;
+}
+
+/* What one timed call adds to ns_*: the cost of a pair of clock reads, averaged over n pairs. */
+CC_EXPORT double cc_clock_pair_ns(int32_t n) {
+    int64_t sum = 0;
+    for (int32_t i = 0; i < n; ++i) {
+        int64_t t0 = now_ns();
+        sum += now_ns() - t0;
+    }
+    return n > 0 ? (double)sum / n : 0.0;
 }
 
 static int fail(cc_system *s, int32_t component, int32_t call, int32_t kind, int status) {
@@ -175,6 +186,7 @@ static int transfer(cc_system *s, int32_t i, int (*pass)(cc_system *, int32_t)) 
     int64_t t0 = now_ns();
     int st = pass(s, i);
     s->ns_transfer += now_ns() - t0;
+    s->n_transfer += 1;
     return st;
 }
 
@@ -187,6 +199,7 @@ static int do_step(cc_system *s, int32_t i, int64_t k, double t, double h_k) {
     int64_t t0 = now_ns();
     int st = do_step_(s, i, k, t, h_k);
     s->ns_do_step += now_ns() - t0;
+    s->n_do_step += 1;
     return st;
 }
 
