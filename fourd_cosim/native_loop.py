@@ -228,9 +228,9 @@ class NativeLoop:
         the clock reads that timed it (one pair per call and per set or get pass)."""
         s = self.system
         pair = self.lib.cc_clock_pair_ns(10000)
-        return max(0.0, s.ns_do_step - s.n_do_step * pair) / 1e9, max(
-            0.0, s.ns_transfer - s.n_transfer * pair
-        ) / 1e9
+        do_step = max(0.0, s.ns_do_step - s.n_do_step * pair)
+        transfer = max(0.0, s.ns_transfer - s.n_transfer * pair)
+        return do_step / 1e9, transfer / 1e9
 
     @property
     def k(self) -> int:
