@@ -22,6 +22,11 @@ class PlanStatus(IntEnum):
     E_FAST = -5
     E_LOAD = -6
     E_PAST = -7
+    E_START = -8
+    E_CLIMB = -9
+    E_DESCENT = -10
+    E_STALL = -11
+    E_BANK = -12
 
     @property
     def rejected(self) -> bool:
@@ -57,4 +62,9 @@ _REASONS = {
     PlanStatus.E_FAST: "required airspeed above the envelope on a leg",
     PlanStatus.E_LOAD: "required load factor above the limit on a leg",
     PlanStatus.E_PAST: "re-plan with no waypoint far enough ahead",
+    PlanStatus.E_START: "first waypoint due now but away from the aircraft",
+    PlanStatus.E_CLIMB: "climb or acceleration needs more thrust than available",
+    PlanStatus.E_DESCENT: "descent or deceleration needs less than idle thrust",
+    PlanStatus.E_STALL: "required lift coefficient above CL_max on a leg",
+    PlanStatus.E_BANK: "required bank angle above the limit on a leg",
 }

@@ -16,7 +16,7 @@ FMU_REAL(fast_period, parameter, fixed, 0.02, 1e-3, 1.0, "s", "Fast loop (NID) s
 
 /* ---- slow loop, IKP (Eqs. 13-26) */
 FMU_REAL(K_L, parameter, tunable, 5e-4, 0.0, 0.1, "rad/m", "Heading correction per metre of lateral deviation (Eq. 21)")
-FMU_REAL(K_V, parameter, tunable, 5e-4, 0.0, 0.1, "rad/m", "Flight-path correction per metre of vertical deviation (Eq. 22)")
+FMU_REAL(K_V, parameter, tunable, 1e-3, 0.0, 0.1, "rad/m", "Flight-path correction per metre of vertical deviation (Eq. 22)")
 FMU_REAL(K_S, parameter, tunable, 0.02, 0.0, 10.0, "1/s", "Speed correction per metre of along-track error")
 FMU_REAL(tau_v, parameter, tunable, 5.0, 0.0, 1000.0, "s", "Time constant turning the velocity onto the corrected one (0 = off)")
 FMU_REAL(max_heading_correction, parameter, tunable, 0.35, 0.0, 1.5, "rad", "Bound on |Delta Psi_w| (Eq. 21)")
@@ -25,11 +25,17 @@ FMU_REAL(max_speed_correction, parameter, tunable, 15.0, 0.0, 100.0, "m/s", "Bou
 FMU_REAL(load_factor_max, parameter, tunable, 1.3, 1.0, 4.0, "1", "Admissible load factor |a - g|/g (plan check and reference bound)")
 FMU_REAL(airspeed_min, parameter, tunable, 120.0, 1.0, 400.0, "m/s", "Envelope: lowest airspeed a plan may require")
 FMU_REAL(airspeed_max, parameter, tunable, 260.0, 1.0, 400.0, "m/s", "Envelope: highest airspeed a plan may require")
+FMU_REAL(bank_max, parameter, tunable, 0.5236, 0.0, 1.4, "rad", "Bank-angle limit of the roll reference given to the fast loop (transport aircraft: 30 deg)")
+FMU_REAL(roll_rate_max, parameter, tunable, 0.0873, 0.0, 2.0, "rad/s", "Rate limit of the roll reference given to the fast loop (5 deg/s; 0 = no limit)")
+FMU_REAL(capture_radius, parameter, tunable, 100.0, 0.0, NOMAX, "m", "Largest distance from the aircraft to a first waypoint due at the plan's start (a later first waypoint gets a capture leg)")
+FMU_REAL(plan_thrust_margin, parameter, tunable, 0.05, 0.0, 0.9, "1", "Fraction of the available thrust a plan may not use (kept for control): climb-gradient check")
+FMU_REAL(wind_filter_tau, parameter, tunable, 60.0, 0.0, 1000.0, "s", "Wind estimate: running mean of the samples while younger than this, then a first-order low-pass of this time constant (0 = unfiltered)")
 
 /* ---- fast loop, NID (Eqs. 27-38): P1 = 2 zeta / T, P0 = 1 / T^2 */
 FMU_REAL(nid_zeta, parameter, tunable, 0.7, 0.05, 5.0, "1", "Damping ratio of the prescribed attitude dynamics (Eq. 38)")
 FMU_REAL(nid_response_time, parameter, tunable, 0.8, 0.05, 30.0, "s", "Response time T = 1/omega_n of the prescribed dynamics (paper example P1 = 1.4, P0 = 1 is T = 1 s)")
 FMU_BOOL(nid_servo_compensation, parameter, tunable, 1, "Lead the commands by the internal model's servo time constants (inverts the first-order servo lag)")
+FMU_BOOL(nid_sideslip, parameter, tunable, 1, "NID third output: sideslip beta -> 0 with the rudder (turn coordination; heading through the IKP bank) instead of the heading Psi (the paper's)")
 FMU_REAL(nid_pinv_rtol, parameter, fixed, 1e-3, 0.0, 0.5, "1", "Singular values of B* below rtol * s_max are dropped in the pseudo-inverse")
 
 /* ---- fast loop, MPC (Eqs. 39-56, docs/mpc.md). Tunable: a usable new set is taken at the next doStep (the
@@ -42,7 +48,7 @@ FMU_REAL(mpc_gamma_h, parameter, tunable, 0.2, 0.0, NOMAX, "1/m", "MPC output we
 FMU_REAL(mpc_gamma_phi, parameter, tunable, 8.0, 0.0, NOMAX, "1/rad", "MPC output weight on roll")
 FMU_REAL(mpc_gamma_psi, parameter, tunable, 12.0, 0.0, NOMAX, "1/rad", "MPC output weight on heading")
 FMU_REAL(mpc_gamma_beta, parameter, tunable, 8.0, 0.0, NOMAX, "1/rad", "MPC output weight on sideslip (target 0; 0 = the paper's four outputs)")
-FMU_REAL(mpc_lambda_elevator, parameter, tunable, 1.0, 0.0, NOMAX, "1/rad", "MPC move weight lambda (R = diag(lambda), > 0) on the elevator command")
+FMU_REAL(mpc_lambda_elevator, parameter, tunable, 16.0, 0.0, NOMAX, "1/rad", "MPC move weight lambda (R = diag(lambda), > 0) on the elevator command")
 FMU_REAL(mpc_lambda_aileron, parameter, tunable, 1.0, 0.0, NOMAX, "1/rad", "MPC move weight on the aileron command (> 0)")
 FMU_REAL(mpc_lambda_rudder, parameter, tunable, 1.0, 0.0, NOMAX, "1/rad", "MPC move weight on the rudder command (> 0)")
 FMU_REAL(mpc_tau_theta, parameter, tunable, 1.0, 0.0, NOMAX, "s", "MPC reference-trajectory time constant (Eq. 53, > 0) for pitch")
@@ -53,6 +59,8 @@ FMU_REAL(mpc_tau_beta, parameter, tunable, 1.0, 0.0, NOMAX, "s", "MPC reference-
 FMU_BOOL(mpc_decoupled, parameter, tunable, 0, "MPC on separate longitudinal and lateral models (the paper's); false: the full coupled linearisation")
 FMU_BOOL(mpc_constrained, parameter, tunable, 1, "MPC limits by a box QP (active set); false: Eq. (56) with the first move clipped to the limits")
 FMU_INT(mpc_qp_max_iter, parameter, tunable, 60, 1, 200, "MPC active-set QP iteration budget per sample")
+FMU_REAL(mpc_load_factor_band, parameter, tunable, 0.1, 0.0, 9.0, "1", "MPC civil limit: predicted load factor within this of the reference's, QP rows at 8 horizon points (0 = off)")
+FMU_REAL(mpc_pitch_rate_max, parameter, tunable, 0.0524, 0.0, 9.0, "rad/s", "MPC civil limit: predicted |pitch rate| below this (3 deg/s), QP rows at 8 horizon points (0 = off)")
 FMU_REAL(mpc_rate_scale, parameter, tunable, 1.0, 0.0, 1.0, "1", "Fraction (0, 1] of the servo rate limit an MPC command move may use")
 
 /* ---- internal-model mismatch (robustness studies; 1 = perfect model) */
@@ -128,4 +136,7 @@ FMU_INT(nid_saturated, output, discrete, 0, NOMIN, NOMAX, "Bit set of NID comman
 FMU_INT(controller_active, output, discrete, 0, NOMIN, NOMAX, "Fast loop flying: 1 NID, 2 MPC (0 before initialisation)")
 FMU_INT(mpc_saturated, output, discrete, 0, NOMIN, NOMAX, "Bit set of MPC commands at a position limit after the last sample (1 elevator, 2 aileron, 4 rudder; 0 while NID flies)")
 FMU_INT(mpc_qp_iterations, output, discrete, 0, NOMIN, NOMAX, "Active-set QP iterations of the last MPC sample")
+FMU_REAL(wind_north_est, output, continuous, 0.0, NOMIN, NOMAX, "m/s", "Estimated steady wind (air-mass velocity), north: inertial minus air-relative velocity, low-passed")
+FMU_REAL(wind_east_est, output, continuous, 0.0, NOMIN, NOMAX, "m/s", "Estimated steady wind, east")
+FMU_REAL(wind_down_est, output, continuous, 0.0, NOMIN, NOMAX, "m/s", "Estimated steady wind, down")
 FMU_INT(fast_loop_failures, output, discrete, 0, NOMIN, NOMAX, "Fast-loop samples (either controller) that held the previous commands because the computation failed")

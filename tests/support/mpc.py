@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 
 # The airframe structs are mirrored once, in support/airframe.py.
-from .airframe import (AF_NX, DATA, ROOT, SRC, AfInputs, AfParams, AfTrimResult,  # noqa: F401
-                                   AfTrimSpec, _struct, param_names)
+from .airframe import (AF_NX, DATA, ROOT, SRC, AfInputs, AfOutputs, AfParams, AfTrimResult,  # noqa: F401
+                       AfTrimSpec, _struct, param_names)
 NY, NU, NZ, P_MAX, M_MAX = 5, 3, 14, 80, 5
 NV = NU * M_MAX
 NB = NU + 1
@@ -31,10 +31,10 @@ class GdMpcConfig(ctypes.Structure):
     _fields_ = [("sample_time", ctypes.c_double), ("P", ctypes.c_int32), ("M", ctypes.c_int32),
                 ("gamma", ctypes.c_double * NY), ("lambda_", ctypes.c_double * NU), ("tau", ctypes.c_double * NY),
                 ("decoupled", ctypes.c_int32), ("constrained", ctypes.c_int32), ("qp_max_iter", ctypes.c_int32),
-                ("rate_scale", ctypes.c_double)]
+                ("rate_scale", ctypes.c_double), ("nz_band", ctypes.c_double), ("q_max", ctypes.c_double)]
 
 
-GdMpcTargets = _struct("GdMpcTargets", ["theta", "h", "h_rate", "phi", "psi", "psi_rate", "throttle"])
+GdMpcTargets = _struct("GdMpcTargets", ["theta", "h", "h_rate", "phi", "psi", "psi_rate", "throttle", "load_factor"])
 
 
 class GdMpcDiag(ctypes.Structure):
@@ -171,6 +171,7 @@ def simulate(lib, p: AfParams, cfg: GdMpcConfig, target, t_end: float, dt: float
     a = math.exp(-200.0 * dt / gust_length)
     diag = GdMpcDiag()
     out = np.zeros(3)
+    xdot, outs = np.zeros(AF_NX), AfOutputs()
     rows = []
     for k in range(int(round(t_end / T))):
         spec = {"throttle": tr.throttle, **target(k * T, tr)}
@@ -190,9 +191,11 @@ def simulate(lib, p: AfParams, cfg: GdMpcConfig, target, t_end: float, dt: float
                 raise RuntimeError(f"plant failed at t = {k * T:.2f} s")
         phi, theta, psi = euler(lib, x)
         beta = math.asin(x[X_V] / np.linalg.norm(x[X_U:X_W + 1]))
-        rows.append(((k + 1) * T, theta, -x[X_D], phi, psi, beta, *u, diag.qp_iterations, diag.qp_converged))
+        lib.af_derivatives(ctypes.byref(p), ptr(x), ctypes.byref(uin), ptr(xdot), ctypes.byref(outs))
+        rows.append(((k + 1) * T, theta, -x[X_D], phi, psi, beta, *u, diag.qp_iterations, diag.qp_converged,
+                     x[X_Q], outs.load_factor))
     arr = np.array(rows)
-    keys = ["t", "theta", "h", "phi", "psi", "beta", "de", "da", "dr", "qp_iterations", "qp_converged"]
+    keys = ["t", "theta", "h", "phi", "psi", "beta", "de", "da", "dr", "qp_iterations", "qp_converged", "q", "n"]
     res = {k: arr[:, i] for i, k in enumerate(keys)}
     res["trim"] = tr
     return res
