@@ -444,7 +444,8 @@ def render(results: list[dict], cpu: int, repeat: int) -> str:
             f"fmi2Set/fmi2Get work; the core itself is the remaining "
             f"{max(0.0, g['native'] - g['compute'] - g['transfers']):.2f} µs.",
             f"* Native loop vs Python loop: **{g['python'] / g['native']:.2f}×** faster on the minima "
-            f"({gm['python'] / gm['native']:.2f}× on the medians; target ≥ 2.5×); "
+            f"({gm['python'] / gm['native']:.2f}× on the medians; the target, ≥ 2.5×, is set against the "
+            "loop before this work: the Python loop here has the FMU layer's faster lookup too); "
             "vs the raw-ctypes floor "
             f"{g['floor'] / g['native']:.2f}×; vs libcosim **{g['libcosim'] / g['native']:.2f}×**, vs Ecos "
             f"**{g['ecos'] / g['native']:.2f}×** "
