@@ -5,7 +5,6 @@ Run as a script, this file is that subprocess: ``python ecos.py SSP N_STEPS H SE
 
 from __future__ import annotations
 
-import subprocess
 import sys
 from pathlib import Path
 from typing import Any
@@ -51,17 +50,11 @@ def ecos_outputs(ssp: str, n_steps: int, h: float, parameter_set: str, every: in
 
 def run_ecos(ssp: Path, n_steps: int, h: float, parameter_set: str, tmp: Path) -> dict[str, np.ndarray]:
     """ecos_outputs in a subprocess; a crash fails with Ecos's exit code and stderr."""
+    from support.engine_process import run_saving_npz  # (this file also runs as the child)
+
     out = tmp / "ecos.npz"
-    proc = subprocess.run(
-        [sys.executable, __file__, str(ssp), str(n_steps), repr(h), parameter_set, str(EVERY), str(out)],
-        capture_output=True,
-        text=True,
-        timeout=900,
-        cwd=tmp,
-    )
-    assert proc.returncode == 0, f"Ecos run exited {proc.returncode}:\n{proc.stderr[-3000:]}"
-    with np.load(out) as z:
-        return {k: z[k] for k in z.files}
+    args = [str(ssp), str(n_steps), repr(h), parameter_set, str(EVERY), str(out)]
+    return run_saving_npz(__file__, args, out, tmp, "Ecos")
 
 
 def worst_difference(ours: Any, theirs: dict[str, np.ndarray]) -> tuple[float, str]:

@@ -7,7 +7,6 @@ the test session).
 
 from __future__ import annotations
 
-import subprocess
 import sys
 from pathlib import Path
 
@@ -63,17 +62,11 @@ def libcosim_outputs(ssp: str, n_steps: int, h: float, every: int = 1) -> dict[s
 
 def run_libcosim(ssp_dir: Path, n_steps: int, h: float, tmp: Path, every: int = 1) -> dict[str, np.ndarray]:
     """libcosim_outputs in a subprocess; a crash fails with libcosim's exit code and stderr."""
+    from support.engine_process import run_saving_npz  # (this file also runs as the child)
+
     out = tmp / "libcosim.npz"
-    proc = subprocess.run(
-        [sys.executable, __file__, str(ssp_dir), str(n_steps), repr(h), str(out), str(every)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        cwd=tmp,
-    )
-    assert proc.returncode == 0, f"libcosim run exited {proc.returncode}:\n{proc.stderr[-3000:]}"
-    with np.load(out) as z:
-        return {k: z[k] for k in z.files}
+    args = [str(ssp_dir), str(n_steps), repr(h), str(out), str(every)]
+    return run_saving_npz(__file__, args, out, tmp, "libcosim", timeout=600)
 
 
 class Recorder:
