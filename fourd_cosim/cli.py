@@ -273,8 +273,9 @@ def _is_ssp(path: str | None) -> bool:
     return p.suffix.lower() in (".ssp", ".ssd") or (p.is_dir() and (p / "SystemStructure.ssd").is_file())
 
 
-def _ssp_system(args):
-    """The SSP system named by ``args.scenario`` with --parameter-set, --step-size and --stop-time."""
+def _ssp_system(args, extract_dir: str):
+    """The SSP system named by ``args.scenario`` with --parameter-set, --step-size and --stop-time
+    (a .ssp archive is unpacked into ``extract_dir``, which must live as long as the run)."""
     from .system import read_ssp
 
     for opt in ("controller", "turbulence", "seed"):
@@ -284,7 +285,8 @@ def _ssp_system(args):
     path = Path(args.scenario)
     if not path.exists():
         raise UserError(f"{path}: no such SSP file or directory")
-    system = read_ssp(path, step_size=args.step_size, parameter_set=args.parameter_set)
+    system = read_ssp(path, step_size=args.step_size, extract_dir=extract_dir,
+                      parameter_set=args.parameter_set)
     if args.step_size is not None:
         system.step_size = args.step_size  # the base step; step multiples stay multiples of it
     if args.stop_time is not None:
@@ -297,10 +299,17 @@ def _ssp_system(args):
 
 
 def cmd_fly(args) -> int:
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="fourd-ssp-") as extract_dir:
+        return _fly(args, extract_dir)
+
+
+def _fly(args, extract_dir: str) -> int:
     from .rundir import release_if_empty
 
     if _is_ssp(args.scenario):
-        scn, system = None, _ssp_system(args)
+        scn, system = None, _ssp_system(args, extract_dir)
         kind = _safe(system.name)
     else:
         for opt in ("parameter_set", "step_size"):
