@@ -43,13 +43,20 @@ def _format_python(block: np.ndarray) -> bytes:
     return "".join(",".join(map(repr, r)) + "\n" for r in block.tolist()).encode()
 
 
+def _float64_columns(pa: Any, block: np.ndarray) -> list[Any]:
+    """The columns of a block as Arrow float64 arrays over its memory (``pa.array`` would import pandas,
+    0.4 s of every run's start, when it is installed)."""
+    cols = np.ascontiguousarray(block.T, dtype=np.float64)
+    return [pa.Array.from_buffers(pa.float64(), len(c), [None, pa.py_buffer(c)]) for c in cols]
+
+
 def _format_arrow(block: np.ndarray) -> bytes:
     """The same shortest round-trip text, formatted by Arrow's C++ CSV writer (GIL released)."""
     import pyarrow as pa
     import pyarrow.csv as pacsv
 
-    cols = np.ascontiguousarray(block.T)
-    table = pa.Table.from_arrays([pa.array(c) for c in cols], names=[f"c{i}" for i in range(len(cols))])
+    cols = _float64_columns(pa, block)
+    table = pa.Table.from_arrays(cols, names=[f"c{i}" for i in range(len(cols))])
     sink = pa.BufferOutputStream()
     pacsv.write_csv(table, sink, pacsv.WriteOptions(include_header=False, quoting_style="none",
                                                     batch_size=max(1, len(block))))
@@ -123,8 +130,7 @@ class _ParquetSink:
         self.good_rows = 0
 
     def write(self, block: np.ndarray) -> None:
-        cols = np.ascontiguousarray(block.T)
-        table = self._pa.Table.from_arrays([self._pa.array(c) for c in cols], schema=self.schema)
+        table = self._pa.Table.from_arrays(_float64_columns(self._pa, block), schema=self.schema)
         name = f"part-{self.parts:06d}.parquet"
         tmp = self.path / f".{name}.tmp"
         # byte-stream-split (float bytes grouped by significance) then zstd: 23 % smaller than zstd alone on

@@ -37,6 +37,14 @@ def test_fly_imports_no_plotting_rerun_mavlink_or_scipy(tmp_path):
     assert not modules & set(HEAVY), sorted(modules & set(HEAVY))
 
 
+def test_fly_with_parquet_results_imports_no_pandas_or_plotting(tmp_path):
+    code, modules = loaded(
+        tmp_path, "fly", "--stop-time", "2", "-q", "--format", "parquet", "--out", str(tmp_path / "run")
+    )
+    assert code == 0 and (tmp_path / "run" / "results.parquet").is_dir()
+    assert "pyarrow" in modules and not modules & set(HEAVY), sorted(modules & set(HEAVY))
+
+
 def test_export_and_fly_ssp_import_no_plotting_rerun_mavlink_or_scipy(tmp_path):
     code, modules = loaded(tmp_path, "export", str(tmp_path / "x"), "--stop-time", "2")
     assert code == 0 and not modules & set(HEAVY), sorted(modules & set(HEAVY))
