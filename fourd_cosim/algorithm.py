@@ -37,6 +37,7 @@ import numpy as np
 
 from .fmi import FmiStatus
 from .fmu_instance import Instance
+from .native_loop import NativeLoop, check_loop, native_for
 from .system import KINDS, CheckedConnection, transfer_kind
 
 
@@ -48,6 +49,9 @@ class Coupling(StrEnum):
 
 
 COUPLINGS = tuple(c.value for c in Coupling)
+# t_k: "ns" = (t0_ns + k h_ns) / 1e9 with h_k = t_(k+1) - t_k (libcosim's arithmetic; t0 + k h off the
+# nanosecond grid); "sum" = t_(k+1) = t_k + h with h constant (Ecos's arithmetic).
+TIME_ARITHMETICS = ("ns", "sum")
 # Gauss-Seidel set/get passes in initialisation mode: enough for the chain aircraft trim -> turbulence
 # (airspeed, altitude) -> guidance (initial state, spline) -> aircraft (initial commands) to settle.
 _GS_INIT_PASSES = 4
@@ -71,11 +75,20 @@ class FixedStepAlgorithm:
         t0: float,
         h: float,
         n_steps: int,
+        loop: str = "native",
+        time_arithmetic: str = "ns",
     ):
         self.slaves = list(slaves)  # in coupling order
         self.coupling = Coupling(coupling)
         self.t0, self.h, self.n_steps = t0, h, n_steps
-        self.grid = ns_grid(t0, h)
+        self.loop = check_loop(loop)  # "native": the C core (fourd_cosim/native_loop.py)
+        if time_arithmetic not in TIME_ARITHMETICS:
+            raise ValueError(
+                f"time_arithmetic: expected one of {', '.join(TIME_ARITHMETICS)}, got {time_arithmetic!r}"
+            )
+        self.time_arithmetic = time_arithmetic
+        self.grid = ns_grid(t0, h) if time_arithmetic == "ns" else None
+        self._sum_at = (0, t0)  # time arithmetic "sum": the last (k, t_k) computed
         self.k = 0
         # The time of the FMI calls in progress (the communication point of the step being done): FMU
         # log messages are stamped with it. The compiled loop passes this very object to fmi2DoStep.
@@ -83,6 +96,7 @@ class FixedStepAlgorithm:
         self.loop_source = ""
         self._loop: Callable[..., None] | None = None
         self._loop_key: tuple | None = None
+        self.native: NativeLoop | None = None  # the C core bound to this algorithm (native_for)
         self._layout(connections)
 
     @property
@@ -91,7 +105,16 @@ class FixedStepAlgorithm:
         return self.time_at(self.k)
 
     def time_at(self, k: int) -> float:
-        """t_k: (t0_ns + k h_ns) / 1e9 on a whole-nanosecond grid (libcosim's arithmetic), else t0 + k h."""
+        """t_k: (t0_ns + k h_ns) / 1e9 on a whole-nanosecond grid (libcosim's arithmetic), else t0 + k h;
+        with time arithmetic "sum", t_0 + h + h + ... (k additions, Ecos's arithmetic)."""
+        if self.time_arithmetic == "sum":
+            ck, ct = self._sum_at if k >= self._sum_at[0] else (0, self.t0)
+            h = self.h
+            while ck < k:
+                ct += h
+                ck += 1
+            self._sum_at = (ck, ct)
+            return ct
         if self.grid is None:
             return self.t0 + k * self.h
         t0_ns, h_ns = self.grid
@@ -180,14 +203,8 @@ class FixedStepAlgorithm:
         acts = []
         for s in self.slaves:
             m = s.step_multiple
-            acts.append(
-                (
-                    s,
-                    k % m == 0 and k + m <= self.n_steps,
-                    (k + 1) % m == 0,
-                    self.time_at(k + m) - self.time_at(k),
-                )
-            )
+            hc = m * self.h if self.time_arithmetic == "sum" else self.time_at(k + m) - self.time_at(k)
+            acts.append((s, k % m == 0 and k + m <= self.n_steps, (k + 1) % m == 0, hc))
         return acts
 
     def run_steps(
@@ -200,14 +217,19 @@ class FixedStepAlgorithm:
         """Advance from step self.k to k_end (exclusive). Returns the steps done; raises FmuError.
 
         After step k: every ``(fn, decimation, ...)`` of ``observers`` with k % decimation == 0 gets
-        fn(t_k, row), then ``after_step(k, t_k)``; ``stop_flag[0]`` true ends the loop."""
+        fn(t_k, row), then ``after_step(k, t_k)``; ``stop_flag[0]`` true ends the loop. With the native
+        loop (``loop="native"``, no ``after_step``) an observer with ``steps`` gets blocks of rows instead."""
         observers = tuple(observers)
         flag = stop_flag if stop_flag is not None else [False]
         k_start = self.k
         # the generated loop covers every step whose macro steps all end by the stop time
         k_fast = min(k_end, self.n_steps - max(s.step_multiple for s in self.slaves) + 1)
         if self.k < k_fast:
-            self._run_compiled(k_fast, flag, after_step, observers)
+            native = native_for(self) if self.loop == "native" and after_step is None else None
+            if native is not None:  # the C core (fourd_cosim/native_loop.py), bit-identical
+                native.run(k_fast, flag, observers)
+            else:
+                self._run_compiled(k_fast, flag, after_step, observers)
         while self.k < k_end and not flag[0]:  # the last few steps of a multi-rate system
             self.step_general()
             t = self.time
@@ -253,7 +275,7 @@ class FixedStepAlgorithm:
             self._loop = self.compile_loop(observers)
             self._loop_key = key
         k_start = self.k
-        box = [k_start]
+        box: list[Any] = [k_start, self.time_at(k_start)]
         try:
             self._loop(k_start, k_end, flag, after_step, box)
         finally:
@@ -381,12 +403,11 @@ class FixedStepAlgorithm:
                 body += [f"    {ln}" for ln in phase(p)]
         defaults = ", ".join(f"{n}={n}" for n in env)
         src = "\n".join(
-            [
-                f"def loop(k, k_end, flag, after, box, {defaults}):",
-                "    while k < k_end:",
-                f"        t = {time_of('k')}",
-                "        tc.value = t",
-            ]
+            [f"def loop(k, k_end, flag, after, box, {defaults}):"]
+            + (["    t = box[1]"] if self.time_arithmetic == "sum" else [])
+            + ["    while k < k_end:"]
+            + ([] if self.time_arithmetic == "sum" else [f"        t = {time_of('k')}"])
+            + ["        tc.value = t"]
             + (
                 [f"        tk = {time_of('k + 1')}", "        hc.value = tk - t"]
                 if self.grid is not None
@@ -394,6 +415,7 @@ class FixedStepAlgorithm:
             )
             + [f"        {ln}" for ln in body]
             + ["        k += 1", "        box[0] = k"]
+            + (["        t = tk"] if self.time_arithmetic == "sum" else [])
             + [f"        {ln}" for ln in obs_lines]
             + [
                 "        if after is not None:",

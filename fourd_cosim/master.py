@@ -99,7 +99,8 @@ class Master:
     """A checked system loaded into slaves and a fixed-step algorithm: initialise, step, control, close."""
 
     def __init__(self, system: System | CheckedSystem, coupling: str = "gauss-seidel",
-                 order: Sequence[str] | None = None, stop_time: float | None = None):
+                 order: Sequence[str] | None = None, stop_time: float | None = None, loop: str = "native",
+                 time_arithmetic: str = "ns"):
         if coupling not in COUPLINGS:
             raise ValueError(f"coupling: expected one of {', '.join(COUPLINGS)}, got {coupling!r}")
         checked = system if isinstance(system, CheckedSystem) else check_system(system)
@@ -115,7 +116,8 @@ class Master:
         try:
             self.instances = load_instances(list(checked.components), self._tmp)
             self.algorithm = FixedStepAlgorithm([self.instances[n] for n in self.order], checked.connections,
-                                                coupling, checked.start_time, checked.step_size, n_steps)
+                                                coupling, checked.start_time, checked.step_size, n_steps,
+                                                loop=loop, time_arithmetic=time_arithmetic)
         except BaseException:
             self.close()
             raise
@@ -291,8 +293,13 @@ class _Signals:
 def run(system: System | CheckedSystem, observers: Iterable[Observer] = (), *, coupling: str = "gauss-seidel",
         order: Sequence[str] | None = None, commands: CommandQueue | None = None,
         realtime: float | None = None, out_dir: str | None = None, scenario: Any = None,
-        handle_signals: bool = True, extra: dict | None = None, stop_time: float | None = None) -> RunResult:
+        handle_signals: bool = True, extra: dict | None = None, stop_time: float | None = None,
+        loop: str = "native", time_arithmetic: str = "ns") -> RunResult:
     """Run ``system`` from start to stop time. Never raises for an FMU failure: see RunResult.status.
+
+    ``loop``: "native" (the C stepping core, fourd_cosim/native_loop.py) or "python" (the generated
+    reference loop), bit-identical; ``time_arithmetic``: "ns" (libcosim's) or "sum" (Ecos's), see
+    fourd_cosim/algorithm.py.
 
     Bad arguments or a bad system (unknown connector, unknown parameter, wrong type) raise ValueError
     before anything runs. SIGINT/SIGTERM finish the current step and end with status "interrupted";
@@ -302,7 +309,8 @@ def run(system: System | CheckedSystem, observers: Iterable[Observer] = (), *, c
     if realtime is not None and not (realtime > 0 and math.isfinite(realtime)):
         raise ValueError(f"realtime: expected a positive factor, got {realtime!r}")
     wall0 = _time.perf_counter()
-    master = Master(system, coupling=coupling, order=order, stop_time=stop_time)
+    master = Master(system, coupling=coupling, order=order, stop_time=stop_time, loop=loop,
+                    time_arithmetic=time_arithmetic)
 
     def sink(instance: str, level: str, message: str) -> None:
         """FMU and master messages to the observers, stamped with the time of the FMI call in progress."""
