@@ -110,15 +110,22 @@ def main() -> int:
     summary = json.loads((out / "summary.json").read_text())
     metrics = summary.get("metrics") or {}
     per_rev = metrics.get("plan_revisions") or summary.get("plan_revisions")
-    worst = 0.0
+    worst, unscored = 0.0, 0
     if isinstance(per_rev, list) and per_rev and any("eta_error" in r for r in per_rev if isinstance(r, dict)):
         print("ETA error against the plan in force (summary.json, per revision):")
         for r in per_rev:
+            t0, t1 = r.get("active_from"), r.get("active_until")
             for w in r.get("eta_error") or []:
-                e = w.get("eta_error")
+                e, planned = w.get("eta_error"), w.get("planned_time")
                 if isinstance(e, (int, float)):
                     worst = max(worst, abs(e))
                     print(f"  revision {r.get('revision')} waypoint {w.get('waypoint')}: {e:+.3f} s")
+                elif (isinstance(planned, (int, float)) and t0 is not None and t0 + 5.0 < planned
+                      and (t1 is None or planned < t1) and planned < seconds):
+                    unscored += 1        # due while its revision was in force, yet not scored
+                    print(f"  revision {r.get('revision')} waypoint {w.get('waypoint')} (due at {planned:.1f} s, "
+                          f"in force {t0:.1f}..{t1 if t1 is not None else seconds:.1f} s): {w.get('status')}, "
+                          "not scored")
     else:
         print("summary.json has no per-revision ETA errors (fourd_cosim.metrics not on this branch); the "
               "guidance's own eta_error at each waypoint of the plan in force:")
@@ -127,7 +134,8 @@ def main() -> int:
             if m:
                 worst = max(worst, abs(float(m.group(4))))
                 print(f"  item {m.group(1)} at t = {m.group(2)} s: {m.group(3)} m off, ETA error {m.group(4)} s")
-    print(f"worst ETA error at a waypoint reached: {worst:.3f} s (target within 1 s)")
+    print(f"worst ETA error at a waypoint reached: {worst:.3f} s (target within 1 s); {unscored} waypoint(s) due "
+          "under their revision but not scored")
     # event times
     stamped, own, replans = 0, [], {}
     for line in (out / "events.log").read_text().splitlines():
@@ -149,7 +157,7 @@ def main() -> int:
               f"'accepted' at its own t = {d.get('fmu', float('nan')):.3f} s")
     stamps_ok = bool(own) and max(own) < 1e-3 and all(abs(d.get("bridge", -1) - d.get("fmu", 1)) < 1e-3
                                                        for d in replans.values())
-    ok = ok and worst <= 1.0 and stamped == 2 and stamps_ok
+    ok = ok and worst <= 1.0 and unscored == 0 and stamped == 2 and stamps_ok
     print("OK" if ok else "NOT OK", out)
     return 0 if ok else 1
 
