@@ -565,20 +565,31 @@ class MavlinkBridge:
             return mavlink.MAV_RESULT_TEMPORARILY_REJECTED
         mission = self._mission_builder(items, self._skip_home, seq)
 
+        def retimed(state: AircraftState) -> list[PlanPoint]:
+            """Direct-to the item at the present ground speed, later legs with the mission's durations."""
+            whole = plan_from_items(items, self.origin, replace(state, time=-1e9), replace(
+                self.plan_limits(), airspeed_min=0.0, airspeed_max=math.inf), self._skip_home, 0)
+            return resume([p for p in whole if p.seq >= seq], state, self._turn())
+
         def build(state: AircraftState) -> list[PlanPoint]:
             try:
                 return mission(state)                    # the mission's own times when they can be flown
             except MissionRejected as exc:              # past or unflyable times: re-timed from here
                 if exc.result not in (mavlink.MAV_MISSION_INVALID_PARAM1, mavlink.MAV_MISSION_INVALID):
                     raise
-                whole = plan_from_items(items, self.origin, replace(state, time=-1e9), replace(
-                    self.plan_limits(), airspeed_min=0.0, airspeed_max=math.inf), self._skip_home, 0)
-                return resume([p for p in whole if p.seq >= seq], state, self._turn())
+                return retimed(state)
 
-        def finish(result: int, reason: str, sub: Submission) -> None:
+        def finish(result: int, reason: str, sub: Submission, again: bool = True) -> None:
             if result == mavlink.MAV_MISSION_ACCEPTED and sub.points is not None:
                 self._set_plan(sub.points, Mode.MISSION)
                 self.send_stream("MISSION_CURRENT")
+            elif again and result not in (mavlink.MAV_MISSION_ERROR, mavlink.MAV_MISSION_DENIED):
+                # the guidance cannot fly the mission's own times from here: the same items re-timed
+                self.statustext(mavlink.MAV_SEVERITY_INFO, f"set current {seq}: the mission's times cannot be "
+                                f"flown ({reason}); re-timed from here")
+                self._submit(Submission(f"fly to mission item {seq}, re-timed", retimed,
+                                        lambda r, why, s: finish(r, why, s, again=False)))
+                return
             else:
                 self.statustext(mavlink.MAV_SEVERITY_WARNING, f"set current {seq} refused: {reason}")
             if ack is not None:

@@ -184,4 +184,4 @@ def assert_flies_the_new_times(flight: RealFlight, rec, speed: str) -> None:
         assert at["guidance.plan_revision_active"] == rec.revision
         assert math.dist((at["aircraft.north"], at["aircraft.east"], at["aircraft.altitude"]), (n, e, alt)) < 230.0
     mean = flight.recorder.mean(speed, ramp_end + 5.0, rec.waypoints[last][3])
-    assert mean == pytest.approx(230.0, abs=3.0)
+    assert abs(mean - 230.0) <= 3.0, f"mean {speed} {mean:.2f} m/s, commanded 230 m/s"

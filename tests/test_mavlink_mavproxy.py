@@ -22,7 +22,7 @@ from mavlink_bridge.modes import Mode
 from mavlink_rig import RealFlight, assert_flies_the_new_times, latest, track
 
 REALTIME = 15.0
-STOP_TIME = 200.0          # s: the last check ends near 130 s
+STOP_TIME = 330.0          # s: the last check ends near 260 s
 
 
 class MavProxy:
@@ -87,9 +87,9 @@ def test_mavproxy_setspeed_retimes_the_plan_at_that_airspeed_and_the_aircraft_fl
     mp.send("setspeed 230")                                   # DO_CHANGE_SPEED, airspeed (param1 = 0)
     mp.expect("DO_CHANGE_SPEED: ACCEPTED")
     rec = latest(flight)
-    # the default scenario has no steady wind: 230 m/s true airspeed is 230 m/s over the ground on every leg
-    # (the wind triangle of a true-airspeed change is tested in test_mavlink_units.py)
-    assert_flies_the_new_times(flight, rec, "ground_speed")
+    # legs timed from 230 m/s true airspeed and the guidance's wind estimate (the wind triangle itself is tested
+    # in test_mavlink_manoeuvres.py): the aircraft flies 230 m/s through the air
+    assert_flies_the_new_times(flight, rec, "aircraft.airspeed")
 
 
 def test_mavproxy_wp_set_makes_that_item_the_next_waypoint(mavproxy_flight) -> None:
