@@ -41,7 +41,6 @@ def sim_time(m) -> float | None:
 def mission_ahead(gcs: Gcs, origin: GeoOrigin, pos, until: float, now: float) -> list[tuple]:
     """Three 4-D waypoints ahead, turning gently left, arrival times after acceptance to ``until``."""
     n, e, alt, vn, ve = pos
-    v = math.hypot(vn, ve)
     psi = math.atan2(ve, vn)
     items, t = [], 0.0
     span = (until - now - 20.0) / 3

@@ -203,8 +203,8 @@ def direct_to(state: AircraftState, target: Point, speed_on: SpeedOnTrack, turn:
     """
     tn, te, talt = target
     gs_now = max(ground_speed(state), MIN_SPEED)
-    turn = turn_towards(state.north, state.east, track(state), (tn, te), turn.radius(gs_now))
-    n, e, path = (turn[-1] if turn else (state.north, state.east, 0.0))
+    arc = turn_towards(state.north, state.east, track(state), (tn, te), turn.radius(gs_now))
+    n, e, path = (arc[-1] if arc else (state.north, state.east, 0.0))
     t_turn = state.time + path / gs_now
     leg = math.hypot(tn - n, te - e)
     at_speed = _leg_time(tn - n, te - e, speed_on, seq if seq >= 0 else None)
@@ -219,7 +219,7 @@ def direct_to(state: AircraftState, target: Point, speed_on: SpeedOnTrack, turn:
         scale = (arrival - state.time) / (t_end - state.time)
         t_end = arrival
     out = [PlanPoint(pn, pe, state.altitude + (talt - state.altitude) * d / max(total, 1e-9),
-                     state.time + (d / gs_now) * scale, -1) for pn, pe, d in turn]
+                     state.time + (d / gs_now) * scale, -1) for pn, pe, d in arc]
     out.append(PlanPoint(tn, te, talt, t_end, seq))
     return out
 

@@ -17,7 +17,7 @@ from fourd_cosim.testing.mavlink_fakesim import FakeSim
 from mavlink_bridge.geo import GeoOrigin, ned_to_lla
 from mavlink_bridge.link import SignatureChecker
 from fourd_cosim.testing.mavlink_gcs import Gcs, mav
-from mavlink_rig import Rig
+from support.mavlink_rig import Rig
 
 KEY = bytes(range(1, 33))
 DEFAULT = fakesim.guidance_parameters()          # the start values of fmu_sources/guidance/variables.h

@@ -19,7 +19,7 @@ import pytest
 
 from mavlink_bridge.geo import ned_to_lla
 from mavlink_bridge.modes import Mode
-from mavlink_rig import RealFlight, assert_flies_the_new_times, latest, track
+from support.mavlink_rig import RealFlight, assert_flies_the_new_times, latest, track
 
 REALTIME = 15.0
 STOP_TIME = 330.0          # s: the last check ends near 260 s

@@ -23,7 +23,8 @@ from mavsdk.plugins.telemetry import FlightMode, Telemetry
 from mavlink_bridge.geo import ned_to_lla
 from mavlink_bridge.modes import Mode
 from mavlink_bridge.manoeuvres import SPEED_CHANGE_ACCEL
-from mavlink_rig import RealFlight, assert_flies_the_new_times, ground_speed, latest, ramp_times, track
+from support.mavlink_rig import (RealFlight, assert_flies_the_new_times, ground_speed, latest, ramp_times,
+                                 track)
 
 G = 9.80665
 REALTIME = 15.0

@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-import mavlink_rig
+from support import mavlink_rig
 from mavlink_bridge.geo import GeoOrigin, ned_to_lla
 from fourd_cosim.testing.mavlink_gcs import mav
 

@@ -19,8 +19,6 @@ from fourd_cosim.cli import _plan_history
 from fourd_cosim.observer import CommandQueue
 from fourd_cosim.scenario import default_scenario
 from fourd_cosim.system import system_from_scenario
-import pytest
-
 from fourd_cosim.testing.mavlink_fakesim import FakeSim
 from fourd_cosim.testing.mavlink_gcs import Gcs
 from mavlink_bridge import attach
