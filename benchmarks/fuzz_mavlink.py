@@ -636,15 +636,13 @@ def attack(t: Target, packets: int, seed: int, batch: int = 100, time_limit: flo
     return result
 
 
-def fakesim_campaign(packets: int, seed: int, signing: bool, batch: int = 100,
-                     time_limit: float = 600.0) -> dict[str, Any]:
-    """``packets`` fuzz datagrams at a bridge flown by fourd_cosim.testing.mavlink_fakesim (at 1x real time)."""
+def _bridge_and_gcs(signing: bool) -> tuple[Any, Any, bytes | None, Any]:
+    """A listening pymavlink GCS and a bridge sending to it (signed with the campaign key when asked)."""
     import tempfile
 
     from fourd_cosim.observer import CommandQueue
-    from mavlink_bridge import attach
-    from fourd_cosim.testing.mavlink_fakesim import FakeSim
     from fourd_cosim.testing.mavlink_gcs import Gcs
+    from mavlink_bridge import attach
 
     key = hashlib.sha256(b"fuzz campaign key").digest() if signing else None
     gcs = Gcs.listen()
@@ -657,6 +655,15 @@ def fakesim_campaign(packets: int, seed: int, signing: bool, batch: int = 100,
                 f.write(key.hex())
             opts["signing_key_file"] = kf
         bridge = attach(f"udpout:127.0.0.1:{gcs.port}", q, **opts)
+    return bridge, gcs, key, q
+
+
+def fakesim_campaign(packets: int, seed: int, signing: bool, batch: int = 100,
+                     time_limit: float = 600.0) -> dict[str, Any]:
+    """``packets`` fuzz datagrams at a bridge flown by fourd_cosim.testing.mavlink_fakesim (at 1x real time)."""
+    from fourd_cosim.testing.mavlink_fakesim import FakeSim
+
+    bridge, gcs, key, q = _bridge_and_gcs(signing)
     sim = FakeSim([bridge], q, stop_time=time_limit + 120.0, speed=1.0).start()
     try:
         if gcs.recv("HEARTBEAT", 5.0) is None:
@@ -676,31 +683,17 @@ def real_campaign(packets: int, seed: int, signing: bool, batch: int = 100, time
     """``packets`` fuzz datagrams at a bridge on the real master and FMUs (the default scenario paced at
     ``realtime``), then the same flight without MAVLink: when nothing valid was accepted, the two runs'
     results are bit-identical up to the end of the fuzz (fourd_cosim.testing.row_digest)."""
-    import tempfile
     import threading
 
     from fourd_cosim import master
     from fourd_cosim.build import build_all
-    from fourd_cosim.observer import CommandQueue
     from fourd_cosim.scenario import default_scenario
     from fourd_cosim.system import system_from_scenario
-    from fourd_cosim.testing.mavlink_gcs import Gcs
     from fourd_cosim.testing.row_digest import RowDigest
-    from mavlink_bridge import attach
 
     sc = default_scenario()
     fmus = build_all()
-    key = hashlib.sha256(b"fuzz campaign key").digest() if signing else None
-    gcs = Gcs.listen()
-    q = CommandQueue()
-    with tempfile.TemporaryDirectory() as tmp:
-        opts = {}
-        if key is not None:
-            kf = os.path.join(tmp, "key")
-            with open(kf, "w") as f:
-                f.write(key.hex())
-            opts["signing_key_file"] = kf
-        bridge = attach(f"udpout:127.0.0.1:{gcs.port}", q, **opts)
+    bridge, gcs, key, q = _bridge_and_gcs(signing)
     fuzzed, out = RowDigest(), {}
     run = threading.Thread(target=lambda: out.setdefault("r", master.run(
         system_from_scenario(sc, fmus), [fuzzed, bridge], commands=q, realtime=realtime, scenario=sc,

@@ -132,7 +132,11 @@ def main() -> int:
             m = re.match(r"WP seq (\d+) at t=([0-9.]+) s: (\d+) m off, ETA err ([-+0-9.]+) s", line)
             if m:
                 worst = max(worst, abs(float(m.group(4))))
-                print(f"  item {m.group(1)} at t = {m.group(2)} s: {m.group(3)} m off, ETA error {m.group(4)} s")
+    print("the guidance's own eta_error at each waypoint of the plan in force (MISSION_ITEM_REACHED STATUSTEXT):")
+    for line in gcs.statustexts():
+        m = re.match(r"WP seq (\d+) at t=([0-9.]+) s: (\d+) m off, ETA err ([-+0-9.]+) s", line)
+        if m:
+            print(f"  item {m.group(1)} at t = {m.group(2)} s: {m.group(3)} m off, ETA error {m.group(4)} s")
     print(f"worst ETA error at a waypoint reached: {worst:.3f} s (target within 1 s); {unscored} waypoint(s) due "
           "under their revision but not scored")
     # event times
