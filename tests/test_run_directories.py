@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 import os
 import resource
 import signal
@@ -114,13 +115,18 @@ def test_a_disk_filling_up_during_the_run_stops_it_cleanly_keeping_the_rows_befo
     p = fly(tmp_path, "--out", "run", "--stop-time", "200", limit_bytes=3_000_000)
     assert p.returncode == 1
     assert "Traceback" not in p.stderr
-    assert p.stderr.strip().splitlines()[-1].startswith(
-        "fourd-cosim: error: run failed: ResultsWriteError: writing run/results.csv failed ([Errno 27] File too "
-        "large); the first 2000 rows are kept")
+    last = p.stderr.strip().splitlines()[-1]
+    match = re.fullmatch(r"fourd-cosim: error: run failed: ResultsWriteError: writing run/results\.csv failed "
+                         r"\(\[Errno 27\] File too large\); the first (\d+) rows are kept", last)
+    assert match, last
+    kept = int(match.group(1))
+    # how many rows fit under the limit depends on the rows' widths; what is kept must be exactly what the
+    # message and the summary say: complete rows only, the file under the limit, less than the whole flight
     rows = assert_complete_rows(tmp_path / "run" / "results.csv")
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
-    assert rows == summary["steps"] == 2000 and summary["completed"] is False
-    assert summary["final_time"] == pytest.approx(1999 * 0.02)
+    assert 0 < rows == kept == summary["steps"] < 10_000 and summary["completed"] is False
+    assert (tmp_path / "run" / "results.csv").stat().st_size <= 3_000_000
+    assert summary["final_time"] == pytest.approx((kept - 1) * 0.02)
     assert summary["reason"].startswith("error: ResultsWriteError")
 
 
