@@ -1,0 +1,1050 @@
+"""Campaigns: many flights from one spec (sweeps or random samples), run on Dask, one table of runs.
+
+A campaign spec (TOML, ``docs/campaigns.md``) names base scenarios and sweep axes. :func:`load_spec`
+reads it, :func:`expand` turns it into runs, each a checked :class:`fourd_cosim.scenario.Scenario` keyed
+by a hash of everything that determines the flight, and :func:`run_campaign` flies the runs that the
+output directory does not hold yet on a ``dask.distributed`` cluster: one flight per task, in a worker
+process, metrics computed in that process by an observer. Every finished task is appended to
+``runs.jsonl`` (the journal) at once; ``runs.parquet`` (one row per run of the spec, in spec order) is
+rebuilt from the journal, so an interrupt or a dead worker never leaves a half-written table.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+import logging
+import math
+import os
+import re
+import socket
+import sys
+import tempfile
+import time
+import tomllib
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from .scenario import (DEFAULT_SCENARIO, INSTANCES, SCENARIO_DIR, Scenario, ScenarioError, parse_scenario)
+
+log = logging.getLogger(__name__)
+
+RUNS_PARQUET = "runs.parquet"
+RUNS_JOURNAL = "runs.jsonl"
+CAMPAIGN_JSON = "campaign.json"
+TRACES_DIR = "traces"
+SAMPLINGS = ("product", "random")
+COUPLINGS = ("gauss-seidel", "jacobi")
+STATUSES = ("finished", "departed", "error", "failed")   # failed: the worker died twice, or the task raised
+MAX_RUNS = 1_000_000
+FMU_CACHE = "fourd-cosim-fmus"                           # per-machine folder of shipped FMUs (temp dir)
+
+# Axis names that stand for a scenario field (docs/campaigns.md).
+ALIASES = {
+    "seed": "turbulence.seed",
+    "intensity": "turbulence.intensity",
+    "turbulence": "turbulence.intensity",
+    "stop_time": "simulation.stop_time",
+    "step_size": "simulation.step_size",
+    "wind_speed": "wind.speed",
+    "wind_direction": "wind.direction",
+    "wind_direction_deg": "wind.direction_deg",
+}
+SCENARIO_TABLES = ("initial", "turbulence", "gains", "simulation", "parameters", "origin", "wind")
+SCENARIO_SCALARS = ("controller", "aircraft", "name", "description")
+TURBULENCE_FIELDS = ("intensity", "seed", "spec")
+WIND_FIELDS = ("speed", "direction", "direction_deg")
+# Columns of runs.parquet besides the axes and the metrics, in order.
+RUN_COLUMNS = ("run", "key", "scenario")
+DESCRIPTIVE = ("controller", "intensity", "seed", "stop_time")
+OUTCOME = ("status", "reason", "error", "attempts", "wall_time", "worker", "steps", "final_time")
+
+
+class CampaignSpecError(ValueError):
+    """A bad campaign spec, or a run of it that the scenario loader or the FMUs refuse: one line."""
+
+
+def _spec_error(file: str, fld: str, value: Any, expected: str) -> CampaignSpecError:
+    return CampaignSpecError(str(ScenarioError(file, fld, value, expected)))
+
+
+# ---- the spec ---------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Axis:
+    """One sweep axis: the key as written, where it goes in a scenario, and its values (or a range)."""
+
+    key: str
+    target: tuple[str | int, ...]   # path into the scenario document (see resolve_key)
+    values: tuple[Any, ...] = ()    # discrete values (product or random choice)
+    uniform: tuple[float, float] | None = None   # random sampling only: continuous [lo, hi]
+
+
+@dataclass(frozen=True)
+class TraceSpec:
+    """Per-run traces: which ``instance.variable`` columns (empty = all) every ``interval`` seconds."""
+
+    variables: tuple[str, ...] = ()
+    interval: float | None = None   # s; None = every communication step
+
+
+@dataclass(frozen=True)
+class CampaignSpec:
+    """A checked campaign spec (docs/campaigns.md)."""
+
+    name: str
+    file: str
+    scenarios: tuple[str, ...]                       # as written: shipped names or files
+    axes: tuple[Axis, ...]
+    fixed: tuple[tuple[str, tuple[str | int, ...], Any], ...] = ()   # (key, target, value), every run
+    sampling: str = "product"
+    samples: int | None = None
+    sample_seed: int = 0
+    coupling: str = "gauss-seidel"
+    traces: TraceSpec | None = None
+    raw: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def base(self) -> Path:
+        return Path(self.file).resolve().parent if self.file != "<spec>" else Path.cwd()
+
+
+_INDEX = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\[(\d+)\]$")
+
+
+def _wind_in_scenarios() -> bool:
+    """True once scenario files have a [wind] table (fourd_cosim.scenario.Scenario.wind)."""
+    return "wind" in {f.name for f in fields(Scenario)}
+
+
+def resolve_key(key: str, file: str = "<spec>", where: str = "axes") -> tuple[str | int, ...]:
+    """Where axis ``key`` goes in a scenario document: aliases (``seed``, ``controller``, ``wind_speed``,
+    ...), dotted scenario fields (``simulation.stop_time``, ``gains.K_L``, ``waypoints[2].time``) and FMU
+    parameters as ``INSTANCE.PARAM`` (``aircraft.Cm_q`` = ``parameters.aircraft.Cm_q``)."""
+    dotted = ALIASES.get(key, key)
+    parts: list[str | int] = []
+    for piece in dotted.split("."):
+        m = _INDEX.match(piece)
+        if m:
+            if int(m.group(2)) < 1:
+                raise _spec_error(file, f"{where}.{key}", key, "waypoint indices from 1 (waypoints[1] is the first)")
+            parts += [m.group(1), int(m.group(2)) - 1]
+        elif piece:
+            parts.append(piece)
+        else:
+            raise _spec_error(file, f"{where}.{key}", key, "a dotted name without empty parts")
+    head = parts[0]
+    expected = ("a scenario field (controller, aircraft, seed, intensity, stop_time, wind_speed, "
+                "wind_direction_deg, initial.*, turbulence.*, gains.*, simulation.*, waypoints[i].*) or an FMU "
+                f"parameter INSTANCE.PARAM with INSTANCE one of {', '.join(INSTANCES)}")
+    if head == "wind":
+        if len(parts) != 2 or parts[1] not in WIND_FIELDS:
+            raise _spec_error(file, f"{where}.{key}", key, f"wind.{'|'.join(WIND_FIELDS)}")
+        if not _wind_in_scenarios():   # until scenarios have [wind]: the Turbulence FMU's parameters (contract 6)
+            return ("parameters", "turbulence", "wind_direction" if "direction" in str(parts[1]) else "wind_speed",
+                    *(("deg",) if parts[1] == "direction_deg" else ()))
+        return tuple(parts)
+    if head in SCENARIO_SCALARS:
+        if len(parts) == 1:
+            return tuple(parts)
+        if head == "aircraft":
+            return ("parameters", "aircraft", *parts[1:])
+        raise _spec_error(file, f"{where}.{key}", key, expected)
+    if head == "turbulence" and len(parts) == 2 and parts[1] not in TURBULENCE_FIELDS:
+        return ("parameters", "turbulence", parts[1])
+    if head == "guidance" and len(parts) == 2:
+        return ("parameters", "guidance", parts[1])
+    if head == "waypoints" and len(parts) == 3 and isinstance(parts[1], int):
+        return tuple(parts)
+    if head in SCENARIO_TABLES and len(parts) >= 2 and all(isinstance(p, str) for p in parts):
+        if head == "parameters" and (len(parts) != 3 or parts[1] not in INSTANCES):
+            raise _spec_error(file, f"{where}.{key}", key, f"parameters.INSTANCE.PARAM ({', '.join(INSTANCES)})")
+        return tuple(parts)
+    raise _spec_error(file, f"{where}.{key}", key, expected)
+
+
+def _scalar(v: Any) -> bool:
+    return isinstance(v, (bool, int, float, str)) and not (isinstance(v, float) and not math.isfinite(v))
+
+
+def _uniform_types(values: list[Any]) -> list[Any]:
+    """Mixed ints and floats become floats (one Parquet type per column)."""
+    if any(isinstance(v, float) for v in values) and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                         for v in values):
+        return [float(v) for v in values]
+    return values
+
+
+def _axis(file: str, key: str, raw: Any, sampling: str) -> Axis:
+    target = resolve_key(key, file)
+    fld = f"axes.{key}"
+    if isinstance(raw, list):
+        if not raw:
+            raise _spec_error(file, fld, raw, "a non-empty array of values")
+        for v in raw:
+            if not _scalar(v):
+                raise _spec_error(file, fld, v, "numbers, booleans or strings (finite)")
+        numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in raw)
+        if not numeric and len({type(v) for v in raw}) > 1:
+            raise _spec_error(file, fld, raw, "values of one type (numbers, booleans or strings)")
+        vals = _uniform_types(list(raw))
+        if len(set(map(repr, vals))) != len(vals):
+            raise _spec_error(file, fld, raw, "distinct values")
+        return Axis(key, target, tuple(vals))
+    if isinstance(raw, dict):
+        if set(raw) <= {"range", "step"} and "range" in raw:
+            r, step = raw["range"], raw.get("step", 1)
+            if (not isinstance(r, list) or len(r) != 2 or not all(isinstance(x, int) and not isinstance(x, bool)
+                                                                  for x in r) or r[1] < r[0]):
+                raise _spec_error(file, f"{fld}.range", r, "[first, last], integers with first <= last (inclusive)")
+            if not isinstance(step, int) or isinstance(step, bool) or step < 1:
+                raise _spec_error(file, f"{fld}.step", step, "an integer >= 1")
+            n = (r[1] - r[0]) // step + 1
+            if n > MAX_RUNS:
+                raise _spec_error(file, f"{fld}.range", r, f"at most {MAX_RUNS} values")
+            return Axis(key, target, tuple(range(r[0], r[1] + 1, step)))
+        if set(raw) == {"uniform"}:
+            u = raw["uniform"]
+            if (not isinstance(u, list) or len(u) != 2 or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                                  and math.isfinite(x) for x in u) or not u[0] < u[1]):
+                raise _spec_error(file, f"{fld}.uniform", u, "[low, high], finite numbers with low < high")
+            if sampling != "random":
+                raise _spec_error(file, f"{fld}.uniform", u, 'sample = "random" (a continuous axis has no product)')
+            return Axis(key, target, (), (float(u[0]), float(u[1])))
+        raise _spec_error(file, fld, raw, "an array of values, { range = [first, last], step = 1 } "
+                                           "or { uniform = [low, high] } (random sampling)")
+    if _scalar(raw):
+        return Axis(key, target, (raw,))
+    raise _spec_error(file, fld, raw, "an array of values, { range = [first, last] } or { uniform = [low, high] }")
+
+
+def parse_spec(data: Mapping[str, Any], file: str = "<spec>") -> CampaignSpec:
+    """Check a parsed spec document (every problem is one CampaignSpecError line naming the field)."""
+    known = {"name", "description", "scenarios", "sample", "samples", "sample_seed", "coupling", "set", "axes",
+             "traces"}
+    for k in data:
+        if k not in known:
+            raise _spec_error(file, k, data[k], f"a known key (one of: {', '.join(sorted(known))})")
+    name = data.get("name", Path(file).stem if file != "<spec>" else "campaign")
+    if not isinstance(name, str) or not name.strip():
+        raise _spec_error(file, "name", name, "a non-empty string")
+    scen = data.get("scenarios", ["default"])
+    if isinstance(scen, str):
+        scen = [scen]
+    if not isinstance(scen, list) or not scen or not all(isinstance(s, str) and s.strip() for s in scen):
+        raise _spec_error(file, "scenarios", scen, "a non-empty array of scenario names or files")
+    if len(set(scen)) != len(scen):
+        raise _spec_error(file, "scenarios", scen, "each scenario once")
+    sampling = data.get("sample", "product")
+    if sampling not in SAMPLINGS:
+        raise _spec_error(file, "sample", sampling, f"one of {', '.join(SAMPLINGS)}")
+    samples = data.get("samples")
+    if sampling == "random":
+        if not isinstance(samples, int) or isinstance(samples, bool) or not 1 <= samples <= MAX_RUNS:
+            raise _spec_error(file, "samples", samples, f'the number of random runs, 1..{MAX_RUNS} (sample = "random")')
+    elif samples is not None:
+        raise _spec_error(file, "samples", samples, 'sample = "random" (the product has no sample count)')
+    seed = data.get("sample_seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise _spec_error(file, "sample_seed", seed, "an integer >= 0")
+    coupling = data.get("coupling", "gauss-seidel")
+    if coupling not in COUPLINGS:
+        raise _spec_error(file, "coupling", coupling, f"one of {', '.join(COUPLINGS)}")
+    fixed_raw = data.get("set", {})
+    if not isinstance(fixed_raw, dict):
+        raise _spec_error(file, "set", fixed_raw, "a table of KEY = value")
+    fixed = []
+    for k, v in _flatten_keys(fixed_raw):
+        if not _scalar(v):
+            raise _spec_error(file, f"set.{k}", v, "a number, boolean or string")
+        fixed.append((k, resolve_key(k, file, "set"), v))
+    axes_raw = data.get("axes", {})
+    if not isinstance(axes_raw, dict):
+        raise _spec_error(file, "axes", axes_raw, "a table of KEY = [values]")
+    axes = [_axis(file, k, v, sampling) for k, v in _flatten_keys(axes_raw, leaf_tables=True)]
+    targets = [a.target for a in axes] + [t for _, t, _ in fixed]
+    for a in axes:
+        if targets.count(a.target) > 1:
+            raise _spec_error(file, f"axes.{a.key}", a.key, "each scenario field in one axis or set entry only")
+        if a.key in RUN_COLUMNS + OUTCOME or a.key.split(".")[0] in _METRIC_SECTIONS:
+            raise _spec_error(file, f"axes.{a.key}", a.key, "an axis name that is not a column of the table")
+    traces = _traces(file, data.get("traces"))
+    return CampaignSpec(name=name, file=file, scenarios=tuple(scen), axes=tuple(axes), fixed=tuple(fixed),
+                        sampling=sampling, samples=samples, sample_seed=seed, coupling=coupling, traces=traces,
+                        raw=dict(data))
+
+
+_METRIC_SECTIONS = ("samples", "duration", "horizontal_error", "vertical_error", "attitude_error", "eta_error",
+                    "control_usage")
+
+
+def _flatten_keys(table: Mapping[str, Any], leaf_tables: bool = False, prefix: str = "") -> Iterable[tuple[str, Any]]:
+    """``[axes] gains.K_L = ...`` and ``[axes.gains] K_L = ...`` both give ("gains.K_L", ...)."""
+    for k, v in table.items():
+        name = f"{prefix}{k}"
+        if isinstance(v, dict) and not (leaf_tables and set(v) & {"range", "uniform", "step"}):
+            yield from _flatten_keys(v, leaf_tables, f"{name}.")
+        else:
+            yield name, v
+
+
+def _traces(file: str, raw: Any) -> TraceSpec | None:
+    if raw is None:
+        return None
+    if not isinstance(raw, dict):
+        raise _spec_error(file, "traces", raw, "a table (variables, interval)")
+    for k in raw:
+        if k not in ("variables", "interval"):
+            raise _spec_error(file, f"traces.{k}", raw[k], "a known key (one of: interval, variables)")
+    variables = raw.get("variables", [])
+    if not isinstance(variables, list) or not all(isinstance(v, str) and "." in v for v in variables):
+        raise _spec_error(file, "traces.variables", variables, 'an array of "instance.variable" names ([] = all)')
+    interval = raw.get("interval")
+    if interval is not None and (isinstance(interval, bool) or not isinstance(interval, (int, float))
+                                 or not (interval > 0 and math.isfinite(interval))):
+        raise _spec_error(file, "traces.interval", interval, "a positive number of seconds")
+    return TraceSpec(tuple(variables), None if interval is None else float(interval))
+
+
+def load_spec(path: str | Path) -> CampaignSpec:
+    """Read and check a campaign spec file (CampaignSpecError naming the file and field)."""
+    p, file = Path(path), str(path)
+    if not p.is_file():
+        raise _spec_error(file, "<file>", file, "an existing campaign spec file")
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise _spec_error(file, "<file>", str(exc), "a UTF-8 text file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise _spec_error(file, "<toml syntax>", str(exc), "valid TOML") from None
+    return parse_spec(data, file)
+
+
+# ---- expansion into runs ----------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Run:
+    """One flight of a campaign: its position in the spec, key, base scenario, axis values, scenario."""
+
+    index: int
+    key: str
+    scenario_label: str
+    values: tuple[tuple[str, Any], ...]
+    scenario: Scenario
+
+    def describe(self) -> str:
+        return ", ".join([f"scenario {self.scenario_label}"] + [f"{k}={v!r}" for k, v in self.values])
+
+
+def _scenario_document(spec: CampaignSpec, label: str) -> tuple[dict[str, Any], str, Path]:
+    """The raw TOML document of base scenario ``label``: a shipped name or a file (relative to the spec)."""
+    if label == "default":
+        path, file = DEFAULT_SCENARIO, "<default>"
+    elif re.fullmatch(r"[A-Za-z0-9_\-]+", label) and (SCENARIO_DIR / f"{label}.toml").is_file():
+        path = SCENARIO_DIR / f"{label}.toml"
+        file = str(path)
+    else:
+        path = Path(label) if Path(label).is_absolute() else spec.base / label
+        file = label
+        if not path.is_file():
+            shipped = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+            raise _spec_error(spec.file, "scenarios", label,
+                              f"a shipped scenario ({', '.join(shipped)}) or an existing file (looked for {path})")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise _spec_error(spec.file, "scenarios", label, f"a readable scenario file ({exc})") from None
+    return data, file, path.resolve().parent
+
+
+def _put(doc: dict[str, Any], target: tuple[str | int, ...], value: Any) -> None:
+    """Set ``value`` at ``target`` in a scenario document (tables created as needed)."""
+    if target[-1] == "deg":     # wind direction in degrees onto the FMU's radian parameter
+        target, value = target[:-1], math.radians(value) if isinstance(value, (int, float)) else value
+    node: Any = doc
+    for i, part in enumerate(target[:-1]):
+        nxt = target[i + 1]
+        if isinstance(part, int):
+            if not isinstance(node, list) or part >= len(node):
+                raise KeyError(f"waypoint {part + 1} (the scenario has {len(node) if isinstance(node, list) else 0})")
+            node = node[part]
+            continue
+        if part not in node or not isinstance(node[part], (dict, list)):
+            node[part] = [] if isinstance(nxt, int) else {}
+        node = node[part]
+    last = target[-1]
+    if isinstance(last, int):
+        raise KeyError("a whole waypoint")
+    node[last] = value
+
+
+def _points(spec: CampaignSpec) -> list[tuple[str, tuple[tuple[str, Any], ...]]]:
+    """(scenario label, axis values) of every run, in spec order."""
+    keys = [a.key for a in spec.axes]
+    if spec.sampling == "product":
+        return [(label, tuple(zip(keys, combo)))
+                for label in spec.scenarios for combo in itertools.product(*(a.values for a in spec.axes))]
+    rng = np.random.default_rng(spec.sample_seed)
+    out = []
+    for _ in range(spec.samples or 0):
+        label = spec.scenarios[int(rng.integers(len(spec.scenarios)))]
+        vals = []
+        for a in spec.axes:
+            if a.uniform is not None:
+                vals.append((a.key, float(rng.uniform(*a.uniform))))
+            else:
+                v = a.values[int(rng.integers(len(a.values)))]
+                vals.append((a.key, v.item() if isinstance(v, np.generic) else v))
+        out.append((label, tuple(vals)))
+    return out
+
+
+def count_points(spec: CampaignSpec) -> int:
+    """Number of runs the spec asks for (before duplicates of random sampling are dropped)."""
+    if spec.sampling == "random":
+        return spec.samples or 0
+    return len(spec.scenarios) * math.prod(len(a.values) for a in spec.axes)
+
+
+def run_key(scenario: Scenario, coupling: str, traces: TraceSpec | None) -> str:
+    """Hash of everything that determines a run's row: the scenario (SI values), coupling, traces."""
+    d = asdict(scenario)
+    for k in ("source", "aircraft_file", "description"):
+        d.pop(k, None)
+    blob = json.dumps({"scenario": d, "coupling": coupling, "traces": None if traces is None else asdict(traces)},
+                      sort_keys=True, default=repr)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def expand(spec: CampaignSpec) -> list[Run]:
+    """Every run of the spec as a checked Scenario (CampaignSpecError naming the spec and the run)."""
+    n = count_points(spec)
+    if n > MAX_RUNS:
+        raise _spec_error(spec.file, "axes", f"{n} runs", f"at most {MAX_RUNS} runs")
+    docs = {label: _scenario_document(spec, label) for label in spec.scenarios}
+    runs: list[Run] = []
+    seen: set[str] = set()
+    for label, values in _points(spec):
+        data, file, base = docs[label]
+        doc = copy.deepcopy(data)
+        where = ", ".join([f"scenario {label}"] + [f"{k}={v!r}" for k, v in values])
+        for k, target, v in [*spec.fixed, *((k, _target(spec, k), v) for k, v in values)]:
+            try:
+                _put(doc, target, v)
+            except KeyError as exc:
+                raise _spec_error(spec.file, k, v, f"a field the scenario has: {exc.args[0]}") from None
+        try:
+            scn = parse_scenario(doc, file, base)
+        except ScenarioError as exc:
+            raise CampaignSpecError(f"{spec.file}: run {len(runs) + 1} ({where}): {exc}") from None
+        key = run_key(scn, spec.coupling, spec.traces)
+        if key in seen:        # random sampling drew the same point twice: one run
+            continue
+        seen.add(key)
+        runs.append(Run(len(runs), key, label, values, scn))
+    return runs
+
+
+def _target(spec: CampaignSpec, key: str) -> tuple[str | int, ...]:
+    return next(a.target for a in spec.axes if a.key == key)
+
+
+def check_runs(spec: CampaignSpec, runs: Sequence[Run], fmus: Mapping[str, Path]) -> None:
+    """Build each run's system (every gain and parameter checked against the FMUs: declared, type, range)
+    and the trace selection; CampaignSpecError for the first that fails. Nothing has flown yet."""
+    from .system import SystemSpecError, system_from_scenario, variables
+
+    for run in runs:
+        try:
+            system_from_scenario(run.scenario, fmus)
+        except SystemSpecError as exc:
+            raise CampaignSpecError(f"{spec.file}: run {run.index + 1} ({run.describe()}): {exc}") from None
+        if spec.traces is not None and spec.traces.interval is not None:
+            ratio = spec.traces.interval / run.scenario.step_size
+            if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+                raise CampaignSpecError(str(ScenarioError(
+                    spec.file, "traces.interval", spec.traces.interval,
+                    f"a whole multiple of the communication step {run.scenario.step_size:g} s "
+                    f"(run {run.index + 1}: {run.describe()})")))
+    if spec.traces is not None:
+        outputs = {f"{inst}.{name}" for inst, fmu in fmus.items() for name, v in variables(fmu).items()
+                   if v.causality == "output"}
+        for v in spec.traces.variables:
+            if v not in outputs:
+                raise _spec_error(spec.file, "traces.variables", v,
+                                  "an FMU output instance.variable (e.g. aircraft.altitude, guidance.down_ref)")
+
+
+# ---- flying one run (in a worker process) -----------------------------------------------------------
+
+METRIC_COLUMNS = (
+    *(f"aircraft.{v}" for v in ("north", "east", "altitude", "phi", "theta", "psi",
+                                 "elevator", "aileron", "rudder", "throttle")),
+    *(f"guidance.{v}" for v in ("north_ref", "east_ref", "down_ref", "phi_ref", "theta_ref", "psi_ref")),
+)
+
+
+class MetricsObserver:
+    """Keeps only the columns the metrics need and computes :func:`results.compute_metrics` at stop.
+
+    (Contract 3: to be replaced by ``fourd_cosim.metrics.StreamingMetrics`` when it lands.)"""
+
+    decimation = 1
+
+    def __init__(self, scenario: Any = None) -> None:
+        self.scenario = scenario
+        self.metrics: dict[str, Any] | None = None
+        self.metrics_error: str | None = None
+
+    def start(self, run: Any) -> None:
+        cols = list(run.columns)
+        self.names = [c for c in METRIC_COLUMNS if c in cols]
+        self.idx = np.array([cols.index(c) for c in self.names], dtype=np.intp)
+        n = int(round((run.stop_time - run.start_time) / run.step_size)) + 2
+        self.buf = np.empty((n, len(self.idx) + 1))
+        self.n = 0
+        if self.scenario is None:
+            self.scenario = run.scenario
+
+    def step(self, time_: float, values: np.ndarray) -> None:
+        if self.n == len(self.buf):
+            self.buf = np.concatenate([self.buf, np.empty_like(self.buf)])
+        row = self.buf[self.n]
+        row[0] = time_
+        row[1:] = values[self.idx]
+        self.n += 1
+
+    def stop(self, reason: str) -> None:
+        from .results import compute_metrics
+
+        try:
+            self.metrics = compute_metrics((["time", *self.names], self.buf[: self.n]), self.scenario)
+        except (KeyError, ValueError) as exc:
+            self.metrics_error = f"{type(exc).__name__}: {exc}"
+
+
+class TraceRecorder:
+    """Keeps the selected columns every ``decimation`` steps; :meth:`parquet` gives the run's trace."""
+
+    def __init__(self, traces: TraceSpec, step_size: float) -> None:
+        self.variables = traces.variables
+        self.decimation = 1 if traces.interval is None else max(1, int(round(traces.interval / step_size)))
+        self.rows: list[np.ndarray] = []
+
+    def start(self, run: Any) -> None:
+        cols = list(run.columns)
+        self.names = list(self.variables) or cols
+        self.idx = np.array([cols.index(c) for c in self.names], dtype=np.intp)
+
+    def step(self, time_: float, values: np.ndarray) -> None:
+        self.rows.append(np.concatenate(([time_], values[self.idx])))
+
+    def stop(self, reason: str) -> None:
+        pass
+
+    def parquet(self) -> bytes:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        data = np.array(self.rows) if self.rows else np.empty((0, len(self.names) + 1))
+        table = pa.table({name: data[:, i] for i, name in enumerate(["time", *self.names])})
+        sink = pa.BufferOutputStream()
+        pq.write_table(table, sink, compression="zstd")
+        return sink.getvalue().to_pybytes()
+
+
+@dataclass(frozen=True)
+class Task:
+    """What a worker needs for one flight (pickled to the worker; FMUs come separately, see FmuShipment)."""
+
+    run: Run
+    coupling: str
+    traces: TraceSpec | None
+    fmus: Mapping[str, tuple[str, str]]                 # model -> (file name, sha256) of the shipped FMU
+    observers: tuple[Callable[[Run], Any], ...] = ()    # extra per-run observer factories (importable)
+
+
+def _cache_dir() -> Path:
+    return Path(tempfile.gettempdir()) / FMU_CACHE
+
+
+def materialise_fmus(blobs: Mapping[str, tuple[str, str, bytes]], root: Path | None = None) -> dict[str, Path]:
+    """Write shipped FMUs (model -> (file name, sha256, bytes)) to ``root/<sha>/<name>`` once; their paths."""
+    root = root or _cache_dir()
+    out = {}
+    for model, (name, sha, data) in blobs.items():
+        path = root / sha[:32] / name
+        if not path.is_file():
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{name}.")
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+            os.replace(tmp, path)      # atomic: workers on one machine may race here
+        out[model] = path
+    return out
+
+
+def _fmu_paths(manifest: Mapping[str, tuple[str, str]]) -> dict[str, Path]:
+    out = {}
+    for model, (name, sha) in manifest.items():
+        p = _cache_dir() / sha[:32] / name
+        if not p.is_file():
+            raise RuntimeError(f"{name} (sha256 {sha[:12]}) is not on this worker ({socket.gethostname()}): "
+                               "the FMU shipment plugin did not run")
+        out[model] = p
+    return out
+
+
+def worker_name() -> str:
+    """host:pid of this process (the worker that flew a run)."""
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def fly(task: Task, fmus: Mapping[str, Path] | None = None) -> dict[str, Any]:
+    """Fly one run in this process and return its row (never raises for a failing flight)."""
+    from .master import run as run_system
+    from .system import system_from_scenario
+
+    wall0 = time.perf_counter()
+    scenario = task.run.scenario
+    row: dict[str, Any] = {"key": task.run.key, "worker": worker_name()}
+    try:
+        paths = dict(fmus) if fmus is not None else _fmu_paths(task.fmus)
+        system = system_from_scenario(scenario, paths)
+        metrics = MetricsObserver(scenario)
+        observers: list[Any] = [metrics]
+        tracer = TraceRecorder(task.traces, scenario.step_size) if task.traces is not None else None
+        if tracer is not None:
+            observers.append(tracer)
+        observers += [factory(task.run) for factory in task.observers]
+        res = run_system(system, observers, coupling=task.coupling, scenario=scenario, handle_signals=False)
+    except Exception as exc:      # a system the master refuses, a missing FMU: the run's row says so
+        row.update(status="error", reason="the run could not start", error=f"{type(exc).__name__}: {exc}",
+                   steps=0, final_time=None, wall_time=time.perf_counter() - wall0)
+        return row
+    status = res.status if res.status in STATUSES else "error"
+    reason = getattr(res, "reason", None)
+    if status == "error" and not reason:
+        reason = f"FMU error at t = {res.final_time:g} s"
+    elif status == "finished":
+        reason = None
+    row.update(status=status, reason=reason, error=res.error, steps=res.steps, final_time=res.final_time,
+               metrics=metrics.metrics, metrics_error=metrics.metrics_error)
+    if tracer is not None:
+        row["trace"] = tracer.parquet()
+    row["wall_time"] = time.perf_counter() - wall0
+    return row
+
+
+# ---- Dask -------------------------------------------------------------------------------------------
+
+def _fmu_plugin_class():
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class FmuShipment(WorkerPlugin):
+        """Writes the campaign's FMUs (shipped as bytes) to each worker's temp folder when it starts:
+        no shared file system needed, and a restarted or late-joining worker gets them too."""
+
+        name = "fourd-cosim-fmus"
+
+        def __init__(self, blobs: Mapping[str, tuple[str, str, bytes]]) -> None:
+            self.blobs = dict(blobs)
+
+        def setup(self, worker: Any) -> None:
+            materialise_fmus(self.blobs)
+
+    return FmuShipment
+
+
+def dask_config() -> dict[str, Any]:
+    """Scheduler settings for campaigns: one task per worker thread at a time (so a dying worker takes
+    only the run it was flying), and no retry by the scheduler (the campaign retries a run once)."""
+    return {"distributed.scheduler.allowed-failures": 0, "distributed.scheduler.worker-saturation": 1.0}
+
+
+def local_cluster(n_workers: int):
+    """A LocalCluster of ``n_workers`` single-threaded worker processes, loopback only, no dashboard."""
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set(dask_config()):
+        return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                            dashboard_address=None, silence_logs=logging.ERROR)
+
+
+def fmu_blobs(fmus: Mapping[str, Path]) -> dict[str, tuple[str, str, bytes]]:
+    """model -> (file name, sha256, bytes) of the built FMUs."""
+    out = {}
+    for model, path in fmus.items():
+        data = Path(path).read_bytes()
+        out[model] = (Path(path).name, hashlib.sha256(data).hexdigest(), data)
+    return out
+
+
+# ---- the table --------------------------------------------------------------------------------------
+
+def flatten_metrics(metrics: Mapping[str, Any] | None) -> dict[str, Any]:
+    """summary.json's metrics as flat columns: ``vertical_error.max_abs``, ``eta_error.wp2.eta_error``, ...
+
+    Adds ``eta_error.max_abs``: the largest |ETA error| over the waypoints passed."""
+    out: dict[str, Any] = {}
+
+    def walk(prefix: str, v: Any) -> None:
+        if isinstance(v, dict):
+            for k, x in v.items():
+                walk(f"{prefix}.{k}" if prefix else k, x)
+        elif isinstance(v, list):
+            for item in v:
+                if isinstance(item, dict) and "waypoint" in item:
+                    for k, x in item.items():
+                        if k != "waypoint":
+                            walk(f"{prefix}.wp{item['waypoint']}.{k}", x)
+        elif isinstance(v, bool):
+            out[prefix] = v
+        elif isinstance(v, (int, float)) or v is None:
+            out[prefix] = None if v is None or (isinstance(v, float) and not math.isfinite(v)) else v
+    walk("", metrics or {})
+    etas = [e["eta_error"] for e in (metrics or {}).get("eta_error") or []
+            if isinstance(e, dict) and isinstance(e.get("eta_error"), (int, float))]
+    if metrics and "eta_error" in metrics:
+        out["eta_error.max_abs"] = max(map(abs, etas)) if etas else None
+    return out
+
+
+def table_row(run: Run, result: Mapping[str, Any]) -> dict[str, Any]:
+    """One row of runs.parquet: run, key, scenario, the axes, descriptive fields, outcome, metrics."""
+    s = run.scenario
+    row: dict[str, Any] = {"run": run.index, "key": run.key, "scenario": run.scenario_label}
+    for k, v in run.values:
+        row[k] = v
+    row.update(controller=s.controller, intensity=s.turbulence.intensity, seed=s.turbulence.seed,
+               stop_time=s.stop_time)
+    for k in OUTCOME:
+        row[k] = result.get(k)
+    if result.get("metrics_error"):
+        row["error"] = (row["error"] + "; " if row["error"] else "") + f"metrics: {result['metrics_error']}"
+    row.update(flatten_metrics(result.get("metrics")))
+    return row
+
+
+def read_journal(out_dir: Path) -> dict[str, dict[str, Any]]:
+    """Key -> last recorded result in ``runs.jsonl`` (an unterminated or broken last line is ignored)."""
+    path = Path(out_dir) / RUNS_JOURNAL
+    if not path.is_file():
+        return {}
+    out: dict[str, dict[str, Any]] = {}
+    for line in path.read_bytes().split(b"\n"):
+        if not line.strip():
+            continue
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            continue        # a line cut by a kill
+        if isinstance(rec, dict) and isinstance(rec.get("key"), str):
+            out[rec["key"]] = rec
+    return out
+
+
+def write_table(out_dir: Path, runs: Sequence[Run], journal: Mapping[str, Mapping[str, Any]]) -> Path:
+    """runs.parquet: one row per run of the spec that has a result, in spec order (atomic replace)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    rows = [table_row(r, journal[r.key]) for r in runs if r.key in journal]
+    columns: list[str] = []
+    for row in rows:
+        for k in row:
+            if k not in columns:
+                columns.append(k)
+    if not columns:
+        columns = [*RUN_COLUMNS, *DESCRIPTIVE, *OUTCOME]
+    arrays = {}
+    for c in columns:
+        vals = [r.get(c) for r in rows]
+        nums = [v for v in vals if v is not None]
+        if nums and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in nums) and \
+                any(isinstance(v, float) for v in nums):
+            vals = [None if v is None else float(v) for v in vals]
+        arrays[c] = pa.array(vals)
+    table = pa.table(arrays)
+    path = Path(out_dir) / RUNS_PARQUET
+    tmp = path.with_name(f".{path.name}.tmp")
+    pq.write_table(table, tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def read_table(out_dir: str | Path) -> dict[str, list[Any]]:
+    """runs.parquet as column name -> list of values."""
+    import pyarrow.parquet as pq
+
+    return pq.read_table(Path(out_dir) / RUNS_PARQUET).to_pydict()
+
+
+# ---- provenance -------------------------------------------------------------------------------------
+
+def _git_revision() -> str | None:
+    import subprocess
+
+    root = Path(__file__).resolve().parent.parent
+    try:
+        rev = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                             timeout=5)
+        if rev.returncode != 0:
+            return None
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=5)
+        return rev.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def _versions() -> dict[str, str | None]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out: dict[str, str | None] = {"python": sys.version.split()[0]}
+    for dist in ("fourd-cosim", "fmpy", "numpy", "dask", "distributed", "pyarrow"):
+        try:
+            out[dist] = version(dist)
+        except PackageNotFoundError:
+            out[dist] = None
+    return out
+
+
+def fmu_identity(fmus: Mapping[str, Path]) -> dict[str, dict[str, str]]:
+    """model -> {file, guid, sha256} of the FMUs a campaign flies."""
+    from .system import model_description
+
+    out = {}
+    for model, path in fmus.items():
+        out[model] = {"file": Path(path).name, "guid": model_description(Path(path)).guid,
+                      "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest()}
+    return out
+
+
+# ---- running a campaign -----------------------------------------------------------------------------
+
+@dataclass
+class CampaignResult:
+    """What :func:`run_campaign` did: runs in the spec, run now, recorded so far, interrupted or not."""
+
+    total: int
+    ran: int
+    recorded: int
+    counts: dict[str, int]
+    interrupted: bool
+    out_dir: Path
+    wall_time: float
+
+    @property
+    def complete(self) -> bool:
+        return self.recorded == self.total and not self.interrupted
+
+
+def _check_fmus_unchanged(out_dir: Path, identity: Mapping[str, Any]) -> None:
+    path = out_dir / CAMPAIGN_JSON
+    if not path.is_file():
+        return
+    try:
+        old = json.loads(path.read_text()).get("fmus") or {}
+    except (OSError, json.JSONDecodeError):
+        return
+    for model, ident in identity.items():
+        if model in old and old[model].get("guid") != ident["guid"]:
+            raise CampaignSpecError(f"--out {out_dir}: the campaign there was flown with another {ident['file']} "
+                                    f"(GUID {old[model].get('guid')}, now {ident['guid']}): expected the same FMUs "
+                                    "to resume; choose another output directory")
+
+
+def _write_campaign_json(out_dir: Path, spec: CampaignSpec, identity: Mapping[str, Any], runs: Sequence[Run],
+                         journal: Mapping[str, Any], executor: str) -> None:
+    from .results import write_json
+
+    counts = _counts(runs, journal)
+    write_json(out_dir / CAMPAIGN_JSON, {
+        "name": spec.name, "spec_file": spec.file, "spec": dict(spec.raw),
+        "runs": len(runs), "recorded": sum(counts.values()), "counts": counts,
+        "versions": _versions(), "git_revision": _git_revision(), "fmus": dict(identity),
+        "executor": executor, "updated": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    })
+
+
+def _counts(runs: Sequence[Run], journal: Mapping[str, Mapping[str, Any]]) -> dict[str, int]:
+    counts = {s: 0 for s in STATUSES}
+    for r in runs:
+        if r.key in journal:
+            st = journal[r.key].get("status")
+            counts[st] = counts.get(st, 0) + 1
+    return counts
+
+
+def prepare(spec: CampaignSpec) -> tuple[list[Run], dict[str, Path]]:
+    """Expand the spec, build the FMUs and check every run against them (nothing flies)."""
+    from .build import build_all
+
+    runs = expand(spec)
+    fmus = build_all()
+    check_runs(spec, runs, fmus)
+    return runs, fmus
+
+
+def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, workers: int | None = None,
+                 scheduler: str | None = None, client: Any = None, progress: bool = True,
+                 retry_failed: bool = False, observers: Sequence[Callable[[Run], Any]] = (),
+                 prepared: tuple[list[Run], dict[str, Path]] | None = None) -> CampaignResult:
+    """Fly the runs of ``spec`` missing from ``out_dir`` on Dask; write runs.parquet, campaign.json, report.
+
+    ``client`` (a distributed.Client), else ``scheduler`` (an address), else a LocalCluster of ``workers``
+    processes (default: one per core). A worker that dies costs its run one retry; a second death records
+    it as "failed". KeyboardInterrupt stops submitting, keeps every finished row, returns interrupted."""
+    wall0 = time.perf_counter()
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise CampaignSpecError(f"--out {out}: exists and is not a directory")
+    runs, fmus = prepared or prepare(spec)
+    identity = fmu_identity(fmus)
+    out.mkdir(parents=True, exist_ok=True)
+    _check_fmus_unchanged(out, identity)
+    journal = read_journal(out)
+    todo = [r for r in runs if r.key not in journal or (retry_failed and journal[r.key].get("status") == "failed")]
+    blobs = fmu_blobs(fmus)
+    manifest = {m: (name, sha) for m, (name, sha, _) in blobs.items()}
+    executor = "none"
+    ran, interrupted = 0, False
+    cluster = own_client = None
+    try:
+        if todo:
+            from distributed import Client
+
+            if client is None:
+                if scheduler is not None:
+                    own_client = client = Client(scheduler, timeout="20s")
+                    executor = f"scheduler {scheduler}"
+                else:
+                    n = workers or os.cpu_count() or 1
+                    cluster = local_cluster(n)
+                    own_client = client = Client(cluster)
+                    executor = f"LocalCluster of {n} worker process(es)"
+            else:
+                executor = f"client {getattr(client, 'scheduler', None) and client.scheduler.address}"
+            client.register_plugin(_fmu_plugin_class()(blobs), name="fourd-cosim-fmus")
+            _write_campaign_json(out, spec, identity, runs, journal, executor)
+            ran, interrupted = _execute(client, spec, todo, manifest, tuple(observers), out, runs, journal, progress)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        if own_client is not None:
+            own_client.close()
+        if cluster is not None:
+            cluster.close()
+        journal = read_journal(out)
+        write_table(out, runs, journal)
+        _write_campaign_json(out, spec, identity, runs, journal, executor)
+    counts = _counts(runs, journal)
+    recorded = sum(counts.values())
+    if recorded:
+        from .campaign_report import write_report
+
+        write_report(out, spec)
+    return CampaignResult(total=len(runs), ran=ran, recorded=recorded, counts=counts, interrupted=interrupted,
+                          out_dir=out, wall_time=time.perf_counter() - wall0)
+
+
+def _execute(client: Any, spec: CampaignSpec, todo: Sequence[Run], manifest: Mapping[str, tuple[str, str]],
+             observers: tuple, out: Path, runs: Sequence[Run], journal: dict[str, Any],
+             progress: bool) -> tuple[int, bool]:
+    """Submit every run, record each result as it comes; one retry after a worker died."""
+    from distributed import as_completed
+    from distributed.scheduler import KilledWorker
+    from tqdm import tqdm
+
+    from .results import _clean
+
+    failures = 0
+    done = 0
+    pending: dict[Any, tuple[Run, int]] = {}
+
+    def submit(run: Run, attempt: int):
+        task = Task(run, spec.coupling, spec.traces, manifest, observers)
+        fut = client.submit(fly, task, key=f"flight-{run.key}-{attempt}-{time.monotonic_ns()}", pure=False)
+        pending[fut] = (run, attempt)
+        return fut
+
+    futures = [submit(r, 1) for r in todo]
+    ac = as_completed(futures)
+    bar = tqdm(total=len(todo), unit="run", desc=spec.name, disable=not progress, file=sys.stderr,
+               dynamic_ncols=True)
+    last_table = time.monotonic()
+    journal_file = open(out / RUNS_JOURNAL, "ab")
+    try:
+        for fut in ac:
+            run, attempt = pending.pop(fut)
+            try:
+                res = fut.result()
+            except KilledWorker as exc:
+                if attempt == 1:
+                    ac.add(submit(run, 2))
+                    continue
+                res = {"key": run.key, "status": "failed", "reason": "its worker process died twice",
+                       "error": f"KilledWorker: {exc}", "worker": None, "wall_time": None}
+            except Exception as exc:   # the task itself raised (not a flight failure: those are rows)
+                res = {"key": run.key, "status": "failed", "reason": "the task raised",
+                       "error": f"{type(exc).__name__}: {exc}", "worker": None, "wall_time": None}
+            res["attempts"] = attempt
+            trace = res.pop("trace", None)
+            if trace is not None:
+                (out / TRACES_DIR).mkdir(exist_ok=True)
+                tmp = out / TRACES_DIR / f".{run.key}.parquet.tmp"
+                tmp.write_bytes(trace)
+                os.replace(tmp, out / TRACES_DIR / f"{run.key}.parquet")
+            journal_file.write(json.dumps(_clean(res), allow_nan=False).encode() + b"\n")
+            journal_file.flush()
+            journal[run.key] = res
+            done += 1
+            if res["status"] != "finished":
+                failures += 1
+            bar.set_postfix_str(f"not finished {failures}", refresh=False)
+            bar.update(1)
+            if time.monotonic() - last_table > 30.0:
+                write_table(out, runs, journal)
+                last_table = time.monotonic()
+    except KeyboardInterrupt:
+        client.cancel(list(pending))
+        return done, True
+    finally:
+        bar.close()
+        journal_file.close()
+    return done, False
+
+
+# ---- estimates --------------------------------------------------------------------------------------
+
+def estimate(spec: CampaignSpec, runs: Sequence[Run], fmus: Mapping[str, Path], out_dir: Path | None,
+             workers: int) -> tuple[int, float, dict[str, float]]:
+    """(runs still to fly, estimated seconds on ``workers`` workers, wall s per simulated s by controller).
+
+    The cost per simulated second comes from this directory's recorded runs where there are some, else
+    from a 10-second calibration flight per controller in this process."""
+    journal = read_journal(out_dir) if out_dir is not None and out_dir.is_dir() else {}
+    todo = [r for r in runs if r.key not in journal]
+    by_key = {r.key: r for r in runs}
+    rates: dict[str, list[float]] = {}
+    for key, rec in journal.items():
+        r = by_key.get(key)
+        if r is not None and rec.get("status") == "finished" and rec.get("wall_time") and rec.get("final_time"):
+            rates.setdefault(r.scenario.controller, []).append(rec["wall_time"] / rec["final_time"])
+    cost = {c: float(np.median(v)) for c, v in rates.items()}
+    from dataclasses import replace
+
+    for controller in sorted({r.scenario.controller for r in todo} - set(cost)):
+        probe = next(r for r in todo if r.scenario.controller == controller)
+        scn = replace(probe.scenario, stop_time=min(10.0, probe.scenario.stop_time))
+        res = fly(Task(replace(probe, scenario=scn), spec.coupling, None, {}), fmus)
+        cost[controller] = (res["wall_time"] or 0.0) / max(scn.stop_time, 1e-9)
+    seconds = sum(cost[r.scenario.controller] * r.scenario.stop_time for r in todo) / max(1, workers)
+    return len(todo), seconds, cost
