@@ -62,7 +62,7 @@ WIND_FIELDS = ("speed", "direction", "direction_deg")
 # Columns of runs.parquet besides the axes and the metrics, in order.
 RUN_COLUMNS = ("run", "key", "scenario")
 DESCRIPTIVE = ("controller", "intensity", "seed", "stop_time")
-OUTCOME = ("status", "reason", "error", "attempts", "wall_time", "worker", "steps", "final_time")
+OUTCOME = ("status", "reason", "error", "warnings", "attempts", "wall_time", "worker", "steps", "final_time")
 
 
 class CampaignSpecError(ValueError):
@@ -102,6 +102,7 @@ class CampaignSpec:
     scenarios: tuple[str, ...]                       # as written: shipped names or files
     axes: tuple[Axis, ...]
     fixed: tuple[tuple[str, tuple[str | int, ...], Any], ...] = ()   # (key, target, value), every run
+    cases: tuple[tuple[str, tuple[tuple[str, tuple[str | int, ...], Any], ...]], ...] = ()  # (name, settings)
     sampling: str = "product"
     samples: int | None = None
     sample_seed: int = 0
@@ -226,7 +227,7 @@ def _axis(file: str, key: str, raw: Any, sampling: str) -> Axis:
 def parse_spec(data: Mapping[str, Any], file: str = "<spec>") -> CampaignSpec:
     """Check a parsed spec document (every problem is one CampaignSpecError line naming the field)."""
     known = {"name", "description", "scenarios", "sample", "samples", "sample_seed", "coupling", "set", "axes",
-             "traces"}
+             "cases", "traces"}
     for k in data:
         if k not in known:
             raise _spec_error(file, k, data[k], f"a known key (one of: {', '.join(sorted(known))})")
@@ -267,14 +268,17 @@ def parse_spec(data: Mapping[str, Any], file: str = "<spec>") -> CampaignSpec:
     if not isinstance(axes_raw, dict):
         raise _spec_error(file, "axes", axes_raw, "a table of KEY = [values]")
     axes = [_axis(file, k, v, sampling) for k, v in _flatten_keys(axes_raw, leaf_tables=True)]
-    targets = [a.target for a in axes] + [t for _, t, _ in fixed]
-    for a in axes:
-        if targets.count(a.target) > 1:
-            raise _spec_error(file, f"axes.{a.key}", a.key, "each scenario field in one axis or set entry only")
-        if a.key in RUN_COLUMNS + OUTCOME or a.key.split(".")[0] in _METRIC_SECTIONS:
-            raise _spec_error(file, f"axes.{a.key}", a.key, "an axis name that is not a column of the table")
+    cases = _cases(file, data.get("cases"))
+    case_targets = {t for _, settings in cases for _, t, _ in settings}
+    targets = [a.target for a in axes] + [t for _, t, _ in fixed] + sorted(case_targets, key=repr)
+    for key, target, where in [*((a.key, a.target, "axes") for a in axes), *((k, t, "set") for k, t, _ in fixed),
+                               *((k, t, "cases") for _, st in cases for k, t, _ in st)]:
+        if targets.count(target) > 1:
+            raise _spec_error(file, f"{where}.{key}", key, "each scenario field in one place (axes, set or cases)")
+        if key in RUN_COLUMNS + OUTCOME + ("case",) or key.split(".")[0] in _METRIC_SECTIONS:
+            raise _spec_error(file, f"{where}.{key}", key, "a name that is not a column of the table")
     traces = _traces(file, data.get("traces"))
-    return CampaignSpec(name=name, file=file, scenarios=tuple(scen), axes=tuple(axes), fixed=tuple(fixed),
+    return CampaignSpec(name=name, file=file, scenarios=tuple(scen), axes=tuple(axes), fixed=tuple(fixed), cases=cases,
                         sampling=sampling, samples=samples, sample_seed=seed, coupling=coupling, traces=traces,
                         raw=dict(data))
 
@@ -291,6 +295,27 @@ def _flatten_keys(table: Mapping[str, Any], leaf_tables: bool = False, prefix: s
             yield from _flatten_keys(v, leaf_tables, f"{name}.")
         else:
             yield name, v
+
+
+def _cases(file: str, raw: Any) -> tuple:
+    """``[[cases]]``: named sets of field values, one more axis whose values are whole settings."""
+    if raw is None:
+        return ()
+    if not isinstance(raw, list) or not raw or not all(isinstance(c, dict) for c in raw):
+        raise _spec_error(file, "cases", raw, "an array of tables ([[cases]] with name = ... and KEY = value)")
+    out, names = [], set()
+    for i, table in enumerate(raw, start=1):
+        name = table.get("name")
+        if not isinstance(name, str) or not name.strip() or name in names:
+            raise _spec_error(file, f"cases[{i}].name", name, "a name, different for each case")
+        names.add(name)
+        settings = []
+        for k, v in _flatten_keys({k: v for k, v in table.items() if k != "name"}):
+            if not _scalar(v):
+                raise _spec_error(file, f"cases[{i}].{k}", v, "a number, boolean or string")
+            settings.append((k, resolve_key(k, file, f"cases[{i}]"), v))
+        out.append((name, tuple(settings)))
+    return tuple(out)
 
 
 def _traces(file: str, raw: Any) -> TraceSpec | None:
@@ -383,23 +408,27 @@ def _put(doc: dict[str, Any], target: tuple[str | int, ...], value: Any) -> None
     node[last] = value
 
 
-def _points(spec: CampaignSpec) -> list[tuple[str, tuple[tuple[str, Any], ...]]]:
-    """(scenario label, axis values) of every run, in spec order."""
-    keys = [a.key for a in spec.axes]
+Setting = tuple[str, tuple[str | int, ...], Any]
+
+
+def _points(spec: CampaignSpec) -> list[tuple[str, tuple[Setting, ...]]]:
+    """(scenario label, settings: the case's then the axes' (key, target, value)) of every run, in order."""
+    cases: list[tuple[Setting, ...]] = [((("case", (), name),) + settings) for name, settings in spec.cases] or [()]
     if spec.sampling == "product":
-        return [(label, tuple(zip(keys, combo)))
-                for label in spec.scenarios for combo in itertools.product(*(a.values for a in spec.axes))]
+        return [(label, case + tuple((a.key, a.target, v) for a, v in zip(spec.axes, combo)))
+                for label in spec.scenarios for case in cases
+                for combo in itertools.product(*(a.values for a in spec.axes))]
     rng = np.random.default_rng(spec.sample_seed)
     out = []
     for _ in range(spec.samples or 0):
         label = spec.scenarios[int(rng.integers(len(spec.scenarios)))]
-        vals = []
+        case = cases[int(rng.integers(len(cases)))] if len(cases) > 1 else cases[0]
+        vals: list[Setting] = list(case)
         for a in spec.axes:
             if a.uniform is not None:
-                vals.append((a.key, float(rng.uniform(*a.uniform))))
+                vals.append((a.key, a.target, float(rng.uniform(*a.uniform))))
             else:
-                v = a.values[int(rng.integers(len(a.values)))]
-                vals.append((a.key, v.item() if isinstance(v, np.generic) else v))
+                vals.append((a.key, a.target, a.values[int(rng.integers(len(a.values)))]))
         out.append((label, tuple(vals)))
     return out
 
@@ -408,7 +437,7 @@ def count_points(spec: CampaignSpec) -> int:
     """Number of runs the spec asks for (before duplicates of random sampling are dropped)."""
     if spec.sampling == "random":
         return spec.samples or 0
-    return len(spec.scenarios) * math.prod(len(a.values) for a in spec.axes)
+    return len(spec.scenarios) * max(1, len(spec.cases)) * math.prod(len(a.values) for a in spec.axes)
 
 
 def run_key(scenario: Scenario, coupling: str, traces: TraceSpec | None) -> str:
@@ -429,11 +458,12 @@ def expand(spec: CampaignSpec) -> list[Run]:
     docs = {label: _scenario_document(spec, label) for label in spec.scenarios}
     runs: list[Run] = []
     seen: set[str] = set()
-    for label, values in _points(spec):
+    for label, settings in _points(spec):
         data, file, base = docs[label]
         doc = copy.deepcopy(data)
+        values = tuple((k, v) for k, _, v in settings)
         where = ", ".join([f"scenario {label}"] + [f"{k}={v!r}" for k, v in values])
-        for k, target, v in [*spec.fixed, *((k, _target(spec, k), v) for k, v in values)]:
+        for k, target, v in [*spec.fixed, *(st for st in settings if st[1])]:
             try:
                 _put(doc, target, v)
             except KeyError as exc:
@@ -448,10 +478,6 @@ def expand(spec: CampaignSpec) -> list[Run]:
         seen.add(key)
         runs.append(Run(len(runs), key, label, values, scn))
     return runs
-
-
-def _target(spec: CampaignSpec, key: str) -> tuple[str | int, ...]:
-    return next(a.target for a in spec.axes if a.key == key)
 
 
 def check_runs(spec: CampaignSpec, runs: Sequence[Run], fmus: Mapping[str, Path]) -> None:
@@ -508,8 +534,14 @@ class MetricsObserver:
         n = int(round((run.stop_time - run.start_time) / run.step_size)) + 2
         self.buf = np.empty((n, len(self.idx) + 1))
         self.n = 0
+        self.warnings = 0
         if self.scenario is None:
             self.scenario = run.scenario
+
+    def log(self, time_: float, instance: str, level: str, message: str) -> None:
+        """Count the FMUs' warnings (the error that ends a run is in RunResult.error)."""
+        if level == "warning":
+            self.warnings += 1
 
     def step(self, time_: float, values: np.ndarray) -> None:
         if self.n == len(self.buf):
@@ -600,6 +632,17 @@ def _fmu_paths(manifest: Mapping[str, tuple[str, str]]) -> dict[str, Path]:
     return out
 
 
+def _quiet_fmu_log() -> None:
+    """In a Dask worker, FMU messages go into the row (warning count, error text), not onto its stderr."""
+    try:
+        from distributed import get_worker
+
+        get_worker()
+    except (ImportError, ValueError):
+        return
+    logging.getLogger("fourd_cosim.fmu_instance").propagate = False
+
+
 def worker_name() -> str:
     """host:pid of this process (the worker that flew a run)."""
     return f"{socket.gethostname()}:{os.getpid()}"
@@ -612,6 +655,7 @@ def fly(task: Task, fmus: Mapping[str, Path] | None = None) -> dict[str, Any]:
 
     wall0 = time.perf_counter()
     scenario = task.run.scenario
+    _quiet_fmu_log()
     row: dict[str, Any] = {"key": task.run.key, "worker": worker_name()}
     try:
         paths = dict(fmus) if fmus is not None else _fmu_paths(task.fmus)
@@ -634,7 +678,7 @@ def fly(task: Task, fmus: Mapping[str, Path] | None = None) -> dict[str, Any]:
     elif status == "finished":
         reason = None
     row.update(status=status, reason=reason, error=res.error, steps=res.steps, final_time=res.final_time,
-               metrics=metrics.metrics, metrics_error=metrics.metrics_error)
+               warnings=metrics.warnings, metrics=metrics.metrics, metrics_error=metrics.metrics_error)
     if tracer is not None:
         row["trace"] = tracer.parquet()
     row["wall_time"] = time.perf_counter() - wall0
@@ -719,7 +763,7 @@ def flatten_metrics(metrics: Mapping[str, Any] | None) -> dict[str, Any]:
 def table_row(run: Run, result: Mapping[str, Any]) -> dict[str, Any]:
     """One row of runs.parquet: run, key, scenario, the axes, descriptive fields, outcome, metrics."""
     s = run.scenario
-    row: dict[str, Any] = {"run": run.index, "key": run.key, "scenario": run.scenario_label}
+    row: dict[str, Any] = {"run": run.index + 1, "key": run.key, "scenario": run.scenario_label}
     for k, v in run.values:
         row[k] = v
     row.update(controller=s.controller, intensity=s.turbulence.intensity, seed=s.turbulence.seed,
@@ -958,7 +1002,9 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, workers: int | None
 def _execute(client: Any, spec: CampaignSpec, todo: Sequence[Run], manifest: Mapping[str, tuple[str, str]],
              observers: tuple, out: Path, runs: Sequence[Run], journal: dict[str, Any],
              progress: bool) -> tuple[int, bool]:
-    """Submit every run, record each result as it comes; one retry after a worker died."""
+    """Keep one run per worker thread in flight, record each result as it comes; one retry after a worker
+    died. Submitting no more than the cluster can fly means a worker holds only the run it is flying, so a
+    worker that dies is charged for that run alone (the scheduler may otherwise queue more on it)."""
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
     from tqdm import tqdm
@@ -975,8 +1021,15 @@ def _execute(client: Any, spec: CampaignSpec, todo: Sequence[Run], manifest: Map
         pending[fut] = (run, attempt)
         return fut
 
-    futures = [submit(r, 1) for r in todo]
-    ac = as_completed(futures)
+    queue = list(reversed(todo))
+
+    def window() -> int:
+        try:
+            return max(1, sum(client.nthreads().values()))
+        except Exception:
+            return 1
+
+    ac = as_completed([submit(queue.pop(), 1) for _ in range(min(window(), len(queue)))])
     bar = tqdm(total=len(todo), unit="run", desc=spec.name, disable=not progress, file=sys.stderr,
                dynamic_ncols=True)
     last_table = time.monotonic()
@@ -984,17 +1037,22 @@ def _execute(client: Any, spec: CampaignSpec, todo: Sequence[Run], manifest: Map
     try:
         for fut in ac:
             run, attempt = pending.pop(fut)
+            res: dict[str, Any] | None = None
             try:
                 res = fut.result()
             except KilledWorker as exc:
                 if attempt == 1:
                     ac.add(submit(run, 2))
-                    continue
-                res = {"key": run.key, "status": "failed", "reason": "its worker process died twice",
-                       "error": f"KilledWorker: {exc}", "worker": None, "wall_time": None}
+                else:
+                    res = {"key": run.key, "status": "failed", "reason": "its worker process died twice",
+                           "error": f"KilledWorker: {exc}", "worker": None, "wall_time": None}
             except Exception as exc:   # the task itself raised (not a flight failure: those are rows)
                 res = {"key": run.key, "status": "failed", "reason": "the task raised",
                        "error": f"{type(exc).__name__}: {exc}", "worker": None, "wall_time": None}
+            while queue and len(pending) < window():
+                ac.add(submit(queue.pop(), 1))
+            if res is None:
+                continue
             res["attempts"] = attempt
             trace = res.pop("trace", None)
             if trace is not None:

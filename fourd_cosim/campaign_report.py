@@ -55,7 +55,8 @@ def _groups(table: Mapping[str, list], axes: Sequence[str]) -> list[tuple[str, s
     """(axis name, value, row mask) for the controller and every plotted axis (finished runs only)."""
     finished = np.array([s == "finished" for s in table["status"]])
     out = []
-    names = ["controller"] + [a for a in axes if a not in ("controller", "seed", "turbulence.seed")]
+    names = ["controller"] + [a for a in axes if a not in ("controller", "seed", "turbulence.seed")] + (
+        ["case"] if "case" in table else [])
     for name in names:
         col = table.get(name)
         if col is None:
@@ -116,6 +117,7 @@ def plot_cdfs(table: Mapping[str, list], metrics: Sequence[tuple], path: Path, t
         ax = fig.add_subplot(rows, cols, i + 1)
         values = table.get(col, [])
         per_ctrl: dict[str, int] = {}
+        plotted = False
         for label_c, ctrl, mask in combos:
             k = per_ctrl.get(ctrl, 0)
             per_ctrl[ctrl] = k + 1
@@ -126,13 +128,17 @@ def plot_cdfs(table: Mapping[str, list], metrics: Sequence[tuple], path: Path, t
                 else f"C{k % 10}", "lw": 1.3, "ls": styles[list(CONTROLLER_COLOURS).index(ctrl) % 4]
                 if ctrl in CONTROLLER_COLOURS else "-"}
             _cdf(ax, x, label=f"{label_c} (n = {x.size})", **style)
+            plotted = plotted or x.size > 0
         for ctrl in per_ctrl:
             _bound(ax, ctrl, paper_key, CONTROLLER_COLOURS.get(ctrl, "k"))
         ax.set_xlabel(f"{label} [{unit}]")
         ax.set_ylabel("fraction of runs")
         ax.set_ylim(0.0, 1.02)
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, loc="lower right")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7, loc="lower right")
+        if not plotted:
+            ax.text(0.5, 0.5, "no finished run has this metric", ha="center", va="center", transform=ax.transAxes)
     fig.suptitle(title, fontsize=11)
     return _save(fig, path)
 
@@ -155,7 +161,8 @@ def plot_histograms(table: Mapping[str, list], metrics: Sequence[tuple], path: P
         ax.set_xlabel(f"{label} [{unit}]")
         ax.set_ylabel("runs")
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
     fig.suptitle(title, fontsize=11)
     return _save(fig, path)
 
@@ -210,7 +217,7 @@ def write_report(out_dir: str | Path, spec: Any = None) -> Path:
                               "Worst ETA error per run (CDF)"))
         figs.append(plot_histograms(table, METRICS[:2], out / "hist_position_error.png",
                                     "Max vertical and horizontal error per run"))
-        for a in axes:
+        for a in [*axes, *(["case"] if "case" in table else [])]:
             if a in ("controller", "seed", "turbulence.seed") or a not in table:
                 continue
             if 1 < len({v for v in table[a] if v is not None}) <= MAX_GROUP_VALUES:
@@ -226,7 +233,7 @@ def write_report(out_dir: str | Path, spec: Any = None) -> Path:
         lines += ["## Runs that did not finish", "", "| run | status | reason | error |", "|---|---|---|---|"]
         for i in bad[:50]:
             err = (table.get("error", [None] * n)[i] or "").replace("|", "/").replace("\n", " ")
-            lines.append(f"| {table['run'][i] + 1} | {status[i]} | {table.get('reason', [None] * n)[i] or ''} | "
+            lines.append(f"| {table['run'][i]} | {status[i]} | {table.get('reason', [None] * n)[i] or ''} | "
                          f"{err[:160] + ('...' if len(err) > 160 else '')} |")
         if len(bad) > 50:
             lines.append(f"| ... | {len(bad) - 50} more | | |")
