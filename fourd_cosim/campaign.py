@@ -42,6 +42,7 @@ SAMPLINGS = ("product", "random")
 COUPLINGS = ("gauss-seidel", "jacobi")
 STATUSES = ("finished", "departed", "error", "failed")   # failed: the worker died twice, or the task raised
 MAX_RUNS = 1_000_000
+CALIBRATION_MAX = 600.0                                  # s, longest calibration flight of --dry-run
 FMU_CACHE = "fourd-cosim-fmus"                           # per-machine folder of shipped FMUs (temp dir)
 
 # Axis names that stand for a scenario field (docs/campaigns.md).
@@ -940,7 +941,7 @@ def prepare(spec: CampaignSpec) -> tuple[list[Run], dict[str, Path]]:
 def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, workers: int | None = None,
                  scheduler: str | None = None, client: Any = None, progress: bool = True,
                  retry_failed: bool = False, observers: Sequence[Callable[[Run], Any]] = (),
-                 prepared: tuple[list[Run], dict[str, Path]] | None = None) -> CampaignResult:
+                 prepared: tuple[list[Run], dict[str, Path]] | None = None, report: bool = True) -> CampaignResult:
     """Fly the runs of ``spec`` missing from ``out_dir`` on Dask; write runs.parquet, campaign.json, report.
 
     ``client`` (a distributed.Client), else ``scheduler`` (an address), else a LocalCluster of ``workers``
@@ -991,7 +992,7 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, workers: int | None
         _write_campaign_json(out, spec, identity, runs, journal, executor)
     counts = _counts(runs, journal)
     recorded = sum(counts.values())
-    if recorded:
+    if recorded and report:
         from .campaign_report import write_report
 
         write_report(out, spec)
@@ -1086,8 +1087,12 @@ def estimate(spec: CampaignSpec, runs: Sequence[Run], fmus: Mapping[str, Path], 
              workers: int) -> tuple[int, float, dict[str, float]]:
     """(runs still to fly, estimated seconds on ``workers`` workers, wall s per simulated s by controller).
 
-    The cost per simulated second comes from this directory's recorded runs where there are some, else
-    from a 10-second calibration flight per controller in this process."""
+    The cost comes from this directory's recorded runs where there are some, else from one calibration
+    flight per controller in this process (after a warm-up), as long as the spec's runs up to
+    CALIBRATION_MAX s: the controllers' cost is not uniform along a flight (the MPC works harder in the
+    turns), so a short flight would misjudge it. It assumes the machine's present load."""
+    from dataclasses import replace
+
     journal = read_journal(out_dir) if out_dir is not None and out_dir.is_dir() else {}
     todo = [r for r in runs if r.key not in journal]
     by_key = {r.key: r for r in runs}
@@ -1097,12 +1102,17 @@ def estimate(spec: CampaignSpec, runs: Sequence[Run], fmus: Mapping[str, Path], 
         if r is not None and rec.get("status") == "finished" and rec.get("wall_time") and rec.get("final_time"):
             rates.setdefault(r.scenario.controller, []).append(rec["wall_time"] / rec["final_time"])
     cost = {c: float(np.median(v)) for c, v in rates.items()}
-    from dataclasses import replace
 
-    for controller in sorted({r.scenario.controller for r in todo} - set(cost)):
-        probe = next(r for r in todo if r.scenario.controller == controller)
-        scn = replace(probe.scenario, stop_time=min(10.0, probe.scenario.stop_time))
-        res = fly(Task(replace(probe, scenario=scn), spec.coupling, None, {}), fmus)
-        cost[controller] = (res["wall_time"] or 0.0) / max(scn.stop_time, 1e-9)
+    def timed(run: Run, stop: float) -> float:
+        scn = replace(run.scenario, stop_time=min(stop, run.scenario.stop_time))
+        return fly(Task(replace(run, scenario=scn), spec.coupling, None, {}), fmus)["wall_time"] or 0.0
+
+    missing = sorted({r.scenario.controller for r in todo} - set(cost))
+    if missing:
+        timed(todo[0], 1.0)          # imports, first FMU load
+    for controller in missing:
+        probe = max((r for r in todo if r.scenario.controller == controller), key=lambda r: r.scenario.stop_time)
+        length = min(CALIBRATION_MAX, probe.scenario.stop_time)
+        cost[controller] = timed(probe, length) / length
     seconds = sum(cost[r.scenario.controller] * r.scenario.stop_time for r in todo) / max(1, workers)
     return len(todo), seconds, cost

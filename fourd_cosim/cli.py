@@ -270,7 +270,7 @@ def cmd_campaign(args) -> int:
         n_workers = args.workers or (None if args.scheduler else os.cpu_count() or 1)
         todo, seconds, cost = estimate(spec, runs, fmus, out, n_workers or 1)
         print(f"{spec.name}: {len(runs)} runs, {len(runs) - todo} already in {out}, {todo} to fly")
-        rates = ", ".join(f"{c} {v * 60:.1f} s per simulated minute" for c, v in sorted(cost.items()))
+        rates = ", ".join(f"{c} {1.0 / v:.0f}x real time per worker" for c, v in sorted(cost.items()) if v > 0)
         where = f"{n_workers} worker(s)" if n_workers else "1 worker (divide by the cluster's workers)"
         print(f"estimated {_duration(seconds)} on {where}" + (f" ({rates})" if rates else ""))
         return EXIT_OK
