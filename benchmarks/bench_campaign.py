@@ -85,6 +85,7 @@ def main(argv=None) -> int:
     print(f"# bench_campaign: {len(runs)} flights of {args.stop_time:g} s (default scenario, NID, metrics only)")
     print(f"# {platform.node()}, {os.cpu_count()} CPUs, python {platform.python_version()}, "
           f"load average {os.getloadavg()[0]:.1f} at start")
+    in_process(runs[:1], fmus, spec)          # warm-up (imports, first FMU load), as a worker's first flight
     ref = in_process(runs, fmus, spec)
     per_flight = statistics.fmean(ref)
     print(f"in-process      {len(ref) / sum(ref):7.3f} flights/s   {per_flight:7.3f} s per flight "

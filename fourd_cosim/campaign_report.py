@@ -97,11 +97,16 @@ def _cdf(ax, x: np.ndarray, **style) -> None:
             where="post", **style)
 
 
-def _bound(ax, controller: str, paper_key: str | None, colour: str) -> bool:
+def _bound(ax, controller: str, paper_key: str | None, colour: str, data_max: float, slot: int = 0) -> None:
+    """The paper's bound as a dotted line; a note instead when it is far off the data (keeps the scale)."""
     if paper_key is None or controller not in PAPER or paper_key not in PAPER[controller]:
-        return False
-    ax.axvline(PAPER[controller][paper_key], color=colour, ls=":", lw=1.5, label=f"paper bound {controller}")
-    return True
+        return
+    bound = PAPER[controller][paper_key]
+    if math.isfinite(data_max) and bound > 3.0 * data_max:
+        ax.text(0.98, 0.5 - 0.08 * slot, f"paper bound {controller}: {bound:g} (off scale)", color=colour,
+                ha="right", va="center", fontsize=8, transform=ax.transAxes)
+        return
+    ax.axvline(bound, color=colour, ls=":", lw=1.5, label=f"paper bound {controller}")
 
 
 def plot_cdfs(table: Mapping[str, list], metrics: Sequence[tuple], path: Path, title: str,
@@ -129,8 +134,10 @@ def plot_cdfs(table: Mapping[str, list], metrics: Sequence[tuple], path: Path, t
                 if ctrl in CONTROLLER_COLOURS else "-"}
             _cdf(ax, x, label=f"{label_c} (n = {x.size})", **style)
             plotted = plotted or x.size > 0
-        for ctrl in per_ctrl:
-            _bound(ax, ctrl, paper_key, CONTROLLER_COLOURS.get(ctrl, "k"))
+        data_max = _finite([v for v, m in zip(values, np.any([m for _, _, m in combos], axis=0)) if m]).max(
+            initial=-math.inf) * factor if combos else math.nan
+        for slot, ctrl in enumerate(per_ctrl):
+            _bound(ax, ctrl, paper_key, CONTROLLER_COLOURS.get(ctrl, "k"), data_max, slot)
         ax.set_xlabel(f"{label} [{unit}]")
         ax.set_ylabel("fraction of runs")
         ax.set_ylim(0.0, 1.02)
@@ -156,8 +163,8 @@ def plot_histograms(table: Mapping[str, list], metrics: Sequence[tuple], path: P
             bins = np.histogram_bin_edges(allx, bins=min(40, max(5, int(math.sqrt(allx.size)) * 2)))
             for c, x in data:
                 ax.hist(x, bins=bins, alpha=0.55, color=CONTROLLER_COLOURS.get(c), label=f"{c} (n = {x.size})")
-        for c, _ in data:
-            _bound(ax, c, paper_key, CONTROLLER_COLOURS.get(c, "k"))
+        for slot, (c, _) in enumerate(data):
+            _bound(ax, c, paper_key, CONTROLLER_COLOURS.get(c, "k"), allx.max(initial=-math.inf), slot)
         ax.set_xlabel(f"{label} [{unit}]")
         ax.set_ylabel("runs")
         ax.grid(True, alpha=0.3)
@@ -213,8 +220,10 @@ def write_report(out_dir: str | Path, spec: Any = None) -> Path:
                               "Max vertical and horizontal error per run (CDF)"))
         figs.append(plot_cdfs(table, METRICS[2:5], out / "cdf_attitude_error.png",
                               "Max attitude errors per run (CDF)"))
-        figs.append(plot_cdfs(table, METRICS[5:6], out / "cdf_eta_error.png",
-                              "Worst ETA error per run (CDF)"))
+        wps = sorted(int(m.group(1)) for c in table if (m := re.fullmatch(r"eta_error\.wp(\d+)\.eta_error", c)))
+        last = [(f"eta_error.wp{wps[-1]}.eta_error", f"ETA error at waypoint {wps[-1]} (late > 0)", "s", 1.0,
+                 None)] if wps else []
+        figs.append(plot_cdfs(table, (METRICS[5], *last), out / "cdf_eta_error.png", "ETA errors per run (CDF)"))
         figs.append(plot_histograms(table, METRICS[:2], out / "hist_position_error.png",
                                     "Max vertical and horizontal error per run"))
         for a in [*axes, *(["case"] if "case" in table else [])]:

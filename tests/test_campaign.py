@@ -106,6 +106,8 @@ def test_axis_names_resolve_to_scenario_fields_and_fmu_parameters(key, target):
     ('[axes]\n"waypoints[9].time" = [10.0]', "waypoints[9].time", "10.0"),
     ('[axes]\nwind_speed = { uniform = [0, 10] }', "axes.wind_speed.uniform", "[0, 10]"),
     ('sample = "random"\n[axes]\nseed = [1]', "samples", "None"),
+    ('[traces]\ninterval = 0.03', "traces.interval", "0.03"),
+    ('[traces]\nvariables = ["aircraft.no_such_output"]', "traces.variables", "'aircraft.no_such_output'"),
 ])
 def test_a_bad_spec_is_one_line_exit_2_and_nothing_flies(tmp_path, capsys, text, field, value):
     out = tmp_path / "out"
@@ -250,3 +252,31 @@ def test_sigint_leaves_a_consistent_table_and_a_rerun_flies_only_the_missing_run
     lines = [json.loads(x) for x in journal.read_text().splitlines()]
     assert len(lines) == 16 == len({x["key"] for x in lines})       # nothing flown twice
     assert cp.read_table(out)["seed"] == list(range(1, 17))
+
+
+def test_traces_are_parquet_per_run_with_the_selected_variables_at_the_interval(tmp_path, client, capsys):
+    spec = cp.load_spec(_spec(tmp_path, f"""
+[set]
+stop_time = {SHORT}
+[axes]
+seed = [1, 2]
+[traces]
+variables = ["aircraft.altitude", "guidance.down_ref"]
+interval = 0.5
+"""))
+    res = cp.run_campaign(spec, tmp_path / "t", client=client, progress=False)
+    assert res.complete
+    import pyarrow.parquet as pq
+
+    from fourd_cosim.results import read_results
+
+    t = cp.read_table(tmp_path / "t")
+    trace = pq.read_table(tmp_path / "t" / cp.TRACES_DIR / f"{t['key'][0]}.parquet").to_pydict()
+    assert list(trace) == ["time", "aircraft.altitude", "guidance.down_ref"]
+    assert trace["time"] == [0.5 * i for i in range(int(SHORT / 0.5) + 1)]
+    assert main(["fly", "--seed", "1", "--stop-time", str(SHORT), "--out", str(tmp_path / "fly"), "-q"]) == 0
+    capsys.readouterr()
+    columns, data = read_results(tmp_path / "fly")
+    every = data[::25]                       # 0.5 s / 0.02 s
+    assert list(every[:, columns.index("aircraft.altitude")]) == trace["aircraft.altitude"]
+    assert not (tmp_path / "t" / "results.csv").exists()
