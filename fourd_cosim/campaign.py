@@ -11,6 +11,7 @@ rebuilt from the journal, so an interrupt or a dead worker never leaves a half-w
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import hashlib
 import itertools
@@ -713,13 +714,15 @@ def dask_config() -> dict[str, Any]:
 
 
 def local_cluster(n_workers: int):
-    """A LocalCluster of ``n_workers`` single-threaded worker processes, loopback only, no dashboard."""
+    """A LocalCluster of ``n_workers`` single-threaded worker processes, loopback only, no dashboard (the
+    scheduler's HTTP server, which Dask always starts, on a free loopback port)."""
     import dask
     from distributed import LocalCluster
 
     with dask.config.set(dask_config()):
         return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                            dashboard_address=None, silence_logs=logging.ERROR)
+                            dashboard_address=None, silence_logs=logging.ERROR,
+                            scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"})
 
 
 def fmu_blobs(fmus: Mapping[str, Path]) -> dict[str, tuple[str, str, bytes]]:
@@ -983,13 +986,14 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, workers: int | None
     except KeyboardInterrupt:
         interrupted = True
     finally:
-        if own_client is not None:
-            own_client.close()
-        if cluster is not None:
-            cluster.close()
-        journal = read_journal(out)
-        write_table(out, runs, journal)
-        _write_campaign_json(out, spec, identity, runs, journal, executor)
+        with _signals_deferred():      # a second Ctrl-C must not cut the table in half
+            if own_client is not None:
+                own_client.close()
+            if cluster is not None:
+                cluster.close()
+            journal = read_journal(out)
+            write_table(out, runs, journal)
+            _write_campaign_json(out, spec, identity, runs, journal, executor)
     counts = _counts(runs, journal)
     recorded = sum(counts.values())
     if recorded and report:
@@ -998,6 +1002,27 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, workers: int | None
         write_report(out, spec)
     return CampaignResult(total=len(runs), ran=ran, recorded=recorded, counts=counts, interrupted=interrupted,
                           out_dir=out, wall_time=time.perf_counter() - wall0)
+
+
+@contextlib.contextmanager
+def _signals_deferred():
+    """SIGINT/SIGTERM held back (on the main thread) while the table is written; re-raised after."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    old = {sig: signal.signal(sig, lambda signum, frame: caught.append(signum))
+           for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+    if caught:
+        raise KeyboardInterrupt
 
 
 def _execute(client: Any, spec: CampaignSpec, todo: Sequence[Run], manifest: Mapping[str, tuple[str, str]],

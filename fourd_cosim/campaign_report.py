@@ -208,7 +208,8 @@ def write_report(out_dir: str | Path, spec: Any = None) -> Path:
     status = table.get("status", [])
     counts = {s: status.count(s) for s in sorted(set(status), key=str)}
     name = getattr(spec, "name", out.name)
-    lines = [f"# Campaign {name}", "",
+    made = f"fourd-cosim campaign {spec.file} --out {out}" if getattr(spec, "file", None) else None
+    lines = [f"# Campaign {name}", "", *([f"Made by `{made}` (figures and table below).", ""] if made else []),
              f"{n} runs recorded: " + ", ".join(f"{k} {v}" for k, v in counts.items()) + ".",
              "Distributions and the table are over the finished runs; a departed, failed or erroneous run is "
              "a row of `runs.parquet` with its reason (listed below).", ""]

@@ -280,3 +280,13 @@ interval = 0.5
     every = data[::25]                       # 0.5 s / 0.02 s
     assert list(every[:, columns.index("aircraft.altitude")]) == trace["aircraft.altitude"]
     assert not (tmp_path / "t" / "results.csv").exists()
+
+
+def test_scheduler_option_submits_to_an_existing_cluster(tmp_path, client, capsys):
+    spec = _spec(tmp_path, f'[set]\nstop_time = {SHORT}\n[axes]\nseed = [1, 2]\n')
+    rc = main(["campaign", str(spec), "--out", str(tmp_path / "s"), "--scheduler", client.scheduler.address, "-q"])
+    assert rc == 0, capsys.readouterr().err
+    t = cp.read_table(tmp_path / "s")
+    workers = {f"{w['host']}" for w in client.scheduler_info()["workers"].values()}
+    assert t["status"] == ["finished"] * 2 and workers
+    assert "scheduler tcp://" in json.loads((tmp_path / "s" / cp.CAMPAIGN_JSON).read_text())["executor"]
