@@ -11,11 +11,13 @@ only: no traces, no results.csv), one variant after the other in this script:
 * 1 worker:    ``run_campaign`` on a LocalCluster of one single-threaded worker process;
 * 2 workers:   the same with two.
 
-The cluster is started before the clock starts (its start-up is printed separately), and the report is
-not written, so a campaign's time is the time from the first submission to the last row in the journal.
-Dask's overhead per flight = (1-worker wall time per flight) / (in-process wall time per flight) - 1;
-scaling = (flights/s with 2 workers) / (flights/s with 1). On a machine shared with other work the
-scaling figure is meaningless: run it on an idle machine.
+Dask's overhead per flight is measured in pairs, so that a change of the machine's load between the
+variants cancels: each of ``--pairs`` flights is flown in-process, then submitted to the 1-worker
+cluster and waited for (submission, scheduling, the flight in the worker, the row back: everything a
+campaign adds); overhead = median over the pairs of (Dask time / in-process time) - 1. Throughput:
+``run_campaign`` over all flights with 1 and with 2 workers (clusters started before the clock starts,
+no report written), flights per second = flights / (first submission .. last row); scaling = the ratio.
+Both need an idle machine: on a shared one the scaling figure is meaningless.
 """
 
 from __future__ import annotations
@@ -51,6 +53,31 @@ def in_process(runs, fmus, spec) -> list[float]:
     return out
 
 
+def paired(runs, fmus, spec, pairs: int) -> list[tuple[float, float]]:
+    """(in-process s, through a 1-worker cluster s) per flight, flown one after the other."""
+    import distributed
+
+    cluster = cp.local_cluster(1)
+    client = distributed.Client(cluster)
+    try:
+        blobs = cp.fmu_blobs(fmus)
+        client.register_plugin(cp._fmu_plugin_class()(blobs), name="fourd-cosim-fmus")
+        manifest = {m: (name, sha) for m, (name, sha, _) in blobs.items()}
+        client.submit(cp.fly, cp.Task(runs[0], spec.coupling, None, manifest), pure=False).result()   # warm-up
+        out = []
+        for r in (runs * (1 + pairs // max(1, len(runs))))[:pairs]:
+            t0 = time.perf_counter()
+            cp.fly(cp.Task(r, spec.coupling, None, {}), fmus)
+            t1 = time.perf_counter()
+            row = client.submit(cp.fly, cp.Task(r, spec.coupling, None, manifest), pure=False).result()
+            out.append((t1 - t0, time.perf_counter() - t1))
+            assert row["status"] == "finished", row
+        return out
+    finally:
+        client.close()
+        cluster.close()
+
+
 def on_dask(spec, prepared, workers: int) -> tuple[float, float, list[float]]:
     """(cluster start-up s, campaign wall s, per-flight wall s measured inside the workers)."""
     import distributed
@@ -78,6 +105,7 @@ def main(argv=None) -> int:
     ap.add_argument("--flights", type=int, default=200)
     ap.add_argument("--stop-time", type=float, default=420.0, help="s of simulated flight (default 420)")
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--pairs", type=int, default=40, help="flights of the paired overhead measurement")
     args = ap.parse_args(argv)
     spec = _spec(args.flights, args.stop_time)
     prepared = cp.prepare(spec)
@@ -96,9 +124,14 @@ def main(argv=None) -> int:
         fps[w] = len(runs) / wall
         line = (f"{w} worker(s)     {fps[w]:7.3f} flights/s   {wall / len(runs) * w:7.3f} s per flight per worker "
                 f"(in the worker {statistics.fmean(inner):.3f}); cluster start {startup:.1f} s")
-        if w == 1:
-            line += f"; Dask overhead per flight {100.0 * (wall / len(runs) / per_flight - 1.0):+.1f} %"
         print(line)
+    pairs = paired(runs, fmus, spec, args.pairs)
+    ratios = [d / p for p, d in pairs]
+    extra = [d - p for p, d in pairs]
+    print(f"paired, {len(pairs)} flights: Dask overhead per flight {100.0 * (statistics.median(ratios) - 1.0):+.1f} % "
+          f"(median of the ratios; quartiles {100.0 * (statistics.quantiles(ratios, n=4)[0] - 1.0):+.1f} % .. "
+          f"{100.0 * (statistics.quantiles(ratios, n=4)[2] - 1.0):+.1f} %), "
+          f"median {1000.0 * statistics.median(extra):+.0f} ms per flight")
     if 1 in fps and 2 in fps:
         print(f"scaling 2 workers / 1 worker: {fps[2] / fps[1]:.2f}x")
     print(f"# load average {os.getloadavg()[0]:.1f} at the end")

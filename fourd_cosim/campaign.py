@@ -1049,11 +1049,17 @@ def _execute(client: Any, spec: CampaignSpec, todo: Sequence[Run], manifest: Map
 
     queue = list(reversed(todo))
 
+    threads = {"n": 1, "at": -math.inf}
+
     def window() -> int:
-        try:
-            return max(1, sum(client.nthreads().values()))
-        except Exception:
-            return 1
+        """Worker threads of the cluster (asked at most every 2 s: it is a round trip to the scheduler)."""
+        if time.monotonic() - threads["at"] > 2.0:
+            try:
+                threads["n"] = max(1, sum(client.nthreads().values()))
+            except Exception:
+                pass
+            threads["at"] = time.monotonic()
+        return threads["n"]
 
     ac = as_completed([submit(queue.pop(), 1) for _ in range(min(window(), len(queue)))])
     bar = tqdm(total=len(todo), unit="run", desc=spec.name, disable=not progress, file=sys.stderr,
