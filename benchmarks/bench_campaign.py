@@ -53,6 +53,10 @@ def in_process(runs, fmus, spec) -> list[float]:
     return out
 
 
+def _noop(i: int) -> int:
+    return i
+
+
 def paired(runs, fmus, spec, pairs: int) -> list[tuple[float, float]]:
     """(in-process s, through a 1-worker cluster s) per flight, flown one after the other."""
     import distributed
@@ -64,6 +68,12 @@ def paired(runs, fmus, spec, pairs: int) -> list[tuple[float, float]]:
         client.register_plugin(cp._fmu_plugin_class()(blobs), name="fourd-cosim-fmus")
         manifest = {m: (name, sha) for m, (name, sha, _) in blobs.items()}
         client.submit(cp.fly, cp.Task(runs[0], spec.coupling, None, manifest), pure=False).result()   # warm-up
+        noop = []
+        for i in range(50):
+            t0 = time.perf_counter()
+            client.submit(_noop, i, pure=False).result()
+            noop.append(time.perf_counter() - t0)
+        print(f"no-op task round trip (submit .. result, 1 worker): median {1000 * statistics.median(noop):.1f} ms")
         out = []
         for r in (runs * (1 + pairs // max(1, len(runs))))[:pairs]:
             t0 = time.perf_counter()
