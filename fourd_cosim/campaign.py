@@ -24,14 +24,14 @@ import socket
 import sys
 import tempfile
 import time
-import tomllib
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .scenario import (DEFAULT_SCENARIO, INSTANCES, SCENARIO_DIR, Scenario, ScenarioError, parse_scenario)
+from .scenario import (DEFAULT_SCENARIO, INSTANCES, SCENARIO_DIR, Scenario, ScenarioError, parse_scenario,
+                       read_toml)
 
 log = logging.getLogger(__name__)
 
@@ -340,16 +340,11 @@ def _traces(file: str, raw: Any) -> TraceSpec | None:
 
 def load_spec(path: str | Path) -> CampaignSpec:
     """Read and check a campaign spec file (CampaignSpecError naming the file and field)."""
-    p, file = Path(path), str(path)
-    if not p.is_file():
-        raise _spec_error(file, "<file>", file, "an existing campaign spec file")
     try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except UnicodeDecodeError as exc:
-        raise _spec_error(file, "<file>", str(exc), "a UTF-8 text file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise _spec_error(file, "<toml syntax>", str(exc), "valid TOML") from None
-    return parse_spec(data, file)
+        data = read_toml(path, "campaign spec")
+    except ScenarioError as exc:
+        raise CampaignSpecError(str(exc)) from None
+    return parse_spec(data, str(path))
 
 
 # ---- expansion into runs ----------------------------------------------------------------------------
@@ -383,9 +378,9 @@ def _scenario_document(spec: CampaignSpec, label: str) -> tuple[dict[str, Any], 
             raise _spec_error(spec.file, "scenarios", label,
                               f"a shipped scenario ({', '.join(shipped)}) or an existing file (looked for {path})")
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise _spec_error(spec.file, "scenarios", label, f"a readable scenario file ({exc})") from None
+        data = read_toml(path)
+    except ScenarioError as exc:
+        raise CampaignSpecError(f"{spec.file}: scenarios: {exc}") from None
     return data, file, path.resolve().parent
 
 
