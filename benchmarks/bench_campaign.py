@@ -38,8 +38,14 @@ from fourd_cosim import campaign as cp  # noqa: E402
 
 
 def _spec(flights: int, stop_time: float) -> cp.CampaignSpec:
-    return cp.parse_spec({"name": "bench", "set": {"controller": "NID", "stop_time": stop_time},
-                          "axes": {"seed": {"range": [1, flights]}}}, "<bench>")
+    return cp.parse_spec(
+        {
+            "name": "bench",
+            "set": {"controller": "NID", "stop_time": stop_time},
+            "axes": {"seed": {"range": [1, flights]}},
+        },
+        "<bench>",
+    )
 
 
 def in_process(runs, fmus, spec) -> list[float]:
@@ -67,13 +73,15 @@ def paired(runs, fmus, spec, pairs: int) -> list[tuple[float, float]]:
         blobs = cp.fmu_blobs(fmus)
         client.register_plugin(cp._fmu_plugin_class()(blobs), name="fourd-cosim-fmus")
         manifest = {m: (name, sha) for m, (name, sha, _) in blobs.items()}
-        client.submit(cp.fly, cp.Task(runs[0], spec.coupling, None, manifest), pure=False).result()   # warm-up
+        client.submit(cp.fly, cp.Task(runs[0], spec.coupling, None, manifest), pure=False).result()  # warm-up
         noop = []
         for i in range(50):
             t0 = time.perf_counter()
             client.submit(_noop, i, pure=False).result()
             noop.append(time.perf_counter() - t0)
-        print(f"no-op task round trip (submit .. result, 1 worker): median {1000 * statistics.median(noop):.1f} ms")
+        print(
+            f"no-op task round trip (submit .. result, 1 worker): median {1000 * statistics.median(noop):.1f} ms"
+        )
         out = []
         for r in (runs * (1 + pairs // max(1, len(runs))))[:pairs]:
             t0 = time.perf_counter()
@@ -120,28 +128,38 @@ def main(argv=None) -> int:
     spec = _spec(args.flights, args.stop_time)
     prepared = cp.prepare(spec)
     runs, fmus = prepared
-    print(f"# bench_campaign: {len(runs)} flights of {args.stop_time:g} s (default scenario, NID, metrics only)")
-    print(f"# {platform.node()}, {os.cpu_count()} CPUs, python {platform.python_version()}, "
-          f"load average {os.getloadavg()[0]:.1f} at start")
-    in_process(runs[:1], fmus, spec)          # warm-up (imports, first FMU load), as a worker's first flight
+    print(
+        f"# bench_campaign: {len(runs)} flights of {args.stop_time:g} s (default scenario, NID, metrics only)"
+    )
+    print(
+        f"# {platform.node()}, {os.cpu_count()} CPUs, python {platform.python_version()}, "
+        f"load average {os.getloadavg()[0]:.1f} at start"
+    )
+    in_process(runs[:1], fmus, spec)  # warm-up (imports, first FMU load), as a worker's first flight
     ref = in_process(runs, fmus, spec)
     per_flight = statistics.fmean(ref)
-    print(f"in-process      {len(ref) / sum(ref):7.3f} flights/s   {per_flight:7.3f} s per flight "
-          f"(median {statistics.median(ref):.3f})")
+    print(
+        f"in-process      {len(ref) / sum(ref):7.3f} flights/s   {per_flight:7.3f} s per flight "
+        f"(median {statistics.median(ref):.3f})"
+    )
     fps = {}
     for w in args.workers:
         startup, wall, inner = on_dask(spec, prepared, w)
         fps[w] = len(runs) / wall
-        line = (f"{w} worker(s)     {fps[w]:7.3f} flights/s   {wall / len(runs) * w:7.3f} s per flight per worker "
-                f"(in the worker {statistics.fmean(inner):.3f}); cluster start {startup:.1f} s")
+        line = (
+            f"{w} worker(s)     {fps[w]:7.3f} flights/s   {wall / len(runs) * w:7.3f} s per flight per worker "
+            f"(in the worker {statistics.fmean(inner):.3f}); cluster start {startup:.1f} s"
+        )
         print(line)
     pairs = paired(runs, fmus, spec, args.pairs)
     ratios = [d / p for p, d in pairs]
     extra = [d - p for p, d in pairs]
-    print(f"paired, {len(pairs)} flights: Dask overhead per flight {100.0 * (statistics.median(ratios) - 1.0):+.1f} % "
-          f"(median of the ratios; quartiles {100.0 * (statistics.quantiles(ratios, n=4)[0] - 1.0):+.1f} % .. "
-          f"{100.0 * (statistics.quantiles(ratios, n=4)[2] - 1.0):+.1f} %), "
-          f"median {1000.0 * statistics.median(extra):+.0f} ms per flight")
+    print(
+        f"paired, {len(pairs)} flights: Dask overhead per flight {100.0 * (statistics.median(ratios) - 1.0):+.1f} % "
+        f"(median of the ratios; quartiles {100.0 * (statistics.quantiles(ratios, n=4)[0] - 1.0):+.1f} % .. "
+        f"{100.0 * (statistics.quantiles(ratios, n=4)[2] - 1.0):+.1f} %), "
+        f"median {1000.0 * statistics.median(extra):+.0f} ms per flight"
+    )
     if 1 in fps and 2 in fps:
         print(f"scaling 2 workers / 1 worker: {fps[2] / fps[1]:.2f}x")
     print(f"# load average {os.getloadavg()[0]:.1f} at the end")

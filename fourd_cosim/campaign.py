@@ -30,8 +30,15 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .scenario import (DEFAULT_SCENARIO, INSTANCES, SCENARIO_DIR, Scenario, ScenarioError, parse_scenario,
-                       read_toml)
+from .scenario import (
+    DEFAULT_SCENARIO,
+    INSTANCES,
+    SCENARIO_DIR,
+    Scenario,
+    ScenarioError,
+    parse_scenario,
+    read_toml,
+)
 
 log = logging.getLogger(__name__)
 
@@ -41,10 +48,10 @@ CAMPAIGN_JSON = "campaign.json"
 TRACES_DIR = "traces"
 SAMPLINGS = ("product", "random")
 COUPLINGS = ("gauss-seidel", "jacobi")
-STATUSES = ("finished", "departed", "error", "failed")   # failed: the worker died twice, or the task raised
+STATUSES = ("finished", "departed", "error", "failed")  # failed: the worker died twice, or the task raised
 MAX_RUNS = 1_000_000
-CALIBRATION_MAX = 600.0                                  # s, longest calibration flight of --dry-run
-FMU_CACHE = "fourd-cosim-fmus"                           # per-machine folder of shipped FMUs (temp dir)
+CALIBRATION_MAX = 600.0  # s, longest calibration flight of --dry-run
+FMU_CACHE = "fourd-cosim-fmus"  # per-machine folder of shipped FMUs (temp dir)
 
 # Axis names that stand for a scenario field (docs/campaigns.md).
 ALIASES = {
@@ -77,14 +84,15 @@ def _spec_error(file: str, fld: str, value: Any, expected: str) -> CampaignSpecE
 
 # ---- the spec ---------------------------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class Axis:
     """One sweep axis: the key as written, where it goes in a scenario, and its values (or a range)."""
 
     key: str
-    target: tuple[str | int, ...]   # path into the scenario document (see resolve_key)
-    values: tuple[Any, ...] = ()    # discrete values (product or random choice)
-    uniform: tuple[float, float] | None = None   # random sampling only: continuous [lo, hi]
+    target: tuple[str | int, ...]  # path into the scenario document (see resolve_key)
+    values: tuple[Any, ...] = ()  # discrete values (product or random choice)
+    uniform: tuple[float, float] | None = None  # random sampling only: continuous [lo, hi]
 
 
 @dataclass(frozen=True)
@@ -92,7 +100,7 @@ class TraceSpec:
     """Per-run traces: which ``instance.variable`` columns (empty = all) every ``interval`` seconds."""
 
     variables: tuple[str, ...] = ()
-    interval: float | None = None   # s; None = every communication step
+    interval: float | None = None  # s; None = every communication step
 
 
 @dataclass(frozen=True)
@@ -101,9 +109,9 @@ class CampaignSpec:
 
     name: str
     file: str
-    scenarios: tuple[str, ...]                       # as written: shipped names or files
+    scenarios: tuple[str, ...]  # as written: shipped names or files
     axes: tuple[Axis, ...]
-    fixed: tuple[tuple[str, tuple[str | int, ...], Any], ...] = ()   # (key, target, value), every run
+    fixed: tuple[tuple[str, tuple[str | int, ...], Any], ...] = ()  # (key, target, value), every run
     cases: tuple[tuple[str, tuple[tuple[str, tuple[str | int, ...], Any], ...]], ...] = ()  # (name, settings)
     sampling: str = "product"
     samples: int | None = None
@@ -135,22 +143,32 @@ def resolve_key(key: str, file: str = "<spec>", where: str = "axes") -> tuple[st
         m = _INDEX.match(piece)
         if m:
             if int(m.group(2)) < 1:
-                raise _spec_error(file, f"{where}.{key}", key, "waypoint indices from 1 (waypoints[1] is the first)")
+                raise _spec_error(
+                    file, f"{where}.{key}", key, "waypoint indices from 1 (waypoints[1] is the first)"
+                )
             parts += [m.group(1), int(m.group(2)) - 1]
         elif piece:
             parts.append(piece)
         else:
             raise _spec_error(file, f"{where}.{key}", key, "a dotted name without empty parts")
     head = parts[0]
-    expected = ("a scenario field (controller, aircraft, seed, intensity, stop_time, wind_speed, "
-                "wind_direction_deg, initial.*, turbulence.*, gains.*, simulation.*, waypoints[i].*) or an FMU "
-                f"parameter INSTANCE.PARAM with INSTANCE one of {', '.join(INSTANCES)}")
+    expected = (
+        "a scenario field (controller, aircraft, seed, intensity, stop_time, wind_speed, "
+        "wind_direction_deg, initial.*, turbulence.*, gains.*, simulation.*, waypoints[i].*) or an FMU "
+        f"parameter INSTANCE.PARAM with INSTANCE one of {', '.join(INSTANCES)}"
+    )
     if head == "wind":
         if len(parts) != 2 or parts[1] not in WIND_FIELDS:
             raise _spec_error(file, f"{where}.{key}", key, f"wind.{'|'.join(WIND_FIELDS)}")
-        if not _wind_in_scenarios():   # until scenarios have [wind]: the Turbulence FMU's parameters (contract 6)
-            return ("parameters", "turbulence", "wind_direction" if "direction" in str(parts[1]) else "wind_speed",
-                    *(("deg",) if parts[1] == "direction_deg" else ()))
+        if (
+            not _wind_in_scenarios()
+        ):  # until scenarios have [wind]: the Turbulence FMU's parameters (contract 6)
+            return (
+                "parameters",
+                "turbulence",
+                "wind_direction" if "direction" in str(parts[1]) else "wind_speed",
+                *(("deg",) if parts[1] == "direction_deg" else ()),
+            )
         return tuple(parts)
     if head in SCENARIO_SCALARS:
         if len(parts) == 1:
@@ -166,7 +184,9 @@ def resolve_key(key: str, file: str = "<spec>", where: str = "axes") -> tuple[st
         return tuple(parts)
     if head in SCENARIO_TABLES and len(parts) >= 2 and all(isinstance(p, str) for p in parts):
         if head == "parameters" and (len(parts) != 3 or parts[1] not in INSTANCES):
-            raise _spec_error(file, f"{where}.{key}", key, f"parameters.INSTANCE.PARAM ({', '.join(INSTANCES)})")
+            raise _spec_error(
+                file, f"{where}.{key}", key, f"parameters.INSTANCE.PARAM ({', '.join(INSTANCES)})"
+            )
         return tuple(parts)
     raise _spec_error(file, f"{where}.{key}", key, expected)
 
@@ -177,8 +197,9 @@ def _scalar(v: Any) -> bool:
 
 def _uniform_types(values: list[Any]) -> list[Any]:
     """Mixed ints and floats become floats (one Parquet type per column)."""
-    if any(isinstance(v, float) for v in values) and all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                                         for v in values):
+    if any(isinstance(v, float) for v in values) and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in values
+    ):
         return [float(v) for v in values]
     return values
 
@@ -202,9 +223,15 @@ def _axis(file: str, key: str, raw: Any, sampling: str) -> Axis:
     if isinstance(raw, dict):
         if set(raw) <= {"range", "step"} and "range" in raw:
             r, step = raw["range"], raw.get("step", 1)
-            if (not isinstance(r, list) or len(r) != 2 or not all(isinstance(x, int) and not isinstance(x, bool)
-                                                                  for x in r) or r[1] < r[0]):
-                raise _spec_error(file, f"{fld}.range", r, "[first, last], integers with first <= last (inclusive)")
+            if (
+                not isinstance(r, list)
+                or len(r) != 2
+                or not all(isinstance(x, int) and not isinstance(x, bool) for x in r)
+                or r[1] < r[0]
+            ):
+                raise _spec_error(
+                    file, f"{fld}.range", r, "[first, last], integers with first <= last (inclusive)"
+                )
             if not isinstance(step, int) or isinstance(step, bool) or step < 1:
                 raise _spec_error(file, f"{fld}.step", step, "an integer >= 1")
             n = (r[1] - r[0]) // step + 1
@@ -213,23 +240,49 @@ def _axis(file: str, key: str, raw: Any, sampling: str) -> Axis:
             return Axis(key, target, tuple(range(r[0], r[1] + 1, step)))
         if set(raw) == {"uniform"}:
             u = raw["uniform"]
-            if (not isinstance(u, list) or len(u) != 2 or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                                                  and math.isfinite(x) for x in u) or not u[0] < u[1]):
+            if (
+                not isinstance(u, list)
+                or len(u) != 2
+                or not all(
+                    isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in u
+                )
+                or not u[0] < u[1]
+            ):
                 raise _spec_error(file, f"{fld}.uniform", u, "[low, high], finite numbers with low < high")
             if sampling != "random":
-                raise _spec_error(file, f"{fld}.uniform", u, 'sample = "random" (a continuous axis has no product)')
+                raise _spec_error(
+                    file, f"{fld}.uniform", u, 'sample = "random" (a continuous axis has no product)'
+                )
             return Axis(key, target, (), (float(u[0]), float(u[1])))
-        raise _spec_error(file, fld, raw, "an array of values, { range = [first, last], step = 1 } "
-                                           "or { uniform = [low, high] } (random sampling)")
+        raise _spec_error(
+            file,
+            fld,
+            raw,
+            "an array of values, { range = [first, last], step = 1 } "
+            "or { uniform = [low, high] } (random sampling)",
+        )
     if _scalar(raw):
         return Axis(key, target, (raw,))
-    raise _spec_error(file, fld, raw, "an array of values, { range = [first, last] } or { uniform = [low, high] }")
+    raise _spec_error(
+        file, fld, raw, "an array of values, { range = [first, last] } or { uniform = [low, high] }"
+    )
 
 
 def parse_spec(data: Mapping[str, Any], file: str = "<spec>") -> CampaignSpec:
     """Check a parsed spec document (every problem is one CampaignSpecError line naming the field)."""
-    known = {"name", "description", "scenarios", "sample", "samples", "sample_seed", "coupling", "set", "axes",
-             "cases", "traces"}
+    known = {
+        "name",
+        "description",
+        "scenarios",
+        "sample",
+        "samples",
+        "sample_seed",
+        "coupling",
+        "set",
+        "axes",
+        "cases",
+        "traces",
+    }
     for k in data:
         if k not in known:
             raise _spec_error(file, k, data[k], f"a known key (one of: {', '.join(sorted(known))})")
@@ -249,7 +302,9 @@ def parse_spec(data: Mapping[str, Any], file: str = "<spec>") -> CampaignSpec:
     samples = data.get("samples")
     if sampling == "random":
         if not isinstance(samples, int) or isinstance(samples, bool) or not 1 <= samples <= MAX_RUNS:
-            raise _spec_error(file, "samples", samples, f'the number of random runs, 1..{MAX_RUNS} (sample = "random")')
+            raise _spec_error(
+                file, "samples", samples, f'the number of random runs, 1..{MAX_RUNS} (sample = "random")'
+            )
     elif samples is not None:
         raise _spec_error(file, "samples", samples, 'sample = "random" (the product has no sample count)')
     seed = data.get("sample_seed", 0)
@@ -273,23 +328,48 @@ def parse_spec(data: Mapping[str, Any], file: str = "<spec>") -> CampaignSpec:
     cases = _cases(file, data.get("cases"))
     case_targets = {t for _, settings in cases for _, t, _ in settings}
     targets = [a.target for a in axes] + [t for _, t, _ in fixed] + sorted(case_targets, key=repr)
-    for key, target, where in [*((a.key, a.target, "axes") for a in axes), *((k, t, "set") for k, t, _ in fixed),
-                               *((k, t, "cases") for _, st in cases for k, t, _ in st)]:
+    for key, target, where in [
+        *((a.key, a.target, "axes") for a in axes),
+        *((k, t, "set") for k, t, _ in fixed),
+        *((k, t, "cases") for _, st in cases for k, t, _ in st),
+    ]:
         if targets.count(target) > 1:
-            raise _spec_error(file, f"{where}.{key}", key, "each scenario field in one place (axes, set or cases)")
+            raise _spec_error(
+                file, f"{where}.{key}", key, "each scenario field in one place (axes, set or cases)"
+            )
         if key in RUN_COLUMNS + OUTCOME + ("case",) or key.split(".")[0] in _METRIC_SECTIONS:
             raise _spec_error(file, f"{where}.{key}", key, "a name that is not a column of the table")
     traces = _traces(file, data.get("traces"))
-    return CampaignSpec(name=name, file=file, scenarios=tuple(scen), axes=tuple(axes), fixed=tuple(fixed), cases=cases,
-                        sampling=sampling, samples=samples, sample_seed=seed, coupling=coupling, traces=traces,
-                        raw=dict(data))
+    return CampaignSpec(
+        name=name,
+        file=file,
+        scenarios=tuple(scen),
+        axes=tuple(axes),
+        fixed=tuple(fixed),
+        cases=cases,
+        sampling=sampling,
+        samples=samples,
+        sample_seed=seed,
+        coupling=coupling,
+        traces=traces,
+        raw=dict(data),
+    )
 
 
-_METRIC_SECTIONS = ("samples", "duration", "horizontal_error", "vertical_error", "attitude_error", "eta_error",
-                    "control_usage")
+_METRIC_SECTIONS = (
+    "samples",
+    "duration",
+    "horizontal_error",
+    "vertical_error",
+    "attitude_error",
+    "eta_error",
+    "control_usage",
+)
 
 
-def _flatten_keys(table: Mapping[str, Any], leaf_tables: bool = False, prefix: str = "") -> Iterable[tuple[str, Any]]:
+def _flatten_keys(
+    table: Mapping[str, Any], leaf_tables: bool = False, prefix: str = ""
+) -> Iterable[tuple[str, Any]]:
     """``[axes] gains.K_L = ...`` and ``[axes.gains] K_L = ...`` both give ("gains.K_L", ...)."""
     for k, v in table.items():
         name = f"{prefix}{k}"
@@ -304,7 +384,9 @@ def _cases(file: str, raw: Any) -> tuple:
     if raw is None:
         return ()
     if not isinstance(raw, list) or not raw or not all(isinstance(c, dict) for c in raw):
-        raise _spec_error(file, "cases", raw, "an array of tables ([[cases]] with name = ... and KEY = value)")
+        raise _spec_error(
+            file, "cases", raw, "an array of tables ([[cases]] with name = ... and KEY = value)"
+        )
     out, names = [], set()
     for i, table in enumerate(raw, start=1):
         name = table.get("name")
@@ -330,10 +412,15 @@ def _traces(file: str, raw: Any) -> TraceSpec | None:
             raise _spec_error(file, f"traces.{k}", raw[k], "a known key (one of: interval, variables)")
     variables = raw.get("variables", [])
     if not isinstance(variables, list) or not all(isinstance(v, str) and "." in v for v in variables):
-        raise _spec_error(file, "traces.variables", variables, 'an array of "instance.variable" names ([] = all)')
+        raise _spec_error(
+            file, "traces.variables", variables, 'an array of "instance.variable" names ([] = all)'
+        )
     interval = raw.get("interval")
-    if interval is not None and (isinstance(interval, bool) or not isinstance(interval, (int, float))
-                                 or not (interval > 0 and math.isfinite(interval))):
+    if interval is not None and (
+        isinstance(interval, bool)
+        or not isinstance(interval, (int, float))
+        or not (interval > 0 and math.isfinite(interval))
+    ):
         raise _spec_error(file, "traces.interval", interval, "a positive number of seconds")
     return TraceSpec(tuple(variables), None if interval is None else float(interval))
 
@@ -348,6 +435,7 @@ def load_spec(path: str | Path) -> CampaignSpec:
 
 
 # ---- expansion into runs ----------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class Run:
@@ -375,8 +463,12 @@ def _scenario_document(spec: CampaignSpec, label: str) -> tuple[dict[str, Any], 
         file = label
         if not path.is_file():
             shipped = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
-            raise _spec_error(spec.file, "scenarios", label,
-                              f"a shipped scenario ({', '.join(shipped)}) or an existing file (looked for {path})")
+            raise _spec_error(
+                spec.file,
+                "scenarios",
+                label,
+                f"a shipped scenario ({', '.join(shipped)}) or an existing file (looked for {path})",
+            )
     try:
         data = read_toml(path)
     except ScenarioError as exc:
@@ -386,14 +478,16 @@ def _scenario_document(spec: CampaignSpec, label: str) -> tuple[dict[str, Any], 
 
 def _put(doc: dict[str, Any], target: tuple[str | int, ...], value: Any) -> None:
     """Set ``value`` at ``target`` in a scenario document (tables created as needed)."""
-    if target[-1] == "deg":     # wind direction in degrees onto the FMU's radian parameter
+    if target[-1] == "deg":  # wind direction in degrees onto the FMU's radian parameter
         target, value = target[:-1], math.radians(value) if isinstance(value, (int, float)) else value
     node: Any = doc
     for i, part in enumerate(target[:-1]):
         nxt = target[i + 1]
         if isinstance(part, int):
             if not isinstance(node, list) or part >= len(node):
-                raise KeyError(f"waypoint {part + 1} (the scenario has {len(node) if isinstance(node, list) else 0})")
+                raise KeyError(
+                    f"waypoint {part + 1} (the scenario has {len(node) if isinstance(node, list) else 0})"
+                )
             node = node[part]
             continue
         if part not in node or not isinstance(node[part], (dict, list)):
@@ -410,11 +504,16 @@ Setting = tuple[str, tuple[str | int, ...], Any]
 
 def _points(spec: CampaignSpec) -> list[tuple[str, tuple[Setting, ...]]]:
     """(scenario label, settings: the case's then the axes' (key, target, value)) of every run, in order."""
-    cases: list[tuple[Setting, ...]] = [((("case", (), name),) + settings) for name, settings in spec.cases] or [()]
+    cases: list[tuple[Setting, ...]] = [
+        ((("case", (), name),) + settings) for name, settings in spec.cases
+    ] or [()]
     if spec.sampling == "product":
-        return [(label, case + tuple((a.key, a.target, v) for a, v in zip(spec.axes, combo)))
-                for label in spec.scenarios for case in cases
-                for combo in itertools.product(*(a.values for a in spec.axes))]
+        return [
+            (label, case + tuple((a.key, a.target, v) for a, v in zip(spec.axes, combo)))
+            for label in spec.scenarios
+            for case in cases
+            for combo in itertools.product(*(a.values for a in spec.axes))
+        ]
     rng = np.random.default_rng(spec.sample_seed)
     out = []
     for _ in range(spec.samples or 0):
@@ -442,8 +541,11 @@ def run_key(scenario: Scenario, coupling: str, traces: TraceSpec | None) -> str:
     d = asdict(scenario)
     for k in ("source", "aircraft_file", "description"):
         d.pop(k, None)
-    blob = json.dumps({"scenario": d, "coupling": coupling, "traces": None if traces is None else asdict(traces)},
-                      sort_keys=True, default=repr)
+    blob = json.dumps(
+        {"scenario": d, "coupling": coupling, "traces": None if traces is None else asdict(traces)},
+        sort_keys=True,
+        default=repr,
+    )
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -470,7 +572,7 @@ def expand(spec: CampaignSpec) -> list[Run]:
         except ScenarioError as exc:
             raise CampaignSpecError(f"{spec.file}: run {len(runs) + 1} ({where}): {exc}") from None
         key = run_key(scn, spec.coupling, spec.traces)
-        if key in seen:        # random sampling drew the same point twice: one run
+        if key in seen:  # random sampling drew the same point twice: one run
             continue
         seen.add(key)
         runs.append(Run(len(runs), key, label, values, scn))
@@ -490,24 +592,52 @@ def check_runs(spec: CampaignSpec, runs: Sequence[Run], fmus: Mapping[str, Path]
         if spec.traces is not None and spec.traces.interval is not None:
             ratio = spec.traces.interval / run.scenario.step_size
             if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
-                raise CampaignSpecError(str(ScenarioError(
-                    spec.file, "traces.interval", spec.traces.interval,
-                    f"a whole multiple of the communication step {run.scenario.step_size:g} s "
-                    f"(run {run.index + 1}: {run.describe()})")))
+                raise CampaignSpecError(
+                    str(
+                        ScenarioError(
+                            spec.file,
+                            "traces.interval",
+                            spec.traces.interval,
+                            f"a whole multiple of the communication step {run.scenario.step_size:g} s "
+                            f"(run {run.index + 1}: {run.describe()})",
+                        )
+                    )
+                )
     if spec.traces is not None:
-        outputs = {f"{inst}.{name}" for inst, fmu in fmus.items() for name, v in variables(fmu).items()
-                   if v.causality == "output"}
+        outputs = {
+            f"{inst}.{name}"
+            for inst, fmu in fmus.items()
+            for name, v in variables(fmu).items()
+            if v.causality == "output"
+        }
         for v in spec.traces.variables:
             if v not in outputs:
-                raise _spec_error(spec.file, "traces.variables", v,
-                                  "an FMU output instance.variable (e.g. aircraft.altitude, guidance.down_ref)")
+                raise _spec_error(
+                    spec.file,
+                    "traces.variables",
+                    v,
+                    "an FMU output instance.variable (e.g. aircraft.altitude, guidance.down_ref)",
+                )
 
 
 # ---- flying one run (in a worker process) -----------------------------------------------------------
 
 METRIC_COLUMNS = (
-    *(f"aircraft.{v}" for v in ("north", "east", "altitude", "phi", "theta", "psi",
-                                 "elevator", "aileron", "rudder", "throttle")),
+    *(
+        f"aircraft.{v}"
+        for v in (
+            "north",
+            "east",
+            "altitude",
+            "phi",
+            "theta",
+            "psi",
+            "elevator",
+            "aileron",
+            "rudder",
+            "throttle",
+        )
+    ),
     *(f"guidance.{v}" for v in ("north_ref", "east_ref", "down_ref", "phi_ref", "theta_ref", "psi_ref")),
 )
 
@@ -594,15 +724,17 @@ class Task:
     run: Run
     coupling: str
     traces: TraceSpec | None
-    fmus: Mapping[str, tuple[str, str]]                 # model -> (file name, sha256) of the shipped FMU
-    observers: tuple[Callable[[Run], Any], ...] = ()    # extra per-run observer factories (importable)
+    fmus: Mapping[str, tuple[str, str]]  # model -> (file name, sha256) of the shipped FMU
+    observers: tuple[Callable[[Run], Any], ...] = ()  # extra per-run observer factories (importable)
 
 
 def _cache_dir() -> Path:
     return Path(tempfile.gettempdir()) / FMU_CACHE
 
 
-def materialise_fmus(blobs: Mapping[str, tuple[str, str, bytes]], root: Path | None = None) -> dict[str, Path]:
+def materialise_fmus(
+    blobs: Mapping[str, tuple[str, str, bytes]], root: Path | None = None
+) -> dict[str, Path]:
     """Write shipped FMUs (model -> (file name, sha256, bytes)) to ``root/<sha>/<name>`` once; their paths."""
     root = root or _cache_dir()
     out = {}
@@ -613,7 +745,7 @@ def materialise_fmus(blobs: Mapping[str, tuple[str, str, bytes]], root: Path | N
             fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{name}.")
             with os.fdopen(fd, "wb") as f:
                 f.write(data)
-            os.replace(tmp, path)      # atomic: workers on one machine may race here
+            os.replace(tmp, path)  # atomic: workers on one machine may race here
         out[model] = path
     return out
 
@@ -623,8 +755,10 @@ def _fmu_paths(manifest: Mapping[str, tuple[str, str]]) -> dict[str, Path]:
     for model, (name, sha) in manifest.items():
         p = _cache_dir() / sha[:32] / name
         if not p.is_file():
-            raise RuntimeError(f"{name} (sha256 {sha[:12]}) is not on this worker ({socket.gethostname()}): "
-                               "the FMU shipment plugin did not run")
+            raise RuntimeError(
+                f"{name} (sha256 {sha[:12]}) is not on this worker ({socket.gethostname()}): "
+                "the FMU shipment plugin did not run"
+            )
         out[model] = p
     return out
 
@@ -664,9 +798,15 @@ def fly(task: Task, fmus: Mapping[str, Path] | None = None) -> dict[str, Any]:
             observers.append(tracer)
         observers += [factory(task.run) for factory in task.observers]
         res = run_system(system, observers, coupling=task.coupling, scenario=scenario, handle_signals=False)
-    except Exception as exc:      # a system the master refuses, a missing FMU: the run's row says so
-        row.update(status="error", reason="the run could not start", error=f"{type(exc).__name__}: {exc}",
-                   steps=0, final_time=None, wall_time=time.perf_counter() - wall0)
+    except Exception as exc:  # a system the master refuses, a missing FMU: the run's row says so
+        row.update(
+            status="error",
+            reason="the run could not start",
+            error=f"{type(exc).__name__}: {exc}",
+            steps=0,
+            final_time=None,
+            wall_time=time.perf_counter() - wall0,
+        )
         return row
     status = res.status if res.status in STATUSES else "error"
     reason = getattr(res, "reason", None)
@@ -674,8 +814,16 @@ def fly(task: Task, fmus: Mapping[str, Path] | None = None) -> dict[str, Any]:
         reason = f"FMU error at t = {res.final_time:g} s"
     elif status == "finished":
         reason = None
-    row.update(status=status, reason=reason, error=res.error, steps=res.steps, final_time=res.final_time,
-               warnings=metrics.warnings, metrics=metrics.metrics, metrics_error=metrics.metrics_error)
+    row.update(
+        status=status,
+        reason=reason,
+        error=res.error,
+        steps=res.steps,
+        final_time=res.final_time,
+        warnings=metrics.warnings,
+        metrics=metrics.metrics,
+        metrics_error=metrics.metrics_error,
+    )
     if tracer is not None:
         row["trace"] = tracer.parquet()
     row["wall_time"] = time.perf_counter() - wall0
@@ -683,6 +831,7 @@ def fly(task: Task, fmus: Mapping[str, Path] | None = None) -> dict[str, Any]:
 
 
 # ---- Dask -------------------------------------------------------------------------------------------
+
 
 def _fmu_plugin_class():
     from distributed.diagnostics.plugin import WorkerPlugin
@@ -715,9 +864,15 @@ def local_cluster(n_workers: int):
     from distributed import LocalCluster
 
     with dask.config.set(dask_config()):
-        return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                            dashboard_address=None, silence_logs=logging.ERROR,
-                            scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"})
+        return LocalCluster(
+            n_workers=n_workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+            scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
+        )
 
 
 def fmu_blobs(fmus: Mapping[str, Path]) -> dict[str, tuple[str, str, bytes]]:
@@ -730,6 +885,7 @@ def fmu_blobs(fmus: Mapping[str, Path]) -> dict[str, tuple[str, str, bytes]]:
 
 
 # ---- the table --------------------------------------------------------------------------------------
+
 
 def flatten_metrics(metrics: Mapping[str, Any] | None) -> dict[str, Any]:
     """summary.json's metrics as flat columns: ``vertical_error.max_abs``, ``eta_error.wp2.eta_error``, ...
@@ -751,9 +907,13 @@ def flatten_metrics(metrics: Mapping[str, Any] | None) -> dict[str, Any]:
             out[prefix] = v
         elif isinstance(v, (int, float)) or v is None:
             out[prefix] = None if v is None or (isinstance(v, float) and not math.isfinite(v)) else v
+
     walk("", metrics or {})
-    etas = [e["eta_error"] for e in (metrics or {}).get("eta_error") or []
-            if isinstance(e, dict) and isinstance(e.get("eta_error"), (int, float))]
+    etas = [
+        e["eta_error"]
+        for e in (metrics or {}).get("eta_error") or []
+        if isinstance(e, dict) and isinstance(e.get("eta_error"), (int, float))
+    ]
     if metrics and "eta_error" in metrics:
         out["eta_error.max_abs"] = max(map(abs, etas)) if etas else None
     return out
@@ -765,8 +925,12 @@ def table_row(run: Run, result: Mapping[str, Any]) -> dict[str, Any]:
     row: dict[str, Any] = {"run": run.index + 1, "key": run.key, "scenario": run.scenario_label}
     for k, v in run.values:
         row[k] = v
-    row.update(controller=s.controller, intensity=s.turbulence.intensity, seed=s.turbulence.seed,
-               stop_time=s.stop_time)
+    row.update(
+        controller=s.controller,
+        intensity=s.turbulence.intensity,
+        seed=s.turbulence.seed,
+        stop_time=s.stop_time,
+    )
     for k in OUTCOME:
         row[k] = result.get(k)
     if result.get("metrics_error"):
@@ -787,7 +951,7 @@ def read_journal(out_dir: Path) -> dict[str, dict[str, Any]]:
         try:
             rec = json.loads(line)
         except json.JSONDecodeError:
-            continue        # a line cut by a kill
+            continue  # a line cut by a kill
         if isinstance(rec, dict) and isinstance(rec.get("key"), str):
             out[rec["key"]] = rec
     return out
@@ -810,8 +974,11 @@ def write_table(out_dir: Path, runs: Sequence[Run], journal: Mapping[str, Mappin
     for c in columns:
         vals = [r.get(c) for r in rows]
         nums = [v for v in vals if v is not None]
-        if nums and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in nums) and \
-                any(isinstance(v, float) for v in nums):
+        if (
+            nums
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in nums)
+            and any(isinstance(v, float) for v in nums)
+        ):
             vals = [None if v is None else float(v) for v in vals]
         arrays[c] = pa.array(vals)
     table = pa.table(arrays)
@@ -831,17 +998,23 @@ def read_table(out_dir: str | Path) -> dict[str, list[Any]]:
 
 # ---- provenance -------------------------------------------------------------------------------------
 
+
 def _git_revision() -> str | None:
     import subprocess
 
     root = Path(__file__).resolve().parent.parent
     try:
-        rev = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
-                             timeout=5)
+        rev = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5
+        )
         if rev.returncode != 0:
             return None
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=5)
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+        )
         return rev.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
     except (OSError, subprocess.SubprocessError):
         return None
@@ -865,12 +1038,16 @@ def fmu_identity(fmus: Mapping[str, Path]) -> dict[str, dict[str, str]]:
 
     out = {}
     for model, path in fmus.items():
-        out[model] = {"file": Path(path).name, "guid": model_description(Path(path)).guid,
-                      "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest()}
+        out[model] = {
+            "file": Path(path).name,
+            "guid": model_description(Path(path)).guid,
+            "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest(),
+        }
     return out
 
 
 # ---- running a campaign -----------------------------------------------------------------------------
+
 
 @dataclass
 class CampaignResult:
@@ -899,22 +1076,40 @@ def _check_fmus_unchanged(out_dir: Path, identity: Mapping[str, Any]) -> None:
         return
     for model, ident in identity.items():
         if model in old and old[model].get("guid") != ident["guid"]:
-            raise CampaignSpecError(f"--out {out_dir}: the campaign there was flown with another {ident['file']} "
-                                    f"(GUID {old[model].get('guid')}, now {ident['guid']}): expected the same FMUs "
-                                    "to resume; choose another output directory")
+            raise CampaignSpecError(
+                f"--out {out_dir}: the campaign there was flown with another {ident['file']} "
+                f"(GUID {old[model].get('guid')}, now {ident['guid']}): expected the same FMUs "
+                "to resume; choose another output directory"
+            )
 
 
-def _write_campaign_json(out_dir: Path, spec: CampaignSpec, identity: Mapping[str, Any], runs: Sequence[Run],
-                         journal: Mapping[str, Any], executor: str) -> None:
+def _write_campaign_json(
+    out_dir: Path,
+    spec: CampaignSpec,
+    identity: Mapping[str, Any],
+    runs: Sequence[Run],
+    journal: Mapping[str, Any],
+    executor: str,
+) -> None:
     from .results import write_json
 
     counts = _counts(runs, journal)
-    write_json(out_dir / CAMPAIGN_JSON, {
-        "name": spec.name, "spec_file": spec.file, "spec": dict(spec.raw),
-        "runs": len(runs), "recorded": sum(counts.values()), "counts": counts,
-        "versions": _versions(), "git_revision": _git_revision(), "fmus": dict(identity),
-        "executor": executor, "updated": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-    })
+    write_json(
+        out_dir / CAMPAIGN_JSON,
+        {
+            "name": spec.name,
+            "spec_file": spec.file,
+            "spec": dict(spec.raw),
+            "runs": len(runs),
+            "recorded": sum(counts.values()),
+            "counts": counts,
+            "versions": _versions(),
+            "git_revision": _git_revision(),
+            "fmus": dict(identity),
+            "executor": executor,
+            "updated": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        },
+    )
 
 
 def _counts(runs: Sequence[Run], journal: Mapping[str, Mapping[str, Any]]) -> dict[str, int]:
@@ -936,10 +1131,19 @@ def prepare(spec: CampaignSpec) -> tuple[list[Run], dict[str, Path]]:
     return runs, fmus
 
 
-def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, workers: int | None = None,
-                 scheduler: str | None = None, client: Any = None, progress: bool = True,
-                 retry_failed: bool = False, observers: Sequence[Callable[[Run], Any]] = (),
-                 prepared: tuple[list[Run], dict[str, Path]] | None = None, report: bool = True) -> CampaignResult:
+def run_campaign(
+    spec: CampaignSpec,
+    out_dir: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    client: Any = None,
+    progress: bool = True,
+    retry_failed: bool = False,
+    observers: Sequence[Callable[[Run], Any]] = (),
+    prepared: tuple[list[Run], dict[str, Path]] | None = None,
+    report: bool = True,
+) -> CampaignResult:
     """Fly the runs of ``spec`` missing from ``out_dir`` on Dask; write runs.parquet, campaign.json, report.
 
     ``client`` (a distributed.Client), else ``scheduler`` (an address), else a LocalCluster of ``workers``
@@ -954,7 +1158,9 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, workers: int | None
     out.mkdir(parents=True, exist_ok=True)
     _check_fmus_unchanged(out, identity)
     journal = read_journal(out)
-    todo = [r for r in runs if r.key not in journal or (retry_failed and journal[r.key].get("status") == "failed")]
+    todo = [
+        r for r in runs if r.key not in journal or (retry_failed and journal[r.key].get("status") == "failed")
+    ]
     blobs = fmu_blobs(fmus)
     manifest = {m: (name, sha) for m, (name, sha, _) in blobs.items()}
     executor = "none"
@@ -977,11 +1183,13 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, workers: int | None
                 executor = f"client {getattr(client, 'scheduler', None) and client.scheduler.address}"
             client.register_plugin(_fmu_plugin_class()(blobs), name="fourd-cosim-fmus")
             _write_campaign_json(out, spec, identity, runs, journal, executor)
-            ran, interrupted = _execute(client, spec, todo, manifest, tuple(observers), out, runs, journal, progress)
+            ran, interrupted = _execute(
+                client, spec, todo, manifest, tuple(observers), out, runs, journal, progress
+            )
     except KeyboardInterrupt:
         interrupted = True
     finally:
-        with _signals_deferred():      # a second Ctrl-C must not cut the table in half
+        with _signals_deferred():  # a second Ctrl-C must not cut the table in half
             if own_client is not None:
                 own_client.close()
             if cluster is not None:
@@ -995,8 +1203,15 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, workers: int | None
         from .campaign_report import write_report
 
         write_report(out, spec)
-    return CampaignResult(total=len(runs), ran=ran, recorded=recorded, counts=counts, interrupted=interrupted,
-                          out_dir=out, wall_time=time.perf_counter() - wall0)
+    return CampaignResult(
+        total=len(runs),
+        ran=ran,
+        recorded=recorded,
+        counts=counts,
+        interrupted=interrupted,
+        out_dir=out,
+        wall_time=time.perf_counter() - wall0,
+    )
 
 
 @contextlib.contextmanager
@@ -1009,8 +1224,10 @@ def _signals_deferred():
         yield
         return
     caught: list[int] = []
-    old = {sig: signal.signal(sig, lambda signum, frame: caught.append(signum))
-           for sig in (signal.SIGINT, signal.SIGTERM)}
+    old = {
+        sig: signal.signal(sig, lambda signum, frame: caught.append(signum))
+        for sig in (signal.SIGINT, signal.SIGTERM)
+    }
     try:
         yield
     finally:
@@ -1020,9 +1237,17 @@ def _signals_deferred():
         raise KeyboardInterrupt
 
 
-def _execute(client: Any, spec: CampaignSpec, todo: Sequence[Run], manifest: Mapping[str, tuple[str, str]],
-             observers: tuple, out: Path, runs: Sequence[Run], journal: dict[str, Any],
-             progress: bool) -> tuple[int, bool]:
+def _execute(
+    client: Any,
+    spec: CampaignSpec,
+    todo: Sequence[Run],
+    manifest: Mapping[str, tuple[str, str]],
+    observers: tuple,
+    out: Path,
+    runs: Sequence[Run],
+    journal: dict[str, Any],
+    progress: bool,
+) -> tuple[int, bool]:
     """Keep one run per worker thread in flight, record each result as it comes; one retry after a worker
     died. Submitting no more than the cluster can fly means a worker holds only the run it is flying, so a
     worker that dies is charged for that run alone (the scheduler may otherwise queue more on it)."""
@@ -1057,8 +1282,9 @@ def _execute(client: Any, spec: CampaignSpec, todo: Sequence[Run], manifest: Map
         return threads["n"]
 
     ac = as_completed([submit(queue.pop(), 1) for _ in range(min(window(), len(queue)))])
-    bar = tqdm(total=len(todo), unit="run", desc=spec.name, disable=not progress, file=sys.stderr,
-               dynamic_ncols=True)
+    bar = tqdm(
+        total=len(todo), unit="run", desc=spec.name, disable=not progress, file=sys.stderr, dynamic_ncols=True
+    )
     last_table = time.monotonic()
     journal_file = open(out / RUNS_JOURNAL, "ab")
     try:
@@ -1071,11 +1297,23 @@ def _execute(client: Any, spec: CampaignSpec, todo: Sequence[Run], manifest: Map
                 if attempt == 1:
                     ac.add(submit(run, 2))
                 else:
-                    res = {"key": run.key, "status": "failed", "reason": "its worker process died twice",
-                           "error": f"KilledWorker: {exc}", "worker": None, "wall_time": None}
-            except Exception as exc:   # the task itself raised (not a flight failure: those are rows)
-                res = {"key": run.key, "status": "failed", "reason": "the task raised",
-                       "error": f"{type(exc).__name__}: {exc}", "worker": None, "wall_time": None}
+                    res = {
+                        "key": run.key,
+                        "status": "failed",
+                        "reason": "its worker process died twice",
+                        "error": f"KilledWorker: {exc}",
+                        "worker": None,
+                        "wall_time": None,
+                    }
+            except Exception as exc:  # the task itself raised (not a flight failure: those are rows)
+                res = {
+                    "key": run.key,
+                    "status": "failed",
+                    "reason": "the task raised",
+                    "error": f"{type(exc).__name__}: {exc}",
+                    "worker": None,
+                    "wall_time": None,
+                }
             while queue and len(pending) < window():
                 ac.add(submit(queue.pop(), 1))
             if res is None:
@@ -1109,8 +1347,10 @@ def _execute(client: Any, spec: CampaignSpec, todo: Sequence[Run], manifest: Map
 
 # ---- estimates --------------------------------------------------------------------------------------
 
-def estimate(spec: CampaignSpec, runs: Sequence[Run], fmus: Mapping[str, Path], out_dir: Path | None,
-             workers: int) -> tuple[int, float, dict[str, float]]:
+
+def estimate(
+    spec: CampaignSpec, runs: Sequence[Run], fmus: Mapping[str, Path], out_dir: Path | None, workers: int
+) -> tuple[int, float, dict[str, float]]:
     """(runs still to fly, estimated seconds on ``workers`` workers, wall s per simulated s by controller).
 
     The cost comes from this directory's recorded runs where there are some, else from one calibration
@@ -1125,7 +1365,12 @@ def estimate(spec: CampaignSpec, runs: Sequence[Run], fmus: Mapping[str, Path], 
     rates: dict[str, list[float]] = {}
     for key, rec in journal.items():
         r = by_key.get(key)
-        if r is not None and rec.get("status") == "finished" and rec.get("wall_time") and rec.get("final_time"):
+        if (
+            r is not None
+            and rec.get("status") == "finished"
+            and rec.get("wall_time")
+            and rec.get("final_time")
+        ):
             rates.setdefault(r.scenario.controller, []).append(rec["wall_time"] / rec["final_time"])
     cost = {c: float(np.median(v)) for c, v in rates.items()}
 
@@ -1135,9 +1380,11 @@ def estimate(spec: CampaignSpec, runs: Sequence[Run], fmus: Mapping[str, Path], 
 
     missing = sorted({r.scenario.controller for r in todo} - set(cost))
     if missing:
-        timed(todo[0], 1.0)          # imports, first FMU load
+        timed(todo[0], 1.0)  # imports, first FMU load
     for controller in missing:
-        probe = max((r for r in todo if r.scenario.controller == controller), key=lambda r: r.scenario.stop_time)
+        probe = max(
+            (r for r in todo if r.scenario.controller == controller), key=lambda r: r.scenario.stop_time
+        )
         length = min(CALIBRATION_MAX, probe.scenario.stop_time)
         cost[controller] = timed(probe, length) / length
     seconds = sum(cost[r.scenario.controller] * r.scenario.stop_time for r in todo) / max(1, workers)

@@ -17,7 +17,7 @@ import numpy as np
 from .report import PAPER, PAPER_NOTE, _figure, _save
 
 REPORT_MD = "report.md"
-MAX_GROUP_VALUES = 12      # an axis with more distinct values than this is not plotted per value
+MAX_GROUP_VALUES = 12  # an axis with more distinct values than this is not plotted per value
 
 # (column, label, unit, factor for display, paper key)
 METRICS: tuple[tuple[str, str, str, float, str | None], ...] = (
@@ -55,8 +55,11 @@ def _groups(table: Mapping[str, list], axes: Sequence[str]) -> list[tuple[str, s
     """(axis name, value, row mask) for the controller and every plotted axis (finished runs only)."""
     finished = np.array([s == "finished" for s in table["status"]])
     out = []
-    names = ["controller"] + [a for a in axes if a not in ("controller", "seed", "turbulence.seed")] + (
-        ["case"] if "case" in table else [])
+    names = (
+        ["controller"]
+        + [a for a in axes if a not in ("controller", "seed", "turbulence.seed")]
+        + (["case"] if "case" in table else [])
+    )
     for name in names:
         col = table.get(name)
         if col is None:
@@ -93,8 +96,12 @@ def _cdf(ax, x: np.ndarray, **style) -> None:
     if x.size == 0:
         return
     xs = np.sort(x)
-    ax.step(np.concatenate(([xs[0]], xs)), np.concatenate(([0.0], np.arange(1, xs.size + 1) / xs.size)),
-            where="post", **style)
+    ax.step(
+        np.concatenate(([xs[0]], xs)),
+        np.concatenate(([0.0], np.arange(1, xs.size + 1) / xs.size)),
+        where="post",
+        **style,
+    )
 
 
 def _bound(ax, controller: str, paper_key: str | None, colour: str, data_max: float, slot: int = 0) -> None:
@@ -103,14 +110,23 @@ def _bound(ax, controller: str, paper_key: str | None, colour: str, data_max: fl
         return
     bound = PAPER[controller][paper_key]
     if math.isfinite(data_max) and bound > 3.0 * data_max:
-        ax.text(0.98, 0.5 - 0.08 * slot, f"paper bound {controller}: {bound:g} (off scale)", color=colour,
-                ha="right", va="center", fontsize=8, transform=ax.transAxes)
+        ax.text(
+            0.98,
+            0.5 - 0.08 * slot,
+            f"paper bound {controller}: {bound:g} (off scale)",
+            color=colour,
+            ha="right",
+            va="center",
+            fontsize=8,
+            transform=ax.transAxes,
+        )
         return
     ax.axvline(bound, color=colour, ls=":", lw=1.5, label=f"paper bound {controller}")
 
 
-def plot_cdfs(table: Mapping[str, list], metrics: Sequence[tuple], path: Path, title: str,
-              axis: str | None = None) -> Path:
+def plot_cdfs(
+    table: Mapping[str, list], metrics: Sequence[tuple], path: Path, title: str, axis: str | None = None
+) -> Path:
     """One panel per metric: the empirical CDF per controller (or per controller and axis value)."""
     n = len(metrics)
     cols = 1 if n == 1 else 2
@@ -128,14 +144,29 @@ def plot_cdfs(table: Mapping[str, list], metrics: Sequence[tuple], path: Path, t
             per_ctrl[ctrl] = k + 1
             x = _finite([v for v, m in zip(values, mask) if m]) * factor
             colour = CONTROLLER_COLOURS.get(ctrl, f"C{2 + len(per_ctrl)}")
-            style = {"color": colour, "lw": 1.4, "ls": styles[k % len(styles)]} if axis is None else {
-                "color": f"C{(list(CONTROLLER_COLOURS).index(ctrl) * 5 + k) % 10}" if ctrl in CONTROLLER_COLOURS
-                else f"C{k % 10}", "lw": 1.3, "ls": styles[list(CONTROLLER_COLOURS).index(ctrl) % 4]
-                if ctrl in CONTROLLER_COLOURS else "-"}
+            style = (
+                {"color": colour, "lw": 1.4, "ls": styles[k % len(styles)]}
+                if axis is None
+                else {
+                    "color": f"C{(list(CONTROLLER_COLOURS).index(ctrl) * 5 + k) % 10}"
+                    if ctrl in CONTROLLER_COLOURS
+                    else f"C{k % 10}",
+                    "lw": 1.3,
+                    "ls": styles[list(CONTROLLER_COLOURS).index(ctrl) % 4]
+                    if ctrl in CONTROLLER_COLOURS
+                    else "-",
+                }
+            )
             _cdf(ax, x, label=f"{label_c} (n = {x.size})", **style)
             plotted = plotted or x.size > 0
-        data_max = _finite([v for v, m in zip(values, np.any([m for _, _, m in combos], axis=0)) if m]).max(
-            initial=-math.inf) * factor if combos else math.nan
+        data_max = (
+            _finite([v for v, m in zip(values, np.any([m for _, _, m in combos], axis=0)) if m]).max(
+                initial=-math.inf
+            )
+            * factor
+            if combos
+            else math.nan
+        )
         for slot, ctrl in enumerate(per_ctrl):
             _bound(ax, ctrl, paper_key, CONTROLLER_COLOURS.get(ctrl, "k"), data_max, slot)
         ax.set_xlabel(f"{label} [{unit}]")
@@ -145,7 +176,9 @@ def plot_cdfs(table: Mapping[str, list], metrics: Sequence[tuple], path: Path, t
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7, loc="lower right")
         if not plotted:
-            ax.text(0.5, 0.5, "no finished run has this metric", ha="center", va="center", transform=ax.transAxes)
+            ax.text(
+                0.5, 0.5, "no finished run has this metric", ha="center", va="center", transform=ax.transAxes
+            )
     fig.suptitle(title, fontsize=11)
     return _save(fig, path)
 
@@ -162,7 +195,9 @@ def plot_histograms(table: Mapping[str, list], metrics: Sequence[tuple], path: P
         if allx.size:
             bins = np.histogram_bin_edges(allx, bins=min(40, max(5, int(math.sqrt(allx.size)) * 2)))
             for c, x in data:
-                ax.hist(x, bins=bins, alpha=0.55, color=CONTROLLER_COLOURS.get(c), label=f"{c} (n = {x.size})")
+                ax.hist(
+                    x, bins=bins, alpha=0.55, color=CONTROLLER_COLOURS.get(c), label=f"{c} (n = {x.size})"
+                )
         for slot, (c, _) in enumerate(data):
             _bound(ax, c, paper_key, CONTROLLER_COLOURS.get(c, "k"), allx.max(initial=-math.inf), slot)
         ax.set_xlabel(f"{label} [{unit}]")
@@ -185,11 +220,29 @@ def summary_table(table: Mapping[str, list], axes: Sequence[str]) -> str:
             x = _finite([v for v, m in zip(table.get(col, []), mask) if m]) * factor
             p50, p95, mx = percentiles(x)
             ctrls = {c for c, m in zip(ctrl_col, mask) if m}
-            bound = PAPER[next(iter(ctrls))].get(paper_key) if paper_key and len(ctrls) == 1 and \
-                next(iter(ctrls)) in PAPER else None
+            bound = (
+                PAPER[next(iter(ctrls))].get(paper_key)
+                if paper_key and len(ctrls) == 1 and next(iter(ctrls)) in PAPER
+                else None
+            )
             within = f"{100.0 * np.mean(x <= bound):.0f} %" if bound is not None and x.size else "—"
-            lines.append("| " + " | ".join([f"{name} = {value}", label, unit, str(x.size), _fmt(p50), _fmt(p95),
-                                            _fmt(mx), _fmt(bound) if bound is not None else "—", within]) + " |")
+            lines.append(
+                "| "
+                + " | ".join(
+                    [
+                        f"{name} = {value}",
+                        label,
+                        unit,
+                        str(x.size),
+                        _fmt(p50),
+                        _fmt(p95),
+                        _fmt(mx),
+                        _fmt(bound) if bound is not None else "—",
+                        within,
+                    ]
+                )
+                + " |"
+            )
     return "\n".join(lines) + "\n"
 
 
@@ -209,33 +262,81 @@ def write_report(out_dir: str | Path, spec: Any = None) -> Path:
     counts = {s: status.count(s) for s in sorted(set(status), key=str)}
     name = getattr(spec, "name", out.name)
     made = f"fourd-cosim campaign {spec.file} --out {out}" if getattr(spec, "file", None) else None
-    lines = [f"# Campaign {name}", "", *([f"Made by `{made}` (figures and table below).", ""] if made else []),
-             f"{n} runs recorded: " + ", ".join(f"{k} {v}" for k, v in counts.items()) + ".",
-             "Distributions and the table are over the finished runs; a departed, failed or erroneous run is "
-             "a row of `runs.parquet` with its reason (listed below).", ""]
+    lines = [
+        f"# Campaign {name}",
+        "",
+        *([f"Made by `{made}` (figures and table below).", ""] if made else []),
+        f"{n} runs recorded: " + ", ".join(f"{k} {v}" for k, v in counts.items()) + ".",
+        "Distributions and the table are over the finished runs; a departed, failed or erroneous run is "
+        "a row of `runs.parquet` with its reason (listed below).",
+        "",
+    ]
     if axes:
         lines += ["Axes: " + ", ".join(f"`{a}`" for a in axes) + ".", ""]
     figs = []
     if "status" in table and any(s == "finished" for s in status):
-        figs.append(plot_cdfs(table, METRICS[:2], out / "cdf_position_error.png",
-                              "Max vertical and horizontal error per run (CDF)"))
-        figs.append(plot_cdfs(table, METRICS[2:5], out / "cdf_attitude_error.png",
-                              "Max attitude errors per run (CDF)"))
-        wps = sorted(int(m.group(1)) for c in table if (m := re.fullmatch(r"eta_error\.wp(\d+)\.eta_error", c)))
-        last = [(f"eta_error.wp{wps[-1]}.eta_error", f"ETA error at waypoint {wps[-1]} (late > 0)", "s", 1.0,
-                 None)] if wps else []
-        figs.append(plot_cdfs(table, (METRICS[5], *last), out / "cdf_eta_error.png", "ETA errors per run (CDF)"))
-        figs.append(plot_histograms(table, METRICS[:2], out / "hist_position_error.png",
-                                    "Max vertical and horizontal error per run"))
+        figs.append(
+            plot_cdfs(
+                table,
+                METRICS[:2],
+                out / "cdf_position_error.png",
+                "Max vertical and horizontal error per run (CDF)",
+            )
+        )
+        figs.append(
+            plot_cdfs(
+                table, METRICS[2:5], out / "cdf_attitude_error.png", "Max attitude errors per run (CDF)"
+            )
+        )
+        wps = sorted(
+            int(m.group(1)) for c in table if (m := re.fullmatch(r"eta_error\.wp(\d+)\.eta_error", c))
+        )
+        last = (
+            [
+                (
+                    f"eta_error.wp{wps[-1]}.eta_error",
+                    f"ETA error at waypoint {wps[-1]} (late > 0)",
+                    "s",
+                    1.0,
+                    None,
+                )
+            ]
+            if wps
+            else []
+        )
+        figs.append(
+            plot_cdfs(table, (METRICS[5], *last), out / "cdf_eta_error.png", "ETA errors per run (CDF)")
+        )
+        figs.append(
+            plot_histograms(
+                table,
+                METRICS[:2],
+                out / "hist_position_error.png",
+                "Max vertical and horizontal error per run",
+            )
+        )
         for a in [*axes, *(["case"] if "case" in table else [])]:
             if a in ("controller", "seed", "turbulence.seed") or a not in table:
                 continue
             if 1 < len({v for v in table[a] if v is not None}) <= MAX_GROUP_VALUES:
-                figs.append(plot_cdfs(table, (METRICS[0], METRICS[1], METRICS[3], METRICS[5]),
-                                      out / f"cdf_by_{_safe(a)}.png", f"Errors per run by {a} (CDF)", axis=a))
-    lines += ["## p50 / p95 / max", "", summary_table(table, axes), PAPER_NOTE,
-              "The ETA error has no bound in the paper. Attitude errors are |flown - IKP desired| "
-              "(docs/scenarios.md, section 4).", ""]
+                figs.append(
+                    plot_cdfs(
+                        table,
+                        (METRICS[0], METRICS[1], METRICS[3], METRICS[5]),
+                        out / f"cdf_by_{_safe(a)}.png",
+                        f"Errors per run by {a} (CDF)",
+                        axis=a,
+                    )
+                )
+    lines += [
+        "## p50 / p95 / max",
+        "",
+        summary_table(table, axes),
+        PAPER_NOTE,
+        "The ETA error has no bound in the paper. Attitude errors are |flown - IKP desired| "
+        "(docs/scenarios.md, section 4).",
+        "",
+    ]
     if figs:
         lines += ["## Distributions", ""] + [f"![{p.stem}]({p.name})" for p in figs] + [""]
     bad = [i for i, s in enumerate(status) if s != "finished"]
@@ -243,8 +344,10 @@ def write_report(out_dir: str | Path, spec: Any = None) -> Path:
         lines += ["## Runs that did not finish", "", "| run | status | reason | error |", "|---|---|---|---|"]
         for i in bad[:50]:
             err = (table.get("error", [None] * n)[i] or "").replace("|", "/").replace("\n", " ")
-            lines.append(f"| {table['run'][i]} | {status[i]} | {table.get('reason', [None] * n)[i] or ''} | "
-                         f"{err[:160] + ('...' if len(err) > 160 else '')} |")
+            lines.append(
+                f"| {table['run'][i]} | {status[i]} | {table.get('reason', [None] * n)[i] or ''} | "
+                f"{err[:160] + ('...' if len(err) > 160 else '')} |"
+            )
         if len(bad) > 50:
             lines.append(f"| ... | {len(bad) - 50} more | | |")
         lines.append("")

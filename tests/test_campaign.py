@@ -21,7 +21,7 @@ from fourd_cosim.cli import main
 
 distributed = pytest.importorskip("distributed")
 
-SHORT = 30.0       # s of simulated flight per run (the issue's "30 s flights")
+SHORT = 30.0  # s of simulated flight per run (the issue's "30 s flights")
 
 CASES_SPEC = f"""
 name = "six"
@@ -54,13 +54,22 @@ def _comparable(table: dict) -> list[dict]:
 
 # ---- the spec, without a cluster --------------------------------------------------------------------
 
+
 def test_product_expands_scenarios_cases_and_axes_in_spec_order_with_stable_keys(tmp_path):
-    spec = cp.parse_spec({"set": {"stop_time": 60.0}, "axes": {"seed": {"range": [1, 3]}, "controller": ["NID", "MPC"],
-                                                             "wind_speed": [0, 10.5]}})
+    spec = cp.parse_spec(
+        {
+            "set": {"stop_time": 60.0},
+            "axes": {"seed": {"range": [1, 3]}, "controller": ["NID", "MPC"], "wind_speed": [0, 10.5]},
+        }
+    )
     runs = cp.expand(spec)
     assert len(runs) == cp.count_points(spec) == 12
     assert [(r.values[0][1], r.values[1][1], r.values[2][1]) for r in runs[:4]] == [
-        (1, "NID", 0.0), (1, "NID", 10.5), (1, "MPC", 0.0), (1, "MPC", 10.5)]
+        (1, "NID", 0.0),
+        (1, "NID", 10.5),
+        (1, "MPC", 0.0),
+        (1, "MPC", 10.5),
+    ]
     last = runs[-1].scenario
     assert (last.turbulence.seed, last.controller, last.stop_time) == (3, "MPC", 60.0)
     assert last.parameters["turbulence"]["wind_speed"] == 10.5
@@ -69,9 +78,17 @@ def test_product_expands_scenarios_cases_and_axes_in_spec_order_with_stable_keys
 
 
 def test_random_sampling_is_reproducible_by_seed_and_stays_in_the_ranges():
-    raw = {"sample": "random", "samples": 25, "sample_seed": 7,
-           "axes": {"wind_speed": {"uniform": [0.0, 20.0]}, "wind_direction_deg": {"uniform": [0.0, 360.0]},
-                    "controller": ["NID", "MPC"], "seed": {"range": [1, 1000]}}}
+    raw = {
+        "sample": "random",
+        "samples": 25,
+        "sample_seed": 7,
+        "axes": {
+            "wind_speed": {"uniform": [0.0, 20.0]},
+            "wind_direction_deg": {"uniform": [0.0, 360.0]},
+            "controller": ["NID", "MPC"],
+            "seed": {"range": [1, 1000]},
+        },
+    }
     a, b = cp.expand(cp.parse_spec(raw)), cp.expand(cp.parse_spec(raw))
     assert [r.key for r in a] == [r.key for r in b] and len(a) == 25
     c = cp.expand(cp.parse_spec({**raw, "sample_seed": 8}))
@@ -83,32 +100,42 @@ def test_random_sampling_is_reproducible_by_seed_and_stays_in_the_ranges():
     assert {r.scenario.controller for r in a} == {"NID", "MPC"}
 
 
-@pytest.mark.parametrize("key, target", [
-    ("seed", ("turbulence", "seed")),
-    ("controller", ("controller",)),
-    ("turbulence.intensity", ("turbulence", "intensity")),
-    ("turbulence.wind_shear", ("parameters", "turbulence", "wind_shear")),
-    ("aircraft.Cm_q", ("parameters", "aircraft", "Cm_q")),
-    ("guidance.K_L", ("parameters", "guidance", "K_L")),
-    ("gains.K_L", ("gains", "K_L")),
-    ("waypoints[2].time", ("waypoints", 1, "time")),
-    ("initial.airspeed", ("initial", "airspeed")),
-])
+@pytest.mark.parametrize(
+    "key, target",
+    [
+        ("seed", ("turbulence", "seed")),
+        ("controller", ("controller",)),
+        ("turbulence.intensity", ("turbulence", "intensity")),
+        ("turbulence.wind_shear", ("parameters", "turbulence", "wind_shear")),
+        ("aircraft.Cm_q", ("parameters", "aircraft", "Cm_q")),
+        ("guidance.K_L", ("parameters", "guidance", "K_L")),
+        ("gains.K_L", ("gains", "K_L")),
+        ("waypoints[2].time", ("waypoints", 1, "time")),
+        ("initial.airspeed", ("initial", "airspeed")),
+    ],
+)
 def test_axis_names_resolve_to_scenario_fields_and_fmu_parameters(key, target):
     assert cp.resolve_key(key) == target
 
 
-@pytest.mark.parametrize("text, field, value", [
-    ('[axes]\nseed = { range = [-2, 1] }', "turbulence.seed", "-2"),
-    ('[axes]\nfoo = [1, 2]', "axes.foo", "'foo'"),
-    ('[axes]\ncontroller = ["NID", "PID"]', "controller", "'PID'"),
-    ('[axes]\n"gains.no_such_gain" = [1.0]', "no_such_gain", "1.0"),
-    ('[axes]\n"waypoints[9].time" = [10.0]', "waypoints[9].time", "10.0"),
-    ('[axes]\nwind_speed = { uniform = [0, 10] }', "axes.wind_speed.uniform", "[0, 10]"),
-    ('sample = "random"\n[axes]\nseed = [1]', "samples", "None"),
-    ('[traces]\ninterval = 0.03', "traces.interval", "0.03"),
-    ('[traces]\nvariables = ["aircraft.no_such_output"]', "traces.variables", "'aircraft.no_such_output'"),
-])
+@pytest.mark.parametrize(
+    "text, field, value",
+    [
+        ("[axes]\nseed = { range = [-2, 1] }", "turbulence.seed", "-2"),
+        ("[axes]\nfoo = [1, 2]", "axes.foo", "'foo'"),
+        ('[axes]\ncontroller = ["NID", "PID"]', "controller", "'PID'"),
+        ('[axes]\n"gains.no_such_gain" = [1.0]', "no_such_gain", "1.0"),
+        ('[axes]\n"waypoints[9].time" = [10.0]', "waypoints[9].time", "10.0"),
+        ("[axes]\nwind_speed = { uniform = [0, 10] }", "axes.wind_speed.uniform", "[0, 10]"),
+        ('sample = "random"\n[axes]\nseed = [1]', "samples", "None"),
+        ("[traces]\ninterval = 0.03", "traces.interval", "0.03"),
+        (
+            '[traces]\nvariables = ["aircraft.no_such_output"]',
+            "traces.variables",
+            "'aircraft.no_such_output'",
+        ),
+    ],
+)
 def test_a_bad_spec_is_one_line_exit_2_and_nothing_flies(tmp_path, capsys, text, field, value):
     out = tmp_path / "out"
     rc = main(["campaign", str(_spec(tmp_path, text)), "--out", str(out), "-q"])
@@ -119,10 +146,15 @@ def test_a_bad_spec_is_one_line_exit_2_and_nothing_flies(tmp_path, capsys, text,
 
 
 def test_flattened_metrics_name_every_waypoint_and_the_worst_eta():
-    m = {"vertical_error": {"max_abs": 3.0}, "attitude_error": {"phi": {"rms": 0.1}},
-         "eta_error": [{"waypoint": 1, "eta_error": -0.5, "miss_distance": 2.0},
-                       {"waypoint": 2, "eta_error": 1.5, "miss_distance": 3.0},
-                       {"waypoint": 3, "eta_error": None, "miss_distance": None}]}
+    m = {
+        "vertical_error": {"max_abs": 3.0},
+        "attitude_error": {"phi": {"rms": 0.1}},
+        "eta_error": [
+            {"waypoint": 1, "eta_error": -0.5, "miss_distance": 2.0},
+            {"waypoint": 2, "eta_error": 1.5, "miss_distance": 3.0},
+            {"waypoint": 3, "eta_error": None, "miss_distance": None},
+        ],
+    }
     flat = cp.flatten_metrics(m)
     assert flat["vertical_error.max_abs"] == 3.0 and flat["attitude_error.phi.rms"] == 0.1
     assert flat["eta_error.wp2.eta_error"] == 1.5 and flat["eta_error.wp3.miss_distance"] is None
@@ -130,7 +162,7 @@ def test_flattened_metrics_name_every_waypoint_and_the_worst_eta():
 
 
 def test_dry_run_counts_the_runs_and_estimates_without_flying_the_campaign(tmp_path, capsys):
-    spec = _spec(tmp_path, f'[set]\nstop_time = {SHORT}\n[axes]\nseed = {{ range = [1, 40] }}\n')
+    spec = _spec(tmp_path, f"[set]\nstop_time = {SHORT}\n[axes]\nseed = {{ range = [1, 40] }}\n")
     rc = main(["campaign", str(spec), "--out", str(tmp_path / "out"), "--workers", "2", "--dry-run"])
     out = capsys.readouterr().out
     assert rc == 0 and "40 runs, 0 already" in out and "40 to fly" in out and "estimated" in out
@@ -138,6 +170,7 @@ def test_dry_run_counts_the_runs_and_estimates_without_flying_the_campaign(tmp_p
 
 
 # ---- real LocalCluster runs ---------------------------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def client():
@@ -157,15 +190,15 @@ def test_six_run_campaign_records_finished_failing_and_departing_runs_as_rows(tm
     assert t["case"] == ["nominal"] * 2 + ["bad_gain"] * 2 + ["departs"] * 2
     assert t["controller"] == ["NID", "MPC"] * 3
     assert t["status"][:2] == ["finished", "finished"]
-    assert t["status"][2:] == ["error"] * 4          # departure: an FMU error until the envelope monitor lands
+    assert t["status"][2:] == ["error"] * 4  # departure: an FMU error until the envelope monitor lands
     assert all("lambda[elevator] = 0 is not usable" in e for e in t["error"][2:4])
     assert all("unusable" in e or "NaN" in e for e in t["error"][4:])
     assert all(0 < ft < 1.0 for ft in t["final_time"][4:])
     assert t["final_time"][:2] == [SHORT, SHORT] and t["attempts"] == [1] * 6
     assert t["gains.mpc_lambda_elevator"] == [None, None, 0.0, 0.0, None, None]
     assert all(isinstance(v, float) for v in t["vertical_error.max_abs"][:2])
-    assert t["vertical_error.max_abs"][2:4] == [None] * 2          # never stepped: no metrics
-    assert all(v > 1e6 for v in t["vertical_error.max_abs"][4:])    # metrics of what was flown
+    assert t["vertical_error.max_abs"][2:4] == [None] * 2  # never stepped: no metrics
+    assert all(v > 1e6 for v in t["vertical_error.max_abs"][4:])  # metrics of what was flown
     meta = json.loads((tmp_path / "c" / cp.CAMPAIGN_JSON).read_text())
     assert set(meta["fmus"]) == {"aircraft", "turbulence", "guidance"}
     assert all(v["guid"].startswith("{") for v in meta["fmus"].values())
@@ -218,7 +251,7 @@ class KillWorker:
 
 
 def test_a_killed_worker_costs_only_its_run_retried_once_then_recorded_failed(tmp_path, client):
-    spec = cp.load_spec(_spec(tmp_path, f'[set]\nstop_time = {SHORT}\n[axes]\nseed = {{ range = [1, 4] }}\n'))
+    spec = cp.load_spec(_spec(tmp_path, f"[set]\nstop_time = {SHORT}\n[axes]\nseed = {{ range = [1, 4] }}\n"))
     killer = functools.partial(KillWorker, marker_dir=str(tmp_path), always=(2,), once=(3,))
     res = cp.run_campaign(spec, tmp_path / "k", client=client, progress=False, observers=[killer])
     t = cp.read_table(tmp_path / "k")
@@ -230,10 +263,24 @@ def test_a_killed_worker_costs_only_its_run_retried_once_then_recorded_failed(tm
 
 
 def test_sigint_leaves_a_consistent_table_and_a_rerun_flies_only_the_missing_runs(tmp_path, client):
-    spec_file = _spec(tmp_path, '[set]\nstop_time = 60.0\n[axes]\nseed = { range = [1, 16] }\n')
+    spec_file = _spec(tmp_path, "[set]\nstop_time = 60.0\n[axes]\nseed = { range = [1, 16] }\n")
     out = tmp_path / "r"
-    proc = subprocess.Popen([sys.executable, "-m", "fourd_cosim", "campaign", str(spec_file), "--out", str(out),
-                             "--workers", "2", "-q"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "fourd_cosim",
+            "campaign",
+            str(spec_file),
+            "--out",
+            str(out),
+            "--workers",
+            "2",
+            "-q",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     journal = out / cp.RUNS_JOURNAL
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:
@@ -250,12 +297,15 @@ def test_sigint_leaves_a_consistent_table_and_a_rerun_flies_only_the_missing_run
     res = cp.run_campaign(cp.load_spec(spec_file), out, client=client, progress=False)
     assert res.complete and res.ran == 16 - done
     lines = [json.loads(x) for x in journal.read_text().splitlines()]
-    assert len(lines) == 16 == len({x["key"] for x in lines})       # nothing flown twice
+    assert len(lines) == 16 == len({x["key"] for x in lines})  # nothing flown twice
     assert cp.read_table(out)["seed"] == list(range(1, 17))
 
 
 def test_traces_are_parquet_per_run_with_the_selected_variables_at_the_interval(tmp_path, client, capsys):
-    spec = cp.load_spec(_spec(tmp_path, f"""
+    spec = cp.load_spec(
+        _spec(
+            tmp_path,
+            f"""
 [set]
 stop_time = {SHORT}
 [axes]
@@ -263,7 +313,9 @@ seed = [1, 2]
 [traces]
 variables = ["aircraft.altitude", "guidance.down_ref"]
 interval = 0.5
-"""))
+""",
+        )
+    )
     res = cp.run_campaign(spec, tmp_path / "t", client=client, progress=False)
     assert res.complete
     import pyarrow.parquet as pq
@@ -277,14 +329,16 @@ interval = 0.5
     assert main(["fly", "--seed", "1", "--stop-time", str(SHORT), "--out", str(tmp_path / "fly"), "-q"]) == 0
     capsys.readouterr()
     columns, data = read_results(tmp_path / "fly")
-    every = data[::25]                       # 0.5 s / 0.02 s
+    every = data[::25]  # 0.5 s / 0.02 s
     assert list(every[:, columns.index("aircraft.altitude")]) == trace["aircraft.altitude"]
     assert not (tmp_path / "t" / "results.csv").exists()
 
 
 def test_scheduler_option_submits_to_an_existing_cluster(tmp_path, client, capsys):
-    spec = _spec(tmp_path, f'[set]\nstop_time = {SHORT}\n[axes]\nseed = [1, 2]\n')
-    rc = main(["campaign", str(spec), "--out", str(tmp_path / "s"), "--scheduler", client.scheduler.address, "-q"])
+    spec = _spec(tmp_path, f"[set]\nstop_time = {SHORT}\n[axes]\nseed = [1, 2]\n")
+    rc = main(
+        ["campaign", str(spec), "--out", str(tmp_path / "s"), "--scheduler", client.scheduler.address, "-q"]
+    )
     assert rc == 0, capsys.readouterr().err
     t = cp.read_table(tmp_path / "s")
     workers = {f"{w['host']}" for w in client.scheduler_info()["workers"].values()}
