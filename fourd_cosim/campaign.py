@@ -51,6 +51,7 @@ COUPLINGS = ("gauss-seidel", "jacobi")
 STATUSES = ("finished", "departed", "error", "failed")  # failed: the worker died twice, or the task raised
 MAX_RUNS = 1_000_000
 CALIBRATION_MAX = 600.0  # s, longest calibration flight of --dry-run
+MAX_INNOCENT = 3  # resubmissions of a run that was only waiting on workers that died
 FMU_CACHE = "fourd-cosim-fmus"  # per-machine folder of shipped FMUs (temp dir)
 
 # Axis names that stand for a scenario field (docs/campaigns.md).
@@ -726,6 +727,7 @@ class Task:
     traces: TraceSpec | None
     fmus: Mapping[str, tuple[str, str]]  # model -> (file name, sha256) of the shipped FMU
     observers: tuple[Callable[[Run], Any], ...] = ()  # extra per-run observer factories (importable)
+    submission: str = ""  # the client's name of this attempt, announced when the flight starts
 
 
 def _cache_dir() -> Path:
@@ -763,6 +765,22 @@ def _fmu_paths(manifest: Mapping[str, tuple[str, str]]) -> dict[str, Path]:
     return out
 
 
+STARTED_TOPIC = "fourd-cosim-flight-started"
+
+
+def _announce(task: Task) -> None:
+    """In a Dask worker, tell the client that this attempt is flying now (see _execute: a worker that dies
+    is charged only to the run it was flying, not to runs that were merely waiting on it)."""
+    if not task.submission:
+        return
+    try:
+        from distributed import get_worker
+
+        get_worker().log_event(STARTED_TOPIC, task.submission)
+    except (ImportError, ValueError):
+        pass
+
+
 def _quiet_fmu_log() -> None:
     """In a Dask worker, FMU messages go into the row (warning count, error text), not onto its stderr."""
     try:
@@ -786,6 +804,7 @@ def fly(task: Task, fmus: Mapping[str, Path] | None = None) -> dict[str, Any]:
 
     wall0 = time.perf_counter()
     scenario = task.run.scenario
+    _announce(task)
     _quiet_fmu_log()
     row: dict[str, Any] = {"key": task.run.key, "worker": worker_name()}
     try:
@@ -1248,9 +1267,13 @@ def _execute(
     journal: dict[str, Any],
     progress: bool,
 ) -> tuple[int, bool]:
-    """Keep one run per worker thread in flight, record each result as it comes; one retry after a worker
-    died. Submitting no more than the cluster can fly means a worker holds only the run it is flying, so a
-    worker that dies is charged for that run alone (the scheduler may otherwise queue more on it)."""
+    """Keep about two runs per worker thread submitted, record each result as it comes.
+
+    A worker that dies makes Dask fail every task it held (``KilledWorker``), the one it was flying and
+    any waiting on it. Each flight announces itself when it starts (``STARTED_TOPIC``), so the campaign
+    charges the death only to the run that was flying: that run is retried once and recorded "failed" if
+    its worker dies again; a run that was only waiting is resubmitted as it was (at most MAX_INNOCENT times,
+    so that a run dying before it can announce itself still ends)."""
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
     from tqdm import tqdm
@@ -1259,27 +1282,31 @@ def _execute(
 
     failures = 0
     done = 0
-    pending: dict[Any, tuple[Run, int]] = {}
+    pending: dict[Any, tuple[Run, int, str]] = {}
+    started: set[str] = set()
+    innocent: dict[str, int] = {}
+    client.subscribe_topic(STARTED_TOPIC, lambda event: started.add(event[1]))
 
     def submit(run: Run, attempt: int):
-        task = Task(run, spec.coupling, spec.traces, manifest, observers)
-        fut = client.submit(fly, task, key=f"flight-{run.key}-{attempt}-{time.monotonic_ns()}", pure=False)
-        pending[fut] = (run, attempt)
+        name = f"flight-{run.key}-{attempt}-{time.monotonic_ns()}"
+        task = Task(run, spec.coupling, spec.traces, manifest, observers, submission=name)
+        fut = client.submit(fly, task, key=name, pure=False)
+        pending[fut] = (run, attempt, name)
         return fut
 
     queue = list(reversed(todo))
-
     threads = {"n": 1, "at": -math.inf}
 
     def window() -> int:
-        """Worker threads of the cluster (asked at most every 2 s: it is a round trip to the scheduler)."""
+        """Twice the cluster's worker threads (asked at most every 2 s: a round trip to the scheduler), so
+        that a worker finds its next run at the scheduler when it finishes one."""
         if time.monotonic() - threads["at"] > 2.0:
             try:
                 threads["n"] = max(1, sum(client.nthreads().values()))
             except Exception:
                 pass
             threads["at"] = time.monotonic()
-        return threads["n"]
+        return 2 * threads["n"]
 
     ac = as_completed([submit(queue.pop(), 1) for _ in range(min(window(), len(queue)))])
     bar = tqdm(
@@ -1289,12 +1316,16 @@ def _execute(
     journal_file = open(out / RUNS_JOURNAL, "ab")
     try:
         for fut in ac:
-            run, attempt = pending.pop(fut)
+            run, attempt, name = pending.pop(fut)
             res: dict[str, Any] | None = None
             try:
                 res = fut.result()
             except KilledWorker as exc:
-                if attempt == 1:
+                flying = name in started
+                if not flying and innocent.get(run.key, 0) < MAX_INNOCENT:
+                    innocent[run.key] = innocent.get(run.key, 0) + 1
+                    ac.add(submit(run, attempt))
+                elif attempt == 1:
                     ac.add(submit(run, 2))
                 else:
                     res = {
@@ -1340,6 +1371,7 @@ def _execute(
         client.cancel(list(pending))
         return done, True
     finally:
+        client.unsubscribe_topic(STARTED_TOPIC)
         bar.close()
         journal_file.close()
     return done, False

@@ -344,3 +344,13 @@ def test_scheduler_option_submits_to_an_existing_cluster(tmp_path, client, capsy
     workers = {f"{w['host']}" for w in client.scheduler_info()["workers"].values()}
     assert t["status"] == ["finished"] * 2 and workers
     assert "scheduler tcp://" in json.loads((tmp_path / "s" / cp.CAMPAIGN_JSON).read_text())["executor"]
+
+
+def test_a_run_waiting_on_a_worker_that_dies_is_not_charged_for_it(tmp_path):
+    # one worker, two runs: the second waits on the worker while the first kills it (first attempt only)
+    spec = cp.load_spec(_spec(tmp_path, f"[set]\nstop_time = {SHORT}\n[axes]\nseed = [1, 2]\n"))
+    killer = functools.partial(KillWorker, marker_dir=str(tmp_path), always=(), once=(1,))
+    res = cp.run_campaign(spec, tmp_path / "w", workers=1, progress=False, observers=[killer])
+    t = cp.read_table(tmp_path / "w")
+    assert res.complete and t["status"] == ["finished", "finished"]
+    assert t["attempts"] == [2, 1]
