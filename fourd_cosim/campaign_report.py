@@ -328,9 +328,11 @@ def write_report(out_dir: str | Path, spec: Any = None) -> Path:
                         axis=a,
                     )
                 )
+    source = [f"From `{made}`.", ""] if made else []
     lines += [
         "## p50 / p95 / max",
         "",
+        *source,
         summary_table(table, axes),
         PAPER_NOTE,
         "The ETA error has no bound in the paper. Attitude errors are |flown - IKP desired| "
@@ -338,10 +340,16 @@ def write_report(out_dir: str | Path, spec: Any = None) -> Path:
         "",
     ]
     if figs:
-        lines += ["## Distributions", ""] + [f"![{p.stem}]({p.name})" for p in figs] + [""]
+        lines += ["## Distributions", "", *source] + [f"![{p.stem}]({p.name})" for p in figs] + [""]
     bad = [i for i, s in enumerate(status) if s != "finished"]
     if bad:
-        lines += ["## Runs that did not finish", "", "| run | status | reason | error |", "|---|---|---|---|"]
+        lines += [
+            "## Runs that did not finish",
+            "",
+            *source,
+            "| run | status | reason | error |",
+            "|---|---|---|---|",
+        ]
         for i in bad[:50]:
             err = (table.get("error", [None] * n)[i] or "").replace("|", "/").replace("\n", " ")
             lines.append(
