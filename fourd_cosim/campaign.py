@@ -1172,6 +1172,15 @@ def run_campaign(
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise CampaignSpecError(f"--out {out}: exists and is not a directory")
+    if (
+        out.is_dir()
+        and any(out.iterdir())
+        and not ((out / CAMPAIGN_JSON).exists() or (out / RUNS_JOURNAL).exists())
+    ):
+        raise CampaignSpecError(
+            f"--out {out}: a directory that holds something other than a campaign: expected a new or empty "
+            "directory, or one a campaign wrote (campaign.json, runs.jsonl)"
+        )
     runs, fmus = prepared or prepare(spec)
     identity = fmu_identity(fmus)
     out.mkdir(parents=True, exist_ok=True)

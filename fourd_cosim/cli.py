@@ -291,7 +291,9 @@ def cmd_campaign(args) -> int:
     from .campaign import estimate, load_spec, prepare, run_campaign
 
     spec = load_spec(args.spec)
-    out = _out_dir(Path(args.out))
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: exists and is not a directory")
     runs, fmus = prepare(spec)          # every run checked (scenario loader, FMU bindings) before any flies
     if args.dry_run:
         n_workers = args.workers or (None if args.scheduler else os.cpu_count() or 1)

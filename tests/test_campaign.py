@@ -145,6 +145,16 @@ def test_a_bad_spec_is_one_line_exit_2_and_nothing_flies(tmp_path, capsys, text,
     assert not (out / cp.RUNS_JOURNAL).exists()
 
 
+def test_out_onto_a_directory_that_is_not_a_campaign_is_refused(tmp_path, capsys):
+    other = tmp_path / "a_fly_run"
+    other.mkdir()
+    (other / "summary.json").write_text("{}")
+    spec = _spec(tmp_path, f"[set]\nstop_time = {SHORT}\n")
+    assert main(["campaign", str(spec), "--out", str(other), "-q"]) == 2
+    assert "other than a campaign" in capsys.readouterr().err
+    assert sorted(p.name for p in other.iterdir()) == ["summary.json"]
+
+
 def test_flattened_metrics_name_every_waypoint_and_the_worst_eta():
     m = {
         "vertical_error": {"max_abs": 3.0},
