@@ -161,16 +161,11 @@ def resolve_key(key: str, file: str = "<spec>", where: str = "axes") -> tuple[st
     if head == "wind":
         if len(parts) != 2 or parts[1] not in WIND_FIELDS:
             raise _spec_error(file, f"{where}.{key}", key, f"wind.{'|'.join(WIND_FIELDS)}")
-        if (
-            not _wind_in_scenarios()
-        ):  # until scenarios have [wind]: the Turbulence FMU's parameters (contract 6)
-            return (
-                "parameters",
-                "turbulence",
-                "wind_direction" if "direction" in str(parts[1]) else "wind_speed",
-                *(("deg",) if parts[1] == "direction_deg" else ()),
-            )
-        return tuple(parts)
+        if _wind_in_scenarios():
+            return tuple(parts)
+        # until scenarios have [wind]: the Turbulence FMU's parameters (contract 6), degrees converted
+        param = "wind_direction" if "direction" in str(parts[1]) else "wind_speed"
+        return ("parameters", "turbulence", param, *(("deg",) if parts[1] == "direction_deg" else ()))
     if head in SCENARIO_SCALARS:
         if len(parts) == 1:
             return tuple(parts)
@@ -870,6 +865,24 @@ def _fmu_plugin_class():
     return FmuShipment
 
 
+def _sigint_plugin():
+    """A worker plugin making the LocalCluster's worker processes ignore SIGINT: Ctrl-C in a terminal
+    reaches the whole process group, and the campaign (not each worker) decides how a campaign stops."""
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class IgnoreSigint(WorkerPlugin):
+        name = "fourd-cosim-ignore-sigint"
+
+        def setup(self, worker: Any) -> None:
+            import signal
+            import threading
+
+            if threading.current_thread() is threading.main_thread():
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    return IgnoreSigint()
+
+
 def dask_config() -> dict[str, Any]:
     """Scheduler settings for campaigns: one task per worker thread at a time (so a dying worker takes
     only the run it was flying), and no retry by the scheduler (the campaign retries a run once)."""
@@ -1206,6 +1219,7 @@ def run_campaign(
                     n = workers or os.cpu_count() or 1
                     cluster = local_cluster(n)
                     own_client = client = Client(cluster)
+                    client.register_plugin(_sigint_plugin())
                     executor = f"LocalCluster of {n} worker process(es)"
             else:
                 executor = f"client {getattr(client, 'scheduler', None) and client.scheduler.address}"

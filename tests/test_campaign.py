@@ -290,6 +290,7 @@ def test_sigint_leaves_a_consistent_table_and_a_rerun_flies_only_the_missing_run
         ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
+        start_new_session=True,
     )
     journal = out / cp.RUNS_JOURNAL
     deadline = time.monotonic() + 120
@@ -297,9 +298,10 @@ def test_sigint_leaves_a_consistent_table_and_a_rerun_flies_only_the_missing_run
         if journal.is_file() and journal.read_bytes().count(b"\n") >= 2:
             break
         time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
+    os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C in a terminal: the client and its worker processes
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err.decode()
+    assert "Traceback" not in err.decode()  # the workers ignore SIGINT: the client stops the campaign
     first = cp.read_table(out)
     done = len(first["run"])
     assert 2 <= done < 16, err.decode()
