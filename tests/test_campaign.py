@@ -271,6 +271,18 @@ def test_a_killed_worker_costs_only_its_run_retried_once_then_recorded_failed(tm
     assert "died twice" in t["reason"][1] and "KilledWorker" in t["error"][1]
     assert t["vertical_error.max_abs"][2] is not None
 
+    # --retry-failed flies the failed run again (now without the killer): its row is replaced
+    again = cp.run_campaign(spec, tmp_path / "k", client=client, progress=False, retry_failed=True)
+    t = cp.read_table(tmp_path / "k")
+    assert again.ran == 1 and t["status"] == ["finished"] * 4 and t["attempts"] == [1, 1, 2, 1]
+
+    # resuming with other FMUs is refused (their GUIDs are in campaign.json), nothing flies
+    meta = json.loads((tmp_path / "k" / cp.CAMPAIGN_JSON).read_text())
+    meta["fmus"]["guidance"]["guid"] = "{00000000-0000-0000-0000-000000000000}"
+    (tmp_path / "k" / cp.CAMPAIGN_JSON).write_text(json.dumps(meta))
+    with pytest.raises(cp.CampaignSpecError, match="another Guidance.fmu"):
+        cp.run_campaign(spec, tmp_path / "k", client=client, progress=False, retry_failed=True)
+
 
 def test_sigint_leaves_a_consistent_table_and_a_rerun_flies_only_the_missing_runs(tmp_path, client):
     spec_file = _spec(tmp_path, "[set]\nstop_time = 60.0\n[axes]\nseed = { range = [1, 16] }\n")
