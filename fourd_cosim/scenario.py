@@ -536,26 +536,20 @@ def _waypoints(top: _Reader, origin: tuple[float, float, float] | None, data_set
     return tuple(out)
 
 
-def read_toml(path: str | Path, what: str = "scenario") -> dict[str, Any]:
-    """A TOML file's document (ScenarioError naming the file: missing, not UTF-8, bad syntax)."""
-    p, file = Path(path), str(path)
+def load_scenario(path: str | Path, aircraft_dir: Path | None = None) -> Scenario:
+    """Read and check a scenario TOML file (ScenarioError on any problem; nothing is run)."""
+    p = Path(path)
+    file = str(path)
     if not p.is_file():
-        raise ScenarioError(file, "<file>", file, f"an existing {what} file")
+        raise ScenarioError(file, "<file>", file, "an existing scenario file")
     try:
-        return tomllib.loads(p.read_text(encoding="utf-8"))
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
     except UnicodeDecodeError as exc:
         raise ScenarioError(file, "<file>", str(exc), "a UTF-8 text file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(file, "<toml syntax>", str(exc), "valid TOML") from None
     except RecursionError:  # tomllib recurses per nesting level of arrays / inline tables
         raise ScenarioError(file, "<toml syntax>", "arrays or tables nested too deep", "valid TOML") from None
-
-
-def load_scenario(path: str | Path, aircraft_dir: Path | None = None) -> Scenario:
-    """Read and check a scenario TOML file (ScenarioError on any problem; nothing is run)."""
-    p = Path(path)
-    file = str(path)
-    data = read_toml(p)
     return parse_scenario(data, file, p.resolve().parent, aircraft_dir)
 
 
