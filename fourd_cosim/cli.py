@@ -1,4 +1,4 @@
-"""The ``fourd-cosim`` command: build, fly, compare, campaign, export, validate, info (docs/cli.md).
+"""The ``fourd-cosim`` command: build, fly, compare, export, validate, info (docs/cli.md).
 
 Exit codes: 0 ok, 1 the run or a check failed, 2 user error (bad scenario, option or file: one line on
 stderr, no traceback), 130 interrupted (SIGINT or SIGTERM; results so far are written).
