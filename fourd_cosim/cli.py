@@ -272,48 +272,6 @@ def cmd_compare(args) -> int:
     return EXIT_FAILED if failures else EXIT_OK
 
 
-# ---- campaign ---------------------------------------------------------------------------------------
-
-
-def _duration(seconds: float) -> str:
-    seconds = max(0.0, seconds)
-    if seconds < 90:
-        return f"{seconds:.0f} s"
-    if seconds < 5400:
-        return f"{seconds / 60:.1f} min"
-    return f"{seconds / 3600:.1f} h"
-
-
-def cmd_campaign(args) -> int:
-    """Many flights from a spec on Dask: runs.parquet, campaign.json, report.md (docs/campaigns.md)."""
-    import os
-
-    from .campaign import estimate, load_spec, prepare, run_campaign
-
-    spec = load_spec(args.spec)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out {out}: exists and is not a directory")
-    runs, fmus = prepare(spec)          # every run checked (scenario loader, FMU bindings) before any flies
-    if args.dry_run:
-        n_workers = args.workers or (None if args.scheduler else os.cpu_count() or 1)
-        todo, seconds, cost = estimate(spec, runs, fmus, out, n_workers or 1)
-        print(f"{spec.name}: {len(runs)} runs, {len(runs) - todo} already in {out}, {todo} to fly")
-        rates = ", ".join(f"{c} {1.0 / v:.0f}x real time per worker" for c, v in sorted(cost.items()) if v > 0)
-        where = f"{n_workers} worker(s)" if n_workers else "1 worker (divide by the cluster's workers)"
-        print(f"estimated {_duration(seconds)} on {where}" + (f" ({rates})" if rates else ""))
-        return EXIT_OK
-    res = run_campaign(spec, out, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet,
-                       retry_failed=args.retry_failed, prepared=(runs, fmus))
-    counts = ", ".join(f"{k} {v}" for k, v in res.counts.items() if v)
-    print(f"{spec.name}: {res.recorded} of {res.total} runs recorded ({counts or 'none'}), {res.ran} flown now "
-          f"in {_duration(res.wall_time)} -> {out / 'runs.parquet'}")
-    if res.interrupted:
-        _err(f"interrupted: {res.total - res.recorded} runs not flown; run the same command again to resume")
-        return EXIT_INTERRUPTED
-    return EXIT_FAILED if res.counts.get("failed") or res.counts.get("error") else EXIT_OK
-
-
 # ---- build / export / validate / info -----------------------------------------------------------
 
 
@@ -452,20 +410,6 @@ def build_parser() -> argparse.ArgumentParser:
     _run_options(p, fly=False)
     p.set_defaults(func=cmd_compare, controller=None)
 
-    p = sub.add_parser("campaign", help="many flights from a spec (sweeps, random samples) on Dask; one table")
-    p.add_argument("spec", metavar="SPEC.toml", help="campaign spec (docs/campaigns.md)")
-    p.add_argument("--out", required=True, metavar="DIR",
-                   help="campaign directory; the same spec into the same directory flies only what is missing")
-    where = p.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=_positive_int, metavar="N",
-                       help="worker processes of the local Dask cluster (default: one per core)")
-    where.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://HOST:8786")
-    p.add_argument("--dry-run", action="store_true", help="check the spec, print the run count and an estimated time")
-    p.add_argument("--retry-failed", action="store_true",
-                   help="fly again the runs recorded as failed (their worker died twice)")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=cmd_campaign)
-
     p = sub.add_parser("export", help="write the FMUs and an SSP (.ssp and directory) other tools run")
     p.add_argument("dir", metavar="DIR", help="output directory")
     p.add_argument("--scenario", dest="scenario", help="scenario TOML file (default: the built-in one)")
@@ -480,7 +424,62 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("info", help="versions, FMU paths and variable counts (builds stale FMUs)")
     p.set_defaults(func=cmd_info)
+    p = sub.add_parser("campaign", help="many flights from a spec (sweeps, random samples) on Dask; one table")
+    p.add_argument("spec", metavar="SPEC.toml", help="campaign spec (docs/campaigns.md)")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="campaign directory; the same spec into the same directory flies only what is missing")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=_positive_int, metavar="N",
+                       help="worker processes of the local Dask cluster (default: one per core)")
+    where.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://HOST:8786")
+    p.add_argument("--dry-run", action="store_true", help="check the spec, print the run count and an estimated time")
+    p.add_argument("--retry-failed", action="store_true",
+                   help="fly again the runs recorded as failed (their worker died twice)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_campaign)
     return parser
+
+
+# ---- campaign ---------------------------------------------------------------------------------------
+
+
+def _duration(seconds: float) -> str:
+    seconds = max(0.0, seconds)
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.1f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
+def cmd_campaign(args) -> int:
+    """Many flights from a spec on Dask: runs.parquet, campaign.json, report.md (docs/campaigns.md)."""
+    import os
+
+    from .campaign import estimate, load_spec, prepare, run_campaign
+
+    spec = load_spec(args.spec)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: exists and is not a directory")
+    runs, fmus = prepare(spec)          # every run checked (scenario loader, FMU bindings) before any flies
+    if args.dry_run:
+        n_workers = args.workers or (None if args.scheduler else os.cpu_count() or 1)
+        todo, seconds, cost = estimate(spec, runs, fmus, out, n_workers or 1)
+        print(f"{spec.name}: {len(runs)} runs, {len(runs) - todo} already in {out}, {todo} to fly")
+        rates = ", ".join(f"{c} {1.0 / v:.0f}x real time per worker" for c, v in sorted(cost.items()) if v > 0)
+        where = f"{n_workers} worker(s)" if n_workers else "1 worker (divide by the cluster's workers)"
+        print(f"estimated {_duration(seconds)} on {where}" + (f" ({rates})" if rates else ""))
+        return EXIT_OK
+    res = run_campaign(spec, out, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet,
+                       retry_failed=args.retry_failed, prepared=(runs, fmus))
+    counts = ", ".join(f"{k} {v}" for k, v in res.counts.items() if v)
+    print(f"{spec.name}: {res.recorded} of {res.total} runs recorded ({counts or 'none'}), {res.ran} flown now "
+          f"in {_duration(res.wall_time)} -> {out / 'runs.parquet'}")
+    if res.interrupted:
+        _err(f"interrupted: {res.total - res.recorded} runs not flown; run the same command again to resume")
+        return EXIT_INTERRUPTED
+    return EXIT_FAILED if res.counts.get("failed") or res.counts.get("error") else EXIT_OK
 
 
 def _version() -> str:
