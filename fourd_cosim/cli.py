@@ -424,6 +424,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("info", help="versions, FMU paths and variable counts (builds stale FMUs)")
     p.set_defaults(func=cmd_info)
+
     p = sub.add_parser("campaign", help="many flights from a spec (sweeps, random samples) on Dask; one table")
     p.add_argument("spec", metavar="SPEC.toml", help="campaign spec (docs/campaigns.md)")
     p.add_argument("--out", required=True, metavar="DIR",
