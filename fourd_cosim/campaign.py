@@ -787,15 +787,25 @@ def _announce(task: Task) -> None:
         pass
 
 
+class _DropFmuMessages(logging.Filter):
+    """Drops the records of FMU messages (fmu_instance.Instance.on_log's format): a campaign keeps them in
+    the row (warning count, the error's text), not on the worker's stderr; other records pass."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return record.msg != "[%s] %s: %s"
+
+
 def _quiet_fmu_log() -> None:
-    """In a Dask worker, FMU messages go into the row (warning count, error text), not onto its stderr."""
+    """In a Dask worker, FMU messages are not printed (they are in the row)."""
     try:
         from distributed import get_worker
 
         get_worker()
     except (ImportError, ValueError):
         return
-    logging.getLogger("fourd_cosim.fmu_instance").propagate = False
+    logger = logging.getLogger("fourd_cosim.master")  # the logger fmu_instance logs FMU messages to
+    if not any(isinstance(f, _DropFmuMessages) for f in logger.filters):
+        logger.addFilter(_DropFmuMessages())
 
 
 def worker_name() -> str:

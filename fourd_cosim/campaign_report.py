@@ -183,6 +183,52 @@ def plot_cdfs(
     return _save(fig, path)
 
 
+def plot_scatter(
+    table: Mapping[str, list], metrics: Sequence[tuple], path: Path, title: str, axis: str
+) -> Path:
+    """One panel per metric: the metric of each finished run against a continuous axis, per controller,
+    with the paper's bound as a dotted horizontal line."""
+    fig = _figure((12.0, 7.2))
+    combos = _combos(table, None)
+    for i, (col, label, unit, factor, paper_key) in enumerate(metrics):
+        ax = fig.add_subplot(2, 2, i + 1)
+        for ctrl_label, ctrl, mask in combos:
+            pts = [
+                (x, y)
+                for x, y, m in zip(table[axis], table.get(col, []), mask)
+                if m and isinstance(x, (int, float)) and isinstance(y, (int, float))
+            ]
+            if pts:
+                xs, ys = np.array(pts, dtype=float).T
+                ax.scatter(
+                    xs,
+                    ys * factor,
+                    s=12,
+                    alpha=0.7,
+                    color=CONTROLLER_COLOURS.get(ctrl),
+                    label=f"{ctrl_label} (n = {len(pts)})",
+                )
+            if paper_key and ctrl in PAPER and paper_key in PAPER[ctrl]:
+                ax.axhline(
+                    PAPER[ctrl][paper_key],
+                    color=CONTROLLER_COLOURS.get(ctrl, "k"),
+                    ls=":",
+                    lw=1.2,
+                    label=f"paper bound {ctrl}",
+                )
+        if not ax.collections:
+            ax.text(
+                0.5, 0.5, "no finished run has this metric", ha="center", va="center", transform=ax.transAxes
+            )
+        ax.set_xlabel(axis)
+        ax.set_ylabel(f"{label} [{unit}]")
+        ax.grid(True, alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+    fig.suptitle(title, fontsize=11)
+    return _save(fig, path)
+
+
 def plot_histograms(table: Mapping[str, list], metrics: Sequence[tuple], path: Path, title: str) -> Path:
     """Histograms per controller (shared bins per panel), paper bounds dotted."""
     fig = _figure((6.0 * len(metrics), 3.8))
@@ -273,6 +319,8 @@ def write_report(out_dir: str | Path, spec: Any = None) -> Path:
     ]
     if axes:
         lines += ["Axes: " + ", ".join(f"`{a}`" for a in axes) + ".", ""]
+    for stale in [*out.glob("cdf_*.png"), *out.glob("hist_*.png"), *out.glob("scatter_*.png")]:
+        stale.unlink()  # the plots of an earlier report of this directory
     figs = []
     if "status" in table and any(s == "finished" for s in status):
         figs.append(
@@ -315,10 +363,26 @@ def write_report(out_dir: str | Path, spec: Any = None) -> Path:
                 "Max vertical and horizontal error per run",
             )
         )
+        continuous_axes = {a.key for a in getattr(spec, "axes", ()) if getattr(a, "uniform", None)}
         for a in [*axes, *(["case"] if "case" in table else [])]:
             if a in ("controller", "seed", "turbulence.seed") or a not in table:
                 continue
-            if 1 < len({v for v in table[a] if v is not None}) <= MAX_GROUP_VALUES:
+            distinct = {v for v in table[a] if v is not None}
+            continuous = a in continuous_axes or (
+                len(distinct) > MAX_GROUP_VALUES
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in distinct)
+            )
+            if continuous:
+                figs.append(
+                    plot_scatter(
+                        table,
+                        (METRICS[0], METRICS[1], METRICS[3], METRICS[5]),
+                        out / f"scatter_by_{_safe(a)}.png",
+                        f"Errors per run against {a}",
+                        a,
+                    )
+                )
+            elif 1 < len(distinct) <= MAX_GROUP_VALUES:
                 figs.append(
                     plot_cdfs(
                         table,
