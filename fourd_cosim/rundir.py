@@ -14,7 +14,7 @@ import shutil
 import time
 from pathlib import Path
 
-from .results import EVENTS_LOG, RESULTS_CSV, SUMMARY_JSON
+from .results import EVENTS_LOG, RESULTS_CSV, RESULTS_PARQUET, SUMMARY_JSON
 
 RUN_FILES = (RESULTS_CSV, SUMMARY_JSON, EVENTS_LOG)
 # what `compare` writes: a run folder per controller, the comparison beside them (report.write_comparison)
@@ -32,9 +32,11 @@ def run_files(path: Path) -> list[Path]:
     if not path.is_dir():
         return []
     found = [path / n for n in RUN_FILES + COMPARE_FILES if (path / n).is_file()]
-    found += sorted(path.glob("fig5*.png"))
-    for sub in (path / name for name in COMPARE_RUNS):
-        found += [sub / n for n in RUN_FILES if (sub / n).is_file()]
+    found += sorted(f for ext in ("png", "svg", "pdf") for f in path.glob(f"fig5*.{ext}"))
+    for sub in (path, *(path / name for name in COMPARE_RUNS)):   # Parquet results: the parts of the dataset
+        if sub != path:
+            found += [sub / n for n in RUN_FILES if (sub / n).is_file()]
+        found += sorted((sub / RESULTS_PARQUET).glob("part-*.parquet"))
     return found
 
 
