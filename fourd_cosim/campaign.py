@@ -91,7 +91,8 @@ class Axis:
 
 @dataclass(frozen=True)
 class TraceSpec:
-    """Per-run traces: which ``instance.variable`` columns (empty = all) every ``interval`` seconds."""
+    """Per-run traces: the columns matching glob patterns ``instance.variable`` (empty = all) every
+    ``interval`` seconds (``results.ResultsWriter``'s selection, as ``fly --output-variables``)."""
 
     variables: tuple[str, ...] = ()
     interval: float | None = None  # s; None = every communication step
@@ -589,6 +590,7 @@ def expand(spec: CampaignSpec) -> list[Run]:
 def check_runs(spec: CampaignSpec, runs: Sequence[Run], fmus: Mapping[str, Path]) -> None:
     """Build each run's system (every gain and parameter checked against the FMUs: declared, type, range)
     and the trace selection; CampaignSpecError for the first that fails. Nothing has flown yet."""
+    from .results import output_every, select_columns
     from .system import SystemSpecError, system_from_scenario, variables
 
     for run in runs:
@@ -596,132 +598,51 @@ def check_runs(spec: CampaignSpec, runs: Sequence[Run], fmus: Mapping[str, Path]
             system_from_scenario(run.scenario, fmus)
         except SystemSpecError as exc:
             raise CampaignSpecError(f"{spec.file}: run {run.index + 1} ({run.describe()}): {exc}") from None
-        if spec.traces is not None and spec.traces.interval is not None:
-            ratio = spec.traces.interval / run.scenario.step_size
-            if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
-                raise CampaignSpecError(
-                    str(
-                        ScenarioError(
-                            spec.file,
-                            "traces.interval",
-                            spec.traces.interval,
-                            f"a whole multiple of the communication step {run.scenario.step_size:g} s "
-                            f"(run {run.index + 1}: {run.describe()})",
-                        )
-                    )
-                )
-    if spec.traces is not None:
-        outputs = {
+        if spec.traces is not None:
+            try:
+                output_every(spec.traces.interval, run.scenario.step_size)
+            except ValueError:
+                raise _spec_error(
+                    spec.file,
+                    "traces.interval",
+                    spec.traces.interval,
+                    f"a whole multiple of the communication step {run.scenario.step_size:g} s "
+                    f"(run {run.index + 1}: {run.describe()})",
+                ) from None
+    if spec.traces is not None and spec.traces.variables:
+        outputs = [
             f"{inst}.{name}"
             for inst, fmu in fmus.items()
             for name, v in variables(fmu).items()
             if v.causality == "output"
-        }
-        for v in spec.traces.variables:
-            if v not in outputs:
-                raise _spec_error(
-                    spec.file,
-                    "traces.variables",
-                    v,
-                    "an FMU output instance.variable (e.g. aircraft.altitude, guidance.down_ref)",
-                )
+        ]
+        try:
+            select_columns(outputs, spec.traces.variables)
+        except ValueError as exc:
+            raise _spec_error(
+                spec.file,
+                "traces.variables",
+                list(spec.traces.variables),
+                f"glob patterns of FMU outputs instance.variable ({exc})",
+            ) from None
 
 
 # ---- flying one run (in a worker process) -----------------------------------------------------------
 
-METRIC_COLUMNS = (
-    *(
-        f"aircraft.{v}"
-        for v in (
-            "north",
-            "east",
-            "altitude",
-            "phi",
-            "theta",
-            "psi",
-            "elevator",
-            "aileron",
-            "rudder",
-            "throttle",
-        )
-    ),
-    *(f"guidance.{v}" for v in ("north_ref", "east_ref", "down_ref", "phi_ref", "theta_ref", "psi_ref")),
-)
 
+def _run_metrics(scenario: Any, plan_history: Any):
+    """The run's metrics observer: ``metrics.StreamingMetrics`` (contract 3: constant memory, the dict of
+    ``results.compute_metrics``) that also counts the FMUs' warnings for the row."""
+    from .metrics import StreamingMetrics
 
-class MetricsObserver:
-    """Keeps only the columns the metrics need and computes :func:`results.compute_metrics` at stop.
+    class RunMetrics(StreamingMetrics):
+        fmu_warnings = 0
 
-    (Contract 3: to be replaced by ``fourd_cosim.metrics.StreamingMetrics`` when it lands.)"""
+        def log(self, time_: float, instance: str, level: str, message: str) -> None:
+            if level == "warning":
+                self.fmu_warnings += 1
 
-    decimation = 1
-
-    def __init__(self, scenario: Any = None) -> None:
-        self.scenario = scenario
-        self.metrics: dict[str, Any] | None = None
-        self.metrics_error: str | None = None
-
-    def start(self, run: Any) -> None:
-        cols = list(run.columns)
-        self.names = [c for c in METRIC_COLUMNS if c in cols]
-        self.idx = np.array([cols.index(c) for c in self.names], dtype=np.intp)
-        n = int(round((run.stop_time - run.start_time) / run.step_size)) + 2
-        self.buf = np.empty((n, len(self.idx) + 1))
-        self.n = 0
-        self.warnings = 0
-        if self.scenario is None:
-            self.scenario = run.scenario
-
-    def log(self, time_: float, instance: str, level: str, message: str) -> None:
-        """Count the FMUs' warnings (the error that ends a run is in RunResult.error)."""
-        if level == "warning":
-            self.warnings += 1
-
-    def step(self, time_: float, values: np.ndarray) -> None:
-        if self.n == len(self.buf):
-            self.buf = np.concatenate([self.buf, np.empty_like(self.buf)])
-        row = self.buf[self.n]
-        row[0] = time_
-        row[1:] = values[self.idx]
-        self.n += 1
-
-    def stop(self, reason: str) -> None:
-        from .results import compute_metrics
-
-        try:
-            self.metrics = compute_metrics((["time", *self.names], self.buf[: self.n]), self.scenario)
-        except (KeyError, ValueError) as exc:
-            self.metrics_error = f"{type(exc).__name__}: {exc}"
-
-
-class TraceRecorder:
-    """Keeps the selected columns every ``decimation`` steps; :meth:`parquet` gives the run's trace."""
-
-    def __init__(self, traces: TraceSpec, step_size: float) -> None:
-        self.variables = traces.variables
-        self.decimation = 1 if traces.interval is None else max(1, int(round(traces.interval / step_size)))
-        self.rows: list[np.ndarray] = []
-
-    def start(self, run: Any) -> None:
-        cols = list(run.columns)
-        self.names = list(self.variables) or cols
-        self.idx = np.array([cols.index(c) for c in self.names], dtype=np.intp)
-
-    def step(self, time_: float, values: np.ndarray) -> None:
-        self.rows.append(np.concatenate(([time_], values[self.idx])))
-
-    def stop(self, reason: str) -> None:
-        pass
-
-    def parquet(self) -> bytes:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-
-        data = np.array(self.rows) if self.rows else np.empty((0, len(self.names) + 1))
-        table = pa.table({name: data[:, i] for i, name in enumerate(["time", *self.names])})
-        sink = pa.BufferOutputStream()
-        pq.write_table(table, sink, compression="zstd")
-        return sink.getvalue().to_pybytes()
+    return RunMetrics(scenario, plan_history)
 
 
 @dataclass(frozen=True)
@@ -814,8 +735,16 @@ def worker_name() -> str:
 
 
 def fly(task: Task, fmus: Mapping[str, Path] | None = None) -> dict[str, Any]:
-    """Fly one run in this process and return its row (never raises for a failing flight)."""
+    """Fly one run in this process and return its row (never raises for a failing flight).
+
+    Metrics by ``StreamingMetrics`` over the plan history of the run (contract 2); with traces, the run's
+    ``results.parquet`` (``results.ResultsWriter``, written to a temporary folder of this worker) comes
+    back in the row as its part files' bytes, so that no shared file system is needed."""
+    import shutil
+
+    from .cli import _plan_history
     from .master import run as run_system
+    from .results import RESULTS_PARQUET, ResultsWriter
     from .system import system_from_scenario
 
     wall0 = time.perf_counter()
@@ -823,16 +752,35 @@ def fly(task: Task, fmus: Mapping[str, Path] | None = None) -> dict[str, Any]:
     _announce(task)
     _quiet_fmu_log()
     row: dict[str, Any] = {"key": task.run.key, "worker": worker_name()}
+    tmp = None
     try:
         paths = dict(fmus) if fmus is not None else _fmu_paths(task.fmus)
         system = system_from_scenario(scenario, paths)
-        metrics = MetricsObserver(scenario)
+        history = _plan_history(scenario, system)
+        metrics = _run_metrics(scenario, history)
         observers: list[Any] = [metrics]
-        tracer = TraceRecorder(task.traces, scenario.step_size) if task.traces is not None else None
-        if tracer is not None:
-            observers.append(tracer)
+        if task.traces is not None:  # the writer drives the same metrics observer
+            tmp = tempfile.mkdtemp(prefix="fourd-cosim-trace-")
+            observers = [
+                ResultsWriter(
+                    tmp,
+                    scenario,
+                    fmt="parquet",
+                    interval=task.traces.interval,
+                    variables=list(task.traces.variables) or None,
+                    metrics=metrics,
+                    plan_history=history,
+                )
+            ]
         observers += [factory(task.run) for factory in task.observers]
         res = run_system(system, observers, coupling=task.coupling, scenario=scenario, handle_signals=False)
+        try:
+            row["metrics"], row["metrics_error"] = metrics.result(), None
+        except (KeyError, ValueError) as exc:  # no step flown
+            row["metrics"], row["metrics_error"] = None, f"{type(exc).__name__}: {exc}"
+        if tmp is not None:
+            parts = sorted((Path(tmp) / RESULTS_PARQUET).glob("part-*.parquet"))
+            row["trace"] = {p.name: p.read_bytes() for p in parts}
     except Exception as exc:  # a system the master refuses, a missing FMU: the run's row says so
         row.update(
             status="error",
@@ -843,6 +791,9 @@ def fly(task: Task, fmus: Mapping[str, Path] | None = None) -> dict[str, Any]:
             wall_time=time.perf_counter() - wall0,
         )
         return row
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
     status = res.status if res.status in STATUSES else "error"
     reason = getattr(res, "reason", None)
     if status == "error" and not reason:
@@ -855,13 +806,9 @@ def fly(task: Task, fmus: Mapping[str, Path] | None = None) -> dict[str, Any]:
         error=res.error,
         steps=res.steps,
         final_time=res.final_time,
-        warnings=metrics.warnings,
-        metrics=metrics.metrics,
-        metrics_error=metrics.metrics_error,
+        warnings=metrics.fmu_warnings,
+        wall_time=time.perf_counter() - wall0,
     )
-    if tracer is not None:
-        row["trace"] = tracer.parquet()
-    row["wall_time"] = time.perf_counter() - wall0
     return row
 
 
@@ -1277,6 +1224,19 @@ def run_campaign(
     )
 
 
+def _write_trace(path: Path, parts: Mapping[str, bytes]) -> None:
+    """A run's trace as ``path/part-*.parquet`` (the layout of results.parquet), replaced atomically."""
+    import shutil
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}."))
+    for name, data in parts.items():
+        (tmp / name).write_bytes(data)
+    if path.exists():
+        shutil.rmtree(path)
+    os.replace(tmp, path)
+
+
 @contextlib.contextmanager
 def _signals_deferred():
     """SIGINT/SIGTERM held back (on the main thread) while the table is written; re-raised after."""
@@ -1396,10 +1356,7 @@ def _execute(
             res["attempts"] = attempt
             trace = res.pop("trace", None)
             if trace is not None:
-                (out / TRACES_DIR).mkdir(exist_ok=True)
-                tmp = out / TRACES_DIR / f".{run.key}.parquet.tmp"
-                tmp.write_bytes(trace)
-                os.replace(tmp, out / TRACES_DIR / f"{run.key}.parquet")
+                _write_trace(out / TRACES_DIR / f"{run.key}.parquet", trace)
             journal_file.write(json.dumps(_clean(res), allow_nan=False).encode() + b"\n")
             journal_file.flush()
             journal[run.key] = res

@@ -17,6 +17,7 @@ import numpy as np
 from .report import PAPER, PAPER_NOTE, _figure, _save
 
 REPORT_MD = "report.md"
+DPI = 100  # PNG resolution of the plots
 MAX_GROUP_VALUES = 12  # an axis with more distinct values than this is not plotted per value
 
 # (column, label, unit, factor for display, paper key)
@@ -180,7 +181,7 @@ def plot_cdfs(
                 0.5, 0.5, "no finished run has this metric", ha="center", va="center", transform=ax.transAxes
             )
     fig.suptitle(title, fontsize=11)
-    return _save(fig, path)
+    return _save(fig, path, DPI)
 
 
 def plot_scatter(
@@ -226,7 +227,7 @@ def plot_scatter(
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7)
     fig.suptitle(title, fontsize=11)
-    return _save(fig, path)
+    return _save(fig, path, DPI)
 
 
 def plot_histograms(table: Mapping[str, list], metrics: Sequence[tuple], path: Path, title: str) -> Path:
@@ -252,7 +253,7 @@ def plot_histograms(table: Mapping[str, list], metrics: Sequence[tuple], path: P
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7)
     fig.suptitle(title, fontsize=11)
-    return _save(fig, path)
+    return _save(fig, path, DPI)
 
 
 def summary_table(table: Mapping[str, list], axes: Sequence[str]) -> str:

@@ -348,7 +348,7 @@ interval = 0.5
 
     t = cp.read_table(tmp_path / "t")
     trace = pq.read_table(tmp_path / "t" / cp.TRACES_DIR / f"{t['key'][0]}.parquet").to_pydict()
-    assert list(trace) == ["time", "aircraft.altitude", "guidance.down_ref"]
+    assert list(trace)[0] == "time" and set(trace) == {"time", "aircraft.altitude", "guidance.down_ref"}
     assert trace["time"] == [0.5 * i for i in range(int(SHORT / 0.5) + 1)]
     assert main(["fly", "--seed", "1", "--stop-time", str(SHORT), "--out", str(tmp_path / "fly"), "-q"]) == 0
     capsys.readouterr()
