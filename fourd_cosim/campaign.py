@@ -903,7 +903,7 @@ def flatten_metrics(metrics: Mapping[str, Any] | None) -> dict[str, Any]:
                     for k, x in item.items():
                         if k != "waypoint":
                             walk(f"{prefix}.wp{item['waypoint']}.{k}", x)
-        elif isinstance(v, bool):
+        elif isinstance(v, (bool, str)):
             out[prefix] = v
         elif isinstance(v, (int, float)) or v is None:
             out[prefix] = None if v is None or (isinstance(v, float) and not math.isfinite(v)) else v
