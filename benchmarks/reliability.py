@@ -41,16 +41,16 @@ def _fly(out: Path, *args: str, hash_seed: str = "0", timeout: float = 600.0) ->
                           timeout=timeout)
 
 
-# ---- FMI runtime fuzz (the lead's fourd_cosim.fmi_fuzz) ------------------------------------------
+# ---- FMI runtime fuzz (the lead's fourd_cosim.testing.fmi_fuzz) ------------------------------------------
 
 
 def fmi_section(sequences: int, seed: int) -> dict[str, Any]:
     """fuzz_fmu on each public FMU: sequences, calls, rejections, silent rejections, crashes, mismatches."""
     from fourd_cosim.build import build_all
-    from fourd_cosim.fmi_fuzz import fuzz_fmu
+    from fourd_cosim.testing.fmi_fuzz import fuzz_fmu
 
     out = {}
-    for model, fmu in build_all().items():
+    for fmu in build_all().values():
         t0 = time.perf_counter()
         r = fuzz_fmu(fmu, sequences, seed=seed, batch=500)
         out[fmu.stem] = {"sequences": r.sequences, "calls": r.calls, "rejected": r.rejected,
@@ -136,12 +136,16 @@ def determinism_section(processes: int, stop_time: float, restore_points: int, s
 
 
 def _restore_points(stop_time: float, points: int, seed: int, controller: str = "NID") -> dict[str, Any]:
-    import test_reliability_determinism as td
-
     from fourd_cosim.build import build_all
     from fourd_cosim.master import Master
     from fourd_cosim.scenario import default_scenario, with_overrides
     from fourd_cosim.system import system_from_scenario
+
+    def remainder(m: Master) -> np.ndarray:
+        """Every row (time first) from the master's current step to the stop time."""
+        rows: list[np.ndarray] = []
+        m.run_steps(m.n_steps, None, None, [(lambda t, row: rows.append(np.concatenate([[t], row])), 1)])
+        return np.array(rows)
 
     system = system_from_scenario(with_overrides(default_scenario(), controller=controller, turbulence="severe",
                                                  seed=3, stop_time=stop_time), build_all())
@@ -155,14 +159,15 @@ def _restore_points(stop_time: float, points: int, seed: int, controller: str = 
         try:
             m.initialize()
             m.run_steps(k)
-            states = {n: i.slave.getFMUstate() for n, i in m.instances.items()}
-            blobs = {n: bytes(m.instances[n].slave.serializeFMUstate(s)) for n, s in states.items()}
-            ref = td._remainder(m)
-            td._restore(m, states, k)
-            identical_in_place += bool(np.array_equal(td._remainder(m), ref))
+            states = m.save_states()
+            blobs = {n: m.instances[n].serialize_state(s) for n, s in states.items()}
+            ref = remainder(m)
+            m.row[:] = np.nan                       # the restored row must come from the FMUs
+            m.restore_states(states, k)
+            identical_in_place += bool(np.array_equal(remainder(m), ref))
             fresh.initialize()
-            td._restore(fresh, {n: fresh.instances[n].slave.deSerializeFMUstate(b) for n, b in blobs.items()}, k)
-            identical_fresh += bool(np.array_equal(td._remainder(fresh), ref))
+            fresh.restore_states({n: fresh.instances[n].deserialize_state(b) for n, b in blobs.items()}, k)
+            identical_fresh += bool(np.array_equal(remainder(fresh), ref))
         finally:
             m.close()
             fresh.close()
