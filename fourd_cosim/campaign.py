@@ -795,15 +795,17 @@ def fly(task: Task, fmus: Mapping[str, Path] | None = None) -> dict[str, Any]:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
     status = res.status if res.status in STATUSES else "error"
-    reason = getattr(res, "reason", None)
-    if status == "error" and not reason:
+    reason, error = getattr(res, "reason", None), res.error
+    if status == "departed":  # contract 4: the observer's reason is RunResult.error; no FMU error
+        reason, error = reason or res.error, None
+    elif status == "error" and not reason:
         reason = f"FMU error at t = {res.final_time:g} s"
     elif status == "finished":
         reason = None
     row.update(
         status=status,
         reason=reason,
-        error=res.error,
+        error=error,
         steps=res.steps,
         final_time=res.final_time,
         warnings=metrics.fmu_warnings,

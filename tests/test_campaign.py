@@ -260,6 +260,37 @@ class KillWorker:
         pass
 
 
+class DepartAt:
+    """Test observer: asks the master to end seed 2's run as "departed" at t = 5 s (contract 4's stop
+    request, as the envelope monitor does)."""
+
+    decimation = 1
+
+    def __init__(self, run) -> None:
+        self.depart = run.scenario.turbulence.seed == 2
+
+    def start(self, run) -> None:
+        self.info = run
+
+    def step(self, t, values) -> None:
+        if self.depart and t >= 5.0:
+            self.depart = False
+            self.info.request_stop("departed", f"test departure at t = {t:g} s")
+
+    def stop(self, reason) -> None:
+        pass
+
+
+def test_a_departed_run_is_a_row_with_its_reason_and_the_metrics_of_what_it_flew(tmp_path, client):
+    spec = cp.load_spec(_spec(tmp_path, f"[set]\nstop_time = {SHORT}\n[axes]\nseed = [1, 2]\n"))
+    res = cp.run_campaign(spec, tmp_path / "d", client=client, progress=False, observers=[DepartAt])
+    t = cp.read_table(tmp_path / "d")
+    assert res.complete and t["status"] == ["finished", "departed"]
+    assert t["reason"][1] == "test departure at t = 5 s" and t["error"][1] is None
+    assert 5.0 <= t["final_time"][1] < 5.1 and t["duration"][1] == pytest.approx(t["final_time"][1])
+    assert json.loads((tmp_path / "d" / cp.CAMPAIGN_JSON).read_text())["counts"]["departed"] == 1
+
+
 def test_a_killed_worker_costs_only_its_run_retried_once_then_recorded_failed(tmp_path, client):
     spec = cp.load_spec(_spec(tmp_path, f"[set]\nstop_time = {SHORT}\n[axes]\nseed = {{ range = [1, 4] }}\n"))
     killer = functools.partial(KillWorker, marker_dir=str(tmp_path), always=(2,), once=(3,))
