@@ -935,6 +935,7 @@ def table_row(run: Run, result: Mapping[str, Any]) -> dict[str, Any]:
     )
     for k in OUTCOME:
         row[k] = result.get(k)
+    row.update({k: v for k, v in result.items() if k.startswith("departure.")})  # the envelope's record
     if result.get("metrics_error"):
         row["error"] = (row["error"] + "; " if row["error"] else "") + f"metrics: {result['metrics_error']}"
     row.update(flatten_metrics(result.get("metrics")))
