@@ -58,7 +58,7 @@ def _comparable(table: dict) -> list[dict]:
 def test_product_expands_scenarios_cases_and_axes_in_spec_order_with_stable_keys(tmp_path):
     spec = cp.parse_spec(
         {
-            "set": {"stop_time": 60.0},
+            "set": {"stop_time": 60.0, "wind_direction_deg": 270.0},
             "axes": {"seed": {"range": [1, 3]}, "controller": ["NID", "MPC"], "wind_speed": [0, 10.5]},
         }
     )
