@@ -32,6 +32,8 @@ METRICS: tuple[tuple[str, str, str, float, str | None], ...] = (
     ("horizontal_error.rms", "RMS horizontal error", "m", 1.0, None),
 )
 CONTROLLER_COLOURS = {"NID": "C0", "MPC": "C1"}
+CONTROLLER_STYLES = {"NID": "-", "MPC": "--"}
+VALUE_COLOURS = ("C2", "C3", "C4", "C5", "C6", "C7", "C8", "C9", "C2", "C3", "C4", "C5")  # not NID's/MPC's
 
 
 def _finite(values: Sequence[Any]) -> np.ndarray:
@@ -134,7 +136,6 @@ def plot_cdfs(
     rows = math.ceil(n / cols)
     fig = _figure((6.0 * cols, 3.6 * rows))
     combos = _combos(table, axis)
-    styles = ["-", "--", "-.", ":"]
     for i, (col, label, unit, factor, paper_key) in enumerate(metrics):
         ax = fig.add_subplot(rows, cols, i + 1)
         values = table.get(col, [])
@@ -144,20 +145,14 @@ def plot_cdfs(
             k = per_ctrl.get(ctrl, 0)
             per_ctrl[ctrl] = k + 1
             x = _finite([v for v, m in zip(values, mask) if m]) * factor
-            colour = CONTROLLER_COLOURS.get(ctrl, f"C{2 + len(per_ctrl)}")
-            style = (
-                {"color": colour, "lw": 1.4, "ls": styles[k % len(styles)]}
-                if axis is None
-                else {
-                    "color": f"C{(list(CONTROLLER_COLOURS).index(ctrl) * 5 + k) % 10}"
-                    if ctrl in CONTROLLER_COLOURS
-                    else f"C{k % 10}",
+            if axis is None:  # one line per controller, in its colour
+                style = {"color": CONTROLLER_COLOURS.get(ctrl, f"C{2 + len(per_ctrl)}"), "lw": 1.4}
+            else:  # colour = the axis value, line style = the controller (NID solid, MPC dashed)
+                style = {
+                    "color": VALUE_COLOURS[k % len(VALUE_COLOURS)],
                     "lw": 1.3,
-                    "ls": styles[list(CONTROLLER_COLOURS).index(ctrl) % 4]
-                    if ctrl in CONTROLLER_COLOURS
-                    else "-",
+                    "ls": CONTROLLER_STYLES.get(ctrl, ":"),
                 }
-            )
             _cdf(ax, x, label=f"{label_c} (n = {x.size})", **style)
             plotted = plotted or x.size > 0
         data_max = (
