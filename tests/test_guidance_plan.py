@@ -187,18 +187,52 @@ def test_unknown_controller_is_an_initialisation_error_naming_the_field(value, e
         cleanup(g)
 
 
-def test_guidance_with_an_unusable_aircraft_state_fails_initialisation_with_a_clear_reason():
+def test_guidance_without_a_measurement_holds_trim_warns_once_and_starts_at_the_first_valid_input():
+    """A master that does not propagate outputs during initialisation (fmpy.ssp.simulate_ssp) leaves the
+    guidance at airspeed 0: it holds the trim commands (its input start values) and begins later."""
     from support.fmu_driver import cleanup, drive
     from fourd_cosim.build import build_fmu
 
-    g = drive(build_fmu("guidance"), name="guidance")
+    from fourd_cosim.build import parse_variables, sources_dir
+
+    starts = {v.name: v.start for v in parse_variables(sources_dir() / "guidance" / "variables.h")}
+    trim = {n: float(starts[n]) for n in ("elevator", "throttle")}
+    g = drive(build_fmu("guidance"), name="guidance", logging_on=True)
     try:
+        set_plan(g, WAYPOINTS)
         g.slave.setupExperiment(startTime=0.0)
         g.slave.enterInitializationMode()
-        g.set("airspeed", 0.0)  # e.g. inputs wired to something that is not a flying aircraft
-        g.get("elevator_cmd")   # outputs before a usable state arrives: no error yet
-        with pytest.raises(Exception):
-            g.slave.exitInitializationMode()
-        assert any("airspeed = 0 m/s" in m and "expected airspeed >= 1 m/s" in m for m in g.errors())
+        g.set("airspeed", 0.0)
+        g.slave.exitInitializationMode()
+        assert g.get("plan_status") == 0
+        for k in range(3):  # still no measurement: keep holding, no new message
+            g.slave.doStep(currentCommunicationPoint=0.02 * k, communicationStepSize=0.02)
+            assert g.get("elevator_cmd") == trim["elevator"] and g.get("throttle_cmd") == trim["throttle"]
+        waits = [m for _, _, m in g.logs if "no valid aircraft measurement" in m]
+        assert len(waits) == 1, g.logs
+        g.set("airspeed", 205.0)
+        g.slave.doStep(currentCommunicationPoint=0.06, communicationStepSize=0.02)
+        assert g.get("plan_status") == 1 and g.get("controller_active") == 1
+        assert any("first valid measurement" in m for _, _, m in g.logs)
     finally:
         cleanup(g)
+
+
+
+def test_after_the_last_waypoint_the_reference_flies_straight_and_level_at_the_last_ground_speed():
+    """No spline extrapolation past the plan: the vertical speed levels off (10 s time constant), the
+    horizontal velocity stays the last one, so the reference settles just above the last waypoint."""
+    climb = [(0.0, 0.0, 5000.0, 0.0), (12000.0, 2940.0, 5150.0, 60.0), (24000.0, 5880.0, 5300.0, 120.0)]
+    run = closed_loop(stop=200.0, waypoints=climb)
+    t = run["t"]
+    end = int(np.argmin(np.abs(t - 120.0)))
+    vd_end = run["v_down_ref"][end]
+    vh_end = np.hypot(run["v_north_ref"][end], run["v_east_ref"][end])
+    assert vd_end < -0.5                                   # the plan still climbs at its last waypoint
+    late = t >= 191.0
+    assert np.all(np.abs(run["v_down_ref"][late]) < abs(vd_end) * math.exp(-7.0))
+    assert np.allclose(np.hypot(run["v_north_ref"][late], run["v_east_ref"][late]), vh_end, rtol=1e-9)
+    alt = -run["down_ref"][late]
+    assert np.all(alt > 5300.0) and np.all(alt < 5300.0 + abs(vd_end) * 10.0 + 1e-6)
+    # and the aircraft follows it level
+    assert abs(run["v_down"][-1]) < 1.0 and abs(run["down"][-1] - run["down_ref"][-1]) < 5.0
