@@ -794,7 +794,7 @@ def fly(task: Task, fmus: Mapping[str, Path] | None = None) -> dict[str, Any]:
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
-    status = res.status if res.status in STATUSES else "error"
+    status = str(res.status) if res.status in STATUSES else "error"  # RunStatus is a StrEnum
     reason, error = getattr(res, "reason", None), res.error
     if status == "departed":  # contract 4: the observer's reason is RunResult.error; no FMU error
         reason, error = reason or res.error, None
