@@ -7,7 +7,6 @@ the test session).
 
 from __future__ import annotations
 
-import subprocess
 import sys
 from pathlib import Path
 
@@ -16,8 +15,9 @@ import numpy as np
 RTOL = 1e-9  # the agreement contract, relative to each column's scale (in fact they are bit-identical)
 
 
-def libcosim_outputs(ssp: str, n_steps: int, h: float) -> dict[str, np.ndarray]:
-    """Every Real/Integer/Boolean output of every slave after each of ``n_steps`` libcosim steps."""
+def libcosim_outputs(ssp: str, n_steps: int, h: float, every: int = 1) -> dict[str, np.ndarray]:
+    """Every Real/Integer/Boolean output of every slave after every ``every``-th of ``n_steps`` libcosim
+    steps (rows for steps every, 2 every, ...; the values in between are not read)."""
     from libcosimpy.CosimEnums import CosimVariableCausality, CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
@@ -49,10 +49,10 @@ def libcosim_outputs(ssp: str, n_steps: int, h: float) -> dict[str, np.ndarray]:
                     (fn, idx, [v.reference for v in vs], [f"{name}.{v.name.decode()}" for v in vs])
                 )
     columns = [c for *_, cols in readers for c in cols]
-    data = np.empty((n_steps, len(columns)))
-    for k in range(n_steps):
-        if not ex.step(step_count=1):
-            raise RuntimeError(f"libcosim step {k} failed: {get_last_error_message()}")
+    data = np.empty((n_steps // every, len(columns)))
+    for k in range(n_steps // every):
+        if not ex.step(step_count=every):
+            raise RuntimeError(f"libcosim step {(k + 1) * every} failed: {get_last_error_message()}")
         j = 0
         for fn, idx, refs, _ in readers:
             data[k, j : j + len(refs)] = fn(slave_index=idx, variable_references=refs)
@@ -60,19 +60,13 @@ def libcosim_outputs(ssp: str, n_steps: int, h: float) -> dict[str, np.ndarray]:
     return {c: data[:, i] for i, c in enumerate(columns)}
 
 
-def run_libcosim(ssp_dir: Path, n_steps: int, h: float, tmp: Path) -> dict[str, np.ndarray]:
+def run_libcosim(ssp_dir: Path, n_steps: int, h: float, tmp: Path, every: int = 1) -> dict[str, np.ndarray]:
     """libcosim_outputs in a subprocess; a crash fails with libcosim's exit code and stderr."""
+    from support.engine_process import run_saving_npz  # (this file also runs as the child)
+
     out = tmp / "libcosim.npz"
-    proc = subprocess.run(
-        [sys.executable, __file__, str(ssp_dir), str(n_steps), repr(h), str(out)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        cwd=tmp,
-    )
-    assert proc.returncode == 0, f"libcosim run exited {proc.returncode}:\n{proc.stderr[-3000:]}"
-    with np.load(out) as z:
-        return {k: z[k] for k in z.files}
+    args = [str(ssp_dir), str(n_steps), repr(h), str(out), str(every)]
+    return run_saving_npz(__file__, args, out, tmp, "libcosim", timeout=600)
 
 
 class Recorder:
@@ -93,14 +87,16 @@ class Recorder:
         self.reason = reason
 
 
-def assert_agree(ours: Recorder, theirs: dict[str, np.ndarray], n_steps: int) -> tuple[int, float]:
+def assert_agree(
+    ours: Recorder, theirs: dict[str, np.ndarray], n_steps: int, every: int = 1
+) -> tuple[int, float]:
     """Every column equal to RTOL relative to the column's scale; returns (columns, worst relative error)."""
-    rows = np.array(ours.rows[1 : n_steps + 1])  # our row 0 is t0 (libcosim has no t0 sample)
+    rows = np.array(ours.rows[every : n_steps + 1 : every])  # our row k: after step k (row 0 is t0)
     common = [c for c in ours.info.columns if c in theirs]
     assert len(common) == len(ours.info.columns), set(ours.info.columns) - set(theirs)
     worst = []
     for c in common:
-        a, b = rows[:, ours.info.index(c)], theirs[c][:n_steps]
+        a, b = rows[:, ours.info.index(c)], theirs[c][: n_steps // every]
         scale = max(np.max(np.abs(b)), 1e-300)
         err = np.max(np.abs(a - b)) / scale
         worst.append((err, c))
@@ -111,5 +107,5 @@ def assert_agree(ours: Recorder, theirs: dict[str, np.ndarray], n_steps: int) ->
 
 if __name__ == "__main__":
     ssp_dir, n_steps, h, out = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
-    values = libcosim_outputs(ssp_dir, n_steps, h)
+    values = libcosim_outputs(ssp_dir, n_steps, h, int(sys.argv[5]) if len(sys.argv) > 5 else 1)
     np.savez(out, **values)
