@@ -1,7 +1,8 @@
-"""The ``fourd-cosim`` command: build, fly, compare, export, validate, info (docs/cli.md).
+"""The ``fourd-cosim`` command: build, fly, compare, export, check, scenarios, validate, info (docs/cli.md).
 
-Exit codes: 0 ok, 1 the run or a check failed, 2 user error (bad scenario, option or file: one line on
-stderr, no traceback), 130 interrupted (SIGINT or SIGTERM; results so far are written).
+Exit codes: 0 ok, 1 the run or a check failed (or the aircraft departed its envelope), 2 user error (bad
+scenario, option or file, or a plan the guidance refuses: one line on stderr, no traceback, nothing
+created), 130 interrupted (SIGINT or SIGTERM; results so far are written).
 """
 
 from __future__ import annotations
@@ -67,12 +68,41 @@ def _seed(text: str) -> int:
 
 
 def _load_scenario(path: str | None, controller: str | None = None, turbulence: str | None = None,
-                   seed: int | None = None, stop_time: float | None = None):
-    """The scenario file (or the built-in default) with command-line overrides applied."""
+                   seed: int | None = None, stop_time: float | None = None, wind: str | None = None,
+                   sets: Sequence[str] | None = None):
+    """The scenario file, shipped scenario by name (or the built-in default) with command-line overrides."""
     from .scenario import default_scenario, load_scenario, with_overrides
 
     scn = default_scenario() if path is None else load_scenario(path)
-    return with_overrides(scn, controller=controller, turbulence=turbulence, seed=seed, stop_time=stop_time)
+    return with_overrides(scn, controller=controller, turbulence=turbulence, seed=seed, stop_time=stop_time,
+                          wind=wind, parameters=sets or None)
+
+
+def _flyable(args, scenario: str | None = None, controller: str | None = None):
+    """The scenario of ``args`` (or ``scenario``) with its options, its system, checked by a dry
+    initialisation of the real FMUs (preflight.py): ScenarioError, exit 2, for anything they refuse."""
+    from .preflight import check_flyable
+
+    scn = _load_scenario(scenario if scenario is not None else args.scenario,
+                         controller or getattr(args, "controller", None), args.turbulence, args.seed,
+                         args.stop_time, getattr(args, "wind", None), getattr(args, "set", None))
+    system = _system(scn)
+    check_flyable(scn, system, getattr(args, "coupling", "gauss-seidel"))
+    return scn, system
+
+
+def _check_rerun_target(target: str | None) -> None:
+    """--rerun checked before anything is created: its form, and for connect a viewer listening there."""
+    if not target:
+        return
+    from .rerun_log import grpc_host_port, parse_target, port_open
+
+    parsed = parse_target(target)
+    if parsed.kind == "connect":
+        host, port = grpc_host_port(parsed.where)
+        if not port_open(host, port):
+            raise UserError(f"--rerun {target}: no Rerun viewer is listening at {host}:{port}: expected a running "
+                            "viewer there (start one with `rerun`, or use --rerun spawn or --rerun FILE.rrd)")
 
 
 def _fmus(force: bool = False) -> dict[str, Path]:
@@ -127,10 +157,15 @@ def fly_once(scenario, out_dir: Path, args, label: str | None = None):
     from .master import run
     from .observer import CommandQueue
 
+    from .envelope import EnvelopeMonitor
+
     system = _system(scenario)
     out_dir.mkdir(parents=True, exist_ok=True)
     commands = CommandQueue() if args.mavlink else None
     observers = _observers(args, out_dir, commands)
+    monitor = EnvelopeMonitor.for_scenario(scenario)   # ends a departing run: status "departed", exit 1
+    if monitor is not None:
+        observers.append(monitor)
     if not args.quiet:
         what = f"{label}: " if label else ""
         print(f"{what}{scenario.name}: controller {scenario.controller}, turbulence "
@@ -204,13 +239,46 @@ def _out_dir(path: Path) -> Path:
 
 
 def cmd_fly(args) -> int:
-    scn = _load_scenario(args.scenario, args.controller, args.turbulence, args.seed, args.stop_time)
+    scn, _ = _flyable(args)
+    _check_rerun_target(args.rerun)
     out_dir = _out_dir(Path(args.out) if args.out else _default_out(scn.controller.lower()))
     result = fly_once(scn, out_dir, args)
     _print_run(result, out_dir)
     if result.status == "error":
         _err(f"run failed: {result.error}")
+    elif result.status == "departed":
+        _err(f"departed: {result.error}")
     return _exit_for(result)
+
+
+# ---- check / scenarios --------------------------------------------------------------------------
+
+
+def cmd_check(args) -> int:
+    """Every check fly makes (file, options, the FMUs' dry initialisation and plan check), without flying."""
+    bad = 0
+    for name in args.scenarios or [None]:
+        try:
+            scn, system = _flyable(args, scenario=name)
+        except _user_error_types() as exc:
+            _err(str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+            bad += 1
+            continue
+        wind = f", wind {scn.wind.describe()}" if scn.wind is not None else ""
+        print(f"{scn.source}: ok: {len(scn.waypoints)} waypoints accepted by the guidance, {scn.controller}, "
+              f"turbulence {scn.turbulence.intensity}{wind}, {system.stop_time:g} s at h = {system.step_size:g} s")
+    return EXIT_USAGE if bad else EXIT_OK
+
+
+def cmd_scenarios(args) -> int:
+    """The shipped scenarios, by the name fly, compare, export and check take."""
+    from .scenario import shipped_scenarios
+
+    rows = shipped_scenarios()
+    width = max((len(n) for n, _, _ in rows), default=0)
+    for name, description, _ in rows:
+        print(f"{name:<{width}}  {description or '-'}")
+    return EXIT_OK
 
 
 # ---- compare ----------------------------------------------------------------------------------------
@@ -220,11 +288,13 @@ def cmd_compare(args) -> int:
     """NID then MPC on one scenario; the table and Fig. 5a-f plots of the runs that finished."""
     from .report import write_comparison
 
+    scenarios = {c: _flyable(args, controller=c)[0] for c in ("NID", "MPC")}   # both refused before either flies
+    _check_rerun_target(args.rerun)
     base = _out_dir(Path(args.out) if args.out else _default_out("compare"))
     finished: dict[str, Path] = {}
     failures: list[str] = []
     for controller in ("NID", "MPC"):
-        scn = _load_scenario(args.scenario, controller, args.turbulence, args.seed, args.stop_time)
+        scn = scenarios[controller]
         out = base / controller.lower()
         res = fly_once(scn, out, args, label=controller)
         print(f"{controller}:")
@@ -234,7 +304,7 @@ def cmd_compare(args) -> int:
         if res.status == "finished":
             finished[controller] = out
         else:
-            failures.append(f"the {controller} run failed: {res.error}")
+            failures.append(f"the {controller} run {'departed' if res.status == 'departed' else 'failed'}: {res.error}")
     if finished:
         written = write_comparison(finished, base)
         print(f"comparison of {' and '.join(finished)} written to {base}:")
@@ -260,8 +330,7 @@ def cmd_export(args) -> int:
     out = Path(args.dir)
     if out.exists() and not out.is_dir():
         raise UserError(f"export: {out} exists and is not a directory")
-    scn = _load_scenario(args.scenario, args.controller, args.turbulence, args.seed, args.stop_time)
-    system = _system(scn)
+    scn, system = _flyable(args)
     out.mkdir(parents=True, exist_ok=True)
     ssp = write_ssp(system, out / f"{_safe(system.name)}.ssp")
     ssd_dir = write_ssp(system, out / "ssp")
@@ -335,13 +404,25 @@ def cmd_info(args) -> int:
 # ---- argument parsing -------------------------------------------------------------------------------
 
 
-def _run_options(p: argparse.ArgumentParser, fly: bool = True) -> None:
-    p.add_argument("scenario", nargs="?", help="scenario TOML file (default: the built-in paper test case)")
-    if fly:
+def _scenario_options(p: argparse.ArgumentParser, controller: bool = True) -> None:
+    """The options that change the scenario (fly, compare, export, check): checked like the file."""
+    if controller:
         p.add_argument("--controller", choices=("NID", "MPC", "nid", "mpc"), help="fast-loop controller")
     p.add_argument("--turbulence", help="turbulence intensity: none, light, moderate or severe")
     p.add_argument("--seed", type=_seed, help="turbulence random seed (0..2147483647)")
     p.add_argument("--stop-time", type=_positive_float, metavar="S", help="stop time in seconds")
+    p.add_argument("--wind", metavar="SPEED@DIR",
+                   help="steady wind: SPEED m/s from DIR degrees (clockwise from north), e.g. 15@270; replaces "
+                        "the speed and direction of the scenario's [wind]")
+    p.add_argument("--set", action="append", metavar="INSTANCE.PARAM=VALUE",
+                   help="raw FMU parameter override, e.g. guidance.K_L=0.001 (repeatable; over the scenario's "
+                        "[parameters.INSTANCE])")
+
+
+def _run_options(p: argparse.ArgumentParser, fly: bool = True) -> None:
+    p.add_argument("scenario", nargs="?",
+                   help="scenario TOML file or shipped scenario name (default: the built-in paper test case)")
+    _scenario_options(p, controller=fly)
     p.add_argument("--out", metavar="DIR", help="output directory (default: runs/<timestamp>-<what>)")
     p.add_argument("--realtime", type=_positive_float, metavar="X",
                    help="pace the run at X times real time (1 = real time)")
@@ -383,12 +464,21 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("export", help="write the FMUs and an SSP (.ssp and directory) other tools run")
     p.add_argument("dir", metavar="DIR", help="output directory")
-    p.add_argument("--scenario", dest="scenario", help="scenario TOML file (default: the built-in one)")
-    p.add_argument("--controller", choices=("NID", "MPC", "nid", "mpc"))
-    p.add_argument("--turbulence")
-    p.add_argument("--seed", type=_seed)
-    p.add_argument("--stop-time", type=_positive_float, metavar="S")
+    p.add_argument("--scenario", dest="scenario",
+                   help="scenario TOML file or shipped scenario name (default: the built-in one)")
+    _scenario_options(p)
     p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("check", help="every check fly makes (file, options, the FMUs' plan check), without flying")
+    p.add_argument("scenarios", nargs="*", metavar="SCENARIO",
+                   help="scenario TOML files or shipped scenario names (default: the built-in one)")
+    _scenario_options(p)
+    p.add_argument("--coupling", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
+                   help="initialise as a run with this coupling would (default gauss-seidel)")
+    p.set_defaults(func=cmd_check, scenario=None)
+
+    p = sub.add_parser("scenarios", help="list the shipped scenarios (fly NAME runs one) with their descriptions")
+    p.set_defaults(func=cmd_scenarios)
 
     p = sub.add_parser("validate", help="FMI checks (fmpy validate) of the built FMUs")
     p.set_defaults(func=cmd_validate)

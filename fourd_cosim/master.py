@@ -53,7 +53,9 @@ log = logging.getLogger(__name__)
 
 COUPLINGS = ("gauss-seidel", "jacobi")
 DEFAULT_ORDER = ("guidance", "turbulence", "aircraft")
-EXIT_CODES = {"finished": 0, "error": 1, "interrupted": 130}
+EXIT_CODES = {"finished": 0, "error": 1, "departed": 1, "interrupted": 130}
+# Statuses an observer may end a run with through RunInfo.request_stop (envelope.py: "departed").
+STOP_STATUSES = ("departed",)
 # Gauss-Seidel set/get passes in initialisation mode: enough for the chain aircraft trim -> turbulence
 # (airspeed, altitude) -> guidance (initial state, spline) -> aircraft (initial commands) to settle.
 _GS_INIT_PASSES = 4
@@ -61,7 +63,9 @@ _GS_INIT_PASSES = 4
 
 @dataclass
 class RunResult:
-    """How a run ended: status "finished" | "interrupted" | "error", and what it cost."""
+    """How a run ended: status "finished" | "interrupted" | "error" | "departed", and what it cost.
+
+    ``error`` is the message of an error, or the observer's one-line reason for a requested stop."""
 
     status: str
     steps: int
@@ -73,7 +77,7 @@ class RunResult:
 
     @property
     def exit_code(self) -> int:
-        """0 finished, 1 error, 130 interrupted (SIGINT or SIGTERM)."""
+        """0 finished, 1 error or departed, 130 interrupted (SIGINT or SIGTERM)."""
         return EXIT_CODES[self.status]
 
     @property
@@ -664,12 +668,22 @@ def run(system, observers: Iterable[Observer] = (), *, coupling: str = "gauss-se
         signals.install()
     status, error, started = "finished", None, []
     pacer = None
+    requested: list[tuple[str, str]] = []
+
+    def request_stop(req_status: str, reason: str) -> None:
+        """RunInfo.request_stop: end after the current step with ``req_status`` (the first request wins)."""
+        if req_status not in STOP_STATUSES:
+            raise ValueError(f"request_stop: status {req_status!r}, expected one of {', '.join(STOP_STATUSES)}")
+        if not requested:
+            requested.append((req_status, str(reason)))
+            signals.flag[0] = True
+
     try:
         info = RunInfo(columns=tuple(master.columns), step_size=master.h, start_time=master.t0,
                        stop_time=master.time_at(master.n_steps), out_dir=out_dir, scenario=scenario,
                        extra={"coupling": coupling, "order": list(master.order), "realtime": realtime,
                               "components": {n: str(i.fmu_path) for n, i in master.instances.items()},
-                              **(extra or {})})
+                              **(extra or {})}, stop_request=request_stop)
         for obs in observers:
             obs.start(info)
             started.append(obs)
@@ -681,8 +695,12 @@ def run(system, observers: Iterable[Observer] = (), *, coupling: str = "gauss-se
         if pacer_factor is not None:
             pacer = _Pacer(pacer_factor, master.t0)
         after = _make_after_step(master, commands, pacer, sink)
-        master.run_steps(master.n_steps, signals.flag, after, steppers)
-        if signals.flag[0] and master.k < master.n_steps:  # a signal during the last step changes nothing
+        if not requested:
+            master.run_steps(master.n_steps, signals.flag, after, steppers)
+        if requested:
+            status, error = requested[0]
+            sink("master", "error", f"{status}: {error}")
+        elif signals.flag[0] and master.k < master.n_steps:  # a signal during the last step changes nothing
             status = "interrupted"
             sink("master", "warning", f"interrupted by signal {signals.signum} at t={master.time:.6g} s")
     except FmuError as exc:
@@ -695,7 +713,7 @@ def run(system, observers: Iterable[Observer] = (), *, coupling: str = "gauss-se
         log.exception("run failed")
     finally:
         master.close()
-        reason = {"finished": "finished", "interrupted": "interrupted"}.get(status, f"error: {error}")
+        reason = status if status in ("finished", "interrupted") else f"{status}: {error}"
         for obs in started:
             try:
                 obs.stop(reason)

@@ -25,6 +25,13 @@ class RunInfo:
     out_dir: str | None = None
     scenario: Any = None              # fourd_cosim.scenario.Scenario when run from a scenario
     extra: dict = field(default_factory=dict)
+    stop_request: Callable[[str, str], None] | None = field(default=None, repr=False, compare=False)
+
+    def request_stop(self, status: str, reason: str) -> None:
+        """Ask the master to end the run after this step with ``status`` (e.g. "departed") and a one-line reason."""
+        if self.stop_request is None:
+            raise RuntimeError("this run takes no stop requests (RunInfo made outside fourd_cosim.master.run)")
+        self.stop_request(status, reason)
 
     def index(self, column: str) -> int:
         """Position of ``column`` in the values row (KeyError names the column when absent)."""
@@ -45,7 +52,7 @@ class Observer(Protocol):
         """``values`` is the master's row buffer: read it or copy it, never keep a reference."""
 
     def stop(self, reason: str) -> None:
-        """``reason`` is "finished", "interrupted" or "error: <message>"."""
+        """``reason`` is "finished", "interrupted", "error: <message>" or "departed: <message>"."""
 
     # Optional: an observer that defines ``log(time, instance, level, message)`` also receives every
     # message an FMU logged (level "info" | "warning" | "error") and the master's own events

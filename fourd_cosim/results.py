@@ -183,6 +183,7 @@ class ResultsWriter:
                 "turbulence": {"intensity": s.turbulence.intensity, "seed": s.turbulence.seed},
                 "waypoints": [[w.north, w.east, w.altitude, w.time] for w in s.waypoints],
             },
+            "departure": (getattr(self.run, "extra", None) or {}).get("departure"),  # envelope.py
             "metrics": metrics,
             "metrics_error": metrics_error,
             "messages": self._messages,

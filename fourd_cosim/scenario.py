@@ -1,12 +1,14 @@
 """Scenario files (TOML) → a checked, SI-unit :class:`Scenario`; the built-in default scenario.
 
 A scenario is everything a run needs besides the FMUs: the 4-D flight plan, the initial condition,
-the aircraft data set, turbulence, controller and gains, step and stop time, raw parameter overrides.
+the aircraft data set, turbulence, steady wind, departure limits, controller and gains, step and stop
+time, raw parameter overrides.
 Every problem is reported as one :class:`ScenarioError` naming the file, the field, the value and what
 was expected, before anything runs. The file format is documented in ``docs/scenarios.md``.
 
 Units inside a :class:`Scenario` are SI (m, s, rad, m/s). In the file, degrees are accepted only under
 keys that say so (``lat_deg``, ``heading_deg``), and altitudes may be flight levels (``"FL200"``).
+Shipped scenarios (``data/scenarios/*.toml``) are found by name (:func:`resolve_scenario`).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import re
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 Value = float | int | bool | str
 
@@ -33,6 +35,16 @@ INTENSITIES = ("none", "light", "moderate", "severe")
 INSTANCES = ("aircraft", "turbulence", "guidance")
 MAX_FLIGHT_PATH_ANGLE = math.radians(20.0)   # |γ0| above this is not a transport-aircraft trim
 STEP_RANGE = (1e-4, 0.5)          # s, plausible communication steps for this system
+# Steady wind ([wind], --wind, raw wind_* overrides): what a steady wind field can be. Jet-stream cores
+# reach 50-100 m/s (100-200 kt); strong convective up/downdrafts about 30 m/s.
+MAX_WIND_SPEED = 120.0            # m/s, horizontal
+MAX_VERTICAL_WIND = 30.0          # m/s
+WIND_SHEARS = ("none", "terminal", "other")     # the Turbulence FMU's wind_shear (docs/turbulence.md)
+WIND_PARAMETERS = ("wind_speed", "wind_direction", "wind_vertical", "wind_shear")  # its steady-wind parameters
+# Departure limits when the data set gives none (docs/scenarios.md, [limits]): CS 25.337 manoeuvring limit
+# load factors of a transport aeroplane, flaps up (+2.5 g; -1 g up to V_C).
+LIMIT_LOAD_FACTORS = (-1.0, 2.5)
+FALLBACK_ALPHA = (math.radians(-10.0), math.radians(15.0))  # rad, when the data set has no CL_0/CL_alpha/CL_max
 
 # WGS-84 ellipsoid (NIMA TR8350.2, Table 3.1)
 WGS84_A = 6378137.0
@@ -88,17 +100,70 @@ class TurbulenceSettings:
 
 @dataclass(frozen=True)
 class Envelope:
-    """Airspeed (m/s, true) and altitude (m) range in which a data set is meant to be flown."""
+    """Where a data set is meant to be flown: airspeed (m/s, true), altitude (m), and the departure limits
+    beyond which its model is not valid: |bank| (rad), angle of attack (rad), load factor (g)."""
 
     airspeed_min: float
     airspeed_max: float
     altitude_min: float
     altitude_max: float
+    bank_max: float = math.acos(1.0 / LIMIT_LOAD_FACTORS[1])   # the bank of a level turn at +2.5 g: 66.4 deg
+    alpha_min: float = FALLBACK_ALPHA[0]
+    alpha_max: float = FALLBACK_ALPHA[1]
+    load_factor_min: float = LIMIT_LOAD_FACTORS[0]
+    load_factor_max: float = LIMIT_LOAD_FACTORS[1]
 
 
 # Used when a data set file has no [envelope] table: a B747-class transport (stall ≈ 80 m/s TAS in
 # clean configuration at cruise weight, Mmo 0.92 ≈ 290 m/s TAS at 6000 m, ceiling 45 100 ft).
 FALLBACK_ENVELOPE = Envelope(airspeed_min=80.0, airspeed_max=290.0, altitude_min=0.0, altitude_max=13700.0)
+
+
+@dataclass(frozen=True)
+class Wind:
+    """Steady wind: horizontal ``speed`` (m/s; at 20 ft when ``shear`` is not none), the ``direction`` it
+    blows FROM (rad, clockwise from true north), ``down`` component (m/s, positive downwards), ``shear``."""
+
+    speed: float = 0.0
+    direction: float = 0.0
+    down: float = 0.0
+    shear: str = "none"
+
+    def parameters(self) -> dict[str, Value]:
+        """The Turbulence FMU's steady-wind parameters (fmu_sources/turbulence/variables.h)."""
+        return {"wind_speed": self.speed, "wind_direction": self.direction, "wind_vertical": self.down,
+                "wind_shear": self.shear}
+
+    def describe(self) -> str:
+        """For display: "10 m/s from 270 deg" (degrees only here)."""
+        text = f"{self.speed:g} m/s from {math.degrees(self.direction) % 360.0:.0f} deg"
+        if self.down:
+            text += f", {abs(self.down):g} m/s {'down' if self.down > 0 else 'up'}"
+        return text + (f", {self.shear} shear" if self.shear != "none" else "")
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Departure limits the envelope monitor (envelope.py) holds a run to: SI (rad, m/s, m, g)."""
+
+    bank_max: float
+    alpha_min: float
+    alpha_max: float
+    airspeed_min: float
+    airspeed_max: float
+    load_factor_min: float
+    load_factor_max: float
+    altitude_min: float
+    altitude_max: float
+    enabled: bool = True
+
+
+def limits_from_envelope(env: Envelope) -> Limits:
+    """The data set's departure limits (the defaults of a scenario's [limits] table)."""
+    return Limits(bank_max=env.bank_max, alpha_min=env.alpha_min, alpha_max=env.alpha_max,
+                  airspeed_min=env.airspeed_min, airspeed_max=env.airspeed_max,
+                  load_factor_min=env.load_factor_min, load_factor_max=env.load_factor_max,
+                  altitude_min=env.altitude_min, altitude_max=env.altitude_max)
 
 
 @dataclass(frozen=True)
@@ -137,6 +202,8 @@ class Scenario:
     origin_alt: float = 0.0                      # m, height of the NED origin (0 = mean sea level)
     parameters: dict[str, dict[str, Value]] = field(default_factory=dict)
     description: str = ""
+    wind: Wind | None = None                     # None: no [wind] table (the FMU's still air or raw wind_*)
+    limits: Limits | None = None                 # None: the data set's envelope (limits_from_envelope)
 
 
 # ---- geodesy: WGS-84 <-> the local flat-Earth NED frame ---------------------------------------------
@@ -292,6 +359,15 @@ class _Reader:
             raise self.error(key, v, "a non-empty string")
         return v
 
+    def boolean(self, key: str, default: Any = _MISSING) -> bool:
+        if default is not _MISSING and key not in self.table:
+            self.used.add(key)
+            return default
+        v = self.raw(key)
+        if not isinstance(v, bool):
+            raise self.error(key, v, "true or false")
+        return v
+
     def sub(self, key: str, required: bool = False) -> "_Reader":
         v = self.raw(key, _MISSING if required else {})
         if not isinstance(v, dict):
@@ -385,17 +461,59 @@ def load_aircraft(name: str, aircraft_dir: Path | None = None, *, scenario_file:
                 raise ScenarioError(path, prefix + key, v, "a number, boolean or string parameter value")
 
     walk({k: v for k, v in data.items() if k not in ("envelope", "meta")}, "")
-    envelope = FALLBACK_ENVELOPE
+    alpha_min, alpha_max = _alpha_validity(params)
+    envelope = replace(FALLBACK_ENVELOPE, alpha_min=alpha_min, alpha_max=alpha_max)
     if "envelope" in data:
         r = _Reader(str(path), data["envelope"], "envelope") if isinstance(data["envelope"], dict) else None
         if r is None:
             raise ScenarioError(path, "envelope", data["envelope"], "a table")
         envelope = Envelope(r.number("airspeed_min"), r.number("airspeed_max"),
-                            r.number("altitude_min"), r.number("altitude_max"))
+                            r.number("altitude_min"), r.number("altitude_max"),
+                            bank_max=r.angle("bank_max", envelope.bank_max),
+                            alpha_min=r.angle("alpha_min", alpha_min), alpha_max=r.angle("alpha_max", alpha_max),
+                            load_factor_min=r.number("load_factor_min", envelope.load_factor_min),
+                            load_factor_max=r.number("load_factor_max", envelope.load_factor_max))
         r.check_unknown()
         if not (0 < envelope.airspeed_min < envelope.airspeed_max and envelope.altitude_min < envelope.altitude_max):
             raise ScenarioError(path, "envelope", data["envelope"], "0 < airspeed_min < airspeed_max, altitude_min < altitude_max")
+        _check_limits(r, limits_from_envelope(envelope))
     return AircraftData(name=path.stem, path=path, parameters=params, envelope=envelope)
+
+
+def _alpha_validity(params: Mapping[str, Value]) -> tuple[float, float]:
+    """Angle-of-attack range of a data set's linear lift model CL = CL_0 + CL_alpha α: |CL| <= CL_max
+    (beyond it the wing stalls and the model's derivatives do not hold); FALLBACK_ALPHA without the data."""
+    try:
+        cl0, cla, clmax = (float(params[k]) for k in ("CL_0", "CL_alpha", "CL_max"))
+    except (KeyError, TypeError, ValueError):
+        return FALLBACK_ALPHA
+    if not (cla > 0 and clmax > abs(cl0)):
+        return FALLBACK_ALPHA
+    return ((-clmax - cl0) / cla, (clmax - cl0) / cla)
+
+
+def _check_limits(r: "_Reader", lim: Limits) -> None:
+    """One home for what departure limits may be (data set [envelope] and scenario [limits])."""
+    def field(key: str) -> str:
+        return f"{key}_deg" if r.has(f"{key}_deg") else key
+
+    def shown(key: str, value: float) -> float:
+        return r.table[f"{key}_deg"] if r.has(f"{key}_deg") else value
+
+    if not 0.0 < lim.bank_max <= math.pi:
+        raise r.error(field("bank_max"), shown("bank_max", lim.bank_max), "a bank limit in (0, pi] rad (0 to 180 deg)")
+    if not -math.pi / 2 < lim.alpha_min < 0.0:
+        raise r.error(field("alpha_min"), shown("alpha_min", lim.alpha_min), "an angle of attack in (-pi/2, 0) rad")
+    if not 0.0 < lim.alpha_max < math.pi / 2:
+        raise r.error(field("alpha_max"), shown("alpha_max", lim.alpha_max), "an angle of attack in (0, pi/2) rad")
+    if not 0.0 <= lim.airspeed_min < lim.airspeed_max:
+        raise r.error("airspeed_min", lim.airspeed_min, f"0 <= airspeed_min < airspeed_max ({lim.airspeed_max:g} m/s)")
+    if not lim.load_factor_min < 1.0:
+        raise r.error("load_factor_min", lim.load_factor_min, "a load factor below 1 g (level flight is 1 g)")
+    if not lim.load_factor_max > 1.0:
+        raise r.error("load_factor_max", lim.load_factor_max, "a load factor above 1 g (level flight is 1 g)")
+    if not lim.altitude_min < lim.altitude_max:
+        raise r.error("altitude_min", lim.altitude_min, f"altitude_min < altitude_max ({lim.altitude_max:g} m)")
 
 
 def _parameter_tables(r: _Reader) -> dict[str, dict[str, Value]]:
@@ -407,11 +525,161 @@ def _parameter_tables(r: _Reader) -> dict[str, dict[str, Value]]:
         if not isinstance(table, dict):
             raise r.error(inst, table, "a table of FMU parameter = value")
         for key, v in table.items():
-            if isinstance(v, dict) or isinstance(v, list):
-                raise ScenarioError(r.file, f"{r.name(inst)}.{key}", v, "a number, boolean or string")
-            if isinstance(v, float) and not math.isfinite(v):
-                raise ScenarioError(r.file, f"{r.name(inst)}.{key}", v, "a finite number")
+            _check_parameter_value(r.file, f"{r.name(inst)}.{key}", v)
         out[inst] = dict(table)
+    return out
+
+
+def _check_parameter_value(file: str, name: str, v: Any) -> None:
+    """A raw FMU parameter value ([parameters.*], --set): a scalar, finite if a number (the FMU checks the rest)."""
+    if isinstance(v, (dict, list)) or not isinstance(v, (bool, int, float, str)):
+        raise ScenarioError(file, name, v, "a number, boolean or string")
+    if isinstance(v, float) and not math.isfinite(v):
+        raise ScenarioError(file, name, v, "a finite number")
+
+
+# ---- steady wind and departure limits ----------------------------------------------------------------
+
+def _check_wind_speed(file: str, name: str, v: float) -> None:
+    if not 0.0 <= v <= MAX_WIND_SPEED:
+        raise ScenarioError(file, name, v, f"a steady wind speed in [0, {MAX_WIND_SPEED:g}] m/s")
+
+
+def _check_wind_direction(file: str, name: str, v: float, degrees: bool) -> None:
+    if degrees and not -360.0 <= v <= 360.0:
+        raise ScenarioError(file, name, v, "the direction the wind blows from, in [-360, 360] degrees")
+    if not degrees and not -2.0 * math.pi <= v <= 2.0 * math.pi:
+        raise ScenarioError(file, name, v, "the direction the wind blows from, in [-2 pi, 2 pi] rad "
+                                           "(for degrees use direction_deg)")
+
+
+def _check_wind_vertical(file: str, name: str, v: float) -> None:
+    if not abs(v) <= MAX_VERTICAL_WIND:
+        raise ScenarioError(file, name, v, f"a steady vertical wind within +-{MAX_VERTICAL_WIND:g} m/s")
+
+
+def _check_wind_shear(file: str, name: str, v: Any) -> None:
+    if v not in WIND_SHEARS:
+        raise ScenarioError(file, name, v, f"one of {', '.join(WIND_SHEARS)}")
+
+
+def _wind_table(top: _Reader) -> Wind | None:
+    """The [wind] table: speed (m/s), direction it blows FROM (rad, or direction_deg), down or up (m/s), shear."""
+    top.mention("wind")
+    if not top.has("wind"):
+        return None
+    w = top.sub("wind")
+    speed = w.number("speed")
+    _check_wind_speed(w.file, w.name("speed"), speed)
+    w.mention("direction", "direction_deg")
+    direction = 0.0
+    if speed > 0.0 or w.has("direction") or w.has("direction_deg"):
+        direction = w.angle("direction")
+        key = "direction_deg" if w.has("direction_deg") else "direction"
+        _check_wind_direction(w.file, w.name(key), w.table[key], key == "direction_deg")
+    w.mention("down", "up")
+    if w.has("down") and w.has("up"):
+        raise w.error("up", w.table["up"], f"either {w.name('down')} or {w.name('up')} (m/s), not both")
+    key = "up" if w.has("up") else "down"
+    vertical = w.number(key, 0.0)
+    _check_wind_vertical(w.file, w.name(key), vertical)
+    shear = w.string("shear", "none")
+    _check_wind_shear(w.file, w.name("shear"), shear)
+    w.check_unknown()
+    return Wind(speed=speed, direction=direction, down=-vertical if key == "up" else vertical, shear=shear)
+
+
+def _check_raw_wind(file: str, prefix: str, table: Mapping[str, Any], wind: Wind | None, given_by: str) -> None:
+    """Raw wind_* overrides of the Turbulence FMU: checked like [wind], and never together with it."""
+    checks = {"wind_speed": _check_wind_speed, "wind_vertical": _check_wind_vertical,
+              "wind_direction": lambda f, n, x: _check_wind_direction(f, n, x, False)}
+    for key in WIND_PARAMETERS:
+        if key not in table:
+            continue
+        v, name = table[key], f"{prefix}.{key}"
+        if wind is not None:
+            raise ScenarioError(file, name, v, f"the wind given in one place: {given_by} sets it already "
+                                               "(drop the raw wind_* override or the wind)")
+        if key == "wind_shear":
+            _check_wind_shear(file, name, v)
+            continue
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ScenarioError(file, name, v, "a finite number")
+        checks[key](file, name, v)
+
+
+def parse_wind(text: str, file: str = "--wind") -> Wind:
+    """The CLI's ``SPEED@DIR``: m/s @ degrees the wind blows FROM (display units; stored SI)."""
+    speed_text, sep, dir_text = str(text).partition("@")
+    try:
+        if not sep:
+            raise ValueError(text)
+        speed, direction = float(speed_text), float(dir_text)
+    except ValueError:
+        raise ScenarioError(file, "wind", text, "SPEED@DIR: m/s @ degrees the wind blows from, e.g. 15@270") from None
+    if not math.isfinite(speed):
+        raise ScenarioError(file, "wind.speed", speed, "a finite number")
+    _check_wind_speed(file, "wind.speed", speed)
+    if not math.isfinite(direction):
+        raise ScenarioError(file, "wind.direction_deg", direction, "a finite number")
+    _check_wind_direction(file, "wind.direction_deg", direction, True)
+    return Wind(speed=speed, direction=math.radians(direction))
+
+
+def _limits_table(top: _Reader, env: Envelope, initial: InitialCondition) -> Limits | None:
+    """The [limits] table: departure limits for envelope.py, each defaulting to the data set's envelope."""
+    top.mention("limits")
+    if not top.has("limits"):
+        return None
+    r = top.sub("limits")
+    base = limits_from_envelope(env)
+    lim = Limits(bank_max=r.angle("bank_max", base.bank_max), alpha_min=r.angle("alpha_min", base.alpha_min),
+                 alpha_max=r.angle("alpha_max", base.alpha_max),
+                 airspeed_min=r.number("airspeed_min", base.airspeed_min),
+                 airspeed_max=r.number("airspeed_max", base.airspeed_max),
+                 load_factor_min=r.number("load_factor_min", base.load_factor_min),
+                 load_factor_max=r.number("load_factor_max", base.load_factor_max),
+                 altitude_min=r.number("altitude_min", base.altitude_min),
+                 altitude_max=r.number("altitude_max", base.altitude_max),
+                 enabled=r.boolean("enabled", True))
+    r.check_unknown()
+    _check_limits(r, lim)
+    for key, value, lo, hi, unit in (("airspeed", initial.airspeed, lim.airspeed_min, lim.airspeed_max, "m/s"),
+                                     ("altitude", initial.altitude, lim.altitude_min, lim.altitude_max, "m")):
+        if not lo < value < hi:
+            bad = f"{key}_min" if value <= lo else f"{key}_max"
+            raise r.error(bad, lo if value <= lo else hi, f"a limit the initial {key} {value:g} {unit} is within")
+    return lim
+
+
+# ---- command-line overrides of raw parameters --------------------------------------------------------
+
+_SET_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\[[0-9]+\])?$")
+
+
+def parse_set(items: Sequence[str], file: str = "--set") -> dict[str, dict[str, Value]]:
+    """``INSTANCE.PARAM=VALUE`` strings (the CLI's repeatable --set) → {instance: {param: value}}.
+
+    VALUE is read as a TOML value (0.001, 3, true, "text") and else taken as a bare string (severe);
+    checked like a [parameters.INSTANCE] table (the FMU checks name, type and range); later items win."""
+    out: dict[str, dict[str, Value]] = {}
+    for item in items:
+        target, sep, text = str(item).partition("=")
+        inst, dot, key = target.strip().partition(".")
+        if not sep or not dot or not text.strip():
+            raise ScenarioError(file, target.strip() or "<empty>", item,
+                                "INSTANCE.PARAM=VALUE, e.g. guidance.K_L=0.001")
+        key = key.strip()
+        if inst not in INSTANCES:
+            raise ScenarioError(file, f"parameters.{inst}", item, f"an instance name ({', '.join(INSTANCES)})")
+        if not _SET_NAME.match(key):
+            raise ScenarioError(file, f"parameters.{inst}.{key}", item, "an FMU parameter name such as K_L or wp_north[2]")
+        try:
+            value: Any = tomllib.loads(f"v = {text.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text.strip()
+        _check_parameter_value(file, f"parameters.{inst}.{key}", value)
+        out.setdefault(inst, {})[key] = value
     return out
 
 
@@ -490,7 +758,10 @@ def parse_scenario(data: Mapping[str, Any], file: str, base: Path, aircraft_dir:
         raise sim.error("stop_time", stop, f"a stop time of at least one step ({step:g} s)")
     sim.check_unknown()
 
+    wind = _wind_table(top)
+    limits = _limits_table(top, env, initial)
     params = _parameter_tables(top.sub("parameters"))
+    _check_raw_wind(file, "parameters.turbulence", params.get("turbulence", {}), wind, "the [wind] table")
     top.check_unknown()
     lat0, lon0, alt0 = origin if origin is not None else (0.0, 0.0, 0.0)
     return Scenario(name=name, source=file, description=description, waypoints=waypoints, initial=initial,
@@ -498,7 +769,7 @@ def parse_scenario(data: Mapping[str, Any], file: str, base: Path, aircraft_dir:
                     aircraft_parameters=dict(data_set.parameters), envelope=env,
                     turbulence=TurbulenceSettings(intensity, seed, spec), controller=controller, gains=gains,
                     step_size=step, stop_time=stop, origin_lat=lat0, origin_lon=lon0, origin_alt=alt0,
-                    parameters=params)
+                    parameters=params, wind=wind, limits=limits)
 
 
 def _waypoints(top: _Reader, origin: tuple[float, float, float] | None, data_set: AircraftData) -> tuple[Waypoint, ...]:
@@ -536,10 +807,36 @@ def _waypoints(top: _Reader, origin: tuple[float, float, float] | None, data_set
     return tuple(out)
 
 
+def shipped_scenarios() -> list[tuple[str, str, Path]]:
+    """(name, description, file) of every scenario shipped in data/scenarios/, by name."""
+    out = []
+    for p in sorted(SCENARIO_DIR.glob("*.toml")):
+        try:
+            description = tomllib.loads(p.read_text(encoding="utf-8")).get("description", "")
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+            description = ""
+        out.append((p.stem, description if isinstance(description, str) else "", p))
+    return out
+
+
+def resolve_scenario(name: str | Path) -> Path:
+    """A scenario file: ``name`` itself when it exists or looks like a path, else the shipped scenario of
+    that name (``example_mpc_still_air`` → data/scenarios/example_mpc_still_air.toml)."""
+    p = Path(name)
+    text = str(name)
+    if p.exists() or p.suffix or "/" in text or "\\" in text:
+        return p
+    shipped = {n: f for n, _, f in shipped_scenarios()}
+    if text in shipped:
+        return shipped[text]
+    raise ScenarioError(text, "<file>", text, "an existing scenario file or the name of a shipped scenario "
+                                              f"(one of: {', '.join(shipped) or 'none'}; see `fourd-cosim scenarios`)")
+
+
 def load_scenario(path: str | Path, aircraft_dir: Path | None = None) -> Scenario:
-    """Read and check a scenario TOML file (ScenarioError on any problem; nothing is run)."""
-    p = Path(path)
-    file = str(path)
+    """Read and check a scenario TOML file, or a shipped scenario by name (ScenarioError on any problem)."""
+    p = resolve_scenario(path)
+    file = str(p)
     if not p.is_file():
         raise ScenarioError(file, "<file>", file, "an existing scenario file")
     try:
@@ -561,10 +858,39 @@ def default_scenario(aircraft_dir: Path | None = None) -> Scenario:
 
 def with_overrides(scenario: Scenario, controller: str | None = None, turbulence: str | None = None,
                    seed: int | None = None, stop_time: float | None = None,
-                   step_size: float | None = None) -> Scenario:
-    """A copy with command-line overrides applied and checked (errors name the option's field)."""
+                   step_size: float | None = None, wind: Wind | str | None = None,
+                   parameters: Mapping[str, Mapping[str, Value]] | Sequence[str] | None = None) -> Scenario:
+    """A copy with command-line overrides applied and checked (errors name the option's field).
+
+    ``wind`` (a Wind or the CLI's "SPEED@DIR") replaces the [wind] speed and direction (its vertical
+    component and shear stay); ``parameters`` ({instance: {param: value}} or --set strings) are raw
+    overrides applied over the file's [parameters.*] (later wins), checked like them."""
     file = scenario.source
     changes: dict[str, Any] = {}
+    new_wind = scenario.wind
+    if wind is not None:
+        w = parse_wind(wind) if isinstance(wind, str) else wind
+        if not isinstance(w, Wind):
+            raise ScenarioError("--wind", "wind", wind, "SPEED@DIR or a fourd_cosim.scenario.Wind")
+        old = scenario.wind or Wind()
+        new_wind = replace(old, speed=w.speed, direction=w.direction)
+        _check_raw_wind(file, "parameters.turbulence", scenario.parameters.get("turbulence", {}), new_wind,
+                        "--wind")
+        changes["wind"] = new_wind
+    if parameters is not None:
+        extra = parse_set(parameters) if not isinstance(parameters, Mapping) else {
+            inst: dict(table) for inst, table in parameters.items()}
+        for inst, table in extra.items():
+            if inst not in INSTANCES:
+                raise ScenarioError("--set", f"parameters.{inst}", table, f"an instance name ({', '.join(INSTANCES)})")
+            for key, v in table.items():
+                _check_parameter_value("--set", f"parameters.{inst}.{key}", v)
+        _check_raw_wind("--set", "parameters.turbulence", extra.get("turbulence", {}), new_wind,
+                        "the [wind] table" if wind is None else "--wind")
+        merged = {inst: dict(table) for inst, table in scenario.parameters.items()}
+        for inst, table in extra.items():
+            merged.setdefault(inst, {}).update(table)
+        changes["parameters"] = merged
     if controller is not None:
         if not isinstance(controller, str) or controller.upper() not in CONTROLLERS:
             raise ScenarioError(file, "controller", controller, f"one of {', '.join(CONTROLLERS)}")

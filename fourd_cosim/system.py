@@ -238,7 +238,8 @@ def system_from_scenario(scenario: Any, fmus: Mapping[str, Path]) -> System:
     ``fmus`` maps instance name → FMU file. Bindings, applied in this order (later wins): aircraft data
     set → aircraft (every key must be an aircraft parameter) and guidance (keys it declares); initial
     condition → aircraft ``*_0``; flight plan, ``plan_revision``, ``controller`` and gains → guidance;
-    intensity, seed, spec (and the data set's wing span) → turbulence; ``scenario.parameters`` last."""
+    intensity, seed, spec (and the data set's wing span), the [wind] table (wind_*) → turbulence;
+    ``scenario.parameters`` last."""
     missing = [n for n in ("aircraft", "turbulence", "guidance") if n not in fmus]
     if missing:
         raise SystemSpecError(f"system_from_scenario needs FMUs for {', '.join(missing)}")
@@ -275,6 +276,10 @@ def system_from_scenario(scenario: Any, fmus: Mapping[str, Path]) -> System:
     span = next((scenario.aircraft_parameters[k] for k in WINGSPAN_KEYS if k in scenario.aircraft_parameters), None)
     if span is not None:
         tu.set_if_declared("wingspan", span, data_set)
+    wind = getattr(scenario, "wind", None)      # the [wind] table → the Turbulence FMU's steady wind
+    if wind is not None:
+        for key, value in wind.parameters().items():
+            tu.set(key, value, f"{scenario.source}: wind")
 
     for inst, table in scenario.parameters.items():
         for key, value in table.items():

@@ -1,0 +1,152 @@
+"""Envelope monitor: an observer that ends a run whose aircraft leaves its flight envelope.
+
+A departure (|bank| beyond its limit, angle of attack outside the aerodynamic model's validity, airspeed
+or altitude outside the envelope, load factor outside the structural limits, or a non-finite aircraft
+state) is not a result to score: the run ends after that step with status ``"departed"`` (exit code 1)
+and one line saying which limit, when and by how much. The limits are a :class:`fourd_cosim.scenario.Limits`:
+the aircraft data set's ``[envelope]`` table with the scenario's ``[limits]`` over it (docs/scenarios.md).
+The stop goes through ``RunInfo.request_stop`` (fourd_cosim.master.run); the departure is also put in
+``RunInfo.extra["departure"]`` so that ``summary.json`` records it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .scenario import Limits, limits_from_envelope
+
+STATUS = "departed"
+STATE_PREFIX = "aircraft."     # the plant's outputs: its state as the co-simulation sees it
+
+
+@dataclass(frozen=True)
+class Check:
+    """One monitored output held within [lo, hi]; ``lo_key``/``hi_key`` name the [limits] fields."""
+
+    column: str
+    what: str
+    lo_key: str
+    hi_key: str
+    lo: float
+    hi: float
+    unit: str                  # "rad" (shown with degrees too), "m/s", "m" or "g"
+    symmetric: bool = False    # a limit on |value| (bank)
+
+
+def checks_for(limits: Limits) -> tuple[Check, ...]:
+    """The monitored outputs of the Aircraft FMU and their limits (SI)."""
+    return (
+        Check("aircraft.phi", "bank angle |phi|", "bank_max", "bank_max", -limits.bank_max, limits.bank_max,
+              "rad", symmetric=True),
+        Check("aircraft.alpha", "angle of attack", "alpha_min", "alpha_max", limits.alpha_min, limits.alpha_max,
+              "rad"),
+        Check("aircraft.airspeed", "airspeed", "airspeed_min", "airspeed_max", limits.airspeed_min,
+              limits.airspeed_max, "m/s"),
+        Check("aircraft.load_factor", "load factor", "load_factor_min", "load_factor_max", limits.load_factor_min,
+              limits.load_factor_max, "g"),
+        Check("aircraft.altitude", "altitude", "altitude_min", "altitude_max", limits.altitude_min,
+              limits.altitude_max, "m"),
+    )
+
+
+def _show(value: float, unit: str) -> str:
+    if unit == "rad":
+        return f"{value:.4f} rad ({math.degrees(value):.1f} deg)"
+    return f"{value:.4g} {unit}" if unit == "g" else f"{value:.1f} {unit}"
+
+
+def departure(check: Check, value: float, time: float) -> dict[str, Any]:
+    """The record of ``check`` broken by ``value`` at ``time``: limit key, values, excess, one-line message."""
+    shown_value = abs(value) if check.symmetric else value
+    high = value > check.hi
+    key, limit = (check.hi_key, check.hi) if high else (check.lo_key, check.lo)
+    if check.symmetric:
+        limit = check.hi
+    excess = shown_value - limit if (high or check.symmetric) else limit - value
+    side = "beyond" if check.symmetric else ("above" if high else "below")
+    message = (f"{check.what} = {_show(shown_value, check.unit)} is {side} limits.{key} = "
+               f"{_show(limit, check.unit)} by {_show(excess, check.unit)} at t = {time:.2f} s")
+    return {"limit": key, "column": check.column, "time": time, "value": value, "limit_value": limit,
+            "excess": excess, "message": message}
+
+
+def non_finite(columns: list[str], values: np.ndarray, time: float) -> dict[str, Any]:
+    """The record of a non-finite aircraft state (the columns that are NaN or infinite)."""
+    bad = [f"{c} = {v!r}" for c, v in zip(columns, values.tolist()) if not math.isfinite(v)]
+    message = f"non-finite aircraft state at t = {time:.2f} s: " + ", ".join(bad[:4]) + (
+        f" and {len(bad) - 4} more" if len(bad) > 4 else "")
+    return {"limit": "finite_state", "column": bad[0].split(" = ")[0] if bad else None, "time": time,
+            "value": None, "limit_value": None, "excess": None, "message": message}
+
+
+class EnvelopeMonitor:
+    """Observer: checks every step against :class:`Limits` and ends the run at the first departure."""
+
+    decimation = 1
+
+    def __init__(self, limits: Limits) -> None:
+        self.limits = limits
+        self.checks = checks_for(limits)
+        self.departure: dict[str, Any] | None = None
+        self.run: Any = None
+
+    @classmethod
+    def for_scenario(cls, scenario: Any) -> "EnvelopeMonitor | None":
+        """The monitor of a scenario's limits ([limits] over the data set's envelope); None if disabled."""
+        limits = scenario.limits or limits_from_envelope(scenario.envelope)
+        return cls(limits) if limits.enabled else None
+
+    def start(self, run: Any) -> None:
+        """Find the monitored columns (a system without them is not monitored for that limit)."""
+        self.run = run
+        self.departure = None
+        cols = list(run.columns)
+        self._active = [c for c in self.checks if c.column in cols]
+        self._idx = np.array([cols.index(c.column) for c in self._active], dtype=np.intp)
+        self._lo = np.array([c.lo for c in self._active])
+        self._hi = np.array([c.hi for c in self._active])
+        self._vals = np.empty(len(self._idx))
+        self._state_names = [c for c in cols if c.startswith(STATE_PREFIX)]
+        state = [i for i, c in enumerate(cols) if c.startswith(STATE_PREFIX)]
+        contiguous = bool(state) and state == list(range(state[0], state[-1] + 1))
+        self._state: slice | np.ndarray = slice(state[0], state[-1] + 1) if contiguous else np.array(state, np.intp)
+        self._done = False
+
+    def step(self, time: float, values: np.ndarray) -> None:
+        """Check one row: the limits on the monitored columns (NaN fails them too), then the whole state."""
+        if self._done:
+            return
+        v = values.take(self._idx, out=self._vals)
+        if (self._lo <= v).all() and (v <= self._hi).all() and math.isfinite(values[self._state].sum()):
+            return
+        self._depart(time, values)
+
+    def steps(self, times: np.ndarray, block: np.ndarray) -> None:
+        """A block of rows at once (the native loop): the first departing row ends the run."""
+        if self._done or not len(times):
+            return
+        v = block[:, self._idx]
+        ok = ((self._lo <= v) & (v <= self._hi)).all(axis=1) & np.isfinite(block[:, self._state]).all(axis=1)
+        if not ok.all():
+            k = int(np.argmin(ok))
+            self._depart(float(times[k]), block[k])
+
+    def stop(self, reason: str) -> None:
+        """Nothing to close."""
+
+    def _depart(self, time: float, values: np.ndarray) -> None:
+        state = np.asarray(values[self._state], dtype=float)
+        if not np.isfinite(state).all():
+            record = non_finite(self._state_names, state, time)
+        else:
+            record = next(departure(c, float(values[i]), time) for c, i in zip(self._active, self._idx)
+                          if not c.lo <= float(values[i]) <= c.hi)
+        self._done = True
+        self.departure = record
+        if isinstance(getattr(self.run, "extra", None), dict):
+            self.run.extra["departure"] = record
+        self.run.request_stop(STATUS, record["message"])

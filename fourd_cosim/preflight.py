@@ -1,0 +1,154 @@
+"""Preflight: a dry initialisation of the real FMUs, so that a scenario they refuse is refused before anything runs.
+
+The system is instantiated, initialised and stepped once by the real master; nothing is written. The
+checks live in the FMUs, not here (contract 5 of the project): this module relays their verdict as one
+:class:`~fourd_cosim.scenario.ScenarioError` line naming the file and the scenario field —
+
+* the Guidance FMU's plan check: ``plan_status < 0``, ``plan_rejected_leg`` and the message it logged
+  (load factor, speed envelope, climb gradient, first waypoint, ... whatever rules the FMU has);
+* any FMU refusing its parameters or failing to initialise (e.g. no trim), with the FMU's own words;
+* the initial state outside the scenario's departure limits (it would depart at t = 0, envelope.py);
+* a sheared wind profile whose speed at the initial altitude exceeds the steady-wind bound.
+
+``fly``, ``compare``, ``export`` and ``check`` call :func:`check_flyable` (docs/cli.md).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import re
+from dataclasses import dataclass
+from typing import Any, Iterator
+
+from .envelope import EnvelopeMonitor
+from .fmu_instance import FmuError
+from .master import Master
+from .scenario import MAX_WIND_SPEED, Scenario, ScenarioError, WIND_PARAMETERS
+
+_REJECTED = re.compile(r"rejected \(plan_status -?\d+\): (?P<why>.*?)(?: Flying straight\b.*| Still flying\b.*)?$")
+_NAMED = re.compile(r"^(?:t = [-0-9.e+]+ s: )?(?P<name>[A-Za-z_][A-Za-z0-9_]*(?:\[\d+\])?) = ")
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """What the FMUs said about a scenario: the guidance's plan status and everything they logged."""
+
+    plan_status: int | None            # None: the system has no guidance.plan_status output
+    plan_rejected_leg: int
+    messages: tuple[tuple[str, str, str], ...]    # (instance, level, message)
+    outputs: dict[str, float]          # every output column after initialisation
+
+
+@contextlib.contextmanager
+def _quiet() -> Iterator[None]:
+    """FMU messages go to the verdict, not to the console (the run logs them again if it flies)."""
+    logger = logging.getLogger("fourd_cosim.master")
+    was = logger.disabled
+    logger.disabled = True
+    try:
+        yield
+    finally:
+        logger.disabled = was
+
+
+def preflight(system: Any, coupling: str = "gauss-seidel") -> Verdict:
+    """Instantiate, initialise (as ``run`` would, with ``coupling``) and step ``system`` once.
+
+    Raises :class:`FmuError` if an FMU refuses, ValueError for a system the master cannot load."""
+    messages: list[tuple[str, str, str]] = []
+    with _quiet(), Master(system, coupling=coupling) as master:
+        master.sinks.append(lambda inst, level, text: messages.append((inst, level, text)))
+        master.initialize()
+        outputs = dict(zip(master.columns, master.row.tolist()))
+        master.run_steps(1)
+    status = outputs.get("guidance.plan_status")
+    return Verdict(plan_status=None if status is None else int(status),
+                   plan_rejected_leg=int(outputs.get("guidance.plan_rejected_leg", 0)),
+                   messages=tuple(messages), outputs=outputs)
+
+
+def check_flyable(scenario: Scenario, system: Any, coupling: str = "gauss-seidel") -> Verdict:
+    """Preflight ``system`` (built from ``scenario``); ScenarioError with the FMUs' reason if they refuse it."""
+    try:
+        verdict = preflight(system, coupling)
+    except FmuError as exc:
+        raise _refusal(scenario, exc) from None
+    _check_wind_profile(scenario, verdict)
+    if verdict.plan_status is not None and verdict.plan_status < 0:
+        raise _plan_refusal(scenario, verdict)
+    _check_initial_state(scenario, verdict)
+    return verdict
+
+
+def _plan_refusal(scenario: Scenario, verdict: Verdict) -> ScenarioError:
+    why = ""
+    for inst, _level, text in verdict.messages:
+        m = _REJECTED.search(text) if inst == "guidance" else None
+        if m:
+            why = m.group("why").strip()
+    leg = verdict.plan_rejected_leg
+    expected = f"a plan the Guidance FMU accepts; it refuses it (plan_status {verdict.plan_status})"
+    expected += f": {why}" if why else ""
+    if 1 <= leg <= len(scenario.waypoints):
+        w = scenario.waypoints[leg - 1]
+        return ScenarioError(scenario.source, f"waypoints[{leg}]", (w.north, w.east, w.altitude, w.time), expected)
+    return ScenarioError(scenario.source, "waypoints", f"{len(scenario.waypoints)} waypoints", expected)
+
+
+def _refusal(scenario: Scenario, exc: FmuError) -> ScenarioError:
+    """An FMU refused to initialise or step: name the scenario field that feeds what it names."""
+    why = exc.message.split(" / ")[0].strip() or str(exc)
+    inst = exc.instance
+    m = _NAMED.match(why)
+    name = m.group("name") if m else None
+    raw = scenario.parameters.get(inst, {})
+    expected = f"values the {inst} FMU accepts; it says: {why}"
+    if name is not None and name in raw:
+        return ScenarioError(scenario.source, f"parameters.{inst}.{name}", raw[name], expected)
+    if inst == "guidance" and name in scenario.gains:
+        return ScenarioError(scenario.source, f"gains.{name}", scenario.gains[name], expected)
+    if inst == "guidance" and name == "controller":
+        return ScenarioError(scenario.source, "controller", scenario.controller, expected)
+    if inst == "turbulence" and name in ("intensity", "seed", "spec"):
+        return ScenarioError(scenario.source, f"turbulence.{name}", getattr(scenario.turbulence, name), expected)
+    if inst == "turbulence" and name in WIND_PARAMETERS and scenario.wind is not None:
+        return ScenarioError(scenario.source, "wind", scenario.wind.describe(), expected)
+    if inst == "aircraft" and raw:
+        return ScenarioError(scenario.source, "parameters.aircraft", raw, expected)
+    if inst == "aircraft":
+        i = scenario.initial
+        state = (f"airspeed {i.airspeed:g} m/s, altitude {i.altitude:g} m, flight path angle "
+                 f"{i.flight_path_angle:g} rad" + (f", wind {scenario.wind.describe()}" if scenario.wind else ""))
+        return ScenarioError(scenario.source, "initial", state, expected)
+    return ScenarioError(scenario.source, f"<{inst} FMU>", exc.call, expected)
+
+
+def _check_initial_state(scenario: Scenario, verdict: Verdict) -> None:
+    """The trimmed initial state within the departure limits (else the run would depart at t = 0)."""
+    monitor = EnvelopeMonitor.for_scenario(scenario)
+    if monitor is None:
+        return
+    for check in monitor.checks:
+        v = verdict.outputs.get(check.column)
+        if v is not None and math.isfinite(v) and not check.lo <= v <= check.hi:
+            high = v > check.hi
+            key, limit = (check.hi_key, check.hi) if high else (check.lo_key, check.lo)
+            raise ScenarioError(scenario.source, f"limits.{key}", limit,
+                                f"a limit the initial state is within: the trimmed aircraft starts at "
+                                f"{check.column} = {v:.6g} ({'above' if high else 'below'} it)")
+
+
+def _check_wind_profile(scenario: Scenario, verdict: Verdict) -> None:
+    """With shear the FMU scales the wind with height: the result at the start must still be a steady wind."""
+    comps = [verdict.outputs.get(f"turbulence.wind_{c}") for c in ("north", "east")]
+    if any(c is None for c in comps):
+        return
+    speed = math.hypot(*comps)
+    if speed > MAX_WIND_SPEED * (1 + 1e-12):
+        field, value = ("wind.speed", scenario.wind.speed) if scenario.wind is not None else (
+            "parameters.turbulence.wind_speed", scenario.parameters.get("turbulence", {}).get("wind_speed"))
+        raise ScenarioError(scenario.source, field, value,
+                            f"a wind whose shear profile stays within {MAX_WIND_SPEED:g} m/s: it gives "
+                            f"{speed:.1f} m/s at the initial altitude {scenario.initial.altitude:g} m")
