@@ -109,6 +109,7 @@ class EnvelopeMonitor:
         self._idx = np.array([cols.index(c.column) for c in self._active], dtype=np.intp)
         self._lo = np.array([c.lo for c in self._active])
         self._hi = np.array([c.hi for c in self._active])
+        self._bounds = [(c.lo, c.hi) for c in self._active]
         self._vals = np.empty(len(self._idx))
         self._state_names = [c for c in cols if c.startswith(STATE_PREFIX)]
         state = [i for i, c in enumerate(cols) if c.startswith(STATE_PREFIX)]
@@ -117,13 +118,18 @@ class EnvelopeMonitor:
         self._done = False
 
     def step(self, time: float, values: np.ndarray) -> None:
-        """Check one row: the limits on the monitored columns (NaN fails them too), then the whole state."""
+        """Check one row: the limits on the monitored columns (NaN fails them too), then the whole state.
+
+        Python floats in a plain loop: for five values this is 3-4 times cheaper than numpy's
+        comparisons (about 1.5 us a step; benchmarks/bench_envelope.py)."""
         if self._done:
             return
-        v = values.take(self._idx, out=self._vals)
-        if (self._lo <= v).all() and (v <= self._hi).all() and math.isfinite(values[self._state].sum()):
-            return
-        self._depart(time, values)
+        for x, (lo, hi) in zip(values.take(self._idx, out=self._vals).tolist(), self._bounds):
+            if not lo <= x <= hi:
+                self._depart(time, values)
+                return
+        if not math.isfinite(values[self._state].sum()):
+            self._depart(time, values)
 
     def steps(self, times: np.ndarray, block: np.ndarray) -> None:
         """A block of rows at once (the native loop): the first departing row ends the run."""
