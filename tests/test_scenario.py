@@ -241,3 +241,147 @@ def test_latlon_example_scenario_converts_waypoints(aircraft_dir: Path):
     assert math.atan2(w.east, w.north) == pytest.approx(az, abs=1e-4)
     assert w.altitude == pytest.approx(180 * 100 * 0.3048)
     assert s.stop_time == s.waypoints[-1].time + sc.STOP_MARGIN
+
+
+# ---- [wind], --wind, raw wind overrides (issue 12), --set (issue 17), value errors (issue 18) --------
+
+
+def _with(tmp_path: Path, extra: str, name: str = "s.toml") -> Path:
+    """The default scenario file with ``extra`` TOML appended."""
+    p = tmp_path / name
+    p.write_text((SCENARIOS / "default.toml").read_text() + "\n" + extra + "\n")
+    return p
+
+
+def test_wind_table_is_read_in_si_with_the_direction_it_blows_from(tmp_path: Path):
+    s = sc.load_scenario(_with(tmp_path, "[wind]\nspeed = 15.0\ndirection_deg = 270.0\nup = 2.0\nshear = \"terminal\"\n"))
+    assert s.wind == sc.Wind(speed=15.0, direction=math.radians(270.0), down=-2.0, shear="terminal")
+    assert s.wind.parameters() == {"wind_speed": 15.0, "wind_direction": math.radians(270.0),
+                                   "wind_vertical": -2.0, "wind_shear": "terminal"}
+    assert s.wind.describe() == "15 m/s from 270 deg, 2 m/s up, terminal shear"
+    radians = sc.load_scenario(_with(tmp_path, "[wind]\nspeed = 15.0\ndirection = 4.71238898038469\n", "r.toml"))
+    assert radians.wind.direction == pytest.approx(math.radians(270.0)) and radians.wind.down == 0.0
+    calm = sc.load_scenario(_with(tmp_path, "[wind]\nspeed = 0.0\n", "c.toml"))
+    assert calm.wind == sc.Wind()
+    assert sc.load_scenario(SCENARIOS / "default.toml").wind is None
+
+
+def test_wind_direction_key_in_radians_refuses_a_value_in_degrees(tmp_path: Path):
+    with pytest.raises(sc.ScenarioError, match=r"wind\.direction = 270\.0: expected .* rad \(for degrees use direction_deg\)"):
+        sc.load_scenario(_with(tmp_path, "[wind]\nspeed = 15.0\ndirection = 270.0\n"))
+
+
+@pytest.mark.parametrize("value", ["-5", "1e9", "nan", "\"fast\""])
+def test_raw_wind_speed_override_is_checked_like_the_wind_table(tmp_path: Path, value: str):
+    """Issue 18: wind_speed = -5 used to fail at run time (exit 1), 1e9 as "no trim" without the wind named."""
+    with pytest.raises(sc.ScenarioError) as info:
+        sc.load_scenario(_with(tmp_path, f"[parameters.turbulence]\nwind_speed = {value}\n"))
+    assert info.value.field == "parameters.turbulence.wind_speed"
+    assert "expected a " in str(info.value) and "\n" not in str(info.value)
+
+
+def test_wind_table_and_a_raw_wind_override_together_are_refused(tmp_path: Path):
+    text = "[wind]\nspeed = 10.0\ndirection_deg = 90.0\n[parameters.turbulence]\nwind_speed = 12.0\n"
+    with pytest.raises(sc.ScenarioError, match=r"parameters\.turbulence\.wind_speed = 12\.0: expected the wind "
+                                               r"given in one place: the \[wind\] table sets it already"):
+        sc.load_scenario(_with(tmp_path, text))
+    # a raw override alone still works, for every wind_* parameter
+    s = sc.load_scenario(_with(tmp_path, "[parameters.turbulence]\nwind_speed = 12.0\nwind_direction = 1.0\n"
+                                         "wind_shear = \"other\"\nwind_vertical = 1.5\n", "raw.toml"))
+    assert s.wind is None and s.parameters["turbulence"]["wind_speed"] == 12.0
+
+
+def test_cli_wind_option_parses_speed_at_direction_from(tmp_path: Path):
+    assert sc.parse_wind("15@270") == sc.Wind(speed=15.0, direction=math.radians(270.0))
+    for bad, field in (("15", "wind"), ("15@west", "wind"), ("-1@90", "wind.speed"), ("10@400", "wind.direction_deg"),
+                       ("inf@0", "wind.speed")):
+        with pytest.raises(sc.ScenarioError) as info:
+            sc.parse_wind(bad)
+        assert info.value.field == field and str(info.value).startswith("--wind: ")
+    # --wind replaces speed and direction, keeps the file's vertical component and shear
+    s = sc.load_scenario(_with(tmp_path, "[wind]\nspeed = 5.0\ndirection_deg = 10.0\ndown = 1.0\nshear = \"other\"\n"))
+    o = sc.with_overrides(s, wind="20@180")
+    assert o.wind == sc.Wind(speed=20.0, direction=math.pi, down=1.0, shear="other")
+    raw = sc.load_scenario(_with(tmp_path, "[parameters.turbulence]\nwind_speed = 12.0\n", "raw.toml"))
+    with pytest.raises(sc.ScenarioError, match=r"wind_speed = 12\.0: expected the wind given in one place: --wind"):
+        sc.with_overrides(raw, wind="20@180")
+
+
+def test_set_items_are_typed_like_toml_values_and_checked_like_parameter_tables():
+    got = sc.parse_set(["guidance.K_L=0.001", "guidance.mpc_P=20", "guidance.nid_servo_compensation=false",
+                        "turbulence.intensity=severe", 'turbulence.spec="MIL-HDBK-1797"', "guidance.wp_north[2]=1e4",
+                        "guidance.K_L=0.002"])
+    assert got == {"guidance": {"K_L": 0.002, "mpc_P": 20, "nid_servo_compensation": False, "wp_north[2]": 1e4},
+                   "turbulence": {"intensity": "severe", "spec": "MIL-HDBK-1797"}}
+    assert isinstance(got["guidance"]["mpc_P"], int)
+    for bad, field in (("guidance.K_L", "guidance.K_L"), ("K_L=1", "K_L"), ("autopilot.K=1", "parameters.autopilot"),
+                       ("guidance.K L=1", "parameters.guidance.K L"), ("guidance.K_L=nan", "parameters.guidance.K_L"),
+                       ("guidance.K_L=[1, 2]", "parameters.guidance.K_L"), ("guidance.K_L=", "guidance.K_L")):
+        with pytest.raises(sc.ScenarioError) as info:
+            sc.parse_set([bad])
+        assert info.value.field == field, str(info.value)
+        assert str(info.value).startswith("--set: ") and ": expected " in str(info.value)
+
+
+def test_set_overrides_go_over_the_files_parameters_and_respect_the_wind_rules(tmp_path: Path):
+    s = sc.load_scenario(SCENARIOS / "example_mpc_still_air.toml")
+    o = sc.with_overrides(s, parameters=["guidance.K_L=0.002", "aircraft.dt_internal=0.005"])
+    assert o.parameters["guidance"]["K_L"] == 0.002 and o.parameters["aircraft"]["dt_internal"] == 0.005
+    assert {k: v for k, v in o.parameters["guidance"].items() if k != "K_L"} == \
+        {k: v for k, v in s.parameters.get("guidance", {}).items() if k != "K_L"}
+    with pytest.raises(sc.ScenarioError, match=r"^--set: parameters\.turbulence\.wind_speed = -5: expected a steady"):
+        sc.with_overrides(s, parameters=["turbulence.wind_speed=-5"])
+    windy = sc.load_scenario(_with(tmp_path, "[wind]\nspeed = 10.0\ndirection_deg = 90.0\n"))
+    with pytest.raises(sc.ScenarioError, match=r"^--set: parameters\.turbulence\.wind_direction = 1: expected the wind"):
+        sc.with_overrides(windy, parameters=["turbulence.wind_direction=1"])
+
+
+def test_shipped_scenarios_are_found_by_name_and_listed_with_descriptions():
+    by_name = sc.load_scenario("example_mpc_still_air")
+    by_path = sc.load_scenario(SCENARIOS / "example_mpc_still_air.toml")
+    assert by_name == by_path
+    listed = sc.shipped_scenarios()
+    assert [n for n, _, _ in listed] == sorted(p.stem for p in SCENARIOS.glob("*.toml"))
+    assert all(d for _, d, _ in listed), listed      # every shipped scenario says what it is
+    with pytest.raises(sc.ScenarioError, match=r"^no_such_name: <file> = 'no_such_name': expected an existing scenario "
+                                               r"file or the name of a shipped scenario \(one of: default, "):
+        sc.load_scenario("no_such_name")
+
+
+# ---- departure limits: the data set's envelope and [limits] ---------------------------------------
+
+
+def test_alpha_limits_are_where_the_data_sets_linear_lift_reaches_cl_max():
+    import tomllib
+
+    for path in sorted(sc.AIRCRAFT_DIR.glob("*.toml")):
+        raw = tomllib.loads(path.read_text())
+        flat = {k: v for t in raw.values() if isinstance(t, dict) for k, v in t.items()} | raw
+        cl0, cla, clmax = flat["CL_0"], flat["CL_alpha"], flat["CL_max"]
+        env = sc.load_aircraft(path.stem).envelope
+        # CL(alpha) = CL_0 + CL_alpha alpha = +-CL_max at the limits
+        assert cl0 + cla * env.alpha_max == pytest.approx(clmax)
+        assert cl0 + cla * env.alpha_min == pytest.approx(-clmax)
+        assert 1.0 / math.cos(env.bank_max) == pytest.approx(2.5)      # level turn at the +2.5 g limit
+        assert (env.load_factor_min, env.load_factor_max) == (-1.0, 2.5)
+
+
+def test_limits_table_overrides_the_envelope_and_keeps_the_rest(tmp_path: Path):
+    s = sc.load_scenario(_with(tmp_path, "[limits]\nbank_max_deg = 45.0\nload_factor_max = 2.0\nalpha_max = 0.2\n"))
+    base = sc.limits_from_envelope(s.envelope)
+    assert s.limits == sc.Limits(**{**base.__dict__, "bank_max": math.radians(45.0), "load_factor_max": 2.0,
+                                    "alpha_max": 0.2})
+    off = sc.load_scenario(_with(tmp_path, "[limits]\nenabled = false\n", "off.toml"))
+    assert off.limits.enabled is False and sc.load_scenario(SCENARIOS / "default.toml").limits is None
+
+
+def test_data_set_envelope_table_may_set_departure_limits(tmp_path: Path):
+    (tmp_path / "plane.toml").write_text("mass = 1.0\n[envelope]\nairspeed_min = 60.0\nairspeed_max = 250.0\n"
+                                         "altitude_min = 0.0\naltitude_max = 12000.0\nbank_max_deg = 60.0\n"
+                                         "alpha_min = -0.1\nalpha_max = 0.25\nload_factor_max = 3.0\n")
+    env = sc.load_aircraft("plane", tmp_path).envelope
+    assert (env.bank_max, env.alpha_min, env.alpha_max, env.load_factor_max) == (math.radians(60.0), -0.1, 0.25, 3.0)
+    (tmp_path / "bad.toml").write_text("mass = 1.0\n[envelope]\nairspeed_min = 60.0\nairspeed_max = 250.0\n"
+                                       "altitude_min = 0.0\naltitude_max = 12000.0\nload_factor_min = 1.5\n")
+    with pytest.raises(sc.ScenarioError, match=r"envelope\.load_factor_min = 1\.5: expected a load factor below 1 g"):
+        sc.load_aircraft("bad", tmp_path)
