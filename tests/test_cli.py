@@ -84,6 +84,144 @@ def test_user_error_in_a_real_process_prints_no_traceback(tmp_path):
     assert "missing.toml" in one_error_line(err)
 
 
+# ---- check, scenarios by name, --set, --wind, value errors (issues 12, 17, 18) -----------------
+
+BAD_SCENARIOS = sorted((REPO / "tests" / "data" / "bad_scenarios").glob("*.toml"))
+UNFLYABLE = sorted((REPO / "tests" / "data" / "unflyable_plans").glob("*.toml"))
+SHIPPED = sorted(p.stem for p in (REPO / "fourd_cosim" / "data" / "scenarios").glob("*.toml"))
+
+
+def _stderr_of(capsys, *argv: str) -> tuple[int, str]:
+    code = main(list(argv))
+    return code, capsys.readouterr().err
+
+
+@pytest.mark.parametrize("path", BAD_SCENARIOS + UNFLYABLE, ids=lambda p: f"{p.parent.name}/{p.stem}")
+def test_check_gives_the_same_one_line_error_as_fly(path, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code_check, err_check = _stderr_of(capsys, "check", str(path))
+    code_fly, err_fly = _stderr_of(capsys, "fly", str(path), "--out", str(tmp_path / "out"), "-q")
+    assert code_check == code_fly == 2
+    assert one_error_line(err_check) == one_error_line(err_fly)
+    assert one_error_line(err_check).startswith(f"fourd-cosim: error: {path}: ")
+    assert not (tmp_path / "out").exists() and not (tmp_path / "runs").exists()
+
+
+def test_check_reports_each_scenario_and_exits_2_if_any_is_refused(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["check", *SHIPPED]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert len(out) == len(SHIPPED) and all(": ok: " in ln for ln in out)
+    code = main(["check", SHIPPED[0], str(UNFLYABLE[0]), SHIPPED[-1]])
+    captured = capsys.readouterr()
+    assert code == 2
+    assert "waypoints[" in one_error_line(captured.err)
+    assert len(captured.out.splitlines()) == 2
+    assert list(tmp_path.iterdir()) == []                   # nothing created
+
+
+def test_scenarios_lists_the_shipped_scenarios_with_their_descriptions(capsys):
+    from fourd_cosim.scenario import shipped_scenarios
+
+    assert main(["scenarios"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [ln.split()[0] for ln in lines] == SHIPPED
+    for (name, description, _), line in zip(shipped_scenarios(), lines):
+        assert description and line.endswith(description)
+
+
+def test_fly_takes_a_shipped_scenario_by_name(capsys, tmp_path):
+    assert main(["fly", "example_mpc_still_air", "--stop-time", "2", "--out", str(tmp_path / "run"), "-q"]) == 0
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["scenario"]["name"] == "mpc_still_air" and summary["scenario"]["controller"] == "MPC"
+
+
+@pytest.mark.parametrize("command", ["fly", "compare", "export"])
+def test_a_plan_the_guidance_refuses_is_refused_by_fly_compare_and_export_before_anything_runs(
+        command, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    plan = str(UNFLYABLE[0])
+    argv = [command, str(tmp_path / "out"), "--scenario", plan] if command == "export" else \
+        [command, plan, "--out", str(tmp_path / "out"), "-q"]
+    assert main(argv) == 2
+    line = one_error_line(capsys.readouterr().err)
+    assert f"{plan}: waypoints[" in line and "expected a plan the Guidance FMU accepts" in line
+    assert list(tmp_path.iterdir()) == []                   # no run directory, no headline against a fallback
+
+
+def test_set_values_reach_the_fmus(tmp_path, capsys):
+    from fourd_cosim.system import read_ssp
+
+    assert main(["export", str(tmp_path / "x"), "--stop-time", "10", "--set", "guidance.K_L=0.00123",
+                 "--set", "turbulence.intensity=none", "--set", "guidance.mpc_P=30"]) == 0
+    system = read_ssp(tmp_path / "x" / "ssp")
+    assert system.component("guidance").parameters["K_L"] == 0.00123
+    assert system.component("guidance").parameters["mpc_P"] == 30
+    assert system.component("turbulence").parameters["intensity"] == "none"
+
+
+@pytest.mark.parametrize("args, expected", [
+    (["--set", "guidance.K_L"], "--set: guidance.K_L = 'guidance.K_L': expected INSTANCE.PARAM=VALUE"),
+    (["--set", "autopilot.gain=1"], "--set: parameters.autopilot = 'autopilot.gain=1': expected an instance name"),
+    (["--set", "guidance.K_L=nan"], "--set: parameters.guidance.K_L = nan: expected a finite number"),
+    (["--set", "guidance.K_L=5"], "parameters.guidance (guidance): K_L = 5.0: expected a value in [0.0, 0.1]"),
+    (["--set", "guidance.no_such_gain=1"], "'no_such_gain': the guidance FMU"),
+    (["--set", "turbulence.wind_speed=-5"], "--set: parameters.turbulence.wind_speed = -5: expected a steady wind speed"),
+    (["--set", "turbulence.wind_speed=5", "--wind", "10@90"], "--set: parameters.turbulence.wind_speed = 5: expected "
+                                                              "the wind given in one place: --wind"),
+    (["--set", "guidance.controller=XYZ"], "parameters.guidance.controller = 'XYZ': expected values the guidance FMU "
+                                           "accepts; it says: controller = 'XYZ' is not valid"),
+    (["--wind", "10"], "--wind: wind = '10': expected SPEED@DIR"),
+    (["--wind", "500@90"], "--wind: wind.speed = 500.0: expected a steady wind speed in [0, 120] m/s"),
+    (["--wind", "10@720"], "--wind: wind.direction_deg = 720.0: expected the direction the wind blows from"),
+])
+def test_set_and_wind_errors_exit_2_naming_the_field_before_anything_is_created(args, expected, capsys, tmp_path,
+                                                                                 monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for command in (["fly", "--out", str(tmp_path / "out"), "-q"], ["check"]):
+        assert main([*command, *args]) == 2
+        assert expected in one_error_line(capsys.readouterr().err)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_wind_option_is_the_steady_wind_the_turbulence_fmu_makes(tmp_path, capsys):
+    """15 m/s from 270 deg: the air moves east (NED wind_east = +15 m/s), the aircraft drifts east."""
+    assert main(["fly", "--wind", "15@270", "--turbulence", "none", "--stop-time", "2", "--out", str(tmp_path / "w"),
+                 "-q"]) == 0
+    assert main(["fly", "--turbulence", "none", "--stop-time", "2", "--out", str(tmp_path / "calm"), "-q"]) == 0
+    cols, data = read_results(tmp_path / "w")
+    cols = list(cols)
+    np.testing.assert_allclose(data[:, cols.index("turbulence.wind_east")], 15.0, atol=1e-9)
+    np.testing.assert_allclose(data[:, cols.index("turbulence.wind_north")], 0.0, atol=1e-9)
+    calm_cols, calm = read_results(tmp_path / "calm")
+    dv_east = data[0, cols.index("aircraft.v_east")] - calm[0, list(calm_cols).index("aircraft.v_east")]
+    assert dv_east == pytest.approx(15.0, abs=1e-6)         # the trim's ground velocity carries the wind
+
+
+@pytest.mark.parametrize("raw", ["-5", "1e9"])
+def test_a_bad_raw_wind_speed_is_a_user_error_naming_it(raw, capsys, tmp_path, monkeypatch):
+    """Issue 18: wind_speed = -5 exited 1 ("run failed"), 1e9 said "no trim" without naming the wind."""
+    monkeypatch.chdir(tmp_path)
+    text = (REPO / "fourd_cosim" / "data" / "scenarios" / "default.toml").read_text()
+    (tmp_path / "s.toml").write_text(text + f"\n[parameters.turbulence]\nwind_speed = {raw}\n")
+    assert main(["fly", "s.toml", "-q"]) == 2
+    assert "s.toml: parameters.turbulence.wind_speed = " in one_error_line(capsys.readouterr().err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+
+def test_rerun_connect_to_no_viewer_is_a_user_error_before_anything_is_created(capsys, tmp_path, monkeypatch):
+    """Issue 18: --rerun connect=127.0.0.1:9 exited 1 after creating an empty run directory."""
+    import socket
+
+    with socket.socket() as s:                               # a port that surely has no listener now
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    monkeypatch.chdir(tmp_path)
+    assert main(["fly", "--stop-time", "1", "--rerun", f"connect=127.0.0.1:{port}", "-q"]) == 2
+    assert f"no Rerun viewer is listening at 127.0.0.1:{port}" in one_error_line(capsys.readouterr().err)
+    assert list(tmp_path.iterdir()) == []
+
+
 # ---- commands ------------------------------------------------------------------------------------
 
 
