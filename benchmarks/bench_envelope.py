@@ -34,8 +34,10 @@ def main() -> None:
             assert res.status == "finished", res
     steps = res.steps
     for label, ts in times.items():
-        print(f"{label:>7} monitor: median {statistics.median(ts):.3f} s for {steps} steps "
-              f"({statistics.median(ts) / steps * 1e6:.1f} us/step)")
+        print(
+            f"{label:>7} monitor: median {statistics.median(ts):.3f} s for {steps} steps "
+            f"({statistics.median(ts) / steps * 1e6:.1f} us/step)"
+        )
     ratio = statistics.median(times["with"]) / statistics.median(times["without"])
     extra = (statistics.median(times["with"]) - statistics.median(times["without"])) / steps * 1e6
     print(f"ratio with/without: {ratio:.3f} ({extra:+.1f} us/step)")

@@ -101,8 +101,8 @@ def _check_rerun_target(target: str | None) -> None:
     if parsed.kind == "connect":
         host, port = grpc_host_port(parsed.where)
         if not port_open(host, port):
-            raise UserError(f"--rerun {target}: no Rerun viewer is listening at {host}:{port}: expected a running "
-                            "viewer there (start one with `rerun`, or use --rerun spawn or --rerun FILE.rrd)")
+            raise UserError(f"--rerun {target}: no Rerun viewer is listening at {host}:{port}: expected a "
+                            "running viewer there (start one with `rerun`, or use --rerun spawn or FILE.rrd)")
 
 
 def _fmus(force: bool = False) -> dict[str, Path]:
@@ -154,10 +154,9 @@ def _observers(args, out_dir: Path, commands) -> list:
 
 def fly_once(scenario, out_dir: Path, args, label: str | None = None):
     """Fly ``scenario`` into ``out_dir`` with the options in ``args``; returns the RunResult."""
+    from .envelope import EnvelopeMonitor
     from .master import run
     from .observer import CommandQueue
-
-    from .envelope import EnvelopeMonitor
 
     system = _system(scenario)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -266,7 +265,8 @@ def cmd_check(args) -> int:
             continue
         wind = f", wind {scn.wind.describe()}" if scn.wind is not None else ""
         print(f"{scn.source}: ok: {len(scn.waypoints)} waypoints accepted by the guidance, {scn.controller}, "
-              f"turbulence {scn.turbulence.intensity}{wind}, {system.stop_time:g} s at h = {system.step_size:g} s")
+              f"turbulence {scn.turbulence.intensity}{wind}, {system.stop_time:g} s "
+              f"at h = {system.step_size:g} s")
     return EXIT_USAGE if bad else EXIT_OK
 
 
@@ -288,7 +288,7 @@ def cmd_compare(args) -> int:
     """NID then MPC on one scenario; the table and Fig. 5a-f plots of the runs that finished."""
     from .report import write_comparison
 
-    scenarios = {c: _flyable(args, controller=c)[0] for c in ("NID", "MPC")}   # both refused before either flies
+    scenarios = {c: _flyable(args, controller=c)[0] for c in ("NID", "MPC")}   # refused before either flies
     _check_rerun_target(args.rerun)
     base = _out_dir(Path(args.out) if args.out else _default_out("compare"))
     finished: dict[str, Path] = {}
@@ -304,7 +304,8 @@ def cmd_compare(args) -> int:
         if res.status == "finished":
             finished[controller] = out
         else:
-            failures.append(f"the {controller} run {'departed' if res.status == 'departed' else 'failed'}: {res.error}")
+            how = "departed" if res.status == "departed" else "failed"
+            failures.append(f"the {controller} run {how}: {res.error}")
     if finished:
         written = write_comparison(finished, base)
         print(f"comparison of {' and '.join(finished)} written to {base}:")
@@ -412,11 +413,11 @@ def _scenario_options(p: argparse.ArgumentParser, controller: bool = True) -> No
     p.add_argument("--seed", type=_seed, help="turbulence random seed (0..2147483647)")
     p.add_argument("--stop-time", type=_positive_float, metavar="S", help="stop time in seconds")
     p.add_argument("--wind", metavar="SPEED@DIR",
-                   help="steady wind: SPEED m/s from DIR degrees (clockwise from north), e.g. 15@270; replaces "
-                        "the speed and direction of the scenario's [wind]")
+                   help="steady wind: SPEED m/s from DIR degrees (clockwise from north), e.g. 15@270; "
+                        "replaces the speed and direction of the scenario's [wind]")
     p.add_argument("--set", action="append", metavar="INSTANCE.PARAM=VALUE",
-                   help="raw FMU parameter override, e.g. guidance.K_L=0.001 (repeatable; over the scenario's "
-                        "[parameters.INSTANCE])")
+                   help="raw FMU parameter override, e.g. guidance.K_L=0.001 (repeatable; over the "
+                        "scenario's [parameters.INSTANCE])")
 
 
 def _run_options(p: argparse.ArgumentParser, fly: bool = True) -> None:
@@ -469,7 +470,8 @@ def build_parser() -> argparse.ArgumentParser:
     _scenario_options(p)
     p.set_defaults(func=cmd_export)
 
-    p = sub.add_parser("check", help="every check fly makes (file, options, the FMUs' plan check), without flying")
+    p = sub.add_parser("check",
+                       help="every check fly makes (file, options, the FMUs' plan check), without flying")
     p.add_argument("scenarios", nargs="*", metavar="SCENARIO",
                    help="scenario TOML files or shipped scenario names (default: the built-in one)")
     _scenario_options(p)
@@ -477,7 +479,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="initialise as a run with this coupling would (default gauss-seidel)")
     p.set_defaults(func=cmd_check, scenario=None)
 
-    p = sub.add_parser("scenarios", help="list the shipped scenarios (fly NAME runs one) with their descriptions")
+    p = sub.add_parser("scenarios",
+                       help="list the shipped scenarios (fly NAME runs one) with their descriptions")
     p.set_defaults(func=cmd_scenarios)
 
     p = sub.add_parser("validate", help="FMI checks (fmpy validate) of the built FMUs")

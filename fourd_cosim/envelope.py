@@ -20,7 +20,7 @@ import numpy as np
 from .scenario import Limits, limits_from_envelope
 
 STATUS = "departed"
-STATE_PREFIX = "aircraft."     # the plant's outputs: its state as the co-simulation sees it
+STATE_PREFIX = "aircraft."  # the plant's outputs: its state as the co-simulation sees it
 
 
 @dataclass(frozen=True)
@@ -33,23 +33,59 @@ class Check:
     hi_key: str
     lo: float
     hi: float
-    unit: str                  # "rad" (shown with degrees too), "m/s", "m" or "g"
-    symmetric: bool = False    # a limit on |value| (bank)
+    unit: str  # "rad" (shown with degrees too), "m/s", "m" or "g"
+    symmetric: bool = False  # a limit on |value| (bank)
 
 
 def checks_for(limits: Limits) -> tuple[Check, ...]:
     """The monitored outputs of the Aircraft FMU and their limits (SI)."""
     return (
-        Check("aircraft.phi", "bank angle |phi|", "bank_max", "bank_max", -limits.bank_max, limits.bank_max,
-              "rad", symmetric=True),
-        Check("aircraft.alpha", "angle of attack", "alpha_min", "alpha_max", limits.alpha_min, limits.alpha_max,
-              "rad"),
-        Check("aircraft.airspeed", "airspeed", "airspeed_min", "airspeed_max", limits.airspeed_min,
-              limits.airspeed_max, "m/s"),
-        Check("aircraft.load_factor", "load factor", "load_factor_min", "load_factor_max", limits.load_factor_min,
-              limits.load_factor_max, "g"),
-        Check("aircraft.altitude", "altitude", "altitude_min", "altitude_max", limits.altitude_min,
-              limits.altitude_max, "m"),
+        Check(
+            "aircraft.phi",
+            "bank angle |phi|",
+            "bank_max",
+            "bank_max",
+            -limits.bank_max,
+            limits.bank_max,
+            "rad",
+            symmetric=True,
+        ),
+        Check(
+            "aircraft.alpha",
+            "angle of attack",
+            "alpha_min",
+            "alpha_max",
+            limits.alpha_min,
+            limits.alpha_max,
+            "rad",
+        ),
+        Check(
+            "aircraft.airspeed",
+            "airspeed",
+            "airspeed_min",
+            "airspeed_max",
+            limits.airspeed_min,
+            limits.airspeed_max,
+            "m/s",
+        ),
+        Check(
+            "aircraft.load_factor",
+            "load factor",
+            "load_factor_min",
+            "load_factor_max",
+            limits.load_factor_min,
+            limits.load_factor_max,
+            "g",
+        ),
+        Check(
+            "aircraft.altitude",
+            "altitude",
+            "altitude_min",
+            "altitude_max",
+            limits.altitude_min,
+            limits.altitude_max,
+            "m",
+        ),
     )
 
 
@@ -60,7 +96,7 @@ def _show(value: float, unit: str) -> str:
 
 
 def departure(check: Check, value: float, time: float) -> dict[str, Any]:
-    """The record of ``check`` broken by ``value`` at ``time``: limit key, values, excess, one-line message."""
+    """The record of ``check`` broken by ``value`` at ``time``: limit, values, excess, one-line message."""
     shown_value = abs(value) if check.symmetric else value
     high = value > check.hi
     key, limit = (check.hi_key, check.hi) if high else (check.lo_key, check.lo)
@@ -68,19 +104,38 @@ def departure(check: Check, value: float, time: float) -> dict[str, Any]:
         limit = check.hi
     excess = shown_value - limit if (high or check.symmetric) else limit - value
     side = "beyond" if check.symmetric else ("above" if high else "below")
-    message = (f"{check.what} = {_show(shown_value, check.unit)} is {side} limits.{key} = "
-               f"{_show(limit, check.unit)} by {_show(excess, check.unit)} at t = {time:.2f} s")
-    return {"limit": key, "column": check.column, "time": time, "value": value, "limit_value": limit,
-            "excess": excess, "message": message}
+    message = (
+        f"{check.what} = {_show(shown_value, check.unit)} is {side} limits.{key} = "
+        f"{_show(limit, check.unit)} by {_show(excess, check.unit)} at t = {time:.2f} s"
+    )
+    return {
+        "limit": key,
+        "column": check.column,
+        "time": time,
+        "value": value,
+        "limit_value": limit,
+        "excess": excess,
+        "message": message,
+    }
 
 
 def non_finite(columns: list[str], values: np.ndarray, time: float) -> dict[str, Any]:
     """The record of a non-finite aircraft state (the columns that are NaN or infinite)."""
     bad = [f"{c} = {v!r}" for c, v in zip(columns, values.tolist()) if not math.isfinite(v)]
-    message = f"non-finite aircraft state at t = {time:.2f} s: " + ", ".join(bad[:4]) + (
-        f" and {len(bad) - 4} more" if len(bad) > 4 else "")
-    return {"limit": "finite_state", "column": bad[0].split(" = ")[0] if bad else None, "time": time,
-            "value": None, "limit_value": None, "excess": None, "message": message}
+    message = (
+        f"non-finite aircraft state at t = {time:.2f} s: "
+        + ", ".join(bad[:4])
+        + (f" and {len(bad) - 4} more" if len(bad) > 4 else "")
+    )
+    return {
+        "limit": "finite_state",
+        "column": bad[0].split(" = ")[0] if bad else None,
+        "time": time,
+        "value": None,
+        "limit_value": None,
+        "excess": None,
+        "message": message,
+    }
 
 
 class EnvelopeMonitor:
@@ -114,7 +169,9 @@ class EnvelopeMonitor:
         self._state_names = [c for c in cols if c.startswith(STATE_PREFIX)]
         state = [i for i, c in enumerate(cols) if c.startswith(STATE_PREFIX)]
         contiguous = bool(state) and state == list(range(state[0], state[-1] + 1))
-        self._state: slice | np.ndarray = slice(state[0], state[-1] + 1) if contiguous else np.array(state, np.intp)
+        self._state: slice | np.ndarray = (
+            slice(state[0], state[-1] + 1) if contiguous else np.array(state, np.intp)
+        )
         self._done = False
 
     def step(self, time: float, values: np.ndarray) -> None:
@@ -149,8 +206,11 @@ class EnvelopeMonitor:
         if not np.isfinite(state).all():
             record = non_finite(self._state_names, state, time)
         else:
-            record = next(departure(c, float(values[i]), time) for c, i in zip(self._active, self._idx)
-                          if not c.lo <= float(values[i]) <= c.hi)
+            record = next(
+                departure(c, float(values[i]), time)
+                for c, i in zip(self._active, self._idx)
+                if not c.lo <= float(values[i]) <= c.hi
+            )
         self._done = True
         self.departure = record
         if isinstance(getattr(self.run, "extra", None), dict):

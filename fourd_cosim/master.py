@@ -673,7 +673,8 @@ def run(system, observers: Iterable[Observer] = (), *, coupling: str = "gauss-se
     def request_stop(req_status: str, reason: str) -> None:
         """RunInfo.request_stop: end after the current step with ``req_status`` (the first request wins)."""
         if req_status not in STOP_STATUSES:
-            raise ValueError(f"request_stop: status {req_status!r}, expected one of {', '.join(STOP_STATUSES)}")
+            raise ValueError(f"request_stop: status {req_status!r}, expected one of "
+                             f"{', '.join(STOP_STATUSES)}")
         if not requested:
             requested.append((req_status, str(reason)))
             signals.flag[0] = True

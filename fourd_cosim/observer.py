@@ -28,9 +28,9 @@ class RunInfo:
     stop_request: Callable[[str, str], None] | None = field(default=None, repr=False, compare=False)
 
     def request_stop(self, status: str, reason: str) -> None:
-        """Ask the master to end the run after this step with ``status`` (e.g. "departed") and a one-line reason."""
+        """Ask the master to end the run after this step with ``status`` ("departed") and a reason."""
         if self.stop_request is None:
-            raise RuntimeError("this run takes no stop requests (RunInfo made outside fourd_cosim.master.run)")
+            raise RuntimeError("this run takes no stop requests (RunInfo not made by fourd_cosim.master.run)")
         self.stop_request(status, reason)
 
     def index(self, column: str) -> int:

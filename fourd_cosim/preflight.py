@@ -1,4 +1,4 @@
-"""Preflight: a dry initialisation of the real FMUs, so that a scenario they refuse is refused before anything runs.
+"""Preflight: a dry initialisation of the real FMUs; a scenario they refuse is refused before anything runs.
 
 The system is instantiated, initialised and stepped once by the real master; nothing is written. The
 checks live in the FMUs, not here (contract 5 of the project): this module relays their verdict as one
@@ -27,7 +27,9 @@ from .fmu_instance import FmuError
 from .master import Master
 from .scenario import MAX_WIND_SPEED, Scenario, ScenarioError, WIND_PARAMETERS
 
-_REJECTED = re.compile(r"rejected \(plan_status -?\d+\): (?P<why>.*?)(?: Flying straight\b.*| Still flying\b.*)?$")
+_REJECTED = re.compile(
+    r"rejected \(plan_status -?\d+\): (?P<why>.*?)(?: Flying straight\b.*| Still flying\b.*)?$"
+)
 _NAMED = re.compile(r"^(?:t = [-0-9.e+]+ s: )?(?P<name>[A-Za-z_][A-Za-z0-9_]*(?:\[\d+\])?) = ")
 
 
@@ -35,10 +37,10 @@ _NAMED = re.compile(r"^(?:t = [-0-9.e+]+ s: )?(?P<name>[A-Za-z_][A-Za-z0-9_]*(?:
 class Verdict:
     """What the FMUs said about a scenario: the guidance's plan status and everything they logged."""
 
-    plan_status: int | None            # None: the system has no guidance.plan_status output
+    plan_status: int | None  # None: the system has no guidance.plan_status output
     plan_rejected_leg: int
-    messages: tuple[tuple[str, str, str], ...]    # (instance, level, message)
-    outputs: dict[str, float]          # every output column after initialisation
+    messages: tuple[tuple[str, str, str], ...]  # (instance, level, message)
+    outputs: dict[str, float]  # every output column after initialisation
 
 
 @contextlib.contextmanager
@@ -64,13 +66,16 @@ def preflight(system: Any, coupling: str = "gauss-seidel") -> Verdict:
         outputs = dict(zip(master.columns, master.row.tolist()))
         master.run_steps(1)
     status = outputs.get("guidance.plan_status")
-    return Verdict(plan_status=None if status is None else int(status),
-                   plan_rejected_leg=int(outputs.get("guidance.plan_rejected_leg", 0)),
-                   messages=tuple(messages), outputs=outputs)
+    return Verdict(
+        plan_status=None if status is None else int(status),
+        plan_rejected_leg=int(outputs.get("guidance.plan_rejected_leg", 0)),
+        messages=tuple(messages),
+        outputs=outputs,
+    )
 
 
 def check_flyable(scenario: Scenario, system: Any, coupling: str = "gauss-seidel") -> Verdict:
-    """Preflight ``system`` (built from ``scenario``); ScenarioError with the FMUs' reason if they refuse it."""
+    """Preflight ``system`` (built from ``scenario``); ScenarioError with the FMUs' reason if refused."""
     try:
         verdict = preflight(system, coupling)
     except FmuError as exc:
@@ -93,7 +98,9 @@ def _plan_refusal(scenario: Scenario, verdict: Verdict) -> ScenarioError:
     expected += f": {why}" if why else ""
     if 1 <= leg <= len(scenario.waypoints):
         w = scenario.waypoints[leg - 1]
-        return ScenarioError(scenario.source, f"waypoints[{leg}]", (w.north, w.east, w.altitude, w.time), expected)
+        return ScenarioError(
+            scenario.source, f"waypoints[{leg}]", (w.north, w.east, w.altitude, w.time), expected
+        )
     return ScenarioError(scenario.source, "waypoints", f"{len(scenario.waypoints)} waypoints", expected)
 
 
@@ -112,15 +119,19 @@ def _refusal(scenario: Scenario, exc: FmuError) -> ScenarioError:
     if inst == "guidance" and name == "controller":
         return ScenarioError(scenario.source, "controller", scenario.controller, expected)
     if inst == "turbulence" and name in ("intensity", "seed", "spec"):
-        return ScenarioError(scenario.source, f"turbulence.{name}", getattr(scenario.turbulence, name), expected)
+        return ScenarioError(
+            scenario.source, f"turbulence.{name}", getattr(scenario.turbulence, name), expected
+        )
     if inst == "turbulence" and name in WIND_PARAMETERS and scenario.wind is not None:
         return ScenarioError(scenario.source, "wind", scenario.wind.describe(), expected)
     if inst == "aircraft" and raw:
         return ScenarioError(scenario.source, "parameters.aircraft", raw, expected)
     if inst == "aircraft":
         i = scenario.initial
-        state = (f"airspeed {i.airspeed:g} m/s, altitude {i.altitude:g} m, flight path angle "
-                 f"{i.flight_path_angle:g} rad" + (f", wind {scenario.wind.describe()}" if scenario.wind else ""))
+        state = (
+            f"airspeed {i.airspeed:g} m/s, altitude {i.altitude:g} m, flight path angle "
+            f"{i.flight_path_angle:g} rad" + (f", wind {scenario.wind.describe()}" if scenario.wind else "")
+        )
         return ScenarioError(scenario.source, "initial", state, expected)
     return ScenarioError(scenario.source, f"<{inst} FMU>", exc.call, expected)
 
@@ -135,9 +146,13 @@ def _check_initial_state(scenario: Scenario, verdict: Verdict) -> None:
         if v is not None and math.isfinite(v) and not check.lo <= v <= check.hi:
             high = v > check.hi
             key, limit = (check.hi_key, check.hi) if high else (check.lo_key, check.lo)
-            raise ScenarioError(scenario.source, f"limits.{key}", limit,
-                                f"a limit the initial state is within: the trimmed aircraft starts at "
-                                f"{check.column} = {v:.6g} ({'above' if high else 'below'} it)")
+            raise ScenarioError(
+                scenario.source,
+                f"limits.{key}",
+                limit,
+                f"a limit the initial state is within: the trimmed aircraft starts at "
+                f"{check.column} = {v:.6g} ({'above' if high else 'below'} it)",
+            )
 
 
 def _check_wind_profile(scenario: Scenario, verdict: Verdict) -> None:
@@ -147,8 +162,18 @@ def _check_wind_profile(scenario: Scenario, verdict: Verdict) -> None:
         return
     speed = math.hypot(*comps)
     if speed > MAX_WIND_SPEED * (1 + 1e-12):
-        field, value = ("wind.speed", scenario.wind.speed) if scenario.wind is not None else (
-            "parameters.turbulence.wind_speed", scenario.parameters.get("turbulence", {}).get("wind_speed"))
-        raise ScenarioError(scenario.source, field, value,
-                            f"a wind whose shear profile stays within {MAX_WIND_SPEED:g} m/s: it gives "
-                            f"{speed:.1f} m/s at the initial altitude {scenario.initial.altitude:g} m")
+        field, value = (
+            ("wind.speed", scenario.wind.speed)
+            if scenario.wind is not None
+            else (
+                "parameters.turbulence.wind_speed",
+                scenario.parameters.get("turbulence", {}).get("wind_speed"),
+            )
+        )
+        raise ScenarioError(
+            scenario.source,
+            field,
+            value,
+            f"a wind whose shear profile stays within {MAX_WIND_SPEED:g} m/s: it gives "
+            f"{speed:.1f} m/s at the initial altitude {scenario.initial.altitude:g} m",
+        )

@@ -40,11 +40,11 @@ STEP_RANGE = (1e-4, 0.5)          # s, plausible communication steps for this sy
 MAX_WIND_SPEED = 120.0            # m/s, horizontal
 MAX_VERTICAL_WIND = 30.0          # m/s
 WIND_SHEARS = ("none", "terminal", "other")     # the Turbulence FMU's wind_shear (docs/turbulence.md)
-WIND_PARAMETERS = ("wind_speed", "wind_direction", "wind_vertical", "wind_shear")  # its steady-wind parameters
+WIND_PARAMETERS = ("wind_speed", "wind_direction", "wind_vertical", "wind_shear")  # its steady wind
 # Departure limits when the data set gives none (docs/scenarios.md, [limits]): CS 25.337 manoeuvring limit
 # load factors of a transport aeroplane, flaps up (+2.5 g; -1 g up to V_C).
 LIMIT_LOAD_FACTORS = (-1.0, 2.5)
-FALLBACK_ALPHA = (math.radians(-10.0), math.radians(15.0))  # rad, when the data set has no CL_0/CL_alpha/CL_max
+FALLBACK_ALPHA = (math.radians(-10.0), math.radians(15.0))  # rad, for data sets without CL_0/CL_alpha/CL_max
 
 # WGS-84 ellipsoid (NIMA TR8350.2, Table 3.1)
 WGS84_A = 6378137.0
@@ -470,7 +470,8 @@ def load_aircraft(name: str, aircraft_dir: Path | None = None, *, scenario_file:
         envelope = Envelope(r.number("airspeed_min"), r.number("airspeed_max"),
                             r.number("altitude_min"), r.number("altitude_max"),
                             bank_max=r.angle("bank_max", envelope.bank_max),
-                            alpha_min=r.angle("alpha_min", alpha_min), alpha_max=r.angle("alpha_max", alpha_max),
+                            alpha_min=r.angle("alpha_min", alpha_min),
+                            alpha_max=r.angle("alpha_max", alpha_max),
                             load_factor_min=r.number("load_factor_min", envelope.load_factor_min),
                             load_factor_max=r.number("load_factor_max", envelope.load_factor_max))
         r.check_unknown()
@@ -500,20 +501,24 @@ def _check_limits(r: "_Reader", lim: Limits) -> None:
     def shown(key: str, value: float) -> float:
         return r.table[f"{key}_deg"] if r.has(f"{key}_deg") else value
 
+    def bad(key: str, value: float, expected: str) -> ScenarioError:
+        return r.error(field(key), shown(key, value), expected)
+
     if not 0.0 < lim.bank_max <= math.pi:
-        raise r.error(field("bank_max"), shown("bank_max", lim.bank_max), "a bank limit in (0, pi] rad (0 to 180 deg)")
+        raise bad("bank_max", lim.bank_max, "a bank limit in (0, pi] rad (0 to 180 deg)")
     if not -math.pi / 2 < lim.alpha_min < 0.0:
-        raise r.error(field("alpha_min"), shown("alpha_min", lim.alpha_min), "an angle of attack in (-pi/2, 0) rad")
+        raise bad("alpha_min", lim.alpha_min, "an angle of attack in (-pi/2, 0) rad")
     if not 0.0 < lim.alpha_max < math.pi / 2:
-        raise r.error(field("alpha_max"), shown("alpha_max", lim.alpha_max), "an angle of attack in (0, pi/2) rad")
+        raise bad("alpha_max", lim.alpha_max, "an angle of attack in (0, pi/2) rad")
     if not 0.0 <= lim.airspeed_min < lim.airspeed_max:
-        raise r.error("airspeed_min", lim.airspeed_min, f"0 <= airspeed_min < airspeed_max ({lim.airspeed_max:g} m/s)")
+        raise bad("airspeed_min", lim.airspeed_min,
+                  f"0 <= airspeed_min < airspeed_max ({lim.airspeed_max:g} m/s)")
     if not lim.load_factor_min < 1.0:
-        raise r.error("load_factor_min", lim.load_factor_min, "a load factor below 1 g (level flight is 1 g)")
+        raise bad("load_factor_min", lim.load_factor_min, "a load factor below 1 g (level flight is 1 g)")
     if not lim.load_factor_max > 1.0:
-        raise r.error("load_factor_max", lim.load_factor_max, "a load factor above 1 g (level flight is 1 g)")
+        raise bad("load_factor_max", lim.load_factor_max, "a load factor above 1 g (level flight is 1 g)")
     if not lim.altitude_min < lim.altitude_max:
-        raise r.error("altitude_min", lim.altitude_min, f"altitude_min < altitude_max ({lim.altitude_max:g} m)")
+        raise bad("altitude_min", lim.altitude_min, f"altitude_min < altitude_max ({lim.altitude_max:g} m)")
 
 
 def _parameter_tables(r: _Reader) -> dict[str, dict[str, Value]]:
@@ -531,7 +536,7 @@ def _parameter_tables(r: _Reader) -> dict[str, dict[str, Value]]:
 
 
 def _check_parameter_value(file: str, name: str, v: Any) -> None:
-    """A raw FMU parameter value ([parameters.*], --set): a scalar, finite if a number (the FMU checks the rest)."""
+    """A raw FMU parameter value ([parameters.*], --set): a scalar, finite if a number (FMU checks more)."""
     if isinstance(v, (dict, list)) or not isinstance(v, (bool, int, float, str)):
         raise ScenarioError(file, name, v, "a number, boolean or string")
     if isinstance(v, float) and not math.isfinite(v):
@@ -564,7 +569,7 @@ def _check_wind_shear(file: str, name: str, v: Any) -> None:
 
 
 def _wind_table(top: _Reader) -> Wind | None:
-    """The [wind] table: speed (m/s), direction it blows FROM (rad, or direction_deg), down or up (m/s), shear."""
+    """The [wind] table: speed (m/s), direction it blows FROM (rad or _deg), down or up (m/s), shear."""
     top.mention("wind")
     if not top.has("wind"):
         return None
@@ -589,7 +594,8 @@ def _wind_table(top: _Reader) -> Wind | None:
     return Wind(speed=speed, direction=direction, down=-vertical if key == "up" else vertical, shear=shear)
 
 
-def _check_raw_wind(file: str, prefix: str, table: Mapping[str, Any], wind: Wind | None, given_by: str) -> None:
+def _check_raw_wind(file: str, prefix: str, table: Mapping[str, Any], wind: Wind | None,
+                    given_by: str) -> None:
     """Raw wind_* overrides of the Turbulence FMU: checked like [wind], and never together with it."""
     checks = {"wind_speed": _check_wind_speed, "wind_vertical": _check_wind_vertical,
               "wind_direction": lambda f, n, x: _check_wind_direction(f, n, x, False)}
@@ -616,7 +622,8 @@ def parse_wind(text: str, file: str = "--wind") -> Wind:
             raise ValueError(text)
         speed, direction = float(speed_text), float(dir_text)
     except ValueError:
-        raise ScenarioError(file, "wind", text, "SPEED@DIR: m/s @ degrees the wind blows from, e.g. 15@270") from None
+        raise ScenarioError(file, "wind", text,
+                            "SPEED@DIR: m/s @ degrees the wind blows from, e.g. 15@270") from None
     if not math.isfinite(speed):
         raise ScenarioError(file, "wind.speed", speed, "a finite number")
     _check_wind_speed(file, "wind.speed", speed)
@@ -647,8 +654,9 @@ def _limits_table(top: _Reader, env: Envelope, initial: InitialCondition) -> Lim
     for key, value, lo, hi, unit in (("airspeed", initial.airspeed, lim.airspeed_min, lim.airspeed_max, "m/s"),
                                      ("altitude", initial.altitude, lim.altitude_min, lim.altitude_max, "m")):
         if not lo < value < hi:
-            bad = f"{key}_min" if value <= lo else f"{key}_max"
-            raise r.error(bad, lo if value <= lo else hi, f"a limit the initial {key} {value:g} {unit} is within")
+            low = value <= lo
+            raise r.error(f"{key}_min" if low else f"{key}_max", lo if low else hi,
+                          f"a limit the initial {key} {value:g} {unit} is within")
     return lim
 
 
@@ -673,7 +681,8 @@ def parse_set(items: Sequence[str], file: str = "--set") -> dict[str, dict[str, 
         if inst not in INSTANCES:
             raise ScenarioError(file, f"parameters.{inst}", item, f"an instance name ({', '.join(INSTANCES)})")
         if not _SET_NAME.match(key):
-            raise ScenarioError(file, f"parameters.{inst}.{key}", item, "an FMU parameter name such as K_L or wp_north[2]")
+            raise ScenarioError(file, f"parameters.{inst}.{key}", item,
+                                "an FMU parameter name such as K_L or wp_north[2]")
         try:
             value: Any = tomllib.loads(f"v = {text.strip()}")["v"]
         except tomllib.TOMLDecodeError:
@@ -829,8 +838,9 @@ def resolve_scenario(name: str | Path) -> Path:
     shipped = {n: f for n, _, f in shipped_scenarios()}
     if text in shipped:
         return shipped[text]
-    raise ScenarioError(text, "<file>", text, "an existing scenario file or the name of a shipped scenario "
-                                              f"(one of: {', '.join(shipped) or 'none'}; see `fourd-cosim scenarios`)")
+    raise ScenarioError(text, "<file>", text,
+                        "an existing scenario file or the name of a shipped scenario "
+                        f"(one of: {', '.join(shipped) or 'none'}; see `fourd-cosim scenarios`)")
 
 
 def load_scenario(path: str | Path, aircraft_dir: Path | None = None) -> Scenario:
@@ -882,7 +892,8 @@ def with_overrides(scenario: Scenario, controller: str | None = None, turbulence
             inst: dict(table) for inst, table in parameters.items()}
         for inst, table in extra.items():
             if inst not in INSTANCES:
-                raise ScenarioError("--set", f"parameters.{inst}", table, f"an instance name ({', '.join(INSTANCES)})")
+                raise ScenarioError("--set", f"parameters.{inst}", table,
+                                    f"an instance name ({', '.join(INSTANCES)})")
             for key, v in table.items():
                 _check_parameter_value("--set", f"parameters.{inst}.{key}", v)
         _check_raw_wind("--set", "parameters.turbulence", extra.get("turbulence", {}), new_wind,

@@ -126,7 +126,7 @@ def test_scenarios_lists_the_shipped_scenarios_with_their_descriptions(capsys):
     assert main(["scenarios"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert [ln.split()[0] for ln in lines] == SHIPPED
-    for (name, description, _), line in zip(shipped_scenarios(), lines):
+    for (_name, description, _), line in zip(shipped_scenarios(), lines):
         assert description and line.endswith(description)
 
 

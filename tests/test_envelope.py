@@ -26,7 +26,7 @@ from fourd_cosim.system import system_from_scenario
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = REPO / "fourd_cosim" / "data" / "scenarios"
-REVERSED_AILERON = ["--set", "aircraft.Cl_da=-0.013"]   # the data set's +0.013 with the sign flipped
+REVERSED_AILERON = ["--set", "aircraft.Cl_da=-0.013"]  # the data set's +0.013 with the sign flipped
 
 
 def _error_lines(err: str) -> list[str]:
@@ -61,7 +61,9 @@ def test_a_departure_ends_the_run_with_status_departed_exit_1_and_one_line(depar
     lines = _error_lines(err)
     assert len(lines) == 1, err
     line = lines[0]
-    assert line.startswith("fourd-cosim: error: departed: bank angle |phi| = ") and "limits.bank_max = " in line
+    assert (
+        line.startswith("fourd-cosim: error: departed: bank angle |phi| = ") and "limits.bank_max = " in line
+    )
     summary = json.loads((out / "summary.json").read_text())
     assert summary["completed"] is False
     dep = summary["departure"]
@@ -78,7 +80,7 @@ def test_the_run_stops_at_the_first_row_outside_the_envelope_by_the_amount_repor
     dep = summary["departure"]
     limits = sc.limits_from_envelope(sc.default_scenario().envelope)
     inside = _inside(cols, data, limits)
-    assert inside[:-1].all() and not inside[-1]          # every row before the last was within the envelope
+    assert inside[:-1].all() and not inside[-1]  # every row before the last was within the envelope
     t, phi = data[-1, cols.index("time")], data[-1, cols.index("aircraft.phi")]
     assert t == dep["time"] and summary["final_time"] == t
     assert abs(phi) > limits.bank_max
@@ -96,8 +98,15 @@ def test_block_and_row_checks_find_the_same_departure(departed):
     for mode in ("rows", "block"):
         asked: list[tuple[str, str]] = []
         mon = EnvelopeMonitor.for_scenario(sc.default_scenario())
-        mon.start(RunInfo(columns=tuple(cols[1:]), step_size=0.02, start_time=0.0, stop_time=120.0,
-                          stop_request=lambda s, r: asked.append((s, r))))
+        mon.start(
+            RunInfo(
+                columns=tuple(cols[1:]),
+                step_size=0.02,
+                start_time=0.0,
+                stop_time=120.0,
+                stop_request=lambda s, r, asked=asked: asked.append((s, r)),
+            )
+        )
         if mode == "rows":
             for row in data:
                 mon.step(float(row[0]), row[1:])
@@ -118,7 +127,7 @@ def test_limits_table_sets_the_limits_the_monitor_holds_the_flight_to(tmp_path: 
     cols = list(cols)
     n = data[:, cols.index("aircraft.load_factor")]
     first = int(np.argmax(n > 1.05))
-    assert n[first] > 1.05 and first == len(n) - 1       # moderate turbulence crossed 1.05 g, the run ended there
+    assert n[first] > 1.05 and first == len(n) - 1  # moderate turbulence crossed 1.05 g, the run ended there
     dep = json.loads((tmp_path / "run" / "summary.json").read_text())["departure"]
     assert dep["limit"] == "load_factor_max" and dep["excess"] == pytest.approx(n[first] - 1.05)
 
@@ -127,8 +136,18 @@ def test_limits_disabled_lets_the_same_flight_go_on(tmp_path: Path, departed, ca
     t_departed = json.loads((departed[2] / "summary.json").read_text())["departure"]["time"]
     text = (SCENARIOS / "default.toml").read_text() + "\n[limits]\nenabled = false\n"
     (tmp_path / "s.toml").write_text(text)
-    main(["fly", str(tmp_path / "s.toml"), "--stop-time", str(t_departed + 5.0), "--out", str(tmp_path / "run"),
-          "-q", *REVERSED_AILERON])
+    main(
+        [
+            "fly",
+            str(tmp_path / "s.toml"),
+            "--stop-time",
+            str(t_departed + 5.0),
+            "--out",
+            str(tmp_path / "run"),
+            "-q",
+            *REVERSED_AILERON,
+        ]
+    )
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["departure"] is None and not summary["reason"].startswith("departed")
     assert summary["final_time"] > t_departed
@@ -141,25 +160,42 @@ def test_the_papers_default_flight_stays_within_the_envelope():
     assert res.status == "finished" and mon.departure is None and res.exit_code == 0
 
 
-@pytest.mark.parametrize("column, value, limit, excess", [
-    ("aircraft.phi", -1.3, "bank_max", 1.3 - math.acos(1 / 2.5)),
-    ("aircraft.alpha", 0.30, "alpha_max", 0.30 - (1.2 - 0.21) / 4.4),
-    ("aircraft.alpha", -0.40, "alpha_min", (-1.2 - 0.21) / 4.4 + 0.40),
-    ("aircraft.airspeed", 70.0, "airspeed_min", 10.0),
-    ("aircraft.airspeed", 300.0, "airspeed_max", 10.0),
-    ("aircraft.load_factor", 2.75, "load_factor_max", 0.25),
-    ("aircraft.load_factor", -1.5, "load_factor_min", 0.5),
-    ("aircraft.altitude", -20.0, "altitude_min", 20.0),
-])
+@pytest.mark.parametrize(
+    "column, value, limit, excess",
+    [
+        ("aircraft.phi", -1.3, "bank_max", 1.3 - math.acos(1 / 2.5)),
+        ("aircraft.alpha", 0.30, "alpha_max", 0.30 - (1.2 - 0.21) / 4.4),
+        ("aircraft.alpha", -0.40, "alpha_min", (-1.2 - 0.21) / 4.4 + 0.40),
+        ("aircraft.airspeed", 70.0, "airspeed_min", 10.0),
+        ("aircraft.airspeed", 300.0, "airspeed_max", 10.0),
+        ("aircraft.load_factor", 2.75, "load_factor_max", 0.25),
+        ("aircraft.load_factor", -1.5, "load_factor_min", 0.5),
+        ("aircraft.altitude", -20.0, "altitude_min", 20.0),
+    ],
+)
 def test_each_limit_is_named_with_its_excess(column, value, limit, excess):
     """One row outside one limit of the shipped data set (b747_cruise_low: CL_0 0.21, CL_alpha 4.4, CL_max 1.2)."""
-    cols = ["aircraft.phi", "aircraft.alpha", "aircraft.airspeed", "aircraft.load_factor", "aircraft.altitude",
-            "aircraft.u", "guidance.phi_ref"]
+    cols = [
+        "aircraft.phi",
+        "aircraft.alpha",
+        "aircraft.airspeed",
+        "aircraft.load_factor",
+        "aircraft.altitude",
+        "aircraft.u",
+        "guidance.phi_ref",
+    ]
     row = np.array([0.1, 0.05, 200.0, 1.0, 5000.0, 199.0, 0.0])
     asked: list = []
     mon = EnvelopeMonitor.for_scenario(sc.default_scenario())
-    mon.start(RunInfo(columns=cols, step_size=0.02, start_time=0.0, stop_time=1.0,
-                      stop_request=lambda s, r: asked.append((s, r))))
+    mon.start(
+        RunInfo(
+            columns=cols,
+            step_size=0.02,
+            start_time=0.0,
+            stop_time=1.0,
+            stop_request=lambda s, r: asked.append((s, r)),
+        )
+    )
     mon.step(0.0, row)
     assert asked == []
     row[cols.index(column)] = value
@@ -168,17 +204,31 @@ def test_each_limit_is_named_with_its_excess(column, value, limit, excess):
     assert dep["limit"] == limit and dep["excess"] == pytest.approx(excess) and dep["time"] == 0.5
     assert asked == [("departed", dep["message"])] and f"limits.{limit} = " in dep["message"]
     mon.step(0.52, row)
-    assert len(asked) == 1                                  # one request, the first departure
+    assert len(asked) == 1  # one request, the first departure
 
 
 def test_a_non_finite_aircraft_state_is_a_departure_naming_the_columns():
-    cols = ["aircraft.phi", "aircraft.alpha", "aircraft.airspeed", "aircraft.load_factor", "aircraft.altitude",
-            "aircraft.north", "guidance.x"]
+    cols = [
+        "aircraft.phi",
+        "aircraft.alpha",
+        "aircraft.airspeed",
+        "aircraft.load_factor",
+        "aircraft.altitude",
+        "aircraft.north",
+        "guidance.x",
+    ]
     row = np.array([0.0, 0.05, 200.0, 1.0, 5000.0, np.nan, np.nan])
     asked: list = []
     mon = EnvelopeMonitor.for_scenario(sc.default_scenario())
-    mon.start(RunInfo(columns=cols, step_size=0.02, start_time=0.0, stop_time=1.0,
-                      stop_request=lambda s, r: asked.append((s, r))))
+    mon.start(
+        RunInfo(
+            columns=cols,
+            step_size=0.02,
+            start_time=0.0,
+            stop_time=1.0,
+            stop_request=lambda s, r: asked.append((s, r)),
+        )
+    )
     mon.step(1.0, row)
     assert mon.departure["limit"] == "finite_state"
     assert asked == [("departed", "non-finite aircraft state at t = 1.00 s: aircraft.north = nan")]

@@ -43,7 +43,7 @@ def test_shipped_scenarios_are_flyable_and_the_guidance_flies_their_plan(path: P
 def test_a_plan_the_guidance_refuses_is_one_line_naming_the_waypoint_and_the_fmus_reason(path: Path, fmus):
     scn = sc.load_scenario(path)
     system = _system(scn, fmus)
-    verdict = preflight(system)                      # what the FMU says, read directly
+    verdict = preflight(system)  # what the FMU says, read directly
     assert verdict.plan_status < 0 and verdict.plan_rejected_leg >= 1
     logged = [m for inst, level, m in verdict.messages if inst == "guidance" and "rejected" in m]
     assert logged, verdict.messages
@@ -56,7 +56,9 @@ def test_a_plan_the_guidance_refuses_is_one_line_naming_the_waypoint_and_the_fmu
     message = str(err)
     assert "\n" not in message and message.startswith(f"{path}: waypoints[")
     assert f"(plan_status {verdict.plan_status})" in message
-    why = logged[-1].split("): ", 1)[1].split(" Flying straight")[0]  # the guidance's own words, relayed whole
+    why = (
+        logged[-1].split("): ", 1)[1].split(" Flying straight")[0]
+    )  # the guidance's own words, relayed whole
     assert why in message
 
 
@@ -67,12 +69,16 @@ def test_climb_too_steep_names_the_load_factor_limit(fmus):
 
 
 def test_fmu_refusing_a_raw_parameter_names_the_scenario_field_and_quotes_the_fmu(fmus):
-    scn = sc.with_overrides(sc.default_scenario(), parameters=["turbulence.explicit_intensity=true",
-                                                                "turbulence.sigma_u=-1.0"])
+    scn = sc.with_overrides(
+        sc.default_scenario(), parameters=["turbulence.explicit_intensity=true", "turbulence.sigma_u=-1.0"]
+    )
     with pytest.raises(sc.ScenarioError) as info:
         check_flyable(scn, _system(scn, fmus))
     assert info.value.field == "parameters.turbulence.sigma_u" and info.value.value == -1.0
-    assert "the turbulence FMU accepts; it says: sigma_u = -1 m/s is not valid: expected a value >= 0." in str(info.value)
+    assert (
+        "the turbulence FMU accepts; it says: sigma_u = -1 m/s is not valid: expected a value >= 0."
+        in str(info.value)
+    )
 
 
 def test_no_trim_is_reported_on_the_field_that_set_the_trim_point(fmus):
@@ -89,9 +95,12 @@ def test_initial_state_outside_the_limits_is_refused_before_it_departs_at_t0(tmp
     scn = sc.load_scenario(tmp_path / "s.toml")
     system = _system(scn, fmus)
     alpha0 = preflight(system).outputs["aircraft.alpha"]
-    assert alpha0 > math.radians(1.0)               # the trim needs more than the limit
-    with pytest.raises(sc.ScenarioError, match=rf"limits\.alpha_max = {math.radians(1.0)!r}: expected a limit the "
-                                               rf"initial state is within: .*aircraft\.alpha = {alpha0:.6g} \(above"):
+    assert alpha0 > math.radians(1.0)  # the trim needs more than the limit
+    with pytest.raises(
+        sc.ScenarioError,
+        match=rf"limits\.alpha_max = {math.radians(1.0)!r}: expected a limit the "
+        rf"initial state is within: .*aircraft\.alpha = {alpha0:.6g} \(above",
+    ):
         check_flyable(scn, system)
 
 
@@ -105,19 +114,26 @@ def test_wind_table_reaches_the_turbulence_fmu_as_the_wind_blowing_from_its_dire
     # from the north-east (45 deg), with a downdraft of 2 m/s
     scn = replace(scn, wind=sc.Wind(speed=10.0, direction=math.radians(45.0), down=2.0))
     out = check_flyable(scn, _system(scn, fmus)).outputs
-    assert (out["turbulence.wind_north"], out["turbulence.wind_east"]) == pytest.approx((-10 / 2**0.5, -10 / 2**0.5))
+    assert (out["turbulence.wind_north"], out["turbulence.wind_east"]) == pytest.approx(
+        (-10 / 2**0.5, -10 / 2**0.5)
+    )
     assert out["turbulence.wind_down"] == 2.0
 
 
 def test_sheared_wind_stronger_aloft_than_any_steady_wind_is_refused(tmp_path: Path, fmus):
-    text = (SCENARIOS / "default.toml").read_text() + '\n[wind]\nspeed = 100.0\ndirection_deg = 0.0\nshear = "other"\n'
+    text = (
+        SCENARIOS / "default.toml"
+    ).read_text() + '\n[wind]\nspeed = 100.0\ndirection_deg = 0.0\nshear = "other"\n'
     (tmp_path / "s.toml").write_text(text)
     scn = sc.load_scenario(tmp_path / "s.toml")
     system = _system(scn, fmus)
     aloft = math.hypot(*(preflight(system).outputs[f"turbulence.wind_{c}"] for c in ("north", "east")))
     assert aloft > sc.MAX_WIND_SPEED
-    with pytest.raises(sc.ScenarioError, match=rf"wind\.speed = 100\.0: expected a wind whose shear profile stays "
-                                               rf"within 120 m/s: it gives {aloft:.1f} m/s"):
+    with pytest.raises(
+        sc.ScenarioError,
+        match=rf"wind\.speed = 100\.0: expected a wind whose shear profile stays "
+        rf"within 120 m/s: it gives {aloft:.1f} m/s",
+    ):
         check_flyable(scn, system)
 
 
