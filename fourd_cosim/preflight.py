@@ -40,7 +40,7 @@ class Verdict:
     plan_status: int | None  # None: the system has no guidance.plan_status output
     plan_rejected_leg: int
     messages: tuple[tuple[str, str, str], ...]  # (instance, level, message)
-    outputs: dict[str, float]  # every output column after initialisation
+    outputs: dict[str, float]  # every output after initialisation (plan status: after one step too)
 
 
 @contextlib.contextmanager
@@ -65,6 +65,9 @@ def preflight(system: Any, coupling: str = "gauss-seidel") -> Verdict:
         master.initialize()
         outputs = dict(zip(master.columns, master.row.tolist()))
         master.run_steps(1)
+        after = dict(zip(master.columns, master.row.tolist()))
+    if after.get("guidance.plan_status", 0) < 0 <= outputs.get("guidance.plan_status", 0):
+        outputs |= {k: after[k] for k in ("guidance.plan_status", "guidance.plan_rejected_leg") if k in after}
     status = outputs.get("guidance.plan_status")
     return Verdict(
         plan_status=None if status is None else int(status),

@@ -181,6 +181,7 @@ class ResultsWriter:
             "scenario": None if s is None else {
                 "name": s.name, "source": s.source, "controller": s.controller, "aircraft": s.aircraft,
                 "turbulence": {"intensity": s.turbulence.intensity, "seed": s.turbulence.seed},
+                "wind": None if getattr(s, "wind", None) is None else s.wind.parameters(),   # [wind], SI
                 "waypoints": [[w.north, w.east, w.altitude, w.time] for w in s.waypoints],
             },
             "departure": (getattr(self.run, "extra", None) or {}).get("departure"),  # envelope.py

@@ -196,6 +196,9 @@ def test_wind_option_is_the_steady_wind_the_turbulence_fmu_makes(tmp_path, capsy
     calm_cols, calm = read_results(tmp_path / "calm")
     dv_east = data[0, cols.index("aircraft.v_east")] - calm[0, list(calm_cols).index("aircraft.v_east")]
     assert dv_east == pytest.approx(15.0, abs=1e-6)         # the trim's ground velocity carries the wind
+    wind = json.loads((tmp_path / "w" / "summary.json").read_text())["scenario"]["wind"]
+    assert wind == {"wind_speed": 15.0, "wind_direction": pytest.approx(4.71238898038469), "wind_vertical": 0.0,
+                    "wind_shear": "none"}
 
 
 @pytest.mark.parametrize("raw", ["-5", "1e9"])
