@@ -23,8 +23,7 @@ from dataclasses import dataclass
 from typing import Any, Iterator
 
 from .envelope import EnvelopeMonitor
-from .fmu_instance import FmuError
-from .master import Master
+from .master import FmuError, Master
 from .scenario import MAX_WIND_SPEED, Scenario, ScenarioError, WIND_PARAMETERS
 
 _REJECTED = re.compile(
