@@ -98,6 +98,14 @@ def _check_rerun_target(target: str | None) -> None:
     from .rerun_log import grpc_host_port, parse_target, port_open
 
     parsed = parse_target(target)
+    if parsed.kind == "file":
+        import os
+
+        parent = Path(parsed.where).resolve().parent
+        probe = next(p for p in (parent, *parent.parents) if p.exists())
+        if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
+            raise UserError(f"--rerun {target}: cannot create the recording there: expected a writable "
+                            f"directory ({probe} is not one)")
     if parsed.kind == "connect":
         host, port = grpc_host_port(parsed.where)
         if not port_open(host, port):

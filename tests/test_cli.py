@@ -212,6 +212,15 @@ def test_a_bad_raw_wind_speed_is_a_user_error_naming_it(raw, capsys, tmp_path, m
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
 
 
+def test_rerun_file_in_an_unwritable_place_is_a_user_error_before_anything_is_created(capsys, tmp_path,
+                                                                                       monkeypatch):
+    (tmp_path / "afile").write_text("x")
+    monkeypatch.chdir(tmp_path)
+    assert main(["fly", "--stop-time", "1", "--rerun", "afile/flight.rrd", "-q"]) == 2
+    assert "--rerun afile/flight.rrd: cannot create the recording there" in one_error_line(capsys.readouterr().err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
+
+
 def test_rerun_connect_to_no_viewer_is_a_user_error_before_anything_is_created(capsys, tmp_path, monkeypatch):
     """Issue 18: --rerun connect=127.0.0.1:9 exited 1 after creating an empty run directory."""
     import socket
