@@ -1,8 +1,9 @@
-"""Cost of the envelope monitor: the default flight run side by side with and without it (one process).
+"""Cost of the envelope monitor and of the preflight, side by side with the default flight (one process).
 
     python benchmarks/bench_envelope.py [--repeats N]
 
-Prints the wall time of each run and the ratio (docs/scenarios.md, "Departure limits").
+Prints the wall time of the run with and without the monitor and their ratio (docs/scenarios.md,
+"Departure limits"), and the preflight's dry initialisation against the run ("Checks the FMUs make").
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import time
 from fourd_cosim.build import build_all
 from fourd_cosim.envelope import EnvelopeMonitor
 from fourd_cosim.master import run
+from fourd_cosim.preflight import check_flyable
 from fourd_cosim.scenario import default_scenario
 from fourd_cosim.system import system_from_scenario
 
@@ -25,7 +27,11 @@ def main() -> None:
     scn = default_scenario()
     system = system_from_scenario(scn, build_all())
     times: dict[str, list[float]] = {"without": [], "with": []}
+    checks: list[float] = []
     for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        check_flyable(scn, system)
+        checks.append(time.perf_counter() - t0)
         for label in ("without", "with"):
             observers = [EnvelopeMonitor.for_scenario(scn)] if label == "with" else []
             t0 = time.perf_counter()
@@ -41,6 +47,9 @@ def main() -> None:
     ratio = statistics.median(times["with"]) / statistics.median(times["without"])
     extra = (statistics.median(times["with"]) - statistics.median(times["without"])) / steps * 1e6
     print(f"ratio with/without: {ratio:.3f} ({extra:+.1f} us/step)")
+
+    print(f"preflight (dry initialisation + 1 step): median {statistics.median(checks) * 1e3:.1f} ms, "
+          f"{statistics.median(checks) / statistics.median(times['with']):.1%} of the run")
 
 
 if __name__ == "__main__":
