@@ -11,7 +11,6 @@ import argparse
 import json
 import math
 import sys
-import time
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -91,28 +90,6 @@ def _flyable(args, scenario: str | None = None, controller: str | None = None):
     return scn, system
 
 
-def _check_rerun_target(target: str | None) -> None:
-    """--rerun checked before anything is created: its form, and for connect a viewer listening there."""
-    if not target:
-        return
-    from .rerun_log import grpc_host_port, parse_target, port_open
-
-    parsed = parse_target(target)
-    if parsed.kind == "file":
-        import os
-
-        parent = Path(parsed.where).resolve().parent
-        probe = next(p for p in (parent, *parent.parents) if p.exists())
-        if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
-            raise UserError(f"--rerun {target}: cannot create the recording there: expected a writable "
-                            f"directory ({probe} is not one)")
-    if parsed.kind == "connect":
-        host, port = grpc_host_port(parsed.where)
-        if not port_open(host, port):
-            raise UserError(f"--rerun {target}: no Rerun viewer is listening at {host}:{port}: expected a "
-                            "running viewer there (start one with `rerun`, or use --rerun spawn or FILE.rrd)")
-
-
 def _fmus(force: bool = False) -> dict[str, Path]:
     """Every public FMU, rebuilt only when stale."""
     from .build import build_all
@@ -124,10 +101,6 @@ def _system(scenario):
     from .system import system_from_scenario
 
     return system_from_scenario(scenario, _fmus())
-
-
-def _default_out(kind: str) -> Path:
-    return Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{kind}"
 
 
 def _exit_for(result) -> int:
@@ -238,18 +211,56 @@ def _print_run(result, out_dir: Path) -> None:
         print(f"  {k:<{width}}  {v}")
 
 
-def _out_dir(path: Path) -> Path:
-    """``path`` as an output directory (UserError naming it if it is a file)."""
-    if path.exists() and not path.is_dir():
-        raise UserError(f"--out {path}: exists and is not a directory")
-    return path
+def _check_rerun_target(args) -> None:
+    """--rerun: a bad target, or no viewer at a connect address, is a user error before anything is made."""
+    if args.rerun:
+        from .rerun_log import parse_target, require_viewer
+
+        target = parse_target(args.rerun)  # ValueError naming the target
+        if target.kind == "connect":
+            require_viewer(target.where)   # ConnectionError (an OSError: exit 2)
+        if target.kind == "file":          # a recording file where none can be made
+            import os
+
+            parent = Path(target.where).resolve().parent
+            probe = next(p for p in (parent, *parent.parents) if p.exists())
+            if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
+                raise UserError(f"--rerun {args.rerun}: cannot create the recording there: expected a "
+                                f"writable directory ({probe} is not one)")
+
+
+def _out_dir(args, kind: str) -> tuple[Path, bool]:
+    """The run's output directory, created and probed for writing (fourd_cosim/rundir.py: never
+    overwritten or merged); True when this process created it (removed again if left empty)."""
+    from . import rundir
+
+    if args.out:
+        path = Path(args.out)
+        created = not path.exists()
+        rundir.prepare_out(path, overwrite=args.overwrite)
+    else:
+        path, created = rundir.claim_default(kind), True
+    try:
+        rundir.check_writable(path)
+    except rundir.RunDirError:
+        if created:
+            rundir.release_if_empty(path)
+        raise
+    return path, created
 
 
 def cmd_fly(args) -> int:
+    from .rundir import release_if_empty
+
     scn, _ = _flyable(args)
-    _check_rerun_target(args.rerun)
-    out_dir = _out_dir(Path(args.out) if args.out else _default_out(scn.controller.lower()))
-    result = fly_once(scn, out_dir, args)
+    _check_rerun_target(args)
+    out_dir, created = _out_dir(args, scn.controller.lower())
+    try:
+        result = fly_once(scn, out_dir, args)
+    except BaseException:
+        if created:
+            release_if_empty(out_dir)  # nothing of this run was written: leave no empty run directory
+        raise
     _print_run(result, out_dir)
     if result.status == "error":
         _err(f"run failed: {result.error}")
@@ -297,8 +308,8 @@ def cmd_compare(args) -> int:
     from .report import write_comparison
 
     scenarios = {c: _flyable(args, controller=c)[0] for c in ("NID", "MPC")}   # refused before either flies
-    _check_rerun_target(args.rerun)
-    base = _out_dir(Path(args.out) if args.out else _default_out("compare"))
+    _check_rerun_target(args)
+    base, _ = _out_dir(args, "compare")
     finished: dict[str, Path] = {}
     failures: list[str] = []
     for controller in ("NID", "MPC"):
@@ -432,7 +443,9 @@ def _run_options(p: argparse.ArgumentParser, fly: bool = True) -> None:
     p.add_argument("scenario", nargs="?",
                    help="scenario TOML file or shipped scenario name (default: the built-in paper test case)")
     _scenario_options(p, controller=fly)
-    p.add_argument("--out", metavar="DIR", help="output directory (default: runs/<timestamp>-<what>)")
+    p.add_argument("--out", metavar="DIR", help="output directory (default: a new runs/<timestamp>-<what>[-N])")
+    p.add_argument("--overwrite", action="store_true",
+                   help="let --out replace an earlier run in DIR (its files are removed first)")
     p.add_argument("--realtime", type=_positive_float, metavar="X",
                    help="pace the run at X times real time (1 = real time)")
     p.add_argument("--coupling", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",

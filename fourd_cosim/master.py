@@ -175,6 +175,9 @@ class Master:
                 try:
                     unzip_dir = extract(str(path), unzipdir=tempfile.mkdtemp(dir=self._tmp))
                     md = read_model_description(unzip_dir, validate=False)
+                except OSError as exc:   # the temporary location is full or unwritable, not the FMU
+                    raise ValueError(f"component {comp.name!r}: cannot unpack {path.name} into {self._tmp} "
+                                     f"({exc.strerror}): expected a writable temporary directory") from None
                 except Exception as exc:
                     raise ValueError(f"component {comp.name!r}: {path} is not a readable FMU ({exc})") from None
                 if md.fmiVersion != "2.0" or md.coSimulation is None:
@@ -709,6 +712,9 @@ def run(system, observers: Iterable[Observer] = (), *, coupling: str = "gauss-se
         sink("master", "error", error)
     except KeyboardInterrupt:
         status = "interrupted"
+    except OSError as exc:  # an output could not be written (disk full ...): a clean stop, said in one line
+        status, error = "error", f"{type(exc).__name__}: {exc}"
+        sink("master", "error", error)
     except Exception as exc:
         status, error = "error", f"{type(exc).__name__}: {exc}"
         log.exception("run failed")
