@@ -51,7 +51,6 @@ KNOWN_WITHOUT_COMMAND = {
     ("docs/rerun.md", "views). The block sends take about"),
     ("docs/rerun.md", "directly. Rerun's background encoding"),
     ("docs/rerun.md", "* the archetype `columns()` helpers"),
-    ("docs/scenarios.md", "| waypoint | north (m) | east (m)"),
     ("docs/scenarios.md", "slowed (≈ 2 µs per step for 100"),
 }
 # pages whose figures must all name their command (the reliability helper's)
