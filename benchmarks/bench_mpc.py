@@ -23,7 +23,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / "tests")]
 
-import test_mpc_helpers as h  # noqa: E402
+from support import mpc as h  # noqa: E402
 
 SRC = ROOT / "fmu_sources"
 
@@ -129,7 +129,7 @@ def closed_loop_figures() -> None:
     """The figures behind tests/test_mpc_closed_loop.py, measured (not asserted)."""
     import math
     import numpy as np
-    import test_mpc_closed_loop as cl
+    from support import mpc as cl
     with tempfile.TemporaryDirectory() as tmp:
         lib = h.build_library(Path(tmp))
         p = h.load_params()

@@ -110,11 +110,12 @@ def _exit_for(result) -> int:
 # ---- fly --------------------------------------------------------------------------------------------
 
 
-def _observers(args, out_dir: Path, commands) -> list:
+def _observers(args, out_dir: Path, commands, history=None) -> list:
     """Results writer, progress bar, Rerun and MAVLink as asked (mavlink_bridge is imported only if asked)."""
     from .results import ResultsWriter
 
-    obs: list = [ResultsWriter(out_dir)]
+    obs: list = [ResultsWriter(out_dir, fmt=args.format, interval=args.output_interval,
+                               variables=args.output_variables, plan_history=history)]
     if args.realtime is None and not args.quiet:
         from .progress import ProgressBar
 
@@ -122,7 +123,7 @@ def _observers(args, out_dir: Path, commands) -> list:
     if args.rerun:
         from .rerun_log import RerunLogger
 
-        obs.append(RerunLogger.from_target(args.rerun, decimation=args.rerun_decimation))
+        obs.append(RerunLogger.from_target(args.rerun, decimation=args.rerun_decimation, plan_history=history))
     if args.mavlink:
         import mavlink_bridge
 
@@ -133,6 +134,37 @@ def _observers(args, out_dir: Path, commands) -> list:
     return obs
 
 
+def _plan_history(scenario, system):
+    """One PlanHistory per run, holding the scenario's plan under the revision the system gives it."""
+    from .plans import PlanHistory
+
+    history = PlanHistory()
+    guidance = next((c for c in system.components if c.name == "guidance"), None)
+    revision = (guidance.parameters or {}).get("plan_revision") if guidance is not None else None
+    if revision is not None and scenario.waypoints:
+        history.submit(int(revision), [(w.north, w.east, w.altitude, w.time) for w in scenario.waypoints],
+                       system.start_time, "scenario")
+    return history
+
+
+def _check_output_options(args, system) -> None:
+    """--output-interval and --output-variables checked against the system before anything runs."""
+    from fmpy import read_model_description
+
+    from .results import output_every, select_columns
+
+    try:
+        output_every(args.output_interval, system.step_size)
+        if args.output_variables:
+            columns = [f"{c.name}.{v.name}" for c in system.components
+                       for v in read_model_description(str(c.fmu), validate=False).modelVariables
+                       if v.causality == "output"]
+            select_columns(columns, args.output_variables)
+    except ValueError as exc:
+        raise UserError(str(exc).replace("output interval", "--output-interval")
+                        .replace("output variables", "--output-variables")) from None
+
+
 def fly_once(scenario, out_dir: Path, args, label: str | None = None):
     """Fly ``scenario`` into ``out_dir`` with the options in ``args``; returns the RunResult."""
     from .envelope import EnvelopeMonitor
@@ -140,9 +172,11 @@ def fly_once(scenario, out_dir: Path, args, label: str | None = None):
     from .observer import CommandQueue
 
     system = _system(scenario)
+    _check_output_options(args, system)
+    history = _plan_history(scenario, system)
     out_dir.mkdir(parents=True, exist_ok=True)
     commands = CommandQueue() if args.mavlink else None
-    observers = _observers(args, out_dir, commands)
+    observers = _observers(args, out_dir, commands, history)
     monitor = EnvelopeMonitor.for_scenario(scenario)   # ends a departing run: status "departed", exit 1
     if monitor is not None:
         observers.append(monitor)
@@ -194,6 +228,12 @@ def _summary_rows(out_dir: Path) -> list[tuple[str, str]]:
                      + (f"{max(misses):.1f} m" if misses else "-")
                      + (f" ({len(etas)} of {len(m['eta_error'])} waypoints passed)"
                         if len(etas) < len(m["eta_error"]) else "")))
+    revisions = m.get("plan_revisions") or []
+    if len(revisions) > 1:
+        rows.append(("plan revisions flown", ", ".join(f"{r.get('revision')} from t={r.get('active_from'):.2f} s"
+                                                       for r in revisions if isinstance(r.get("active_from"), float))))
+    for w in m.get("replan_warnings") or []:
+        rows.append(("warning", str(w.get("message"))))
     return rows
 
 
@@ -326,13 +366,37 @@ def cmd_compare(args) -> int:
             how = "departed" if res.status == "departed" else "failed"
             failures.append(f"the {controller} run {how}: {res.error}")
     if finished:
-        written = write_comparison(finished, base)
+        written = write_comparison(finished, base, fmt=args.plot_format, dpi=args.dpi)
         print(f"comparison of {' and '.join(finished)} written to {base}:")
         for p in written:
             print(f"  {p}")
     for msg in failures:
         _err(msg)
     return EXIT_FAILED if failures else EXIT_OK
+
+
+# ---- plot -------------------------------------------------------------------------------------------
+
+
+def cmd_plot(args) -> int:
+    """The paper's Fig. 5a-f for any run directories, overlaid."""
+    from .report import plot_runs
+
+    for d in args.runs:
+        if not Path(d).exists():
+            raise UserError(f"plot: run directory {d} does not exist")
+    out = Path(args.out) if args.out else Path(args.runs[0]) / "plots"
+    if out.exists() and not out.is_dir():
+        raise UserError(f"plot --out {out}: exists and is not a directory: expected a directory")
+    for p in plot_runs([Path(d) for d in args.runs], out, fmt=args.plot_format, dpi=args.dpi):
+        print(p)
+    return EXIT_OK
+
+
+def _plot_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--plot-format" if p.prog.endswith("compare") else "--format", dest="plot_format",
+                   choices=("png", "svg", "pdf"), default="png", help="figure file format (default png)")
+    p.add_argument("--dpi", type=_positive_int, default=150, help="resolution of PNG figures (default 150)")
 
 
 # ---- build / export / validate / info -----------------------------------------------------------
@@ -461,6 +525,15 @@ def _run_options(p: argparse.ArgumentParser, fly: bool = True) -> None:
                    help="turn on MAVLink 2 signing with the key in environment variable VAR")
     p.add_argument("--mavlink-allow-remote", action="store_true",
                    help="serve a ground station on another machine (default: loopback only)")
+    p.add_argument("--format", choices=("csv", "parquet"), default="csv",
+                   help="results format: csv (results.csv, full precision; default) or parquet "
+                        "(results.parquet/, one compressed file per block)")
+    p.add_argument("--output-interval", type=_positive_float, metavar="S",
+                   help="write a row every S seconds of simulated time (a multiple of the step; default every "
+                        "step); the metrics still use every step")
+    p.add_argument("--output-variables", nargs="+", action="extend", metavar="GLOB",
+                   help="write only the columns matching these globs, e.g. 'aircraft.*' 'guidance.*_ref' "
+                        "(time is always written; the metrics still use every column)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or banner")
 
 
@@ -482,7 +555,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("compare", help="fly NID and MPC on one scenario; table and Fig. 5 plots")
     _run_options(p, fly=False)
+    _plot_options(p)
     p.set_defaults(func=cmd_compare, controller=None)
+
+    p = sub.add_parser("plot", help="the paper's Fig. 5a-f for any runs (csv or parquet), overlaid")
+    p.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run directories written by fly or compare")
+    p.add_argument("--out", metavar="DIR", help="where to write the figures (default: RUN_DIR/plots of the first)")
+    _plot_options(p)
+    p.set_defaults(func=cmd_plot)
 
     p = sub.add_parser("export", help="write the FMUs and an SSP (.ssp and directory) other tools run")
     p.add_argument("dir", metavar="DIR", help="output directory")

@@ -10,7 +10,8 @@ from ctypes import c_double
 
 import pytest
 
-from conftest import cleanup, drive, models_with_sources
+from support.fmu_driver import cleanup, drive
+from support.models import models_with_sources
 from fourd_cosim.build import sources_dir
 
 # the parameter that sets each model's internal step (model_internal_step in its model.c)

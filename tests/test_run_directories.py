@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import REPO
+from support.models import REPO
 
 FLY = [sys.executable, "-m", "fourd_cosim", "fly", "-q", "--stop-time", "4"]
 # `fly` with the clock of the default directory name pinned, so that both processes start "in the same second"
