@@ -179,7 +179,7 @@ def fly_once(scenario, out_dir: Path, args, label: str | None = None):
     observers = _observers(args, out_dir, commands, history)
     monitor = EnvelopeMonitor.for_scenario(scenario)   # ends a departing run: status "departed", exit 1
     if monitor is not None:
-        observers.append(monitor)
+        observers.insert(0, monitor)   # first: with block delivery the others can be cut at its departure
     if not args.quiet:
         what = f"{label}: " if label else ""
         print(f"{what}{scenario.name}: controller {scenario.controller}, turbulence "
