@@ -188,15 +188,20 @@ class EnvelopeMonitor:
         if not math.isfinite(values[self._state].sum()):
             self._depart(time, values)
 
-    def steps(self, times: np.ndarray, block: np.ndarray) -> None:
-        """A block of rows at once (the native loop): the first departing row ends the run."""
+    def steps(self, times: np.ndarray, block: np.ndarray) -> int | None:
+        """A block of rows at once (the native loop): the first departing row ends the run.
+
+        Returns the number of rows up to and including the departing one (None: no departure), so that
+        a loop delivering blocks can end the run at that row, as the per-row loop does."""
         if self._done or not len(times):
-            return
+            return None
         v = block[:, self._idx]
         ok = ((self._lo <= v) & (v <= self._hi)).all(axis=1) & np.isfinite(block[:, self._state]).all(axis=1)
-        if not ok.all():
-            k = int(np.argmin(ok))
-            self._depart(float(times[k]), block[k])
+        if ok.all():
+            return None
+        k = int(np.argmin(ok))
+        self._depart(float(times[k]), block[k])
+        return k + 1
 
     def stop(self, reason: str) -> None:
         """Nothing to close."""

@@ -111,7 +111,7 @@ def test_block_and_row_checks_find_the_same_departure(departed):
             for row in data:
                 mon.step(float(row[0]), row[1:])
         else:
-            mon.steps(data[:, 0], data[:, 1:])
+            assert mon.steps(data[:, 0], data[:, 1:]) == len(data)   # rows up to the departing (last) one
         assert asked == [("departed", mon.departure["message"])]
         records.append(mon.departure)
     assert records[0] == records[1]
