@@ -24,6 +24,7 @@ from typing import Any, Iterator
 
 from .envelope import EnvelopeMonitor
 from .master import FmuError, Master
+from .plan_status import PlanStatus
 from .scenario import MAX_WIND_SPEED, Scenario, ScenarioError, WIND_PARAMETERS
 
 _REJECTED = re.compile(
@@ -97,7 +98,8 @@ def _plan_refusal(scenario: Scenario, verdict: Verdict) -> ScenarioError:
             why = m.group("why").strip()
     leg = verdict.plan_rejected_leg
     expected = f"a plan the Guidance FMU accepts; it refuses it (plan_status {verdict.plan_status})"
-    expected += f": {why}" if why else ""
+    # the FMU's own words; without a logged message, what its code means (plan_status.py)
+    expected += f": {why}" if why else f": {PlanStatus.describe(verdict.plan_status)}"
     if 1 <= leg <= len(scenario.waypoints):
         w = scenario.waypoints[leg - 1]
         return ScenarioError(

@@ -144,3 +144,16 @@ def test_preflight_runs_the_same_initialisation_as_the_run(fmus):
     gs, jac = preflight(system, "gauss-seidel"), preflight(system, "jacobi")
     assert gs.plan_status == jac.plan_status == 1
     assert gs.outputs["aircraft.alpha"] == pytest.approx(jac.outputs["aircraft.alpha"])
+
+
+def test_a_refusal_without_a_logged_message_says_what_the_code_means(fmus):
+    """An FMU run with logging off still gives a one-line reason: the plan_status code's meaning."""
+    from fourd_cosim.plan_status import PlanStatus
+    from fourd_cosim.preflight import Verdict, _plan_refusal
+
+    scn = sc.load_scenario(UNFLYABLE[0])
+    verdict = preflight(_system(scn, fmus))
+    silent = Verdict(verdict.plan_status, verdict.plan_rejected_leg, (), verdict.outputs)
+    message = str(_plan_refusal(scn, silent))
+    assert message.endswith(f"(plan_status {verdict.plan_status}): "
+                            f"{PlanStatus.describe(verdict.plan_status)}")
