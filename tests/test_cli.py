@@ -141,7 +141,7 @@ def test_a_plan_the_guidance_refuses_is_refused_by_fly_compare_and_export_before
         command, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     plan = str(UNFLYABLE[0])
-    argv = [command, str(tmp_path / "out"), "--scenario", plan] if command == "export" else \
+    argv = [command, plan, str(tmp_path / "out")] if command == "export" else \
         [command, plan, "--out", str(tmp_path / "out"), "-q"]
     assert main(argv) == 2
     line = one_error_line(capsys.readouterr().err)

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from support.libcosim import Recorder, assert_agree, run_libcosim
 
-SHORT_STOP = 40.0  # s of the default scenario in CI (the benchmark flies the whole scenario)
+EVERY = 10  # the default flight is compared every 10th step (each sample carries the whole history)
 
 
 def test_stand_in_feedback_loop_with_step_multiple_and_integer_link_agrees_with_libcosim(tmp_path):
@@ -29,8 +29,11 @@ def test_stand_in_feedback_loop_with_step_multiple_and_integer_link_agrees_with_
     fmu = build_lag_fmu(tmp_path / "lag")
     h, n = 0.05, 60
     comps = [Component("A", fmu, dict(PA)), Component("B", fmu, dict(PB), step_multiple=2)]
-    conns = [Connection("B", "y", "A", "u"), Connection("A", "y", "B", "u"),
-             Connection("A", "count", "B", "ticks_in")]
+    conns = [
+        Connection("B", "y", "A", "u"),
+        Connection("A", "y", "B", "u"),
+        Connection("A", "count", "B", "ticks_in"),
+    ]
     ssp = write_ssp(System(comps, conns, h, 0.0, n * h, name="lags"), tmp_path / "ssp")
     rec = Recorder()
     assert run(read_ssp(ssp), [rec], coupling="jacobi").status == "finished"
@@ -47,26 +50,27 @@ def test_stand_in_feedback_loop_with_step_multiple_and_integer_link_agrees_with_
 
 @pytest.mark.parametrize("controller", ["NID", "MPC"])
 def test_default_scenario_exported_ssp_runs_in_libcosim_and_agrees_with_jacobi_value_for_value(
-        controller, tmp_path):
+    controller, tmp_path
+):
     from fourd_cosim.build import build_all
     from fourd_cosim.master import run
     from fourd_cosim.scenario import default_scenario, with_overrides
     from fourd_cosim.system import read_ssp, system_from_scenario, write_ssp
 
-    scn = with_overrides(default_scenario(), controller=controller, stop_time=SHORT_STOP)
+    scn = with_overrides(default_scenario(), controller=controller)
     system = system_from_scenario(scn, build_all())
     ssp = write_ssp(system, tmp_path / "ssp")
     ours = Recorder()
     res = run(read_ssp(ssp), [ours], coupling="jacobi")
     assert res.status == "finished", res.error
     n = res.steps
-    assert n == round(SHORT_STOP / system.step_size)
-    theirs = run_libcosim(ssp, n, system.step_size, tmp_path)
-    compared, worst = assert_agree(ours, theirs, n)
+    assert n == round(scn.stop_time / system.step_size) == 21000  # the whole default flight
+    theirs = run_libcosim(ssp, n, system.step_size, tmp_path, every=EVERY)
+    compared, worst = assert_agree(ours, theirs, n, every=EVERY)
     assert compared > 30  # every output of all three components
     assert worst == 0.0  # bit-identical: same calls, same values, same time arithmetic
-    # the aircraft really flew (a frozen system would also "agree"): ~200 m/s for 40 s, guidance active
+    # the aircraft really flew (a frozen system would also "agree"): ~200 m/s for 420 s, guidance active
     rows = np.array(ours.rows)
     track = np.hypot(rows[-1, ours.info.index("aircraft.north")], rows[-1, ours.info.index("aircraft.east")])
-    assert track > 5000.0
+    assert track > 50_000.0
     assert np.ptp(rows[:, ours.info.index("guidance.elevator_cmd")]) > 1e-4
