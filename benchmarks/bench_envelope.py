@@ -1,6 +1,6 @@
 """Cost of the envelope monitor and of the preflight, side by side with the default flight (one process).
 
-    python benchmarks/bench_envelope.py [--repeats N]
+    python benchmarks/bench_envelope.py [--repeats N] [--loop native|python]
 
 Prints the wall time of the run with and without the monitor and their ratio (docs/scenarios.md,
 "Departure limits"), and the preflight's dry initialisation against the run ("Checks the FMUs make").
@@ -23,6 +23,8 @@ from fourd_cosim.system import system_from_scenario
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--loop", choices=("native", "python"), default="native",
+                    help="step loop (native: the monitor gets blocks; python: one call per step)")
     args = ap.parse_args()
     scn = default_scenario()
     system = system_from_scenario(scn, build_all())
@@ -35,7 +37,7 @@ def main() -> None:
         for label in ("without", "with"):
             observers = [EnvelopeMonitor.for_scenario(scn)] if label == "with" else []
             t0 = time.perf_counter()
-            res = run(system, observers, scenario=scn, handle_signals=False)
+            res = run(system, observers, scenario=scn, handle_signals=False, loop=args.loop)
             times[label].append(time.perf_counter() - t0)
             assert res.status == "finished", res
     steps = res.steps

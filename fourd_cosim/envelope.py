@@ -12,6 +12,7 @@ The stop goes through ``RunInfo.request_stop`` (fourd_cosim.master.run); the dep
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass
 from typing import Any
 
@@ -20,6 +21,7 @@ import numpy as np
 from .scenario import Limits, limits_from_envelope
 
 STATUS = "departed"
+_sum = np.add.reduce           # a NaN or infinity anywhere makes the sum non-finite
 STATE_PREFIX = "aircraft."  # the plant's outputs: its state as the co-simulation sees it
 
 
@@ -165,7 +167,8 @@ class EnvelopeMonitor:
         self._lo = np.array([c.lo for c in self._active])
         self._hi = np.array([c.hi for c in self._active])
         self._bounds = [(c.lo, c.hi) for c in self._active]
-        self._vals = np.empty(len(self._idx))
+        picks = [int(i) for i in self._idx]
+        self._pick = operator.itemgetter(*picks) if len(picks) > 1 else (lambda v: tuple(v[picks]))
         self._state_names = [c for c in cols if c.startswith(STATE_PREFIX)]
         state = [i for i, c in enumerate(cols) if c.startswith(STATE_PREFIX)]
         contiguous = bool(state) and state == list(range(state[0], state[-1] + 1))
@@ -177,15 +180,15 @@ class EnvelopeMonitor:
     def step(self, time: float, values: np.ndarray) -> None:
         """Check one row: the limits on the monitored columns (NaN fails them too), then the whole state.
 
-        Python floats in a plain loop: for five values this is 3-4 times cheaper than numpy's
-        comparisons (about 1.5 us a step; benchmarks/bench_envelope.py)."""
+        Scalars in a plain loop: for five values this is several times cheaper than numpy's array
+        comparisons (the cost: benchmarks/bench_envelope.py --loop python)."""
         if self._done:
             return
-        for x, (lo, hi) in zip(values.take(self._idx, out=self._vals).tolist(), self._bounds):
+        for x, (lo, hi) in zip(self._pick(values), self._bounds):
             if not lo <= x <= hi:
                 self._depart(time, values)
                 return
-        if not math.isfinite(values[self._state].sum()):
+        if not math.isfinite(_sum(values[self._state])):
             self._depart(time, values)
 
     def steps(self, times: np.ndarray, block: np.ndarray) -> int | None:
