@@ -743,6 +743,7 @@ def fly(task: Task, fmus: Mapping[str, Path] | None = None) -> dict[str, Any]:
     import shutil
 
     from .cli import _plan_history
+    from .envelope import EnvelopeMonitor
     from .master import run as run_system
     from .results import RESULTS_PARQUET, ResultsWriter
     from .system import system_from_scenario
@@ -772,6 +773,9 @@ def fly(task: Task, fmus: Mapping[str, Path] | None = None) -> dict[str, Any]:
                     plan_history=history,
                 )
             ]
+        monitor = EnvelopeMonitor.for_scenario(scenario)  # a departure ends the run: "departed" (issue 12)
+        if monitor is not None:
+            observers.insert(0, monitor)
         observers += [factory(task.run) for factory in task.observers]
         res = run_system(system, observers, coupling=task.coupling, scenario=scenario, handle_signals=False)
         try:

@@ -30,6 +30,8 @@ from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
+from .fmi import InstanceState
+
 if TYPE_CHECKING:  # the algorithm imports this module
     from .algorithm import FixedStepAlgorithm
 
@@ -274,6 +276,9 @@ class NativeLoop:
             self._ahead = done - delivered
             if failed and delivered == done:
                 self._raise(k0 + done)
+            if failed:  # the failing call lies past the stop: no error for the run, but that instance is
+                # in fmi2Error (FMI 2.0: only fmi2FreeInstance now, no fmi2Terminate at shutdown)
+                self.insts[self.system.fail_component].state = InstanceState.FAILED
         return m.k - k_start
 
     def _deliver(self, k0: int, n: int, per_row: list, blocks: list, flag: list) -> int:

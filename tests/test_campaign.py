@@ -72,7 +72,7 @@ def test_product_expands_scenarios_cases_and_axes_in_spec_order_with_stable_keys
     ]
     last = runs[-1].scenario
     assert (last.turbulence.seed, last.controller, last.stop_time) == (3, "MPC", 60.0)
-    assert last.parameters["turbulence"]["wind_speed"] == 10.5
+    assert (last.wind.speed, last.wind.direction) == (10.5, math.radians(270.0))   # the [wind] table
     assert len({r.key for r in runs}) == 12
     assert [r.key for r in cp.expand(cp.parse_spec(dict(spec.raw)))] == [r.key for r in runs]
 
@@ -94,8 +94,8 @@ def test_random_sampling_is_reproducible_by_seed_and_stays_in_the_ranges():
     c = cp.expand(cp.parse_spec({**raw, "sample_seed": 8}))
     assert [r.key for r in a] != [r.key for r in c]
     for r in a:
-        p = r.scenario.parameters["turbulence"]
-        assert 0.0 <= p["wind_speed"] <= 20.0 and 0.0 <= p["wind_direction"] <= 2 * math.pi
+        w = r.scenario.wind
+        assert 0.0 <= w.speed <= 20.0 and 0.0 <= w.direction <= 2 * math.pi
         assert 1 <= r.scenario.turbulence.seed <= 1000
     assert {r.scenario.controller for r in a} == {"NID", "MPC"}
 
@@ -200,19 +200,19 @@ def test_six_run_campaign_records_finished_failing_and_departing_runs_as_rows(tm
     assert t["case"] == ["nominal"] * 2 + ["bad_gain"] * 2 + ["departs"] * 2
     assert t["controller"] == ["NID", "MPC"] * 3
     assert t["status"][:2] == ["finished", "finished"]
-    assert t["status"][2:] == ["error"] * 4  # departure: an FMU error until the envelope monitor lands
+    assert t["status"][2:] == ["error"] * 2 + ["departed"] * 2  # the envelope monitor ends the departures
     assert all("lambda[elevator] = 0 is not usable" in e for e in t["error"][2:4])
-    assert all("unusable" in e or "NaN" in e for e in t["error"][4:])
+    assert all("limits." in r and " at t = " in r for r in t["reason"][4:]) and t["error"][4:] == [None] * 2
     assert all(0 < ft < 1.0 for ft in t["final_time"][4:])
     assert t["final_time"][:2] == [SHORT, SHORT] and t["attempts"] == [1] * 6
     assert t["gains.mpc_lambda_elevator"] == [None, None, 0.0, 0.0, None, None]
     assert all(isinstance(v, float) for v in t["vertical_error.max_abs"][:2])
     assert t["vertical_error.max_abs"][2:4] == [None] * 2  # never stepped: no metrics
-    assert all(v > 1e6 for v in t["vertical_error.max_abs"][4:])  # metrics of what was flown
+    assert all(isinstance(v, float) for v in t["vertical_error.max_abs"][4:])  # metrics of what was flown
     meta = json.loads((tmp_path / "c" / cp.CAMPAIGN_JSON).read_text())
     assert set(meta["fmus"]) == {"aircraft", "turbulence", "guidance"}
     assert all(v["guid"].startswith("{") for v in meta["fmus"].values())
-    assert meta["counts"] == {"finished": 2, "departed": 0, "error": 4, "failed": 0}
+    assert meta["counts"] == {"finished": 2, "departed": 2, "error": 2, "failed": 0}
     report = (tmp_path / "c" / "report.md").read_text()
     assert "| controller = NID | max abs vertical error | m | 1 |" in report
     for png in ("cdf_position_error.png", "cdf_attitude_error.png", "cdf_eta_error.png", "cdf_by_case.png"):
