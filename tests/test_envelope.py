@@ -43,6 +43,15 @@ def _inside(cols: list[str], data: np.ndarray, limits: sc.Limits) -> np.ndarray:
     return ok & np.isfinite(data[:, state]).all(axis=1)
 
 
+def _started(cols: list[str]) -> tuple[EnvelopeMonitor, list]:
+    """The default scenario's monitor started on ``cols``, and the list its stop requests land in."""
+    asked: list = []
+    mon = EnvelopeMonitor.for_scenario(sc.default_scenario())
+    mon.start(RunInfo(columns=cols, step_size=0.02, start_time=0.0, stop_time=1.0,
+                      stop_request=lambda s, r: asked.append((s, r))))
+    return mon, asked
+
+
 @pytest.fixture(scope="module")
 def departed(tmp_path_factory) -> tuple[int, str, Path]:
     out = tmp_path_factory.mktemp("departed") / "run"
@@ -185,17 +194,7 @@ def test_each_limit_is_named_with_its_excess(column, value, limit, excess):
         "guidance.phi_ref",
     ]
     row = np.array([0.1, 0.05, 200.0, 1.0, 5000.0, 199.0, 0.0])
-    asked: list = []
-    mon = EnvelopeMonitor.for_scenario(sc.default_scenario())
-    mon.start(
-        RunInfo(
-            columns=cols,
-            step_size=0.02,
-            start_time=0.0,
-            stop_time=1.0,
-            stop_request=lambda s, r: asked.append((s, r)),
-        )
-    )
+    mon, asked = _started(cols)
     mon.step(0.0, row)
     assert asked == []
     row[cols.index(column)] = value
@@ -218,17 +217,7 @@ def test_a_non_finite_aircraft_state_is_a_departure_naming_the_columns():
         "guidance.x",
     ]
     row = np.array([0.0, 0.05, 200.0, 1.0, 5000.0, np.nan, np.nan])
-    asked: list = []
-    mon = EnvelopeMonitor.for_scenario(sc.default_scenario())
-    mon.start(
-        RunInfo(
-            columns=cols,
-            step_size=0.02,
-            start_time=0.0,
-            stop_time=1.0,
-            stop_request=lambda s, r: asked.append((s, r)),
-        )
-    )
+    mon, asked = _started(cols)
     mon.step(1.0, row)
     assert mon.departure["limit"] == "finite_state"
     assert asked == [("departed", "non-finite aircraft state at t = 1.00 s: aircraft.north = nan")]
