@@ -398,6 +398,7 @@ static int gd_mpc_build(const GdMpc *m, const AfParams *p, const double x[AF_NX]
             for (j = 0; j < GD_MPC_NU; j++) X[i * GD_MPC_NU + j] = Xt[i * GD_MPC_NU + j] + pb->Gd[i * GD_MPC_NB + j];
         fla_matvec(GD_MPC_NY, GD_MPC_NZ, pb->C, zf, &pb->ystar[q * GD_MPC_NY]);
         fla_matmul(GD_MPC_NY, GD_MPC_NZ, GD_MPC_NU, pb->C, X, &pb->S[q * GD_MPC_NY * GD_MPC_NU]);
+        pb->ystar[q * GD_MPC_NY + GD_MPC_Y_H] += yd->h_wind_rate * T * (q + 1);
         pb->nstar[q] = pb->n0;
         pb->qstar[q] = x[AF_X_Q] + zf[GD_MPC_Z_Q];
         for (i = 0; i < GD_MPC_NZ; i++) pb->nstar[q] += pb->Cn[i] * zf[i];
@@ -435,6 +436,8 @@ static int gd_mpc_build(const GdMpc *m, const AfParams *p, const double x[AF_NX]
         for (o = 0; o < GD_MPC_NY; o++) {
             double ydp = yd_dev[o] + (o == GD_MPC_Y_H ? yd->h_rate * T * (q + 1) : 0.0) +
                          (o == GD_MPC_Y_PSI ? yd->psi_rate * T * (q + 1) : 0.0);
+            if (o == GD_MPC_Y_PHI && yd->phi_rate > 0.0) /* the rate-limited roll reference's own future */
+                ydp += fv_clamp(yd->phi_goal - yd->phi, -yd->phi_rate * T * (q + 1), yd->phi_rate * T * (q + 1));
             edec[o] *= decay[o];
             pb->ytr[q * GD_MPC_NY + o] = ydp - edec[o] * e0[o];
             pb->qw[q * GD_MPC_NY + o] = c->gamma[o] * c->gamma[o];
@@ -602,7 +605,8 @@ int gd_mpc_step(GdMpc *m, const AfParams *p, const double x[AF_NX], const double
     if (!m->initialized) rc = GD_MPC_E_CONFIG;
     else if (!fla_all_finite(AF_NX, 1, x) || !fla_all_finite(GD_MPC_NU, 1, u_prev) || !isfinite(yd->theta) ||
              !isfinite(yd->h) || !isfinite(yd->h_rate) || !isfinite(yd->phi) || !isfinite(yd->psi) || !isfinite(yd->psi_rate) ||
-             !isfinite(yd->throttle) || !isfinite(yd->load_factor))
+             !isfinite(yd->throttle) || !isfinite(yd->load_factor) || !isfinite(yd->h_wind_rate) ||
+             !isfinite(yd->phi_goal) || !isfinite(yd->phi_rate))
         rc = GD_MPC_E_INPUT;
     else if ((rc = gd_mpc_build(m, p, x, u_prev, yd, &pb)) == GD_MPC_OK)
         rc = gd_mpc_solve(m, &pb, du_unc, du, diag);

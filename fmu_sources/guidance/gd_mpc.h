@@ -84,6 +84,12 @@ typedef struct {
     double psi_rate; /* desired turn rate, rad/s: psi_d(k+p) = psi + psi_rate p T over the horizon */
     double throttle; /* IKP throttle command 0..1 (engine-lag prediction); < 0: hold the actual one */
     double load_factor; /* load factor the reference needs (IKP |f|/g), centre of the nz band; <= 0: 1 */
+    double h_wind_rate; /* measured climb rate minus the model's air-relative one (the air mass's vertical
+                         * velocity, up > 0, m/s): the model has no wind, so its altitude prediction gets
+                         * this known disturbance as a ramp over the horizon (DMC disturbance model); 0: none */
+    double phi_goal;    /* bank the roll reference is moving to, rad (the bank-limited IKP bank) */
+    double phi_rate;    /* rate the roll reference moves at towards phi_goal, rad/s (the reference's roll-rate
+                         * limit): phi_d(k+p) = phi + clamp(phi_goal - phi, +-phi_rate p T); <= 0: phi held */
 } GdMpcTargets;
 
 typedef struct {

@@ -345,7 +345,7 @@ static int guidance_mpc_start(FmuInstance *c, double t, char *reason, size_t n) 
 /* MPC sample at time t (docs/mpc.md, "Wiring"): targets from the IKP (Theta_bar, Phi_bar, Psi_bar,
  * throttle) and the plan (h = -R_D^D, its rate, the reference turn rate). */
 static void guidance_mpc_sample(FmuInstance *c, double t) {
-    double x[AF_NX], RD[3], VD[3], aD[3], u[GD_MPC_NU], vh2;
+    double x[AF_NX], RD[3], VD[3], aD[3], u[GD_MPC_NU], vh2, w_raw[3];
     GdMpcTargets yd;
     GdMpcDiag d;
     int rc;
@@ -360,6 +360,10 @@ static void guidance_mpc_sample(FmuInstance *c, double t) {
     yd.psi_rate = vh2 > 1.0 ? (VD[0] * aD[1] - VD[1] * aD[0]) / vh2 : 0.0; /* d/dt atan2(V_E, V_N) */
     yd.throttle = S(cmd[3]);
     yd.load_factor = fv_norm(S(ikp).f_ned) / AF_G0; /* the reference's own load factor: centre of the band */
+    guidance_wind_measure(c, w_raw);
+    yd.h_wind_rate = M(mpc_wind_preview) ? -w_raw[2] : 0.0; /* air mass's climb rate, gusts included */
+    yd.phi_goal = fv_clamp(S(ikp).phi, -M(bank_max), M(bank_max));
+    yd.phi_rate = M(mpc_roll_preview) ? M(roll_rate_max) : 0.0;
     rc = gd_mpc_step(&S(mpc), &S(model).af, x, S(cmd), &yd, u, &d);
     if (rc == GD_MPC_OK) {
         S(cmd[0]) = u[0];

@@ -34,7 +34,8 @@ class GdMpcConfig(ctypes.Structure):
                 ("rate_scale", ctypes.c_double), ("nz_band", ctypes.c_double), ("q_max", ctypes.c_double)]
 
 
-GdMpcTargets = _struct("GdMpcTargets", ["theta", "h", "h_rate", "phi", "psi", "psi_rate", "throttle", "load_factor"])
+GdMpcTargets = _struct("GdMpcTargets", ["theta", "h", "h_rate", "phi", "psi", "psi_rate", "throttle", "load_factor",
+                                         "h_wind_rate", "phi_goal", "phi_rate"])
 
 
 class GdMpcDiag(ctypes.Structure):
