@@ -52,13 +52,14 @@ class AfTrimResult(ctypes.Structure):
 
 class GdNidGains(ctypes.Structure):
     _fields_ = [("P1", D3), ("P0", D3), ("pinv_rtol", ctypes.c_double), ("lo", D3), ("hi", D3),
-                ("servo_tau", D3), ("dt", ctypes.c_double), ("sideslip", ctypes.c_int)]
+                ("servo_tau", D3), ("dt", ctypes.c_double), ("sideslip", ctypes.c_int),
+                ("beta_roll_max", ctypes.c_double), ("beta_roll_tau", ctypes.c_double)]
 
 
 class GdNid(ctypes.Structure):
     _fields_ = [("ydot", D3), ("astar", D3), ("bstar", ctypes.c_double * 9), ("v", D3), ("des", D3), ("cmd", D3),
                 ("have_des", ctypes.c_int), ("rank", ctypes.c_int), ("saturated", ctypes.c_int),
-                ("beta", ctypes.c_double), ("beta_dot", ctypes.c_double)]
+                ("beta", ctypes.c_double), ("beta_dot", ctypes.c_double), ("beta_target", ctypes.c_double)]
 
 
 @pytest.fixture(scope="module")

@@ -83,6 +83,28 @@ static int gd_nid_beta_row(const GdModel *m, const double x[AF_NX], double *a, d
     return 0;
 }
 
+/* Roll by sideslip (gd_nid.h): update the rudder's sideslip target from the aileron demand da of this
+ * sample, for the next one. */
+static void gd_nid_roll_sideslip(const GdModel *m, const double x[AF_NX], const double J[9], const GdNidGains *g,
+                                 double da, GdNid *o) {
+    double want = 0.0, k = g->dt > 0.0 && g->beta_roll_tau > 0.0 ? 1.0 - exp(-g->dt / g->beta_roll_tau) : 1.0;
+    double lim = fv_clamp(da, g->lo[1], g->hi[1]);
+    if (da != lim) {
+        const double db = 1e-3; /* rad of sideslip: v changed at constant airspeed */
+        double xb[AF_NX], w0[3], w1[3], V, dphi_db;
+        double uu = x[AF_X_U], vv = x[AF_X_V], ww = x[AF_X_W];
+        V = sqrt(uu * uu + vv * vv + ww * ww);
+        memcpy(xb, x, sizeof(xb));
+        xb[AF_X_V] = vv + V * cos(o->beta) * db;
+        if (gd_model_wdot(m, x, w0) == 0 && gd_model_wdot(m, xb, w1) == 0) {
+            dphi_db = (J[3] * (w1[0] - w0[0]) + J[4] * (w1[1] - w0[1]) + J[5] * (w1[2] - w0[2])) / db;
+            if (fabs(dphi_db) > 1e-9)
+                want = fv_clamp(o->beta + o->bstar[4] * (da - lim) / dphi_db, -g->beta_roll_max, g->beta_roll_max);
+        }
+    }
+    o->beta_target += k * (want - o->beta_target);
+}
+
 int gd_nid_step(const GdModel *m, const double x[AF_NX], const double yref[3], const GdNidGains *g, GdNid *o) {
     double phi, theta, psi, J[9], jdw[3], wd0[3], bw[9], xp[AF_NX], wdp[3], act[3], rhs[3], pinv[9], y[3];
     double e[3], sol[3];
@@ -113,10 +135,11 @@ int gd_nid_step(const GdModel *m, const double x[AF_NX], const double yref[3], c
     e[0] = y[0] - yref[0];
     e[1] = y[1] - yref[1];
     e[2] = fv_wrap_pi(y[2] - yref[2]);
-    if (g->sideslip) { /* third row: beta -> 0 instead of Psi -> Psi_bar */
+    if (g->sideslip) { /* third row: beta -> beta_target (0: coordinated) instead of Psi -> Psi_bar */
         if (gd_nid_beta_row(m, x, &o->astar[2], &o->bstar[6], &o->beta, &o->beta_dot) != 0) return 1;
         o->ydot[2] = o->beta_dot;
-        e[2] = o->beta;
+        if (g->beta_roll_max <= 0.0) o->beta_target = 0.0;
+        e[2] = o->beta - o->beta_target;
     }
     for (i = 0; i < 3; i++) {
         o->v[i] = -g->P1[i] * o->ydot[i] - g->P0[i] * e[i]; /* Eq. (38) */
@@ -137,5 +160,6 @@ int gd_nid_step(const GdModel *m, const double x[AF_NX], const double yref[3], c
         if (o->cmd[i] != c) o->saturated |= 1 << i;
     }
     o->have_des = 1;
+    if (g->sideslip && g->beta_roll_max > 0.0) gd_nid_roll_sideslip(m, x, J, g, sol[1], o);
     return 0;
 }

@@ -14,6 +14,13 @@
  * (turn coordinator / yaw damper of transport autopilots), the heading follows from the IKP's bank:
  *   beta'' = A_beta + B_beta Delta_m,  v_beta = -P1 beta' - P0 beta
  * with A_beta, B_beta by differences of beta'(x) along the internal model's state derivative.
+ *
+ * Roll by sideslip (beta_roll_max > 0): when the aileron demand exceeds its limit, the roll acceleration
+ * it cannot give, dPhi'' = B*_Phi,da (da_demand - da_limit), is asked of the dihedral effect: the rudder's
+ * sideslip target becomes beta + dPhi'' / (dPhi''/dbeta) (the sideslip at which the saturated aileron
+ * would suffice, dPhi''/dbeta from the internal model), bounded by beta_roll_max and low-passed with
+ * beta_roll_tau; without saturation it decays to 0 (coordinated flight). Cross-controlled flight is how
+ * pilots hold the wings level when the ailerons run out (crosswind decrab, engine-out).
  */
 #ifndef GD_NID_H
 #define GD_NID_H
@@ -27,6 +34,9 @@ typedef struct {
     double servo_tau[3];  /* servo time constants to compensate (0 = none), s */
     double dt;            /* fast-loop sample period, s (for the servo compensation) */
     int sideslip;         /* 1: third output is the sideslip beta -> 0 (turn coordination) instead of Psi */
+    double beta_roll_max; /* sideslip mode: largest sideslip the rudder may hold for roll when the aileron is
+                           * at its limit (dihedral effect as a second roll effector), rad; 0 = off */
+    double beta_roll_tau; /* time constant of that sideslip target, s */
 } GdNidGains;
 
 typedef struct {
@@ -40,6 +50,7 @@ typedef struct {
     int rank;             /* numerical rank of B* */
     int saturated;        /* bit i set when command i hit a limit */
     double beta, beta_dot; /* internal model's sideslip and its rate at the last sample (sideslip mode) */
+    double beta_target;   /* sideslip target of the rudder (0, or the roll-helping sideslip under aileron saturation) */
 } GdNid;
 
 /* One NID sample at the internal-model state x (gd_model_state) with reference yref = (Theta_bar,

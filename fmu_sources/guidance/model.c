@@ -54,6 +54,8 @@ static void guidance_nid_gains(FmuInstance *c, GdNidGains *g) {
     g->servo_tau[2] = M(nid_servo_compensation) ? p->rudder_tau : 0.0;
     g->dt = S(dt_fast);
     g->sideslip = M(nid_sideslip) ? 1 : 0;
+    g->beta_roll_max = M(nid_roll_sideslip_max);
+    g->beta_roll_tau = T;
 }
 
 static void guidance_plan_limits(FmuInstance *c, GdPlanLimits *lim) {
