@@ -175,7 +175,8 @@ int gd_mpc_check_config(const GdMpcConfig *c, char *reason, size_t n) {
  * equality-constrained step on the working set through its KKT system; a blocked step adds the
  * blocking constraint, a full step checks the multipliers and drops the most negative one. Every
  * iterate is feasible, so a solve cut at max_iter still returns an admissible move. Returns 1 when
- * the KKT conditions hold, 0 when the budget ran out, -1 on a singular KKT system. */
+ * the KKT conditions hold, 0 when the budget ran out or the working set became numerically dependent
+ * (x is then the last feasible iterate), -1 when W itself is singular. */
 static int gd_mpc_qp_solve(int n, const double *W, const double *g, int m, const double *A, const double *b,
                            int max_iter, double *x, int *iters, int *n_active) {
     int work[GD_MPC_NV], inw[GD_MPC_NCON];
@@ -205,9 +206,13 @@ static int gd_mpc_qp_solve(int n, const double *W, const double *g, int m, const
         }
         for (k = 0; k < nw; k++) rhs[n + k] = 0.0;
         if (fla_solve(nk, K, 1, rhs) != FLA_OK || !fla_all_finite(nk, 1, rhs)) {
+            /* a numerically dependent working set (a degenerate vertex: a blocking row almost in the span
+             * of the active ones, met in severe turbulence with several limits active). x is feasible
+             * and no worse than any earlier iterate, so it is returned as a truncated solve, like one cut
+             * by the budget; only a failure with an empty working set (W itself) is an error. */
             *iters = it + 1;
             *n_active = nw;
-            return -1;
+            return nw > 0 ? 0 : -1;
         }
         if (at_min) {
             /* x minimises on the working set: rhs[n..] are the multipliers (>= 0 at the optimum) */
