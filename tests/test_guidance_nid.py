@@ -107,14 +107,19 @@ def nid_gains(p: AfParams, zeta=0.7, T=1.0, h=0.02, servo=True) -> GdNidGains:
                       hi=D3(p.elevator_max, p.aileron_max, p.rudder_max), servo_tau=D3(*tau), dt=h)
 
 
-def fly(lib, p, model, yref_of, duration=15.0, h=0.02, zeta=0.7, T=1.0, sideslip=False, betas=None):
-    """Fast loop at h on the RK4 plant from trim; returns time and (theta, phi, psi) arrays."""
+def fly(lib, p, model, yref_of, duration=15.0, h=0.02, zeta=0.7, T=1.0, sideslip=False, betas=None,
+        beta_roll_max=0.0, gust=None):
+    """Fast loop at h on the RK4 plant from trim; returns time and (theta, phi, psi) arrays. ``gust``: steady
+    air-mass velocities/rates on the plant (AfInputs gust_* names)."""
     res = trimmed(lib, p)
     x = XA(*res.x)
     u = res.u
+    for k, v in (gust or {}).items():
+        setattr(u, k, v)
     out, xd, xm, o = AfOutputs(), XA(), XA(), GdNid()
     g = nid_gains(p, zeta, T, h)
     g.sideslip = int(sideslip)
+    g.beta_roll_max, g.beta_roll_tau = beta_roll_max, T
     n = int(round(duration / h))
     ys = np.empty((n + 1, 3))
     for k in range(n + 1):
@@ -193,6 +198,32 @@ def test_sideslip_mode_rolls_into_a_coordinated_turn_with_the_prescribed_roll_re
     betas_h: list[float] = []
     fly(lib, p, m, lambda r: [r.theta, r.phi + amp, r.psi], T=T, betas=betas_h)
     assert np.max(np.abs(betas_h)) > 3 * np.max(np.abs(betas))
+
+
+def test_sideslip_mode_holds_the_wings_against_a_rolling_moment_beyond_the_aileron_by_sideslip(lib):
+    """Roll by sideslip (nid_roll_sideslip_max): a steady rolling gust whose moment (C_lp p_g b/2V) exceeds
+    the full aileron's rolls a coordinated aircraft away; with the rudder allowed to hold up to 5 deg of
+    sideslip the dihedral effect (C_l_beta beta) makes up the difference and the bank stays small."""
+    p = plant_params()
+    m = internal_model(lib, p)
+    # the moment of the rolling gust, in C_l, against the aileron's at its limit
+    pg = 0.12
+    cl_gust = abs(p.Cl_p) * pg * p.span / (2 * 200.0)
+    assert cl_gust > abs(p.Cl_da) * p.aileron_max          # beyond the aileron: a real saturation case
+    runs = {}
+    for on in (0.0, math.radians(5.0)):
+        betas: list[float] = []
+        t, ys, res = fly(lib, p, m, lambda r: [r.theta, r.phi, r.psi], duration=30.0, T=0.8, sideslip=True,
+                         betas=betas, beta_roll_max=on, gust={"gust_p": pg})
+        runs[on] = (np.max(np.abs(ys[:, 1] - res.phi)), np.array(betas))
+    off_phi, _ = runs[0.0]
+    on_phi, betas = runs[math.radians(5.0)]
+    print(f"bank error max: coordinated {math.degrees(off_phi):.1f} deg, roll by sideslip {math.degrees(on_phi):.1f} "
+          f"deg (sideslip {math.degrees(betas[-1]):.2f} deg at the end)")
+    assert on_phi < 0.5 * off_phi
+    assert np.max(np.abs(betas)) < math.radians(5.0) + math.radians(0.5)    # the sideslip bound holds
+    # the sideslip's dihedral moment opposes the gust's: C_l_beta beta has the sign of C_l_p p_g
+    assert np.sign(p.Cl_beta * betas[-1]) == np.sign(p.Cl_p * pg)
 
 
 @pytest.mark.parametrize("scale", [0.8, 1.2])
