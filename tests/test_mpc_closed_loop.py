@@ -91,6 +91,24 @@ def test_civil_limits_hold_the_load_factor_band_and_pitch_rate_on_a_large_altitu
     assert civil["h"][-1] - 5000.0 > 0.8 * 150.0 and civil["h"].max() < 5150.0 + 0.6 * 150.0
 
 
+def test_wind_preview_halves_the_altitude_excursion_in_a_vertical_gust(lib, params):
+    """mpc_wind_preview: the internal model has no wind, so a 1-cos updraft (4 m/s over 10 s, the Dryden
+    vertical scale at 200 m/s is about 3 s) lifts the aircraft before the model's altitude sees it; given the
+    measured air-mass climb rate as the altitude prediction's disturbance ramp (h_wind_rate), the MPC pitches
+    against it at once. Civil limits on (the FMU's defaults)."""
+    def updraft(t):
+        return 2.0 * (1.0 - math.cos(2 * math.pi * (t - 5.0) / 10.0)) if 5.0 <= t <= 15.0 else 0.0
+
+    cfg = h.config(lib, nz_band=0.1, q_max=D(3.0))
+    err = {}
+    for preview in (False, True):
+        r = h.simulate(lib, params, cfg, lambda t, tr: level(tr), 40.0, updraft=updraft, wind_preview=preview)
+        err[preview] = np.abs(r["h"] - 5000.0).max()
+        assert np.abs(r["n"] - 1.0).max() < 0.35           # the gust's own load factor, not the controller's
+    print(f"altitude excursion in the updraft: model still air {err[False]:.2f} m, wind preview {err[True]:.2f} m")
+    assert err[True] < 0.5 * err[False]
+
+
 def test_climbing_turn_in_gusts_tracks_better_than_the_papers_mpc(lib, params):
     """Paper Fig. 5 (MPC): altitude within ~20 m, pitch 4 deg, roll 2 deg, heading 1 deg. Here with body
     gusts of 2 m/s rms (not the Dryden FMU: the full comparison runs in the co-simulation)."""

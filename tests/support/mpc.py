@@ -150,14 +150,17 @@ def euler(lib: ctypes.CDLL, x: np.ndarray) -> tuple[float, float, float]:
 
 
 def simulate(lib, p: AfParams, cfg: GdMpcConfig, target, t_end: float, dt: float = 0.01, p_model: AfParams | None = None,
-             gust_sigma: float = 0.0, gust_length: float = 533.0, seed: int = 1) -> dict[str, np.ndarray]:
+             gust_sigma: float = 0.0, gust_length: float = 533.0, seed: int = 1, updraft=None,
+             wind_preview: bool = False) -> dict[str, np.ndarray]:
     """Closed loop: the airframe model (RK4, step dt) as plant, gd_mpc_step every cfg.sample_time.
 
     target(t, tr) -> dict of GdMpcTargets fields. Optional internal-model mismatch (p_model) and
     first-order Gauss-Markov body gusts u, v, w of standard deviation gust_sigma (m/s, correlation length
     gust_length m; a simple stand-in for the Dryden FMU). Trim: 200 m/s, 5000 m, level, heading 0.
-    Returns time series t, theta, h, phi, psi, beta, de, da, dr, qp_iterations, qp_converged and the
-    trim result under 'trim'.
+    ``updraft(t)``: a vertical air-mass velocity (m/s, up > 0) on the plant; the MPC then gets the
+    air-relative state (as the FMU's gd_model_state) and, with ``wind_preview``, the updraft as
+    ``h_wind_rate`` (the FMU's mpc_wind_preview). Returns time series t, theta, h, phi, psi, beta, de, da,
+    dr, qp_iterations, qp_converged and the trim result under 'trim'.
     """
     tr = trim(lib, p, 200.0, 5000.0, 0.0)
     pm = p_model if p_model is not None else p
@@ -176,15 +179,25 @@ def simulate(lib, p: AfParams, cfg: GdMpcConfig, target, t_end: float, dt: float
     rows = []
     for k in range(int(round(t_end / T))):
         spec = {"throttle": tr.throttle, **target(k * T, tr)}
+        xm = x
+        if updraft is not None:
+            w_up = updraft(k * T)
+            ph, th, _ = euler(lib, x)   # NED (0, 0, -w_up) in body axes: -w_up times the body z-row of down
+            xm = x.copy()
+            xm[X_U:X_W + 1] -= -w_up * np.array([-math.sin(th), math.sin(ph) * math.cos(th),
+                                                  math.cos(ph) * math.cos(th)])
+            spec["h_wind_rate"] = w_up if wind_preview else 0.0
         yd = GdMpcTargets(**spec)
-        rc = lib.gd_mpc_step(ctypes.byref(m), ctypes.byref(pm), ptr(x), ptr(u), ctypes.byref(yd), ptr(out),
+        rc = lib.gd_mpc_step(ctypes.byref(m), ctypes.byref(pm), ptr(xm), ptr(u), ctypes.byref(yd), ptr(out),
                              ctypes.byref(diag))
         if rc != 0:
             raise RuntimeError(f"gd_mpc_step at t = {k * T:.2f} s: {lib.gd_mpc_status_str(rc).decode()}")
         u = out.copy()
         uin.elevator_cmd, uin.aileron_cmd, uin.rudder_cmd = u
         uin.throttle_cmd = yd.throttle
-        for _ in range(nsub):
+        for i in range(nsub):
+            if updraft is not None:
+                uin.wind_down = -updraft(k * T + i * dt)
             if gust_sigma > 0.0:
                 gust = a * gust + math.sqrt(1.0 - a * a) * gust_sigma * rng.normal(size=3)
                 uin.gust_u, uin.gust_v, uin.gust_w = gust
