@@ -403,7 +403,11 @@ static int gd_mpc_build(const GdMpc *m, const AfParams *p, const double x[AF_NX]
             for (j = 0; j < GD_MPC_NU; j++) X[i * GD_MPC_NU + j] = Xt[i * GD_MPC_NU + j] + pb->Gd[i * GD_MPC_NB + j];
         fla_matvec(GD_MPC_NY, GD_MPC_NZ, pb->C, zf, &pb->ystar[q * GD_MPC_NY]);
         fla_matmul(GD_MPC_NY, GD_MPC_NZ, GD_MPC_NU, pb->C, X, &pb->S[q * GD_MPC_NY * GD_MPC_NU]);
-        pb->ystar[q * GD_MPC_NY + GD_MPC_Y_H] += yd->h_wind_rate * T * (q + 1);
+        {   /* known disturbance: steady part held, gust part with its first-order expected future */
+            double tq = T * (q + 1), tg = yd->h_gust_tau;
+            double gust_ramp = tg > 0.0 ? tg * (1.0 - exp(-tq / tg)) : tq;
+            pb->ystar[q * GD_MPC_NY + GD_MPC_Y_H] += (yd->h_wind_rate - yd->h_gust_rate) * tq + yd->h_gust_rate * gust_ramp;
+        }
         pb->nstar[q] = pb->n0;
         pb->qstar[q] = x[AF_X_Q] + zf[GD_MPC_Z_Q];
         for (i = 0; i < GD_MPC_NZ; i++) pb->nstar[q] += pb->Cn[i] * zf[i];
@@ -610,7 +614,7 @@ int gd_mpc_step(GdMpc *m, const AfParams *p, const double x[AF_NX], const double
     if (!m->initialized) rc = GD_MPC_E_CONFIG;
     else if (!fla_all_finite(AF_NX, 1, x) || !fla_all_finite(GD_MPC_NU, 1, u_prev) || !isfinite(yd->theta) ||
              !isfinite(yd->h) || !isfinite(yd->h_rate) || !isfinite(yd->phi) || !isfinite(yd->psi) || !isfinite(yd->psi_rate) ||
-             !isfinite(yd->throttle) || !isfinite(yd->load_factor) || !isfinite(yd->h_wind_rate) ||
+             !isfinite(yd->throttle) || !isfinite(yd->load_factor) || !isfinite(yd->h_wind_rate) || !isfinite(yd->h_gust_rate) || !isfinite(yd->h_gust_tau) ||
              !isfinite(yd->phi_goal) || !isfinite(yd->phi_rate))
         rc = GD_MPC_E_INPUT;
     else if ((rc = gd_mpc_build(m, p, x, u_prev, yd, &pb)) == GD_MPC_OK)

@@ -87,6 +87,9 @@ typedef struct {
     double h_wind_rate; /* measured climb rate minus the model's air-relative one (the air mass's vertical
                          * velocity, up > 0, m/s): the model has no wind, so its altitude prediction gets
                          * this known disturbance as a ramp over the horizon (DMC disturbance model); 0: none */
+    double h_gust_rate; /* the part of h_wind_rate that is turbulence (measured minus the steady-wind estimate),
+                         * m/s: its ramp decays with h_gust_tau (its expected future, first-order gust) */
+    double h_gust_tau;  /* correlation time of the vertical gust, s (MIL-F-8785C L_w / V); <= 0: held */
     double phi_goal;    /* bank the roll reference is moving to, rad (the bank-limited IKP bank) */
     double phi_rate;    /* rate the roll reference moves at towards phi_goal, rad/s (the reference's roll-rate
                          * limit): phi_d(k+p) = phi + clamp(phi_goal - phi, +-phi_rate p T); <= 0: phi held */

@@ -364,6 +364,8 @@ static void guidance_mpc_sample(FmuInstance *c, double t) {
     yd.load_factor = fv_norm(S(ikp).f_ned) / AF_G0; /* the reference's own load factor: centre of the band */
     guidance_wind_measure(c, w_raw);
     yd.h_wind_rate = M(mpc_wind_preview) ? -w_raw[2] : 0.0; /* air mass's climb rate, gusts included */
+    yd.h_gust_rate = M(mpc_wind_preview) ? -(w_raw[2] - S(wind).w[2]) : 0.0; /* minus the steady estimate */
+    yd.h_gust_tau = M(mpc_gust_length) > 0.0 ? M(mpc_gust_length) / fmax(M(airspeed), 1.0) : 0.0; /* L_w / V */
     yd.phi_goal = fv_clamp(S(ikp).phi, -M(bank_max), M(bank_max));
     yd.phi_rate = M(mpc_roll_preview) ? M(roll_rate_max) : 0.0;
     rc = gd_mpc_step(&S(mpc), &S(model).af, x, S(cmd), &yd, u, &d);

@@ -35,7 +35,8 @@ class GdMpcConfig(ctypes.Structure):
 
 
 GdMpcTargets = _struct("GdMpcTargets", ["theta", "h", "h_rate", "phi", "psi", "psi_rate", "throttle", "load_factor",
-                                         "h_wind_rate", "phi_goal", "phi_rate"])
+                                         "h_wind_rate", "h_gust_rate", "h_gust_tau", "phi_goal",
+                                         "phi_rate"])
 
 
 class GdMpcDiag(ctypes.Structure):
