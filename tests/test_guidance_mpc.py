@@ -35,16 +35,16 @@ class _Recorder:
         self.reason = reason
 
 
-def _fly(controller: str) -> dict:
-    """The default scenario (moderate Dryden, seed 1) with the given controller through fourd_cosim.master."""
+def _fly(controller: str, seed: int = 1) -> dict:
+    """The default scenario (moderate Dryden, seed 1 unless given) with the controller through fourd_cosim.master."""
     from fourd_cosim.build import build_all
     from fourd_cosim.master import run
     from fourd_cosim.results import compute_metrics
     from fourd_cosim.scenario import default_scenario, with_overrides
     from fourd_cosim.system import system_from_scenario
 
-    scn = with_overrides(default_scenario(), controller=controller)
-    assert (scn.turbulence.intensity, scn.turbulence.seed) == ("moderate", 1)
+    scn = with_overrides(default_scenario(), controller=controller, seed=seed)
+    assert (scn.turbulence.intensity, scn.turbulence.seed) == ("moderate", seed)
     rec = _Recorder()
     res = run(system_from_scenario(scn, build_all()), [rec], handle_signals=False)
     assert res.status == "finished", res.error
@@ -61,7 +61,7 @@ def _fly(controller: str) -> dict:
     for a in ("theta", "phi", "psi"):
         out[f"{a}_max"] = math.degrees(m["attitude_error"][a]["max_abs"])
         out[f"{a}_rms"] = math.degrees(m["attitude_error"][a]["rms"])
-    print(f"\n{controller}: horizontal {out['horizontal_max']:.1f} / {out['horizontal_rms']:.1f} m, vertical "
+    print(f"\n{controller} seed {seed}: horizontal {out['horizontal_max']:.1f} / {out['horizontal_rms']:.1f} m, vertical "
           f"{out['vertical_max']:.1f} / {out['vertical_rms']:.1f} m, pitch {out['theta_max']:.2f} / {out['theta_rms']:.2f}, "
           f"roll {out['phi_max']:.2f} / {out['phi_rms']:.2f} (t >= {ROLL_SETTLE:g} s: {out['phi_after_settle']:.2f}), "
           f"heading {out['psi_max']:.2f} / {out['psi_rms']:.2f} deg, ETA {', '.join(f'{e:+.3f}' for e in out['eta'])} s, "
@@ -89,6 +89,17 @@ def test_mpc_on_the_default_scenario_in_moderate_turbulence_is_at_least_as_good_
     assert mpc["theta_rms"] > 0.05  # the turbulence really acted
     # speed is measured in benchmarks/bench_mpc.py --cosim, not asserted here (it failed at 93x on a
     # machine shared by eight jobs); the sample schedule is checked by the test below
+
+
+@pytest.mark.parametrize("seed", [2, 3, 4])
+def test_mpc_holds_the_papers_figures_on_other_turbulence_seeds(seed):
+    """Not one lucky seed: the paper's MPC figures (altitude 20 m, pitch 4, roll 2, heading 1 deg) on
+    further seeds of the default scenario (the sweep over seeds 1-40 is in docs/guidance.md, "Acceptance
+    sweeps": benchmarks/bench_guidance.py)."""
+    run = _fly("MPC", seed)
+    for k, bound in PAPER_MPC.items():
+        assert run[k] <= bound, (k, run[k], bound)
+    assert all(abs(e) < 1.0 for e in run["eta"]) and run["result"].status == "finished"
 
 
 def test_the_roll_reference_starts_at_the_trimmed_aircrafts_wings_level(mpc, nid):
