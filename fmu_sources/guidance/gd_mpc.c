@@ -447,6 +447,16 @@ static int gd_mpc_build(const GdMpc *m, const AfParams *p, const double x[AF_NX]
                          (o == GD_MPC_Y_PSI ? yd->psi_rate * T * (q + 1) : 0.0);
             if (o == GD_MPC_Y_PHI && yd->phi_rate > 0.0) /* the rate-limited roll reference's own future */
                 ydp += fv_clamp(yd->phi_goal - yd->phi, -yd->phi_rate * T * (q + 1), yd->phi_rate * T * (q + 1));
+            if (o == GD_MPC_Y_PHI) { /* the plan's bank ahead, linear between the GD_MPC_NPHI points */
+                double sp = (double)(q + 1) * GD_MPC_NPHI / P, lo = 0.0, hi;
+                int ip = (int)floor(sp);
+                if (ip >= GD_MPC_NPHI) ydp += yd->phi_ahead[GD_MPC_NPHI - 1];
+                else {
+                    if (ip > 0) lo = yd->phi_ahead[ip - 1];
+                    hi = yd->phi_ahead[ip];
+                    ydp += lo + (sp - ip) * (hi - lo);
+                }
+            }
             edec[o] *= decay[o];
             pb->ytr[q * GD_MPC_NY + o] = ydp - edec[o] * e0[o];
             pb->qw[q * GD_MPC_NY + o] = c->gamma[o] * c->gamma[o];
@@ -615,7 +625,8 @@ int gd_mpc_step(GdMpc *m, const AfParams *p, const double x[AF_NX], const double
     else if (!fla_all_finite(AF_NX, 1, x) || !fla_all_finite(GD_MPC_NU, 1, u_prev) || !isfinite(yd->theta) ||
              !isfinite(yd->h) || !isfinite(yd->h_rate) || !isfinite(yd->phi) || !isfinite(yd->psi) || !isfinite(yd->psi_rate) ||
              !isfinite(yd->throttle) || !isfinite(yd->load_factor) || !isfinite(yd->h_wind_rate) || !isfinite(yd->h_gust_rate) || !isfinite(yd->h_gust_tau) ||
-             !isfinite(yd->phi_goal) || !isfinite(yd->phi_rate))
+             !isfinite(yd->phi_goal) || !isfinite(yd->phi_rate) ||
+             !fla_all_finite(GD_MPC_NPHI, 1, yd->phi_ahead))
         rc = GD_MPC_E_INPUT;
     else if ((rc = gd_mpc_build(m, p, x, u_prev, yd, &pb)) == GD_MPC_OK)
         rc = gd_mpc_solve(m, &pb, du_unc, du, diag);

@@ -45,6 +45,7 @@
 #define GD_MPC_M_MAX 5    /* largest control horizon (samples): GD_MPC_NU * M <= 15 keeps the KKT <= 30 */
 #define GD_MPC_NV (GD_MPC_NU * GD_MPC_M_MAX)
 #define GD_MPC_NC 8       /* horizon points carrying the load-factor and pitch-rate rows */
+#define GD_MPC_NPHI 4     /* points of the plan's bank preview, at (i + 1) P T / GD_MPC_NPHI */
 
 enum { GD_MPC_Y_THETA = 0, GD_MPC_Y_H, GD_MPC_Y_PHI, GD_MPC_Y_PSI, GD_MPC_Y_BETA };
 enum { GD_MPC_U_DE = 0, GD_MPC_U_DA, GD_MPC_U_DR };
@@ -90,6 +91,9 @@ typedef struct {
     double h_gust_rate; /* the part of h_wind_rate that is turbulence (measured minus the steady-wind estimate),
                          * m/s: its ramp decays with h_gust_tau (its expected future, first-order gust) */
     double h_gust_tau;  /* correlation time of the vertical gust, s (MIL-F-8785C L_w / V); <= 0: held */
+    double phi_ahead[GD_MPC_NPHI]; /* the plan's bank at k + (i + 1) P/GD_MPC_NPHI minus its bank now, rad:
+                                    * added to the roll target over the horizon (linear in between; a known
+                                    * roll-in is anticipated as h_rate and psi_rate anticipate climbs and turns) */
     double phi_goal;    /* bank the roll reference is moving to, rad (the bank-limited IKP bank) */
     double phi_rate;    /* rate the roll reference moves at towards phi_goal, rad/s (the reference's roll-rate
                          * limit): phi_d(k+p) = phi + clamp(phi_goal - phi, +-phi_rate p T); <= 0: phi held */

@@ -344,6 +344,16 @@ static int guidance_mpc_start(FmuInstance *c, double t, char *reason, size_t n) 
     return 0;
 }
 
+/* Bank of a coordinated turn along the plan at time t (horizontal turn rate of the reference). */
+static double guidance_plan_bank(FmuInstance *c, double t) {
+    double RD[3], VD[3], aD[3], vh2, v;
+    gd_plan_eval(&S(plan), t, RD, VD, aD);
+    vh2 = VD[0] * VD[0] + VD[1] * VD[1];
+    if (vh2 < 1.0) return 0.0;
+    v = sqrt(vh2);
+    return atan((VD[0] * aD[1] - VD[1] * aD[0]) / (v * AF_G0));
+}
+
 /* MPC sample at time t (docs/mpc.md, "Wiring"): targets from the IKP (Theta_bar, Phi_bar, Psi_bar,
  * throttle) and the plan (h = -R_D^D, its rate, the reference turn rate). */
 static void guidance_mpc_sample(FmuInstance *c, double t) {
@@ -366,6 +376,13 @@ static void guidance_mpc_sample(FmuInstance *c, double t) {
     yd.h_wind_rate = M(mpc_wind_preview) ? -w_raw[2] : 0.0; /* air mass's climb rate, gusts included */
     yd.h_gust_rate = M(mpc_wind_preview) ? -(w_raw[2] - S(wind).w[2]) : 0.0; /* minus the steady estimate */
     yd.h_gust_tau = M(mpc_gust_length) > 0.0 ? M(mpc_gust_length) / fmax(M(airspeed), 1.0) : 0.0; /* L_w / V */
+    {   /* the plan's bank ahead over the horizon (coordinated turn of the reference: tan(phi) = V x a / (V g)) */
+        int i;
+        double b0 = guidance_plan_bank(c, t);
+        for (i = 0; i < GD_MPC_NPHI; i++)
+            yd.phi_ahead[i] = M(mpc_roll_preview)
+                ? guidance_plan_bank(c, t + (i + 1) * S(mpc_cfg).P * S(mpc_cfg).sample_time / GD_MPC_NPHI) - b0 : 0.0;
+    }
     yd.phi_goal = fv_clamp(S(ikp).phi, -M(bank_max), M(bank_max));
     yd.phi_rate = M(mpc_roll_preview) ? M(roll_rate_max) : 0.0;
     rc = gd_mpc_step(&S(mpc), &S(model).af, x, S(cmd), &yd, u, &d);

@@ -34,9 +34,10 @@ class GdMpcConfig(ctypes.Structure):
                 ("rate_scale", ctypes.c_double), ("nz_band", ctypes.c_double), ("q_max", ctypes.c_double)]
 
 
-GdMpcTargets = _struct("GdMpcTargets", ["theta", "h", "h_rate", "phi", "psi", "psi_rate", "throttle", "load_factor",
-                                         "h_wind_rate", "h_gust_rate", "h_gust_tau", "phi_goal",
-                                         "phi_rate"])
+class GdMpcTargets(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_double) for n in ("theta", "h", "h_rate", "phi", "psi", "psi_rate", "throttle",
+                                               "load_factor", "h_wind_rate", "h_gust_rate", "h_gust_tau")] + \
+               [("phi_ahead", ctypes.c_double * 4), ("phi_goal", ctypes.c_double), ("phi_rate", ctypes.c_double)]
 
 
 class GdMpcDiag(ctypes.Structure):
