@@ -64,7 +64,7 @@ FMU_REAL(mpc_load_factor_band, parameter, tunable, 0.1, 0.0, 9.0, "1", "MPC civi
 FMU_REAL(mpc_pitch_rate_max, parameter, tunable, 0.0524, 0.0, 9.0, "rad/s", "MPC civil limit: predicted |pitch rate| below this (3 deg/s), QP rows at 8 horizon points (0 = off)")
 FMU_BOOL(mpc_wind_preview, parameter, tunable, 1, "MPC altitude prediction carries the measured vertical air-mass velocity (inertial minus air-relative climb rate) over the horizon; false: the model's still air")
 FMU_REAL(mpc_gust_length, parameter, tunable, 533.4, 0.0, 1e5, "m", "MPC wind preview: scale length L_w of the vertical gust (MIL-F-8785C above 2000 ft: 1750 ft); its part of the preview decays with L_w / V; 0: held over the horizon")
-FMU_BOOL(mpc_roll_preview, parameter, tunable, 1, "MPC roll target over the horizon follows the roll reference's own rate limit towards the bank it is moving to; false: held")
+FMU_BOOL(mpc_roll_preview, parameter, tunable, 1, "MPC roll target over the horizon carries the plan's bank ahead and the roll reference's rate-limited future towards the bank it is moving to; false: held")
 FMU_REAL(mpc_rate_scale, parameter, tunable, 1.0, 0.0, 1.0, "1", "Fraction (0, 1] of the servo rate limit an MPC command move may use")
 
 /* ---- internal-model mismatch (robustness studies; 1 = perfect model) */
