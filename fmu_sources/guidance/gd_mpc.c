@@ -406,7 +406,8 @@ static int gd_mpc_build(const GdMpc *m, const AfParams *p, const double x[AF_NX]
         {   /* known disturbance: steady part held, gust part with its first-order expected future */
             double tq = T * (q + 1), tg = yd->h_gust_tau;
             double gust_ramp = tg > 0.0 ? tg * (1.0 - exp(-tq / tg)) : tq;
-            pb->ystar[q * GD_MPC_NY + GD_MPC_Y_H] += (yd->h_wind_rate - yd->h_gust_rate) * tq + yd->h_gust_rate * gust_ramp;
+            pb->ystar[q * GD_MPC_NY + GD_MPC_Y_H] +=
+                (yd->h_wind_rate - yd->h_gust_rate) * tq + yd->h_gust_rate * gust_ramp;
         }
         pb->nstar[q] = pb->n0;
         pb->qstar[q] = x[AF_X_Q] + zf[GD_MPC_Z_Q];
@@ -624,8 +625,8 @@ int gd_mpc_step(GdMpc *m, const AfParams *p, const double x[AF_NX], const double
     if (!m->initialized) rc = GD_MPC_E_CONFIG;
     else if (!fla_all_finite(AF_NX, 1, x) || !fla_all_finite(GD_MPC_NU, 1, u_prev) || !isfinite(yd->theta) ||
              !isfinite(yd->h) || !isfinite(yd->h_rate) || !isfinite(yd->phi) || !isfinite(yd->psi) || !isfinite(yd->psi_rate) ||
-             !isfinite(yd->throttle) || !isfinite(yd->load_factor) || !isfinite(yd->h_wind_rate) || !isfinite(yd->h_gust_rate) || !isfinite(yd->h_gust_tau) ||
-             !isfinite(yd->phi_goal) || !isfinite(yd->phi_rate) ||
+             !isfinite(yd->throttle) || !isfinite(yd->load_factor) || !isfinite(yd->h_wind_rate) ||
+             !isfinite(yd->h_gust_rate) || !isfinite(yd->h_gust_tau) || !isfinite(yd->phi_goal) || !isfinite(yd->phi_rate) ||
              !fla_all_finite(GD_MPC_NPHI, 1, yd->phi_ahead))
         rc = GD_MPC_E_INPUT;
     else if ((rc = gd_mpc_build(m, p, x, u_prev, yd, &pb)) == GD_MPC_OK)

@@ -50,7 +50,7 @@ typedef struct {
     int rank;             /* numerical rank of B* */
     int saturated;        /* bit i set when command i hit a limit */
     double beta, beta_dot; /* internal model's sideslip and its rate at the last sample (sideslip mode) */
-    double beta_target;   /* sideslip target of the rudder (0, or the roll-helping sideslip under aileron saturation) */
+    double beta_target;   /* rudder's sideslip target: 0, or the roll-helping sideslip under aileron saturation */
 } GdNid;
 
 /* One NID sample at the internal-model state x (gd_model_state) with reference yref = (Theta_bar,

@@ -374,9 +374,9 @@ static void guidance_mpc_sample(FmuInstance *c, double t) {
     yd.load_factor = fv_norm(S(ikp).f_ned) / AF_G0; /* the reference's own load factor: centre of the band */
     guidance_wind_measure(c, w_raw);
     yd.h_wind_rate = M(mpc_wind_preview) ? -w_raw[2] : 0.0; /* air mass's climb rate, gusts included */
-    yd.h_gust_rate = M(mpc_wind_preview) ? -(w_raw[2] - S(wind).w[2]) : 0.0; /* minus the steady estimate */
-    yd.h_gust_tau = M(mpc_gust_length) > 0.0 ? M(mpc_gust_length) / fmax(M(airspeed), 1.0) : 0.0; /* L_w / V */
-    {   /* the plan's bank ahead over the horizon (coordinated turn of the reference: tan(phi) = V x a / (V g)) */
+    yd.h_gust_rate = M(mpc_wind_preview) ? -(w_raw[2] - S(wind).w[2]) : 0.0; /* less the steady estimate */
+    yd.h_gust_tau = M(mpc_gust_length) > 0.0 ? M(mpc_gust_length) / fmax(M(airspeed), 1.0) : 0.0; /* L_w/V */
+    {   /* the plan's bank ahead over the horizon (coordinated turn of the reference) */
         int i;
         double b0 = guidance_plan_bank(c, t);
         for (i = 0; i < GD_MPC_NPHI; i++)
