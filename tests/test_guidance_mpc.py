@@ -132,7 +132,8 @@ def test_mpc_beside_our_nid_on_the_same_seed(mpc, nid):
     The paper's "50 % smaller roll error" no longer holds against our NID since its rudder coordinates
     (nid_sideslip, docs/guidance.md "Saturation"): the NID's roll error fell from about 3.1 to 2.0 deg,
     the MPC's is 1.1 deg (seed 1); the MPC is still the better of the two on roll. With the civil limits
-    (docs/mpc.md "Civil MPC") the MPC's pitch error fell from 3.9 to 1.2 deg; with the wind preview it pitches against updrafts (2.1 deg), still above the NID's and within the paper's 4."""
+    (docs/mpc.md "Civil MPC") the MPC's pitch error fell from 3.9 to 1.2 deg; with the wind preview it
+    pitches against updrafts (2.1 deg), still above the NID's and within the paper's 4."""
     assert mpc["vertical_max"] < nid["vertical_max"]
     assert mpc["vertical_rms"] < nid["vertical_rms"]
     assert mpc["psi_max"] < nid["psi_max"]
