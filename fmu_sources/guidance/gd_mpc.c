@@ -175,7 +175,8 @@ int gd_mpc_check_config(const GdMpcConfig *c, char *reason, size_t n) {
  * equality-constrained step on the working set through its KKT system; a blocked step adds the
  * blocking constraint, a full step checks the multipliers and drops the most negative one. Every
  * iterate is feasible, so a solve cut at max_iter still returns an admissible move. Returns 1 when
- * the KKT conditions hold, 0 when the budget ran out, -1 on a singular KKT system. */
+ * the KKT conditions hold, 0 when the budget ran out or the working set became numerically dependent
+ * (x is then the last feasible iterate), -1 when W itself is singular. */
 static int gd_mpc_qp_solve(int n, const double *W, const double *g, int m, const double *A, const double *b,
                            int max_iter, double *x, int *iters, int *n_active) {
     int work[GD_MPC_NV], inw[GD_MPC_NCON];
@@ -205,9 +206,13 @@ static int gd_mpc_qp_solve(int n, const double *W, const double *g, int m, const
         }
         for (k = 0; k < nw; k++) rhs[n + k] = 0.0;
         if (fla_solve(nk, K, 1, rhs) != FLA_OK || !fla_all_finite(nk, 1, rhs)) {
+            /* a numerically dependent working set (a degenerate vertex: a blocking row almost in the span
+             * of the active ones, met in severe turbulence with several limits active). x is feasible
+             * and no worse than any earlier iterate, so it is returned as a truncated solve, like one cut
+             * by the budget; only a failure with an empty working set (W itself) is an error. */
             *iters = it + 1;
             *n_active = nw;
-            return -1;
+            return nw > 0 ? 0 : -1;
         }
         if (at_min) {
             /* x minimises on the working set: rhs[n..] are the multipliers (>= 0 at the optimum) */
@@ -398,6 +403,12 @@ static int gd_mpc_build(const GdMpc *m, const AfParams *p, const double x[AF_NX]
             for (j = 0; j < GD_MPC_NU; j++) X[i * GD_MPC_NU + j] = Xt[i * GD_MPC_NU + j] + pb->Gd[i * GD_MPC_NB + j];
         fla_matvec(GD_MPC_NY, GD_MPC_NZ, pb->C, zf, &pb->ystar[q * GD_MPC_NY]);
         fla_matmul(GD_MPC_NY, GD_MPC_NZ, GD_MPC_NU, pb->C, X, &pb->S[q * GD_MPC_NY * GD_MPC_NU]);
+        {   /* known disturbance: steady part held, gust part with its first-order expected future */
+            double tq = T * (q + 1), tg = yd->h_gust_tau;
+            double gust_ramp = tg > 0.0 ? tg * (1.0 - exp(-tq / tg)) : tq;
+            pb->ystar[q * GD_MPC_NY + GD_MPC_Y_H] +=
+                (yd->h_wind_rate - yd->h_gust_rate) * tq + yd->h_gust_rate * gust_ramp;
+        }
         pb->nstar[q] = pb->n0;
         pb->qstar[q] = x[AF_X_Q] + zf[GD_MPC_Z_Q];
         for (i = 0; i < GD_MPC_NZ; i++) pb->nstar[q] += pb->Cn[i] * zf[i];
@@ -435,6 +446,18 @@ static int gd_mpc_build(const GdMpc *m, const AfParams *p, const double x[AF_NX]
         for (o = 0; o < GD_MPC_NY; o++) {
             double ydp = yd_dev[o] + (o == GD_MPC_Y_H ? yd->h_rate * T * (q + 1) : 0.0) +
                          (o == GD_MPC_Y_PSI ? yd->psi_rate * T * (q + 1) : 0.0);
+            if (o == GD_MPC_Y_PHI && yd->phi_rate > 0.0) /* the rate-limited roll reference's own future */
+                ydp += fv_clamp(yd->phi_goal - yd->phi, -yd->phi_rate * T * (q + 1), yd->phi_rate * T * (q + 1));
+            if (o == GD_MPC_Y_PHI) { /* the plan's bank ahead, linear between the GD_MPC_NPHI points */
+                double sp = (double)(q + 1) * GD_MPC_NPHI / P, lo = 0.0, hi;
+                int ip = (int)floor(sp);
+                if (ip >= GD_MPC_NPHI) ydp += yd->phi_ahead[GD_MPC_NPHI - 1];
+                else {
+                    if (ip > 0) lo = yd->phi_ahead[ip - 1];
+                    hi = yd->phi_ahead[ip];
+                    ydp += lo + (sp - ip) * (hi - lo);
+                }
+            }
             edec[o] *= decay[o];
             pb->ytr[q * GD_MPC_NY + o] = ydp - edec[o] * e0[o];
             pb->qw[q * GD_MPC_NY + o] = c->gamma[o] * c->gamma[o];
@@ -602,7 +625,9 @@ int gd_mpc_step(GdMpc *m, const AfParams *p, const double x[AF_NX], const double
     if (!m->initialized) rc = GD_MPC_E_CONFIG;
     else if (!fla_all_finite(AF_NX, 1, x) || !fla_all_finite(GD_MPC_NU, 1, u_prev) || !isfinite(yd->theta) ||
              !isfinite(yd->h) || !isfinite(yd->h_rate) || !isfinite(yd->phi) || !isfinite(yd->psi) || !isfinite(yd->psi_rate) ||
-             !isfinite(yd->throttle) || !isfinite(yd->load_factor))
+             !isfinite(yd->throttle) || !isfinite(yd->load_factor) || !isfinite(yd->h_wind_rate) ||
+             !isfinite(yd->h_gust_rate) || !isfinite(yd->h_gust_tau) || !isfinite(yd->phi_goal) || !isfinite(yd->phi_rate) ||
+             !fla_all_finite(GD_MPC_NPHI, 1, yd->phi_ahead))
         rc = GD_MPC_E_INPUT;
     else if ((rc = gd_mpc_build(m, p, x, u_prev, yd, &pb)) == GD_MPC_OK)
         rc = gd_mpc_solve(m, &pb, du_unc, du, diag);

@@ -54,6 +54,8 @@ static void guidance_nid_gains(FmuInstance *c, GdNidGains *g) {
     g->servo_tau[2] = M(nid_servo_compensation) ? p->rudder_tau : 0.0;
     g->dt = S(dt_fast);
     g->sideslip = M(nid_sideslip) ? 1 : 0;
+    g->beta_roll_max = M(nid_roll_sideslip_max);
+    g->beta_roll_tau = T;
 }
 
 static void guidance_plan_limits(FmuInstance *c, GdPlanLimits *lim) {
@@ -342,10 +344,20 @@ static int guidance_mpc_start(FmuInstance *c, double t, char *reason, size_t n) 
     return 0;
 }
 
+/* Bank of a coordinated turn along the plan at time t (horizontal turn rate of the reference). */
+static double guidance_plan_bank(FmuInstance *c, double t) {
+    double RD[3], VD[3], aD[3], vh2, v;
+    gd_plan_eval(&S(plan), t, RD, VD, aD);
+    vh2 = VD[0] * VD[0] + VD[1] * VD[1];
+    if (vh2 < 1.0) return 0.0;
+    v = sqrt(vh2);
+    return atan((VD[0] * aD[1] - VD[1] * aD[0]) / (v * AF_G0));
+}
+
 /* MPC sample at time t (docs/mpc.md, "Wiring"): targets from the IKP (Theta_bar, Phi_bar, Psi_bar,
  * throttle) and the plan (h = -R_D^D, its rate, the reference turn rate). */
 static void guidance_mpc_sample(FmuInstance *c, double t) {
-    double x[AF_NX], RD[3], VD[3], aD[3], u[GD_MPC_NU], vh2;
+    double x[AF_NX], RD[3], VD[3], aD[3], u[GD_MPC_NU], vh2, w_raw[3];
     GdMpcTargets yd;
     GdMpcDiag d;
     int rc;
@@ -360,6 +372,19 @@ static void guidance_mpc_sample(FmuInstance *c, double t) {
     yd.psi_rate = vh2 > 1.0 ? (VD[0] * aD[1] - VD[1] * aD[0]) / vh2 : 0.0; /* d/dt atan2(V_E, V_N) */
     yd.throttle = S(cmd[3]);
     yd.load_factor = fv_norm(S(ikp).f_ned) / AF_G0; /* the reference's own load factor: centre of the band */
+    guidance_wind_measure(c, w_raw);
+    yd.h_wind_rate = M(mpc_wind_preview) ? -w_raw[2] : 0.0; /* air mass's climb rate, gusts included */
+    yd.h_gust_rate = M(mpc_wind_preview) ? -(w_raw[2] - S(wind).w[2]) : 0.0; /* less the steady estimate */
+    yd.h_gust_tau = M(mpc_gust_length) > 0.0 ? M(mpc_gust_length) / fmax(M(airspeed), 1.0) : 0.0; /* L_w/V */
+    {   /* the plan's bank ahead over the horizon (coordinated turn of the reference) */
+        int i;
+        double b0 = guidance_plan_bank(c, t);
+        for (i = 0; i < GD_MPC_NPHI; i++)
+            yd.phi_ahead[i] = M(mpc_roll_preview)
+                ? guidance_plan_bank(c, t + (i + 1) * S(mpc_cfg).P * S(mpc_cfg).sample_time / GD_MPC_NPHI) - b0 : 0.0;
+    }
+    yd.phi_goal = fv_clamp(S(ikp).phi, -M(bank_max), M(bank_max));
+    yd.phi_rate = M(mpc_roll_preview) ? M(roll_rate_max) : 0.0;
     rc = gd_mpc_step(&S(mpc), &S(model).af, x, S(cmd), &yd, u, &d);
     if (rc == GD_MPC_OK) {
         S(cmd[0]) = u[0];
