@@ -1,7 +1,8 @@
-"""The ``fourd-cosim`` command: build, fly, compare, export, validate, info (docs/cli.md).
+"""The ``fourd-cosim`` command: build, fly, compare, export, check, scenarios, validate, info (docs/cli.md).
 
-Exit codes: 0 ok, 1 the run or a check failed, 2 user error (bad scenario, option or file: one line on
-stderr, no traceback), 130 interrupted (SIGINT or SIGTERM; results so far are written).
+Exit codes: 0 ok, 1 the run or a check failed (or the aircraft departed its envelope), 2 user error (bad
+scenario, option or file, or a plan the guidance refuses: one line on stderr, no traceback, nothing
+created), 130 interrupted (SIGINT or SIGTERM; results so far are written).
 """
 
 from __future__ import annotations
@@ -76,12 +77,31 @@ def _seed(text: str) -> int:
 
 
 def _load_scenario(path: str | None, controller: str | None = None, turbulence: str | None = None,
-                   seed: int | None = None, stop_time: float | None = None):
-    """The scenario file (or the built-in default) with command-line overrides applied."""
+                   seed: int | None = None, stop_time: float | None = None, wind: str | None = None,
+                   sets: Sequence[str] | None = None):
+    """The scenario file, shipped scenario by name (or the built-in default) with command-line overrides."""
     from .scenario import default_scenario, load_scenario, with_overrides
 
     scn = default_scenario() if path is None else load_scenario(path)
-    return with_overrides(scn, controller=controller, turbulence=turbulence, seed=seed, stop_time=stop_time)
+    return with_overrides(scn, controller=controller, turbulence=turbulence, seed=seed, stop_time=stop_time,
+                          wind=wind, parameters=sets or None)
+
+
+_FROM_ARGS = object()   # _flyable: the scenario named by args.scenario
+
+
+def _flyable(args, scenario: Any = _FROM_ARGS, controller: str | None = None):
+    """The scenario of ``args`` (or ``scenario``: a file, a name, None = the default) with its options,
+    its system, checked by a dry initialisation of the real FMUs (preflight.py): ScenarioError, exit 2,
+    for anything they refuse."""
+    from .preflight import check_flyable
+
+    scn = _load_scenario(args.scenario if scenario is _FROM_ARGS else scenario,
+                         controller or getattr(args, "controller", None), args.turbulence, args.seed,
+                         args.stop_time, getattr(args, "wind", None), getattr(args, "set", None))
+    system = _system(scn)
+    check_flyable(scn, system, getattr(args, "coupling", "gauss-seidel"))
+    return scn, system
 
 
 def _fmus(force: bool = False) -> dict[str, Path]:
@@ -167,6 +187,7 @@ def _check_output_options(args, system) -> None:
 
 def fly_once(scenario, out_dir: Path, args, label: str | None = None, system=None):
     """Fly ``scenario`` (or an SSP ``system``) into ``out_dir`` with the options in ``args``."""
+    from .envelope import EnvelopeMonitor
     from .master import run
     from .observer import CommandQueue
 
@@ -177,6 +198,9 @@ def fly_once(scenario, out_dir: Path, args, label: str | None = None, system=Non
     out_dir.mkdir(parents=True, exist_ok=True)
     commands = CommandQueue() if args.mavlink else None
     observers = _observers(args, out_dir, commands, history)
+    monitor = EnvelopeMonitor.for_scenario(scenario) if scenario is not None else None
+    if monitor is not None:   # ends a departing run: status "departed", exit 1
+        observers.insert(0, monitor)   # first: with block delivery the others can be cut at its departure
     if not args.quiet and scenario is None:
         print(f"{system.name}: {len(system.components)} components, {system.stop_time:g} s at "
               f"h = {system.step_size:g} s, {args.coupling} -> {out_dir}", file=sys.stderr)
@@ -273,6 +297,14 @@ def _check_rerun_target(args) -> None:
         target = parse_target(args.rerun)  # ValueError naming the target
         if target.kind == "connect":
             require_viewer(target.where)   # ConnectionError (an OSError: exit 2)
+        if target.kind == "file":          # a recording file where none can be made
+            import os
+
+            parent = Path(target.where).resolve().parent
+            probe = next(p for p in (parent, *parent.parents) if p.exists())
+            if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
+                raise UserError(f"--rerun {args.rerun}: cannot create the recording there: expected a "
+                                f"writable directory ({probe} is not one)")
 
 
 def _out_dir(args, kind: str) -> tuple[Path, bool]:
@@ -318,7 +350,7 @@ def _ssp_system(args, extract_dir: str):
     (a .ssp archive is unpacked into ``extract_dir``, which must live as long as the run)."""
     from .system import read_ssp
 
-    for opt in ("controller", "turbulence", "seed"):
+    for opt in ("controller", "turbulence", "seed", "wind", "set"):
         if getattr(args, opt, None) is not None:
             raise UserError(f"--{opt} applies to scenarios; {args.scenario} is an SSP system "
                             "(its parameter sets hold the values: --parameter-set NAME)")
@@ -357,8 +389,7 @@ def _fly(args, extract_dir: str) -> int:
             if getattr(args, opt, None) is not None:
                 raise UserError(f"--{opt.replace('_', '-')} applies to SSP systems; "
                                 f"{args.scenario or 'the default'} is a scenario (set the value in the file)")
-        scn, system = _load_scenario(args.scenario, args.controller, args.turbulence, args.seed,
-                                     args.stop_time), None
+        scn, system = _flyable(args)
         kind = scn.controller.lower()
     _check_rerun_target(args)
     out_dir, created = _out_dir(args, kind)
@@ -371,7 +402,40 @@ def _fly(args, extract_dir: str) -> int:
     _print_run(result, out_dir)
     if result.status == "error":
         _err(f"run failed: {result.error}")
+    elif result.status == "departed":
+        _err(f"departed: {result.error}")
     return _exit_for(result)
+
+
+# ---- check / scenarios --------------------------------------------------------------------------
+
+
+def cmd_check(args) -> int:
+    """Every check fly makes (file, options, the FMUs' dry initialisation and plan check), without flying."""
+    bad = 0
+    for name in args.scenarios or [None]:
+        try:
+            scn, system = _flyable(args, scenario=name)
+        except _user_error_types() as exc:
+            _err(str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+            bad += 1
+            continue
+        wind = f", wind {scn.wind.describe()}" if scn.wind is not None else ""
+        print(f"{scn.source}: ok: {len(scn.waypoints)} waypoints accepted by the guidance, {scn.controller}, "
+              f"turbulence {scn.turbulence.intensity}{wind}, {system.stop_time:g} s "
+              f"at h = {system.step_size:g} s")
+    return EXIT_USAGE if bad else EXIT_OK
+
+
+def cmd_scenarios(args) -> int:
+    """The shipped scenarios, by the name fly, compare, export and check take."""
+    from .scenario import shipped_scenarios
+
+    rows = shipped_scenarios()
+    width = max((len(n) for n, _, _ in rows), default=0)
+    for name, description, _ in rows:
+        print(f"{name:<{width}}  {description or '-'}")
+    return EXIT_OK
 
 
 # ---- compare ----------------------------------------------------------------------------------------
@@ -382,12 +446,13 @@ def cmd_compare(args) -> int:
     from .report import write_comparison
 
     _mavlink_pacing(args)
+    scenarios = {c: _flyable(args, controller=c)[0] for c in ("NID", "MPC")}   # refused before either flies
     _check_rerun_target(args)
     base, _ = _out_dir(args, "compare")
     finished: dict[str, Path] = {}
     failures: list[str] = []
     for controller in ("NID", "MPC"):
-        scn = _load_scenario(args.scenario, controller, args.turbulence, args.seed, args.stop_time)
+        scn = scenarios[controller]
         out = base / controller.lower()
         res = fly_once(scn, out, args, label=controller)
         print(f"{controller}:")
@@ -397,7 +462,8 @@ def cmd_compare(args) -> int:
         if res.status == "finished":
             finished[controller] = out
         else:
-            failures.append(f"the {controller} run failed: {res.error}")
+            how = "departed" if res.status == "departed" else "failed"
+            failures.append(f"the {controller} run {how}: {res.error}")
     if finished:
         written = write_comparison(finished, base, fmt=args.plot_format, dpi=args.dpi)
         print(f"comparison of {' and '.join(finished)} written to {base}:")
@@ -471,8 +537,7 @@ def cmd_export(args) -> int:
     out = Path(out_arg)
     if out.exists() and not out.is_dir():
         raise UserError(f"export: {out} exists and is not a directory")
-    scn = _load_scenario(scenario, args.controller, args.turbulence, args.seed, args.stop_time)
-    system = _system(scn)
+    scn, system = _flyable(args, scenario=scenario)
     out.mkdir(parents=True, exist_ok=True)
     set_name = args.parameter_set or system.name
     ssp = write_ssp(system, out / f"{_safe(system.name)}.ssp", parameter_set=set_name)
@@ -555,15 +620,26 @@ def cmd_info(args) -> int:
 # ---- argument parsing -------------------------------------------------------------------------------
 
 
-def _run_options(p: argparse.ArgumentParser, fly: bool = True) -> None:
-    ssp = "; or an SSP system: SYSTEM.ssp, SystemStructure.ssd or a directory holding it" if fly else ""
-    p.add_argument("scenario", nargs="?",
-                   help="scenario TOML file (default: the built-in paper test case)" + ssp)
-    if fly:
+def _scenario_options(p: argparse.ArgumentParser, controller: bool = True) -> None:
+    """The options that change the scenario (fly, compare, export, check): checked like the file."""
+    if controller:
         p.add_argument("--controller", choices=("NID", "MPC", "nid", "mpc"), help="fast-loop controller")
     p.add_argument("--turbulence", help="turbulence intensity: none, light, moderate or severe")
     p.add_argument("--seed", type=_seed, help="turbulence random seed (0..2147483647)")
     p.add_argument("--stop-time", type=_positive_float, metavar="S", help="stop time in seconds")
+    p.add_argument("--wind", metavar="SPEED@DIR",
+                   help="steady wind: SPEED m/s from DIR degrees (clockwise from north), e.g. 15@270; "
+                        "replaces the speed and direction of the scenario's [wind]")
+    p.add_argument("--set", action="append", metavar="INSTANCE.PARAM=VALUE",
+                   help="raw FMU parameter override, e.g. guidance.K_L=0.001 (repeatable; over the "
+                        "scenario's [parameters.INSTANCE])")
+
+
+def _run_options(p: argparse.ArgumentParser, fly: bool = True) -> None:
+    ssp = "; or an SSP system: SYSTEM.ssp, SystemStructure.ssd or a directory holding it" if fly else ""
+    p.add_argument("scenario", nargs="?",
+                   help="scenario TOML file or shipped scenario name (default: the built-in paper test case)" + ssp)
+    _scenario_options(p, controller=fly)
     p.add_argument("--out", metavar="DIR", help="output directory (default: a new runs/<timestamp>-<what>[-N])")
     p.add_argument("--overwrite", action="store_true",
                    help="let --out replace an earlier run in DIR (its files are removed first)")
@@ -637,17 +713,27 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Write the system of a scenario as SSP 1.0 (DIR/<name>.ssp and DIR/ssp/) "
                                    "and its FMUs, for libcosim, Ecos, FMPy and fly (docs/cli.md).")
     p.add_argument("scenario", nargs="?", metavar="SCENARIO",
-                   help="scenario TOML file (default: the built-in paper test case)")
+                   help="scenario TOML file or shipped scenario name (default: the built-in paper test case)")
     p.add_argument("dir", nargs="?", metavar="DIR", help="output directory")
     p.add_argument("--scenario", dest="scenario_option", metavar="FILE",
                    help="deprecated: give the scenario as the first argument")
-    p.add_argument("--controller", choices=("NID", "MPC", "nid", "mpc"), help="fast-loop controller")
-    p.add_argument("--turbulence", help="turbulence intensity: none, light, moderate or severe")
-    p.add_argument("--seed", type=_seed, help="turbulence random seed (0..2147483647)")
-    p.add_argument("--stop-time", type=_positive_float, metavar="S", help="stop time in seconds")
+    _scenario_options(p)
     p.add_argument("--parameter-set", metavar="NAME",
                    help="name of the one system-wide parameter set (default: the scenario's name)")
     p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("check",
+                       help="every check fly makes (file, options, the FMUs' plan check), without flying")
+    p.add_argument("scenarios", nargs="*", metavar="SCENARIO",
+                   help="scenario TOML files or shipped scenario names (default: the built-in one)")
+    _scenario_options(p)
+    p.add_argument("--coupling", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
+                   help="initialise as a run with this coupling would (default gauss-seidel)")
+    p.set_defaults(func=cmd_check, scenario=None)
+
+    p = sub.add_parser("scenarios",
+                       help="list the shipped scenarios (fly NAME runs one) with their descriptions")
+    p.set_defaults(func=cmd_scenarios)
 
     p = sub.add_parser("validate", help="FMI checks (fmpy validate) of the built FMUs")
     p.set_defaults(func=cmd_validate)

@@ -414,6 +414,11 @@ def load_instances(components: list[CheckedComponent], tmp_dir: str) -> dict[str
             if comp.fmu not in unzipped:
                 try:
                     unzipped[comp.fmu] = extract(str(comp.fmu), unzipdir=tempfile.mkdtemp(dir=tmp_dir))
+                except OSError as exc:  # the temporary location is full or unwritable, not the FMU
+                    raise ValueError(
+                        f"component {comp.name!r}: cannot unpack {comp.fmu.name} into {tmp_dir} "
+                        f"({exc.strerror}): expected a writable temporary directory"
+                    ) from None
                 except Exception as exc:
                     raise ValueError(
                         f"component {comp.name!r}: {comp.fmu} is not a readable FMU ({exc})"

@@ -30,6 +30,8 @@ from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
+from .fmi import InstanceState
+
 if TYPE_CHECKING:  # the algorithm imports this module
     from .algorithm import FixedStepAlgorithm
 
@@ -274,6 +276,9 @@ class NativeLoop:
             self._ahead = done - delivered
             if failed and delivered == done:
                 self._raise(k0 + done)
+            if failed:  # the failing call lies past the stop: no error for the run, but that instance is
+                # in fmi2Error (FMI 2.0: only fmi2FreeInstance now, no fmi2Terminate at shutdown)
+                self.insts[self.system.fail_component].state = InstanceState.FAILED
         return m.k - k_start
 
     def _deliver(self, k0: int, n: int, per_row: list, blocks: list, flag: list) -> int:
@@ -299,7 +304,11 @@ class NativeLoop:
         for steps, dec in blocks:
             j0 = (-(k0 + 1)) % dec
             if j0 < stop:
-                steps(times[j0:stop:dec], block[j0:stop:dec])
+                got = steps(times[j0:stop:dec], block[j0:stop:dec])
+                if flag[0] and isinstance(got, int) and not isinstance(got, bool):
+                    # a stop request at row got-1 of those given (envelope.py): later observers and the
+                    # run end there, as in the per-row loop
+                    stop = min(stop, j0 + (got - 1) * dec + 1)
         return stop
 
 

@@ -107,8 +107,11 @@ def test_a_full_location_is_one_line_before_the_run_and_leaves_no_directory(tmp_
     p = fly(tmp_path, limit_bytes=100_000)
     assert p.returncode == 2
     [line] = p.stderr.strip().splitlines()
-    assert line.startswith("fourd-cosim: error: --out runs/") and "cannot write there (File too large)" in line
-    assert list((tmp_path / "runs").iterdir()) == []
+    # the first write is the preflight's (the FMUs unpacked for a dry initialisation, before any run
+    # directory is made: fourd_cosim/preflight.py), else the run directory's probe
+    assert ("cannot unpack" in line or line.startswith("fourd-cosim: error: --out runs/")) and \
+        "(File too large)" in line, line
+    assert not (tmp_path / "runs").exists() or list((tmp_path / "runs").iterdir()) == []
 
 
 def test_a_disk_filling_up_during_the_run_stops_it_cleanly_keeping_the_rows_before(tmp_path):

@@ -36,6 +36,7 @@ FMU_REAL(nid_zeta, parameter, tunable, 0.7, 0.05, 5.0, "1", "Damping ratio of th
 FMU_REAL(nid_response_time, parameter, tunable, 0.8, 0.05, 30.0, "s", "Response time T = 1/omega_n of the prescribed dynamics (paper example P1 = 1.4, P0 = 1 is T = 1 s)")
 FMU_BOOL(nid_servo_compensation, parameter, tunable, 1, "Lead the commands by the internal model's servo time constants (inverts the first-order servo lag)")
 FMU_BOOL(nid_sideslip, parameter, tunable, 1, "NID third output: sideslip beta -> 0 with the rudder (turn coordination; heading through the IKP bank) instead of the heading Psi (the paper's)")
+FMU_REAL(nid_roll_sideslip_max, parameter, tunable, 0.0873, 0.0, 0.35, "rad", "NID sideslip mode: largest sideslip the rudder may hold to roll by the dihedral effect while the aileron is at its limit (5 deg; 0 = off)")
 FMU_REAL(nid_pinv_rtol, parameter, fixed, 1e-3, 0.0, 0.5, "1", "Singular values of B* below rtol * s_max are dropped in the pseudo-inverse")
 
 /* ---- fast loop, MPC (Eqs. 39-56, docs/mpc.md). Tunable: a usable new set is taken at the next doStep (the
@@ -45,8 +46,8 @@ FMU_INT(mpc_P, parameter, tunable, 40, 1, 80, "MPC prediction horizon P, samples
 FMU_INT(mpc_M, parameter, tunable, 4, 1, 5, "MPC control horizon M, samples (M <= P)")
 FMU_REAL(mpc_gamma_theta, parameter, tunable, 2.0, 0.0, NOMAX, "1/rad", "MPC output weight gamma (Q = diag(gamma)) on pitch")
 FMU_REAL(mpc_gamma_h, parameter, tunable, 0.2, 0.0, NOMAX, "1/m", "MPC output weight on altitude")
-FMU_REAL(mpc_gamma_phi, parameter, tunable, 8.0, 0.0, NOMAX, "1/rad", "MPC output weight on roll")
-FMU_REAL(mpc_gamma_psi, parameter, tunable, 12.0, 0.0, NOMAX, "1/rad", "MPC output weight on heading")
+FMU_REAL(mpc_gamma_phi, parameter, tunable, 16.0, 0.0, NOMAX, "1/rad", "MPC output weight on roll")
+FMU_REAL(mpc_gamma_psi, parameter, tunable, 9.0, 0.0, NOMAX, "1/rad", "MPC output weight on heading")
 FMU_REAL(mpc_gamma_beta, parameter, tunable, 8.0, 0.0, NOMAX, "1/rad", "MPC output weight on sideslip (target 0; 0 = the paper's four outputs)")
 FMU_REAL(mpc_lambda_elevator, parameter, tunable, 16.0, 0.0, NOMAX, "1/rad", "MPC move weight lambda (R = diag(lambda), > 0) on the elevator command")
 FMU_REAL(mpc_lambda_aileron, parameter, tunable, 1.0, 0.0, NOMAX, "1/rad", "MPC move weight on the aileron command (> 0)")
@@ -61,6 +62,9 @@ FMU_BOOL(mpc_constrained, parameter, tunable, 1, "MPC limits by a box QP (active
 FMU_INT(mpc_qp_max_iter, parameter, tunable, 60, 1, 200, "MPC active-set QP iteration budget per sample")
 FMU_REAL(mpc_load_factor_band, parameter, tunable, 0.1, 0.0, 9.0, "1", "MPC civil limit: predicted load factor within this of the reference's, QP rows at 8 horizon points (0 = off)")
 FMU_REAL(mpc_pitch_rate_max, parameter, tunable, 0.0524, 0.0, 9.0, "rad/s", "MPC civil limit: predicted |pitch rate| below this (3 deg/s), QP rows at 8 horizon points (0 = off)")
+FMU_BOOL(mpc_wind_preview, parameter, tunable, 1, "MPC altitude prediction carries the measured vertical air-mass velocity (inertial minus air-relative climb rate) over the horizon; false: the model's still air")
+FMU_REAL(mpc_gust_length, parameter, tunable, 533.4, 0.0, 1e5, "m", "MPC wind preview: scale length L_w of the vertical gust (MIL-F-8785C above 2000 ft: 1750 ft); its part of the preview decays with L_w / V; 0: held over the horizon")
+FMU_BOOL(mpc_roll_preview, parameter, tunable, 1, "MPC roll target over the horizon carries the plan's bank ahead and the roll reference's rate-limited future towards the bank it is moving to; false: held")
 FMU_REAL(mpc_rate_scale, parameter, tunable, 1.0, 0.0, 1.0, "1", "Fraction (0, 1] of the servo rate limit an MPC command move may use")
 
 /* ---- internal-model mismatch (robustness studies; 1 = perfect model) */
