@@ -1123,7 +1123,7 @@ def _counts(runs: Sequence[Run], journal: Mapping[str, Mapping[str, Any]]) -> di
     counts = {s: 0 for s in STATUSES}
     for r in runs:
         if r.key in journal:
-            st = journal[r.key].get("status")
+            st = str(journal[r.key].get("status"))
             counts[st] = counts.get(st, 0) + 1
     return counts
 
@@ -1306,7 +1306,7 @@ def _execute(
         return fut
 
     queue = list(reversed(todo))
-    threads = {"n": 1, "at": -math.inf}
+    threads: dict[str, float] = {"n": 1, "at": -math.inf}
 
     def window() -> int:
         """Twice the cluster's worker threads (asked at most every 2 s: a round trip to the scheduler), so
@@ -1317,7 +1317,7 @@ def _execute(
             except Exception:
                 pass
             threads["at"] = time.monotonic()
-        return 2 * threads["n"]
+        return 2 * int(threads["n"])
 
     ac = as_completed([submit(queue.pop(), 1) for _ in range(min(window(), len(queue)))])
     bar = tqdm(

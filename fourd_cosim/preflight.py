@@ -99,7 +99,7 @@ def _plan_refusal(scenario: Scenario, verdict: Verdict) -> ScenarioError:
     leg = verdict.plan_rejected_leg
     expected = f"a plan the Guidance FMU accepts; it refuses it (plan_status {verdict.plan_status})"
     # the FMU's own words; without a logged message, what its code means (plan_status.py)
-    expected += f": {why}" if why else f": {PlanStatus.describe(verdict.plan_status)}"
+    expected += f": {why}" if why or verdict.plan_status is None else f": {PlanStatus.describe(verdict.plan_status)}"
     if 1 <= leg <= len(scenario.waypoints):
         w = scenario.waypoints[leg - 1]
         return ScenarioError(
@@ -162,9 +162,10 @@ def _check_initial_state(scenario: Scenario, verdict: Verdict) -> None:
 def _check_wind_profile(scenario: Scenario, verdict: Verdict) -> None:
     """With shear the FMU scales the wind with height: the result at the start must still be a steady wind."""
     comps = [verdict.outputs.get(f"turbulence.wind_{c}") for c in ("north", "east")]
-    if any(c is None for c in comps):
+    north, east = comps
+    if north is None or east is None:
         return
-    speed = math.hypot(*comps)
+    speed = math.hypot(north, east)
     if speed > MAX_WIND_SPEED * (1 + 1e-12):
         field, value = (
             ("wind.speed", scenario.wind.speed)
