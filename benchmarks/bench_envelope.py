@@ -23,8 +23,12 @@ from fourd_cosim.system import system_from_scenario
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--loop", choices=("native", "python"), default="native",
-                    help="step loop (native: the monitor gets blocks; python: one call per step)")
+    ap.add_argument(
+        "--loop",
+        choices=("native", "python"),
+        default="native",
+        help="step loop (native: the monitor gets blocks; python: one call per step)",
+    )
     args = ap.parse_args()
     scn = default_scenario()
     system = system_from_scenario(scn, build_all())
@@ -50,8 +54,10 @@ def main() -> None:
     extra = (statistics.median(times["with"]) - statistics.median(times["without"])) / steps * 1e6
     print(f"ratio with/without: {ratio:.3f} ({extra:+.1f} us/step)")
 
-    print(f"preflight (dry initialisation + 1 step): median {statistics.median(checks) * 1e3:.1f} ms, "
-          f"{statistics.median(checks) / statistics.median(times['with']):.1%} of the run")
+    print(
+        f"preflight (dry initialisation + 1 step): median {statistics.median(checks) * 1e3:.1f} ms, "
+        f"{statistics.median(checks) / statistics.median(times['with']):.1%} of the run"
+    )
 
 
 if __name__ == "__main__":

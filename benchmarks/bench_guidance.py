@@ -31,17 +31,65 @@ sys.path.insert(0, str(ROOT))
 
 from fourd_cosim.build import build_fmu  # noqa: E402
 
-DEFAULT_PLAN = [(0.0, 0.0, 5000.0, 0.0), (24000.0, 6000.0, 5300.0, 125.0), (44000.0, 22000.0, 5700.0, 255.0),
-                (60000.0, 44000.0, 6000.0, 395.0)]
+DEFAULT_PLAN = [
+    (0.0, 0.0, 5000.0, 0.0),
+    (24000.0, 6000.0, 5300.0, 125.0),
+    (44000.0, 22000.0, 5700.0, 255.0),
+    (60000.0, 44000.0, 6000.0, 395.0),
+]
 DEFAULT_INITIAL = dict(airspeed_0=200.0, altitude_0=5000.0, heading_0=0.2450, flight_path_angle_0=0.0)
-PLANT = ["north", "east", "down", "altitude", "v_north", "v_east", "v_down", "u", "v", "w", "p", "q", "r", "phi",
-         "theta", "psi", "airspeed", "alpha", "beta", "mach", "load_factor", "accel_x", "accel_y", "accel_z",
-         "elevator", "aileron", "rudder", "throttle", "thrust"]
+PLANT = [
+    "north",
+    "east",
+    "down",
+    "altitude",
+    "v_north",
+    "v_east",
+    "v_down",
+    "u",
+    "v",
+    "w",
+    "p",
+    "q",
+    "r",
+    "phi",
+    "theta",
+    "psi",
+    "airspeed",
+    "alpha",
+    "beta",
+    "mach",
+    "load_factor",
+    "accel_x",
+    "accel_y",
+    "accel_z",
+    "elevator",
+    "aileron",
+    "rudder",
+    "throttle",
+    "thrust",
+]
 COMMANDS = ["elevator_cmd", "aileron_cmd", "rudder_cmd", "throttle_cmd"]
 GUST = ["gust_u", "gust_v", "gust_w", "gust_p", "gust_q", "gust_r", "wind_north", "wind_east", "wind_down"]
-GLOG = ["phi_ref", "theta_ref", "psi_ref", "north_ref", "east_ref", "down_ref", "v_north_ref", "v_east_ref",
-        "v_down_ref", "wind_north_est", "wind_east_est", "wind_down_est", "alpha_ref", "thrust_ref",
-        "lateral_deviation", "vertical_deviation", "along_track_error"]
+GLOG = [
+    "phi_ref",
+    "theta_ref",
+    "psi_ref",
+    "north_ref",
+    "east_ref",
+    "down_ref",
+    "v_north_ref",
+    "v_east_ref",
+    "v_down_ref",
+    "wind_north_est",
+    "wind_east_est",
+    "wind_down_est",
+    "alpha_ref",
+    "thrust_ref",
+    "lateral_deviation",
+    "vertical_deviation",
+    "along_track_error",
+]
 GINT = ["fast_loop_failures", "plan_status"]
 # the paper's attitude bounds (Section VI), deg: pitch, roll, heading
 LOGGING = False
@@ -54,8 +102,12 @@ class Inst:
     def __init__(self, fmu: Path, name: str) -> None:
         md = read_model_description(str(fmu))
         self.dir = extract(str(fmu))
-        self.s = FMU2Slave(guid=md.guid, unzipDirectory=self.dir, modelIdentifier=md.coSimulation.modelIdentifier,
-                           instanceName=name)
+        self.s = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=self.dir,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
         self.s.instantiate(loggingOn=LOGGING)
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self.types = {v.name: v.type for v in md.modelVariables}
@@ -63,8 +115,12 @@ class Inst:
     def set(self, name: str, value) -> None:
         t = self.types[name]
         value = int(value) if t == "Integer" else bool(value) if t == "Boolean" else value
-        f = {"Real": self.s.setReal, "Integer": self.s.setInteger, "Boolean": self.s.setBoolean,
-             "String": self.s.setString}[t]
+        f = {
+            "Real": self.s.setReal,
+            "Integer": self.s.setInteger,
+            "Boolean": self.s.setBoolean,
+            "String": self.s.setString,
+        }[t]
         f([self.vr[name]], [value])
 
     def close(self) -> None:
@@ -90,8 +146,11 @@ class Case:
 
 def fly(case: Case, fmus: dict[str, Path]) -> dict[str, np.ndarray]:
     """Fly one case; the time series by name."""
-    a, g, tb = Inst(fmus["aircraft"], "aircraft"), Inst(fmus["guidance"], "guidance"), Inst(fmus["turbulence"],
-                                                                                          "turbulence")
+    a, g, tb = (
+        Inst(fmus["aircraft"], "aircraft"),
+        Inst(fmus["guidance"], "guidance"),
+        Inst(fmus["turbulence"], "turbulence"),
+    )
     try:
         for x in (a, g, tb):
             x.s.setupExperiment(startTime=0.0, stopTime=case.stop)
@@ -137,7 +196,7 @@ def fly(case: Case, fmus: dict[str, Path]) -> dict[str, np.ndarray]:
             y, c = exchange()
             rows[k] = [t, *y, *c, *g.s.getReal(g_log), *g.s.getInteger(g_int), *tb.s.getReal(t_g)]
             if k == n or not (abs(y[PLANT.index("phi")]) < 3.0 and y[PLANT.index("airspeed")] > 30.0):
-                rows = rows[:k + 1]
+                rows = rows[: k + 1]
                 break
             for x in (a, tb, g):
                 x.s.doStep(currentCommunicationPoint=t, communicationStepSize=case.h)
@@ -168,24 +227,33 @@ def arrival_errors(d: dict[str, np.ndarray], plan) -> list[float]:
     return out
 
 
-def metrics(d: dict[str, np.ndarray], case: Case, aileron_max: float = math.radians(20.0)) -> dict[str, float]:
+def metrics(
+    d: dict[str, np.ndarray], case: Case, aileron_max: float = math.radians(20.0)
+) -> dict[str, float]:
     """Tracking, attitude, load-factor, saturation and wind-estimate figures of one flight."""
     hor = np.hypot(d["north"] - d["north_ref"], d["east"] - d["east_ref"])
     ver = np.abs(d["down"] - d["down_ref"])
     done = d["t"][-1] >= case.stop - 1e-9
     # departure: the run stopped early, or |phi| beyond 60 deg, or alpha beyond the linear aerodynamics (15 deg)
     away = np.abs(d["phi"]).max() > math.radians(60.0) or np.abs(d["alpha"]).max() > math.radians(15.0)
-    m = {"departed": float(not done or away), "horizontal_max": float(hor.max()), "vertical_max": float(ver.max()),
-         "n_min": float(d["load_factor"].min()), "n_max": float(d["load_factor"].max()),
-         "failures": float(d["fast_loop_failures"][-1]),
-         "aileron_sat": float(np.mean(np.abs(d["aileron_cmd"]) >= aileron_max - 1e-4))}
+    m = {
+        "departed": float(not done or away),
+        "horizontal_max": float(hor.max()),
+        "vertical_max": float(ver.max()),
+        "n_min": float(d["load_factor"].min()),
+        "n_max": float(d["load_factor"].max()),
+        "failures": float(d["fast_loop_failures"][-1]),
+        "aileron_sat": float(np.mean(np.abs(d["aileron_cmd"]) >= aileron_max - 1e-4)),
+    }
     for a in ("theta", "phi", "psi"):
         m[a + "_err"] = float(np.degrees(np.abs(wrap(d[a] - d[a + "_ref"]))).max())
     eta = arrival_errors(d, case.plan) if done else [math.inf]
     m["eta_max"] = float(np.max(np.abs(eta)))
     late = d["t"] >= 60.0
     if late.any():
-        werr = np.sqrt(sum((d[f"wind_{c}_est"][late] - d[f"wind_{c}"][late]) ** 2 for c in ("north", "east", "down")))
+        werr = np.sqrt(
+            sum((d[f"wind_{c}_est"][late] - d[f"wind_{c}"][late]) ** 2 for c in ("north", "east", "down"))
+        )
         m["wind_err"] = float(werr.max())
     return m
 
@@ -199,8 +267,11 @@ def parse_range(text: str) -> list[float]:
             part, s = part.split("/")
             step = float(s)
         if "-" in part[1:]:
-            lo, hi = part.split("-", 1) if not part.startswith("-") else ("-" + part[1:].split("-")[0],
-                                                                            part[1:].split("-", 1)[1])
+            lo, hi = (
+                part.split("-", 1)
+                if not part.startswith("-")
+                else ("-" + part[1:].split("-")[0], part[1:].split("-", 1)[1])
+            )
             out += list(np.arange(float(lo), float(hi) + step / 2, step))
         else:
             out.append(float(part))
@@ -211,31 +282,36 @@ def summary(ms: list[dict[str, float]], controller: str) -> dict[str, float]:
     """Sweep figures: p95 of the max errors, bound counts, load-factor range, departures."""
     pb = PAPER_BOUNDS[controller]
     att = [m["theta_err"] <= pb[0] and m["phi_err"] <= pb[1] and m["psi_err"] <= pb[2] for m in ms]
-    return {"runs": len(ms), "departed": int(sum(m["departed"] for m in ms)),
-            "vertical_p95": float(np.percentile([m["vertical_max"] for m in ms], 95)),
-            "vertical_max": float(max(m["vertical_max"] for m in ms)),
-            "horizontal_p95": float(np.percentile([m["horizontal_max"] for m in ms], 95)),
-            "eta_max": float(max(m["eta_max"] for m in ms)),
-            "attitude_bounds_held": int(sum(att)),
-            "pitch_held": int(sum(m["theta_err"] <= pb[0] for m in ms)),
-            "roll_held": int(sum(m["phi_err"] <= pb[1] for m in ms)),
-            "heading_held": int(sum(m["psi_err"] <= pb[2] for m in ms)),
-            "n_min": float(min(m["n_min"] for m in ms)), "n_max": float(max(m["n_max"] for m in ms)),
-            "outside_0_2g": int(sum(m["n_min"] < 0.0 or m["n_max"] > 2.0 for m in ms)),
-            "runs_with_failures": int(sum(m["failures"] > 0 for m in ms)),
-            "aileron_sat_max": float(max(m["aileron_sat"] for m in ms)),
-            "wind_err_max": float(max(m.get("wind_err", 0.0) for m in ms))}
+    return {
+        "runs": len(ms),
+        "departed": int(sum(m["departed"] for m in ms)),
+        "vertical_p95": float(np.percentile([m["vertical_max"] for m in ms], 95)),
+        "vertical_max": float(max(m["vertical_max"] for m in ms)),
+        "horizontal_p95": float(np.percentile([m["horizontal_max"] for m in ms], 95)),
+        "eta_max": float(max(m["eta_max"] for m in ms)),
+        "attitude_bounds_held": int(sum(att)),
+        "pitch_held": int(sum(m["theta_err"] <= pb[0] for m in ms)),
+        "roll_held": int(sum(m["phi_err"] <= pb[1] for m in ms)),
+        "heading_held": int(sum(m["psi_err"] <= pb[2] for m in ms)),
+        "n_min": float(min(m["n_min"] for m in ms)),
+        "n_max": float(max(m["n_max"] for m in ms)),
+        "outside_0_2g": int(sum(m["n_min"] < 0.0 or m["n_max"] > 2.0 for m in ms)),
+        "runs_with_failures": int(sum(m["failures"] > 0 for m in ms)),
+        "aileron_sat_max": float(max(m["aileron_sat"] for m in ms)),
+        "wind_err_max": float(max(m.get("wind_err", 0.0) for m in ms)),
+    }
 
 
 def ground_speed(track: float, airspeed: float, wind_speed: float, wind_from: float) -> float:
     """Wind triangle: ground speed along ``track`` (rad) at ``airspeed`` in a wind blowing from ``wind_from``."""
     w_to = wind_from + math.pi
     along, cross = wind_speed * math.cos(w_to - track), wind_speed * math.sin(w_to - track)
-    return along + math.sqrt(airspeed ** 2 - cross ** 2)
+    return along + math.sqrt(airspeed**2 - cross**2)
 
 
-def wind_plan(kind: str, wind_speed: float, wind_from: float, airspeed: float = 200.0,
-              bank: float = math.radians(25.0)) -> tuple[list, float]:
+def wind_plan(
+    kind: str, wind_speed: float, wind_from: float, airspeed: float = 200.0, bank: float = math.radians(25.0)
+) -> tuple[list, float]:
     """A dispatcher's plan in a known steady wind: 60 s straight north, a turn of ``kind`` degrees ('turn45',
     'turn90'; 'straight': none) on a circular arc (waypoints every 15 deg) whose radius needs ``bank`` at the
     highest ground speed (airspeed + wind), 60 s straight; times from the ground speed at ``airspeed``. Returns the waypoints (north, east, altitude, time) and the initial
@@ -279,7 +355,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fixed", action="append", default=[], help="guidance parameter NAME=V for every run")
     ap.add_argument("--json", type=Path, help="write every run's metrics here")
     args = ap.parse_args(argv)
-    keep = Path(tempfile.mkdtemp(prefix="bench-guidance-"))   # a rebuild during the sweep does not mix in
+    keep = Path(tempfile.mkdtemp(prefix="bench-guidance-"))  # a rebuild during the sweep does not mix in
     fmus = {n: Path(shutil.copy(build_fmu(n), keep)) for n in ("aircraft", "guidance", "turbulence")}
     controllers = args.controllers.split(",")
     seeds = [int(s) for s in parse_range(args.seeds)]
@@ -291,16 +367,30 @@ def main(argv: list[str] | None = None) -> int:
         for c in cases:
             m = metrics(fly(c, fmus), c)
             ms.append(m)
-            record.append({"label": label, "controller": controller, "seed": c.seed, "wind_speed": c.wind_speed,
-                           "wind_from_deg": math.degrees(c.wind_from), **m})
+            record.append(
+                {
+                    "label": label,
+                    "controller": controller,
+                    "seed": c.seed,
+                    "wind_speed": c.wind_speed,
+                    "wind_from_deg": math.degrees(c.wind_from),
+                    **m,
+                }
+            )
         s = summary(ms, controller)
-        print(f"{label} {controller}: " + ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}"
-                                                    for k, v in s.items()), flush=True)
+        print(
+            f"{label} {controller}: "
+            + ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in s.items()),
+            flush=True,
+        )
 
     if args.sweep == "seeds":
         for ctl in controllers:
-            report(f"{args.intensity} seeds {args.seeds}", [Case(controller=ctl, intensity=args.intensity, seed=s,
-                                                                guidance=fixed) for s in seeds], ctl)
+            report(
+                f"{args.intensity} seeds {args.seeds}",
+                [Case(controller=ctl, intensity=args.intensity, seed=s, guidance=fixed) for s in seeds],
+                ctl,
+            )
     elif args.sweep == "wind":
         for ctl in controllers:
             for name in args.plans.split(","):
@@ -308,19 +398,40 @@ def main(argv: list[str] | None = None) -> int:
                 for v in parse_range(args.speeds):
                     for dr in parse_range(args.directions):
                         plan, heading = wind_plan(name, v, math.radians(dr))
-                        cases.append(Case(controller=ctl, plan=tuple(plan), intensity=args.intensity, wind_speed=v,
-                                          guidance=fixed,
-                                          wind_from=math.radians(dr), stop=math.ceil(plan[-1][3]) + 20.0,
-                                          initial=tuple(dict(DEFAULT_INITIAL, heading_0=heading).items())))
-                report(f"wind {name} {args.intensity} speeds {args.speeds} from {args.directions}", cases, ctl)
+                        cases.append(
+                            Case(
+                                controller=ctl,
+                                plan=tuple(plan),
+                                intensity=args.intensity,
+                                wind_speed=v,
+                                guidance=fixed,
+                                wind_from=math.radians(dr),
+                                stop=math.ceil(plan[-1][3]) + 20.0,
+                                initial=tuple(dict(DEFAULT_INITIAL, heading_0=heading).items()),
+                            )
+                        )
+                report(
+                    f"wind {name} {args.intensity} speeds {args.speeds} from {args.directions}", cases, ctl
+                )
     else:
         grids = [(s.split("=")[0], [float(v) for v in s.split("=")[1].split(",")]) for s in args.set]
         for name, values in grids:
             for v in values:
                 for ctl in controllers:
-                    report(f"{args.intensity} seeds {args.seeds} {name}={v:g}" + "".join(f" {a}={b:g}" for a, b in fixed),
-                           [Case(controller=ctl, intensity=args.intensity, seed=s, guidance=fixed + ((name, v),))
-                            for s in seeds], ctl)
+                    report(
+                        f"{args.intensity} seeds {args.seeds} {name}={v:g}"
+                        + "".join(f" {a}={b:g}" for a, b in fixed),
+                        [
+                            Case(
+                                controller=ctl,
+                                intensity=args.intensity,
+                                seed=s,
+                                guidance=fixed + ((name, v),),
+                            )
+                            for s in seeds
+                        ],
+                        ctl,
+                    )
     if args.json:
         args.json.write_text(json.dumps(record, indent=1))
     shutil.rmtree(keep, ignore_errors=True)

@@ -130,20 +130,25 @@ def closed_loop_figures() -> None:
     import math
     import numpy as np
     from support import mpc as cl
+
     with tempfile.TemporaryDirectory() as tmp:
         lib = h.build_library(Path(tmp))
         p = h.load_params()
         d = math.radians
-        cases = [("theta +2 deg (gamma_h = 0)", dict(gamma=[2.0, 0.0, 4.0, 8.0, 8.0]), "theta", 2.0, 20.0, 8.0),
-                 ("phi +20 deg (gamma_psi = 0)", dict(gamma=[2.0, 0.2, 4.0, 0.0, 8.0]), "phi", 20.0, 20.0, 10.0),
-                 ("psi +10 deg (gamma_phi = 0.5)", dict(gamma=[2.0, 0.2, 0.5, 8.0, 8.0]), "psi", 10.0, 30.0, 15.0),
-                 ("h +50 m (defaults)", {}, "h", 50.0, 30.0, 20.0)]
+        cases = [
+            ("theta +2 deg (gamma_h = 0)", dict(gamma=[2.0, 0.0, 4.0, 8.0, 8.0]), "theta", 2.0, 20.0, 8.0),
+            ("phi +20 deg (gamma_psi = 0)", dict(gamma=[2.0, 0.2, 4.0, 0.0, 8.0]), "phi", 20.0, 20.0, 10.0),
+            ("psi +10 deg (gamma_phi = 0.5)", dict(gamma=[2.0, 0.2, 0.5, 8.0, 8.0]), "psi", 10.0, 30.0, 15.0),
+            ("h +50 m (defaults)", {}, "h", 50.0, 30.0, 20.0),
+        ]
         print("step | overshoot % | 90 % rise s | max |error| after settle")
         for name, over, key, size, t_end, t_settle in cases:
+
             def target(t, tr, key=key, size=size):
                 base = cl.level(tr)
                 base[key] = base[key] + (size if key == "h" else d(size))
                 return base
+
             r = h.simulate(lib, p, h.config(lib, **over), target, t_end)
             y0 = {"theta": r["trim"].theta, "h": 5000.0}.get(key, 0.0)
             y1 = y0 + (size if key == "h" else d(size))
@@ -158,8 +163,10 @@ def closed_loop_figures() -> None:
             for dec in (0, 1):
                 r = h.simulate(lib, p, h.config(lib, decoupled=dec), target, 100.0, dt=0.02, **kw)
                 e = cl.tracking_errors(r, target)
-                print(f"{name}, {'decoupled' if dec else 'coupled'} | {math.degrees(e['theta']):.2f} | "
-                      f"{e['h']:.2f} | {math.degrees(e['phi']):.2f} | {math.degrees(e['psi']):.2f}")
+                print(
+                    f"{name}, {'decoupled' if dec else 'coupled'} | {math.degrees(e['theta']):.2f} | "
+                    f"{e['h']:.2f} | {math.degrees(e['phi']):.2f} | {math.degrees(e['psi']):.2f}"
+                )
 
 
 def cosim_figures(runs: int) -> None:
@@ -188,8 +195,12 @@ def cosim_figures(runs: int) -> None:
     d = extract(str(fmus["guidance"]))
     print("Guidance.fmu doStep alone (FMPy, inputs at the default trim), us per step")
     for ctl in ("NID", "MPC"):
-        s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
-                      instanceName="bench")
+        s = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=d,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName="bench",
+        )
         s.instantiate()
         vr = {v.name: v.valueReference for v in md.modelVariables}
         s.setString([vr["controller"]], [ctl])
@@ -213,7 +224,9 @@ def main() -> None:
     ap.add_argument("--unconstrained", action="store_true", help="Eq. (56) with clipping instead of the QP")
     ap.add_argument("--samples", type=int, default=600, help="0.1 s samples of the climbing turn")
     ap.add_argument("--repeat", type=int, default=5, help="timings per state; the fastest is kept")
-    ap.add_argument("--closed-loop", action="store_true", help="print the step / tracking figures of docs/mpc.md")
+    ap.add_argument(
+        "--closed-loop", action="store_true", help="print the step / tracking figures of docs/mpc.md"
+    )
     ap.add_argument("--cosim", action="store_true", help="also time the FMUs: co-simulation and doStep")
     ap.add_argument("--runs", type=int, default=3, help="co-simulation runs per controller (--cosim)")
     a = ap.parse_args()
@@ -224,24 +237,49 @@ def main() -> None:
         cosim_figures(a.runs)
     p = h.load_params()
     params = ", ".join(repr(getattr(p, f)) for f in h.param_names())
-    code = DRIVER % dict(params=params, nsamples=a.samples, P=a.P, M=a.M, constrained=0 if a.unconstrained else 1,
-                         repeat=a.repeat)
+    code = DRIVER % dict(
+        params=params,
+        nsamples=a.samples,
+        P=a.P,
+        M=a.M,
+        constrained=0 if a.unconstrained else 1,
+        repeat=a.repeat,
+    )
     with tempfile.TemporaryDirectory() as tmp:
         drv = Path(tmp) / "bench_mpc.c"
         drv.write_text(code)
         exe = Path(tmp) / "bench_mpc"
-        srcs = [SRC / "common" / "fmu_linalg.c", SRC / "common" / "fmu_vec.c", SRC / "airframe" / "airframe.c",
-                SRC / "guidance" / "gd_mpc.c", SRC / "guidance" / "gd_model.c", SRC / "guidance" / "gd_nid.c"]
-        cmd = ["gcc", "-std=c99", "-O2", "-D_POSIX_C_SOURCE=199309L", "-Wall", "-Wextra",
-               *(f"-I{SRC / d}" for d in ("common", "airframe", "guidance")), str(drv), *map(str, srcs),
-               "-o", str(exe), "-lm"]
+        srcs = [
+            SRC / "common" / "fmu_linalg.c",
+            SRC / "common" / "fmu_vec.c",
+            SRC / "airframe" / "airframe.c",
+            SRC / "guidance" / "gd_mpc.c",
+            SRC / "guidance" / "gd_model.c",
+            SRC / "guidance" / "gd_nid.c",
+        ]
+        cmd = [
+            "gcc",
+            "-std=c99",
+            "-O2",
+            "-D_POSIX_C_SOURCE=199309L",
+            "-Wall",
+            "-Wextra",
+            *(f"-I{SRC / d}" for d in ("common", "airframe", "guidance")),
+            str(drv),
+            *map(str, srcs),
+            "-o",
+            str(exe),
+            "-lm",
+        ]
         subprocess.run(cmd, check=True)
         out = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.split("\n")
     rows = [line.split() for line in out if line.startswith(("MPC", "NID"))]
     qp = [line.split()[1] for line in out if line.startswith("QP")][0]
     mode = "Eq. (56) + clipping" if a.unconstrained else "active-set QP"
-    print(f"cost per fast-loop sample, {a.samples} states of a climbing turn, best of {a.repeat} "
-          f"(MPC P = {a.P}, M = {a.M}, {mode}; max QP iterations {qp})")
+    print(
+        f"cost per fast-loop sample, {a.samples} states of a climbing turn, best of {a.repeat} "
+        f"(MPC P = {a.P}, M = {a.M}, {mode}; max QP iterations {qp})"
+    )
     print(f"{'':5s} {'mean us':>9s} {'median':>9s} {'p99':>9s} {'max':>9s}")
     for name, *vals in rows:
         print(f"{name:5s} " + " ".join(f"{float(v):9.2f}" for v in vals))

@@ -99,11 +99,18 @@ def master_run(repeat: int, block_rows: int, decimation: int) -> list[tuple[str,
 
     variants = [
         ("master, no observer", lambda d: []),
-        (f"master + RerunLogger (block {block_rows}, dec {decimation})",
-         lambda d: [RerunLogger(str(d / "f.rrd"), block_rows=block_rows, decimation=decimation)]),
+        (
+            f"master + RerunLogger (block {block_rows}, dec {decimation})",
+            lambda d: [RerunLogger(str(d / "f.rrd"), block_rows=block_rows, decimation=decimation)],
+        ),
         ("master + ResultsWriter (= fly)", lambda d: [ResultsWriter(d)]),
-        (f"fly + RerunLogger (block {block_rows}, dec {decimation})",
-         lambda d: [ResultsWriter(d), RerunLogger(str(d / "f.rrd"), block_rows=block_rows, decimation=decimation)]),
+        (
+            f"fly + RerunLogger (block {block_rows}, dec {decimation})",
+            lambda d: [
+                ResultsWriter(d),
+                RerunLogger(str(d / "f.rrd"), block_rows=block_rows, decimation=decimation),
+            ],
+        ),
     ]
     best = {name: (1e99, 0) for name, _ in variants}
     for _ in range(repeat):
@@ -118,27 +125,51 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--master", action="store_true", help="run the default scenario on the real master")
     ap.add_argument("--rows", type=int, default=21000, help="synthetic rows (default: 420 s at 0.02 s)")
-    ap.add_argument("--step-work-us", type=float, default=20.0,
-                    help="synthetic busy work per step, µs (20 µs = 1000x real time at h = 0.02 s)")
+    ap.add_argument(
+        "--step-work-us",
+        type=float,
+        default=20.0,
+        help="synthetic busy work per step, µs (20 µs = 1000x real time at h = 0.02 s)",
+    )
     ap.add_argument("--block-rows", type=int, default=4096)
-    ap.add_argument("--decimation", type=int, default=2, help="RerunLogger decimation (--master only; default as RerunLogger)")
+    ap.add_argument(
+        "--decimation",
+        type=int,
+        default=2,
+        help="RerunLogger decimation (--master only; default as RerunLogger)",
+    )
     ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--cpu", type=int, default=None,
-                    help="pin the process (and Rerun's threads) to this CPU: every thread's cost then counts")
+    ap.add_argument(
+        "--cpu",
+        type=int,
+        default=None,
+        help="pin the process (and Rerun's threads) to this CPU: every thread's cost then counts",
+    )
     a = ap.parse_args()
     if a.cpu is not None:
         os.sched_setaffinity(0, {a.cpu})
-    res = (master_run(a.repeat, a.block_rows, a.decimation) if a.master
-           else synthetic(a.rows, a.block_rows, a.repeat, a.step_work_us))
-    base = res[-2][1]   # the same loop without the logger (for --master: as fly runs it)
-    print(f"cpus={os.cpu_count()} pinned={a.cpu}  " + ("master default scenario" if a.master else
-          f"synthetic rows={a.rows} step_work={a.step_work_us} µs"))
+    res = (
+        master_run(a.repeat, a.block_rows, a.decimation)
+        if a.master
+        else synthetic(a.rows, a.block_rows, a.repeat, a.step_work_us)
+    )
+    base = res[-2][1]  # the same loop without the logger (for --master: as fly runs it)
+    print(
+        f"cpus={os.cpu_count()} pinned={a.cpu}  "
+        + (
+            "master default scenario"
+            if a.master
+            else f"synthetic rows={a.rows} step_work={a.step_work_us} µs"
+        )
+    )
     print(f"{'variant':48s} {'best s':>8s} {'ratio':>7s} {'overhead':>9s} {'file MB':>8s}")
     for name, sec, size in res:
         print(f"{name:48s} {sec:8.3f} {sec / base:7.3f} {100 * (sec / base - 1):8.1f}% {size / 1e6:8.2f}")
     if a.master:
-        print(f"recording cost, bare master: {100 * (res[1][1] / res[0][1] - 1):.1f}%   "
-              f"with ResultsWriter (fly): {100 * (res[3][1] / res[2][1] - 1):.1f}%")
+        print(
+            f"recording cost, bare master: {100 * (res[1][1] / res[0][1] - 1):.1f}%   "
+            f"with ResultsWriter (fly): {100 * (res[3][1] / res[2][1] - 1):.1f}%"
+        )
 
 
 if __name__ == "__main__":

@@ -24,15 +24,20 @@ def main() -> int:
     ap.add_argument("--batch", type=int, default=500)
     args = ap.parse_args()
     bad = False
-    print(f"{'FMU':<12} {'sequences':>9} {'calls':>9} {'rejected':>9} {'no reason':>9} {'crashes':>7} "
-          f"{'mismatch':>8} {'h>=100s':>7} {'longest call s':>14} {'>1 s':>4} {'seconds':>8}  longest call")
+    print(
+        f"{'FMU':<12} {'sequences':>9} {'calls':>9} {'rejected':>9} {'no reason':>9} {'crashes':>7} "
+        f"{'mismatch':>8} {'h>=100s':>7} {'longest call s':>14} {'>1 s':>4} {'seconds':>8}  longest call"
+    )
     for fmu in build_all().values():
         t0 = time.perf_counter()
         r = fuzz_fmu(fmu, args.sequences, seed=args.seed, batch=args.batch)
         dt = time.perf_counter() - t0
-        print(f"{fmu.stem:<12} {r.sequences:>9} {r.calls:>9} {r.rejected:>9} {r.rejected_without_reason:>9} "
-              f"{r.crashes:>7} {r.reference_mismatches:>8} {r.long_steps:>7} {r.max_call_s:>14.4f} "
-              f"{r.slow_calls:>4} {dt:>8.1f}  {r.max_call}", flush=True)
+        print(
+            f"{fmu.stem:<12} {r.sequences:>9} {r.calls:>9} {r.rejected:>9} {r.rejected_without_reason:>9} "
+            f"{r.crashes:>7} {r.reference_mismatches:>8} {r.long_steps:>7} {r.max_call_s:>14.4f} "
+            f"{r.slow_calls:>4} {dt:>8.1f}  {r.max_call}",
+            flush=True,
+        )
         for f in r.failures[:10]:
             print("   ", f)
         bad |= not r.ok() or r.slow_calls > 0

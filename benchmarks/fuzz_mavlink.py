@@ -59,18 +59,40 @@ from pymavlink.generator.mavcrc import x25crc  # noqa: E402
 # docs/mavlink.md, "Signing, security": what writes. Read-only commands stay open to unsigned peers.
 # Beyond the documented list, messages that by MAVLink's common.xml semantics change a vehicle (mode, a
 # partial mission write, extended parameters, setpoints) count as writes as well.
-WRITE_MESSAGES = frozenset({"MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_CLEAR_ALL",
-                            "MISSION_SET_CURRENT", "PARAM_SET", "SET_MODE", "MISSION_WRITE_PARTIAL_LIST",
-                            "PARAM_EXT_SET", "SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT",
-                            "SET_ATTITUDE_TARGET"})
+WRITE_MESSAGES = frozenset(
+    {
+        "MISSION_COUNT",
+        "MISSION_ITEM",
+        "MISSION_ITEM_INT",
+        "MISSION_CLEAR_ALL",
+        "MISSION_SET_CURRENT",
+        "PARAM_SET",
+        "SET_MODE",
+        "MISSION_WRITE_PARTIAL_LIST",
+        "PARAM_EXT_SET",
+        "SET_POSITION_TARGET_LOCAL_NED",
+        "SET_POSITION_TARGET_GLOBAL_INT",
+        "SET_ATTITUDE_TARGET",
+    }
+)
 READ_ONLY_COMMANDS = frozenset({512, 510, 410, 520, 519})
 TARGET = (1, 1)
 CMD_4D = 31000
 SIGNING_EPOCH_UNIX = 1420070400.0
-PARAM_BOUNDS = {"K_L": (0.0, 0.1), "K_V": (0.0, 0.1), "K_S": (0.0, 10.0), "TAU_V": (0.0, 1000.0),
-                "MAX_HDG_CORR": (0.0, 1.5), "PLAN_TAS_MIN": (1.0, 400.0), "PLAN_TAS_MAX": (1.0, 400.0),
-                "NID_ZETA": (0.05, 5.0), "MIS_HOME_ITEM": (0.0, 2.0), "SR_HEARTBEAT": (0.0, 50.0),
-                "SR_ATTITUDE": (0.0, 50.0), "CONTROLLER": (0.0, 1.0)}
+PARAM_BOUNDS = {
+    "K_L": (0.0, 0.1),
+    "K_V": (0.0, 0.1),
+    "K_S": (0.0, 10.0),
+    "TAU_V": (0.0, 1000.0),
+    "MAX_HDG_CORR": (0.0, 1.5),
+    "PLAN_TAS_MIN": (1.0, 400.0),
+    "PLAN_TAS_MAX": (1.0, 400.0),
+    "NID_ZETA": (0.05, 5.0),
+    "MIS_HOME_ITEM": (0.0, 2.0),
+    "SR_HEARTBEAT": (0.0, 50.0),
+    "SR_ATTITUDE": (0.0, 50.0),
+    "CONTROLLER": (0.0, 1.0),
+}
 NONFINITE = (math.nan, math.inf, -math.inf)
 HUGE = (3.4e38, -3.4e38, 1e30, -1e30, 1e9, -1e9)
 
@@ -83,14 +105,24 @@ def signing_now() -> int:
 # ---- framing (our own, CRC from pymavlink's x25) ------------------------------------------------------
 
 
-def frame_v2(msgid: int, payload: bytes, seq: int, src: tuple[int, int], crc_extra: int,
-             key: bytes | None = None, link_id: int = 0, stamp: int = 0, trim: bool = True) -> bytes:
+def frame_v2(
+    msgid: int,
+    payload: bytes,
+    seq: int,
+    src: tuple[int, int],
+    crc_extra: int,
+    key: bytes | None = None,
+    link_id: int = 0,
+    stamp: int = 0,
+    trim: bool = True,
+) -> bytes:
     """A MAVLink 2 frame; with ``key`` signed (SHA-256(key + frame + link id + stamp)[:6])."""
     if trim:
-        payload = payload.rstrip(b"\0") or payload[:1]      # MAVLink 2 trailing-zero truncation
+        payload = payload.rstrip(b"\0") or payload[:1]  # MAVLink 2 trailing-zero truncation
     flags = 0x01 if key is not None else 0
-    hdr = struct.pack("<BBBBBBBHB", 0xFD, len(payload), flags, 0, seq & 0xFF, src[0], src[1], msgid & 0xFFFF,
-                      msgid >> 16)
+    hdr = struct.pack(
+        "<BBBBBBBHB", 0xFD, len(payload), flags, 0, seq & 0xFF, src[0], src[1], msgid & 0xFFFF, msgid >> 16
+    )
     crc = x25crc(hdr[1:] + payload)
     crc.accumulate(bytes([crc_extra]))
     out = hdr + payload + struct.pack("<H", crc.crc)
@@ -121,7 +153,9 @@ def payload_of(msg) -> tuple[int, bytes, int]:
     """(message id, untrimmed payload bytes, crc_extra) of a pymavlink message object."""
     cls = type(msg)
     values: list = []
-    for name, (count, code) in zip(cls.ordered_fieldnames, re.findall(r"(\d*)([a-zA-Z])", cls.unpacker.format.lstrip("<"))):
+    for name, (count, code) in zip(
+        cls.ordered_fieldnames, re.findall(r"(\d*)([a-zA-Z])", cls.unpacker.format.lstrip("<"))
+    ):
         v = getattr(msg, name)
         if code == "s":
             values.append(v if isinstance(v, bytes) else str(v).encode("utf-8"))
@@ -136,14 +170,43 @@ def payload_of(msg) -> tuple[int, bytes, int]:
 
 # commands that change the flight or the vehicle (docs/mavlink.md, "Commands"): never formed by chance
 FLIGHT_COMMANDS = (224, 511, 400, 176, 178, 186, 192, 20, 17, 193, 300)
-CATEGORIES = ("random", "truncated", "bad_crc", "wrong_length", "refit_length", "unknown_id", "mavlink1",
-              "random_payload", "absurd", "out_of_order", "bad_signature", "replayed")
+CATEGORIES = (
+    "random",
+    "truncated",
+    "bad_crc",
+    "wrong_length",
+    "refit_length",
+    "unknown_id",
+    "mavlink1",
+    "random_payload",
+    "absurd",
+    "out_of_order",
+    "bad_signature",
+    "replayed",
+)
 WEIGHTS = (8, 8, 8, 6, 6, 5, 5, 14, 20, 12, 4, 4)
 # messages whose random payloads are sent, addressed to the vehicle (the ones the bridge handles first)
-FOCUS = ("PARAM_SET", "PARAM_REQUEST_READ", "PARAM_REQUEST_LIST", "COMMAND_LONG", "COMMAND_INT",
-         "MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_INT", "MISSION_REQUEST",
-         "MISSION_REQUEST_LIST", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT", "MISSION_ACK", "TIMESYNC",
-         "REQUEST_DATA_STREAM", "HEARTBEAT", "SET_MODE", "MISSION_WRITE_PARTIAL_LIST")
+FOCUS = (
+    "PARAM_SET",
+    "PARAM_REQUEST_READ",
+    "PARAM_REQUEST_LIST",
+    "COMMAND_LONG",
+    "COMMAND_INT",
+    "MISSION_COUNT",
+    "MISSION_ITEM_INT",
+    "MISSION_ITEM",
+    "MISSION_REQUEST_INT",
+    "MISSION_REQUEST",
+    "MISSION_REQUEST_LIST",
+    "MISSION_CLEAR_ALL",
+    "MISSION_SET_CURRENT",
+    "MISSION_ACK",
+    "TIMESYNC",
+    "REQUEST_DATA_STREAM",
+    "HEARTBEAT",
+    "SET_MODE",
+    "MISSION_WRITE_PARTIAL_LIST",
+)
 
 
 @dataclass
@@ -162,8 +225,8 @@ class Generator:
     (s) used only to make *valid* 4-D waypoints when ``valid_writes`` is set."""
 
     seed: int
-    key: bytes | None = None               # the vehicle's signing key (for replays)
-    valid_writes: bool = False             # also send well-formed valid writes (signing campaign)
+    key: bytes | None = None  # the vehicle's signing key (for replays)
+    valid_writes: bool = False  # also send well-formed valid writes (signing campaign)
     origin_deg: tuple[float, float] = (43.6, 1.4)
     now: float = 0.0
     rng: np.random.Generator = field(init=False)
@@ -175,7 +238,7 @@ class Generator:
         self.known = sorted(mavlink.mavlink_map)
         self.focus = [c for c in mavlink.mavlink_map.values() if c.msgname in FOCUS]
         self.wrong_key = hashlib.sha256(b"not the key %d" % self.seed).digest()
-        self.replay_stream = (200, 7)             # (system, link id) of the replays' signed stream
+        self.replay_stream = (200, 7)  # (system, link id) of the replays' signed stream
         self.replay_advanced = False
         self.counts: collections.Counter[str] = collections.Counter()
 
@@ -201,7 +264,7 @@ class Generator:
         return float(self._pick(NONFINITE + HUGE + (-1.0, 0.0, 1e-45)))
 
     def _int32(self) -> int:
-        return int(self._pick((2**31 - 1, -2**31, 0, 950_000_000, -950_000_000, 1_900_000_000)))
+        return int(self._pick((2**31 - 1, -(2**31), 0, 950_000_000, -950_000_000, 1_900_000_000)))
 
     # -- valid-looking content --
     def _latlon(self, dn: float, de: float) -> tuple[int, int]:
@@ -218,11 +281,11 @@ class Generator:
         poison = self._r(8)
         if cmd in (16, CMD_4D):
             if poison == 0:
-                frame = self._pick((1, 2, 4, 7, 10, 11, 255))            # local, mission, terrain frames
+                frame = self._pick((1, 2, 4, 7, 10, 11, 255))  # local, mission, terrain frames
             elif poison == 1:
-                x = self._pick((2**31 - 1, -2**31, 900_000_001, -900_000_001))
+                x = self._pick((2**31 - 1, -(2**31), 900_000_001, -900_000_001))
             elif poison == 2:
-                y = self._pick((2**31 - 1, -2**31, 1_800_000_001, -1_800_000_001))
+                y = self._pick((2**31 - 1, -(2**31), 1_800_000_001, -1_800_000_001))
             elif poison == 3:
                 z = self._pick(NONFINITE + (3.4e38, -3.4e38, 1e30, 20000.0, -1000.0))
             elif poison == 4 and cmd == CMD_4D:
@@ -230,24 +293,26 @@ class Generator:
             elif poison == 5 and cmd == CMD_4D:
                 p2 = self._pick((2.0, -1.0, 7.0, math.nan, math.inf))
             else:
-                cmd = self._pick((21, 22, 0, 65535, 31001))              # unsupported commands
+                cmd = self._pick((21, 22, 0, 65535, 31001))  # unsupported commands
         elif cmd == 178:
             if self._r(2):
                 p1 = self._pick((2.0, -1.0, math.nan, 1e30))
             else:
                 p1, p2 = 0.0, self._pick((math.nan, math.inf, -math.inf, 1e9, 5.0, 1e30, -3.0))
         if as_float:
-            return mavlink.MAVLink_mission_item_message(*TARGET, seq, frame, cmd, 0, 1, p1, p2, 0.0, 0.0,
-                                                        x / 1e7, y / 1e7, z, mtype)
-        return mavlink.MAVLink_mission_item_int_message(*TARGET, seq, frame, cmd, 0, 1, p1, p2, 0.0, 0.0, x, y,
-                                                        z, mtype)
+            return mavlink.MAVLink_mission_item_message(
+                *TARGET, seq, frame, cmd, 0, 1, p1, p2, 0.0, 0.0, x / 1e7, y / 1e7, z, mtype
+            )
+        return mavlink.MAVLink_mission_item_int_message(
+            *TARGET, seq, frame, cmd, 0, 1, p1, p2, 0.0, 0.0, x, y, z, mtype
+        )
 
     def _valid_item(self, seq: int):
         """A 4-D waypoint the bridge would accept if the write were allowed (~200 m/s legs ahead)."""
         x, y = self._latlon(30000.0 + 25000.0 * seq, 8000.0)
-        return mavlink.MAVLink_mission_item_int_message(*TARGET, seq, 6, CMD_4D, 0, 1,
-                                                        self.now + 150.0 + 125.0 * seq, 0.0, 0.0, 0.0, x, y,
-                                                        5000.0, 0)
+        return mavlink.MAVLink_mission_item_int_message(
+            *TARGET, seq, 6, CMD_4D, 0, 1, self.now + 150.0 + 125.0 * seq, 0.0, 0.0, 0.0, x, y, 5000.0, 0
+        )
 
     def _valid_packet(self) -> bytes:
         """A well-formed message of a type the bridge handles (base for the mutations).
@@ -298,7 +363,7 @@ class Generator:
         # valid writes are allowed; zero-extension leaves every field as it was
         cut = self._r(2) and (self.valid_writes or not _writes_kind(cls.msgname))
         n = self._r(len(payload) + 1) if cut else len(payload) + 1 + self._r(60)
-        payload = (payload + bytes(300))[:max(1, min(255, n))]
+        payload = (payload + bytes(300))[: max(1, min(255, n))]
         self.seq += 1
         return [frame_v2(mid, payload, self.seq, self._src(), extra, trim=False)]
 
@@ -309,15 +374,23 @@ class Generator:
                 break
         n = self._r(256)
         self.seq += 1
-        return [frame_v2(mid, self.rng.integers(0, 256, n, dtype=np.uint8).tobytes() or b"\0", self.seq,
-                         self._src(), self._r(256), trim=False)]
+        return [
+            frame_v2(
+                mid,
+                self.rng.integers(0, 256, n, dtype=np.uint8).tobytes() or b"\0",
+                self.seq,
+                self._src(),
+                self._r(256),
+                trim=False,
+            )
+        ]
 
     def mavlink1(self) -> list[bytes]:
         cls = self._pick([c for c in self.focus if c.id < 256])
         msg = self._random_message(cls)
         mid, payload, extra = payload_of(msg)
         base = re.findall(r"(\d*[a-zA-Z])", cls.unpacker.format.lstrip("<"))
-        size = struct.calcsize("<" + "".join(base[: len(cls.fieldnames)]))     # no extensions in MAVLink 1
+        size = struct.calcsize("<" + "".join(base[: len(cls.fieldnames)]))  # no extensions in MAVLink 1
         self.seq += 1
         return [frame_v1(mid, payload[:size], self.seq, self._src(), extra)]
 
@@ -344,8 +417,10 @@ class Generator:
 
     def _defuse(self, kind: str, names: list[str], slots: list[int], values: list) -> None:
         """Without ``valid_writes``, a random payload must not form a legitimate write by chance."""
+
         def setv(name: str, v) -> None:
             values[slots[names.index(name)]] = v
+
         if kind in ("MISSION_ITEM", "MISSION_ITEM_INT"):
             cmd = values[slots[names.index("command")]]
             if cmd in (16, CMD_4D, 178):
@@ -354,7 +429,7 @@ class Generator:
             if values[slots[names.index("command")]] in FLIGHT_COMMANDS:
                 setv("command", 65000)
         elif kind == "SET_MODE":
-            setv("base_mode", 0)                       # no custom-mode flag: refused
+            setv("base_mode", 0)  # no custom-mode flag: refused
         elif kind == "MISSION_SET_CURRENT":
             setv("seq", 1000 + values[slots[names.index("seq")]] % 60000)
         elif kind == "PARAM_SET":
@@ -370,67 +445,120 @@ class Generator:
         if k == 0:
             pid = self._pick(tuple(PARAM_BOUNDS) + ("NO_SUCH_PARAM", "", "K_L\xff", "X" * 16))
             lo, hi = PARAM_BOUNDS.get(pid, (0.0, 1.0))
-            v = self._pick(NONFINITE + (hi + 1.0, lo - 1.0, 3.4e38, -3.4e38, 0.5 if "HOME" in pid else hi * 2 + 1))
+            v = self._pick(
+                NONFINITE + (hi + 1.0, lo - 1.0, 3.4e38, -3.4e38, 0.5 if "HOME" in pid else hi * 2 + 1)
+            )
             if pid == "MIS_HOME_ITEM" and math.isfinite(v) and lo <= v <= hi:
-                v = 0.5                                                   # not an integer
+                v = 0.5  # not an integer
             return [self._frame(mavlink.MAVLink_param_set_message(*tgt, pid.encode("latin-1")[:16], v, 9))]
         if k == 1:
-            return [self._frame(mavlink.MAVLink_param_request_read_message(
-                *tgt, self._pick((b"", b"NO_SUCH", b"K_L")), self._pick((-1, 32767, -32768, 500))))]
+            return [
+                self._frame(
+                    mavlink.MAVLink_param_request_read_message(
+                        *tgt, self._pick((b"", b"NO_SUCH", b"K_L")), self._pick((-1, 32767, -32768, 500))
+                    )
+                )
+            ]
         if k in (2, 3):
             cmd = self._pick((512, 511, 510, 224, 300, 400, 520, 410, 519, 176, 22, 65535, 0))
             p = [self._float() for _ in range(7)]
             if cmd == 511:
-                p[1] = self._pick(NONFINITE + (-2.0, -1e30, -3.4e38))    # no legal interval (not -1/0/>0)
+                p[1] = self._pick(NONFINITE + (-2.0, -1e30, -3.4e38))  # no legal interval (not -1/0/>0)
             if cmd == 400:
-                p[0] = self._pick((0.0, math.nan, 2.0))                   # disarm in flight / nonsense
+                p[0] = self._pick((0.0, math.nan, 2.0))  # disarm in flight / nonsense
             if cmd == 224:
-                p[0] = self._pick((math.nan, math.inf, 1e9, -1.0, 0.5))   # no item of the mission (0..3 are)
+                p[0] = self._pick((math.nan, math.inf, 1e9, -1.0, 0.5))  # no item of the mission (0..3 are)
             if k == 2:
                 return [self._frame(mavlink.MAVLink_command_long_message(*tgt, cmd, self._r(256), *p))]
-            return [self._frame(mavlink.MAVLink_command_int_message(
-                *tgt, self._pick((0, 6, 255)), cmd, 0, 0, p[0], p[1], p[2], p[3], self._int32(), self._int32(),
-                p[6]))]
+            return [
+                self._frame(
+                    mavlink.MAVLink_command_int_message(
+                        *tgt,
+                        self._pick((0, 6, 255)),
+                        cmd,
+                        0,
+                        0,
+                        p[0],
+                        p[1],
+                        p[2],
+                        p[3],
+                        self._int32(),
+                        self._int32(),
+                        p[6],
+                    )
+                )
+            ]
         if k == 4:
-            return [self._frame(self._poisoned_item(self._r(40), self._pick((0, 0, 1, 2, 77)), bool(self._r(2))))]
+            return [
+                self._frame(self._poisoned_item(self._r(40), self._pick((0, 0, 1, 2, 77)), bool(self._r(2))))
+            ]
         if k == 5:
-            return [self._frame(mavlink.MAVLink_mission_count_message(
-                *tgt, self._pick((0, 1, 2, 31, 32, 33, 255, 256, 65535)), self._pick((0, 0, 1, 2, 3, 255))))]
+            return [
+                self._frame(
+                    mavlink.MAVLink_mission_count_message(
+                        *tgt,
+                        self._pick((0, 1, 2, 31, 32, 33, 255, 256, 65535)),
+                        self._pick((0, 0, 1, 2, 3, 255)),
+                    )
+                )
+            ]
         if k == 6:
-            return [self._frame(mavlink.MAVLink_mission_set_current_message(
-                *tgt, self._pick((65535, 4, 5, 31, 1000, 40000))))]
+            return [
+                self._frame(
+                    mavlink.MAVLink_mission_set_current_message(
+                        *tgt, self._pick((65535, 4, 5, 31, 1000, 40000))
+                    )
+                )
+            ]
         if k == 7:
-            return [self._frame(mavlink.MAVLink_timesync_message(self._pick((0, -1, 2**63 - 1)),
-                                                                  self._pick((0, -2**63, 2**63 - 1))))]
-        return [self._frame(mavlink.MAVLink_mission_request_int_message(*tgt, self._pick((4, 255, 65535)),
-                                                                        self._pick((0, 1, 2, 7, 255))))]
+            return [
+                self._frame(
+                    mavlink.MAVLink_timesync_message(
+                        self._pick((0, -1, 2**63 - 1)), self._pick((0, -(2**63), 2**63 - 1))
+                    )
+                )
+            ]
+        return [
+            self._frame(
+                mavlink.MAVLink_mission_request_int_message(
+                    *tgt, self._pick((4, 255, 65535)), self._pick((0, 1, 2, 7, 255))
+                )
+            )
+        ]
 
     def out_of_order(self) -> list[bytes]:
         """One mission-protocol episode out of order (several datagrams)."""
         k = self._r(6)
         n = 1 + self._r(4)
         items = [self._poisoned_item(i) for i in range(n)]
-        if k == 0:                                   # items with no count
+        if k == 0:  # items with no count
             return [self._frame(it) for it in items]
-        if k == 1:                                   # count, then items shuffled, repeated, skipped
+        if k == 1:  # count, then items shuffled, repeated, skipped
             order = list(self.rng.permutation(n)) + [int(self.rng.integers(n)) for _ in range(2)]
-            return ([self._frame(mavlink.MAVLink_mission_count_message(*TARGET, n, 0))]
-                    + [self._frame(items[i]) for i in order])
-        if k == 2:                                   # count for the mission, items of another type
-            return ([self._frame(mavlink.MAVLink_mission_count_message(*TARGET, n, 0))]
-                    + [self._frame(self._poisoned_item(i, 1)) for i in range(n)])
-        if k == 3:                                   # a new count mid-upload, then the items
-            return ([self._frame(mavlink.MAVLink_mission_count_message(*TARGET, n + 3, 0)),
-                     self._frame(items[0]), self._frame(mavlink.MAVLink_mission_count_message(*TARGET, n, 0))]
-                    + [self._frame(it) for it in items])
-        if k == 4:                                   # unsolicited acks, requests past the end, clears
-            return [self._frame(mavlink.MAVLink_mission_ack_message(*TARGET, self._r(16), self._r(3))),
-                    self._frame(mavlink.MAVLink_mission_request_int_message(*TARGET, 999, 0)),
-                    self._frame(mavlink.MAVLink_mission_request_list_message(*TARGET, 255)),
-                    self._frame(mavlink.MAVLink_mission_clear_all_message(*TARGET, self._pick((0, 255))))]
+            return [self._frame(mavlink.MAVLink_mission_count_message(*TARGET, n, 0))] + [
+                self._frame(items[i]) for i in order
+            ]
+        if k == 2:  # count for the mission, items of another type
+            return [self._frame(mavlink.MAVLink_mission_count_message(*TARGET, n, 0))] + [
+                self._frame(self._poisoned_item(i, 1)) for i in range(n)
+            ]
+        if k == 3:  # a new count mid-upload, then the items
+            return [
+                self._frame(mavlink.MAVLink_mission_count_message(*TARGET, n + 3, 0)),
+                self._frame(items[0]),
+                self._frame(mavlink.MAVLink_mission_count_message(*TARGET, n, 0)),
+            ] + [self._frame(it) for it in items]
+        if k == 4:  # unsolicited acks, requests past the end, clears
+            return [
+                self._frame(mavlink.MAVLink_mission_ack_message(*TARGET, self._r(16), self._r(3))),
+                self._frame(mavlink.MAVLink_mission_request_int_message(*TARGET, 999, 0)),
+                self._frame(mavlink.MAVLink_mission_request_list_message(*TARGET, 255)),
+                self._frame(mavlink.MAVLink_mission_clear_all_message(*TARGET, self._pick((0, 255)))),
+            ]
         # in order, the whole list, but one item (at least) poisoned: a NACK, the old plan stays
-        return ([self._frame(mavlink.MAVLink_mission_count_message(*TARGET, n, 0))]
-                + [self._frame(it) for it in items])
+        return [self._frame(mavlink.MAVLink_mission_count_message(*TARGET, n, 0))] + [
+            self._frame(it) for it in items
+        ]
 
     def _write(self):
         """A write message (valid when ``valid_writes``, else poisoned)."""
@@ -442,8 +570,9 @@ class Generator:
             return self._valid_item(0) if self.valid_writes else self._poisoned_item(0)
         if k == 2:
             return mavlink.MAVLink_mission_count_message(*TARGET, 2, 0)
-        return mavlink.MAVLink_command_long_message(*TARGET, 511, 0, 30, 1e6 if self.valid_writes else math.nan,
-                                                    0, 0, 0, 0, 0)
+        return mavlink.MAVLink_command_long_message(
+            *TARGET, 511, 0, 30, 1e6 if self.valid_writes else math.nan, 0, 0, 0, 0, 0
+        )
 
     def bad_signature(self) -> list[bytes]:
         return [self._frame(self._write(), key=self.wrong_key, link_id=self._r(256), stamp=signing_now())]
@@ -454,10 +583,17 @@ class Generator:
             return self.bad_signature()
         sysid, link = self.replay_stream
         out = []
-        if not self.replay_advanced:                 # one harmless, valid, signed read moves the stream on
+        if not self.replay_advanced:  # one harmless, valid, signed read moves the stream on
             self.replay_advanced = True
-            out.append(self._frame(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3), src=(sysid, 1),
-                                   key=self.key, link_id=link, stamp=signing_now() + 100_000 * 3600))
+            out.append(
+                self._frame(
+                    mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3),
+                    src=(sysid, 1),
+                    key=self.key,
+                    link_id=link,
+                    stamp=signing_now() + 100_000 * 3600,
+                )
+            )
         stamp = signing_now() - self._r(100_000 * 600)
         out.append(self._frame(self._write(), src=(sysid, 1), key=self.key, link_id=link, stamp=stamp))
         return out
@@ -466,8 +602,9 @@ class Generator:
         """A complete valid mission upload or parameter write, unsigned (signing campaign only)."""
         if self._r(2):
             items = [self._valid_item(0), self._valid_item(1)]
-            return ([self._frame(mavlink.MAVLink_mission_count_message(*TARGET, 2, 0))]
-                    + [self._frame(it) for it in items])
+            return [self._frame(mavlink.MAVLink_mission_count_message(*TARGET, 2, 0))] + [
+                self._frame(it) for it in items
+            ]
         return [self._frame(mavlink.MAVLink_param_set_message(*TARGET, b"K_L", 2e-3, 9))]
 
     def datagrams(self, n: int) -> Iterator[Fuzzed]:
@@ -502,10 +639,10 @@ class Expected:
     packets: int = 0
     bad: int = 0
     unknown: int = 0
-    leftover: int = 0                                  # datagrams with an incomplete packet at the end
+    leftover: int = 0  # datagrams with an incomplete packet at the end
     kinds: collections.Counter = field(default_factory=collections.Counter)
-    writes_unsigned: int = 0                           # writes addressed to us, no signature
-    writes_signed: int = 0                             # writes addressed to us, signed (wrong key or stale)
+    writes_unsigned: int = 0  # writes addressed to us, no signature
+    writes_signed: int = 0  # writes addressed to us, signed (wrong key or stale)
 
     def add(self, data: bytes) -> None:
         self.datagrams += 1
@@ -531,8 +668,9 @@ class Expected:
             ts, tc = getattr(m, "target_system", 0), getattr(m, "target_component", 0)
             if ts not in (0, TARGET[0]) or tc not in (0, TARGET[1]):
                 continue
-            writes = kind in WRITE_MESSAGES or (kind in ("COMMAND_LONG", "COMMAND_INT")
-                                                and m.command not in READ_ONLY_COMMANDS)
+            writes = kind in WRITE_MESSAGES or (
+                kind in ("COMMAND_LONG", "COMMAND_INT") and m.command not in READ_ONLY_COMMANDS
+            )
             if writes:
                 buf = m.get_msgbuf()
                 if buf[0] == 0xFD and buf[2] & 0x01:
@@ -544,8 +682,16 @@ class Expected:
 # ---- a campaign -------------------------------------------------------------------------------------
 
 
-def send_paced(sock: socket.socket, dest: tuple, packets: Iterator[Fuzzed], link_stats: dict,
-               expected: Expected, batch: int = 100, wait: float = 5.0, deadline: float = math.inf) -> int:
+def send_paced(
+    sock: socket.socket,
+    dest: tuple,
+    packets: Iterator[Fuzzed],
+    link_stats: dict,
+    expected: Expected,
+    batch: int = 100,
+    wait: float = 5.0,
+    deadline: float = math.inf,
+) -> int:
     """Send every datagram, ``batch`` at a time, waiting (bounded) until the bridge has read them all.
 
     The wait keeps the loopback receive buffer from overflowing, so no datagram is lost on the way and
@@ -572,8 +718,11 @@ def plan_state(bridge) -> tuple:
     """What must not change: the flown plan, the stored mission, every parameter the bridge holds."""
     from mavlink_bridge.missions import MISSION
 
-    params = tuple(sorted((k, None if isinstance(v, float) and math.isnan(v) else v)
-                          for k, v in bridge.param_values.items()))
+    params = tuple(
+        sorted(
+            (k, None if isinstance(v, float) and math.isnan(v) else v) for k, v in bridge.param_values.items()
+        )
+    )
     return (tuple(bridge.plan), tuple(bridge.missions.stores[MISSION]), params)
 
 
@@ -582,11 +731,11 @@ class Target:
     """What a campaign attacks: a running bridge, a well-behaved GCS, and probes of the simulation."""
 
     bridge: Any
-    gcs: Any                                  # fourd_cosim.testing.mavlink_gcs.Gcs listening to the bridge
-    key: bytes | None                         # the bridge's signing key (None: signing off)
-    sim_time: Callable[[], float]             # current simulation time, s
-    alive: Callable[[], bool]                 # the simulation is still running
-    fmu_state: Callable[[], dict]             # the guidance's plan and tunable parameters, read now
+    gcs: Any  # fourd_cosim.testing.mavlink_gcs.Gcs listening to the bridge
+    key: bytes | None  # the bridge's signing key (None: signing off)
+    sim_time: Callable[[], float]  # current simulation time, s
+    alive: Callable[[], bool]  # the simulation is still running
+    fmu_state: Callable[[], dict]  # the guidance's plan and tunable parameters, read now
 
 
 def wait_ready(bridge, timeout: float = 10.0) -> bool:
@@ -613,24 +762,40 @@ def attack(t: Target, packets: int, seed: int, batch: int = 100, time_limit: flo
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     try:
-        sent = send_paced(sock, bridge.link.local_address, gen.datagrams(packets), bridge.link.stats, exp, batch,
-                          deadline=time.monotonic() + time_limit)
+        sent = send_paced(
+            sock,
+            bridge.link.local_address,
+            gen.datagrams(packets),
+            bridge.link.stats,
+            exp,
+            batch,
+            deadline=time.monotonic() + time_limit,
+        )
     finally:
         sock.close()
     wall = time.monotonic() - t0
-    time.sleep(0.5)                          # answers and timeouts of the last episodes
-    sim_end = t.sim_time()                   # nothing the fuzz sent may have changed the flight before this
+    time.sleep(0.5)  # answers and timeouts of the last episodes
+    sim_end = t.sim_time()  # nothing the fuzz sent may have changed the flight before this
     result = _figures(bridge, exp, gen, sent, wall, stats0, link0)
     result["sim_time_fuzz_end"] = sim_end
     after, fmu_after = plan_state(bridge), t.fmu_state()
     result.update(
-        signing=signing, seed=seed, bridge_alive=bridge._thread.is_alive(), sim_alive=t.alive(),
-        sim_seconds_during_fuzz=round(t.sim_time() - sim0, 3), plan_unchanged=before == after,
-        changed=_diff(before, after) + [f"FMU {k}: {fmu_before[k]} -> {fmu_after.get(k)}"
-                                        for k in fmu_before if not _same({k: fmu_before[k]}, {k: fmu_after.get(k)})],
+        signing=signing,
+        seed=seed,
+        bridge_alive=bridge._thread.is_alive(),
+        sim_alive=t.alive(),
+        sim_seconds_during_fuzz=round(t.sim_time() - sim0, 3),
+        plan_unchanged=before == after,
+        changed=_diff(before, after)
+        + [
+            f"FMU {k}: {fmu_before[k]} -> {fmu_after.get(k)}"
+            for k in fmu_before
+            if not _same({k: fmu_before[k]}, {k: fmu_after.get(k)})
+        ],
         fmu_unchanged=_same(fmu_before, fmu_after),
         fence_rally_items_after={k: len(v) for k, v in bridge.missions.stores.items() if k != 0},
-        gcs_answered=_answers(t.gcs))
+        gcs_answered=_answers(t.gcs),
+    )
     if signing:
         result["control_signed_write_accepted"] = _signed_control(t)
     return result
@@ -658,8 +823,9 @@ def _bridge_and_gcs(signing: bool) -> tuple[Any, Any, bytes | None, Any]:
     return bridge, gcs, key, q
 
 
-def fakesim_campaign(packets: int, seed: int, signing: bool, batch: int = 100,
-                     time_limit: float = 600.0) -> dict[str, Any]:
+def fakesim_campaign(
+    packets: int, seed: int, signing: bool, batch: int = 100, time_limit: float = 600.0
+) -> dict[str, Any]:
     """``packets`` fuzz datagrams at a bridge flown by fourd_cosim.testing.mavlink_fakesim (at 1x real time)."""
     from fourd_cosim.testing.mavlink_fakesim import FakeSim
 
@@ -668,7 +834,9 @@ def fakesim_campaign(packets: int, seed: int, signing: bool, batch: int = 100,
     try:
         if gcs.recv("HEARTBEAT", 5.0) is None:
             raise RuntimeError("no heartbeat from the bridge")
-        target = Target(bridge, gcs, key, lambda: sim.t, lambda: sim.thread.is_alive(), lambda: dict(sim.ctl.params))
+        target = Target(
+            bridge, gcs, key, lambda: sim.t, lambda: sim.thread.is_alive(), lambda: dict(sim.ctl.params)
+        )
         result = attack(target, packets, seed, batch, time_limit)
         result["campaign"] = "fakesim"
         return result
@@ -678,8 +846,15 @@ def fakesim_campaign(packets: int, seed: int, signing: bool, batch: int = 100,
         gcs.close()
 
 
-def real_campaign(packets: int, seed: int, signing: bool, batch: int = 100, time_limit: float = 600.0,
-                  realtime: float = 4.0, stop_time: float = 420.0) -> dict[str, Any]:
+def real_campaign(
+    packets: int,
+    seed: int,
+    signing: bool,
+    batch: int = 100,
+    time_limit: float = 600.0,
+    realtime: float = 4.0,
+    stop_time: float = 420.0,
+) -> dict[str, Any]:
     """``packets`` fuzz datagrams at a bridge on the real master and FMUs (the default scenario paced at
     ``realtime``), then the same flight without MAVLink: when nothing valid was accepted, the two runs'
     results are bit-identical up to the end of the fuzz (fourd_cosim.testing.row_digest)."""
@@ -695,9 +870,21 @@ def real_campaign(packets: int, seed: int, signing: bool, batch: int = 100, time
     fmus = build_all()
     bridge, gcs, key, q = _bridge_and_gcs(signing)
     fuzzed, out = RowDigest(), {}
-    run = threading.Thread(target=lambda: out.setdefault("r", master.run(
-        system_from_scenario(sc, fmus), [fuzzed, bridge], commands=q, realtime=realtime, scenario=sc,
-        handle_signals=False, stop_time=stop_time)), daemon=True)
+    run = threading.Thread(
+        target=lambda: out.setdefault(
+            "r",
+            master.run(
+                system_from_scenario(sc, fmus),
+                [fuzzed, bridge],
+                commands=q,
+                realtime=realtime,
+                scenario=sc,
+                handle_signals=False,
+                stop_time=stop_time,
+            ),
+        ),
+        daemon=True,
+    )
     run.start()
 
     def sim_time() -> float:
@@ -722,32 +909,53 @@ def real_campaign(packets: int, seed: int, signing: bool, batch: int = 100, time
     try:
         if gcs.recv("HEARTBEAT", 20.0) is None:
             raise RuntimeError("no heartbeat from the bridge")
-        result = attack(Target(bridge, gcs, key, sim_time, run.is_alive, fmu_state), packets, seed, batch,
-                        time_limit)
+        result = attack(
+            Target(bridge, gcs, key, sim_time, run.is_alive, fmu_state), packets, seed, batch, time_limit
+        )
     finally:
         run.join(stop_time / realtime + 120.0)
         bridge.close()
         gcs.close()
     plain = RowDigest()
-    master.run(system_from_scenario(sc, fmus), [plain], scenario=sc, handle_signals=False, stop_time=stop_time)
+    master.run(
+        system_from_scenario(sc, fmus), [plain], scenario=sc, handle_signals=False, stop_time=stop_time
+    )
     t_cmp = result["sim_time_fuzz_end"]
-    result.update(campaign="real master", run_status=out["r"].status if "r" in out else None,
-                  results_identical=plain.until(t_cmp) is not None and fuzzed.until(t_cmp) == plain.until(t_cmp),
-                  results_compared_until=t_cmp)
+    result.update(
+        campaign="real master",
+        run_status=out["r"].status if "r" in out else None,
+        results_identical=plain.until(t_cmp) is not None and fuzzed.until(t_cmp) == plain.until(t_cmp),
+        results_compared_until=t_cmp,
+    )
     return result
 
 
-GUIDANCE_STATE = (["plan_revision", "n_waypoints", "controller", "K_L", "K_V", "K_S", "tau_v",
-                   "max_heading_correction", "max_path_correction", "max_speed_correction", "load_factor_max",
-                   "airspeed_min", "airspeed_max", "nid_zeta", "nid_response_time"]
-                  + [f"wp_{c}[{i}]" for c in ("north", "east", "altitude", "time") for i in range(1, 6)])
+GUIDANCE_STATE = [
+    "plan_revision",
+    "n_waypoints",
+    "controller",
+    "K_L",
+    "K_V",
+    "K_S",
+    "tau_v",
+    "max_heading_correction",
+    "max_path_correction",
+    "max_speed_correction",
+    "load_factor_max",
+    "airspeed_min",
+    "airspeed_max",
+    "nid_zeta",
+    "nid_response_time",
+] + [f"wp_{c}[{i}]" for c in ("north", "east", "altitude", "time") for i in range(1, 6)]
 
 
 def _answers(gcs) -> bool:
     """The well-behaved GCS still gets heartbeats and a parameter (after draining the fuzz's answers)."""
     gcs.collect(0.3)
-    return (any(gcs.param_read("K_L", timeout=2.0) is not None for _ in range(3))
-            and gcs.recv("HEARTBEAT", 3.0) is not None)
+    return (
+        any(gcs.param_read("K_L", timeout=2.0) is not None for _ in range(3))
+        and gcs.recv("HEARTBEAT", 3.0) is not None
+    )
 
 
 def _diff(before: tuple, after: tuple) -> list[str]:
@@ -778,24 +986,34 @@ def _signed_control(t: Target) -> bool:
     return False
 
 
-def _figures(bridge, exp: Expected, gen: Generator, sent: int, wall: float, stats0: dict,
-             link0: dict) -> dict[str, Any]:
+def _figures(
+    bridge, exp: Expected, gen: Generator, sent: int, wall: float, stats0: dict, link0: dict
+) -> dict[str, Any]:
     """Counters of the bridge (changes during the campaign) beside the oracle's."""
     link = {k: v - link0.get(k, 0) for k, v in bridge.link.stats.items()}
     st = {k: v - stats0.get(k, 0) for k, v in bridge.stats.items()}
     rx_kinds = {k[3:]: v for k, v in st.items() if k.startswith("rx_") and v}
     return {
-        "datagrams_sent": sent, "wall_s": round(wall, 2), "datagrams_per_s": round(sent / wall) if wall else None,
+        "datagrams_sent": sent,
+        "wall_s": round(wall, 2),
+        "datagrams_per_s": round(sent / wall) if wall else None,
         "by_category": dict(gen.counts),
         "link": {k: link[k] for k in ("rx_datagrams", "rx_packets", "rx_bad", "rx_unknown")},
-        "expected": {"datagrams": exp.datagrams, "packets": exp.packets, "bad": exp.bad, "unknown": exp.unknown,
-                     "leftover_datagrams": exp.leftover, "writes_unsigned": exp.writes_unsigned,
-                     "writes_signed": exp.writes_signed},
-        "kinds_match": all(rx_kinds.get(k, 0) == v for k, v in exp.kinds.items()) and
-        sum(rx_kinds.values()) == exp.packets,
+        "expected": {
+            "datagrams": exp.datagrams,
+            "packets": exp.packets,
+            "bad": exp.bad,
+            "unknown": exp.unknown,
+            "leftover_datagrams": exp.leftover,
+            "writes_unsigned": exp.writes_unsigned,
+            "writes_signed": exp.writes_signed,
+        },
+        "kinds_match": all(rx_kinds.get(k, 0) == v for k, v in exp.kinds.items())
+        and sum(rx_kinds.values()) == exp.packets,
         "rejected_unsigned": st.get("rejected_unsigned", 0),
         "rejected_bad_signature": st.get("rejected_bad_signature", 0),
-        "handler_errors": st.get("handler_errors", 0), "internal_errors": st.get("internal_errors", 0),
+        "handler_errors": st.get("handler_errors", 0),
+        "internal_errors": st.get("internal_errors", 0),
         "uploads": dict(bridge.missions.stats),
     }
 
@@ -807,8 +1025,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--signing", choices=("both", "on", "off"), default="both")
     ap.add_argument("--time-limit", type=float, default=900.0, help="wall seconds per campaign at most")
     ap.add_argument("--json", help="write the figures here")
-    ap.add_argument("--target", choices=("real", "fakesim", "both"), default="real",
-                    help="the real master and FMUs (default), the fake simulation, or both")
+    ap.add_argument(
+        "--target",
+        choices=("real", "fakesim", "both"),
+        default="real",
+        help="the real master and FMUs (default), the fake simulation, or both",
+    )
     args = ap.parse_args(argv)
     modes = {"both": (False, True), "on": (True,), "off": (False,)}[args.signing]
     targets = {"both": ("real", "fakesim"), "real": ("real",), "fakesim": ("fakesim",)}[args.target]
@@ -830,16 +1052,28 @@ def main(argv: list[str] | None = None) -> int:
 def _campaign_ok(r: dict) -> bool:
     """The issue 9 promises for one campaign."""
     exp, link = r["expected"], r["link"]
-    ok = (r["bridge_alive"] and r["sim_alive"] and r["gcs_answered"] and r["plan_unchanged"] and r["fmu_unchanged"]
-          and link["rx_datagrams"] == r["datagrams_sent"] and link["rx_packets"] == exp["packets"]
-          and link["rx_unknown"] == exp["unknown"] and link["rx_bad"] == exp["bad"] + exp["leftover_datagrams"]
-          and r["kinds_match"]
-          and r["handler_errors"] == 0 and r["internal_errors"] == 0)
+    ok = (
+        r["bridge_alive"]
+        and r["sim_alive"]
+        and r["gcs_answered"]
+        and r["plan_unchanged"]
+        and r["fmu_unchanged"]
+        and link["rx_datagrams"] == r["datagrams_sent"]
+        and link["rx_packets"] == exp["packets"]
+        and link["rx_unknown"] == exp["unknown"]
+        and link["rx_bad"] == exp["bad"] + exp["leftover_datagrams"]
+        and r["kinds_match"]
+        and r["handler_errors"] == 0
+        and r["internal_errors"] == 0
+    )
     if r.get("campaign") == "real master":
         ok = ok and r["results_identical"] and r["run_status"] == "finished"
     if r["signing"]:
-        ok = ok and (r["rejected_unsigned"] == exp["writes_unsigned"]
-                     and r["rejected_bad_signature"] == exp["writes_signed"] and r["control_signed_write_accepted"])
+        ok = ok and (
+            r["rejected_unsigned"] == exp["writes_unsigned"]
+            and r["rejected_bad_signature"] == exp["writes_signed"]
+            and r["control_signed_write_accepted"]
+        )
     return ok
 
 

@@ -49,8 +49,20 @@ def mission_ahead(gcs: Gcs, origin: GeoOrigin, pos, until: float, now: float) ->
         t += span
         n, e = n + 200.0 * span * math.cos(psi), e + 200.0 * span * math.sin(psi)
         lat, lon, _ = ned_to_lla(origin, n, e, 0.0)
-        items.append((k, mav.MAV_FRAME_GLOBAL_INT, 31000, t, 1.0, 0.0, 0.0, int(round(math.degrees(lat) * 1e7)),
-                      int(round(math.degrees(lon) * 1e7)), alt + 200.0 * (k + 1)))
+        items.append(
+            (
+                k,
+                mav.MAV_FRAME_GLOBAL_INT,
+                31000,
+                t,
+                1.0,
+                0.0,
+                0.0,
+                int(round(math.degrees(lat) * 1e7)),
+                int(round(math.degrees(lon) * 1e7)),
+                alt + 200.0 * (k + 1),
+            )
+        )
     return items
 
 
@@ -65,8 +77,21 @@ def main() -> int:
     origin = GeoOrigin(sc.origin_lat, sc.origin_lon, sc.origin_alt)
     out = Path(args.out or tempfile.mkdtemp(prefix="gcs-replan-"))
     gcs = Gcs.listen()
-    cmd = [sys.executable, "-m", "fourd_cosim", "fly", "--realtime", f"{args.realtime:g}", "--stop-time",
-           f"{seconds:g}", "-q", "--out", str(out), "--mavlink", f"udpout:127.0.0.1:{gcs.port}"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "fourd_cosim",
+        "fly",
+        "--realtime",
+        f"{args.realtime:g}",
+        "--stop-time",
+        f"{seconds:g}",
+        "-q",
+        "--out",
+        str(out),
+        "--mavlink",
+        f"udpout:127.0.0.1:{gcs.port}",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     replan_at, speed_at = 0.3 * seconds, 0.6 * seconds
     done = {"replan": None, "speed": None}
@@ -91,26 +116,39 @@ def main() -> int:
             if done["replan"] is None and t >= replan_at:
                 ack, _ = gcs.upload(mission_ahead(gcs, origin, pos, seconds, t), timeout=10.0)
                 done["replan"] = (t, ack.type if ack else None)
-                print(f"t = {t:.1f} s: 4-D mission uploaded: MISSION_ACK {ack.type if ack else 'none'}", flush=True)
+                print(
+                    f"t = {t:.1f} s: 4-D mission uploaded: MISSION_ACK {ack.type if ack else 'none'}",
+                    flush=True,
+                )
             elif done["speed"] is None and t >= speed_at:
                 ack = gcs.command(mav.MAV_CMD_DO_CHANGE_SPEED, 1, 215.0, -1, timeout=5.0)
                 done["speed"] = (t, ack.result if ack else None)
-                print(f"t = {t:.1f} s: DO_CHANGE_SPEED 215 m/s: COMMAND_ACK {ack.result if ack else 'none'}",
-                      flush=True)
+                print(
+                    f"t = {t:.1f} s: DO_CHANGE_SPEED 215 m/s: COMMAND_ACK {ack.result if ack else 'none'}",
+                    flush=True,
+                )
     finally:
         if proc.poll() is None:
             proc.terminate()
         text = proc.communicate(timeout=120)[0]
         gcs.close()
     print(text.strip())
-    ok = done["replan"] is not None and done["replan"][1] == 0 and done["speed"] is not None \
+    ok = (
+        done["replan"] is not None
+        and done["replan"][1] == 0
+        and done["speed"] is not None
         and done["speed"][1] == 0
+    )
     # ETA errors: per revision from the summary when present, else the guidance's own at each arrival
     summary = json.loads((out / "summary.json").read_text())
     metrics = summary.get("metrics") or {}
     per_rev = metrics.get("plan_revisions") or summary.get("plan_revisions")
     worst, unscored = 0.0, 0
-    if isinstance(per_rev, list) and per_rev and any("eta_error" in r for r in per_rev if isinstance(r, dict)):
+    if (
+        isinstance(per_rev, list)
+        and per_rev
+        and any("eta_error" in r for r in per_rev if isinstance(r, dict))
+    ):
         print("ETA error against the plan in force (summary.json, per revision):")
         for r in per_rev:
             t0, t1 = r.get("active_from"), r.get("active_until")
@@ -119,26 +157,39 @@ def main() -> int:
                 if isinstance(e, (int, float)):
                     worst = max(worst, abs(e))
                     print(f"  revision {r.get('revision')} waypoint {w.get('waypoint')}: {e:+.3f} s")
-                elif (isinstance(planned, (int, float)) and t0 is not None and t0 + 5.0 < planned
-                      and (t1 is None or planned < t1) and planned < seconds):
-                    unscored += 1        # due while its revision was in force, yet not scored
-                    print(f"  revision {r.get('revision')} waypoint {w.get('waypoint')} (due at {planned:.1f} s, "
-                          f"in force {t0:.1f}..{t1 if t1 is not None else seconds:.1f} s): {w.get('status')}, "
-                          "not scored")
+                elif (
+                    isinstance(planned, (int, float))
+                    and t0 is not None
+                    and t0 + 5.0 < planned
+                    and (t1 is None or planned < t1)
+                    and planned < seconds
+                ):
+                    unscored += 1  # due while its revision was in force, yet not scored
+                    print(
+                        f"  revision {r.get('revision')} waypoint {w.get('waypoint')} (due at {planned:.1f} s, "
+                        f"in force {t0:.1f}..{t1 if t1 is not None else seconds:.1f} s): {w.get('status')}, "
+                        "not scored"
+                    )
     else:
-        print("summary.json has no per-revision ETA errors (fourd_cosim.metrics not on this branch); the "
-              "guidance's own eta_error at each waypoint of the plan in force:")
+        print(
+            "summary.json has no per-revision ETA errors (fourd_cosim.metrics not on this branch); the "
+            "guidance's own eta_error at each waypoint of the plan in force:"
+        )
         for line in gcs.statustexts():
             m = re.match(r"WP seq (\d+) at t=([0-9.]+) s: (\d+) m off, ETA err ([-+0-9.]+) s", line)
             if m:
                 worst = max(worst, abs(float(m.group(4))))
-    print("the guidance's own eta_error at each waypoint of the plan in force (MISSION_ITEM_REACHED STATUSTEXT):")
+    print(
+        "the guidance's own eta_error at each waypoint of the plan in force (MISSION_ITEM_REACHED STATUSTEXT):"
+    )
     for line in gcs.statustexts():
         m = re.match(r"WP seq (\d+) at t=([0-9.]+) s: (\d+) m off, ETA err ([-+0-9.]+) s", line)
         if m:
             print(f"  item {m.group(1)} at t = {m.group(2)} s: {m.group(3)} m off, ETA error {m.group(4)} s")
-    print(f"worst ETA error at a waypoint reached: {worst:.3f} s (target within 1 s); {unscored} waypoint(s) due "
-          "under their revision but not scored")
+    print(
+        f"worst ETA error at a waypoint reached: {worst:.3f} s (target within 1 s); {unscored} waypoint(s) due "
+        "under their revision but not scored"
+    )
     # event times
     stamped, own, replans = 0, [], {}
     for line in (out / "events.log").read_text().splitlines():
@@ -153,13 +204,20 @@ def main() -> int:
         if inst == "mavlink" and sub:
             replans.setdefault(int(sub.group(1)), {})["bridge"] = float(t_s)
             stamped += 1
-    print(f"events.log: {len(own)} FMU messages with their own time, worst stamp difference "
-          f"{max(own) if own else float('nan'):.3f} s (target 0: stamped with the simulation time)")
+    print(
+        f"events.log: {len(own)} FMU messages with their own time, worst stamp difference "
+        f"{max(own) if own else float('nan'):.3f} s (target 0: stamped with the simulation time)"
+    )
     for rev, d in sorted(replans.items()):
-        print(f"  re-plan r{rev}: bridge event at t = {d.get('bridge', float('nan')):.3f} s, guidance "
-              f"'accepted' at its own t = {d.get('fmu', float('nan')):.3f} s")
-    stamps_ok = bool(own) and max(own) < 1e-3 and all(abs(d.get("bridge", -1) - d.get("fmu", 1)) < 1e-3
-                                                       for d in replans.values())
+        print(
+            f"  re-plan r{rev}: bridge event at t = {d.get('bridge', float('nan')):.3f} s, guidance "
+            f"'accepted' at its own t = {d.get('fmu', float('nan')):.3f} s"
+        )
+    stamps_ok = (
+        bool(own)
+        and max(own) < 1e-3
+        and all(abs(d.get("bridge", -1) - d.get("fmu", 1)) < 1e-3 for d in replans.values())
+    )
     ok = ok and worst <= 1.0 and unscored == 0 and stamped == 2 and stamps_ok
     print("OK" if ok else "NOT OK", out)
     return 0 if ok else 1

@@ -23,8 +23,16 @@ from collections import defaultdict
 from fourd_cosim.testing.mavlink_gcs import Gcs
 from mavlink_bridge.streams import DEFAULT_RATES
 
-CHECKED = ("HEARTBEAT", "GLOBAL_POSITION_INT", "ATTITUDE", "ATTITUDE_QUATERNION", "VFR_HUD", "GPS_RAW_INT",
-           "NAV_CONTROLLER_OUTPUT", "SYS_STATUS")
+CHECKED = (
+    "HEARTBEAT",
+    "GLOBAL_POSITION_INT",
+    "ATTITUDE",
+    "ATTITUDE_QUATERNION",
+    "VFR_HUD",
+    "GPS_RAW_INT",
+    "NAV_CONTROLLER_OUTPUT",
+    "SYS_STATUS",
+)
 
 
 def main() -> int:
@@ -34,8 +42,21 @@ def main() -> int:
     seconds = args.minutes * 60.0
     gcs = Gcs.listen()
     out = tempfile.mkdtemp(prefix="rt-")
-    cmd = [sys.executable, "-m", "fourd_cosim", "fly", "--realtime", "1", "--stop-time", f"{seconds:g}", "-q",
-           "--out", out, "--mavlink", f"udpout:127.0.0.1:{gcs.port}"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "fourd_cosim",
+        "fly",
+        "--realtime",
+        "1",
+        "--stop-time",
+        f"{seconds:g}",
+        "-q",
+        "--out",
+        out,
+        "--mavlink",
+        f"udpout:127.0.0.1:{gcs.port}",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     arrivals: dict[str, list[float]] = defaultdict(list)
     offsets: list[tuple[float, float]] = []  # (wall, wall - sim)
@@ -68,9 +89,11 @@ def main() -> int:
     print(f"flight: {seconds:.0f} s at --realtime 1, {sum(map(len, arrivals.values()))} messages received")
     over = sum(abs(x) > 0.05 for x in dev)
     q = sorted(abs(x) for x in dev)
-    print(f"sim time vs wall time after the first 10 s: max deviation {max(dev) * 1e3:.1f} ms, "
-          f"min {min(dev) * 1e3:.1f} ms, 99th percentile {q[int(0.99 * (len(q) - 1))] * 1e3:.1f} ms; "
-          f"{over} of {len(dev)} ATTITUDE samples beyond 50 ms (target: within 50 ms)")
+    print(
+        f"sim time vs wall time after the first 10 s: max deviation {max(dev) * 1e3:.1f} ms, "
+        f"min {min(dev) * 1e3:.1f} ms, 99th percentile {q[int(0.99 * (len(q) - 1))] * 1e3:.1f} ms; "
+        f"{over} of {len(dev)} ATTITUDE samples beyond 50 ms (target: within 50 ms)"
+    )
     lag = [line.strip() for line in text.splitlines() if "lag" in line]
     print("master:", lag[0] if lag else "(no lag reported: never behind)")
     worst = 0.0

@@ -36,9 +36,14 @@ def _env(**extra: str) -> dict[str, str]:
 
 
 def _fly(out: Path, *args: str, hash_seed: str = "0", timeout: float = 600.0) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "fourd_cosim", "fly", "-q", "--out", str(out), *args],
-                          cwd=out.parent, env=_env(PYTHONHASHSEED=hash_seed), capture_output=True, text=True,
-                          timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "fourd_cosim", "fly", "-q", "--out", str(out), *args],
+        cwd=out.parent,
+        env=_env(PYTHONHASHSEED=hash_seed),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 # ---- FMI runtime fuzz (the lead's fourd_cosim.testing.fmi_fuzz) ------------------------------------------
@@ -53,12 +58,21 @@ def fmi_section(sequences: int, seed: int) -> dict[str, Any]:
     for fmu in build_all().values():
         t0 = time.perf_counter()
         r = fuzz_fmu(fmu, sequences, seed=seed, batch=500)
-        out[fmu.stem] = {"sequences": r.sequences, "calls": r.calls, "rejected": r.rejected,
-                         "rejected_without_reason": r.rejected_without_reason, "host_crashes": r.crashes,
-                         "reference_mismatches": r.reference_mismatches, "ok": r.ok(),
-                         "long_steps": r.long_steps, "max_call_s": round(r.max_call_s, 4), "max_call": r.max_call,
-                         "slow_calls": r.slow_calls,
-                         "seconds": round(time.perf_counter() - t0, 1), "failures": r.failures[:5]}
+        out[fmu.stem] = {
+            "sequences": r.sequences,
+            "calls": r.calls,
+            "rejected": r.rejected,
+            "rejected_without_reason": r.rejected_without_reason,
+            "host_crashes": r.crashes,
+            "reference_mismatches": r.reference_mismatches,
+            "ok": r.ok(),
+            "long_steps": r.long_steps,
+            "max_call_s": round(r.max_call_s, 4),
+            "max_call": r.max_call,
+            "slow_calls": r.slow_calls,
+            "seconds": round(time.perf_counter() - t0, 1),
+            "failures": r.failures[:5],
+        }
         print(f"fmi {fmu.stem}: {out[fmu.stem]}", flush=True)
     return out
 
@@ -75,12 +89,23 @@ def scenarios_section() -> dict[str, Any]:
             text = path.read_text()
             field = re.search(r"^# expect-field: (.*)$", text, re.M).group(1).strip()
             value = re.search(r"^# expect-value: (.*)$", text, re.M).group(1).strip()
-            p = subprocess.run([sys.executable, "-m", "fourd_cosim", "fly", str(path), "--out", str(Path(tmp) / "o")],
-                               cwd=tmp, env=_env(), capture_output=True, text=True, timeout=120)
+            p = subprocess.run(
+                [sys.executable, "-m", "fourd_cosim", "fly", str(path), "--out", str(Path(tmp) / "o")],
+                cwd=tmp,
+                env=_env(),
+                capture_output=True,
+                text=True,
+                timeout=120,
+            )
             lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
-            ok = (p.returncode == 2 and len(lines) == 1 and "Traceback" not in p.stderr
-                  and lines[0].startswith(f"fourd-cosim: error: {path}: {field} = ") and value in lines[0]
-                  and not (Path(tmp) / "o").exists())
+            ok = (
+                p.returncode == 2
+                and len(lines) == 1
+                and "Traceback" not in p.stderr
+                and lines[0].startswith(f"fourd-cosim: error: {path}: {field} = ")
+                and value in lines[0]
+                and not (Path(tmp) / "o").exists()
+            )
             good += ok
             if not ok:
                 bad.append({"file": path.name, "rc": p.returncode, "stderr": p.stderr[-300:]})
@@ -98,14 +123,17 @@ def mavlink_section(packets: int, seed: int) -> list[dict[str, Any]]:
 
     import fuzz_mavlink as fz
 
-    logging.getLogger("mavlink_bridge").setLevel(logging.CRITICAL)   # handler tracebacks: counted instead
+    logging.getLogger("mavlink_bridge").setLevel(logging.CRITICAL)  # handler tracebacks: counted instead
     out = []
     for signing in (False, True):
         r = fz.fakesim_campaign(packets, seed + int(signing), signing, time_limit=1800.0)
         r["ok"] = fz._campaign_ok(r)
         out.append(r)
-        print(f"mavlink signing={signing}: sent {r['datagrams_sent']}, ok {r['ok']}, handler errors "
-              f"{r['handler_errors']}, rejected {r['rejected_unsigned']}+{r['rejected_bad_signature']}", flush=True)
+        print(
+            f"mavlink signing={signing}: sent {r['datagrams_sent']}, ok {r['ok']}, handler errors "
+            f"{r['handler_errors']}, rejected {r['rejected_unsigned']}+{r['rejected_bad_signature']}",
+            flush=True,
+        )
     return out
 
 
@@ -122,14 +150,29 @@ def determinism_section(processes: int, stop_time: float, restore_points: int, s
             for i in range(processes):
                 out = Path(tmp) / f"{controller}-{coupling}-{i}" / "run"
                 out.parent.mkdir(parents=True)
-                p = _fly(out, "--seed", "7", "--turbulence", "severe", "--stop-time", f"{stop_time:g}",
-                         "--coupling", coupling, "--controller", controller, hash_seed=str(i + 1))
+                p = _fly(
+                    out,
+                    "--seed",
+                    "7",
+                    "--turbulence",
+                    "severe",
+                    "--stop-time",
+                    f"{stop_time:g}",
+                    "--coupling",
+                    coupling,
+                    "--controller",
+                    controller,
+                    hash_seed=str(i + 1),
+                )
                 if p.returncode != 0:
                     digests.append(f"rc {p.returncode}: {p.stderr[-200:]}")
                     continue
                 digests.append(hashlib.sha256((out / "results.csv").read_bytes()).hexdigest())
-            runs[f"{controller} {coupling}"] = {"processes": processes, "distinct_sha256": len(set(digests)),
-                                                "sha256": digests[0]}
+            runs[f"{controller} {coupling}"] = {
+                "processes": processes,
+                "distinct_sha256": len(set(digests)),
+                "sha256": digests[0],
+            }
         print(f"determinism across processes: {runs}", flush=True)
     runs["state_restore"] = {c: _restore_points(stop_time, restore_points, seed, c) for c in ("NID", "MPC")}
     return runs
@@ -147,8 +190,12 @@ def _restore_points(stop_time: float, points: int, seed: int, controller: str = 
         m.run_steps(m.n_steps, None, None, [(lambda t, row: rows.append(np.concatenate([[t], row])), 1)])
         return np.array(rows)
 
-    system = system_from_scenario(with_overrides(default_scenario(), controller=controller, turbulence="severe",
-                                                 seed=3, stop_time=stop_time), build_all())
+    system = system_from_scenario(
+        with_overrides(
+            default_scenario(), controller=controller, turbulence="severe", seed=3, stop_time=stop_time
+        ),
+        build_all(),
+    )
     rng = np.random.default_rng(seed)
     n_steps = int(round(stop_time / system.step_size))
     ks = sorted(int(k) for k in rng.integers(1, n_steps - 1, points))
@@ -162,7 +209,7 @@ def _restore_points(stop_time: float, points: int, seed: int, controller: str = 
             states = m.save_states()
             blobs = {n: m.instances[n].serialize_state(s) for n, s in states.items()}
             ref = remainder(m)
-            m.row[:] = np.nan                       # the restored row must come from the FMUs
+            m.row[:] = np.nan  # the restored row must come from the FMUs
             m.restore_states(states, k)
             identical_in_place += bool(np.array_equal(remainder(m), ref))
             fresh.initialize()
@@ -171,8 +218,14 @@ def _restore_points(stop_time: float, points: int, seed: int, controller: str = 
         finally:
             m.close()
             fresh.close()
-    r = {"controller": controller, "points": len(ks), "steps": ks, "identical_in_place": identical_in_place,
-         "identical_in_fresh_instances": identical_fresh, "stop_time": stop_time}
+    r = {
+        "controller": controller,
+        "points": len(ks),
+        "steps": ks,
+        "identical_in_place": identical_in_place,
+        "identical_in_fresh_instances": identical_fresh,
+        "stop_time": stop_time,
+    }
     print(f"state restore: {r}", flush=True)
     return r
 
@@ -195,22 +248,27 @@ def interrupt_section(runs: int, seed: int, early_runs: int) -> dict[str, Any]:
         ti.wait_started(p, out)
         t0 = time.monotonic()
         p.communicate(timeout=600)
-        full = time.monotonic() - t0                   # from summary.json (handlers installed) to exit
+        full = time.monotonic() - t0  # from summary.json (handlers installed) to exit
         for i in range(runs):
             sig = (signal.SIGINT, signal.SIGTERM)[int(rng.integers(2))]
             delay = float(rng.uniform(0.0, 0.9 * full))
             out = Path(tmp) / f"d{i}" / "run"
             p = ti.start_fly(out)
-            entry: dict[str, Any] = {"signal": signal.Signals(sig).name, "delay_after_start_s": round(delay, 3)}
+            entry: dict[str, Any] = {
+                "signal": signal.Signals(sig).name,
+                "delay_after_start_s": round(delay, 3),
+            }
             try:
                 ti.wait_started(p, out)
                 time.sleep(delay)
                 finished_first = p.poll() is not None
-                rc, so, se, took = ti.interrupt(p, sig) if not finished_first else (p.returncode, *p.communicate(), 0.0)
+                rc, so, se, took = (
+                    ti.interrupt(p, sig) if not finished_first else (p.returncode, *p.communicate(), 0.0)
+                )
                 summary = json.loads((out / "summary.json").read_text())
                 finished_first = finished_first or summary["reason"] == "finished"
                 entry.update(rc=rc, exit_s=round(took, 3), finished_before_signal=finished_first)
-                if finished_first:       # the signal came after the last step: complete results expected
+                if finished_first:  # the signal came after the last step: complete results expected
                     _, data = ti.read_csv_strict(out / "results.csv")
                     entry["ok"] = data.shape[0] == ti.FULL_STEPS + 1 and summary["completed"] is True
                 else:
@@ -233,11 +291,20 @@ def interrupt_section(runs: int, seed: int, early_runs: int) -> dict[str, Any]:
             p = ti.start_fly(out)
             time.sleep(delay)
             started = (out / "summary.json").is_file()
-            rc, so, se, _ = ti.interrupt(p, sig) if p.poll() is None else (p.returncode, *p.communicate(), 0.0)
-            entry = {"signal": signal.Signals(sig).name, "delay_from_spawn_s": round(delay, 3), "rc": rc,
-                     "run_had_started": started, "traceback": "Traceback" in se}
-            if (out / "summary.json").is_file() and json.loads((out / "summary.json").read_text())["reason"] == "finished":
-                _, data = ti.read_csv_strict(out / "results.csv")     # the signal came after the last step
+            rc, so, se, _ = (
+                ti.interrupt(p, sig) if p.poll() is None else (p.returncode, *p.communicate(), 0.0)
+            )
+            entry = {
+                "signal": signal.Signals(sig).name,
+                "delay_from_spawn_s": round(delay, 3),
+                "rc": rc,
+                "run_had_started": started,
+                "traceback": "Traceback" in se,
+            }
+            if (out / "summary.json").is_file() and json.loads((out / "summary.json").read_text())[
+                "reason"
+            ] == "finished":
+                _, data = ti.read_csv_strict(out / "results.csv")  # the signal came after the last step
                 entry.update(finished_before_signal=True, consistent=data.shape[0] == ti.FULL_STEPS + 1)
             elif (out / "results.csv").is_file():
                 try:
@@ -249,13 +316,21 @@ def interrupt_section(runs: int, seed: int, early_runs: int) -> dict[str, Any]:
             early.append(entry)
             print(f"early {i}: {entry}", flush=True)
     ok = [e for e in during if e.get("ok") and not e.get("finished_before_signal")]
-    return {"full_flight_wall_s": round(full, 2), "runs": len(during), "interrupted_ok": len(ok),
-            "finished_before_signal": sum(bool(e.get("finished_before_signal")) for e in during),
-            "failed": sum(not e.get("ok") for e in during),
-            "signals": {s: sum(e["signal"] == s for e in during) for s in ("SIGINT", "SIGTERM")},
-            "steps_min_max": [min((e["steps"] for e in ok), default=None), max((e["steps"] for e in ok), default=None)],
-            "exit_s_max": max((e["exit_s"] for e in during if "exit_s" in e), default=None),
-            "during": during, "early": early}
+    return {
+        "full_flight_wall_s": round(full, 2),
+        "runs": len(during),
+        "interrupted_ok": len(ok),
+        "finished_before_signal": sum(bool(e.get("finished_before_signal")) for e in during),
+        "failed": sum(not e.get("ok") for e in during),
+        "signals": {s: sum(e["signal"] == s for e in during) for s in ("SIGINT", "SIGTERM")},
+        "steps_min_max": [
+            min((e["steps"] for e in ok), default=None),
+            max((e["steps"] for e in ok), default=None),
+        ],
+        "exit_s_max": max((e["exit_s"] for e in during if "exit_s" in e), default=None),
+        "during": during,
+        "early": early,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -287,8 +362,11 @@ def main(argv: list[str] | None = None) -> int:
     figures["wall_s"] = round(time.monotonic() - t0, 1)
     if args.json:
         Path(args.json).write_text(json.dumps(figures, indent=1, default=str) + "\n")
-    print(json.dumps({k: v for k, v in figures.items() if k not in ("mavlink", "interrupt")}, indent=1,
-                     default=str))
+    print(
+        json.dumps(
+            {k: v for k, v in figures.items() if k not in ("mavlink", "interrupt")}, indent=1, default=str
+        )
+    )
     return 0
 
 

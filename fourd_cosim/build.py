@@ -37,14 +37,24 @@ class ModelSpec:
 
 
 MODELS: dict[str, ModelSpec] = {
-    "aircraft": ModelSpec("Aircraft", ("airframe", "aircraft"),
-                          "6-DOF rigid-body transport aircraft with actuators and engine (fourd-cosim plant)"),
-    "turbulence": ModelSpec("Turbulence", ("turbulence",),
-                            "Dryden continuous turbulence (MIL-F-8785C / MIL-HDBK-1797) and steady wind"),
-    "guidance": ModelSpec("Guidance", ("airframe", "guidance"),
-                          "4-D guidance: flight plan, inverse-kinematics slow loop, NID/MPC fast loop"),
-    "selftest": ModelSpec("Selftest", ("selftest",),
-                          "First-order lag used to test the shared FMI layer", public=False),
+    "aircraft": ModelSpec(
+        "Aircraft",
+        ("airframe", "aircraft"),
+        "6-DOF rigid-body transport aircraft with actuators and engine (fourd-cosim plant)",
+    ),
+    "turbulence": ModelSpec(
+        "Turbulence",
+        ("turbulence",),
+        "Dryden continuous turbulence (MIL-F-8785C / MIL-HDBK-1797) and steady wind",
+    ),
+    "guidance": ModelSpec(
+        "Guidance",
+        ("airframe", "guidance"),
+        "4-D guidance: flight plan, inverse-kinematics slow loop, NID/MPC fast loop",
+    ),
+    "selftest": ModelSpec(
+        "Selftest", ("selftest",), "First-order lag used to test the shared FMI layer", public=False
+    ),
 }
 
 
@@ -108,7 +118,9 @@ class Variable:
     line: int
 
 
-_LINE = re.compile(r"^\s*(FMU_REAL_ARRAY|FMU_REAL|FMU_INT|FMU_BOOL|FMU_STRING)\s*\((.*)\)\s*(/\*.*\*/|//.*)?$")
+_LINE = re.compile(
+    r"^\s*(FMU_REAL_ARRAY|FMU_REAL|FMU_INT|FMU_BOOL|FMU_STRING)\s*\((.*)\)\s*(/\*.*\*/|//.*)?$"
+)
 _NUMERIC_NAMES = {"DEG": math.pi / 180.0, "M_PI": math.pi}
 _CAUSALITIES = {"parameter", "input", "output", "local"}
 _VARIABILITIES = {"fixed", "tunable", "continuous", "discrete"}
@@ -183,7 +195,9 @@ _UNDEF_PREFIX = re.compile(r"^\s*#\s*undef\s+FMU_DESC_PREFIX\b")
 
 def _find_include(name: str, including: Path) -> Path:
     """An included variable table: next to the including file, else in a sibling source folder."""
-    candidates = [including.parent / name] + sorted(d / name for d in including.parent.parent.iterdir() if d.is_dir())
+    candidates = [including.parent / name] + sorted(
+        d / name for d in including.parent.parent.iterdir() if d.is_dir()
+    )
     for c in candidates:
         if c.is_file():
             return c
@@ -239,8 +253,13 @@ def _parse_into(path: Path, out: list[Variable], names: set[str], prefix: str, d
             raise BuildError(f"{where}: a parameter must be fixed or tunable, not {vari}")
         if caus != "parameter" and vari in ("fixed", "tunable"):
             raise BuildError(f"{where}: only parameters are fixed/tunable ({name} is {caus})")
-        vtype = {"FMU_REAL": "Real", "FMU_REAL_ARRAY": "Real", "FMU_INT": "Integer", "FMU_BOOL": "Boolean",
-                 "FMU_STRING": "String"}[kind]
+        vtype = {
+            "FMU_REAL": "Real",
+            "FMU_REAL_ARRAY": "Real",
+            "FMU_INT": "Integer",
+            "FMU_BOOL": "Boolean",
+            "FMU_STRING": "String",
+        }[kind]
         if vtype != "Real" and vari == "continuous":
             raise BuildError(f"{where}: {vtype} variable '{name}' cannot be continuous (use discrete)")
         lo = hi = None
@@ -263,8 +282,21 @@ def _parse_into(path: Path, out: list[Variable], names: set[str], prefix: str, d
             if (lo is not None and start < lo) or (hi is not None and start > hi):
                 raise BuildError(f"{where}: start {start} of '{name}' is outside [{lo}, {hi}]")
         for k in range(count):
-            out.append(Variable(name if count == 1 and kind != "FMU_REAL_ARRAY" else f"{name}[{k + 1}]",
-                                len(out) + 1, vtype, caus, vari, start, lo, hi, unit, prefix + desc, lineno))
+            out.append(
+                Variable(
+                    name if count == 1 and kind != "FMU_REAL_ARRAY" else f"{name}[{k + 1}]",
+                    len(out) + 1,
+                    vtype,
+                    caus,
+                    vari,
+                    start,
+                    lo,
+                    hi,
+                    unit,
+                    prefix + desc,
+                    lineno,
+                )
+            )
     return prefix
 
 
@@ -273,30 +305,63 @@ def _parse_into(path: Path, out: list[Variable], names: set[str], prefix: str, d
 # SI base-unit exponents for the units our models use (FMI 2.0 section 2.2.2).
 _BASE_UNITS: dict[str, dict[str, int]] = {
     "1": {},  # dimensionless (BaseUnit with all exponents zero)
-    "m": {"m": 1}, "m/s": {"m": 1, "s": -1}, "m/s2": {"m": 1, "s": -2}, "s": {"s": 1}, "1/s": {"s": -1},
-    "rad": {"rad": 1}, "rad/s": {"rad": 1, "s": -1}, "rad/s2": {"rad": 1, "s": -2}, "1/rad": {"rad": -1},
-    "rad/m": {"rad": 1, "m": -1}, "1/m": {"m": -1}, "N": {"kg": 1, "m": 1, "s": -2}, "kg": {"kg": 1},
-    "kg.m2": {"kg": 1, "m": 2}, "m2": {"m": 2}, "Pa": {"kg": 1, "m": -1, "s": -2}, "K": {"K": 1},
-    "kg/m3": {"kg": 1, "m": -3}, "N.m": {"kg": 1, "m": 2, "s": -2}, "s/rad": {"s": 1, "rad": -1},
-    "1/(m.s)": {"m": -1, "s": -1}, "m/s/rad": {"m": 1, "s": -1, "rad": -1},
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "s": {"s": 1},
+    "1/s": {"s": -1},
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
+    "1/rad": {"rad": -1},
+    "rad/m": {"rad": 1, "m": -1},
+    "1/m": {"m": -1},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "kg": {"kg": 1},
+    "kg.m2": {"kg": 1, "m": 2},
+    "m2": {"m": 2},
+    "Pa": {"kg": 1, "m": -1, "s": -2},
+    "K": {"K": 1},
+    "kg/m3": {"kg": 1, "m": -3},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "s/rad": {"s": 1, "rad": -1},
+    "1/(m.s)": {"m": -1, "s": -1},
+    "m/s/rad": {"m": 1, "s": -1, "rad": -1},
 }
 
 
 def model_description_xml(spec: ModelSpec, variables: list[Variable], guid: str, version: str) -> bytes:
     """The modelDescription.xml of one model (FMI 2.0, Co-Simulation only)."""
-    root = ET.Element("fmiModelDescription", {
-        "fmiVersion": "2.0", "modelName": spec.identifier, "guid": guid, "description": spec.description,
-        "generationTool": f"fourd-cosim {version}", "variableNamingConvention": "structured",
-        "numberOfEventIndicators": "0", "version": version,
-    })
-    cs = ET.SubElement(root, "CoSimulation", {
-        "modelIdentifier": spec.identifier, "needsExecutionTool": "false",
-        "canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
-        "maxOutputDerivativeOrder": "0", "canRunAsynchronuously": "false",
-        "canBeInstantiatedOnlyOncePerProcess": "false", "canNotUseMemoryManagementFunctions": "true",
-        "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
-        "providesDirectionalDerivative": "false",
-    })
+    root = ET.Element(
+        "fmiModelDescription",
+        {
+            "fmiVersion": "2.0",
+            "modelName": spec.identifier,
+            "guid": guid,
+            "description": spec.description,
+            "generationTool": f"fourd-cosim {version}",
+            "variableNamingConvention": "structured",
+            "numberOfEventIndicators": "0",
+            "version": version,
+        },
+    )
+    cs = ET.SubElement(
+        root,
+        "CoSimulation",
+        {
+            "modelIdentifier": spec.identifier,
+            "needsExecutionTool": "false",
+            "canHandleVariableCommunicationStepSize": "true",
+            "canInterpolateInputs": "false",
+            "maxOutputDerivativeOrder": "0",
+            "canRunAsynchronuously": "false",
+            "canBeInstantiatedOnlyOncePerProcess": "false",
+            "canNotUseMemoryManagementFunctions": "true",
+            "canGetAndSetFMUstate": "true",
+            "canSerializeFMUstate": "true",
+            "providesDirectionalDerivative": "false",
+        },
+    )
     files = ET.SubElement(cs, "SourceFiles")
     ET.SubElement(files, "File", {"name": "all.c"})
     units = sorted({v.unit for v in variables if v.unit})
@@ -307,15 +372,22 @@ def model_description_xml(spec: ModelSpec, variables: list[Variable], guid: str,
             if u in _BASE_UNITS:
                 ET.SubElement(ue, "BaseUnit", {k: str(e) for k, e in _BASE_UNITS[u].items()})
     cats = ET.SubElement(root, "LogCategories")
-    for name, desc in (("logEvents", "Information on what the model does"),
-                       ("logStatusWarning", "Warnings"),
-                       ("logStatusError", "Errors (always logged)")):
+    for name, desc in (
+        ("logEvents", "Information on what the model does"),
+        ("logStatusWarning", "Warnings"),
+        ("logStatusError", "Errors (always logged)"),
+    ):
         ET.SubElement(cats, "Category", {"name": name, "description": desc})
     mv = ET.SubElement(root, "ModelVariables")
     outputs: list[int] = []
     for index, v in enumerate(variables, start=1):
-        attrs = {"name": v.name, "valueReference": str(v.value_reference), "description": v.description,
-                 "causality": v.causality, "variability": v.variability}
+        attrs = {
+            "name": v.name,
+            "valueReference": str(v.value_reference),
+            "description": v.description,
+            "causality": v.causality,
+            "variability": v.variability,
+        }
         has_start = v.causality in ("parameter", "input")
         if v.causality in ("output", "local"):
             attrs["initial"] = "calculated"
@@ -363,20 +435,23 @@ def documentation_html(spec: ModelSpec, variables: list[Variable]) -> str:
         f"<td>{v.causality}</td><td>{v.variability}</td><td>{escape(v.unit)}</td>"
         f"<td>{'' if v.causality in ('output', 'local') else escape(str(v.start))}</td>"
         f"<td>{'' if v.min is None else v.min}</td><td>{'' if v.max is None else v.max}</td>"
-        f"<td>{escape(v.description)}</td></tr>" for v in variables)
-    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{spec.identifier}</title></head><body>"
-            f"<h1>{spec.identifier}</h1><p>{escape(spec.description)}</p>"
-            "<p>Part of fourd-cosim. All interfaces are SI (m, s, rad). The full documentation of the "
-            "equations is in the project's docs/ folder; the C sources are in this FMU's sources/ folder.</p>"
-            "<table border='1' cellspacing='0' cellpadding='3'><tr><th>VR</th><th>name</th><th>type</th>"
-            "<th>causality</th><th>variability</th><th>unit</th><th>start</th><th>min</th><th>max</th>"
-            f"<th>description</th></tr>\n{rows}\n</table></body></html>\n")
+        f"<td>{escape(v.description)}</td></tr>"
+        for v in variables
+    )
+    return (
+        f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{spec.identifier}</title></head><body>"
+        f"<h1>{spec.identifier}</h1><p>{escape(spec.description)}</p>"
+        "<p>Part of fourd-cosim. All interfaces are SI (m, s, rad). The full documentation of the "
+        "equations is in the project's docs/ folder; the C sources are in this FMU's sources/ folder.</p>"
+        "<table border='1' cellspacing='0' cellpadding='3'><tr><th>VR</th><th>name</th><th>type</th>"
+        "<th>causality</th><th>variability</th><th>unit</th><th>start</th><th>min</th><th>max</th>"
+        f"<th>description</th></tr>\n{rows}\n</table></body></html>\n"
+    )
 
 
 # ---- compile and package --------------------------------------------------------------------------------
 
-CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra",
-          "-static-libgcc"]
+CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra", "-static-libgcc"]
 
 
 def model_source_files(model: str) -> list[Path]:
@@ -392,8 +467,10 @@ def model_source_files(model: str) -> list[Path]:
         for f in sorted(d.iterdir()):
             if f.suffix in (".c", ".h") and f.is_file():
                 if f.name in seen and f.name not in ("config.h",):
-                    raise BuildError(f"model '{model}': {f} and {seen[f.name]} have the same file name; "
-                                     "the unity build needs unique names")
+                    raise BuildError(
+                        f"model '{model}': {f} and {seen[f.name]} have the same file name; "
+                        "the unity build needs unique names"
+                    )
                 seen[f.name] = f
                 files.append(f)
     return files
@@ -486,19 +563,23 @@ def build_fmu(model: str, out_dir: Path | None = None, force: bool = False) -> P
                 shutil.copy2(f, src / f.name)
             for f in fmi_headers_dir().glob("fmi2*.h"):
                 shutil.copy2(f, src / f.name)
-            all_c = [f"/* Unity build of {spec.identifier} (generated by fourd_cosim.build; do not edit). */",
-                     f'#define MODEL_IDENTIFIER {spec.identifier}',
-                     f'#define MODEL_GUID "{guid}"']
+            all_c = [
+                f"/* Unity build of {spec.identifier} (generated by fourd_cosim.build; do not edit). */",
+                f"#define MODEL_IDENTIFIER {spec.identifier}",
+                f'#define MODEL_GUID "{guid}"',
+            ]
             all_c += [f'#include "{name}"' for name in _c_files_in_order(model, files)]
             (src / "all.c").write_text("\n".join(all_c) + "\n")
             binaries = stage / "binaries" / "linux64"
             binaries.mkdir(parents=True)
             so = binaries / f"{spec.identifier}.so"
-            cmd, proc = _compile([*CFLAGS, "-I", str(src), "-o", str(so), str(src / "all.c"), "-lm"],
-                                 spec.identifier)
+            cmd, proc = _compile(
+                [*CFLAGS, "-I", str(src), "-o", str(so), str(src / "all.c"), "-lm"], spec.identifier
+            )
             (stage / "build.log").write_text(" ".join(cmd) + "\n" + proc.stderr)
             (stage / "modelDescription.xml").write_bytes(
-                model_description_xml(spec, variables, guid, _version()))
+                model_description_xml(spec, variables, guid, _version())
+            )
             doc = stage / "documentation"
             doc.mkdir()
             (doc / "index.html").write_text(documentation_html(spec, variables))
@@ -566,8 +647,9 @@ def build_core(out_dir: Path | None = None, force: bool = False) -> Path:
             return lib
         src = sources_dir() / CORE_NAME / f"{CORE_NAME}.c"
         tmp = out / f".{lib.name}.tmp"
-        _compile([*CORE_CFLAGS, "-I", str(fmi_headers_dir()), "-o", str(tmp), str(src)],
-                 f"the stepping core {src}")
+        _compile(
+            [*CORE_CFLAGS, "-I", str(fmi_headers_dir()), "-o", str(tmp), str(src)], f"the stepping core {src}"
+        )
         os.replace(tmp, lib)  # a new inode: a process that has the old one loaded keeps it
         stamp.write_text(digest + "\n")
     return lib

@@ -76,18 +76,31 @@ def _seed(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
 
 
-def _load_scenario(path: str | None, controller: str | None = None, turbulence: str | None = None,
-                   seed: int | None = None, stop_time: float | None = None, wind: str | None = None,
-                   sets: Sequence[str] | None = None):
+def _load_scenario(
+    path: str | None,
+    controller: str | None = None,
+    turbulence: str | None = None,
+    seed: int | None = None,
+    stop_time: float | None = None,
+    wind: str | None = None,
+    sets: Sequence[str] | None = None,
+):
     """The scenario file, shipped scenario by name (or the built-in default) with command-line overrides."""
     from .scenario import default_scenario, load_scenario, with_overrides
 
     scn = default_scenario() if path is None else load_scenario(path)
-    return with_overrides(scn, controller=controller, turbulence=turbulence, seed=seed, stop_time=stop_time,
-                          wind=wind, parameters=sets or None)
+    return with_overrides(
+        scn,
+        controller=controller,
+        turbulence=turbulence,
+        seed=seed,
+        stop_time=stop_time,
+        wind=wind,
+        parameters=sets or None,
+    )
 
 
-_FROM_ARGS = object()   # _flyable: the scenario named by args.scenario
+_FROM_ARGS = object()  # _flyable: the scenario named by args.scenario
 
 
 def _flyable(args, scenario: Any = _FROM_ARGS, controller: str | None = None):
@@ -96,9 +109,15 @@ def _flyable(args, scenario: Any = _FROM_ARGS, controller: str | None = None):
     for anything they refuse."""
     from .preflight import check_flyable
 
-    scn = _load_scenario(args.scenario if scenario is _FROM_ARGS else scenario,
-                         controller or getattr(args, "controller", None), args.turbulence, args.seed,
-                         args.stop_time, getattr(args, "wind", None), getattr(args, "set", None))
+    scn = _load_scenario(
+        args.scenario if scenario is _FROM_ARGS else scenario,
+        controller or getattr(args, "controller", None),
+        args.turbulence,
+        args.seed,
+        args.stop_time,
+        getattr(args, "wind", None),
+        getattr(args, "set", None),
+    )
     system = _system(scn)
     check_flyable(scn, system, getattr(args, "coupling", "gauss-seidel"))
     return scn, system
@@ -128,8 +147,15 @@ def _observers(args, out_dir: Path, commands, history=None) -> list:
     """Results writer, progress bar, Rerun and MAVLink as asked (mavlink_bridge is imported only if asked)."""
     from .results import ResultsWriter
 
-    obs: list = [ResultsWriter(out_dir, fmt=args.format, interval=args.output_interval,
-                               variables=args.output_variables, plan_history=history)]
+    obs: list = [
+        ResultsWriter(
+            out_dir,
+            fmt=args.format,
+            interval=args.output_interval,
+            variables=args.output_variables,
+            plan_history=history,
+        )
+    ]
     if args.realtime is None and not args.quiet:
         from .progress import ProgressBar
 
@@ -137,19 +163,30 @@ def _observers(args, out_dir: Path, commands, history=None) -> list:
     if args.rerun:
         from .rerun_log import RerunLogger
 
-        obs.append(RerunLogger.from_target(args.rerun, decimation=args.rerun_decimation, plan_history=history))
+        obs.append(
+            RerunLogger.from_target(args.rerun, decimation=args.rerun_decimation, plan_history=history)
+        )
     if args.mavlink:
         import mavlink_bridge
 
         linger = getattr(args, "mavlink_linger", None)
-        bridge = mavlink_bridge.attach(args.mavlink, commands, system_id=args.mavlink_sysid,
-                                       signing_key_file=args.mavlink_key_file, signing_key_env=args.mavlink_key_env,
-                                       allow_remote=args.mavlink_allow_remote, plan_history=history,
-                                       log_sinks=tuple(o.log for o in obs if callable(getattr(o, "log", None))),
-                                       close_on_stop=linger is None)
+        bridge = mavlink_bridge.attach(
+            args.mavlink,
+            commands,
+            system_id=args.mavlink_sysid,
+            signing_key_file=args.mavlink_key_file,
+            signing_key_env=args.mavlink_key_env,
+            allow_remote=args.mavlink_allow_remote,
+            plan_history=history,
+            log_sinks=tuple(o.log for o in obs if callable(getattr(o, "log", None))),
+            close_on_stop=linger is None,
+        )
         host, port = bridge.link.local_address[:2]
-        print(f"MAVLink: vehicle system id {args.mavlink_sysid}, component 1, serving {args.mavlink} "
-              f"(bridge socket {host}:{port}, {'signed' if bridge.link.checker else 'unsigned'})", file=sys.stderr)
+        print(
+            f"MAVLink: vehicle system id {args.mavlink_sysid}, component 1, serving {args.mavlink} "
+            f"(bridge socket {host}:{port}, {'signed' if bridge.link.checker else 'unsigned'})",
+            file=sys.stderr,
+        )
         obs.append(bridge)
     return obs
 
@@ -162,8 +199,12 @@ def _plan_history(scenario, system):
     guidance = next((c for c in system.components if c.name == "guidance"), None)
     revision = (guidance.parameters or {}).get("plan_revision") if guidance is not None else None
     if revision is not None and scenario is not None and scenario.waypoints:
-        history.submit(int(revision), [(w.north, w.east, w.altitude, w.time) for w in scenario.waypoints],
-                       system.start_time, "scenario")
+        history.submit(
+            int(revision),
+            [(w.north, w.east, w.altitude, w.time) for w in scenario.waypoints],
+            system.start_time,
+            "scenario",
+        )
     return history
 
 
@@ -176,13 +217,19 @@ def _check_output_options(args, system) -> None:
     try:
         output_every(args.output_interval, system.step_size)
         if args.output_variables:
-            columns = [f"{c.name}.{v.name}" for c in system.components
-                       for v in read_model_description(str(c.fmu), validate=False).modelVariables
-                       if v.causality == "output"]
+            columns = [
+                f"{c.name}.{v.name}"
+                for c in system.components
+                for v in read_model_description(str(c.fmu), validate=False).modelVariables
+                if v.causality == "output"
+            ]
             select_columns(columns, args.output_variables)
     except ValueError as exc:
-        raise UserError(str(exc).replace("output interval", "--output-interval")
-                        .replace("output variables", "--output-variables")) from None
+        raise UserError(
+            str(exc)
+            .replace("output interval", "--output-interval")
+            .replace("output variables", "--output-variables")
+        ) from None
 
 
 def fly_once(scenario, out_dir: Path, args, label: str | None = None, system=None):
@@ -199,18 +246,32 @@ def fly_once(scenario, out_dir: Path, args, label: str | None = None, system=Non
     commands = CommandQueue() if args.mavlink else None
     observers = _observers(args, out_dir, commands, history)
     monitor = EnvelopeMonitor.for_scenario(scenario) if scenario is not None else None
-    if monitor is not None:   # ends a departing run: status "departed", exit 1
-        observers.insert(0, monitor)   # first: with block delivery the others can be cut at its departure
+    if monitor is not None:  # ends a departing run: status "departed", exit 1
+        observers.insert(0, monitor)  # first: with block delivery the others can be cut at its departure
     if not args.quiet and scenario is None:
-        print(f"{system.name}: {len(system.components)} components, {system.stop_time:g} s at "
-              f"h = {system.step_size:g} s, {args.coupling} -> {out_dir}", file=sys.stderr)
+        print(
+            f"{system.name}: {len(system.components)} components, {system.stop_time:g} s at "
+            f"h = {system.step_size:g} s, {args.coupling} -> {out_dir}",
+            file=sys.stderr,
+        )
     elif not args.quiet:
         what = f"{label}: " if label else ""
-        print(f"{what}{scenario.name}: controller {scenario.controller}, turbulence "
-              f"{scenario.turbulence.intensity} (seed {scenario.turbulence.seed}), {system.stop_time:g} s "
-              f"at h = {system.step_size:g} s, {args.coupling} -> {out_dir}", file=sys.stderr)
-    result = run(system, observers, coupling=args.coupling, commands=commands, realtime=args.realtime,
-                 out_dir=str(out_dir), scenario=scenario, loop=getattr(args, "loop", "native"))
+        print(
+            f"{what}{scenario.name}: controller {scenario.controller}, turbulence "
+            f"{scenario.turbulence.intensity} (seed {scenario.turbulence.seed}), {system.stop_time:g} s "
+            f"at h = {system.step_size:g} s, {args.coupling} -> {out_dir}",
+            file=sys.stderr,
+        )
+    result = run(
+        system,
+        observers,
+        coupling=args.coupling,
+        commands=commands,
+        realtime=args.realtime,
+        out_dir=str(out_dir),
+        scenario=scenario,
+        loop=getattr(args, "loop", "native"),
+    )
     _linger(args, observers)
     return result
 
@@ -220,7 +281,9 @@ def _linger(args, observers) -> None:
     seconds = getattr(args, "mavlink_linger", None)
     for obs in observers:
         if seconds is not None and callable(getattr(obs, "linger", None)):
-            print(f"MAVLink: the vehicle stays on the link for {seconds:g} s (Ctrl-C ends it)", file=sys.stderr)
+            print(
+                f"MAVLink: the vehicle stays on the link for {seconds:g} s (Ctrl-C ends it)", file=sys.stderr
+            )
             try:
                 obs.linger(seconds)
             except KeyboardInterrupt:
@@ -254,32 +317,56 @@ def _summary_rows(out_dir: Path) -> list[tuple[str, str]]:
         rows.append(("vertical error max / RMS", f"{v_max:.2f} / {v_rms:.2f} m"))
     att = [(a, get("attitude_error", a, "max_abs")) for a in ("phi", "theta", "psi")]
     if all(v is not None for _, v in att):
-        rows.append(("attitude error max (phi theta psi)",
-                     " ".join(f"{v * _RAD2DEG:.2f}" for _, v in att) + " deg"))
-    etas = [e for e in m.get("eta_error") or []
-            if isinstance(e, dict) and isinstance(e.get("eta_error"), (int, float))]
+        rows.append(
+            ("attitude error max (phi theta psi)", " ".join(f"{v * _RAD2DEG:.2f}" for _, v in att) + " deg")
+        )
+    etas = [
+        e
+        for e in m.get("eta_error") or []
+        if isinstance(e, dict) and isinstance(e.get("eta_error"), (int, float))
+    ]
     if etas:
         worst = max(etas, key=lambda e: abs(e["eta_error"]))
         misses = [e["miss_distance"] for e in etas if isinstance(e.get("miss_distance"), (int, float))]
-        rows.append(("ETA error worst / miss distance max",
-                     f"{worst['eta_error']:+.2f} s (waypoint {worst.get('waypoint')}) / "
-                     + (f"{max(misses):.1f} m" if misses else "-")
-                     + (f" ({len(etas)} of {len(m['eta_error'])} waypoints passed)"
-                        if len(etas) < len(m["eta_error"]) else "")))
+        rows.append(
+            (
+                "ETA error worst / miss distance max",
+                f"{worst['eta_error']:+.2f} s (waypoint {worst.get('waypoint')}) / "
+                + (f"{max(misses):.1f} m" if misses else "-")
+                + (
+                    f" ({len(etas)} of {len(m['eta_error'])} waypoints passed)"
+                    if len(etas) < len(m["eta_error"])
+                    else ""
+                ),
+            )
+        )
     revisions = m.get("plan_revisions") or []
     if len(revisions) > 1:
-        rows.append(("plan revisions flown", ", ".join(f"{r.get('revision')} from t={r.get('active_from'):.2f} s"
-                                                       for r in revisions if isinstance(r.get("active_from"), float))))
+        rows.append(
+            (
+                "plan revisions flown",
+                ", ".join(
+                    f"{r.get('revision')} from t={r.get('active_from'):.2f} s"
+                    for r in revisions
+                    if isinstance(r.get("active_from"), float)
+                ),
+            )
+        )
     for w in m.get("replan_warnings") or []:
         rows.append(("warning", str(w.get("message"))))
     return rows
 
 
 def _print_run(result, out_dir: Path) -> None:
-    rows = [("status", result.status + (" (see below)" if result.error else "")),
-            ("simulated", f"{result.final_time - result.start_time:.3f} s in {result.steps} steps"),
-            ("wall time", f"{result.wall_time:.3f} s" + (f" ({result.real_time_factor:.0f}x real time)"
-                                                          if result.steps else ""))]
+    rows = [
+        ("status", result.status + (" (see below)" if result.error else "")),
+        ("simulated", f"{result.final_time - result.start_time:.3f} s in {result.steps} steps"),
+        (
+            "wall time",
+            f"{result.wall_time:.3f} s"
+            + (f" ({result.real_time_factor:.0f}x real time)" if result.steps else ""),
+        ),
+    ]
     if result.max_lag:
         rows.append(("max lag behind real time", f"{result.max_lag:.3f} s"))
     rows += _summary_rows(out_dir)
@@ -296,15 +383,17 @@ def _check_rerun_target(args) -> None:
 
         target = parse_target(args.rerun)  # ValueError naming the target
         if target.kind == "connect":
-            require_viewer(target.where)   # ConnectionError (an OSError: exit 2)
-        if target.kind == "file":          # a recording file where none can be made
+            require_viewer(target.where)  # ConnectionError (an OSError: exit 2)
+        if target.kind == "file":  # a recording file where none can be made
             import os
 
             parent = Path(target.where).resolve().parent
             probe = next(p for p in (parent, *parent.parents) if p.exists())
             if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
-                raise UserError(f"--rerun {args.rerun}: cannot create the recording there: expected a "
-                                f"writable directory ({probe} is not one)")
+                raise UserError(
+                    f"--rerun {args.rerun}: cannot create the recording there: expected a "
+                    f"writable directory ({probe} is not one)"
+                )
 
 
 def _out_dir(args, kind: str) -> tuple[Path, bool]:
@@ -330,11 +419,16 @@ def _out_dir(args, kind: str) -> tuple[Path, bool]:
 def _mavlink_pacing(args) -> None:
     """--mavlink without --realtime flies in real time: a ground station needs the aircraft at its pace."""
     if getattr(args, "mavlink_linger", None) is not None and not args.mavlink:
-        raise UserError(f"--linger {args.mavlink_linger:g}: expected --mavlink URL as well (it keeps that vehicle)")
+        raise UserError(
+            f"--linger {args.mavlink_linger:g}: expected --mavlink URL as well (it keeps that vehicle)"
+        )
     if args.mavlink and args.realtime is None:
         args.realtime = 1.0
         if not args.quiet:
-            print("MAVLink: --realtime 1 (implied by --mavlink; give --realtime X to change it)", file=sys.stderr)
+            print(
+                "MAVLink: --realtime 1 (implied by --mavlink; give --realtime X to change it)",
+                file=sys.stderr,
+            )
 
 
 def _is_ssp(path: str | None) -> bool:
@@ -352,13 +446,16 @@ def _ssp_system(args, extract_dir: str):
 
     for opt in ("controller", "turbulence", "seed", "wind", "set"):
         if getattr(args, opt, None) is not None:
-            raise UserError(f"--{opt} applies to scenarios; {args.scenario} is an SSP system "
-                            "(its parameter sets hold the values: --parameter-set NAME)")
+            raise UserError(
+                f"--{opt} applies to scenarios; {args.scenario} is an SSP system "
+                "(its parameter sets hold the values: --parameter-set NAME)"
+            )
     path = Path(args.scenario)
     if not path.exists():
         raise UserError(f"{path}: no such SSP file or directory")
-    system = read_ssp(path, step_size=args.step_size, extract_dir=extract_dir,
-                      parameter_set=args.parameter_set)
+    system = read_ssp(
+        path, step_size=args.step_size, extract_dir=extract_dir, parameter_set=args.parameter_set
+    )
     if args.step_size is not None:
         system.step_size = args.step_size  # the base step; step multiples stay multiples of it
     if args.stop_time is not None:
@@ -387,8 +484,10 @@ def _fly(args, extract_dir: str) -> int:
     else:
         for opt in ("parameter_set", "step_size"):
             if getattr(args, opt, None) is not None:
-                raise UserError(f"--{opt.replace('_', '-')} applies to SSP systems; "
-                                f"{args.scenario or 'the default'} is a scenario (set the value in the file)")
+                raise UserError(
+                    f"--{opt.replace('_', '-')} applies to SSP systems; "
+                    f"{args.scenario or 'the default'} is a scenario (set the value in the file)"
+                )
         scn, system = _flyable(args)
         kind = scn.controller.lower()
     _check_rerun_target(args)
@@ -421,9 +520,11 @@ def cmd_check(args) -> int:
             bad += 1
             continue
         wind = f", wind {scn.wind.describe()}" if scn.wind is not None else ""
-        print(f"{scn.source}: ok: {len(scn.waypoints)} waypoints accepted by the guidance, {scn.controller}, "
-              f"turbulence {scn.turbulence.intensity}{wind}, {system.stop_time:g} s "
-              f"at h = {system.step_size:g} s")
+        print(
+            f"{scn.source}: ok: {len(scn.waypoints)} waypoints accepted by the guidance, {scn.controller}, "
+            f"turbulence {scn.turbulence.intensity}{wind}, {system.stop_time:g} s "
+            f"at h = {system.step_size:g} s"
+        )
     return EXIT_USAGE if bad else EXIT_OK
 
 
@@ -446,7 +547,7 @@ def cmd_compare(args) -> int:
     from .report import write_comparison
 
     _mavlink_pacing(args)
-    scenarios = {c: _flyable(args, controller=c)[0] for c in ("NID", "MPC")}   # refused before either flies
+    scenarios = {c: _flyable(args, controller=c)[0] for c in ("NID", "MPC")}  # refused before either flies
     _check_rerun_target(args)
     base, _ = _out_dir(args, "compare")
     finished: dict[str, Path] = {}
@@ -493,8 +594,13 @@ def cmd_plot(args) -> int:
 
 
 def _plot_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--plot-format" if p.prog.endswith("compare") else "--format", dest="plot_format",
-                   choices=("png", "svg", "pdf"), default="png", help="figure file format (default png)")
+    p.add_argument(
+        "--plot-format" if p.prog.endswith("compare") else "--format",
+        dest="plot_format",
+        choices=("png", "svg", "pdf"),
+        default="png",
+        help="figure file format (default png)",
+    )
     p.add_argument("--dpi", type=_positive_int, default=150, help="resolution of PNG figures (default 150)")
 
 
@@ -515,17 +621,22 @@ def _export_args(args) -> tuple[str | None, str]:
     scenario, out = args.scenario, args.dir
     if out is None and scenario is not None:  # one argument: the output directory
         if scenario.lower().endswith(".toml") and Path(scenario).is_file():
-            raise UserError(f"export: expected an output directory after the scenario: "
-                            f"fourd-cosim export {scenario} DIR")
+            raise UserError(
+                f"export: expected an output directory after the scenario: fourd-cosim export {scenario} DIR"
+            )
         scenario, out = None, scenario
     if out is None:
         raise UserError("export: expected an output directory: fourd-cosim export [SCENARIO] DIR")
     if args.scenario_option is not None:
         if scenario is not None:
-            raise UserError(f"export: scenario given twice ({scenario} and "
-                            f"--scenario {args.scenario_option})")
-        print(f"{PROG}: warning: --scenario is deprecated; give the scenario first: "
-              f"fourd-cosim export {args.scenario_option} {out}", file=sys.stderr)
+            raise UserError(
+                f"export: scenario given twice ({scenario} and --scenario {args.scenario_option})"
+            )
+        print(
+            f"{PROG}: warning: --scenario is deprecated; give the scenario first: "
+            f"fourd-cosim export {args.scenario_option} {out}",
+            file=sys.stderr,
+        )
         scenario = args.scenario_option
     return scenario, out
 
@@ -549,8 +660,11 @@ def cmd_export(args) -> int:
     print(f"{ssp}\n{ssd_dir / 'SystemStructure.ssd'}")
     for comp in system.components:
         print(out / Path(comp.fmu).name)
-    print(f"parameter set: {set_name} (Ecos: init(parameter_set={set_name!r}); libcosim and FMPy apply it "
-          "as bound)", file=sys.stderr)
+    print(
+        f"parameter set: {set_name} (Ecos: init(parameter_set={set_name!r}); libcosim and FMPy apply it "
+        "as bound)",
+        file=sys.stderr,
+    )
     return EXIT_OK
 
 
@@ -605,8 +719,11 @@ def cmd_info(args) -> int:
             counts: dict[str, int] = {}
             for v in md.modelVariables:
                 counts[v.causality] = counts.get(v.causality, 0) + 1
-            line += f": {len(md.modelVariables)} variables (" + ", ".join(
-                f"{n} {c}" for c, n in sorted(counts.items())) + ")"
+            line += (
+                f": {len(md.modelVariables)} variables ("
+                + ", ".join(f"{n} {c}" for c, n in sorted(counts.items()))
+                + ")"
+            )
         print(line)
     try:
         from .build import build_core
@@ -627,70 +744,144 @@ def _scenario_options(p: argparse.ArgumentParser, controller: bool = True) -> No
     p.add_argument("--turbulence", help="turbulence intensity: none, light, moderate or severe")
     p.add_argument("--seed", type=_seed, help="turbulence random seed (0..2147483647)")
     p.add_argument("--stop-time", type=_positive_float, metavar="S", help="stop time in seconds")
-    p.add_argument("--wind", metavar="SPEED@DIR",
-                   help="steady wind: SPEED m/s from DIR degrees (clockwise from north), e.g. 15@270; "
-                        "replaces the speed and direction of the scenario's [wind]")
-    p.add_argument("--set", action="append", metavar="INSTANCE.PARAM=VALUE",
-                   help="raw FMU parameter override, e.g. guidance.K_L=0.001 (repeatable; over the "
-                        "scenario's [parameters.INSTANCE])")
+    p.add_argument(
+        "--wind",
+        metavar="SPEED@DIR",
+        help="steady wind: SPEED m/s from DIR degrees (clockwise from north), e.g. 15@270; "
+        "replaces the speed and direction of the scenario's [wind]",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="INSTANCE.PARAM=VALUE",
+        help="raw FMU parameter override, e.g. guidance.K_L=0.001 (repeatable; over the "
+        "scenario's [parameters.INSTANCE])",
+    )
 
 
 def _run_options(p: argparse.ArgumentParser, fly: bool = True) -> None:
     ssp = "; or an SSP system: SYSTEM.ssp, SystemStructure.ssd or a directory holding it" if fly else ""
-    p.add_argument("scenario", nargs="?",
-                   help="scenario TOML file or shipped scenario name (default: the built-in paper test case)" + ssp)
+    p.add_argument(
+        "scenario",
+        nargs="?",
+        help="scenario TOML file or shipped scenario name (default: the built-in paper test case)" + ssp,
+    )
     _scenario_options(p, controller=fly)
-    p.add_argument("--out", metavar="DIR", help="output directory (default: a new runs/<timestamp>-<what>[-N])")
-    p.add_argument("--overwrite", action="store_true",
-                   help="let --out replace an earlier run in DIR (its files are removed first)")
-    p.add_argument("--realtime", type=_positive_float, metavar="X",
-                   help="pace the run at X times real time (1 = real time)")
-    p.add_argument("--coupling", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
-                   help="coupling scheme (default gauss-seidel: guidance -> turbulence -> aircraft)")
-    p.add_argument("--rerun", metavar="TARGET", help="Rerun recording: FILE.rrd, spawn, connect or connect=ADDR")
-    p.add_argument("--rerun-decimation", type=_positive_int, default=2, metavar="N",
-                   help="record every N-th communication step in Rerun (default 2; results.csv has every step)")
-    p.add_argument("--mavlink", metavar="URL", help="serve the vehicle over MAVLink, e.g. udpout:127.0.0.1:14550")
-    p.add_argument("--mavlink-sysid", type=_sysid, default=1, metavar="ID", help="MAVLink system id (1..255, default 1)")
-    p.add_argument("--mavlink-key-file", metavar="FILE",
-                   help="turn on MAVLink 2 signing with the key in FILE (64 hex digits or a passphrase)")
-    p.add_argument("--mavlink-key-env", metavar="VAR",
-                   help="turn on MAVLink 2 signing with the key in environment variable VAR")
-    p.add_argument("--mavlink-allow-remote", action="store_true",
-                   help="serve a ground station on another machine (default: loopback only)")
-    p.add_argument("--linger", dest="mavlink_linger", type=_nonnegative_float, metavar="S",
-                   help="with --mavlink: keep the vehicle on the link S seconds after the stop")
-    p.add_argument("--format", choices=("csv", "parquet"), default="csv",
-                   help="results format: csv (results.csv, full precision; default) or parquet "
-                        "(results.parquet/, one compressed file per block)")
-    p.add_argument("--output-interval", type=_positive_float, metavar="S",
-                   help="write a row every S seconds of simulated time (a multiple of the step; default every "
-                        "step); the metrics still use every step")
-    p.add_argument("--output-variables", nargs="+", action="extend", metavar="GLOB",
-                   help="write only the columns matching these globs, e.g. 'aircraft.*' 'guidance.*_ref' "
-                        "(time is always written; the metrics still use every column)")
-    p.add_argument("--loop", choices=("native", "python"), default="native",
-                   help="step loop: native (the C core, default when it builds) or python (the reference); "
-                        "bit-identical results")
+    p.add_argument(
+        "--out", metavar="DIR", help="output directory (default: a new runs/<timestamp>-<what>[-N])"
+    )
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="let --out replace an earlier run in DIR (its files are removed first)",
+    )
+    p.add_argument(
+        "--realtime",
+        type=_positive_float,
+        metavar="X",
+        help="pace the run at X times real time (1 = real time)",
+    )
+    p.add_argument(
+        "--coupling",
+        choices=("gauss-seidel", "jacobi"),
+        default="gauss-seidel",
+        help="coupling scheme (default gauss-seidel: guidance -> turbulence -> aircraft)",
+    )
+    p.add_argument(
+        "--rerun", metavar="TARGET", help="Rerun recording: FILE.rrd, spawn, connect or connect=ADDR"
+    )
+    p.add_argument(
+        "--rerun-decimation",
+        type=_positive_int,
+        default=2,
+        metavar="N",
+        help="record every N-th communication step in Rerun (default 2; results.csv has every step)",
+    )
+    p.add_argument(
+        "--mavlink", metavar="URL", help="serve the vehicle over MAVLink, e.g. udpout:127.0.0.1:14550"
+    )
+    p.add_argument(
+        "--mavlink-sysid", type=_sysid, default=1, metavar="ID", help="MAVLink system id (1..255, default 1)"
+    )
+    p.add_argument(
+        "--mavlink-key-file",
+        metavar="FILE",
+        help="turn on MAVLink 2 signing with the key in FILE (64 hex digits or a passphrase)",
+    )
+    p.add_argument(
+        "--mavlink-key-env",
+        metavar="VAR",
+        help="turn on MAVLink 2 signing with the key in environment variable VAR",
+    )
+    p.add_argument(
+        "--mavlink-allow-remote",
+        action="store_true",
+        help="serve a ground station on another machine (default: loopback only)",
+    )
+    p.add_argument(
+        "--linger",
+        dest="mavlink_linger",
+        type=_nonnegative_float,
+        metavar="S",
+        help="with --mavlink: keep the vehicle on the link S seconds after the stop",
+    )
+    p.add_argument(
+        "--format",
+        choices=("csv", "parquet"),
+        default="csv",
+        help="results format: csv (results.csv, full precision; default) or parquet "
+        "(results.parquet/, one compressed file per block)",
+    )
+    p.add_argument(
+        "--output-interval",
+        type=_positive_float,
+        metavar="S",
+        help="write a row every S seconds of simulated time (a multiple of the step; default every "
+        "step); the metrics still use every step",
+    )
+    p.add_argument(
+        "--output-variables",
+        nargs="+",
+        action="extend",
+        metavar="GLOB",
+        help="write only the columns matching these globs, e.g. 'aircraft.*' 'guidance.*_ref' "
+        "(time is always written; the metrics still use every column)",
+    )
+    p.add_argument(
+        "--loop",
+        choices=("native", "python"),
+        default="native",
+        help="step loop: native (the C core, default when it builds) or python (the reference); "
+        "bit-identical results",
+    )
     if fly:
-        p.add_argument("--parameter-set", metavar="NAME",
-                       help="SSP systems only: apply only the parameter sets of this name "
-                            "(default: every binding)")
-        p.add_argument("--step-size", type=_positive_float, metavar="S",
-                       help="SSP systems only: base communication step in seconds (default: the SSP's own)")
+        p.add_argument(
+            "--parameter-set",
+            metavar="NAME",
+            help="SSP systems only: apply only the parameter sets of this name (default: every binding)",
+        )
+        p.add_argument(
+            "--step-size",
+            type=_positive_float,
+            metavar="S",
+            help="SSP systems only: base communication step in seconds (default: the SSP's own)",
+        )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or banner")
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argparse tree of the ``fourd-cosim`` command."""
     parser = argparse.ArgumentParser(
-        prog=PROG, description="4-D guidance co-simulation of a transport aircraft (FMI 2.0 FMUs, SSP).",
-        epilog="exit codes: 0 ok, 1 run or check failed, 2 user error, 130 interrupted")
+        prog=PROG,
+        description="4-D guidance co-simulation of a transport aircraft (FMI 2.0 FMUs, SSP).",
+        epilog="exit codes: 0 ok, 1 run or check failed, 2 user error, 130 interrupted",
+    )
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    p = sub.add_parser("build",
-                       help="build the FMUs and the master's stepping core (only stale ones unless --force)")
+    p = sub.add_parser(
+        "build", help="build the FMUs and the master's stepping core (only stale ones unless --force)"
+    )
     p.add_argument("--force", action="store_true", help="rebuild every FMU")
     p.set_defaults(func=cmd_build)
 
@@ -705,34 +896,60 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("plot", help="the paper's Fig. 5a-f for any runs (csv or parquet), overlaid")
     p.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run directories written by fly or compare")
-    p.add_argument("--out", metavar="DIR", help="where to write the figures (default: RUN_DIR/plots of the first)")
+    p.add_argument(
+        "--out", metavar="DIR", help="where to write the figures (default: RUN_DIR/plots of the first)"
+    )
     _plot_options(p)
     p.set_defaults(func=cmd_plot)
 
-    p = sub.add_parser("export", help="write the FMUs and an SSP (.ssp and directory) other tools run",
-                       description="Write the system of a scenario as SSP 1.0 (DIR/<name>.ssp and DIR/ssp/) "
-                                   "and its FMUs, for libcosim, Ecos, FMPy and fly (docs/cli.md).")
-    p.add_argument("scenario", nargs="?", metavar="SCENARIO",
-                   help="scenario TOML file or shipped scenario name (default: the built-in paper test case)")
+    p = sub.add_parser(
+        "export",
+        help="write the FMUs and an SSP (.ssp and directory) other tools run",
+        description="Write the system of a scenario as SSP 1.0 (DIR/<name>.ssp and DIR/ssp/) "
+        "and its FMUs, for libcosim, Ecos, FMPy and fly (docs/cli.md).",
+    )
+    p.add_argument(
+        "scenario",
+        nargs="?",
+        metavar="SCENARIO",
+        help="scenario TOML file or shipped scenario name (default: the built-in paper test case)",
+    )
     p.add_argument("dir", nargs="?", metavar="DIR", help="output directory")
-    p.add_argument("--scenario", dest="scenario_option", metavar="FILE",
-                   help="deprecated: give the scenario as the first argument")
+    p.add_argument(
+        "--scenario",
+        dest="scenario_option",
+        metavar="FILE",
+        help="deprecated: give the scenario as the first argument",
+    )
     _scenario_options(p)
-    p.add_argument("--parameter-set", metavar="NAME",
-                   help="name of the one system-wide parameter set (default: the scenario's name)")
+    p.add_argument(
+        "--parameter-set",
+        metavar="NAME",
+        help="name of the one system-wide parameter set (default: the scenario's name)",
+    )
     p.set_defaults(func=cmd_export)
 
-    p = sub.add_parser("check",
-                       help="every check fly makes (file, options, the FMUs' plan check), without flying")
-    p.add_argument("scenarios", nargs="*", metavar="SCENARIO",
-                   help="scenario TOML files or shipped scenario names (default: the built-in one)")
+    p = sub.add_parser(
+        "check", help="every check fly makes (file, options, the FMUs' plan check), without flying"
+    )
+    p.add_argument(
+        "scenarios",
+        nargs="*",
+        metavar="SCENARIO",
+        help="scenario TOML files or shipped scenario names (default: the built-in one)",
+    )
     _scenario_options(p)
-    p.add_argument("--coupling", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
-                   help="initialise as a run with this coupling would (default gauss-seidel)")
+    p.add_argument(
+        "--coupling",
+        choices=("gauss-seidel", "jacobi"),
+        default="gauss-seidel",
+        help="initialise as a run with this coupling would (default gauss-seidel)",
+    )
     p.set_defaults(func=cmd_check, scenario=None)
 
-    p = sub.add_parser("scenarios",
-                       help="list the shipped scenarios (fly NAME runs one) with their descriptions")
+    p = sub.add_parser(
+        "scenarios", help="list the shipped scenarios (fly NAME runs one) with their descriptions"
+    )
     p.set_defaults(func=cmd_scenarios)
 
     p = sub.add_parser("validate", help="FMI checks (fmpy validate) of the built FMUs")
@@ -741,17 +958,34 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("info", help="versions, FMU paths and variable counts (builds stale FMUs)")
     p.set_defaults(func=cmd_info)
 
-    p = sub.add_parser("campaign", help="many flights from a spec (sweeps, random samples) on Dask; one table")
+    p = sub.add_parser(
+        "campaign", help="many flights from a spec (sweeps, random samples) on Dask; one table"
+    )
     p.add_argument("spec", metavar="SPEC.toml", help="campaign spec (docs/campaigns.md)")
-    p.add_argument("--out", required=True, metavar="DIR",
-                   help="campaign directory; the same spec into the same directory flies only what is missing")
+    p.add_argument(
+        "--out",
+        required=True,
+        metavar="DIR",
+        help="campaign directory; the same spec into the same directory flies only what is missing",
+    )
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=_positive_int, metavar="N",
-                       help="worker processes of the local Dask cluster (default: one per core)")
-    where.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://HOST:8786")
-    p.add_argument("--dry-run", action="store_true", help="check the spec, print the run count and an estimated time")
-    p.add_argument("--retry-failed", action="store_true",
-                   help="fly again the runs recorded as failed (their worker died twice)")
+    where.add_argument(
+        "--workers",
+        type=_positive_int,
+        metavar="N",
+        help="worker processes of the local Dask cluster (default: one per core)",
+    )
+    where.add_argument(
+        "--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://HOST:8786"
+    )
+    p.add_argument(
+        "--dry-run", action="store_true", help="check the spec, print the run count and an estimated time"
+    )
+    p.add_argument(
+        "--retry-failed",
+        action="store_true",
+        help="fly again the runs recorded as failed (their worker died twice)",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_campaign)
     return parser
@@ -779,20 +1013,31 @@ def cmd_campaign(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out}: exists and is not a directory")
-    runs, fmus = prepare(spec)          # every run checked (scenario loader, FMU bindings) before any flies
+    runs, fmus = prepare(spec)  # every run checked (scenario loader, FMU bindings) before any flies
     if args.dry_run:
         n_workers = args.workers or (None if args.scheduler else os.cpu_count() or 1)
         todo, seconds, cost = estimate(spec, runs, fmus, out, n_workers or 1)
         print(f"{spec.name}: {len(runs)} runs, {len(runs) - todo} already in {out}, {todo} to fly")
-        rates = ", ".join(f"{c} {1.0 / v:.0f}x real time per worker" for c, v in sorted(cost.items()) if v > 0)
+        rates = ", ".join(
+            f"{c} {1.0 / v:.0f}x real time per worker" for c, v in sorted(cost.items()) if v > 0
+        )
         where = f"{n_workers} worker(s)" if n_workers else "1 worker (divide by the cluster's workers)"
         print(f"estimated {_duration(seconds)} on {where}" + (f" ({rates})" if rates else ""))
         return EXIT_OK
-    res = run_campaign(spec, out, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet,
-                       retry_failed=args.retry_failed, prepared=(runs, fmus))
+    res = run_campaign(
+        spec,
+        out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        progress=not args.quiet,
+        retry_failed=args.retry_failed,
+        prepared=(runs, fmus),
+    )
     counts = ", ".join(f"{k} {v}" for k, v in res.counts.items() if v)
-    print(f"{spec.name}: {res.recorded} of {res.total} runs recorded ({counts or 'none'}), {res.ran} flown now "
-          f"in {_duration(res.wall_time)} -> {out / 'runs.parquet'}")
+    print(
+        f"{spec.name}: {res.recorded} of {res.total} runs recorded ({counts or 'none'}), {res.ran} flown now "
+        f"in {_duration(res.wall_time)} -> {out / 'runs.parquet'}"
+    )
     if res.interrupted:
         _err(f"interrupted: {res.total - res.recorded} runs not flown; run the same command again to resume")
         return EXIT_INTERRUPTED

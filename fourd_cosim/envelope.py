@@ -21,7 +21,7 @@ import numpy as np
 from .scenario import Limits, limits_from_envelope
 
 STATUS = "departed"
-_sum = np.add.reduce           # a NaN or infinity anywhere makes the sum non-finite
+_sum = np.add.reduce  # a NaN or infinity anywhere makes the sum non-finite
 STATE_PREFIX = "aircraft."  # the plant's outputs: its state as the co-simulation sees it
 
 

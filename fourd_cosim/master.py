@@ -27,15 +27,33 @@ import numpy as np
 from .algorithm import COUPLINGS, AfterStep, FixedStepAlgorithm, Stepper, count_steps
 from .fmi import FmuError
 from .fmu_instance import Instance, load_instances
-from .observer import EXIT_CODES, CommandQueue, MasterControl, Observer, ObserverSet, RunInfo, RunStatus, StopRequest
+from .observer import (
+    EXIT_CODES,
+    CommandQueue,
+    MasterControl,
+    Observer,
+    ObserverSet,
+    RunInfo,
+    RunStatus,
+    StopRequest,
+)
 from .system import CheckedSystem, System, SystemSpecError, Value, check_system, coerce_value
 
 log = logging.getLogger(__name__)
 
 DEFAULT_ORDER = ("guidance", "turbulence", "aircraft")
 
-__all__ = ["COUPLINGS", "DEFAULT_ORDER", "EXIT_CODES", "Control", "FmuError", "Master", "RunResult", "RunStatus",
-           "run"]
+__all__ = [
+    "COUPLINGS",
+    "DEFAULT_ORDER",
+    "EXIT_CODES",
+    "Control",
+    "FmuError",
+    "Master",
+    "RunResult",
+    "RunStatus",
+    "run",
+]
 
 
 @dataclass
@@ -86,8 +104,10 @@ class Control(MasterControl):
             if src is not None:
                 raise ValueError(f"{instance}.{variable} is connected from {src}; set the source instead")
         elif not (var.causality == "parameter" and var.variability == "tunable"):
-            raise ValueError(f"{instance}.{variable} is a {var.variability} {var.causality}: "
-                             "only inputs and tunable parameters can be set during a run")
+            raise ValueError(
+                f"{instance}.{variable} is a {var.variability} {var.causality}: "
+                "only inputs and tunable parameters can be set during a run"
+            )
         checked = coerce_value(var, value, f"component {instance}")
         try:
             inst.set_value(var, checked, self.time, refusal_keeps_state=True)
@@ -98,9 +118,15 @@ class Control(MasterControl):
 class Master:
     """A checked system loaded into slaves and a fixed-step algorithm: initialise, step, control, close."""
 
-    def __init__(self, system: System | CheckedSystem, coupling: str = "gauss-seidel",
-                 order: Sequence[str] | None = None, stop_time: float | None = None, loop: str = "native",
-                 time_arithmetic: str = "ns"):
+    def __init__(
+        self,
+        system: System | CheckedSystem,
+        coupling: str = "gauss-seidel",
+        order: Sequence[str] | None = None,
+        stop_time: float | None = None,
+        loop: str = "native",
+        time_arithmetic: str = "ns",
+    ):
         if coupling not in COUPLINGS:
             raise ValueError(f"coupling: expected one of {', '.join(COUPLINGS)}, got {coupling!r}")
         checked = system if isinstance(system, CheckedSystem) else check_system(system)
@@ -115,9 +141,16 @@ class Master:
         self.sinks: list = []
         try:
             self.instances = load_instances(list(checked.components), self._tmp)
-            self.algorithm = FixedStepAlgorithm([self.instances[n] for n in self.order], checked.connections,
-                                                coupling, checked.start_time, checked.step_size, n_steps,
-                                                loop=loop, time_arithmetic=time_arithmetic)
+            self.algorithm = FixedStepAlgorithm(
+                [self.instances[n] for n in self.order],
+                checked.connections,
+                coupling,
+                checked.start_time,
+                checked.step_size,
+                n_steps,
+                loop=loop,
+                time_arithmetic=time_arithmetic,
+            )
         except BaseException:
             self.close()
             raise
@@ -176,7 +209,9 @@ class Master:
         try:
             return self.instances[name]
         except KeyError:
-            raise ValueError(f"instance: no component named {name!r} (have {', '.join(self.instances)})") from None
+            raise ValueError(
+                f"instance: no component named {name!r} (have {', '.join(self.instances)})"
+            ) from None
 
     # -- the run -----------------------------------------------------------------------------------
 
@@ -190,8 +225,13 @@ class Master:
                 inst.set_value(var, value, self.t0)
         self.algorithm.initialize()
 
-    def run_steps(self, k_end: int, stop_flag: list | None = None, after_step: AfterStep | None = None,
-                  observers: Sequence[Stepper] = ()) -> int:
+    def run_steps(
+        self,
+        k_end: int,
+        stop_flag: list | None = None,
+        after_step: AfterStep | None = None,
+        observers: Sequence[Stepper] = (),
+    ) -> int:
         """Advance to step k_end (see :meth:`FixedStepAlgorithm.run_steps`); returns the steps done."""
         return self.algorithm.run_steps(k_end, stop_flag, after_step, observers)
 
@@ -290,11 +330,22 @@ class _Signals:
         self._old.clear()
 
 
-def run(system: System | CheckedSystem, observers: Iterable[Observer] = (), *, coupling: str = "gauss-seidel",
-        order: Sequence[str] | None = None, commands: CommandQueue | None = None,
-        realtime: float | None = None, out_dir: str | None = None, scenario: Any = None,
-        handle_signals: bool = True, extra: dict | None = None, stop_time: float | None = None,
-        loop: str = "native", time_arithmetic: str = "ns") -> RunResult:
+def run(
+    system: System | CheckedSystem,
+    observers: Iterable[Observer] = (),
+    *,
+    coupling: str = "gauss-seidel",
+    order: Sequence[str] | None = None,
+    commands: CommandQueue | None = None,
+    realtime: float | None = None,
+    out_dir: str | None = None,
+    scenario: Any = None,
+    handle_signals: bool = True,
+    extra: dict | None = None,
+    stop_time: float | None = None,
+    loop: str = "native",
+    time_arithmetic: str = "ns",
+) -> RunResult:
     """Run ``system`` from start to stop time. Never raises for an FMU failure: see RunResult.status.
 
     ``loop``: "native" (the C stepping core, fourd_cosim/native_loop.py) or "python" (the generated
@@ -309,8 +360,14 @@ def run(system: System | CheckedSystem, observers: Iterable[Observer] = (), *, c
     if realtime is not None and not (realtime > 0 and math.isfinite(realtime)):
         raise ValueError(f"realtime: expected a positive factor, got {realtime!r}")
     wall0 = _time.perf_counter()
-    master = Master(system, coupling=coupling, order=order, stop_time=stop_time, loop=loop,
-                    time_arithmetic=time_arithmetic)
+    master = Master(
+        system,
+        coupling=coupling,
+        order=order,
+        stop_time=stop_time,
+        loop=loop,
+        time_arithmetic=time_arithmetic,
+    )
 
     def sink(instance: str, level: str, message: str) -> None:
         """FMU and master messages to the observers, stamped with the time of the FMI call in progress."""
@@ -324,12 +381,22 @@ def run(system: System | CheckedSystem, observers: Iterable[Observer] = (), *, c
     status, error = RunStatus.FINISHED, None
     pacer = None
     try:
-        info = RunInfo(columns=tuple(master.columns), step_size=master.h, start_time=master.t0,
-                       stop_time=master.time_at(master.n_steps), out_dir=out_dir, scenario=scenario,
-                       extra={"coupling": coupling, "order": list(master.order), "realtime": realtime,
-                              "components": {n: str(i.fmu_path) for n, i in master.instances.items()},
-                              **(extra or {})},
-                       stop_request=stop)
+        info = RunInfo(
+            columns=tuple(master.columns),
+            step_size=master.h,
+            start_time=master.t0,
+            stop_time=master.time_at(master.n_steps),
+            out_dir=out_dir,
+            scenario=scenario,
+            extra={
+                "coupling": coupling,
+                "order": list(master.order),
+                "realtime": realtime,
+                "components": {n: str(i.fmu_path) for n, i in master.instances.items()},
+                **(extra or {}),
+            },
+            stop_request=stop,
+        )
         obs.start(info)
         master.initialize()
         obs.first(master.t0, master.row)
@@ -357,16 +424,25 @@ def run(system: System | CheckedSystem, observers: Iterable[Observer] = (), *, c
         log.exception("run failed")
     finally:
         master.close()
-        reason = str(status) if status in (RunStatus.FINISHED, RunStatus.INTERRUPTED) else f"{status}: {error}"
+        reason = (
+            str(status) if status in (RunStatus.FINISHED, RunStatus.INTERRUPTED) else f"{status}: {error}"
+        )
         obs.stop(reason)
         signals.restore()
-    return RunResult(status=status, steps=master.k, final_time=master.time_at(master.k),
-                     wall_time=_time.perf_counter() - wall0, error=error, start_time=master.t0,
-                     max_lag=pacer.max_lag if pacer else 0.0)
+    return RunResult(
+        status=status,
+        steps=master.k,
+        final_time=master.time_at(master.k),
+        wall_time=_time.perf_counter() - wall0,
+        error=error,
+        start_time=master.t0,
+        max_lag=pacer.max_lag if pacer else 0.0,
+    )
 
 
-def _make_after_step(master: Master, commands: CommandQueue | None, pacer: _Pacer | None,
-                     sink: Any) -> AfterStep | None:
+def _make_after_step(
+    master: Master, commands: CommandQueue | None, pacer: _Pacer | None, sink: Any
+) -> AfterStep | None:
     """The per-step callback (commands, pacing), or None when there is nothing to do."""
     if commands is None and pacer is None:
         return None
@@ -375,7 +451,7 @@ def _make_after_step(master: Master, commands: CommandQueue | None, pacer: _Pace
     warn = [1.0]
 
     def after(k: int, t: float) -> None:
-        clock.value = t   # between steps k-1 and k: what is logged now (by a command's set, ...) is at t_k
+        clock.value = t  # between steps k-1 and k: what is logged now (by a command's set, ...) is at t_k
         if commands is not None:
             pending = commands.drain()
             if pending:

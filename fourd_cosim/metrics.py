@@ -639,7 +639,11 @@ class StreamingMetrics:
                 self.plan_history.activated(rev, t)
             if not first and self.on_event is not None:
                 rec = self.plan_history.get(key) if self.plan_history is not None else None
-                src = f" from {rec.source} (submitted at t={rec.submitted_at:.2f} s)" if rec else " (plan not recorded)"
+                src = (
+                    f" from {rec.source} (submitted at t={rec.submitted_at:.2f} s)"
+                    if rec
+                    else " (plan not recorded)"
+                )
                 self.on_event(t, "info", f"plan revision {key}{src} in force from t={t:.2f} s")
         if key in self._revisions:
             return self._revisions[key]

@@ -23,14 +23,18 @@ log = logging.getLogger("fourd_cosim.master")
 class RunStatus(StrEnum):
     """How a run ended (compares equal to its string)."""
 
-    FINISHED = "finished"          # reached the stop time
-    INTERRUPTED = "interrupted"    # SIGINT/SIGTERM or KeyboardInterrupt
-    ERROR = "error"                # an FMU or the master failed
-    DEPARTED = "departed"          # an observer stopped the run: the aircraft left its envelope
+    FINISHED = "finished"  # reached the stop time
+    INTERRUPTED = "interrupted"  # SIGINT/SIGTERM or KeyboardInterrupt
+    ERROR = "error"  # an FMU or the master failed
+    DEPARTED = "departed"  # an observer stopped the run: the aircraft left its envelope
 
 
-EXIT_CODES: dict[RunStatus, int] = {RunStatus.FINISHED: 0, RunStatus.ERROR: 1, RunStatus.DEPARTED: 1,
-                                    RunStatus.INTERRUPTED: 130}
+EXIT_CODES: dict[RunStatus, int] = {
+    RunStatus.FINISHED: 0,
+    RunStatus.ERROR: 1,
+    RunStatus.DEPARTED: 1,
+    RunStatus.INTERRUPTED: 130,
+}
 
 
 # Statuses an observer may end a run with (RunInfo.request_stop); "finished" and "interrupted" are the
@@ -44,7 +48,7 @@ class StopRequest:
     The master makes one per run and hands it to observers as ``RunInfo.stop_request``."""
 
     def __init__(self, flag: list[bool] | None = None) -> None:
-        self.flag = flag if flag is not None else [False]   # the step loop polls flag[0] after every step
+        self.flag = flag if flag is not None else [False]  # the step loop polls flag[0] after every step
         self.status: RunStatus | None = None
         self.reason = ""
         self._lock = threading.Lock()
@@ -63,12 +67,12 @@ class StopRequest:
 class RunInfo:
     """What an observer learns at start: the column layout of every ``values`` row and the run set-up."""
 
-    columns: Sequence[str]            # "<instance>.<variable>", same order as the values row (no "time")
-    step_size: float                  # communication step, s
+    columns: Sequence[str]  # "<instance>.<variable>", same order as the values row (no "time")
+    step_size: float  # communication step, s
     start_time: float
     stop_time: float
     out_dir: str | None = None
-    scenario: Any = None              # fourd_cosim.scenario.Scenario when run from a scenario
+    scenario: Any = None  # fourd_cosim.scenario.Scenario when run from a scenario
     extra: dict = field(default_factory=dict)
     stop_request: Callable[[str, str], None] | None = field(default=None, repr=False, compare=False)
 
@@ -78,7 +82,9 @@ class RunInfo:
         Observers call it from ``step``/``steps`` (or any thread); RunResult.error is then the reason
         and every observer's ``stop`` gets "<status>: <reason>"."""
         if self.stop_request is None:
-            raise RuntimeError("this run takes no stop requests (RunInfo made outside fourd_cosim.master.run)")
+            raise RuntimeError(
+                "this run takes no stop requests (RunInfo made outside fourd_cosim.master.run)"
+            )
         self.stop_request(status, reason)
 
     def index(self, column: str) -> int:
@@ -155,7 +161,9 @@ class ObserverSet:
         for obs in self.observers:
             dec = getattr(obs, "decimation", 1)
             if isinstance(dec, bool) or not isinstance(dec, int) or dec < 1:
-                raise ValueError(f"observer {type(obs).__name__}: decimation must be an integer >= 1, got {dec!r}")
+                raise ValueError(
+                    f"observer {type(obs).__name__}: decimation must be an integer >= 1, got {dec!r}"
+                )
         self.started: list[Observer] = []
         self._loggers = [cast(Any, obs).log for obs in self.observers if callable(getattr(obs, "log", None))]
 
@@ -168,7 +176,9 @@ class ObserverSet:
     def steppers(self) -> tuple[tuple[Callable[[float, np.ndarray], None], int, Callable | None], ...]:
         """(step, decimation, steps or None) of every observer: a per-row loop calls step(t_k, row) after
         step k when k % decimation == 0; a block loop may call steps(times, block) instead."""
-        return tuple((obs.step, getattr(obs, "decimation", 1), getattr(obs, "steps", None)) for obs in self.observers)
+        return tuple(
+            (obs.step, getattr(obs, "decimation", 1), getattr(obs, "steps", None)) for obs in self.observers
+        )
 
     def first(self, time: float, row: np.ndarray) -> None:
         """The row at the start time, to every observer whatever its decimation."""

@@ -36,8 +36,12 @@ class PlanHistory:
 
     def submit(self, revision: int, waypoints: Iterable[PlanPoint], time: float, source: str) -> None:
         """Record a plan handed to the guidance under ``revision`` (it may still be refused)."""
-        rec = PlanRecord(int(revision), tuple(tuple(float(x) for x in w) for w in waypoints),  # type: ignore[misc]
-                         float(time), source)
+        rec = PlanRecord(
+            int(revision),
+            tuple(tuple(float(x) for x in w) for w in waypoints),  # type: ignore[misc]
+            float(time),
+            source,
+        )
         with self._lock:
             self._records[rec.revision] = rec
 
@@ -66,9 +70,14 @@ class PlanHistory:
             out = []
             for i, (t, rev) in enumerate(acts):
                 rec = self._records.get(rev)
-                out.append({"revision": rev, "active_from": t,
-                            "active_until": acts[i + 1][0] if i + 1 < len(acts) else None,
-                            "source": rec.source if rec else None,
-                            "submitted_at": rec.submitted_at if rec else None,
-                            "waypoints": [list(w) for w in rec.waypoints] if rec else None})
+                out.append(
+                    {
+                        "revision": rev,
+                        "active_from": t,
+                        "active_until": acts[i + 1][0] if i + 1 < len(acts) else None,
+                        "source": rec.source if rec else None,
+                        "submitted_at": rec.submitted_at if rec else None,
+                        "waypoints": [list(w) for w in rec.waypoints] if rec else None,
+                    }
+                )
             return out

@@ -99,7 +99,9 @@ def _plan_refusal(scenario: Scenario, verdict: Verdict) -> ScenarioError:
     leg = verdict.plan_rejected_leg
     expected = f"a plan the Guidance FMU accepts; it refuses it (plan_status {verdict.plan_status})"
     # the FMU's own words; without a logged message, what its code means (plan_status.py)
-    expected += f": {why}" if why or verdict.plan_status is None else f": {PlanStatus.describe(verdict.plan_status)}"
+    expected += (
+        f": {why}" if why or verdict.plan_status is None else f": {PlanStatus.describe(verdict.plan_status)}"
+    )
     if 1 <= leg <= len(scenario.waypoints):
         w = scenario.waypoints[leg - 1]
         return ScenarioError(

@@ -32,9 +32,17 @@ class ProgressBar:
         self._t0 = run.start_time
         self._done = 0.0
         self._wall0 = time.perf_counter()
-        self._bar = tqdm(total=round(span, 6), unit="s", unit_scale=False, file=self.file, disable=self.disable,
-                         desc="flying", bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s "
-                                                   "[{elapsed}<{remaining}{postfix}]", dynamic_ncols=True)
+        self._bar = tqdm(
+            total=round(span, 6),
+            unit="s",
+            unit_scale=False,
+            file=self.file,
+            disable=self.disable,
+            desc="flying",
+            bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s "
+            "[{elapsed}<{remaining}{postfix}]",
+            dynamic_ncols=True,
+        )
 
     def step(self, time_: float, values: np.ndarray) -> None:
         if self._bar is None:

@@ -25,9 +25,11 @@ PAPER = {
     # "These values are 50% smaller in the case of the MPC control except for the pitch attitude" (4 deg).
     "MPC": {"vertical_max": 20.0, "theta_max_deg": 4.0, "phi_max_deg": 2.0, "psi_max_deg": 1.0},
 }
-PAPER_NOTE = ("Paper: Sec. VI text (max altitude error about 120 m NID / 20 m MPC; pitch within 3 deg NID / "
-              "4 deg MPC; roll 4 deg and heading 2 deg NID, 50 % smaller with MPC). The horizontal error is "
-              "only described (\"MPC decidedly better\"); no number is given.")
+PAPER_NOTE = (
+    "Paper: Sec. VI text (max altitude error about 120 m NID / 20 m MPC; pitch within 3 deg NID / "
+    "4 deg MPC; roll 4 deg and heading 2 deg NID, 50 % smaller with MPC). The horizontal error is "
+    'only described ("MPC decidedly better"); no number is given.'
+)
 
 
 class Run:
@@ -73,16 +75,36 @@ ROWS: list[tuple[str, str, Callable[[Mapping[str, Any]], float | None], str | No
     ("RMS horizontal error", "m", lambda m: _get(m, "horizontal_error", "rms"), None),
     ("max abs vertical error", "m", lambda m: _get(m, "vertical_error", "max_abs"), "vertical_max"),
     ("RMS vertical error", "m", lambda m: _get(m, "vertical_error", "rms"), None),
-    ("max abs pitch error (theta - theta_ref)", "deg", lambda m: _deg(_get(m, "attitude_error", "theta", "max_abs")), "theta_max_deg"),
-    ("max abs roll error (phi - phi_ref)", "deg", lambda m: _deg(_get(m, "attitude_error", "phi", "max_abs")), "phi_max_deg"),
-    ("max abs heading error (psi - psi_ref)", "deg", lambda m: _deg(_get(m, "attitude_error", "psi", "max_abs")), "psi_max_deg"),
+    (
+        "max abs pitch error (theta - theta_ref)",
+        "deg",
+        lambda m: _deg(_get(m, "attitude_error", "theta", "max_abs")),
+        "theta_max_deg",
+    ),
+    (
+        "max abs roll error (phi - phi_ref)",
+        "deg",
+        lambda m: _deg(_get(m, "attitude_error", "phi", "max_abs")),
+        "phi_max_deg",
+    ),
+    (
+        "max abs heading error (psi - psi_ref)",
+        "deg",
+        lambda m: _deg(_get(m, "attitude_error", "psi", "max_abs")),
+        "psi_max_deg",
+    ),
     ("RMS pitch error", "deg", lambda m: _deg(_get(m, "attitude_error", "theta", "rms")), None),
     ("RMS roll error", "deg", lambda m: _deg(_get(m, "attitude_error", "phi", "rms")), None),
     ("RMS heading error", "deg", lambda m: _deg(_get(m, "attitude_error", "psi", "rms")), None),
     ("RMS elevator rate", "deg/s", lambda m: _deg(_get(m, "control_usage", "elevator", "rms_rate")), None),
     ("RMS aileron rate", "deg/s", lambda m: _deg(_get(m, "control_usage", "aileron", "rms_rate")), None),
     ("RMS rudder rate", "deg/s", lambda m: _deg(_get(m, "control_usage", "rudder", "rms_rate")), None),
-    ("throttle total variation", "1", lambda m: _get(m, "control_usage", "throttle", "total_variation"), None),
+    (
+        "throttle total variation",
+        "1",
+        lambda m: _get(m, "control_usage", "throttle", "total_variation"),
+        None,
+    ),
 ]
 
 
@@ -105,8 +127,10 @@ def metrics_table(metrics: Mapping[str, Mapping[str, Any]], paper: bool = True) 
         if paper:
             row += [_fmt(PAPER["NID"].get(key)) if key else "—", _fmt(PAPER["MPC"].get(key)) if key else "—"]
         lines.append("| " + " | ".join(row) + " |")
-    etas = {r: {(e.get("revision"), e.get("waypoint")): e for e in metrics[r].get("eta_error") or []}
-            for r in labels}
+    etas = {
+        r: {(e.get("revision"), e.get("waypoint")): e for e in metrics[r].get("eta_error") or []}
+        for r in labels
+    }
     keys = list(dict.fromkeys(k for r in labels for k in etas[r]))
     revisions = {k[0] for k in keys}
     for rev, wp in keys:
@@ -132,9 +156,11 @@ def replan_notes(metrics: Mapping[str, Mapping[str, Any]]) -> str:
         for r in revs:
             until = "the end" if r.get("active_until") is None else f"t={r['active_until']:.2f} s"
             h, v = r.get("horizontal_error_max"), r.get("vertical_error_max_abs")
-            out.append(f"- revision {r['revision']} ({r.get('source') or 'unrecorded plan'}) from "
-                       f"t={r['active_from']:.2f} s to {until}: max horizontal error {_fmt(h)} m, "
-                       f"max vertical error {_fmt(v)} m")
+            out.append(
+                f"- revision {r['revision']} ({r.get('source') or 'unrecorded plan'}) from "
+                f"t={r['active_from']:.2f} s to {until}: max horizontal error {_fmt(h)} m, "
+                f"max vertical error {_fmt(v)} m"
+            )
         out += [f"- **warning**: {w['message']}" for w in m.get("replan_warnings") or []]
         out.append("")
     return "\n".join(out) + ("\n" if out else "")
@@ -144,8 +170,11 @@ def replan_notes(metrics: Mapping[str, Mapping[str, Any]]) -> str:
 
 PLOT_FORMATS = ("png", "svg", "pdf")
 # Paper bounds drawn on the error panels (Sec. VI text): (quantity, controller) -> bound in display units.
-BOUNDS = {("vertical", "NID"): 120.0, ("vertical", "MPC"): 20.0,
-          **{(a, c): PAPER[c][f"{a}_max_deg"] for a in ("theta", "phi", "psi") for c in ("NID", "MPC")}}
+BOUNDS = {
+    ("vertical", "NID"): 120.0,
+    ("vertical", "MPC"): 20.0,
+    **{(a, c): PAPER[c][f"{a}_max_deg"] for a in ("theta", "phi", "psi") for c in ("NID", "MPC")},
+}
 BOUND_STYLE = {"NID": ":", "MPC": "-."}
 
 
@@ -162,7 +191,7 @@ def _save(fig, path: Path, dpi: int) -> Path:
     import matplotlib
 
     fig.tight_layout()
-    with matplotlib.rc_context({"svg.fonttype": "none"}):     # SVG text stays text (editable, searchable)
+    with matplotlib.rc_context({"svg.fonttype": "none"}):  # SVG text stays text (editable, searchable)
         fig.savefig(path, dpi=dpi)
     return path
 
@@ -192,8 +221,15 @@ def plot_trajectory(runs: list[Run], path: Path, dpi: int = 150) -> Path:
     for i, run in enumerate(runs):
         nr, er, dr = (run.col(f"guidance.{v}") for v in ("north_ref", "east_ref", "down_ref"))
         if nr is not None and er is not None and dr is not None:
-            ax.plot(er / 1000.0, nr / 1000.0, -dr, "--", color="k" if i == 0 else run.color, lw=1.2,
-                    label=f"desired ({run.label})")
+            ax.plot(
+                er / 1000.0,
+                nr / 1000.0,
+                -dr,
+                "--",
+                color="k" if i == 0 else run.color,
+                lw=1.2,
+                label=f"desired ({run.label})",
+            )
         n, e, a = (run.col(f"aircraft.{v}") for v in ("north", "east", "altitude"))
         if n is not None and e is not None and a is not None:
             ax.plot(e / 1000.0, n / 1000.0, a, lw=1.0, color=run.color, label=f"flown ({run.label})")
@@ -209,7 +245,9 @@ def plot_trajectory(runs: list[Run], path: Path, dpi: int = 150) -> Path:
 
 
 def _horizontal(run: Run) -> np.ndarray | None:
-    cols = [run.col(c) for c in ("aircraft.north", "aircraft.east", "guidance.north_ref", "guidance.east_ref")]
+    cols = [
+        run.col(c) for c in ("aircraft.north", "aircraft.east", "guidance.north_ref", "guidance.east_ref")
+    ]
     return None if any(c is None for c in cols) else np.hypot(cols[0] - cols[2], cols[1] - cols[3])
 
 
@@ -218,8 +256,15 @@ def _vertical(run: Run) -> np.ndarray | None:
     return None if a is None or d is None else a + d
 
 
-def plot_error(runs: list[Run], path: Path, title: str, ylabel: str, error: Callable[[Run], np.ndarray | None],
-               bound: str | None, dpi: int = 150) -> Path:
+def plot_error(
+    runs: list[Run],
+    path: Path,
+    title: str,
+    ylabel: str,
+    error: Callable[[Run], np.ndarray | None],
+    bound: str | None,
+    dpi: int = 150,
+) -> Path:
     """One error against time, every run overlaid, with the paper's bounds when it states them."""
     fig = _figure()
     ax = fig.add_subplot()
@@ -264,8 +309,9 @@ def plot_attitude(runs: list[Run], path: Path, name: str, title: str, dpi: int =
     return _save(fig, path, dpi)
 
 
-def plot_runs(runs: Mapping[str, Path] | list[Path], out_dir: str | Path, fmt: str = "png",
-              dpi: int = 150) -> list[Path]:
+def plot_runs(
+    runs: Mapping[str, Path] | list[Path], out_dir: str | Path, fmt: str = "png", dpi: int = 150
+) -> list[Path]:
     """The paper's Fig. 5a-f for any runs (run directories, CSV or Parquet), overlaid and labelled.
 
     ``runs``: label -> run directory, or a list of directories (labelled by their names)."""
@@ -288,14 +334,30 @@ def plot_loaded(loaded: list[Run], out_dir: str | Path, fmt: str = "png", dpi: i
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     f = lambda stem: out / f"{stem}.{fmt}"  # noqa: E731
-    return [plot_trajectory(loaded, f("fig5a_trajectory"), dpi),
-            plot_error(loaded, f("fig5b_horizontal_error"), "Fig. 5b  Horizontal plane error",
-                       "horizontal error [m]", _horizontal, None, dpi),
-            plot_error(loaded, f("fig5c_vertical_error"), "Fig. 5c  Vertical plane error",
-                       "altitude - desired altitude [m]", _vertical, "vertical", dpi),
-            plot_attitude(loaded, f("fig5d_pitch"), "theta", "Fig. 5d  Desired pitch attitude", dpi),
-            plot_attitude(loaded, f("fig5e_roll"), "phi", "Fig. 5e  Desired roll attitude", dpi),
-            plot_attitude(loaded, f("fig5f_yaw"), "psi", "Fig. 5f  Desired yaw attitude", dpi)]
+    return [
+        plot_trajectory(loaded, f("fig5a_trajectory"), dpi),
+        plot_error(
+            loaded,
+            f("fig5b_horizontal_error"),
+            "Fig. 5b  Horizontal plane error",
+            "horizontal error [m]",
+            _horizontal,
+            None,
+            dpi,
+        ),
+        plot_error(
+            loaded,
+            f("fig5c_vertical_error"),
+            "Fig. 5c  Vertical plane error",
+            "altitude - desired altitude [m]",
+            _vertical,
+            "vertical",
+            dpi,
+        ),
+        plot_attitude(loaded, f("fig5d_pitch"), "theta", "Fig. 5d  Desired pitch attitude", dpi),
+        plot_attitude(loaded, f("fig5e_roll"), "phi", "Fig. 5e  Desired roll attitude", dpi),
+        plot_attitude(loaded, f("fig5f_yaw"), "psi", "Fig. 5f  Desired yaw attitude", dpi),
+    ]
 
 
 def _labels(paths: list[Path]) -> dict[str, Path]:
@@ -308,7 +370,9 @@ def _labels(paths: list[Path]) -> dict[str, Path]:
     return out
 
 
-def write_comparison(runs: Mapping[str, Path], out_dir: str | Path, fmt: str = "png", dpi: int = 150) -> list[Path]:
+def write_comparison(
+    runs: Mapping[str, Path], out_dir: str | Path, fmt: str = "png", dpi: int = 150
+) -> list[Path]:
     """Table (comparison.md, comparison.json) and Fig. 5a–f (:func:`plot_runs`) for runs given as label →
     run directory (or results file). Returns the written files."""
     if not runs:
@@ -322,9 +386,19 @@ def write_comparison(runs: Mapping[str, Path], out_dir: str | Path, fmt: str = "
     files = []
     md = out / "comparison.md"
     scen = (loaded[0].summary.get("scenario") or {}).get("name", "?")
-    notes = "".join(f"Run {r.label} has no data ({r.reason or 'empty results'}).\n\n" for r in loaded if r.empty)
-    md.write_text(f"# Tracking comparison: scenario {scen}\n\n" + metrics_table(metrics) + "\n" + notes
-                  + replan_notes(metrics) + PAPER_NOTE + "\n", encoding="utf-8")
+    notes = "".join(
+        f"Run {r.label} has no data ({r.reason or 'empty results'}).\n\n" for r in loaded if r.empty
+    )
+    md.write_text(
+        f"# Tracking comparison: scenario {scen}\n\n"
+        + metrics_table(metrics)
+        + "\n"
+        + notes
+        + replan_notes(metrics)
+        + PAPER_NOTE
+        + "\n",
+        encoding="utf-8",
+    )
     loaded = [r for r in loaded if not r.empty] or loaded[:1]
     files.append(md)
     js = out / "comparison.json"

@@ -35,9 +35,9 @@ from fourd_cosim.plan_status import PlanStatus
 
 log = logging.getLogger(__name__)
 
-APP_ID = "fourd_cosim"          # blueprints are matched by application id: keep it the same everywhere
-TIMELINE = "sim_time"           # duration timeline, seconds of simulated time
-DEFAULT_PORT = 9876             # the Rerun viewer's gRPC port
+APP_ID = "fourd_cosim"  # blueprints are matched by application id: keep it the same everywhere
+TIMELINE = "sim_time"  # duration timeline, seconds of simulated time
+DEFAULT_PORT = 9876  # the Rerun viewer's gRPC port
 RAD2DEG = 180.0 / math.pi
 # Every 2nd communication step (25 Hz at the default h = 0.02 s): Rerun's cost is per entity and row,
 # and at every step the recording cost about 35 % of a bare run (docs/rerun.md); results.csv keeps every step.
@@ -45,6 +45,7 @@ DEFAULT_DECIMATION = 2
 
 # --------------------------------------------------------------------------------------------------
 # What is plotted: one entity per panel line group, each with named series.
+
 
 @dataclass(frozen=True)
 class Series:
@@ -80,53 +81,96 @@ _O, _P, _Y = (255, 160, 40), (190, 100, 230), (230, 210, 60)
 # Columns computed from others at flush time: name -> (input columns, function of the input arrays).
 DERIVED: dict[str, tuple[tuple[str, ...], Callable[..., np.ndarray]]] = {
     # horizontal distance between flown and desired position (the paper's "horizontal error", Fig. 5b)
-    "derived.horizontal_error": (("aircraft.north", "aircraft.east", "guidance.north_ref", "guidance.east_ref"),
-                                 lambda n, e, nr, er: np.hypot(n - nr, e - er)),
+    "derived.horizontal_error": (
+        ("aircraft.north", "aircraft.east", "guidance.north_ref", "guidance.east_ref"),
+        lambda n, e, nr, er: np.hypot(n - nr, e - er),
+    ),
     # altitude minus desired altitude: h - h_ref = (-down) - (-down_ref) (Fig. 5c)
     "derived.altitude_error": (("aircraft.down", "guidance.down_ref"), lambda d, dr: dr - d),
     "derived.altitude_ref": (("guidance.down_ref",), lambda dr: -dr),
 }
 
 PANELS: tuple[Panel, ...] = (
-    Panel("plots/errors/position", (
-        Series("horizontal [m]", "derived.horizontal_error", 1.0, _R),
-        Series("altitude error [m]", "derived.altitude_error", 1.0, _B),
-        Series("lateral deviation [m]", "guidance.lateral_deviation", 1.0, _O),
-        Series("vertical deviation [m]", "guidance.vertical_deviation", 1.0, _P),
-        Series("along-track [m]", "guidance.along_track_error", 1.0, _G))),
+    Panel(
+        "plots/errors/position",
+        (
+            Series("horizontal [m]", "derived.horizontal_error", 1.0, _R),
+            Series("altitude error [m]", "derived.altitude_error", 1.0, _B),
+            Series("lateral deviation [m]", "guidance.lateral_deviation", 1.0, _O),
+            Series("vertical deviation [m]", "guidance.vertical_deviation", 1.0, _P),
+            Series("along-track [m]", "guidance.along_track_error", 1.0, _G),
+        ),
+    ),
     Panel("plots/errors/eta", (Series("ETA error [s]", "guidance.eta_error", 1.0, _Y),)),
-    Panel("plots/attitude", (Series("φ [deg]", "aircraft.phi", RAD2DEG, _R),
-                             Series("φ ref [deg]", "guidance.phi_ref", RAD2DEG, _REF),
-                             Series("θ [deg]", "aircraft.theta", RAD2DEG, _G),
-                             Series("θ ref [deg]", "guidance.theta_ref", RAD2DEG, _REF),
-                             Series("ψ [deg]", "aircraft.psi", RAD2DEG, _B),
-                             Series("ψ ref [deg]", "guidance.psi_ref", RAD2DEG, _REF))),
-    Panel("plots/rates", (Series("p [deg/s]", "aircraft.p", RAD2DEG, _R),
-                          Series("q [deg/s]", "aircraft.q", RAD2DEG, _G),
-                          Series("r [deg/s]", "aircraft.r", RAD2DEG, _B))),
-    Panel("plots/air/aero_angles", (Series("α [deg]", "aircraft.alpha", RAD2DEG, _O),
-                                    Series("β [deg]", "aircraft.beta", RAD2DEG, _P))),
+    Panel(
+        "plots/attitude",
+        (
+            Series("φ [deg]", "aircraft.phi", RAD2DEG, _R),
+            Series("φ ref [deg]", "guidance.phi_ref", RAD2DEG, _REF),
+            Series("θ [deg]", "aircraft.theta", RAD2DEG, _G),
+            Series("θ ref [deg]", "guidance.theta_ref", RAD2DEG, _REF),
+            Series("ψ [deg]", "aircraft.psi", RAD2DEG, _B),
+            Series("ψ ref [deg]", "guidance.psi_ref", RAD2DEG, _REF),
+        ),
+    ),
+    Panel(
+        "plots/rates",
+        (
+            Series("p [deg/s]", "aircraft.p", RAD2DEG, _R),
+            Series("q [deg/s]", "aircraft.q", RAD2DEG, _G),
+            Series("r [deg/s]", "aircraft.r", RAD2DEG, _B),
+        ),
+    ),
+    Panel(
+        "plots/air/aero_angles",
+        (Series("α [deg]", "aircraft.alpha", RAD2DEG, _O), Series("β [deg]", "aircraft.beta", RAD2DEG, _P)),
+    ),
     Panel("plots/air/airspeed", (Series("airspeed [m/s]", "aircraft.airspeed", 1.0, _Y),)),
-    Panel("plots/air/altitude", (Series("altitude [m]", "aircraft.altitude", 1.0, _B),
-                                 Series("altitude ref [m]", "derived.altitude_ref", 1.0, _REF))),
-    Panel("plots/controls/surfaces", (Series("elevator [deg]", "aircraft.elevator", RAD2DEG, _G),
-                                      Series("elevator cmd [deg]", "guidance.elevator_cmd", RAD2DEG, _REF),
-                                      Series("aileron [deg]", "aircraft.aileron", RAD2DEG, _R),
-                                      Series("aileron cmd [deg]", "guidance.aileron_cmd", RAD2DEG, _REF),
-                                      Series("rudder [deg]", "aircraft.rudder", RAD2DEG, _B),
-                                      Series("rudder cmd [deg]", "guidance.rudder_cmd", RAD2DEG, _REF))),
-    Panel("plots/engine/throttle", (Series("throttle [-]", "aircraft.throttle", 1.0, _O),
-                                    Series("throttle cmd [-]", "guidance.throttle_cmd", 1.0, _REF))),
+    Panel(
+        "plots/air/altitude",
+        (
+            Series("altitude [m]", "aircraft.altitude", 1.0, _B),
+            Series("altitude ref [m]", "derived.altitude_ref", 1.0, _REF),
+        ),
+    ),
+    Panel(
+        "plots/controls/surfaces",
+        (
+            Series("elevator [deg]", "aircraft.elevator", RAD2DEG, _G),
+            Series("elevator cmd [deg]", "guidance.elevator_cmd", RAD2DEG, _REF),
+            Series("aileron [deg]", "aircraft.aileron", RAD2DEG, _R),
+            Series("aileron cmd [deg]", "guidance.aileron_cmd", RAD2DEG, _REF),
+            Series("rudder [deg]", "aircraft.rudder", RAD2DEG, _B),
+            Series("rudder cmd [deg]", "guidance.rudder_cmd", RAD2DEG, _REF),
+        ),
+    ),
+    Panel(
+        "plots/engine/throttle",
+        (
+            Series("throttle [-]", "aircraft.throttle", 1.0, _O),
+            Series("throttle cmd [-]", "guidance.throttle_cmd", 1.0, _REF),
+        ),
+    ),
     Panel("plots/engine/thrust", (Series("thrust [kN]", "aircraft.thrust", 1e-3, _Y),)),
-    Panel("plots/gusts/velocity", (Series("gust u [m/s]", "turbulence.gust_u", 1.0, _R),
-                                   Series("gust v [m/s]", "turbulence.gust_v", 1.0, _G),
-                                   Series("gust w [m/s]", "turbulence.gust_w", 1.0, _B),
-                                   Series("wind north [m/s]", "turbulence.wind_north", 1.0, _O),
-                                   Series("wind east [m/s]", "turbulence.wind_east", 1.0, _P),
-                                   Series("wind down [m/s]", "turbulence.wind_down", 1.0, _Y))),
-    Panel("plots/gusts/rates", (Series("gust p [deg/s]", "turbulence.gust_p", RAD2DEG, _R),
-                                Series("gust q [deg/s]", "turbulence.gust_q", RAD2DEG, _G),
-                                Series("gust r [deg/s]", "turbulence.gust_r", RAD2DEG, _B))),
+    Panel(
+        "plots/gusts/velocity",
+        (
+            Series("gust u [m/s]", "turbulence.gust_u", 1.0, _R),
+            Series("gust v [m/s]", "turbulence.gust_v", 1.0, _G),
+            Series("gust w [m/s]", "turbulence.gust_w", 1.0, _B),
+            Series("wind north [m/s]", "turbulence.wind_north", 1.0, _O),
+            Series("wind east [m/s]", "turbulence.wind_east", 1.0, _P),
+            Series("wind down [m/s]", "turbulence.wind_down", 1.0, _Y),
+        ),
+    ),
+    Panel(
+        "plots/gusts/rates",
+        (
+            Series("gust p [deg/s]", "turbulence.gust_p", RAD2DEG, _R),
+            Series("gust q [deg/s]", "turbulence.gust_q", RAD2DEG, _G),
+            Series("gust r [deg/s]", "turbulence.gust_r", RAD2DEG, _B),
+        ),
+    ),
 )
 
 VIEWS: tuple[View, ...] = (
@@ -144,7 +188,14 @@ VIEWS: tuple[View, ...] = (
     View("Gust rates [deg/s]", ("plots/gusts/rates",)),
 )
 
-POSE_COLUMNS = ("aircraft.north", "aircraft.east", "aircraft.down", "aircraft.phi", "aircraft.theta", "aircraft.psi")
+POSE_COLUMNS = (
+    "aircraft.north",
+    "aircraft.east",
+    "aircraft.down",
+    "aircraft.phi",
+    "aircraft.theta",
+    "aircraft.psi",
+)
 VELOCITY_COLUMNS = ("aircraft.v_north", "aircraft.v_east", "aircraft.v_down")
 REF_POSITION_COLUMNS = ("guidance.north_ref", "guidance.east_ref", "guidance.down_ref")
 WAYPOINT_INDEX = "guidance.waypoint_index"
@@ -155,7 +206,7 @@ PLAN_REVISION = "guidance.plan_revision_active"
 
 ENT_AIRCRAFT = "world/aircraft"
 ENT_AIRFRAME = "world/aircraft/airframe"
-ENT_VELOCITY = ENT_AIRCRAFT     # Arrows3D in body axes on the pose entity: shares its rows (cheaper)
+ENT_VELOCITY = ENT_AIRCRAFT  # Arrows3D in body axes on the pose entity: shares its rows (cheaper)
 ENT_FLOWN = "world/trajectory/flown"
 ENT_DESIRED = "world/trajectory/desired"
 ENT_WAYPOINTS = "world/plan/waypoints"
@@ -166,6 +217,7 @@ ENT_EVENTS = "events"
 # --------------------------------------------------------------------------------------------------
 # Pure helpers (tested on their own).
 
+
 def airframe_boxes(length: float = 70.0, span: float = 60.0) -> rr.Boxes3D:
     """A transport airframe to scale in body axes (x forward, y right, z down), origin near the CG.
 
@@ -175,15 +227,15 @@ def airframe_boxes(length: float = 70.0, span: float = 60.0) -> rr.Boxes3D:
     L, b = float(length), float(span)
     d = 0.09 * L
     centers = [
-        [0.0, 0.0, 0.0],                       # fuselage
-        [0.02 * L, 0.0, 0.25 * d],             # wing (low wing)
-        [-0.44 * L, 0.0, 0.0],                 # horizontal tail
-        [-0.43 * L, 0.0, -0.5 * d - 0.08 * L], # vertical fin (up is -z)
-        [0.10 * L, -0.20 * b, 0.7 * d],        # inner/outer engines under the wing
+        [0.0, 0.0, 0.0],  # fuselage
+        [0.02 * L, 0.0, 0.25 * d],  # wing (low wing)
+        [-0.44 * L, 0.0, 0.0],  # horizontal tail
+        [-0.43 * L, 0.0, -0.5 * d - 0.08 * L],  # vertical fin (up is -z)
+        [0.10 * L, -0.20 * b, 0.7 * d],  # inner/outer engines under the wing
         [0.06 * L, -0.35 * b, 0.6 * d],
         [0.10 * L, 0.20 * b, 0.7 * d],
         [0.06 * L, 0.35 * b, 0.6 * d],
-        [0.49 * L, 0.0, -0.15 * d],            # nose marker (to see which way is forward)
+        [0.49 * L, 0.0, -0.15 * d],  # nose marker (to see which way is forward)
     ]
     half = [
         [0.5 * L, 0.5 * d, 0.5 * d],
@@ -196,7 +248,11 @@ def airframe_boxes(length: float = 70.0, span: float = 60.0) -> rr.Boxes3D:
         [0.05 * L, 0.015 * L, 0.015 * L],
         [0.02 * L, 0.3 * d, 0.3 * d],
     ]
-    colors = [[235, 235, 235], [120, 150, 220], [120, 150, 220], [220, 70, 70]] + [[90, 90, 90]] * 4 + [[255, 200, 0]]
+    colors = (
+        [[235, 235, 235], [120, 150, 220], [120, 150, 220], [220, 70, 70]]
+        + [[90, 90, 90]] * 4
+        + [[255, 200, 0]]
+    )
     return rr.Boxes3D(centers=centers, half_sizes=half, colors=colors, fill_mode="solid")
 
 
@@ -213,8 +269,10 @@ def waypoints_of(scenario: Any) -> np.ndarray | None:
             get = wp.get if isinstance(wp, dict) else (lambda k, _wp=wp: getattr(_wp, k))
             rows.append([float(get("north")), float(get("east")), float(get("altitude")), float(get("time"))])
         except (AttributeError, KeyError, TypeError, ValueError) as exc:
-            raise ValueError(f"scenario.waypoints[{i}]: got {wp!r}, expected north, east, altitude and time "
-                             f"in SI units ({exc})") from None
+            raise ValueError(
+                f"scenario.waypoints[{i}]: got {wp!r}, expected north, east, altitude and time "
+                f"in SI units ({exc})"
+            ) from None
     return np.asarray(rows, dtype=float)
 
 
@@ -237,8 +295,11 @@ def natural_cubic(x: np.ndarray, y: np.ndarray, xq: np.ndarray) -> np.ndarray:
     hi = h[i][:, None]
     u = (np.asarray(xq, float) - x[i])[:, None]
     w = hi - u
-    return ((m[i] * w**3 + m[i + 1] * u**3) / (6.0 * hi)
-            + (y[i] / hi - m[i] * hi / 6.0) * w + (y[i + 1] / hi - m[i + 1] * hi / 6.0) * u)
+    return (
+        (m[i] * w**3 + m[i + 1] * u**3) / (6.0 * hi)
+        + (y[i] / hi - m[i] * hi / 6.0) * w
+        + (y[i + 1] / hi - m[i + 1] * hi / 6.0) * u
+    )
 
 
 def plan_preview(wps: np.ndarray, per_leg: int = 50) -> np.ndarray:
@@ -250,8 +311,10 @@ def plan_preview(wps: np.ndarray, per_leg: int = 50) -> np.ndarray:
     if len(wps) < 3 or np.any(np.diff(wps[:, 3]) <= 0):
         return ned
     t = wps[:, 3]
-    tq = np.concatenate([np.linspace(a, b, per_leg, endpoint=False) for a, b in zip(t[:-1], t[1:])] + [t[-1:]])
-    return natural_cubic(t, ned, tq)   # every per_leg-th point is a waypoint
+    tq = np.concatenate(
+        [np.linspace(a, b, per_leg, endpoint=False) for a, b in zip(t[:-1], t[1:])] + [t[-1:]]
+    )
+    return natural_cubic(t, ned, tq)  # every per_leg-th point is a waypoint
 
 
 # Columns are built straight from numpy as Arrow arrays of the exact types Rerun's own batch classes
@@ -284,7 +347,9 @@ def _fixed(values: np.ndarray, type_: pa.DataType) -> pa.Array:
 
 def _unit_rows(descriptor: rr.ComponentDescriptor, array: pa.Array) -> rr.ComponentColumn:
     """One element per row."""
-    return rr.ComponentColumn(descriptor, _Arrow(descriptor, array), offsets=np.arange(len(array) + 1, dtype=np.int32))
+    return rr.ComponentColumn(
+        descriptor, _Arrow(descriptor, array), offsets=np.arange(len(array) + 1, dtype=np.int32)
+    )
 
 
 def changes(values: np.ndarray, previous: float | None) -> np.ndarray:
@@ -305,8 +370,11 @@ def time_column(seconds: Sequence[float] | np.ndarray) -> rr.TimeColumn:
 def scalars_column(data: np.ndarray) -> rr.ComponentColumn:
     """(rows, k) float64 → a ``Scalars`` column of k values per row."""
     rows, k = data.shape
-    return rr.ComponentColumn(_SCALARS, rr.components.ScalarBatch(data.reshape(-1)),
-                              offsets=np.arange(0, rows * k + 1, k, dtype=np.int32))
+    return rr.ComponentColumn(
+        _SCALARS,
+        rr.components.ScalarBatch(data.reshape(-1)),
+        offsets=np.arange(0, rows * k + 1, k, dtype=np.int32),
+    )
 
 
 def vec3_column(descriptor: rr.ComponentDescriptor, values: np.ndarray) -> rr.ComponentColumn:
@@ -360,13 +428,16 @@ def viewer_executable() -> str:
         pass
     found = shutil.which("rerun")
     if not found:
-        raise RuntimeError("rerun target spawn: no Rerun viewer executable found (expected rerun-sdk's "
-                           "rerun_cli/rerun or `rerun` on PATH)")
+        raise RuntimeError(
+            "rerun target spawn: no Rerun viewer executable found (expected rerun-sdk's "
+            "rerun_cli/rerun or `rerun` on PATH)"
+        )
     return found
 
 
-def spawn_viewer(port: int = DEFAULT_PORT, memory_limit: str = "2GiB", wait_s: float = 15.0,
-                 extra_args: Sequence[str] = ()) -> tuple[str, int | None]:
+def spawn_viewer(
+    port: int = DEFAULT_PORT, memory_limit: str = "2GiB", wait_s: float = 15.0, extra_args: Sequence[str] = ()
+) -> tuple[str, int | None]:
     """Reuse a viewer already on 127.0.0.1:port, else start one there (loopback only, detached).
 
     Returns its URL and the pid of a viewer we started (None when reused). The viewer runs in its own
@@ -375,10 +446,23 @@ def spawn_viewer(port: int = DEFAULT_PORT, memory_limit: str = "2GiB", wait_s: f
     url = f"rerun+http://127.0.0.1:{port}/proxy"
     if port_open("127.0.0.1", port):
         return url, None
-    err_file = tempfile.TemporaryFile()   # anonymous: the viewer keeps writing to it, nothing is left behind
-    proc = subprocess.Popen([viewer_executable(), "--port", str(port), "--bind", "127.0.0.1",
-                             "--memory-limit", memory_limit, *extra_args], start_new_session=True,
-                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err_file)
+    err_file = tempfile.TemporaryFile()  # anonymous: the viewer keeps writing to it, nothing is left behind
+    proc = subprocess.Popen(
+        [
+            viewer_executable(),
+            "--port",
+            str(port),
+            "--bind",
+            "127.0.0.1",
+            "--memory-limit",
+            memory_limit,
+            *extra_args,
+        ],
+        start_new_session=True,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=err_file,
+    )
     deadline = _time.monotonic() + wait_s
     listening_since = None
     while _time.monotonic() < deadline:
@@ -386,9 +470,11 @@ def spawn_viewer(port: int = DEFAULT_PORT, memory_limit: str = "2GiB", wait_s: f
             err_file.seek(0)
             err = err_file.read().decode(errors="replace").strip().splitlines()[-1:]
             err_file.close()
-            raise RuntimeError(f"rerun target spawn: the viewer exited at once (exit code {proc.returncode}"
-                               f"{': ' + err[0] if err else ''}); without a display use --rerun FILE.rrd "
-                               "and open the file with `rerun FILE.rrd` where there is one")
+            raise RuntimeError(
+                f"rerun target spawn: the viewer exited at once (exit code {proc.returncode}"
+                f"{': ' + err[0] if err else ''}); without a display use --rerun FILE.rrd "
+                "and open the file with `rerun FILE.rrd` where there is one"
+            )
         if listening_since is None and port_open("127.0.0.1", port, timeout=0.2):
             listening_since = _time.monotonic()
         # the viewer listens before it opens its window: only trust it once it has stayed up a moment
@@ -397,7 +483,9 @@ def spawn_viewer(port: int = DEFAULT_PORT, memory_limit: str = "2GiB", wait_s: f
             return url, proc.pid
         _time.sleep(0.1)
     err_file.close()
-    raise RuntimeError(f"rerun target spawn: the viewer did not listen on 127.0.0.1:{port} within {wait_s:g} s")
+    raise RuntimeError(
+        f"rerun target spawn: the viewer did not listen on 127.0.0.1:{port} within {wait_s:g} s"
+    )
 
 
 @functools.lru_cache(maxsize=1)
@@ -418,63 +506,97 @@ def require_viewer(where: str) -> None:
     """A ``connect`` target's viewer must be listening: ConnectionError naming the address otherwise."""
     host, port = grpc_host_port(where)
     if not port_open(host, port):
-        raise ConnectionError(f"rerun target connect: got {where!r}, expected a running Rerun viewer there "
-                              "(start one with `rerun`, or use --rerun spawn or --rerun FILE.rrd)")
+        raise ConnectionError(
+            f"rerun target connect: got {where!r}, expected a running Rerun viewer there "
+            "(start one with `rerun`, or use --rerun spawn or --rerun FILE.rrd)"
+        )
 
 
 def parse_target(target: str) -> Target:
     """Parse ``FILE.rrd``, ``spawn``, ``connect`` or ``connect=ADDR`` (ADDR: HOST:PORT or a rerun+http URL)."""
     if not isinstance(target, (str, Path)) or not str(target).strip():
-        raise ValueError(f"rerun target: got {target!r}, expected a path ending in .rrd, 'spawn', 'connect' "
-                         "or 'connect=HOST:PORT'")
+        raise ValueError(
+            f"rerun target: got {target!r}, expected a path ending in .rrd, 'spawn', 'connect' "
+            "or 'connect=HOST:PORT'"
+        )
     text = str(target).strip()
     if text == "spawn":
         return Target("spawn")
     if text == "connect":
         return Target("connect", f"rerun+http://127.0.0.1:{DEFAULT_PORT}/proxy")
     if text.startswith("connect="):
-        addr = text[len("connect="):].strip()
+        addr = text[len("connect=") :].strip()
         if "://" in addr:
             if not addr.startswith(("rerun://", "rerun+http://", "rerun+https://")):
-                raise ValueError(f"rerun target: got address {addr!r}, expected HOST:PORT or a "
-                                 "rerun+http://HOST:PORT/proxy URL")
+                raise ValueError(
+                    f"rerun target: got address {addr!r}, expected HOST:PORT or a "
+                    "rerun+http://HOST:PORT/proxy URL"
+                )
             return Target("connect", addr)
         host, sep, port = addr.rpartition(":")
         if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
-            raise ValueError(f"rerun target: got address {addr!r}, expected HOST:PORT with a port in 1..65535 "
-                             "(e.g. connect=127.0.0.1:9876)")
+            raise ValueError(
+                f"rerun target: got address {addr!r}, expected HOST:PORT with a port in 1..65535 "
+                "(e.g. connect=127.0.0.1:9876)"
+            )
         return Target("connect", f"rerun+http://{host}:{int(port)}/proxy")
     if text.lower().endswith(".rrd"):
         return Target("file", text)
-    raise ValueError(f"rerun target: got {text!r}, expected a path ending in .rrd, 'spawn', 'connect' "
-                     "or 'connect=HOST:PORT'")
+    raise ValueError(
+        f"rerun target: got {text!r}, expected a path ending in .rrd, 'spawn', 'connect' "
+        "or 'connect=HOST:PORT'"
+    )
 
 
 def make_blueprint(views: Sequence[View] = VIEWS) -> rrb.Blueprint:
     """Default layout: the NED scene and a chase view on the left, the grouped time series on the right."""
     full = rr.TimeRange(start=rr.TimeRangeBoundary.infinite(), end=rr.TimeRangeBoundary.infinite())
-    plots = [rrb.TimeSeriesView(name=v.title, contents=[f"/{e}/**" for e in v.entities],
-                                axis_x=rrb.TimeAxis(view_range=full))   # the whole run, not a window
-             for v in views]
+    plots = [
+        rrb.TimeSeriesView(
+            name=v.title, contents=[f"/{e}/**" for e in v.entities], axis_x=rrb.TimeAxis(view_range=full)
+        )  # the whole run, not a window
+        for v in views
+    ]
     scene = rrb.Vertical(
-        rrb.Spatial3DView(name="Flight (NED: x north, y east, z down)", origin="world",
-                          line_grid=rrb.LineGrid3D(visible=True, spacing=1000.0)),
-        rrb.Spatial3DView(name="Chase (body axes, to scale)", origin=ENT_AIRCRAFT, contents=["/world/**"],
-                          eye_controls=rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=[-150.0, -35.0, -45.0],
-                                                         look_target=[10.0, 0.0, 0.0], eye_up=[0.0, 0.0, -1.0])),
+        rrb.Spatial3DView(
+            name="Flight (NED: x north, y east, z down)",
+            origin="world",
+            line_grid=rrb.LineGrid3D(visible=True, spacing=1000.0),
+        ),
+        rrb.Spatial3DView(
+            name="Chase (body axes, to scale)",
+            origin=ENT_AIRCRAFT,
+            contents=["/world/**"],
+            eye_controls=rrb.EyeControls3D(
+                kind=rrb.Eye3DKind.Orbital,
+                position=[-150.0, -35.0, -45.0],
+                look_target=[10.0, 0.0, 0.0],
+                eye_up=[0.0, 0.0, -1.0],
+            ),
+        ),
         rrb.TextLogView(name="Events", origin=ENT_EVENTS),
-        row_shares=[5, 3, 2])
+        row_shares=[5, 3, 2],
+    )
     return rrb.Blueprint(
         rrb.Horizontal(scene, rrb.Grid(*plots, grid_columns=3), column_shares=[2, 3]),
         rrb.TimePanel(timeline=TIMELINE, state="collapsed"),
-        rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
-        collapse_panels=False)
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        collapse_panels=False,
+    )
 
 
 # --------------------------------------------------------------------------------------------------
 
-_LEVELS = {"info": "INFO", "warning": "WARN", "warn": "WARN", "error": "ERROR", "fatal": "CRITICAL",
-           "critical": "CRITICAL", "debug": "DEBUG"}   # FMU / master level -> Rerun TextLogLevel
+_LEVELS = {
+    "info": "INFO",
+    "warning": "WARN",
+    "warn": "WARN",
+    "error": "ERROR",
+    "fatal": "CRITICAL",
+    "critical": "CRITICAL",
+    "debug": "DEBUG",
+}  # FMU / master level -> Rerun TextLogLevel
 
 
 class RerunLogger:
@@ -486,18 +608,38 @@ class RerunLogger:
     ``flush_seconds`` of wall time have passed, so a live viewer stays current and a hard kill loses little.
     """
 
-    def __init__(self, target: str | Target, *, decimation: int = DEFAULT_DECIMATION, block_rows: int = 4096,
-                 flush_seconds: float = 1.0, trail_points: int = 1000, trail_frames: int = 100,
-                 airframe_length: float = 70.0, airframe_span: float = 60.0, velocity_arrow_s: float = 1.0,
-                 recording_id: str | None = None, recording_name: str | None = None, plan_history: Any = None,
-                 replan_limits: tuple[float, float] = REPLAN_LIMITS) -> None:
+    def __init__(
+        self,
+        target: str | Target,
+        *,
+        decimation: int = DEFAULT_DECIMATION,
+        block_rows: int = 4096,
+        flush_seconds: float = 1.0,
+        trail_points: int = 1000,
+        trail_frames: int = 100,
+        airframe_length: float = 70.0,
+        airframe_span: float = 60.0,
+        velocity_arrow_s: float = 1.0,
+        recording_id: str | None = None,
+        recording_name: str | None = None,
+        plan_history: Any = None,
+        replan_limits: tuple[float, float] = REPLAN_LIMITS,
+    ) -> None:
         self.target = target if isinstance(target, Target) else parse_target(target)
-        for name, value, lo in (("decimation", decimation, 1), ("block_rows", block_rows, 1),
-                                ("trail_points", trail_points, 2), ("trail_frames", trail_frames, 1)):
+        for name, value, lo in (
+            ("decimation", decimation, 1),
+            ("block_rows", block_rows, 1),
+            ("trail_points", trail_points, 2),
+            ("trail_frames", trail_frames, 1),
+        ):
             if not isinstance(value, (int, np.integer)) or value < lo:
                 raise ValueError(f"RerunLogger {name}: got {value!r}, expected an integer >= {lo}")
-        for name, value in (("flush_seconds", flush_seconds), ("airframe_length", airframe_length),
-                            ("airframe_span", airframe_span), ("velocity_arrow_s", velocity_arrow_s)):
+        for name, value in (
+            ("flush_seconds", flush_seconds),
+            ("airframe_length", airframe_length),
+            ("airframe_span", airframe_span),
+            ("velocity_arrow_s", velocity_arrow_s),
+        ):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"RerunLogger {name}: got {value!r}, expected a finite number > 0")
         self.decimation = int(decimation)
@@ -509,18 +651,18 @@ class RerunLogger:
         self.velocity_arrow_s = float(velocity_arrow_s)
         self.recording_id = recording_id or str(uuid.uuid4())
         self.recording_name = recording_name
-        self.plan_history = plan_history      # fourd_cosim.plans.PlanHistory: the plans by revision
+        self.plan_history = plan_history  # fourd_cosim.plans.PlanHistory: the plans by revision
         self.replan_limits = replan_limits
-        self.missing: list[str] = []     # columns this run lacks (so their plots are skipped)
+        self.missing: list[str] = []  # columns this run lacks (so their plots are skipped)
         self.rows_logged = 0
         self.rec: rr.RecordingStream | None = None
-        self.viewer_pid: int | None = None   # a viewer started by target "spawn" (left running for the user)
+        self.viewer_pid: int | None = None  # a viewer started by target "spawn" (left running for the user)
         self._open = False
-        self._events: list[tuple[float, str, str, str]] = []   # (time, instance, level, text), sent at flush
-        self._latest_event = -math.inf   # so that an event without a time never sorts before an earlier one
+        self._events: list[tuple[float, str, str, str]] = []  # (time, instance, level, text), sent at flush
+        self._latest_event = -math.inf  # so that an event without a time never sorts before an earlier one
         self._events_lock = threading.Lock()
-        self._owner: int | None = None   # the thread that runs start/step/stop (the master's)
-        default_blueprint()   # the layout is prepared with the logger, not inside the timed run
+        self._owner: int | None = None  # the thread that runs start/step/stop (the master's)
+        default_blueprint()  # the layout is prepared with the logger, not inside the timed run
 
     @classmethod
     def from_target(cls, target: str, **kwargs: Any) -> "RerunLogger":
@@ -541,22 +683,29 @@ class RerunLogger:
         self._open = True
         self._log_static(run)
         n = self.block_rows
-        self._t: list[float] = [0.0] * n                  # times: a list is the cheapest per-step store
+        self._t: list[float] = [0.0] * n  # times: a list is the cheapest per-step store
         self._buf = np.empty((n, len(cols)))
-        self._rows = [self._buf[i] for i in range(n)]     # one view per row, made once: step() only copies
+        self._rows = [self._buf[i] for i in range(n)]  # one view per row, made once: step() only copies
         self._n = 0
         self._last_flush = _time.monotonic()
-        self._prev: dict[str, float] = {}   # last value of each event column, carried across blocks
+        self._prev: dict[str, float] = {}  # last value of each event column, carried across blocks
         self._last_time = run.start_time
-        expected = max(2, int(math.ceil((run.stop_time - run.start_time) / (run.step_size * self.decimation))) + 1)
+        expected = max(
+            2, int(math.ceil((run.stop_time - run.start_time) / (run.step_size * self.decimation))) + 1
+        )
         self._trail_stride = max(1, expected // self.trail_points)
-        self._frame_stride = self._trail_stride * max(1, math.ceil(expected / self._trail_stride / self.trail_frames))
+        self._frame_stride = self._trail_stride * max(
+            1, math.ceil(expected / self._trail_stride / self.trail_frames)
+        )
         self._row_index = 0
         self._flown: list[np.ndarray] = []
         self._desired: list[np.ndarray] = []
         self._styled: set[str] = set()
         if self.missing:
-            msg = f"rerun: {len(self.missing)} columns not in this run, their plots are skipped: " + ", ".join(self.missing)
+            msg = (
+                f"rerun: {len(self.missing)} columns not in this run, their plots are skipped: "
+                + ", ".join(self.missing)
+            )
             log.warning(msg)
             self._events.append((run.start_time, "rerun", "WARN", msg))
 
@@ -583,7 +732,12 @@ class RerunLogger:
         self._pose = have.issuperset(POSE_COLUMNS)
         self._velocity = self._pose and have.issuperset(VELOCITY_COLUMNS)
         self._ref_pos = have.issuperset(REF_POSITION_COLUMNS)
-        for group in (POSE_COLUMNS, VELOCITY_COLUMNS, REF_POSITION_COLUMNS, (WAYPOINT_INDEX, ETA_ERROR, PLAN_STATUS)):
+        for group in (
+            POSE_COLUMNS,
+            VELOCITY_COLUMNS,
+            REF_POSITION_COLUMNS,
+            (WAYPOINT_INDEX, ETA_ERROR, PLAN_STATUS),
+        ):
             missing.update(c for c in group if c not in have)
         self.missing = sorted(missing)
 
@@ -608,14 +762,21 @@ class RerunLogger:
         scen = run.scenario
         name = self.recording_name or getattr(scen, "name", None) or "fourd-cosim run"
         rec.send_recording_name(str(name))
-        rec.send_property("run", rr.AnyValues(step_size=float(run.step_size), start_time=float(run.start_time),
-                                              stop_time=float(run.stop_time), decimation=self.decimation,
-                                              columns=len(run.columns)))
+        rec.send_property(
+            "run",
+            rr.AnyValues(
+                step_size=float(run.step_size),
+                start_time=float(run.start_time),
+                stop_time=float(run.stop_time),
+                decimation=self.decimation,
+                columns=len(run.columns),
+            ),
+        )
         rec.log("world", rr.ViewCoordinates.FRD, static=True)
         rec.log(ENT_AIRFRAME, airframe_boxes(*self.airframe), static=True)
         rec.log(ENT_AIRCRAFT, rr.TransformAxes3D(0.4 * self.airframe[0]), static=True)
         wps = waypoints_of(scen)
-        self._plans: dict[int, np.ndarray | None] = {}     # revision -> (n, 4) waypoints, as flown
+        self._plans: dict[int, np.ndarray | None] = {}  # revision -> (n, 4) waypoints, as flown
         self._first_revision: int | None = None
         self._warned: dict[int, set] = {}
         self._wp_times = None
@@ -623,8 +784,15 @@ class RerunLogger:
             self._show_plan(run.start_time, wps)
 
         for entity, series in self._panels:
-            rec.log(entity, rr.SeriesLines(names=[s.name for s in series], colors=[s.color for s in series],
-                                           widths=[1.0 if s.color == _REF else 1.5 for s in series]), static=True)
+            rec.log(
+                entity,
+                rr.SeriesLines(
+                    names=[s.name for s in series],
+                    colors=[s.color for s in series],
+                    widths=[1.0 if s.color == _REF else 1.5 for s in series],
+                ),
+                static=True,
+            )
 
     def _show_plan(self, t: float, wps: np.ndarray) -> None:
         """The waypoints (labelled with their times of arrival) and the plan preview in force from ``t``:
@@ -632,8 +800,10 @@ class RerunLogger:
         rec = self.rec
         rec.set_time(TIMELINE, duration=np.timedelta64(int(round(t * 1e9)), "ns"))
         pts = np.column_stack([wps[:, 0], wps[:, 1], -wps[:, 2]])
-        labels = [f"WP{i + 1} t={tp:.0f} s" for i, tp in enumerate(wps[:, 3])]   # 1-based, as the guidance
-        rec.log(ENT_WAYPOINTS, rr.Points3D(pts, radii=-6.0, colors=[255, 200, 0], labels=labels, show_labels=True))
+        labels = [f"WP{i + 1} t={tp:.0f} s" for i, tp in enumerate(wps[:, 3])]  # 1-based, as the guidance
+        rec.log(
+            ENT_WAYPOINTS, rr.Points3D(pts, radii=-6.0, colors=[255, 200, 0], labels=labels, show_labels=True)
+        )
         rec.log(ENT_PLAN, rr.LineStrips3D([plan_preview(wps)], colors=[[120, 120, 255]], radii=-1.0))
         rec.reset_time()
         self._wp_times = wps[:, 3]
@@ -668,8 +838,8 @@ class RerunLogger:
         i, total = 0, len(times)
         while i < total:
             k = min(self.block_rows - self._n, total - i)
-            self._buf[self._n:self._n + k] = block[i:i + k]
-            self._t[self._n:self._n + k] = times[i:i + k].tolist()
+            self._buf[self._n : self._n + k] = block[i : i + k]
+            self._t[self._n : self._n + k] = times[i : i + k].tolist()
             self._n += k
             i += k
             if self._n == self.block_rows:
@@ -685,8 +855,12 @@ class RerunLogger:
         lvl = _LEVELS.get(str(level).lower(), "INFO")
         text = str(message) if str(level).lower() in _LEVELS else f"[{level}] {message}"
         with self._events_lock:
-            if time is None or not math.isfinite(time):   # no time given: the newest time seen
-                newest = float(self._t[self._n - 1]) if self._open and self._n else getattr(self, "_last_time", 0.0)
+            if time is None or not math.isfinite(time):  # no time given: the newest time seen
+                newest = (
+                    float(self._t[self._n - 1])
+                    if self._open and self._n
+                    else getattr(self, "_last_time", 0.0)
+                )
                 time = max(newest, self._latest_event)
             self._latest_event = max(self._latest_event, float(time))
             self._events.append((float(time), str(instance), lvl, text))
@@ -726,20 +900,24 @@ class RerunLogger:
         col = self._col
         pos = rows[:, [col[c] for c in POSE_COLUMNS[:3]]]
         phi, theta, psi = (rows[:, col[c]] for c in POSE_COLUMNS[3:])
-        cols = [vec3_column(rr.Transform3D.descriptor_translation(), pos),
-                quat_column(rr.Transform3D.descriptor_quaternion(), euler_to_quaternion_xyzw(phi, theta, psi))]
+        cols = [
+            vec3_column(rr.Transform3D.descriptor_translation(), pos),
+            quat_column(rr.Transform3D.descriptor_quaternion(), euler_to_quaternion_xyzw(phi, theta, psi)),
+        ]
         if self._velocity:
             v_ned = rows[:, [col[c] for c in VELOCITY_COLUMNS]] * self.velocity_arrow_s
             cols.append(vec3_column(rr.Arrows3D.descriptor_vectors(), ned_to_body(v_ned, phi, theta, psi)))
             if "velocity" not in self._styled:
-                self.rec.log(ENT_VELOCITY, rr.Arrows3D.from_fields(colors=[[80, 255, 120]], radii=[-2.0]), static=True)
+                self.rec.log(
+                    ENT_VELOCITY, rr.Arrows3D.from_fields(colors=[[80, 255, 120]], radii=[-2.0]), static=True
+                )
                 self._styled.add("velocity")
         self.rec.send_columns(ENT_AIRCRAFT, indexes=tc, columns=cols)
         # Trails: positions every _trail_stride rows (counted over the run), a strip frame every _frame_stride.
         k = np.arange(self._row_index, self._row_index + len(t))
         keep = (k % self._trail_stride) == 0
-        keep[-1] = True   # always end the strip at the newest position
-        frames = np.flatnonzero((k % self._frame_stride) == 0)   # a subset of the kept rows
+        keep[-1] = True  # always end the strip at the newest position
+        frames = np.flatnonzero((k % self._frame_stride) == 0)  # a subset of the kept rows
         if frames.size == 0 or frames[-1] != len(t) - 1:
             frames = np.append(frames, len(t) - 1)
         self._send_trail(ENT_FLOWN, self._flown, pos, keep, frames, t, [255, 140, 0])
@@ -747,8 +925,16 @@ class RerunLogger:
             ref = rows[:, [col[c] for c in REF_POSITION_COLUMNS]]
             self._send_trail(ENT_DESIRED, self._desired, ref, keep, frames, t, [0, 170, 255])
 
-    def _send_trail(self, entity: str, history: list[np.ndarray], pos: np.ndarray, keep: np.ndarray,
-                    frames: np.ndarray, t: np.ndarray, color: list[int]) -> None:
+    def _send_trail(
+        self,
+        entity: str,
+        history: list[np.ndarray],
+        pos: np.ndarray,
+        keep: np.ndarray,
+        frames: np.ndarray,
+        t: np.ndarray,
+        color: list[int],
+    ) -> None:
         """Log the (decimated) path up to each frame row as one line strip per frame.
 
         Every frame row is also a kept row, so each strip is a prefix (a view) of one array.
@@ -758,10 +944,11 @@ class RerunLogger:
         path = np.concatenate([base, pos[kept_idx]])
         ends = len(base) + np.searchsorted(kept_idx, frames) + 1
         history[:] = [path]
-        self.rec.send_columns(entity, indexes=[time_column(t[frames])],
-                              columns=[strips_column(path, ends)])
-        if entity not in self._styled:   # colour and width: static styling, logged once
-            self.rec.log(entity, rr.LineStrips3D.from_fields(colors=[color], radii=[-1.5]), static=True)  # < 0: UI points
+        self.rec.send_columns(entity, indexes=[time_column(t[frames])], columns=[strips_column(path, ends)])
+        if entity not in self._styled:  # colour and width: static styling, logged once
+            self.rec.log(
+                entity, rr.LineStrips3D.from_fields(colors=[color], radii=[-1.5]), static=True
+            )  # < 0: UI points
             self._styled.add(entity)
 
     def _send_events_from_rows(self, t: np.ndarray, rows: np.ndarray, derived: dict | None = None) -> None:
@@ -773,19 +960,25 @@ class RerunLogger:
             self._waypoint_events(t, rows)
         if PLAN_STATUS in col:
             st = rows[:, col[PLAN_STATUS]]
-            for i in changes(st, self._prev.get(PLAN_STATUS)):   # the first row counts: the initial status
+            for i in changes(st, self._prev.get(PLAN_STATUS)):  # the first row counts: the initial status
                 self._events.append(self._plan_event(float(t[i]), float(st[i]), rows[i]))
             self._prev[PLAN_STATUS] = float(st[-1])
         if PLAN_REVISION in col:
             rev = rows[:, col[PLAN_REVISION]]
-            first = self._prev.get(PLAN_REVISION, rev[0])    # the initial revision is not news
+            first = self._prev.get(PLAN_REVISION, rev[0])  # the initial revision is not news
             for i in changes(rev, first):
                 r = int(rev[i])
                 rec = self.plan_history.get(r) if self.plan_history is not None else None
                 src = f" from {rec.source}, submitted at t={rec.submitted_at:.2f} s" if rec else ""
-                self._events.append((float(t[i]), "guidance", "INFO",
-                                     f"plan revision {r} now flying{src} (guidance.plan_revision_active) "
-                                     f"at t={t[i]:.2f} s"))
+                self._events.append(
+                    (
+                        float(t[i]),
+                        "guidance",
+                        "INFO",
+                        f"plan revision {r} now flying{src} (guidance.plan_revision_active) "
+                        f"at t={t[i]:.2f} s",
+                    )
+                )
                 wps = self._plan_of(r)
                 if wps is not None:
                     self._show_plan(float(t[i]), wps)
@@ -802,8 +995,14 @@ class RerunLogger:
             r = int(rev[a])
             if r == self._first_revision:
                 continue
-            for w in first_exceedances(t[a:b], r, None if eh is None else eh[a:b], None if ev is None else ev[a:b],
-                                       self.replan_limits, self._warned.setdefault(r, set())):
+            for w in first_exceedances(
+                t[a:b],
+                r,
+                None if eh is None else eh[a:b],
+                None if ev is None else ev[a:b],
+                self.replan_limits,
+                self._warned.setdefault(r, set()),
+            ):
                 self._events.append((w.time, "metrics", "WARN", w.message))
 
     def _waypoint_events(self, t: np.ndarray, rows: np.ndarray) -> None:
@@ -821,15 +1020,23 @@ class RerunLogger:
             # the plan in force on the row before the switch (row i of the block is row i-1 of wp_all's rows)
             before = None if rev is None else (rev[i - 1] if i > 0 else self._prev.get(PLAN_REVISION, rev[0]))
             if rev is not None and before != rev[i]:
-                continue              # a new plan renumbers its waypoints: not a passage
+                continue  # a new plan renumbers its waypoints: not a passage
             r = None if rev is None else int(rev[i])
             wps = self._plan_of(r) if r is not None else None
             times = wps[:, 3] if wps is not None else (self._wp_times if r is None else None)
             if times is not None and 1 <= passed <= len(times):
-                planned = f", planned t={times[passed - 1]:.1f} s" + (f" (revision {r})" if r is not None else "")
+                planned = f", planned t={times[passed - 1]:.1f} s" + (
+                    f" (revision {r})" if r is not None else ""
+                )
             err_txt = "n/a" if not math.isfinite(err) else f"{err:+.2f} s"
-            self._events.append((float(t[i]), "guidance", "INFO",
-                                 f"waypoint {passed} passed at t={t[i]:.2f} s{planned}, arrival-time error {err_txt}"))
+            self._events.append(
+                (
+                    float(t[i]),
+                    "guidance",
+                    "INFO",
+                    f"waypoint {passed} passed at t={t[i]:.2f} s{planned}, arrival-time error {err_txt}",
+                )
+            )
         self._prev[WAYPOINT_INDEX], self._prev[ETA_ERROR] = float(wp[-1]), float(eta[-1])
 
     def _plan_event(self, t: float, status: float, row: np.ndarray) -> tuple[float, str, str, str]:
@@ -851,8 +1058,11 @@ class RerunLogger:
             by_entity.setdefault(f"{ENT_EVENTS}/{inst}", []).append((tt, text, lvl))
         for entity, evs in by_entity.items():
             evs.sort(key=lambda e: e[0])
-            self.rec.send_columns(entity, indexes=[time_column([e[0] for e in evs])],
-                                  columns=rr.TextLog.columns(text=[e[1] for e in evs], level=[e[2] for e in evs]))
+            self.rec.send_columns(
+                entity,
+                indexes=[time_column([e[0] for e in evs])],
+                columns=rr.TextLog.columns(text=[e[1] for e in evs], level=[e[2] for e in evs]),
+            )
 
     # ----------------------------------------------------------------------------------------- stop
     def stop(self, reason: str) -> None:
@@ -860,7 +1070,9 @@ class RerunLogger:
         if not self._open:
             return
         lvl = "INFO" if reason == "finished" else ("WARN" if reason == "interrupted" else "ERROR")
-        self.log(None, "master", lvl.lower(), f"run ended: {reason} ({self.rows_logged + self._n} rows recorded)")
+        self.log(
+            None, "master", lvl.lower(), f"run ended: {reason} ({self.rows_logged + self._n} rows recorded)"
+        )
         try:
             self.flush()
             self.rec.flush(timeout_sec=60.0 if self.target.kind == "file" else 5.0)

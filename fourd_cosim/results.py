@@ -26,7 +26,7 @@ import numpy as np
 from fourd_cosim.metrics import StreamingMetrics, as_table, compute_metrics, wrap_angle  # noqa: F401 (re-exported)
 
 RESULTS_CSV = "results.csv"
-RESULTS_PARQUET = "results.parquet"       # a directory of part-NNNNNN.parquet files, one per block
+RESULTS_PARQUET = "results.parquet"  # a directory of part-NNNNNN.parquet files, one per block
 SUMMARY_JSON = "summary.json"
 EVENTS_LOG = "events.log"
 FORMATS = ("csv", "parquet")
@@ -58,14 +58,18 @@ def _format_arrow(block: np.ndarray) -> bytes:
     cols = _float64_columns(pa, block)
     table = pa.Table.from_arrays(cols, names=[f"c{i}" for i in range(len(cols))])
     sink = pa.BufferOutputStream()
-    pacsv.write_csv(table, sink, pacsv.WriteOptions(include_header=False, quoting_style="none",
-                                                    batch_size=max(1, len(block))))
+    pacsv.write_csv(
+        table,
+        sink,
+        pacsv.WriteOptions(include_header=False, quoting_style="none", batch_size=max(1, len(block))),
+    )
     return sink.getvalue().to_pybytes()
 
 
 def _formatter():
     try:
         import pyarrow.csv  # noqa: F401  (rerun-sdk depends on pyarrow)
+
         return _format_arrow
     except ImportError:
         return _format_python
@@ -86,7 +90,7 @@ class _CsvSink:
         self._file.write(header)
         self._file.flush()
         self._format = _formatter()
-        self._format(np.zeros((2, len(columns))))   # warm up here: a first call in the writer thread, starved
+        self._format(np.zeros((2, len(columns))))  # warm up here: a first call in the writer thread, starved
         # of the GIL by the step loop, took 0.5 s, and a write error then came too late to stop the run
         self.good_bytes, self.good_rows = len(header), 0  # what is on disk in complete lines
 
@@ -123,7 +127,7 @@ class _ParquetSink:
 
         self.path, self._pa, self._pq = path, pa, pq
         path.mkdir(parents=True, exist_ok=True)
-        for old in path.glob("part-*.parquet"):      # a previous run into the same directory
+        for old in path.glob("part-*.parquet"):  # a previous run into the same directory
             old.unlink()
         self.schema = pa.schema([(c, pa.float64()) for c in columns])
         self.parts = 0
@@ -136,8 +140,14 @@ class _ParquetSink:
         # byte-stream-split (float bytes grouped by significance) then zstd: 23 % smaller than zstd alone on
         # the default flight and 4x faster to write; dictionaries do not pay off for continuous signals
         try:
-            self._pq.write_table(table, tmp, compression=PARQUET_COMPRESSION, row_group_size=len(block),
-                                 use_dictionary=False, use_byte_stream_split=True)
+            self._pq.write_table(
+                table,
+                tmp,
+                compression=PARQUET_COMPRESSION,
+                row_group_size=len(block),
+                use_dictionary=False,
+                use_byte_stream_split=True,
+            )
             os.replace(tmp, self.path / name)
         except BaseException:
             tmp.unlink(missing_ok=True)
@@ -157,8 +167,10 @@ def select_columns(columns: Sequence[str], patterns: Sequence[str] | None) -> li
         return list(columns)
     for p in patterns:
         if not any(fnmatch.fnmatchcase(c, p) for c in columns):
-            raise ValueError(f"output variables: pattern {p!r} matches no column; expected a glob over "
-                             f"<instance>.<variable> names such as 'aircraft.*' or 'guidance.*_ref'")
+            raise ValueError(
+                f"output variables: pattern {p!r} matches no column; expected a glob over "
+                f"<instance>.<variable> names such as 'aircraft.*' or 'guidance.*_ref'"
+            )
     return [c for c in columns if any(fnmatch.fnmatchcase(c, p) for p in patterns)]
 
 
@@ -170,8 +182,10 @@ def output_every(interval: float | None, step_size: float) -> int:
         return 1
     n = round(interval / step_size) if math.isfinite(interval) and interval > 0 else 0
     if n < 1 or abs(n * step_size - interval) > 1e-9 * max(1.0, interval):
-        raise ValueError(f"output interval = {interval!r} s: expected a positive whole multiple of the step "
-                         f"size {step_size:g} s")
+        raise ValueError(
+            f"output interval = {interval!r} s: expected a positive whole multiple of the step "
+            f"size {step_size:g} s"
+        )
     return n
 
 
@@ -187,9 +201,18 @@ class ResultsWriter:
 
     decimation = 1
 
-    def __init__(self, out_dir: str | Path | None = None, scenario: Any = None, block_rows: int | None = None,
-                 *, fmt: str = "csv", interval: float | None = None, variables: Sequence[str] | None = None,
-                 metrics: StreamingMetrics | None = None, plan_history: Any = None) -> None:
+    def __init__(
+        self,
+        out_dir: str | Path | None = None,
+        scenario: Any = None,
+        block_rows: int | None = None,
+        *,
+        fmt: str = "csv",
+        interval: float | None = None,
+        variables: Sequence[str] | None = None,
+        metrics: StreamingMetrics | None = None,
+        plan_history: Any = None,
+    ) -> None:
         if fmt not in FORMATS:
             raise ValueError(f"format = {fmt!r}: expected one of {', '.join(FORMATS)}")
         block_rows = DEFAULT_BLOCK_ROWS[fmt] if block_rows is None else block_rows
@@ -229,10 +252,10 @@ class ResultsWriter:
         self._all = len(chosen) == len(run.columns)
         if self.metrics is None:
             self.metrics = StreamingMetrics(self.scenario, self.plan_history)
-        if self.metrics.on_event is None:     # plan changes and re-plan warnings into events.log
+        if self.metrics.on_event is None:  # plan changes and re-plan warnings into events.log
             self.metrics.on_event = lambda t, level, message: self.log(t, "metrics", level, message)
         self.metrics.start(run)
-        self._plain = self._all and self.every == 1      # rows go to the metrics with the written block
+        self._plain = self._all and self.every == 1  # rows go to the metrics with the written block
         self._block = np.empty((self.block_rows, len(self.columns)))
         self._n = 0
         self._k = 0
@@ -281,7 +304,7 @@ class ResultsWriter:
         rows = np.column_stack([times[keep], np.asarray(block)[keep][:, self._select]])
         for i in range(0, len(rows), self.block_rows):
             self._check()
-            part = rows[i:i + self.block_rows]
+            part = rows[i : i + self.block_rows]
             self._queue.put(part)
             self._rows += len(part)
             self._last_time = float(part[-1, 0])
@@ -307,23 +330,31 @@ class ResultsWriter:
         self._sink = None
         metrics, error = None, None
         try:
-            metrics = self.metrics.result()     # may log re-plan warnings: events.log still open
+            metrics = self.metrics.result()  # may log re-plan warnings: events.log still open
         except (KeyError, ValueError) as exc:
             error = f"{type(exc).__name__}: {exc}"
         if self._events is not None:
             self._events.close()
             self._events = None
         if self._error is not None:
-            error = f"writing {OUTPUT_FILES[self.fmt]} failed: {self._error} (the metrics cover every step flown)"
-        self._write_summary(completed=(reason == "finished" and self._error is None), reason=reason,
-                            metrics=metrics, metrics_error=error)
+            error = (
+                f"writing {OUTPUT_FILES[self.fmt]} failed: {self._error} (the metrics cover every step flown)"
+            )
+        self._write_summary(
+            completed=(reason == "finished" and self._error is None),
+            reason=reason,
+            metrics=metrics,
+            metrics_error=error,
+        )
 
     # -- internals --
     def _check(self) -> None:
         """Stop the run cleanly when the writer thread failed: the master ends it with status "error"."""
         if self._error is not None:
-            raise ResultsWriteError(f"writing {self.out_dir / OUTPUT_FILES[self.fmt]} failed ({self._error}); "
-                                    f"the first {self._sink.good_rows} rows are kept")
+            raise ResultsWriteError(
+                f"writing {self.out_dir / OUTPUT_FILES[self.fmt]} failed ({self._error}); "
+                f"the first {self._sink.good_rows} rows are kept"
+            )
 
     def _hand_over(self, check: bool = True) -> None:
         if check:
@@ -349,7 +380,7 @@ class ResultsWriter:
             try:
                 self._sink.write(block)
                 self._good_last = float(block[-1, 0])
-            except BaseException as exc:      # the next hand-over stops the run; stop() cuts the output back
+            except BaseException as exc:  # the next hand-over stops the run; stop() cuts the output back
                 self._error = exc
 
     def _write_summary(self, completed: bool, reason: str, metrics: Any, metrics_error: str | None) -> None:
@@ -363,12 +394,21 @@ class ResultsWriter:
             "stop_time": self.run.stop_time,
             "step_size": self.run.step_size,
             "columns": len(self.columns),
-            "output": {"format": self.fmt, "path": OUTPUT_FILES[self.fmt],
-                       "interval": self.every * self.run.step_size, "variables": self.variables},
-            "scenario": None if s is None else {
-                "name": s.name, "source": s.source, "controller": s.controller, "aircraft": s.aircraft,
+            "output": {
+                "format": self.fmt,
+                "path": OUTPUT_FILES[self.fmt],
+                "interval": self.every * self.run.step_size,
+                "variables": self.variables,
+            },
+            "scenario": None
+            if s is None
+            else {
+                "name": s.name,
+                "source": s.source,
+                "controller": s.controller,
+                "aircraft": s.aircraft,
                 "turbulence": {"intensity": s.turbulence.intensity, "seed": s.turbulence.seed},
-                "wind": None if getattr(s, "wind", None) is None else s.wind.parameters(),   # [wind], SI
+                "wind": None if getattr(s, "wind", None) is None else s.wind.parameters(),  # [wind], SI
                 "waypoints": [[w.north, w.east, w.altitude, w.time] for w in s.waypoints],
             },
             "departure": (getattr(self.run, "extra", None) or {}).get("departure"),  # envelope.py
@@ -400,6 +440,7 @@ def write_json(path: Path, obj: Any) -> None:
 
 
 # ---- reading ---------------------------------------------------------------------------------------------
+
 
 def results_path(path: str | Path) -> Path:
     """The results of a run: ``path`` itself (a .csv file or a results.parquet directory) or, for a
@@ -444,8 +485,11 @@ def _read_parquet(p: Path) -> tuple[list[str], np.ndarray]:
     except (pa.ArrowInvalid, OSError) as exc:
         raise ValueError(f"{p}: {exc}") from None
     columns = table.column_names
-    data = (np.column_stack([table.column(i).to_numpy() for i in range(len(columns))]) if table.num_rows
-            else np.empty((0, len(columns))))
+    data = (
+        np.column_stack([table.column(i).to_numpy() for i in range(len(columns))])
+        if table.num_rows
+        else np.empty((0, len(columns)))
+    )
     return columns, data
 
 
@@ -455,7 +499,7 @@ def _read_csv(p: Path) -> tuple[list[str], np.ndarray]:
     if not sep:
         raise ValueError(f"{p}: no complete header line")
     columns = head.decode("utf-8").split(",")
-    body = rest[: rest.rfind(b"\n") + 1]            # drop an unterminated last line
+    body = rest[: rest.rfind(b"\n") + 1]  # drop an unterminated last line
     if not body.strip():
         return columns, np.empty((0, len(columns)))
     try:
@@ -467,8 +511,11 @@ def _read_csv(p: Path) -> tuple[list[str], np.ndarray]:
         names = [f"c{i}" for i in range(len(columns))]
         opts = pacsv.ConvertOptions(column_types={n: pa.float64() for n in names})
         try:
-            table = pacsv.read_csv(pa.BufferReader(body), read_options=pacsv.ReadOptions(column_names=names),
-                                   convert_options=opts)
+            table = pacsv.read_csv(
+                pa.BufferReader(body),
+                read_options=pacsv.ReadOptions(column_names=names),
+                convert_options=opts,
+            )
         except pa.ArrowInvalid as exc:
             raise ValueError(f"{p}: {exc}") from None
         data = np.column_stack([table.column(i).to_numpy() for i in range(len(names))])

@@ -33,7 +33,7 @@ def run_files(path: Path) -> list[Path]:
         return []
     found = [path / n for n in RUN_FILES + COMPARE_FILES if (path / n).is_file()]
     found += sorted(f for ext in ("png", "svg", "pdf") for f in path.glob(f"fig5*.{ext}"))
-    for sub in (path, *(path / name for name in COMPARE_RUNS)):   # Parquet results: the parts of the dataset
+    for sub in (path, *(path / name for name in COMPARE_RUNS)):  # Parquet results: the parts of the dataset
         if sub != path:
             found += [sub / n for n in RUN_FILES if (sub / n).is_file()]
         found += sorted((sub / RESULTS_PARQUET).glob("part-*.parquet"))
@@ -51,7 +51,9 @@ def claim_default(kind: str, root: Path = Path("runs")) -> Path:
         except FileExistsError:
             continue
         except OSError as exc:
-            raise RunDirError(f"{path}: cannot create it ({exc.strerror}): expected a writable location") from None
+            raise RunDirError(
+                f"{path}: cannot create it ({exc.strerror}): expected a writable location"
+            ) from None
         return path
     raise RunDirError(f"{root}: {MAX_SUFFIX} run directories named {stem}*: expected fewer")
 
@@ -62,8 +64,10 @@ def prepare_out(path: Path, overwrite: bool) -> Path:
         raise RunDirError(f"--out {path}: exists and is not a directory: expected a directory")
     earlier = run_files(path)
     if earlier and not overwrite:
-        raise RunDirError(f"--out {path}: holds an earlier run ({earlier[0].name}): expected a new or empty "
-                          f"directory (or --overwrite to replace that run)")
+        raise RunDirError(
+            f"--out {path}: holds an earlier run ({earlier[0].name}): expected a new or empty "
+            f"directory (or --overwrite to replace that run)"
+        )
     for f in earlier:
         f.unlink()
     for sub in (path / name for name in COMPARE_RUNS):
@@ -76,7 +80,9 @@ def _mkdir(path: Path, parents: bool) -> None:
     try:
         path.mkdir(parents=parents, exist_ok=True)
     except OSError as exc:
-        raise RunDirError(f"--out {path}: cannot create it ({exc.strerror}): expected a writable location") from None
+        raise RunDirError(
+            f"--out {path}: cannot create it ({exc.strerror}): expected a writable location"
+        ) from None
 
 
 def check_writable(path: Path, need_bytes: int = 1 << 20) -> None:
@@ -89,8 +95,10 @@ def check_writable(path: Path, need_bytes: int = 1 << 20) -> None:
             os.fsync(f.fileno())
     except OSError as exc:
         reason = "no space left" if exc.errno in (errno.ENOSPC, errno.EDQUOT) else exc.strerror
-        raise RunDirError(f"--out {path}: cannot write there ({reason}): expected a writable directory "
-                          f"with at least {need_bytes >> 20} MiB free") from None
+        raise RunDirError(
+            f"--out {path}: cannot write there ({reason}): expected a writable directory "
+            f"with at least {need_bytes >> 20} MiB free"
+        ) from None
     finally:
         try:
             probe.unlink()

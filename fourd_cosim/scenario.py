@@ -29,24 +29,25 @@ AIRCRAFT_DIR = DATA_DIR / "aircraft"
 SCENARIO_DIR = DATA_DIR / "scenarios"
 DEFAULT_SCENARIO = SCENARIO_DIR / "default.toml"
 
-FT = 0.3048                       # m per international foot (exact)
-STOP_MARGIN = 25.0                # s flown after the last arrival when stop_time is not given
-MAX_WAYPOINTS = 32                # the guidance FMU's wp_* arrays (fmu_sources/guidance/variables.h)
+FT = 0.3048  # m per international foot (exact)
+STOP_MARGIN = 25.0  # s flown after the last arrival when stop_time is not given
+MAX_WAYPOINTS = 32  # the guidance FMU's wp_* arrays (fmu_sources/guidance/variables.h)
 CONTROLLERS = ("NID", "MPC")
 INTENSITIES = ("none", "light", "moderate", "severe")
 INSTANCES = ("aircraft", "turbulence", "guidance")
-MAX_FLIGHT_PATH_ANGLE = math.radians(20.0)   # |γ0| above this is not a transport-aircraft trim
-STEP_RANGE = (1e-4, 0.5)          # s, plausible communication steps for this system
+MAX_FLIGHT_PATH_ANGLE = math.radians(20.0)  # |γ0| above this is not a transport-aircraft trim
+STEP_RANGE = (1e-4, 0.5)  # s, plausible communication steps for this system
 # Steady wind ([wind], --wind, raw wind_* overrides): what a steady wind field can be. Jet-stream cores
 # reach 50-100 m/s (100-200 kt); strong convective up/downdrafts about 30 m/s.
-MAX_WIND_SPEED = 120.0            # m/s, horizontal
-MAX_VERTICAL_WIND = 30.0          # m/s
-WIND_SHEARS = ("none", "terminal", "other")     # the Turbulence FMU's wind_shear (docs/turbulence.md)
+MAX_WIND_SPEED = 120.0  # m/s, horizontal
+MAX_VERTICAL_WIND = 30.0  # m/s
+WIND_SHEARS = ("none", "terminal", "other")  # the Turbulence FMU's wind_shear (docs/turbulence.md)
 WIND_PARAMETERS = ("wind_speed", "wind_direction", "wind_vertical", "wind_shear")  # its steady wind
 # Departure limits when the data set gives none (docs/scenarios.md, [limits]): CS 25.337 manoeuvring limit
 # load factors of a transport aeroplane, flaps up (+2.5 g; -1 g up to V_C).
 LIMIT_LOAD_FACTORS = (-1.0, 2.5)
 FALLBACK_ALPHA = (math.radians(-10.0), math.radians(15.0))  # rad, for data sets without CL_0/CL_alpha/CL_max
+
 
 class ScenarioError(ValueError):
     """A bad scenario: one line naming the file, the field, the offending value and what was expected."""
@@ -62,6 +63,7 @@ def _show(value: Any) -> str:
 
 
 # ---- dataclasses ------------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class Waypoint:
@@ -91,7 +93,7 @@ class TurbulenceSettings:
 
     intensity: str = "moderate"
     seed: int = 1
-    spec: str | None = None       # "MIL-F-8785C" | "MIL-HDBK-1797"; None = the FMU's default
+    spec: str | None = None  # "MIL-F-8785C" | "MIL-HDBK-1797"; None = the FMU's default
 
 
 @dataclass(frozen=True)
@@ -103,7 +105,7 @@ class Envelope:
     airspeed_max: float
     altitude_min: float
     altitude_max: float
-    bank_max: float = math.acos(1.0 / LIMIT_LOAD_FACTORS[1])   # the bank of a level turn at +2.5 g: 66.4 deg
+    bank_max: float = math.acos(1.0 / LIMIT_LOAD_FACTORS[1])  # the bank of a level turn at +2.5 g: 66.4 deg
     alpha_min: float = FALLBACK_ALPHA[0]
     alpha_max: float = FALLBACK_ALPHA[1]
     load_factor_min: float = LIMIT_LOAD_FACTORS[0]
@@ -127,8 +129,12 @@ class Wind:
 
     def parameters(self) -> dict[str, Value]:
         """The Turbulence FMU's steady-wind parameters (fmu_sources/turbulence/variables.h)."""
-        return {"wind_speed": self.speed, "wind_direction": self.direction, "wind_vertical": self.down,
-                "wind_shear": self.shear}
+        return {
+            "wind_speed": self.speed,
+            "wind_direction": self.direction,
+            "wind_vertical": self.down,
+            "wind_shear": self.shear,
+        }
 
     def describe(self) -> str:
         """For display: "10 m/s from 270 deg" (degrees only here)."""
@@ -156,10 +162,17 @@ class Limits:
 
 def limits_from_envelope(env: Envelope) -> Limits:
     """The data set's departure limits (the defaults of a scenario's [limits] table)."""
-    return Limits(bank_max=env.bank_max, alpha_min=env.alpha_min, alpha_max=env.alpha_max,
-                  airspeed_min=env.airspeed_min, airspeed_max=env.airspeed_max,
-                  load_factor_min=env.load_factor_min, load_factor_max=env.load_factor_max,
-                  altitude_min=env.altitude_min, altitude_max=env.altitude_max)
+    return Limits(
+        bank_max=env.bank_max,
+        alpha_min=env.alpha_min,
+        alpha_max=env.alpha_max,
+        airspeed_min=env.airspeed_min,
+        airspeed_max=env.airspeed_max,
+        load_factor_min=env.load_factor_min,
+        load_factor_max=env.load_factor_max,
+        altitude_min=env.altitude_min,
+        altitude_max=env.altitude_max,
+    )
 
 
 @dataclass(frozen=True)
@@ -181,25 +194,25 @@ class Scenario:
     """
 
     name: str
-    source: str                                  # file path, or "<default>"
+    source: str  # file path, or "<default>"
     waypoints: tuple[Waypoint, ...]
     initial: InitialCondition
-    aircraft: str                                # data set name (or file) as written in the scenario
-    aircraft_file: str                           # resolved data set file
-    aircraft_parameters: dict[str, Value]        # the data set's values, FMU parameter names
+    aircraft: str  # data set name (or file) as written in the scenario
+    aircraft_file: str  # resolved data set file
+    aircraft_parameters: dict[str, Value]  # the data set's values, FMU parameter names
     envelope: Envelope
     turbulence: TurbulenceSettings = TurbulenceSettings()
     controller: str = "NID"
     gains: dict[str, float] = field(default_factory=dict)
     step_size: float = 0.02
     stop_time: float = 420.0
-    origin_lat: float = 0.0                      # rad, geodetic (WGS-84) latitude of the NED origin
-    origin_lon: float = 0.0                      # rad
-    origin_alt: float = 0.0                      # m, height of the NED origin (0 = mean sea level)
+    origin_lat: float = 0.0  # rad, geodetic (WGS-84) latitude of the NED origin
+    origin_lon: float = 0.0  # rad
+    origin_alt: float = 0.0  # m, height of the NED origin (0 = mean sea level)
     parameters: dict[str, dict[str, Value]] = field(default_factory=dict)
     description: str = ""
-    wind: Wind | None = None                     # None: no [wind] table (the FMU's still air or raw wind_*)
-    limits: Limits | None = None                 # None: the data set's envelope (limits_from_envelope)
+    wind: Wind | None = None  # None: no [wind] table (the FMU's still air or raw wind_*)
+    limits: Limits | None = None  # None: the data set's envelope (limits_from_envelope)
 
 
 def isa_density(altitude: float) -> float:
@@ -246,7 +259,7 @@ class _Reader:
     def __init__(self, file: str, table: Mapping[str, Any], path: str = "") -> None:
         self.file, self.table, self.path = file, table, path
         self.used: set[str] = set()
-        self.known: set[str] = set()      # alternatives worth listing in an unknown-key message
+        self.known: set[str] = set()  # alternatives worth listing in an unknown-key message
 
     def mention(self, *keys: str) -> None:
         self.known.update(keys)
@@ -315,7 +328,9 @@ class _Reader:
         deg = f"{key}_deg"
         self.mention(deg)
         if self.has(key) and self.has(deg):
-            raise self.error(deg, self.table[deg], f"either {self.name(key)} (rad) or {self.name(deg)}, not both")
+            raise self.error(
+                deg, self.table[deg], f"either {self.name(key)} (rad) or {self.name(deg)}, not both"
+            )
         if self.has(deg):
             return math.radians(self.number(deg))
         return self.number(key, default)
@@ -366,16 +381,25 @@ def _resolve_aircraft(file: str, name: str, base: Path, aircraft_dir: Path) -> P
             raise ScenarioError(file, "aircraft", name, f"an existing data set file (looked for {path})")
         return path
     if not re.fullmatch(r"[A-Za-z0-9_\-]+", name):
-        raise ScenarioError(file, "aircraft", name, "a data set name (letters, digits, _ and -) or a .toml file")
+        raise ScenarioError(
+            file, "aircraft", name, "a data set name (letters, digits, _ and -) or a .toml file"
+        )
     path = aircraft_dir / f"{name}.toml"
     if not path.is_file():
         known = sorted(p.stem for p in aircraft_dir.glob("*.toml")) if aircraft_dir.is_dir() else []
-        raise ScenarioError(file, "aircraft", name, f"a known data set (one of: {', '.join(known) or 'none found'})")
+        raise ScenarioError(
+            file, "aircraft", name, f"a known data set (one of: {', '.join(known) or 'none found'})"
+        )
     return path
 
 
-def load_aircraft(name: str, aircraft_dir: Path | None = None, *, scenario_file: str = "<aircraft>",
-                  base: Path | None = None) -> AircraftData:
+def load_aircraft(
+    name: str,
+    aircraft_dir: Path | None = None,
+    *,
+    scenario_file: str = "<aircraft>",
+    base: Path | None = None,
+) -> AircraftData:
     """Read a data set: every scalar is an FMU parameter (tables only group them), except the reserved
     ``[envelope]`` (airspeed_min/max m/s, altitude_min/max m) and ``[meta]`` tables."""
     path = _resolve_aircraft(scenario_file, name, base or Path.cwd(), aircraft_dir or AIRCRAFT_DIR)
@@ -403,16 +427,28 @@ def load_aircraft(name: str, aircraft_dir: Path | None = None, *, scenario_file:
         r = _Reader(str(path), data["envelope"], "envelope") if isinstance(data["envelope"], dict) else None
         if r is None:
             raise ScenarioError(path, "envelope", data["envelope"], "a table")
-        envelope = Envelope(r.number("airspeed_min"), r.number("airspeed_max"),
-                            r.number("altitude_min"), r.number("altitude_max"),
-                            bank_max=r.angle("bank_max", envelope.bank_max),
-                            alpha_min=r.angle("alpha_min", alpha_min),
-                            alpha_max=r.angle("alpha_max", alpha_max),
-                            load_factor_min=r.number("load_factor_min", envelope.load_factor_min),
-                            load_factor_max=r.number("load_factor_max", envelope.load_factor_max))
+        envelope = Envelope(
+            r.number("airspeed_min"),
+            r.number("airspeed_max"),
+            r.number("altitude_min"),
+            r.number("altitude_max"),
+            bank_max=r.angle("bank_max", envelope.bank_max),
+            alpha_min=r.angle("alpha_min", alpha_min),
+            alpha_max=r.angle("alpha_max", alpha_max),
+            load_factor_min=r.number("load_factor_min", envelope.load_factor_min),
+            load_factor_max=r.number("load_factor_max", envelope.load_factor_max),
+        )
         r.check_unknown()
-        if not (0 < envelope.airspeed_min < envelope.airspeed_max and envelope.altitude_min < envelope.altitude_max):
-            raise ScenarioError(path, "envelope", data["envelope"], "0 < airspeed_min < airspeed_max, altitude_min < altitude_max")
+        if not (
+            0 < envelope.airspeed_min < envelope.airspeed_max
+            and envelope.altitude_min < envelope.altitude_max
+        ):
+            raise ScenarioError(
+                path,
+                "envelope",
+                data["envelope"],
+                "0 < airspeed_min < airspeed_max, altitude_min < altitude_max",
+            )
         _check_limits(r, limits_from_envelope(envelope))
     return AircraftData(name=path.stem, path=path, parameters=params, envelope=envelope)
 
@@ -431,6 +467,7 @@ def _alpha_validity(params: Mapping[str, Value]) -> tuple[float, float]:
 
 def _check_limits(r: "_Reader", lim: Limits) -> None:
     """One home for what departure limits may be (data set [envelope] and scenario [limits])."""
+
     def field(key: str) -> str:
         return f"{key}_deg" if r.has(f"{key}_deg") else key
 
@@ -447,8 +484,9 @@ def _check_limits(r: "_Reader", lim: Limits) -> None:
     if not 0.0 < lim.alpha_max < math.pi / 2:
         raise bad("alpha_max", lim.alpha_max, "an angle of attack in (0, pi/2) rad")
     if not 0.0 <= lim.airspeed_min < lim.airspeed_max:
-        raise bad("airspeed_min", lim.airspeed_min,
-                  f"0 <= airspeed_min < airspeed_max ({lim.airspeed_max:g} m/s)")
+        raise bad(
+            "airspeed_min", lim.airspeed_min, f"0 <= airspeed_min < airspeed_max ({lim.airspeed_max:g} m/s)"
+        )
     if not lim.load_factor_min < 1.0:
         raise bad("load_factor_min", lim.load_factor_min, "a load factor below 1 g (level flight is 1 g)")
     if not lim.load_factor_max > 1.0:
@@ -481,6 +519,7 @@ def _check_parameter_value(file: str, name: str, v: Any) -> None:
 
 # ---- steady wind and departure limits ----------------------------------------------------------------
 
+
 def _check_wind_speed(file: str, name: str, v: float) -> None:
     if not 0.0 <= v <= MAX_WIND_SPEED:
         raise ScenarioError(file, name, v, f"a steady wind speed in [0, {MAX_WIND_SPEED:g}] m/s")
@@ -490,8 +529,12 @@ def _check_wind_direction(file: str, name: str, v: float, degrees: bool) -> None
     if degrees and not -360.0 <= v <= 360.0:
         raise ScenarioError(file, name, v, "the direction the wind blows from, in [-360, 360] degrees")
     if not degrees and not -2.0 * math.pi <= v <= 2.0 * math.pi:
-        raise ScenarioError(file, name, v, "the direction the wind blows from, in [-2 pi, 2 pi] rad "
-                                           "(for degrees use direction_deg)")
+        raise ScenarioError(
+            file,
+            name,
+            v,
+            "the direction the wind blows from, in [-2 pi, 2 pi] rad (for degrees use direction_deg)",
+        )
 
 
 def _check_wind_vertical(file: str, name: str, v: float) -> None:
@@ -530,18 +573,27 @@ def _wind_table(top: _Reader) -> Wind | None:
     return Wind(speed=speed, direction=direction, down=-vertical if key == "up" else vertical, shear=shear)
 
 
-def _check_raw_wind(file: str, prefix: str, table: Mapping[str, Any], wind: Wind | None,
-                    given_by: str) -> None:
+def _check_raw_wind(
+    file: str, prefix: str, table: Mapping[str, Any], wind: Wind | None, given_by: str
+) -> None:
     """Raw wind_* overrides of the Turbulence FMU: checked like [wind], and never together with it."""
-    checks = {"wind_speed": _check_wind_speed, "wind_vertical": _check_wind_vertical,
-              "wind_direction": lambda f, n, x: _check_wind_direction(f, n, x, False)}
+    checks = {
+        "wind_speed": _check_wind_speed,
+        "wind_vertical": _check_wind_vertical,
+        "wind_direction": lambda f, n, x: _check_wind_direction(f, n, x, False),
+    }
     for key in WIND_PARAMETERS:
         if key not in table:
             continue
         v, name = table[key], f"{prefix}.{key}"
         if wind is not None:
-            raise ScenarioError(file, name, v, f"the wind given in one place: {given_by} sets it already "
-                                               "(drop the raw wind_* override or the wind)")
+            raise ScenarioError(
+                file,
+                name,
+                v,
+                f"the wind given in one place: {given_by} sets it already "
+                "(drop the raw wind_* override or the wind)",
+            )
         if key == "wind_shear":
             _check_wind_shear(file, name, v)
             continue
@@ -558,8 +610,9 @@ def parse_wind(text: str, file: str = "--wind") -> Wind:
             raise ValueError(text)
         speed, direction = float(speed_text), float(dir_text)
     except ValueError:
-        raise ScenarioError(file, "wind", text,
-                            "SPEED@DIR: m/s @ degrees the wind blows from, e.g. 15@270") from None
+        raise ScenarioError(
+            file, "wind", text, "SPEED@DIR: m/s @ degrees the wind blows from, e.g. 15@270"
+        ) from None
     if not math.isfinite(speed):
         raise ScenarioError(file, "wind.speed", speed, "a finite number")
     _check_wind_speed(file, "wind.speed", speed)
@@ -576,23 +629,31 @@ def _limits_table(top: _Reader, env: Envelope, initial: InitialCondition) -> Lim
         return None
     r = top.sub("limits")
     base = limits_from_envelope(env)
-    lim = Limits(bank_max=r.angle("bank_max", base.bank_max), alpha_min=r.angle("alpha_min", base.alpha_min),
-                 alpha_max=r.angle("alpha_max", base.alpha_max),
-                 airspeed_min=r.number("airspeed_min", base.airspeed_min),
-                 airspeed_max=r.number("airspeed_max", base.airspeed_max),
-                 load_factor_min=r.number("load_factor_min", base.load_factor_min),
-                 load_factor_max=r.number("load_factor_max", base.load_factor_max),
-                 altitude_min=r.number("altitude_min", base.altitude_min),
-                 altitude_max=r.number("altitude_max", base.altitude_max),
-                 enabled=r.boolean("enabled", True))
+    lim = Limits(
+        bank_max=r.angle("bank_max", base.bank_max),
+        alpha_min=r.angle("alpha_min", base.alpha_min),
+        alpha_max=r.angle("alpha_max", base.alpha_max),
+        airspeed_min=r.number("airspeed_min", base.airspeed_min),
+        airspeed_max=r.number("airspeed_max", base.airspeed_max),
+        load_factor_min=r.number("load_factor_min", base.load_factor_min),
+        load_factor_max=r.number("load_factor_max", base.load_factor_max),
+        altitude_min=r.number("altitude_min", base.altitude_min),
+        altitude_max=r.number("altitude_max", base.altitude_max),
+        enabled=r.boolean("enabled", True),
+    )
     r.check_unknown()
     _check_limits(r, lim)
-    for key, value, lo, hi, unit in (("airspeed", initial.airspeed, lim.airspeed_min, lim.airspeed_max, "m/s"),
-                                     ("altitude", initial.altitude, lim.altitude_min, lim.altitude_max, "m")):
+    for key, value, lo, hi, unit in (
+        ("airspeed", initial.airspeed, lim.airspeed_min, lim.airspeed_max, "m/s"),
+        ("altitude", initial.altitude, lim.altitude_min, lim.altitude_max, "m"),
+    ):
         if not lo < value < hi:
             low = value <= lo
-            raise r.error(f"{key}_min" if low else f"{key}_max", lo if low else hi,
-                          f"a limit the initial {key} {value:g} {unit} is within")
+            raise r.error(
+                f"{key}_min" if low else f"{key}_max",
+                lo if low else hi,
+                f"a limit the initial {key} {value:g} {unit} is within",
+            )
     return lim
 
 
@@ -611,14 +672,18 @@ def parse_set(items: Sequence[str], file: str = "--set") -> dict[str, dict[str, 
         target, sep, text = str(item).partition("=")
         inst, dot, key = target.strip().partition(".")
         if not sep or not dot or not text.strip():
-            raise ScenarioError(file, target.strip() or "<empty>", item,
-                                "INSTANCE.PARAM=VALUE, e.g. guidance.K_L=0.001")
+            raise ScenarioError(
+                file, target.strip() or "<empty>", item, "INSTANCE.PARAM=VALUE, e.g. guidance.K_L=0.001"
+            )
         key = key.strip()
         if inst not in INSTANCES:
-            raise ScenarioError(file, f"parameters.{inst}", item, f"an instance name ({', '.join(INSTANCES)})")
+            raise ScenarioError(
+                file, f"parameters.{inst}", item, f"an instance name ({', '.join(INSTANCES)})"
+            )
         if not _SET_NAME.match(key):
-            raise ScenarioError(file, f"parameters.{inst}.{key}", item,
-                                "an FMU parameter name such as K_L or wp_north[2]")
+            raise ScenarioError(
+                file, f"parameters.{inst}.{key}", item, "an FMU parameter name such as K_L or wp_north[2]"
+            )
         try:
             value: Any = tomllib.loads(f"v = {text.strip()}")["v"]
         except tomllib.TOMLDecodeError:
@@ -628,7 +693,9 @@ def parse_set(items: Sequence[str], file: str = "--set") -> dict[str, dict[str, 
     return out
 
 
-def parse_scenario(data: Mapping[str, Any], file: str, base: Path, aircraft_dir: Path | None = None) -> Scenario:
+def parse_scenario(
+    data: Mapping[str, Any], file: str, base: Path, aircraft_dir: Path | None = None
+) -> Scenario:
     """Check a parsed TOML document and build the :class:`Scenario` (all errors are ScenarioError)."""
     top = _Reader(file, data)
     name = top.string("name", Path(file).stem if file != "<default>" else "default")
@@ -654,25 +721,43 @@ def parse_scenario(data: Mapping[str, Any], file: str, base: Path, aircraft_dir:
 
     ini = top.sub("initial", required=True)
     n0, e0 = _position(ini, origin)
-    initial = InitialCondition(north=n0, east=e0, altitude=ini.altitude(), airspeed=ini.number("airspeed"),
-                               heading=ini.angle("heading"), flight_path_angle=ini.angle("flight_path_angle", 0.0))
+    initial = InitialCondition(
+        north=n0,
+        east=e0,
+        altitude=ini.altitude(),
+        airspeed=ini.number("airspeed"),
+        heading=ini.angle("heading"),
+        flight_path_angle=ini.angle("flight_path_angle", 0.0),
+    )
     ini.check_unknown()
     if not env.airspeed_min <= initial.airspeed <= env.airspeed_max:
-        raise ini.error("airspeed", initial.airspeed,
-                        f"an airspeed within the envelope of data set {data_set.name!r} "
-                        f"[{env.airspeed_min:g}, {env.airspeed_max:g}] m/s")
+        raise ini.error(
+            "airspeed",
+            initial.airspeed,
+            f"an airspeed within the envelope of data set {data_set.name!r} "
+            f"[{env.airspeed_min:g}, {env.airspeed_max:g}] m/s",
+        )
     if not env.altitude_min <= initial.altitude <= env.altitude_max:
-        raise ini.error("altitude", initial.altitude,
-                        f"an altitude within the envelope of data set {data_set.name!r} "
-                        f"[{env.altitude_min:g}, {env.altitude_max:g}] m")
+        raise ini.error(
+            "altitude",
+            initial.altitude,
+            f"an altitude within the envelope of data set {data_set.name!r} "
+            f"[{env.altitude_min:g}, {env.altitude_max:g}] m",
+        )
     v_stall = stall_speed(data_set.parameters, initial.altitude)
     if v_stall is not None and initial.airspeed < v_stall:
-        raise ini.error("airspeed", initial.airspeed,
-                        f"an airspeed above the 1-g stall speed of data set {data_set.name!r} at "
-                        f"{initial.altitude:g} m: {v_stall:.1f} m/s (from mass, wing_area, CL_max)")
+        raise ini.error(
+            "airspeed",
+            initial.airspeed,
+            f"an airspeed above the 1-g stall speed of data set {data_set.name!r} at "
+            f"{initial.altitude:g} m: {v_stall:.1f} m/s (from mass, wing_area, CL_max)",
+        )
     if abs(initial.flight_path_angle) > MAX_FLIGHT_PATH_ANGLE:
-        raise ini.error("flight_path_angle", initial.flight_path_angle,
-                        f"|flight path angle| <= {MAX_FLIGHT_PATH_ANGLE:.4f} rad (20 deg)")
+        raise ini.error(
+            "flight_path_angle",
+            initial.flight_path_angle,
+            f"|flight path angle| <= {MAX_FLIGHT_PATH_ANGLE:.4f} rad (20 deg)",
+        )
 
     waypoints = _waypoints(top, origin, data_set)
 
@@ -697,7 +782,9 @@ def parse_scenario(data: Mapping[str, Any], file: str, base: Path, aircraft_dir:
     sim = top.sub("simulation")
     step = sim.number("step_size", 0.02)
     if not STEP_RANGE[0] <= step <= STEP_RANGE[1]:
-        raise sim.error("step_size", step, f"a communication step in [{STEP_RANGE[0]:g}, {STEP_RANGE[1]:g}] s")
+        raise sim.error(
+            "step_size", step, f"a communication step in [{STEP_RANGE[0]:g}, {STEP_RANGE[1]:g}] s"
+        )
     stop = sim.number("stop_time", waypoints[-1].time + STOP_MARGIN)
     if stop < step:
         raise sim.error("stop_time", stop, f"a stop time of at least one step ({step:g} s)")
@@ -709,15 +796,33 @@ def parse_scenario(data: Mapping[str, Any], file: str, base: Path, aircraft_dir:
     _check_raw_wind(file, "parameters.turbulence", params.get("turbulence", {}), wind, "the [wind] table")
     top.check_unknown()
     lat0, lon0, alt0 = origin if origin is not None else (0.0, 0.0, 0.0)
-    return Scenario(name=name, source=file, description=description, waypoints=waypoints, initial=initial,
-                    aircraft=aircraft_name, aircraft_file=str(data_set.path),
-                    aircraft_parameters=dict(data_set.parameters), envelope=env,
-                    turbulence=TurbulenceSettings(intensity, seed, spec), controller=controller, gains=gains,
-                    step_size=step, stop_time=stop, origin_lat=lat0, origin_lon=lon0, origin_alt=alt0,
-                    parameters=params, wind=wind, limits=limits)
+    return Scenario(
+        name=name,
+        source=file,
+        description=description,
+        waypoints=waypoints,
+        initial=initial,
+        aircraft=aircraft_name,
+        aircraft_file=str(data_set.path),
+        aircraft_parameters=dict(data_set.parameters),
+        envelope=env,
+        turbulence=TurbulenceSettings(intensity, seed, spec),
+        controller=controller,
+        gains=gains,
+        step_size=step,
+        stop_time=stop,
+        origin_lat=lat0,
+        origin_lon=lon0,
+        origin_alt=alt0,
+        parameters=params,
+        wind=wind,
+        limits=limits,
+    )
 
 
-def _waypoints(top: _Reader, origin: tuple[float, float, float] | None, data_set: AircraftData) -> tuple[Waypoint, ...]:
+def _waypoints(
+    top: _Reader, origin: tuple[float, float, float] | None, data_set: AircraftData
+) -> tuple[Waypoint, ...]:
     raw = top.raw("waypoints")
     if not isinstance(raw, list) or not all(isinstance(w, dict) for w in raw):
         raise top.error("waypoints", raw, "an array of tables ([[waypoints]])")
@@ -733,8 +838,12 @@ def _waypoints(top: _Reader, origin: tuple[float, float, float] | None, data_set
         wp = Waypoint(north=n, east=e, altitude=r.altitude(), time=r.number("time"))
         r.check_unknown()
         if not env.altitude_min <= wp.altitude <= env.altitude_max:
-            raise r.error("altitude", wp.altitude, f"an altitude within the envelope of data set {data_set.name!r} "
-                                                   f"[{env.altitude_min:g}, {env.altitude_max:g}] m")
+            raise r.error(
+                "altitude",
+                wp.altitude,
+                f"an altitude within the envelope of data set {data_set.name!r} "
+                f"[{env.altitude_min:g}, {env.altitude_max:g}] m",
+            )
         if i == 1 and wp.time < 0.0:
             raise r.error("time", wp.time, "a time of arrival >= 0 s (seconds from start)")
         if out:
@@ -744,10 +853,13 @@ def _waypoints(top: _Reader, origin: tuple[float, float, float] | None, data_set
             dist = math.dist((prev.north, prev.east, prev.altitude), (wp.north, wp.east, wp.altitude))
             speed = dist / (wp.time - prev.time)
             if not env.airspeed_min <= speed <= env.airspeed_max:
-                raise r.error("time", wp.time,
-                              f"a time of arrival giving a leg speed within the envelope of data set {data_set.name!r} "
-                              f"[{env.airspeed_min:g}, {env.airspeed_max:g}] m/s (leg {i - 1}->{i} needs "
-                              f"{speed:.1f} m/s over {dist:.0f} m)")
+                raise r.error(
+                    "time",
+                    wp.time,
+                    f"a time of arrival giving a leg speed within the envelope of data set {data_set.name!r} "
+                    f"[{env.airspeed_min:g}, {env.airspeed_max:g}] m/s (leg {i - 1}->{i} needs "
+                    f"{speed:.1f} m/s over {dist:.0f} m)",
+                )
         out.append(wp)
     return tuple(out)
 
@@ -774,9 +886,13 @@ def resolve_scenario(name: str | Path) -> Path:
     shipped = {n: f for n, _, f in shipped_scenarios()}
     if text in shipped:
         return shipped[text]
-    raise ScenarioError(text, "<file>", text,
-                        "an existing scenario file or the name of a shipped scenario "
-                        f"(one of: {', '.join(shipped) or 'none'}; see `fourd-cosim scenarios`)")
+    raise ScenarioError(
+        text,
+        "<file>",
+        text,
+        "an existing scenario file or the name of a shipped scenario "
+        f"(one of: {', '.join(shipped) or 'none'}; see `fourd-cosim scenarios`)",
+    )
 
 
 def load_scenario(path: str | Path, aircraft_dir: Path | None = None) -> Scenario:
@@ -802,10 +918,16 @@ def default_scenario(aircraft_dir: Path | None = None) -> Scenario:
     return parse_scenario(data, "<default>", DEFAULT_SCENARIO.parent, aircraft_dir)
 
 
-def with_overrides(scenario: Scenario, controller: str | None = None, turbulence: str | None = None,
-                   seed: int | None = None, stop_time: float | None = None,
-                   step_size: float | None = None, wind: Wind | str | None = None,
-                   parameters: Mapping[str, Mapping[str, Value]] | Sequence[str] | None = None) -> Scenario:
+def with_overrides(
+    scenario: Scenario,
+    controller: str | None = None,
+    turbulence: str | None = None,
+    seed: int | None = None,
+    stop_time: float | None = None,
+    step_size: float | None = None,
+    wind: Wind | str | None = None,
+    parameters: Mapping[str, Mapping[str, Value]] | Sequence[str] | None = None,
+) -> Scenario:
     """A copy with command-line overrides applied and checked (errors name the option's field).
 
     ``wind`` (a Wind or the CLI's "SPEED@DIR") replaces the [wind] speed and direction (its vertical
@@ -820,20 +942,30 @@ def with_overrides(scenario: Scenario, controller: str | None = None, turbulence
             raise ScenarioError("--wind", "wind", wind, "SPEED@DIR or a fourd_cosim.scenario.Wind")
         old = scenario.wind or Wind()
         new_wind = replace(old, speed=w.speed, direction=w.direction)
-        _check_raw_wind(file, "parameters.turbulence", scenario.parameters.get("turbulence", {}), new_wind,
-                        "--wind")
+        _check_raw_wind(
+            file, "parameters.turbulence", scenario.parameters.get("turbulence", {}), new_wind, "--wind"
+        )
         changes["wind"] = new_wind
     if parameters is not None:
-        extra = parse_set(parameters) if not isinstance(parameters, Mapping) else {
-            inst: dict(table) for inst, table in parameters.items()}
+        extra = (
+            parse_set(parameters)
+            if not isinstance(parameters, Mapping)
+            else {inst: dict(table) for inst, table in parameters.items()}
+        )
         for inst, table in extra.items():
             if inst not in INSTANCES:
-                raise ScenarioError("--set", f"parameters.{inst}", table,
-                                    f"an instance name ({', '.join(INSTANCES)})")
+                raise ScenarioError(
+                    "--set", f"parameters.{inst}", table, f"an instance name ({', '.join(INSTANCES)})"
+                )
             for key, v in table.items():
                 _check_parameter_value("--set", f"parameters.{inst}.{key}", v)
-        _check_raw_wind("--set", "parameters.turbulence", extra.get("turbulence", {}), new_wind,
-                        "the [wind] table" if wind is None else "--wind")
+        _check_raw_wind(
+            "--set",
+            "parameters.turbulence",
+            extra.get("turbulence", {}),
+            new_wind,
+            "the [wind] table" if wind is None else "--wind",
+        )
         merged = {inst: dict(table) for inst, table in scenario.parameters.items()}
         for inst, table in extra.items():
             merged.setdefault(inst, {}).update(table)
@@ -854,12 +986,22 @@ def with_overrides(scenario: Scenario, controller: str | None = None, turbulence
     changes["turbulence"] = turb
     step = scenario.step_size if step_size is None else step_size
     if step_size is not None:
-        if isinstance(step, bool) or not isinstance(step, (int, float)) or not STEP_RANGE[0] <= step <= STEP_RANGE[1]:
-            raise ScenarioError(file, "simulation.step_size", step_size,
-                                f"a communication step in [{STEP_RANGE[0]:g}, {STEP_RANGE[1]:g}] s")
+        if (
+            isinstance(step, bool)
+            or not isinstance(step, (int, float))
+            or not STEP_RANGE[0] <= step <= STEP_RANGE[1]
+        ):
+            raise ScenarioError(
+                file,
+                "simulation.step_size",
+                step_size,
+                f"a communication step in [{STEP_RANGE[0]:g}, {STEP_RANGE[1]:g}] s",
+            )
         changes["step_size"] = float(step)
     if stop_time is not None:
         if isinstance(stop_time, bool) or not isinstance(stop_time, (int, float)) or not stop_time >= step:
-            raise ScenarioError(file, "simulation.stop_time", stop_time, f"a stop time of at least one step ({step:g} s)")
+            raise ScenarioError(
+                file, "simulation.stop_time", stop_time, f"a stop time of at least one step ({step:g} s)"
+            )
         changes["stop_time"] = float(stop_time)
     return replace(scenario, **changes)

@@ -45,13 +45,31 @@ SOURCES: dict[str, tuple[str, ...]] = {
 # Connections the system cannot fly without (design.md); every guidance input must be connected too.
 REQUIRED_CONNECTIONS: tuple[tuple[str, str, str, str], ...] = (
     *(("aircraft", v, "turbulence", v) for v in ("airspeed", "altitude")),
-    *(("turbulence", v, "aircraft", v) for v in ("gust_u", "gust_v", "gust_w", "gust_p", "gust_q", "gust_r",
-                                                 "wind_north", "wind_east", "wind_down")),
+    *(
+        ("turbulence", v, "aircraft", v)
+        for v in (
+            "gust_u",
+            "gust_v",
+            "gust_w",
+            "gust_p",
+            "gust_q",
+            "gust_r",
+            "wind_north",
+            "wind_east",
+            "wind_down",
+        )
+    ),
     *(("guidance", v, "aircraft", v) for v in ("elevator_cmd", "aileron_cmd", "rudder_cmd", "throttle_cmd")),
 )
-INITIAL_PARAMETERS = {"north": "north_0", "east": "east_0", "altitude": "altitude_0", "airspeed": "airspeed_0",
-                      "heading": "heading_0", "flight_path_angle": "flight_path_angle_0"}
-WINGSPAN_KEYS = ("wingspan", "b", "span")     # data-set names that may carry the wing span
+INITIAL_PARAMETERS = {
+    "north": "north_0",
+    "east": "east_0",
+    "altitude": "altitude_0",
+    "airspeed": "airspeed_0",
+    "heading": "heading_0",
+    "flight_path_angle": "flight_path_angle_0",
+}
+WINGSPAN_KEYS = ("wingspan", "b", "span")  # data-set names that may carry the wing span
 
 
 class SystemSpecError(ValueError):
@@ -65,7 +83,7 @@ class Component:
     name: str
     fmu: Path
     parameters: dict[str, Value] = field(default_factory=dict)
-    step_multiple: int = 1            # steps every step_multiple base steps
+    step_multiple: int = 1  # steps every step_multiple base steps
 
 
 @dataclass(frozen=True)
@@ -98,11 +116,13 @@ class System:
         for c in self.components:
             if c.name == name:
                 return c
-        raise SystemSpecError(f"no component {name!r} in system {self.name!r} "
-                              f"(components: {', '.join(c.name for c in self.components)})")
+        raise SystemSpecError(
+            f"no component {name!r} in system {self.name!r} "
+            f"(components: {', '.join(c.name for c in self.components)})"
+        )
 
 
-KINDS = ("Real", "Integer", "Boolean")   # the types that travel over connections
+KINDS = ("Real", "Integer", "Boolean")  # the types that travel over connections
 
 
 def transfer_kind(var: Any) -> str:
@@ -120,18 +140,20 @@ class CheckedComponent:
     """A component checked against its FMU: model description, variables, converted parameter values."""
 
     name: str
-    fmu: Path                                   # resolved
-    model: Any                                  # fmpy ModelDescription
+    fmu: Path  # resolved
+    model: Any  # fmpy ModelDescription
     step_multiple: int
-    variables: Mapping[str, Any]                # name → fmpy ScalarVariable
-    parameters: tuple[tuple[Any, Value], ...]   # (variable, value) in binding order
+    variables: Mapping[str, Any]  # name → fmpy ScalarVariable
+    parameters: tuple[tuple[Any, Value], ...]  # (variable, value) in binding order
 
     def variable(self, name: str) -> Any:
         """The model variable ``name`` (SystemSpecError naming the component and the variable if absent)."""
         try:
             return self.variables[name]
         except KeyError:
-            raise SystemSpecError(f"component {self.name!r} ({self.fmu.name}) has no variable {name!r}") from None
+            raise SystemSpecError(
+                f"component {self.name!r} ({self.fmu.name}) has no variable {name!r}"
+            ) from None
 
 
 @dataclass(frozen=True)
@@ -139,9 +161,9 @@ class CheckedConnection:
     """A connection whose ends are an output and an input of one transfer type (variables resolved)."""
 
     start_component: str
-    start: Any            # fmpy ScalarVariable (an output)
+    start: Any  # fmpy ScalarVariable (an output)
     end_component: str
-    end: Any              # fmpy ScalarVariable (an input)
+    end: Any  # fmpy ScalarVariable (an input)
     factor: float = 1.0
     offset: float = 0.0
 
@@ -167,7 +189,9 @@ class CheckedSystem:
         for c in self.components:
             if c.name == name:
                 return c
-        raise SystemSpecError(f"no component named {name!r} (have {', '.join(c.name for c in self.components)})")
+        raise SystemSpecError(
+            f"no component named {name!r} (have {', '.join(c.name for c in self.components)})"
+        )
 
     def source_of(self, component: str, variable: str) -> str | None:
         """The output ("<component>.<variable>") that drives input ``component.variable``, or None."""
@@ -179,9 +203,11 @@ class CheckedSystem:
 
 # ---- model descriptions -------------------------------------------------------------------------------
 
+
 @lru_cache(maxsize=32)
 def _md_cached(path: str, mtime: float, size: int):
     from fmpy import read_model_description
+
     return read_model_description(path, validate=False)
 
 
@@ -193,7 +219,7 @@ def model_description(fmu: Path):
     st = p.stat()
     try:
         return _md_cached(str(p.resolve()), st.st_mtime, st.st_size)
-    except Exception as exc:   # fmpy raises various types for broken archives
+    except Exception as exc:  # fmpy raises various types for broken archives
         raise SystemSpecError(f"cannot read the model description of {p}: {exc}") from None
 
 
@@ -203,6 +229,7 @@ def variables(fmu: Path) -> dict[str, Any]:
 
 
 # ---- connections ---------------------------------------------------------------------------------------
+
 
 def compute_connections(fmus: Mapping[str, Path]) -> list[Connection]:
     """Connect every input to the same-named output of its source component (``SOURCES`` order; other
@@ -218,33 +245,43 @@ def compute_connections(fmus: Mapping[str, Path]) -> list[Connection]:
             for level in levels:
                 found = [s for s in level if vname in vars_of[s] and vars_of[s][vname].causality == "output"]
                 if len(found) > 1:
-                    raise SystemSpecError(f"input {dst}.{vname} could come from {', '.join(found)}: ambiguous; "
-                                          "connect it explicitly")
+                    raise SystemSpecError(
+                        f"input {dst}.{vname} could come from {', '.join(found)}: ambiguous; "
+                        "connect it explicitly"
+                    )
                 if found:
                     src = found[0]
                     st = vars_of[src][vname].type
                     if st != v.type:
-                        raise SystemSpecError(f"connection {src}.{vname} -> {dst}.{vname}: output is {st}, "
-                                              f"input is {v.type}; expected the same type")
+                        raise SystemSpecError(
+                            f"connection {src}.{vname} -> {dst}.{vname}: output is {st}, "
+                            f"input is {v.type}; expected the same type"
+                        )
                     out.append(Connection(src, vname, dst, vname))
                     break
     have = {(c.start_component, c.start_connector, c.end_component, c.end_connector) for c in out}
     if {"aircraft", "turbulence", "guidance"} <= set(fmus):
         for src, sv, dst, dv in REQUIRED_CONNECTIONS:
             if (src, sv, dst, dv) not in have:
-                why = (f"{src} FMU {fmus[src]} declares no output {sv!r}" if vars_of[src].get(sv) is None
-                       or vars_of[src][sv].causality != "output" else
-                       f"{dst} FMU {fmus[dst]} declares no input {dv!r}")
+                why = (
+                    f"{src} FMU {fmus[src]} declares no output {sv!r}"
+                    if vars_of[src].get(sv) is None or vars_of[src][sv].causality != "output"
+                    else f"{dst} FMU {fmus[dst]} declares no input {dv!r}"
+                )
                 raise SystemSpecError(f"expected connection {src}.{sv} -> {dst}.{dv} is missing: {why}")
         for vname, v in vars_of["guidance"].items():
-            if v.causality == "input" and not any(c.end_component == "guidance" and c.end_connector == vname
-                                                  for c in out):
-                raise SystemSpecError(f"guidance input {vname!r} has no source: the aircraft FMU "
-                                      f"{fmus['aircraft']} declares no output {vname!r}")
+            if v.causality == "input" and not any(
+                c.end_component == "guidance" and c.end_connector == vname for c in out
+            ):
+                raise SystemSpecError(
+                    f"guidance input {vname!r} has no source: the aircraft FMU "
+                    f"{fmus['aircraft']} declares no output {vname!r}"
+                )
     return out
 
 
 # ---- parameter bindings ------------------------------------------------------------------------------
+
 
 class VariableValueError(SystemSpecError):
     """A value an FMU variable cannot take: names where, the variable, the value and what was expected."""
@@ -265,8 +302,11 @@ def coerce_value(var: Any, value: Any, where: str) -> Value:
         return VariableValueError(where, name, value, expected)
 
     if vtype == "Real":
-        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (numbers.Real, np.floating)) \
-                or not math.isfinite(value):
+        if (
+            isinstance(value, (bool, np.bool_))
+            or not isinstance(value, (numbers.Real, np.floating))
+            or not math.isfinite(value)
+        ):
             raise bad("a finite number (Real)")
         value = float(value)
     elif vtype in ("Integer", "Enumeration"):
@@ -287,8 +327,13 @@ def coerce_value(var: Any, value: Any, where: str) -> Value:
         hi = float(var.max) if var.max not in (None, "") else math.inf
         if not lo <= value <= hi:
             unit = f" {var.unit}" if getattr(var, "unit", None) else ""
-            rng = (f"a value in [{var.min}, {var.max}]{unit}" if lo > -math.inf and hi < math.inf
-                   else f"a value >= {var.min}{unit}" if lo > -math.inf else f"a value <= {var.max}{unit}")
+            rng = (
+                f"a value in [{var.min}, {var.max}]{unit}"
+                if lo > -math.inf and hi < math.inf
+                else f"a value >= {var.min}{unit}"
+                if lo > -math.inf
+                else f"a value <= {var.max}{unit}"
+            )
             raise bad(rng)
     return value
 
@@ -308,10 +353,14 @@ class _Binder:
     def set(self, var: str, value: Any, origin: str) -> None:
         v = self.vars.get(var)
         if v is None:
-            raise SystemSpecError(f"{origin}: {var!r}: the {self.name} FMU {self.fmu} declares no such parameter")
+            raise SystemSpecError(
+                f"{origin}: {var!r}: the {self.name} FMU {self.fmu} declares no such parameter"
+            )
         if v.causality != "parameter":
-            raise SystemSpecError(f"{origin}: {var!r} is an {v.causality} of the {self.name} FMU {self.fmu}, "
-                                  "expected a parameter")
+            raise SystemSpecError(
+                f"{origin}: {var!r} is an {v.causality} of the {self.name} FMU {self.fmu}, "
+                "expected a parameter"
+            )
         self.values[var] = coerce_value(v, value, f"{origin} ({self.name})")
 
     def set_if_declared(self, var: str, value: Any, origin: str) -> None:
@@ -348,8 +397,10 @@ def system_from_scenario(scenario: Any, fmus: Mapping[str, Path]) -> System:
     plan = f"{scenario.source}: waypoints"
     size = gd.array_size("wp_north")
     if len(scenario.waypoints) > size:
-        raise SystemSpecError(f"{plan}: {len(scenario.waypoints)} waypoints: expected at most {size} "
-                              f"(the guidance FMU's wp_north array)")
+        raise SystemSpecError(
+            f"{plan}: {len(scenario.waypoints)} waypoints: expected at most {size} "
+            f"(the guidance FMU's wp_north array)"
+        )
     gd.set("n_waypoints", len(scenario.waypoints), plan)
     for i, w in enumerate(scenario.waypoints, start=1):
         gd.set(f"wp_north[{i}]", w.north, plan)
@@ -366,10 +417,12 @@ def system_from_scenario(scenario: Any, fmus: Mapping[str, Path]) -> System:
     tu.set("seed", scenario.turbulence.seed, turb)
     if scenario.turbulence.spec is not None:
         tu.set("spec", scenario.turbulence.spec, turb)
-    span = next((scenario.aircraft_parameters[k] for k in WINGSPAN_KEYS if k in scenario.aircraft_parameters), None)
+    span = next(
+        (scenario.aircraft_parameters[k] for k in WINGSPAN_KEYS if k in scenario.aircraft_parameters), None
+    )
     if span is not None:
         tu.set_if_declared("wingspan", span, data_set)
-    wind = getattr(scenario, "wind", None)      # the [wind] table → the Turbulence FMU's steady wind
+    wind = getattr(scenario, "wind", None)  # the [wind] table → the Turbulence FMU's steady wind
     if wind is not None:
         for key, value in wind.parameters().items():
             tu.set(key, value, f"{scenario.source}: wind")
@@ -379,11 +432,18 @@ def system_from_scenario(scenario: Any, fmus: Mapping[str, Path]) -> System:
             b[inst].set(key, value, f"{scenario.source}: parameters.{inst}")
 
     components = [Component(name, bb.fmu, dict(bb.values)) for name, bb in b.items()]
-    return System(components=components, connections=compute_connections(fmus), step_size=scenario.step_size,
-                  start_time=0.0, stop_time=scenario.stop_time, name=scenario.name)
+    return System(
+        components=components,
+        connections=compute_connections(fmus),
+        step_size=scenario.step_size,
+        start_time=0.0,
+        stop_time=scenario.stop_time,
+        name=scenario.name,
+    )
 
 
 # ---- SSP write ------------------------------------------------------------------------------------------
+
 
 def _q(prefix: str, tag: str) -> str:
     return f"{{{NS[prefix]}}}{tag}"
@@ -401,11 +461,15 @@ def _ssv_type(value: Value) -> tuple[str, str]:
         return "Integer", str(value)
     if isinstance(value, float):
         if not math.isfinite(value):
-            raise SystemSpecError(f"parameter value {value!r} cannot be written to an .ssv: expected a finite number")
+            raise SystemSpecError(
+                f"parameter value {value!r} cannot be written to an .ssv: expected a finite number"
+            )
         return "Real", repr(value)
     if isinstance(value, str):
         return "String", value
-    raise SystemSpecError(f"parameter value {value!r} ({type(value).__name__}): expected float, int, bool or str")
+    raise SystemSpecError(
+        f"parameter value {value!r} ({type(value).__name__}): expected float, int, bool or str"
+    )
 
 
 def ssv_xml(name: str, parameters: Mapping[str, Value]) -> bytes:
@@ -445,19 +509,24 @@ def ssd_xml(system: System, sources: Mapping[str, str], ssv_sources: Mapping[str
     if len(set(names)) != len(names):
         raise SystemSpecError(f"component names must be unique: {names}")
     if not system.step_size > 0:
-        raise SystemSpecError(f"system step_size = {system.step_size!r}: expected a positive number of seconds")
+        raise SystemSpecError(
+            f"system step_size = {system.step_size!r}: expected a positive number of seconds"
+        )
     root = ET.Element(_q("ssd", "SystemStructureDescription"), {"version": "1.0", "name": system.name})
     sysel = ET.SubElement(root, _q("ssd", "System"), {"name": system.name})
     elements = ET.SubElement(sysel, _q("ssd", "Elements"))
     for c in system.components:
-        comp = ET.SubElement(elements, _q("ssd", "Component"), {
-            "name": c.name, "source": sources[c.name], "type": FMU_TYPE, "implementation": "CoSimulation"})
+        comp = ET.SubElement(
+            elements,
+            _q("ssd", "Component"),
+            {"name": c.name, "source": sources[c.name], "type": FMU_TYPE, "implementation": "CoSimulation"},
+        )
         cvars = [v for v in model_description(c.fmu).modelVariables if v.causality in ("input", "output")]
         if cvars:
             conns = ET.SubElement(comp, _q("ssd", "Connectors"))
             for v in cvars:
                 if v.type not in ("Real", "Integer", "Boolean", "String"):
-                    continue           # libcosim cannot type Enumeration connectors
+                    continue  # libcosim cannot type Enumeration connectors
                 ce = ET.SubElement(conns, _q("ssd", "Connector"), {"name": v.name, "kind": v.causality})
                 ET.SubElement(ce, _q("ssc", v.type))
         if c.name in ssv_sources:
@@ -465,19 +534,31 @@ def ssd_xml(system: System, sources: Mapping[str, str], ssv_sources: Mapping[str
             ET.SubElement(pbs, _q("ssd", "ParameterBinding"), {"source": ssv_sources[c.name]})
         if c.step_multiple != 1:
             if not isinstance(c.step_multiple, int) or c.step_multiple < 1:
-                raise SystemSpecError(f"component {c.name}: step_multiple = {c.step_multiple!r}: expected an integer >= 1")
+                raise SystemSpecError(
+                    f"component {c.name}: step_multiple = {c.step_multiple!r}: expected an integer >= 1"
+                )
             anns = ET.SubElement(comp, _q("ssd", "Annotations"))
             ann = ET.SubElement(anns, _q("ssc", "Annotation"), {"type": OSP_ANNOTATION})
             ET.SubElement(ann, _q("osp", "StepSizeHint"), {"value": repr(system.step_size * c.step_multiple)})
     if system.connections:
         conns = ET.SubElement(sysel, _q("ssd", "Connections"))
         for k in system.connections:
-            ce = ET.SubElement(conns, _q("ssd", "Connection"), {
-                "startElement": k.start_component, "startConnector": k.start_connector,
-                "endElement": k.end_component, "endConnector": k.end_connector})
+            ce = ET.SubElement(
+                conns,
+                _q("ssd", "Connection"),
+                {
+                    "startElement": k.start_component,
+                    "startConnector": k.start_connector,
+                    "endElement": k.end_component,
+                    "endConnector": k.end_connector,
+                },
+            )
             if k.factor != 1.0 or k.offset != 0.0:
-                ET.SubElement(ce, _q("ssc", "LinearTransformation"), {"factor": repr(float(k.factor)),
-                                                                      "offset": repr(float(k.offset))})
+                ET.SubElement(
+                    ce,
+                    _q("ssc", "LinearTransformation"),
+                    {"factor": repr(float(k.factor)), "offset": repr(float(k.offset))},
+                )
     attrs = {"startTime": repr(float(system.start_time))}
     if system.stop_time is not None:
         attrs["stopTime"] = repr(float(system.stop_time))
@@ -512,7 +593,7 @@ def write_ssp(system: System, path: str | Path, parameter_set: str | None = None
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
             for arc, content in files.items():
                 if isinstance(content, Path):
-                    z.write(content, arc, compress_type=zipfile.ZIP_STORED)   # FMUs are zips already
+                    z.write(content, arc, compress_type=zipfile.ZIP_STORED)  # FMUs are zips already
                 else:
                     z.writestr(arc, content)
         tmp.replace(path)
@@ -529,6 +610,7 @@ def write_ssp(system: System, path: str | Path, parameter_set: str | None = None
 
 
 # ---- SSP read -------------------------------------------------------------------------------------------
+
 
 def _local(tag: str) -> str:
     return tag.rsplit("}", 1)[-1]
@@ -551,38 +633,51 @@ def _parse_value(where: str, el: ET.Element) -> Value:
             return text
     except ValueError:
         raise SystemSpecError(f"{where}: {kind} value {text!r} is not a valid {kind}") from None
-    raise SystemSpecError(f"{where}: parameter type {kind} is not supported (expected Real, Integer, Boolean, String)")
+    raise SystemSpecError(
+        f"{where}: parameter type {kind} is not supported (expected Real, Integer, Boolean, String)"
+    )
 
 
 def _parameter_set(el: ET.Element, where: str) -> dict[str, Value]:
     out: dict[str, Value] = {}
     for p in el.findall(f"{_q('ssv', 'Parameters')}/{_q('ssv', 'Parameter')}"):
         name = p.get("name")
-        typed = [c for c in p if _local(c.tag) in ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")]
+        typed = [
+            c for c in p if _local(c.tag) in ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")
+        ]
         if not name or len(typed) != 1:
             raise SystemSpecError(f"{where}: parameter {name!r} needs a name and exactly one typed value")
         out[name] = _parse_value(f"{where}: {name}", typed[0])
     return out
 
 
-def _bindings(el: ET.Element, base: Path, where: str, parameter_set: str | None = None,
-              seen: set[str] | None = None) -> dict[str, Value]:
+def _bindings(
+    el: ET.Element, base: Path, where: str, parameter_set: str | None = None, seen: set[str] | None = None
+) -> dict[str, Value]:
     """The parameter values bound to ``el``: every set, or only those named ``parameter_set`` (names
     of all sets met are added to ``seen``)."""
     values: dict[str, Value] = {}
     for b in el.findall(f"{_q('ssd', 'ParameterBindings')}/{_q('ssd', 'ParameterBinding')}"):
         if b.find(_q("ssd", "ParameterMapping")) is not None:
-            raise SystemSpecError(f"{where}: ParameterMapping (.ssm) is not supported; expected plain parameter sets")
+            raise SystemSpecError(
+                f"{where}: ParameterMapping (.ssm) is not supported; expected plain parameter sets"
+            )
         if b.get("type", "application/x-ssp-parameter-set") != "application/x-ssp-parameter-set":
-            raise SystemSpecError(f"{where}: ParameterBinding type {b.get('type')!r}: expected application/x-ssp-parameter-set")
+            raise SystemSpecError(
+                f"{where}: ParameterBinding type {b.get('type')!r}: expected application/x-ssp-parameter-set"
+            )
         if b.get("sourceBase", "SSD") != "SSD":
-            raise SystemSpecError(f"{where}: ParameterBinding sourceBase {b.get('sourceBase')!r}: expected SSD")
+            raise SystemSpecError(
+                f"{where}: ParameterBinding sourceBase {b.get('sourceBase')!r}: expected SSD"
+            )
         prefix = b.get("prefix", "")
         sets: list[tuple[str | None, dict[str, Value]]] = []
         if b.get("source"):
             ssv = base / urllib.parse.unquote(b.get("source", ""))
             if not ssv.is_file():
-                raise SystemSpecError(f"{where}: parameter set {b.get('source')!r} not found (looked for {ssv})")
+                raise SystemSpecError(
+                    f"{where}: parameter set {b.get('source')!r} not found (looked for {ssv})"
+                )
             try:
                 root = ET.parse(ssv).getroot()
             except ET.ParseError as exc:
@@ -647,14 +742,21 @@ def _open_ssp(path: Path, extract_dir: Path | None) -> tuple[Path, Path]:
             z.extractall(target)
         ssd = target / SSD_NAME
     else:
-        raise SystemSpecError(f"{path}: expected a .ssp archive, a .ssd file or a directory holding {SSD_NAME}")
+        raise SystemSpecError(
+            f"{path}: expected a .ssp archive, a .ssd file or a directory holding {SSD_NAME}"
+        )
     if not ssd.is_file():
         raise SystemSpecError(f"{path}: {ssd} not found")
     return ssd, ssd.parent
 
 
-def read_ssp(path: str | Path, step_size: float | None = None, extract_dir: str | Path | None = None,
-             check: bool = True, parameter_set: str | None = None) -> System:
+def read_ssp(
+    path: str | Path,
+    step_size: float | None = None,
+    extract_dir: str | Path | None = None,
+    check: bool = True,
+    parameter_set: str | None = None,
+) -> System:
     """Read a flat SSP 1.0 system (.ssp zip, .ssd or directory) into a :class:`System`.
 
     The base step comes from the OSP (or OMSimulator) annotation, else ``step_size``; components'
@@ -667,14 +769,18 @@ def read_ssp(path: str | Path, step_size: float | None = None, extract_dir: str 
     except ET.ParseError as exc:
         raise SystemSpecError(f"{ssd}: not valid XML: {exc}") from None
     if root.tag != _q("ssd", "SystemStructureDescription"):
-        raise SystemSpecError(f"{ssd}: root element {root.tag!r}: expected ssd:SystemStructureDescription (SSP 1.0)")
+        raise SystemSpecError(
+            f"{ssd}: root element {root.tag!r}: expected ssd:SystemStructureDescription (SSP 1.0)"
+        )
     sysel = root.find(_q("ssd", "System"))
     if sysel is None:
         raise SystemSpecError(f"{ssd}: no ssd:System element")
     de = root.find(_q("ssd", "DefaultExperiment"))
     h = _step_from_annotations(de) or step_size
     if not h or h <= 0:
-        raise SystemSpecError(f"{ssd}: no base step size (no OSP FixedStepAlgorithm annotation): pass step_size")
+        raise SystemSpecError(
+            f"{ssd}: no base step size (no OSP FixedStepAlgorithm annotation): pass step_size"
+        )
     start = float(de.get("startTime", 0.0)) if de is not None else 0.0
     stop = float(de.get("stopTime", "")) if de is not None and de.get("stopTime") else None
 
@@ -682,11 +788,13 @@ def read_ssp(path: str | Path, step_size: float | None = None, extract_dir: str 
     system_values = _bindings(sysel, base, f"{ssd}: system {sysel.get('name')!r}", parameter_set, seen)
     components: list[Component] = []
     elements = sysel.find(_q("ssd", "Elements"))
-    for el in (list(elements) if elements is not None else []):
+    for el in list(elements) if elements is not None else []:
         kind = _local(el.tag)
         if kind != "Component":
-            raise SystemSpecError(f"{ssd}: element {el.get('name')!r} is a {kind}: only a flat system of "
-                                  "FMU components is supported")
+            raise SystemSpecError(
+                f"{ssd}: element {el.get('name')!r} is a {kind}: only a flat system of "
+                "FMU components is supported"
+            )
         name = el.get("name")
         where = f"{ssd}: component {name!r}"
         if not name:
@@ -694,7 +802,9 @@ def read_ssp(path: str | Path, step_size: float | None = None, extract_dir: str 
         if el.get("type", FMU_TYPE) != FMU_TYPE:
             raise SystemSpecError(f"{where}: type {el.get('type')!r}: expected {FMU_TYPE}")
         if el.get("implementation", "any") not in ("any", "CoSimulation"):
-            raise SystemSpecError(f"{where}: implementation {el.get('implementation')!r}: expected CoSimulation")
+            raise SystemSpecError(
+                f"{where}: implementation {el.get('implementation')!r}: expected CoSimulation"
+            )
         if not el.get("source"):
             raise SystemSpecError(f"{where}: no source attribute")
         fmu = _resolve_source(el.get("source", ""), base, where)
@@ -706,11 +816,15 @@ def read_ssp(path: str | Path, step_size: float | None = None, extract_dir: str 
         if hint is not None:
             multiple = max(1, round(hint / h))
             if abs(multiple * h - hint) > 1e-9 * hint:
-                raise SystemSpecError(f"{where}: StepSizeHint {hint!r} is not a multiple of the base step {h!r}")
+                raise SystemSpecError(
+                    f"{where}: StepSizeHint {hint!r} is not a multiple of the base step {h!r}"
+                )
         components.append(Component(name, fmu, params, multiple))
     if parameter_set is not None and parameter_set not in seen:
-        raise SystemSpecError(f"{ssd}: parameter set {parameter_set!r} not found: expected one of "
-                              f"{', '.join(sorted(seen)) or '(the SSP binds no named parameter set)'}")
+        raise SystemSpecError(
+            f"{ssd}: parameter set {parameter_set!r} not found: expected one of "
+            f"{', '.join(sorted(seen)) or '(the SSP binds no named parameter set)'}"
+        )
     names = {c.name for c in components}
     for key, value in system_values.items():
         comp, _, var = key.partition(".")
@@ -720,14 +834,17 @@ def read_ssp(path: str | Path, step_size: float | None = None, extract_dir: str 
 
     connections: list[Connection] = []
     conns = sysel.find(_q("ssd", "Connections"))
-    for k in (list(conns) if conns is not None else []):
+    for k in list(conns) if conns is not None else []:
         se, sc_, ee, ec = (k.get(a) for a in ("startElement", "startConnector", "endElement", "endConnector"))
         if not sc_ or not ec:
-            raise SystemSpecError(f"{ssd}: connection {se}.{sc_} -> {ee}.{ec}: expected startConnector and "
-                                  "endConnector")
+            raise SystemSpecError(
+                f"{ssd}: connection {se}.{sc_} -> {ee}.{ec}: expected startConnector and endConnector"
+            )
         if not se or not ee:
-            raise SystemSpecError(f"{ssd}: connection {sc_!r} -> {ec!r} uses system-level connectors; "
-                                  "expected startElement and endElement")
+            raise SystemSpecError(
+                f"{ssd}: connection {sc_!r} -> {ec!r} uses system-level connectors; "
+                "expected startElement and endElement"
+            )
         for comp in (se, ee):
             if comp not in names:
                 raise SystemSpecError(f"{ssd}: connection {se}.{sc_} -> {ee}.{ec}: no component {comp!r}")
@@ -737,7 +854,9 @@ def read_ssp(path: str | Path, step_size: float | None = None, extract_dir: str 
         factor = float(lt.get("factor", 1.0)) if lt is not None else 1.0
         offset = float(lt.get("offset", 0.0)) if lt is not None else 0.0
         connections.append(Connection(se, sc_, ee, ec, factor, offset))
-    system = System(components, connections, float(h), start, stop, root.get("name") or sysel.get("name") or ssd.stem)
+    system = System(
+        components, connections, float(h), start, stop, root.get("name") or sysel.get("name") or ssd.stem
+    )
     if check:
         check_system(system)
     return system
@@ -752,8 +871,11 @@ def check_system(system: System) -> CheckedSystem:
     h = system.step_size
     if isinstance(h, bool) or not isinstance(h, (int, float)) or not (h > 0 and math.isfinite(h)):
         raise SystemSpecError(f"step_size: expected a positive number of seconds, got {h!r}")
-    if isinstance(system.start_time, bool) or not isinstance(system.start_time, (int, float)) \
-            or not math.isfinite(system.start_time):
+    if (
+        isinstance(system.start_time, bool)
+        or not isinstance(system.start_time, (int, float))
+        or not math.isfinite(system.start_time)
+    ):
         raise SystemSpecError(f"start_time: expected a finite time in s, got {system.start_time!r}")
     components: dict[str, CheckedComponent] = {}
     for c in system.components:
@@ -763,8 +885,9 @@ def check_system(system: System) -> CheckedSystem:
     for k in system.connections:
         connections.append(_check_connection(k, components, inputs))
     stop = None if system.stop_time is None else float(system.stop_time)
-    return CheckedSystem(system.name, tuple(components.values()), tuple(connections), float(h),
-                         float(system.start_time), stop)
+    return CheckedSystem(
+        system.name, tuple(components.values()), tuple(connections), float(h), float(system.start_time), stop
+    )
 
 
 def _check_component(c: Component) -> CheckedComponent:
@@ -776,9 +899,11 @@ def _check_component(c: Component) -> CheckedComponent:
     except SystemSpecError as exc:
         raise SystemSpecError(f"component {c.name!r}: {path} is not a readable FMU ({exc})") from None
     if md.fmiVersion != "2.0" or md.coSimulation is None:
-        raise SystemSpecError(f"component {c.name!r}: {path.name} is FMI {md.fmiVersion} "
-                              f"{'CS' if md.coSimulation else 'without Co-Simulation'}: expected an FMI 2.0 "
-                              "Co-Simulation FMU")
+        raise SystemSpecError(
+            f"component {c.name!r}: {path.name} is FMI {md.fmiVersion} "
+            f"{'CS' if md.coSimulation else 'without Co-Simulation'}: expected an FMI 2.0 "
+            "Co-Simulation FMU"
+        )
     m = c.step_multiple
     if isinstance(m, bool) or not isinstance(m, int) or m < 1:
         raise SystemSpecError(f"component {c.name!r}: step_multiple = {m!r}: expected an integer >= 1")
@@ -787,21 +912,27 @@ def _check_component(c: Component) -> CheckedComponent:
     for name, value in c.parameters.items():
         var = found.get(name)
         if var is None:
-            raise SystemSpecError(f"parameter {c.name}.{name}: component {c.name!r} ({path.name}) has no "
-                                  f"variable {name!r}")
+            raise SystemSpecError(
+                f"parameter {c.name}.{name}: component {c.name!r} ({path.name}) has no variable {name!r}"
+            )
         if var.causality not in ("parameter", "input") or var.variability == "constant":
-            raise SystemSpecError(f"parameter {c.name}.{name}: a {var.variability} {var.causality} cannot be "
-                                  "set (expected a parameter or an input)")
+            raise SystemSpecError(
+                f"parameter {c.name}.{name}: a {var.variability} {var.causality} cannot be "
+                "set (expected a parameter or an input)"
+            )
         params.append((var, coerce_value(var, value, f"component {c.name}")))
     return CheckedComponent(c.name, path.resolve(), md, m, found, tuple(params))
 
 
-def _check_connection(k: Connection, components: Mapping[str, CheckedComponent],
-                      inputs: dict[tuple[str, str], str]) -> CheckedConnection:
+def _check_connection(
+    k: Connection, components: Mapping[str, CheckedComponent], inputs: dict[tuple[str, str], str]
+) -> CheckedConnection:
     label = f"connection {k.start_component}.{k.start_connector} -> {k.end_component}.{k.end_connector}"
     ends = []
-    for comp, var, role, causality in ((k.start_component, k.start_connector, "start", "output"),
-                                       (k.end_component, k.end_connector, "end", "input")):
+    for comp, var, role, causality in (
+        (k.start_component, k.start_connector, "start", "output"),
+        (k.end_component, k.end_connector, "end", "input"),
+    ):
         cc = components.get(comp)
         if cc is None:
             raise SystemSpecError(f"{label}: no component named {comp!r} (have {', '.join(components)})")
@@ -809,20 +940,23 @@ def _check_connection(k: Connection, components: Mapping[str, CheckedComponent],
         if v is None:
             raise SystemSpecError(f"{label}: component {comp!r} ({cc.fmu.name}) has no variable {var!r}")
         if v.causality != causality:
-            raise SystemSpecError(f"{label}: the {role} connector is {_article(v.causality)}, expected "
-                                  f"{_article(causality)}")
+            raise SystemSpecError(
+                f"{label}: the {role} connector is {_article(v.causality)}, expected {_article(causality)}"
+            )
         ends.append(v)
     sv, ev = ends
     if transfer_kind(sv) != transfer_kind(ev) or transfer_kind(sv) not in KINDS:
-        raise SystemSpecError(f"{label}: {sv.type} output to {ev.type} input; expected Real, Integer or Boolean "
-                              "on both ends")
+        raise SystemSpecError(
+            f"{label}: {sv.type} output to {ev.type} input; expected Real, Integer or Boolean on both ends"
+        )
     factor, offset = k.factor, k.offset
     for what, x in (("factor", factor), ("offset", offset)):
         if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
             raise SystemSpecError(f"{label}: LinearTransformation {what} = {x!r}: expected a finite number")
     if (factor, offset) != (1.0, 0.0) and transfer_kind(ev) != "Real":
-        raise SystemSpecError(f"{label}: a LinearTransformation (factor {factor:g}, offset {offset:g}) needs "
-                              "Real connectors")
+        raise SystemSpecError(
+            f"{label}: a LinearTransformation (factor {factor:g}, offset {offset:g}) needs Real connectors"
+        )
     key = (k.end_component, k.end_connector)
     if key in inputs:
         raise SystemSpecError(f"{label}: the input is already connected from {inputs[key]}")

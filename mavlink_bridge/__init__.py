@@ -15,10 +15,19 @@ from .link import Link, load_signing_key, parse_url
 __all__ = ["attach", "MavlinkBridge", "BridgeOptions"]
 
 
-def attach(url: str, commands: Any, *, system_id: int = 1, signing_key_file: str | os.PathLike | None = None,
-           signing_key_env: str | None = None, rates: dict[str, float] | None = None,
-           allow_remote: bool = False, plan_history: Any = None, log_sinks: tuple = (),
-           **options: Any) -> MavlinkBridge:
+def attach(
+    url: str,
+    commands: Any,
+    *,
+    system_id: int = 1,
+    signing_key_file: str | os.PathLike | None = None,
+    signing_key_env: str | None = None,
+    rates: dict[str, float] | None = None,
+    allow_remote: bool = False,
+    plan_history: Any = None,
+    log_sinks: tuple = (),
+    **options: Any,
+) -> MavlinkBridge:
     """Open ``url`` (``udpout:127.0.0.1:14550`` or ``udpin:127.0.0.1:14551``) and start serving GCSs.
 
     ``commands`` is the master's CommandQueue. ``signing_key_file``/``signing_key_env`` turn on MAVLink 2
@@ -30,9 +39,12 @@ def attach(url: str, commands: Any, *, system_id: int = 1, signing_key_file: str
     key = load_signing_key(signing_key_file, signing_key_env)
     unknown = set(options) - set(BridgeOptions.__dataclass_fields__)
     if unknown:
-        raise TypeError(f"mavlink bridge options {sorted(unknown)}: expected some of "
-                        f"{sorted(BridgeOptions.__dataclass_fields__)}")
-    opts = BridgeOptions(system_id=system_id, signing_key=key, allow_remote=allow_remote, rates=dict(rates or {}),
-                         **options)
+        raise TypeError(
+            f"mavlink bridge options {sorted(unknown)}: expected some of "
+            f"{sorted(BridgeOptions.__dataclass_fields__)}"
+        )
+    opts = BridgeOptions(
+        system_id=system_id, signing_key=key, allow_remote=allow_remote, rates=dict(rates or {}), **options
+    )
     link = Link(parse_url(url), opts.system_id, opts.component_id, key, allow_remote, opts.peer_timeout)
     return MavlinkBridge(link, commands, opts, plan_history, tuple(log_sinks))

@@ -25,21 +25,51 @@ from pymavlink.dialects.v20 import common as mavlink
 from . import commands as cmds
 from .geo import GeoOrigin, lla_to_ned
 from .link import Link, Received
-from .manoeuvres import (TurnLimits, change_altitude, direct_to, ground_speed, hold, remaining, resume, retime,
-                         speed_schedule, then_orbit)
+from .manoeuvres import (
+    TurnLimits,
+    change_altitude,
+    direct_to,
+    ground_speed,
+    hold,
+    remaining,
+    resume,
+    retime,
+    speed_schedule,
+    then_orbit,
+)
 from .missions import FENCE_COMMANDS, MISSION, RALLY_COMMANDS, MissionServer
 from .modes import Mode, custom_mode, decode
 from .params import CONTROLLERS, STREAM_PARAM_IDS, ParamServer, ParamSpec, from_fmu, to_fmu
-from .plan4d import (POSITIONAL, AircraftState, Item, Limits, MissionRejected, PlanPoint, is_home_item,
-                     items_from_plan, plan_from_items)
+from .plan4d import (
+    POSITIONAL,
+    AircraftState,
+    Item,
+    Limits,
+    MissionRejected,
+    PlanPoint,
+    is_home_item,
+    items_from_plan,
+    plan_from_items,
+)
 from .streams import DEFAULT_RATES, Schedule, Snapshot, View, build
 from .submit import LogSink, PlanLog, PlanSubmitter, Submission, state_from_row
 
 log = logging.getLogger("mavlink_bridge")
 
-WRITE_MESSAGES = {"MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT",
-                  "MISSION_WRITE_PARTIAL_LIST", "PARAM_SET", "PARAM_EXT_SET", "SET_MODE",
-                  "SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT", "SET_ATTITUDE_TARGET"}
+WRITE_MESSAGES = {
+    "MISSION_COUNT",
+    "MISSION_ITEM",
+    "MISSION_ITEM_INT",
+    "MISSION_CLEAR_ALL",
+    "MISSION_SET_CURRENT",
+    "MISSION_WRITE_PARTIAL_LIST",
+    "PARAM_SET",
+    "PARAM_EXT_SET",
+    "SET_MODE",
+    "SET_POSITION_TARGET_LOCAL_NED",
+    "SET_POSITION_TARGET_GLOBAL_INT",
+    "SET_ATTITUDE_TARGET",
+}
 
 
 @dataclass
@@ -50,23 +80,29 @@ class BridgeOptions:
     component_id: int = 1
     signing_key: bytes | None = None
     allow_remote: bool = False
-    rates: dict[str, float] = field(default_factory=dict)      # stream name -> Hz overrides
-    peer_timeout: float = 10.0        # s without traffic before a udpin peer is dropped
-    command_timeout: float = 2.0      # s of wall time for the master to take a queued command
-    verdict_timeout: float = 3.0      # s of wall time for the guidance to answer a new plan
-    item_timeout: float = 0.5         # s before a mission item is requested again
+    rates: dict[str, float] = field(default_factory=dict)  # stream name -> Hz overrides
+    peer_timeout: float = 10.0  # s without traffic before a udpin peer is dropped
+    command_timeout: float = 2.0  # s of wall time for the master to take a queued command
+    verdict_timeout: float = 3.0  # s of wall time for the guidance to answer a new plan
+    item_timeout: float = 0.5  # s before a mission item is requested again
     item_retries: int = 5
-    home_item: int = 2                # seq 0 of an upload is home: 0 never, 1 always, 2 if within 50 m of home
-    epoch_unix: float | None = None   # Unix time of simulation time 0 (SYSTEM_TIME); None = wall time at start
+    home_item: int = 2  # seq 0 of an upload is home: 0 never, 1 always, 2 if within 50 m of home
+    epoch_unix: float | None = None  # Unix time of simulation time 0 (SYSTEM_TIME); None = wall time at start
     close_on_stop: bool = True
-    params_per_tick: int = 4          # PARAM_VALUEs per I/O tick while listing (paced, ~400/s)
+    params_per_tick: int = 4  # PARAM_VALUEs per I/O tick while listing (paced, ~400/s)
 
 
 class Pending:
     """A callable handed to the master. Exactly one of run (master thread) or cancel (I/O thread) wins."""
 
-    def __init__(self, kind: str, fn: Callable[[Any], Any], on_done: Callable[["Pending"], None],
-                 timeout: float, context: Any = None) -> None:
+    def __init__(
+        self,
+        kind: str,
+        fn: Callable[[Any], Any],
+        on_done: Callable[["Pending"], None],
+        timeout: float,
+        context: Any = None,
+    ) -> None:
         self.kind, self.fn, self.on_done, self.context = kind, fn, on_done, context
         self.deadline = time.monotonic() + timeout
         self.state = "queued"
@@ -95,22 +131,30 @@ class MavlinkBridge:
 
     decimation = 1
 
-    def __init__(self, link: Link, commands: Any, options: BridgeOptions | None = None,
-                 plan_history: PlanLog | None = None, log_sinks: tuple[LogSink, ...] = ()) -> None:
+    def __init__(
+        self,
+        link: Link,
+        commands: Any,
+        options: BridgeOptions | None = None,
+        plan_history: PlanLog | None = None,
+        log_sinks: tuple[LogSink, ...] = (),
+    ) -> None:
         self.link = link
         self.commands = commands
         self.options = options or BridgeOptions()
         self.schedule = Schedule()
         for name, hz in self.options.rates.items():
             self.schedule.set_rate(name, hz)
-        self.params = ParamServer(link.mav, self.send, self.statustext, self._set_stream_rate,
-                                  self.options.params_per_tick)
+        self.params = ParamServer(
+            link.mav, self.send, self.statustext, self._set_stream_rate, self.options.params_per_tick
+        )
         self.params.values["MIS_HOME_ITEM"] = float(self.options.home_item)
         for name in DEFAULT_RATES:
             self.params.values[STREAM_PARAM_IDS[name]] = self.schedule.rates.get(name, 0.0)
         self.limits = Limits()
-        self.missions = MissionServer(link.mav, self.send, self._commit_mission, self.options.item_timeout,
-                                      self.options.item_retries)
+        self.missions = MissionServer(
+            link.mav, self.send, self._commit_mission, self.options.item_timeout, self.options.item_retries
+        )
         self.submitter = PlanSubmitter(plan_history, tuple(log_sinks))
         self.stats: collections.Counter[str] = collections.Counter()
         # shared with the master thread
@@ -118,8 +162,8 @@ class MavlinkBridge:
         self._row: np.ndarray | None = None
         self._row_time = math.nan
         self._events: queue.SimpleQueue = queue.SimpleQueue()
-        self._arrivals: tuple[int, tuple[float, ...]] | None = None   # (plan id, times), set by I/O thread
-        self._arrival_state = (-1, 0)                  # (plan id, next index), master thread only
+        self._arrivals: tuple[int, tuple[float, ...]] | None = None  # (plan id, times), set by I/O thread
+        self._arrival_state = (-1, 0)  # (plan id, next index), master thread only
         # I/O-thread state
         self.running = False
         self.finished = False
@@ -128,13 +172,13 @@ class MavlinkBridge:
         self.origin = GeoOrigin(0.0, 0.0, 0.0)
         self.start_time = 0.0
         self.epoch_unix = 0.0
-        self.plan: list[PlanPoint] = []               # the plan the guidance flies (seq -1: not a mission item)
+        self.plan: list[PlanPoint] = []  # the plan the guidance flies (seq -1: not a mission item)
         self.mode = Mode.MISSION
-        self._mission_ahead: list[PlanPoint] = []     # mission waypoints to resume after a hold, RTL, go-to
+        self._mission_ahead: list[PlanPoint] = []  # mission waypoints to resume after a hold, RTL, go-to
         self._plan_id = 0
         self._skip_home = False
         self._pending: list[Pending] = []
-        self._in_progress: set[tuple] = set()          # commands waiting for their ACK (retries are ignored)
+        self._in_progress: set[tuple] = set()  # commands waiting for their ACK (retries are ignored)
         self._statustext_id = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="mavlink-bridge", daemon=True)
@@ -177,8 +221,18 @@ class MavlinkBridge:
                 while k < len(times) and times[k] < time_s - 1e-9:
                     k += 1
             while k < len(times) and time_s >= times[k] - 1e-9:
-                self._events.put(("arrival", pid, k, time_s, self._pick(values, (
-                    "aircraft.north", "aircraft.east", "aircraft.altitude", "guidance.eta_error"))))
+                self._events.put(
+                    (
+                        "arrival",
+                        pid,
+                        k,
+                        time_s,
+                        self._pick(
+                            values,
+                            ("aircraft.north", "aircraft.east", "aircraft.altitude", "guidance.eta_error"),
+                        ),
+                    )
+                )
                 k += 1
             self._arrival_state = (pid, k)
 
@@ -221,7 +275,7 @@ class MavlinkBridge:
         while not self._stop.is_set():
             try:
                 self._tick()
-            except Exception:           # never let one bad message or bug end the vehicle
+            except Exception:  # never let one bad message or bug end the vehicle
                 self.stats["internal_errors"] += 1
                 log.exception("mavlink bridge: error in the I/O loop (continuing)")
                 time.sleep(0.01)
@@ -250,7 +304,7 @@ class MavlinkBridge:
             self.send(self.link.mav.statustext_encode(severity, data))
             return
         self._statustext_id = self._statustext_id % 65535 + 1
-        chunks = [data[i:i + 50] for i in range(0, len(data), 50)]
+        chunks = [data[i : i + 50] for i in range(0, len(data), 50)]
         for seq, chunk in enumerate(chunks):
             self.send(self.link.mav.statustext_encode(severity, chunk, self._statustext_id, seq))
         if len(chunks[-1]) == 50:
@@ -297,8 +351,13 @@ class MavlinkBridge:
         return k
 
     def can_build(self, name: str) -> bool:
-        return name in ("HEARTBEAT", "SYS_STATUS", "HOME_POSITION", "MISSION_CURRENT", "EXTENDED_SYS_STATE") or (
-            self.snapshot() is not None and self.running)
+        return name in (
+            "HEARTBEAT",
+            "SYS_STATUS",
+            "HOME_POSITION",
+            "MISSION_CURRENT",
+            "EXTENDED_SYS_STATE",
+        ) or (self.snapshot() is not None and self.running)
 
     def send_stream(self, name: str) -> None:
         for msg in build(name, self.link.mav, self.view()):
@@ -370,12 +429,16 @@ class MavlinkBridge:
                 if pid in self.params.values:
                     self.params.values[pid] = float(value)
         self.running = True
-        self._queue("refresh", self.params.read_guidance, self._on_params_read, self.options.command_timeout * 5)
+        self._queue(
+            "refresh", self.params.read_guidance, self._on_params_read, self.options.command_timeout * 5
+        )
         self.statustext(mavlink.MAV_SEVERITY_INFO, "fourd-cosim: simulation started")
 
     def _on_stop(self, reason: str) -> None:
-        self.statustext(mavlink.MAV_SEVERITY_NOTICE if reason == "finished" else mavlink.MAV_SEVERITY_ERROR,
-                        f"fourd-cosim: simulation {reason}")
+        self.statustext(
+            mavlink.MAV_SEVERITY_NOTICE if reason == "finished" else mavlink.MAV_SEVERITY_ERROR,
+            f"fourd-cosim: simulation {reason}",
+        )
         self.running = False
         self.send_stream("HEARTBEAT")
         for p in list(self._pending):
@@ -401,14 +464,23 @@ class MavlinkBridge:
         miss = math.dist((n, e, alt), (p.north, p.east, p.altitude)) if math.isfinite(n) else math.nan
         self.send(self.link.mav.mission_item_reached_encode(p.seq))
         eta_txt = f", ETA err {eta:+.2f} s" if math.isfinite(eta) else ""
-        self.statustext(mavlink.MAV_SEVERITY_INFO, f"WP seq {p.seq} at t={t:.1f} s: {miss:.0f} m off{eta_txt}")
+        self.statustext(
+            mavlink.MAV_SEVERITY_INFO, f"WP seq {p.seq} at t={t:.1f} s: {miss:.0f} m off{eta_txt}"
+        )
         self.stats["arrivals"] += 1
 
     # ---- commands to the master --------------------------------------------------------------------
-    def _queue(self, kind: str, fn: Callable[[Any], Any], on_done: Callable[[Pending], None],
-               timeout: float | None = None, context: Any = None) -> Pending:
-        pending = Pending(kind, fn, on_done, timeout if timeout is not None else self.options.command_timeout,
-                          context)
+    def _queue(
+        self,
+        kind: str,
+        fn: Callable[[Any], Any],
+        on_done: Callable[[Pending], None],
+        timeout: float | None = None,
+        context: Any = None,
+    ) -> Pending:
+        pending = Pending(
+            kind, fn, on_done, timeout if timeout is not None else self.options.command_timeout, context
+        )
 
         def command(ctl: Any) -> None:
             if not pending.take():
@@ -438,7 +510,9 @@ class MavlinkBridge:
                 self._fail_pending(p, "the simulation did not take the command in time")
             elif p.kind == "plan" and p.state == "done" and p.context.waiting:
                 self._pending.remove(p)
-                self._finish(p.context, mavlink.MAV_MISSION_ERROR, "the guidance did not answer the new plan in time")
+                self._finish(
+                    p.context, mavlink.MAV_MISSION_ERROR, "the guidance did not answer the new plan in time"
+                )
 
     def _fail_pending(self, p: Pending, reason: str) -> None:
         p.error = reason
@@ -452,7 +526,9 @@ class MavlinkBridge:
         if isinstance(p.result, dict):
             self.params.values.update(p.result)
 
-    def _write_param(self, spec: ParamSpec, value: float, done: Callable[[float | None, str | None], None]) -> None:
+    def _write_param(
+        self, spec: ParamSpec, value: float, done: Callable[[float | None, str | None], None]
+    ) -> None:
         def write(ctl: Any) -> float:
             ctl.set(spec.instance, spec.variable, to_fmu(spec, value))
             return from_fmu(spec, ctl.get(spec.instance, spec.variable))
@@ -476,7 +552,9 @@ class MavlinkBridge:
             if p.error is not None:
                 if p in self._pending:
                     self._pending.remove(p)
-                result = p.result.result if isinstance(p.result, MissionRejected) else mavlink.MAV_MISSION_ERROR
+                result = (
+                    p.result.result if isinstance(p.result, MissionRejected) else mavlink.MAV_MISSION_ERROR
+                )
                 self._finish(sub, result, p.error)
                 return
             sub.waiting = True
@@ -496,8 +574,13 @@ class MavlinkBridge:
         sub.waiting, sub.done = False, True
         sub.finish(result, reason, sub)
 
-    def _fly_plan(self, what: str, mode: Mode, build: Callable[[AircraftState], list[PlanPoint]],
-                  on_result: Callable[[int, str], None]) -> None:
+    def _fly_plan(
+        self,
+        what: str,
+        mode: Mode,
+        build: Callable[[AircraftState], list[PlanPoint]],
+        on_result: Callable[[int, str], None],
+    ) -> None:
         """Submit a manoeuvre; on acceptance it becomes the flown plan in ``mode``."""
         leaving_mission = self.mode == Mode.MISSION and mode != Mode.MISSION
 
@@ -506,8 +589,11 @@ class MavlinkBridge:
                 if leaving_mission:
                     self._mission_ahead = [p for p in self.plan if p.seq >= 0 and p.time > sub.t_apply]
                 self._set_plan(sub.points, mode)
-                self.statustext(mavlink.MAV_SEVERITY_INFO, f"{mode.value}: {what}, r{sub.revision}, "
-                                f"{len(sub.points)} waypoints, last ETA {sub.points[-1].time:.1f} s")
+                self.statustext(
+                    mavlink.MAV_SEVERITY_INFO,
+                    f"{mode.value}: {what}, r{sub.revision}, "
+                    f"{len(sub.points)} waypoints, last ETA {sub.points[-1].time:.1f} s",
+                )
             on_result(result, reason)
 
         self._submit(Submission(what, build, finish))
@@ -518,12 +604,17 @@ class MavlinkBridge:
             allowed = FENCE_COMMANDS if mission_type == mavlink.MAV_MISSION_TYPE_FENCE else RALLY_COMMANDS
             for it in items:
                 if it.command not in allowed:
-                    self.statustext(mavlink.MAV_SEVERITY_WARNING, f"item {it.seq}: command {it.command} is not a "
-                                    f"{'fence' if mission_type == 1 else 'rally'} item")
+                    self.statustext(
+                        mavlink.MAV_SEVERITY_WARNING,
+                        f"item {it.seq}: command {it.command} is not a "
+                        f"{'fence' if mission_type == 1 else 'rally'} item",
+                    )
                     return mavlink.MAV_MISSION_UNSUPPORTED
             return mavlink.MAV_MISSION_ACCEPTED
         if not items:
-            self.statustext(mavlink.MAV_SEVERITY_WARNING, "mission not cleared: the guidance always needs a plan")
+            self.statustext(
+                mavlink.MAV_SEVERITY_WARNING, "mission not cleared: the guidance always needs a plan"
+            )
             return mavlink.MAV_MISSION_DENIED
         if not self.running:
             self.statustext(mavlink.MAV_SEVERITY_WARNING, "mission refused: no simulation running")
@@ -535,31 +626,46 @@ class MavlinkBridge:
             if result == mavlink.MAV_MISSION_ACCEPTED and sub.points is not None:
                 self._skip_home = skip_home
                 self._set_plan(sub.points, Mode.MISSION)
-                self.statustext(mavlink.MAV_SEVERITY_INFO, f"new 4-D plan r{sub.revision}: {len(sub.points)} "
-                                f"waypoints, last ETA {sub.points[-1].time:.1f} s")
+                self.statustext(
+                    mavlink.MAV_SEVERITY_INFO,
+                    f"new 4-D plan r{sub.revision}: {len(sub.points)} "
+                    f"waypoints, last ETA {sub.points[-1].time:.1f} s",
+                )
             else:
                 self.statustext(mavlink.MAV_SEVERITY_WARNING, f"mission refused: {reason}")
             self.missions.finish(result)
 
-        self._submit(Submission(f"mission of {len(items)} items", self._mission_builder(items, skip_home, 0), finish))
+        self._submit(
+            Submission(f"mission of {len(items)} items", self._mission_builder(items, skip_home, 0), finish)
+        )
         return None
 
-    def _mission_builder(self, items: list[Item], skip_home: bool, start_seq: int) -> Callable[[AircraftState],
-                                                                                               list[PlanPoint]]:
+    def _mission_builder(
+        self, items: list[Item], skip_home: bool, start_seq: int
+    ) -> Callable[[AircraftState], list[PlanPoint]]:
         limits = self.plan_limits()
         return lambda state: plan_from_items(items, self.origin, state, limits, skip_home, start_seq)
 
     def plan_limits(self) -> Limits:
         """Pre-screen limits: the guidance's own airspeed envelope when read, else the scenario's."""
         lim = self.limits
-        return replace(lim, airspeed_min=self.params.value("PLAN_TAS_MIN", lim.airspeed_min),
-                       airspeed_max=self.params.value("PLAN_TAS_MAX", lim.airspeed_max))
+        return replace(
+            lim,
+            airspeed_min=self.params.value("PLAN_TAS_MIN", lim.airspeed_min),
+            airspeed_max=self.params.value("PLAN_TAS_MAX", lim.airspeed_max),
+        )
 
     def set_mission_current(self, seq: int, ack: cmds.Ack | None) -> int | None:
         """Fly to item ``seq`` next: re-plan from it on (ACK/MISSION_CURRENT when the guidance accepts)."""
         items = self.missions.stores[MISSION]
-        if not 0 <= seq < len(items) or items[seq].command not in POSITIONAL or (self._skip_home and seq == 0):
-            self.statustext(mavlink.MAV_SEVERITY_WARNING, f"set current: seq {seq} is not a waypoint of the mission")
+        if (
+            not 0 <= seq < len(items)
+            or items[seq].command not in POSITIONAL
+            or (self._skip_home and seq == 0)
+        ):
+            self.statustext(
+                mavlink.MAV_SEVERITY_WARNING, f"set current: seq {seq} is not a waypoint of the mission"
+            )
             return mavlink.MAV_RESULT_DENIED
         if not self.running:
             return mavlink.MAV_RESULT_TEMPORARILY_REJECTED
@@ -567,14 +673,20 @@ class MavlinkBridge:
 
         def retimed(state: AircraftState) -> list[PlanPoint]:
             """Direct-to the item at the present ground speed, later legs with the mission's durations."""
-            whole = plan_from_items(items, self.origin, replace(state, time=-1e9), replace(
-                self.plan_limits(), airspeed_min=0.0, airspeed_max=math.inf), self._skip_home, 0)
+            whole = plan_from_items(
+                items,
+                self.origin,
+                replace(state, time=-1e9),
+                replace(self.plan_limits(), airspeed_min=0.0, airspeed_max=math.inf),
+                self._skip_home,
+                0,
+            )
             return resume([p for p in whole if p.seq >= seq], state, self._turn())
 
         def build(state: AircraftState) -> list[PlanPoint]:
             try:
-                return mission(state)                    # the mission's own times when they can be flown
-            except MissionRejected as exc:              # past or unflyable times: re-timed from here
+                return mission(state)  # the mission's own times when they can be flown
+            except MissionRejected as exc:  # past or unflyable times: re-timed from here
                 if exc.result not in (mavlink.MAV_MISSION_INVALID_PARAM1, mavlink.MAV_MISSION_INVALID):
                     raise
                 return retimed(state)
@@ -585,10 +697,17 @@ class MavlinkBridge:
                 self.send_stream("MISSION_CURRENT")
             elif again and result not in (mavlink.MAV_MISSION_ERROR, mavlink.MAV_MISSION_DENIED):
                 # the guidance cannot fly the mission's own times from here: the same items re-timed
-                self.statustext(mavlink.MAV_SEVERITY_INFO, f"set current {seq}: the mission's times cannot be "
-                                f"flown ({reason}); re-timed from here")
-                self._submit(Submission(f"fly to mission item {seq}, re-timed", retimed,
-                                        lambda r, why, s: finish(r, why, s, again=False)))
+                self.statustext(
+                    mavlink.MAV_SEVERITY_INFO,
+                    f"set current {seq}: the mission's times cannot be flown ({reason}); re-timed from here",
+                )
+                self._submit(
+                    Submission(
+                        f"fly to mission item {seq}, re-timed",
+                        retimed,
+                        lambda r, why, s: finish(r, why, s, again=False),
+                    )
+                )
                 return
             else:
                 self.statustext(mavlink.MAV_SEVERITY_WARNING, f"set current {seq} refused: {reason}")
@@ -603,7 +722,9 @@ class MavlinkBridge:
         """The guidance's turn limits as read from it (load factor; bank when the FMU has one)."""
         nz = self.params.value("PLAN_NZ_MAX")
         if not nz >= 1.0:
-            raise MissionRejected(mavlink.MAV_MISSION_ERROR, None, "the guidance's load_factor_max is not known yet")
+            raise MissionRejected(
+                mavlink.MAV_MISSION_ERROR, None, "the guidance's load_factor_max is not known yet"
+            )
         return TurnLimits(nz, self.params.value("PLAN_BANK_MAX", math.pi / 2))
 
     def fly(self, request: cmds.Request, ack: cmds.Ack) -> int | None:
@@ -618,13 +739,18 @@ class MavlinkBridge:
             ack(command_result(result))
 
         if isinstance(request, cmds.ChangeSpeed):
-            lo, hi = (lim.airspeed_min, lim.airspeed_max) if request.airspeed else (1.0, lim.airspeed_max + 100.0)
+            lo, hi = (
+                (lim.airspeed_min, lim.airspeed_max) if request.airspeed else (1.0, lim.airspeed_max + 100.0)
+            )
             what = f"change {'air' if request.airspeed else 'ground '}speed to {request.speed:g} m/s"
             if not lo <= request.speed <= hi:
                 return _deny(self, f"{what}: expected {lo:g}..{hi:g} m/s")
 
             def build(st: AircraftState) -> list[PlanPoint]:
-                return retime(remaining(plan, st.time), st, speed_schedule(request.speed, request.airspeed, st))
+                return retime(
+                    remaining(plan, st.time), st, speed_schedule(request.speed, request.airspeed, st)
+                )
+
             mode = self.mode
         elif isinstance(request, cmds.ChangeAltitude):
             alt = request.altitude + (self.origin.alt if request.relative_alt else 0.0)
@@ -634,19 +760,28 @@ class MavlinkBridge:
 
             def build(st: AircraftState) -> list[PlanPoint]:
                 return change_altitude(remaining(plan, st.time), st, alt)
+
             mode = self.mode
         elif isinstance(request, cmds.GoTo):
             n, e, _ = lla_to_ned(self.origin, request.lat, request.lon, 0.0)
             what = f"go to {math.degrees(request.lat):.5f}, {math.degrees(request.lon):.5f}"
             if math.hypot(n, e) > lim.max_range:
-                return _deny(self, f"{what}: {math.hypot(n, e) / 1e3:.0f} km from home, expected within "
-                                   f"{lim.max_range / 1e3:.0f} km")
+                return _deny(
+                    self,
+                    f"{what}: {math.hypot(n, e) / 1e3:.0f} km from home, expected within "
+                    f"{lim.max_range / 1e3:.0f} km",
+                )
             alt_req = request.altitude + (self.origin.alt if request.relative_alt else 0.0)
             if math.isfinite(alt_req) and not lim.altitude_min <= alt_req <= lim.altitude_max:
-                return _deny(self, f"{what}: altitude {alt_req:g} m, expected {lim.altitude_min:g}.."
-                                   f"{lim.altitude_max:g} m AMSL")
+                return _deny(
+                    self,
+                    f"{what}: altitude {alt_req:g} m, expected {lim.altitude_min:g}.."
+                    f"{lim.altitude_max:g} m AMSL",
+                )
             if request.speed is not None and not 1.0 < request.speed <= lim.airspeed_max + 100.0:
-                return _deny(self, f"{what}: ground speed {request.speed:g} m/s, expected 1..{lim.airspeed_max:g}")
+                return _deny(
+                    self, f"{what}: ground speed {request.speed:g} m/s, expected 1..{lim.airspeed_max:g}"
+                )
 
             def build(st: AircraftState) -> list[PlanPoint]:
                 gs = request.speed if request.speed is not None else max(ground_speed(st), 1.0)
@@ -654,6 +789,7 @@ class MavlinkBridge:
                 arrival = st.time + request.arrival_after if request.arrival_after is not None else None
                 leg = direct_to(st, (n, e, alt), lambda _t: gs, self._turn(), arrival)
                 return then_orbit(leg, gs, self._turn())
+
             mode = Mode.GUIDED
         elif isinstance(request, cmds.SetMode):
             mode = request.mode
@@ -669,17 +805,21 @@ class MavlinkBridge:
 
                 def build(st: AircraftState) -> list[PlanPoint]:
                     return resume([p for p in ahead if p.seq >= ahead[0].seq], st, self._turn())
+
                 what = f"continue the mission at item {ahead[0].seq}"
             elif mode == Mode.RTL:
+
                 def build(st: AircraftState) -> list[PlanPoint]:
                     gs = max(ground_speed(st), 1.0)
                     home = (0.0, 0.0, st.altitude)
-                    return then_orbit(direct_to(st, home, lambda _t: gs, self._turn()), gs,
-                                      self._turn())
+                    return then_orbit(direct_to(st, home, lambda _t: gs, self._turn()), gs, self._turn())
+
                 what = "return to launch"
             else:
+
                 def build(st: AircraftState) -> list[PlanPoint]:
                     return hold(st, self._turn())
+
                 what = "hold (orbit)" if mode == Mode.HOLD else "guided: orbit until a go-to"
         else:
             return R.MAV_RESULT_UNSUPPORTED
@@ -699,7 +839,8 @@ class MavlinkBridge:
         allowed = True
         if self.link.checker is not None:
             writes = kind in WRITE_MESSAGES or (
-                kind in ("COMMAND_LONG", "COMMAND_INT") and msg.command not in cmds.READ_ONLY_COMMANDS)
+                kind in ("COMMAND_LONG", "COMMAND_INT") and msg.command not in cmds.READ_ONLY_COMMANDS
+            )
             if writes and not rx.signed:
                 allowed = False
                 bad = msg.get_signed() if hasattr(msg, "get_signed") else False
@@ -722,7 +863,7 @@ class MavlinkBridge:
         elif kind.startswith("MISSION_"):
             self._on_mission(msg, kind, partner, allowed)
         elif kind == "REQUEST_DATA_STREAM":
-            pass        # legacy (MAVProxy, Mission Planner): accepted, per-message rates stay as they are
+            pass  # legacy (MAVProxy, Mission Planner): accepted, per-message rates stay as they are
 
     def _on_command(self, msg: Any, kind: str, partner: tuple[int, int], allowed: bool) -> None:
         is_int = kind == "COMMAND_INT"
@@ -733,7 +874,7 @@ class MavlinkBridge:
         command = msg.command
         key = (partner, command, tuple(x if math.isfinite(x) else None for x in p))
         if key in self._in_progress:
-            return                        # a retry of a command still being carried out: its ACK follows
+            return  # a retry of a command still being carried out: its ACK follows
 
         def ack(result: int) -> None:
             self._in_progress.discard(key)
@@ -752,8 +893,13 @@ class MavlinkBridge:
 
     def _on_guided_item(self, msg: Any, is_int: bool, partner: tuple[int, int]) -> None:
         """ArduPilot's guided-mode item (current 2: go to, 3: change altitude), answered with MISSION_ACK."""
+
         def ack(result: int) -> None:
-            mission = mavlink.MAV_MISSION_ACCEPTED if result == mavlink.MAV_RESULT_ACCEPTED else mavlink.MAV_MISSION_DENIED
+            mission = (
+                mavlink.MAV_MISSION_ACCEPTED
+                if result == mavlink.MAV_RESULT_ACCEPTED
+                else mavlink.MAV_MISSION_DENIED
+            )
             self.send(self.link.mav.mission_ack_encode(partner[0], partner[1], mission, MISSION))
 
         try:
@@ -784,12 +930,20 @@ class MavlinkBridge:
         mtype = getattr(msg, "mission_type", MISSION)
         if not allowed:
             if kind != "MISSION_SET_CURRENT":
-                self.send(self.link.mav.mission_ack_encode(partner[0], partner[1], mavlink.MAV_MISSION_DENIED, mtype))
+                self.send(
+                    self.link.mav.mission_ack_encode(
+                        partner[0], partner[1], mavlink.MAV_MISSION_DENIED, mtype
+                    )
+                )
             return
         if kind == "MISSION_COUNT":
             self.missions.on_count(msg, partner)
-        elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM") and msg.current in (cmds.GUIDED_GOTO, cmds.GUIDED_ALTITUDE) \
-                and mtype == MISSION and self.missions.upload is None:
+        elif (
+            kind in ("MISSION_ITEM_INT", "MISSION_ITEM")
+            and msg.current in (cmds.GUIDED_GOTO, cmds.GUIDED_ALTITUDE)
+            and mtype == MISSION
+            and self.missions.upload is None
+        ):
             self._on_guided_item(msg, kind == "MISSION_ITEM_INT", partner)
         elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
             self.missions.on_item(msg, partner, kind == "MISSION_ITEM_INT")
@@ -803,14 +957,22 @@ class MavlinkBridge:
         elif kind == "MISSION_SET_CURRENT":
             self.set_mission_current(int(msg.seq), None)
         elif kind == "MISSION_WRITE_PARTIAL_LIST":
-            self.send(self.link.mav.mission_ack_encode(partner[0], partner[1], mavlink.MAV_MISSION_UNSUPPORTED, mtype))
+            self.send(
+                self.link.mav.mission_ack_encode(
+                    partner[0], partner[1], mavlink.MAV_MISSION_UNSUPPORTED, mtype
+                )
+            )
 
 
 def command_result(mission_result: int) -> int:
     """MAV_RESULT for a re-plan's MAV_MISSION_RESULT: accepted, failed (no answer, stopped) or denied."""
     if mission_result == mavlink.MAV_MISSION_ACCEPTED:
         return mavlink.MAV_RESULT_ACCEPTED
-    return mavlink.MAV_RESULT_FAILED if mission_result == mavlink.MAV_MISSION_ERROR else mavlink.MAV_RESULT_DENIED
+    return (
+        mavlink.MAV_RESULT_FAILED
+        if mission_result == mavlink.MAV_MISSION_ERROR
+        else mavlink.MAV_RESULT_DENIED
+    )
 
 
 def _deny(vehicle: MavlinkBridge, text: str) -> int:

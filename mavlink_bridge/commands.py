@@ -18,21 +18,32 @@ from pymavlink.dialects.v20 import common as mavlink
 from .modes import Mode, decode
 from .streams import STREAM_NAMES
 
-CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-                | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
+CAPABILITIES = (
+    mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+)
 SW_VERSION = (0, 2, 0)
 FIRMWARE_VERSION_TYPE_DEV = 0
 
 # Commands that only read: allowed from unsigned peers when signing is on. Everything else writes.
-READ_ONLY_COMMANDS = {mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL,
-                      mavlink.MAV_CMD_GET_HOME_POSITION, mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
-                      mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION}
-SERVED_ON_REQUEST = {mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, mavlink.MAVLINK_MSG_ID_HOME_POSITION,
-                     mavlink.MAVLINK_MSG_ID_MESSAGE_INTERVAL} | set(STREAM_NAMES)
-SPEED_AIR, SPEED_GROUND = 0, 1                   # DO_CHANGE_SPEED param1 (SPEED_TYPE)
+READ_ONLY_COMMANDS = {
+    mavlink.MAV_CMD_REQUEST_MESSAGE,
+    mavlink.MAV_CMD_GET_MESSAGE_INTERVAL,
+    mavlink.MAV_CMD_GET_HOME_POSITION,
+    mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+    mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION,
+}
+SERVED_ON_REQUEST = {
+    mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+    mavlink.MAVLINK_MSG_ID_HOME_POSITION,
+    mavlink.MAVLINK_MSG_ID_MESSAGE_INTERVAL,
+} | set(STREAM_NAMES)
+SPEED_AIR, SPEED_GROUND = 0, 1  # DO_CHANGE_SPEED param1 (SPEED_TYPE)
 
-After = Callable[[], None]     # sent after the ACK
-Ack = Callable[[int], None]    # the deferred COMMAND_ACK
+After = Callable[[], None]  # sent after the ACK
+Ack = Callable[[int], None]  # the deferred COMMAND_ACK
 
 
 @dataclass(frozen=True)
@@ -58,9 +69,9 @@ class GoTo:
     lat: float
     lon: float
     altitude: float
-    speed: float | None          # ground speed, m/s (None: the present one)
+    speed: float | None  # ground speed, m/s (None: the present one)
     arrival_after: float | None  # s after acceptance (param3 > 0, our 4-D extension), else from the speed
-    relative_alt: bool = False   # altitude above home (frames 3, 6) instead of AMSL
+    relative_alt: bool = False  # altitude above home (frames 3, 6) instead of AMSL
 
 
 @dataclass(frozen=True)
@@ -68,7 +79,7 @@ class SetMode:
     """DO_SET_MODE / SET_MODE, NAV_RETURN_TO_LAUNCH, NAV_LOITER_UNLIM, DO_PAUSE_CONTINUE, MISSION_START."""
 
     mode: Mode
-    first_item: int | None = None     # MISSION_START: resume the mission at this item
+    first_item: int | None = None  # MISSION_START: resume the mission at this item
 
 
 Request = ChangeSpeed | ChangeAltitude | GoTo | SetMode
@@ -105,8 +116,9 @@ class Vehicle(Protocol):
 def autopilot_version(vehicle: Vehicle) -> object:
     major, minor, patch = SW_VERSION
     sw = (major << 24) | (minor << 16) | (patch << 8) | FIRMWARE_VERSION_TYPE_DEV
-    return vehicle.mav.autopilot_version_encode(CAPABILITIES, sw, 0, 0, 0, b"4dcosim\0", b"\0" * 8, b"\0" * 8,
-                                                0, 0, 0x4D000000 + vehicle.system_id)
+    return vehicle.mav.autopilot_version_encode(
+        CAPABILITIES, sw, 0, 0, 0, b"4dcosim\0", b"\0" * 8, b"\0" * 8, 0, 0, 0x4D000000 + vehicle.system_id
+    )
 
 
 def _refuse(vehicle: Vehicle, text: str, result: int = mavlink.MAV_RESULT_DENIED) -> int:
@@ -129,7 +141,7 @@ def _requests(vehicle: Vehicle, command: int, p: tuple[float, ...], after: list[
     if msg_id == R.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
         after.append(lambda: vehicle.send(autopilot_version(vehicle)))
     elif msg_id == R.MAVLINK_MSG_ID_MESSAGE_INTERVAL:
-        if not (math.isfinite(p[1]) and 0 <= p[1] <= 65535):   # MESSAGE_INTERVAL.message_id is uint16
+        if not (math.isfinite(p[1]) and 0 <= p[1] <= 65535):  # MESSAGE_INTERVAL.message_id is uint16
             return R.MAV_RESULT_DENIED
         name = STREAM_NAMES.get(int(p[1]))
         interval = vehicle.stream_interval_us(name) if name else 0
@@ -137,14 +149,14 @@ def _requests(vehicle: Vehicle, command: int, p: tuple[float, ...], after: list[
     else:
         name = STREAM_NAMES.get(msg_id) or "HOME_POSITION"
         if not vehicle.can_build(name):
-            return R.MAV_RESULT_TEMPORARILY_REJECTED      # no simulation state yet
+            return R.MAV_RESULT_TEMPORARILY_REJECTED  # no simulation state yet
         after.append(lambda: vehicle.send_stream(name))
     return R.MAV_RESULT_ACCEPTED
 
 
 RELATIVE_FRAMES = (mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
 ABSOLUTE_FRAMES = (mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT)
-GUIDED_GOTO, GUIDED_ALTITUDE = 2, 3     # MISSION_ITEM(_INT).current of ArduPilot's guided-mode requests
+GUIDED_GOTO, GUIDED_ALTITUDE = 2, 3  # MISSION_ITEM(_INT).current of ArduPilot's guided-mode requests
 
 
 def whole(x: float) -> bool:
@@ -157,14 +169,18 @@ def decode_flight(command: int, p: tuple[float, ...], is_int: bool, frame: int =
     R = mavlink
     if command == R.MAV_CMD_DO_CHANGE_SPEED:
         if p[0] not in (SPEED_AIR, SPEED_GROUND):
-            raise ValueError(f"DO_CHANGE_SPEED speed type = {p[0]:g}: expected 0 (airspeed) or 1 (ground speed)")
+            raise ValueError(
+                f"DO_CHANGE_SPEED speed type = {p[0]:g}: expected 0 (airspeed) or 1 (ground speed)"
+            )
         if not (math.isfinite(p[1]) and p[1] > 0):
             raise ValueError(f"DO_CHANGE_SPEED speed = {p[1]:g} m/s: expected a speed > 0")
         return ChangeSpeed(float(p[1]), p[0] == SPEED_AIR)
     if command == R.MAV_CMD_DO_CHANGE_ALTITUDE:
         if p[1] not in ABSOLUTE_FRAMES + RELATIVE_FRAMES or not math.isfinite(p[0]):
-            raise ValueError(f"DO_CHANGE_ALTITUDE altitude = {p[0]:g} m, frame = {p[1]:g}: expected a finite "
-                             "altitude, frame 0/5 (AMSL) or 3/6 (above home)")
+            raise ValueError(
+                f"DO_CHANGE_ALTITUDE altitude = {p[0]:g} m, frame = {p[1]:g}: expected a finite "
+                "altitude, frame 0/5 (AMSL) or 3/6 (above home)"
+            )
         return ChangeAltitude(float(p[0]), p[1] in RELATIVE_FRAMES)
     if command == R.MAV_CMD_DO_REPOSITION:
         scale = 1e-7 if is_int else 1.0
@@ -172,15 +188,20 @@ def decode_flight(command: int, p: tuple[float, ...], is_int: bool, frame: int =
         no_position = (not (math.isfinite(lat) and math.isfinite(lon))) or (is_int and p[4] == p[5] == 0)
         if no_position:
             if not math.isfinite(alt):
-                raise ValueError("DO_REPOSITION: no latitude/longitude and no altitude: expected a position or "
-                                 "an altitude")
+                raise ValueError(
+                    "DO_REPOSITION: no latitude/longitude and no altitude: expected a position or an altitude"
+                )
             return ChangeAltitude(float(alt), frame in RELATIVE_FRAMES)
         if not (-90 < lat < 90 and -180 <= lon <= 180):
-            raise ValueError(f"DO_REPOSITION position = ({lat:g}, {lon:g}) deg: expected latitude -90..90, "
-                             "longitude -180..180")
+            raise ValueError(
+                f"DO_REPOSITION position = ({lat:g}, {lon:g}) deg: expected latitude -90..90, "
+                "longitude -180..180"
+            )
         speed = float(p[0]) if math.isfinite(p[0]) and p[0] > 0 else None
         arrival = float(p[2]) if math.isfinite(p[2]) and p[2] > 0 else None
-        return GoTo(math.radians(lat), math.radians(lon), float(alt), speed, arrival, frame in RELATIVE_FRAMES)
+        return GoTo(
+            math.radians(lat), math.radians(lon), float(alt), speed, arrival, frame in RELATIVE_FRAMES
+        )
     if command == R.MAV_CMD_DO_SET_MODE:
         return SetMode(decode(p[0], p[1], p[2] if math.isfinite(p[2]) else 0.0))
     if command == R.MAV_CMD_NAV_RETURN_TO_LAUNCH:
@@ -208,18 +229,33 @@ def guided_item(msg: object, is_int: bool) -> Request:
         if not math.isfinite(z):
             raise ValueError(f"guided altitude = {z!r}: expected a finite altitude")
         return ChangeAltitude(z, frame in RELATIVE_FRAMES)
-    scale = 1e-7 if is_int else 1.0           # MISSION_ITEM_INT: degE7 whatever the frame (QGC, MAVProxy)
-    request = decode_flight(mavlink.MAV_CMD_DO_REPOSITION, (-1.0, 0.0, 0.0, 0.0, float(msg.x) * scale,
-                                                            float(msg.y) * scale, z), False, frame)
+    scale = 1e-7 if is_int else 1.0  # MISSION_ITEM_INT: degE7 whatever the frame (QGC, MAVProxy)
+    request = decode_flight(
+        mavlink.MAV_CMD_DO_REPOSITION,
+        (-1.0, 0.0, 0.0, 0.0, float(msg.x) * scale, float(msg.y) * scale, z),
+        False,
+        frame,
+    )
     assert request is not None
     return request
 
 
-def handle(vehicle: Vehicle, command: int, p: tuple[float, ...], ack: Ack, after: list[After],
-           is_int: bool = False, frame: int = 0) -> int | None:
+def handle(
+    vehicle: Vehicle,
+    command: int,
+    p: tuple[float, ...],
+    ack: Ack,
+    after: list[After],
+    is_int: bool = False,
+    frame: int = 0,
+) -> int | None:
     """Act on one command; returns the MAV_RESULT (or None: ``ack`` follows). ``after`` collects replies."""
     R = mavlink
-    if command in (R.MAV_CMD_REQUEST_MESSAGE, R.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, R.MAV_CMD_GET_HOME_POSITION):
+    if command in (
+        R.MAV_CMD_REQUEST_MESSAGE,
+        R.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+        R.MAV_CMD_GET_HOME_POSITION,
+    ):
         return _requests(vehicle, command, p, after)
     if command == R.MAV_CMD_SET_MESSAGE_INTERVAL:
         name = STREAM_NAMES.get(int(p[0]) if math.isfinite(p[0]) else -1)
@@ -232,10 +268,10 @@ def handle(vehicle: Vehicle, command: int, p: tuple[float, ...], ack: Ack, after
         return R.MAV_RESULT_ACCEPTED
     if command == R.MAV_CMD_GET_MESSAGE_INTERVAL:
         msg_id = int(p[0]) if math.isfinite(p[0]) else -1
-        if not 0 <= msg_id <= 65535:   # MESSAGE_INTERVAL.message_id is uint16
+        if not 0 <= msg_id <= 65535:  # MESSAGE_INTERVAL.message_id is uint16
             return R.MAV_RESULT_DENIED
         name = STREAM_NAMES.get(msg_id)
-        interval = vehicle.stream_interval_us(name) if name else 0     # 0 = not available
+        interval = vehicle.stream_interval_us(name) if name else 0  # 0 = not available
         after.append(lambda: vehicle.send(vehicle.mav.message_interval_encode(msg_id, interval)))
         return R.MAV_RESULT_ACCEPTED
     if command == R.MAV_CMD_DO_SET_MISSION_CURRENT:

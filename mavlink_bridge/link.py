@@ -21,9 +21,9 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
-SIGNING_EPOCH_UNIX = 1420070400.0   # 2015-01-01T00:00:00Z: MAVLink 2 signing timestamps count from here
-SIGNATURE_LEN = 13                  # link id (1) + timestamp (6) + signature (6)
-NEW_STREAM_MAX_AGE = 60 * 100_000   # a new signed stream may be at most one minute behind us (10 us units)
+SIGNING_EPOCH_UNIX = 1420070400.0  # 2015-01-01T00:00:00Z: MAVLink 2 signing timestamps count from here
+SIGNATURE_LEN = 13  # link id (1) + timestamp (6) + signature (6)
+NEW_STREAM_MAX_AGE = 60 * 100_000  # a new signed stream may be at most one minute behind us (10 us units)
 
 
 @dataclass(frozen=True)
@@ -153,14 +153,24 @@ class _Writer:
 class Link:
     """A MAVLink 2 endpoint on UDP. Loopback only unless ``allow_remote``."""
 
-    def __init__(self, endpoint: Endpoint, system_id: int, component_id: int = 1,
-                 signing_key: bytes | None = None, allow_remote: bool = False,
-                 peer_timeout: float = 10.0) -> None:
+    def __init__(
+        self,
+        endpoint: Endpoint,
+        system_id: int,
+        component_id: int = 1,
+        signing_key: bytes | None = None,
+        allow_remote: bool = False,
+        peer_timeout: float = 10.0,
+    ) -> None:
         if not is_loopback(endpoint.host) and not allow_remote:
-            raise ValueError(f"mavlink host = {endpoint.host!r}: expected a loopback address (127.0.0.1, ::1, "
-                             "localhost); use --mavlink-allow-remote (allow_remote=True) to serve other machines")
+            raise ValueError(
+                f"mavlink host = {endpoint.host!r}: expected a loopback address (127.0.0.1, ::1, "
+                "localhost); use --mavlink-allow-remote (allow_remote=True) to serve other machines"
+            )
         if not 1 <= system_id <= 254:
-            raise ValueError(f"system_id = {system_id!r}: expected 1..254 (0 is broadcast, 255 is usually the GCS)")
+            raise ValueError(
+                f"system_id = {system_id!r}: expected 1..254 (0 is broadcast, 255 is usually the GCS)"
+            )
         if signing_key is not None and len(signing_key) != 32:
             raise ValueError(f"signing key: {len(signing_key)} bytes, expected 32")
         self.endpoint = endpoint
@@ -168,7 +178,7 @@ class Link:
         family = socket.AF_INET6 if ":" in endpoint.host else socket.AF_INET
         self.sock = socket.socket(family, socket.SOCK_DGRAM)
         self.sock.setblocking(False)
-        self.peers: dict[tuple, float] = {}     # address -> last heard (monotonic s)
+        self.peers: dict[tuple, float] = {}  # address -> last heard (monotonic s)
         self._dest: tuple | None = None
         if endpoint.mode == "udpin":
             self.sock.bind((endpoint.host, endpoint.port))
@@ -185,8 +195,14 @@ class Link:
             self.mav.signing.link_id = 0
             self.mav.signing.timestamp = signing_now()
         self._parsers: dict[tuple, mavlink.MAVLink] = {}
-        self.stats = {"rx_packets": 0, "rx_bad": 0, "rx_unknown": 0, "rx_datagrams": 0, "tx_packets": 0,
-                      "tx_errors": 0}
+        self.stats = {
+            "rx_packets": 0,
+            "rx_bad": 0,
+            "rx_unknown": 0,
+            "rx_datagrams": 0,
+            "tx_packets": 0,
+            "tx_errors": 0,
+        }
 
     @property
     def local_address(self) -> tuple:
@@ -209,7 +225,7 @@ class Link:
                 self.sock.sendto(buf, addr)
                 self.stats["tx_packets"] += 1
             except OSError:
-                self.stats["tx_errors"] += 1   # GCS gone (port unreachable, buffer full): keep going
+                self.stats["tx_errors"] += 1  # GCS gone (port unreachable, buffer full): keep going
 
     def send(self, msg: object) -> None:
         """Frame (and sign) one message and send it to every peer."""
@@ -245,7 +261,7 @@ class Link:
             self._parsers[addr] = parser
         try:
             msgs = parser.parse_buffer(data) or []
-        except Exception:   # pymavlink raises on some malformed input even with robust parsing
+        except Exception:  # pymavlink raises on some malformed input even with robust parsing
             self.stats["rx_bad"] += 1
             self._parsers.pop(addr, None)
             return []
@@ -256,7 +272,7 @@ class Link:
                 self.stats["rx_bad"] += 1
                 continue
             if kind.startswith("UNKNOWN"):
-                self.stats["rx_unknown"] += 1   # valid frame, message id not in common.xml
+                self.stats["rx_unknown"] += 1  # valid frame, message id not in common.xml
                 continue
             self.stats["rx_packets"] += 1
             signed = False
@@ -267,7 +283,7 @@ class Link:
             self.peers[addr] = time.monotonic()
         # Keep a parser from holding half a packet forever: UDP datagrams carry whole packets.
         if parser.buf_len() > 0:
-            self.stats["rx_bad"] += 1           # a truncated packet at the end of the datagram: dropped
+            self.stats["rx_bad"] += 1  # a truncated packet at the end of the datagram: dropped
             self._parsers.pop(addr, None)
         return out
 

@@ -21,22 +21,29 @@ from typing import Callable
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from .plan4d import MAX_WAYPOINTS, REPLAN_MIN_LEAD, AircraftState, MissionRejected, PlanPoint, ground_speed_from_airspeed
+from .plan4d import (
+    MAX_WAYPOINTS,
+    REPLAN_MIN_LEAD,
+    AircraftState,
+    MissionRejected,
+    PlanPoint,
+    ground_speed_from_airspeed,
+)
 
 G = 9.80665
-TURN_ACCEL_FRACTION = 0.5          # of the admissible lateral acceleration g sqrt(n_max^2 - 1)
-ORBIT_STEP = math.radians(45.0)    # knot spacing on a hold orbit
-TURN_STEP = math.radians(30.0)     # knot spacing on the turn onto a direct-to
-ALIGNED = math.radians(15.0)       # a direct-to needs no turn when the target is this close to the track
-AHEAD_TIME = 120.0                 # s: where a change goes when no waypoint is left (straight flight)
-MIN_SPEED = 1.0                    # m/s: ground speeds below this cannot time a leg
+TURN_ACCEL_FRACTION = 0.5  # of the admissible lateral acceleration g sqrt(n_max^2 - 1)
+ORBIT_STEP = math.radians(45.0)  # knot spacing on a hold orbit
+TURN_STEP = math.radians(30.0)  # knot spacing on the turn onto a direct-to
+ALIGNED = math.radians(15.0)  # a direct-to needs no turn when the target is this close to the track
+AHEAD_TIME = 120.0  # s: where a change goes when no waypoint is left (straight flight)
+MIN_SPEED = 1.0  # m/s: ground speeds below this cannot time a leg
 # m/s^2: speed changes are timed at this mean rate (about 0.03 g). The cubic spline the guidance builds
 # through the re-timed waypoints peaks at about 1.7 times the mean along-path acceleration, so this keeps
 # a cruise speed change inside the guidance's thrust check (plan_status -9) with its margin.
 SPEED_CHANGE_ACCEL = 0.3
 
-Point = tuple[float, float, float]          # north, east, altitude (m)
-SpeedOnTrack = Callable[[float], float]     # track (rad) -> ground speed (m/s)
+Point = tuple[float, float, float]  # north, east, altitude (m)
+SpeedOnTrack = Callable[[float], float]  # track (rad) -> ground speed (m/s)
 
 
 def _wrap(a: float) -> float:
@@ -63,7 +70,7 @@ class TurnLimits:
     def radius(self, speed: float) -> float:
         """Radius (m) of a turn at ``speed`` using TURN_ACCEL_FRACTION of the admissible lateral acceleration
         g tan(phi_max), phi_max the smaller of the load-factor limit (n = 1 / cos phi) and bank_max."""
-        tan_phi = min(math.sqrt(max(self.load_factor_max ** 2 - 1.0, 1e-6)), math.tan(min(self.bank_max, 1.5)))
+        tan_phi = min(math.sqrt(max(self.load_factor_max**2 - 1.0, 1e-6)), math.tan(min(self.bank_max, 1.5)))
         return speed * speed / (TURN_ACCEL_FRACTION * G * max(tan_phi, 1e-3))
 
 
@@ -77,8 +84,11 @@ def speed_schedule(speed: float, airspeed: bool, state: AircraftState) -> SpeedO
 def _leg_time(dn: float, de: float, speed_on: SpeedOnTrack, seq: int | None) -> float:
     gs = speed_on(math.atan2(de, dn))
     if not (math.isfinite(gs) and gs > MIN_SPEED):
-        raise MissionRejected(mavlink.MAV_MISSION_INVALID, seq,
-                              f"ground speed = {gs:g} m/s on a leg: expected > {MIN_SPEED:g} m/s (wind too strong?)")
+        raise MissionRejected(
+            mavlink.MAV_MISSION_INVALID,
+            seq,
+            f"ground speed = {gs:g} m/s on a leg: expected > {MIN_SPEED:g} m/s (wind too strong?)",
+        )
     return math.hypot(dn, de) / gs
 
 
@@ -87,12 +97,21 @@ def remaining(plan: list[PlanPoint], now: float) -> list[PlanPoint]:
     return [p for p in plan if p.time > now]
 
 
-def ahead(state: AircraftState, altitude: float | None = None, seconds: float = AHEAD_TIME) -> list[PlanPoint]:
+def ahead(
+    state: AircraftState, altitude: float | None = None, seconds: float = AHEAD_TIME
+) -> list[PlanPoint]:
     """One waypoint on the present track ``seconds`` ahead (when a plan has no waypoint left)."""
     gs = max(ground_speed(state), MIN_SPEED)
     trk = track(state)
-    return [PlanPoint(state.north + gs * seconds * math.cos(trk), state.east + gs * seconds * math.sin(trk),
-                      state.altitude if altitude is None else altitude, state.time + seconds, -1)]
+    return [
+        PlanPoint(
+            state.north + gs * seconds * math.cos(trk),
+            state.east + gs * seconds * math.sin(trk),
+            state.altitude if altitude is None else altitude,
+            state.time + seconds,
+            -1,
+        )
+    ]
 
 
 def travel(distance: float, v0: float, v1: float, accel: float = SPEED_CHANGE_ACCEL) -> tuple[float, float]:
@@ -119,7 +138,7 @@ def retime(points: list[PlanPoint], state: AircraftState, speed_on: SpeedOnTrack
     v = max(ground_speed(state), MIN_SPEED)
     for p in points:
         dn, de = p.north - prev_n, p.east - prev_e
-        target = _leg_time(dn, de, speed_on, p.seq if p.seq >= 0 else None)   # checks the leg's speed
+        target = _leg_time(dn, de, speed_on, p.seq if p.seq >= 0 else None)  # checks the leg's speed
         dt, v = travel(math.hypot(dn, de), v, math.hypot(dn, de) / target if target > 0 else v)
         t = prev_t + dt
         out.append(replace(p, time=t))
@@ -132,31 +151,52 @@ def change_altitude(points: list[PlanPoint], state: AircraftState, altitude: flo
     return [replace(p, altitude=altitude) for p in (points or ahead(state, altitude))]
 
 
-def orbit(start: tuple[float, float, float, float], heading: float, speed: float, radius: float, count: int,
-          right: bool = True) -> list[PlanPoint]:
+def orbit(
+    start: tuple[float, float, float, float],
+    heading: float,
+    speed: float,
+    radius: float,
+    count: int,
+    right: bool = True,
+) -> list[PlanPoint]:
     """``count`` knots of a circle entered at ``start`` (n, e, alt, t) on ``heading``, flown at ``speed``."""
     n0, e0, alt, t0 = start
     side = 1.0 if right else -1.0
-    cn, ce = n0 + radius * math.cos(heading + side * math.pi / 2), e0 + radius * math.sin(heading + side * math.pi / 2)
+    cn, ce = (
+        n0 + radius * math.cos(heading + side * math.pi / 2),
+        e0 + radius * math.sin(heading + side * math.pi / 2),
+    )
     a0 = math.atan2(e0 - ce, n0 - cn)
     dt = ORBIT_STEP * radius / speed
-    return [PlanPoint(cn + radius * math.cos(a0 + side * k * ORBIT_STEP), ce + radius * math.sin(a0 + side * k * ORBIT_STEP),
-                      alt, t0 + k * dt, -1) for k in range(1, count + 1)]
+    return [
+        PlanPoint(
+            cn + radius * math.cos(a0 + side * k * ORBIT_STEP),
+            ce + radius * math.sin(a0 + side * k * ORBIT_STEP),
+            alt,
+            t0 + k * dt,
+            -1,
+        )
+        for k in range(1, count + 1)
+    ]
 
 
 def hold(state: AircraftState, turn: TurnLimits, slots: int = MAX_WAYPOINTS - 1) -> list[PlanPoint]:
     """An orbit to the right from the present position at the present ground speed (a holding pattern)."""
     gs = max(ground_speed(state), MIN_SPEED)
-    return orbit((state.north, state.east, state.altitude, state.time), track(state), gs,
-                 turn.radius(gs), slots)
+    return orbit(
+        (state.north, state.east, state.altitude, state.time), track(state), gs, turn.radius(gs), slots
+    )
 
 
 def _turn_centre(n: float, e: float, heading: float, radius: float, side: float) -> tuple[float, float]:
-    return n + radius * math.cos(heading + side * math.pi / 2), e + radius * math.sin(heading + side * math.pi / 2)
+    return n + radius * math.cos(heading + side * math.pi / 2), e + radius * math.sin(
+        heading + side * math.pi / 2
+    )
 
 
-def turn_towards(n: float, e: float, heading: float, target: tuple[float, float], radius: float
-                 ) -> list[tuple[float, float, float]]:
+def turn_towards(
+    n: float, e: float, heading: float, target: tuple[float, float], radius: float
+) -> list[tuple[float, float, float]]:
     """Knots (north, east, path length) of a turn at ``radius`` from (n, e, heading) until the target is ahead.
 
     The turn goes to the target's side unless the target lies inside that turn circle, then the other way;
@@ -171,8 +211,10 @@ def turn_towards(n: float, e: float, heading: float, target: tuple[float, float]
             return out
         sides = [1.0 if off > 0 else -1.0]
         sides.append(-sides[0])
-        side = next((sd for sd in sides if math.dist(_turn_centre(n, e, heading, radius, sd), target) > 1.5 * radius),
-                    None)
+        side = next(
+            (sd for sd in sides if math.dist(_turn_centre(n, e, heading, radius, sd), target) > 1.5 * radius),
+            None,
+        )
         if side is not None:
             break
         n, e = n + radius * math.cos(heading), e + radius * math.sin(heading)
@@ -193,8 +235,14 @@ def turn_towards(n: float, e: float, heading: float, target: tuple[float, float]
     return out
 
 
-def direct_to(state: AircraftState, target: Point, speed_on: SpeedOnTrack, turn: TurnLimits,
-              arrival: float | None = None, seq: int = -1) -> list[PlanPoint]:
+def direct_to(
+    state: AircraftState,
+    target: Point,
+    speed_on: SpeedOnTrack,
+    turn: TurnLimits,
+    arrival: float | None = None,
+    seq: int = -1,
+) -> list[PlanPoint]:
     """Turn towards ``target`` (knots every TURN_STEP at the turn radius) and fly straight to it.
 
     The turn is flown at the present ground speed; the time of arrival is ``arrival`` when given (the
@@ -204,7 +252,7 @@ def direct_to(state: AircraftState, target: Point, speed_on: SpeedOnTrack, turn:
     tn, te, talt = target
     gs_now = max(ground_speed(state), MIN_SPEED)
     arc = turn_towards(state.north, state.east, track(state), (tn, te), turn.radius(gs_now))
-    n, e, path = (arc[-1] if arc else (state.north, state.east, 0.0))
+    n, e, path = arc[-1] if arc else (state.north, state.east, 0.0)
     t_turn = state.time + path / gs_now
     leg = math.hypot(tn - n, te - e)
     at_speed = _leg_time(tn - n, te - e, speed_on, seq if seq >= 0 else None)
@@ -213,13 +261,24 @@ def direct_to(state: AircraftState, target: Point, speed_on: SpeedOnTrack, turn:
     scale = 1.0
     if arrival is not None:
         if arrival <= state.time + REPLAN_MIN_LEAD:
-            raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM1, None,
-                                  f"time of arrival = {arrival:.1f} s: expected at least {REPLAN_MIN_LEAD:g} s "
-                                  f"after now ({state.time:.1f} s)")
+            raise MissionRejected(
+                mavlink.MAV_MISSION_INVALID_PARAM1,
+                None,
+                f"time of arrival = {arrival:.1f} s: expected at least {REPLAN_MIN_LEAD:g} s "
+                f"after now ({state.time:.1f} s)",
+            )
         scale = (arrival - state.time) / (t_end - state.time)
         t_end = arrival
-    out = [PlanPoint(pn, pe, state.altitude + (talt - state.altitude) * d / max(total, 1e-9),
-                     state.time + (d / gs_now) * scale, -1) for pn, pe, d in arc]
+    out = [
+        PlanPoint(
+            pn,
+            pe,
+            state.altitude + (talt - state.altitude) * d / max(total, 1e-9),
+            state.time + (d / gs_now) * scale,
+            -1,
+        )
+        for pn, pe, d in arc
+    ]
     out.append(PlanPoint(tn, te, talt, t_end, seq))
     return out
 
@@ -230,8 +289,12 @@ def then_orbit(points: list[PlanPoint], speed: float, turn: TurnLimits) -> list[
     before = points[-2] if len(points) > 1 else None
     heading = math.atan2(last.east - before.east, last.north - before.north) if before else 0.0
     slots = MAX_WAYPOINTS - 1 - len(points)
-    return points + orbit((last.north, last.east, last.altitude, last.time), heading, speed,
-                          turn.radius(speed), slots) if slots > 0 else points
+    return (
+        points
+        + orbit((last.north, last.east, last.altitude, last.time), heading, speed, turn.radius(speed), slots)
+        if slots > 0
+        else points
+    )
 
 
 def resume(mission: list[PlanPoint], state: AircraftState, turn: TurnLimits) -> list[PlanPoint]:

@@ -19,18 +19,31 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from .plan4d import Item, renumber
 
-MISSION, FENCE, RALLY, ALL = (mavlink.MAV_MISSION_TYPE_MISSION, mavlink.MAV_MISSION_TYPE_FENCE,
-                              mavlink.MAV_MISSION_TYPE_RALLY, mavlink.MAV_MISSION_TYPE_ALL)
-FENCE_COMMANDS = {mavlink.MAV_CMD_NAV_FENCE_RETURN_POINT, mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
-                  mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION, mavlink.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,
-                  mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION}
+MISSION, FENCE, RALLY, ALL = (
+    mavlink.MAV_MISSION_TYPE_MISSION,
+    mavlink.MAV_MISSION_TYPE_FENCE,
+    mavlink.MAV_MISSION_TYPE_RALLY,
+    mavlink.MAV_MISSION_TYPE_ALL,
+)
+FENCE_COMMANDS = {
+    mavlink.MAV_CMD_NAV_FENCE_RETURN_POINT,
+    mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+    mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
+    mavlink.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,
+    mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+}
 RALLY_COMMANDS = {mavlink.MAV_CMD_NAV_RALLY_POINT}
 MAX_ITEMS = 255
-GLOBAL_FLOAT_FRAMES = {mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                       mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT, mavlink.MAV_FRAME_GLOBAL_INT,
-                       mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT}
+GLOBAL_FLOAT_FRAMES = {
+    mavlink.MAV_FRAME_GLOBAL,
+    mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+    mavlink.MAV_FRAME_GLOBAL_INT,
+    mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+}
 
-Partner = tuple[int, int]          # (system id, component id) of the GCS
+Partner = tuple[int, int]  # (system id, component id) of the GCS
 # commit(mission_type, items, partner) -> MAV_MISSION_RESULT now, or None = decided later via finish()
 Commit = Callable[[int, list[Item], Partner], "int | None"]
 
@@ -60,8 +73,14 @@ class MissionServer:
     stores: dict[int, list[Item]] = field(default_factory=lambda: {MISSION: [], FENCE: [], RALLY: []})
     upload: Upload | None = None
     recent: dict[tuple[Partner, int], tuple[float, int]] = field(default_factory=dict)
-    stats: dict[str, int] = field(default_factory=lambda: {"uploads_accepted": 0, "uploads_rejected": 0,
-                                                           "item_retries": 0, "uploads_timed_out": 0})
+    stats: dict[str, int] = field(
+        default_factory=lambda: {
+            "uploads_accepted": 0,
+            "uploads_rejected": 0,
+            "item_retries": 0,
+            "uploads_timed_out": 0,
+        }
+    )
 
     # -- helpers -------------------------------------------------------------------------------------
     def _ack(self, partner: Partner, result: int, mission_type: int) -> None:
@@ -71,7 +90,9 @@ class MissionServer:
         up = self.upload
         assert up is not None
         up.last_request = now
-        self.send(self.mav.mission_request_int_encode(up.partner[0], up.partner[1], len(up.items), up.mission_type))
+        self.send(
+            self.mav.mission_request_int_encode(up.partner[0], up.partner[1], len(up.items), up.mission_type)
+        )
 
     # -- upload --------------------------------------------------------------------------------------
     def on_count(self, msg: object, partner: Partner, now: float | None = None) -> None:
@@ -82,11 +103,13 @@ class MissionServer:
             self._ack(partner, mavlink.MAV_MISSION_UNSUPPORTED, mtype)
             return
         if self.upload is not None and self.upload.partner != partner:
-            if self.upload.committing or now - self.upload.last_request < self.item_timeout * (self.retries + 1):
-                self._ack(partner, mavlink.MAV_MISSION_DENIED, mtype)   # busy with another GCS
+            if self.upload.committing or now - self.upload.last_request < self.item_timeout * (
+                self.retries + 1
+            ):
+                self._ack(partner, mavlink.MAV_MISSION_DENIED, mtype)  # busy with another GCS
                 return
         if self.upload is not None and self.upload.committing:
-            self._ack(partner, mavlink.MAV_MISSION_DENIED, mtype)       # still deciding on the last one
+            self._ack(partner, mavlink.MAV_MISSION_DENIED, mtype)  # still deciding on the last one
             return
         if count > MAX_ITEMS:
             self.upload = None
@@ -110,9 +133,9 @@ class MissionServer:
                 self._ack(partner, self.recent[key][1], mtype)
             return
         if up.committing:
-            return                                  # duplicate of the last item while the plan is being decided
+            return  # duplicate of the last item while the plan is being decided
         if msg.seq != len(up.items):
-            self._request(now)                      # out of sequence: ask again for the one we need
+            self._request(now)  # out of sequence: ask again for the one we need
             return
         up.items.append(item_from_msg(msg, is_int))
         up.retries = 0
@@ -179,9 +202,25 @@ class MissionServer:
             return
         it = store[msg.seq]
         current = 1 if (mtype == MISSION and current_seq == it.seq) else 0
-        self.send(self.mav.mission_item_int_encode(partner[0], partner[1], it.seq, it.frame, it.command, current,
-                                                   it.autocontinue, it.param1, it.param2, it.param3, it.param4,
-                                                   it.x, it.y, it.z, mtype))
+        self.send(
+            self.mav.mission_item_int_encode(
+                partner[0],
+                partner[1],
+                it.seq,
+                it.frame,
+                it.command,
+                current,
+                it.autocontinue,
+                it.param1,
+                it.param2,
+                it.param3,
+                it.param4,
+                it.x,
+                it.y,
+                it.z,
+                mtype,
+            )
+        )
 
     def on_clear_all(self, msg: object, partner: Partner) -> None:
         mtype = getattr(msg, "mission_type", MISSION)
@@ -196,7 +235,7 @@ class MissionServer:
         for t in types:
             r = self.commit(t, [], partner)
             if r is None:
-                r = mavlink.MAV_MISSION_DENIED   # clearing never waits on the simulation
+                r = mavlink.MAV_MISSION_DENIED  # clearing never waits on the simulation
             if r == mavlink.MAV_MISSION_ACCEPTED:
                 self.stores[t] = []
             else:
@@ -218,6 +257,18 @@ def item_from_msg(msg: object, is_int: bool) -> Item:
     else:
         x = int(msg.x) if math.isfinite(msg.x) else 0
         y = int(msg.y) if math.isfinite(msg.y) else 0
-    return Item(int(msg.seq), int(msg.frame), int(msg.command), int(msg.current), int(msg.autocontinue),
-                float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4), x, y, float(msg.z),
-                int(getattr(msg, "mission_type", MISSION)))
+    return Item(
+        int(msg.seq),
+        int(msg.frame),
+        int(msg.command),
+        int(msg.current),
+        int(msg.autocontinue),
+        float(msg.param1),
+        float(msg.param2),
+        float(msg.param3),
+        float(msg.param4),
+        x,
+        y,
+        float(msg.z),
+        int(getattr(msg, "mission_type", MISSION)),
+    )

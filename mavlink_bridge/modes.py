@@ -28,17 +28,25 @@ PX4_SUB_LOITER, PX4_SUB_MISSION, PX4_SUB_RTL = 3, 4, 5
 class Mode(enum.Enum):
     """What the 4-D guidance flies: every mode is a 4-D plan handed to the Guidance FMU."""
 
-    MISSION = "MISSION"     # the uploaded mission (or the scenario plan) with its times of arrival
-    HOLD = "HOLD"           # an orbit from the present position, flown as a timed plan; exits on continue
-    RTL = "RTL"             # a direct-to home, then an orbit over home
-    GUIDED = "GUIDED"       # a direct-to the DO_REPOSITION point, then an orbit there
+    MISSION = "MISSION"  # the uploaded mission (or the scenario plan) with its times of arrival
+    HOLD = "HOLD"  # an orbit from the present position, flown as a timed plan; exits on continue
+    RTL = "RTL"  # a direct-to home, then an orbit over home
+    GUIDED = "GUIDED"  # a direct-to the DO_REPOSITION point, then an orbit there
 
 
 PX4_CODES: dict[Mode, tuple[int, int]] = {
-    Mode.MISSION: (PX4_MAIN_AUTO, PX4_SUB_MISSION), Mode.HOLD: (PX4_MAIN_AUTO, PX4_SUB_LOITER),
-    Mode.RTL: (PX4_MAIN_AUTO, PX4_SUB_RTL), Mode.GUIDED: (PX4_MAIN_OFFBOARD, 0),
+    Mode.MISSION: (PX4_MAIN_AUTO, PX4_SUB_MISSION),
+    Mode.HOLD: (PX4_MAIN_AUTO, PX4_SUB_LOITER),
+    Mode.RTL: (PX4_MAIN_AUTO, PX4_SUB_RTL),
+    Mode.GUIDED: (PX4_MAIN_OFFBOARD, 0),
 }
-ARDUPLANE_CODES: dict[int, Mode] = {10: Mode.MISSION, 11: Mode.RTL, 12: Mode.HOLD, 1: Mode.HOLD, 15: Mode.GUIDED}
+ARDUPLANE_CODES: dict[int, Mode] = {
+    10: Mode.MISSION,
+    11: Mode.RTL,
+    12: Mode.HOLD,
+    1: Mode.HOLD,
+    15: Mode.GUIDED,
+}
 
 
 def custom_mode(mode: Mode) -> int:
@@ -53,10 +61,12 @@ def decode(base_mode: float, main: float, sub: float = 0.0) -> Mode:
     if not all(math.isfinite(v) and v == round(v) and 0 <= v < 2**32 for v in values) or base_mode > 255:
         raise ValueError(f"mode = {values!r}: expected whole numbers (base mode 0..255, custom mode >= 0)")
     if not int(base_mode) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-        raise ValueError(f"base mode = {int(base_mode)}: expected the custom-mode flag (1); the vehicle is always "
-                         "armed and flying a 4-D plan, only its custom modes can be set")
+        raise ValueError(
+            f"base mode = {int(base_mode)}: expected the custom-mode flag (1); the vehicle is always "
+            "armed and flying a 4-D plan, only its custom modes can be set"
+        )
     main_i, sub_i = int(main), int(sub)
-    if main_i > 0xFFFF:                 # a whole PX4 custom_mode word (SET_MODE from a PX4-aware client)
+    if main_i > 0xFFFF:  # a whole PX4 custom_mode word (SET_MODE from a PX4-aware client)
         main_i, sub_i = (main_i >> 16) & 0xFF, (main_i >> 24) & 0xFF
     for mode, (m, s) in PX4_CODES.items():
         if (main_i, sub_i) == (m, s):
@@ -64,5 +74,7 @@ def decode(base_mode: float, main: float, sub: float = 0.0) -> Mode:
     if sub_i == 0 and main_i in ARDUPLANE_CODES:
         return ARDUPLANE_CODES[main_i]
     names = ", ".join(f"{m.value} = {c[0]}/{c[1]}" for m, c in PX4_CODES.items())
-    raise ValueError(f"custom mode {main_i}/{sub_i}: expected {names} (PX4 main/sub) or ArduPlane AUTO 10, RTL 11, "
-                     "LOITER 12, CIRCLE 1, GUIDED 15")
+    raise ValueError(
+        f"custom mode {main_i}/{sub_i}: expected {names} (PX4 main/sub) or ArduPlane AUTO 10, RTL 11, "
+        "LOITER 12, CIRCLE 1, GUIDED 15"
+    )

@@ -17,7 +17,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from .streams import DEFAULT_RATES
 
-CONTROLLERS = ("NID", "MPC")      # CONTROLLER = 0 / 1 <-> guidance.controller "NID" / "MPC"
+CONTROLLERS = ("NID", "MPC")  # CONTROLLER = 0 / 1 <-> guidance.controller "NID" / "MPC"
 
 
 @dataclass(frozen=True)
@@ -25,7 +25,7 @@ class ParamSpec:
     """One parameter: where it lives, its kind (real | int | enum), bounds, and a one-line meaning."""
 
     param_id: str
-    target: str                    # "guidance.<variable>" | "stream.<MESSAGE>" | "bridge.<setting>"
+    target: str  # "guidance.<variable>" | "stream.<MESSAGE>" | "bridge.<setting>"
     kind: str = "real"
     minimum: float = -math.inf
     maximum: float = math.inf
@@ -41,44 +41,117 @@ class ParamSpec:
 
 
 STREAM_PARAM_IDS = {
-    "HEARTBEAT": "SR_HEARTBEAT", "SYS_STATUS": "SR_SYS_STATUS", "SYSTEM_TIME": "SR_SYSTEM_TIME",
-    "GPS_RAW_INT": "SR_GPS_RAW", "GLOBAL_POSITION_INT": "SR_GLOBAL_POS", "ATTITUDE": "SR_ATTITUDE",
-    "ATTITUDE_QUATERNION": "SR_ATT_QUAT", "VFR_HUD": "SR_VFR_HUD", "LOCAL_POSITION_NED": "SR_LOCAL_POS",
-    "NAV_CONTROLLER_OUTPUT": "SR_NAV_CTRL", "ATTITUDE_TARGET": "SR_ATT_TARGET",
-    "POSITION_TARGET_LOCAL_NED": "SR_POS_TARGET", "MISSION_CURRENT": "SR_MIS_CURRENT",
-    "HOME_POSITION": "SR_HOME", "WIND_COV": "SR_WIND_COV", "EXTENDED_SYS_STATE": "SR_EXT_STATE",
+    "HEARTBEAT": "SR_HEARTBEAT",
+    "SYS_STATUS": "SR_SYS_STATUS",
+    "SYSTEM_TIME": "SR_SYSTEM_TIME",
+    "GPS_RAW_INT": "SR_GPS_RAW",
+    "GLOBAL_POSITION_INT": "SR_GLOBAL_POS",
+    "ATTITUDE": "SR_ATTITUDE",
+    "ATTITUDE_QUATERNION": "SR_ATT_QUAT",
+    "VFR_HUD": "SR_VFR_HUD",
+    "LOCAL_POSITION_NED": "SR_LOCAL_POS",
+    "NAV_CONTROLLER_OUTPUT": "SR_NAV_CTRL",
+    "ATTITUDE_TARGET": "SR_ATT_TARGET",
+    "POSITION_TARGET_LOCAL_NED": "SR_POS_TARGET",
+    "MISSION_CURRENT": "SR_MIS_CURRENT",
+    "HOME_POSITION": "SR_HOME",
+    "WIND_COV": "SR_WIND_COV",
+    "EXTENDED_SYS_STATE": "SR_EXT_STATE",
     "NAMED_VALUE_FLOAT": "SR_NAMED_VALUE",
 }
 
 # Bounds as in fmu_sources/guidance/variables.h (a test checks they agree).
 GUIDANCE_PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec("CONTROLLER", "guidance.controller", "enum", 0, len(CONTROLLERS) - 1,
-              "fast-loop controller: 0 = NID, 1 = MPC (a write switches it in flight at the next step)"),
-    ParamSpec("K_L", "guidance.K_L", "real", 0.0, 0.1, "heading correction per metre of lateral deviation, rad/m (Eq. 21)"),
-    ParamSpec("K_V", "guidance.K_V", "real", 0.0, 0.1, "path correction per metre of vertical deviation, rad/m (Eq. 22)"),
-    ParamSpec("K_S", "guidance.K_S", "real", 0.0, 10.0, "speed correction per metre of along-track error, 1/s"),
+    ParamSpec(
+        "CONTROLLER",
+        "guidance.controller",
+        "enum",
+        0,
+        len(CONTROLLERS) - 1,
+        "fast-loop controller: 0 = NID, 1 = MPC (a write switches it in flight at the next step)",
+    ),
+    ParamSpec(
+        "K_L",
+        "guidance.K_L",
+        "real",
+        0.0,
+        0.1,
+        "heading correction per metre of lateral deviation, rad/m (Eq. 21)",
+    ),
+    ParamSpec(
+        "K_V",
+        "guidance.K_V",
+        "real",
+        0.0,
+        0.1,
+        "path correction per metre of vertical deviation, rad/m (Eq. 22)",
+    ),
+    ParamSpec(
+        "K_S", "guidance.K_S", "real", 0.0, 10.0, "speed correction per metre of along-track error, 1/s"
+    ),
     ParamSpec("TAU_V", "guidance.tau_v", "real", 0.0, 1000.0, "velocity turn-in time constant, s (0 = off)"),
-    ParamSpec("MAX_HDG_CORR", "guidance.max_heading_correction", "real", 0.0, 1.5, "bound on heading correction, rad"),
-    ParamSpec("MAX_PATH_CORR", "guidance.max_path_correction", "real", 0.0, 0.5, "bound on path correction, rad"),
-    ParamSpec("MAX_SPD_CORR", "guidance.max_speed_correction", "real", 0.0, 100.0, "bound on speed correction, m/s"),
-    ParamSpec("PLAN_NZ_MAX", "guidance.load_factor_max", "real", 1.0, 4.0, "admissible load factor of a plan"),
-    ParamSpec("PLAN_BANK_MAX", "guidance.bank_max", "real", 0.0, 1.4, "bank-angle limit of plans and roll reference, rad"),
-    ParamSpec("PLAN_TAS_MIN", "guidance.airspeed_min", "real", 1.0, 400.0, "lowest airspeed a plan may need, m/s"),
-    ParamSpec("PLAN_TAS_MAX", "guidance.airspeed_max", "real", 1.0, 400.0, "highest airspeed a plan may need, m/s"),
-    ParamSpec("NID_ZETA", "guidance.nid_zeta", "real", 0.05, 5.0, "NID damping ratio of the attitude dynamics (Eq. 38)"),
-    ParamSpec("NID_T_RESP", "guidance.nid_response_time", "real", 0.05, 30.0, "NID response time T = 1/omega_n, s"),
+    ParamSpec(
+        "MAX_HDG_CORR",
+        "guidance.max_heading_correction",
+        "real",
+        0.0,
+        1.5,
+        "bound on heading correction, rad",
+    ),
+    ParamSpec(
+        "MAX_PATH_CORR", "guidance.max_path_correction", "real", 0.0, 0.5, "bound on path correction, rad"
+    ),
+    ParamSpec(
+        "MAX_SPD_CORR", "guidance.max_speed_correction", "real", 0.0, 100.0, "bound on speed correction, m/s"
+    ),
+    ParamSpec(
+        "PLAN_NZ_MAX", "guidance.load_factor_max", "real", 1.0, 4.0, "admissible load factor of a plan"
+    ),
+    ParamSpec(
+        "PLAN_BANK_MAX",
+        "guidance.bank_max",
+        "real",
+        0.0,
+        1.4,
+        "bank-angle limit of plans and roll reference, rad",
+    ),
+    ParamSpec(
+        "PLAN_TAS_MIN", "guidance.airspeed_min", "real", 1.0, 400.0, "lowest airspeed a plan may need, m/s"
+    ),
+    ParamSpec(
+        "PLAN_TAS_MAX", "guidance.airspeed_max", "real", 1.0, 400.0, "highest airspeed a plan may need, m/s"
+    ),
+    ParamSpec(
+        "NID_ZETA",
+        "guidance.nid_zeta",
+        "real",
+        0.05,
+        5.0,
+        "NID damping ratio of the attitude dynamics (Eq. 38)",
+    ),
+    ParamSpec(
+        "NID_T_RESP", "guidance.nid_response_time", "real", 0.05, 30.0, "NID response time T = 1/omega_n, s"
+    ),
 )
 
 BRIDGE_PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec("MIS_HOME_ITEM", "bridge.home_item", "int", 0, 2,
-              "seq 0 of an upload is home: 0 never, 1 always, 2 when within 50 m of home"),
+    ParamSpec(
+        "MIS_HOME_ITEM",
+        "bridge.home_item",
+        "int",
+        0,
+        2,
+        "seq 0 of an upload is home: 0 never, 1 always, 2 when within 50 m of home",
+    ),
 )
 
 
 def default_table(extra_guidance: tuple[ParamSpec, ...] = ()) -> tuple[ParamSpec, ...]:
     """Guidance parameters, bridge settings, then one SR_* stream rate (Hz, 0 = off) per stream."""
-    streams = tuple(ParamSpec(STREAM_PARAM_IDS[name], f"stream.{name}", "real", 0.0, 50.0,
-                              f"{name} rate, Hz (0 = off)") for name in DEFAULT_RATES)
+    streams = tuple(
+        ParamSpec(STREAM_PARAM_IDS[name], f"stream.{name}", "real", 0.0, 50.0, f"{name} rate, Hz (0 = off)")
+        for name in DEFAULT_RATES
+    )
     table = GUIDANCE_PARAMS + tuple(extra_guidance) + BRIDGE_PARAMS + streams
     ids = [p.param_id for p in table]
     if len(set(ids)) != len(ids) or any(len(i) > 16 for i in ids):
@@ -134,8 +207,14 @@ class ParamServer:
     """PARAM_REQUEST_LIST (paced), PARAM_REQUEST_READ (by index or name), PARAM_SET: every write answered
     with PARAM_VALUE carrying the value in force (read back from the FMU, or the old one and a STATUSTEXT)."""
 
-    def __init__(self, mav: Any, send: Callable[[object], None], statustext: Callable[[int, str], None],
-                 set_stream_rate: Callable[[str, float], float], per_tick: int = 4) -> None:
+    def __init__(
+        self,
+        mav: Any,
+        send: Callable[[object], None],
+        statustext: Callable[[int, str], None],
+        set_stream_rate: Callable[[str, float], float],
+        per_tick: int = 4,
+    ) -> None:
         self.mav, self.send, self.statustext = mav, send, statustext
         self.set_stream_rate = set_stream_rate
         self.per_tick = per_tick
@@ -154,8 +233,15 @@ class ParamServer:
 
     def send_value(self, i: int) -> None:
         spec = self.table[i]
-        self.send(self.mav.param_value_encode(spec.param_id.encode(), self.values.get(spec.param_id, math.nan),
-                                              mavlink.MAV_PARAM_TYPE_REAL32, len(self.table), i))
+        self.send(
+            self.mav.param_value_encode(
+                spec.param_id.encode(),
+                self.values.get(spec.param_id, math.nan),
+                mavlink.MAV_PARAM_TYPE_REAL32,
+                len(self.table),
+                i,
+            )
+        )
 
     def tick(self) -> None:
         for _ in range(min(self.per_tick, len(self._queue))):
@@ -171,8 +257,10 @@ class ParamServer:
         else:
             i = self._index.get(param_id_text(msg.param_id))
         if i is None:
-            self.statustext(mavlink.MAV_SEVERITY_WARNING,
-                            f"PARAM_REQUEST_READ {param_id_text(msg.param_id)!r}/{msg.param_index}: no such parameter")
+            self.statustext(
+                mavlink.MAV_SEVERITY_WARNING,
+                f"PARAM_REQUEST_READ {param_id_text(msg.param_id)!r}/{msg.param_index}: no such parameter",
+            )
         else:
             self.send_value(i)
 
@@ -203,6 +291,7 @@ class ParamServer:
             self.statustext(mavlink.MAV_SEVERITY_WARNING, f"{pid}: no simulation running")
             self.send_value(i)
         else:
+
             def done(read_back: float | None, error: str | None) -> None:
                 if error is None and read_back is not None:
                     self.values[pid] = float(read_back)

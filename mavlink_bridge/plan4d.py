@@ -35,8 +35,8 @@ from .geo import GeoOrigin, lla_to_ned, ned_to_lla
 CMD_4D_WAYPOINT = mavlink.MAV_CMD_WAYPOINT_USER_1
 TIME_BASE_MISSION_CLOCK = 0
 TIME_BASE_AFTER_ACCEPT = 1
-MAX_WAYPOINTS = 32            # guidance wp_* arrays (GD_MAX_WP)
-REPLAN_MIN_LEAD = 5.0         # s: the guidance drops waypoints closer than this ahead (GD_REPLAN_MIN_LEAD)
+MAX_WAYPOINTS = 32  # guidance wp_* arrays (GD_MAX_WP)
+REPLAN_MIN_LEAD = 5.0  # s: the guidance drops waypoints closer than this ahead (GD_REPLAN_MIN_LEAD)
 POSITIONAL = {mavlink.MAV_CMD_NAV_WAYPOINT, CMD_4D_WAYPOINT}
 ABSOLUTE_FRAMES = {mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT}
 RELATIVE_FRAMES = {mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
@@ -76,7 +76,7 @@ class PlanPoint:
 class Limits:
     """Pre-screen limits: true-airspeed envelope (m/s), altitude band (m), range from home (m)."""
 
-    airspeed_min: float = FALLBACK_ENVELOPE.airspeed_min     # the scenario's default envelope, one home
+    airspeed_min: float = FALLBACK_ENVELOPE.airspeed_min  # the scenario's default envelope, one home
     airspeed_max: float = FALLBACK_ENVELOPE.airspeed_max
     altitude_min: float = FALLBACK_ENVELOPE.altitude_min
     altitude_max: float = FALLBACK_ENVELOPE.altitude_max
@@ -130,38 +130,62 @@ def _position(item: Item, origin: GeoOrigin, limits: Limits) -> tuple[float, flo
     elif item.frame in RELATIVE_FRAMES:
         alt = float(item.z) + origin.alt
     else:
-        raise MissionRejected(mavlink.MAV_MISSION_UNSUPPORTED_FRAME, item.seq,
-                              f"frame = {item.frame}: expected 0/5 (GLOBAL, AMSL) or 3/6 (GLOBAL_RELATIVE_ALT)")
+        raise MissionRejected(
+            mavlink.MAV_MISSION_UNSUPPORTED_FRAME,
+            item.seq,
+            f"frame = {item.frame}: expected 0/5 (GLOBAL, AMSL) or 3/6 (GLOBAL_RELATIVE_ALT)",
+        )
     lat_deg, lon_deg = item.x / 1e7, item.y / 1e7
     if not -90.0 < lat_deg < 90.0:
-        raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM5_X, item.seq,
-                              f"latitude = {lat_deg:g} deg: expected -90..90")
+        raise MissionRejected(
+            mavlink.MAV_MISSION_INVALID_PARAM5_X, item.seq, f"latitude = {lat_deg:g} deg: expected -90..90"
+        )
     if not -180.0 <= lon_deg <= 180.0:
-        raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM6_Y, item.seq,
-                              f"longitude = {lon_deg:g} deg: expected -180..180")
+        raise MissionRejected(
+            mavlink.MAV_MISSION_INVALID_PARAM6_Y, item.seq, f"longitude = {lon_deg:g} deg: expected -180..180"
+        )
     if not (math.isfinite(alt) and limits.altitude_min <= alt <= limits.altitude_max):
-        raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM7, item.seq,
-                              f"altitude = {alt:g} m AMSL: expected {limits.altitude_min:g}..{limits.altitude_max:g} m")
+        raise MissionRejected(
+            mavlink.MAV_MISSION_INVALID_PARAM7,
+            item.seq,
+            f"altitude = {alt:g} m AMSL: expected {limits.altitude_min:g}..{limits.altitude_max:g} m",
+        )
     n, e, _ = lla_to_ned(origin, math.radians(lat_deg), math.radians(lon_deg), alt)
     if math.hypot(n, e) > limits.max_range:
-        raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM5_X, item.seq,
-                              f"position {math.hypot(n, e) / 1e3:.0f} km from home: expected within "
-                              f"{limits.max_range / 1e3:.0f} km (local flat-Earth frame)")
+        raise MissionRejected(
+            mavlink.MAV_MISSION_INVALID_PARAM5_X,
+            item.seq,
+            f"position {math.hypot(n, e) / 1e3:.0f} km from home: expected within "
+            f"{limits.max_range / 1e3:.0f} km (local flat-Earth frame)",
+        )
     return n, e, alt
 
 
-def plan_from_items(items: list[Item], origin: GeoOrigin, state: AircraftState, limits: Limits,
-                    skip_home: bool = False, start_seq: int = 0) -> list[PlanPoint]:
+def plan_from_items(
+    items: list[Item],
+    origin: GeoOrigin,
+    state: AircraftState,
+    limits: Limits,
+    skip_home: bool = False,
+    start_seq: int = 0,
+) -> list[PlanPoint]:
     """The guidance waypoints for ``items`` (from ``start_seq`` on), flown from ``state``.
 
     Raises MissionRejected with the MAV_MISSION_RESULT for the first problem found.
     """
-    flown = [it for it in items if it.command in POSITIONAL and it.seq >= start_seq and not (skip_home and it.seq == 0)]
+    flown = [
+        it
+        for it in items
+        if it.command in POSITIONAL and it.seq >= start_seq and not (skip_home and it.seq == 0)
+    ]
     if len(flown) > MAX_WAYPOINTS - 1:
-        raise MissionRejected(mavlink.MAV_MISSION_NO_SPACE, flown[MAX_WAYPOINTS - 1].seq,
-                              f"{len(flown)} waypoints: at most {MAX_WAYPOINTS - 1} (the guidance holds "
-                              f"{MAX_WAYPOINTS}, one is the present position)")
-    speed_gs = math.hypot(state.v_north, state.v_east)    # default: the ground speed of the moment
+        raise MissionRejected(
+            mavlink.MAV_MISSION_NO_SPACE,
+            flown[MAX_WAYPOINTS - 1].seq,
+            f"{len(flown)} waypoints: at most {MAX_WAYPOINTS - 1} (the guidance holds "
+            f"{MAX_WAYPOINTS}, one is the present position)",
+        )
+    speed_gs = math.hypot(state.v_north, state.v_east)  # default: the ground speed of the moment
     default_gs = speed_gs
     speed_type = 1
     points: list[PlanPoint] = []
@@ -171,8 +195,11 @@ def plan_from_items(items: list[Item], origin: GeoOrigin, state: AircraftState, 
             continue
         if item.command == mavlink.MAV_CMD_DO_CHANGE_SPEED:
             if item.param1 not in (0, 1):
-                raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM1, item.seq,
-                                      f"speed type = {item.param1:g}: expected 0 (airspeed) or 1 (ground speed)")
+                raise MissionRejected(
+                    mavlink.MAV_MISSION_INVALID_PARAM1,
+                    item.seq,
+                    f"speed type = {item.param1:g}: expected 0 (airspeed) or 1 (ground speed)",
+                )
             if item.param2 == -1:
                 continue
             if item.param2 == -2:
@@ -180,45 +207,70 @@ def plan_from_items(items: list[Item], origin: GeoOrigin, state: AircraftState, 
                 continue
             lo, hi = limits.airspeed_min, limits.airspeed_max
             if not (math.isfinite(item.param2) and lo <= item.param2 <= hi):
-                raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM2, item.seq,
-                                      f"speed = {item.param2:g} m/s: expected {lo:g}..{hi:g} m/s, -1 or -2")
+                raise MissionRejected(
+                    mavlink.MAV_MISSION_INVALID_PARAM2,
+                    item.seq,
+                    f"speed = {item.param2:g} m/s: expected {lo:g}..{hi:g} m/s, -1 or -2",
+                )
             speed_gs, speed_type = float(item.param2), int(item.param1)
             continue
         if item.command not in POSITIONAL:
-            raise MissionRejected(mavlink.MAV_MISSION_UNSUPPORTED, item.seq,
-                                  f"command = {item.command}: expected 16 NAV_WAYPOINT, 31000 WAYPOINT_USER_1 "
-                                  "(4-D waypoint) or 178 DO_CHANGE_SPEED")
+            raise MissionRejected(
+                mavlink.MAV_MISSION_UNSUPPORTED,
+                item.seq,
+                f"command = {item.command}: expected 16 NAV_WAYPOINT, 31000 WAYPOINT_USER_1 "
+                "(4-D waypoint) or 178 DO_CHANGE_SPEED",
+            )
         n, e, alt = _position(item, origin, limits)
         leg = math.hypot(n - prev_n, e - prev_e)
         if leg < limits.min_leg:
-            raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM5_X, item.seq,
-                                  f"leg length = {leg:.1f} m: expected at least {limits.min_leg:g} m "
-                                  "from the previous point")
+            raise MissionRejected(
+                mavlink.MAV_MISSION_INVALID_PARAM5_X,
+                item.seq,
+                f"leg length = {leg:.1f} m: expected at least {limits.min_leg:g} m from the previous point",
+            )
         track = math.atan2(e - prev_e, n - prev_n)
         if item.command == CMD_4D_WAYPOINT:
             if item.param2 not in (TIME_BASE_MISSION_CLOCK, TIME_BASE_AFTER_ACCEPT):
-                raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM2, item.seq,
-                                      f"time base = {item.param2:g}: expected 0 (mission clock) or 1 "
-                                      "(seconds after acceptance)")
+                raise MissionRejected(
+                    mavlink.MAV_MISSION_INVALID_PARAM2,
+                    item.seq,
+                    f"time base = {item.param2:g}: expected 0 (mission clock) or 1 "
+                    "(seconds after acceptance)",
+                )
             if not math.isfinite(item.param1):
-                raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM1, item.seq,
-                                      f"time of arrival = {item.param1!r}: expected a finite time in s")
+                raise MissionRejected(
+                    mavlink.MAV_MISSION_INVALID_PARAM1,
+                    item.seq,
+                    f"time of arrival = {item.param1!r}: expected a finite time in s",
+                )
             t = float(item.param1) + (state.time if item.param2 == TIME_BASE_AFTER_ACCEPT else 0.0)
             if not points and t < state.time + REPLAN_MIN_LEAD:
-                raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM1, item.seq,
-                                      f"time of arrival = {t:.1f} s: expected at least {REPLAN_MIN_LEAD:g} s after "
-                                      f"now ({state.time:.1f} s)")
+                raise MissionRejected(
+                    mavlink.MAV_MISSION_INVALID_PARAM1,
+                    item.seq,
+                    f"time of arrival = {t:.1f} s: expected at least {REPLAN_MIN_LEAD:g} s after "
+                    f"now ({state.time:.1f} s)",
+                )
             if t <= prev_t:
-                raise MissionRejected(mavlink.MAV_MISSION_INVALID_PARAM1, item.seq,
-                                      f"time of arrival = {t:.1f} s: expected later than the previous point's "
-                                      f"{prev_t:.1f} s")
+                raise MissionRejected(
+                    mavlink.MAV_MISSION_INVALID_PARAM1,
+                    item.seq,
+                    f"time of arrival = {t:.1f} s: expected later than the previous point's {prev_t:.1f} s",
+                )
         else:
-            gs = speed_gs if speed_type == 1 else ground_speed_from_airspeed(speed_gs, track, state.wind_north,
-                                                                              state.wind_east)
+            gs = (
+                speed_gs
+                if speed_type == 1
+                else ground_speed_from_airspeed(speed_gs, track, state.wind_north, state.wind_east)
+            )
             if not (math.isfinite(gs) and gs > 1.0):
-                raise MissionRejected(mavlink.MAV_MISSION_INVALID, item.seq,
-                                      f"ground speed = {gs:g} m/s on the leg to this waypoint: expected > 1 m/s "
-                                      "(set one with DO_CHANGE_SPEED)")
+                raise MissionRejected(
+                    mavlink.MAV_MISSION_INVALID,
+                    item.seq,
+                    f"ground speed = {gs:g} m/s on the leg to this waypoint: expected > 1 m/s "
+                    "(set one with DO_CHANGE_SPEED)",
+                )
             t = prev_t + leg / gs
         # required true airspeed on the leg (straight line, constant ground velocity, mean wind)
         dt = t - prev_t
@@ -226,15 +278,25 @@ def plan_from_items(items: list[Item], origin: GeoOrigin, state: AircraftState, 
         vz = (alt - prev_alt) / dt
         tas = math.sqrt((vg_n - state.wind_north) ** 2 + (vg_e - state.wind_east) ** 2 + vz * vz)
         if not limits.airspeed_min <= tas <= limits.airspeed_max:
-            bad = mavlink.MAV_MISSION_INVALID_PARAM1 if item.command == CMD_4D_WAYPOINT else mavlink.MAV_MISSION_INVALID
-            raise MissionRejected(bad, item.seq,
-                                  f"leg needs {tas:.1f} m/s true airspeed to arrive at {t:.1f} s: expected "
-                                  f"{limits.airspeed_min:g}..{limits.airspeed_max:g} m/s")
+            bad = (
+                mavlink.MAV_MISSION_INVALID_PARAM1
+                if item.command == CMD_4D_WAYPOINT
+                else mavlink.MAV_MISSION_INVALID
+            )
+            raise MissionRejected(
+                bad,
+                item.seq,
+                f"leg needs {tas:.1f} m/s true airspeed to arrive at {t:.1f} s: expected "
+                f"{limits.airspeed_min:g}..{limits.airspeed_max:g} m/s",
+            )
         points.append(PlanPoint(n, e, alt, t, item.seq))
         prev_n, prev_e, prev_alt, prev_t = n, e, alt, t
     if not points:
-        raise MissionRejected(mavlink.MAV_MISSION_INVALID, None,
-                              "no waypoint to fly: expected at least one NAV_WAYPOINT or 4-D waypoint (31000)")
+        raise MissionRejected(
+            mavlink.MAV_MISSION_INVALID,
+            None,
+            "no waypoint to fly: expected at least one NAV_WAYPOINT or 4-D waypoint (31000)",
+        )
     return points
 
 
@@ -243,9 +305,22 @@ def items_from_plan(points: list[tuple[float, float, float, float]], origin: Geo
     out = []
     for seq, (n, e, alt, t) in enumerate(points):
         lat, lon, _ = ned_to_lla(origin, n, e, alt)
-        out.append(Item(seq, mavlink.MAV_FRAME_GLOBAL_INT, CMD_4D_WAYPOINT, 1 if seq == 0 else 0, 1,
-                        float(t), float(TIME_BASE_MISSION_CLOCK), 0.0, 0.0,
-                        int(round(math.degrees(lat) * 1e7)), int(round(math.degrees(lon) * 1e7)), float(alt)))
+        out.append(
+            Item(
+                seq,
+                mavlink.MAV_FRAME_GLOBAL_INT,
+                CMD_4D_WAYPOINT,
+                1 if seq == 0 else 0,
+                1,
+                float(t),
+                float(TIME_BASE_MISSION_CLOCK),
+                0.0,
+                0.0,
+                int(round(math.degrees(lat) * 1e7)),
+                int(round(math.degrees(lon) * 1e7)),
+                float(alt),
+            )
+        )
     return out
 
 

@@ -39,19 +39,32 @@ DEFAULT_RATES: dict[str, float] = {
     "EXTENDED_SYS_STATE": 1.0,
     "NAMED_VALUE_FLOAT": 1.0,
 }
-MAX_RATE_HZ = 50.0          # SET_MESSAGE_INTERVAL requests faster than this are capped
+MAX_RATE_HZ = 50.0  # SET_MESSAGE_INTERVAL requests faster than this are capped
 STREAM_IDS: dict[str, int] = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in DEFAULT_RATES}
 STREAM_NAMES: dict[int, str] = {v: k for k, v in STREAM_IDS.items()}
 
-BASE_MODE_FLYING = (mavlink.MAV_MODE_FLAG_SAFETY_ARMED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
-                    | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED | mavlink.MAV_MODE_FLAG_AUTO_ENABLED
-                    | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)   # 0x9D
-SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-           | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | mavlink.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE
-           | mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-           | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION | mavlink.MAV_SYS_STATUS_SENSOR_YAW_POSITION
-           | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
-           | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | mavlink.MAV_SYS_STATUS_AHRS | mavlink.MAV_SYS_STATUS_PREARM_CHECK)
+BASE_MODE_FLYING = (
+    mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
+    | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+    | mavlink.MAV_MODE_FLAG_AUTO_ENABLED
+    | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+)  # 0x9D
+SENSORS = (
+    mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | mavlink.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE
+    | mavlink.MAV_SYS_STATUS_SENSOR_GPS
+    | mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+    | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+    | mavlink.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+    | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+    | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+    | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | mavlink.MAV_SYS_STATUS_AHRS
+    | mavlink.MAV_SYS_STATUS_PREARM_CHECK
+)
 
 
 class Snapshot:
@@ -77,13 +90,13 @@ class View:
     snap: Snapshot | None
     origin: GeoOrigin
     start_time: float = 0.0
-    epoch_unix: float = 0.0          # Unix time of simulation start_time (SYSTEM_TIME)
+    epoch_unix: float = 0.0  # Unix time of simulation start_time (SYSTEM_TIME)
     running: bool = False
-    mission_seq: int = 0             # MISSION_CURRENT.seq: the item being flown to
+    mission_seq: int = 0  # MISSION_CURRENT.seq: the item being flown to
     mission_total: int = 0
     mission_state: int = mavlink.MISSION_STATE_NO_MISSION
-    target: tuple[float, float, float] | None = None   # target waypoint north, east, altitude (m)
-    custom_mode: int = 0             # HEARTBEAT.custom_mode of the mode in force (modes.py)
+    target: tuple[float, float, float] | None = None  # target waypoint north, east, altitude (m)
+    custom_mode: int = 0  # HEARTBEAT.custom_mode of the mode in force (modes.py)
 
 
 def time_boot_ms(view: View) -> int:
@@ -114,7 +127,7 @@ def _f(x: float, default: float = 0.0) -> float:
 
 
 def _deg_e7(rad: float) -> int:
-    return _clamp_int(math.degrees(rad) * 1e7, -2**31 + 1, 2**31 - 1)
+    return _clamp_int(math.degrees(rad) * 1e7, -(2**31) + 1, 2**31 - 1)
 
 
 def _cdeg(rad: float) -> int:
@@ -131,9 +144,15 @@ def position(view: View) -> tuple[float, float, float]:
 
 def heartbeat(mav: mavlink.MAVLink, view: View) -> list:
     flying = view.running and view.snap is not None
-    return [mav.heartbeat_encode(mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_GENERIC,
-                                 BASE_MODE_FLYING if flying else 0, view.custom_mode if flying else 0,
-                                 mavlink.MAV_STATE_ACTIVE if flying else mavlink.MAV_STATE_STANDBY)]
+    return [
+        mav.heartbeat_encode(
+            mavlink.MAV_TYPE_FIXED_WING,
+            mavlink.MAV_AUTOPILOT_GENERIC,
+            BASE_MODE_FLYING if flying else 0,
+            view.custom_mode if flying else 0,
+            mavlink.MAV_STATE_ACTIVE if flying else mavlink.MAV_STATE_STANDBY,
+        )
+    ]
 
 
 def sys_status(mav: mavlink.MAVLink, view: View) -> list:
@@ -151,34 +170,64 @@ def gps_raw_int(mav: mavlink.MAVLink, view: View) -> list:
     lat, lon, alt = position(view)
     vn, ve = _f(s["aircraft.v_north"]), _f(s["aircraft.v_east"])
     cog, vel = bearing_distance(0.0, 0.0, vn, ve)
-    return [mav.gps_raw_int_encode(int((s.time - view.start_time) * 1e6), mavlink.GPS_FIX_TYPE_3D_FIX,
-                                   _deg_e7(lat), _deg_e7(lon), _clamp_int(alt * 1000, -2**31, 2**31 - 1),
-                                   100, 150, _clamp_int(vel * 100, 0, 65534), _cdeg(cog), 12)]
+    return [
+        mav.gps_raw_int_encode(
+            int((s.time - view.start_time) * 1e6),
+            mavlink.GPS_FIX_TYPE_3D_FIX,
+            _deg_e7(lat),
+            _deg_e7(lon),
+            _clamp_int(alt * 1000, -(2**31), 2**31 - 1),
+            100,
+            150,
+            _clamp_int(vel * 100, 0, 65534),
+            _cdeg(cog),
+            12,
+        )
+    ]
 
 
 def global_position_int(mav: mavlink.MAVLink, view: View) -> list:
     s = view.snap
     lat, lon, alt = position(view)
-    cm = lambda v: _clamp_int(_f(v) * 100, -32767, 32767)   # noqa: E731
-    return [mav.global_position_int_encode(time_boot_ms(view), _deg_e7(lat), _deg_e7(lon),
-                                           _clamp_int(alt * 1000, -2**31, 2**31 - 1),
-                                           _clamp_int((alt - view.origin.alt) * 1000, -2**31, 2**31 - 1),
-                                           cm(s["aircraft.v_north"]), cm(s["aircraft.v_east"]),
-                                           cm(s["aircraft.v_down"]), _cdeg(s["aircraft.psi"]))]
+    cm = lambda v: _clamp_int(_f(v) * 100, -32767, 32767)  # noqa: E731
+    return [
+        mav.global_position_int_encode(
+            time_boot_ms(view),
+            _deg_e7(lat),
+            _deg_e7(lon),
+            _clamp_int(alt * 1000, -(2**31), 2**31 - 1),
+            _clamp_int((alt - view.origin.alt) * 1000, -(2**31), 2**31 - 1),
+            cm(s["aircraft.v_north"]),
+            cm(s["aircraft.v_east"]),
+            cm(s["aircraft.v_down"]),
+            _cdeg(s["aircraft.psi"]),
+        )
+    ]
 
 
 def attitude(mav: mavlink.MAVLink, view: View) -> list:
     s = view.snap
-    return [mav.attitude_encode(time_boot_ms(view), _wrap_pi(s["aircraft.phi"]), _wrap_pi(s["aircraft.theta"]),
-                                _wrap_pi(s["aircraft.psi"]), _f(s["aircraft.p"]), _f(s["aircraft.q"]),
-                                _f(s["aircraft.r"]))]
+    return [
+        mav.attitude_encode(
+            time_boot_ms(view),
+            _wrap_pi(s["aircraft.phi"]),
+            _wrap_pi(s["aircraft.theta"]),
+            _wrap_pi(s["aircraft.psi"]),
+            _f(s["aircraft.p"]),
+            _f(s["aircraft.q"]),
+            _f(s["aircraft.r"]),
+        )
+    ]
 
 
 def attitude_quaternion(mav: mavlink.MAVLink, view: View) -> list:
     s = view.snap
     w, x, y, z = euler_to_quaternion(_f(s["aircraft.phi"]), _f(s["aircraft.theta"]), _f(s["aircraft.psi"]))
-    return [mav.attitude_quaternion_encode(time_boot_ms(view), w, x, y, z, _f(s["aircraft.p"]),
-                                           _f(s["aircraft.q"]), _f(s["aircraft.r"]))]
+    return [
+        mav.attitude_quaternion_encode(
+            time_boot_ms(view), w, x, y, z, _f(s["aircraft.p"]), _f(s["aircraft.q"]), _f(s["aircraft.r"])
+        )
+    ]
 
 
 def vfr_hud(mav: mavlink.MAVLink, view: View) -> list:
@@ -188,14 +237,24 @@ def vfr_hud(mav: mavlink.MAVLink, view: View) -> list:
     heading = _clamp_int(math.degrees(_f(s["aircraft.psi"]) % (2 * math.pi)), 0, 359)
     throttle = _clamp_int(_f(s["aircraft.throttle"]) * 100.0, 0, 100)
     # airspeed: true airspeed (the plant's `airspeed` output), m/s
-    return [mav.vfr_hud_encode(_f(s["aircraft.airspeed"]), gs, heading, throttle, alt, -_f(s["aircraft.v_down"]))]
+    return [
+        mav.vfr_hud_encode(_f(s["aircraft.airspeed"]), gs, heading, throttle, alt, -_f(s["aircraft.v_down"]))
+    ]
 
 
 def local_position_ned(mav: mavlink.MAVLink, view: View) -> list:
     s = view.snap
-    return [mav.local_position_ned_encode(time_boot_ms(view), _f(s["aircraft.north"]), _f(s["aircraft.east"]),
-                                          _f(s["aircraft.down"]), _f(s["aircraft.v_north"]),
-                                          _f(s["aircraft.v_east"]), _f(s["aircraft.v_down"]))]
+    return [
+        mav.local_position_ned_encode(
+            time_boot_ms(view),
+            _f(s["aircraft.north"]),
+            _f(s["aircraft.east"]),
+            _f(s["aircraft.down"]),
+            _f(s["aircraft.v_north"]),
+            _f(s["aircraft.v_east"]),
+            _f(s["aircraft.v_down"]),
+        )
+    ]
 
 
 def nav_controller_output(mav: mavlink.MAVLink, view: View) -> list:
@@ -211,46 +270,95 @@ def nav_controller_output(mav: mavlink.MAVLink, view: View) -> list:
     alt_ref = talt if math.isfinite(talt) else alt + _f(s["aircraft.down"]) - _f(s["guidance.down_ref"])
     v_ref = math.hypot(_f(s["guidance.v_north_ref"]), _f(s["guidance.v_east_ref"]))
     v_gnd = math.hypot(_f(s["aircraft.v_north"]), _f(s["aircraft.v_east"]))
-    deg_int = lambda a: _clamp_int(math.degrees(_wrap_pi(a)), -180, 180)   # noqa: E731
-    return [mav.nav_controller_output_encode(math.degrees(_wrap_pi(_f(s["guidance.phi_ref"]))),
-                                             math.degrees(_wrap_pi(_f(s["guidance.theta_ref"]))),
-                                             deg_int(_f(s["guidance.psi_ref"])), deg_int(bearing),
-                                             _clamp_int(dist, 0, 65535), alt_ref - alt,
-                                             v_ref - v_gnd if s.has("guidance.v_north_ref") else 0.0,
-                                             _f(s["guidance.lateral_deviation"]))]
+    deg_int = lambda a: _clamp_int(math.degrees(_wrap_pi(a)), -180, 180)  # noqa: E731
+    return [
+        mav.nav_controller_output_encode(
+            math.degrees(_wrap_pi(_f(s["guidance.phi_ref"]))),
+            math.degrees(_wrap_pi(_f(s["guidance.theta_ref"]))),
+            deg_int(_f(s["guidance.psi_ref"])),
+            deg_int(bearing),
+            _clamp_int(dist, 0, 65535),
+            alt_ref - alt,
+            v_ref - v_gnd if s.has("guidance.v_north_ref") else 0.0,
+            _f(s["guidance.lateral_deviation"]),
+        )
+    ]
 
 
 def attitude_target(mav: mavlink.MAVLink, view: View) -> list:
     s = view.snap
     q = euler_to_quaternion(_f(s["guidance.phi_ref"]), _f(s["guidance.theta_ref"]), _f(s["guidance.psi_ref"]))
-    ignore_rates = (mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
-                    | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
-                    | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE)
-    return [mav.attitude_target_encode(time_boot_ms(view), ignore_rates, q, 0.0, 0.0, 0.0,
-                                       min(1.0, max(0.0, _f(s["guidance.throttle_cmd"]))))]
+    ignore_rates = (
+        mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+        | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+        | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
+    )
+    return [
+        mav.attitude_target_encode(
+            time_boot_ms(view),
+            ignore_rates,
+            q,
+            0.0,
+            0.0,
+            0.0,
+            min(1.0, max(0.0, _f(s["guidance.throttle_cmd"]))),
+        )
+    ]
 
 
 def position_target_local_ned(mav: mavlink.MAVLink, view: View) -> list:
     s = view.snap
-    mask = (mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE
-            | mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
-    return [mav.position_target_local_ned_encode(
-        time_boot_ms(view), mavlink.MAV_FRAME_LOCAL_NED, mask, _f(s["guidance.north_ref"]),
-        _f(s["guidance.east_ref"]), _f(s["guidance.down_ref"]), _f(s["guidance.v_north_ref"]),
-        _f(s["guidance.v_east_ref"]), _f(s["guidance.v_down_ref"]), 0.0, 0.0, 0.0,
-        _wrap_pi(_f(s["guidance.psi_ref"])), 0.0)]
+    mask = (
+        mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE
+        | mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE
+        | mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+        | mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+    )
+    return [
+        mav.position_target_local_ned_encode(
+            time_boot_ms(view),
+            mavlink.MAV_FRAME_LOCAL_NED,
+            mask,
+            _f(s["guidance.north_ref"]),
+            _f(s["guidance.east_ref"]),
+            _f(s["guidance.down_ref"]),
+            _f(s["guidance.v_north_ref"]),
+            _f(s["guidance.v_east_ref"]),
+            _f(s["guidance.v_down_ref"]),
+            0.0,
+            0.0,
+            0.0,
+            _wrap_pi(_f(s["guidance.psi_ref"])),
+            0.0,
+        )
+    ]
 
 
 def mission_current(mav: mavlink.MAVLink, view: View) -> list:
-    return [mav.mission_current_encode(view.mission_seq, view.mission_total, view.mission_state,
-                                       1 if view.mission_total else 0)]
+    return [
+        mav.mission_current_encode(
+            view.mission_seq, view.mission_total, view.mission_state, 1 if view.mission_total else 0
+        )
+    ]
 
 
 def home_position(mav: mavlink.MAVLink, view: View) -> list:
     o = view.origin
-    return [mav.home_position_encode(_deg_e7(o.lat), _deg_e7(o.lon), _clamp_int(o.alt * 1000, -2**31, 2**31 - 1),
-                                     0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
-                                     int((view.snap.time - view.start_time) * 1e6) if view.snap else 0)]
+    return [
+        mav.home_position_encode(
+            _deg_e7(o.lat),
+            _deg_e7(o.lon),
+            _clamp_int(o.alt * 1000, -(2**31), 2**31 - 1),
+            0.0,
+            0.0,
+            0.0,
+            [1.0, 0.0, 0.0, 0.0],
+            0.0,
+            0.0,
+            0.0,
+            int((view.snap.time - view.start_time) * 1e6) if view.snap else 0,
+        )
+    ]
 
 
 def wind_cov(mav: mavlink.MAVLink, view: View) -> list:
@@ -258,37 +366,69 @@ def wind_cov(mav: mavlink.MAVLink, view: View) -> list:
     s = view.snap
     _, _, alt = position(view)
     nan = float("nan")
-    return [mav.wind_cov_encode(int((s.time - view.start_time) * 1e6), _f(s["turbulence.wind_north"]),
-                                _f(s["turbulence.wind_east"]), _f(s["turbulence.wind_down"]), nan, nan, alt,
-                                nan, nan)]
+    return [
+        mav.wind_cov_encode(
+            int((s.time - view.start_time) * 1e6),
+            _f(s["turbulence.wind_north"]),
+            _f(s["turbulence.wind_east"]),
+            _f(s["turbulence.wind_down"]),
+            nan,
+            nan,
+            alt,
+            nan,
+            nan,
+        )
+    ]
 
 
 def extended_sys_state(mav: mavlink.MAVLink, view: View) -> list:
     return [mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, mavlink.MAV_LANDED_STATE_IN_AIR)]
 
 
-NAMED_VALUES = (("ETA_ERR", "guidance.eta_error"), ("XTRACK", "guidance.lateral_deviation"),
-                ("VDEV", "guidance.vertical_deviation"), ("ALONG_ERR", "guidance.along_track_error"),
-                ("PLAN_ST", "guidance.plan_status"))
+NAMED_VALUES = (
+    ("ETA_ERR", "guidance.eta_error"),
+    ("XTRACK", "guidance.lateral_deviation"),
+    ("VDEV", "guidance.vertical_deviation"),
+    ("ALONG_ERR", "guidance.along_track_error"),
+    ("PLAN_ST", "guidance.plan_status"),
+)
 
 
 def named_value_float(mav: mavlink.MAVLink, view: View) -> list:
     """4-D adherence (there is no standard ETA field): ETA_ERR in s, deviations in m, plan status."""
     s = view.snap
     ms = time_boot_ms(view)
-    return [mav.named_value_float_encode(ms, name.encode(), s[col]) for name, col in NAMED_VALUES if s.has(col)]
+    return [
+        mav.named_value_float_encode(ms, name.encode(), s[col]) for name, col in NAMED_VALUES if s.has(col)
+    ]
 
 
 BUILDERS: dict[str, Callable[[mavlink.MAVLink, View], list]] = {
-    "HEARTBEAT": heartbeat, "SYS_STATUS": sys_status, "SYSTEM_TIME": system_time, "GPS_RAW_INT": gps_raw_int,
-    "GLOBAL_POSITION_INT": global_position_int, "ATTITUDE": attitude, "ATTITUDE_QUATERNION": attitude_quaternion,
-    "VFR_HUD": vfr_hud, "LOCAL_POSITION_NED": local_position_ned, "NAV_CONTROLLER_OUTPUT": nav_controller_output,
-    "ATTITUDE_TARGET": attitude_target, "POSITION_TARGET_LOCAL_NED": position_target_local_ned,
-    "MISSION_CURRENT": mission_current, "HOME_POSITION": home_position, "WIND_COV": wind_cov,
-    "EXTENDED_SYS_STATE": extended_sys_state, "NAMED_VALUE_FLOAT": named_value_float,
+    "HEARTBEAT": heartbeat,
+    "SYS_STATUS": sys_status,
+    "SYSTEM_TIME": system_time,
+    "GPS_RAW_INT": gps_raw_int,
+    "GLOBAL_POSITION_INT": global_position_int,
+    "ATTITUDE": attitude,
+    "ATTITUDE_QUATERNION": attitude_quaternion,
+    "VFR_HUD": vfr_hud,
+    "LOCAL_POSITION_NED": local_position_ned,
+    "NAV_CONTROLLER_OUTPUT": nav_controller_output,
+    "ATTITUDE_TARGET": attitude_target,
+    "POSITION_TARGET_LOCAL_NED": position_target_local_ned,
+    "MISSION_CURRENT": mission_current,
+    "HOME_POSITION": home_position,
+    "WIND_COV": wind_cov,
+    "EXTENDED_SYS_STATE": extended_sys_state,
+    "NAMED_VALUE_FLOAT": named_value_float,
 }
-NEEDS_STATE = frozenset(BUILDERS) - {"HEARTBEAT", "SYS_STATUS", "MISSION_CURRENT", "HOME_POSITION",
-                                     "EXTENDED_SYS_STATE"}
+NEEDS_STATE = frozenset(BUILDERS) - {
+    "HEARTBEAT",
+    "SYS_STATUS",
+    "MISSION_CURRENT",
+    "HOME_POSITION",
+    "EXTENDED_SYS_STATE",
+}
 
 
 def build(name: str, mav: mavlink.MAVLink, view: View) -> list:
@@ -331,7 +471,9 @@ class Schedule:
         if interval_us == 0:
             return self.set_rate(name, DEFAULT_RATES[name])
         if not math.isfinite(interval_us) or interval_us < 0:
-            raise ValueError(f"interval of {name} = {interval_us!r} us: expected -1, 0 or a positive interval")
+            raise ValueError(
+                f"interval of {name} = {interval_us!r} us: expected -1, 0 or a positive interval"
+            )
         return self.set_rate(name, 1e6 / interval_us)
 
     def due(self, now: float | None = None) -> list[str]:

@@ -26,9 +26,9 @@ from .plan4d import AircraftState, MissionRejected, PlanPoint, guidance_verdict
 PLAN_COLUMNS = ("guidance.plan_status", "guidance.plan_revision_active", "guidance.plan_rejected_leg")
 SOURCE = "mavlink"
 
-Build = Callable[[AircraftState], list[PlanPoint]]       # raises MissionRejected
-Finish = Callable[[int, str, "Submission"], None]          # (MAV_MISSION_RESULT, reason, submission)
-LogSink = Callable[[float, str, str, str], None]           # observer.log(time, instance, level, message)
+Build = Callable[[AircraftState], list[PlanPoint]]  # raises MissionRejected
+Finish = Callable[[int, str, "Submission"], None]  # (MAV_MISSION_RESULT, reason, submission)
+LogSink = Callable[[float, str, str, str], None]  # observer.log(time, instance, level, message)
 
 
 class PlanLog(Protocol):
@@ -41,18 +41,19 @@ class PlanLog(Protocol):
 class Submission:
     """One plan on its way to the guidance: what it is for, and what became of it."""
 
-    what: str                       # "change speed to 210 m/s", for events and STATUSTEXT
+    what: str  # "change speed to 210 m/s", for events and STATUSTEXT
     build: Build
     finish: Finish
     points: list[PlanPoint] | None = None
     revision: int = 0
     t_apply: float = math.nan
-    waiting: bool = False           # applied, the verdict not seen yet
+    waiting: bool = False  # applied, the verdict not seen yet
     done: bool = False
 
 
 def state_from_control(ctl: Any) -> AircraftState:
     """The aircraft's state read through the MasterControl (wind: the guidance's estimate if it has one)."""
+
     def get(inst: str, var: str, default: float | None = None) -> float:
         try:
             return float(ctl.get(inst, var))
@@ -60,12 +61,21 @@ def state_from_control(ctl: Any) -> AircraftState:
             if default is None:
                 raise
             return default
+
     wn = get("guidance", "wind_north_est", math.nan)
     we = get("guidance", "wind_east_est", math.nan)
     if not (math.isfinite(wn) and math.isfinite(we)):
         wn, we = get("turbulence", "wind_north", 0.0), get("turbulence", "wind_east", 0.0)
-    return AircraftState(float(ctl.time), get("aircraft", "north"), get("aircraft", "east"),
-                         get("aircraft", "altitude"), get("aircraft", "v_north"), get("aircraft", "v_east"), wn, we)
+    return AircraftState(
+        float(ctl.time),
+        get("aircraft", "north"),
+        get("aircraft", "east"),
+        get("aircraft", "altitude"),
+        get("aircraft", "v_north"),
+        get("aircraft", "v_east"),
+        wn,
+        we,
+    )
 
 
 def state_from_row(time_s: float, value: Callable[[str], float]) -> AircraftState:
@@ -74,9 +84,16 @@ def state_from_row(time_s: float, value: Callable[[str], float]) -> AircraftStat
     wn, we = value("guidance.wind_north_est"), value("guidance.wind_east_est")
     if not (math.isfinite(wn) and math.isfinite(we)):
         wn, we = _zero(value("turbulence.wind_north")), _zero(value("turbulence.wind_east"))
-    return AircraftState(time_s, value("aircraft.north"), value("aircraft.east"),
-                         alt if math.isfinite(alt) else -value("aircraft.down"), value("aircraft.v_north"),
-                         value("aircraft.v_east"), wn, we)
+    return AircraftState(
+        time_s,
+        value("aircraft.north"),
+        value("aircraft.east"),
+        alt if math.isfinite(alt) else -value("aircraft.down"),
+        value("aircraft.v_north"),
+        value("aircraft.v_east"),
+        wn,
+        we,
+    )
 
 
 def write_plan(ctl: Any, here: AircraftState, points: list[PlanPoint]) -> int:
@@ -99,7 +116,7 @@ class PlanSubmitter:
     def __init__(self, history: PlanLog | None = None, log_sinks: tuple[LogSink, ...] = ()) -> None:
         self.history = history
         self.log_sinks = tuple(log_sinks)
-        self._watch: list[Submission] = []          # applied, verdict due (master thread)
+        self._watch: list[Submission] = []  # applied, verdict due (master thread)
         self._lock = threading.Lock()
 
     # -- master thread ---------------------------------------------------------------------------
@@ -110,14 +127,25 @@ class PlanSubmitter:
         rev = write_plan(ctl, here, points)
         sub.points, sub.revision, sub.t_apply = points, rev, here.time
         if self.history is not None:
-            self.history.submit(rev, [(here.north, here.east, here.altitude, here.time)]
-                                + [(p.north, p.east, p.altitude, p.time) for p in points], here.time, SOURCE)
-        self.event(here.time, "info", f"plan revision {rev} submitted by a ground station: {sub.what} "
-                                      f"({len(points)} waypoints, last ETA {points[-1].time:.1f} s)")
+            self.history.submit(
+                rev,
+                [(here.north, here.east, here.altitude, here.time)]
+                + [(p.north, p.east, p.altitude, p.time) for p in points],
+                here.time,
+                SOURCE,
+            )
+        self.event(
+            here.time,
+            "info",
+            f"plan revision {rev} submitted by a ground station: {sub.what} "
+            f"({len(points)} waypoints, last ETA {points[-1].time:.1f} s)",
+        )
         with self._lock:
             self._watch.append(sub)
 
-    def on_step(self, time_s: float, values: np.ndarray, index: dict[str, int]) -> list[tuple[Submission, tuple]]:
+    def on_step(
+        self, time_s: float, values: np.ndarray, index: dict[str, int]
+    ) -> list[tuple[Submission, tuple]]:
         """Verdicts in this row for plans applied before it: [(submission, (status, active, leg))]."""
         if not self._watch:
             return []

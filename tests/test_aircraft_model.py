@@ -82,8 +82,9 @@ def test_an_unconnected_default_plant_holds_trim_for_300_s(fmu):
     try:
         for cmd in ("elevator", "aileron", "rudder", "throttle"):  # input start values are the trim
             trim = d.get(f"{cmd}_trim")
-            assert d.get(f"{cmd}_cmd") == pytest.approx(trim, abs=1e-12), \
+            assert d.get(f"{cmd}_cmd") == pytest.approx(trim, abs=1e-12), (
                 f"set the start value of {cmd}_cmd in fmu_sources/aircraft/variables.h to {trim!r}"
+            )
         y = run(d, 300.0, ["altitude", "airspeed", "north", "theta"])
         assert np.max(np.abs(y[:, 0] - 6000.0)) < 1.0
         assert np.max(np.abs(y[:, 1] - 205.0)) < 0.1
@@ -93,12 +94,16 @@ def test_an_unconnected_default_plant_holds_trim_for_300_s(fmu):
         cleanup(d)
 
 
-@pytest.mark.parametrize("dataset, airspeed, altitude, heading", [
-    ("b747_cruise_low", 180.0, 5000.0, 1.0),
-    ("b747_fc9_etkin", 0.8 * 295.0695, 12192.0, -2.0),
-])
-def test_a_data_set_file_trims_and_holds_300_s_with_commands_from_the_trim_outputs(fmu, dataset, airspeed,
-                                                                                   altitude, heading):
+@pytest.mark.parametrize(
+    "dataset, airspeed, altitude, heading",
+    [
+        ("b747_cruise_low", 180.0, 5000.0, 1.0),
+        ("b747_fc9_etkin", 0.8 * 295.0695, 12192.0, -2.0),
+    ],
+)
+def test_a_data_set_file_trims_and_holds_300_s_with_commands_from_the_trim_outputs(
+    fmu, dataset, airspeed, altitude, heading
+):
     params = h.load_dataset(dataset) | {"airspeed_0": airspeed, "altitude_0": altitude, "heading_0": heading}
     d = start(fmu, params, connect_trim=True)
     try:
@@ -121,12 +126,15 @@ def test_commands_off_trim_are_reported_at_initialisation(fmu):
 # ---- trim failures -----------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("params, words", [
-    ({"airspeed_0": 100.0}, ["stall", "CL_max"]),
-    ({"airspeed_0": 205.0, "flight_path_angle_0": 0.3}, ["maximum thrust"]),
-    ({"airspeed_0": 205.0, "flight_path_angle_0": -0.2}, ["negative thrust"]),
-    ({"Ixz": 5e7}, ["Ixz", "5e+07"]),
-])
+@pytest.mark.parametrize(
+    "params, words",
+    [
+        ({"airspeed_0": 100.0}, ["stall", "CL_max"]),
+        ({"airspeed_0": 205.0, "flight_path_angle_0": 0.3}, ["maximum thrust"]),
+        ({"airspeed_0": 205.0, "flight_path_angle_0": -0.2}, ["negative thrust"]),
+        ({"Ixz": 5e7}, ["Ixz", "5e+07"]),
+    ],
+)
 def test_no_trim_fails_initialisation_with_the_reason(fmu, params, words):
     d = drive(fmu, name="bad", logging_on=True)
     try:
@@ -173,8 +181,25 @@ def test_communication_steps_split_into_equal_internal_rk4_sub_steps(fmu):
 def test_outputs_are_consistent_with_each_other(fmu):
     d = start(fmu, {"heading_0": 0.7}, {"aileron_cmd": 0.05, "rudder_cmd": -0.01, "wind_east": 15.0})
     try:
-        names = ["altitude", "down", "load_factor", "accel_z", "mach", "airspeed", "phi", "theta", "psi",
-                 "u", "v", "w", "v_north", "v_east", "v_down", "alpha", "beta"]
+        names = [
+            "altitude",
+            "down",
+            "load_factor",
+            "accel_z",
+            "mach",
+            "airspeed",
+            "phi",
+            "theta",
+            "psi",
+            "u",
+            "v",
+            "w",
+            "v_north",
+            "v_east",
+            "v_down",
+            "alpha",
+            "beta",
+        ]
         y = dict(zip(names, run(d, 20.0, names)[-1]))
         assert y["altitude"] == -y["down"]
         assert y["load_factor"] == pytest.approx(-y["accel_z"] / 9.80665, rel=1e-12)
@@ -210,9 +235,9 @@ def test_gust_inputs_enter_the_air_relative_velocity_with_the_documented_sign(fm
     d = start(fmu)
     try:
         a0, b0, v0 = d.get("alpha"), d.get("beta"), d.get("airspeed")
-        d.set("gust_w", 3.0)   # air moving down relative to the body: the wing sees less incidence
+        d.set("gust_w", 3.0)  # air moving down relative to the body: the wing sees less incidence
         d.set("gust_v", -2.0)  # air moving left: the aircraft slips right (beta > 0)
-        d.set("gust_u", 4.0)   # tail wind gust: less airspeed
+        d.set("gust_u", 4.0)  # tail wind gust: less airspeed
         d.slave.doStep(0.0, 0.001)
         assert d.get("alpha") - a0 == pytest.approx(-3.0 / 205.0, rel=0.05)
         assert d.get("beta") - b0 == pytest.approx(2.0 / 205.0, rel=0.05)

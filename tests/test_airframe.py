@@ -21,8 +21,13 @@ from support import airframe as h
 DEG = math.pi / 180.0
 
 # CR-2144 FC9 (40 000 ft, M 0.8) published modes: Tables IX-5, IX-9/IX-10 (via the reference notes §4)
-FC9_PUBLISHED = {"phugoid": (0.0673, 0.0489), "short_period": (0.964, 0.387), "dutch_roll": (0.947, 0.0349),
-                 "roll": (0.562, None), "spiral": (0.00730, None)}
+FC9_PUBLISHED = {
+    "phugoid": (0.0673, 0.0489),
+    "short_period": (0.964, 0.387),
+    "dutch_roll": (0.947, 0.0349),
+    "roll": (0.562, None),
+    "spiral": (0.00730, None),
+}
 # Tolerances (issue 19: from the physics and the reference's precision, not from what passes):
 # - the published values have 3 significant figures: half a unit of the last one (HALF_UNIT below);
 # - the test flies ISA density at 40 000 ft, 0.30156 kg/m3, Etkin's set uses 0.3045 (-0.97 %): every
@@ -68,7 +73,9 @@ def test_fc9_trim_and_numeric_linearisation_reproduce_cr2144_published_modes(lib
     got = h.modes(A)
     for name, (ref, zeta_ref) in FC9_PUBLISHED.items():
         value, zeta = got[name]
-        assert value == pytest.approx(ref, rel=FC9_REL, abs=half_unit(ref)), f"{name}: {value} vs published {ref}"
+        assert value == pytest.approx(ref, rel=FC9_REL, abs=half_unit(ref)), (
+            f"{name}: {value} vs published {ref}"
+        )
         if zeta_ref is None:
             continue
         tol = FC9_PHUGOID_ZETA_ABS if name == "phugoid" else FC9_REL * zeta_ref + half_unit(zeta_ref)
@@ -102,15 +109,18 @@ def test_default_set_modes_at_6096_m_agree_with_the_reference_notes_derived_valu
     assert got["phugoid"][1] == pytest.approx(0.033, abs=0.003)
 
 
-@pytest.mark.parametrize("alt, T_ref, p_ref, rho_ref, a_ref", [
-    # ICAO Doc 7488 standard-atmosphere table (geopotential altitude)
-    (0.0, 288.15, 101325.0, 1.2250, 340.294),
-    (5000.0, 255.65, 54019.9, 0.736116, 320.529),
-    (6000.0, 249.15, 47181.0, 0.659697, 316.428),
-    (11000.0, 216.65, 22632.1, 0.363918, 295.070),
-    (15000.0, 216.65, 12044.6, 0.193674, 295.070),
-    (20000.0, 216.65, 5474.89, 0.0880349, 295.070),
-])
+@pytest.mark.parametrize(
+    "alt, T_ref, p_ref, rho_ref, a_ref",
+    [
+        # ICAO Doc 7488 standard-atmosphere table (geopotential altitude)
+        (0.0, 288.15, 101325.0, 1.2250, 340.294),
+        (5000.0, 255.65, 54019.9, 0.736116, 320.529),
+        (6000.0, 249.15, 47181.0, 0.659697, 316.428),
+        (11000.0, 216.65, 22632.1, 0.363918, 295.070),
+        (15000.0, 216.65, 12044.6, 0.193674, 295.070),
+        (20000.0, 216.65, 5474.89, 0.0880349, 295.070),
+    ],
+)
 def test_isa_atmosphere_matches_the_standard_table(lib, alt, T_ref, p_ref, rho_ref, a_ref):
     T, p, rho, a = (ctypes.c_double() for _ in range(4))
     rc = lib.af_atmosphere(alt, ctypes.byref(T), ctypes.byref(p), ctypes.byref(rho), ctypes.byref(a))
@@ -136,14 +146,16 @@ def test_lateral_control_derivatives_equal_the_hand_formula_with_axis_rotation(l
     out = h.AfOutputs()
     x = np.array(t.result.x[:])
     xdot = np.zeros(h.AF_NX)
-    lib.af_derivatives(ctypes.byref(P), h.as_ptr(x), ctypes.byref(t.result.u), h.as_ptr(xdot), ctypes.byref(out))
+    lib.af_derivatives(
+        ctypes.byref(P), h.as_ptr(x), ctypes.byref(t.result.u), h.as_ptr(xdot), ctypes.byref(out)
+    )
     a = out.alpha
     qSb = out.qbar * P.wing_area * P.span
-    gam = P.Ixx * P.Izz - P.Ixz ** 2
+    gam = P.Ixx * P.Izz - P.Ixz**2
     for col, cl, cn in ((1, P.Cl_da, P.Cn_da), (2, P.Cl_dr, P.Cn_dr)):
-        L = qSb * (cl * math.cos(a) - cn * math.sin(a))   # stability -> body axes
+        L = qSb * (cl * math.cos(a) - cn * math.sin(a))  # stability -> body axes
         N = qSb * (cl * math.sin(a) + cn * math.cos(a))
-        assert B[9, col] == pytest.approx((P.Izz * L + P.Ixz * N) / gam, rel=1e-6)   # p dot
+        assert B[9, col] == pytest.approx((P.Izz * L + P.Ixz * N) / gam, rel=1e-6)  # p dot
         assert B[11, col] == pytest.approx((P.Ixz * L + P.Ixx * N) / gam, rel=1e-6)  # r dot
     # thrust: X force along the inclined thrust line, pitching moment from the offset below the c.g.
     assert B[3, 3] == pytest.approx(math.cos(P.thrust_incidence) / P.mass, rel=1e-3)
@@ -157,7 +169,9 @@ def test_engine_derivative_is_a_first_order_lag_to_the_lapsed_maximum_thrust(lib
     x[h.AF_NX - 1] = 100e3  # thrust state away from its target
     xdot = np.zeros(h.AF_NX)
     out = h.AfOutputs()
-    lib.af_derivatives(ctypes.byref(P), h.as_ptr(x), ctypes.byref(t.result.u), h.as_ptr(xdot), ctypes.byref(out))
+    lib.af_derivatives(
+        ctypes.byref(P), h.as_ptr(x), ctypes.byref(t.result.u), h.as_ptr(xdot), ctypes.byref(out)
+    )
     tmax = P.thrust_max_sl * (0.659697 / 1.225) ** P.thrust_lapse  # ICAO density at 6000 m
     assert out.thrust_max == pytest.approx(tmax, rel=5e-4)
     assert xdot[h.AF_NX - 1] == pytest.approx((t.result.throttle * tmax - 100e3) / P.thrust_tau, rel=2e-3)
@@ -170,8 +184,11 @@ def test_servo_is_rate_limited_then_first_order_and_clamps_at_its_limits(lib, de
     u = h.AfInputs.from_buffer_copy(t.result.u)
     xdot = np.zeros(h.AF_NX)
     de0 = x[13]
-    for cmd, expected in ((de0 + 10 * DEG, P.elevator_rate), (de0 + 0.01 * DEG, 0.01 * DEG / P.elevator_tau),
-                          (-80 * DEG, -P.elevator_rate)):
+    for cmd, expected in (
+        (de0 + 10 * DEG, P.elevator_rate),
+        (de0 + 0.01 * DEG, 0.01 * DEG / P.elevator_tau),
+        (-80 * DEG, -P.elevator_rate),
+    ):
         u.elevator_cmd = cmd
         lib.af_derivatives(ctypes.byref(P), h.as_ptr(x), ctypes.byref(u), h.as_ptr(xdot), None)
         assert xdot[13] == pytest.approx(expected, rel=1e-9)
@@ -193,7 +210,9 @@ def test_trim_in_a_climb_through_wind_gives_the_requested_air_path_and_zero_resi
     x = np.array(t.result.x[:])
     xdot = np.zeros(h.AF_NX)
     out = h.AfOutputs()
-    lib.af_derivatives(ctypes.byref(P), h.as_ptr(x), ctypes.byref(t.result.u), h.as_ptr(xdot), ctypes.byref(out))
+    lib.af_derivatives(
+        ctypes.byref(P), h.as_ptr(x), ctypes.byref(t.result.u), h.as_ptr(xdot), ctypes.byref(out)
+    )
     v_air = np.array([out.v_north, out.v_east, out.v_down]) - np.array(wind)
     assert np.linalg.norm(v_air) == pytest.approx(190.0, rel=1e-12)
     assert math.asin(-v_air[2] / 190.0) == pytest.approx(gamma, abs=1e-12)
@@ -278,7 +297,7 @@ def _oracle_rhs(P, cmd, gust, wind):
         ps, qs, rs = Rbs.T @ (w - g_w)
         kb, kc = P.span / (2 * V), P.chord / (2 * V)
         cls = P.CL_0 + P.CL_alpha * al + P.CL_de * de + P.CL_mach * (M - P.mach_ref)
-        CD = P.CD_0 + P.CD_k * cls ** 2 + P.CD_de * de + P.CD_mach * (M - P.mach_ref)
+        CD = P.CD_0 + P.CD_k * cls**2 + P.CD_de * de + P.CD_mach * (M - P.mach_ref)
         CY = P.CY_beta * be + P.CY_p * ps * kb + P.CY_r * rs * kb + P.CY_da * da + P.CY_dr * dr
         Cl = P.Cl_beta * be + P.Cl_p * ps * kb + P.Cl_r * rs * kb + P.Cl_da * da + P.Cl_dr * dr
         Cn = P.Cn_beta * be + P.Cn_p * ps * kb + P.Cn_r * rs * kb + P.Cn_da * da + P.Cn_dr * dr
@@ -287,10 +306,15 @@ def _oracle_rhs(P, cmd, gust, wind):
         adot = 0.0
         for _ in range(60):
             CL = cls + (P.CL_alphadot * adot + P.CL_q * qs) * kc
-            Cm = (P.Cm_0 + P.Cm_alpha * al + (P.Cm_alphadot * adot + P.Cm_q * qs) * kc + P.Cm_de * de
-                  + P.Cm_mach * (M - P.mach_ref))
+            Cm = (
+                P.Cm_0
+                + P.Cm_alpha * al
+                + (P.Cm_alphadot * adot + P.Cm_q * qs) * kc
+                + P.Cm_de * de
+                + P.Cm_mach * (M - P.mach_ref)
+            )
             F = qS * (Rbs @ np.array([-CD, CY, -CL])) + Ft
-            a_ned = Cnb @ (F / P.mass) + np.array([0.0, 0.0, 9.80665])   # Eq. (2)
+            a_ned = Cnb @ (F / P.mass) + np.array([0.0, 0.0, 9.80665])  # Eq. (2)
             vb_dot = Cnb.T @ a_ned - np.cross(w, vb)
             va_dot = vb_dot + np.cross(w, wind_b)
             new = (va[0] * va_dot[2] - va[2] * va_dot[0]) / (va[0] ** 2 + va[2] ** 2)
@@ -301,13 +325,15 @@ def _oracle_rhs(P, cmd, gust, wind):
         Mb = qS * (Rbs @ np.array([P.span * Cl, P.chord * Cm, P.span * Cn])) + Mt
         w_dot = np.linalg.solve(J, Mb - np.cross(w, J @ w))
         sf, cf, tt, sec = math.sin(phi), math.cos(phi), math.tan(th), 1 / math.cos(th)
-        eul = [p + (q * sf + r * cf) * tt, q * cf - r * sf, (q * sf + r * cf) * sec]   # Eq. (7)
+        eul = [p + (q * sf + r * cf) * tt, q * cf - r * sf, (q * sf + r * cf) * sec]  # Eq. (7)
         tmax = P.thrust_max_sl * (rho / 1.225) ** P.thrust_lapse
         c = cmd()
-        act = [servo(de, c[0], P.elevator_min, P.elevator_max, P.elevator_rate, P.elevator_tau),
-               servo(da, c[1], P.aileron_min, P.aileron_max, P.aileron_rate, P.aileron_tau),
-               servo(dr, c[2], P.rudder_min, P.rudder_max, P.rudder_rate, P.rudder_tau),
-               servo(dt, c[3], 0.0, 1.0, P.throttle_rate, P.throttle_tau)]
+        act = [
+            servo(de, c[0], P.elevator_min, P.elevator_max, P.elevator_rate, P.elevator_tau),
+            servo(da, c[1], P.aileron_min, P.aileron_max, P.aileron_rate, P.aileron_tau),
+            servo(dr, c[2], P.rudder_min, P.rudder_max, P.rudder_rate, P.rudder_tau),
+            servo(dt, c[3], 0.0, 1.0, P.throttle_rate, P.throttle_tau),
+        ]
         return [VN, VE, VD, *a_ned, *eul, *w_dot, *act, (dt * tmax - T) / P.thrust_tau]
 
     return rhs
@@ -326,7 +352,7 @@ def test_nonlinear_response_matches_an_independent_python_6dof(lib, default_para
     def commands(time: float) -> np.ndarray:
         c = trim_cmd.copy()
         if 1.0 <= time < 3.0:
-            c[0] += 5 * DEG      # rate-limited elevator step
+            c[0] += 5 * DEG  # rate-limited elevator step
         elif 3.0 <= time < 5.0:
             c[0] -= 5 * DEG
         if 6.0 <= time < 8.0:
@@ -334,7 +360,7 @@ def test_nonlinear_response_matches_an_independent_python_6dof(lib, default_para
         if 9.0 <= time < 11.0:
             c[2] -= 2 * DEG
         if 12.0 <= time:
-            c[3] += 0.1          # rate-limited throttle step
+            c[3] += 0.1  # rate-limited throttle step
         return c
 
     # C side
@@ -353,16 +379,42 @@ def test_nonlinear_response_matches_an_independent_python_6dof(lib, default_para
     # independent side, integrated piecewise between the command switching times
     xd = np.zeros(h.AF_NX)
     out = h.AfOutputs()
-    lib.af_derivatives(ctypes.byref(P), h.as_ptr(np.array(tr.x[:])), ctypes.byref(tr.u), h.as_ptr(xd),
-                       ctypes.byref(out))
-    s = [tr.x[0], tr.x[1], tr.x[2], out.v_north, out.v_east, out.v_down, out.phi, out.theta, out.psi,
-         tr.x[10], tr.x[11], tr.x[12], tr.x[13], tr.x[14], tr.x[15], tr.x[16], tr.x[17]]
+    lib.af_derivatives(
+        ctypes.byref(P), h.as_ptr(np.array(tr.x[:])), ctypes.byref(tr.u), h.as_ptr(xd), ctypes.byref(out)
+    )
+    s = [
+        tr.x[0],
+        tr.x[1],
+        tr.x[2],
+        out.v_north,
+        out.v_east,
+        out.v_down,
+        out.phi,
+        out.theta,
+        out.psi,
+        tr.x[10],
+        tr.x[11],
+        tr.x[12],
+        tr.x[13],
+        tr.x[14],
+        tr.x[15],
+        tr.x[16],
+        tr.x[17],
+    ]
     edges = [0.0, 1.0, 3.0, 5.0, 6.0, 8.0, 9.0, 11.0, 12.0, 20.0]
     ref = {}
     for a, b in zip(edges[:-1], edges[1:]):
         held = commands(a + 1e-9)
-        sol = solve_ivp(_oracle_rhs(P, lambda: held, gust, wind), (a, b), s, method="DOP853", rtol=1e-10,
-                        atol=1e-10, max_step=0.05, dense_output=True)
+        sol = solve_ivp(
+            _oracle_rhs(P, lambda: held, gust, wind),
+            (a, b),
+            s,
+            method="DOP853",
+            rtol=1e-10,
+            atol=1e-10,
+            max_step=0.05,
+            dense_output=True,
+        )
         assert sol.success
         for tk in c_traj:
             if a < tk <= b + 1e-9:
@@ -442,9 +494,24 @@ def test_an_rk4_step_costs_a_few_microseconds(tmp_path):
     init = "\n    ".join(f"p.{k} = {v!r};" for k, v in values.items())
     (tmp_path / "bench.c").write_text(BENCH % init)
     exe = tmp_path / "bench"
-    subprocess.run(["gcc", "-std=c99", "-O2", "-D_POSIX_C_SOURCE=199309L", f"-I{h.SRC / 'common'}",
-                    f"-I{h.SRC / 'airframe'}", str(tmp_path / "bench.c"), str(h.SRC / "common" / "fmu_vec.c"),
-                    str(h.SRC / "common" / "fmu_linalg.c"), str(h.SRC / "airframe" / "airframe.c"), "-o", str(exe), "-lm"], check=True)
+    subprocess.run(
+        [
+            "gcc",
+            "-std=c99",
+            "-O2",
+            "-D_POSIX_C_SOURCE=199309L",
+            f"-I{h.SRC / 'common'}",
+            f"-I{h.SRC / 'airframe'}",
+            str(tmp_path / "bench.c"),
+            str(h.SRC / "common" / "fmu_vec.c"),
+            str(h.SRC / "common" / "fmu_linalg.c"),
+            str(h.SRC / "airframe" / "airframe.c"),
+            "-o",
+            str(exe),
+            "-lm",
+        ],
+        check=True,
+    )
     us = float(subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout)
     print(f"af_step (RK4, 4 derivative evaluations): {us:.3f} us")
     assert us < 10.0
@@ -467,19 +534,30 @@ def _doc_table(marker: str) -> dict[str, list[str]]:
 
 def _printed_equal(printed: str, value: float) -> bool:
     decimals = len(printed.split(".")[1]) if "." in printed else 0
-    return abs(float(printed) - value) <= 0.5 * 10 ** -decimals + 1e-12
+    return abs(float(printed) - value) <= 0.5 * 10**-decimals + 1e-12
 
 
 def _mode_values(m: dict) -> dict[str, float]:
-    return {"short period ωn (rad/s)": m["short_period"][0], "short period ζ": m["short_period"][1],
-            "phugoid ωn (rad/s)": m["phugoid"][0], "phugoid ζ": m["phugoid"][1],
-            "Dutch roll ωn (rad/s)": m["dutch_roll"][0], "Dutch roll ζ": m["dutch_roll"][1],
-            "roll T (s)": 1 / m["roll"][0], "spiral T (s)": 1 / m["spiral"][0],
-            "roll 1/T (1/s)": m["roll"][0], "spiral 1/T (1/s)": m["spiral"][0]}
+    return {
+        "short period ωn (rad/s)": m["short_period"][0],
+        "short period ζ": m["short_period"][1],
+        "phugoid ωn (rad/s)": m["phugoid"][0],
+        "phugoid ζ": m["phugoid"][1],
+        "Dutch roll ωn (rad/s)": m["dutch_roll"][0],
+        "Dutch roll ζ": m["dutch_roll"][1],
+        "roll T (s)": 1 / m["roll"][0],
+        "spiral T (s)": 1 / m["spiral"][0],
+        "roll 1/T (1/s)": m["roll"][0],
+        "spiral 1/T (1/s)": m["spiral"][0],
+    }
 
 
-def test_the_mode_tables_printed_in_docs_aircraft_md_are_what_the_model_gives(lib, default_params, fc9_params):
-    at6000 = _mode_values(h.modes(h.linearize(lib, default_params, h.trim(lib, default_params, 205.0, 6000.0))[0]))
+def test_the_mode_tables_printed_in_docs_aircraft_md_are_what_the_model_gives(
+    lib, default_params, fc9_params
+):
+    at6000 = _mode_values(
+        h.modes(h.linearize(lib, default_params, h.trim(lib, default_params, 205.0, 6000.0))[0])
+    )
     t = h.trim(lib, default_params, 0.65 * h.isa_sound_speed(lib, 6096.0), 6096.0)
     at6096 = _mode_values(h.modes(h.linearize(lib, default_params, t)[0]))
     rows = _doc_table("default-modes")

@@ -28,7 +28,9 @@ def _write(tmp_path: Path, text: str) -> Path:
 
 
 def test_parse_variables_numbers_scalars_and_arrays_in_declaration_order(tmp_path):
-    p = _write(tmp_path, """
+    p = _write(
+        tmp_path,
+        """
 /* comment lines and blank lines are ignored */
 FMU_REAL(a, parameter, fixed, 25.0*DEG, -90*DEG, 90*DEG, "rad", "first")
 FMU_REAL_ARRAY(w, 3, parameter, tunable, 0.5, NOMIN, NOMAX, "m", "array, with a comma")
@@ -36,7 +38,8 @@ FMU_INT(n, input, discrete, 2, 0, 10, "an integer")
 FMU_BOOL(on, parameter, tunable, 1, "a flag")
 FMU_STRING(mode, parameter, fixed, "NID", "a string")
 FMU_REAL(y, output, continuous, 0, NOMIN, NOMAX, "m/s", "an output")  /* trailing comment */
-""")
+""",
+    )
     vs = parse_variables(p)
     assert [v.name for v in vs] == ["a", "w[1]", "w[2]", "w[3]", "n", "on", "mode", "y"]
     assert [v.value_reference for v in vs] == list(range(1, 9))
@@ -48,14 +51,20 @@ FMU_REAL(y, output, continuous, 0, NOMIN, NOMAX, "m/s", "an output")  /* trailin
 def test_parse_variables_follows_includes_and_prefixes_their_descriptions(tmp_path):
     (tmp_path / "shared").mkdir()
     (tmp_path / "model").mkdir()
-    (tmp_path / "shared" / "common_vars.h").write_text('FMU_REAL(mass, parameter, fixed, 2.0, 0, NOMAX, "kg", "Mass")\n')
+    (tmp_path / "shared" / "common_vars.h").write_text(
+        'FMU_REAL(mass, parameter, fixed, 2.0, 0, NOMAX, "kg", "Mass")\n'
+    )
     (tmp_path / "model" / "variables.h").write_text(
         'FMU_REAL(a, input, continuous, 0, NOMIN, NOMAX, "m", "first")\n'
         '#define FMU_DESC_PREFIX "Internal model: "\n#include "common_vars.h"\n#undef FMU_DESC_PREFIX\n'
-        'FMU_REAL(b, output, continuous, 0, NOMIN, NOMAX, "m", "last")\n')
+        'FMU_REAL(b, output, continuous, 0, NOMIN, NOMAX, "m", "last")\n'
+    )
     vs = parse_variables(tmp_path / "model" / "variables.h")
     assert [(v.name, v.value_reference, v.description) for v in vs] == [
-        ("a", 1, "first"), ("mass", 2, "Internal model: Mass"), ("b", 3, "last")]
+        ("a", 1, "first"),
+        ("mass", 2, "Internal model: Mass"),
+        ("b", 3, "last"),
+    ]
     (tmp_path / "model" / "variables.h").write_text('#include "missing.h"\n')
     with pytest.raises(BuildError, match="missing.h"):
         parse_variables(tmp_path / "model" / "variables.h")
@@ -74,14 +83,17 @@ def test_plant_and_guidance_declare_the_same_airframe_constants(fmu_of):
         assert g[n].description == "Internal model: " + a[n].description
 
 
-@pytest.mark.parametrize("line, message", [
-    ('FMU_REAL(a, parameter, fixed, 1.0, 0, 10, "m")', "takes 8 arguments"),
-    ('FMU_REAL(a, parameter, continuous, 1.0, 0, 10, "m", "d")', "must be fixed or tunable"),
-    ('FMU_INT(a, output, continuous, 1, 0, 10, "d")', "cannot be continuous"),
-    ('FMU_REAL(a, parameter, fixed, 11.0, 0, 10, "m", "d")', "outside"),
-    ('FMU_REAL(a, parameter, fixed, sqrt(2), 0, 10, "m", "d")', "not a numeric"),
-    ('FMU_REAL(a, sideways, fixed, 1, 0, 10, "m", "d")', "unknown"),
-])
+@pytest.mark.parametrize(
+    "line, message",
+    [
+        ('FMU_REAL(a, parameter, fixed, 1.0, 0, 10, "m")', "takes 8 arguments"),
+        ('FMU_REAL(a, parameter, continuous, 1.0, 0, 10, "m", "d")', "must be fixed or tunable"),
+        ('FMU_INT(a, output, continuous, 1, 0, 10, "d")', "cannot be continuous"),
+        ('FMU_REAL(a, parameter, fixed, 11.0, 0, 10, "m", "d")', "outside"),
+        ('FMU_REAL(a, parameter, fixed, sqrt(2), 0, 10, "m", "d")', "not a numeric"),
+        ('FMU_REAL(a, sideways, fixed, 1, 0, 10, "m", "d")', "unknown"),
+    ],
+)
 def test_parse_variables_names_the_line_of_a_bad_declaration(tmp_path, line, message):
     p = _write(tmp_path, "\n" + line + "\n")
     with pytest.raises(BuildError) as e:
@@ -96,8 +108,13 @@ def test_fmu_carries_binary_description_sources_and_documentation(model, fmu_of)
     with zipfile.ZipFile(fmu) as z:
         names = set(z.namelist())
     assert f"binaries/linux64/{ident}.so" in names
-    assert {"modelDescription.xml", "sources/all.c", "sources/fmi2_layer.c", "sources/fmi2Functions.h",
-            "documentation/index.html"} <= names
+    assert {
+        "modelDescription.xml",
+        "sources/all.c",
+        "sources/fmi2_layer.c",
+        "sources/fmi2Functions.h",
+        "documentation/index.html",
+    } <= names
     assert all(not n.startswith(("/", "./")) and "\\" not in n for n in names)
     md = read_model_description(str(fmu))
     assert md.coSimulation.modelIdentifier == ident
@@ -153,15 +170,32 @@ def test_shipped_sources_recompile_into_an_equivalent_binary(fmu_of, tmp_path):
             if not info.filename.startswith("binaries/"):
                 zout.writestr(info, zin.read(info))
     if shutil.which("cmake"):
-        subprocess.run([sys.executable, "-m", "fmpy", "compile", str(stripped)], check=True, capture_output=True,
-                       timeout=300)
+        subprocess.run(
+            [sys.executable, "-m", "fmpy", "compile", str(stripped)],
+            check=True,
+            capture_output=True,
+            timeout=300,
+        )
     else:  # the same thing by hand: one translation unit, all.c
         work = tmp_path / "x"
         with zipfile.ZipFile(stripped) as z:
             z.extractall(work)
         (work / "binaries" / "linux64").mkdir(parents=True)
-        subprocess.run(["cc", "-shared", "-fPIC", "-O2", "-I", str(work / "sources"), "-o",
-                        str(work / "binaries/linux64/Selftest.so"), str(work / "sources/all.c"), "-lm"], check=True)
+        subprocess.run(
+            [
+                "cc",
+                "-shared",
+                "-fPIC",
+                "-O2",
+                "-I",
+                str(work / "sources"),
+                "-o",
+                str(work / "binaries/linux64/Selftest.so"),
+                str(work / "sources/all.c"),
+                "-lm",
+            ],
+            check=True,
+        )
         stripped = tmp_path / "rebuilt.fmu"
         shutil.make_archive(str(stripped.with_suffix("")), "zip", work)
         stripped = stripped.with_suffix(".zip").rename(stripped)
@@ -206,8 +240,12 @@ def test_fmu_loads_and_steps_in_libcosim(model, fmu_of):
     md = read_model_description(str(fmu))
     outs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
     vrs = [v.valueReference for v in outs]
-    proc = subprocess.run([sys.executable, "-c", _LIBCOSIM, str(fmu), json.dumps(vrs)], capture_output=True,
-                          text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-c", _LIBCOSIM, str(fmu), json.dumps(vrs)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, f"libcosim failed ({proc.returncode}): {proc.stderr.strip()[-500:]}"
     got = json.loads(proc.stdout.strip().splitlines()[-1])
     # The same 50 steps through FMPy give the same outputs.

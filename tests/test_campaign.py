@@ -72,7 +72,7 @@ def test_product_expands_scenarios_cases_and_axes_in_spec_order_with_stable_keys
     ]
     last = runs[-1].scenario
     assert (last.turbulence.seed, last.controller, last.stop_time) == (3, "MPC", 60.0)
-    assert (last.wind.speed, last.wind.direction) == (10.5, math.radians(270.0))   # the [wind] table
+    assert (last.wind.speed, last.wind.direction) == (10.5, math.radians(270.0))  # the [wind] table
     assert len({r.key for r in runs}) == 12
     assert [r.key for r in cp.expand(cp.parse_spec(dict(spec.raw)))] == [r.key for r in runs]
 

@@ -26,8 +26,15 @@ REPO = Path(__file__).resolve().parents[1]
 def cli(*args: str, cwd: Path, **kw) -> subprocess.Popen:
     """``python -m fourd_cosim ARGS`` with the checkout on PYTHONPATH."""
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    return subprocess.Popen([sys.executable, "-m", "fourd_cosim", *args], cwd=cwd, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+    return subprocess.Popen(
+        [sys.executable, "-m", "fourd_cosim", *args],
+        cwd=cwd,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kw,
+    )
 
 
 def one_error_line(err: str) -> str:
@@ -40,12 +47,24 @@ def one_error_line(err: str) -> str:
 # ---- user errors: exit 2, one line, no traceback ----------------------------------------------
 
 
-@pytest.mark.parametrize("argv, expected", [
-    (["fly", "no/such/scenario.toml"], "no/such/scenario.toml: <file> = 'no/such/scenario.toml': expected an existing"),
-    (["fly", "--turbulence", "hurricane"], "turbulence.intensity = 'hurricane': expected one of none, light"),
-    (["fly", "--seed", "-4"], "turbulence.seed = -4: expected an integer in [0, 2147483647]"),
-    (["fly", "--stop-time", "0.001"], "simulation.stop_time = 0.001: expected a stop time of at least one step"),
-])
+@pytest.mark.parametrize(
+    "argv, expected",
+    [
+        (
+            ["fly", "no/such/scenario.toml"],
+            "no/such/scenario.toml: <file> = 'no/such/scenario.toml': expected an existing",
+        ),
+        (
+            ["fly", "--turbulence", "hurricane"],
+            "turbulence.intensity = 'hurricane': expected one of none, light",
+        ),
+        (["fly", "--seed", "-4"], "turbulence.seed = -4: expected an integer in [0, 2147483647]"),
+        (
+            ["fly", "--stop-time", "0.001"],
+            "simulation.stop_time = 0.001: expected a stop time of at least one step",
+        ),
+    ],
+)
 def test_user_errors_exit_2_with_one_line_naming_field_and_value(argv, expected, capsys, tmp_path):
     code = main([*argv, "--out", str(tmp_path / "out"), "-q"])
     assert code == 2
@@ -69,7 +88,9 @@ def test_a_broken_scenario_file_is_a_user_error(capsys, tmp_path):
     assert "bad.toml: <toml syntax>" in one_error_line(capsys.readouterr().err)
 
 
-@pytest.mark.parametrize("argv", [["fly", "--realtime", "-1"], ["fly", "--coupling", "newton"], ["frobnicate"], []])
+@pytest.mark.parametrize(
+    "argv", [["fly", "--realtime", "-1"], ["fly", "--coupling", "newton"], ["frobnicate"], []]
+)
 def test_bad_options_exit_2_through_argparse(argv, capsys):
     with pytest.raises(SystemExit) as exc:
         main(argv)
@@ -117,7 +138,7 @@ def test_check_reports_each_scenario_and_exits_2_if_any_is_refused(capsys, tmp_p
     assert code == 2
     assert "waypoints[" in one_error_line(captured.err)
     assert len(captured.out.splitlines()) == 2
-    assert list(tmp_path.iterdir()) == []                   # nothing created
+    assert list(tmp_path.iterdir()) == []  # nothing created
 
 
 def test_scenarios_lists_the_shipped_scenarios_with_their_descriptions(capsys):
@@ -131,52 +152,94 @@ def test_scenarios_lists_the_shipped_scenarios_with_their_descriptions(capsys):
 
 
 def test_fly_takes_a_shipped_scenario_by_name(capsys, tmp_path):
-    assert main(["fly", "example_mpc_still_air", "--stop-time", "2", "--out", str(tmp_path / "run"), "-q"]) == 0
+    assert (
+        main(["fly", "example_mpc_still_air", "--stop-time", "2", "--out", str(tmp_path / "run"), "-q"]) == 0
+    )
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["scenario"]["name"] == "mpc_still_air" and summary["scenario"]["controller"] == "MPC"
 
 
 @pytest.mark.parametrize("command", ["fly", "compare", "export"])
 def test_a_plan_the_guidance_refuses_is_refused_by_fly_compare_and_export_before_anything_runs(
-        command, capsys, tmp_path, monkeypatch):
+    command, capsys, tmp_path, monkeypatch
+):
     monkeypatch.chdir(tmp_path)
     plan = str(UNFLYABLE[0])
-    argv = [command, plan, str(tmp_path / "out")] if command == "export" else \
-        [command, plan, "--out", str(tmp_path / "out"), "-q"]
+    argv = (
+        [command, plan, str(tmp_path / "out")]
+        if command == "export"
+        else [command, plan, "--out", str(tmp_path / "out"), "-q"]
+    )
     assert main(argv) == 2
     line = one_error_line(capsys.readouterr().err)
     assert f"{plan}: waypoints[" in line and "expected a plan the Guidance FMU accepts" in line
-    assert list(tmp_path.iterdir()) == []                   # no run directory, no headline against a fallback
+    assert list(tmp_path.iterdir()) == []  # no run directory, no headline against a fallback
 
 
 def test_set_values_reach_the_fmus(tmp_path, capsys):
     from fourd_cosim.system import read_ssp
 
-    assert main(["export", str(tmp_path / "x"), "--stop-time", "10", "--set", "guidance.K_L=0.00123",
-                 "--set", "turbulence.intensity=none", "--set", "guidance.mpc_P=30"]) == 0
+    assert (
+        main(
+            [
+                "export",
+                str(tmp_path / "x"),
+                "--stop-time",
+                "10",
+                "--set",
+                "guidance.K_L=0.00123",
+                "--set",
+                "turbulence.intensity=none",
+                "--set",
+                "guidance.mpc_P=30",
+            ]
+        )
+        == 0
+    )
     system = read_ssp(tmp_path / "x" / "ssp")
     assert system.component("guidance").parameters["K_L"] == 0.00123
     assert system.component("guidance").parameters["mpc_P"] == 30
     assert system.component("turbulence").parameters["intensity"] == "none"
 
 
-@pytest.mark.parametrize("args, expected", [
-    (["--set", "guidance.K_L"], "--set: guidance.K_L = 'guidance.K_L': expected INSTANCE.PARAM=VALUE"),
-    (["--set", "autopilot.gain=1"], "--set: parameters.autopilot = 'autopilot.gain=1': expected an instance name"),
-    (["--set", "guidance.K_L=nan"], "--set: parameters.guidance.K_L = nan: expected a finite number"),
-    (["--set", "guidance.K_L=5"], "parameters.guidance (guidance): K_L = 5.0: expected a value in [0.0, 0.1]"),
-    (["--set", "guidance.no_such_gain=1"], "'no_such_gain': the guidance FMU"),
-    (["--set", "turbulence.wind_speed=-5"], "--set: parameters.turbulence.wind_speed = -5: expected a steady wind speed"),
-    (["--set", "turbulence.wind_speed=5", "--wind", "10@90"], "--set: parameters.turbulence.wind_speed = 5: expected "
-                                                              "the wind given in one place: --wind"),
-    (["--set", "guidance.controller=XYZ"], "parameters.guidance.controller = 'XYZ': expected values the guidance FMU "
-                                           "accepts; it says: controller = 'XYZ' is not valid"),
-    (["--wind", "10"], "--wind: wind = '10': expected SPEED@DIR"),
-    (["--wind", "500@90"], "--wind: wind.speed = 500.0: expected a steady wind speed in [0, 120] m/s"),
-    (["--wind", "10@720"], "--wind: wind.direction_deg = 720.0: expected the direction the wind blows from"),
-])
-def test_set_and_wind_errors_exit_2_naming_the_field_before_anything_is_created(args, expected, capsys, tmp_path,
-                                                                                 monkeypatch):
+@pytest.mark.parametrize(
+    "args, expected",
+    [
+        (["--set", "guidance.K_L"], "--set: guidance.K_L = 'guidance.K_L': expected INSTANCE.PARAM=VALUE"),
+        (
+            ["--set", "autopilot.gain=1"],
+            "--set: parameters.autopilot = 'autopilot.gain=1': expected an instance name",
+        ),
+        (["--set", "guidance.K_L=nan"], "--set: parameters.guidance.K_L = nan: expected a finite number"),
+        (
+            ["--set", "guidance.K_L=5"],
+            "parameters.guidance (guidance): K_L = 5.0: expected a value in [0.0, 0.1]",
+        ),
+        (["--set", "guidance.no_such_gain=1"], "'no_such_gain': the guidance FMU"),
+        (
+            ["--set", "turbulence.wind_speed=-5"],
+            "--set: parameters.turbulence.wind_speed = -5: expected a steady wind speed",
+        ),
+        (
+            ["--set", "turbulence.wind_speed=5", "--wind", "10@90"],
+            "--set: parameters.turbulence.wind_speed = 5: expected the wind given in one place: --wind",
+        ),
+        (
+            ["--set", "guidance.controller=XYZ"],
+            "parameters.guidance.controller = 'XYZ': expected values the guidance FMU "
+            "accepts; it says: controller = 'XYZ' is not valid",
+        ),
+        (["--wind", "10"], "--wind: wind = '10': expected SPEED@DIR"),
+        (["--wind", "500@90"], "--wind: wind.speed = 500.0: expected a steady wind speed in [0, 120] m/s"),
+        (
+            ["--wind", "10@720"],
+            "--wind: wind.direction_deg = 720.0: expected the direction the wind blows from",
+        ),
+    ],
+)
+def test_set_and_wind_errors_exit_2_naming_the_field_before_anything_is_created(
+    args, expected, capsys, tmp_path, monkeypatch
+):
     monkeypatch.chdir(tmp_path)
     for command in (["fly", "--out", str(tmp_path / "out"), "-q"], ["check"]):
         assert main([*command, *args]) == 2
@@ -186,19 +249,40 @@ def test_set_and_wind_errors_exit_2_naming_the_field_before_anything_is_created(
 
 def test_wind_option_is_the_steady_wind_the_turbulence_fmu_makes(tmp_path, capsys):
     """15 m/s from 270 deg: the air moves east (NED wind_east = +15 m/s), the aircraft drifts east."""
-    assert main(["fly", "--wind", "15@270", "--turbulence", "none", "--stop-time", "2", "--out", str(tmp_path / "w"),
-                 "-q"]) == 0
-    assert main(["fly", "--turbulence", "none", "--stop-time", "2", "--out", str(tmp_path / "calm"), "-q"]) == 0
+    assert (
+        main(
+            [
+                "fly",
+                "--wind",
+                "15@270",
+                "--turbulence",
+                "none",
+                "--stop-time",
+                "2",
+                "--out",
+                str(tmp_path / "w"),
+                "-q",
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(["fly", "--turbulence", "none", "--stop-time", "2", "--out", str(tmp_path / "calm"), "-q"]) == 0
+    )
     cols, data = read_results(tmp_path / "w")
     cols = list(cols)
     np.testing.assert_allclose(data[:, cols.index("turbulence.wind_east")], 15.0, atol=1e-9)
     np.testing.assert_allclose(data[:, cols.index("turbulence.wind_north")], 0.0, atol=1e-9)
     calm_cols, calm = read_results(tmp_path / "calm")
     dv_east = data[0, cols.index("aircraft.v_east")] - calm[0, list(calm_cols).index("aircraft.v_east")]
-    assert dv_east == pytest.approx(15.0, abs=1e-6)         # the trim's ground velocity carries the wind
+    assert dv_east == pytest.approx(15.0, abs=1e-6)  # the trim's ground velocity carries the wind
     wind = json.loads((tmp_path / "w" / "summary.json").read_text())["scenario"]["wind"]
-    assert wind == {"wind_speed": 15.0, "wind_direction": pytest.approx(4.71238898038469), "wind_vertical": 0.0,
-                    "wind_shear": "none"}
+    assert wind == {
+        "wind_speed": 15.0,
+        "wind_direction": pytest.approx(4.71238898038469),
+        "wind_vertical": 0.0,
+        "wind_shear": "none",
+    }
 
 
 @pytest.mark.parametrize("raw", ["-5", "1e9"])
@@ -212,12 +296,15 @@ def test_a_bad_raw_wind_speed_is_a_user_error_naming_it(raw, capsys, tmp_path, m
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
 
 
-def test_rerun_file_in_an_unwritable_place_is_a_user_error_before_anything_is_created(capsys, tmp_path,
-                                                                                       monkeypatch):
+def test_rerun_file_in_an_unwritable_place_is_a_user_error_before_anything_is_created(
+    capsys, tmp_path, monkeypatch
+):
     (tmp_path / "afile").write_text("x")
     monkeypatch.chdir(tmp_path)
     assert main(["fly", "--stop-time", "1", "--rerun", "afile/flight.rrd", "-q"]) == 2
-    assert "--rerun afile/flight.rrd: cannot create the recording there" in one_error_line(capsys.readouterr().err)
+    assert "--rerun afile/flight.rrd: cannot create the recording there" in one_error_line(
+        capsys.readouterr().err
+    )
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
 
 
@@ -225,12 +312,15 @@ def test_rerun_file_in_an_unwritable_place_is_a_user_error_before_anything_is_cr
 
 
 def test_fly_writes_readable_results_and_prints_a_summary_without_importing_mavlink(tmp_path):
-    code = ("import sys; from fourd_cosim.cli import main; "
-            f"rc = main(['fly', '--stop-time', '30', '--out', {str(tmp_path / 'run')!r}, '--coupling', 'jacobi']); "
-            "print('MAVLINK_IMPORTED' if 'mavlink_bridge' in sys.modules else 'NO_MAVLINK'); sys.exit(rc)")
+    code = (
+        "import sys; from fourd_cosim.cli import main; "
+        f"rc = main(['fly', '--stop-time', '30', '--out', {str(tmp_path / 'run')!r}, '--coupling', 'jacobi']); "
+        "print('MAVLINK_IMPORTED' if 'mavlink_bridge' in sys.modules else 'NO_MAVLINK'); sys.exit(rc)"
+    )
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    p = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
-                       timeout=300)
+    p = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300
+    )
     assert p.returncode == 0, p.stderr
     assert "NO_MAVLINK" in p.stdout
     assert "horizontal error max / RMS" in p.stdout and "finished" in p.stdout
@@ -248,7 +338,9 @@ def test_sigint_or_sigterm_during_fly_exits_130_and_leaves_readable_results(tmp_
     try:
         deadline = time.monotonic() + 120
         while not (out / "summary.json").is_file():  # the run has started
-            assert p.poll() is None and time.monotonic() < deadline, p.stderr.read() if p.poll() else "timeout"
+            assert p.poll() is None and time.monotonic() < deadline, (
+                p.stderr.read() if p.poll() else "timeout"
+            )
             time.sleep(0.1)
         time.sleep(1.5)  # ~30 s of simulated time at 20x
         p.send_signal(sig)
@@ -313,12 +405,16 @@ def test_info_lists_versions_and_each_fmu_with_its_variable_count(capsys):
     assert f"fmpy {fmpy.__version__}" in out
     for model, path in fmus.items():
         n = len(read_model_description(str(path), validate=False).modelVariables)
-        assert any(line.startswith(model) and f"{n} variables" in line and str(path) in line
-                   for line in out.splitlines()), out
+        assert any(
+            line.startswith(model) and f"{n} variables" in line and str(path) in line
+            for line in out.splitlines()
+        ), out
 
 
-FIG5 = ["comparison.md", "comparison.json"] + [f"fig5{c}_{n}.png" for c, n in zip(
-    "abcdef", ("trajectory", "horizontal_error", "vertical_error", "pitch", "roll", "yaw"))]
+FIG5 = ["comparison.md", "comparison.json"] + [
+    f"fig5{c}_{n}.png"
+    for c, n in zip("abcdef", ("trajectory", "horizontal_error", "vertical_error", "pitch", "roll", "yaw"))
+]
 
 
 def test_compare_flies_nid_and_mpc_and_writes_the_table_and_fig5_plots(tmp_path, capsys):
@@ -353,8 +449,11 @@ def test_compare_quotes_a_failed_mpc_run_and_still_reports_nid(tmp_path, capsys,
     code = main(["compare", "--stop-time", "30", "--out", str(tmp_path / "cmp"), "-q"])
     out, err = capsys.readouterr()
     assert code == 1
-    logged = [line.split("\t")[3] for line in (tmp_path / "cmp" / "mpc" / "events.log").read_text().splitlines()
-              if line.split("\t")[1:3] == ["guidance", "error"]]
+    logged = [
+        line.split("\t")[3]
+        for line in (tmp_path / "cmp" / "mpc" / "events.log").read_text().splitlines()
+        if line.split("\t")[1:3] == ["guidance", "error"]
+    ]
     assert logged and "lambda[elevator] = 0" in logged[0]  # the refusal of the value given above
     assert "fourd-cosim: error: the MPC run failed: guidance: " in err
     assert logged[0] in err  # the FMU's own reason is quoted
@@ -397,8 +496,20 @@ def test_mavlink_option_streams_mavlink2_to_a_ground_station_port(tmp_path, caps
     th = threading.Thread(target=listen, daemon=True)
     th.start()
     try:
-        code = main(["fly", "--stop-time", "4", "--realtime", "4", "--out", str(tmp_path / "run"),
-                     "--mavlink", f"udpout:127.0.0.1:{port}", "-q"])
+        code = main(
+            [
+                "fly",
+                "--stop-time",
+                "4",
+                "--realtime",
+                "4",
+                "--out",
+                str(tmp_path / "run"),
+                "--mavlink",
+                f"udpout:127.0.0.1:{port}",
+                "-q",
+            ]
+        )
     finally:
         stop.set()
         th.join()
@@ -426,15 +537,33 @@ def test_progress_bar_reaches_the_whole_run(tmp_path):
     assert "100%" in text and "100.0/100.0 s" in text
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--rerun-decimation", "0"], "--rerun-decimation: expected a whole number >= 1"),
-    (["--mavlink-sysid", "300"], "--mavlink-sysid: expected a MAVLink system id 1..255"),
-    (["--mavlink", "udpout:127.0.0.1:14599", "--mavlink-key-file", "/nonexistent/key"], "key_file"),
-    (["--mavlink", "udpout:192.0.2.1:14550"], "expected a loopback address"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--rerun-decimation", "0"], "--rerun-decimation: expected a whole number >= 1"),
+        (["--mavlink-sysid", "300"], "--mavlink-sysid: expected a MAVLink system id 1..255"),
+        (["--mavlink", "udpout:127.0.0.1:14599", "--mavlink-key-file", "/nonexistent/key"], "key_file"),
+        (["--mavlink", "udpout:192.0.2.1:14550"], "expected a loopback address"),
+    ],
+)
 def test_bad_rerun_and_mavlink_options_are_user_errors(args, message, tmp_path):
     """Refused before anything runs (the remote address is rejected before a socket is opened)."""
-    proc = subprocess.run([sys.executable, "-m", "fourd_cosim", "fly", "--stop-time", "1", "-q", "--out",
-                           str(tmp_path / "x"), *args], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "fourd_cosim",
+            "fly",
+            "--stop-time",
+            "1",
+            "-q",
+            "--out",
+            str(tmp_path / "x"),
+            *args,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2
     assert message in proc.stderr and "Traceback" not in proc.stderr

@@ -14,7 +14,9 @@ import pytest
 
 from support.models import REPO
 
-_spec = importlib.util.spec_from_file_location("check_figures", REPO / "docs" / "scripts" / "check_figures.py")
+_spec = importlib.util.spec_from_file_location(
+    "check_figures", REPO / "docs" / "scripts" / "check_figures.py"
+)
 check_figures = importlib.util.module_from_spec(_spec)
 sys.modules["check_figures"] = check_figures  # its dataclass looks its module up
 _spec.loader.exec_module(check_figures)
@@ -54,7 +56,9 @@ def _known(f) -> tuple[str, str] | None:
 
 def test_no_figure_without_a_command_beyond_the_listed_ones():
     new = [f"{f.doc}:{f.line}: {f.text}" for f in flagged() if _known(f) is None]
-    assert new == [], "figures without a command beside them (name the command, or mark <!-- not-a-figure -->)"
+    assert new == [], (
+        "figures without a command beside them (name the command, or mark <!-- not-a-figure -->)"
+    )
 
 
 def test_every_listed_figure_is_still_without_a_command():
@@ -79,13 +83,18 @@ def _check(tmp_path: Path, text: str) -> list:
 
 
 def test_the_checker_flags_a_measured_figure_and_a_table_without_a_command(tmp_path):
-    got = _check(tmp_path, "# A\n\nThe loop costs 12.5 µs per step.\n\n| case | s |\n|---|---|\n| a | 1.5 |\n")
+    got = _check(
+        tmp_path, "# A\n\nThe loop costs 12.5 µs per step.\n\n| case | s |\n|---|---|\n| a | 1.5 |\n"
+    )
     assert [(f.kind, f.command) for f in got] == [("measured", None), ("table", None)]
 
 
 def test_the_checker_accepts_a_command_beside_the_figure_and_a_not_a_figure_mark(tmp_path):
-    got = _check(tmp_path, "# A\n\n`python benchmarks/x.py` gives:\n\n| case | s |\n|---|---|\n| a | 1.5 |\n\n"
-                           "<!-- not-a-figure: defaults -->\n| name | default |\n|---|---|\n| h | 0.02 |\n")
+    got = _check(
+        tmp_path,
+        "# A\n\n`python benchmarks/x.py` gives:\n\n| case | s |\n|---|---|\n| a | 1.5 |\n\n"
+        "<!-- not-a-figure: defaults -->\n| name | default |\n|---|---|\n| h | 0.02 |\n",
+    )
     assert [(f.kind, f.command) for f in got] == [("table", "`python benchmarks/x.py` gives:")]
 
 

@@ -47,8 +47,15 @@ def _started(cols: list[str]) -> tuple[EnvelopeMonitor, list]:
     """The default scenario's monitor started on ``cols``, and the list its stop requests land in."""
     asked: list = []
     mon = EnvelopeMonitor.for_scenario(sc.default_scenario())
-    mon.start(RunInfo(columns=cols, step_size=0.02, start_time=0.0, stop_time=1.0,
-                      stop_request=lambda s, r: asked.append((s, r))))
+    mon.start(
+        RunInfo(
+            columns=cols,
+            step_size=0.02,
+            start_time=0.0,
+            stop_time=1.0,
+            stop_request=lambda s, r: asked.append((s, r)),
+        )
+    )
     return mon, asked
 
 
@@ -120,7 +127,7 @@ def test_block_and_row_checks_find_the_same_departure(departed):
             for row in data:
                 mon.step(float(row[0]), row[1:])
         else:
-            assert mon.steps(data[:, 0], data[:, 1:]) == len(data)   # rows up to the departing (last) one
+            assert mon.steps(data[:, 0], data[:, 1:]) == len(data)  # rows up to the departing (last) one
         assert asked == [("departed", mon.departure["message"])]
         records.append(mon.departure)
     assert records[0] == records[1]

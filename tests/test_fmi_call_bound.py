@@ -15,8 +15,12 @@ from support.models import models_with_sources
 from fourd_cosim.build import sources_dir
 
 # the parameter that sets each model's internal step (model_internal_step in its model.c)
-INTERNAL_STEP = {"aircraft": "dt_internal", "turbulence": "sample_time", "guidance": "fast_period",
-                 "selftest": "dt_internal"}
+INTERNAL_STEP = {
+    "aircraft": "dt_internal",
+    "turbulence": "sample_time",
+    "guidance": "fast_period",
+    "selftest": "dt_internal",
+}
 
 
 def max_steps_per_call() -> int:

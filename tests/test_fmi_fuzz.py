@@ -36,14 +36,22 @@ def _mutant(tmp_path, monkeypatch, old: str, new: str):
 
 
 def test_fuzzer_detects_a_rejection_without_a_logged_reason(tmp_path, monkeypatch):
-    fmu = _mutant(tmp_path, monkeypatch, 'fmu_log_error(c, "%s: unknown value reference %u.", fname, (unsigned)vr);',
-                  "(void)fname;")
+    fmu = _mutant(
+        tmp_path,
+        monkeypatch,
+        'fmu_log_error(c, "%s: unknown value reference %u.", fname, (unsigned)vr);',
+        "(void)fname;",
+    )
     report = fuzz_fmu(fmu, sequences=60, seed=5, batch=60)
     assert report.rejected_without_reason > 0
 
 
 def test_fuzzer_detects_a_crash_of_the_host(tmp_path, monkeypatch):
-    fmu = _mutant(tmp_path, monkeypatch, "if (!isfinite(t) || !isfinite(h) || h <= 0.0) {",
-                  "if (!(h < 1e100)) { volatile int *p = 0; *p = 1; }\n    if (!isfinite(t) || !isfinite(h) || h <= 0.0) {")
+    fmu = _mutant(
+        tmp_path,
+        monkeypatch,
+        "if (!isfinite(t) || !isfinite(h) || h <= 0.0) {",
+        "if (!(h < 1e100)) { volatile int *p = 0; *p = 1; }\n    if (!isfinite(t) || !isfinite(h) || h <= 0.0) {",
+    )
     report = fuzz_fmu(fmu, sequences=200, seed=5, batch=100)
     assert report.crashes > 0

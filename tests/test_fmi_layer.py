@@ -62,28 +62,62 @@ def model(request):
 def test_library_exports_every_fmi2_function_and_nothing_else(model, fmu_of, tmp_path):
     import zipfile
 
-
     fmu = fmu_of(model)
     with zipfile.ZipFile(fmu) as z:
         so = [n for n in z.namelist() if n.startswith("binaries/linux64/") and n.endswith(".so")]
         assert len(so) == 1
         z.extract(so[0], tmp_path)
-    out = subprocess.run(["nm", "-D", "--defined-only", str(tmp_path / so[0])], capture_output=True, text=True,
-                         check=True).stdout
+    out = subprocess.run(
+        ["nm", "-D", "--defined-only", str(tmp_path / so[0])], capture_output=True, text=True, check=True
+    ).stdout
     symbols = {line.split()[-1] for line in out.splitlines() if line.split()[1] in "TtDdBbRr"}
     # All 44 functions of FMI 2.0 (common, CS and ME) so that every importer can bind them.
     expected = {
-        "fmi2GetTypesPlatform", "fmi2GetVersion", "fmi2SetDebugLogging", "fmi2Instantiate", "fmi2FreeInstance",
-        "fmi2SetupExperiment", "fmi2EnterInitializationMode", "fmi2ExitInitializationMode", "fmi2Terminate",
-        "fmi2Reset", "fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean", "fmi2GetString", "fmi2SetReal",
-        "fmi2SetInteger", "fmi2SetBoolean", "fmi2SetString", "fmi2GetFMUstate", "fmi2SetFMUstate",
-        "fmi2FreeFMUstate", "fmi2SerializedFMUstateSize", "fmi2SerializeFMUstate", "fmi2DeSerializeFMUstate",
-        "fmi2GetDirectionalDerivative", "fmi2EnterEventMode", "fmi2NewDiscreteStates",
-        "fmi2EnterContinuousTimeMode", "fmi2CompletedIntegratorStep", "fmi2SetTime", "fmi2SetContinuousStates",
-        "fmi2GetDerivatives", "fmi2GetEventIndicators", "fmi2GetContinuousStates",
-        "fmi2GetNominalsOfContinuousStates", "fmi2SetRealInputDerivatives", "fmi2GetRealOutputDerivatives",
-        "fmi2DoStep", "fmi2CancelStep", "fmi2GetStatus", "fmi2GetRealStatus", "fmi2GetIntegerStatus",
-        "fmi2GetBooleanStatus", "fmi2GetStringStatus"}
+        "fmi2GetTypesPlatform",
+        "fmi2GetVersion",
+        "fmi2SetDebugLogging",
+        "fmi2Instantiate",
+        "fmi2FreeInstance",
+        "fmi2SetupExperiment",
+        "fmi2EnterInitializationMode",
+        "fmi2ExitInitializationMode",
+        "fmi2Terminate",
+        "fmi2Reset",
+        "fmi2GetReal",
+        "fmi2GetInteger",
+        "fmi2GetBoolean",
+        "fmi2GetString",
+        "fmi2SetReal",
+        "fmi2SetInteger",
+        "fmi2SetBoolean",
+        "fmi2SetString",
+        "fmi2GetFMUstate",
+        "fmi2SetFMUstate",
+        "fmi2FreeFMUstate",
+        "fmi2SerializedFMUstateSize",
+        "fmi2SerializeFMUstate",
+        "fmi2DeSerializeFMUstate",
+        "fmi2GetDirectionalDerivative",
+        "fmi2EnterEventMode",
+        "fmi2NewDiscreteStates",
+        "fmi2EnterContinuousTimeMode",
+        "fmi2CompletedIntegratorStep",
+        "fmi2SetTime",
+        "fmi2SetContinuousStates",
+        "fmi2GetDerivatives",
+        "fmi2GetEventIndicators",
+        "fmi2GetContinuousStates",
+        "fmi2GetNominalsOfContinuousStates",
+        "fmi2SetRealInputDerivatives",
+        "fmi2GetRealOutputDerivatives",
+        "fmi2DoStep",
+        "fmi2CancelStep",
+        "fmi2GetStatus",
+        "fmi2GetRealStatus",
+        "fmi2GetIntegerStatus",
+        "fmi2GetBooleanStatus",
+        "fmi2GetStringStatus",
+    }
     assert len(expected) == 44
     assert symbols == expected
     libs = subprocess.run(["ldd", str(tmp_path / so[0])], capture_output=True, text=True).stdout
@@ -106,8 +140,12 @@ def test_every_declared_variable_reads_back_its_xml_start_value(model, fmu_of):
         for v in d.md.modelVariables:
             got = d.get(v.name)
             if v.causality in ("parameter", "input"):
-                start = {"Real": float, "Integer": int, "Boolean": lambda s: s in ("true", "1", True),
-                         "String": str}[v.type](v.start)
+                start = {
+                    "Real": float,
+                    "Integer": int,
+                    "Boolean": lambda s: s in ("true", "1", True),
+                    "String": str,
+                }[v.type](v.start)
                 assert got == start, f"{v.name}: C start {got!r} != XML start {start!r}"
         top = max(v.valueReference for v in d.md.modelVariables)
         _expect_error(d, d.slave.getReal, [top + 1], contains=f"unknown value reference {top + 1}")
@@ -145,9 +183,12 @@ def test_nan_inf_and_out_of_range_values_are_rejected_and_change_nothing(model, 
         d.slave.setupExperiment(startTime=0.0)
         d.slave.enterInitializationMode()
         real_inputs = [v for v in d.md.modelVariables if v.causality == "input" and v.type == "Real"]
-        bounded = [v for v in d.md.modelVariables
-                   if v.causality == "parameter" and v.type == "Real" and v.max is not None]
-        for v in (real_inputs[:1] + bounded[:1]):
+        bounded = [
+            v
+            for v in d.md.modelVariables
+            if v.causality == "parameter" and v.type == "Real" and v.max is not None
+        ]
+        for v in real_inputs[:1] + bounded[:1]:
             before = d.get(v.name)
             for bad in (math.nan, math.inf, -math.inf):
                 _expect_error(d, d.set, v.name, bad, contains=v.name)
@@ -304,8 +345,13 @@ def test_serialized_state_restores_in_a_fresh_process(model, fmu_of, tmp_path):
     finally:
         cleanup(d)
     code = _FRESH.format(tests=str(REPO / "tests"), fmu=str(fmu), blob=str(tmp_path / "state.bin"), h=H)
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
-                         env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"})
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"},
+    )
     assert out.returncode == 0, out.stderr
     again = np.array(json.loads(out.stdout))
     assert np.array_equal(ref, again)
@@ -318,8 +364,9 @@ def test_instantiate_refuses_wrong_guid_type_and_name(model, fmu_of):
         uri = Path(s.unzipDirectory, "resources").as_uri().encode()
         from ctypes import byref
 
-        assert not s.fmi2Instantiate(b"x", fmi2CoSimulation, b"{00000000-0000-0000-0000-000000000000}", uri,
-                                     byref(s.callbacks), 0, 0)
+        assert not s.fmi2Instantiate(
+            b"x", fmi2CoSimulation, b"{00000000-0000-0000-0000-000000000000}", uri, byref(s.callbacks), 0, 0
+        )
         assert not s.fmi2Instantiate(b"x", fmi2ModelExchange, s.guid.encode(), uri, byref(s.callbacks), 0, 0)
         assert not s.fmi2Instantiate(b"", fmi2CoSimulation, s.guid.encode(), uri, byref(s.callbacks), 0, 0)
         messages = [m for _, _, m in d.logs]

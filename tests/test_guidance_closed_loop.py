@@ -18,8 +18,11 @@ PAPER_NID = {"vertical_max": 120.0, "theta_error_max": 3.0, "phi_error_max": 4.0
 def _report(name: str, run) -> dict:
     m = tracking_metrics(run)
     eta = arrival_errors(run)
-    print(f"\n{name}: " + ", ".join(f"{k} {v:.3g}" for k, v in m.items()) +
-          f"; arrival errors at waypoints 2-4: {', '.join(f'{e:+.3f} s' for e in eta)}; wall {run.wall:.2f} s")
+    print(
+        f"\n{name}: "
+        + ", ".join(f"{k} {v:.3g}" for k, v in m.items())
+        + f"; arrival errors at waypoints 2-4: {', '.join(f'{e:+.3f} s' for e in eta)}; wall {run.wall:.2f} s"
+    )
     return m
 
 

@@ -24,8 +24,10 @@ from fourd_cosim.build import parse_variables
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "fmu_sources"
 G0 = 9.80665
-AF_NAMES = re.findall(r"X\((\w+)\)", (SRC / "airframe" / "airframe.h").read_text()
-                      .split("AF_PARAM_LIST(X)")[1].split("typedef")[0])
+AF_NAMES = re.findall(
+    r"X\((\w+)\)",
+    (SRC / "airframe" / "airframe.h").read_text().split("AF_PARAM_LIST(X)")[1].split("typedef")[0],
+)
 
 
 class AfParams(ctypes.Structure):
@@ -41,22 +43,31 @@ class GdModel(ctypes.Structure):
 
 
 class GdIkpGains(ctypes.Structure):
-    _fields_ = [(n, ctypes.c_double) for n in ("K_L", "K_V", "K_S", "tau_v", "dpsi_max", "dgam_max", "dv_max",
-                                               "n_max", "g")]
+    _fields_ = [
+        (n, ctypes.c_double)
+        for n in ("K_L", "K_V", "K_S", "tau_v", "dpsi_max", "dgam_max", "dv_max", "n_max", "g")
+    ]
 
 
 D3 = ctypes.c_double * 3
 
 
 class GdIkp(ctypes.Structure):
-    _fields_ = [(n, ctypes.c_double) for n in ("v_des", "psi_w", "theta_w", "psi_wc", "theta_wc", "v_cmd", "ld",
-                                               "vd", "at")] + \
-               [("f_ned", D3)] + [(n, ctypes.c_double) for n in ("f_xw", "f_yw", "f_zw", "phi_w")] + \
-               [("alf_limited", ctypes.c_int), ("w_turn", D3)] + \
-               [(n, ctypes.c_double) for n in ("alpha", "thrust", "de_trim")] + [("w_body", D3)] + \
-               [(n, ctypes.c_double) for n in ("phi", "theta", "psi")] + \
-               [("iterations", ctypes.c_int), ("converged", ctypes.c_int)] + \
-               [(n, ctypes.c_double) for n in ("psi_gc", "theta_gc", "v_air_cmd")] + [("wind", D3)]
+    _fields_ = (
+        [
+            (n, ctypes.c_double)
+            for n in ("v_des", "psi_w", "theta_w", "psi_wc", "theta_wc", "v_cmd", "ld", "vd", "at")
+        ]
+        + [("f_ned", D3)]
+        + [(n, ctypes.c_double) for n in ("f_xw", "f_yw", "f_zw", "phi_w")]
+        + [("alf_limited", ctypes.c_int), ("w_turn", D3)]
+        + [(n, ctypes.c_double) for n in ("alpha", "thrust", "de_trim")]
+        + [("w_body", D3)]
+        + [(n, ctypes.c_double) for n in ("phi", "theta", "psi")]
+        + [("iterations", ctypes.c_int), ("converged", ctypes.c_int)]
+        + [(n, ctypes.c_double) for n in ("psi_gc", "theta_gc", "v_air_cmd")]
+        + [("wind", D3)]
+    )
 
 
 def guidance_defaults() -> dict:
@@ -67,15 +78,52 @@ def guidance_defaults() -> dict:
 @pytest.fixture(scope="module")
 def lib(tmp_path_factory):
     out = tmp_path_factory.mktemp("ikp") / "libikp.so"
-    files = [SRC / "common" / "fmu_vec.c", SRC / "common" / "fmu_linalg.c", SRC / "airframe" / "airframe.c", SRC / "guidance" / "gd_model.c",
-             SRC / "guidance" / "gd_ikp.c"]
+    files = [
+        SRC / "common" / "fmu_vec.c",
+        SRC / "common" / "fmu_linalg.c",
+        SRC / "airframe" / "airframe.c",
+        SRC / "guidance" / "gd_model.c",
+        SRC / "guidance" / "gd_ikp.c",
+    ]
     inc = [f"-I{SRC / d}" for d in ("common", "airframe", "guidance")]
-    subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fPIC", *inc,
-                    *map(str, files), "-o", str(out), "-lm"], check=True, capture_output=True, text=True)
+    subprocess.run(
+        [
+            "gcc",
+            "-std=c99",
+            "-O2",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-shared",
+            "-fPIC",
+            *inc,
+            *map(str, files),
+            "-o",
+            str(out),
+            "-lm",
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     so = ctypes.CDLL(str(out))
-    so.gd_ikp_kinematics.argtypes = [ctypes.POINTER(GdIkpGains), D3, D3, D3, D3, D3, ctypes.c_void_p,
-                                     ctypes.c_double, ctypes.POINTER(GdIkp)]
-    so.gd_ikp_solve.argtypes = [ctypes.POINTER(GdModel), ctypes.c_double, ctypes.c_double, ctypes.POINTER(GdIkp)]
+    so.gd_ikp_kinematics.argtypes = [
+        ctypes.POINTER(GdIkpGains),
+        D3,
+        D3,
+        D3,
+        D3,
+        D3,
+        ctypes.c_void_p,
+        ctypes.c_double,
+        ctypes.POINTER(GdIkp),
+    ]
+    so.gd_ikp_solve.argtypes = [
+        ctypes.POINTER(GdModel),
+        ctypes.c_double,
+        ctypes.c_double,
+        ctypes.POINTER(GdIkp),
+    ]
     so.gd_model_throttle_for.argtypes = [ctypes.POINTER(GdModel), ctypes.c_double, ctypes.c_double]
     so.gd_model_throttle_for.restype = ctypes.c_double
     return so
@@ -91,7 +139,9 @@ def model(lib):
 
 
 def gains(**kw) -> GdIkpGains:
-    base = dict(K_L=5e-4, K_V=5e-4, K_S=0.02, tau_v=5.0, dpsi_max=0.35, dgam_max=0.1, dv_max=15.0, n_max=1.3, g=G0)
+    base = dict(
+        K_L=5e-4, K_V=5e-4, K_S=0.02, tau_v=5.0, dpsi_max=0.35, dgam_max=0.1, dv_max=15.0, n_max=1.3, g=G0
+    )
     base.update(kw)
     return GdIkpGains(**base)
 
@@ -102,13 +152,15 @@ def run_ikp(lib, model, RD, VD, aD, R, V, airspeed, altitude, k=None, passes=3, 
     wbuf = None if wind is None else D3(*wind)  # kept alive through the calls
     w = None if wbuf is None else ctypes.cast(wbuf, ctypes.c_void_p)
     for _ in range(passes):
-        lib.gd_ikp_kinematics(ctypes.byref(k or gains()), D3(*RD), D3(*VD), D3(*aD), D3(*R), D3(*V), w, 0.0,
-                              ctypes.byref(o))
+        lib.gd_ikp_kinematics(
+            ctypes.byref(k or gains()), D3(*RD), D3(*VD), D3(*aD), D3(*R), D3(*V), w, 0.0, ctypes.byref(o)
+        )
         lib.gd_ikp_solve(ctypes.byref(model), airspeed, altitude, ctypes.byref(o))
     return o
 
 
 # ---- independent oracle -------------------------------------------------------------------------------
+
 
 def isa(h: float) -> tuple[float, float]:
     """ISA troposphere density and speed of sound."""
@@ -116,7 +168,9 @@ def isa(h: float) -> tuple[float, float]:
     return 1.225 * (T / 288.15) ** 4.25588, math.sqrt(1.4 * 287.05287 * T)
 
 
-def oracle_trim(d: dict, V: float, h: float, f_xw: float, f_zw: float, w_body_of) -> tuple[float, float, float]:
+def oracle_trim(
+    d: dict, V: float, h: float, f_xw: float, f_zw: float, w_body_of
+) -> tuple[float, float, float]:
     """alpha, thrust, elevator with the wind-axis specific force (f_xw, f_zw) and zero steady pitch acceleration."""
     rho, a = isa(h)
     qS = 0.5 * rho * V * V * d["wing_area"]
@@ -128,12 +182,21 @@ def oracle_trim(d: dict, V: float, h: float, f_xw: float, f_zw: float, w_body_of
         p, q, r = w_body_of(al)
         cls = d["CL_0"] + d["CL_alpha"] * al + d["CL_de"] * de + d["CL_mach"] * dM
         cl = cls + d["CL_q"] * q * d["chord"] / (2 * V)
-        cd = d["CD_0"] + d["CD_k"] * cls ** 2 + d["CD_de"] * de + d["CD_mach"] * dM
-        cm = d["Cm_0"] + d["Cm_alpha"] * al + d["Cm_q"] * q * d["chord"] / (2 * V) + d["Cm_de"] * de + d["Cm_mach"] * dM
+        cd = d["CD_0"] + d["CD_k"] * cls**2 + d["CD_de"] * de + d["CD_mach"] * dM
+        cm = (
+            d["Cm_0"]
+            + d["Cm_alpha"] * al
+            + d["Cm_q"] * q * d["chord"] / (2 * V)
+            + d["Cm_de"] * de
+            + d["Cm_mach"] * dM
+        )
         My = qS * d["chord"] * cm + zt * T * math.cos(it)
         gyro = (d["Izz"] - d["Ixx"]) * p * r + d["Ixz"] * (r * r - p * p)
-        return [(T * math.cos(al + it) - qS * cd) / m - f_xw, (-T * math.sin(al + it) - qS * cl) / m - f_zw,
-                (My + gyro) / d["Iyy"]]
+        return [
+            (T * math.cos(al + it) - qS * cd) / m - f_xw,
+            (-T * math.sin(al + it) - qS * cl) / m - f_zw,
+            (My + gyro) / d["Iyy"],
+        ]
 
     sol, info, ok, msg = fsolve(res, [0.04, 2e5, 0.0], full_output=True, xtol=1e-13)
     assert ok == 1, msg
@@ -155,11 +218,12 @@ def throttle_oracle(d: dict, T: float, h: float) -> float:
 
 # ---- tests --------------------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("bank_deg", [15.0, 30.0])
 def test_steady_level_turn_gives_the_analytic_attitudes_and_thrust(lib, model, bank_deg):
     m, d = model
     V, h, psi, phi = 200.0, 5000.0, 0.4, math.radians(bank_deg)
-    omega = G0 * math.tan(phi) / V                    # coordinated level turn rate
+    omega = G0 * math.tan(phi) / V  # coordinated level turn rate
     vel = [V * math.cos(psi), V * math.sin(psi), 0.0]
     acc = [-V * omega * math.sin(psi), V * omega * math.cos(psi), 0.0]  # centripetal, turning right
     pos = [1000.0, 2000.0, -h]
@@ -171,8 +235,11 @@ def test_steady_level_turn_gives_the_analytic_attitudes_and_thrust(lib, model, b
 
     def w_body(alpha):  # turn rate about NED down resolved in body axes of the oracle attitude
         roll, pitch, _ = oracle_attitude(psi, 0.0, phi, alpha)
-        return (-omega * math.sin(pitch), omega * math.sin(roll) * math.cos(pitch),
-                omega * math.cos(roll) * math.cos(pitch))
+        return (
+            -omega * math.sin(pitch),
+            omega * math.sin(roll) * math.cos(pitch),
+            omega * math.cos(roll) * math.cos(pitch),
+        )
 
     alpha, T, de = oracle_trim(d, V, h, 0.0, -G0 / math.cos(phi), w_body)
     roll, pitch, yaw = oracle_attitude(psi, 0.0, phi, alpha)
@@ -180,7 +247,9 @@ def test_steady_level_turn_gives_the_analytic_attitudes_and_thrust(lib, model, b
     assert o.thrust == pytest.approx(T, rel=1e-7)
     assert o.de_trim == pytest.approx(de, abs=1e-8)
     assert (o.phi, o.theta, o.psi) == pytest.approx((roll, pitch, yaw), abs=1e-8)
-    assert lib.gd_model_throttle_for(ctypes.byref(m), o.thrust, h) == pytest.approx(throttle_oracle(d, T, h), rel=1e-6)
+    assert lib.gd_model_throttle_for(ctypes.byref(m), o.thrust, h) == pytest.approx(
+        throttle_oracle(d, T, h), rel=1e-6
+    )
 
 
 @pytest.mark.parametrize("gamma_deg", [3.0, -2.0])
@@ -191,7 +260,7 @@ def test_steady_climb_and_descent_give_the_analytic_attitudes_and_thrust(lib, mo
     pos = [0.0, 0.0, -h]
     o = run_ikp(lib, m, pos, vel, [0.0, 0.0, 0.0], pos, vel, V, h)
     assert o.converged == 1
-    assert o.theta_w == pytest.approx(gam, abs=1e-12)   # Eq. (17), climb positive
+    assert o.theta_w == pytest.approx(gam, abs=1e-12)  # Eq. (17), climb positive
     assert o.f_xw == pytest.approx(G0 * math.sin(gam), rel=1e-12)
     assert o.f_zw == pytest.approx(-G0 * math.cos(gam), rel=1e-12)
     alpha, T, de = oracle_trim(d, V, h, G0 * math.sin(gam), -G0 * math.cos(gam), lambda a: (0.0, 0.0, 0.0))
@@ -212,11 +281,11 @@ def test_lateral_and_vertical_deviations_correct_heading_and_path_angle_per_eqs_
     R = [RD[0] + left[0], RD[1] + left[1], RD[2] + 20.0]
     k = gains(K_L=5e-4, K_V=5e-4)
     o = run_ikp(lib, m, RD, vel, [0, 0, 0], R, vel, V, h, k, passes=1)
-    assert o.ld == pytest.approx(40.0, abs=1e-9)                       # Eq. (19)
-    assert o.vd == pytest.approx(-20.0, abs=1e-9)                      # Eq. (20)
+    assert o.ld == pytest.approx(40.0, abs=1e-9)  # Eq. (19)
+    assert o.vd == pytest.approx(-20.0, abs=1e-9)  # Eq. (20)
     assert o.psi_wc - o.psi_w == pytest.approx(5e-4 * 40.0, abs=1e-12)  # Eq. (21): turn right
     assert o.theta_wc - o.theta_w == pytest.approx(5e-4 * 20.0, abs=1e-12)  # Eq. (22): climb
-    assert o.phi > 0.0 and o.theta > o.alpha   # banks right and pitches up to come back
+    assert o.phi > 0.0 and o.theta > o.alpha  # banks right and pitches up to come back
     # bounds on the corrections
     far = [RD[0] + 1e4 * math.sin(psi), RD[1] - 1e4 * math.cos(psi), RD[2] + 1e4]
     o = run_ikp(lib, m, RD, vel, [0, 0, 0], far, vel, V, h, k, passes=1)
@@ -227,7 +296,7 @@ def test_reference_acceleration_is_bounded_by_the_admissible_load_factor(lib, mo
     m, _ = model
     V, h = 200.0, 5000.0
     vel = [V, 0.0, 0.0]
-    acc = [0.0, 3.0 * G0, 0.0]   # a 3 g horizontal turn demand
+    acc = [0.0, 3.0 * G0, 0.0]  # a 3 g horizontal turn demand
     pos = [0.0, 0.0, -h]
     o = run_ikp(lib, m, pos, vel, acc, pos, vel, V, h, gains(n_max=1.5), passes=1)
     assert o.alf_limited == 1
@@ -236,6 +305,7 @@ def test_reference_acceleration_is_bounded_by_the_admissible_load_factor(lib, mo
 
 
 # ---- wind: the plan is ground-referenced, the wind axes air-relative (docs/guidance.md, "Wind") ----------
+
 
 def oracle_wind_ikp(d: dict, VD, aD, W, h: float):
     """Independent wind-aware IKP: fsolve on the wind triangle (heading, flight-path angle, airspeed of the
@@ -258,7 +328,7 @@ def oracle_wind_ikp(d: dict, VD, aD, W, h: float):
     phi_w = float(fsolve(side, [0.0], xtol=1e-12)[0])
     Rw = Rotation.from_euler("ZYX", [psi_a, gam_a, phi_w]).as_matrix()
     f_xw, f_zw = f @ Rw[:, 0], f @ Rw[:, 2]
-    omega_ned = np.cross(Rw[:, 0], aD) / va      # the air-relative velocity turns with the ground one
+    omega_ned = np.cross(Rw[:, 0], aD) / va  # the air-relative velocity turns with the ground one
 
     def w_body(alpha):
         roll, pitch, yaw = oracle_attitude(psi_a, gam_a, phi_w, alpha)
@@ -266,14 +336,21 @@ def oracle_wind_ikp(d: dict, VD, aD, W, h: float):
         return tuple(Cnb.T @ omega_ned)
 
     alpha, T, de = oracle_trim(d, va, h, f_xw, f_zw, w_body)
-    return dict(psi_a=psi_a, gam_a=gam_a, va=va, phi_w=phi_w, alpha=alpha, thrust=T,
-                attitude=oracle_attitude(psi_a, gam_a, phi_w, alpha))
+    return dict(
+        psi_a=psi_a,
+        gam_a=gam_a,
+        va=va,
+        phi_w=phi_w,
+        alpha=alpha,
+        thrust=T,
+        attitude=oracle_attitude(psi_a, gam_a, phi_w, alpha),
+    )
 
 
 WIND_CASES = {
-    "crosswind_level": ([200.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, -20.0, 0.0]),           # from the east
+    "crosswind_level": ([200.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, -20.0, 0.0]),  # from the east
     "quartering_climb": ([150.0, 130.0, -6.0], [0.0, 0.0, 0.0], [12.0, -25.0, 1.5]),
-    "turn_in_headwind": ([0.0, 190.0, 0.0], [-2.5, 0.0, 0.0], [-5.0, -30.0, 0.0]),         # turning left
+    "turn_in_headwind": ([0.0, 190.0, 0.0], [-2.5, 0.0, 0.0], [-5.0, -30.0, 0.0]),  # turning left
 }
 
 
@@ -287,8 +364,8 @@ def test_wind_aware_ikp_flies_the_crab_and_air_relative_trim_of_an_independent_o
     o = run_ikp(lib, m, pos, VD, aD, pos, VD, want["va"], h, passes=4, wind=W)
     assert o.converged == 1
     assert o.v_air_cmd == pytest.approx(want["va"], rel=1e-12)
-    assert o.psi_wc == pytest.approx(want["psi_a"], abs=1e-10)     # heading carries the crab angle
-    assert o.theta_wc == pytest.approx(want["gam_a"], abs=1e-10)   # air-relative flight-path angle
+    assert o.psi_wc == pytest.approx(want["psi_a"], abs=1e-10)  # heading carries the crab angle
+    assert o.theta_wc == pytest.approx(want["gam_a"], abs=1e-10)  # air-relative flight-path angle
     assert o.phi_w == pytest.approx(want["phi_w"], abs=1e-9)
     assert o.alpha == pytest.approx(want["alpha"], abs=1e-8)
     assert o.thrust == pytest.approx(want["thrust"], rel=1e-7)

@@ -53,19 +53,27 @@ def _fly(controller: str, seed: int = 1) -> dict:
     m = compute_metrics((rec.columns, data), scn)
     t = tab["time"]
     roll = np.degrees(np.abs(tab["aircraft.phi"] - tab["guidance.phi_ref"]))
-    out = {"tab": tab, "result": res, "metrics": m,
-           "vertical_max": m["vertical_error"]["max_abs"], "vertical_rms": m["vertical_error"]["rms"],
-           "horizontal_max": m["horizontal_error"]["max"], "horizontal_rms": m["horizontal_error"]["rms"],
-           "phi_after_settle": float(roll[t >= ROLL_SETTLE].max()),
-           "eta": [e["eta_error"] for e in m["eta_error"][1:]]}
+    out = {
+        "tab": tab,
+        "result": res,
+        "metrics": m,
+        "vertical_max": m["vertical_error"]["max_abs"],
+        "vertical_rms": m["vertical_error"]["rms"],
+        "horizontal_max": m["horizontal_error"]["max"],
+        "horizontal_rms": m["horizontal_error"]["rms"],
+        "phi_after_settle": float(roll[t >= ROLL_SETTLE].max()),
+        "eta": [e["eta_error"] for e in m["eta_error"][1:]],
+    }
     for a in ("theta", "phi", "psi"):
         out[f"{a}_max"] = math.degrees(m["attitude_error"][a]["max_abs"])
         out[f"{a}_rms"] = math.degrees(m["attitude_error"][a]["rms"])
-    print(f"\n{controller} seed {seed}: horizontal {out['horizontal_max']:.1f} / {out['horizontal_rms']:.1f} m, vertical "
-          f"{out['vertical_max']:.1f} / {out['vertical_rms']:.1f} m, pitch {out['theta_max']:.2f} / {out['theta_rms']:.2f}, "
-          f"roll {out['phi_max']:.2f} / {out['phi_rms']:.2f} (t >= {ROLL_SETTLE:g} s: {out['phi_after_settle']:.2f}), "
-          f"heading {out['psi_max']:.2f} / {out['psi_rms']:.2f} deg, ETA {', '.join(f'{e:+.3f}' for e in out['eta'])} s, "
-          f"{res.real_time_factor:.0f}x real time")
+    print(
+        f"\n{controller} seed {seed}: horizontal {out['horizontal_max']:.1f} / {out['horizontal_rms']:.1f} m, vertical "
+        f"{out['vertical_max']:.1f} / {out['vertical_rms']:.1f} m, pitch {out['theta_max']:.2f} / {out['theta_rms']:.2f}, "
+        f"roll {out['phi_max']:.2f} / {out['phi_rms']:.2f} (t >= {ROLL_SETTLE:g} s: {out['phi_after_settle']:.2f}), "
+        f"heading {out['psi_max']:.2f} / {out['psi_rms']:.2f} deg, ETA {', '.join(f'{e:+.3f}' for e in out['eta'])} s, "
+        f"{res.real_time_factor:.0f}x real time"
+    )
     return out
 
 
@@ -82,7 +90,7 @@ def mpc():
 def test_mpc_on_the_default_scenario_in_moderate_turbulence_is_at_least_as_good_as_the_papers_mpc(mpc):
     assert mpc["vertical_max"] <= PAPER_MPC["vertical_max"]
     assert mpc["theta_max"] <= PAPER_MPC["theta_max"]
-    assert mpc["psi_max"] <= PAPER_MPC["psi_max"]          # half the paper's NID heading error
+    assert mpc["psi_max"] <= PAPER_MPC["psi_max"]  # half the paper's NID heading error
     assert mpc["phi_max"] <= PAPER_MPC["phi_max"]  # half the paper's NID roll error, over the whole run
     assert mpc["horizontal_max"] < 50.0
     assert all(abs(e) < 1.0 for e in mpc["eta"]) and len(mpc["eta"]) == 3
@@ -115,7 +123,7 @@ def test_mpc_was_flying_every_sample_and_holds_its_commands_between_samples(mpc)
     tab = mpc["tab"]
     assert np.all(tab["guidance.controller_active"] == 2)
     assert tab["guidance.fast_loop_failures"][-1] == 0
-    assert tab["guidance.mpc_qp_iterations"].max() >= 2     # the QP did work (an active limit or a check)
+    assert tab["guidance.mpc_qp_iterations"].max() >= 2  # the QP did work (an active limit or a check)
     # mpc_sample_time = 0.1 s = 5 steps: a sample at t = 0.1 m shows at row 5 m + 1, held otherwise. The
     # elevator may hold still at a sample (the civil load-factor interval can be [0, 0]), so count a
     # sample when any surface moved
@@ -143,11 +151,13 @@ def test_mpc_beside_our_nid_on_the_same_seed(mpc, nid):
 
 # ---- switching in flight through the FMI interface --------------------------------------------------
 
+
 def _switcher(events: dict[float, tuple[str, object]]):
     def on_step(k, t, g):
         for te, (name, value) in events.items():
             if abs(t - te) < 1e-9:
                 g.set(name, value)
+
     return on_step
 
 
@@ -155,7 +165,9 @@ def test_controller_switch_in_flight_continues_the_commands_without_a_bump():
     """Still air, so that any bump shows: NID -> MPC at 100 s and MPC -> NID at 200 s. Bounds: no command
     steps by more than 1.5 deg at the switch (the MPC's own move box is 3 deg per sample for the elevator),
     the attitude errors stay below 0.4 deg and the altitude error below 1 m in the 20 s after it."""
-    r = closed_loop(stop=230.0, on_step=_switcher({100.0: ("controller", "MPC"), 200.0: ("controller", "NID")}))
+    r = closed_loop(
+        stop=230.0, on_step=_switcher({100.0: ("controller", "MPC"), 200.0: ("controller", "NID")})
+    )
     t = r["t"]
     # the set before the step from t_s is taken at that doStep: its outputs show from row t_s + h
     assert np.all(r["controller_active"][t <= 100.0] == 1)
@@ -167,7 +179,7 @@ def test_controller_switch_in_flight_continues_the_commands_without_a_bump():
         i = int(np.argmin(np.abs(t - ts)))
         after = (t >= ts) & (t < ts + 20.0)
         for c in ("elevator_cmd", "aileron_cmd", "rudder_cmd"):
-            assert np.degrees(np.abs(np.diff(r[c][i - 1:i + 10])).max()) < 1.5, (ts, c)
+            assert np.degrees(np.abs(np.diff(r[c][i - 1 : i + 10])).max()) < 1.5, (ts, c)
         for a in ("theta", "phi", "psi"):
             assert np.degrees(np.abs(wrap(r[a] - r[a + "_ref"])[after])).max() < 0.4, (ts, a)
         assert np.abs((r["down"] - r["down_ref"])[after]).max() < 1.0
@@ -186,7 +198,7 @@ def test_unknown_controller_in_flight_is_refused_and_the_flight_goes_on_unchange
 
     base = closed_loop(stop=80.0, guidance={"controller": flying})
     run = closed_loop(stop=80.0, guidance={"controller": flying}, on_step=on_step)
-    assert seen["controller"] == flying          # the parameter reads back the controller still flying
+    assert seen["controller"] == flying  # the parameter reads back the controller still flying
     code = {"NID": 1, "MPC": 2}[flying]
     assert np.all(run["controller_active"] == code) and np.all(run["plan_status"] == 1)
     msg = [m for _, _, m in run.logs if "refused" in m]
@@ -200,9 +212,9 @@ def test_unusable_mpc_parameters_in_flight_are_refused_reverted_and_a_usable_set
 
     def on_step(k, t, g):
         if abs(t - 20.0) < 1e-9:
-            g.set("mpc_P", 2)                    # M = 4 > P = 2
+            g.set("mpc_P", 2)  # M = 4 > P = 2
         if abs(t - 30.0) < 1e-9:
-            g.set("mpc_sample_time", 0.03)       # not a whole multiple of fast_period = 0.02 s
+            g.set("mpc_sample_time", 0.03)  # not a whole multiple of fast_period = 0.02 s
         if abs(t - 30.1) < 1e-9:
             seen["P"], seen["T"] = g.get("mpc_P"), g.get("mpc_sample_time")
 
@@ -216,8 +228,9 @@ def test_unusable_mpc_parameters_in_flight_are_refused_reverted_and_a_usable_set
     assert np.array_equal(run["elevator_cmd"], base["elevator_cmd"])
 
     # a usable change (sample time 0.04 s) restarts the MPC: from then on its commands change every 2 steps
-    run = closed_loop(stop=40.0, guidance={"controller": "MPC"},
-                      on_step=_switcher({20.0: ("mpc_sample_time", 0.04)}))
+    run = closed_loop(
+        stop=40.0, guidance={"controller": "MPC"}, on_step=_switcher({20.0: ("mpc_sample_time", 0.04)})
+    )
     assert any("MPC restarted" in m for _, _, m in run.logs)
     t, d = run["t"][1:], np.diff(run["elevator_cmd"])
     j = np.nonzero(d[t > 20.5])[0] + np.count_nonzero(t <= 20.5)
@@ -225,12 +238,19 @@ def test_unusable_mpc_parameters_in_flight_are_refused_reverted_and_a_usable_set
     assert np.abs(run["down"] - run["down_ref"]).max() < 2.0
 
 
-@pytest.mark.parametrize("name,value,expect", [
-    ("mpc_sample_time", 0.03, "mpc_sample_time = 0.03 s is not usable: expected a whole multiple of fast_period"),
-    ("mpc_tau_h", 0.0, "tau[h] = 0 s is not usable: expected tau > 0"),
-    ("mpc_lambda_rudder", 0.0, "lambda[rudder] = 0 is not usable"),
-    ("mpc_M", 5, None),  # usable: M = 5 <= P = 40
-])
+@pytest.mark.parametrize(
+    "name,value,expect",
+    [
+        (
+            "mpc_sample_time",
+            0.03,
+            "mpc_sample_time = 0.03 s is not usable: expected a whole multiple of fast_period",
+        ),
+        ("mpc_tau_h", 0.0, "tau[h] = 0 s is not usable: expected tau > 0"),
+        ("mpc_lambda_rudder", 0.0, "lambda[rudder] = 0 is not usable"),
+        ("mpc_M", 5, None),  # usable: M = 5 <= P = 40
+    ],
+)
 def test_mpc_parameters_are_checked_at_initialisation_naming_field_and_value(name, value, expect):
     from support.fmu_driver import cleanup, drive
     from fourd_cosim.build import build_fmu

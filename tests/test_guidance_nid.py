@@ -28,54 +28,144 @@ XA = ctypes.c_double * NX
 
 
 class AfInputs(ctypes.Structure):
-    _fields_ = [(n, ctypes.c_double) for n in ("elevator_cmd", "aileron_cmd", "rudder_cmd", "throttle_cmd",
-                                               "gust_u", "gust_v", "gust_w", "gust_p", "gust_q", "gust_r",
-                                               "wind_north", "wind_east", "wind_down")]
+    _fields_ = [
+        (n, ctypes.c_double)
+        for n in (
+            "elevator_cmd",
+            "aileron_cmd",
+            "rudder_cmd",
+            "throttle_cmd",
+            "gust_u",
+            "gust_v",
+            "gust_w",
+            "gust_p",
+            "gust_q",
+            "gust_r",
+            "wind_north",
+            "wind_east",
+            "wind_down",
+        )
+    ]
 
 
 class AfOutputs(ctypes.Structure):
-    _fields_ = [(n, ctypes.c_double) for n in (
-        "airspeed alpha beta mach alpha_dot rho pressure temperature sound_speed qbar phi theta psi v_north v_east "
-        "v_down accel_x accel_y accel_z load_factor thrust_max CL CD").split()]
+    _fields_ = [
+        (n, ctypes.c_double)
+        for n in (
+            "airspeed alpha beta mach alpha_dot rho pressure temperature sound_speed qbar phi theta psi v_north v_east "
+            "v_down accel_x accel_y accel_z load_factor thrust_max CL CD"
+        ).split()
+    ]
 
 
 class AfTrimSpec(ctypes.Structure):
-    _fields_ = [(n, ctypes.c_double) for n in ("airspeed", "altitude", "heading", "flight_path_angle", "north",
-                                               "east", "wind_north", "wind_east", "wind_down")]
+    _fields_ = [
+        (n, ctypes.c_double)
+        for n in (
+            "airspeed",
+            "altitude",
+            "heading",
+            "flight_path_angle",
+            "north",
+            "east",
+            "wind_north",
+            "wind_east",
+            "wind_down",
+        )
+    ]
 
 
 class AfTrimResult(ctypes.Structure):
-    _fields_ = [("x", XA), ("u", AfInputs)] + \
-               [(n, ctypes.c_double) for n in "alpha beta theta phi psi elevator aileron rudder throttle thrust CL".split()] + \
-               [("iterations", ctypes.c_int), ("residual", ctypes.c_double)]
+    _fields_ = (
+        [("x", XA), ("u", AfInputs)]
+        + [
+            (n, ctypes.c_double)
+            for n in "alpha beta theta phi psi elevator aileron rudder throttle thrust CL".split()
+        ]
+        + [("iterations", ctypes.c_int), ("residual", ctypes.c_double)]
+    )
 
 
 class GdNidGains(ctypes.Structure):
-    _fields_ = [("P1", D3), ("P0", D3), ("pinv_rtol", ctypes.c_double), ("lo", D3), ("hi", D3),
-                ("servo_tau", D3), ("dt", ctypes.c_double), ("sideslip", ctypes.c_int),
-                ("beta_roll_max", ctypes.c_double), ("beta_roll_tau", ctypes.c_double)]
+    _fields_ = [
+        ("P1", D3),
+        ("P0", D3),
+        ("pinv_rtol", ctypes.c_double),
+        ("lo", D3),
+        ("hi", D3),
+        ("servo_tau", D3),
+        ("dt", ctypes.c_double),
+        ("sideslip", ctypes.c_int),
+        ("beta_roll_max", ctypes.c_double),
+        ("beta_roll_tau", ctypes.c_double),
+    ]
 
 
 class GdNid(ctypes.Structure):
-    _fields_ = [("ydot", D3), ("astar", D3), ("bstar", ctypes.c_double * 9), ("v", D3), ("des", D3), ("cmd", D3),
-                ("have_des", ctypes.c_int), ("rank", ctypes.c_int), ("saturated", ctypes.c_int),
-                ("beta", ctypes.c_double), ("beta_dot", ctypes.c_double), ("beta_target", ctypes.c_double)]
+    _fields_ = [
+        ("ydot", D3),
+        ("astar", D3),
+        ("bstar", ctypes.c_double * 9),
+        ("v", D3),
+        ("des", D3),
+        ("cmd", D3),
+        ("have_des", ctypes.c_int),
+        ("rank", ctypes.c_int),
+        ("saturated", ctypes.c_int),
+        ("beta", ctypes.c_double),
+        ("beta_dot", ctypes.c_double),
+        ("beta_target", ctypes.c_double),
+    ]
 
 
 @pytest.fixture(scope="module")
 def lib(tmp_path_factory):
     out = tmp_path_factory.mktemp("nid") / "libnid.so"
-    files = [SRC / "common" / "fmu_vec.c", SRC / "common" / "fmu_linalg.c", SRC / "airframe" / "airframe.c",
-             SRC / "guidance" / "gd_model.c", SRC / "guidance" / "gd_nid.c"]
+    files = [
+        SRC / "common" / "fmu_vec.c",
+        SRC / "common" / "fmu_linalg.c",
+        SRC / "airframe" / "airframe.c",
+        SRC / "guidance" / "gd_model.c",
+        SRC / "guidance" / "gd_nid.c",
+    ]
     inc = [f"-I{SRC / d}" for d in ("common", "airframe", "guidance")]
-    subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fPIC", *inc,
-                    *map(str, files), "-o", str(out), "-lm"], check=True, capture_output=True, text=True)
+    subprocess.run(
+        [
+            "gcc",
+            "-std=c99",
+            "-O2",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-shared",
+            "-fPIC",
+            *inc,
+            *map(str, files),
+            "-o",
+            str(out),
+            "-lm",
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     so = ctypes.CDLL(str(out))
     so.af_step.argtypes = [ctypes.POINTER(AfParams), XA, ctypes.POINTER(AfInputs), ctypes.c_double]
-    so.af_derivatives.argtypes = [ctypes.POINTER(AfParams), XA, ctypes.POINTER(AfInputs), XA,
-                                  ctypes.POINTER(AfOutputs)]
+    so.af_derivatives.argtypes = [
+        ctypes.POINTER(AfParams),
+        XA,
+        ctypes.POINTER(AfInputs),
+        XA,
+        ctypes.POINTER(AfOutputs),
+    ]
     so.gd_model_state.argtypes = [ctypes.c_double] * 14 + [XA]
-    so.gd_nid_step.argtypes = [ctypes.POINTER(GdModel), XA, D3, ctypes.POINTER(GdNidGains), ctypes.POINTER(GdNid)]
+    so.gd_nid_step.argtypes = [
+        ctypes.POINTER(GdModel),
+        XA,
+        D3,
+        ctypes.POINTER(GdNidGains),
+        ctypes.POINTER(GdNid),
+    ]
     so.gd_nid_kinematics.argtypes = [ctypes.c_double, ctypes.c_double, D3, ctypes.c_double * 9, D3, D3]
     return so
 
@@ -102,13 +192,31 @@ def trimmed(lib, p: AfParams):
 
 def nid_gains(p: AfParams, zeta=0.7, T=1.0, h=0.02, servo=True) -> GdNidGains:
     tau = (p.elevator_tau, p.aileron_tau, p.rudder_tau) if servo else (0.0, 0.0, 0.0)
-    return GdNidGains(P1=D3(*[2 * zeta / T] * 3), P0=D3(*[1 / T ** 2] * 3), pinv_rtol=1e-3,
-                      lo=D3(p.elevator_min, p.aileron_min, p.rudder_min),
-                      hi=D3(p.elevator_max, p.aileron_max, p.rudder_max), servo_tau=D3(*tau), dt=h)
+    return GdNidGains(
+        P1=D3(*[2 * zeta / T] * 3),
+        P0=D3(*[1 / T**2] * 3),
+        pinv_rtol=1e-3,
+        lo=D3(p.elevator_min, p.aileron_min, p.rudder_min),
+        hi=D3(p.elevator_max, p.aileron_max, p.rudder_max),
+        servo_tau=D3(*tau),
+        dt=h,
+    )
 
 
-def fly(lib, p, model, yref_of, duration=15.0, h=0.02, zeta=0.7, T=1.0, sideslip=False, betas=None,
-        beta_roll_max=0.0, gust=None):
+def fly(
+    lib,
+    p,
+    model,
+    yref_of,
+    duration=15.0,
+    h=0.02,
+    zeta=0.7,
+    T=1.0,
+    sideslip=False,
+    betas=None,
+    beta_roll_max=0.0,
+    gust=None,
+):
     """Fast loop at h on the RK4 plant from trim; returns time and (theta, phi, psi) arrays. ``gust``: steady
     air-mass velocities/rates on the plant (AfInputs gust_* names)."""
     res = trimmed(lib, p)
@@ -129,9 +237,26 @@ def fly(lib, p, model, yref_of, duration=15.0, h=0.02, zeta=0.7, T=1.0, sideslip
             betas.append(out.beta)
         if k == n:
             break
-        lib.gd_model_state(out.airspeed, out.alpha, out.beta, -x[2], out.phi, out.theta, out.psi, x[10], x[11],
-                           x[12], x[13], x[14], x[15], x[17], xm)
-        assert lib.gd_nid_step(ctypes.byref(model), xm, D3(*yref_of(res)), ctypes.byref(g), ctypes.byref(o)) == 0
+        lib.gd_model_state(
+            out.airspeed,
+            out.alpha,
+            out.beta,
+            -x[2],
+            out.phi,
+            out.theta,
+            out.psi,
+            x[10],
+            x[11],
+            x[12],
+            x[13],
+            x[14],
+            x[15],
+            x[17],
+            xm,
+        )
+        assert (
+            lib.gd_nid_step(ctypes.byref(model), xm, D3(*yref_of(res)), ctypes.byref(g), ctypes.byref(o)) == 0
+        )
         u.elevator_cmd, u.aileron_cmd, u.rudder_cmd = o.cmd
         assert lib.af_step(ctypes.byref(p), x, ctypes.byref(u), h) == 0
     return np.arange(n + 1) * h, ys, res
@@ -167,7 +292,9 @@ def test_attitude_steps_follow_the_prescribed_second_order_dynamics(lib, axis, a
     resp = (ys[:, axis] - y0) / amp
     tr, os_ = rise_and_overshoot(t, resp)
     tr0, os0 = prescribed(T=T, t=t)
-    print(f"T {T} axis {axis}: rise {tr:.3f} s (prescribed {tr0:.3f}), overshoot {100 * os_:.2f} % (prescribed {100 * os0:.2f} %)")
+    print(
+        f"T {T} axis {axis}: rise {tr:.3f} s (prescribed {tr0:.3f}), overshoot {100 * os_:.2f} % (prescribed {100 * os0:.2f} %)"
+    )
     assert tr == pytest.approx(tr0, rel=0.10)
     assert os_ == pytest.approx(os0, rel=0.10)
     assert abs(resp[-1] - 1.0) < 0.02
@@ -191,9 +318,11 @@ def test_sideslip_mode_rolls_into_a_coordinated_turn_with_the_prescribed_roll_re
     tr0, os0 = prescribed(T=T, t=t)
     assert tr == pytest.approx(tr0, rel=0.10) and os_ == pytest.approx(os0, abs=0.02)
     assert np.max(np.abs(betas)) < math.radians(0.3)
-    print(f"T {T}: rise {tr:.3f} s ({tr0:.3f}), overshoot {100 * os_:.2f} % ({100 * os0:.2f}), max beta "
-          f"{math.degrees(max(np.abs(betas))):.3f} deg, heading change {math.degrees(ys[-1, 2] - res.psi):.2f} deg")
-    assert ys[-1, 2] - res.psi > math.radians(2.0)     # a coordinated turn, not a heading hold
+    print(
+        f"T {T}: rise {tr:.3f} s ({tr0:.3f}), overshoot {100 * os_:.2f} % ({100 * os0:.2f}), max beta "
+        f"{math.degrees(max(np.abs(betas))):.3f} deg, heading change {math.degrees(ys[-1, 2] - res.psi):.2f} deg"
+    )
+    assert ys[-1, 2] - res.psi > math.radians(2.0)  # a coordinated turn, not a heading hold
     # heading mode on the same step holds the heading with the rudder and slips instead
     betas_h: list[float] = []
     fly(lib, p, m, lambda r: [r.theta, r.phi + amp, r.psi], T=T, betas=betas_h)
@@ -209,19 +338,31 @@ def test_sideslip_mode_holds_the_wings_against_a_rolling_moment_beyond_the_ailer
     # the moment of the rolling gust, in C_l, against the aileron's at its limit
     pg = 0.12
     cl_gust = abs(p.Cl_p) * pg * p.span / (2 * 200.0)
-    assert cl_gust > abs(p.Cl_da) * p.aileron_max          # beyond the aileron: a real saturation case
+    assert cl_gust > abs(p.Cl_da) * p.aileron_max  # beyond the aileron: a real saturation case
     runs = {}
     for on in (0.0, math.radians(5.0)):
         betas: list[float] = []
-        t, ys, res = fly(lib, p, m, lambda r: [r.theta, r.phi, r.psi], duration=30.0, T=0.8, sideslip=True,
-                         betas=betas, beta_roll_max=on, gust={"gust_p": pg})
+        t, ys, res = fly(
+            lib,
+            p,
+            m,
+            lambda r: [r.theta, r.phi, r.psi],
+            duration=30.0,
+            T=0.8,
+            sideslip=True,
+            betas=betas,
+            beta_roll_max=on,
+            gust={"gust_p": pg},
+        )
         runs[on] = (np.max(np.abs(ys[:, 1] - res.phi)), np.array(betas))
     off_phi, _ = runs[0.0]
     on_phi, betas = runs[math.radians(5.0)]
-    print(f"bank error max: coordinated {math.degrees(off_phi):.1f} deg, roll by sideslip {math.degrees(on_phi):.1f} "
-          f"deg (sideslip {math.degrees(betas[-1]):.2f} deg at the end)")
+    print(
+        f"bank error max: coordinated {math.degrees(off_phi):.1f} deg, roll by sideslip {math.degrees(on_phi):.1f} "
+        f"deg (sideslip {math.degrees(betas[-1]):.2f} deg at the end)"
+    )
     assert on_phi < 0.5 * off_phi
-    assert np.max(np.abs(betas)) < math.radians(5.0) + math.radians(0.5)    # the sideslip bound holds
+    assert np.max(np.abs(betas)) < math.radians(5.0) + math.radians(0.5)  # the sideslip bound holds
     # the sideslip's dihedral moment opposes the gust's: C_l_beta beta has the sign of C_l_p p_g
     assert np.sign(p.Cl_beta * betas[-1]) == np.sign(p.Cl_p * pg)
 
@@ -239,17 +380,22 @@ def test_nid_stays_stable_with_20_percent_model_mismatch(lib, scale):
     err = np.abs(ys - target)
     late = t > 30.0
     assert np.all(np.isfinite(ys))
-    assert np.max(err[late]) < math.radians(1.5)           # settles near the reference
+    assert np.max(err[late]) < math.radians(1.5)  # settles near the reference
     assert np.ptp(ys[late], axis=0).max() < math.radians(0.2)  # and stays there: no oscillation growth
 
 
 def test_euler_kinematics_and_their_derivative_match_finite_differences(lib):
     """J w (Eq. 7) and J' w of gd_nid_kinematics against numerical differentiation of Eq. (7)."""
+
     def euler_rates(phi, theta, w):
         P, Q, R = w
-        return np.array([Q * math.cos(phi) - R * math.sin(phi),
-                         P + (Q * math.sin(phi) + R * math.cos(phi)) * math.tan(theta),
-                         (Q * math.sin(phi) + R * math.cos(phi)) / math.cos(theta)])
+        return np.array(
+            [
+                Q * math.cos(phi) - R * math.sin(phi),
+                P + (Q * math.sin(phi) + R * math.cos(phi)) * math.tan(theta),
+                (Q * math.sin(phi) + R * math.cos(phi)) / math.cos(theta),
+            ]
+        )
 
     phi, theta, w = 0.4, -0.3, np.array([0.05, -0.02, 0.03])
     J, yd, jdw = (ctypes.c_double * 9)(), D3(), D3()
@@ -257,6 +403,8 @@ def test_euler_kinematics_and_their_derivative_match_finite_differences(lib):
     assert np.allclose(list(yd), euler_rates(phi, theta, w), atol=1e-15)
     # J' w = d/dt(J) w along the attitude motion (theta' = yd[0], phi' = yd[1]) at fixed w
     eps = 1e-6
-    rate = (euler_rates(phi + eps * yd[1], theta + eps * yd[0], w) -
-            euler_rates(phi - eps * yd[1], theta - eps * yd[0], w)) / (2 * eps)
+    rate = (
+        euler_rates(phi + eps * yd[1], theta + eps * yd[0], w)
+        - euler_rates(phi - eps * yd[1], theta - eps * yd[0], w)
+    ) / (2 * eps)
     assert np.allclose(list(jdw), rate, atol=1e-10)

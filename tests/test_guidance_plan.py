@@ -125,7 +125,7 @@ def test_in_flight_replan_is_taken_atomically_and_starts_from_the_current_state(
     t_switch = 60.0
 
     def on_step(k, t, g):
-        if abs(t - 40.0) < 1e-9:      # values written but revision unchanged: nothing happens
+        if abs(t - 40.0) < 1e-9:  # values written but revision unchanged: nothing happens
             set_plan(g, new)
         if abs(t - t_switch) < 1e-9:  # now bump the revision
             g.set("plan_revision", 7)
@@ -168,8 +168,13 @@ def test_rejected_replan_keeps_flying_the_previous_plan():
     assert msg and "leg 2 -> 3" in msg[0] and "Still flying revision 0" in msg[0]
 
 
-@pytest.mark.parametrize("value,expect", [("XYZ", "controller = 'XYZ' is not valid: expected 'NID' or 'MPC'"),
-                                          ("mpc", "controller = 'mpc' is not valid: expected 'NID' or 'MPC'")])
+@pytest.mark.parametrize(
+    "value,expect",
+    [
+        ("XYZ", "controller = 'XYZ' is not valid: expected 'NID' or 'MPC'"),
+        ("mpc", "controller = 'mpc' is not valid: expected 'NID' or 'MPC'"),
+    ],
+)
 def test_unknown_controller_is_an_initialisation_error_naming_the_field(value, expect):
     from support.fmu_driver import cleanup, drive
     from fourd_cosim.build import build_fmu
@@ -218,7 +223,6 @@ def test_guidance_without_a_measurement_holds_trim_warns_once_and_starts_at_the_
         cleanup(g)
 
 
-
 def test_after_the_last_waypoint_the_reference_flies_straight_and_level_at_the_last_ground_speed():
     """No spline extrapolation past the plan: the vertical speed levels off (10 s time constant), the
     horizontal velocity stays the last one, so the reference settles just above the last waypoint."""
@@ -228,7 +232,7 @@ def test_after_the_last_waypoint_the_reference_flies_straight_and_level_at_the_l
     end = int(np.argmin(np.abs(t - 120.0)))
     vd_end = run["v_down_ref"][end]
     vh_end = np.hypot(run["v_north_ref"][end], run["v_east_ref"][end])
-    assert vd_end < -0.5                                   # the plan still climbs at its last waypoint
+    assert vd_end < -0.5  # the plan still climbs at its last waypoint
     late = t >= 191.0
     assert np.all(np.abs(run["v_down_ref"][late]) < abs(vd_end) * math.exp(-7.0))
     assert np.allclose(np.hypot(run["v_north_ref"][late], run["v_east_ref"][late]), vh_end, rtol=1e-9)

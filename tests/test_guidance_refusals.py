@@ -35,8 +35,18 @@ def dry_init(waypoints, v_north: float = 205.0, v_east: float = 0.0, **params):
         for _ in range(3):
             g.get("plan_status")
         g.slave.exitInitializationMode()
-        out = {n: g.get(n) for n in ("plan_status", "plan_rejected_leg", "plan_revision_active", "wind_north_est",
-                                     "wind_east_est", "north_ref", "east_ref")}
+        out = {
+            n: g.get(n)
+            for n in (
+                "plan_status",
+                "plan_rejected_leg",
+                "plan_revision_active",
+                "wind_north_est",
+                "wind_east_est",
+                "north_ref",
+                "east_ref",
+            )
+        }
         out["messages"] = [m for _, _, m in g.logs if "rejected" in m]
         return out
     finally:
@@ -49,24 +59,52 @@ def straight(speed: float, t_leg: float = 120.0, legs: int = 2, climb: float = 0
 
 CASES = {
     # headwind 40 m/s (ground 165 m/s): 200 m/s over the ground needs 240 m/s of airspeed > 230
-    "airspeed_in_headwind": (dict(waypoints=straight(200.0), v_north=165.0, airspeed_max=230.0),
-                             -5, 2, ["leg 1 -> 2", "required airspeed", "airspeed_max = 230.0",
-                                     "in the wind N -40.0"]),
-    "load_factor": (dict(waypoints=[(0, 0, ALT, 0), (8000, 8000, ALT, 60), (0, 16000, ALT, 120)]),
-                    -6, 2, ["leg 1 -> 2", "required load factor", "load_factor_max = 1.300"]),
-    "climb_gradient": (dict(waypoints=[(0, 0, ALT, 0), (12000, 0, ALT + 1500, 60), (24000, 0, ALT + 3000, 120)]),
-                       -9, 2, ["leg 1 -> 2", "climb gradient", "the plan needs thrust", "above the available"]),
-    "descent_gradient": (dict(waypoints=[(0, 0, ALT, 0), (12300, 0, ALT - 2500, 60), (24600, 0, ALT - 5000, 120)],
-                              airspeed_max=300.0),
-                         -10, 2, ["leg 1 -> 2", "descent gradient", "below idle"]),
+    "airspeed_in_headwind": (
+        dict(waypoints=straight(200.0), v_north=165.0, airspeed_max=230.0),
+        -5,
+        2,
+        ["leg 1 -> 2", "required airspeed", "airspeed_max = 230.0", "in the wind N -40.0"],
+    ),
+    "load_factor": (
+        dict(waypoints=[(0, 0, ALT, 0), (8000, 8000, ALT, 60), (0, 16000, ALT, 120)]),
+        -6,
+        2,
+        ["leg 1 -> 2", "required load factor", "load_factor_max = 1.300"],
+    ),
+    "climb_gradient": (
+        dict(waypoints=[(0, 0, ALT, 0), (12000, 0, ALT + 1500, 60), (24000, 0, ALT + 3000, 120)]),
+        -9,
+        2,
+        ["leg 1 -> 2", "climb gradient", "the plan needs thrust", "above the available"],
+    ),
+    "descent_gradient": (
+        dict(
+            waypoints=[(0, 0, ALT, 0), (12300, 0, ALT - 2500, 60), (24600, 0, ALT - 5000, 120)],
+            airspeed_max=300.0,
+        ),
+        -10,
+        2,
+        ["leg 1 -> 2", "descent gradient", "below idle"],
+    ),
     # 205 m/s on a 7 km radius needs 31.5 deg of bank (n = 1.17 < 1.3 passes the load-factor check)
-    "bank_angle": (dict(waypoints=[(0, 0, ALT, 0), (6150, 0, ALT, 30)] +
-                        [(6150 + 7000 * math.sin(a), 7000 * (1 - math.cos(a)), ALT, 30 + 7000 * a / 205.0)
-                         for a in (0.5, 1.0, 1.5, 2.0)]),
-                   -12, 3, ["the turn needs a bank of", "bank_max = 30.0 deg"]),
-    "first_waypoint_away": (dict(waypoints=[(0, 2000, ALT, 0), (24600, 2000, ALT, 120)]),
-                            -8, 1, ["waypoint 1 (t = 0.000 s) is 2000.0 m from the aircraft",
-                                    "capture_radius = 100.0 m"]),
+    "bank_angle": (
+        dict(
+            waypoints=[(0, 0, ALT, 0), (6150, 0, ALT, 30)]
+            + [
+                (6150 + 7000 * math.sin(a), 7000 * (1 - math.cos(a)), ALT, 30 + 7000 * a / 205.0)
+                for a in (0.5, 1.0, 1.5, 2.0)
+            ]
+        ),
+        -12,
+        3,
+        ["the turn needs a bank of", "bank_max = 30.0 deg"],
+    ),
+    "first_waypoint_away": (
+        dict(waypoints=[(0, 2000, ALT, 0), (24600, 2000, ALT, 120)]),
+        -8,
+        1,
+        ["waypoint 1 (t = 0.000 s) is 2000.0 m from the aircraft", "capture_radius = 100.0 m"],
+    ),
 }
 
 
@@ -95,6 +133,8 @@ def test_wind_estimate_starts_from_the_initial_measurement():
 
 
 def test_a_first_waypoint_due_later_gets_a_capture_leg_from_the_aircraft():
-    out = dry_init([(6150, 300, ALT, 30), (30750, 300, ALT, 150)])   # 300 m beside the track ahead
+    out = dry_init([(6150, 300, ALT, 30), (30750, 300, ALT, 150)])  # 300 m beside the track ahead
     assert out["plan_status"] == 1, out
-    assert (out["north_ref"], out["east_ref"]) == pytest.approx((0.0, 0.0), abs=1e-6)  # starts at the aircraft
+    assert (out["north_ref"], out["east_ref"]) == pytest.approx(
+        (0.0, 0.0), abs=1e-6
+    )  # starts at the aircraft

@@ -28,8 +28,24 @@ class GdWind(ctypes.Structure):
 def lib(tmp_path_factory):
     out = tmp_path_factory.mktemp("wind") / "libwind.so"
     files = [SRC / "common" / "fmu_vec.c", SRC / "guidance" / "gd_wind.c"]
-    subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fPIC",
-                    f"-I{SRC / 'common'}", *map(str, files), "-o", str(out), "-lm"], check=True)
+    subprocess.run(
+        [
+            "gcc",
+            "-std=c99",
+            "-O2",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-shared",
+            "-fPIC",
+            f"-I{SRC / 'common'}",
+            *map(str, files),
+            "-o",
+            str(out),
+            "-lm",
+        ],
+        check=True,
+    )
     so = ctypes.CDLL(str(out))
     dbl = ctypes.c_double
     so.gd_wind_measure.argtypes = [D3, dbl, dbl, dbl, dbl, dbl, dbl, D3]
@@ -40,7 +56,9 @@ def lib(tmp_path_factory):
 
 def inertial_velocity(W, airspeed, alpha, beta, phi, theta, psi):
     """Ground velocity of an aircraft with these air data and attitude in the air-mass velocity W."""
-    vb = airspeed * np.array([math.cos(alpha) * math.cos(beta), math.sin(beta), math.sin(alpha) * math.cos(beta)])
+    vb = airspeed * np.array(
+        [math.cos(alpha) * math.cos(beta), math.sin(beta), math.sin(alpha) * math.cos(beta)]
+    )
     return Rotation.from_euler("ZYX", [psi, theta, phi]).apply(vb) + np.asarray(W)
 
 
@@ -61,11 +79,11 @@ def test_filter_is_the_running_mean_then_the_exact_first_order_response(lib):
     tau, dt, y = 20.0, 0.1, 0.0
     for k in range(1, 3001):
         lib.gd_wind_update(ctypes.byref(e), D3(10.0, -5.0, 1.0), dt, tau)
-        gain = max(1.0 - math.exp(-dt / tau), 1.0 / (k + 1))   # mean of k + 1 samples, then first order
+        gain = max(1.0 - math.exp(-dt / tau), 1.0 / (k + 1))  # mean of k + 1 samples, then first order
         y += gain * (1.0 - y)
         assert list(e.w) == pytest.approx([10.0 * y, -5.0 * y, 1.0 * y], rel=1e-9)
         if k == 10:
-            assert y == pytest.approx(10 / 11)   # the plain mean of the initial 0 and ten 1s
+            assert y == pytest.approx(10 / 11)  # the plain mean of the initial 0 and ten 1s
 
 
 def fly_estimator(lib, seed: int, sigma: float, noise: float, tau: float = 60.0, T: float = 600.0):
@@ -80,7 +98,7 @@ def fly_estimator(lib, seed: int, sigma: float, noise: float, tau: float = 60.0,
     errs = []
     for k in range(int(T / dt)):
         t = k * dt
-        gust = phi_g * gust + math.sqrt(1 - phi_g ** 2) * rng.normal(0, sigma, 3)
+        gust = phi_g * gust + math.sqrt(1 - phi_g**2) * rng.normal(0, sigma, 3)
         air = (200.0 + 3 * math.sin(0.05 * t), 0.04 + 0.01 * math.sin(0.3 * t), 0.01 * math.sin(0.2 * t))
         att = (0.3 * math.sin(0.02 * t), 0.05, 0.2 + 0.01 * t)
         vi = inertial_velocity(W + gust, *air, *att)
@@ -97,7 +115,7 @@ def fly_estimator(lib, seed: int, sigma: float, noise: float, tau: float = 60.0,
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_estimate_is_within_1_m_s_of_a_steady_wind_with_sensor_noise_after_60_s(lib, seed):
-    errs, _ = fly_estimator(lib, seed, sigma=0.0, noise=0.3)   # the plant's default airspeed noise
+    errs, _ = fly_estimator(lib, seed, sigma=0.0, noise=0.3)  # the plant's default airspeed noise
     assert np.linalg.norm(errs, axis=1).max() < 1.0
 
 
@@ -107,5 +125,5 @@ def test_gust_residual_matches_the_first_order_filter_of_a_gauss_markov_process(
     sigma, tau = 3.0, 60.0
     errs = np.vstack([fly_estimator(lib, s, sigma=sigma, noise=0.0, tau=tau, T=900.0)[0] for s in (1, 2, 3)])
     want = sigma * math.sqrt(2.7 / (2.7 + tau))
-    got = np.sqrt(np.mean(errs ** 2, axis=0))
+    got = np.sqrt(np.mean(errs**2, axis=0))
     assert np.all(got < 1.5 * want) and np.all(got > 0.5 * want), (got, want)

@@ -30,8 +30,20 @@ def test_connected_variables_agree_in_type_and_unit(fmu_of):
     aircraft, turbulence, guidance = (_vars(fmu_of(m)) for m in ("aircraft", "turbulence", "guidance"))
     pairs = [(aircraft, guidance, n) for n, v in guidance.items() if v.causality == "input"]
     pairs += [(guidance, aircraft, n) for n in ("elevator_cmd", "aileron_cmd", "rudder_cmd", "throttle_cmd")]
-    pairs += [(turbulence, aircraft, n) for n in ("gust_u", "gust_v", "gust_w", "gust_p", "gust_q", "gust_r",
-                                                   "wind_north", "wind_east", "wind_down")]
+    pairs += [
+        (turbulence, aircraft, n)
+        for n in (
+            "gust_u",
+            "gust_v",
+            "gust_w",
+            "gust_p",
+            "gust_q",
+            "gust_r",
+            "wind_north",
+            "wind_east",
+            "wind_down",
+        )
+    ]
     pairs += [(aircraft, turbulence, n) for n in ("airspeed", "altitude")]
     for src, dst, name in pairs:
         assert src[name].causality == "output", name

@@ -27,8 +27,21 @@ IP = ctypes.POINTER(ctypes.c_int)
 def lib(tmp_path_factory):
     """Compile fmu_linalg.c into a ctypes library (-Werror: it must compile clean)."""
     out = tmp_path_factory.mktemp("linalg") / "liblinalg.so"
-    cmd = ["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-shared", "-fPIC",
-           str(COMMON / "fmu_linalg.c"), "-o", str(out), "-lm"]
+    cmd = [
+        "gcc",
+        "-std=c99",
+        "-O2",
+        "-Wall",
+        "-Wextra",
+        "-Wpedantic",
+        "-Werror",
+        "-shared",
+        "-fPIC",
+        str(COMMON / "fmu_linalg.c"),
+        "-o",
+        str(out),
+        "-lm",
+    ]
     subprocess.run(cmd, check=True, capture_output=True, text=True)
     so = ctypes.CDLL(str(out))
     i = ctypes.c_int

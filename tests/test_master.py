@@ -65,7 +65,9 @@ def two_lags(fmu: Path, n: int = 40, pa=None, pb=None, mb: int = 1, extra_conn=(
     return System(comps, conns, H, 0.0, n * H)
 
 
-def lag_oracle(n: int, scheme: str, order=("A", "B"), mb: int = 1, ka_change: tuple[int, float] | None = None):
+def lag_oracle(
+    n: int, scheme: str, order=("A", "B"), mb: int = 1, ka_change: tuple[int, float] | None = None
+):
     """Expected y of A and B at t_0..t_n for the coupling scheme (independent of the master's code)."""
     eA, eB = math.exp(-PA["a"] * H), math.exp(-PB["a"] * H * mb)
     kA, kB = PA["k"], PB["k"]
@@ -171,7 +173,9 @@ def test_observer_decimation_and_run_info_columns(lag_fmu):
     rec = Recorder(decimation=3)
     run(two_lags(lag_fmu, n=10), [rec])
     np.testing.assert_allclose(rec.times, [0, 3 * H, 6 * H, 9 * H], atol=1e-12)
-    assert set(rec.info.columns) == {f"{c}.{v}" for c in "AB" for v in ("y", "count", "ticks_seen", "u_at_init")}
+    assert set(rec.info.columns) == {
+        f"{c}.{v}" for c in "AB" for v in ("y", "count", "ticks_seen", "u_at_init")
+    }
     assert rec.info.step_size == H and rec.info.stop_time == pytest.approx(10 * H)
 
 
@@ -198,7 +202,9 @@ def test_unknown_parameter_wrong_type_and_out_of_range_are_refused_before_anythi
         run(two_lags(lag_fmu, pa=dict(PA, kk=1.0)), [rec])
     with pytest.raises(ValueError, match=r"component A: k = 'fast': expected a finite number \(Real\)"):
         run(two_lags(lag_fmu, pa=dict(PA, k="fast")), [rec])
-    with pytest.raises(ValueError, match=r"component A: k = 20.0: expected a value in \[-10(\.0)?, 10(\.0)?\]"):
+    with pytest.raises(
+        ValueError, match=r"component A: k = 20.0: expected a value in \[-10(\.0)?, 10(\.0)?\]"
+    ):
         run(two_lags(lag_fmu, pa=dict(PA, k=20.0)), [rec])
     with pytest.raises(ValueError, match=r"parameter A\.y: .*output cannot be set"):
         run(two_lags(lag_fmu, pa=dict(PA, y=1.0)), [rec])
@@ -384,6 +390,7 @@ def test_fmu_messages_mid_run_carry_their_simulation_time_in_events_log_rerun_an
 
     class Switcher:
         """Switches the fast loop to MPC at t = 10 s and back to NID at t = 20.5 s (commands between steps)."""
+
         decimation = 1
         plan = [(10.0, "MPC"), (20.5, "NID")]
 
@@ -414,13 +421,15 @@ def test_fmu_messages_mid_run_carry_their_simulation_time_in_events_log_rerun_an
 
     lines = [ln.split("\t") for ln in (tmp_path / EVENTS_LOG).read_text().splitlines()]
     from_log = stamped((float(t), msg) for t, inst, _, msg in lines if inst == "guidance")
-    assert [round(own, 3) for _, own in from_log] == [10.0, 20.5]       # the two switches, as the FMU says
+    assert [round(own, 3) for _, own in from_log] == [10.0, 20.5]  # the two switches, as the FMU says
     for t, own in from_log:
         assert t == pytest.approx(own, abs=5e-4)
     assert stamped((t, m) for t, inst, _, m in rec.logs if inst == "guidance") == from_log
 
     times, texts = [], []
-    for chunk in RrdReader(str(rrd)).stream().filter(content="/events/guidance", has_timeline="sim_time").to_chunks():
+    for chunk in (
+        RrdReader(str(rrd)).stream().filter(content="/events/guidance", has_timeline="sim_time").to_chunks()
+    ):
         rb = chunk.to_record_batch()
         if "TextLog:text" in rb.schema.names:
             times += list(rb.column("sim_time").cast(pa.int64()).to_numpy() / 1e9)
@@ -454,9 +463,10 @@ def test_an_observer_stop_request_ends_the_run_after_that_step_with_its_status_a
     assert res.steps == 12 and res.final_time == pytest.approx(12 * H)
     assert res.error.startswith("A.y = ") and res.error.endswith("left its band")
     assert rec.reason == watcher.reason == f"departed: {res.error}"
-    assert len(rec.rows) == 13                                          # t0 and the 12 steps done
+    assert len(rec.rows) == 13  # t0 and the 12 steps done
     assert [(lvl, m) for _, inst, lvl, m in rec.logs if inst == "master"] == [
-        ("error", f"departed: {res.error} (run stopped at t=0.6 s)")]
+        ("error", f"departed: {res.error} (run stopped at t=0.6 s)")
+    ]
     ya, _ = lag_oracle(12, "gauss-seidel")
     np.testing.assert_allclose(rec.col("A.y"), ya, rtol=1e-13, atol=1e-15)
 
@@ -476,7 +486,7 @@ def test_a_stop_request_at_the_start_runs_no_step_and_an_unknown_status_is_refus
     first = StopRequest()
     first("departed", "too slow")
     first("error", "later")
-    assert (first.status, first.reason, first.flag) == ("departed", "too slow", [True])     # the first one wins
+    assert (first.status, first.reason, first.flag) == ("departed", "too slow", [True])  # the first one wins
 
 
 def test_slaves_follow_the_fmi_state_machine_and_refuse_calls_out_of_order(lag_fmu):
@@ -499,7 +509,9 @@ def test_slaves_follow_the_fmi_state_machine_and_refuse_calls_out_of_order(lag_f
         m.initialize()
         with pytest.raises(FmuError):
             m.run_steps(m.n_steps)
-        assert m.instance("B").state == InstanceState.FAILED and m.instance("A").state == InstanceState.STEPPING
+        assert (
+            m.instance("B").state == InstanceState.FAILED and m.instance("A").state == InstanceState.STEPPING
+        )
 
 
 def test_values_are_strict_an_integer_float_or_a_string_boolean_is_refused_before_the_run(lag_fmu):
@@ -519,7 +531,12 @@ def test_a_checked_system_is_taken_as_it_is_and_holds_the_converted_values(lag_f
     assert isinstance(checked, CheckedSystem)
     a = checked.component("A")
     assert [(v.name, value, type(value)) for v, value in a.parameters] == [
-        ("k", 2.0, float), ("a", 1.5, float), ("x0", 1.0, float), ("ticks_in", 4, int), ("label", "lag A", str)]
+        ("k", 2.0, float),
+        ("a", 1.5, float),
+        ("x0", 1.0, float),
+        ("ticks_in", 4, int),
+        ("label", "lag A", str),
+    ]
     assert checked.source_of("A", "u") == "B.y" and checked.source_of("A", "ticks_in") is None
     rec = Recorder()
     assert run(checked, [rec], coupling="jacobi").status == "finished"
@@ -532,5 +549,5 @@ def test_state_save_is_refused_by_name_for_an_fmu_that_does_not_declare_it(lag_f
         m.initialize()
         with pytest.raises(ValueError, match="A: Lag.fmu does not declare canGetAndSetFMUstate"):
             m.save_states()
-        m.run_steps(2)                      # the refusal reached no FMU: the run goes on
+        m.run_steps(2)  # the refusal reached no FMU: the run goes on
         assert m.k == 2

@@ -31,14 +31,34 @@ def test_linger_without_mavlink_is_exit_2_and_creates_nothing(tmp_path: Path, ca
     assert "--linger 3" in capsys.readouterr().err and not out.exists()
 
 
-def test_fly_prints_the_vehicle_and_linger_keeps_it_on_the_link_after_the_stop(tmp_path: Path, capsys) -> None:
+def test_fly_prints_the_vehicle_and_linger_keeps_it_on_the_link_after_the_stop(
+    tmp_path: Path, capsys
+) -> None:
     gcs = Gcs.listen()
     port = gcs.port
     out = tmp_path / "run"
     box: dict = {}
-    run = threading.Thread(target=lambda: box.setdefault("rc", cli.main(
-        ["fly", "--mavlink", f"udpout:127.0.0.1:{port}", "--realtime", "20", "--stop-time", "20",
-         "--linger", "3", "-q", "--out", str(out)])))
+    run = threading.Thread(
+        target=lambda: box.setdefault(
+            "rc",
+            cli.main(
+                [
+                    "fly",
+                    "--mavlink",
+                    f"udpout:127.0.0.1:{port}",
+                    "--realtime",
+                    "20",
+                    "--stop-time",
+                    "20",
+                    "--linger",
+                    "3",
+                    "-q",
+                    "--out",
+                    str(out),
+                ]
+            ),
+        )
+    )
     run.start()
     try:
         stopped = gcs.recv("STATUSTEXT", 30.0, lambda m: "simulation finished" in m.text)

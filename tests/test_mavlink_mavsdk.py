@@ -74,7 +74,9 @@ def test_mavsdk_position_and_attitude_match_the_simulation(flight) -> None:
     d = haversine(origin.lat, origin.lon, math.radians(pos.latitude_deg), math.radians(pos.longitude_deg))
     assert d == pytest.approx(math.hypot(st["aircraft.north"], st["aircraft.east"]), abs=0.5 * 210 + 5)
     lat, lon, _ = ned_to_lla(origin, st["aircraft.north"], st["aircraft.east"], 5000.0)
-    assert haversine(lat, lon, math.radians(pos.latitude_deg), math.radians(pos.longitude_deg)) < 0.5 * 210 + 5
+    assert (
+        haversine(lat, lon, math.radians(pos.latitude_deg), math.radians(pos.longitude_deg)) < 0.5 * 210 + 5
+    )
     assert pos.absolute_altitude_m == pytest.approx(5000.0, abs=0.01)
     att = first(tel.subscribe_attitude_euler, tel.unsubscribe_attitude_euler)
     assert att.roll_deg == pytest.approx(15.0, abs=1e-3) and att.pitch_deg == pytest.approx(0.0, abs=1e-3)
@@ -101,15 +103,30 @@ def test_mavsdk_uploads_a_4d_mission_that_the_stand_in_takes_as_its_guidance_pla
     sim, bridge, system = flight
     origin = GeoOrigin(sim.scenario.origin_lat, sim.scenario.origin_lon, 0.0)
     st = sim.state()
-    targets = [(st["aircraft.north"] + 9000, st["aircraft.east"] + 3000, 5200.0, 50.0),
-               (st["aircraft.north"] + 18000, st["aircraft.east"] + 9000, 5400.0, 105.0)]
+    targets = [
+        (st["aircraft.north"] + 9000, st["aircraft.east"] + 3000, 5200.0, 50.0),
+        (st["aircraft.north"] + 18000, st["aircraft.east"] + 9000, 5400.0, 105.0),
+    ]
     items = []
     for seq, (n, e, alt, rta) in enumerate(targets):
         lat, lon, _ = ned_to_lla(origin, n, e, alt)
-        items.append(MissionItem(seq=seq, frame=6 if seq else 5, command=31000, current=int(seq == 0), autocontinue=1,
-                                 param1=rta, param2=1.0, param3=0.0, param4=0.0,
-                                 x=int(round(math.degrees(lat) * 1e7)), y=int(round(math.degrees(lon) * 1e7)),
-                                 z=alt, mission_type=0))
+        items.append(
+            MissionItem(
+                seq=seq,
+                frame=6 if seq else 5,
+                command=31000,
+                current=int(seq == 0),
+                autocontinue=1,
+                param1=rta,
+                param2=1.0,
+                param3=0.0,
+                param4=0.0,
+                x=int(round(math.degrees(lat) * 1e7)),
+                y=int(round(math.degrees(lon) * 1e7)),
+                z=alt,
+                mission_type=0,
+            )
+        )
     mr = MissionRaw(system)
     mr.upload_mission(items)
     p = sim.ctl.params
@@ -117,7 +134,7 @@ def test_mavsdk_uploads_a_4d_mission_that_the_stand_in_takes_as_its_guidance_pla
     t0 = p["wp_time[1]"]
     for k, (n, e, alt, rta) in enumerate(targets, start=2):
         assert (p[f"wp_north[{k}]"], p[f"wp_east[{k}]"]) == pytest.approx((n, e), abs=0.05)
-        assert p[f"wp_altitude[{k}]"] == pytest.approx(alt)          # frame 6: relative to home at 0 m AMSL
+        assert p[f"wp_altitude[{k}]"] == pytest.approx(alt)  # frame 6: relative to home at 0 m AMSL
         assert p[f"wp_time[{k}]"] == pytest.approx(t0 + rta)
     back = mr.download_mission()
     assert [(b.command, b.x, b.y, b.param1) for b in back] == [(i.command, i.x, i.y, i.param1) for i in items]

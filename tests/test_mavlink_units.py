@@ -15,13 +15,21 @@ from scipy.spatial.transform import Rotation
 from mavlink_bridge.geo import GeoOrigin, bearing_distance, lla_to_ned, ned_to_lla
 from mavlink_bridge.link import SignatureChecker, load_signing_key, parse_url, Link, signing_now
 from mavlink_bridge.params import GUIDANCE_PARAMS, check_value, default_table
-from mavlink_bridge.plan4d import (CMD_4D_WAYPOINT, AircraftState, Item, Limits, MissionRejected, is_home_item,
-                                   items_from_plan, plan_from_items)
+from mavlink_bridge.plan4d import (
+    CMD_4D_WAYPOINT,
+    AircraftState,
+    Item,
+    Limits,
+    MissionRejected,
+    is_home_item,
+    items_from_plan,
+    plan_from_items,
+)
 from mavlink_bridge.streams import Schedule, euler_to_quaternion
 
 ROOT = Path(__file__).resolve().parents[1]
 ORIGIN = GeoOrigin(math.radians(43.6), math.radians(1.4), 0.0)
-R_MEAN = 6371008.8      # IUGG mean Earth radius, m
+R_MEAN = 6371008.8  # IUGG mean Earth radius, m
 
 
 def haversine(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
@@ -34,9 +42,11 @@ def haversine(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
 def test_ned_to_lla_distance_and_bearing_match_spherical_trigonometry(north: float, east: float) -> None:
     lat, lon, alt = ned_to_lla(ORIGIN, north, east, 5000.0)
     d = haversine(ORIGIN.lat, ORIGIN.lon, lat, lon)
-    assert d == pytest.approx(math.hypot(north, east), rel=4e-3)   # sphere vs ellipsoid: < 0.4 %
+    assert d == pytest.approx(math.hypot(north, east), rel=4e-3)  # sphere vs ellipsoid: < 0.4 %
     y = math.sin(lon - ORIGIN.lon) * math.cos(lat)
-    x = math.cos(ORIGIN.lat) * math.sin(lat) - math.sin(ORIGIN.lat) * math.cos(lat) * math.cos(lon - ORIGIN.lon)
+    x = math.cos(ORIGIN.lat) * math.sin(lat) - math.sin(ORIGIN.lat) * math.cos(lat) * math.cos(
+        lon - ORIGIN.lon
+    )
     assert math.atan2(y, x) == pytest.approx(math.atan2(east, north), abs=5e-3)
     assert alt == 5000.0
 
@@ -70,7 +80,9 @@ def test_bearing_distance_is_clockwise_from_north() -> None:
     assert b == pytest.approx(math.radians(225))
 
 
-@pytest.mark.parametrize("phi,theta,psi", [(0.3, -0.1, 2.0), (-1.2, 0.4, -2.9), (0.0, 0.0, 0.0), (0.2, 1.4, 4.0)])
+@pytest.mark.parametrize(
+    "phi,theta,psi", [(0.3, -0.1, 2.0), (-1.2, 0.4, -2.9), (0.0, 0.0, 0.0), (0.2, 1.4, 4.0)]
+)
 def test_euler_to_quaternion_matches_scipy(phi: float, theta: float, psi: float) -> None:
     w, x, y, z = euler_to_quaternion(phi, theta, psi)
     qx, qy, qz, qw = Rotation.from_euler("ZYX", [psi, theta, phi]).as_quat()
@@ -84,23 +96,54 @@ STATE = AircraftState(time=100.0, north=0.0, east=0.0, altitude=5000.0, v_north=
 LIMITS = Limits(airspeed_min=120.0, airspeed_max=260.0, altitude_min=0.0, altitude_max=13700.0)
 
 
-def wp(seq: int, north: float, east: float, alt: float, t: float | None, base: int = 0,
-       frame: int = mavlink.MAV_FRAME_GLOBAL_INT) -> Item:
+def wp(
+    seq: int,
+    north: float,
+    east: float,
+    alt: float,
+    t: float | None,
+    base: int = 0,
+    frame: int = mavlink.MAV_FRAME_GLOBAL_INT,
+) -> Item:
     lat, lon, _ = ned_to_lla(ORIGIN, north, east, alt)
     cmd = CMD_4D_WAYPOINT if t is not None else mavlink.MAV_CMD_NAV_WAYPOINT
-    return Item(seq, frame, cmd, 0, 1, t if t is not None else 0.0, float(base), 0.0, 0.0,
-                int(round(math.degrees(lat) * 1e7)), int(round(math.degrees(lon) * 1e7)), alt)
+    return Item(
+        seq,
+        frame,
+        cmd,
+        0,
+        1,
+        t if t is not None else 0.0,
+        float(base),
+        0.0,
+        0.0,
+        int(round(math.degrees(lat) * 1e7)),
+        int(round(math.degrees(lon) * 1e7)),
+        alt,
+    )
 
 
 def speed(seq: int, v: float, kind: int = 1) -> Item:
-    return Item(seq, mavlink.MAV_FRAME_MISSION, mavlink.MAV_CMD_DO_CHANGE_SPEED, 0, 1, float(kind), v, -1.0, 0.0,
-                0, 0, 0.0)
+    return Item(
+        seq,
+        mavlink.MAV_FRAME_MISSION,
+        mavlink.MAV_CMD_DO_CHANGE_SPEED,
+        0,
+        1,
+        float(kind),
+        v,
+        -1.0,
+        0.0,
+        0,
+        0,
+        0.0,
+    )
 
 
 def test_4d_waypoints_become_plan_points_with_their_times() -> None:
     items = [wp(0, 20000, 0, 5200, 200.0), wp(1, 40000, 5000, 5500, 2.0e2, base=1)]
     pts = plan_from_items(items, ORIGIN, STATE, LIMITS)
-    assert [p.time for p in pts] == [200.0, 300.0]             # base 1: 200 s after the re-plan at t = 100 s
+    assert [p.time for p in pts] == [200.0, 300.0]  # base 1: 200 s after the re-plan at t = 100 s
     assert pts[0].north == pytest.approx(20000, abs=0.05) and pts[1].east == pytest.approx(5000, abs=0.05)
     assert [p.seq for p in pts] == [0, 1]
 
@@ -119,21 +162,34 @@ def test_airspeed_schedule_uses_the_wind_triangle() -> None:
     assert pts[0].time == pytest.approx(100.0, abs=1e-3)
 
 
-@pytest.mark.parametrize("items,result,seq", [
-    ([wp(0, 20000, 0, 5000, 101.0)], mavlink.MAV_MISSION_INVALID_PARAM1, 0),            # too soon (< 5 s ahead)
-    ([wp(0, 20000, 0, 5000, 130.0)], mavlink.MAV_MISSION_INVALID_PARAM1, 0),            # 667 m/s needed
-    ([wp(0, 20000, 0, 5000, 400.0)], mavlink.MAV_MISSION_INVALID_PARAM1, 0),            # 67 m/s: too slow
-    ([wp(0, 20000, 0, 5000, 200.0), wp(1, 40000, 0, 5000, 190.0)], mavlink.MAV_MISSION_INVALID_PARAM1, 1),
-    ([wp(0, 20000, 0, 5000, 200.0, base=3)], mavlink.MAV_MISSION_INVALID_PARAM2, 0),
-    ([wp(0, 20000, 0, 50000, 200.0)], mavlink.MAV_MISSION_INVALID_PARAM7, 0),
-    ([wp(0, 20000, 0, 5000, 200.0, frame=mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT)], mavlink.MAV_MISSION_UNSUPPORTED_FRAME, 0),
-    ([speed(0, 500.0), wp(1, 20000, 0, 5000, None)], mavlink.MAV_MISSION_INVALID_PARAM2, 0),
-    ([speed(0, 200.0, kind=2), wp(1, 20000, 0, 5000, None)], mavlink.MAV_MISSION_INVALID_PARAM1, 0),
-    ([Item(0, 2, mavlink.MAV_CMD_NAV_LOITER_UNLIM, 0, 1, 0, 0, 0, 0, 0, 0, 0.0)], mavlink.MAV_MISSION_UNSUPPORTED, 0),
-    ([wp(0, 10, 0, 5000, 200.0)], mavlink.MAV_MISSION_INVALID_PARAM5_X, 0),            # zero-length leg
-    ([speed(0, 200.0)], mavlink.MAV_MISSION_INVALID, None),                              # nothing to fly
-])
-def test_unflyable_missions_are_refused_with_the_right_result(items: list, result: int, seq: int | None) -> None:
+@pytest.mark.parametrize(
+    "items,result,seq",
+    [
+        ([wp(0, 20000, 0, 5000, 101.0)], mavlink.MAV_MISSION_INVALID_PARAM1, 0),  # too soon (< 5 s ahead)
+        ([wp(0, 20000, 0, 5000, 130.0)], mavlink.MAV_MISSION_INVALID_PARAM1, 0),  # 667 m/s needed
+        ([wp(0, 20000, 0, 5000, 400.0)], mavlink.MAV_MISSION_INVALID_PARAM1, 0),  # 67 m/s: too slow
+        ([wp(0, 20000, 0, 5000, 200.0), wp(1, 40000, 0, 5000, 190.0)], mavlink.MAV_MISSION_INVALID_PARAM1, 1),
+        ([wp(0, 20000, 0, 5000, 200.0, base=3)], mavlink.MAV_MISSION_INVALID_PARAM2, 0),
+        ([wp(0, 20000, 0, 50000, 200.0)], mavlink.MAV_MISSION_INVALID_PARAM7, 0),
+        (
+            [wp(0, 20000, 0, 5000, 200.0, frame=mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT)],
+            mavlink.MAV_MISSION_UNSUPPORTED_FRAME,
+            0,
+        ),
+        ([speed(0, 500.0), wp(1, 20000, 0, 5000, None)], mavlink.MAV_MISSION_INVALID_PARAM2, 0),
+        ([speed(0, 200.0, kind=2), wp(1, 20000, 0, 5000, None)], mavlink.MAV_MISSION_INVALID_PARAM1, 0),
+        (
+            [Item(0, 2, mavlink.MAV_CMD_NAV_LOITER_UNLIM, 0, 1, 0, 0, 0, 0, 0, 0, 0.0)],
+            mavlink.MAV_MISSION_UNSUPPORTED,
+            0,
+        ),
+        ([wp(0, 10, 0, 5000, 200.0)], mavlink.MAV_MISSION_INVALID_PARAM5_X, 0),  # zero-length leg
+        ([speed(0, 200.0)], mavlink.MAV_MISSION_INVALID, None),  # nothing to fly
+    ],
+)
+def test_unflyable_missions_are_refused_with_the_right_result(
+    items: list, result: int, seq: int | None
+) -> None:
     with pytest.raises(MissionRejected) as exc:
         plan_from_items(items, ORIGIN, STATE, LIMITS)
     assert (exc.value.result, exc.value.seq) == (result, seq)
@@ -154,10 +210,11 @@ def test_home_item_detection_and_scenario_plan_items_round_trip() -> None:
     items = items_from_plan([(0.0, 0.0, 5000.0, 0.0), (24000.0, 6000.0, 5300.0, 125.0)], ORIGIN)
     assert items[1].command == CMD_4D_WAYPOINT and items[1].param1 == 125.0 and items[1].z == 5300.0
     pts = plan_from_items(items[1:], ORIGIN, AircraftState(0.0, 0, 0, 5000, 200, 0), LIMITS)
-    assert (pts[0].north, pts[0].east) == pytest.approx((24000.0, 6000.0), abs=0.05)   # degE7 ~ 1 cm
+    assert (pts[0].north, pts[0].east) == pytest.approx((24000.0, 6000.0), abs=0.05)  # degE7 ~ 1 cm
 
 
 # ---- parameters ----------------------------------------------------------------------------------------
+
 
 def test_parameter_table_bounds_agree_with_guidance_variables_h() -> None:
     text = (ROOT / "fmu_sources" / "guidance" / "variables.h").read_text()
@@ -188,9 +245,9 @@ def test_parameter_ids_fit_mavlink_and_bad_values_are_named() -> None:
 
 def test_stream_schedule_holds_its_rate_without_drift_and_caps_requests() -> None:
     s = Schedule(rates={"ATTITUDE": 10.0})
-    sent = [t for t in (i * 0.003 for i in range(3334)) if s.due(t)]     # wake every 3 ms for 10 s
+    sent = [t for t in (i * 0.003 for i in range(3334)) if s.due(t)]  # wake every 3 ms for 10 s
     assert len(sent) == pytest.approx(100, abs=1)
-    assert s.set_interval_us("ATTITUDE", 1000) == 50.0                    # 1 kHz asked, capped at 50 Hz
+    assert s.set_interval_us("ATTITUDE", 1000) == 50.0  # 1 kHz asked, capped at 50 Hz
     assert s.set_interval_us("ATTITUDE", -1) == 0.0 and s.interval_us("ATTITUDE") == -1
     with pytest.raises(ValueError, match="interval of ATTITUDE"):
         s.set_interval_us("ATTITUDE", -7)
@@ -198,11 +255,15 @@ def test_stream_schedule_holds_its_rate_without_drift_and_caps_requests() -> Non
 
 # ---- link: URLs, loopback, signing ----------------------------------------------------------------------
 
+
 def test_urls_parse_and_bad_ones_say_what_is_expected() -> None:
     assert parse_url("udpout:127.0.0.1:14550").mode == "udpout"
     assert parse_url("udpin://127.0.0.1:0").port == 0
-    for bad, word in [("tcp:1.2.3.4:5", "udpout:HOST:PORT"), ("udpout:127.0.0.1:x", "port"),
-                      ("udpout:127.0.0.1:0", "1..65535")]:
+    for bad, word in [
+        ("tcp:1.2.3.4:5", "udpout:HOST:PORT"),
+        ("udpout:127.0.0.1:x", "port"),
+        ("udpout:127.0.0.1:0", "1..65535"),
+    ]:
         with pytest.raises(ValueError, match=word):
             parse_url(bad)
 
@@ -238,15 +299,15 @@ def test_signature_checker_accepts_pymavlink_signatures_and_rejects_forgeries() 
     chk = SignatureChecker(key)
     now = signing_now()
     assert chk.check(_signed_packet(key, now))
-    assert not chk.check(_signed_packet(key, now))                  # replayed timestamp
+    assert not chk.check(_signed_packet(key, now))  # replayed timestamp
     assert chk.check(_signed_packet(key, now + 5))
-    assert not chk.check(_signed_packet(bytes(32), now + 10))       # wrong key
+    assert not chk.check(_signed_packet(bytes(32), now + 10))  # wrong key
     tampered = bytearray(_signed_packet(key, now + 20))
     tampered[12] ^= 1
     assert not chk.check(bytes(tampered))
-    assert not SignatureChecker(key).check(_signed_packet(key, now - 120 * 100_000))   # new stream 2 min old
+    assert not SignatureChecker(key).check(_signed_packet(key, now - 120 * 100_000))  # new stream 2 min old
     plain = mavlink.MAVLink(None, 255, 190)
-    assert not chk.check(plain.heartbeat_encode(6, 8, 0, 0, 0).pack(plain))           # unsigned
+    assert not chk.check(plain.heartbeat_encode(6, 8, 0, 0, 0).pack(plain))  # unsigned
     assert struct.calcsize("<IH") == 6
 
 
@@ -263,7 +324,8 @@ def test_the_stand_in_guidance_has_the_real_fmus_tunable_parameters_start_values
     assert set(fake) == set(real)
     for name, v in real.items():
         start = {"String": lambda x: x.strip("'\""), "Boolean": lambda x: x in ("true", "1")}.get(
-            v.type, float)(v.start)
+            v.type, float
+        )(v.start)
         assert fake[name] == start, name
         base = guidance_variables()[name.split("[", 1)[0]]
         if v.min is not None:

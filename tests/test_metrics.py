@@ -179,9 +179,15 @@ def test_a_replan_is_an_event_at_the_simulated_time_it_came_into_force(replan_fl
     t_switch = float(t[np.argmax(data[:, columns.index("guidance.plan_revision_active")] == 2)])
     lines = [ln.split("\t") for ln in (path / "events.log").read_text().splitlines()]
     ours = [ln for ln in lines if ln[1] == "metrics"]
-    assert ours == [[repr(t_switch), "metrics", "info",
-                     f"plan revision 2 from test (submitted at t={history.get(2).submitted_at:.2f} s) in force "
-                     f"from t={t_switch:.2f} s"]]
+    assert ours == [
+        [
+            repr(t_switch),
+            "metrics",
+            "info",
+            f"plan revision 2 from test (submitted at t={history.get(2).submitted_at:.2f} s) in force "
+            f"from t={t_switch:.2f} s",
+        ]
+    ]
 
 
 def test_a_replan_followed_by_large_errors_is_warned_about_once_at_the_first_sample_above(tmp_path):

@@ -40,8 +40,8 @@ def off_trim_state(lib, tr) -> np.ndarray:
     x = np.ascontiguousarray(tr.x[:], dtype=float)
     q = np.zeros(4)
     lib.fv_quat_from_euler(0.3, tr.theta + 0.05, 0.35, h.ptr(q))
-    x[h.X_Q0:h.X_Q0 + 4] = q
-    x[h.X_P:h.X_R + 1] = [0.02, 0.03, -0.01]
+    x[h.X_Q0 : h.X_Q0 + 4] = q
+    x[h.X_P : h.X_R + 1] = [0.02, 0.03, -0.01]
     x[h.X_DE] += 0.01
     x[h.X_DA] = 0.02
     x[h.X_V] = 2.0
@@ -50,10 +50,22 @@ def off_trim_state(lib, tr) -> np.ndarray:
 
 def model(lib, m, p, x, c0, yd):
     """(Ac, Bc, F, Gd, C, y0) of one sample from the C module."""
-    mats = [np.zeros((h.NZ, h.NZ)), np.zeros((h.NZ, h.NB)), np.zeros((h.NZ, h.NZ)), np.zeros((h.NZ, h.NB)),
-            np.zeros((h.NY, h.NZ)), np.zeros(h.NY)]
-    rc = lib.gd_mpc_test_model(ctypes.byref(m), ctypes.byref(p), h.ptr(x), h.ptr(np.asarray(c0, float)),
-                               ctypes.byref(yd), *[h.ptr(a) for a in mats])
+    mats = [
+        np.zeros((h.NZ, h.NZ)),
+        np.zeros((h.NZ, h.NB)),
+        np.zeros((h.NZ, h.NZ)),
+        np.zeros((h.NZ, h.NB)),
+        np.zeros((h.NY, h.NZ)),
+        np.zeros(h.NY),
+    ]
+    rc = lib.gd_mpc_test_model(
+        ctypes.byref(m),
+        ctypes.byref(p),
+        h.ptr(x),
+        h.ptr(np.asarray(c0, float)),
+        ctypes.byref(yd),
+        *[h.ptr(a) for a in mats],
+    )
     assert rc == 0, lib.gd_mpc_status_str(rc)
     return mats
 
@@ -67,14 +79,40 @@ def problem(lib, m, p, x, c0, yd):
     A, b = np.zeros((4 * nv, nv)), np.zeros(4 * nv)
     du_unc, du_qp = np.zeros(nv), np.zeros(nv)
     ncon, iters = ctypes.c_int(), ctypes.c_int()
-    rc = lib.gd_mpc_test_problem(ctypes.byref(m), ctypes.byref(p), h.ptr(x), h.ptr(np.asarray(c0, float)),
-                                 ctypes.byref(yd), h.ptr(H), h.ptr(ys), h.ptr(ytr), h.ptr(qw), h.ptr(W), h.ptr(g),
-                                 h.ptr(A), h.ptr(b), ctypes.byref(ncon), h.ptr(du_unc), h.ptr(du_qp),
-                                 ctypes.byref(iters))
+    rc = lib.gd_mpc_test_problem(
+        ctypes.byref(m),
+        ctypes.byref(p),
+        h.ptr(x),
+        h.ptr(np.asarray(c0, float)),
+        ctypes.byref(yd),
+        h.ptr(H),
+        h.ptr(ys),
+        h.ptr(ytr),
+        h.ptr(qw),
+        h.ptr(W),
+        h.ptr(g),
+        h.ptr(A),
+        h.ptr(b),
+        ctypes.byref(ncon),
+        h.ptr(du_unc),
+        h.ptr(du_qp),
+        ctypes.byref(iters),
+    )
     assert rc == 0, lib.gd_mpc_status_str(rc)
     n = ncon.value
-    return dict(H=H, ystar=ys, ytr=ytr, qw=qw, W=W, g=g, A=A[:n], b=b[:n], du_unc=du_unc, du_qp=du_qp,
-                iters=iters.value)
+    return dict(
+        H=H,
+        ystar=ys,
+        ytr=ytr,
+        qw=qw,
+        W=W,
+        g=g,
+        A=A[:n],
+        b=b[:n],
+        du_unc=du_unc,
+        du_qp=du_qp,
+        iters=iters.value,
+    )
 
 
 def targets(tr, **kw) -> h.GdMpcTargets:
@@ -86,8 +124,14 @@ def targets(tr, **kw) -> h.GdMpcTargets:
 def test_discretised_local_model_equals_control_c2d_zoh(lib, params, trimmed):
     m = h.init(lib, h.config(lib), params, trimmed)
     x = off_trim_state(lib, trimmed)
-    Ac, Bc, F, Gd, _, _ = model(lib, m, params, x, [trimmed.elevator + 0.02, 0.05, -0.01],
-                                targets(trimmed, throttle=trimmed.throttle + 0.1))
+    Ac, Bc, F, Gd, _, _ = model(
+        lib,
+        m,
+        params,
+        x,
+        [trimmed.elevator + 0.02, 0.05, -0.01],
+        targets(trimmed, throttle=trimmed.throttle + 0.1),
+    )
     sysd = control.c2d(control.ss(Ac, Bc, np.eye(h.NZ), np.zeros((h.NZ, h.NB))), T, "zoh")
     np.testing.assert_allclose(F, sysd.A, rtol=0, atol=1e-9)
     np.testing.assert_allclose(Gd, sysd.B, rtol=0, atol=1e-9)
@@ -112,15 +156,19 @@ def test_one_step_prediction_matches_the_nonlinear_airframe(lib, params, trimmed
     yd = targets(trimmed, throttle=trimmed.throttle)
     _, _, F, Gd, C, y0 = model(lib, m, params, x, c0, yd)
     du = np.array([0.01, -0.01, 0.005])
-    y_lin = y0 + C @ (Gd[:, :h.NU] @ du + Gd[:, h.NU])
+    y_lin = y0 + C @ (Gd[:, : h.NU] @ du + Gd[:, h.NU])
     xs = x.copy()
-    u = h.AfInputs(elevator_cmd=c0[0] + du[0], aileron_cmd=c0[1] + du[1], rudder_cmd=c0[2] + du[2],
-                   throttle_cmd=yd.throttle)
+    u = h.AfInputs(
+        elevator_cmd=c0[0] + du[0],
+        aileron_cmd=c0[1] + du[1],
+        rudder_cmd=c0[2] + du[2],
+        throttle_cmd=yd.throttle,
+    )
     xs[h.X_DT] = yd.throttle  # the linear model holds the IKP throttle on the engine directly
     for _ in range(10):
         assert lib.af_step(ctypes.byref(params), h.ptr(xs), ctypes.byref(u), T / 10) == 0
     phi, theta, psi = h.euler(lib, xs)
-    beta = math.asin(xs[h.X_V] / np.linalg.norm(xs[h.X_U:h.X_W + 1]))
+    beta = math.asin(xs[h.X_V] / np.linalg.norm(xs[h.X_U : h.X_W + 1]))
     y_nl = np.array([theta, -xs[h.X_D], phi, psi, beta])
     change = np.abs(y_nl - y0)
     assert change[0] > 1e-3 and change[2] > 1e-3  # the step really moves the outputs
@@ -137,12 +185,14 @@ def test_dynamic_matrix_and_free_response_equal_numpy_recursions(lib, params, tr
     _, _, F, Gd, C, _ = model(lib, m, params, x, c0, yd)
     pb = problem(lib, m, params, x, c0, yd)
     P, M = 25, 3
-    G, g0 = Gd[:, :h.NU], Gd[:, h.NU]
-    hp = [sum(C @ np.linalg.matrix_power(F, i - 1) @ G for i in range(1, p + 1)) for p in range(1, P + 1)]  # Eq. 49
+    G, g0 = Gd[:, : h.NU], Gd[:, h.NU]
+    hp = [
+        sum(C @ np.linalg.matrix_power(F, i - 1) @ G for i in range(1, p + 1)) for p in range(1, P + 1)
+    ]  # Eq. 49
     H = np.zeros((P * h.NY, M * h.NU))
     for p in range(P):
         for i in range(min(p + 1, M)):
-            H[p * h.NY:(p + 1) * h.NY, i * h.NU:(i + 1) * h.NU] = hp[p - i]  # Eq. 52
+            H[p * h.NY : (p + 1) * h.NY, i * h.NU : (i + 1) * h.NU] = hp[p - i]  # Eq. 52
     np.testing.assert_allclose(pb["H"], H, rtol=1e-10, atol=1e-12)
     # simulate dz(j+1) = F dz + G dc + g0 with the moves held after M samples
     rng = np.random.default_rng(1)
@@ -150,7 +200,7 @@ def test_dynamic_matrix_and_free_response_equal_numpy_recursions(lib, params, tr
     z, dc, ysim = np.zeros(h.NZ), np.zeros(h.NU), []
     for p in range(P):
         if p < M:
-            dc = dc + dU[p * h.NU:(p + 1) * h.NU]
+            dc = dc + dU[p * h.NU : (p + 1) * h.NU]
         z = F @ z + G @ dc + g0
         ysim.append(C @ z)
     np.testing.assert_allclose(pb["H"] @ dU + pb["ystar"], np.concatenate(ysim), rtol=1e-9, atol=1e-10)
@@ -198,8 +248,14 @@ def qp_cost(W, g, x):
 def test_qp_equals_unconstrained_solution_when_no_limit_is_active(lib, params, trimmed):
     m = h.init(lib, h.config(lib), params, trimmed)
     x = np.ascontiguousarray(trimmed.x[:], dtype=float)
-    pb = problem(lib, m, params, x, [trimmed.elevator, trimmed.aileron, trimmed.rudder],
-                 targets(trimmed, theta=trimmed.theta + 0.002, phi=0.01))
+    pb = problem(
+        lib,
+        m,
+        params,
+        x,
+        [trimmed.elevator, trimmed.aileron, trimmed.rudder],
+        targets(trimmed, theta=trimmed.theta + 0.002, phi=0.01),
+    )
     assert np.all(pb["A"] @ pb["du_unc"] < pb["b"])  # inactive
     np.testing.assert_allclose(pb["du_qp"], pb["du_unc"], rtol=1e-12, atol=1e-15)
     assert pb["iters"] == 2  # one full step, one multiplier check
@@ -210,8 +266,14 @@ def test_qp_matches_scipy_lsq_linear_when_rate_limits_are_active(lib, params, tr
     cfg = h.config(lib)
     m = h.init(lib, cfg, params, trimmed)
     x = np.ascontiguousarray(trimmed.x[:], dtype=float)
-    pb = problem(lib, m, params, x, [trimmed.elevator, trimmed.aileron, trimmed.rudder],
-                 targets(trimmed, h=5300.0, phi=0.6))
+    pb = problem(
+        lib,
+        m,
+        params,
+        x,
+        [trimmed.elevator, trimmed.aileron, trimmed.rudder],
+        targets(trimmed, h=5300.0, phi=0.6),
+    )
     nv = h.NU * cfg.M
     rate = np.tile(np.array(m.rate[:]) * T, cfg.M)
     lb, ub = -rate.copy(), rate.copy()
@@ -236,9 +298,15 @@ def test_qp_matches_scipy_when_position_limits_are_active(lib, params, trimmed):
     c0 = [trimmed.elevator, params.aileron_max - math.radians(1.0), trimmed.rudder]
     pb = problem(lib, m, params, x, c0, targets(trimmed, phi=0.8, psi=0.5))
     W, g, A, b = pb["W"], pb["g"], pb["A"], pb["b"]
-    ref = minimize(lambda z: qp_cost(W, g, z), np.zeros(g.size), jac=lambda z: W @ z - g, hess=lambda z: W,
-                   method="trust-constr", constraints=[LinearConstraint(A, -np.inf, b)],
-                   options={"gtol": 1e-12, "xtol": 1e-14, "maxiter": 5000}).x
+    ref = minimize(
+        lambda z: qp_cost(W, g, z),
+        np.zeros(g.size),
+        jac=lambda z: W @ z - g,
+        hess=lambda z: W,
+        method="trust-constr",
+        constraints=[LinearConstraint(A, -np.inf, b)],
+        options={"gtol": 1e-12, "xtol": 1e-14, "maxiter": 5000},
+    ).x
     du = pb["du_qp"]
     assert np.all(A @ du <= b + 1e-12)
     active = np.isclose(A @ du, b, atol=1e-12)
@@ -272,7 +340,7 @@ def random_qp(rng, n):
         b += [0.3, 0.3]
     for i in range(3, n):
         s = np.zeros(n)
-        s[i % 3:i + 1:3] = 1.0
+        s[i % 3 : i + 1 : 3] = 1.0
         rows += [s, -s]
         b += [0.5, 0.4]
     return W, g, np.array(rows), np.array(b)
@@ -285,12 +353,19 @@ def test_active_set_qp_matches_scipy_trust_constr_on_random_problems(lib, seed):
     W, g, A, b = random_qp(rng, n)
     x = np.zeros(n)
     it, na = ctypes.c_int(), ctypes.c_int()
-    conv = lib.gd_mpc_test_qp(n, h.ptr(W), h.ptr(g), len(b), h.ptr(A), h.ptr(b), 100, h.ptr(x), ctypes.byref(it),
-                              ctypes.byref(na))
+    conv = lib.gd_mpc_test_qp(
+        n, h.ptr(W), h.ptr(g), len(b), h.ptr(A), h.ptr(b), 100, h.ptr(x), ctypes.byref(it), ctypes.byref(na)
+    )
     assert conv == 1
-    ref = minimize(lambda z: qp_cost(W, g, z), np.zeros(n), jac=lambda z: W @ z - g, hess=lambda z: W,
-                   method="trust-constr", constraints=[LinearConstraint(A, -np.inf, b)],
-                   options={"gtol": 1e-12, "xtol": 1e-14, "maxiter": 5000}).x
+    ref = minimize(
+        lambda z: qp_cost(W, g, z),
+        np.zeros(n),
+        jac=lambda z: W @ z - g,
+        hess=lambda z: W,
+        method="trust-constr",
+        constraints=[LinearConstraint(A, -np.inf, b)],
+        options={"gtol": 1e-12, "xtol": 1e-14, "maxiter": 5000},
+    ).x
     assert np.all(A @ x <= b + 1e-12)
     assert na.value >= 1
     assert_kkt(W, g, A, b, x)
@@ -303,13 +378,36 @@ def test_truncated_qp_is_still_feasible_and_no_worse_than_zero(lib):
     W, g, A, b = random_qp(rng, 15)
     full = np.zeros(15)
     it, na = ctypes.c_int(), ctypes.c_int()
-    assert lib.gd_mpc_test_qp(15, h.ptr(W), h.ptr(g), len(b), h.ptr(A), h.ptr(b), 200, h.ptr(full),
-                              ctypes.byref(it), ctypes.byref(na)) == 1
+    assert (
+        lib.gd_mpc_test_qp(
+            15,
+            h.ptr(W),
+            h.ptr(g),
+            len(b),
+            h.ptr(A),
+            h.ptr(b),
+            200,
+            h.ptr(full),
+            ctypes.byref(it),
+            ctypes.byref(na),
+        )
+        == 1
+    )
     assert it.value > 3
     for budget in range(1, it.value):
         x = np.zeros(15)
-        conv = lib.gd_mpc_test_qp(15, h.ptr(W), h.ptr(g), len(b), h.ptr(A), h.ptr(b), budget, h.ptr(x),
-                                  ctypes.byref(it), ctypes.byref(na))
+        conv = lib.gd_mpc_test_qp(
+            15,
+            h.ptr(W),
+            h.ptr(g),
+            len(b),
+            h.ptr(A),
+            h.ptr(b),
+            budget,
+            h.ptr(x),
+            ctypes.byref(it),
+            ctypes.byref(na),
+        )
         assert conv == 0 and it.value == budget
         assert np.all(A @ x <= b + 1e-12)
         assert qp_cost(W, g, x) <= 0.0 + 1e-15
@@ -322,7 +420,9 @@ def test_decoupled_mode_makes_elevator_independent_of_lateral_targets(lib, param
     moves = {}
     for dec in (0, 1):
         m = h.init(lib, h.config(lib, decoupled=dec), params, trimmed)
-        moves[dec] = [problem(lib, m, params, x, c0, targets(trimmed, phi=phi))["du_unc"][0::3] for phi in (0.0, 0.2)]
+        moves[dec] = [
+            problem(lib, m, params, x, c0, targets(trimmed, phi=phi))["du_unc"][0::3] for phi in (0.0, 0.2)
+        ]
     np.testing.assert_allclose(moves[1][0], moves[1][1], rtol=1e-9, atol=1e-14)
     assert np.abs(moves[1][0]).max() > 1e-3
     assert np.abs(moves[0][0] - moves[0][1]).max() > 1e-6  # the coupled model sees bank -> pitch coupling
@@ -330,8 +430,15 @@ def test_decoupled_mode_makes_elevator_independent_of_lateral_targets(lib, param
 
 def step_once(lib, m, p, x, u_prev, yd):
     out, d = np.zeros(3), h.GdMpcDiag()
-    rc = lib.gd_mpc_step(ctypes.byref(m), ctypes.byref(p), h.ptr(x), h.ptr(np.asarray(u_prev, float)),
-                         ctypes.byref(yd), h.ptr(out), ctypes.byref(d))
+    rc = lib.gd_mpc_step(
+        ctypes.byref(m),
+        ctypes.byref(p),
+        h.ptr(x),
+        h.ptr(np.asarray(u_prev, float)),
+        ctypes.byref(yd),
+        h.ptr(out),
+        ctypes.byref(d),
+    )
     return rc, out, d
 
 
@@ -368,11 +475,18 @@ def test_saved_state_is_plain_data(lib, params, trimmed):
     assert np.array_equal(a, b)
 
 
-@pytest.mark.parametrize("field, value, words", [
-    ("sample_time", 0.0, "sample_time = 0"), ("P", 0, "prediction horizon P = 0"),
-    ("P", 81, "P = 81"), ("M", 6, "control horizon M = 6"), ("qp_max_iter", 0, "qp_max_iter = 0"),
-    ("rate_scale", 1.5, "rate_scale = 1.5"), ("decoupled", 2, "decoupled = 2"),
-])
+@pytest.mark.parametrize(
+    "field, value, words",
+    [
+        ("sample_time", 0.0, "sample_time = 0"),
+        ("P", 0, "prediction horizon P = 0"),
+        ("P", 81, "P = 81"),
+        ("M", 6, "control horizon M = 6"),
+        ("qp_max_iter", 0, "qp_max_iter = 0"),
+        ("rate_scale", 1.5, "rate_scale = 1.5"),
+        ("decoupled", 2, "decoupled = 2"),
+    ],
+)
 def test_bad_config_is_refused_with_the_field_and_value(lib, params, trimmed, field, value, words):
     cfg = h.config(lib, **{field: value})
     msg = ctypes.create_string_buffer(256)
@@ -382,10 +496,15 @@ def test_bad_config_is_refused_with_the_field_and_value(lib, params, trimmed, fi
         h.init(lib, cfg, params, trimmed)
 
 
-@pytest.mark.parametrize("arr, idx, value, words", [
-    ("gamma", 1, -1.0, "gamma[h] = -1"), ("lambda_", 2, 0.0, "lambda[rudder] = 0"),
-    ("tau", 3, 0.0, "tau[psi] = 0"), ("gamma", 0, float("nan"), "gamma[theta] = nan"),
-])
+@pytest.mark.parametrize(
+    "arr, idx, value, words",
+    [
+        ("gamma", 1, -1.0, "gamma[h] = -1"),
+        ("lambda_", 2, 0.0, "lambda[rudder] = 0"),
+        ("tau", 3, 0.0, "tau[psi] = 0"),
+        ("gamma", 0, float("nan"), "gamma[theta] = nan"),
+    ],
+)
 def test_bad_weights_are_refused_naming_the_output_or_input(lib, arr, idx, value, words):
     cfg = h.config(lib)
     getattr(cfg, arr)[idx] = value
@@ -400,7 +519,7 @@ def test_non_finite_input_or_failed_model_holds_the_previous_command(lib, params
     x = np.ascontiguousarray(trimmed.x[:], dtype=float)
     rc, out, _ = step_once(lib, m, params, x, u_prev, targets(trimmed, psi=float("nan")))
     assert rc == 5 and np.array_equal(out, u_prev)
-    x[h.X_U:h.X_W + 1] = 0.0  # airspeed 0: the airframe refuses
+    x[h.X_U : h.X_W + 1] = 0.0  # airspeed 0: the airframe refuses
     rc, out, _ = step_once(lib, m, params, x, u_prev, targets(trimmed))
     assert rc == 2 and np.array_equal(out, u_prev)
     assert b"internal model" in lib.gd_mpc_status_str(rc)

@@ -80,12 +80,15 @@ def test_civil_limits_hold_the_load_factor_band_and_pitch_rate_on_a_large_altitu
     and with a 50 % overshoot: stopping a 10 m/s climb at 0.1 g takes 10 s (the altitude reference's 3 s
     time constant asks for more than 0.1 g gives; in the guidance the IKP's smooth reference does not)."""
     free = h.simulate(lib, params, h.config(lib), lambda t, tr: level(tr, h=5150.0), 40.0)
-    civil = h.simulate(lib, params, h.config(lib, nz_band=0.1, q_max=D(2.0)), lambda t, tr: level(tr, h=5150.0),
-                       40.0)
-    print(f"free: n {free['n'].min():.3f}..{free['n'].max():.3f}, |q| {math.degrees(np.abs(free['q']).max()):.2f} "
-          f"deg/s; civil: n {civil['n'].min():.3f}..{civil['n'].max():.3f}, |q| "
-          f"{math.degrees(np.abs(civil['q']).max()):.2f} deg/s, h(40 s) {civil['h'][-1]:.1f} m")
-    assert np.abs(free["n"] - 1.0).max() > 0.15 and np.abs(free["q"]).max() > D(3.0)   # the limits matter
+    civil = h.simulate(
+        lib, params, h.config(lib, nz_band=0.1, q_max=D(2.0)), lambda t, tr: level(tr, h=5150.0), 40.0
+    )
+    print(
+        f"free: n {free['n'].min():.3f}..{free['n'].max():.3f}, |q| {math.degrees(np.abs(free['q']).max()):.2f} "
+        f"deg/s; civil: n {civil['n'].min():.3f}..{civil['n'].max():.3f}, |q| "
+        f"{math.degrees(np.abs(civil['q']).max()):.2f} deg/s, h(40 s) {civil['h'][-1]:.1f} m"
+    )
+    assert np.abs(free["n"] - 1.0).max() > 0.15 and np.abs(free["q"]).max() > D(3.0)  # the limits matter
     assert np.abs(civil["n"] - 1.0).max() <= 0.1 * 1.25
     assert np.abs(civil["q"]).max() <= D(2.0)
     assert civil["h"][-1] - 5000.0 > 0.8 * 150.0 and civil["h"].max() < 5150.0 + 0.6 * 150.0
@@ -96,6 +99,7 @@ def test_wind_preview_halves_the_altitude_excursion_in_a_vertical_gust(lib, para
     vertical scale at 200 m/s is about 3 s) lifts the aircraft before the model's altitude sees it; given the
     measured air-mass climb rate as the altitude prediction's disturbance ramp (h_wind_rate), the MPC pitches
     against it at once. Civil limits on (the FMU's defaults)."""
+
     def updraft(t):
         return 2.0 * (1.0 - math.cos(2 * math.pi * (t - 5.0) / 10.0)) if 5.0 <= t <= 15.0 else 0.0
 
@@ -104,8 +108,10 @@ def test_wind_preview_halves_the_altitude_excursion_in_a_vertical_gust(lib, para
     for preview in (False, True):
         r = h.simulate(lib, params, cfg, lambda t, tr: level(tr), 40.0, updraft=updraft, wind_preview=preview)
         err[preview] = np.abs(r["h"] - 5000.0).max()
-        assert np.abs(r["n"] - 1.0).max() < 0.35           # the gust's own load factor, not the controller's
-    print(f"altitude excursion in the updraft: model still air {err[False]:.2f} m, wind preview {err[True]:.2f} m")
+        assert np.abs(r["n"] - 1.0).max() < 0.35  # the gust's own load factor, not the controller's
+    print(
+        f"altitude excursion in the updraft: model still air {err[False]:.2f} m, wind preview {err[True]:.2f} m"
+    )
     assert err[True] < 0.5 * err[False]
 
 

@@ -12,8 +12,12 @@ from support.models import REPO
 
 def test_wheel_carries_the_c_sources_and_builds_fmus_from_them(tmp_path):
     wheels = tmp_path / "wheels"
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), str(REPO)],
-                   check=True, capture_output=True, timeout=600)
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), str(REPO)],
+        check=True,
+        capture_output=True,
+        timeout=600,
+    )
     (wheel,) = wheels.glob("fourd_cosim-*.whl")
     with zipfile.ZipFile(wheel) as z:
         names = set(z.namelist())
@@ -23,12 +27,15 @@ def test_wheel_carries_the_c_sources_and_builds_fmus_from_them(tmp_path):
     assert "fourd_cosim/fmu_sources/cosim_core/cosim_core.c" in names
     assert any(n.startswith("fourd_cosim/data/scenarios/") for n in names)
     # Import the unpacked wheel (not the checkout) and build an FMU from the packaged sources.
-    code = ("import fourd_cosim.build as b, sys; "
-            "assert 'site' in str(b.sources_dir()), b.sources_dir(); "
-            "p = b.build_fmu('selftest'); print(p); print(b.build_core())")
+    code = (
+        "import fourd_cosim.build as b, sys; "
+        "assert 'site' in str(b.sources_dir()), b.sources_dir(); "
+        "p = b.build_fmu('selftest'); print(p); print(b.build_core())"
+    )
     env = dict(os.environ, PYTHONPATH=str(tmp_path / "site"), FOURD_COSIM_BUILD_DIR=str(tmp_path / "fmus"))
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300,
-                         cwd=tmp_path)
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300, cwd=tmp_path
+    )
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "fmus" / "Selftest.fmu").is_file()
     assert (tmp_path / "fmus" / "libcosim_core.so").is_file()  # the master's native stepping core too

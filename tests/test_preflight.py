@@ -155,5 +155,6 @@ def test_a_refusal_without_a_logged_message_says_what_the_code_means(fmus):
     verdict = preflight(_system(scn, fmus))
     silent = Verdict(verdict.plan_status, verdict.plan_rejected_leg, (), verdict.outputs)
     message = str(_plan_refusal(scn, silent))
-    assert message.endswith(f"(plan_status {verdict.plan_status}): "
-                            f"{PlanStatus.describe(verdict.plan_status)}")
+    assert message.endswith(
+        f"(plan_status {verdict.plan_status}): {PlanStatus.describe(verdict.plan_status)}"
+    )

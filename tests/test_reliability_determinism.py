@@ -19,17 +19,33 @@ from fourd_cosim.scenario import default_scenario, with_overrides
 from fourd_cosim.system import system_from_scenario
 
 REPO = Path(__file__).resolve().parents[1]
-STOP = 60.0        # s of simulated flight per run (3000 steps of 0.02 s)
-K_MID = 1500       # the step at which the state is saved (t = 30 s, in the first turn's gusts)
+STOP = 60.0  # s of simulated flight per run (3000 steps of 0.02 s)
+K_MID = 1500  # the step at which the state is saved (t = 30 s, in the first turn's gusts)
 
 
 def fly(out: Path, *args: str, hash_seed: str = "0") -> Path:
     """``python -m fourd_cosim fly`` in its own process (own hash seed and cwd); returns results.csv."""
     env = dict(os.environ, PYTHONPATH=str(REPO), PYTHONHASHSEED=hash_seed)
     out.parent.mkdir(parents=True, exist_ok=True)
-    p = subprocess.run([sys.executable, "-m", "fourd_cosim", "fly", "--stop-time", str(STOP), "-q",
-                        "--out", str(out), *args], cwd=out.parent, env=env, capture_output=True, text=True,
-                       timeout=180)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "fourd_cosim",
+            "fly",
+            "--stop-time",
+            str(STOP),
+            "-q",
+            "--out",
+            str(out),
+            *args,
+        ],
+        cwd=out.parent,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
     assert p.returncode == 0, p.stderr[-2000:]
     return out / "results.csv"
 
@@ -40,9 +56,13 @@ def digest(path: Path) -> str:
 
 @pytest.mark.parametrize("coupling", ["gauss-seidel", "jacobi"])
 def test_same_scenario_and_seed_give_a_bit_identical_results_csv_in_two_processes(tmp_path, coupling):
-    a = fly(tmp_path / "a" / "run", "--seed", "7", "--turbulence", "severe", "--coupling", coupling, hash_seed="1")
-    b = fly(tmp_path / "b" / "run", "--seed", "7", "--turbulence", "severe", "--coupling", coupling, hash_seed="2")
-    assert a.read_bytes().count(b"\n") == int(STOP / 0.02) + 2     # header + t0 + 3000 steps
+    a = fly(
+        tmp_path / "a" / "run", "--seed", "7", "--turbulence", "severe", "--coupling", coupling, hash_seed="1"
+    )
+    b = fly(
+        tmp_path / "b" / "run", "--seed", "7", "--turbulence", "severe", "--coupling", coupling, hash_seed="2"
+    )
+    assert a.read_bytes().count(b"\n") == int(STOP / 0.02) + 2  # header + t0 + 3000 steps
     assert digest(a) == digest(b)
 
 
@@ -57,7 +77,9 @@ def test_another_seed_gives_another_results_csv(tmp_path):
 
 
 def _system(controller: str = "NID"):
-    sc = with_overrides(default_scenario(), controller=controller, turbulence="severe", seed=3, stop_time=STOP)
+    sc = with_overrides(
+        default_scenario(), controller=controller, turbulence="severe", seed=3, stop_time=STOP
+    )
     return system_from_scenario(sc, build_all())
 
 
@@ -94,7 +116,7 @@ def test_state_restored_in_place_replays_the_remainder_bit_for_bit(saved_flight)
     m, states, _, row, reference, _ = saved_flight
     assert reference.shape == (int(STOP / 0.02) - K_MID, len(m.columns) + 1)
     _restore(m, states, K_MID)
-    np.testing.assert_array_equal(m.row, row)      # the outputs at t = 30 s come back from the FMUs
+    np.testing.assert_array_equal(m.row, row)  # the outputs at t = 30 s come back from the FMUs
     np.testing.assert_array_equal(_remainder(m), reference)
 
 
@@ -119,8 +141,14 @@ def test_restoring_only_two_of_the_three_fmus_does_not_replay_the_remainder(save
     """The control: the comparison can fail. The aircraft and guidance are restored, the turbulence is
     left where another seed's flight put it at the same time: the remainder differs."""
     _, _, blobs, _, reference, controller = saved_flight
-    other = Master(system_from_scenario(with_overrides(default_scenario(), controller=controller,
-                                                       turbulence="severe", seed=4, stop_time=STOP), build_all()))
+    other = Master(
+        system_from_scenario(
+            with_overrides(
+                default_scenario(), controller=controller, turbulence="severe", seed=4, stop_time=STOP
+            ),
+            build_all(),
+        )
+    )
     try:
         other.initialize()
         other.run_steps(K_MID)
@@ -129,7 +157,7 @@ def test_restoring_only_two_of_the_three_fmus_does_not_replay_the_remainder(save
         rest = _remainder(other)
         assert rest.shape == reference.shape
         assert not np.array_equal(rest, reference)
-        np.testing.assert_array_equal(rest[:, 0], reference[:, 0])     # same times, other gusts
+        np.testing.assert_array_equal(rest[:, 0], reference[:, 0])  # same times, other gusts
         for name, state in states.items():
             other.instances[name].free_state(state)
     finally:

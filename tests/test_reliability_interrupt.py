@@ -24,19 +24,35 @@ import pyarrow as pa
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-H = 0.02                      # s, the default scenario's communication step
-FULL_STEPS = 21000            # 420 s
-RRD_ENTITY, RRD_COLUMN = "plots/air/airspeed", "aircraft.airspeed"   # one sample per row, scale 1
+H = 0.02  # s, the default scenario's communication step
+FULL_STEPS = 21000  # 420 s
+RRD_ENTITY, RRD_COLUMN = "plots/air/airspeed", "aircraft.airspeed"  # one sample per row, scale 1
 
 
 def start_fly(out: Path, *extra: str) -> subprocess.Popen:
     """``python -m fourd_cosim fly`` with a Rerun file, in its own session (process group)."""
     env = dict(os.environ, PYTHONPATH=str(REPO))
     out.parent.mkdir(parents=True, exist_ok=True)
-    return subprocess.Popen([sys.executable, "-m", "fourd_cosim", "fly", "-q", "--out", str(out),
-                             "--rerun", str(out / "flight.rrd"), *extra],
-                            cwd=out.parent, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "fourd_cosim",
+            "fly",
+            "-q",
+            "--out",
+            str(out),
+            "--rerun",
+            str(out / "flight.rrd"),
+            *extra,
+        ],
+        cwd=out.parent,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
 
 
 def wait_started(p: subprocess.Popen, out: Path, timeout: float = 120.0) -> None:
@@ -128,12 +144,12 @@ def check_interrupted_run(out: Path, rc: int, stdout: str, stderr: str, rrd: boo
     assert summary["columns"] == len(columns)
     assert n < 2 or summary["metrics"] is not None, summary["metrics_error"]
     if rrd:
-        from fourd_cosim.rerun_log import DEFAULT_DECIMATION as d   # fly records every d-th step
+        from fourd_cosim.rerun_log import DEFAULT_DECIMATION as d  # fly records every d-th step
 
         t, v = read_rrd_series(out / "flight.rrd", RRD_ENTITY)
-        steps = np.arange(0, n, d)                 # every d-th step up to the last completed one
+        steps = np.arange(0, n, d)  # every d-th step up to the last completed one
         np.testing.assert_allclose(t, data[steps, 0], rtol=0, atol=1e-9)
-        np.testing.assert_array_equal(v, data[steps, columns.index(RRD_COLUMN)])   # ... with its values
+        np.testing.assert_array_equal(v, data[steps, columns.index(RRD_COLUMN)])  # ... with its values
     return n
 
 
@@ -146,17 +162,17 @@ CASES = [(sig, float(RNG.uniform(0.0, 3.0))) for sig in (signal.SIGINT, signal.S
 @pytest.mark.parametrize("sig, delay", CASES, ids=[f"{signal.Signals(s).name}-{d:.2f}s" for s, d in CASES])
 def test_signal_at_a_random_point_exits_130_with_results_and_recording_readable(tmp_path, sig, delay):
     out = tmp_path / "run"
-    p = start_fly(out, "--realtime", "100")          # 420 s in 4.2 s: the signal lands mid-flight
+    p = start_fly(out, "--realtime", "100")  # 420 s in 4.2 s: the signal lands mid-flight
     try:
         wait_started(p, out)
         time.sleep(delay)
-        rc, stdout, stderr, _ = interrupt(p, sig)   # a hang fails there (60 s); speed is not judged here
+        rc, stdout, stderr, _ = interrupt(p, sig)  # a hang fails there (60 s); speed is not judged here
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
             p.wait()
     n = check_interrupted_run(out, rc, stdout, stderr)
-    assert n < FULL_STEPS + 1                          # it stopped after the current step, not the flight
+    assert n < FULL_STEPS + 1  # it stopped after the current step, not the flight
     assert group_is_empty(p.pid)
 
 
@@ -209,7 +225,7 @@ class _Spy:
         self.k += 1
         if self.k == self.at:
             self.mapped = _mapped_fmu_libraries()
-            os.kill(os.getpid(), self.sig)        # delivered to the main thread: the master's handler
+            os.kill(os.getpid(), self.sig)  # delivered to the main thread: the master's handler
 
     def stop(self, reason: str) -> None:
         self.reason = reason
@@ -232,14 +248,14 @@ def test_interrupted_run_frees_every_fmu_unmaps_their_libraries_and_leaves_no_th
     spy = _Spy(at=int(np.random.default_rng(sig).integers(100, 5000)), sig=sig)
     result = master.run(system, [ResultsWriter(tmp_path / "run"), spy], scenario=sc)
     assert result.status == "interrupted" and result.exit_code == 130
-    assert result.steps == spy.at - 1                 # the t0 row + the step in progress, then it stops
+    assert result.steps == spy.at - 1  # the t0 row + the step in progress, then it stops
     assert spy.reason == "interrupted"
-    assert len(spy.mapped - libs_before) == 3         # the three FMUs were loaded (the check can fail)
+    assert len(spy.mapped - libs_before) == 3  # the three FMUs were loaded (the check can fail)
     assert _mapped_fmu_libraries() - libs_before == set()
     assert set(threading.enumerate()) <= threads_before
     assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == old_handlers
     n = check_interrupted_run(tmp_path / "run", 130, "interrupted", "", rrd=False)
-    assert n == result.steps + 1                      # t0 row + one per completed step
+    assert n == result.steps + 1  # t0 row + one per completed step
 
 
 # `fly` whose scenario loading says so and then takes long: a signal then lands inside fourd_cosim.cli.main,
@@ -262,16 +278,22 @@ def test_sigterm_before_the_run_has_started_also_exits_130_without_a_traceback(t
     """docs/cli.md: 130 for SIGTERM like SIGINT. While fly still loads the scenario and the FMUs (before
     the master installs its handlers) SIGTERM must not kill the process with the default action (-15)."""
     out = tmp_path / "run"
-    p = subprocess.Popen([sys.executable, "-c", SLOW_LOAD, "fly", "-q", "--out", str(out)], cwd=tmp_path,
-                         env=dict(os.environ, PYTHONPATH=str(REPO)), stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, start_new_session=True)
+    p = subprocess.Popen(
+        [sys.executable, "-c", SLOW_LOAD, "fly", "-q", "--out", str(out)],
+        cwd=tmp_path,
+        env=dict(os.environ, PYTHONPATH=str(REPO)),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     try:
-        assert p.stdout.readline().strip() == "loading"   # inside fourd_cosim.cli.main, before the run
+        assert p.stdout.readline().strip() == "loading"  # inside fourd_cosim.cli.main, before the run
         rc, _, stderr, _ = interrupt(p, signal.SIGTERM)
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
             p.wait()
     assert rc == 130, f"exit code {rc} (-15: killed by SIGTERM's default action)"
-    assert not (out / "summary.json").exists()           # the run had not started
+    assert not (out / "summary.json").exists()  # the run had not started
     assert "Traceback" not in stderr, stderr

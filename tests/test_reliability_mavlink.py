@@ -40,10 +40,22 @@ from mavlink_bridge.geo import GeoOrigin, ned_to_lla  # noqa: E402
 from fourd_cosim.testing.mavlink_gcs import Gcs, mav  # noqa: E402
 
 PACKETS = 2500
-GUIDANCE_VARS = (["plan_revision", "n_waypoints", "K_L", "K_V", "K_S", "tau_v", "max_heading_correction",
-                  "max_path_correction", "max_speed_correction", "load_factor_max", "airspeed_min", "airspeed_max",
-                  "nid_zeta", "nid_response_time"]
-                 + [f"wp_{c}[{i}]" for c in ("north", "east", "altitude", "time") for i in range(1, 6)])
+GUIDANCE_VARS = [
+    "plan_revision",
+    "n_waypoints",
+    "K_L",
+    "K_V",
+    "K_S",
+    "tau_v",
+    "max_heading_correction",
+    "max_path_correction",
+    "max_speed_correction",
+    "load_factor_max",
+    "airspeed_min",
+    "airspeed_max",
+    "nid_zeta",
+    "nid_response_time",
+] + [f"wp_{c}[{i}]" for c in ("north", "east", "altitude", "time") for i in range(1, 6)]
 
 
 class Flight:
@@ -62,9 +74,21 @@ class Flight:
         self.bridge = attach(f"udpout:127.0.0.1:{self.gcs.port}", self.q, **opts)
         self.digest = RowDigest()
         self.out: dict = {}
-        self.thread = threading.Thread(target=lambda: self.out.setdefault("r", master.run(
-            system, [self.digest, self.bridge], commands=self.q, realtime=6.0, scenario=self.sc,
-            handle_signals=False, stop_time=stop_time)), daemon=True)
+        self.thread = threading.Thread(
+            target=lambda: self.out.setdefault(
+                "r",
+                master.run(
+                    system,
+                    [self.digest, self.bridge],
+                    commands=self.q,
+                    realtime=6.0,
+                    scenario=self.sc,
+                    handle_signals=False,
+                    stop_time=stop_time,
+                ),
+            ),
+            daemon=True,
+        )
         self.thread.start()
         assert self.gcs.recv("HEARTBEAT", 20.0, lambda m: m.system_status == mav.MAV_STATE_ACTIVE) is not None
 
@@ -103,16 +127,18 @@ class Flight:
 def assert_campaign(r: dict) -> None:
     """Everything issue 9 promises after one campaign (the handler-error check last: a known bug)."""
     exp, link = r["expected"], r["link"]
-    assert r["datagrams_sent"] == PACKETS and link["rx_datagrams"] == PACKETS       # none lost on loopback
+    assert r["datagrams_sent"] == PACKETS and link["rx_datagrams"] == PACKETS  # none lost on loopback
     assert r["bridge_alive"] and r["sim_alive"] and r["gcs_answered"]
     assert r["sim_seconds_during_fuzz"] > 0.0
     assert r["plan_unchanged"] and r["fmu_unchanged"], r["changed"]
     assert link["rx_packets"] == exp["packets"] and r["kinds_match"]
     assert link["rx_unknown"] == exp["unknown"] > 0
-    assert link["rx_bad"] == exp["bad"] + exp["leftover_datagrams"]       # garbage, bad CRC and truncated
+    assert link["rx_bad"] == exp["bad"] + exp["leftover_datagrams"]  # garbage, bad CRC and truncated
     assert set(r["by_category"]) >= set(fz.CATEGORIES)
     assert r["internal_errors"] == 0
-    assert r["handler_errors"] == 0, "a handler raised (see the log): bridge bug, reported in docs/reliability.md"
+    assert r["handler_errors"] == 0, (
+        "a handler raised (see the log): bridge bug, reported in docs/reliability.md"
+    )
 
 
 @pytest.fixture(scope="module")
@@ -120,7 +146,9 @@ def without_mavlink() -> RowDigest:
     """The same flight with no bridge and no command queue (unpaced): the reference results."""
     sc = default_scenario()
     digest = RowDigest()
-    master.run(system_from_scenario(sc, build_all()), [digest], scenario=sc, handle_signals=False, stop_time=60.0)
+    master.run(
+        system_from_scenario(sc, build_all()), [digest], scenario=sc, handle_signals=False, stop_time=60.0
+    )
     return digest
 
 
@@ -141,8 +169,20 @@ def mission_ahead(flight: Flight) -> list[tuple]:
     items = []
     for k, (a, rta) in enumerate(((10000.0, 50.0), (20000.0, 100.0))):
         lat, lon, _ = ned_to_lla(origin, s["aircraft.north"] + a * un, s["aircraft.east"] + a * ue, 0.0)
-        items.append((k, mav.MAV_FRAME_GLOBAL_INT, 31000, rta, 1.0, 0.0, 0.0, int(round(math.degrees(lat) * 1e7)),
-                      int(round(math.degrees(lon) * 1e7)), s["aircraft.altitude"]))
+        items.append(
+            (
+                k,
+                mav.MAV_FRAME_GLOBAL_INT,
+                31000,
+                rta,
+                1.0,
+                0.0,
+                0.0,
+                int(round(math.degrees(lat) * 1e7)),
+                int(round(math.degrees(lon) * 1e7)),
+                s["aircraft.altitude"],
+            )
+        )
     return items
 
 
@@ -159,7 +199,8 @@ def upload_when_free(flight: Flight, timeout: float = 10.0):
 
 
 def test_fuzz_during_a_real_flight_leaves_plan_parameters_and_results_alone_and_counts_every_drop(
-        tmp_path, without_mavlink):
+    tmp_path, without_mavlink
+):
     flight = Flight(tmp_path, signing=False)
     try:
         r = fz.attack(flight.target(), PACKETS, seed=11)
@@ -174,25 +215,28 @@ def test_fuzz_during_a_real_flight_leaves_plan_parameters_and_results_alone_and_
     finally:
         result = flight.close()
     assert result is not None and result.status == "finished", result
-    assert flight.digest.until(59.0) != without_mavlink.until(59.0)    # the accepted mission did change them
+    assert flight.digest.until(59.0) != without_mavlink.until(59.0)  # the accepted mission did change them
     assert_campaign(r)
 
 
 def test_with_signing_every_unsigned_or_badly_signed_write_is_rejected_and_the_results_unchanged(
-        tmp_path, without_mavlink):
+    tmp_path, without_mavlink
+):
     flight = Flight(tmp_path, signing=True)
     try:
-        r = fz.attack(flight.target(), PACKETS, seed=12)      # valid writes included, none signed right
+        r = fz.attack(flight.target(), PACKETS, seed=12)  # valid writes included, none signed right
         assert_results_identical(flight, r, without_mavlink)
     finally:
         result = flight.close()
     assert result is not None and result.status == "finished", result
     exp = r["expected"]
-    assert r["by_category"]["valid_write"] > 100 and exp["writes_unsigned"] > 500 and exp["writes_signed"] > 50
-    assert r["rejected_unsigned"] == exp["writes_unsigned"]            # 100 % of unsigned writes ...
-    assert r["rejected_bad_signature"] == exp["writes_signed"]         # ... and of wrong-key / replayed ones
+    assert (
+        r["by_category"]["valid_write"] > 100 and exp["writes_unsigned"] > 500 and exp["writes_signed"] > 50
+    )
+    assert r["rejected_unsigned"] == exp["writes_unsigned"]  # 100 % of unsigned writes ...
+    assert r["rejected_bad_signature"] == exp["writes_signed"]  # ... and of wrong-key / replayed ones
     assert r["uploads"]["uploads_accepted"] == 0
-    assert r["control_signed_write_accepted"]                          # the right key still writes
+    assert r["control_signed_write_accepted"]  # the right key still writes
     assert_campaign(r)
 
 
@@ -218,7 +262,7 @@ def test_truncated_datagrams_are_counted_as_bad(fake_rig):
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     base = dict(bridge.link.stats)
     try:
-        for n in range(1, len(good)):                  # every proper prefix of a valid packet
+        for n in range(1, len(good)):  # every proper prefix of a valid packet
             sock.sendto(good[:n], bridge.link.local_address)
         deadline = time.monotonic() + 5.0
         while bridge.link.stats["rx_datagrams"] - base["rx_datagrams"] < len(good) - 1:
@@ -230,16 +274,24 @@ def test_truncated_datagrams_are_counted_as_bad(fake_rig):
     assert bridge.link.stats["rx_bad"] - base["rx_bad"] >= len(good) - 1
 
 
-@pytest.mark.parametrize("command, params", [
-    (mav.MAV_CMD_GET_MESSAGE_INTERVAL, (1e9,)), (mav.MAV_CMD_GET_MESSAGE_INTERVAL, (math.nan,)),
-    (mav.MAV_CMD_GET_MESSAGE_INTERVAL, (-5.0,)), (mav.MAV_CMD_REQUEST_MESSAGE, (244.0, 1e9)),
-], ids=["get-1e9", "get-nan", "get-negative", "request-interval-of-1e9"])
-def test_message_interval_of_an_id_outside_uint16_is_answered_without_a_handler_error(fake_rig, command, params):
+@pytest.mark.parametrize(
+    "command, params",
+    [
+        (mav.MAV_CMD_GET_MESSAGE_INTERVAL, (1e9,)),
+        (mav.MAV_CMD_GET_MESSAGE_INTERVAL, (math.nan,)),
+        (mav.MAV_CMD_GET_MESSAGE_INTERVAL, (-5.0,)),
+        (mav.MAV_CMD_REQUEST_MESSAGE, (244.0, 1e9)),
+    ],
+    ids=["get-1e9", "get-nan", "get-negative", "request-interval-of-1e9"],
+)
+def test_message_interval_of_an_id_outside_uint16_is_answered_without_a_handler_error(
+    fake_rig, command, params
+):
     bridge, gcs = fake_rig
     errors = bridge.stats["handler_errors"]
     ack = gcs.command(command, *params)
     assert ack is not None
     time.sleep(0.2)
     assert bridge.stats["handler_errors"] == errors
-    if ack.result == mav.MAV_RESULT_ACCEPTED:          # if accepted, the MESSAGE_INTERVAL must follow
+    if ack.result == mav.MAV_RESULT_ACCEPTED:  # if accepted, the MESSAGE_INTERVAL must follow
         assert gcs.recv("MESSAGE_INTERVAL", 1.0) is not None

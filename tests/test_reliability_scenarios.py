@@ -23,8 +23,14 @@ CATALOGUE = sorted(BAD.glob("*.toml"))
 
 def fly(scenario: str, cwd: Path) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    return subprocess.run([sys.executable, "-m", "fourd_cosim", "fly", scenario, "--out", str(cwd / "out")],
-                          cwd=cwd, env=env, capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "fourd_cosim", "fly", scenario, "--out", str(cwd / "out")],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
 def one_error_line(p: subprocess.CompletedProcess) -> str:
@@ -43,8 +49,14 @@ def nothing_ran(cwd: Path) -> bool:
 
 def test_the_catalogue_covers_the_kinds_of_damage_issue_9_names():
     stems = {p.stem for p in CATALOGUE}
-    assert {"syntax_error", "airspeed_string", "missing_initial", "leg_too_fast", "unknown_aircraft",
-            "airspeed_above_envelope"} <= stems
+    assert {
+        "syntax_error",
+        "airspeed_string",
+        "missing_initial",
+        "leg_too_fast",
+        "unknown_aircraft",
+        "airspeed_above_envelope",
+    } <= stems
     assert len(CATALOGUE) >= 30
 
 
@@ -95,15 +107,19 @@ def _huge_number(d: Path) -> Path:
     return d / "huge.toml"
 
 
-@pytest.mark.parametrize("make, field, value", [
-    (_deep_arrays, "<toml syntax>", "nested too deep"),
-    (_deep_tables, "<toml syntax>", "nested too deep"),
-    (_binary, "<file>", "codec can't decode"),
-    (_empty, "initial", "<missing>"),
-    (_directory, "<file>", "folder.toml"),
-    (_nul_in_string, "<toml syntax>", "Illegal character"),
-    (_huge_number, "initial.airspeed", "inf"),
-], ids=["deep_arrays", "deep_inline_tables", "binary", "empty", "directory", "nul_in_string", "1e400"])
+@pytest.mark.parametrize(
+    "make, field, value",
+    [
+        (_deep_arrays, "<toml syntax>", "nested too deep"),
+        (_deep_tables, "<toml syntax>", "nested too deep"),
+        (_binary, "<file>", "codec can't decode"),
+        (_empty, "initial", "<missing>"),
+        (_directory, "<file>", "folder.toml"),
+        (_nul_in_string, "<toml syntax>", "Illegal character"),
+        (_huge_number, "initial.airspeed", "inf"),
+    ],
+    ids=["deep_arrays", "deep_inline_tables", "binary", "empty", "directory", "nul_in_string", "1e400"],
+)
 def test_files_no_editor_writes_are_user_errors_too(make, field, value, tmp_path):
     path = make(tmp_path)
     line = one_error_line(fly(path.name, tmp_path))

@@ -13,8 +13,14 @@ from fourd_cosim import results as rs
 from fourd_cosim.observer import RunInfo
 from fourd_cosim.scenario import Waypoint
 
-COLS = ["aircraft.north", "aircraft.east", "aircraft.altitude", "guidance.north_ref", "guidance.east_ref",
-        "guidance.down_ref"]
+COLS = [
+    "aircraft.north",
+    "aircraft.east",
+    "aircraft.altitude",
+    "guidance.north_ref",
+    "guidance.east_ref",
+    "guidance.down_ref",
+]
 
 
 def _run(columns, h=0.02, stop=10.0):
@@ -44,7 +50,7 @@ def test_results_written_and_read_back_are_bit_identical(tmp_path: Path, formatt
     assert columns == ["time", *cols]
     expected = np.array(sent)
     assert data.shape == expected.shape
-    assert np.array_equal(data.view(np.uint64), expected.view(np.uint64))      # bit for bit, -0.0 included
+    assert np.array_equal(data.view(np.uint64), expected.view(np.uint64))  # bit for bit, -0.0 included
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["completed"] is True and summary["steps"] == 101 and summary["final_time"] == 100 * 0.02
 
@@ -56,10 +62,10 @@ def test_csv_is_readable_while_running_and_complete_after_interrupt(tmp_path: Pa
     assert json.loads((tmp_path / "summary.json").read_text())["completed"] is False
     for k in range(25):
         w.step(k * 0.02, np.array([float(k)]))
-    w._queue.put(None)               # let the writer thread drain what it has, as a killed run would leave it
+    w._queue.put(None)  # let the writer thread drain what it has, as a killed run would leave it
     w._thread.join()
     columns, data = rs.read_results(tmp_path)
-    assert columns == ["time", *cols] and data.shape == (20, 2)             # two complete blocks
+    assert columns == ["time", *cols] and data.shape == (20, 2)  # two complete blocks
     assert np.array_equal(data[:, 1], np.arange(20.0))
     w._thread = __import__("threading").Thread(target=w._writer, daemon=True)
     w._thread.start()
@@ -88,28 +94,42 @@ def test_log_messages_go_to_events_log_and_summary(tmp_path: Path):
     w.log(1.0, "aircraft", "info", "trimmed")
     w.log(2.0, "guidance", "error", "plan rejected: leg 2")
     w.stop("error: guidance failed")
-    assert (tmp_path / "events.log").read_text().splitlines() == ["1.0\taircraft\tinfo\ttrimmed",
-                                                                   "2.0\tguidance\terror\tplan rejected: leg 2"]
+    assert (tmp_path / "events.log").read_text().splitlines() == [
+        "1.0\taircraft\tinfo\ttrimmed",
+        "2.0\tguidance\terror\tplan rejected: leg 2",
+    ]
     s = json.loads((tmp_path / "summary.json").read_text())
-    assert s["messages"] == [{"time": 2.0, "instance": "guidance", "level": "error", "message": "plan rejected: leg 2"}]
+    assert s["messages"] == [
+        {"time": 2.0, "instance": "guidance", "level": "error", "message": "plan rejected: leg 2"}
+    ]
     assert s["completed"] is False and s["metrics"] is None and "no samples" in s["metrics_error"]
 
 
 # ---- metrics against a hand-built table -----------------------------------------------------------------
 
-def _table(h: float = 0.02, stop: float = 60.0, delay: float = 0.0) -> tuple[dict[str, np.ndarray], list[Waypoint]]:
+
+def _table(
+    h: float = 0.02, stop: float = 60.0, delay: float = 0.0
+) -> tuple[dict[str, np.ndarray], list[Waypoint]]:
     t = np.round(np.arange(0.0, stop + h / 2, h), 12)
     nr, er, altr = 200.0 * t, 50.0 * t, 5000.0 + 2.0 * t
     tf = t - delay
     tab = {
         "time": t,
-        "guidance.north_ref": nr, "guidance.east_ref": er, "guidance.down_ref": -altr,
-        "aircraft.north": 200.0 * tf + 3.0 * np.sin(0.1 * t), "aircraft.east": 50.0 * tf + 4.0 * np.cos(0.05 * t),
+        "guidance.north_ref": nr,
+        "guidance.east_ref": er,
+        "guidance.down_ref": -altr,
+        "aircraft.north": 200.0 * tf + 3.0 * np.sin(0.1 * t),
+        "aircraft.east": 50.0 * tf + 4.0 * np.cos(0.05 * t),
         "aircraft.altitude": 5000.0 + 2.0 * tf + 10.0 * np.sin(0.2 * t) + 1.0,
-        "aircraft.phi": 0.1 * np.sin(t), "guidance.phi_ref": 0.1 * np.sin(t - 0.2),
-        "aircraft.theta": 0.05 + 0.01 * t / stop, "guidance.theta_ref": np.full_like(t, 0.05),
-        "aircraft.psi": np.full_like(t, math.pi - 0.01), "guidance.psi_ref": np.full_like(t, -math.pi + 0.01),
-        "aircraft.elevator": -0.02 + 0.01 * np.sin(0.5 * t), "aircraft.throttle": 0.6 + 0.001 * t,
+        "aircraft.phi": 0.1 * np.sin(t),
+        "guidance.phi_ref": 0.1 * np.sin(t - 0.2),
+        "aircraft.theta": 0.05 + 0.01 * t / stop,
+        "guidance.theta_ref": np.full_like(t, 0.05),
+        "aircraft.psi": np.full_like(t, math.pi - 0.01),
+        "guidance.psi_ref": np.full_like(t, -math.pi + 0.01),
+        "aircraft.elevator": -0.02 + 0.01 * np.sin(0.5 * t),
+        "aircraft.throttle": 0.6 + 0.001 * t,
     }
     wps = [Waypoint(200.0 * tw, 50.0 * tw, 5000.0 + 2.0 * tw, tw) for tw in (0.0, 20.0, 40.0, 55.0)]
     return tab, wps
@@ -120,37 +140,39 @@ def test_tracking_errors_match_an_independent_numpy_computation():
     m = rs.compute_metrics(tab, wps)
     dn = tab["aircraft.north"] - tab["guidance.north_ref"]
     de = tab["aircraft.east"] - tab["guidance.east_ref"]
-    eh = np.sqrt(dn ** 2 + de ** 2)
+    eh = np.sqrt(dn**2 + de**2)
     ev = tab["aircraft.altitude"] - (-tab["guidance.down_ref"])
     assert m["samples"] == len(tab["time"]) and m["duration"] == pytest.approx(60.0)
     assert m["horizontal_error"]["max"] == pytest.approx(eh.max(), rel=1e-12)
-    assert m["horizontal_error"]["rms"] == pytest.approx(np.sqrt(np.mean(eh ** 2)), rel=1e-12)
+    assert m["horizontal_error"]["rms"] == pytest.approx(np.sqrt(np.mean(eh**2)), rel=1e-12)
     assert m["vertical_error"]["max_abs"] == pytest.approx(np.abs(ev).max(), rel=1e-12)
-    assert m["vertical_error"]["max_abs"] == pytest.approx(11.0, abs=1e-3)       # 10 sin + 1 bias
+    assert m["vertical_error"]["max_abs"] == pytest.approx(11.0, abs=1e-3)  # 10 sin + 1 bias
     assert m["vertical_error"]["mean"] == pytest.approx(ev.mean(), rel=1e-12)
-    assert m["vertical_error"]["rms"] == pytest.approx(np.sqrt(np.mean(ev ** 2)), rel=1e-12)
+    assert m["vertical_error"]["rms"] == pytest.approx(np.sqrt(np.mean(ev**2)), rel=1e-12)
     att = m["attitude_error"]
     dphi = tab["aircraft.phi"] - tab["guidance.phi_ref"]
     assert att["phi"]["max_abs"] == pytest.approx(np.abs(dphi).max(), rel=1e-12)
     assert att["theta"]["max_abs"] == pytest.approx(0.01, rel=1e-12)
-    assert att["psi"]["max_abs"] == pytest.approx(0.02, abs=1e-12)           # across ±pi: 0.02, not 2pi - 0.02
+    assert att["psi"]["max_abs"] == pytest.approx(0.02, abs=1e-12)  # across ±pi: 0.02, not 2pi - 0.02
     assert att["psi"]["rms"] == pytest.approx(0.02, abs=1e-12)
 
 
 def test_eta_error_is_the_delay_of_the_flown_trajectory():
     tab, wps = _table(delay=2.0)
-    tab["aircraft.north"] = 200.0 * (tab["time"] - 2.0)       # no lateral/vertical wobble: exact passages
+    tab["aircraft.north"] = 200.0 * (tab["time"] - 2.0)  # no lateral/vertical wobble: exact passages
     tab["aircraft.east"] = 50.0 * (tab["time"] - 2.0)
     tab["aircraft.altitude"] = 5000.0 + 2.0 * (tab["time"] - 2.0)
     eta = rs.compute_metrics(tab, wps)["eta_error"]
     assert [e["waypoint"] for e in eta] == [1, 2, 3, 4]
     for e in eta[1:]:
-        assert e["eta_error"] == pytest.approx(2.0, abs=1e-9) and e["miss_distance"] == pytest.approx(0.0, abs=1e-6)
-    assert eta[0]["passage_time"] == 2.0          # the window of the first waypoint starts at -inf
+        assert e["eta_error"] == pytest.approx(2.0, abs=1e-9) and e["miss_distance"] == pytest.approx(
+            0.0, abs=1e-6
+        )
+    assert eta[0]["passage_time"] == 2.0  # the window of the first waypoint starts at -inf
 
 
 def test_eta_error_between_samples_and_miss_distance_are_exact_for_straight_flight():
-    delay, offset = 2.013, 7.0                      # not a multiple of the 0.02 s step; 7 m to the side
+    delay, offset = 2.013, 7.0  # not a multiple of the 0.02 s step; 7 m to the side
     tab, wps = _table()
     t = tab["time"] - delay
     tab["aircraft.north"], tab["aircraft.east"] = 200.0 * t, 50.0 * t + offset
@@ -169,7 +191,7 @@ def test_eta_error_between_samples_and_miss_distance_are_exact_for_straight_flig
 def test_eta_of_waypoints_not_reached_is_none():
     tab, wps = _table(stop=30.0)
     eta = rs.compute_metrics(tab, wps)["eta_error"]
-    assert eta[1]["eta_error"] is not None                    # window [10, 30] complete
+    assert eta[1]["eta_error"] is not None  # window [10, 30] complete
     assert eta[2]["eta_error"] is None and eta[3]["eta_error"] is None
 
 
@@ -180,8 +202,12 @@ def test_control_usage_is_measured_about_the_initial_trim():
     assert set(c) == {"elevator", "throttle"}
     assert c["elevator"]["max_abs_deviation"] == pytest.approx(np.abs(u - u[0]).max(), rel=1e-12)
     assert c["elevator"]["rms_deviation"] == pytest.approx(np.sqrt(np.mean((u - u[0]) ** 2)), rel=1e-12)
-    assert c["elevator"]["rms_rate"] == pytest.approx(np.sqrt(np.mean((np.diff(u) / np.diff(t)) ** 2)), rel=1e-12)
-    assert c["elevator"]["rms_rate"] == pytest.approx(0.005 / math.sqrt(2), rel=1e-2)   # d/dt 0.01 sin(0.5t), 4.8 periods
+    assert c["elevator"]["rms_rate"] == pytest.approx(
+        np.sqrt(np.mean((np.diff(u) / np.diff(t)) ** 2)), rel=1e-12
+    )
+    assert c["elevator"]["rms_rate"] == pytest.approx(
+        0.005 / math.sqrt(2), rel=1e-2
+    )  # d/dt 0.01 sin(0.5t), 4.8 periods
     assert c["throttle"]["total_variation"] == pytest.approx(0.06, rel=1e-9)
 
 
@@ -196,7 +222,7 @@ def test_metrics_of_a_partial_table_have_only_the_computable_sections():
 def test_summary_holds_metrics_and_scenario_when_run_from_a_scenario(tmp_path: Path):
     tab, wps = _table(stop=2.0)
 
-    class S:   # the attributes of fourd_cosim.scenario.Scenario the summary reads
+    class S:  # the attributes of fourd_cosim.scenario.Scenario the summary reads
         name, source, controller, aircraft = "unit", "<test>", "NID", "b747_cruise_low"
         turbulence = type("T", (), {"intensity": "none", "seed": 3})()
         waypoints = wps
@@ -209,5 +235,7 @@ def test_summary_holds_metrics_and_scenario_when_run_from_a_scenario(tmp_path: P
     w.stop("finished")
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["scenario"]["waypoints"][1] == [4000.0, 1000.0, 5040.0, 20.0]
-    assert s["metrics"]["horizontal_error"]["max"] == pytest.approx(rs.compute_metrics(tab)["horizontal_error"]["max"])
-    assert s["metrics"]["eta_error"][3]["eta_error"] is None          # 55 s not reached in 2 s
+    assert s["metrics"]["horizontal_error"]["max"] == pytest.approx(
+        rs.compute_metrics(tab)["horizontal_error"]["max"]
+    )
+    assert s["metrics"]["eta_error"][3]["eta_error"] is None  # 55 s not reached in 2 s

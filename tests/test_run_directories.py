@@ -21,8 +21,10 @@ from support.models import REPO
 
 FLY = [sys.executable, "-m", "fourd_cosim", "fly", "-q", "--stop-time", "4"]
 # `fly` with the clock of the default directory name pinned, so that both processes start "in the same second"
-PINNED = ("import sys, time; time.strftime = lambda fmt, *a: '20260101-120000'; "
-          "from fourd_cosim.cli import main; sys.exit(main(sys.argv[1:]))")
+PINNED = (
+    "import sys, time; time.strftime = lambda fmt, *a: '20260101-120000'; "
+    "from fourd_cosim.cli import main; sys.exit(main(sys.argv[1:]))"
+)
 
 
 def _env() -> dict[str, str]:
@@ -34,8 +36,15 @@ def fly(cwd: Path, *args: str, limit_bytes: int | None = None) -> subprocess.Com
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, resource.RLIM_INFINITY))
 
-    return subprocess.run([*FLY, *args], cwd=cwd, env=_env(), capture_output=True, text=True, timeout=300,
-                          preexec_fn=limit if limit_bytes else None)
+    return subprocess.run(
+        [*FLY, *args],
+        cwd=cwd,
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=300,
+        preexec_fn=limit if limit_bytes else None,
+    )
 
 
 def sha(path: Path) -> str:
@@ -54,9 +63,17 @@ def assert_complete_rows(csv: Path, rows: int | None = None) -> int:
 
 
 def test_two_runs_started_in_the_same_second_get_two_directories(tmp_path):
-    procs = [subprocess.Popen([sys.executable, "-c", PINNED, "fly", "-q", "--stop-time", "4"], cwd=tmp_path,
-                              env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-             for _ in range(2)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", PINNED, "fly", "-q", "--stop-time", "4"],
+            cwd=tmp_path,
+            env=_env(),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for _ in range(2)
+    ]
     for p in procs:
         out, err = p.communicate(timeout=300)
         assert p.returncode == 0, err
@@ -74,7 +91,8 @@ def test_out_onto_an_earlier_run_is_refused_and_leaves_it_unchanged(tmp_path):
     assert p.returncode == 2
     assert p.stderr.strip().splitlines() == [
         "fourd-cosim: error: --out run: holds an earlier run (results.csv): expected a new or empty directory "
-        "(or --overwrite to replace that run)"]
+        "(or --overwrite to replace that run)"
+    ]
     assert {f.name: sha(f) for f in (tmp_path / "run").iterdir()} == before
 
 
@@ -99,7 +117,8 @@ def test_an_uncreatable_out_is_one_line_before_the_run_and_creates_nothing(tmp_p
     p = fly(tmp_path, "--out", "file/run")
     assert p.returncode == 2
     assert p.stderr.strip().splitlines() == [
-        "fourd-cosim: error: --out file/run: cannot create it (Not a directory): expected a writable location"]
+        "fourd-cosim: error: --out file/run: cannot create it (Not a directory): expected a writable location"
+    ]
     assert sorted(f.name for f in tmp_path.iterdir()) == ["file"]
 
 
@@ -109,8 +128,9 @@ def test_a_full_location_is_one_line_before_the_run_and_leaves_no_directory(tmp_
     [line] = p.stderr.strip().splitlines()
     # the first write is the preflight's (the FMUs unpacked for a dry initialisation, before any run
     # directory is made: fourd_cosim/preflight.py), else the run directory's probe
-    assert ("cannot unpack" in line or line.startswith("fourd-cosim: error: --out runs/")) and \
-        "(File too large)" in line, line
+    assert (
+        "cannot unpack" in line or line.startswith("fourd-cosim: error: --out runs/")
+    ) and "(File too large)" in line, line
     assert not (tmp_path / "runs").exists() or list((tmp_path / "runs").iterdir()) == []
 
 
@@ -119,8 +139,11 @@ def test_a_disk_filling_up_during_the_run_stops_it_cleanly_keeping_the_rows_befo
     assert p.returncode == 1
     assert "Traceback" not in p.stderr
     last = p.stderr.strip().splitlines()[-1]
-    match = re.fullmatch(r"fourd-cosim: error: run failed: ResultsWriteError: writing run/results\.csv failed "
-                         r"\(\[Errno 27\] File too large\); the first (\d+) rows are kept", last)
+    match = re.fullmatch(
+        r"fourd-cosim: error: run failed: ResultsWriteError: writing run/results\.csv failed "
+        r"\(\[Errno 27\] File too large\); the first (\d+) rows are kept",
+        last,
+    )
     assert match, last
     kept = int(match.group(1))
     # how many rows fit under the limit depends on the rows' widths; what is kept must be exactly what the

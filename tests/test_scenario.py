@@ -24,7 +24,8 @@ def aircraft_dir(tmp_path: Path) -> Path:
     d.mkdir()
     (d / "b747_cruise_low.toml").write_text(
         "mass = 288773.0\nwingspan = 59.74\n[aero]\nCL0 = 0.21\n"
-        "[envelope]\nairspeed_min = 80.0\nairspeed_max = 290.0\naltitude_min = 0.0\naltitude_max = 13700.0\n")
+        "[envelope]\nairspeed_min = 80.0\nairspeed_max = 290.0\naltitude_min = 0.0\naltitude_max = 13700.0\n"
+    )
     return d
 
 
@@ -60,11 +61,17 @@ def test_default_scenario_is_the_papers_test_case(aircraft_dir: Path):
     s = sc.default_scenario(aircraft_dir)
     assert s.source == "<default>"
     assert [(w.north, w.east, w.altitude, w.time) for w in s.waypoints] == [
-        (0, 0, 5000, 0), (24000, 6000, 5300, 125), (44000, 22000, 5700, 255), (60000, 44000, 6000, 395)]
+        (0, 0, 5000, 0),
+        (24000, 6000, 5300, 125),
+        (44000, 22000, 5700, 255),
+        (60000, 44000, 6000, 395),
+    ]
     assert s.initial == sc.InitialCondition(0.0, 0.0, 5000.0, 200.0, 0.2450, 0.0)
     assert (s.step_size, s.stop_time, s.controller, s.aircraft) == (0.02, 420.0, "NID", "b747_cruise_low")
     assert s.turbulence == sc.TurbulenceSettings("moderate", 1, None)
-    assert math.degrees(s.origin_lat) == pytest.approx(43.6) and math.degrees(s.origin_lon) == pytest.approx(1.4)
+    assert math.degrees(s.origin_lat) == pytest.approx(43.6) and math.degrees(s.origin_lon) == pytest.approx(
+        1.4
+    )
     # the data set's tables only group parameters; the envelope is not a parameter
     assert s.aircraft_parameters == {"mass": 288773.0, "wingspan": 59.74, "CL0": 0.21}
 
@@ -90,8 +97,12 @@ def test_stop_time_defaults_to_last_arrival_plus_margin(tmp_path: Path, aircraft
 
 
 def test_degree_keys_are_converted_to_radians(tmp_path: Path, aircraft_dir: Path):
-    text = (SCENARIOS / "default.toml").read_text().replace("heading = 0.2450", "heading_deg = 90.0") \
+    text = (
+        (SCENARIOS / "default.toml")
+        .read_text()
+        .replace("heading = 0.2450", "heading_deg = 90.0")
         .replace("flight_path_angle = 0.0 ", "flight_path_angle_deg = 2.0 ")
+    )
     (tmp_path / "s.toml").write_text(text)
     s = sc.load_scenario(tmp_path / "s.toml", aircraft_dir)
     assert s.initial.heading == pytest.approx(math.pi / 2, abs=1e-15)
@@ -100,7 +111,11 @@ def test_degree_keys_are_converted_to_radians(tmp_path: Path, aircraft_dir: Path
 
 def test_aircraft_given_as_a_file_next_to_the_scenario(tmp_path: Path, aircraft_dir: Path):
     (tmp_path / "my_plane.toml").write_text((aircraft_dir / "b747_cruise_low.toml").read_text())
-    text = (SCENARIOS / "default.toml").read_text().replace('aircraft = "b747_cruise_low"', 'aircraft = "my_plane.toml"')
+    text = (
+        (SCENARIOS / "default.toml")
+        .read_text()
+        .replace('aircraft = "b747_cruise_low"', 'aircraft = "my_plane.toml"')
+    )
     (tmp_path / "s.toml").write_text(text)
     s = sc.load_scenario(tmp_path / "s.toml")
     assert Path(s.aircraft_file) == tmp_path / "my_plane.toml"
@@ -108,13 +123,20 @@ def test_aircraft_given_as_a_file_next_to_the_scenario(tmp_path: Path, aircraft_
 
 def test_initial_airspeed_below_the_data_sets_stall_speed_is_rejected(tmp_path: Path, aircraft_dir: Path):
     (aircraft_dir / "heavy.toml").write_text("mass = 288773.0\nwing_area = 510.97\nCL_max = 1.2\n")
-    text = (SCENARIOS / "default.toml").read_text().replace('aircraft = "b747_cruise_low"', 'aircraft = "heavy"') \
+    text = (
+        (SCENARIOS / "default.toml")
+        .read_text()
+        .replace('aircraft = "b747_cruise_low"', 'aircraft = "heavy"')
         .replace("airspeed = 200.0", "airspeed = 100.0")
+    )
     (tmp_path / "s.toml").write_text(text)
-    rho = 1.225 * (1 - 0.0065 * 5000.0 / 288.15) ** 4.255877          # ISA density at 5000 m
+    rho = 1.225 * (1 - 0.0065 * 5000.0 / 288.15) ** 4.255877  # ISA density at 5000 m
     v_s = math.sqrt(2 * 288773.0 * 9.80665 / (rho * 510.97 * 1.2))
-    with pytest.raises(sc.ScenarioError, match=rf"initial\.airspeed = 100\.0: expected an airspeed above the "
-                                               rf"1-g stall speed .* {v_s:.1f} m/s"):
+    with pytest.raises(
+        sc.ScenarioError,
+        match=rf"initial\.airspeed = 100\.0: expected an airspeed above the "
+        rf"1-g stall speed .* {v_s:.1f} m/s",
+    ):
         sc.load_scenario(tmp_path / "s.toml", aircraft_dir)
 
 
@@ -132,20 +154,29 @@ def test_data_set_defining_a_parameter_twice_is_rejected(tmp_path: Path):
 
 # ---- overrides ----------------------------------------------------------------------------------------
 
+
 def test_overrides_replace_controller_turbulence_seed_and_stop(aircraft_dir: Path):
     s = sc.default_scenario(aircraft_dir)
     o = sc.with_overrides(s, controller="mpc", turbulence="SEVERE", seed=42, stop_time=10.0)
-    assert (o.controller, o.turbulence.intensity, o.turbulence.seed, o.stop_time) == ("MPC", "severe", 42, 10.0)
-    assert s.controller == "NID" and s.turbulence.seed == 1          # the original is untouched
+    assert (o.controller, o.turbulence.intensity, o.turbulence.seed, o.stop_time) == (
+        "MPC",
+        "severe",
+        42,
+        10.0,
+    )
+    assert s.controller == "NID" and s.turbulence.seed == 1  # the original is untouched
 
 
-@pytest.mark.parametrize("kwargs, field", [
-    (dict(controller="LQR"), "controller"),
-    (dict(turbulence="hurricane"), "turbulence.intensity"),
-    (dict(seed=-1), "turbulence.seed"),
-    (dict(stop_time=0.0), "simulation.stop_time"),
-    (dict(step_size=5.0), "simulation.step_size"),
-])
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        (dict(controller="LQR"), "controller"),
+        (dict(turbulence="hurricane"), "turbulence.intensity"),
+        (dict(seed=-1), "turbulence.seed"),
+        (dict(stop_time=0.0), "simulation.stop_time"),
+        (dict(step_size=5.0), "simulation.step_size"),
+    ],
+)
 def test_bad_override_names_its_field(aircraft_dir: Path, kwargs, field):
     with pytest.raises(sc.ScenarioError) as info:
         sc.with_overrides(sc.default_scenario(aircraft_dir), **kwargs)
@@ -154,6 +185,7 @@ def test_bad_override_names_its_field(aircraft_dir: Path, kwargs, field):
 
 
 # ---- flight levels: against the published ICAO standard atmosphere -----------------------------------
+
 
 def _isa_pressure(h: float) -> float:
     """ICAO standard atmosphere, troposphere and lower stratosphere (Pa) at geopotential altitude h (m)."""
@@ -169,8 +201,12 @@ def test_flight_level_altitude_has_the_isa_table_pressure(level: int, hpa: float
 
 
 def test_flight_level_strings_are_parsed(tmp_path: Path, aircraft_dir: Path):
-    text = (SCENARIOS / "default.toml").read_text().replace("altitude = 5300.0", 'altitude = "FL180"') \
+    text = (
+        (SCENARIOS / "default.toml")
+        .read_text()
+        .replace("altitude = 5300.0", 'altitude = "FL180"')
         .replace("altitude = 5700.0", 'altitude = "fl 190"')
+    )
     (tmp_path / "s.toml").write_text(text)
     s = sc.load_scenario(tmp_path / "s.toml", aircraft_dir)
     assert s.waypoints[1].altitude == pytest.approx(18000 * 0.3048, abs=1e-9)
@@ -179,9 +215,12 @@ def test_flight_level_strings_are_parsed(tmp_path: Path, aircraft_dir: Path):
 
 # ---- latitude/longitude waypoints (the conversion itself: tests/test_geodesy.py) ----------------------
 
+
 def test_latlon_example_scenario_converts_waypoints(aircraft_dir: Path):
     s = sc.load_scenario(SCENARIOS / "example_latlon_flight_levels.toml", aircraft_dir)
-    dist, az = vincenty_inverse(math.radians(43.6), math.radians(1.4), math.radians(43.78), math.radians(1.55))
+    dist, az = vincenty_inverse(
+        math.radians(43.6), math.radians(1.4), math.radians(43.78), math.radians(1.55)
+    )
     w = s.waypoints[1]
     assert math.hypot(w.north, w.east) == pytest.approx(dist, abs=2.0)
     assert math.atan2(w.east, w.north) == pytest.approx(az, abs=1e-4)
@@ -200,12 +239,20 @@ def _with(tmp_path: Path, extra: str, name: str = "s.toml") -> Path:
 
 
 def test_wind_table_is_read_in_si_with_the_direction_it_blows_from(tmp_path: Path):
-    s = sc.load_scenario(_with(tmp_path, "[wind]\nspeed = 15.0\ndirection_deg = 270.0\nup = 2.0\nshear = \"terminal\"\n"))
+    s = sc.load_scenario(
+        _with(tmp_path, '[wind]\nspeed = 15.0\ndirection_deg = 270.0\nup = 2.0\nshear = "terminal"\n')
+    )
     assert s.wind == sc.Wind(speed=15.0, direction=math.radians(270.0), down=-2.0, shear="terminal")
-    assert s.wind.parameters() == {"wind_speed": 15.0, "wind_direction": math.radians(270.0),
-                                   "wind_vertical": -2.0, "wind_shear": "terminal"}
+    assert s.wind.parameters() == {
+        "wind_speed": 15.0,
+        "wind_direction": math.radians(270.0),
+        "wind_vertical": -2.0,
+        "wind_shear": "terminal",
+    }
     assert s.wind.describe() == "15 m/s from 270 deg, 2 m/s up, terminal shear"
-    radians = sc.load_scenario(_with(tmp_path, "[wind]\nspeed = 15.0\ndirection = 4.71238898038469\n", "r.toml"))
+    radians = sc.load_scenario(
+        _with(tmp_path, "[wind]\nspeed = 15.0\ndirection = 4.71238898038469\n", "r.toml")
+    )
     assert radians.wind.direction == pytest.approx(math.radians(270.0)) and radians.wind.down == 0.0
     calm = sc.load_scenario(_with(tmp_path, "[wind]\nspeed = 0.0\n", "c.toml"))
     assert calm.wind == sc.Wind()
@@ -213,11 +260,13 @@ def test_wind_table_is_read_in_si_with_the_direction_it_blows_from(tmp_path: Pat
 
 
 def test_wind_direction_key_in_radians_refuses_a_value_in_degrees(tmp_path: Path):
-    with pytest.raises(sc.ScenarioError, match=r"wind\.direction = 270\.0: expected .* rad \(for degrees use direction_deg\)"):
+    with pytest.raises(
+        sc.ScenarioError, match=r"wind\.direction = 270\.0: expected .* rad \(for degrees use direction_deg\)"
+    ):
         sc.load_scenario(_with(tmp_path, "[wind]\nspeed = 15.0\ndirection = 270.0\n"))
 
 
-@pytest.mark.parametrize("value", ["-5", "1e9", "nan", "\"fast\""])
+@pytest.mark.parametrize("value", ["-5", "1e9", "nan", '"fast"'])
 def test_raw_wind_speed_override_is_checked_like_the_wind_table(tmp_path: Path, value: str):
     """Issue 18: wind_speed = -5 used to fail at run time (exit 1), 1e9 as "no trim" without the wind named."""
     with pytest.raises(sc.ScenarioError) as info:
@@ -228,41 +277,75 @@ def test_raw_wind_speed_override_is_checked_like_the_wind_table(tmp_path: Path, 
 
 def test_wind_table_and_a_raw_wind_override_together_are_refused(tmp_path: Path):
     text = "[wind]\nspeed = 10.0\ndirection_deg = 90.0\n[parameters.turbulence]\nwind_speed = 12.0\n"
-    with pytest.raises(sc.ScenarioError, match=r"parameters\.turbulence\.wind_speed = 12\.0: expected the wind "
-                                               r"given in one place: the \[wind\] table sets it already"):
+    with pytest.raises(
+        sc.ScenarioError,
+        match=r"parameters\.turbulence\.wind_speed = 12\.0: expected the wind "
+        r"given in one place: the \[wind\] table sets it already",
+    ):
         sc.load_scenario(_with(tmp_path, text))
     # a raw override alone still works, for every wind_* parameter
-    s = sc.load_scenario(_with(tmp_path, "[parameters.turbulence]\nwind_speed = 12.0\nwind_direction = 1.0\n"
-                                         "wind_shear = \"other\"\nwind_vertical = 1.5\n", "raw.toml"))
+    s = sc.load_scenario(
+        _with(
+            tmp_path,
+            "[parameters.turbulence]\nwind_speed = 12.0\nwind_direction = 1.0\n"
+            'wind_shear = "other"\nwind_vertical = 1.5\n',
+            "raw.toml",
+        )
+    )
     assert s.wind is None and s.parameters["turbulence"]["wind_speed"] == 12.0
 
 
 def test_cli_wind_option_parses_speed_at_direction_from(tmp_path: Path):
     assert sc.parse_wind("15@270") == sc.Wind(speed=15.0, direction=math.radians(270.0))
-    for bad, field in (("15", "wind"), ("15@west", "wind"), ("-1@90", "wind.speed"), ("10@400", "wind.direction_deg"),
-                       ("inf@0", "wind.speed")):
+    for bad, field in (
+        ("15", "wind"),
+        ("15@west", "wind"),
+        ("-1@90", "wind.speed"),
+        ("10@400", "wind.direction_deg"),
+        ("inf@0", "wind.speed"),
+    ):
         with pytest.raises(sc.ScenarioError) as info:
             sc.parse_wind(bad)
         assert info.value.field == field and str(info.value).startswith("--wind: ")
     # --wind replaces speed and direction, keeps the file's vertical component and shear
-    s = sc.load_scenario(_with(tmp_path, "[wind]\nspeed = 5.0\ndirection_deg = 10.0\ndown = 1.0\nshear = \"other\"\n"))
+    s = sc.load_scenario(
+        _with(tmp_path, '[wind]\nspeed = 5.0\ndirection_deg = 10.0\ndown = 1.0\nshear = "other"\n')
+    )
     o = sc.with_overrides(s, wind="20@180")
     assert o.wind == sc.Wind(speed=20.0, direction=math.pi, down=1.0, shear="other")
     raw = sc.load_scenario(_with(tmp_path, "[parameters.turbulence]\nwind_speed = 12.0\n", "raw.toml"))
-    with pytest.raises(sc.ScenarioError, match=r"wind_speed = 12\.0: expected the wind given in one place: --wind"):
+    with pytest.raises(
+        sc.ScenarioError, match=r"wind_speed = 12\.0: expected the wind given in one place: --wind"
+    ):
         sc.with_overrides(raw, wind="20@180")
 
 
 def test_set_items_are_typed_like_toml_values_and_checked_like_parameter_tables():
-    got = sc.parse_set(["guidance.K_L=0.001", "guidance.mpc_P=20", "guidance.nid_servo_compensation=false",
-                        "turbulence.intensity=severe", 'turbulence.spec="MIL-HDBK-1797"', "guidance.wp_north[2]=1e4",
-                        "guidance.K_L=0.002"])
-    assert got == {"guidance": {"K_L": 0.002, "mpc_P": 20, "nid_servo_compensation": False, "wp_north[2]": 1e4},
-                   "turbulence": {"intensity": "severe", "spec": "MIL-HDBK-1797"}}
+    got = sc.parse_set(
+        [
+            "guidance.K_L=0.001",
+            "guidance.mpc_P=20",
+            "guidance.nid_servo_compensation=false",
+            "turbulence.intensity=severe",
+            'turbulence.spec="MIL-HDBK-1797"',
+            "guidance.wp_north[2]=1e4",
+            "guidance.K_L=0.002",
+        ]
+    )
+    assert got == {
+        "guidance": {"K_L": 0.002, "mpc_P": 20, "nid_servo_compensation": False, "wp_north[2]": 1e4},
+        "turbulence": {"intensity": "severe", "spec": "MIL-HDBK-1797"},
+    }
     assert isinstance(got["guidance"]["mpc_P"], int)
-    for bad, field in (("guidance.K_L", "guidance.K_L"), ("K_L=1", "K_L"), ("autopilot.K=1", "parameters.autopilot"),
-                       ("guidance.K L=1", "parameters.guidance.K L"), ("guidance.K_L=nan", "parameters.guidance.K_L"),
-                       ("guidance.K_L=[1, 2]", "parameters.guidance.K_L"), ("guidance.K_L=", "guidance.K_L")):
+    for bad, field in (
+        ("guidance.K_L", "guidance.K_L"),
+        ("K_L=1", "K_L"),
+        ("autopilot.K=1", "parameters.autopilot"),
+        ("guidance.K L=1", "parameters.guidance.K L"),
+        ("guidance.K_L=nan", "parameters.guidance.K_L"),
+        ("guidance.K_L=[1, 2]", "parameters.guidance.K_L"),
+        ("guidance.K_L=", "guidance.K_L"),
+    ):
         with pytest.raises(sc.ScenarioError) as info:
             sc.parse_set([bad])
         assert info.value.field == field, str(info.value)
@@ -273,12 +356,17 @@ def test_set_overrides_go_over_the_files_parameters_and_respect_the_wind_rules(t
     s = sc.load_scenario(SCENARIOS / "example_mpc_still_air.toml")
     o = sc.with_overrides(s, parameters=["guidance.K_L=0.002", "aircraft.dt_internal=0.005"])
     assert o.parameters["guidance"]["K_L"] == 0.002 and o.parameters["aircraft"]["dt_internal"] == 0.005
-    assert {k: v for k, v in o.parameters["guidance"].items() if k != "K_L"} == \
-        {k: v for k, v in s.parameters.get("guidance", {}).items() if k != "K_L"}
-    with pytest.raises(sc.ScenarioError, match=r"^--set: parameters\.turbulence\.wind_speed = -5: expected a steady"):
+    assert {k: v for k, v in o.parameters["guidance"].items() if k != "K_L"} == {
+        k: v for k, v in s.parameters.get("guidance", {}).items() if k != "K_L"
+    }
+    with pytest.raises(
+        sc.ScenarioError, match=r"^--set: parameters\.turbulence\.wind_speed = -5: expected a steady"
+    ):
         sc.with_overrides(s, parameters=["turbulence.wind_speed=-5"])
     windy = sc.load_scenario(_with(tmp_path, "[wind]\nspeed = 10.0\ndirection_deg = 90.0\n"))
-    with pytest.raises(sc.ScenarioError, match=r"^--set: parameters\.turbulence\.wind_direction = 1: expected the wind"):
+    with pytest.raises(
+        sc.ScenarioError, match=r"^--set: parameters\.turbulence\.wind_direction = 1: expected the wind"
+    ):
         sc.with_overrides(windy, parameters=["turbulence.wind_direction=1"])
 
 
@@ -288,9 +376,12 @@ def test_shipped_scenarios_are_found_by_name_and_listed_with_descriptions():
     assert by_name == by_path
     listed = sc.shipped_scenarios()
     assert [n for n, _, _ in listed] == sorted(p.stem for p in SCENARIOS.glob("*.toml"))
-    assert all(d for _, d, _ in listed), listed      # every shipped scenario says what it is
-    with pytest.raises(sc.ScenarioError, match=r"^no_such_name: <file> = 'no_such_name': expected an existing scenario "
-                                               r"file or the name of a shipped scenario \(one of: default, "):
+    assert all(d for _, d, _ in listed), listed  # every shipped scenario says what it is
+    with pytest.raises(
+        sc.ScenarioError,
+        match=r"^no_such_name: <file> = 'no_such_name': expected an existing scenario "
+        r"file or the name of a shipped scenario \(one of: default, ",
+    ):
         sc.load_scenario("no_such_name")
 
 
@@ -308,26 +399,40 @@ def test_alpha_limits_are_where_the_data_sets_linear_lift_reaches_cl_max():
         # CL(alpha) = CL_0 + CL_alpha alpha = +-CL_max at the limits
         assert cl0 + cla * env.alpha_max == pytest.approx(clmax)
         assert cl0 + cla * env.alpha_min == pytest.approx(-clmax)
-        assert 1.0 / math.cos(env.bank_max) == pytest.approx(2.5)      # level turn at the +2.5 g limit
+        assert 1.0 / math.cos(env.bank_max) == pytest.approx(2.5)  # level turn at the +2.5 g limit
         assert (env.load_factor_min, env.load_factor_max) == (-1.0, 2.5)
 
 
 def test_limits_table_overrides_the_envelope_and_keeps_the_rest(tmp_path: Path):
-    s = sc.load_scenario(_with(tmp_path, "[limits]\nbank_max_deg = 45.0\nload_factor_max = 2.0\nalpha_max = 0.2\n"))
+    s = sc.load_scenario(
+        _with(tmp_path, "[limits]\nbank_max_deg = 45.0\nload_factor_max = 2.0\nalpha_max = 0.2\n")
+    )
     base = sc.limits_from_envelope(s.envelope)
-    assert s.limits == sc.Limits(**{**base.__dict__, "bank_max": math.radians(45.0), "load_factor_max": 2.0,
-                                    "alpha_max": 0.2})
+    assert s.limits == sc.Limits(
+        **{**base.__dict__, "bank_max": math.radians(45.0), "load_factor_max": 2.0, "alpha_max": 0.2}
+    )
     off = sc.load_scenario(_with(tmp_path, "[limits]\nenabled = false\n", "off.toml"))
     assert off.limits.enabled is False and sc.load_scenario(SCENARIOS / "default.toml").limits is None
 
 
 def test_data_set_envelope_table_may_set_departure_limits(tmp_path: Path):
-    (tmp_path / "plane.toml").write_text("mass = 1.0\n[envelope]\nairspeed_min = 60.0\nairspeed_max = 250.0\n"
-                                         "altitude_min = 0.0\naltitude_max = 12000.0\nbank_max_deg = 60.0\n"
-                                         "alpha_min = -0.1\nalpha_max = 0.25\nload_factor_max = 3.0\n")
+    (tmp_path / "plane.toml").write_text(
+        "mass = 1.0\n[envelope]\nairspeed_min = 60.0\nairspeed_max = 250.0\n"
+        "altitude_min = 0.0\naltitude_max = 12000.0\nbank_max_deg = 60.0\n"
+        "alpha_min = -0.1\nalpha_max = 0.25\nload_factor_max = 3.0\n"
+    )
     env = sc.load_aircraft("plane", tmp_path).envelope
-    assert (env.bank_max, env.alpha_min, env.alpha_max, env.load_factor_max) == (math.radians(60.0), -0.1, 0.25, 3.0)
-    (tmp_path / "bad.toml").write_text("mass = 1.0\n[envelope]\nairspeed_min = 60.0\nairspeed_max = 250.0\n"
-                                       "altitude_min = 0.0\naltitude_max = 12000.0\nload_factor_min = 1.5\n")
-    with pytest.raises(sc.ScenarioError, match=r"envelope\.load_factor_min = 1\.5: expected a load factor below 1 g"):
+    assert (env.bank_max, env.alpha_min, env.alpha_max, env.load_factor_max) == (
+        math.radians(60.0),
+        -0.1,
+        0.25,
+        3.0,
+    )
+    (tmp_path / "bad.toml").write_text(
+        "mass = 1.0\n[envelope]\nairspeed_min = 60.0\nairspeed_max = 250.0\n"
+        "altitude_min = 0.0\naltitude_max = 12000.0\nload_factor_min = 1.5\n"
+    )
+    with pytest.raises(
+        sc.ScenarioError, match=r"envelope\.load_factor_min = 1\.5: expected a load factor below 1 g"
+    ):
         sc.load_aircraft("bad", tmp_path)

@@ -34,13 +34,35 @@ class FmuSpline(ctypes.Structure):
 def lib(tmp_path_factory):
     """Compile fmu_spline.c with the project's warning flags into a ctypes library."""
     out = tmp_path_factory.mktemp("spline") / "libspline.so"
-    cmd = ["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fPIC",
-           str(COMMON / "fmu_spline.c"), "-o", str(out), "-lm"]
+    cmd = [
+        "gcc",
+        "-std=c99",
+        "-O2",
+        "-Wall",
+        "-Wextra",
+        "-Werror",
+        "-shared",
+        "-fPIC",
+        str(COMMON / "fmu_spline.c"),
+        "-o",
+        str(out),
+        "-lm",
+    ]
     subprocess.run(cmd, check=True, capture_output=True, text=True)
     so = ctypes.CDLL(str(out))
     dp = ctypes.POINTER(ctypes.c_double)
-    so.fmu_spline_build.argtypes = [ctypes.POINTER(FmuSpline), ctypes.c_int, ctypes.c_int, dp, dp,
-                                    ctypes.c_int, dp, ctypes.c_int, dp, ctypes.POINTER(ctypes.c_int)]
+    so.fmu_spline_build.argtypes = [
+        ctypes.POINTER(FmuSpline),
+        ctypes.c_int,
+        ctypes.c_int,
+        dp,
+        dp,
+        ctypes.c_int,
+        dp,
+        ctypes.c_int,
+        dp,
+        ctypes.POINTER(ctypes.c_int),
+    ]
     so.fmu_spline_eval.argtypes = [ctypes.POINTER(FmuSpline), ctypes.c_double, dp, dp, dp]
     return so
 
@@ -56,9 +78,18 @@ def build(lib, t, y, start=CLAMPED, d0=None, end=NATURAL, dn=None):
     y = np.asarray(y, float).reshape(len(t), -1)
     s = FmuSpline()
     bad = ctypes.c_int(-99)
-    code = lib.fmu_spline_build(ctypes.byref(s), len(t), y.shape[1], _arr(t), _arr(y), start,
-                                _arr(d0) if d0 is not None else None, end,
-                                _arr(dn) if dn is not None else None, ctypes.byref(bad))
+    code = lib.fmu_spline_build(
+        ctypes.byref(s),
+        len(t),
+        y.shape[1],
+        _arr(t),
+        _arr(y),
+        start,
+        _arr(d0) if d0 is not None else None,
+        end,
+        _arr(dn) if dn is not None else None,
+        ctypes.byref(bad),
+    )
     return code, bad.value, s
 
 
@@ -81,8 +112,15 @@ V0 = 200.0 * np.array([np.cos(0.2450), np.sin(0.2450), 0.0])
 @pytest.mark.parametrize("end", ["natural", "clamped"])
 def test_spline_matches_scipy_cubicspline_with_clamped_start(lib, end):
     dn = np.array([110.0, 160.0, -2.0])
-    code, _, s = build(lib, T_WP, Y_WP, CLAMPED, V0, NATURAL if end == "natural" else CLAMPED,
-                       dn if end == "clamped" else None)
+    code, _, s = build(
+        lib,
+        T_WP,
+        Y_WP,
+        CLAMPED,
+        V0,
+        NATURAL if end == "natural" else CLAMPED,
+        dn if end == "clamped" else None,
+    )
     assert code == 0
     ref = CubicSpline(T_WP, Y_WP, bc_type=((1, V0), "natural" if end == "natural" else (1, dn)))
     times = np.concatenate([np.linspace(0, 395, 1001), T_WP])

@@ -14,8 +14,10 @@ from fourd_cosim import build, scenario as sc, system as sy
 
 ROOT = Path(__file__).resolve().parents[1]
 
-PLANT_OUT = ("north east down altitude v_north v_east v_down u v w p q r phi theta psi airspeed alpha beta mach "
-             "load_factor accel_x accel_y accel_z elevator aileron rudder throttle thrust").split()
+PLANT_OUT = (
+    "north east down altitude v_north v_east v_down u v w p q r phi theta psi airspeed alpha beta mach "
+    "load_factor accel_x accel_y accel_z elevator aileron rudder throttle thrust"
+).split()
 GUST = "gust_u gust_v gust_w gust_p gust_q gust_r wind_north wind_east wind_down".split()
 CMDS = "elevator_cmd aileron_cmd rudder_cmd throttle_cmd".split()
 REFS = "phi_ref theta_ref psi_ref north_ref east_ref down_ref".split()
@@ -30,7 +32,9 @@ def _fake_fmu(tmp: Path, model: str, lines: list[str]) -> Path:
     vh = tmp / f"{model}_variables.h"
     vh.write_text("\n".join(lines) + "\n")
     spec = build.ModelSpec(model.capitalize(), (model,), f"fake {model}")
-    xml = build.model_description_xml(spec, build.parse_variables(vh), "{00000000-0000-0000-0000-000000000000}", "0")
+    xml = build.model_description_xml(
+        spec, build.parse_variables(vh), "{00000000-0000-0000-0000-000000000000}", "0"
+    )
     fmu = tmp / f"{spec.identifier}.fmu"
     with zipfile.ZipFile(fmu, "w") as z:
         z.writestr("modelDescription.xml", xml)
@@ -38,20 +42,36 @@ def _fake_fmu(tmp: Path, model: str, lines: list[str]) -> Path:
 
 
 def _fake_lines(drop: tuple[str, ...] = ()) -> dict[str, list[str]]:
-    aircraft = [_real("mass", "parameter", "fixed", 288773.0, 1.0), _real("wingspan", "parameter", "fixed", 59.74),
-                _real("CL0", "parameter", "fixed", 0.21), _real("dt_internal", "parameter", "fixed", 0.01, 1e-5, 1.0)]
+    aircraft = [
+        _real("mass", "parameter", "fixed", 288773.0, 1.0),
+        _real("wingspan", "parameter", "fixed", 59.74),
+        _real("CL0", "parameter", "fixed", 0.21),
+        _real("dt_internal", "parameter", "fixed", 0.01, 1e-5, 1.0),
+    ]
     aircraft += [_real(p, "parameter", "fixed", 1.0) for p in sy.INITIAL_PARAMETERS.values()]
     aircraft += [_real(v, "input") for v in CMDS + GUST] + [_real(v, "output") for v in PLANT_OUT]
-    turbulence = ['FMU_STRING(intensity, parameter, fixed, "moderate", "i")', 'FMU_INT(seed, parameter, fixed, 1, 0, 2147483647, "s")',
-                  'FMU_STRING(spec, parameter, fixed, "MIL-F-8785C", "s")', _real("wingspan", "parameter", "fixed", 30.0),
-                  _real("airspeed", "input"), _real("altitude", "input"), _real("noise_u", "input")]
+    turbulence = [
+        'FMU_STRING(intensity, parameter, fixed, "moderate", "i")',
+        'FMU_INT(seed, parameter, fixed, 1, 0, 2147483647, "s")',
+        'FMU_STRING(spec, parameter, fixed, "MIL-F-8785C", "s")',
+        _real("wingspan", "parameter", "fixed", 30.0),
+        _real("airspeed", "input"),
+        _real("altitude", "input"),
+        _real("noise_u", "input"),
+    ]
     turbulence += [_real(v, "output") for v in GUST]
-    guidance = [_real("CL0", "parameter", "fixed", 0.2), 'FMU_INT(n_waypoints, parameter, tunable, 0, 0, 32, "n")',
-                *(f'FMU_REAL_ARRAY({a}, 32, parameter, tunable, 0.0, NOMIN, NOMAX, "m", "{a}")'
-                  for a in ("wp_north", "wp_east", "wp_altitude", "wp_time")),
-                'FMU_INT(plan_revision, parameter, tunable, 0, 0, 1000000, "r")',
-                'FMU_STRING(controller, parameter, fixed, "NID", "c")',
-                _real("K_L", "parameter", "tunable", 0.1, 0.0), _real("K_V", "parameter", "tunable", 0.1, 0.0)]
+    guidance = [
+        _real("CL0", "parameter", "fixed", 0.2),
+        'FMU_INT(n_waypoints, parameter, tunable, 0, 0, 32, "n")',
+        *(
+            f'FMU_REAL_ARRAY({a}, 32, parameter, tunable, 0.0, NOMIN, NOMAX, "m", "{a}")'
+            for a in ("wp_north", "wp_east", "wp_altitude", "wp_time")
+        ),
+        'FMU_INT(plan_revision, parameter, tunable, 0, 0, 1000000, "r")',
+        'FMU_STRING(controller, parameter, fixed, "NID", "c")',
+        _real("K_L", "parameter", "tunable", 0.1, 0.0),
+        _real("K_V", "parameter", "tunable", 0.1, 0.0),
+    ]
     guidance += [_real(v, "input") for v in PLANT_OUT] + [_real(v, "output") for v in CMDS + REFS]
     guidance += ['FMU_INT(waypoint_index, output, discrete, 1, NOMIN, NOMAX, "i")']
     out = {"aircraft": aircraft, "turbulence": turbulence, "guidance": guidance}
@@ -84,19 +104,36 @@ def _design_connections() -> set[tuple[str, str, str, str]]:
 
 # ---- system_from_scenario ------------------------------------------------------------------------------
 
+
 def test_connections_follow_the_design_table(fakes, scen):
     system = sy.system_from_scenario(scen, fakes)
-    got = {(k.start_component, k.start_connector, k.end_component, k.end_connector) for k in system.connections}
-    assert got == _design_connections()          # noise_u (turbulence) stays unconnected
+    got = {
+        (k.start_component, k.start_connector, k.end_component, k.end_connector) for k in system.connections
+    }
+    assert got == _design_connections()  # noise_u (turbulence) stays unconnected
 
 
 def test_bindings_carry_data_set_initial_condition_plan_and_turbulence(fakes, scen):
     system = sy.system_from_scenario(replace(scen, gains={"K_L": 0.05}), fakes)
     ac, tu, gd = (system.component(n).parameters for n in ("aircraft", "turbulence", "guidance"))
-    assert ac == {"mass": 288773.0, "wingspan": 59.74, "CL0": 0.21, "north_0": 0.0, "east_0": 0.0,
-                  "altitude_0": 5000.0, "airspeed_0": 200.0, "heading_0": 0.2450, "flight_path_angle_0": 0.0}
+    assert ac == {
+        "mass": 288773.0,
+        "wingspan": 59.74,
+        "CL0": 0.21,
+        "north_0": 0.0,
+        "east_0": 0.0,
+        "altitude_0": 5000.0,
+        "airspeed_0": 200.0,
+        "heading_0": 0.2450,
+        "flight_path_angle_0": 0.0,
+    }
     assert tu == {"intensity": "moderate", "seed": 1, "wingspan": 59.74}
-    assert gd["CL0"] == 0.21 and gd["n_waypoints"] == 4 and gd["plan_revision"] == 1 and gd["controller"] == "NID"
+    assert (
+        gd["CL0"] == 0.21
+        and gd["n_waypoints"] == 4
+        and gd["plan_revision"] == 1
+        and gd["controller"] == "NID"
+    )
     assert [gd[f"wp_north[{i}]"] for i in range(1, 5)] == [0.0, 24000.0, 44000.0, 60000.0]
     assert [gd[f"wp_time[{i}]"] for i in range(1, 5)] == [0.0, 125.0, 255.0, 395.0]
     assert "wp_north[5]" not in gd and gd["K_L"] == 0.05
@@ -105,22 +142,33 @@ def test_bindings_carry_data_set_initial_condition_plan_and_turbulence(fakes, sc
 
 
 def test_raw_parameter_overrides_are_applied_last(fakes, scen):
-    s = replace(scen, parameters={"aircraft": {"dt_internal": 0.005, "airspeed_0": 210}, "turbulence": {"seed": 9}})
+    s = replace(
+        scen, parameters={"aircraft": {"dt_internal": 0.005, "airspeed_0": 210}, "turbulence": {"seed": 9}}
+    )
     system = sy.system_from_scenario(s, fakes)
     assert system.component("aircraft").parameters["dt_internal"] == 0.005
     assert system.component("aircraft").parameters["airspeed_0"] == 210.0
     assert system.component("turbulence").parameters["seed"] == 9
 
 
-@pytest.mark.parametrize("change, pattern", [
-    (dict(gains={"K_Z": 1.0}), r"gains: 'K_Z': the guidance FMU .* declares no such parameter"),
-    (dict(aircraft_parameters={"mass": 1.0, "flaps": 2.0}), r"aircraft data set .*: 'flaps': the aircraft FMU"),
-    (dict(parameters={"guidance": {"airspeed": 3.0}}), r"'airspeed' is an input of the guidance FMU"),
-    (dict(parameters={"aircraft": {"dt_internal": 5.0}}), r"dt_internal = 5\.0: expected a value in \[1e-05, 1\.0\]"),
-    (dict(parameters={"turbulence": {"seed": 1.5}}), r"seed = 1\.5: expected an integer \(Integer\)"),
-    (dict(parameters={"turbulence": {"intensity": 3}}), r"intensity = 3: expected a string \(String\)"),
-    (dict(gains={"K_L": -1.0}), r"K_L = -1\.0: expected a value >= 0\.0"),
-])
+@pytest.mark.parametrize(
+    "change, pattern",
+    [
+        (dict(gains={"K_Z": 1.0}), r"gains: 'K_Z': the guidance FMU .* declares no such parameter"),
+        (
+            dict(aircraft_parameters={"mass": 1.0, "flaps": 2.0}),
+            r"aircraft data set .*: 'flaps': the aircraft FMU",
+        ),
+        (dict(parameters={"guidance": {"airspeed": 3.0}}), r"'airspeed' is an input of the guidance FMU"),
+        (
+            dict(parameters={"aircraft": {"dt_internal": 5.0}}),
+            r"dt_internal = 5\.0: expected a value in \[1e-05, 1\.0\]",
+        ),
+        (dict(parameters={"turbulence": {"seed": 1.5}}), r"seed = 1\.5: expected an integer \(Integer\)"),
+        (dict(parameters={"turbulence": {"intensity": 3}}), r"intensity = 3: expected a string \(String\)"),
+        (dict(gains={"K_L": -1.0}), r"K_L = -1\.0: expected a value >= 0\.0"),
+    ],
+)
 def test_bad_binding_names_the_parameter_and_the_fmu(fakes, scen, change, pattern):
     with pytest.raises(sy.SystemSpecError, match=pattern):
         sy.system_from_scenario(replace(scen, **change), fakes)
@@ -130,8 +178,11 @@ def test_missing_required_connection_is_named(tmp_path, scen):
     lines = _fake_lines()
     lines["turbulence"] = [ln for ln in lines["turbulence"] if "(gust_w," not in ln]
     fmus = {m: _fake_fmu(tmp_path, m, ls) for m, ls in lines.items()}
-    with pytest.raises(sy.SystemSpecError, match=r"expected connection turbulence\.gust_w -> aircraft\.gust_w is "
-                                                  r"missing: turbulence FMU .* declares no output 'gust_w'"):
+    with pytest.raises(
+        sy.SystemSpecError,
+        match=r"expected connection turbulence\.gust_w -> aircraft\.gust_w is "
+        r"missing: turbulence FMU .* declares no output 'gust_w'",
+    ):
         sy.system_from_scenario(scen, fmus)
 
 
@@ -145,21 +196,26 @@ def test_guidance_input_without_a_plant_output_is_an_error(tmp_path, scen):
 
 def test_type_mismatch_between_output_and_input_is_an_error(tmp_path, scen):
     lines = _fake_lines()
-    lines["aircraft"] = [ln if "(mach," not in ln else 'FMU_INT(mach, output, discrete, 0, NOMIN, NOMAX, "m")'
-                         for ln in lines["aircraft"]]
+    lines["aircraft"] = [
+        ln if "(mach," not in ln else 'FMU_INT(mach, output, discrete, 0, NOMIN, NOMAX, "m")'
+        for ln in lines["aircraft"]
+    ]
     fmus = {m: _fake_fmu(tmp_path, m, ls) for m, ls in lines.items()}
-    with pytest.raises(sy.SystemSpecError, match=r"aircraft\.mach -> guidance\.mach: output is Integer, input is Real"):
+    with pytest.raises(
+        sy.SystemSpecError, match=r"aircraft\.mach -> guidance\.mach: output is Integer, input is Real"
+    ):
         sy.system_from_scenario(scen, fmus)
 
 
 # ---- SSP write / read -----------------------------------------------------------------------------------
+
 
 def test_written_ssp_validates_against_the_ssp_1_0_schema(fakes, scen, tmp_path):
     from fmpy.ssp.ssd import read_ssd
 
     system = sy.system_from_scenario(scen, fakes)
     ssp = sy.write_ssp(system, tmp_path / "default.ssp")
-    ssd = read_ssd(str(ssp), validate=True)          # raises on any XSD violation (SSD and every .ssv)
+    ssd = read_ssd(str(ssp), validate=True)  # raises on any XSD violation (SSD and every .ssv)
     assert [e.name for e in ssd.system.elements] == ["aircraft", "turbulence", "guidance"]
     assert len(ssd.system.connections) == len(_design_connections())
     by_name = {e.name: e for e in ssd.system.elements}
@@ -176,9 +232,16 @@ def test_ssd_uses_the_literal_prefixes_and_osp_annotation_libcosim_parses(fakes,
     system.components[1].step_multiple = 2
     d = sy.write_ssp(system, tmp_path / "dir")
     text = (d / "SystemStructure.ssd").read_text()
-    for needle in ("<ssd:SystemStructureDescription", "<ssd:Component ", "<ssc:Real", "<ssd:ParameterBinding source=\"resources/aircraft.ssv\"",
-                   '<ssc:Annotation type="com.opensimulationplatform">', "<osp:Algorithm>",
-                   '<osp:FixedStepAlgorithm baseStepSize="0.02"', '<osp:StepSizeHint value="0.04"'):
+    for needle in (
+        "<ssd:SystemStructureDescription",
+        "<ssd:Component ",
+        "<ssc:Real",
+        '<ssd:ParameterBinding source="resources/aircraft.ssv"',
+        '<ssc:Annotation type="com.opensimulationplatform">',
+        "<osp:Algorithm>",
+        '<osp:FixedStepAlgorithm baseStepSize="0.02"',
+        '<osp:StepSizeHint value="0.04"',
+    ):
         assert needle in text, needle
     assert "<ssv:ParameterSet" in (d / "resources" / "aircraft.ssv").read_text()
     assert (d / "resources" / "Aircraft.fmu").read_bytes() == fakes["aircraft"].read_bytes()
@@ -188,7 +251,7 @@ def test_ssd_uses_the_literal_prefixes_and_osp_annotation_libcosim_parses(fakes,
 def test_ssp_round_trips_through_read_ssp(fakes, scen, tmp_path, form):
     system = sy.system_from_scenario(scen, fakes)
     system.components[2].step_multiple = 5
-    system.components[0].parameters["CL0"] = 0.1 + 0.2          # a float whose repr needs 17 digits
+    system.components[0].parameters["CL0"] = 0.1 + 0.2  # a float whose repr needs 17 digits
     sy.write_ssp(system, tmp_path / form.split("/")[0])
     back = sy.read_ssp(tmp_path / form, extract_dir=tmp_path / "unzipped")
     assert back.name == system.name and back.step_size == system.step_size
@@ -208,7 +271,7 @@ def test_read_ssp_accepts_another_tools_conventions(fakes, tmp_path):
     for m in ("aircraft", "turbulence"):
         (tmp_path / "resources" / fakes[m].name).write_bytes(fakes[m].read_bytes())
     (tmp_path / "SystemStructure.ssd").write_text(f"""<?xml version="1.0"?>
-<d:SystemStructureDescription xmlns:d="{sy.NS['ssd']}" xmlns:c="{sy.NS['ssc']}" xmlns:v="{sy.NS['ssv']}"
+<d:SystemStructureDescription xmlns:d="{sy.NS["ssd"]}" xmlns:c="{sy.NS["ssc"]}" xmlns:v="{sy.NS["ssv"]}"
     xmlns:oms="http://openmodelica.org/oms" version="1.0" name="other">
   <d:System name="root">
     <d:ParameterBindings><d:ParameterBinding><d:ParameterValues>
@@ -248,12 +311,24 @@ def test_read_ssp_accepts_another_tools_conventions(fakes, tmp_path):
     assert s.connections == [sy.Connection("aircraft", "airspeed", "turbulence", "airspeed", 2.0, 1.0)]
 
 
-@pytest.mark.parametrize("edit, pattern", [
-    (lambda t: t.replace('startConnector="gust_u"', 'startConnector="gust_x"'), r"component 'turbulence' \(Turbulence.fmu\) has no variable 'gust_x'"),
-    (lambda t: t.replace('source="resources/Guidance.fmu"', 'source="resources/Missing.fmu"'), r"FMU 'resources/Missing.fmu' not found"),
-    (lambda t: t.replace('<osp:FixedStepAlgorithm baseStepSize="0.02" />', ""), r"no base step size"),
-    (lambda t: t.replace('endElement="aircraft"', 'endElement="autopilot"', 1), r"no component 'autopilot'"),
-])
+@pytest.mark.parametrize(
+    "edit, pattern",
+    [
+        (
+            lambda t: t.replace('startConnector="gust_u"', 'startConnector="gust_x"'),
+            r"component 'turbulence' \(Turbulence.fmu\) has no variable 'gust_x'",
+        ),
+        (
+            lambda t: t.replace('source="resources/Guidance.fmu"', 'source="resources/Missing.fmu"'),
+            r"FMU 'resources/Missing.fmu' not found",
+        ),
+        (lambda t: t.replace('<osp:FixedStepAlgorithm baseStepSize="0.02" />', ""), r"no base step size"),
+        (
+            lambda t: t.replace('endElement="aircraft"', 'endElement="autopilot"', 1),
+            r"no component 'autopilot'",
+        ),
+    ],
+)
 def test_broken_ssd_gives_a_clear_error(fakes, scen, tmp_path, edit, pattern):
     d = sy.write_ssp(sy.system_from_scenario(scen, fakes), tmp_path / "dir")
     ssd = d / "SystemStructure.ssd"
@@ -268,11 +343,14 @@ def test_ssv_with_unknown_parameter_is_rejected_on_read(fakes, scen, tmp_path):
     d = sy.write_ssp(sy.system_from_scenario(scen, fakes), tmp_path / "dir")
     ssv = d / "resources" / "aircraft.ssv"
     ssv.write_text(ssv.read_text().replace('name="mass"', 'name="mas"'))
-    with pytest.raises(sy.SystemSpecError, match=r"parameter aircraft\.mas: component 'aircraft' .*has no variable 'mas'"):
+    with pytest.raises(
+        sy.SystemSpecError, match=r"parameter aircraft\.mas: component 'aircraft' .*has no variable 'mas'"
+    ):
         sy.read_ssp(d)
 
 
 # ---- with real FMUs: libcosim runs what we write ------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def selftest_fmu(tmp_path_factory) -> Path:
@@ -286,25 +364,30 @@ def test_libcosim_runs_our_ssp_with_its_parameter_sets_and_connections(selftest_
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
 
-    a = sy.Component("a", selftest_fmu, {"y0": 1.0, "tau": 2.0, "flag": True, "label": "LAG", "mode": 2,
-                                         "weights[1]": 1.0})
+    a = sy.Component(
+        "a", selftest_fmu, {"y0": 1.0, "tau": 2.0, "flag": True, "label": "LAG", "mode": 2, "weights[1]": 1.0}
+    )
     b = sy.Component("b", selftest_fmu, {"y0": 0.0, "tau": 0.5, "k": 1.0})
-    system = sy.System([a, b], [sy.Connection("a", "y", "b", "u")], step_size=0.01, stop_time=1.0, name="lags")
+    system = sy.System(
+        [a, b], [sy.Connection("a", "y", "b", "u")], step_size=0.01, stop_time=1.0, name="lags"
+    )
     sy.check_system(system)
     ssp = sy.write_ssp(system, tmp_path / "lags.ssp")
     log_output_level(CosimLogLevel.ERROR)
-    ex = CosimExecution.from_ssp_file(ssp_path=str(ssp))      # step size from our OSP annotation
+    ex = CosimExecution.from_ssp_file(ssp_path=str(ssp))  # step size from our OSP annotation
     idx = {n: ex.slave_index_from_instance_name(n) for n in ("a", "b")}
     refs = {v.name.decode(): v.reference for v in ex.slave_variables(idx["a"])}
     obs = CosimObserver.create_last_value()
     ex.add_observer(observer=obs)
     assert ex.step(step_count=100)
-    ya, yout, ysum = obs.last_real_values(slave_index=idx["a"], variable_references=[refs["y"], refs["y_out"], refs["y_sum"]])
+    ya, yout, ysum = obs.last_real_values(
+        slave_index=idx["a"], variable_references=[refs["y"], refs["y_out"], refs["y_sum"]]
+    )
     (yb,) = obs.last_real_values(slave_index=idx["b"], variable_references=[refs["y"]])
     t = 1.0
-    assert ya == pytest.approx(math.exp(-t / 2.0), abs=1e-6)              # y0 = 1, tau = 2 from a.ssv
-    assert yout == pytest.approx(-ya, abs=1e-12)                          # flag = true (Boolean)
-    assert ysum == pytest.approx(ya * (1.0 + 3 * 0.25), abs=1e-9)         # weights[1] = 1 (array element)
+    assert ya == pytest.approx(math.exp(-t / 2.0), abs=1e-6)  # y0 = 1, tau = 2 from a.ssv
+    assert yout == pytest.approx(-ya, abs=1e-12)  # flag = true (Boolean)
+    assert ysum == pytest.approx(ya * (1.0 + 3 * 0.25), abs=1e-9)  # weights[1] = 1 (array element)
     # b: y' = (u - y)/0.5 with u = exp(-t/2) (one-step transfer delay in libcosim: loose tolerance)
     exact = (math.exp(-t / 2.0) - math.exp(-t / 0.5)) / (1.0 - 0.5 / 2.0)
     assert yb == pytest.approx(exact, abs=0.01)
@@ -328,32 +411,54 @@ def test_default_scenario_binds_to_the_real_fmus_and_validates(real_fmus, tmp_pa
 
 # ---- the one conversion of values: strict --------------------------------------------------------------
 
+
 def _var(vtype: str, vmin=None, vmax=None, unit=None):
     from types import SimpleNamespace
+
     return SimpleNamespace(name="v", type=vtype, min=vmin, max=vmax, unit=unit)
 
 
-@pytest.mark.parametrize("vtype, value, expected", [
-    ("Real", 2, 2.0), ("Real", np.float32(0.5), 0.5), ("Integer", 3, 3), ("Integer", np.int64(-4), -4),
-    ("Enumeration", 2, 2), ("Boolean", True, True), ("Boolean", np.bool_(False), False), ("String", "NID", "NID"),
-])
+@pytest.mark.parametrize(
+    "vtype, value, expected",
+    [
+        ("Real", 2, 2.0),
+        ("Real", np.float32(0.5), 0.5),
+        ("Integer", 3, 3),
+        ("Integer", np.int64(-4), -4),
+        ("Enumeration", 2, 2),
+        ("Boolean", True, True),
+        ("Boolean", np.bool_(False), False),
+        ("String", "NID", "NID"),
+    ],
+)
 def test_coerce_value_accepts_exactly_the_values_of_the_type(vtype, value, expected):
     got = sy.coerce_value(_var(vtype), value, "here")
     assert got == expected and type(got) is type(expected)
 
 
-@pytest.mark.parametrize("vtype, value, expected", [
-    ("Integer", 3.0, "an integer (Integer)"), ("Integer", True, "an integer (Integer)"),
-    ("Integer", "3", "an integer (Integer)"), ("Boolean", "true", "true or false (Boolean)"),
-    ("Boolean", 1, "true or false (Boolean)"), ("Real", True, "a finite number (Real)"),
-    ("Real", "1.0", "a finite number (Real)"), ("Real", float("nan"), "a finite number (Real)"),
-    ("String", 3, "a string (String)"),
-])
+@pytest.mark.parametrize(
+    "vtype, value, expected",
+    [
+        ("Integer", 3.0, "an integer (Integer)"),
+        ("Integer", True, "an integer (Integer)"),
+        ("Integer", "3", "an integer (Integer)"),
+        ("Boolean", "true", "true or false (Boolean)"),
+        ("Boolean", 1, "true or false (Boolean)"),
+        ("Real", True, "a finite number (Real)"),
+        ("Real", "1.0", "a finite number (Real)"),
+        ("Real", float("nan"), "a finite number (Real)"),
+        ("String", 3, "a string (String)"),
+    ],
+)
 def test_coerce_value_refuses_lookalikes_with_a_typed_error(vtype, value, expected):
     with pytest.raises(sy.VariableValueError) as err:
         sy.coerce_value(_var(vtype), value, "component A")
-    assert (err.value.where, err.value.variable, err.value.value, err.value.expected) == ("component A", "v", value,
-                                                                                         expected)
+    assert (err.value.where, err.value.variable, err.value.value, err.value.expected) == (
+        "component A",
+        "v",
+        value,
+        expected,
+    )
     assert str(err.value) == f"component A: v = {value!r}: expected {expected}"
 
 

@@ -40,7 +40,7 @@ def test_same_seed_gives_bit_identical_output(fmu):
 
 
 def test_different_seeds_give_uncorrelated_gusts(fmu):
-    n = 2 ** 16
+    n = 2**16
     a, b = run(fmu, n, seed=1), run(fmu, n, seed=2)
     n_eff = n * TS / (2 * 533.4 / 200.0)  # independent samples of the slowest channel (tau = L/V)
     for k, name in enumerate(GUSTS):
@@ -86,18 +86,21 @@ def test_saved_fmu_state_replays_bit_identically_also_in_a_new_instance(fmu):
 # ---- parameter checks -------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name,value,needle", [
-    ("intensity", "extreme", "intensity = 'extreme'"),
-    ("spec", "MIL-STD-1797A", "spec = 'MIL-STD-1797A'"),
-    ("wind_shear", "strong", "wind_shear = 'strong'"),
-    ("sigma_u", -0.5, "sigma_u = -0.5"),
-    ("sigma_w", -1e-3, "sigma_w = -0.001"),
-    ("length_v", 0.0, "length_v = 0"),
-    ("wingspan", -3.0, "wingspan = -3"),
-    ("sample_time", 0.0, "sample_time = 0"),
-    ("wind_speed", -2.0, "wind_speed = -2"),
-    ("airspeed", 0.0, "airspeed = 0"),
-])
+@pytest.mark.parametrize(
+    "name,value,needle",
+    [
+        ("intensity", "extreme", "intensity = 'extreme'"),
+        ("spec", "MIL-STD-1797A", "spec = 'MIL-STD-1797A'"),
+        ("wind_shear", "strong", "wind_shear = 'strong'"),
+        ("sigma_u", -0.5, "sigma_u = -0.5"),
+        ("sigma_w", -1e-3, "sigma_w = -0.001"),
+        ("length_v", 0.0, "length_v = 0"),
+        ("wingspan", -3.0, "wingspan = -3"),
+        ("sample_time", 0.0, "sample_time = 0"),
+        ("wind_speed", -2.0, "wind_speed = -2"),
+        ("airspeed", 0.0, "airspeed = 0"),
+    ],
+)
 def test_bad_parameter_gives_fmi2error_with_a_message_at_initialization(fmu, name, value, needle):
     drv = drive(fmu)
     try:
@@ -133,7 +136,9 @@ def test_tunable_intensity_change_takes_effect(fmu):
         drv.set("intensity", "severe")
         record(drv, 5, TS, t0=5 * TS)
         assert moderate == pytest.approx(reference_intensity("moderate", 6000.0)["sigma_u"], rel=1e-12)
-        assert drv.get("eff_sigma_u") == pytest.approx(reference_intensity("severe", 6000.0)["sigma_u"], rel=1e-12)
+        assert drv.get("eff_sigma_u") == pytest.approx(
+            reference_intensity("severe", 6000.0)["sigma_u"], rel=1e-12
+        )
     finally:
         cleanup(drv)
 
@@ -214,8 +219,28 @@ def test_step_cost_is_small_with_changing_airspeed_and_altitude(fmu):
 
 # ---- intensity tables -------------------------------------------------------------------------------
 
-ALTITUDES = [3.0, 15.0, 60.0, 150.0, 300.0, 1000 * FT, 1200 * FT, 1500 * FT, 1999 * FT, 2000 * FT, 700.0,
-             1500.0, 3000.0, 6000.0, 9000.0, 12000.0, 16000.0, 21000.0, 25000.0, 30000.0]
+ALTITUDES = [
+    3.0,
+    15.0,
+    60.0,
+    150.0,
+    300.0,
+    1000 * FT,
+    1200 * FT,
+    1500 * FT,
+    1999 * FT,
+    2000 * FT,
+    700.0,
+    1500.0,
+    3000.0,
+    6000.0,
+    9000.0,
+    12000.0,
+    16000.0,
+    21000.0,
+    25000.0,
+    30000.0,
+]
 
 
 @pytest.mark.parametrize("level", ["light", "moderate", "severe"])
@@ -228,10 +253,18 @@ def test_intensity_and_scale_lengths_follow_the_mil_tables(fmu, level, spec):
             drv.slave.doStep(i * TS, TS)
             ref = reference_intensity(level, h)
             half = 0.5 if spec == "MIL-HDBK-1797" else 1.0  # 1797 quotes L_v, L_w half as long
-            got = {k: drv.get(f"eff_{k}") for k in ("sigma_u", "sigma_v", "sigma_w", "length_u", "length_v",
-                                                    "length_w")}
-            want = dict(sigma_u=ref["sigma_u"], sigma_v=ref["sigma_v"], sigma_w=ref["sigma_w"],
-                        length_u=ref["L_u"], length_v=ref["L_v"] * half, length_w=ref["L_w"] * half)
+            got = {
+                k: drv.get(f"eff_{k}")
+                for k in ("sigma_u", "sigma_v", "sigma_w", "length_u", "length_v", "length_w")
+            }
+            want = dict(
+                sigma_u=ref["sigma_u"],
+                sigma_v=ref["sigma_v"],
+                sigma_w=ref["sigma_w"],
+                length_u=ref["L_u"],
+                length_v=ref["L_v"] * half,
+                length_w=ref["L_w"] * half,
+            )
             for k in want:
                 assert got[k] == pytest.approx(want[k], rel=1e-9, abs=1e-12), (h, k, got[k], want[k])
     finally:
@@ -308,8 +341,9 @@ def wind_at(fmu, altitudes, **values):
 def test_uniform_wind_blows_away_from_its_direction(fmu):
     # 12 m/s from 60 deg (north-east): the air moves towards the south-west
     w = wind_at(fmu, [100.0, 5000.0], wind_speed=12.0, wind_direction=math.radians(60), wind_vertical=0.5)
-    np.testing.assert_allclose(w, [[-12 * math.cos(math.radians(60)), -12 * math.sin(math.radians(60)), 0.5]] * 2,
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        w, [[-12 * math.cos(math.radians(60)), -12 * math.sin(math.radians(60)), 0.5]] * 2, atol=1e-12
+    )
 
 
 @pytest.mark.parametrize("shear,z0_ft", [("terminal", 0.15), ("other", 2.0)])

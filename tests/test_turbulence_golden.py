@@ -20,8 +20,11 @@ from support.turbulence import FT, GUSTS, NOISES, open_turbulence, reference_int
 
 MATLAB = REPO / "tests" / "data" / "matlab-dryden"
 # the f62ea47 recording (h = 5 m); the 2030588 versions of V.csv and omega.csv are all zero (h = 20000 m)
-MATLAB_MD5 = {"noise.csv": "763452e0e7e433faffeca1937311e991", "V.csv": "1e5a4d67a9dba0191a31c072e8bd11ec",
-              "omega.csv": "c519d0ac3701aae898673fe32f7d099f"}
+MATLAB_MD5 = {
+    "noise.csv": "763452e0e7e433faffeca1937311e991",
+    "V.csv": "1e5a4d67a9dba0191a31c072e8bd11ec",
+    "omega.csv": "c519d0ac3701aae898673fe32f7d099f",
+}
 # The block's settings (validation/test_dryden.m at AtmosphereTools.jl f62ea47): MIL-F-8785C, light,
 # W20 = 15 m/s, wingspan 1 m, ts = 1 ms, h = 5 m, V = 10 m/s, DCM = identity.
 M_TS, M_H, M_V, M_B, M_W20 = 1e-3, 5.0, 10.0, 1.0, 15.0
@@ -32,8 +35,14 @@ def matlab_low_altitude_intensity(w20: float, h_m: float) -> dict[str, float]:
     h = h_m / FT
     k = 0.177 + 0.000823 * h
     sw = 0.1 * w20
-    return dict(sigma_u=sw / k ** 0.4, sigma_v=sw / k ** 0.4, sigma_w=sw, length_u=h / k ** 1.2 * FT,
-                length_v=h / k ** 1.2 * FT, length_w=h_m)
+    return dict(
+        sigma_u=sw / k**0.4,
+        sigma_v=sw / k**0.4,
+        sigma_w=sw,
+        length_u=h / k**1.2 * FT,
+        length_v=h / k**1.2 * FT,
+        length_w=h_m,
+    )
 
 
 def replay(fmu, eta: np.ndarray, ts: float, **values) -> np.ndarray:
@@ -68,9 +77,13 @@ def scipy_reference(eta: np.ndarray, ts: float, V: float, b: float, s: dict[str,
         ([s["sigma_u"] * np.sqrt(2 * Lu / (np.pi * V))], [Lu / V, 1], 0),
         (num_v, den_v, 1),
         (num_w, den_w, 2),
-        ([s["sigma_w"] * np.sqrt(0.8 / V) * (np.pi / (4 * b)) ** (1 / 6) / Lw ** (1 / 3)], [4 * b / (np.pi * V), 1], 3),
-        (np.polymul([-1 / V, 0], num_w), np.polymul([4 * b / (np.pi * V), 1], den_w), 2),   # -q
-        (np.polymul([1 / V, 0], num_v), np.polymul([3 * b / (np.pi * V), 1], den_v), 1),    # +r
+        (
+            [s["sigma_w"] * np.sqrt(0.8 / V) * (np.pi / (4 * b)) ** (1 / 6) / Lw ** (1 / 3)],
+            [4 * b / (np.pi * V), 1],
+            3,
+        ),
+        (np.polymul([-1 / V, 0], num_w), np.polymul([4 * b / (np.pi * V), 1], den_w), 2),  # -q
+        (np.polymul([1 / V, 0], num_v), np.polymul([3 * b / (np.pi * V), 1], den_v), 1),  # +r
     ]
     out = np.zeros((len(eta) + 1, 6))
     for ch, (num, den, src) in enumerate(tfs):
@@ -111,21 +124,37 @@ def test_matlab_dryden_block_reproduced_within_1e_6_of_each_channel_std(fmu_of):
     noise, ref, _, _ = load_matlab()
     assert np.all(ref.std(axis=0) > 0), "the recorded outputs are zero: not the f62ea47 files"
     eta = noise[:-1, 1:] / np.sqrt(np.pi / M_TS)  # the block's noise has std sqrt(pi/ts); inputs are N(0,1)
-    got = replay(fmu_of("turbulence"), eta, M_TS, explicit_intensity=True, airspeed=M_V, altitude=M_H,
-                 wingspan=M_B, **matlab_low_altitude_intensity(M_W20, M_H))
+    got = replay(
+        fmu_of("turbulence"),
+        eta,
+        M_TS,
+        explicit_intensity=True,
+        airspeed=M_V,
+        altitude=M_H,
+        wingspan=M_B,
+        **matlab_low_altitude_intensity(M_W20, M_H),
+    )
     err = np.max(np.abs(got - ref), axis=0) / ref.std(axis=0)
     assert np.all(err < 1e-6), dict(zip(GUSTS, err))
 
 
-@pytest.mark.parametrize("case", ["matlab-low-altitude", "mission-table", "hdbk-1797-explicit", "severe-1500m"])
+@pytest.mark.parametrize(
+    "case", ["matlab-low-altitude", "mission-table", "hdbk-1797-explicit", "severe-1500m"]
+)
 def test_noise_replay_matches_scipy_zoh_of_the_transfer_functions(fmu_of, case):
     eta = np.random.default_rng(11).standard_normal((3000, 4))
     if case == "matlab-low-altitude":
         ts, V, b, alt = M_TS, M_V, M_B, M_H
         e = matlab_low_altitude_intensity(M_W20, M_H)
         values = dict(explicit_intensity=True, **e)
-        ref = dict(sigma_u=e["sigma_u"], sigma_v=e["sigma_v"], sigma_w=e["sigma_w"], L_u=e["length_u"],
-                   L_v=e["length_v"], L_w=e["length_w"])
+        ref = dict(
+            sigma_u=e["sigma_u"],
+            sigma_v=e["sigma_v"],
+            sigma_w=e["sigma_w"],
+            L_u=e["length_u"],
+            L_v=e["length_v"],
+            L_w=e["length_w"],
+        )
     elif case == "mission-table":
         ts, V, b, alt = 0.02, 200.0, 59.64, 6000.0
         values = dict(intensity="moderate")
@@ -133,8 +162,16 @@ def test_noise_replay_matches_scipy_zoh_of_the_transfer_functions(fmu_of, case):
     elif case == "hdbk-1797-explicit":
         # 1797 lengths are half the 8785C ones for v and w: L_v = L_w = 875 ft is 8785C's 1750 ft
         ts, V, b, alt = 0.01, 150.0, 30.0, 3000.0
-        values = dict(spec="MIL-HDBK-1797", explicit_intensity=True, sigma_u=1.5, sigma_v=1.2, sigma_w=0.9,
-                      length_u=533.4, length_v=266.7, length_w=266.7)
+        values = dict(
+            spec="MIL-HDBK-1797",
+            explicit_intensity=True,
+            sigma_u=1.5,
+            sigma_v=1.2,
+            sigma_w=0.9,
+            length_u=533.4,
+            length_v=266.7,
+            length_w=266.7,
+        )
         ref = dict(sigma_u=1.5, sigma_v=1.2, sigma_w=0.9, L_u=533.4, L_v=533.4, L_w=533.4)
     else:  # inside the 1000-2000 ft blend, table-driven
         ts, V, b, alt = 0.01, 120.0, 40.0, 1500.0 * FT

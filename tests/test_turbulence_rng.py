@@ -21,15 +21,37 @@ MASK = (1 << 64) - 1
 
 
 class FmuRng(ctypes.Structure):
-    _fields_ = [("s", ctypes.c_uint64 * 4), ("spare", ctypes.c_double), ("has_spare", ctypes.c_int32),
-                ("reserved", ctypes.c_int32)]
+    _fields_ = [
+        ("s", ctypes.c_uint64 * 4),
+        ("spare", ctypes.c_double),
+        ("has_spare", ctypes.c_int32),
+        ("reserved", ctypes.c_int32),
+    ]
 
 
 @pytest.fixture(scope="module")
 def lib(tmp_path_factory):
     out = tmp_path_factory.mktemp("rng") / "librng.so"
-    subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-shared", "-fPIC",
-                    str(SRC / "fmu_rng.c"), "-o", str(out), "-lm"], check=True, capture_output=True, text=True)
+    subprocess.run(
+        [
+            "gcc",
+            "-std=c99",
+            "-O2",
+            "-Wall",
+            "-Wextra",
+            "-Wpedantic",
+            "-Werror",
+            "-shared",
+            "-fPIC",
+            str(SRC / "fmu_rng.c"),
+            "-o",
+            str(out),
+            "-lm",
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     so = ctypes.CDLL(str(out))
     p = ctypes.POINTER(FmuRng)
     so.fmu_rng_seed.argtypes = [p, ctypes.c_uint64, ctypes.c_uint]
@@ -98,7 +120,7 @@ def c_seeded(lib, seed: int, stream: int) -> FmuRng:
 # ---- tests --------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("seed", [0, 1, 23341, 2 ** 32 - 1, 0xDEADBEEFCAFEF00D])
+@pytest.mark.parametrize("seed", [0, 1, 23341, 2**32 - 1, 0xDEADBEEFCAFEF00D])
 @pytest.mark.parametrize("stream", [0, 1, 3])
 def test_integer_sequence_matches_the_reference_algorithm(lib, seed, stream):
     r = c_seeded(lib, seed, stream)
@@ -127,7 +149,7 @@ def test_uniforms_lie_in_unit_interval_with_53_bit_resolution(lib):
     s = py_seeded(99, 0)
     u = np.array([lib.fmu_rng_uniform(ctypes.byref(r)) for _ in range(5000)])
     assert np.all((u >= 0) & (u < 1))
-    np.testing.assert_array_equal(u, [(xoshiro_next(s) >> 11) * 2.0 ** -53 for _ in range(5000)])
+    np.testing.assert_array_equal(u, [(xoshiro_next(s) >> 11) * 2.0**-53 for _ in range(5000)])
 
 
 def test_normals_are_standard_normal(lib):

@@ -11,25 +11,39 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from support.turbulence import (analytic_sigmas, band_ratios, dryden_psd, open_turbulence, record,
-                                     reference_intensity)
+from support.turbulence import (
+    analytic_sigmas,
+    band_ratios,
+    dryden_psd,
+    open_turbulence,
+    record,
+    reference_intensity,
+)
 from support.fmu_driver import cleanup
 
 V, H, B = 200.0, 6000.0, 59.64
-TS = 0.02                  # 50 Hz, the plant's rate
-N_LONG = 2 ** 21           # 11.6 h of flight: sigma_u standard error 0.56 %, lowest-band PSD error ~2.5 %
+TS = 0.02  # 50 Hz, the plant's rate
+N_LONG = 2**21  # 11.6 h of flight: sigma_u standard error 0.56 %, lowest-band PSD error ~2.5 %
 
 
 def _psd(level="moderate", h=H, v=V, b=B):
     ref = reference_intensity(level, h)
-    return lambda f: dryden_psd(f, ref["sigma_u"], ref["sigma_v"], ref["sigma_w"], ref["L_u"], ref["L_v"],
-                                ref["L_w"], v, b)
+    return lambda f: dryden_psd(
+        f, ref["sigma_u"], ref["sigma_v"], ref["sigma_w"], ref["L_u"], ref["L_v"], ref["L_w"], v, b
+    )
 
 
 @pytest.fixture(scope="module")
 def long_record(fmu_of):
-    drv = open_turbulence(fmu_of("turbulence"), intensity="moderate", airspeed=V, altitude=H, wingspan=B,
-                          sample_time=TS, seed=20240611)
+    drv = open_turbulence(
+        fmu_of("turbulence"),
+        intensity="moderate",
+        airspeed=V,
+        altitude=H,
+        wingspan=B,
+        sample_time=TS,
+        seed=20240611,
+    )
     try:
         return record(drv, N_LONG, TS)
     finally:
@@ -49,8 +63,9 @@ def test_reference_oracle_intensity_at_6000_m_moderate_is_the_poe_table_value():
 
 
 def test_fmu_intensity_at_6000_m_moderate_is_the_poe_table_value(fmu_of):
-    drv = open_turbulence(fmu_of("turbulence"), intensity="moderate", airspeed=V, altitude=H, wingspan=B,
-                          sample_time=TS)
+    drv = open_turbulence(
+        fmu_of("turbulence"), intensity="moderate", airspeed=V, altitude=H, wingspan=B, sample_time=TS
+    )
     try:
         for k in ("sigma_u", "sigma_v", "sigma_w"):
             assert drv.get(f"eff_{k}") == pytest.approx(POE_MODERATE_6000_M, rel=1e-12), k
@@ -71,19 +86,23 @@ def test_sigma_of_every_channel_within_5_percent_of_the_specified_intensity(long
 
 def test_welch_psd_matches_analytic_dryden_psd_up_to_a_fifth_of_nyquist(long_record):
     fs = 1.0 / TS
-    bands, ratios = band_ratios(long_record, fs, _psd(), nperseg=2 ** 14, f_top=0.2 * fs / 2)
+    bands, ratios = band_ratios(long_record, fs, _psd(), nperseg=2**14, f_top=0.2 * fs / 2)
     # the bands span 0.5 f_c(u) = 0.03 Hz .. 5 Hz: flat part, corners and the roll-off of every filter
     assert bands[0][0] < 0.6 * V / (2 * np.pi * 533.4) and bands[-1][1] == pytest.approx(5.0)
     assert len(bands) >= 7
-    bad = [(f"{lo:.3f}-{hi:.3f} Hz", ch, round(float(r), 3))
-           for (lo, hi), row in zip(bands, ratios) for ch, r in zip("uvwpqr", row) if abs(r - 1) > 0.10]
+    bad = [
+        (f"{lo:.3f}-{hi:.3f} Hz", ch, round(float(r), 3))
+        for (lo, hi), row in zip(bands, ratios)
+        for ch, r in zip("uvwpqr", row)
+        if abs(r - 1) > 0.10
+    ]
     assert not bad, f"band-averaged PSD ratio outside 1 +- 10 %: {bad}"
 
 
 def test_rotational_gusts_follow_the_minus_q_plus_r_convention(long_record):
     # q_g = -(s/V)/(1 + 4b s/(pi V)) w_g = -(pi/(4b)) (w_g - lag(w_g)), r_g = +(pi/(3b)) (v_g - lag(v_g)):
     # rebuild both from the recorded w_g, v_g with a first-order lag (trapezoidal, on the samples)
-    x = long_record[: 2 ** 18]
+    x = long_record[: 2**18]
 
     def lag(sig, tau):
         a = TS / (2 * tau)
@@ -110,13 +129,14 @@ def test_noise_channels_u_v_w_p_are_mutually_uncorrelated(long_record):
 @pytest.mark.parametrize("ts", [0.005, 0.02])
 def test_statistics_do_not_depend_on_the_internal_sample_time(fmu_of, ts):
     # both sample times are read at the same 20 Hz communication rate: only the noise grid differs
-    h, n = 0.05, 2 ** 19
-    drv = open_turbulence(fmu_of("turbulence"), intensity="moderate", airspeed=V, altitude=H, wingspan=B,
-                          sample_time=ts, seed=7)
+    h, n = 0.05, 2**19
+    drv = open_turbulence(
+        fmu_of("turbulence"), intensity="moderate", airspeed=V, altitude=H, wingspan=B, sample_time=ts, seed=7
+    )
     try:
         x = record(drv, n, h)
     finally:
         cleanup(drv)
     np.testing.assert_allclose(x.std(axis=0), analytic_sigmas(_psd()), rtol=0.05)
-    bands, ratios = band_ratios(x, 1 / h, _psd(), nperseg=2 ** 12, f_top=0.2 * (0.5 / h))
+    bands, ratios = band_ratios(x, 1 / h, _psd(), nperseg=2**12, f_top=0.2 * (0.5 / h))
     assert np.all(np.abs(ratios - 1) < 0.10), (bands, ratios)

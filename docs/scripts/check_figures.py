@@ -21,11 +21,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
-COMMAND = re.compile(r"(`[^`]*(python|pytest|fourd-cosim|benchmarks/|docs/scripts/|tests/test_\w+\.py|tests/support/\w+\.py)[^`]*`"
-                     r"|^\s*(PYTHONPATH=\S+ )?(\.venv/bin/)?(python3?|pytest|fourd-cosim) )")
+COMMAND = re.compile(
+    r"(`[^`]*(python|pytest|fourd-cosim|benchmarks/|docs/scripts/|tests/test_\w+\.py|tests/support/\w+\.py)[^`]*`"
+    r"|^\s*(PYTHONPATH=\S+ )?(\.venv/bin/)?(python3?|pytest|fourd-cosim) )"
+)
 NUMERIC_CELL = re.compile(r"^\**[~≈<>≤≥+−-]?\s*\**\d")
-MEASURED = re.compile(r"\d[\d.,  ]*\s*(µs|us\b|ms\b|MB\b|MiB\b|GB\b|kB\b|× real time|x real time|×\s*real"
-                      r"|% (faster|slower|more|less|to a run|of the run)|\d\s*×\s*(NID|MPC|real|faster))")
+MEASURED = re.compile(
+    r"\d[\d.,  ]*\s*(µs|us\b|ms\b|MB\b|MiB\b|GB\b|kB\b|× real time|x real time|×\s*real"
+    r"|% (faster|slower|more|less|to a run|of the run)|\d\s*×\s*(NID|MPC|real|faster))"
+)
 NOT_A_FIGURE = re.compile(r"<!--\s*not-a-figure")
 
 
@@ -117,8 +121,15 @@ def figures(path: Path) -> list[Figure]:
         beside = {par[at] - 1, par[at], par[at] + 1}
         near = [j for j in range(len(lines)) if cmd[j] and par[j] in beside and sec[j] == sec[at]]
         best = min(near, key=lambda j: abs(j - at)) if near else None
-        out.append(Figure(rel, at + 1, kind, lines[at].strip()[:100],
-                          None if best is None else lines[best].strip()[:100]))
+        out.append(
+            Figure(
+                rel,
+                at + 1,
+                kind,
+                lines[at].strip()[:100],
+                None if best is None else lines[best].strip()[:100],
+            )
+        )
     return out
 
 

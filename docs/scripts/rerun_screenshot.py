@@ -37,19 +37,25 @@ def synthetic_flight(path: Path, rows: int = 9000) -> None:
     drive(path, n=rows)
 
 
-def screenshot(rrd: Path, png: Path, at_time: float | None, size: str = "1920x1080", settle: float = 4.0) -> None:
+def screenshot(
+    rrd: Path, png: Path, at_time: float | None, size: str = "1920x1080", settle: float = 4.0
+) -> None:
     """Open ``rrd`` in a headless viewer, move the time cursor to ``at_time`` s and save ``png``."""
     import rerun_cli
     import rerun.experimental as rx
 
-    exe = Path(rerun_cli.__file__).with_name("rerun")   # the real binary, not the Python wrapper
+    exe = Path(rerun_cli.__file__).with_name("rerun")  # the real binary, not the Python wrapper
     port = free_port()
     env = dict(os.environ)
     env.setdefault("WGPU_BACKEND", "vulkan")
     log = open(png.with_suffix(".viewer.log"), "w")
-    proc = subprocess.Popen([str(exe), "--headless", "--bind", "127.0.0.1", "--port", str(port),
-                             "--window-size", size, str(rrd)],
-                            start_new_session=True, env=env, stdout=log, stderr=subprocess.STDOUT)
+    proc = subprocess.Popen(
+        [str(exe), "--headless", "--bind", "127.0.0.1", "--port", str(port), "--window-size", size, str(rrd)],
+        start_new_session=True,
+        env=env,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+    )
     try:
         url = f"rerun+http://127.0.0.1:{port}/proxy"
         deadline = time.monotonic() + 60
@@ -62,7 +68,7 @@ def screenshot(rrd: Path, png: Path, at_time: float | None, size: str = "1920x10
                 if time.monotonic() > deadline or proc.poll() is not None:
                     raise SystemExit(f"headless viewer did not start ({exc}); see {log.name}") from None
                 time.sleep(0.5)
-        time.sleep(settle)   # let it load the file and lay out the blueprint
+        time.sleep(settle)  # let it load the file and lay out the blueprint
         if at_time is not None:
             client.set_time("sim_time", duration=float(at_time), play_state="paused")
             time.sleep(settle)
@@ -81,8 +87,12 @@ def main() -> None:
     ap.add_argument("png", type=Path)
     ap.add_argument("--time", type=float, default=None, help="sim_time of the cursor, s (default: the end)")
     ap.add_argument("--size", default="1920x1080")
-    ap.add_argument("--synthetic", action="store_true", help="write the tests' coordinated-turn flight to RRD first")
-    ap.add_argument("--quantize", action="store_true", help="256-colour PNG (about 1/4 of the size, for docs/)")
+    ap.add_argument(
+        "--synthetic", action="store_true", help="write the tests' coordinated-turn flight to RRD first"
+    )
+    ap.add_argument(
+        "--quantize", action="store_true", help="256-colour PNG (about 1/4 of the size, for docs/)"
+    )
     a = ap.parse_args()
     if a.synthetic:
         synthetic_flight(a.rrd)

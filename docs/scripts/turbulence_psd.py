@@ -35,8 +35,12 @@ def run(n: int, seed: int) -> tuple[np.ndarray, dict[str, float]]:
     fmu = build_fmu("turbulence")
     md = read_model_description(str(fmu))
     unzip = extract(str(fmu), unzipdir=tempfile.mkdtemp(prefix="turb-doc-"))
-    s = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
-                  instanceName="turbulence")
+    s = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=unzip,
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="turbulence",
+    )
     vr = {v.name: v.valueReference for v in md.modelVariables}
     try:
         s.instantiate()
@@ -51,8 +55,17 @@ def run(n: int, seed: int) -> tuple[np.ndarray, dict[str, float]]:
         for i in range(n):
             s.doStep(i * TS, TS)
             out[i] = s.getReal(g)
-        eff = dict(zip(("su", "sv", "sw", "Lu", "Lv", "Lw"), s.getReal(
-            [vr[f"eff_{k}"] for k in ("sigma_u", "sigma_v", "sigma_w", "length_u", "length_v", "length_w")])))
+        eff = dict(
+            zip(
+                ("su", "sv", "sw", "Lu", "Lv", "Lw"),
+                s.getReal(
+                    [
+                        vr[f"eff_{k}"]
+                        for k in ("sigma_u", "sigma_v", "sigma_w", "length_u", "length_v", "length_w")
+                    ]
+                ),
+            )
+        )
         s.terminate()
         s.freeInstance()
     finally:
@@ -67,7 +80,13 @@ def analytic_psd(f: np.ndarray, e: dict[str, float]) -> np.ndarray:
     pu = e["su"] ** 2 * (2 * e["Lu"] / np.pi) / (1 + (e["Lu"] * om) ** 2) / V
     pv = e["sv"] ** 2 * (e["Lv"] / np.pi) * (1 + 3 * (e["Lv"] * om) ** 2) / (1 + (e["Lv"] * om) ** 2) ** 2 / V
     pw = e["sw"] ** 2 * (e["Lw"] / np.pi) * (1 + 3 * (e["Lw"] * om) ** 2) / (1 + (e["Lw"] * om) ** 2) ** 2 / V
-    pp = e["sw"] ** 2 / (V * e["Lw"]) * 0.8 * (np.pi * e["Lw"] / (4 * B)) ** (1 / 3) / (1 + (4 * B * w / (np.pi * V)) ** 2)
+    pp = (
+        e["sw"] ** 2
+        / (V * e["Lw"])
+        * 0.8
+        * (np.pi * e["Lw"] / (4 * B)) ** (1 / 3)
+        / (1 + (4 * B * w / (np.pi * V)) ** 2)
+    )
     pq = (w / V) ** 2 / (1 + (4 * B * w / (np.pi * V)) ** 2) * pw
     pr = (w / V) ** 2 / (1 + (3 * B * w / (np.pi * V)) ** 2) * pv
     return 2 * np.pi * np.array([pu, pv, pw, pp, pq, pr])
@@ -81,7 +100,7 @@ def main() -> None:
     a = ap.parse_args()
     n = int(a.hours * 3600 / TS)
     x, eff = run(n, a.seed)
-    f, p = scipy.signal.welch(x, fs=1 / TS, nperseg=2 ** 14, axis=0)
+    f, p = scipy.signal.welch(x, fs=1 / TS, nperseg=2**14, axis=0)
     fa = np.logspace(np.log10(f[1]), np.log10(f[-1]), 400)
     pa = analytic_psd(fa, eff)
     fig, axes = plt.subplots(2, 3, figsize=(13, 7), sharex=True)
@@ -95,8 +114,10 @@ def main() -> None:
     for ax in axes[1]:
         ax.set_xlabel("frequency (Hz)")
     axes[0, 0].legend(fontsize=8, loc="lower left")
-    fig.suptitle(f"Dryden turbulence, moderate, h = {H:.0f} m, V = {V:.0f} m/s, b = {B} m, "
-                 f"Ts = {TS} s, {a.hours:g} h record (seed {a.seed})")
+    fig.suptitle(
+        f"Dryden turbulence, moderate, h = {H:.0f} m, V = {V:.0f} m/s, b = {B} m, "
+        f"Ts = {TS} s, {a.hours:g} h record (seed {a.seed})"
+    )
     fig.tight_layout()
     a.out.mkdir(parents=True, exist_ok=True)
     fig.savefig(a.out / "turbulence_psd.png", dpi=110)

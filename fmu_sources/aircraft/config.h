@@ -9,14 +9,14 @@
 #define AC_NMEAS 21 /* measured channels passing through the sensor model (see model.c) */
 
 struct ModelState {
-    AfParams par;             /* the aircraft constants, copied from the parameters at initialisation */
-    double x[AF_NX];          /* the airframe state (airframe.h) */
-    AfTrimResult trim;        /* the trim found at initialisation */
-    double meas[AC_NMEAS];    /* sensor-lag filter states */
-    FmuRng rng;               /* the sensor-noise generator (fmu_rng.h) */
-    int32_t trimmed;          /* a trim succeeded for the current parameters */
-    int32_t warned_alt;       /* a warning about leaving the modelled atmosphere was logged */
-    int32_t warned_cmd;       /* a warning about commands far from trim was logged */
+    AfParams par; /* the aircraft constants, copied from the parameters at initialisation */
+    double x[AF_NX]; /* the airframe state (airframe.h) */
+    AfTrimResult trim; /* the trim found at initialisation */
+    double meas[AC_NMEAS]; /* sensor-lag filter states */
+    FmuRng rng; /* the sensor-noise generator (fmu_rng.h) */
+    int32_t trimmed; /* a trim succeeded for the current parameters */
+    int32_t warned_alt; /* a warning about leaving the modelled atmosphere was logged */
+    int32_t warned_cmd; /* a warning about commands far from trim was logged */
 };
 
 #define MODEL_VARIABLES "variables.h"

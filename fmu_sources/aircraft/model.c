@@ -15,8 +15,27 @@
 
 /* measured channels, in the order of S(meas) */
 enum {
-    AC_M_N, AC_M_E, AC_M_D, AC_M_VN, AC_M_VE, AC_M_VD, AC_M_U, AC_M_V, AC_M_W, AC_M_P, AC_M_Q, AC_M_R,
-    AC_M_PHI, AC_M_THETA, AC_M_PSI, AC_M_TAS, AC_M_ALPHA, AC_M_BETA, AC_M_AX, AC_M_AY, AC_M_AZ
+    AC_M_N,
+    AC_M_E,
+    AC_M_D,
+    AC_M_VN,
+    AC_M_VE,
+    AC_M_VD,
+    AC_M_U,
+    AC_M_V,
+    AC_M_W,
+    AC_M_P,
+    AC_M_Q,
+    AC_M_R,
+    AC_M_PHI,
+    AC_M_THETA,
+    AC_M_PSI,
+    AC_M_TAS,
+    AC_M_ALPHA,
+    AC_M_BETA,
+    AC_M_AX,
+    AC_M_AY,
+    AC_M_AZ
 };
 
 static void ac_params(FmuInstance *c, AfParams *p) { AF_PARAMS_FROM_FMU(p); }
@@ -123,8 +142,10 @@ static void ac_write_outputs(FmuInstance *c, const double y[AC_NMEAS], double so
 static fmi2Status ac_outputs(FmuInstance *c, double h) {
     double y[AC_NMEAS];
     if (!ac_true_outputs(c, y)) {
-        fmu_log_error(c, "aircraft state is not usable (airspeed below 1 m/s or not finite): north %g m, "
-                         "altitude %g m, u %g m/s.", S(x[AF_X_N]), -S(x[AF_X_D]), S(x[AF_X_U]));
+        fmu_log_error(c,
+                      "aircraft state is not usable (airspeed below 1 m/s or not finite): north %g m, "
+                      "altitude %g m, u %g m/s.",
+                      S(x[AF_X_N]), -S(x[AF_X_D]), S(x[AF_X_U]));
         return fmi2Error;
     }
     double sound_ratio = M(mach) / y[AC_M_TAS]; /* 1 / speed of sound */
@@ -156,14 +177,15 @@ static fmi2Status ac_setup(FmuInstance *c) {
         fmu_log_error(c, "%s.", reason);
         return fmi2Error;
     }
-    AfTrimSpec spec = {M(airspeed_0), M(altitude_0), M(heading_0), M(flight_path_angle_0), M(north_0),
-                       M(east_0), M(wind_north), M(wind_east), M(wind_down)};
+    AfTrimSpec spec = {M(airspeed_0), M(altitude_0), M(heading_0), M(flight_path_angle_0), M(north_0), M(east_0),
+                       M(wind_north), M(wind_east),  M(wind_down)};
     S(trimmed) = 0;
     AfTrimStatus st = af_trim(&S(par), &spec, &S(trim), reason, sizeof reason);
     if (st != AF_TRIM_OK) {
-        fmu_log_error(c, "initialisation failed: %s (airspeed_0 = %g m/s, altitude_0 = %g m, "
-                         "flight_path_angle_0 = %g rad).", reason, M(airspeed_0), M(altitude_0),
-                      M(flight_path_angle_0));
+        fmu_log_error(c,
+                      "initialisation failed: %s (airspeed_0 = %g m/s, altitude_0 = %g m, "
+                      "flight_path_angle_0 = %g rad).",
+                      reason, M(airspeed_0), M(altitude_0), M(flight_path_angle_0));
         return fmi2Error;
     }
     S(trimmed) = 1;
@@ -190,14 +212,16 @@ fmi2Status model_initialize(FmuInstance *c) {
     double de = fabs(M(elevator_cmd) - M(elevator_trim)), dt = fabs(M(throttle_cmd) - M(throttle_trim));
     double da = fabs(M(aileron_cmd) - M(aileron_trim)), dr = fabs(M(rudder_cmd) - M(rudder_trim));
     if (de > 1e-3 || da > 1e-3 || dr > 1e-3 || dt > 1e-3) {
-        fmu_log_warning(c, "commands at the start (elevator %.5f, aileron %.5f, rudder %.5f rad, throttle %.4f) "
-                           "differ from the trim (elevator %.5f, aileron %.5f, rudder %.5f rad, throttle %.4f): "
-                           "the aircraft will leave trim unless a controller or the *_trim outputs drive them.",
+        fmu_log_warning(c,
+                        "commands at the start (elevator %.5f, aileron %.5f, rudder %.5f rad, throttle %.4f) "
+                        "differ from the trim (elevator %.5f, aileron %.5f, rudder %.5f rad, throttle %.4f): "
+                        "the aircraft will leave trim unless a controller or the *_trim outputs drive them.",
                         M(elevator_cmd), M(aileron_cmd), M(rudder_cmd), M(throttle_cmd), M(elevator_trim),
                         M(aileron_trim), M(rudder_trim), M(throttle_trim));
     }
-    fmu_log_info(c, "trimmed at %.2f m/s, %.1f m: alpha %.5f rad, theta %.5f rad, elevator %.5f rad, "
-                    "throttle %.5f, thrust %.1f N (%d Newton iterations).",
+    fmu_log_info(c,
+                 "trimmed at %.2f m/s, %.1f m: alpha %.5f rad, theta %.5f rad, elevator %.5f rad, "
+                 "throttle %.5f, thrust %.1f N (%d Newton iterations).",
                  M(airspeed_0), M(altitude_0), M(alpha_trim), M(theta_trim), M(elevator_trim), M(throttle_trim),
                  M(thrust_trim), S(trim.iterations));
     return fmi2OK;
@@ -218,15 +242,17 @@ fmi2Status model_do_step(FmuInstance *c, double t, double h) {
     ac_inputs(c, &u);
     for (int i = 0; i < n; i++) {
         if (af_step(&S(par), S(x), &u, hs) != 0) {
-            fmu_log_error(c, "at t = %.6g s the aircraft state became unusable (airspeed below 1 m/s or not "
-                             "finite); altitude %g m.", t + i * hs, -S(x[AF_X_D]));
+            fmu_log_error(c,
+                          "at t = %.6g s the aircraft state became unusable (airspeed below 1 m/s or not "
+                          "finite); altitude %g m.",
+                          t + i * hs, -S(x[AF_X_D]));
             return fmi2Error;
         }
     }
     double alt = -S(x[AF_X_D]);
     if (!S(warned_alt) && (alt < AF_ALT_MIN || alt > AF_ALT_MAX)) {
-        fmu_log_warning(c, "altitude %.1f m at t = %.3f s is outside the modelled ISA (%g..%g m): extrapolating.",
-                        alt, t + h, AF_ALT_MIN, AF_ALT_MAX);
+        fmu_log_warning(c, "altitude %.1f m at t = %.3f s is outside the modelled ISA (%g..%g m): extrapolating.", alt,
+                        t + h, AF_ALT_MIN, AF_ALT_MAX);
         S(warned_alt) = 1;
     }
     return ac_outputs(c, h);

@@ -66,7 +66,7 @@ void af_aero_coeffs(const AfParams *p, double alpha, double beta, double mach, d
     c->CY = p->CY_beta * beta + (p->CY_p * ps + p->CY_r * rs) * kb + p->CY_da * da + p->CY_dr * dr;
     c->Cl = p->Cl_beta * beta + (p->Cl_p * ps + p->Cl_r * rs) * kb + p->Cl_da * da + p->Cl_dr * dr;
     c->Cm = p->Cm_0 + p->Cm_alpha * alpha + (p->Cm_alphadot * alpha_dot + p->Cm_q * qa) * kc + p->Cm_de * de +
-            p->Cm_mach * dm;
+        p->Cm_mach * dm;
     c->Cn = p->Cn_beta * beta + (p->Cn_p * ps + p->Cn_r * rs) * kb + p->Cn_da * da + p->Cn_dr * dr;
     /* stability -> body axes (Stevens & Lewis Eq. 2.3-2; the Appendix's L' = L_w cos a - N_w sin a) */
     c->CX = -c->CD * ca + c->CL * sa;
@@ -167,10 +167,9 @@ int af_derivatives(const AfParams *p, const double x[AF_NX], const AfInputs *u, 
     xdot[AF_X_R] = (Ixz * Ep + Ixx * Er) / gam;
 
     /* servos and engine */
-    xdot[AF_X_DE] = af_servo_rate(de, u->elevator_cmd, p->elevator_min, p->elevator_max, p->elevator_rate,
-                                  p->elevator_tau);
-    xdot[AF_X_DA] = af_servo_rate(da, u->aileron_cmd, p->aileron_min, p->aileron_max, p->aileron_rate,
-                                  p->aileron_tau);
+    xdot[AF_X_DE] =
+        af_servo_rate(de, u->elevator_cmd, p->elevator_min, p->elevator_max, p->elevator_rate, p->elevator_tau);
+    xdot[AF_X_DA] = af_servo_rate(da, u->aileron_cmd, p->aileron_min, p->aileron_max, p->aileron_rate, p->aileron_tau);
     xdot[AF_X_DR] = af_servo_rate(dr, u->rudder_cmd, p->rudder_min, p->rudder_max, p->rudder_rate, p->rudder_tau);
     xdot[AF_X_DT] = af_servo_rate(x[AF_X_DT], u->throttle_cmd, 0.0, 1.0, p->throttle_rate, p->throttle_tau);
     double tmax = af_thrust_max(p, rho);
@@ -229,17 +228,17 @@ int af_step(const AfParams *p, double x[AF_NX], const AfInputs *u, double h) {
 
 /* ---- parameter check ---------------------------------------------------------------------------- */
 int af_check_params(const AfParams *p, char *reason, size_t n) {
-#define AF_CHECK_FINITE(name)                                                                        \
-    if (!isfinite(p->name)) {                                                                        \
-        snprintf(reason, n, "parameter %s = %g is not finite: expected a finite number", #name, p->name); \
-        return 1;                                                                                    \
+#define AF_CHECK_FINITE(name)                                                                                          \
+    if (!isfinite(p->name)) {                                                                                          \
+        snprintf(reason, n, "parameter %s = %g is not finite: expected a finite number", #name, p->name);              \
+        return 1;                                                                                                      \
     }
     AF_PARAM_LIST(AF_CHECK_FINITE)
 #undef AF_CHECK_FINITE
-#define AF_CHECK_POS(name, what)                                                                     \
-    if (!(p->name > 0.0)) {                                                                          \
-        snprintf(reason, n, "parameter %s = %g is not usable: expected %s > 0", #name, p->name, what); \
-        return 1;                                                                                    \
+#define AF_CHECK_POS(name, what)                                                                                       \
+    if (!(p->name > 0.0)) {                                                                                            \
+        snprintf(reason, n, "parameter %s = %g is not usable: expected %s > 0", #name, p->name, what);                 \
+        return 1;                                                                                                      \
     }
     AF_CHECK_POS(mass, "a mass in kg")
     AF_CHECK_POS(Ixx, "a moment of inertia in kg m^2")
@@ -262,15 +261,14 @@ int af_check_params(const AfParams *p, char *reason, size_t n) {
     AF_CHECK_POS(throttle_tau, "a time constant in s")
 #undef AF_CHECK_POS
     if (p->Ixx * p->Izz - p->Ixz * p->Ixz <= 0.0) {
-        snprintf(reason, n, "parameter Ixz = %g is not usable: expected Ixz^2 < Ixx*Izz = %g", p->Ixz,
-                 p->Ixx * p->Izz);
+        snprintf(reason, n, "parameter Ixz = %g is not usable: expected Ixz^2 < Ixx*Izz = %g", p->Ixz, p->Ixx * p->Izz);
         return 1;
     }
-#define AF_CHECK_RANGE(lo, hi)                                                                       \
-    if (!(p->lo < p->hi)) {                                                                          \
-        snprintf(reason, n, "parameters %s = %g, %s = %g are not usable: expected %s < %s", #lo, p->lo, #hi, \
-                 p->hi, #lo, #hi);                                                                   \
-        return 1;                                                                                    \
+#define AF_CHECK_RANGE(lo, hi)                                                                                         \
+    if (!(p->lo < p->hi)) {                                                                                            \
+        snprintf(reason, n, "parameters %s = %g, %s = %g are not usable: expected %s < %s", #lo, p->lo, #hi, p->hi,    \
+                 #lo, #hi);                                                                                            \
+        return 1;                                                                                                      \
     }
     AF_CHECK_RANGE(elevator_min, elevator_max)
     AF_CHECK_RANGE(aileron_min, aileron_max)
@@ -319,8 +317,7 @@ static void af_trim_build(const AfParams *p, const AfTrimSpec *s, const double z
     if (theta_out) *theta_out = theta;
 }
 
-static int af_trim_residual(const AfParams *p, const AfTrimSpec *s, const double z[AF_TRIM_NZ],
-                            double r[AF_TRIM_NZ]) {
+static int af_trim_residual(const AfParams *p, const AfTrimSpec *s, const double z[AF_TRIM_NZ], double r[AF_TRIM_NZ]) {
     double x[AF_NX], xdot[AF_NX];
     AfInputs u;
     af_trim_build(p, s, z, x, &u, NULL);
@@ -351,8 +348,8 @@ AfTrimStatus af_trim(const AfParams *p, const AfTrimSpec *s, AfTrimResult *res, 
         return AF_TRIM_BAD_INPUT;
     }
     if (!(s->altitude >= AF_ALT_MIN && s->altitude <= AF_ALT_MAX)) {
-        snprintf(reason, n, "trim altitude = %g m is outside the modelled atmosphere: expected %g..%g m",
-                 s->altitude, AF_ALT_MIN, AF_ALT_MAX);
+        snprintf(reason, n, "trim altitude = %g m is outside the modelled atmosphere: expected %g..%g m", s->altitude,
+                 AF_ALT_MIN, AF_ALT_MAX);
         return AF_TRIM_BAD_INPUT;
     }
     if (!(fabs(s->flight_path_angle) <= 0.5)) {
@@ -552,8 +549,10 @@ int af_linearize(const AfParams *p, const double x[AF_NX], const AfInputs *u, do
         *v = v0;
         for (int i = 0; i < AF_NL; i++) {
             double d = (fp[i] - fm[i]) / (2.0 * h);
-            if (j < AF_NL) A[i * AF_NL + j] = d;
-            else B[i * AF_NLU + (j - AF_NL)] = d;
+            if (j < AF_NL)
+                A[i * AF_NL + j] = d;
+            else
+                B[i * AF_NLU + (j - AF_NL)] = d;
         }
     }
     return 0;

@@ -19,14 +19,15 @@
 
 #include <stddef.h>
 
-#define AF_G0 9.80665         /* standard gravity, m/s^2 */
-#define AF_RHO0 1.225         /* ISA sea-level density, kg/m^3 */
-#define AF_ALT_MAX 20000.0    /* upper end of the modelled ISA, m */
-#define AF_ALT_MIN (-1000.0)  /* lower end, m */
+#define AF_G0 9.80665 /* standard gravity, m/s^2 */
+#define AF_RHO0 1.225 /* ISA sea-level density, kg/m^3 */
+#define AF_ALT_MAX 20000.0 /* upper end of the modelled ISA, m */
+#define AF_ALT_MIN (-1000.0) /* lower end, m */
 
 /* ---- the parameters: one POD struct, every field a double, in this order ------------------------ *
  * AF_PARAM_LIST is the single list of field names (the plant FMU exposes each as a parameter of the
  * same name; the data-set TOML files use the same keys). */
+// clang-format off: one group of fields a line (the formatter cannot keep an X-macro list stable)
 #define AF_PARAM_LIST(X)                                                                              \
     X(mass) X(Ixx) X(Iyy) X(Izz) X(Ixz) X(wing_area) X(span) X(chord)                                 \
     X(mach_ref) X(CL_max)                                                                             \
@@ -41,6 +42,7 @@
     X(aileron_min) X(aileron_max) X(aileron_rate) X(aileron_tau)                                      \
     X(rudder_min) X(rudder_max) X(rudder_rate) X(rudder_tau)                                          \
     X(throttle_rate) X(throttle_tau)
+// clang-format on
 
 typedef struct {
 #define AF_PARAM_FIELD(name) double name;
@@ -52,31 +54,42 @@ typedef struct {
  * airframe_variables.h). A macro for the FMUs' model.c: it expands M(name) at the call site, where
  * `FmuInstance *c` is in scope. */
 #define AF_PARAM_FROM_FMU_(name) af_dst_->name = M(name);
-#define AF_PARAMS_FROM_FMU(dst)                     \
-    do {                                            \
-        AfParams *af_dst_ = (dst);                  \
-        AF_PARAM_LIST(AF_PARAM_FROM_FMU_)           \
+#define AF_PARAMS_FROM_FMU(dst)                                                                                        \
+    do {                                                                                                               \
+        AfParams *af_dst_ = (dst);                                                                                     \
+        AF_PARAM_LIST(AF_PARAM_FROM_FMU_)                                                                              \
     } while (0)
 
 /* ---- the state: one flat array ------------------------------------------------------------------ */
 enum {
-    AF_X_N = 0, AF_X_E, AF_X_D,         /* position, NED, m (Eq. 1) */
-    AF_X_U, AF_X_V, AF_X_W,             /* inertial velocity in body axes, m/s (Eq. 2 in body axes) */
-    AF_X_Q0, AF_X_Q1, AF_X_Q2, AF_X_Q3, /* attitude quaternion NED->body, scalar first (replaces Eq. 7) */
-    AF_X_P, AF_X_Q, AF_X_R,             /* body rates, rad/s (Eqs. 4-6) */
-    AF_X_DE, AF_X_DA, AF_X_DR,          /* actual elevator, aileron, rudder, rad (servos) */
-    AF_X_DT,                            /* actual throttle position, 0..1 (servo) */
-    AF_X_THRUST,                        /* engine thrust, N (first-order lag) */
+    AF_X_N = 0,
+    AF_X_E,
+    AF_X_D, /* position, NED, m (Eq. 1) */
+    AF_X_U,
+    AF_X_V,
+    AF_X_W, /* inertial velocity in body axes, m/s (Eq. 2 in body axes) */
+    AF_X_Q0,
+    AF_X_Q1,
+    AF_X_Q2,
+    AF_X_Q3, /* attitude quaternion NED->body, scalar first (replaces Eq. 7) */
+    AF_X_P,
+    AF_X_Q,
+    AF_X_R, /* body rates, rad/s (Eqs. 4-6) */
+    AF_X_DE,
+    AF_X_DA,
+    AF_X_DR, /* actual elevator, aileron, rudder, rad (servos) */
+    AF_X_DT, /* actual throttle position, 0..1 (servo) */
+    AF_X_THRUST, /* engine thrust, N (first-order lag) */
     AF_NX
 };
 
 /* Everything the environment feeds the equations. Surface commands are absolute angles. */
 typedef struct {
     double elevator_cmd, aileron_cmd, rudder_cmd; /* rad */
-    double throttle_cmd;                          /* 0..1 */
-    double gust_u, gust_v, gust_w;                /* air-mass velocity, body axes, m/s */
-    double gust_p, gust_q, gust_r;                /* air-mass angular velocity, body axes, rad/s */
-    double wind_north, wind_east, wind_down;      /* steady air-mass velocity, NED, m/s */
+    double throttle_cmd; /* 0..1 */
+    double gust_u, gust_v, gust_w; /* air-mass velocity, body axes, m/s */
+    double gust_p, gust_q, gust_r; /* air-mass angular velocity, body axes, rad/s */
+    double wind_north, wind_east, wind_down; /* steady air-mass velocity, NED, m/s */
 } AfInputs;
 
 /* Derived quantities computed alongside the derivative (all SI). */
@@ -86,16 +99,16 @@ typedef struct {
     double phi, theta, psi;
     double v_north, v_east, v_down;
     double accel_x, accel_y, accel_z; /* body specific force (aero + thrust) / m, m/s^2 */
-    double load_factor;               /* -accel_z / g0 */
-    double thrust_max;                /* available thrust at this density, N */
-    double CL, CD;                    /* total lift and drag coefficients */
+    double load_factor; /* -accel_z / g0 */
+    double thrust_max; /* available thrust at this density, N */
+    double CL, CD; /* total lift and drag coefficients */
 } AfOutputs;
 
 /* Aerodynamic coefficients at one flight condition. */
 typedef struct {
-    double CL, CD, CY;       /* stability axes (lift, drag, side force) */
-    double Cl, Cm, Cn;       /* stability-axis moments */
-    double CX, CZ;           /* body-axis force coefficients */
+    double CL, CD, CY; /* stability axes (lift, drag, side force) */
+    double Cl, Cm, Cn; /* stability-axis moments */
+    double CX, CZ; /* body-axis force coefficients */
     double Cl_body, Cn_body; /* body-axis roll and yaw moment coefficients */
 } AfCoeffs;
 
@@ -108,8 +121,8 @@ int af_atmosphere(double altitude, double *temperature, double *pressure, double
 /* Coefficients for alpha, beta (rad), Mach, airspeed V (m/s), air-relative body rates w_air (rad/s),
  * alpha_dot (rad/s) and surface positions de, da, dr (rad). Drag uses the quasi-static lift
  * (af_cl_static) in the polar CD_0 + CD_k CL^2 + CD_de de + CD_mach (M - mach_ref). */
-void af_aero_coeffs(const AfParams *p, double alpha, double beta, double mach, double airspeed,
-                    const double w_air[3], double alpha_dot, double de, double da, double dr, AfCoeffs *c);
+void af_aero_coeffs(const AfParams *p, double alpha, double beta, double mach, double airspeed, const double w_air[3],
+                    double alpha_dot, double de, double da, double dr, AfCoeffs *c);
 /* Quasi-static lift CL_0 + CL_alpha alpha + CL_de de + CL_mach (M - mach_ref). */
 double af_cl_static(const AfParams *p, double alpha, double de, double mach);
 /* Inverse of af_cl_static in alpha (for the inverse kinematics); CL_alpha must be nonzero. */
@@ -120,8 +133,7 @@ double af_thrust_max(const AfParams *p, double rho);
 /* ---- dynamics ------------------------------------------------------------------------------------ */
 /* xdot = f(x, u). `out` may be NULL. Returns 0, or 1 when the airspeed is below 1 m/s or a value is
  * not finite (xdot is then zeroed). */
-int af_derivatives(const AfParams *p, const double x[AF_NX], const AfInputs *u, double xdot[AF_NX],
-                   AfOutputs *out);
+int af_derivatives(const AfParams *p, const double x[AF_NX], const AfInputs *u, double xdot[AF_NX], AfOutputs *out);
 /* One RK4 step of size h in place, then quaternion renormalisation and surface/throttle clamping.
  * Returns 0 or the af_derivatives error code (x unchanged). */
 int af_step(const AfParams *p, double x[AF_NX], const AfInputs *u, double h);
@@ -131,45 +143,54 @@ int af_check_params(const AfParams *p, char *reason, size_t reason_len);
 
 /* ---- trim ------------------------------------------------------------------------------------------ */
 typedef struct {
-    double airspeed;          /* true airspeed, m/s */
-    double altitude;          /* m above mean sea level */
-    double heading;           /* yaw angle psi, rad */
+    double airspeed; /* true airspeed, m/s */
+    double altitude; /* m above mean sea level */
+    double heading; /* yaw angle psi, rad */
     double flight_path_angle; /* air-relative flight-path angle gamma, rad (climb positive) */
-    double north, east;       /* position, m */
+    double north, east; /* position, m */
     double wind_north, wind_east, wind_down; /* steady wind, m/s */
 } AfTrimSpec;
 
 typedef enum {
     AF_TRIM_OK = 0,
-    AF_TRIM_BAD_INPUT,      /* spec or parameters unusable */
-    AF_TRIM_STALL,          /* required CL above CL_max */
-    AF_TRIM_THRUST_MAX,     /* required thrust above the maximum at that altitude */
-    AF_TRIM_THRUST_MIN,     /* required thrust negative (too steep a descent) */
-    AF_TRIM_SURFACE_LIMIT,  /* a trim surface deflection outside its limits */
-    AF_TRIM_NO_CONVERGENCE  /* Newton iteration did not converge */
+    AF_TRIM_BAD_INPUT, /* spec or parameters unusable */
+    AF_TRIM_STALL, /* required CL above CL_max */
+    AF_TRIM_THRUST_MAX, /* required thrust above the maximum at that altitude */
+    AF_TRIM_THRUST_MIN, /* required thrust negative (too steep a descent) */
+    AF_TRIM_SURFACE_LIMIT, /* a trim surface deflection outside its limits */
+    AF_TRIM_NO_CONVERGENCE /* Newton iteration did not converge */
 } AfTrimStatus;
 
 typedef struct {
-    double x[AF_NX];    /* the trimmed state */
-    AfInputs u;         /* inputs holding it (commands = actual positions, gusts zero, spec wind) */
+    double x[AF_NX]; /* the trimmed state */
+    AfInputs u; /* inputs holding it (commands = actual positions, gusts zero, spec wind) */
     double alpha, beta, theta, phi, psi;
     double elevator, aileron, rudder, throttle, thrust;
     double CL;
     int iterations;
-    double residual;    /* max |scaled acceleration| at the solution */
+    double residual; /* max |scaled acceleration| at the solution */
 } AfTrimResult;
 
 /* Steady straight flight at the spec: Newton iteration on af_derivatives for alpha, elevator,
  * throttle, bank angle, aileron and rudder with beta = 0 and zero body rates. Returns AF_TRIM_OK or a
  * failure code with a human-readable reason in `reason`. */
-AfTrimStatus af_trim(const AfParams *p, const AfTrimSpec *spec, AfTrimResult *res, char *reason,
-                     size_t reason_len);
+AfTrimStatus af_trim(const AfParams *p, const AfTrimSpec *spec, AfTrimResult *res, char *reason, size_t reason_len);
 
 /* ---- linearisation ----------------------------------------------------------------------------- */
 /* Rigid-body coordinates of the linear model: position, body velocity, Euler angles, body rates. */
 enum {
-    AF_L_N = 0, AF_L_E, AF_L_D, AF_L_U, AF_L_V, AF_L_W,
-    AF_L_PHI, AF_L_THETA, AF_L_PSI, AF_L_P, AF_L_Q, AF_L_R,
+    AF_L_N = 0,
+    AF_L_E,
+    AF_L_D,
+    AF_L_U,
+    AF_L_V,
+    AF_L_W,
+    AF_L_PHI,
+    AF_L_THETA,
+    AF_L_PSI,
+    AF_L_P,
+    AF_L_Q,
+    AF_L_R,
     AF_NL
 };
 /* Linear-model inputs: actual elevator, aileron, rudder (rad) and thrust (N). */
@@ -185,7 +206,7 @@ int af_linearize(const AfParams *p, const double x[AF_NX], const AfInputs *u, do
 void af_linear_coords(const double x[AF_NX], double xl[AF_NL], double ul[AF_NLU]);
 
 /* Rigid-body derivative in the linear-model coordinates (the function af_linearize differentiates). */
-int af_rigid_derivatives(const AfParams *p, const double xl[AF_NL], const double ul[AF_NLU],
-                         const double x_ref[AF_NX], const AfInputs *u, double xl_dot[AF_NL]);
+int af_rigid_derivatives(const AfParams *p, const double xl[AF_NL], const double ul[AF_NLU], const double x_ref[AF_NX],
+                         const AfInputs *u, double xl_dot[AF_NL]);
 
 #endif

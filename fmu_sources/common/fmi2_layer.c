@@ -44,8 +44,8 @@
 
 typedef struct {
     const char *name;
-    int vr;       /* first value reference */
-    int n;        /* number of scalars (arrays) */
+    int vr; /* first value reference */
+    int n; /* number of scalars (arrays) */
     FmuType type;
     FmuCausality causality;
     FmuVariability variability;
@@ -55,15 +55,15 @@ typedef struct {
 } FmuVarInfo;
 
 static const FmuVarInfo fmu_vars[] = {
-#define FMU_REAL(name, caus, vari, start, mn, mx, unit, desc) \
+#define FMU_REAL(name, caus, vari, start, mn, mx, unit, desc)                                                          \
     {#name, VR_##name, 1, FMU_T_REAL, FMU_CAUS_##caus, FMU_VARI_##vari, offsetof(FmuValues, name), (mn), (mx), unit},
-#define FMU_INT(name, caus, vari, start, mn, mx, desc) \
+#define FMU_INT(name, caus, vari, start, mn, mx, desc)                                                                 \
     {#name, VR_##name, 1, FMU_T_INT, FMU_CAUS_##caus, FMU_VARI_##vari, offsetof(FmuValues, name), (mn), (mx), ""},
-#define FMU_BOOL(name, caus, vari, start, desc) \
+#define FMU_BOOL(name, caus, vari, start, desc)                                                                        \
     {#name, VR_##name, 1, FMU_T_BOOL, FMU_CAUS_##caus, FMU_VARI_##vari, offsetof(FmuValues, name), 0, 1, ""},
-#define FMU_STRING(name, caus, vari, start, desc) \
+#define FMU_STRING(name, caus, vari, start, desc)                                                                      \
     {#name, VR_##name, 1, FMU_T_STRING, FMU_CAUS_##caus, FMU_VARI_##vari, offsetof(FmuValues, name), 0, 0, ""},
-#define FMU_REAL_ARRAY(name, n, caus, vari, start, mn, mx, unit, desc) \
+#define FMU_REAL_ARRAY(name, n, caus, vari, start, mn, mx, unit, desc)                                                 \
     {#name, VR_##name, (n), FMU_T_REAL, FMU_CAUS_##caus, FMU_VARI_##vari, offsetof(FmuValues, name), (mn), (mx), unit},
 #include MODEL_VARIABLES
 #undef FMU_REAL
@@ -88,7 +88,7 @@ static void fmu_apply_start_values(FmuValues *v) {
 #define FMU_INT(name, caus, vari, start, ...) v->name = (start);
 #define FMU_BOOL(name, caus, vari, start, ...) v->name = (start) ? 1 : 0;
 #define FMU_STRING(name, caus, vari, start, ...) fmu_copy_string(v->name, start);
-#define FMU_REAL_ARRAY(name, n, caus, vari, start, ...) \
+#define FMU_REAL_ARRAY(name, n, caus, vari, start, ...)                                                                \
     for (int i_ = 0; i_ < (n); i_++) v->name[i_] = (start);
 #include MODEL_VARIABLES
 #undef FMU_REAL
@@ -128,8 +128,10 @@ static const FmuVarInfo *fmu_lookup(fmi2ValueReference vr, int *index) {
     while (lo <= hi) {
         int mid = (lo + hi) / 2;
         const FmuVarInfo *e = &fmu_vars[mid];
-        if ((int)vr < e->vr) hi = mid - 1;
-        else if ((int)vr >= e->vr + e->n) lo = mid + 1;
+        if ((int)vr < e->vr)
+            hi = mid - 1;
+        else if ((int)vr >= e->vr + e->n)
+            lo = mid + 1;
         else {
             *index = (int)vr - e->vr;
             return e;
@@ -140,10 +142,10 @@ static const FmuVarInfo *fmu_lookup(fmi2ValueReference vr, int *index) {
 
 static const char *fmu_type_name(FmuType t) {
     switch (t) {
-    case FMU_T_REAL: return "Real";
-    case FMU_T_INT: return "Integer";
-    case FMU_T_BOOL: return "Boolean";
-    default: return "String";
+        case FMU_T_REAL: return "Real";
+        case FMU_T_INT: return "Integer";
+        case FMU_T_BOOL: return "Boolean";
+        default: return "String";
     }
 }
 
@@ -166,7 +168,8 @@ static void fmu_vlog(FmuInstance *c, fmi2Status status, int category, const char
     }
     escaped[j] = '\0';
     cat_name = category == FMU_LOG_ERROR ? fmu_log_category_names[2]
-             : category == FMU_LOG_WARNING ? fmu_log_category_names[1] : fmu_log_category_names[0];
+        : category == FMU_LOG_WARNING    ? fmu_log_category_names[1]
+                                         : fmu_log_category_names[0];
     c->cb.logger(c->cb.componentEnvironment, c->instance_name, status, cat_name, escaped);
 }
 
@@ -193,38 +196,36 @@ void fmu_log_info(FmuInstance *c, const char *fmt, ...) {
 
 /* ---- state checks ---------------------------------------------------------------------------------- */
 
-#define ALL_LIVE (FMU_S_INSTANTIATED | FMU_S_INIT | FMU_S_STEP_COMPLETE | FMU_S_STEP_FAILED | \
-                  FMU_S_TERMINATED | FMU_S_ERROR)
+#define ALL_LIVE                                                                                                       \
+    (FMU_S_INSTANTIATED | FMU_S_INIT | FMU_S_STEP_COMPLETE | FMU_S_STEP_FAILED | FMU_S_TERMINATED | FMU_S_ERROR)
 #define MASK_GET (FMU_S_INIT | FMU_S_STEP_COMPLETE | FMU_S_STEP_FAILED | FMU_S_TERMINATED | FMU_S_ERROR)
 #define MASK_SET (FMU_S_INSTANTIATED | FMU_S_INIT | FMU_S_STEP_COMPLETE)
-#define MASK_STATE_GET (FMU_S_INSTANTIATED | FMU_S_INIT | FMU_S_STEP_COMPLETE | FMU_S_STEP_FAILED | \
-                        FMU_S_TERMINATED)
+#define MASK_STATE_GET (FMU_S_INSTANTIATED | FMU_S_INIT | FMU_S_STEP_COMPLETE | FMU_S_STEP_FAILED | FMU_S_TERMINATED)
 #define MASK_STATE_SET (ALL_LIVE)
 
 static const char *fmu_state_name(int s) {
     switch (s) {
-    case FMU_S_INSTANTIATED: return "Instantiated";
-    case FMU_S_INIT: return "InitializationMode";
-    case FMU_S_STEP_COMPLETE: return "StepComplete";
-    case FMU_S_STEP_FAILED: return "StepFailed";
-    case FMU_S_TERMINATED: return "Terminated";
-    case FMU_S_ERROR: return "Error";
-    default: return "unknown";
+        case FMU_S_INSTANTIATED: return "Instantiated";
+        case FMU_S_INIT: return "InitializationMode";
+        case FMU_S_STEP_COMPLETE: return "StepComplete";
+        case FMU_S_STEP_FAILED: return "StepFailed";
+        case FMU_S_TERMINATED: return "Terminated";
+        case FMU_S_ERROR: return "Error";
+        default: return "unknown";
     }
 }
 
 static int fmu_allowed(FmuInstance *c, const char *fname, int mask) {
     if (!c) return 0;
     if (!(c->d.fmi_state & mask)) {
-        fmu_log_error(c, "%s: illegal call sequence: not allowed in state %s.", fname,
-                      fmu_state_name(c->d.fmi_state));
+        fmu_log_error(c, "%s: illegal call sequence: not allowed in state %s.", fname, fmu_state_name(c->d.fmi_state));
         return 0;
     }
     return 1;
 }
 
-#define BEGIN(fname, mask)                                   \
-    FmuInstance *c = (FmuInstance *)comp;                    \
+#define BEGIN(fname, mask)                                                                                             \
+    FmuInstance *c = (FmuInstance *)comp;                                                                              \
     if (!fmu_allowed(c, fname, mask)) return fmi2Error;
 
 /* ---- resource location ----------------------------------------------------------------------------- */
@@ -242,9 +243,12 @@ static int fmu_decode_file_uri(const char *uri, char *out, size_t n) {
     size_t j = 0;
     if (!uri || strncmp(uri, "file:", 5) != 0) return 0;
     p = uri + 5;
-    if (strncmp(p, "//localhost/", 12) == 0) p += 11;
-    else if (strncmp(p, "///", 3) == 0) p += 2;
-    else if (strncmp(p, "//", 2) == 0) return 0; /* remote host: not a local path */
+    if (strncmp(p, "//localhost/", 12) == 0)
+        p += 11;
+    else if (strncmp(p, "///", 3) == 0)
+        p += 2;
+    else if (strncmp(p, "//", 2) == 0)
+        return 0; /* remote host: not a local path */
     for (; *p && j + 1 < n; p++) {
         if (*p == '%' && fmu_hex(p[1]) >= 0 && fmu_hex(p[2]) >= 0) {
             out[j++] = (char)(fmu_hex(p[1]) * 16 + fmu_hex(p[2]));
@@ -280,8 +284,10 @@ fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t
             }
         }
         if (!found) {
-            fmu_log_error(c, "fmi2SetDebugLogging: unknown log category '%s' (expected logEvents, "
-                             "logStatusWarning or logStatusError).", categories[i] ? categories[i] : "(null)");
+            fmu_log_error(c,
+                          "fmi2SetDebugLogging: unknown log category '%s' (expected logEvents, "
+                          "logStatusWarning or logStatusError).",
+                          categories[i] ? categories[i] : "(null)");
             return fmi2Error;
         }
     }
@@ -311,8 +317,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     if (fmuType != fmi2CoSimulation) {
         functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
-                          "fmi2Instantiate: " FMU_STR(MODEL_IDENTIFIER)
-                          " supports Co-Simulation only (fmuType must be fmi2CoSimulation).");
+                          "fmi2Instantiate: " FMU_STR(
+                              MODEL_IDENTIFIER) " supports Co-Simulation only (fmuType must be fmi2CoSimulation).");
         return NULL;
     }
     if (!fmuGUID || strcmp(fmuGUID, MODEL_GUID) != 0) {
@@ -348,8 +354,8 @@ void fmi2FreeInstance(fmi2Component comp) {
     free(c);
 }
 
-fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined, fmi2Real tolerance,
-                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined, fmi2Real tolerance, fmi2Real startTime,
+                               fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     BEGIN("fmi2SetupExperiment", FMU_S_INSTANTIATED)
     (void)toleranceDefined;
     (void)tolerance;
@@ -358,8 +364,8 @@ fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
         return fmi2Error;
     }
     if (stopTimeDefined && (!isfinite(stopTime) || stopTime < startTime)) {
-        fmu_log_error(c, "fmi2SetupExperiment: stopTime = %g must be finite and >= startTime = %g.",
-                      stopTime, startTime);
+        fmu_log_error(c, "fmi2SetupExperiment: stopTime = %g must be finite and >= startTime = %g.", stopTime,
+                      startTime);
         return fmi2Error;
     }
     c->d.start_time = startTime;
@@ -409,8 +415,10 @@ static fmi2Status fmu_ensure_outputs(FmuInstance *c, const char *fname) {
     if (c->d.fmi_state != FMU_S_INIT || c->outputs_valid) return fmi2OK;
     fmi2Status s = model_init_outputs(c);
     if (s > fmi2Warning) {
-        fmu_log_error(c, "%s: the outputs cannot be computed from the current parameters and inputs "
-                         "(see the previous message).", fname);
+        fmu_log_error(c,
+                      "%s: the outputs cannot be computed from the current parameters and inputs "
+                      "(see the previous message).",
+                      fname);
         c->d.fmi_state = FMU_S_ERROR;
         return fmi2Error;
     }
@@ -427,16 +435,15 @@ static fmi2Status fmu_check_vrs(FmuInstance *c, const char *fname, const fmi2Val
     return fmi2OK;
 }
 
-static const FmuVarInfo *fmu_find(FmuInstance *c, const char *fname, fmi2ValueReference vr, FmuType type,
-                                  int *index) {
+static const FmuVarInfo *fmu_find(FmuInstance *c, const char *fname, fmi2ValueReference vr, FmuType type, int *index) {
     const FmuVarInfo *e = fmu_lookup(vr, index);
     if (!e) {
         fmu_log_error(c, "%s: unknown value reference %u.", fname, (unsigned)vr);
         return NULL;
     }
     if (e->type != type) {
-        fmu_log_error(c, "%s: value reference %u is %s '%s', not %s.", fname, (unsigned)vr,
-                      fmu_type_name(e->type), e->name, fmu_type_name(type));
+        fmu_log_error(c, "%s: value reference %u is %s '%s', not %s.", fname, (unsigned)vr, fmu_type_name(e->type),
+                      e->name, fmu_type_name(type));
         return NULL;
     }
     return e;
@@ -484,12 +491,12 @@ static fmi2Status fmu_get(fmi2Component comp, const char *fname, FmuType type, c
         int idx = 0;
         const FmuVarInfo *e = fmu_lookup(vr[i], &idx);
         switch (type) {
-        case FMU_T_REAL: ((fmi2Real *)value)[i] = *VALUE_PTR(double, e, idx); break;
-        case FMU_T_INT: ((fmi2Integer *)value)[i] = *VALUE_PTR(int32_t, e, idx); break;
-        case FMU_T_BOOL: ((fmi2Boolean *)value)[i] = *VALUE_PTR(int32_t, e, idx) ? fmi2True : fmi2False; break;
-        case FMU_T_STRING: /* valid until the next set on this instance */
-            ((fmi2String *)value)[i] = (const char *)&c->d.v + e->offset;
-            break;
+            case FMU_T_REAL: ((fmi2Real *)value)[i] = *VALUE_PTR(double, e, idx); break;
+            case FMU_T_INT: ((fmi2Integer *)value)[i] = *VALUE_PTR(int32_t, e, idx); break;
+            case FMU_T_BOOL: ((fmi2Boolean *)value)[i] = *VALUE_PTR(int32_t, e, idx) ? fmi2True : fmi2False; break;
+            case FMU_T_STRING: /* valid until the next set on this instance */
+                ((fmi2String *)value)[i] = (const char *)&c->d.v + e->offset;
+                break;
         }
     }
     return fmi2OK;
@@ -531,8 +538,8 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
                 fmu_log_error(c, "fmi2SetReal: %s[%d] = %.17g is out of range: expected %g <= value <= %g (%s).",
                               e->name, idx + 1, value[i], e->min, e->max, e->unit[0] ? e->unit : "1");
             else
-                fmu_log_error(c, "fmi2SetReal: %s = %.17g is out of range: expected %g <= value <= %g (%s).",
-                              e->name, value[i], e->min, e->max, e->unit[0] ? e->unit : "1");
+                fmu_log_error(c, "fmi2SetReal: %s = %.17g is out of range: expected %g <= value <= %g (%s).", e->name,
+                              value[i], e->min, e->max, e->unit[0] ? e->unit : "1");
             return fmi2Error;
         }
     }
@@ -545,8 +552,7 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
     return fmi2OK;
 }
 
-fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Integer value[]) {
+fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
     BEGIN("fmi2SetInteger", MASK_SET)
     if (fmu_check_vrs(c, "fmi2SetInteger", vr, nvr, value)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
@@ -568,8 +574,7 @@ fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], siz
     return fmi2OK;
 }
 
-fmi2Status fmi2SetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Boolean value[]) {
+fmi2Status fmi2SetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
     BEGIN("fmi2SetBoolean", MASK_SET)
     if (fmu_check_vrs(c, "fmi2SetBoolean", vr, nvr, value)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
@@ -586,8 +591,7 @@ fmi2Status fmi2SetBoolean(fmi2Component comp, const fmi2ValueReference vr[], siz
     return fmi2OK;
 }
 
-fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
-                         const fmi2String value[]) {
+fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
     BEGIN("fmi2SetString", MASK_SET)
     if (fmu_check_vrs(c, "fmi2SetString", vr, nvr, value)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
@@ -659,9 +663,11 @@ static int fmu_blob_ok(FmuInstance *c, const char *fname, const FmuBlob *b) {
         return 0;
     }
     if (b->version != FMU_BLOB_VERSION || b->data_size != sizeof(FmuData) || strcmp(b->guid, MODEL_GUID) != 0) {
-        fmu_log_error(c, "%s: state was saved by another build (version %u, size %u, GUID %.40s); this FMU is "
-                         "version %u, size %u, GUID %s.", fname, b->version, b->data_size, b->guid,
-                      FMU_BLOB_VERSION, (unsigned)sizeof(FmuData), MODEL_GUID);
+        fmu_log_error(c,
+                      "%s: state was saved by another build (version %u, size %u, GUID %.40s); this FMU is "
+                      "version %u, size %u, GUID %s.",
+                      fname, b->version, b->data_size, b->guid, FMU_BLOB_VERSION, (unsigned)sizeof(FmuData),
+                      MODEL_GUID);
         return 0;
     }
     if (b->d.fmi_state == FMU_S_ERROR || !(b->d.fmi_state & ALL_LIVE)) {
@@ -716,16 +722,14 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate state, fmi2Byt
         return fmi2Error;
     }
     if (size < sizeof(FmuBlob)) {
-        fmu_log_error(c, "fmi2SerializeFMUstate: buffer of %zu bytes is too small (need %zu).", size,
-                      sizeof(FmuBlob));
+        fmu_log_error(c, "fmi2SerializeFMUstate: buffer of %zu bytes is too small (need %zu).", size, sizeof(FmuBlob));
         return fmi2Error;
     }
     memcpy(serialized, state, sizeof(FmuBlob));
     return fmi2OK;
 }
 
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized[], size_t size,
-                                   fmi2FMUstate *state) {
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized[], size_t size, fmi2FMUstate *state) {
     BEGIN("fmi2DeSerializeFMUstate", ALL_LIVE)
     FmuBlob tmp;
     if (!serialized || !state) {
@@ -759,11 +763,16 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
 
 /* ---- not provided (capability flags are false); exported so every importer can bind them ----------- */
 
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueReference vUnknown_ref[],
-                                        size_t nUnknown, const fmi2ValueReference vKnown_ref[], size_t nKnown,
-                                        const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
+                                        const fmi2ValueReference vKnown_ref[], size_t nKnown, const fmi2Real dvKnown[],
+                                        fmi2Real dvUnknown[]) {
     BEGIN("fmi2GetDirectionalDerivative", ALL_LIVE)
-    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
+    (void)vUnknown_ref;
+    (void)nUnknown;
+    (void)vKnown_ref;
+    (void)nKnown;
+    (void)dvKnown;
+    (void)dvUnknown;
     fmu_log_error(c, "fmi2GetDirectionalDerivative: not provided (providesDirectionalDerivative=false).");
     return fmi2Error;
 }
@@ -771,7 +780,10 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueRefer
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[]) {
     BEGIN("fmi2SetRealInputDerivatives", ALL_LIVE)
-    (void)vr; (void)nvr; (void)order; (void)value;
+    (void)vr;
+    (void)nvr;
+    (void)order;
+    (void)value;
     fmu_log_error(c, "fmi2SetRealInputDerivatives: not provided (canInterpolateInputs=false).");
     return fmi2Error;
 }
@@ -779,7 +791,10 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueRefere
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                                         const fmi2Integer order[], fmi2Real value[]) {
     BEGIN("fmi2GetRealOutputDerivatives", ALL_LIVE)
-    (void)vr; (void)nvr; (void)order; (void)value;
+    (void)vr;
+    (void)nvr;
+    (void)order;
+    (void)value;
     fmu_log_error(c, "fmi2GetRealOutputDerivatives: not provided (maxOutputDerivativeOrder=0).");
     return fmi2Error;
 }
@@ -797,8 +812,10 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
     (void)noSetFMUStatePriorToCurrentPoint;
     const double tol = 1e-9 * fmax(1.0, fabs(c->d.time));
     if (!isfinite(t) || !isfinite(h) || h <= 0.0) {
-        fmu_log_error(c, "fmi2DoStep: expected finite currentCommunicationPoint and communicationStepSize > 0, "
-                         "got t = %g, h = %g.", t, h);
+        fmu_log_error(c,
+                      "fmi2DoStep: expected finite currentCommunicationPoint and communicationStepSize > 0, "
+                      "got t = %g, h = %g.",
+                      t, h);
         return fmi2Error;
     }
     if (fabs(t - c->d.time) > tol) {
@@ -809,8 +826,9 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
     const char *step_name = "";
     const double dt = model_internal_step(c, &step_name);
     if (!(h <= (double)FMU_MAX_STEPS_PER_CALL * dt * (1.0 + 1e-9))) {
-        fmu_log_error(c, "fmi2DoStep: communicationStepSize h = %g s is %.3g internal steps of %s = %g s: "
-                         "expected at most %d internal steps per call (h <= %g s); split the step.",
+        fmu_log_error(c,
+                      "fmi2DoStep: communicationStepSize h = %g s is %.3g internal steps of %s = %g s: "
+                      "expected at most %d internal steps per call (h <= %g s); split the step.",
                       h, h / dt, step_name, dt, FMU_MAX_STEPS_PER_CALL, (double)FMU_MAX_STEPS_PER_CALL * dt);
         return fmi2Error;
     }
@@ -845,7 +863,8 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
 
 fmi2Status fmi2GetStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Status *value) {
     BEGIN("fmi2GetStatus", MASK_GET)
-    (void)s; (void)value;
+    (void)s;
+    (void)value;
     fmu_log_error(c, "fmi2GetStatus: no asynchronous step is ever pending in this FMU.");
     return fmi2Discard;
 }
@@ -862,7 +881,8 @@ fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Rea
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Integer *value) {
     BEGIN("fmi2GetIntegerStatus", MASK_GET)
-    (void)s; (void)value;
+    (void)s;
+    (void)value;
     fmu_log_error(c, "fmi2GetIntegerStatus: no integer status is defined.");
     return fmi2Discard;
 }
@@ -879,44 +899,58 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s, fmi2
 
 fmi2Status fmi2GetStringStatus(fmi2Component comp, const fmi2StatusKind s, fmi2String *value) {
     BEGIN("fmi2GetStringStatus", MASK_GET)
-    (void)s; (void)value;
+    (void)s;
+    (void)value;
     fmu_log_error(c, "fmi2GetStringStatus: no string status is defined.");
     return fmi2Discard;
 }
 
 /* ---- Model Exchange functions: this is a Co-Simulation FMU ---------------------------------------- */
 
-#define ME_ONLY(fname) \
-    FmuInstance *c = (FmuInstance *)comp; \
-    if (c) fmu_log_error(c, fname ": this is a Co-Simulation FMU (no Model Exchange)."); \
+#define ME_ONLY(fname)                                                                                                 \
+    FmuInstance *c = (FmuInstance *)comp;                                                                              \
+    if (c) fmu_log_error(c, fname ": this is a Co-Simulation FMU (no Model Exchange).");                               \
     return fmi2Error;
 
-fmi2Status fmi2EnterEventMode(fmi2Component comp) { ME_ONLY("fmi2EnterEventMode") }
-fmi2Status fmi2NewDiscreteStates(fmi2Component comp, fmi2EventInfo *info) { (void)info; ME_ONLY("fmi2NewDiscreteStates") }
-fmi2Status fmi2EnterContinuousTimeMode(fmi2Component comp) { ME_ONLY("fmi2EnterContinuousTimeMode") }
-fmi2Status fmi2CompletedIntegratorStep(fmi2Component comp, fmi2Boolean noSet, fmi2Boolean *enterEventMode,
-                                       fmi2Boolean *terminate) {
-    (void)noSet; (void)enterEventMode; (void)terminate;
+fmi2Status fmi2EnterEventMode(fmi2Component comp){ME_ONLY("fmi2EnterEventMode")} fmi2Status
+    fmi2NewDiscreteStates(fmi2Component comp, fmi2EventInfo *info) {
+    (void)info;
+    ME_ONLY("fmi2NewDiscreteStates")
+}
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component comp){ME_ONLY("fmi2EnterContinuousTimeMode")} fmi2Status
+    fmi2CompletedIntegratorStep(fmi2Component comp, fmi2Boolean noSet, fmi2Boolean *enterEventMode,
+                                fmi2Boolean *terminate) {
+    (void)noSet;
+    (void)enterEventMode;
+    (void)terminate;
     ME_ONLY("fmi2CompletedIntegratorStep")
 }
-fmi2Status fmi2SetTime(fmi2Component comp, fmi2Real time) { (void)time; ME_ONLY("fmi2SetTime") }
+fmi2Status fmi2SetTime(fmi2Component comp, fmi2Real time) {
+    (void)time;
+    ME_ONLY("fmi2SetTime")
+}
 fmi2Status fmi2SetContinuousStates(fmi2Component comp, const fmi2Real x[], size_t nx) {
-    (void)x; (void)nx;
+    (void)x;
+    (void)nx;
     ME_ONLY("fmi2SetContinuousStates")
 }
 fmi2Status fmi2GetDerivatives(fmi2Component comp, fmi2Real derivatives[], size_t nx) {
-    (void)derivatives; (void)nx;
+    (void)derivatives;
+    (void)nx;
     ME_ONLY("fmi2GetDerivatives")
 }
 fmi2Status fmi2GetEventIndicators(fmi2Component comp, fmi2Real eventIndicators[], size_t ni) {
-    (void)eventIndicators; (void)ni;
+    (void)eventIndicators;
+    (void)ni;
     ME_ONLY("fmi2GetEventIndicators")
 }
 fmi2Status fmi2GetContinuousStates(fmi2Component comp, fmi2Real x[], size_t nx) {
-    (void)x; (void)nx;
+    (void)x;
+    (void)nx;
     ME_ONLY("fmi2GetContinuousStates")
 }
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component comp, fmi2Real x_nominal[], size_t nx) {
-    (void)x_nominal; (void)nx;
+    (void)x_nominal;
+    (void)nx;
     ME_ONLY("fmi2GetNominalsOfContinuousStates")
 }

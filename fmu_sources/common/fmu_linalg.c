@@ -11,12 +11,12 @@
 
 const char *fla_status_str(int status) {
     switch (status) {
-    case FLA_OK: return "ok";
-    case FLA_E_SIZE: return "matrix dimension out of range (1..FLA_MAX)";
-    case FLA_E_SINGULAR: return "matrix is singular (zero pivot in LU)";
-    case FLA_E_NOCONV: return "Jacobi SVD did not converge";
-    case FLA_E_NONFINITE: return "matrix holds NaN or Inf";
-    default: return "unknown fmu_linalg status";
+        case FLA_OK: return "ok";
+        case FLA_E_SIZE: return "matrix dimension out of range (1..FLA_MAX)";
+        case FLA_E_SINGULAR: return "matrix is singular (zero pivot in LU)";
+        case FLA_E_NOCONV: return "Jacobi SVD did not converge";
+        case FLA_E_NONFINITE: return "matrix holds NaN or Inf";
+        default: return "unknown fmu_linalg status";
     }
 }
 
@@ -288,11 +288,21 @@ static const double fla_b3[] = {120.0, 60.0, 12.0, 1.0};
 static const double fla_b5[] = {30240.0, 15120.0, 3360.0, 420.0, 30.0, 1.0};
 static const double fla_b7[] = {17297280.0, 8648640.0, 1995840.0, 277200.0, 25200.0, 1512.0, 56.0, 1.0};
 static const double fla_b9[] = {17643225600.0, 8821612800.0, 2075673600.0, 302702400.0, 30270240.0,
-                                2162160.0, 110880.0, 3960.0, 90.0, 1.0};
-static const double fla_b13[] = {64764752532480000.0, 32382376266240000.0, 7771770303897600.0,
-                                 1187353796428800.0, 129060195264000.0, 10559470521600.0,
-                                 670442572800.0, 33522128640.0, 1323241920.0, 40840800.0,
-                                 960960.0, 16380.0, 182.0, 1.0};
+                                2162160.0,     110880.0,     3960.0,       90.0,        1.0};
+static const double fla_b13[] = {64764752532480000.0,
+                                 32382376266240000.0,
+                                 7771770303897600.0,
+                                 1187353796428800.0,
+                                 129060195264000.0,
+                                 10559470521600.0,
+                                 670442572800.0,
+                                 33522128640.0,
+                                 1323241920.0,
+                                 40840800.0,
+                                 960960.0,
+                                 16380.0,
+                                 182.0,
+                                 1.0};
 /* theta_m: largest ||A||_1 for which the degree-m Pade approximant is accurate to unit roundoff */
 static const double fla_theta[] = {1.495585217958292e-2, 2.539398330063230e-1, 9.504178996162932e-1,
                                    2.097847961257068e0, 5.371920351148152e0};

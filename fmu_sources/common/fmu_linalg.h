@@ -29,10 +29,10 @@
 
 typedef enum {
     FLA_OK = 0,
-    FLA_E_SIZE = 1,      /* a dimension is < 1 or > FLA_MAX (or n + m > FLA_MAX for the ZOH) */
-    FLA_E_SINGULAR = 2,  /* LU met an exactly zero pivot */
-    FLA_E_NOCONV = 3,    /* Jacobi SVD did not converge in its sweep limit */
-    FLA_E_NONFINITE = 4  /* an input holds NaN or Inf */
+    FLA_E_SIZE = 1, /* a dimension is < 1 or > FLA_MAX (or n + m > FLA_MAX for the ZOH) */
+    FLA_E_SINGULAR = 2, /* LU met an exactly zero pivot */
+    FLA_E_NOCONV = 3, /* Jacobi SVD did not converge in its sweep limit */
+    FLA_E_NONFINITE = 4 /* an input holds NaN or Inf */
 } FlaStatus;
 
 /* A static message for a status code ("ok", "matrix dimension out of range", ...). */
@@ -41,15 +41,15 @@ const char *fla_status_str(int status);
 /* ---- elementwise and products (always succeed; dimensions are the caller's responsibility) ---- */
 void fla_zero(int r, int c, double *A);
 void fla_identity(int n, double *A);
-void fla_copy(int r, int c, const double *A, double *B);              /* B = A (may alias)        */
-void fla_transpose(int r, int c, const double *A, double *At);        /* At (c x r) = A^T          */
-void fla_scale(int r, int c, double s, double *A);                    /* A *= s                    */
-void fla_axpy(int r, int c, double a, const double *X, double *Y);    /* Y += a X                  */
-void fla_matvec(int r, int c, const double *A, const double *x, double *y);        /* y = A x   */
+void fla_copy(int r, int c, const double *A, double *B); /* B = A (may alias)        */
+void fla_transpose(int r, int c, const double *A, double *At); /* At (c x r) = A^T          */
+void fla_scale(int r, int c, double s, double *A); /* A *= s                    */
+void fla_axpy(int r, int c, double a, const double *X, double *Y); /* Y += a X                  */
+void fla_matvec(int r, int c, const double *A, const double *x, double *y); /* y = A x   */
 void fla_matmul(int r, int k, int c, const double *A, const double *B, double *C); /* C = A B   */
-double fla_norm1(int r, int c, const double *A);    /* max absolute column sum                      */
+double fla_norm1(int r, int c, const double *A); /* max absolute column sum                      */
 double fla_norm_fro(int r, int c, const double *A); /* Frobenius norm                               */
-int fla_all_finite(int r, int c, const double *A);  /* 1 when no element is NaN or Inf              */
+int fla_all_finite(int r, int c, const double *A); /* 1 when no element is NaN or Inf              */
 
 /* ---- LU factorisation with partial pivoting: P A = L U ---------------------------------------- */
 

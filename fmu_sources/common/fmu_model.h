@@ -99,13 +99,13 @@ typedef enum {
 /* Everything that makes up the saved FMU state. Pointer-free: it is copied byte for byte into the
  * serialized blob (behind a versioned header) and restores in a fresh process. */
 typedef struct {
-    FmuValues v;          /* every variable */
-    struct ModelState s;  /* the model's own dynamic state */
-    double start_time;    /* tStart from fmi2SetupExperiment */
-    double stop_time;     /* only meaningful when stop_time_defined */
+    FmuValues v; /* every variable */
+    struct ModelState s; /* the model's own dynamic state */
+    double start_time; /* tStart from fmi2SetupExperiment */
+    double stop_time; /* only meaningful when stop_time_defined */
     int32_t stop_time_defined;
-    int32_t fmi_state;    /* FmuState */
-    double base_time;     /* time = base_time + n_steps * last_h (no accumulated rounding) */
+    int32_t fmi_state; /* FmuState */
+    double base_time; /* time = base_time + n_steps * last_h (no accumulated rounding) */
     double last_h;
     uint64_t n_steps;
     double time;
@@ -119,12 +119,12 @@ typedef struct FmuInstance {
     char resource_dir[1024]; /* decoded local path of the resources folder, "" if none */
     fmi2CallbackFunctions cb;
     int logging_on;
-    int log_categories;      /* bit set of enabled categories (errors are always logged) */
-    int outputs_valid;       /* outputs computed since the last set in initialization mode */
+    int log_categories; /* bit set of enabled categories (errors are always logged) */
+    int outputs_valid; /* outputs computed since the last set in initialization mode */
 } FmuInstance;
 
-#define M(field) (c->d.v.field)   /* shorthand inside model.c: M(airspeed) */
-#define S(field) (c->d.s.field)   /* shorthand for the model state: S(x[0]) */
+#define M(field) (c->d.v.field) /* shorthand inside model.c: M(airspeed) */
+#define S(field) (c->d.s.field) /* shorthand for the model state: S(x[0]) */
 
 /* ---- logging (messages are formatted inside the FMU; the host logger gets no varargs) ----------- */
 void fmu_log_error(FmuInstance *c, const char *fmt, ...);

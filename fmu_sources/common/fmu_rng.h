@@ -16,8 +16,8 @@
 #include <stdint.h>
 
 typedef struct {
-    uint64_t s[4];     /* xoshiro256** state (never all zero) */
-    double spare;      /* second deviate of the last polar pair */
+    uint64_t s[4]; /* xoshiro256** state (never all zero) */
+    double spare; /* second deviate of the last polar pair */
     int32_t has_spare; /* 1 when spare is valid */
     int32_t reserved;
 } FmuRng;

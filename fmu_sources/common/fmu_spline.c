@@ -17,9 +17,8 @@
 
 static int fmu_spline_finite(double x) { return isfinite(x) ? 1 : 0; }
 
-int fmu_spline_build(FmuSpline *s, int n, int dim, const double *t, const double *y,
-                     FmuSplineEnd start, const double *d_start, FmuSplineEnd end,
-                     const double *d_end, int *bad_index) {
+int fmu_spline_build(FmuSpline *s, int n, int dim, const double *t, const double *y, FmuSplineEnd start,
+                     const double *d_start, FmuSplineEnd end, const double *d_end, int *bad_index) {
     double h[FMU_SPLINE_MAX_KNOTS];
     double sub[FMU_SPLINE_MAX_KNOTS], diag[FMU_SPLINE_MAX_KNOTS], sup[FMU_SPLINE_MAX_KNOTS];
     double rhs[FMU_SPLINE_MAX_KNOTS], m[FMU_SPLINE_MAX_KNOTS];
@@ -45,7 +44,8 @@ int fmu_spline_build(FmuSpline *s, int n, int dim, const double *t, const double
     for (k = 0; k < dim; k++) {
         if ((start == FMU_SPLINE_CLAMPED && (!d_start || !fmu_spline_finite(d_start[k]))) ||
             (end == FMU_SPLINE_CLAMPED && (!d_end || !fmu_spline_finite(d_end[k])))) {
-            if (bad_index) *bad_index = (start == FMU_SPLINE_CLAMPED && (!d_start || !fmu_spline_finite(d_start[k]))) ? 0 : n - 1;
+            if (bad_index)
+                *bad_index = (start == FMU_SPLINE_CLAMPED && (!d_start || !fmu_spline_finite(d_start[k]))) ? 0 : n - 1;
             return FMU_SPLINE_E_NONFINITE;
         }
     }
@@ -114,7 +114,10 @@ int fmu_spline_segment(const FmuSpline *s, double t) {
     hi = s->n - 2;
     while (lo < hi) { /* largest i with t_i <= t, capped at n-2 */
         int mid = (lo + hi + 1) / 2;
-        if (s->t[mid] <= t) lo = mid; else hi = mid - 1;
+        if (s->t[mid] <= t)
+            lo = mid;
+        else
+            hi = mid - 1;
     }
     return lo;
 }

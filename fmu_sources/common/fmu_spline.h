@@ -29,7 +29,7 @@
 typedef enum { FMU_SPLINE_NATURAL = 0, FMU_SPLINE_CLAMPED = 1 } FmuSplineEnd;
 
 typedef struct {
-    int32_t n;   /* number of knots (>= 2 once built, 0 = empty) */
+    int32_t n; /* number of knots (>= 2 once built, 0 = empty) */
     int32_t dim; /* number of axes (1..FMU_SPLINE_DIM) */
     double t[FMU_SPLINE_MAX_KNOTS];
     double c[FMU_SPLINE_MAX_KNOTS - 1][FMU_SPLINE_DIM][4];
@@ -38,17 +38,16 @@ typedef struct {
 /* Result codes of fmu_spline_build. */
 enum {
     FMU_SPLINE_OK = 0,
-    FMU_SPLINE_E_COUNT = -1,    /* n < 2 or n > FMU_SPLINE_MAX_KNOTS, or dim out of range */
-    FMU_SPLINE_E_TIMES = -2,    /* t not strictly increasing (*bad_index = i such that t[i] <= t[i-1]) */
+    FMU_SPLINE_E_COUNT = -1, /* n < 2 or n > FMU_SPLINE_MAX_KNOTS, or dim out of range */
+    FMU_SPLINE_E_TIMES = -2, /* t not strictly increasing (*bad_index = i such that t[i] <= t[i-1]) */
     FMU_SPLINE_E_NONFINITE = -3 /* a knot, value or end slope is NaN/inf (*bad_index = knot) */
 };
 
 /* Build the spline. y is row-major n x dim (y[i*dim + k]). d_start / d_end hold dim end slopes and
  * are only read for a CLAMPED end (may be NULL otherwise). bad_index (may be NULL) receives the
  * offending knot index on failure. On failure *s is left empty (n = 0). */
-int fmu_spline_build(FmuSpline *s, int n, int dim, const double *t, const double *y,
-                     FmuSplineEnd start, const double *d_start, FmuSplineEnd end,
-                     const double *d_end, int *bad_index);
+int fmu_spline_build(FmuSpline *s, int n, int dim, const double *t, const double *y, FmuSplineEnd start,
+                     const double *d_start, FmuSplineEnd end, const double *d_end, int *bad_index);
 
 /* Segment index used for time t: 0..n-2, -1 before t_0, n-1 after t_{n-1} (binary search). */
 int fmu_spline_segment(const FmuSpline *s, double t);

@@ -43,16 +43,16 @@ enum { CC_CALL_NONE = 0, CC_CALL_SET = 1, CC_CALL_DO_STEP = 2, CC_CALL_GET = 3 }
 
 /* One type of one component's connected inputs or outputs (mirrored by ctypes in native_loop.py). */
 typedef struct {
-    int32_t kind;                   /* CC_REAL | CC_INTEGER | CC_BOOLEAN */
-    int32_t n;                      /* number of values */
-    void *fn;                       /* fmi2Set<kind> for inputs, fmi2Get<kind> for outputs */
-    const fmi2ValueReference *vrs;  /* value references */
-    void *values;                   /* fmi2Real[n] or fmi2Integer[n] (fmi2Boolean is an int); Real
+    int32_t kind; /* CC_REAL | CC_INTEGER | CC_BOOLEAN */
+    int32_t n; /* number of values */
+    void *fn; /* fmi2Set<kind> for inputs, fmi2Get<kind> for outputs */
+    const fmi2ValueReference *vrs; /* value references */
+    void *values; /* fmi2Real[n] or fmi2Integer[n] (fmi2Boolean is an int); Real
                                        outputs point into the row itself */
-    const int64_t *src;             /* inputs: row index of each value's source output */
-    const double *scale;            /* inputs, Real: LinearTransformation factor, NULL when all 1 */
-    const double *shift;            /* ... and offset, NULL when all 0 */
-    int64_t row_offset;             /* outputs: column of the first value in the row */
+    const int64_t *src; /* inputs: row index of each value's source output */
+    const double *scale; /* inputs, Real: LinearTransformation factor, NULL when all 1 */
+    const double *shift; /* ... and offset, NULL when all 0 */
+    int64_t row_offset; /* outputs: column of the first value in the row */
 } cc_io;
 
 typedef struct {
@@ -64,22 +64,22 @@ typedef struct {
 } cc_component;
 
 typedef struct {
-    int32_t n_components;  /* in coupling order */
-    int32_t jacobi;        /* 0 Gauss-Seidel, 1 Jacobi */
+    int32_t n_components; /* in coupling order */
+    int32_t jacobi; /* 0 Gauss-Seidel, 1 Jacobi */
     int32_t time_arithmetic; /* CC_TIME_*: how t_k is computed */
-    int32_t profile;       /* 1: add the time spent in fmi2DoStep and in fmi2Set/Get to ns_* (benchmarks) */
+    int32_t profile; /* 1: add the time spent in fmi2DoStep and in fmi2Set/Get to ns_* (benchmarks) */
     int64_t t0_ns, h_ns;
     double t0, h;
-    double t_now;          /* CC_TIME_SUM: t_k at the k cc_run starts from (updated when it returns) */
-    double *call_time;     /* if not NULL: set to t_k before the calls of step k (FMU log messages' time) */
-    double *row;           /* the master's values row (every output, columns in coupling order) */
+    double t_now; /* CC_TIME_SUM: t_k at the k cc_run starts from (updated when it returns) */
+    double *call_time; /* if not NULL: set to t_k before the calls of step k (FMU log messages' time) */
+    double *row; /* the master's values row (every output, columns in coupling order) */
     int64_t n_columns;
     cc_component *components;
     /* progress and failure, read by Python */
-    int64_t k;             /* the step being computed (the FMUs' log messages happen during it) */
+    int64_t k; /* the step being computed (the FMUs' log messages happen during it) */
     int32_t fail_component, fail_call, fail_kind, fail_status;
     int64_t ns_do_step, ns_transfer; /* with profile: monotonic nanoseconds inside the FMUs' calls */
-    int64_t n_do_step, n_transfer;   /* ... and how many timed intervals each holds */
+    int64_t n_do_step, n_transfer; /* ... and how many timed intervals each holds */
 } cc_system;
 
 CC_EXPORT int cc_abi_version(void) { return CC_ABI_VERSION; }
@@ -229,11 +229,9 @@ CC_EXPORT int64_t cc_run(cc_system *s, int64_t k, int64_t k_end, double *block, 
             for (int32_t i = 0; i < n; ++i)
                 if (k % s->components[i].step_multiple == 0 && set_inputs(s, i) > fmi2Warning) return done;
             for (int32_t i = 0; i < n; ++i)
-                if (k % s->components[i].step_multiple == 0 && do_step(s, i, k, t, h_k) > fmi2Warning)
-                    return done;
+                if (k % s->components[i].step_multiple == 0 && do_step(s, i, k, t, h_k) > fmi2Warning) return done;
             for (int32_t i = 0; i < n; ++i)
-                if ((k + 1) % s->components[i].step_multiple == 0 && get_outputs(s, i) > fmi2Warning)
-                    return done;
+                if ((k + 1) % s->components[i].step_multiple == 0 && get_outputs(s, i) > fmi2Warning) return done;
         } else {
             for (int32_t i = 0; i < n; ++i) {
                 int64_t m = s->components[i].step_multiple;

@@ -47,16 +47,16 @@ void gd_ikp_kinematics(const GdIkpGains *k, const double RD[3], const double VD[
         for (i = 0; i < 3; i++) u[i] = VD[i] / vd;
     }
     o->v_des = vd;
-    o->psi_w = atan2(u[1], u[0]);                        /* Eq. (18) on the ground velocity: track */
-    o->theta_w = asin(gd_ikp_clamp(-u[2], 1.0));         /* Eq. (17), positive climbing */
+    o->psi_w = atan2(u[1], u[0]); /* Eq. (18) on the ground velocity: track */
+    o->theta_w = asin(gd_ikp_clamp(-u[2], 1.0)); /* Eq. (17), positive climbing */
 
     for (i = 0; i < 3; i++) e[i] = RD[i] - R[i];
     o->ld = -e[0] * sin(o->psi_w) + e[1] * cos(o->psi_w); /* Eq. (19) */
-    o->vd = e[2];                                          /* Eq. (20) */
-    o->at = fv_dot(e, u);                                  /* > 0: the aircraft is behind the reference */
+    o->vd = e[2]; /* Eq. (20) */
+    o->at = fv_dot(e, u); /* > 0: the aircraft is behind the reference */
 
-    o->psi_gc = o->psi_w + gd_ikp_clamp(k->K_L * o->ld, k->dpsi_max);       /* Eq. (21) */
-    o->theta_gc = o->theta_w + gd_ikp_clamp(-k->K_V * o->vd, k->dgam_max);  /* Eq. (22) */
+    o->psi_gc = o->psi_w + gd_ikp_clamp(k->K_L * o->ld, k->dpsi_max); /* Eq. (21) */
+    o->theta_gc = o->theta_w + gd_ikp_clamp(-k->K_V * o->vd, k->dgam_max); /* Eq. (22) */
     o->v_cmd = vd + gd_ikp_clamp(k->K_S * o->at, k->dv_max);
 
     /* corrected ground velocity V^C and the acceleration that turns the aircraft's velocity onto it: the
@@ -141,15 +141,15 @@ void gd_ikp_kinematics(const GdIkpGains *k, const double RD[3], const double VD[
 
     /* Eqs. (23)-(25) in the corrected frame; Phi_w from Eq. (24) with the given f_yw */
     gd_ikp_wind_axes(o->psi_wc, o->theta_wc, 0.0, xw, y0, z0);
-    o->f_xw = fv_dot(f, xw);                  /* Eq. (23) */
+    o->f_xw = fv_dot(f, xw); /* Eq. (23) */
     A = fv_dot(f, z0);
     B = fv_dot(f, y0);
     r = sqrt(A * A + B * B);
     phi0 = atan2(B, -A); /* bank that puts the whole normal force on -z_w */
     o->phi_w = r > 1e-9 ? phi0 - asin(gd_ikp_clamp(f_yw / r, 1.0)) : 0.0;
     gd_ikp_wind_axes(o->psi_wc, o->theta_wc, o->phi_w, xw, yw, zw);
-    o->f_yw = fv_dot(f, yw);                  /* Eq. (24) */
-    o->f_zw = fv_dot(f, zw);                  /* Eq. (25) */
+    o->f_yw = fv_dot(f, yw); /* Eq. (24) */
+    o->f_zw = fv_dot(f, zw); /* Eq. (25) */
 }
 
 void gd_ikp_attitude(double psi_w, double theta_w, double phi_w, double alpha, double *phi, double *theta,
@@ -179,24 +179,27 @@ static void gd_ikp_residual(const GdModel *m, const GdIkpTrimCond *b, const GdIk
     gd_model_steady(m, b->airspeed, x[0], 0.0, b->altitude, b->w, x[2], 0.0, 0.0, x[1], f, Mo);
     ca = cos(x[0]);
     sa = sin(x[0]);
-    res[0] = f[0] * ca + f[2] * sa - o->f_xw;  /* body -> wind axes with beta = 0 */
+    res[0] = f[0] * ca + f[2] * sa - o->f_xw; /* body -> wind axes with beta = 0 */
     res[1] = -f[0] * sa + f[2] * ca - o->f_zw;
     /* steady rotation: the pitch moment balances the gyroscopic term of Eq. (4) */
-    res[2] = (Mo[1] + (p->Izz - p->Ixx) * b->w[0] * b->w[2] + p->Ixz * (b->w[2] * b->w[2] - b->w[0] * b->w[0])) /
-             p->Iyy;
+    res[2] =
+        (Mo[1] + (p->Izz - p->Ixx) * b->w[0] * b->w[2] + p->Ixz * (b->w[2] * b->w[2] - b->w[0] * b->w[0])) / p->Iyy;
 }
 
 static int gd_ikp_solve3(double J[9], double b[3], double x[3]) {
     /* Cramer's rule for the 3x3 Newton step (well conditioned after the scaling below) */
-    double det = J[0] * (J[4] * J[8] - J[5] * J[7]) - J[1] * (J[3] * J[8] - J[5] * J[6]) +
-                 J[2] * (J[3] * J[7] - J[4] * J[6]);
+    double det =
+        J[0] * (J[4] * J[8] - J[5] * J[7]) - J[1] * (J[3] * J[8] - J[5] * J[6]) + J[2] * (J[3] * J[7] - J[4] * J[6]);
     if (!(fabs(det) > 1e-300)) return -1;
-    x[0] = (b[0] * (J[4] * J[8] - J[5] * J[7]) - J[1] * (b[1] * J[8] - J[5] * b[2]) +
-            J[2] * (b[1] * J[7] - J[4] * b[2])) / det;
-    x[1] = (J[0] * (b[1] * J[8] - J[5] * b[2]) - b[0] * (J[3] * J[8] - J[5] * J[6]) +
-            J[2] * (J[3] * b[2] - b[1] * J[6])) / det;
-    x[2] = (J[0] * (J[4] * b[2] - b[1] * J[7]) - J[1] * (J[3] * b[2] - b[1] * J[6]) +
-            b[0] * (J[3] * J[7] - J[4] * J[6])) / det;
+    x[0] =
+        (b[0] * (J[4] * J[8] - J[5] * J[7]) - J[1] * (b[1] * J[8] - J[5] * b[2]) + J[2] * (b[1] * J[7] - J[4] * b[2])) /
+        det;
+    x[1] =
+        (J[0] * (b[1] * J[8] - J[5] * b[2]) - b[0] * (J[3] * J[8] - J[5] * J[6]) + J[2] * (J[3] * b[2] - b[1] * J[6])) /
+        det;
+    x[2] =
+        (J[0] * (J[4] * b[2] - b[1] * J[7]) - J[1] * (J[3] * b[2] - b[1] * J[6]) + b[0] * (J[3] * J[7] - J[4] * J[6])) /
+        det;
     return 0;
 }
 
@@ -211,9 +214,15 @@ void gd_ikp_solve(const GdModel *m, double airspeed, double altitude, GdIkp *o) 
 
     /* body rates of the steady manoeuvre: w_turn (NED) resolved with the previous attitude (C_bn) */
     {
-        double C[9] = {cth * cps, cth * sps, -sth,
-                       sph * sth * cps - cph * sps, sph * sth * sps + cph * cps, sph * cth,
-                       cph * sth * cps + sph * sps, cph * sth * sps - sph * cps, cph * cth};
+        double C[9] = {cth * cps,
+                       cth * sps,
+                       -sth,
+                       sph * sth * cps - cph * sps,
+                       sph * sth * sps + cph * cps,
+                       sph * cth,
+                       cph * sth * cps + sph * sps,
+                       cph * sth * sps - sph * cps,
+                       cph * cth};
         for (i = 0; i < 3; i++)
             o->w_body[i] = C[3 * i] * w_turn_ned[0] + C[3 * i + 1] * w_turn_ned[1] + C[3 * i + 2] * w_turn_ned[2];
     }

@@ -13,39 +13,39 @@
 #include "gd_model.h"
 
 typedef struct {
-    double K_L;       /* rad/m: heading correction per metre of lateral deviation (Eq. 21) */
-    double K_V;       /* rad/m: flight-path correction per metre of vertical deviation (Eq. 22) */
-    double K_S;       /* 1/s: speed correction per metre of along-track error (extension) */
-    double tau_v;     /* s: time constant that turns the velocity onto the corrected one (extension) */
-    double dpsi_max;  /* rad: bound on |Delta Psi_w| */
-    double dgam_max;  /* rad: bound on |Delta Theta_w| */
-    double dv_max;    /* m/s: bound on the speed correction */
-    double n_max;     /* admissible load factor: |specific force| <= n_max g */
-    double g;         /* m/s^2 */
+    double K_L; /* rad/m: heading correction per metre of lateral deviation (Eq. 21) */
+    double K_V; /* rad/m: flight-path correction per metre of vertical deviation (Eq. 22) */
+    double K_S; /* 1/s: speed correction per metre of along-track error (extension) */
+    double tau_v; /* s: time constant that turns the velocity onto the corrected one (extension) */
+    double dpsi_max; /* rad: bound on |Delta Psi_w| */
+    double dgam_max; /* rad: bound on |Delta Theta_w| */
+    double dv_max; /* m/s: bound on the speed correction */
+    double n_max; /* admissible load factor: |specific force| <= n_max g */
+    double g; /* m/s^2 */
 } GdIkpGains;
 
 typedef struct {
     /* kinematics (Eqs. 16-25); the plan is ground-referenced, the wind axes air-relative */
-    double v_des;               /* |V^D|, ground speed of the reference, m/s (Eq. 16) */
-    double psi_w, theta_w;      /* desired ground track and ground flight-path angle (Eqs. 17-18), rad */
-    double psi_wc, theta_wc;    /* wind axes of the corrected air-relative velocity V^C - W, rad */
-    double v_cmd;               /* corrected ground speed, m/s */
-    double ld, vd, at;          /* lateral (Eq. 19), vertical (Eq. 20), along-track deviations, m */
-    double f_ned[3];            /* specific force after the ALF bound, NED, m/s^2 (Eq. 13) */
-    double f_xw, f_yw, f_zw;    /* wind-axis specific force (Eqs. 23-25), m/s^2 */
-    double phi_w;               /* wind-axis bank (Eq. 24), rad */
-    int alf_limited;            /* 1 when the ALF bound was active */
-    double w_turn[3];           /* angular velocity of the corrected velocity vector, NED, rad/s */
+    double v_des; /* |V^D|, ground speed of the reference, m/s (Eq. 16) */
+    double psi_w, theta_w; /* desired ground track and ground flight-path angle (Eqs. 17-18), rad */
+    double psi_wc, theta_wc; /* wind axes of the corrected air-relative velocity V^C - W, rad */
+    double v_cmd; /* corrected ground speed, m/s */
+    double ld, vd, at; /* lateral (Eq. 19), vertical (Eq. 20), along-track deviations, m */
+    double f_ned[3]; /* specific force after the ALF bound, NED, m/s^2 (Eq. 13) */
+    double f_xw, f_yw, f_zw; /* wind-axis specific force (Eqs. 23-25), m/s^2 */
+    double phi_w; /* wind-axis bank (Eq. 24), rad */
+    int alf_limited; /* 1 when the ALF bound was active */
+    double w_turn[3]; /* angular velocity of the corrected velocity vector, NED, rad/s */
     /* aerodynamics and attitude */
     double alpha, thrust, de_trim; /* rad, N, rad */
-    double w_body[3];           /* steady body rates used in the trim, rad/s */
-    double phi, theta, psi;     /* Eq. (26), rad */
-    int iterations;             /* Newton iterations of the trim */
-    int converged;              /* 1 when the trim residuals met the tolerance */
+    double w_body[3]; /* steady body rates used in the trim, rad/s */
+    double phi, theta, psi; /* Eq. (26), rad */
+    int iterations; /* Newton iterations of the trim */
+    int converged; /* 1 when the trim residuals met the tolerance */
     /* wind (appended: the layout above is shared with the tests' ctypes mirror) */
-    double psi_gc, theta_gc;    /* corrected ground track and ground flight-path angle (Eqs. 21-22), rad */
-    double v_air_cmd;           /* |V^C - W|: commanded airspeed, m/s */
-    double wind[3];             /* wind used (NED air-mass velocity), m/s */
+    double psi_gc, theta_gc; /* corrected ground track and ground flight-path angle (Eqs. 21-22), rad */
+    double v_air_cmd; /* |V^C - W|: commanded airspeed, m/s */
+    double wind[3]; /* wind used (NED air-mass velocity), m/s */
 } GdIkp;
 
 /* Kinematic part, Eqs. (13)-(25): RD, VD, aD the ground-referenced plan, R, V the aircraft's NED
@@ -63,7 +63,6 @@ void gd_ikp_kinematics(const GdIkpGains *k, const double RD[3], const double VD[
 void gd_ikp_solve(const GdModel *m, double airspeed, double altitude, GdIkp *o);
 
 /* Eq. (26) with beta = 0: body attitude from the wind axes (psi_wc, theta_wc, phi_w) and alpha. */
-void gd_ikp_attitude(double psi_w, double theta_w, double phi_w, double alpha, double *phi, double *theta,
-                     double *psi);
+void gd_ikp_attitude(double psi_w, double theta_w, double phi_w, double alpha, double *phi, double *theta, double *psi);
 
 #endif

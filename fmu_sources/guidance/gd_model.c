@@ -49,8 +49,8 @@ void gd_model_setup(GdModel *m, const AfParams *p, const GdMismatch *mm) {
     a->thrust_max_sl *= mm->thrust;
 }
 
-void gd_model_steady(const GdModel *m, double V, double alpha, double beta, double h, const double w[3],
-                     double de, double da, double dr, double thrust, double f[3], double Mo[3]) {
+void gd_model_steady(const GdModel *m, double V, double alpha, double beta, double h, const double w[3], double de,
+                     double da, double dr, double thrust, double f[3], double Mo[3]) {
     const AfParams *p = &m->af;
     double T, P, rho, a_s;
     AfCoeffs c;
@@ -69,9 +69,8 @@ void gd_model_steady(const GdModel *m, double V, double alpha, double beta, doub
     Mo[2] = qS * p->span * c.Cn_body;
 }
 
-void gd_model_state(double airspeed, double alpha, double beta, double altitude, double phi, double theta,
-                    double psi, double p, double q, double r, double de, double da, double dr, double thrust,
-                    double x[AF_NX]) {
+void gd_model_state(double airspeed, double alpha, double beta, double altitude, double phi, double theta, double psi,
+                    double p, double q, double r, double de, double da, double dr, double thrust, double x[AF_NX]) {
     memset(x, 0, sizeof(double) * AF_NX);
     x[AF_X_D] = -altitude;
     x[AF_X_U] = airspeed * cos(alpha) * cos(beta);

@@ -11,11 +11,11 @@
 
 /* Scale factors applied once to a copy of the aircraft data (1 = perfect model). */
 typedef struct {
-    double force;   /* every force coefficient: CL_*, CD_*, CY_* */
-    double moment;  /* stability and damping moment coefficients: Cm_0/alpha/alphadot/q/mach, Cl_beta/p/r, Cn_beta/p/r */
+    double force; /* every force coefficient: CL_*, CD_*, CY_* */
+    double moment; /* stability and damping moment coefficients: Cm_0/alpha/alphadot/q/mach, Cl_beta/p/r, Cn_beta/p/r */
     double control; /* control-moment effectiveness: Cm_de, Cl_da, Cl_dr, Cn_da, Cn_dr */
     double inertia; /* Ixx, Iyy, Izz, Ixz */
-    double thrust;  /* thrust_max_sl */
+    double thrust; /* thrust_max_sl */
 } GdMismatch;
 
 typedef struct {
@@ -27,14 +27,13 @@ void gd_model_setup(GdModel *m, const AfParams *p, const GdMismatch *mm);
 
 /* Steady (alpha_dot = 0) body specific force f (aero + thrust, m/s^2) and moment Mo (N m) at airspeed
  * V, alpha, beta, altitude h, body rates w, surfaces de/da/dr (rad) and total thrust (N). */
-void gd_model_steady(const GdModel *m, double V, double alpha, double beta, double h, const double w[3],
-                     double de, double da, double dr, double thrust, double f[3], double Mo[3]);
+void gd_model_steady(const GdModel *m, double V, double alpha, double beta, double h, const double w[3], double de,
+                     double da, double dr, double thrust, double f[3], double Mo[3]);
 
 /* Airframe state for the measured flight condition: air-relative velocity from airspeed, alpha, beta
  * (the internal model sees no wind), attitude, body rates, actual surfaces and thrust. */
-void gd_model_state(double airspeed, double alpha, double beta, double altitude, double phi, double theta,
-                    double psi, double p, double q, double r, double de, double da, double dr, double thrust,
-                    double x[AF_NX]);
+void gd_model_state(double airspeed, double alpha, double beta, double altitude, double phi, double theta, double psi,
+                    double p, double q, double r, double de, double da, double dr, double thrust, double x[AF_NX]);
 
 /* Angular acceleration (Eqs. 4-6) of the internal model at state x. Returns the af_derivatives code. */
 int gd_model_wdot(const GdModel *m, const double x[AF_NX], double wdot[3]);

@@ -17,17 +17,32 @@
 #include "fmu_linalg.h"
 #include "fmu_vec.h"
 
-#define GD_MPC_NB (GD_MPC_NU + 1)                 /* inputs + drift column */
-#define GD_MPC_NROW (GD_MPC_P_MAX * GD_MPC_NY)    /* rows of Y */
-#define GD_MPC_NCON (4 * GD_MPC_NV)              /* rate and position rows, upper and lower */
-#define GD_MPC_KKT (2 * GD_MPC_NV)               /* largest KKT system */
-#define GD_MPC_CIVIL_EPS 1e-9                    /* rad: least half-width of the civil elevator interval */
+#define GD_MPC_NB (GD_MPC_NU + 1) /* inputs + drift column */
+#define GD_MPC_NROW (GD_MPC_P_MAX * GD_MPC_NY) /* rows of Y */
+#define GD_MPC_NCON (4 * GD_MPC_NV) /* rate and position rows, upper and lower */
+#define GD_MPC_KKT (2 * GD_MPC_NV) /* largest KKT system */
+#define GD_MPC_CIVIL_EPS 1e-9 /* rad: least half-width of the civil elevator interval */
 
-enum { GD_MPC_Z_U = 0, GD_MPC_Z_V, GD_MPC_Z_W, GD_MPC_Z_PHI, GD_MPC_Z_THETA, GD_MPC_Z_PSI, GD_MPC_Z_P, GD_MPC_Z_Q,
-       GD_MPC_Z_R, GD_MPC_Z_H, GD_MPC_Z_DE, GD_MPC_Z_DA, GD_MPC_Z_DR, GD_MPC_Z_T };
+enum {
+    GD_MPC_Z_U = 0,
+    GD_MPC_Z_V,
+    GD_MPC_Z_W,
+    GD_MPC_Z_PHI,
+    GD_MPC_Z_THETA,
+    GD_MPC_Z_PSI,
+    GD_MPC_Z_P,
+    GD_MPC_Z_Q,
+    GD_MPC_Z_R,
+    GD_MPC_Z_H,
+    GD_MPC_Z_DE,
+    GD_MPC_Z_DA,
+    GD_MPC_Z_DR,
+    GD_MPC_Z_T
+};
 
 /* airframe linear-model coordinate of each rigid prediction state, and its sign (h = -D) */
-static const int gd_mpc_zl[10] = {AF_L_U, AF_L_V, AF_L_W, AF_L_PHI, AF_L_THETA, AF_L_PSI, AF_L_P, AF_L_Q, AF_L_R, AF_L_D};
+static const int gd_mpc_zl[10] = {AF_L_U,   AF_L_V, AF_L_W, AF_L_PHI, AF_L_THETA,
+                                  AF_L_PSI, AF_L_P, AF_L_Q, AF_L_R,   AF_L_D};
 static const double gd_mpc_zs[10] = {1, 1, 1, 1, 1, 1, 1, 1, 1, -1};
 /* 1 = longitudinal, 0 = lateral (decoupled mode); inputs: elevator lon, aileron and rudder lat */
 static const int gd_mpc_zlon[GD_MPC_NZ] = {1, 0, 1, 0, 1, 0, 0, 1, 0, 1, 1, 0, 0, 1};
@@ -36,37 +51,37 @@ static const int gd_mpc_ulon[GD_MPC_NU] = {1, 0, 0};
 /* Everything one sample builds (stack-allocated in gd_mpc_step). */
 typedef struct {
     int P, M, nv, nrow, ncon;
-    double c0[GD_MPC_NU];                 /* commands held (clamped into the limits) */
-    double Ac[GD_MPC_NZ * GD_MPC_NZ];     /* Eq. (42) */
-    double Bc[GD_MPC_NZ * GD_MPC_NB];     /* Eq. (42), last column f0 */
-    double F[GD_MPC_NZ * GD_MPC_NZ];      /* Eq. (46) */
-    double Gd[GD_MPC_NZ * GD_MPC_NB];     /* Eq. (46), last column g0 */
-    double C[GD_MPC_NY * GD_MPC_NZ];      /* Eq. (43) */
-    double y0[GD_MPC_NY];                 /* current outputs */
-    double ystar[GD_MPC_NROW];            /* free response Y*, deviation (Eq. 48) */
-    double ytr[GD_MPC_NROW];              /* reference trajectory, deviation (Eq. 53) */
-    double qw[GD_MPC_NROW];               /* Q^2 diagonal per row */
+    double c0[GD_MPC_NU]; /* commands held (clamped into the limits) */
+    double Ac[GD_MPC_NZ * GD_MPC_NZ]; /* Eq. (42) */
+    double Bc[GD_MPC_NZ * GD_MPC_NB]; /* Eq. (42), last column f0 */
+    double F[GD_MPC_NZ * GD_MPC_NZ]; /* Eq. (46) */
+    double Gd[GD_MPC_NZ * GD_MPC_NB]; /* Eq. (46), last column g0 */
+    double C[GD_MPC_NY * GD_MPC_NZ]; /* Eq. (43) */
+    double y0[GD_MPC_NY]; /* current outputs */
+    double ystar[GD_MPC_NROW]; /* free response Y*, deviation (Eq. 48) */
+    double ytr[GD_MPC_NROW]; /* reference trajectory, deviation (Eq. 53) */
+    double qw[GD_MPC_NROW]; /* Q^2 diagonal per row */
     double S[GD_MPC_P_MAX * GD_MPC_NY * GD_MPC_NU]; /* step-response coefficients h_p (Eq. 49) */
-    double H[GD_MPC_NROW * GD_MPC_NV];    /* dynamic matrix (Eq. 52) */
-    double W[GD_MPC_NV * GD_MPC_NV];      /* H^T Q^2 H + R^2 */
-    double g[GD_MPC_NV];                  /* H^T Q^2 (Ytr - Y*) */
-    double A[GD_MPC_NCON * GD_MPC_NV];    /* constraint rows A dU <= b */
+    double H[GD_MPC_NROW * GD_MPC_NV]; /* dynamic matrix (Eq. 52) */
+    double W[GD_MPC_NV * GD_MPC_NV]; /* H^T Q^2 H + R^2 */
+    double g[GD_MPC_NV]; /* H^T Q^2 (Ytr - Y*) */
+    double A[GD_MPC_NCON * GD_MPC_NV]; /* constraint rows A dU <= b */
     double b[GD_MPC_NCON];
-    double Cn[GD_MPC_NZ];                 /* load factor n = n0 + Cn dz (linearised -a_z / g) */
-    double n0;                            /* load factor now */
+    double Cn[GD_MPC_NZ]; /* load factor n = n0 + Cn dz (linearised -a_z / g) */
+    double n0; /* load factor now */
     double nstar[GD_MPC_P_MAX], qstar[GD_MPC_P_MAX]; /* free response of n and of the pitch rate q */
     double Sn[GD_MPC_P_MAX * GD_MPC_NU], Sq[GD_MPC_P_MAX * GD_MPC_NU]; /* their step responses */
 } GdMpcProblem;
 
 const char *gd_mpc_status_str(int status) {
     switch (status) {
-    case GD_MPC_OK: return "ok";
-    case GD_MPC_E_CONFIG: return "MPC configuration unusable";
-    case GD_MPC_E_MODEL: return "internal model failed at this state (airspeed below 1 m/s or not finite)";
-    case GD_MPC_E_DISCRETE: return "matrix exponential of the local model failed";
-    case GD_MPC_E_SOLVE: return "MPC optimisation problem singular or not finite";
-    case GD_MPC_E_INPUT: return "MPC state, command or target not finite";
-    default: return "unknown MPC status";
+        case GD_MPC_OK: return "ok";
+        case GD_MPC_E_CONFIG: return "MPC configuration unusable";
+        case GD_MPC_E_MODEL: return "internal model failed at this state (airspeed below 1 m/s or not finite)";
+        case GD_MPC_E_DISCRETE: return "matrix exponential of the local model failed";
+        case GD_MPC_E_SOLVE: return "MPC optimisation problem singular or not finite";
+        case GD_MPC_E_INPUT: return "MPC state, command or target not finite";
+        default: return "unknown MPC status";
     }
 }
 
@@ -75,12 +90,12 @@ void gd_mpc_config_default(GdMpcConfig *c) {
     c->sample_time = 0.1;
     c->P = 40;
     c->M = 4;
-    c->gamma[GD_MPC_Y_THETA] = 2.0;  /* per rad */
-    c->gamma[GD_MPC_Y_H] = 0.2;      /* per m */
-    c->gamma[GD_MPC_Y_PHI] = 8.0;    /* per rad (4 before the FMU scenario tuning, docs/mpc.md) */
-    c->gamma[GD_MPC_Y_PSI] = 12.0;   /* per rad (8 before the FMU scenario tuning) */
-    c->gamma[GD_MPC_Y_BETA] = 8.0;   /* per rad */
-    c->lambda[GD_MPC_U_DE] = 1.0;    /* per rad */
+    c->gamma[GD_MPC_Y_THETA] = 2.0; /* per rad */
+    c->gamma[GD_MPC_Y_H] = 0.2; /* per m */
+    c->gamma[GD_MPC_Y_PHI] = 8.0; /* per rad (4 before the FMU scenario tuning, docs/mpc.md) */
+    c->gamma[GD_MPC_Y_PSI] = 12.0; /* per rad (8 before the FMU scenario tuning) */
+    c->gamma[GD_MPC_Y_BETA] = 8.0; /* per rad */
+    c->lambda[GD_MPC_U_DE] = 1.0; /* per rad */
     c->lambda[GD_MPC_U_DA] = 1.0;
     c->lambda[GD_MPC_U_DR] = 1.0;
     c->tau[GD_MPC_Y_THETA] = 1.0;
@@ -112,8 +127,8 @@ int gd_mpc_check_config(const GdMpcConfig *c, char *reason, size_t n) {
         return 1;
     }
     if (c->M < 1 || c->M > GD_MPC_M_MAX || c->M > c->P) {
-        snprintf(reason, n, "MPC control horizon M = %d is not usable: expected 1..min(P = %d, %d) samples",
-                 (int)c->M, (int)c->P, GD_MPC_M_MAX);
+        snprintf(reason, n, "MPC control horizon M = %d is not usable: expected 1..min(P = %d, %d) samples", (int)c->M,
+                 (int)c->P, GD_MPC_M_MAX);
         return 1;
     }
     for (i = 0; i < GD_MPC_NY; i++) {
@@ -403,7 +418,7 @@ static int gd_mpc_build(const GdMpc *m, const AfParams *p, const double x[AF_NX]
             for (j = 0; j < GD_MPC_NU; j++) X[i * GD_MPC_NU + j] = Xt[i * GD_MPC_NU + j] + pb->Gd[i * GD_MPC_NB + j];
         fla_matvec(GD_MPC_NY, GD_MPC_NZ, pb->C, zf, &pb->ystar[q * GD_MPC_NY]);
         fla_matmul(GD_MPC_NY, GD_MPC_NZ, GD_MPC_NU, pb->C, X, &pb->S[q * GD_MPC_NY * GD_MPC_NU]);
-        {   /* known disturbance: steady part held, gust part with its first-order expected future */
+        { /* known disturbance: steady part held, gust part with its first-order expected future */
             double tq = T * (q + 1), tg = yd->h_gust_tau;
             double gust_ramp = tg > 0.0 ? tg * (1.0 - exp(-tq / tg)) : tq;
             pb->ystar[q * GD_MPC_NY + GD_MPC_Y_H] +=
@@ -445,13 +460,14 @@ static int gd_mpc_build(const GdMpc *m, const AfParams *p, const double x[AF_NX]
     for (q = 0; q < P; q++) {
         for (o = 0; o < GD_MPC_NY; o++) {
             double ydp = yd_dev[o] + (o == GD_MPC_Y_H ? yd->h_rate * T * (q + 1) : 0.0) +
-                         (o == GD_MPC_Y_PSI ? yd->psi_rate * T * (q + 1) : 0.0);
+                (o == GD_MPC_Y_PSI ? yd->psi_rate * T * (q + 1) : 0.0);
             if (o == GD_MPC_Y_PHI && yd->phi_rate > 0.0) /* the rate-limited roll reference's own future */
                 ydp += fv_clamp(yd->phi_goal - yd->phi, -yd->phi_rate * T * (q + 1), yd->phi_rate * T * (q + 1));
             if (o == GD_MPC_Y_PHI) { /* the plan's bank ahead, linear between the GD_MPC_NPHI points */
                 double sp = (double)(q + 1) * GD_MPC_NPHI / P, lo = 0.0, hi;
                 int ip = (int)floor(sp);
-                if (ip >= GD_MPC_NPHI) ydp += yd->phi_ahead[GD_MPC_NPHI - 1];
+                if (ip >= GD_MPC_NPHI)
+                    ydp += yd->phi_ahead[GD_MPC_NPHI - 1];
                 else {
                     if (ip > 0) lo = yd->phi_ahead[ip - 1];
                     hi = yd->phi_ahead[ip];
@@ -530,7 +546,7 @@ static int gd_mpc_build(const GdMpc *m, const AfParams *p, const double x[AF_NX]
                     double dlo = fmin(a, b), dhi = fmax(a, b);
                     /* never exactly 0 on both sides: the two opposite rows active together would make
                      * the KKT system singular (a collapsed interval holds the elevator within 1e-9 rad) */
-                    if (dhi < pb->b[0]) pb->b[0] = fmax(dhi, GD_MPC_CIVIL_EPS);   /* du <= b[0] */
+                    if (dhi < pb->b[0]) pb->b[0] = fmax(dhi, GD_MPC_CIVIL_EPS); /* du <= b[0] */
                     if (-dlo < pb->b[1]) pb->b[1] = fmax(-dlo, GD_MPC_CIVIL_EPS); /* -du <= b[1] */
                 }
             }
@@ -619,15 +635,15 @@ int gd_mpc_step(GdMpc *m, const AfParams *p, const double x[AF_NX], const double
     GdMpcProblem pb;
     double du_unc[GD_MPC_NV], du[GD_MPC_NV];
     int j, o, rc;
-    for (j = 0; j < GD_MPC_NU; j++)
-        u_out[j] = isfinite(u_prev[j]) ? fv_clamp(u_prev[j], m->lo[j], m->hi[j]) : m->u[j];
+    for (j = 0; j < GD_MPC_NU; j++) u_out[j] = isfinite(u_prev[j]) ? fv_clamp(u_prev[j], m->lo[j], m->hi[j]) : m->u[j];
     if (diag) memset(diag, 0, sizeof(*diag));
-    if (!m->initialized) rc = GD_MPC_E_CONFIG;
+    if (!m->initialized)
+        rc = GD_MPC_E_CONFIG;
     else if (!fla_all_finite(AF_NX, 1, x) || !fla_all_finite(GD_MPC_NU, 1, u_prev) || !isfinite(yd->theta) ||
-             !isfinite(yd->h) || !isfinite(yd->h_rate) || !isfinite(yd->phi) || !isfinite(yd->psi) || !isfinite(yd->psi_rate) ||
-             !isfinite(yd->throttle) || !isfinite(yd->load_factor) || !isfinite(yd->h_wind_rate) ||
-             !isfinite(yd->h_gust_rate) || !isfinite(yd->h_gust_tau) || !isfinite(yd->phi_goal) || !isfinite(yd->phi_rate) ||
-             !fla_all_finite(GD_MPC_NPHI, 1, yd->phi_ahead))
+             !isfinite(yd->h) || !isfinite(yd->h_rate) || !isfinite(yd->phi) || !isfinite(yd->psi) ||
+             !isfinite(yd->psi_rate) || !isfinite(yd->throttle) || !isfinite(yd->load_factor) ||
+             !isfinite(yd->h_wind_rate) || !isfinite(yd->h_gust_rate) || !isfinite(yd->h_gust_tau) ||
+             !isfinite(yd->phi_goal) || !isfinite(yd->phi_rate) || !fla_all_finite(GD_MPC_NPHI, 1, yd->phi_ahead))
         rc = GD_MPC_E_INPUT;
     else if ((rc = gd_mpc_build(m, p, x, u_prev, yd, &pb)) == GD_MPC_OK)
         rc = gd_mpc_solve(m, &pb, du_unc, du, diag);
@@ -683,8 +699,8 @@ int gd_mpc_test_model(const GdMpc *m, const AfParams *p, const double x[AF_NX], 
 /* The whole problem of one sample: H (P*NY x nv), Y* and Ytr (P*NY), Q^2 per row, W (nv x nv), g,
  * constraints A (ncon x nv), b, and both solutions (full move sequences). */
 int gd_mpc_test_problem(const GdMpc *m, const AfParams *p, const double x[AF_NX], const double c0[GD_MPC_NU],
-                        const GdMpcTargets *yd, double *H, double *ystar, double *ytr, double *qw, double *W,
-                        double *g, double *A, double *b, int *ncon, double *du_unc, double *du_qp, int *iters) {
+                        const GdMpcTargets *yd, double *H, double *ystar, double *ytr, double *qw, double *W, double *g,
+                        double *A, double *b, int *ncon, double *du_unc, double *du_qp, int *iters) {
     GdMpcProblem pb;
     GdMpcDiag d;
     int rc = gd_mpc_build(m, p, x, c0, yd, &pb);

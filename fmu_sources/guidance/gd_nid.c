@@ -25,9 +25,15 @@ void gd_nid_kinematics(double phi, double theta, const double w[3], double J[9],
     double sp = sin(phi), cp = cos(phi), ct = cos(theta), tt = tan(theta);
     double qs = w[1] * sp + w[2] * cp; /* Q sPhi + R cPhi */
     double qc = w[1] * cp - w[2] * sp; /* Q cPhi - R sPhi */
-    J[0] = 0.0; J[1] = cp;      J[2] = -sp;
-    J[3] = 1.0; J[4] = sp * tt; J[5] = cp * tt;
-    J[6] = 0.0; J[7] = sp / ct; J[8] = cp / ct;
+    J[0] = 0.0;
+    J[1] = cp;
+    J[2] = -sp;
+    J[3] = 1.0;
+    J[4] = sp * tt;
+    J[5] = cp * tt;
+    J[6] = 0.0;
+    J[7] = sp / ct;
+    J[8] = cp / ct;
     ydot[0] = qc;
     ydot[1] = w[0] + qs * tt;
     ydot[2] = qs / ct;

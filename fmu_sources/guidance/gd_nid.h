@@ -28,29 +28,29 @@
 #include "gd_model.h"
 
 typedef struct {
-    double P1[3], P0[3];  /* prescribed dynamics per axis (Theta, Phi, Psi): 1/s and 1/s^2 */
-    double pinv_rtol;     /* singular values below rtol * s_max are dropped in B*^+ */
-    double lo[3], hi[3];  /* command limits (elevator, aileron, rudder), rad */
-    double servo_tau[3];  /* servo time constants to compensate (0 = none), s */
-    double dt;            /* fast-loop sample period, s (for the servo compensation) */
-    int sideslip;         /* 1: third output is the sideslip beta -> 0 (turn coordination) instead of Psi */
+    double P1[3], P0[3]; /* prescribed dynamics per axis (Theta, Phi, Psi): 1/s and 1/s^2 */
+    double pinv_rtol; /* singular values below rtol * s_max are dropped in B*^+ */
+    double lo[3], hi[3]; /* command limits (elevator, aileron, rudder), rad */
+    double servo_tau[3]; /* servo time constants to compensate (0 = none), s */
+    double dt; /* fast-loop sample period, s (for the servo compensation) */
+    int sideslip; /* 1: third output is the sideslip beta -> 0 (turn coordination) instead of Psi */
     double beta_roll_max; /* sideslip mode: largest sideslip the rudder may hold for roll when the aileron is
                            * at its limit (dihedral effect as a second roll effector), rad; 0 = off */
     double beta_roll_tau; /* time constant of that sideslip target, s */
 } GdNidGains;
 
 typedef struct {
-    double ydot[3];       /* Theta', Phi', Psi' (Eq. 7) */
-    double astar[3];      /* A* (Eq. 37) */
-    double bstar[9];      /* B* row-major, rows Theta, Phi, Psi; columns elevator, aileron, rudder */
-    double v[3];          /* prescribed Y'' (Eq. 38) */
-    double des[3];        /* surface positions the inverse asks for, Eq. (31), rad */
-    double cmd[3];        /* commands after the servo compensation and the limits, rad */
-    int have_des;         /* des holds the previous sample (servo compensation) */
-    int rank;             /* numerical rank of B* */
-    int saturated;        /* bit i set when command i hit a limit */
+    double ydot[3]; /* Theta', Phi', Psi' (Eq. 7) */
+    double astar[3]; /* A* (Eq. 37) */
+    double bstar[9]; /* B* row-major, rows Theta, Phi, Psi; columns elevator, aileron, rudder */
+    double v[3]; /* prescribed Y'' (Eq. 38) */
+    double des[3]; /* surface positions the inverse asks for, Eq. (31), rad */
+    double cmd[3]; /* commands after the servo compensation and the limits, rad */
+    int have_des; /* des holds the previous sample (servo compensation) */
+    int rank; /* numerical rank of B* */
+    int saturated; /* bit i set when command i hit a limit */
     double beta, beta_dot; /* internal model's sideslip and its rate at the last sample (sideslip mode) */
-    double beta_target;   /* rudder's sideslip target: 0, or the roll-helping sideslip under aileron saturation */
+    double beta_target; /* rudder's sideslip target: 0, or the roll-helping sideslip under aileron saturation */
 } GdNid;
 
 /* One NID sample at the internal-model state x (gd_model_state) with reference yref = (Theta_bar,

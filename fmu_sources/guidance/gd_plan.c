@@ -14,8 +14,8 @@ static void gd_plan_describe_leg(char *buf, size_t len, const GdPlan *q, int seg
     if (q->shape_knot && seg >= 1) seg--;
     int wp_end = q->first_wp + seg + (q->start_knot ? 0 : 1); /* 0-based waypoint that ends the leg */
     if (q->start_knot && seg == 0)
-        snprintf(buf, len, "leg from the aircraft (t = %.3f s) to waypoint %d (t = %.3f s)", q->sp.t[0],
-                 wp_end + 1, q->wp_time[wp_end]);
+        snprintf(buf, len, "leg from the aircraft (t = %.3f s) to waypoint %d (t = %.3f s)", q->sp.t[0], wp_end + 1,
+                 q->wp_time[wp_end]);
     else
         snprintf(buf, len, "leg %d -> %d (t = %.3f s to %.3f s)", wp_end, wp_end + 1, q->wp_time[wp_end - 1],
                  q->wp_time[wp_end]);
@@ -41,8 +41,8 @@ void gd_plan_hold(GdPlan *p, double t_now, const double pos[3], const double vel
 }
 
 int gd_plan_build(GdPlan *p, int n, const double *wp_north, const double *wp_east, const double *wp_alt,
-                  const double *wp_time, double t_now, const double pos[3], const double vel[3],
-                  const double *acc, const GdPlanLimits *lim, int *bad_leg, char *msg, size_t msg_len) {
+                  const double *wp_time, double t_now, const double pos[3], const double vel[3], const double *acc,
+                  const GdPlanLimits *lim, int *bad_leg, char *msg, size_t msg_len) {
     GdPlan q;
     double kt[FMU_SPLINE_MAX_KNOTS], ky[FMU_SPLINE_MAX_KNOTS * 3];
     char leg[160];
@@ -55,8 +55,7 @@ int gd_plan_build(GdPlan *p, int n, const double *wp_north, const double *wp_eas
         return GD_PLAN_NONE;
     }
     if (n < 2 || n > GD_MAX_WP) {
-        snprintf(msg, msg_len, "n_waypoints = %d: expected 2 <= n_waypoints <= %d (or 0 for no plan).", n,
-                 GD_MAX_WP);
+        snprintf(msg, msg_len, "n_waypoints = %d: expected 2 <= n_waypoints <= %d (or 0 for no plan).", n, GD_MAX_WP);
         return GD_PLAN_E_COUNT;
     }
     for (i = 0; i < n; i++) {
@@ -113,8 +112,8 @@ int gd_plan_build(GdPlan *p, int n, const double *wp_north, const double *wp_eas
         if (q.first_wp >= n) {
             *bad_leg = n;
             snprintf(msg, msg_len,
-                     "re-plan at t = %.3f s: no waypoint is more than %.1f s ahead (last wp_time[%d] = %.6g s).",
-                     t_now, GD_REPLAN_MIN_LEAD, n, wp_time[n - 1]);
+                     "re-plan at t = %.3f s: no waypoint is more than %.1f s ahead (last wp_time[%d] = %.6g s).", t_now,
+                     GD_REPLAN_MIN_LEAD, n, wp_time[n - 1]);
             return GD_PLAN_E_PAST;
         }
         kt[0] = t_now;
@@ -154,8 +153,7 @@ int gd_plan_build(GdPlan *p, int n, const double *wp_north, const double *wp_eas
     }
     rc = fmu_spline_build(&q.sp, nk, 3, kt, ky, FMU_SPLINE_CLAMPED, vel, FMU_SPLINE_NATURAL, NULL, &bad);
     if (rc != FMU_SPLINE_OK) { /* times and values were checked above: only a bad velocity gets here */
-        snprintf(msg, msg_len, "cannot build the spline (code %d at knot %d): aircraft velocity not finite?", rc,
-                 bad);
+        snprintf(msg, msg_len, "cannot build the spline (code %d at knot %d): aircraft velocity not finite?", rc, bad);
         return GD_PLAN_E_VALUE;
     }
 
@@ -196,8 +194,8 @@ int gd_plan_build(GdPlan *p, int n, const double *wp_north, const double *wp_eas
                     gd_plan_describe_leg(leg, sizeof(leg), &q, seg);
                     *bad_leg = gd_plan_leg_end_wp(&q, seg);
                     snprintf(msg, msg_len,
-                             "%s: required load factor %.3f at t = %.2f s exceeds load_factor_max = %.3f.", leg,
-                             nz, tt, lim->n_max);
+                             "%s: required load factor %.3f at t = %.2f s exceeds load_factor_max = %.3f.", leg, nz, tt,
+                             lim->n_max);
                     return GD_PLAN_E_LOAD;
                 }
             }

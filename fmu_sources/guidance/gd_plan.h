@@ -22,48 +22,48 @@
 
 #define GD_MAX_WP 32
 #define GD_REPLAN_MIN_LEAD 5.0 /* s: a waypoint closer than this ahead of a re-plan counts as passed */
-#define GD_SPEED_SAMPLES 32    /* ground-speed checks per leg (speed is quadratic in t on a leg) */
-#define GD_SHAPE_FRACTION 0.5  /* where in the first leg the shaping knot sits */
+#define GD_SPEED_SAMPLES 32 /* ground-speed checks per leg (speed is quadratic in t on a leg) */
+#define GD_SHAPE_FRACTION 0.5 /* where in the first leg the shaping knot sits */
 #define GD_SHAPE_MAX_TIME 30.0 /* s: ... but at most this long after the start */
-#define GD_LEVEL_OFF_TAU 10.0  /* s: after the last waypoint the vertical speed decays with this time constant */
+#define GD_LEVEL_OFF_TAU 10.0 /* s: after the last waypoint the vertical speed decays with this time constant */
 #define GD_CAPTURE_MIN_LEAD 1.0 /* s: a first waypoint at least this far ahead in time gets a capture leg */
 
 /* plan_status values (also the return codes of gd_plan_build) */
 enum {
-    GD_PLAN_OK = 1,         /* accepted and flying */
-    GD_PLAN_NONE = 0,       /* no plan: straight flight at the velocity of the moment the plan ended */
-    GD_PLAN_E_COUNT = -1,   /* fewer than two waypoints (or more than GD_MAX_WP) */
-    GD_PLAN_E_TIMES = -2,   /* waypoint times not strictly increasing */
-    GD_PLAN_E_VALUE = -3,   /* a waypoint value is NaN or infinite */
-    GD_PLAN_E_SLOW = -4,    /* required airspeed below the envelope (airspeed_min) on a leg */
-    GD_PLAN_E_FAST = -5,    /* required airspeed above the envelope (airspeed_max) on a leg */
-    GD_PLAN_E_LOAD = -6,    /* required load factor above load_factor_max on a leg */
-    GD_PLAN_E_PAST = -7,    /* re-plan: no waypoint lies more than GD_REPLAN_MIN_LEAD s ahead */
-    GD_PLAN_E_START = -8,   /* first waypoint due now but away from the aircraft (beyond capture_radius) */
-    GD_PLAN_E_CLIMB = -9,   /* climb (or acceleration) needs more thrust than the engine gives there */
+    GD_PLAN_OK = 1, /* accepted and flying */
+    GD_PLAN_NONE = 0, /* no plan: straight flight at the velocity of the moment the plan ended */
+    GD_PLAN_E_COUNT = -1, /* fewer than two waypoints (or more than GD_MAX_WP) */
+    GD_PLAN_E_TIMES = -2, /* waypoint times not strictly increasing */
+    GD_PLAN_E_VALUE = -3, /* a waypoint value is NaN or infinite */
+    GD_PLAN_E_SLOW = -4, /* required airspeed below the envelope (airspeed_min) on a leg */
+    GD_PLAN_E_FAST = -5, /* required airspeed above the envelope (airspeed_max) on a leg */
+    GD_PLAN_E_LOAD = -6, /* required load factor above load_factor_max on a leg */
+    GD_PLAN_E_PAST = -7, /* re-plan: no waypoint lies more than GD_REPLAN_MIN_LEAD s ahead */
+    GD_PLAN_E_START = -8, /* first waypoint due now but away from the aircraft (beyond capture_radius) */
+    GD_PLAN_E_CLIMB = -9, /* climb (or acceleration) needs more thrust than the engine gives there */
     GD_PLAN_E_DESCENT = -10, /* descent (or deceleration) needs less than idle thrust */
-    GD_PLAN_E_STALL = -11,  /* required lift coefficient above CL_max (or no trim) on a leg */
-    GD_PLAN_E_BANK = -12    /* required bank angle above bank_max (the fast loops' roll-reference limit) */
+    GD_PLAN_E_STALL = -11, /* required lift coefficient above CL_max (or no trim) on a leg */
+    GD_PLAN_E_BANK = -12 /* required bank angle above bank_max (the fast loops' roll-reference limit) */
 };
 
 typedef struct {
     double v_min, v_max; /* airspeed envelope, m/s: airspeed = |ground velocity - wind| */
-    double n_max;        /* admissible load factor |a - g|/g */
-    double g;            /* m/s^2 */
-    double wind[3];      /* the wind the plan is checked in (the FMU's estimate), NED, m/s */
+    double n_max; /* admissible load factor |a - g|/g */
+    double g; /* m/s^2 */
+    double wind[3]; /* the wind the plan is checked in (the FMU's estimate), NED, m/s */
     double capture_radius; /* m: largest distance to a first waypoint due now (no capture leg) */
-    double bank_max;     /* rad: largest bank a plan may need (the roll reference is limited to it) */
+    double bank_max; /* rad: largest bank a plan may need (the roll reference is limited to it) */
 } GdPlanLimits;
 
 typedef struct {
-    int32_t n_wp;        /* waypoints of the accepted plan (0 = no plan, straight flight) */
-    int32_t first_wp;    /* 0-based waypoint index of the first waypoint knot */
-    int32_t start_knot;  /* 1 when knot 0 is the aircraft's state at a re-plan */
-    int32_t shape_knot;  /* 1 when knot 1 is the shaping knot that matches the start acceleration */
-    int32_t revision;    /* plan_revision this plan was accepted under */
-    double t_built;      /* time the plan was built */
+    int32_t n_wp; /* waypoints of the accepted plan (0 = no plan, straight flight) */
+    int32_t first_wp; /* 0-based waypoint index of the first waypoint knot */
+    int32_t start_knot; /* 1 when knot 0 is the aircraft's state at a re-plan */
+    int32_t shape_knot; /* 1 when knot 1 is the shaping knot that matches the start acceleration */
+    int32_t revision; /* plan_revision this plan was accepted under */
+    double t_built; /* time the plan was built */
     double wp_north[GD_MAX_WP], wp_east[GD_MAX_WP], wp_alt[GD_MAX_WP], wp_time[GD_MAX_WP];
-    FmuSpline sp;        /* axes north, east, down */
+    FmuSpline sp; /* axes north, east, down */
 } GdPlan;
 
 /* Build and check a plan from n waypoints at time t_now with the aircraft at pos (NED, m) flying vel
@@ -75,8 +75,8 @@ typedef struct {
  * code; then *p is untouched, *bad_leg is the 1-based index of the waypoint that ends the rejected
  * leg (0 when no leg is at fault) and msg holds a sentence naming the leg. */
 int gd_plan_build(GdPlan *p, int n, const double *wp_north, const double *wp_east, const double *wp_alt,
-                  const double *wp_time, double t_now, const double pos[3], const double vel[3],
-                  const double *acc, const GdPlanLimits *lim, int *bad_leg, char *msg, size_t msg_len);
+                  const double *wp_time, double t_now, const double pos[3], const double vel[3], const double *acc,
+                  const GdPlanLimits *lim, int *bad_leg, char *msg, size_t msg_len);
 
 /* Can the internal model fly the accepted plan p in the steady wind lim->wind? On every leg (sampled as
  * the speed check) the IKP of the aircraft on the reference (zero deviation) is trimmed: the required

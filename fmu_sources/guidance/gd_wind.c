@@ -7,16 +7,16 @@
 
 #include "fmu_vec.h"
 
-void gd_wind_measure(const double v_ned[3], double airspeed, double alpha, double beta, double phi,
-                     double theta, double psi, double w_raw[3]) {
+void gd_wind_measure(const double v_ned[3], double airspeed, double alpha, double beta, double phi, double theta,
+                     double psi, double w_raw[3]) {
     double q[4], C[9], vb[3], vn[3];
     int i;
     vb[0] = airspeed * cos(alpha) * cos(beta);
     vb[1] = airspeed * sin(beta);
     vb[2] = airspeed * sin(alpha) * cos(beta);
     fv_quat_from_euler(phi, theta, psi, q);
-    fv_quat_to_dcm(q, C);          /* C_bn: NED -> body */
-    fv_mat3_tmul_vec(C, vb, vn);   /* L_IB = C_bn^T: body -> NED */
+    fv_quat_to_dcm(q, C); /* C_bn: NED -> body */
+    fv_mat3_tmul_vec(C, vb, vn); /* L_IB = C_bn^T: body -> NED */
     for (i = 0; i < 3; i++) w_raw[i] = v_ned[i] - vn[i];
 }
 

@@ -13,16 +13,16 @@
 #define GD_WIND_H
 
 typedef struct {
-    double w[3];     /* filtered estimate, NED air-mass velocity, m/s */
-    double raw[3];   /* last unfiltered sample, m/s */
-    int valid;       /* 1 once initialised from a measurement */
-    double age;      /* s since the initialisation */
+    double w[3]; /* filtered estimate, NED air-mass velocity, m/s */
+    double raw[3]; /* last unfiltered sample, m/s */
+    int valid; /* 1 once initialised from a measurement */
+    double age; /* s since the initialisation */
 } GdWind;
 
 /* Unfiltered wind from one measurement: inertial velocity v_ned (m/s), airspeed (m/s), alpha, beta,
  * phi, theta, psi (rad). */
-void gd_wind_measure(const double v_ned[3], double airspeed, double alpha, double beta, double phi,
-                     double theta, double psi, double w_raw[3]);
+void gd_wind_measure(const double v_ned[3], double airspeed, double alpha, double beta, double phi, double theta,
+                     double psi, double w_raw[3]);
 
 /* Start the estimate at the measurement w_raw (the initialisation's steady wind). */
 void gd_wind_init(GdWind *e, const double w_raw[3]);

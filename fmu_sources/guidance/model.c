@@ -226,8 +226,8 @@ static void guidance_take_plan(FmuInstance *c, double t, int initial, int verbos
         gd_plan_eval(&S(plan), t, ref_pos, ref_vel, acc);
     guidance_plan_limits(c, &lim);
     S(revision_seen) = M(plan_revision);
-    rc = gd_plan_build(&fresh, M(n_waypoints), M(wp_north), M(wp_east), M(wp_altitude), M(wp_time), t, pos, vel,
-                       acc, &lim, &bad, msg, sizeof(msg));
+    rc = gd_plan_build(&fresh, M(n_waypoints), M(wp_north), M(wp_east), M(wp_altitude), M(wp_time), t, pos, vel, acc,
+                       &lim, &bad, msg, sizeof(msg));
     if (rc == GD_PLAN_OK) { /* climb / descent gradients and lift on the internal model, in the wind */
         guidance_ikp_gains(c, &k);
         rc = gd_plan_check_thrust(&fresh, &S(model), &k, &lim, M(plan_thrust_margin), &bad, msg, sizeof(msg));
@@ -247,8 +247,10 @@ static void guidance_take_plan(FmuInstance *c, double t, int initial, int verbos
             gd_plan_hold(&S(plan), t, pos, vel);
             S(plan).revision = -1;
             if (verbose)
-                fmu_log_warning(c, "plan revision %d rejected (plan_status %d): %s Flying straight at the initial "
-                               "velocity (plan_revision_active = -1).", (int)M(plan_revision), rc, msg);
+                fmu_log_warning(c,
+                                "plan revision %d rejected (plan_status %d): %s Flying straight at the initial "
+                                "velocity (plan_revision_active = -1).",
+                                (int)M(plan_revision), rc, msg);
         } else if (verbose) {
             fmu_log_warning(c, "t = %.3f s: plan revision %d rejected (plan_status %d): %s Still flying revision %d.",
                             t, (int)M(plan_revision), rc, msg, (int)S(plan).revision);
@@ -295,19 +297,21 @@ static void guidance_slow(FmuInstance *c, double t) {
 
 /* Internal-model state for the measured flight condition (the inputs). */
 static void guidance_state(FmuInstance *c, double x[AF_NX]) {
-    gd_model_state(M(airspeed), M(alpha), M(beta), M(altitude), M(phi), M(theta), M(psi), M(p), M(q), M(r),
-                   M(elevator), M(aileron), M(rudder), M(thrust), x);
+    gd_model_state(M(airspeed), M(alpha), M(beta), M(altitude), M(phi), M(theta), M(psi), M(p), M(q), M(r), M(elevator),
+                   M(aileron), M(rudder), M(thrust), x);
 }
 
 static void guidance_fast_failed(FmuInstance *c, double t, const char *what, int rc) {
     S(nid_failures)++;
     M(fast_loop_failures) = S(nid_failures);
     if (S(nid_failures) <= GD_FAST_LOG_LIMIT)
-        fmu_log_warning(c, "t = %.3f s: %s fast loop failed (code %d: %s; airspeed = %g m/s); holding the previous "
-                           "commands (no bump) until the next good sample.%s", t,
-                        guidance_controller_name(S(controller)), rc, what, M(airspeed),
+        fmu_log_warning(c,
+                        "t = %.3f s: %s fast loop failed (code %d: %s; airspeed = %g m/s); holding the previous "
+                        "commands (no bump) until the next good sample.%s",
+                        t, guidance_controller_name(S(controller)), rc, what, M(airspeed),
                         S(nid_failures) == GD_FAST_LOG_LIMIT ? " Further failures are counted in fast_loop_failures, "
-                                                               "not logged." : "");
+                                                               "not logged."
+                                                             : "");
 }
 
 /* NID sample at time t: attitude tracking of the IKP pseudocontrols (Eqs. 27-38). */
@@ -376,12 +380,13 @@ static void guidance_mpc_sample(FmuInstance *c, double t) {
     yd.h_wind_rate = M(mpc_wind_preview) ? -w_raw[2] : 0.0; /* air mass's climb rate, gusts included */
     yd.h_gust_rate = M(mpc_wind_preview) ? -(w_raw[2] - S(wind).w[2]) : 0.0; /* less the steady estimate */
     yd.h_gust_tau = M(mpc_gust_length) > 0.0 ? M(mpc_gust_length) / fmax(M(airspeed), 1.0) : 0.0; /* L_w/V */
-    {   /* the plan's bank ahead over the horizon (coordinated turn of the reference) */
+    { /* the plan's bank ahead over the horizon (coordinated turn of the reference) */
         int i;
         double b0 = guidance_plan_bank(c, t);
         for (i = 0; i < GD_MPC_NPHI; i++)
             yd.phi_ahead[i] = M(mpc_roll_preview)
-                ? guidance_plan_bank(c, t + (i + 1) * S(mpc_cfg).P * S(mpc_cfg).sample_time / GD_MPC_NPHI) - b0 : 0.0;
+                ? guidance_plan_bank(c, t + (i + 1) * S(mpc_cfg).P * S(mpc_cfg).sample_time / GD_MPC_NPHI) - b0
+                : 0.0;
     }
     yd.phi_goal = fv_clamp(S(ikp).phi, -M(bank_max), M(bank_max));
     yd.phi_rate = M(mpc_roll_preview) ? M(roll_rate_max) : 0.0;
@@ -494,8 +499,10 @@ static fmi2Status guidance_start(FmuInstance *c, int final) {
     S(nid_failures) = 0;
     S(t0) = t0;
     if (!isfinite(M(airspeed))) {
-        fmu_log_error(c, "airspeed = %g m/s at initialization: the guidance needs a finite measurement "
-                         "(its inputs north ... thrust are the aircraft's outputs).", M(airspeed));
+        fmu_log_error(c,
+                      "airspeed = %g m/s at initialization: the guidance needs a finite measurement "
+                      "(its inputs north ... thrust are the aircraft's outputs).",
+                      M(airspeed));
         return fmi2Error;
     }
     if (!(M(airspeed) >= 1.0)) {
@@ -504,9 +511,10 @@ static fmi2Status guidance_start(FmuInstance *c, int final) {
         S(waiting) = 1;
         guidance_hold_trim(c);
         if (final)
-            fmu_log_warning(c, "airspeed = %g m/s at the end of initialization: no valid aircraft measurement "
-                               "yet (inputs not propagated, or not connected). Holding the trim commands and "
-                               "taking the plan at the first step whose inputs show airspeed >= 1 m/s.",
+            fmu_log_warning(c,
+                            "airspeed = %g m/s at the end of initialization: no valid aircraft measurement "
+                            "yet (inputs not propagated, or not connected). Holding the trim commands and "
+                            "taking the plan at the first step whose inputs show airspeed >= 1 m/s.",
                             M(airspeed));
         return fmi2OK;
     }
@@ -538,14 +546,16 @@ fmi2Status model_do_step(FmuInstance *c, double t, double h) {
     int run_slow = (S(t0) + (double)S(n_slow) * M(slow_period)) < t_end - 1e-9 * fmax(1.0, fabs(t_end));
     int run_fast = (S(t0) + (double)S(n_fast) * M(fast_period)) < t_end - 1e-9 * fmax(1.0, fabs(t_end));
     int run_mpc = S(controller) == GD_CONTROLLER_MPC &&
-                  (S(t_mpc0) + (double)S(n_mpc) * S(mpc_cfg).sample_time) < t_end - 1e-9 * fmax(1.0, fabs(t_end));
+        (S(t_mpc0) + (double)S(n_mpc) * S(mpc_cfg).sample_time) < t_end - 1e-9 * fmax(1.0, fabs(t_end));
     if (S(waiting)) {
         if (!(M(airspeed) >= 1.0) || !isfinite(M(airspeed))) { /* still no measurement: keep holding */
             guidance_hold_trim(c);
             return fmi2OK;
         }
-        fmu_log_info(c, "t = %.3f s: first valid measurement (airspeed %.2f m/s): plan, wind estimate and "
-                        "loops start now.", t, M(airspeed));
+        fmu_log_info(c,
+                     "t = %.3f s: first valid measurement (airspeed %.2f m/s): plan, wind estimate and "
+                     "loops start now.",
+                     t, M(airspeed));
         if (guidance_begin(c, t, 1) != fmi2OK) return fmi2Error;
         M(controller_active) = S(controller);
         S(n_slow) = guidance_next_sample(S(t0), M(slow_period), t_end);
@@ -554,8 +564,10 @@ fmi2Status model_do_step(FmuInstance *c, double t, double h) {
         return fmi2OK;
     }
     if (!(M(airspeed) >= 1.0) || !isfinite(M(airspeed))) {
-        fmu_log_error(c, "t = %.3f s: airspeed input = %g m/s; the guidance needs a flying aircraft "
-                         "(expected airspeed >= 1 m/s).", t, M(airspeed));
+        fmu_log_error(c,
+                      "t = %.3f s: airspeed input = %g m/s; the guidance needs a flying aircraft "
+                      "(expected airspeed >= 1 m/s).",
+                      t, M(airspeed));
         return fmi2Error;
     }
     if (run_slow) {
@@ -584,8 +596,10 @@ static fmi2Status guidance_mpc_params_changed(FmuInstance *c, double t) {
     guidance_mpc_config(c, &k);
     if (guidance_mpc_config_equal(&k, &S(mpc_cfg))) return fmi2OK;
     if (guidance_mpc_config_check(c, &k, reason, sizeof(reason))) {
-        fmu_log_warning(c, "t = %.3f s: new mpc_* parameters refused: %s. The previous MPC configuration stays "
-                           "(parameters reverted).", t, reason);
+        fmu_log_warning(c,
+                        "t = %.3f s: new mpc_* parameters refused: %s. The previous MPC configuration stays "
+                        "(parameters reverted).",
+                        t, reason);
         guidance_mpc_config_write(c, &S(mpc_cfg));
         return fmi2Warning;
     }
@@ -595,8 +609,10 @@ static fmi2Status guidance_mpc_params_changed(FmuInstance *c, double t) {
         if (guidance_mpc_start(c, t, reason, sizeof(reason))) {
             S(mpc_cfg) = prev;
             guidance_mpc_config_write(c, &prev);
-            fmu_log_warning(c, "t = %.3f s: new mpc_* parameters refused: %s. The previous MPC configuration "
-                               "stays (parameters reverted).", t, reason);
+            fmu_log_warning(c,
+                            "t = %.3f s: new mpc_* parameters refused: %s. The previous MPC configuration "
+                            "stays (parameters reverted).",
+                            t, reason);
             return fmi2Warning;
         }
         fmu_log_info(c, "t = %.3f s: MPC restarted with the new mpc_* parameters.", t);
@@ -610,8 +626,10 @@ static fmi2Status guidance_controller_changed(FmuInstance *c, double t) {
     char reason[256];
     if (code == S(controller)) return fmi2OK;
     if (code == 0) {
-        fmu_log_warning(c, "t = %.3f s: controller = '%s' refused: expected 'NID' or 'MPC'. Still flying %s "
-                           "(parameter reverted).", t, M(controller), guidance_controller_name(S(controller)));
+        fmu_log_warning(c,
+                        "t = %.3f s: controller = '%s' refused: expected 'NID' or 'MPC'. Still flying %s "
+                        "(parameter reverted).",
+                        t, M(controller), guidance_controller_name(S(controller)));
         snprintf(M(controller), FMU_STRING_MAX, "%s", guidance_controller_name(S(controller)));
         return fmi2Warning;
     }
@@ -628,9 +646,11 @@ static fmi2Status guidance_controller_changed(FmuInstance *c, double t) {
         M(mpc_saturated) = 0;
         M(mpc_qp_iterations) = 0;
     }
-    fmu_log_info(c, "t = %.3f s: fast loop switched from %s to %s; commands continue from elevator %.5f, aileron "
-                    "%.5f, rudder %.5f rad.", t, guidance_controller_name(S(controller)), guidance_controller_name(code),
-                 S(cmd[0]), S(cmd[1]), S(cmd[2]));
+    fmu_log_info(c,
+                 "t = %.3f s: fast loop switched from %s to %s; commands continue from elevator %.5f, aileron "
+                 "%.5f, rudder %.5f rad.",
+                 t, guidance_controller_name(S(controller)), guidance_controller_name(code), S(cmd[0]), S(cmd[1]),
+                 S(cmd[2]));
     S(controller) = code;
     M(controller_active) = code;
     return fmi2OK;
@@ -640,8 +660,10 @@ fmi2Status model_parameters_changed(FmuInstance *c) {
     fmi2Status s = fmi2OK, r;
     if (M(plan_revision) != S(revision_seen) && !S(waiting)) guidance_take_plan(c, c->d.time, 0, 1);
     if (!(M(airspeed_min) < M(airspeed_max)))
-        fmu_log_warning(c, "airspeed_min = %g m/s is not below airspeed_max = %g m/s: the next plan will be "
-                           "rejected.", M(airspeed_min), M(airspeed_max));
+        fmu_log_warning(c,
+                        "airspeed_min = %g m/s is not below airspeed_max = %g m/s: the next plan will be "
+                        "rejected.",
+                        M(airspeed_min), M(airspeed_max));
     /* the configuration first, so that a switch to MPC in the same step uses the new one */
     r = guidance_mpc_params_changed(c, c->d.time);
     if (r > s) s = r;

@@ -59,7 +59,7 @@ double dryden_w20(DrydenLevel level) {
 
 /* MIL-F-8785C fig. 7, sigma (ft/s) at POE 1e-2 (light), 1e-3 (moderate), 1e-5 (severe). */
 #define DRYDEN_NPOE 12
-static const double dryden_poe_alt_ft[DRYDEN_NPOE] = {500.0, 1750.0, 3750.0, 7500.0, 15000.0, 25000.0,
+static const double dryden_poe_alt_ft[DRYDEN_NPOE] = {500.0,   1750.0,  3750.0,  7500.0,  15000.0, 25000.0,
                                                       35000.0, 45000.0, 55000.0, 65000.0, 75000.0, 80000.0};
 static const double dryden_poe_sigma_fts[3][DRYDEN_NPOE] = {
     {6.6, 6.9, 7.4, 6.7, 4.6, 2.7, 0.4, 0.0, 0.0, 0.0, 0.0, 0.0},
@@ -127,16 +127,21 @@ void dryden_lengths_to_spec(DrydenSpec spec, DrydenIntensity *io) {
     }
 }
 
-void dryden_lateral_model(double sigma, double L, double V, double b, double corner, double A[9],
-                          double B[3]) {
+void dryden_lateral_model(double sigma, double L, double V, double b, double corner, double A[9], double B[3]) {
     /* H(s) = K (1 + sqrt(3) tau s) / (1 + tau s)^2, tau = L/V, K = sigma sqrt(L/(pi V)), in observer
      * canonical form so that x[0] is the gust itself (continuous when V changes); x[2] is the lag
      * 1/(1 + corner b/(pi V) s) of x[0] for the rotational gust. */
     const double tau = L / V, K = sigma * sqrt(L / (M_PI * V));
     const double omega = M_PI * V / (corner * b);
-    A[0] = -2.0 / tau; A[1] = 1.0; A[2] = 0.0;
-    A[3] = -1.0 / (tau * tau); A[4] = 0.0; A[5] = 0.0;
-    A[6] = omega; A[7] = 0.0; A[8] = -omega;
+    A[0] = -2.0 / tau;
+    A[1] = 1.0;
+    A[2] = 0.0;
+    A[3] = -1.0 / (tau * tau);
+    A[4] = 0.0;
+    A[5] = 0.0;
+    A[6] = omega;
+    A[7] = 0.0;
+    A[8] = -omega;
     B[0] = K * sqrt(3.0) / tau;
     B[1] = K / (tau * tau);
     B[2] = 0.0;
@@ -150,8 +155,8 @@ int dryden_coeffs_current(const DrydenCoeffs *k, const DrydenIntensity *in, doub
 int dryden_discretise(const DrydenIntensity *in, double V, double b, double Ts, DrydenCoeffs *k) {
     double A[9], B[3];
     int st;
-    if (!(V > 0.0 && b > 0.0 && Ts > 0.0 && in->L_u > 0.0 && in->L_v > 0.0 && in->L_w > 0.0 &&
-          in->sigma_u >= 0.0 && in->sigma_v >= 0.0 && in->sigma_w >= 0.0))
+    if (!(V > 0.0 && b > 0.0 && Ts > 0.0 && in->L_u > 0.0 && in->L_v > 0.0 && in->L_w > 0.0 && in->sigma_u >= 0.0 &&
+          in->sigma_v >= 0.0 && in->sigma_w >= 0.0))
         return -1;
     k->valid = 0;
     k->noise_gain = sqrt(M_PI / Ts);
@@ -169,7 +174,7 @@ int dryden_discretise(const DrydenIntensity *in, double V, double b, double Ts, 
     dryden_lateral_model(in->sigma_w, in->L_w, V, b, 4.0, A, B);
     if ((st = fla_c2d_zoh(3, 1, A, B, Ts, k->Aw, k->Bw)) != FLA_OK) return st;
     k->cq = -M_PI / (4.0 * b); /* q_g = -(s/V) w_g / (1 + 4b s/(pi V)) */
-    k->cr = M_PI / (3.0 * b);  /* r_g = +(s/V) v_g / (1 + 3b s/(pi V)) */
+    k->cr = M_PI / (3.0 * b); /* r_g = +(s/V) v_g / (1 + 3b s/(pi V)) */
     const double key[9] = {in->sigma_u, in->sigma_v, in->sigma_w, in->L_u, in->L_v, in->L_w, V, b, Ts};
     memcpy(k->key, key, sizeof key);
     k->valid = 1;

@@ -24,9 +24,9 @@
 
 #include <stdint.h>
 
-#define DRYDEN_FT 0.3048              /* m per ft */
-#define DRYDEN_KT (1852.0 / 3600.0)   /* m/s per knot */
-#define DRYDEN_V_MIN 1.0              /* m/s: airspeeds below are clamped (frozen field breaks down) */
+#define DRYDEN_FT 0.3048 /* m per ft */
+#define DRYDEN_KT (1852.0 / 3600.0) /* m/s per knot */
+#define DRYDEN_V_MIN 1.0 /* m/s: airspeeds below are clamped (frozen field breaks down) */
 #define DRYDEN_H_MIN (10.0 * DRYDEN_FT) /* m: altitudes below are clamped (as JSBSim FGWinds) */
 
 typedef enum { DRYDEN_NONE = 0, DRYDEN_LIGHT = 1, DRYDEN_MODERATE = 2, DRYDEN_SEVERE = 3 } DrydenLevel;
@@ -46,7 +46,7 @@ double dryden_poe_sigma(DrydenLevel level, double altitude_m);
 
 typedef struct {
     double sigma_u, sigma_v, sigma_w; /* rms gust velocities, m/s */
-    double L_u, L_v, L_w;             /* scale lengths, m (MIL-F-8785C convention) */
+    double L_u, L_v, L_w; /* scale lengths, m (MIL-F-8785C convention) */
 } DrydenIntensity;
 
 /* Tabulated intensity at an altitude (m AGL, clamped to >= 10 ft): below 1000 ft the low-altitude
@@ -61,15 +61,15 @@ void dryden_lengths_to_spec(DrydenSpec spec, DrydenIntensity *in_out);
  * x[0] = gust velocity (output), x[1] = second observer-form state, x[2] = first-order lag of x[0]
  * whose difference with x[0] gives the rotational gust. */
 typedef struct {
-    double key[9];      /* sigma_u,v,w, L_u,v,w, V, b, Ts the coefficients were made for */
+    double key[9]; /* sigma_u,v,w, L_u,v,w, V, b, Ts the coefficients were made for */
     int32_t valid;
     int32_t reserved;
-    double noise_gain;  /* sqrt(pi/Ts): unit-PSD white noise from N(0,1) samples */
-    double au, bu;      /* u:  x+ = au x + bu n */
-    double ap, bp;      /* p:  x+ = ap x + bp n */
-    double Av[9], Bv[3];/* v/r: x+ = Av x + Bv n */
-    double Aw[9], Bw[3];/* w/q */
-    double cq, cr;      /* q = cq (x_w[0] - x_w[2]), r = cr (x_v[0] - x_v[2]) */
+    double noise_gain; /* sqrt(pi/Ts): unit-PSD white noise from N(0,1) samples */
+    double au, bu; /* u:  x+ = au x + bu n */
+    double ap, bp; /* p:  x+ = ap x + bp n */
+    double Av[9], Bv[3]; /* v/r: x+ = Av x + Bv n */
+    double Aw[9], Bw[3]; /* w/q */
+    double cq, cr; /* q = cq (x_w[0] - x_w[2]), r = cr (x_v[0] - x_v[2]) */
 } DrydenCoeffs;
 
 typedef struct {
@@ -79,8 +79,7 @@ typedef struct {
 
 /* The continuous state-space model of the v/r (L = L_v, sigma_v, sign +1, corner 3b/pi) or w/q
  * (L_w, sigma_w, sign -1, corner 4b/pi) channel: A 3x3 and B 3x1, row-major. */
-void dryden_lateral_model(double sigma, double L, double V, double b, double corner, double A[9],
-                          double B[3]);
+void dryden_lateral_model(double sigma, double L, double V, double b, double corner, double A[9], double B[3]);
 
 /* (Re)compute the discrete coefficients; V, b, Ts, L > 0 and sigma >= 0 must hold (the FMU checks).
  * Returns 0, or an fmu_linalg status when the matrix exponential fails. */

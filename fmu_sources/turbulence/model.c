@@ -42,12 +42,16 @@ static fmi2Status turb_check_parameters(FmuInstance *c) {
         fmu_log_error(c, "wind_shear = '%s' is not valid: expected none, terminal or other.", M(wind_shear));
         return fmi2Error;
     }
-    const struct { const char *name; double value; int strict; const char *unit; } pos[] = {
-        {"sigma_u", M(sigma_u), 0, "m/s"},   {"sigma_v", M(sigma_v), 0, "m/s"},
-        {"sigma_w", M(sigma_w), 0, "m/s"},   {"length_u", M(length_u), 1, "m"},
-        {"length_v", M(length_v), 1, "m"},   {"length_w", M(length_w), 1, "m"},
-        {"wingspan", M(wingspan), 1, "m"},   {"sample_time", M(sample_time), 1, "s"},
-        {"wind_speed", M(wind_speed), 0, "m/s"}};
+    const struct {
+        const char *name;
+        double value;
+        int strict;
+        const char *unit;
+    } pos[] = {{"sigma_u", M(sigma_u), 0, "m/s"},      {"sigma_v", M(sigma_v), 0, "m/s"},
+               {"sigma_w", M(sigma_w), 0, "m/s"},      {"length_u", M(length_u), 1, "m"},
+               {"length_v", M(length_v), 1, "m"},      {"length_w", M(length_w), 1, "m"},
+               {"wingspan", M(wingspan), 1, "m"},      {"sample_time", M(sample_time), 1, "s"},
+               {"wind_speed", M(wind_speed), 0, "m/s"}};
     for (size_t i = 0; i < sizeof pos / sizeof pos[0]; i++) {
         const int bad = pos[i].strict ? !(pos[i].value > 0.0) : !(pos[i].value >= 0.0);
         if (bad) {
@@ -118,9 +122,10 @@ static double turb_airspeed(FmuInstance *c) {
     const double V = M(airspeed);
     if (V >= DRYDEN_V_MIN) return V;
     if (!S(warned_slow)) {
-        fmu_log_warning(c, "airspeed = %g m/s at t = %g s is below %g m/s: the Dryden filters use %g m/s "
-                           "(the frozen-field model needs forward speed).", V, c->d.time, DRYDEN_V_MIN,
-                        DRYDEN_V_MIN);
+        fmu_log_warning(c,
+                        "airspeed = %g m/s at t = %g s is below %g m/s: the Dryden filters use %g m/s "
+                        "(the frozen-field model needs forward speed).",
+                        V, c->d.time, DRYDEN_V_MIN, DRYDEN_V_MIN);
         S(warned_slow) = 1;
     }
     return DRYDEN_V_MIN;
@@ -132,9 +137,10 @@ static fmi2Status turb_update_filters(FmuInstance *c, double V) {
     if (dryden_coeffs_current(&S(k), &in, V, M(wingspan), M(sample_time))) return fmi2OK;
     const int st = dryden_discretise(&in, V, M(wingspan), M(sample_time), &S(k));
     if (st != 0) {
-        fmu_log_error(c, "discretising the Dryden filters failed (%s) for airspeed = %g m/s, altitude = %g m, "
-                         "wingspan = %g m, sample_time = %g s.", st < 0 ? "invalid arguments" : fla_status_str(st),
-                      V, M(altitude), M(wingspan), M(sample_time));
+        fmu_log_error(c,
+                      "discretising the Dryden filters failed (%s) for airspeed = %g m/s, altitude = %g m, "
+                      "wingspan = %g m, sample_time = %g s.",
+                      st < 0 ? "invalid arguments" : fla_status_str(st), V, M(altitude), M(wingspan), M(sample_time));
         return fmi2Error;
     }
     return fmi2OK;
@@ -153,8 +159,10 @@ fmi2Status model_init_outputs(FmuInstance *c) {
 fmi2Status model_initialize(FmuInstance *c) {
     if (turb_check_parameters(c) != fmi2OK) return fmi2Error;
     if (!(M(airspeed) > 0.0)) {
-        fmu_log_error(c, "airspeed = %g m/s at initialization is not valid: expected > 0 (the Dryden "
-                         "frozen-field model needs forward speed).", M(airspeed));
+        fmu_log_error(c,
+                      "airspeed = %g m/s at initialization is not valid: expected > 0 (the Dryden "
+                      "frozen-field model needs forward speed).",
+                      M(airspeed));
         return fmi2Error;
     }
     for (unsigned i = 0; i < 4; i++) fmu_rng_seed(&S(rng[i]), (uint64_t)(uint32_t)M(seed), i);

@@ -26,9 +26,30 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 HOSTILE_REALS = [math.nan, math.inf, -math.inf, 1e308, -1e308, 1e-308, 0.0, -0.0, 1.0, -1.0, 3.0e9]
-OPS = ["setupExperiment", "enterInit", "exitInit", "doStep", "getReal", "getInteger", "getBoolean", "getString",
-       "setReal", "setInteger", "setBoolean", "setString", "getState", "setState", "freeState", "serialize",
-       "deserializeGarbage", "reset", "terminate", "setDebugLogging", "getStatus", "nullComponent"]
+OPS = [
+    "setupExperiment",
+    "enterInit",
+    "exitInit",
+    "doStep",
+    "getReal",
+    "getInteger",
+    "getBoolean",
+    "getString",
+    "setReal",
+    "setInteger",
+    "setBoolean",
+    "setString",
+    "getState",
+    "setState",
+    "freeState",
+    "serialize",
+    "deserializeGarbage",
+    "reset",
+    "terminate",
+    "setDebugLogging",
+    "getStatus",
+    "nullComponent",
+]
 REFERENCE_STEPS = 25
 H = 0.02
 CALL_LIMIT_S = 1.0  # a call longer than this is counted in `slow_calls` (the target of issue 18)
@@ -41,14 +62,14 @@ class FuzzReport:
     fmu: str
     sequences: int = 0
     calls: int = 0
-    rejected: int = 0               # calls that returned fmi2Error/fmi2Discard
+    rejected: int = 0  # calls that returned fmi2Error/fmi2Discard
     rejected_without_reason: int = 0
     crashes: int = 0
     reference_mismatches: int = 0
-    long_steps: int = 0             # doStep calls accepted with h >= 100 s (the fuzzer reaches long steps)
-    max_call_s: float = 0.0         # the longest single call (wall clock, host included)
-    max_call: str = ""              # which call that was
-    slow_calls: int = 0             # calls longer than CALL_LIMIT_S
+    long_steps: int = 0  # doStep calls accepted with h >= 100 s (the fuzzer reaches long steps)
+    max_call_s: float = 0.0  # the longest single call (wall clock, host included)
+    max_call: str = ""  # which call that was
+    slow_calls: int = 0  # calls longer than CALL_LIMIT_S
     failures: list[str] = field(default_factory=list)
 
     def ok(self) -> bool:
@@ -56,8 +77,16 @@ class FuzzReport:
         return not (self.crashes or self.rejected_without_reason or self.reference_mismatches)
 
     def merge(self, other: dict) -> None:
-        for k in ("sequences", "calls", "rejected", "rejected_without_reason", "crashes", "reference_mismatches",
-                  "long_steps", "slow_calls"):
+        for k in (
+            "sequences",
+            "calls",
+            "rejected",
+            "rejected_without_reason",
+            "crashes",
+            "reference_mismatches",
+            "long_steps",
+            "slow_calls",
+        ):
             setattr(self, k, getattr(self, k) + other[k])
         if other["max_call_s"] > self.max_call_s:
             self.max_call_s, self.max_call = other["max_call_s"], other["max_call"]
@@ -72,8 +101,15 @@ class _Target:
 
     def __init__(self, fmu: str) -> None:
         from fmpy import extract, read_model_description
-        from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
+        from fmpy.fmi2 import (
+            FMU2Slave,
+            calloc,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+            free,
+        )
         from fmpy.logging import addLoggerProxy
 
         self.md = read_model_description(fmu)
@@ -90,10 +126,16 @@ class _Target:
         self.cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self.cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(byref(self.cb))
-        self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
-                               modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName="fuzz")
-        self.vars = {t: [v for v in self.md.modelVariables if v.type == t]
-                     for t in ("Real", "Integer", "Boolean", "String")}
+        self.slave = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=self.dir,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName="fuzz",
+        )
+        self.vars = {
+            t: [v for v in self.md.modelVariables if v.type == t]
+            for t in ("Real", "Integer", "Boolean", "String")
+        }
         self.max_vr = max(v.valueReference for v in self.md.modelVariables)
         self.outputs = [v.valueReference for v in self.vars["Real"] if v.causality == "output"]
         self.slave.instantiate(callbacks=self.cb, loggingOn=False)
@@ -159,8 +201,11 @@ def _step_arguments(rng: random.Random, t: _Target) -> tuple[float, float]:
     else:
         tc = rng.choice([0.0, H, -H, math.nan, 1e9, rng.uniform(0, 1)])
     near_bound = [999.0, 1000.0, 1000.001, 2000.0, 1e4]  # around 1e5 internal steps at the default steps
-    h = _log_uniform(rng) if rng.random() < 0.5 else rng.choice([H, 0.0, -H, math.nan, math.inf, 1e-12, 100.0,
-                                                                  *near_bound])
+    h = (
+        _log_uniform(rng)
+        if rng.random() < 0.5
+        else rng.choice([H, 0.0, -H, math.nan, math.inf, 1e-12, 100.0, *near_bound])
+    )
     return tc, h
 
 
@@ -172,14 +217,35 @@ def _one_call(rng: random.Random, t: _Target, states: list) -> tuple[str, int, b
 
     op = rng.choice(OPS)
     c = t.slave.component
-    vtypes = {"Real": (c_double, _real_value), "Integer": (c_int, lambda r, v=None: r.choice(
-        [0, 1, -1, 2**31 - 1, -2**31, 7, int(v.start) if v is not None and v.start else 3])),
+    vtypes = {
+        "Real": (c_double, _real_value),
+        "Integer": (
+            c_int,
+            lambda r, v=None: r.choice(
+                [0, 1, -1, 2**31 - 1, -(2**31), 7, int(v.start) if v is not None and v.start else 3]
+            ),
+        ),
         "Boolean": (c_int, lambda r, v=None: r.choice([0, 1, 2, -5])),
-        "String": (c_char_p, lambda r, v=None: r.choice([b"", b"NID", b"MPC", b"moderate", b"x" * 200, b"%s%n"]))}
+        "String": (
+            c_char_p,
+            lambda r, v=None: r.choice([b"", b"NID", b"MPC", b"moderate", b"x" * 200, b"%s%n"]),
+        ),
+    }
     if op == "setupExperiment":
         st = rng.choice([0.0, 0.0, -1.0, math.nan, 5.0, 1e300, -1e300, _log_uniform(rng)])
-        return op, t.raw("fmi2SetupExperiment", c, rng.randint(0, 1), c_double(1e-6), c_double(st),
-                         rng.randint(0, 1), c_double(rng.choice([10.0, -1.0, math.nan, 1e9, st]))), True
+        return (
+            op,
+            t.raw(
+                "fmi2SetupExperiment",
+                c,
+                rng.randint(0, 1),
+                c_double(1e-6),
+                c_double(st),
+                rng.randint(0, 1),
+                c_double(rng.choice([10.0, -1.0, math.nan, 1e9, st])),
+            ),
+            True,
+        )
     if op == "enterInit":
         return op, t.raw("fmi2EnterInitializationMode", c), True
     if op == "exitInit":
@@ -239,8 +305,9 @@ def _one_call(rng: random.Random, t: _Target, states: list) -> tuple[str, int, b
                 data[rng.randrange(len(data))] ^= rng.randint(1, 255)
         new = fmi2FMUstate()
         cut = len(data) if rng.random() < 0.8 else rng.randrange(len(data))
-        s3 = t.raw("fmi2DeSerializeFMUstate", c, ctypes.create_string_buffer(bytes(data[:cut]), cut), cut,
-                   byref(new))
+        s3 = t.raw(
+            "fmi2DeSerializeFMUstate", c, ctypes.create_string_buffer(bytes(data[:cut]), cut), cut, byref(new)
+        )
         if s3 == 0:
             states.append(new)
         return op, s3, True
@@ -248,8 +315,13 @@ def _one_call(rng: random.Random, t: _Target, states: list) -> tuple[str, int, b
         n = rng.choice([0, 1, 16, 4096])
         garbage = bytes(rng.getrandbits(8) for _ in range(n))
         new = fmi2FMUstate()
-        return op, t.raw("fmi2DeSerializeFMUstate", c, ctypes.create_string_buffer(garbage, max(n, 1)), n,
-                         byref(new)), True
+        return (
+            op,
+            t.raw(
+                "fmi2DeSerializeFMUstate", c, ctypes.create_string_buffer(garbage, max(n, 1)), n, byref(new)
+            ),
+            True,
+        )
     if op == "reset":
         return op, t.raw("fmi2Reset", c), True
     if op == "terminate":
@@ -269,9 +341,19 @@ def run_batch(fmu: str, seed: int, count: int, progress=None) -> dict:
     """Child-process body: ``count`` sequences from ``seed``; returns the counters as a dict."""
     t = _Target(fmu)
     ref = t.reference()
-    out = {"sequences": 0, "calls": 0, "rejected": 0, "rejected_without_reason": 0, "crashes": 0,
-           "reference_mismatches": 0, "long_steps": 0, "max_call_s": 0.0, "max_call": "", "slow_calls": 0,
-           "failures": []}
+    out = {
+        "sequences": 0,
+        "calls": 0,
+        "rejected": 0,
+        "rejected_without_reason": 0,
+        "crashes": 0,
+        "reference_mismatches": 0,
+        "long_steps": 0,
+        "max_call_s": 0.0,
+        "max_call": "",
+        "slow_calls": 0,
+        "failures": [],
+    }
     for i in range(count):
         rng = random.Random(seed * 1_000_003 + i)
         if progress:
@@ -293,7 +375,9 @@ def run_batch(fmu: str, seed: int, count: int, progress=None) -> dict:
                 out["rejected"] += 1
                 if need_reason and not any(s >= 2 for s, _ in t.logs[before:]):
                     out["rejected_without_reason"] += 1
-                    out["failures"].append(f"seed {seed} seq {i}: {op} returned {status} without a logged reason")
+                    out["failures"].append(
+                        f"seed {seed} seq {i}: {op} returned {status} without a logged reason"
+                    )
         for st in states:
             t.raw("fmi2FreeFMUstate", t.slave.component, byref(st))
         try:
@@ -304,7 +388,9 @@ def run_batch(fmu: str, seed: int, count: int, progress=None) -> dict:
         if again != ref:
             out["reference_mismatches"] += 1
             if again is not None:
-                out["failures"].append(f"seed {seed} seq {i}: legal run afterwards differs from the reference")
+                out["failures"].append(
+                    f"seed {seed} seq {i}: legal run afterwards differs from the reference"
+                )
         out["sequences"] += 1
         t.logs.clear()
     t.slave.freeInstance()
@@ -315,7 +401,9 @@ def run_batch(fmu: str, seed: int, count: int, progress=None) -> dict:
 # ---- the parent side ------------------------------------------------------------------------------------
 
 
-def fuzz_fmu(fmu: Path, sequences: int, seed: int = 1, batch: int = 250, timeout: float = 600.0) -> FuzzReport:
+def fuzz_fmu(
+    fmu: Path, sequences: int, seed: int = 1, batch: int = 250, timeout: float = 600.0
+) -> FuzzReport:
     """Run ``sequences`` random call sequences against ``fmu`` in child processes (``batch`` per child)."""
     report = FuzzReport(fmu=Path(fmu).name)
     done = 0
@@ -324,20 +412,27 @@ def fuzz_fmu(fmu: Path, sequences: int, seed: int = 1, batch: int = 250, timeout
         n = min(batch, sequences - done)
         with tempfile.TemporaryDirectory() as tmp:
             progress_file = Path(tmp) / "progress"
-            code = ("import json, sys; from pathlib import Path; from fourd_cosim.testing.fmi_fuzz import run_batch\n"
-                    f"p = Path({str(progress_file)!r})\n"
-                    f"r = run_batch({str(fmu)!r}, {seed + b}, {n}, progress=lambda i: p.write_text(str(i)))\n"
-                    "print(json.dumps(r))\n")
+            code = (
+                "import json, sys; from pathlib import Path; from fourd_cosim.testing.fmi_fuzz import run_batch\n"
+                f"p = Path({str(progress_file)!r})\n"
+                f"r = run_batch({str(fmu)!r}, {seed + b}, {n}, progress=lambda i: p.write_text(str(i)))\n"
+                "print(json.dumps(r))\n"
+            )
             env = dict(os.environ)
-            env["PYTHONPATH"] = str(Path(__file__).resolve().parents[2]) + os.pathsep + env.get("PYTHONPATH", "")
-            proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout,
-                                  env=env)
+            env["PYTHONPATH"] = (
+                str(Path(__file__).resolve().parents[2]) + os.pathsep + env.get("PYTHONPATH", "")
+            )
+            proc = subprocess.run(
+                [sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout, env=env
+            )
             if proc.returncode != 0:
                 at = progress_file.read_text() if progress_file.exists() else "?"
                 report.crashes += 1
                 report.sequences += int(at) + 1 if at.isdigit() else 0
-                report.failures.append(f"batch seed {seed + b}: child exited {proc.returncode} at sequence {at}: "
-                                       f"{proc.stderr.strip()[-300:]}")
+                report.failures.append(
+                    f"batch seed {seed + b}: child exited {proc.returncode} at sequence {at}: "
+                    f"{proc.stderr.strip()[-300:]}"
+                )
             else:
                 report.merge(json.loads(proc.stdout.strip().splitlines()[-1]))
         done += n

@@ -31,15 +31,22 @@ from fourd_cosim.scenario import FALLBACK_ENVELOPE
 G = 9.80665
 REPLAN_MIN_LEAD = 5.0
 
-AIRCRAFT_COLUMNS = ("north east down altitude v_north v_east v_down u v w p q r phi theta psi airspeed alpha "
-                    "beta mach load_factor accel_x accel_y accel_z elevator aileron rudder throttle thrust").split()
-GUIDANCE_COLUMNS = ("elevator_cmd aileron_cmd rudder_cmd throttle_cmd phi_ref theta_ref psi_ref north_ref east_ref "
-                    "down_ref v_north_ref v_east_ref v_down_ref lateral_deviation vertical_deviation "
-                    "along_track_error waypoint_index eta_error plan_status plan_revision_active "
-                    "plan_rejected_leg").split()
+AIRCRAFT_COLUMNS = (
+    "north east down altitude v_north v_east v_down u v w p q r phi theta psi airspeed alpha "
+    "beta mach load_factor accel_x accel_y accel_z elevator aileron rudder throttle thrust"
+).split()
+GUIDANCE_COLUMNS = (
+    "elevator_cmd aileron_cmd rudder_cmd throttle_cmd phi_ref theta_ref psi_ref north_ref east_ref "
+    "down_ref v_north_ref v_east_ref v_down_ref lateral_deviation vertical_deviation "
+    "along_track_error waypoint_index eta_error plan_status plan_revision_active "
+    "plan_rejected_leg"
+).split()
 TURBULENCE_COLUMNS = "gust_u gust_v gust_w gust_p gust_q gust_r wind_north wind_east wind_down".split()
-COLUMNS = ([f"aircraft.{c}" for c in AIRCRAFT_COLUMNS] + [f"guidance.{c}" for c in GUIDANCE_COLUMNS]
-           + [f"turbulence.{c}" for c in TURBULENCE_COLUMNS])
+COLUMNS = (
+    [f"aircraft.{c}" for c in AIRCRAFT_COLUMNS]
+    + [f"guidance.{c}" for c in GUIDANCE_COLUMNS]
+    + [f"turbulence.{c}" for c in TURBULENCE_COLUMNS]
+)
 
 
 @dataclass(frozen=True)
@@ -71,7 +78,7 @@ class GuidanceVariable:
     start: Any
     minimum: float
     maximum: float
-    length: int = 0            # array length (0: a scalar)
+    length: int = 0  # array length (0: a scalar)
 
 
 def guidance_variables() -> dict[str, GuidanceVariable]:
@@ -91,9 +98,10 @@ def guidance_variables() -> dict[str, GuidanceVariable]:
             out[name] = GuidanceVariable(name, start, -math.inf, math.inf)
             continue
         num = int if kind == "INT" else float
-        bound = lambda x, inf: inf if x in ("NOMIN", "NOMAX") else float(x)   # noqa: E731
-        out[name] = GuidanceVariable(name, num(float(args[3])), bound(args[4], -math.inf), bound(args[5], math.inf),
-                                     length)
+        bound = lambda x, inf: inf if x in ("NOMIN", "NOMAX") else float(x)  # noqa: E731
+        out[name] = GuidanceVariable(
+            name, num(float(args[3])), bound(args[4], -math.inf), bound(args[5], math.inf), length
+        )
     return out
 
 
@@ -144,9 +152,19 @@ class FakeControl:
 class FakeSim:
     """Coordinated turn + dict-backed guidance plan hand-over, stepping in (scaled) real time."""
 
-    def __init__(self, observers: list, commands: CommandQueue | None = None, scenario: FakeScenario | None = None,
-                 step_size: float = 0.02, stop_time: float = 600.0, speed: float = 1.0, airspeed: float = 200.0,
-                 bank: float = math.radians(15.0), altitude: float = 5000.0, wind: tuple = (5.0, -3.0)) -> None:
+    def __init__(
+        self,
+        observers: list,
+        commands: CommandQueue | None = None,
+        scenario: FakeScenario | None = None,
+        step_size: float = 0.02,
+        stop_time: float = 600.0,
+        speed: float = 1.0,
+        airspeed: float = 200.0,
+        bank: float = math.radians(15.0),
+        altitude: float = 5000.0,
+        wind: tuple = (5.0, -3.0),
+    ) -> None:
         self.observers = observers
         self.commands = commands or CommandQueue()
         self.scenario = scenario or FakeScenario()
@@ -158,7 +176,7 @@ class FakeSim:
         self.north = self.east = 0.0
         self.alt = altitude
         self.psi = 0.0
-        self.plan: list[tuple[float, float, float, float]] | None = None   # accepted (t, n, e, alt) knots
+        self.plan: list[tuple[float, float, float, float]] | None = None  # accepted (t, n, e, alt) knots
         self.ctl = FakeControl(self)
         self._seen_revision = 0
         self.lock = threading.Lock()
@@ -171,7 +189,7 @@ class FakeSim:
     # -- physics ------------------------------------------------------------------------------------
     def _advance(self) -> None:
         if self.plan is None:
-            rate = G * math.tan(self.bank) / self.V      # level coordinated turn
+            rate = G * math.tan(self.bank) / self.V  # level coordinated turn
             self.psi = (self.psi + rate * self.h) % (2 * math.pi)
             self.north += self.V * math.cos(self.psi) * self.h + self.wind[0] * self.h
             self.east += self.V * math.sin(self.psi) * self.h + self.wind[1] * self.h
@@ -188,7 +206,11 @@ class FakeSim:
 
     def _velocity(self) -> tuple[float, float, float]:
         if self.plan is None:
-            return (self.V * math.cos(self.psi) + self.wind[0], self.V * math.sin(self.psi) + self.wind[1], 0.0)
+            return (
+                self.V * math.cos(self.psi) + self.wind[0],
+                self.V * math.sin(self.psi) + self.wind[1],
+                0.0,
+            )
         return self.leg_velocity
 
     def _fill(self) -> None:
@@ -197,14 +219,40 @@ class FakeSim:
         phi = self.bank if turning else 0.0
         theta = math.atan2(-vd, math.hypot(vn, ve))
         rate = G * math.tan(self.bank) / self.V if turning else 0.0
-        vals = {"north": self.north, "east": self.east, "down": -self.alt, "altitude": self.alt, "v_north": vn,
-                "v_east": ve, "v_down": vd, "u": self.V, "phi": phi, "theta": theta, "psi": self.psi,
-                "p": 0.0, "q": rate * math.sin(phi), "r": rate * math.cos(phi), "airspeed": self.V,
-                "mach": self.V / 320.5, "load_factor": 1.0 / math.cos(phi), "throttle": 0.6}
+        vals = {
+            "north": self.north,
+            "east": self.east,
+            "down": -self.alt,
+            "altitude": self.alt,
+            "v_north": vn,
+            "v_east": ve,
+            "v_down": vd,
+            "u": self.V,
+            "phi": phi,
+            "theta": theta,
+            "psi": self.psi,
+            "p": 0.0,
+            "q": rate * math.sin(phi),
+            "r": rate * math.cos(phi),
+            "airspeed": self.V,
+            "mach": self.V / 320.5,
+            "load_factor": 1.0 / math.cos(phi),
+            "throttle": 0.6,
+        }
         for k, v in vals.items():
             self.row[self.col[f"aircraft.{k}"]] = v
-        g = {"phi_ref": phi, "theta_ref": theta, "psi_ref": self.psi, "north_ref": self.north, "east_ref": self.east,
-             "down_ref": -self.alt, "v_north_ref": vn, "v_east_ref": ve, "v_down_ref": vd, "throttle_cmd": 0.6}
+        g = {
+            "phi_ref": phi,
+            "theta_ref": theta,
+            "psi_ref": self.psi,
+            "north_ref": self.north,
+            "east_ref": self.east,
+            "down_ref": -self.alt,
+            "v_north_ref": vn,
+            "v_east_ref": ve,
+            "v_down_ref": vd,
+            "throttle_cmd": 0.6,
+        }
         for k, v in g.items():
             self.row[self.col[f"guidance.{k}"]] = v
         self.row[self.col["turbulence.wind_north"]] = self.wind[0]
@@ -221,8 +269,10 @@ class FakeSim:
             return
         self._seen_revision = rev
         n = int(p["n_waypoints"])
-        wps = [(p[f"wp_time[{i}]"], p[f"wp_north[{i}]"], p[f"wp_east[{i}]"], p[f"wp_altitude[{i}]"])
-               for i in range(1, n + 1)]
+        wps = [
+            (p[f"wp_time[{i}]"], p[f"wp_north[{i}]"], p[f"wp_east[{i}]"], p[f"wp_altitude[{i}]"])
+            for i in range(1, n + 1)
+        ]
         status, bad = self._check(wps)
         if status == PlanStatus.OK:
             ahead = [w for w in wps if w[0] > self.t + REPLAN_MIN_LEAD]
@@ -261,8 +311,13 @@ class FakeSim:
 
     # -- the loop -----------------------------------------------------------------------------------
     def run_info(self) -> RunInfo:
-        return RunInfo(columns=COLUMNS, step_size=self.h, start_time=0.0, stop_time=self.stop_time,
-                       scenario=self.scenario)
+        return RunInfo(
+            columns=COLUMNS,
+            step_size=self.h,
+            start_time=0.0,
+            stop_time=self.stop_time,
+            scenario=self.scenario,
+        )
 
     def run(self) -> None:
         """Step until stop_time or stop(); commands are executed between steps."""

@@ -29,14 +29,17 @@ class Gcs:
     @classmethod
     def listen(cls, system: int = 255, component: int = 190) -> "Gcs":
         """Listen on a free loopback port (a bridge started with ``udpout:`` sends here)."""
-        conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=system, source_component=component)
+        conn = mavutil.mavlink_connection(
+            "udpin:127.0.0.1:0", source_system=system, source_component=component
+        )
         return cls(conn)
 
     @classmethod
     def connect(cls, port: int, system: int = 255, component: int = 190) -> "Gcs":
         """Send to a bridge started with ``udpin:127.0.0.1:port``."""
-        conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=system,
-                                          source_component=component)
+        conn = mavutil.mavlink_connection(
+            f"udpout:127.0.0.1:{port}", source_system=system, source_component=component
+        )
         return cls(conn)
 
     @property
@@ -46,8 +49,12 @@ class Gcs:
     def heartbeat(self) -> None:
         self.conn.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE)
 
-    def recv(self, kind: str | tuple[str, ...] | None = None, timeout: float = 2.0,
-             cond: Callable[[Any], bool] | None = None) -> Any:
+    def recv(
+        self,
+        kind: str | tuple[str, ...] | None = None,
+        timeout: float = 2.0,
+        cond: Callable[[Any], bool] | None = None,
+    ) -> Any:
         """The next message of ``kind`` (and ``cond``) within ``timeout`` s, or None."""
         deadline = time.monotonic() + timeout
         kinds = (kind,) if isinstance(kind, str) else kind
@@ -92,23 +99,30 @@ class Gcs:
         """COMMAND_LONG (or COMMAND_INT) and its COMMAND_ACK."""
         p = list(params) + [0.0] * (7 - len(params))
         if use_int:
-            self.conn.mav.command_int_send(*self.target, 0, command, 0, 0, p[0], p[1], p[2], p[3], int(p[4]),
-                                           int(p[5]), p[6])
+            self.conn.mav.command_int_send(
+                *self.target, 0, command, 0, 0, p[0], p[1], p[2], p[3], int(p[4]), int(p[5]), p[6]
+            )
         else:
             self.conn.mav.command_long_send(*self.target, command, 0, *p)
         return self.recv("COMMAND_ACK", timeout, lambda m: m.command == command)
 
     def param_read(self, name: str | None = None, index: int = -1, timeout: float = 2.0) -> Any:
         self.conn.mav.param_request_read_send(*self.target, (name or "").encode(), index)
-        return self.recv("PARAM_VALUE", timeout,
-                         lambda m: (m.param_id == name) if name else (m.param_index == index))
+        return self.recv(
+            "PARAM_VALUE", timeout, lambda m: (m.param_id == name) if name else (m.param_index == index)
+        )
 
     def param_set(self, name: str, value: float, timeout: float = 3.0) -> Any:
         self.conn.mav.param_set_send(*self.target, name.encode(), value, mav.MAV_PARAM_TYPE_REAL32)
         return self.recv("PARAM_VALUE", timeout, lambda m: m.param_id == name)
 
-    def upload(self, items: list[tuple], mission_type: int = 0, timeout: float = 6.0,
-               drop: Callable[[int, int], bool] | None = None) -> tuple[Any, dict]:
+    def upload(
+        self,
+        items: list[tuple],
+        mission_type: int = 0,
+        timeout: float = 6.0,
+        drop: Callable[[int, int], bool] | None = None,
+    ) -> tuple[Any, dict]:
         """Upload items (seq, frame, command, p1..p4, x, y, z); ``drop(seq, n)`` ignores the n-th request for seq.
 
         Returns (MISSION_ACK or None, {"requests": {seq: count}}).
@@ -117,7 +131,9 @@ class Gcs:
         asked: dict[int, int] = {}
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            m = self.recv(("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"), deadline - time.monotonic())
+            m = self.recv(
+                ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"), deadline - time.monotonic()
+            )
             if m is None:
                 break
             if m.get_type() == "MISSION_ACK":
@@ -126,8 +142,9 @@ class Gcs:
             if drop is not None and drop(m.seq, asked[m.seq]):
                 continue
             seq, frame, cmd, p1, p2, p3, p4, x, y, z = items[m.seq]
-            self.conn.mav.mission_item_int_send(*self.target, seq, frame, cmd, 0, 1, p1, p2, p3, p4, x, y, z,
-                                                mission_type)
+            self.conn.mav.mission_item_int_send(
+                *self.target, seq, frame, cmd, 0, 1, p1, p2, p3, p4, x, y, z, mission_type
+            )
         return None, {"requests": asked}
 
     def download(self, mission_type: int = 0, timeout: float = 4.0) -> list[Any] | None:

@@ -36,37 +36,130 @@ def _struct(name: str, fields: list[str]) -> type[ctypes.Structure]:
 
 
 AfParams = _struct("AfParams", param_names())
-AfInputs = _struct("AfInputs", ["elevator_cmd", "aileron_cmd", "rudder_cmd", "throttle_cmd", "gust_u", "gust_v",
-                                "gust_w", "gust_p", "gust_q", "gust_r", "wind_north", "wind_east", "wind_down"])
-AfOutputs = _struct("AfOutputs", ["airspeed", "alpha", "beta", "mach", "alpha_dot", "rho", "pressure",
-                                  "temperature", "sound_speed", "qbar", "phi", "theta", "psi", "v_north",
-                                  "v_east", "v_down", "accel_x", "accel_y", "accel_z", "load_factor",
-                                  "thrust_max", "CL", "CD"])
-AfTrimSpec = _struct("AfTrimSpec", ["airspeed", "altitude", "heading", "flight_path_angle", "north", "east",
-                                    "wind_north", "wind_east", "wind_down"])
+AfInputs = _struct(
+    "AfInputs",
+    [
+        "elevator_cmd",
+        "aileron_cmd",
+        "rudder_cmd",
+        "throttle_cmd",
+        "gust_u",
+        "gust_v",
+        "gust_w",
+        "gust_p",
+        "gust_q",
+        "gust_r",
+        "wind_north",
+        "wind_east",
+        "wind_down",
+    ],
+)
+AfOutputs = _struct(
+    "AfOutputs",
+    [
+        "airspeed",
+        "alpha",
+        "beta",
+        "mach",
+        "alpha_dot",
+        "rho",
+        "pressure",
+        "temperature",
+        "sound_speed",
+        "qbar",
+        "phi",
+        "theta",
+        "psi",
+        "v_north",
+        "v_east",
+        "v_down",
+        "accel_x",
+        "accel_y",
+        "accel_z",
+        "load_factor",
+        "thrust_max",
+        "CL",
+        "CD",
+    ],
+)
+AfTrimSpec = _struct(
+    "AfTrimSpec",
+    [
+        "airspeed",
+        "altitude",
+        "heading",
+        "flight_path_angle",
+        "north",
+        "east",
+        "wind_north",
+        "wind_east",
+        "wind_down",
+    ],
+)
 
 
 class AfTrimResult(ctypes.Structure):
-    _fields_ = [("x", ctypes.c_double * AF_NX), ("u", AfInputs)] + [
-        (f, ctypes.c_double) for f in ("alpha", "beta", "theta", "phi", "psi", "elevator", "aileron", "rudder",
-                                       "throttle", "thrust", "CL")
-    ] + [("iterations", ctypes.c_int), ("residual", ctypes.c_double)]
+    _fields_ = (
+        [("x", ctypes.c_double * AF_NX), ("u", AfInputs)]
+        + [
+            (f, ctypes.c_double)
+            for f in (
+                "alpha",
+                "beta",
+                "theta",
+                "phi",
+                "psi",
+                "elevator",
+                "aileron",
+                "rudder",
+                "throttle",
+                "thrust",
+                "CL",
+            )
+        ]
+        + [("iterations", ctypes.c_int), ("residual", ctypes.c_double)]
+    )
 
 
 def build_library(out_dir: Path) -> ctypes.CDLL:
     """Compile fmu_vec.c + fmu_linalg.c + airframe.c (C99, -Wall -Wextra -Werror) into out_dir and load it."""
     lib_path = out_dir / "libairframe_test.so"
-    cmd = ["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fPIC",
-           f"-I{SRC / 'common'}", f"-I{SRC / 'airframe'}", str(SRC / "common" / "fmu_vec.c"),
-           str(SRC / "common" / "fmu_linalg.c"), str(SRC / "airframe" / "airframe.c"), "-o", str(lib_path), "-lm"]
+    cmd = [
+        "gcc",
+        "-std=c99",
+        "-O2",
+        "-Wall",
+        "-Wextra",
+        "-Werror",
+        "-shared",
+        "-fPIC",
+        f"-I{SRC / 'common'}",
+        f"-I{SRC / 'airframe'}",
+        str(SRC / "common" / "fmu_vec.c"),
+        str(SRC / "common" / "fmu_linalg.c"),
+        str(SRC / "airframe" / "airframe.c"),
+        "-o",
+        str(lib_path),
+        "-lm",
+    ]
     subprocess.run(cmd, check=True, capture_output=True, text=True)
     lib = ctypes.CDLL(str(lib_path))
     dp = ctypes.POINTER(ctypes.c_double)
-    lib.af_trim.argtypes = [ctypes.POINTER(AfParams), ctypes.POINTER(AfTrimSpec), ctypes.POINTER(AfTrimResult),
-                            ctypes.c_char_p, ctypes.c_size_t]
+    lib.af_trim.argtypes = [
+        ctypes.POINTER(AfParams),
+        ctypes.POINTER(AfTrimSpec),
+        ctypes.POINTER(AfTrimResult),
+        ctypes.c_char_p,
+        ctypes.c_size_t,
+    ]
     lib.af_trim.restype = ctypes.c_int
-    lib.af_derivatives.argtypes = [ctypes.POINTER(AfParams), dp, ctypes.POINTER(AfInputs), dp,
-                                   ctypes.POINTER(AfOutputs)]
+    lib.af_derivatives.argtypes = [
+        ctypes.POINTER(AfParams),
+        dp,
+        ctypes.POINTER(AfInputs),
+        dp,
+        ctypes.POINTER(AfOutputs),
+    ]
     lib.af_derivatives.restype = ctypes.c_int
     lib.af_step.argtypes = [ctypes.POINTER(AfParams), dp, ctypes.POINTER(AfInputs), ctypes.c_double]
     lib.af_step.restype = ctypes.c_int
@@ -101,11 +194,27 @@ class Trim:
     result: AfTrimResult
 
 
-def trim(lib: ctypes.CDLL, params: AfParams, airspeed: float, altitude: float, heading: float = 0.0,
-         gamma: float = 0.0, wind: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Trim:
+def trim(
+    lib: ctypes.CDLL,
+    params: AfParams,
+    airspeed: float,
+    altitude: float,
+    heading: float = 0.0,
+    gamma: float = 0.0,
+    wind: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> Trim:
     """Run af_trim and return status, reason and result."""
-    spec = AfTrimSpec(airspeed=airspeed, altitude=altitude, heading=heading, flight_path_angle=gamma,
-                      north=0.0, east=0.0, wind_north=wind[0], wind_east=wind[1], wind_down=wind[2])
+    spec = AfTrimSpec(
+        airspeed=airspeed,
+        altitude=altitude,
+        heading=heading,
+        flight_path_angle=gamma,
+        north=0.0,
+        east=0.0,
+        wind_north=wind[0],
+        wind_east=wind[1],
+        wind_down=wind[2],
+    )
     res = AfTrimResult()
     buf = ctypes.create_string_buffer(512)
     status = lib.af_trim(ctypes.byref(params), ctypes.byref(spec), ctypes.byref(res), buf, 512)
@@ -134,7 +243,7 @@ def isa_sound_speed(lib: ctypes.CDLL, altitude: float) -> float:
     return a.value
 
 
-LON = [3, 5, 7, 10]     # u, w, theta, q
+LON = [3, 5, 7, 10]  # u, w, theta, q
 LAT = [4, 6, 8, 9, 11]  # v, phi, psi, p, r
 
 
@@ -151,13 +260,28 @@ def modes(A: np.ndarray) -> dict[str, tuple[float, float]]:
     out: dict[str, tuple[float, float]] = {}
     lon = A[np.ix_(LON, LON)]
     lat = A[np.ix_(LAT, LAT)]
-    wn, zeta, poles = control.damp(control.ss(lon, np.zeros((4, 1)), np.eye(4), np.zeros((4, 1))), doprint=False)
-    osc = sorted({(round(float(w), 12), round(float(z), 12)) for w, z, pl in zip(wn, zeta, poles) if abs(pl.imag) > 1e-9})
+    wn, zeta, poles = control.damp(
+        control.ss(lon, np.zeros((4, 1)), np.eye(4), np.zeros((4, 1))), doprint=False
+    )
+    osc = sorted(
+        {
+            (round(float(w), 12), round(float(z), 12))
+            for w, z, pl in zip(wn, zeta, poles)
+            if abs(pl.imag) > 1e-9
+        }
+    )
     out["phugoid"], out["short_period"] = osc[0], osc[1]
     with np.errstate(invalid="ignore", divide="ignore"):  # the heading integrator's zero pole has no zeta
-        wn, zeta, poles = control.damp(control.ss(lat, np.zeros((5, 1)), np.eye(5), np.zeros((5, 1))),
-                                       doprint=False)
-    osc = sorted({(round(float(w), 12), round(float(z), 12)) for w, z, pl in zip(wn, zeta, poles) if abs(pl.imag) > 1e-9})
+        wn, zeta, poles = control.damp(
+            control.ss(lat, np.zeros((5, 1)), np.eye(5), np.zeros((5, 1))), doprint=False
+        )
+    osc = sorted(
+        {
+            (round(float(w), 12), round(float(z), 12))
+            for w, z, pl in zip(wn, zeta, poles)
+            if abs(pl.imag) > 1e-9
+        }
+    )
     out["dutch_roll"] = osc[0]
     real = sorted(-float(pl.real) for pl in poles if abs(pl.imag) <= 1e-9 and abs(pl) > 1e-8)
     out["spiral"], out["roll"] = (real[0], math.nan), (real[-1], math.nan)

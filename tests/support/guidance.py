@@ -19,19 +19,74 @@ from fourd_cosim.frames import wrap_angle as wrap  # noqa: F401  (the tests' nam
 from .fmu_driver import cleanup, drive
 
 # default 4-D scenario (shared with the scenario engineer): north, east, altitude (m), time (s)
-WAYPOINTS = [(0.0, 0.0, 5000.0, 0.0), (24000.0, 6000.0, 5300.0, 125.0), (44000.0, 22000.0, 5700.0, 255.0),
-             (60000.0, 44000.0, 6000.0, 395.0)]
+WAYPOINTS = [
+    (0.0, 0.0, 5000.0, 0.0),
+    (24000.0, 6000.0, 5300.0, 125.0),
+    (44000.0, 22000.0, 5700.0, 255.0),
+    (60000.0, 44000.0, 6000.0, 395.0),
+]
 INITIAL = dict(airspeed_0=200.0, altitude_0=5000.0, heading_0=0.2450, flight_path_angle_0=0.0)
-PLANT_OUTPUTS = ["north", "east", "down", "altitude", "v_north", "v_east", "v_down", "u", "v", "w", "p", "q", "r",
-                 "phi", "theta", "psi", "airspeed", "alpha", "beta", "mach", "load_factor", "accel_x", "accel_y",
-                 "accel_z", "elevator", "aileron", "rudder", "throttle", "thrust"]
+PLANT_OUTPUTS = [
+    "north",
+    "east",
+    "down",
+    "altitude",
+    "v_north",
+    "v_east",
+    "v_down",
+    "u",
+    "v",
+    "w",
+    "p",
+    "q",
+    "r",
+    "phi",
+    "theta",
+    "psi",
+    "airspeed",
+    "alpha",
+    "beta",
+    "mach",
+    "load_factor",
+    "accel_x",
+    "accel_y",
+    "accel_z",
+    "elevator",
+    "aileron",
+    "rudder",
+    "throttle",
+    "thrust",
+]
 COMMANDS = ["elevator_cmd", "aileron_cmd", "rudder_cmd", "throttle_cmd"]
 GUST = ["gust_u", "gust_v", "gust_w", "gust_p", "gust_q", "gust_r", "wind_north", "wind_east", "wind_down"]
-GUIDANCE_LOG = ["phi_ref", "theta_ref", "psi_ref", "north_ref", "east_ref", "down_ref", "v_north_ref", "v_east_ref",
-                "v_down_ref", "lateral_deviation", "vertical_deviation", "along_track_error", "eta_error",
-                "alpha_ref", "thrust_ref"]
-GUIDANCE_INT = ["waypoint_index", "plan_status", "plan_revision_active", "plan_rejected_leg", "nid_saturated",
-                "controller_active", "mpc_saturated", "mpc_qp_iterations", "fast_loop_failures"]
+GUIDANCE_LOG = [
+    "phi_ref",
+    "theta_ref",
+    "psi_ref",
+    "north_ref",
+    "east_ref",
+    "down_ref",
+    "v_north_ref",
+    "v_east_ref",
+    "v_down_ref",
+    "lateral_deviation",
+    "vertical_deviation",
+    "along_track_error",
+    "eta_error",
+    "alpha_ref",
+    "thrust_ref",
+]
+GUIDANCE_INT = [
+    "waypoint_index",
+    "plan_status",
+    "plan_revision_active",
+    "plan_rejected_leg",
+    "nid_saturated",
+    "controller_active",
+    "mpc_saturated",
+    "mpc_qp_iterations",
+    "fast_loop_failures",
+]
 
 
 def set_plan(g, waypoints, revision: int | None = None) -> None:
@@ -60,9 +115,16 @@ class Run:
         return self.data[name]
 
 
-def closed_loop(stop: float = 420.0, h: float = 0.02, turbulence: str | None = None, seed: int = 1,
-                guidance: dict | None = None, aircraft: dict | None = None, waypoints=WAYPOINTS,
-                on_step: Callable | None = None) -> Run:
+def closed_loop(
+    stop: float = 420.0,
+    h: float = 0.02,
+    turbulence: str | None = None,
+    seed: int = 1,
+    guidance: dict | None = None,
+    aircraft: dict | None = None,
+    waypoints=WAYPOINTS,
+    on_step: Callable | None = None,
+) -> Run:
     """Fly the guidance + aircraft (+ turbulence unless None) for ``stop`` seconds.
 
     ``on_step(k, t, g)`` is called before each step with the guidance's Driven instance (re-plans)."""
@@ -112,7 +174,9 @@ def closed_loop(stop: float = 420.0, h: float = 0.02, turbulence: str | None = N
             x.slave.exitInitializationMode()
         init_status = g.get("plan_status")
         n = int(round(stop / h))
-        rows = np.empty((n + 1, 1 + len(PLANT_OUTPUTS) + len(COMMANDS) + len(GUIDANCE_LOG) + len(GUIDANCE_INT)))
+        rows = np.empty(
+            (n + 1, 1 + len(PLANT_OUTPUTS) + len(COMMANDS) + len(GUIDANCE_LOG) + len(GUIDANCE_INT))
+        )
         t0 = time.perf_counter()
         for k in range(n + 1):
             t = k * h
@@ -144,12 +208,16 @@ def tracking_metrics(run: Run) -> dict[str, float]:
     """Max/RMS horizontal and vertical position errors (m) and attitude errors against the pseudocontrols (deg)."""
     hor = np.hypot(run["north"] - run["north_ref"], run["east"] - run["east_ref"])
     ver = run["down"] - run["down_ref"]
-    out = {"horizontal_max": hor.max(), "horizontal_rms": float(np.sqrt(np.mean(hor ** 2))),
-           "vertical_max": np.abs(ver).max(), "vertical_rms": float(np.sqrt(np.mean(ver ** 2)))}
+    out = {
+        "horizontal_max": hor.max(),
+        "horizontal_rms": float(np.sqrt(np.mean(hor**2))),
+        "vertical_max": np.abs(ver).max(),
+        "vertical_rms": float(np.sqrt(np.mean(ver**2))),
+    }
     for a in ("theta", "phi", "psi"):
         e = np.degrees(wrap(run[a] - run[a + "_ref"]))
         out[f"{a}_error_max"] = np.abs(e).max()
-        out[f"{a}_error_rms"] = float(np.sqrt(np.mean(e ** 2)))
+        out[f"{a}_error_rms"] = float(np.sqrt(np.mean(e**2)))
     return out
 
 

@@ -23,8 +23,15 @@ from fourd_cosim.testing.mavlink_fakesim import FakeSim
 from fourd_cosim.testing.mavlink_gcs import Gcs
 from mavlink_bridge import attach
 
-TRACK = ("aircraft.north", "aircraft.east", "aircraft.altitude", "aircraft.v_north", "aircraft.v_east",
-         "aircraft.airspeed", "guidance.plan_revision_active")
+TRACK = (
+    "aircraft.north",
+    "aircraft.east",
+    "aircraft.altitude",
+    "aircraft.v_north",
+    "aircraft.v_east",
+    "aircraft.airspeed",
+    "guidance.plan_revision_active",
+)
 
 
 class Rig:
@@ -98,7 +105,9 @@ class RealFlight:
     (``url``: udpin for clients that send first, udpout to a listening pymavlink GCS), a PlanHistory and a
     Recorder; the plan history starts with the scenario's plan, as the CLI records it."""
 
-    def __init__(self, realtime: float = 10.0, stop_time: float = 420.0, udpin: bool = True, **options) -> None:
+    def __init__(
+        self, realtime: float = 10.0, stop_time: float = 420.0, udpin: bool = True, **options
+    ) -> None:
         self.sc = default_scenario()
         system = system_from_scenario(self.sc, build_all())
         self.history = _plan_history(self.sc, system)
@@ -106,11 +115,25 @@ class RealFlight:
         self.gcs = None if udpin else Gcs.listen()
         url = "udpin:127.0.0.1:0" if udpin else f"udpout:127.0.0.1:{self.gcs.port}"
         self.q = CommandQueue()
-        self.bridge = attach(url, self.q, plan_history=self.history, log_sinks=(self.recorder.log,), **options)
+        self.bridge = attach(
+            url, self.q, plan_history=self.history, log_sinks=(self.recorder.log,), **options
+        )
         self.out: dict = {}
-        self.thread = threading.Thread(target=lambda: self.out.setdefault("r", master.run(
-            system, [self.recorder, self.bridge], commands=self.q, realtime=realtime, scenario=self.sc,
-            handle_signals=False, stop_time=stop_time)), daemon=True)
+        self.thread = threading.Thread(
+            target=lambda: self.out.setdefault(
+                "r",
+                master.run(
+                    system,
+                    [self.recorder, self.bridge],
+                    commands=self.q,
+                    realtime=realtime,
+                    scenario=self.sc,
+                    handle_signals=False,
+                    stop_time=stop_time,
+                ),
+            ),
+            daemon=True,
+        )
         self.thread.start()
         deadline = time.monotonic() + 20.0
         while self.bridge.snapshot() is None or not math.isfinite(self.bridge.param_values["PLAN_NZ_MAX"]):
@@ -174,12 +197,18 @@ def assert_flies_the_new_times(flight: RealFlight, rec, speed: str) -> None:
     commanded 230 m/s (was 200; turbulence: +-3 m/s)."""
     from mavlink_bridge.manoeuvres import SPEED_CHANGE_ACCEL
 
-    ramp_end = rec.submitted_at + abs(230.0 - ground_speed(flight.recorder.at(rec.submitted_at))) / SPEED_CHANGE_ACCEL
+    ramp_end = (
+        rec.submitted_at
+        + abs(230.0 - ground_speed(flight.recorder.at(rec.submitted_at))) / SPEED_CHANGE_ACCEL
+    )
     last = next(k for k, w in enumerate(rec.waypoints) if w[3] > ramp_end + 20.0)
     flight.wait_until(rec.waypoints[last][3] + 1.0, timeout=90.0)
-    for n, e, alt, t in rec.waypoints[1:last + 1]:
+    for n, e, alt, t in rec.waypoints[1 : last + 1]:
         at = flight.recorder.at(t)
         assert at["guidance.plan_revision_active"] == rec.revision
-        assert math.dist((at["aircraft.north"], at["aircraft.east"], at["aircraft.altitude"]), (n, e, alt)) < 230.0
+        assert (
+            math.dist((at["aircraft.north"], at["aircraft.east"], at["aircraft.altitude"]), (n, e, alt))
+            < 230.0
+        )
     mean = flight.recorder.mean(speed, ramp_end + 5.0, rec.waypoints[last][3])
     assert abs(mean - 230.0) <= 3.0, f"mean {speed} {mean:.2f} m/s, commanded 230 m/s"

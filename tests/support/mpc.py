@@ -17,52 +17,136 @@ from pathlib import Path
 import numpy as np
 
 # The airframe structs are mirrored once, in support/airframe.py.
-from .airframe import (AF_NX, DATA, ROOT, SRC, AfInputs, AfOutputs, AfParams, AfTrimResult,  # noqa: F401
-                       AfTrimSpec, _struct, param_names)
+from .airframe import (
+    AF_NX,
+    DATA,
+    SRC,
+    AfInputs,
+    AfOutputs,
+    AfParams,
+    AfTrimResult,  # noqa: F401
+    AfTrimSpec,
+    param_names,
+)
+
 NY, NU, NZ, P_MAX, M_MAX = 5, 3, 14, 80, 5
 NV = NU * M_MAX
 NB = NU + 1
 DP = ctypes.POINTER(ctypes.c_double)
 IP = ctypes.POINTER(ctypes.c_int)
-X_D, X_U, X_V, X_W, X_Q0, X_P, X_Q, X_R, X_DE, X_DA, X_DR, X_DT, X_THRUST = 2, 3, 4, 5, 6, 10, 11, 12, 13, 14, 15, 16, 17
+X_D, X_U, X_V, X_W, X_Q0, X_P, X_Q, X_R, X_DE, X_DA, X_DR, X_DT, X_THRUST = (
+    2,
+    3,
+    4,
+    5,
+    6,
+    10,
+    11,
+    12,
+    13,
+    14,
+    15,
+    16,
+    17,
+)
 
 
 class GdMpcConfig(ctypes.Structure):
-    _fields_ = [("sample_time", ctypes.c_double), ("P", ctypes.c_int32), ("M", ctypes.c_int32),
-                ("gamma", ctypes.c_double * NY), ("lambda_", ctypes.c_double * NU), ("tau", ctypes.c_double * NY),
-                ("decoupled", ctypes.c_int32), ("constrained", ctypes.c_int32), ("qp_max_iter", ctypes.c_int32),
-                ("rate_scale", ctypes.c_double), ("nz_band", ctypes.c_double), ("q_max", ctypes.c_double)]
+    _fields_ = [
+        ("sample_time", ctypes.c_double),
+        ("P", ctypes.c_int32),
+        ("M", ctypes.c_int32),
+        ("gamma", ctypes.c_double * NY),
+        ("lambda_", ctypes.c_double * NU),
+        ("tau", ctypes.c_double * NY),
+        ("decoupled", ctypes.c_int32),
+        ("constrained", ctypes.c_int32),
+        ("qp_max_iter", ctypes.c_int32),
+        ("rate_scale", ctypes.c_double),
+        ("nz_band", ctypes.c_double),
+        ("q_max", ctypes.c_double),
+    ]
 
 
 class GdMpcTargets(ctypes.Structure):
-    _fields_ = [(n, ctypes.c_double) for n in ("theta", "h", "h_rate", "phi", "psi", "psi_rate", "throttle",
-                                               "load_factor", "h_wind_rate", "h_gust_rate", "h_gust_tau")] + \
-               [("phi_ahead", ctypes.c_double * 4), ("phi_goal", ctypes.c_double), ("phi_rate", ctypes.c_double)]
+    _fields_ = [
+        (n, ctypes.c_double)
+        for n in (
+            "theta",
+            "h",
+            "h_rate",
+            "phi",
+            "psi",
+            "psi_rate",
+            "throttle",
+            "load_factor",
+            "h_wind_rate",
+            "h_gust_rate",
+            "h_gust_tau",
+        )
+    ] + [("phi_ahead", ctypes.c_double * 4), ("phi_goal", ctypes.c_double), ("phi_rate", ctypes.c_double)]
 
 
 class GdMpcDiag(ctypes.Structure):
-    _fields_ = [("y", ctypes.c_double * NY), ("y_pred1", ctypes.c_double * NY), ("y_free_end", ctypes.c_double * NY),
-                ("du_unc", ctypes.c_double * NU), ("du", ctypes.c_double * NU), ("cost", ctypes.c_double),
-                ("qp_iterations", ctypes.c_int32), ("qp_active", ctypes.c_int32), ("qp_converged", ctypes.c_int32),
-                ("saturated", ctypes.c_int32)]
+    _fields_ = [
+        ("y", ctypes.c_double * NY),
+        ("y_pred1", ctypes.c_double * NY),
+        ("y_free_end", ctypes.c_double * NY),
+        ("du_unc", ctypes.c_double * NU),
+        ("du", ctypes.c_double * NU),
+        ("cost", ctypes.c_double),
+        ("qp_iterations", ctypes.c_int32),
+        ("qp_active", ctypes.c_int32),
+        ("qp_converged", ctypes.c_int32),
+        ("saturated", ctypes.c_int32),
+    ]
 
 
 class GdMpc(ctypes.Structure):
-    _fields_ = [("cfg", GdMpcConfig), ("lo", ctypes.c_double * NU), ("hi", ctypes.c_double * NU),
-                ("rate", ctypes.c_double * NU), ("u", ctypes.c_double * NU), ("du_last", ctypes.c_double * NV),
-                ("n_samples", ctypes.c_int64), ("n_failures", ctypes.c_int32), ("last_status", ctypes.c_int32),
-                ("initialized", ctypes.c_int32)]
+    _fields_ = [
+        ("cfg", GdMpcConfig),
+        ("lo", ctypes.c_double * NU),
+        ("hi", ctypes.c_double * NU),
+        ("rate", ctypes.c_double * NU),
+        ("u", ctypes.c_double * NU),
+        ("du_last", ctypes.c_double * NV),
+        ("n_samples", ctypes.c_int64),
+        ("n_failures", ctypes.c_int32),
+        ("last_status", ctypes.c_int32),
+        ("initialized", ctypes.c_int32),
+    ]
 
 
-SOURCES = [SRC / "common" / "fmu_linalg.c", SRC / "common" / "fmu_vec.c", SRC / "airframe" / "airframe.c",
-           SRC / "guidance" / "gd_mpc.c"]
+SOURCES = [
+    SRC / "common" / "fmu_linalg.c",
+    SRC / "common" / "fmu_vec.c",
+    SRC / "airframe" / "airframe.c",
+    SRC / "guidance" / "gd_mpc.c",
+]
 
 
 def compile_cmd(out: Path, extra: list[str] | None = None) -> list[str]:
     """gcc command for the test library (project warning flags, -Werror)."""
-    return ["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-DGD_MPC_TEST", "-shared",
-            "-fPIC", f"-I{SRC / 'common'}", f"-I{SRC / 'airframe'}", f"-I{SRC / 'guidance'}",
-            *[str(s) for s in SOURCES], *(extra or []), "-o", str(out), "-lm"]
+    return [
+        "gcc",
+        "-std=c99",
+        "-O2",
+        "-Wall",
+        "-Wextra",
+        "-Wpedantic",
+        "-Werror",
+        "-DGD_MPC_TEST",
+        "-shared",
+        "-fPIC",
+        f"-I{SRC / 'common'}",
+        f"-I{SRC / 'airframe'}",
+        f"-I{SRC / 'guidance'}",
+        *[str(s) for s in SOURCES],
+        *(extra or []),
+        "-o",
+        str(out),
+        "-lm",
+    ]
 
 
 def build_library(out_dir: Path) -> ctypes.CDLL:
@@ -73,15 +157,42 @@ def build_library(out_dir: Path) -> ctypes.CDLL:
     P = ctypes.POINTER
     lib.gd_mpc_test_sizeof.restype = ctypes.c_size_t
     if lib.gd_mpc_test_sizeof() != ctypes.sizeof(GdMpc):
-        raise RuntimeError(f"GdMpc layout drifted: C {lib.gd_mpc_test_sizeof()} B, Python {ctypes.sizeof(GdMpc)} B")
+        raise RuntimeError(
+            f"GdMpc layout drifted: C {lib.gd_mpc_test_sizeof()} B, Python {ctypes.sizeof(GdMpc)} B"
+        )
     lib.gd_mpc_config_default.argtypes = [P(GdMpcConfig)]
     lib.gd_mpc_check_config.argtypes = [P(GdMpcConfig), ctypes.c_char_p, ctypes.c_size_t]
-    lib.gd_mpc_init.argtypes = [P(GdMpc), P(GdMpcConfig), P(AfParams), DP, DP, ctypes.c_char_p, ctypes.c_size_t]
+    lib.gd_mpc_init.argtypes = [
+        P(GdMpc),
+        P(GdMpcConfig),
+        P(AfParams),
+        DP,
+        DP,
+        ctypes.c_char_p,
+        ctypes.c_size_t,
+    ]
     lib.gd_mpc_step.argtypes = [P(GdMpc), P(AfParams), DP, DP, P(GdMpcTargets), DP, P(GdMpcDiag)]
     lib.gd_mpc_status_str.restype = ctypes.c_char_p
     lib.gd_mpc_test_model.argtypes = [P(GdMpc), P(AfParams), DP, DP, P(GdMpcTargets), DP, DP, DP, DP, DP, DP]
-    lib.gd_mpc_test_problem.argtypes = [P(GdMpc), P(AfParams), DP, DP, P(GdMpcTargets), DP, DP, DP, DP, DP, DP, DP,
-                                        DP, IP, DP, DP, IP]
+    lib.gd_mpc_test_problem.argtypes = [
+        P(GdMpc),
+        P(AfParams),
+        DP,
+        DP,
+        P(GdMpcTargets),
+        DP,
+        DP,
+        DP,
+        DP,
+        DP,
+        DP,
+        DP,
+        DP,
+        IP,
+        DP,
+        DP,
+        IP,
+    ]
     lib.gd_mpc_test_qp.argtypes = [ctypes.c_int, DP, DP, ctypes.c_int, DP, DP, ctypes.c_int, DP, IP, IP]
     lib.af_trim.argtypes = [P(AfParams), P(AfTrimSpec), P(AfTrimResult), ctypes.c_char_p, ctypes.c_size_t]
     lib.af_step.argtypes = [P(AfParams), DP, P(AfInputs), ctypes.c_double]
@@ -105,8 +216,14 @@ def load_params(name: str = "b747_cruise_low") -> AfParams:
     return p
 
 
-def trim(lib: ctypes.CDLL, p: AfParams, airspeed: float = 200.0, altitude: float = 5000.0, heading: float = 0.0,
-         gamma: float = 0.0) -> AfTrimResult:
+def trim(
+    lib: ctypes.CDLL,
+    p: AfParams,
+    airspeed: float = 200.0,
+    altitude: float = 5000.0,
+    heading: float = 0.0,
+    gamma: float = 0.0,
+) -> AfTrimResult:
     """Steady straight flight of the airframe model (raises with the C reason if there is none)."""
     spec = AfTrimSpec(airspeed=airspeed, altitude=altitude, heading=heading, flight_path_angle=gamma)
     res = AfTrimResult()
@@ -145,15 +262,26 @@ def init(lib: ctypes.CDLL, cfg: GdMpcConfig, p: AfParams, tr: AfTrimResult) -> G
 
 def euler(lib: ctypes.CDLL, x: np.ndarray) -> tuple[float, float, float]:
     """(phi, theta, psi) of an airframe state."""
-    q = np.ascontiguousarray(x[X_Q0:X_Q0 + 4], dtype=float)
+    q = np.ascontiguousarray(x[X_Q0 : X_Q0 + 4], dtype=float)
     out = [ctypes.c_double() for _ in range(3)]
     lib.fv_quat_to_euler(ptr(q), *[ctypes.byref(o) for o in out])
     return out[0].value, out[1].value, out[2].value
 
 
-def simulate(lib, p: AfParams, cfg: GdMpcConfig, target, t_end: float, dt: float = 0.01, p_model: AfParams | None = None,
-             gust_sigma: float = 0.0, gust_length: float = 533.0, seed: int = 1, updraft=None,
-             wind_preview: bool = False) -> dict[str, np.ndarray]:
+def simulate(
+    lib,
+    p: AfParams,
+    cfg: GdMpcConfig,
+    target,
+    t_end: float,
+    dt: float = 0.01,
+    p_model: AfParams | None = None,
+    gust_sigma: float = 0.0,
+    gust_length: float = 533.0,
+    seed: int = 1,
+    updraft=None,
+    wind_preview: bool = False,
+) -> dict[str, np.ndarray]:
     """Closed loop: the airframe model (RK4, step dt) as plant, gd_mpc_step every cfg.sample_time.
 
     target(t, tr) -> dict of GdMpcTargets fields. Optional internal-model mismatch (p_model) and
@@ -184,14 +312,16 @@ def simulate(lib, p: AfParams, cfg: GdMpcConfig, target, t_end: float, dt: float
         xm = x
         if updraft is not None:
             w_up = updraft(k * T)
-            ph, th, _ = euler(lib, x)   # NED (0, 0, -w_up) in body axes: -w_up times the body z-row of down
+            ph, th, _ = euler(lib, x)  # NED (0, 0, -w_up) in body axes: -w_up times the body z-row of down
             xm = x.copy()
-            xm[X_U:X_W + 1] -= -w_up * np.array([-math.sin(th), math.sin(ph) * math.cos(th),
-                                                  math.cos(ph) * math.cos(th)])
+            xm[X_U : X_W + 1] -= -w_up * np.array(
+                [-math.sin(th), math.sin(ph) * math.cos(th), math.cos(ph) * math.cos(th)]
+            )
             spec["h_wind_rate"] = w_up if wind_preview else 0.0
         yd = GdMpcTargets(**spec)
-        rc = lib.gd_mpc_step(ctypes.byref(m), ctypes.byref(pm), ptr(xm), ptr(u), ctypes.byref(yd), ptr(out),
-                             ctypes.byref(diag))
+        rc = lib.gd_mpc_step(
+            ctypes.byref(m), ctypes.byref(pm), ptr(xm), ptr(u), ctypes.byref(yd), ptr(out), ctypes.byref(diag)
+        )
         if rc != 0:
             raise RuntimeError(f"gd_mpc_step at t = {k * T:.2f} s: {lib.gd_mpc_status_str(rc).decode()}")
         u = out.copy()
@@ -206,18 +336,46 @@ def simulate(lib, p: AfParams, cfg: GdMpcConfig, target, t_end: float, dt: float
             if lib.af_step(ctypes.byref(p), ptr(x), ctypes.byref(uin), dt) != 0:
                 raise RuntimeError(f"plant failed at t = {k * T:.2f} s")
         phi, theta, psi = euler(lib, x)
-        beta = math.asin(x[X_V] / np.linalg.norm(x[X_U:X_W + 1]))
+        beta = math.asin(x[X_V] / np.linalg.norm(x[X_U : X_W + 1]))
         lib.af_derivatives(ctypes.byref(p), ptr(x), ctypes.byref(uin), ptr(xdot), ctypes.byref(outs))
-        rows.append(((k + 1) * T, theta, -x[X_D], phi, psi, beta, *u, diag.qp_iterations, diag.qp_converged,
-                     x[X_Q], outs.load_factor))
+        rows.append(
+            (
+                (k + 1) * T,
+                theta,
+                -x[X_D],
+                phi,
+                psi,
+                beta,
+                *u,
+                diag.qp_iterations,
+                diag.qp_converged,
+                x[X_Q],
+                outs.load_factor,
+            )
+        )
     arr = np.array(rows)
-    keys = ["t", "theta", "h", "phi", "psi", "beta", "de", "da", "dr", "qp_iterations", "qp_converged", "q", "n"]
+    keys = [
+        "t",
+        "theta",
+        "h",
+        "phi",
+        "psi",
+        "beta",
+        "de",
+        "da",
+        "dr",
+        "qp_iterations",
+        "qp_converged",
+        "q",
+        "n",
+    ]
     res = {k: arr[:, i] for i, k in enumerate(keys)}
     res["trim"] = tr
     return res
 
 
 # ---- closed-loop cases (tests/test_mpc_closed_loop.py, benchmarks/bench_mpc.py) ------------------------
+
 
 def level(tr, **kw):
     base = dict(theta=tr.theta, h=5000.0, h_rate=0.0, phi=0.0, psi=0.0, psi_rate=0.0)
@@ -242,8 +400,15 @@ def climbing_turn(omega=math.radians(0.4), climb=2.5, V=200.0):
     def target(t, tr):
         on = 1.0 if t >= 10.0 else 0.0
         dt = max(0.0, t - 10.0)
-        return dict(theta=tr.theta + on * gam, h=5000.0 + climb * dt, h_rate=on * climb, phi=on * phi_t,
-                    psi=omega * dt, psi_rate=on * omega, throttle=tr.throttle + on * 0.08)
+        return dict(
+            theta=tr.theta + on * gam,
+            h=5000.0 + climb * dt,
+            h_rate=on * climb,
+            phi=on * phi_t,
+            psi=omega * dt,
+            psi_rate=on * omega,
+            throttle=tr.throttle + on * 0.08,
+        )
 
     return target
 

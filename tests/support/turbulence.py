@@ -14,8 +14,8 @@ import scipy.signal
 
 from .fmu_driver import Driven, drive
 
-FT = 0.3048                 # m per ft
-KT = 1852.0 / 3600.0        # m/s per kt
+FT = 0.3048  # m per ft
+KT = 1852.0 / 3600.0  # m/s per kt
 GUSTS = ["gust_u", "gust_v", "gust_w", "gust_p", "gust_q", "gust_r"]
 NOISES = ["noise_u", "noise_v", "noise_w", "noise_p"]
 
@@ -63,8 +63,8 @@ def reference_intensity(level: str, h_m: float) -> dict[str, float]:
 
     if h <= 1000.0:
         k = 0.177 + 0.000823 * h
-        su = 0.1 * w20 / k ** 0.4
-        r = dict(sigma_u=su, sigma_v=su, sigma_w=0.1 * w20, L_u=h / k ** 1.2, L_v=h / k ** 1.2, L_w=h)
+        su = 0.1 * w20 / k**0.4
+        r = dict(sigma_u=su, sigma_v=su, sigma_w=0.1 * w20, L_u=h / k**1.2, L_v=h / k**1.2, L_w=h)
     elif h >= 2000.0:
         s = poe(h)
         r = dict(sigma_u=s, sigma_v=s, sigma_w=s, L_u=1750.0, L_v=1750.0, L_w=1750.0)
@@ -84,10 +84,16 @@ def dryden_psd(f: np.ndarray, sigma_u, sigma_v, sigma_w, L_u, L_v, L_w, V, b) ->
     """
     w = 2 * np.pi * np.asarray(f, float)
     om = w / V
-    phi_u = sigma_u ** 2 * (2 * L_u / np.pi) / (1 + (L_u * om) ** 2) / V
-    phi_v = sigma_v ** 2 * (L_v / np.pi) * (1 + 3 * (L_v * om) ** 2) / (1 + (L_v * om) ** 2) ** 2 / V
-    phi_w = sigma_w ** 2 * (L_w / np.pi) * (1 + 3 * (L_w * om) ** 2) / (1 + (L_w * om) ** 2) ** 2 / V
-    phi_p = sigma_w ** 2 / (V * L_w) * 0.8 * (np.pi * L_w / (4 * b)) ** (1 / 3) / (1 + (4 * b * w / (np.pi * V)) ** 2)
+    phi_u = sigma_u**2 * (2 * L_u / np.pi) / (1 + (L_u * om) ** 2) / V
+    phi_v = sigma_v**2 * (L_v / np.pi) * (1 + 3 * (L_v * om) ** 2) / (1 + (L_v * om) ** 2) ** 2 / V
+    phi_w = sigma_w**2 * (L_w / np.pi) * (1 + 3 * (L_w * om) ** 2) / (1 + (L_w * om) ** 2) ** 2 / V
+    phi_p = (
+        sigma_w**2
+        / (V * L_w)
+        * 0.8
+        * (np.pi * L_w / (4 * b)) ** (1 / 3)
+        / (1 + (4 * b * w / (np.pi * V)) ** 2)
+    )
     phi_q = (w / V) ** 2 / (1 + (4 * b * w / (np.pi * V)) ** 2) * phi_w
     phi_r = (w / V) ** 2 / (1 + (3 * b * w / (np.pi * V)) ** 2) * phi_v
     return 2 * np.pi * np.array([phi_u, phi_v, phi_w, phi_p, phi_q, phi_r])
