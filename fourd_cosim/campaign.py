@@ -742,7 +742,7 @@ def fly(task: Task, fmus: Mapping[str, Path] | None = None) -> dict[str, Any]:
     back in the row as its part files' bytes, so that no shared file system is needed."""
     import shutil
 
-    from .cli import _plan_history
+    from .plans import scenario_plan_history
     from .envelope import EnvelopeMonitor
     from .master import run as run_system
     from .results import RESULTS_PARQUET, ResultsWriter
@@ -757,7 +757,7 @@ def fly(task: Task, fmus: Mapping[str, Path] | None = None) -> dict[str, Any]:
     try:
         paths = dict(fmus) if fmus is not None else _fmu_paths(task.fmus)
         system = system_from_scenario(scenario, paths)
-        history = _plan_history(scenario, system)
+        history = scenario_plan_history(scenario, system)
         metrics = _run_metrics(scenario, history)
         observers: list[Any] = [metrics]
         if task.traces is not None:  # the writer drives the same metrics observer
@@ -1219,7 +1219,7 @@ def run_campaign(
     if recorded and report:
         from .campaign_report import write_report
 
-        write_report(out, spec)
+        write_report(out, read_table(out), spec)
     return CampaignResult(
         total=len(runs),
         ran=ran,

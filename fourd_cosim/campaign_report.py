@@ -292,12 +292,10 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
 
 
-def write_report(out_dir: str | Path, spec: Any = None) -> Path:
-    """report.md and its PNGs in ``out_dir`` from runs.parquet; returns the report's path."""
-    from .campaign import read_table
-
+def write_report(out_dir: str | Path, table: dict[str, list[Any]], spec: Any = None) -> Path:
+    """report.md and its PNGs in ``out_dir`` from the runs table (runs.parquet as column -> values);
+    returns the report's path. The caller (campaign) reads the table: this module imports no campaign."""
     out = Path(out_dir)
-    table = read_table(out)
     n = len(table.get("run", []))
     axes = _axes_of(table, spec)
     status = table.get("status", [])

@@ -191,23 +191,6 @@ def _observers(args, out_dir: Path, commands, history=None) -> list:
     return obs
 
 
-def _plan_history(scenario, system):
-    """One PlanHistory per run, holding the scenario's plan under the revision the system gives it."""
-    from .plans import PlanHistory
-
-    history = PlanHistory()
-    guidance = next((c for c in system.components if c.name == "guidance"), None)
-    revision = (guidance.parameters or {}).get("plan_revision") if guidance is not None else None
-    if revision is not None and scenario is not None and scenario.waypoints:
-        history.submit(
-            int(revision),
-            [(w.north, w.east, w.altitude, w.time) for w in scenario.waypoints],
-            system.start_time,
-            "scenario",
-        )
-    return history
-
-
 def _check_output_options(args, system) -> None:
     """--output-interval and --output-variables checked against the system before anything runs."""
     from fmpy import read_model_description
@@ -237,11 +220,12 @@ def fly_once(scenario, out_dir: Path, args, label: str | None = None, system=Non
     from .envelope import EnvelopeMonitor
     from .master import run
     from .observer import CommandQueue
+    from .plans import scenario_plan_history
 
     if system is None:
         system = _system(scenario)
     _check_output_options(args, system)
-    history = _plan_history(scenario, system)
+    history = scenario_plan_history(scenario, system)
     out_dir.mkdir(parents=True, exist_ok=True)
     commands = CommandQueue() if args.mavlink else None
     observers = _observers(args, out_dir, commands, history)

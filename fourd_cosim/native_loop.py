@@ -26,14 +26,30 @@ from __future__ import annotations
 
 import ctypes
 import logging
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import Any, Protocol, Sequence
 
 import numpy as np
 
 from .fmi import InstanceState
 
-if TYPE_CHECKING:  # the algorithm imports this module
-    from .algorithm import FixedStepAlgorithm
+
+class FixedStepAlgorithm(Protocol):
+    """What the core needs of the algorithm that drives it (fourd_cosim.algorithm.FixedStepAlgorithm,
+    which imports this module: a protocol here keeps the import one-way)."""
+
+    slaves: Any  # the ordered slaves (fmu_instance.Instance)
+    coupling: Any
+    grid: Any
+    time_arithmetic: Any
+    clock: Any
+    h: Any
+    t0: Any
+    row: Any
+    k: Any
+    native: Any
+
+    def time_at(self, k: int) -> float: ...
+
 
 log = logging.getLogger(__name__)
 

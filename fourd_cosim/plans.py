@@ -81,3 +81,19 @@ class PlanHistory:
                     }
                 )
             return out
+
+
+def scenario_plan_history(scenario: Any, system: Any) -> PlanHistory:
+    """One PlanHistory per run, holding the scenario's plan under the revision the system binds to the
+    guidance (``plan_revision``); empty when the system has no guidance or the scenario no plan."""
+    history = PlanHistory()
+    guidance = next((c for c in system.components if c.name == "guidance"), None)
+    revision = (guidance.parameters or {}).get("plan_revision") if guidance is not None else None
+    if revision is not None and scenario is not None and scenario.waypoints:
+        history.submit(
+            int(revision),
+            [(w.north, w.east, w.altitude, w.time) for w in scenario.waypoints],
+            system.start_time,
+            "scenario",
+        )
+    return history

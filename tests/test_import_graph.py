@@ -65,11 +65,6 @@ def test_the_graph_sees_the_imports_it_must_see():
     assert len(g) > 30
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="mavlink_bridge.bridge <-> commands until gcs's Vehicle protocol (w/gcs) "
-    "lands; remove this mark then (strict: an unexpected pass fails)",
-)
 def test_fourd_cosim_and_mavlink_bridge_have_no_import_circle():
     try:
         order = list(graphlib.TopologicalSorter(import_graph()).static_order())

@@ -15,7 +15,7 @@ import numpy as np
 
 from fourd_cosim import master
 from fourd_cosim.build import build_all
-from fourd_cosim.cli import _plan_history
+from fourd_cosim.plans import scenario_plan_history
 from fourd_cosim.observer import CommandQueue
 from fourd_cosim.scenario import default_scenario
 from fourd_cosim.system import system_from_scenario
@@ -110,7 +110,7 @@ class RealFlight:
     ) -> None:
         self.sc = default_scenario()
         system = system_from_scenario(self.sc, build_all())
-        self.history = _plan_history(self.sc, system)
+        self.history = scenario_plan_history(self.sc, system)
         self.recorder = Recorder()
         self.gcs = None if udpin else Gcs.listen()
         url = "udpin:127.0.0.1:0" if udpin else f"udpout:127.0.0.1:{self.gcs.port}"
