@@ -84,8 +84,8 @@ def closest_approach(t3: Sequence[float], d3: Sequence[float], tk: float, dk2: f
 
 def eta_status(entry: Mapping[str, Any], flown: bool, reached: bool, superseded: bool) -> str:
     """ "passed", "before activation" (planned before this plan came into force: not scored), "not flown"
-    (no sample of this plan in the window), "superseded" (a newer plan took over before the window
-    closed) or "not reached" (the run ended first)."""
+    (no sample of this plan in the window), "superseded" (a newer plan took over while the aircraft was
+    still closing in on the waypoint) or "not reached" (the run ended first)."""
     if entry.get("status") == "before activation":
         return "before activation"
     if entry.get("eta_error") is not None:
@@ -95,12 +95,24 @@ def eta_status(entry: Mapping[str, Any], flown: bool, reached: bool, superseded:
     return "superseded" if superseded else "not reached"
 
 
+def passage_closed(reached: bool, superseded: bool, closest_is_last: bool) -> bool:
+    """Whether a waypoint's passage can be scored: its window closed while its plan was in force
+    (``reached``), or the plan was superseded after the closest sample of the window (the distance was
+    growing again before the re-plan: ``closest_is_last`` false). One rule for batch and streaming."""
+    return reached or (superseded and not closest_is_last)
+
+
 def eta_errors(
-    t: np.ndarray, pos: np.ndarray, waypoints: Sequence[tuple[float, float, float, float]]
+    t: np.ndarray,
+    pos: np.ndarray,
+    waypoints: Sequence[tuple[float, float, float, float]],
+    superseded: bool = False,
 ) -> list[dict]:
     """Per waypoint: the time of closest 3-D approach within the waypoint's window (midpoints between
     neighbouring arrival times; between samples by a parabola through the squared distances) and its
-    difference from the planned time (positive = late). ``None`` when the run ended before the window closed."""
+    difference from the planned time (positive = late). ``t``, ``pos`` are the samples flown under the
+    plan; ``superseded``: a newer plan followed them, so a window still open at its end is cut there
+    (:func:`passage_closed`). ``None`` when the window was not closed."""
     out = []
     for i, ((n, e, alt, tp), (lo, hi)) in enumerate(zip(waypoints, eta_windows(waypoints))):
         entry: dict[str, Any] = {
@@ -112,10 +124,13 @@ def eta_errors(
         }
         reached = t.size and (t[-1] >= hi if math.isfinite(hi) else t[-1] > tp)
         mask = (t >= lo) & (t <= hi)
-        if reached and mask.any():
+        if mask.any():
             tw = t[mask]
             d2 = np.sum((pos[mask] - np.array([n, e, alt])) ** 2, axis=1)
             k = int(np.argmin(d2))
+            if not passage_closed(bool(reached), superseded, k == len(tw) - 1):
+                out.append(entry)
+                continue
             tk, dk2 = float(tw[k]), float(d2[k])
             if 0 < k < len(tw) - 1:
                 tk, dk2 = closest_approach(tw[k - 1 : k + 2].tolist(), d2[k - 1 : k + 2].tolist(), tk, dk2)
@@ -201,7 +216,7 @@ def score_revisions(
             wps = plan_points(scenario) if i == 0 and (rev is None or key >= 0) else []
         tr, pr = t[mask], pos[mask]
         superseded = i + 1 < len(keys)
-        entries = eta_errors(tr, pr, wps)
+        entries = eta_errors(tr, pr, wps, superseded)
         for entry in entries:
             if i > 0 and entry["planned_time"] < starts[i]:
                 entry.update(
@@ -419,7 +434,7 @@ class _Closest:
             self.after = (float(tw[0]), float(d2[0]))
         self.last = (float(tw[-1]), float(d2[-1]))
 
-    def entry(self, index: int, reached: bool) -> dict[str, Any]:
+    def entry(self, index: int, reached: bool, superseded: bool = False) -> dict[str, Any]:
         out: dict[str, Any] = {
             "waypoint": index,
             "planned_time": self.planned,
@@ -429,7 +444,7 @@ class _Closest:
         }
         if not self.scored:
             out["status"] = "before activation"
-        elif reached and self.best is not None:
+        elif self.best is not None and passage_closed(reached, superseded, self.after is None):
             tk, dk2 = self.best
             if self.before is not None and self.after is not None:
                 tk, dk2 = closest_approach(
@@ -678,7 +693,7 @@ class StreamingMetrics:
         entries = []
         for j, c in enumerate(r.closest):
             reached = r.last >= c.hi if math.isfinite(c.hi) else r.last > c.planned
-            e = c.entry(j + 1, reached)
+            e = c.entry(j + 1, reached, superseded)
             e["revision"] = r.revision
             e["status"] = eta_status(e, c.best is not None, reached, superseded)
             entries.append(e)
