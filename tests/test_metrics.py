@@ -40,33 +40,37 @@ def replanned(scenario):
     ]
 
 
-def fly(tmp_path, stop_time: float, replan: bool, streaming_kwargs=None, block_rows=None):
-    """Fly the default scenario; optionally re-plan at REPLAN_AT through the master's command queue."""
+def fly(tmp_path, stop_time: float, replan: bool, streaming_kwargs=None, block_rows=None, replans=None):
+    """Fly the default scenario; optionally re-plan at REPLAN_AT through the master's command queue
+    (or at each ``(time, waypoints)`` of ``replans``, revisions 2, 3, ...)."""
     scn = with_overrides(default_scenario(), stop_time=stop_time)
     system = system_from_scenario(scn, build_all())
     history = PlanHistory()
     history.submit(1, [(w.north, w.east, w.altitude, w.time) for w in scn.waypoints], 0.0, "scenario")
     commands = CommandQueue()
-    plan2 = replanned(scn)
+    todo = list(replans if replans is not None else [(REPLAN_AT, replanned(scn))] if replan else [])
 
-    def send(control):
-        for i, (n, e, a, t) in enumerate(plan2, 1):
-            for var, v in (("wp_north", n), ("wp_east", e), ("wp_altitude", a), ("wp_time", t)):
-                control.set("guidance", f"{var}[{i}]", v)
-        control.set("guidance", "plan_revision", 2)
-        history.submit(2, plan2, control.time, "test")
+    def sender(revision, plan):
+        def send(control):
+            for i, (n, e, a, t) in enumerate(plan, 1):
+                for var, v in (("wp_north", n), ("wp_east", e), ("wp_altitude", a), ("wp_time", t)):
+                    control.set("guidance", f"{var}[{i}]", v)
+            control.set("guidance", "plan_revision", revision)
+            history.submit(revision, plan, control.time, "test")
+
+        return send
 
     class Replanner:
         decimation = 1
-        done = False
+        revision = 1
 
         def start(self, info):
             pass
 
         def step(self, t, values):
-            if replan and not self.done and t >= REPLAN_AT:
-                commands.put(send)
-                self.done = True
+            if todo and t >= todo[0][0]:
+                self.revision += 1
+                commands.put(sender(self.revision, todo.pop(0)[1]))
 
         def stop(self, reason):
             pass
@@ -152,8 +156,10 @@ def test_after_a_replan_waypoints_are_scored_against_the_plan_in_force(replan_fl
     assert REPLAN_AT <= t_switch <= REPLAN_AT + 0.1
     assert revs[0]["active_until"] == t_switch and revs[1]["active_from"] == t_switch
     assert [w[3] for w in revs[1]["waypoints"]] == [w[3] for w in replanned(scn)]
-    # waypoint 1's window (up to 62.5 s, halfway to waypoint 2) was still open at the re-plan
-    assert [e["status"] for e in revs[0]["eta_error"]] == ["superseded"] + ["not flown"] * 3
+    # waypoint 1's window (up to 62.5 s, halfway to waypoint 2) was still open at the re-plan, but the
+    # aircraft had been moving away from it since the start: passed at t = 0 under revision 1
+    assert [e["status"] for e in revs[0]["eta_error"]] == ["passed"] + ["not flown"] * 3
+    assert revs[0]["eta_error"][0]["passage_time"] == pytest.approx(0.0, abs=0.02)
     # waypoint 2 (t = 125 s) is reached under revision 2; 3 and 4 are beyond the 200 s flight
     assert [e["status"] for e in revs[1]["eta_error"]] == [
         "before activation",
@@ -221,3 +227,30 @@ def test_the_comparison_report_scores_each_revision_and_lists_the_plans_flown(re
     row = next(ln for ln in md.splitlines() if ln.startswith("| ETA error at waypoint 2 (plan revision 2) |"))
     eta = json.loads((path / "summary.json").read_text())["metrics"]["plan_revisions"][1]["eta_error"][1]
     assert f"| {eta['eta_error']:.3g} |" in row
+
+
+def test_a_waypoint_passed_before_its_revision_was_superseded_is_scored_against_that_revision(tmp_path):
+    """Three revisions of the same waypoints (a GCS re-sending the plan) at 100 s and 150 s: revision 1 is
+    superseded while the aircraft closes in on waypoint 2 (due 125 s), revision 2 after it passed it,
+    with waypoint 2's window (halfway to waypoint 3) still open."""
+    scn0 = default_scenario()
+    plan = [(w.north, w.east, w.altitude, w.time) for w in scn0.waypoints]
+    assert plan[1][3] == 125.0 and 0.5 * (plan[1][3] + plan[2][3]) > 150.0
+    scn, history, sm, table = fly(tmp_path, 160.0, True, replans=[(100.0, plan), (150.0, plan)])
+    m = sm.result()
+    assert_same(m, compute_metrics(table, scn, plan_history=history))
+    revs = m["plan_revisions"]
+    assert [r["revision"] for r in revs] == [1, 2, 3]
+    assert [e["status"] for e in revs[0]["eta_error"]] == ["passed", "superseded", "not flown", "not flown"]
+    assert [e["status"] for e in revs[1]["eta_error"]][:2] == ["before activation", "passed"]
+    wp2 = revs[1]["eta_error"][1]
+    assert revs[1]["active_from"] < wp2["passage_time"] < revs[1]["active_until"]
+    assert abs(wp2["eta_error"]) < 0.5
+    # the closest approach to waypoint 2 found independently from the table, over revision 2's samples
+    columns, data = table
+    t = data[:, 0]
+    in2 = data[:, columns.index("guidance.plan_revision_active")] == 2
+    n, e, a = (data[in2, columns.index(f"aircraft.{v}")] for v in ("north", "east", "altitude"))
+    d = np.sqrt((n - plan[1][0]) ** 2 + (e - plan[1][1]) ** 2 + (a - plan[1][2]) ** 2)
+    assert abs(wp2["passage_time"] - t[in2][np.argmin(d)]) <= 0.02
+    assert wp2["miss_distance"] <= d.min() + 1e-9
