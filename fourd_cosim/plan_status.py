@@ -27,6 +27,7 @@ class PlanStatus(IntEnum):
     E_DESCENT = -10
     E_STALL = -11
     E_BANK = -12
+    E_LOW = -13
 
     @property
     def rejected(self) -> bool:
@@ -67,4 +68,5 @@ _REASONS = {
     PlanStatus.E_DESCENT: "descent or deceleration needs less than idle thrust",
     PlanStatus.E_STALL: "required lift coefficient above CL_max on a leg",
     PlanStatus.E_BANK: "required bank angle above the limit on a leg",
+    PlanStatus.E_LOW: "reference altitude below the lowest allowed (altitude_min) on a leg or after it",
 }

@@ -24,6 +24,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .scenario import limits_from_envelope
+
 Value = float | int | bool | str
 
 NS = {
@@ -408,6 +410,11 @@ def system_from_scenario(scenario: Any, fmus: Mapping[str, Path]) -> System:
         gd.set(f"wp_altitude[{i}]", w.altitude, plan)
         gd.set(f"wp_time[{i}]", w.time, plan)
     gd.set_if_declared("plan_revision", 1, plan)
+    # the plan check's lowest altitude is the envelope's (the monitor departs a run below it)
+    envelope = getattr(scenario, "envelope", None)
+    limits = getattr(scenario, "limits", None) or (limits_from_envelope(envelope) if envelope else None)
+    if limits is not None:
+        gd.set_if_declared("altitude_min", limits.altitude_min, f"{scenario.source}: limits.altitude_min")
     gd.set("controller", scenario.controller, f"{scenario.source}: controller")
     for key, value in scenario.gains.items():
         gd.set(key, value, f"{scenario.source}: gains")

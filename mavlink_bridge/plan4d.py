@@ -343,6 +343,7 @@ PLAN_STATUS_RESULTS: dict[PlanStatus, int] = {
     PlanStatus.E_DESCENT: mavlink.MAV_MISSION_INVALID_PARAM1,
     PlanStatus.E_STALL: mavlink.MAV_MISSION_INVALID_PARAM1,
     PlanStatus.E_BANK: mavlink.MAV_MISSION_INVALID_PARAM1,
+    PlanStatus.E_LOW: mavlink.MAV_MISSION_INVALID_PARAM7,  # the altitude (z) field
 }
 
 

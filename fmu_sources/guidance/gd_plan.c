@@ -45,6 +45,7 @@ int gd_plan_build(GdPlan *p, int n, const double *wp_north, const double *wp_eas
                   const GdPlanLimits *lim, int *bad_leg, char *msg, size_t msg_len) {
     GdPlan q;
     double kt[FMU_SPLINE_MAX_KNOTS], ky[FMU_SPLINE_MAX_KNOTS * 3];
+    double h_floor;
     char leg[160];
     int i, nk = 0, seg, rc, bad = -1;
 
@@ -157,13 +158,17 @@ int gd_plan_build(GdPlan *p, int n, const double *wp_north, const double *wp_eas
         return GD_PLAN_E_VALUE;
     }
 
+    /* lowest altitude: altitude_min, or the start when the aircraft is already lower (a plan may climb
+     * back, not go lower still) */
+    h_floor = fmin(lim->h_min, -q.sp.c[0][2][0]);
     /* envelope: ground speed on each leg (sampled), load factor at the leg ends (exact: the specific
-     * force a - g is linear in t on a leg, so its norm is largest at an end) */
+     * force a - g is linear in t on a leg, so its norm is largest at an end), reference altitude
+     * (sampled: a cubic spline can undershoot between knots) */
     for (seg = 0; seg < nk - 1; seg++) {
         double t0 = q.sp.t[seg], t1 = q.sp.t[seg + 1];
         int j;
         for (j = 0; j <= GD_SPEED_SAMPLES; j++) {
-            double v[3], a[3], tt = t0 + (t1 - t0) * (double)j / GD_SPEED_SAMPLES, spd, gs, f[3], nz;
+            double v[3], a[3], tt = t0 + (t1 - t0) * (double)j / GD_SPEED_SAMPLES, spd, gs, f[3], nz, h;
             /* evaluate inside the leg (the knot itself belongs to the next segment otherwise) */
             int s = seg, k;
             double dt = tt - t0;
@@ -171,6 +176,16 @@ int gd_plan_build(GdPlan *p, int n, const double *wp_north, const double *wp_eas
                 const double *c = q.sp.c[s][k];
                 v[k] = c[1] + dt * (2.0 * c[2] + 3.0 * dt * c[3]);
                 a[k] = 2.0 * c[2] + 6.0 * dt * c[3];
+            }
+            h = -(q.sp.c[s][2][0] + dt * (q.sp.c[s][2][1] + dt * (q.sp.c[s][2][2] + dt * q.sp.c[s][2][3])));
+            if (h < h_floor - GD_ALTITUDE_TOL) {
+                gd_plan_describe_leg(leg, sizeof(leg), &q, seg);
+                *bad_leg = gd_plan_leg_end_wp(&q, seg);
+                snprintf(msg, msg_len,
+                         "%s: the reference altitude %.1f m at t = %.2f s is below altitude_min = %.1f m (the "
+                         "spline between the waypoints undershoots: add a waypoint or level off earlier).",
+                         leg, h, tt, h_floor);
+                return GD_PLAN_E_LOW;
             }
             gs = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
             for (k = 0; k < 3; k++) v[k] -= lim->wind[k]; /* wind triangle: airspeed = |V - W| */
@@ -199,6 +214,21 @@ int gd_plan_build(GdPlan *p, int n, const double *wp_north, const double *wp_eas
                     return GD_PLAN_E_LOAD;
                 }
             }
+        }
+    }
+    {
+        /* after the last waypoint the vertical speed levels off (gd_plan_eval): the reference tends
+         * monotonically to the last altitude less v_D * GD_LEVEL_OFF_TAU */
+        double pe[3], ve[3], h_end;
+        (void)fmu_spline_eval(&q.sp, q.sp.t[nk - 1], pe, ve, NULL);
+        h_end = -(pe[2] + ve[2] * GD_LEVEL_OFF_TAU);
+        if (h_end < h_floor - GD_ALTITUDE_TOL) {
+            *bad_leg = n;
+            snprintf(msg, msg_len,
+                     "after waypoint %d (t = %.2f s, altitude %.1f m) the reference still descends at %.1f m/s and "
+                     "levels off at %.1f m, below altitude_min = %.1f m (end the plan level or higher).",
+                     n, q.sp.t[nk - 1], -pe[2], ve[2], h_end, h_floor);
+            return GD_PLAN_E_LOW;
         }
     }
     *p = q;

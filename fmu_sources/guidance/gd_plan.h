@@ -26,6 +26,7 @@
 #define GD_SHAPE_FRACTION 0.5 /* where in the first leg the shaping knot sits */
 #define GD_SHAPE_MAX_TIME 30.0 /* s: ... but at most this long after the start */
 #define GD_LEVEL_OFF_TAU 10.0 /* s: after the last waypoint the vertical speed decays with this time constant */
+#define GD_ALTITUDE_TOL 0.01 /* m: rounding allowed below altitude_min (a waypoint exactly at it passes) */
 #define GD_CAPTURE_MIN_LEAD 1.0 /* s: a first waypoint at least this far ahead in time gets a capture leg */
 
 /* plan_status values (also the return codes of gd_plan_build) */
@@ -43,7 +44,8 @@ enum {
     GD_PLAN_E_CLIMB = -9, /* climb (or acceleration) needs more thrust than the engine gives there */
     GD_PLAN_E_DESCENT = -10, /* descent (or deceleration) needs less than idle thrust */
     GD_PLAN_E_STALL = -11, /* required lift coefficient above CL_max (or no trim) on a leg */
-    GD_PLAN_E_BANK = -12 /* required bank angle above bank_max (the fast loops' roll-reference limit) */
+    GD_PLAN_E_BANK = -12, /* required bank angle above bank_max (the fast loops' roll-reference limit) */
+    GD_PLAN_E_LOW = -13 /* the reference goes below altitude_min (or below the start, when that is lower) */
 };
 
 typedef struct {
@@ -53,6 +55,7 @@ typedef struct {
     double wind[3]; /* the wind the plan is checked in (the FMU's estimate), NED, m/s */
     double capture_radius; /* m: largest distance to a first waypoint due now (no capture leg) */
     double bank_max; /* rad: largest bank a plan may need (the roll reference is limited to it) */
+    double h_min; /* m: lowest altitude of the reference (spline and level-off), unless the start is lower */
 } GdPlanLimits;
 
 typedef struct {

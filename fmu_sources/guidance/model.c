@@ -66,6 +66,7 @@ static void guidance_plan_limits(FmuInstance *c, GdPlanLimits *lim) {
     lim->g = AF_G0;
     lim->capture_radius = M(capture_radius);
     lim->bank_max = M(bank_max);
+    lim->h_min = M(altitude_min);
     for (i = 0; i < 3; i++) lim->wind[i] = S(wind).valid ? S(wind).w[i] : 0.0; /* the FMU's own estimate */
 }
 

@@ -17,7 +17,8 @@ from fourd_cosim import master
 from fourd_cosim.build import build_all
 from fourd_cosim.cli import _plan_history
 from fourd_cosim.observer import CommandQueue
-from fourd_cosim.scenario import default_scenario
+from fourd_cosim.envelope import EnvelopeMonitor
+from fourd_cosim.scenario import Scenario, default_scenario
 from fourd_cosim.system import system_from_scenario
 from fourd_cosim.testing.mavlink_fakesim import FakeSim
 from fourd_cosim.testing.mavlink_gcs import Gcs
@@ -106,10 +107,16 @@ class RealFlight:
     Recorder; the plan history starts with the scenario's plan, as the CLI records it."""
 
     def __init__(
-        self, realtime: float = 10.0, stop_time: float = 420.0, udpin: bool = True, **options
+        self,
+        realtime: float = 10.0,
+        stop_time: float = 420.0,
+        udpin: bool = True,
+        scenario: Scenario | None = None,
+        **options,
     ) -> None:
-        self.sc = default_scenario()
+        self.sc = scenario or default_scenario()
         system = system_from_scenario(self.sc, build_all())
+        self.monitor = EnvelopeMonitor.for_scenario(self.sc)  # as the CLI flies: a departure ends the run
         self.history = _plan_history(self.sc, system)
         self.recorder = Recorder()
         self.gcs = None if udpin else Gcs.listen()
@@ -124,7 +131,7 @@ class RealFlight:
                 "r",
                 master.run(
                     system,
-                    [self.recorder, self.bridge],
+                    [*([self.monitor] if self.monitor else []), self.recorder, self.bridge],
                     commands=self.q,
                     realtime=realtime,
                     scenario=self.sc,
