@@ -17,7 +17,7 @@ from support.mavlink_rig import RealFlight
 
 FLOOR = 4690.0  # m: [limits] altitude_min of these flights
 TARGET = 4700.0  # m AMSL, above FLOOR: the cubic spline through the remaining waypoints at 4700 m undershoots
-# to about 4672 m after waypoint 2 (the descent from 5012 m at t = 20 s ends in a downward speed at 125 s)
+# below FLOOR after waypoint 2 (4683 m at t = 129 s: the descent from 5012 m ends with a downward speed at 125 s)
 
 
 def fly_change_altitude(guidance_floor: float | None):
