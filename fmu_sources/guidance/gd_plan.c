@@ -182,9 +182,9 @@ int gd_plan_build(GdPlan *p, int n, const double *wp_north, const double *wp_eas
                 gd_plan_describe_leg(leg, sizeof(leg), &q, seg);
                 *bad_leg = gd_plan_leg_end_wp(&q, seg);
                 snprintf(msg, msg_len,
-                         "%s: the reference altitude %.1f m at t = %.2f s is below altitude_min = %.1f m (the "
-                         "spline between the waypoints undershoots: add a waypoint or level off earlier).",
-                         leg, h, tt, h_floor);
+                         "%s: the reference altitude %.1f m at t = %.2f s is below altitude_min = %.1f m%s (a "
+                         "waypoint below it, or the spline undershooting between waypoints).",
+                         leg, h, tt, h_floor, h_floor < lim->h_min ? " (the plan's start, lower)" : "");
                 return GD_PLAN_E_LOW;
             }
             gs = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
