@@ -182,6 +182,14 @@ def _number(expr: str, where: str) -> float | None:
         raise BuildError(f"{where}: '{expr}' is not a numeric expression") from None
 
 
+def _finite(expr: str, where: str, what: str) -> float:
+    """A number that must be given: NOMIN/NOMAX (unbounded) is an error here."""
+    value = _number(expr, where)
+    if value is None:
+        raise BuildError(f"{where}: {what} must be a number, not {expr}")
+    return value
+
+
 def _string(expr: str, where: str) -> str:
     if not (len(expr) >= 2 and expr[0] == '"' and expr[-1] == '"'):
         raise BuildError(f"{where}: expected a string literal, got {expr}")
@@ -241,7 +249,7 @@ def _parse_into(path: Path, out: list[Variable], names: set[str], prefix: str, d
             raise BuildError(f"{where}: {kind} takes {expected} arguments, got {len(args)}")
         count = 1
         if kind == "FMU_REAL_ARRAY":
-            count = int(_number(args[1], where))
+            count = int(_finite(args[1], where, "array size"))
             args = [args[0]] + args[2:]
         name, caus, vari = args[0], args[1], args[2]
         if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name) or name in names:
@@ -262,25 +270,27 @@ def _parse_into(path: Path, out: list[Variable], names: set[str], prefix: str, d
         }[kind]
         if vtype != "Real" and vari == "continuous":
             raise BuildError(f"{where}: {vtype} variable '{name}' cannot be continuous (use discrete)")
-        lo = hi = None
+        lo: float | None = None
+        hi: float | None = None
         unit = ""
-        if vtype == "Real":
-            start = float(_number(args[3], where))
+        start: float | int | bool | str
+        if vtype in ("Real", "Integer"):
+            number = _finite(args[3], where, "start")
+            start = float(number) if vtype == "Real" else int(number)
             lo, hi = _number(args[4], where), _number(args[5], where)
-            unit, desc = _string(args[6], where), _string(args[7], where)
-        elif vtype == "Integer":
-            start = int(_number(args[3], where))
-            lo, hi = _number(args[4], where), _number(args[5], where)
-            desc = _string(args[6], where)
+            if vtype == "Real":
+                unit, desc = _string(args[6], where), _string(args[7], where)
+            else:
+                desc = _string(args[6], where)
+            if caus in ("parameter", "input"):
+                if (lo is not None and start < lo) or (hi is not None and start > hi):
+                    raise BuildError(f"{where}: start {start} of '{name}' is outside [{lo}, {hi}]")
         elif vtype == "Boolean":
             start = bool(_number(args[3], where))
             desc = _string(args[4], where)
         else:
             start = _string(args[3], where)
             desc = _string(args[4], where)
-        if caus in ("parameter", "input") and vtype in ("Real", "Integer"):
-            if (lo is not None and start < lo) or (hi is not None and start > hi):
-                raise BuildError(f"{where}: start {start} of '{name}' is outside [{lo}, {hi}]")
         for k in range(count):
             out.append(
                 Variable(
