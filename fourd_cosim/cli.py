@@ -367,11 +367,11 @@ def _check_rerun_target(args) -> None:
 
         target = parse_target(args.rerun)  # ValueError naming the target
         if target.kind == "connect":
-            require_viewer(target.where)  # ConnectionError (an OSError: exit 2)
+            require_viewer(target.place())  # ConnectionError (an OSError: exit 2)
         if target.kind == "file":  # a recording file where none can be made
             import os
 
-            parent = Path(target.where).resolve().parent
+            parent = Path(target.place()).resolve().parent
             probe = next(p for p in (parent, *parent.parents) if p.exists())
             if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
                 raise UserError(
@@ -1034,9 +1034,9 @@ def _version() -> str:
     return __version__
 
 
-def _user_error_types() -> tuple[type, ...]:
+def _user_error_types() -> tuple[type[Exception], ...]:
     """Exceptions that mean "the user asked for something wrong" (exit 2, one line)."""
-    types: list[type] = [UserError, ValueError, OSError]  # OSError: e.g. --out names an existing file
+    types: list[type[Exception]] = [UserError, ValueError, OSError]  # OSError: e.g. --out names an existing file
     return tuple(types)
 
 

@@ -245,10 +245,11 @@ def plot_trajectory(runs: list[Run], path: Path, dpi: int = 150) -> Path:
 
 
 def _horizontal(run: Run) -> np.ndarray | None:
-    cols = [
-        run.col(c) for c in ("aircraft.north", "aircraft.east", "guidance.north_ref", "guidance.east_ref")
-    ]
-    return None if any(c is None for c in cols) else np.hypot(cols[0] - cols[2], cols[1] - cols[3])
+    n, e = run.col("aircraft.north"), run.col("aircraft.east")
+    n_ref, e_ref = run.col("guidance.north_ref"), run.col("guidance.east_ref")
+    if n is None or e is None or n_ref is None or e_ref is None:
+        return None
+    return np.hypot(n - n_ref, e - e_ref)
 
 
 def _vertical(run: Run) -> np.ndarray | None:
