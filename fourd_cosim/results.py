@@ -19,7 +19,7 @@ import os
 import queue
 import threading
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Sequence, TextIO
 
 import numpy as np
 
@@ -200,6 +200,8 @@ class ResultsWriter:
     blocks are formatted and written by a background thread (Arrow releases the GIL)."""
 
     decimation = 1
+    _out: Path  # the output directory and the metrics fed, once started
+    _stream: StreamingMetrics
 
     def __init__(
         self,
@@ -228,7 +230,7 @@ class ResultsWriter:
         self.metrics = metrics
         self._sink: _CsvSink | _ParquetSink | None = None
         self._messages: list[dict[str, Any]] = []
-        self._events = None
+        self._events: TextIO | None = None
         self._last_time: float | None = None
         self._rows = 0
         self._good_last: float | None = None
@@ -240,7 +242,7 @@ class ResultsWriter:
         if out is None:
             raise ValueError("ResultsWriter needs an output directory (out_dir or RunInfo.out_dir)")
         out.mkdir(parents=True, exist_ok=True)
-        self.out_dir = out
+        self.out_dir = self._out = out
         if self.scenario is None:
             self.scenario = run.scenario
         self.run = run
@@ -252,9 +254,10 @@ class ResultsWriter:
         self._all = len(chosen) == len(run.columns)
         if self.metrics is None:
             self.metrics = StreamingMetrics(self.scenario, self.plan_history)
-        if self.metrics.on_event is None:  # plan changes and re-plan warnings into events.log
-            self.metrics.on_event = lambda t, level, message: self.log(t, "metrics", level, message)
-        self.metrics.start(run)
+        self._stream = self.metrics
+        if self._stream.on_event is None:  # plan changes and re-plan warnings into events.log
+            self._stream.on_event = lambda t, level, message: self.log(t, "metrics", level, message)
+        self._stream.start(run)
         self._plain = self._all and self.every == 1  # rows go to the metrics with the written block
         self._block = np.empty((self.block_rows, len(self.columns)))
         self._n = 0
@@ -265,10 +268,11 @@ class ResultsWriter:
         self._messages = []
         self._error: BaseException | None = None
         path = out / OUTPUT_FILES[self.fmt]
-        self._sink = _CsvSink(path, self.columns) if self.fmt == "csv" else _ParquetSink(path, self.columns)
+        sink = _CsvSink(path, self.columns) if self.fmt == "csv" else _ParquetSink(path, self.columns)
+        self._sink = sink
         self._events = open(out / EVENTS_LOG, "w", encoding="utf-8")
-        self._queue: queue.Queue = queue.Queue(maxsize=QUEUE_BLOCKS)
-        self._thread = threading.Thread(target=self._writer, name="results-writer", daemon=True)
+        self._queue: queue.Queue[np.ndarray | None] = queue.Queue(maxsize=QUEUE_BLOCKS)
+        self._thread = threading.Thread(target=self._writer, args=(sink,), name="results-writer", daemon=True)
         self._thread.start()
         self._write_summary(completed=False, reason="running", metrics=None, metrics_error=None)
 
@@ -279,7 +283,7 @@ class ResultsWriter:
             row[0] = time
             row[1:] = values
         else:
-            self.metrics.step(time, values)
+            self._stream.step(time, values)
             k = self._k
             self._k = k + 1
             if k % self.every:
@@ -297,7 +301,7 @@ class ResultsWriter:
         times = np.asarray(times, dtype=float)
         if not len(times):
             return
-        self.metrics.steps(times, block)
+        self._stream.steps(times, block)
         first = (-self._k) % self.every
         self._k += len(times)
         keep = slice(first, None, self.every)
@@ -330,7 +334,7 @@ class ResultsWriter:
         self._sink = None
         metrics, error = None, None
         try:
-            metrics = self.metrics.result()  # may log re-plan warnings: events.log still open
+            metrics = self._stream.result()  # may log re-plan warnings: events.log still open
         except (KeyError, ValueError) as exc:
             error = f"{type(exc).__name__}: {exc}"
         if self._events is not None:
@@ -351,9 +355,10 @@ class ResultsWriter:
     def _check(self) -> None:
         """Stop the run cleanly when the writer thread failed: the master ends it with status "error"."""
         if self._error is not None:
+            kept = self._sink.good_rows if self._sink is not None else self._rows  # stop() cut back to them
             raise ResultsWriteError(
-                f"writing {self.out_dir / OUTPUT_FILES[self.fmt]} failed ({self._error}); "
-                f"the first {self._sink.good_rows} rows are kept"
+                f"writing {self._out / OUTPUT_FILES[self.fmt]} failed ({self._error}); "
+                f"the first {kept} rows are kept"
             )
 
     def _hand_over(self, check: bool = True) -> None:
@@ -363,14 +368,14 @@ class ResultsWriter:
             return
         block = self._block[: self._n]
         if self._plain:
-            self.metrics.steps(block[:, 0], block[:, 1:])
+            self._stream.steps(block[:, 0], block[:, 1:])
         self._rows += self._n
         self._last_time = float(block[-1, 0])
         self._queue.put(block)
         self._block = np.empty((self.block_rows, len(self.columns)))
         self._n = 0
 
-    def _writer(self) -> None:
+    def _writer(self, sink: _CsvSink | _ParquetSink) -> None:
         while True:
             block = self._queue.get()
             if block is None:
@@ -378,7 +383,7 @@ class ResultsWriter:
             if self._error is not None:
                 continue
             try:
-                self._sink.write(block)
+                sink.write(block)
                 self._good_last = float(block[-1, 0])
             except BaseException as exc:  # the next hand-over stops the run; stop() cuts the output back
                 self._error = exc
@@ -416,7 +421,7 @@ class ResultsWriter:
             "metrics_error": metrics_error,
             "messages": self._messages,
         }
-        write_json(self.out_dir / SUMMARY_JSON, summary)
+        write_json(self._out / SUMMARY_JSON, summary)
 
 
 def _clean(obj: Any) -> Any:
