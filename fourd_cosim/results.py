@@ -268,11 +268,10 @@ class ResultsWriter:
         self._messages = []
         self._error: BaseException | None = None
         path = out / OUTPUT_FILES[self.fmt]
-        sink = _CsvSink(path, self.columns) if self.fmt == "csv" else _ParquetSink(path, self.columns)
-        self._sink = sink
+        self._sink = _CsvSink(path, self.columns) if self.fmt == "csv" else _ParquetSink(path, self.columns)
         self._events = open(out / EVENTS_LOG, "w", encoding="utf-8")
         self._queue: queue.Queue[np.ndarray | None] = queue.Queue(maxsize=QUEUE_BLOCKS)
-        self._thread = threading.Thread(target=self._writer, args=(sink,), name="results-writer", daemon=True)
+        self._thread = threading.Thread(target=self._writer, name="results-writer", daemon=True)
         self._thread.start()
         self._write_summary(completed=False, reason="running", metrics=None, metrics_error=None)
 
@@ -375,7 +374,10 @@ class ResultsWriter:
         self._block = np.empty((self.block_rows, len(self.columns)))
         self._n = 0
 
-    def _writer(self, sink: _CsvSink | _ParquetSink) -> None:
+    def _writer(self) -> None:
+        sink = self._sink  # set from start() until stop() has joined this thread
+        if sink is None:
+            return
         while True:
             block = self._queue.get()
             if block is None:
