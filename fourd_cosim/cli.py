@@ -1036,8 +1036,7 @@ def _version() -> str:
 
 def _user_error_types() -> tuple[type[Exception], ...]:
     """Exceptions that mean "the user asked for something wrong" (exit 2, one line)."""
-    types: list[type[Exception]] = [UserError, ValueError, OSError]  # OSError: e.g. --out names an existing file
-    return tuple(types)
+    return (UserError, ValueError, OSError)  # OSError: e.g. --out names an existing file
 
 
 def main(argv: Sequence[str] | None = None) -> int:

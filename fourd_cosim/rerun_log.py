@@ -266,7 +266,7 @@ def waypoints_of(scenario: Any) -> np.ndarray | None:
     rows = []
     for i, wp in enumerate(wps):
         try:
-            get = wp.get if isinstance(wp, dict) else (lambda k, _wp=wp: getattr(_wp, k))
+            get: Callable[[str], Any] = wp.get if isinstance(wp, dict) else functools.partial(getattr, wp)
             rows.append([float(get("north")), float(get("east")), float(get("altitude")), float(get("time"))])
         except (AttributeError, KeyError, TypeError, ValueError) as exc:
             raise ValueError(
@@ -501,6 +501,12 @@ class Target:
     kind: str
     where: str | None = None
 
+    def place(self) -> str:
+        """The path or URL of a "file" or "connect" target (a "spawn" target has none until spawned)."""
+        if self.where is None:
+            raise ValueError(f"rerun target {self.kind}: expected a path or an address, got none")
+        return self.where
+
 
 def require_viewer(where: str) -> None:
     """A ``connect`` target's viewer must be listening: ConnectionError naming the address otherwise."""
@@ -634,14 +640,14 @@ class RerunLogger:
         ):
             if not isinstance(value, (int, np.integer)) or value < lo:
                 raise ValueError(f"RerunLogger {name}: got {value!r}, expected an integer >= {lo}")
-        for name, value in (
+        for name, number in (
             ("flush_seconds", flush_seconds),
             ("airframe_length", airframe_length),
             ("airframe_span", airframe_span),
             ("velocity_arrow_s", velocity_arrow_s),
         ):
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"RerunLogger {name}: got {value!r}, expected a finite number > 0")
+            if not (isinstance(number, (int, float)) and math.isfinite(number) and number > 0):
+                raise ValueError(f"RerunLogger {name}: got {number!r}, expected a finite number > 0")
         self.decimation = int(decimation)
         self.block_rows = int(block_rows)
         self.flush_seconds = float(flush_seconds)
@@ -743,22 +749,28 @@ class RerunLogger:
 
     def _open_stream(self) -> None:
         """A recording stream of our own (never the global one), connected to the target before logging."""
-        self.rec = rr.RecordingStream(APP_ID, recording_id=self.recording_id)
+        rec = self.rec = rr.RecordingStream(APP_ID, recording_id=self.recording_id)
         bp = default_blueprint()
-        kind, where = self.target.kind, self.target.where
-        if kind == "file":
-            path = Path(where)
+        if self.target.kind == "file":
+            path = Path(self.target.place())
             path.parent.mkdir(parents=True, exist_ok=True)
-            self.rec.save(path, default_blueprint=bp)
+            rec.save(path, default_blueprint=bp)
             return
-        if kind == "spawn":
+        if self.target.kind == "spawn":
             where, self.viewer_pid = spawn_viewer()
         else:
+            where = self.target.place()
             require_viewer(where)
-        self.rec.connect_grpc(where, default_blueprint=bp)
+        rec.connect_grpc(where, default_blueprint=bp)
+
+    def _recording(self) -> rr.RecordingStream:
+        """The open recording stream (there is one from start to stop)."""
+        if self.rec is None:
+            raise RuntimeError("RerunLogger: no recording before start()")
+        return self.rec
 
     def _log_static(self, run: RunInfo) -> None:
-        rec = self.rec
+        rec = self._recording()
         scen = run.scenario
         name = self.recording_name or getattr(scen, "name", None) or "fourd-cosim run"
         rec.send_recording_name(str(name))
@@ -779,7 +791,7 @@ class RerunLogger:
         self._plans: dict[int, np.ndarray | None] = {}  # revision -> (n, 4) waypoints, as flown
         self._first_revision: int | None = None
         self._warned: dict[int, set] = {}
-        self._wp_times = None
+        self._wp_times: np.ndarray | None = None
         if wps is not None:
             self._show_plan(run.start_time, wps)
 
@@ -797,7 +809,7 @@ class RerunLogger:
     def _show_plan(self, t: float, wps: np.ndarray) -> None:
         """The waypoints (labelled with their times of arrival) and the plan preview in force from ``t``:
         logged on the timeline, so scrubbing shows the plan that was being flown then."""
-        rec = self.rec
+        rec = self._recording()
         rec.set_time(TIMELINE, duration=np.timedelta64(int(round(t * 1e9)), "ns"))
         pts = np.column_stack([wps[:, 0], wps[:, 1], -wps[:, 2]])
         labels = [f"WP{i + 1} t={tp:.0f} s" for i, tp in enumerate(wps[:, 3])]  # 1-based, as the guidance
@@ -885,7 +897,7 @@ class RerunLogger:
                 for j, s in enumerate(series):
                     src = derived[s.column] if s.column in derived else rows[:, col[s.column]]
                     np.multiply(src, s.scale, out=data[:, j])
-                self.rec.send_columns(entity, indexes=tc, columns=[scalars_column(data)])
+                self._recording().send_columns(entity, indexes=tc, columns=[scalars_column(data)])
             if self._pose:
                 self._send_pose(t, rows, tc)
             self._send_events_from_rows(t, rows, derived)
@@ -908,11 +920,11 @@ class RerunLogger:
             v_ned = rows[:, [col[c] for c in VELOCITY_COLUMNS]] * self.velocity_arrow_s
             cols.append(vec3_column(rr.Arrows3D.descriptor_vectors(), ned_to_body(v_ned, phi, theta, psi)))
             if "velocity" not in self._styled:
-                self.rec.log(
+                self._recording().log(
                     ENT_VELOCITY, rr.Arrows3D.from_fields(colors=[[80, 255, 120]], radii=[-2.0]), static=True
                 )
                 self._styled.add("velocity")
-        self.rec.send_columns(ENT_AIRCRAFT, indexes=tc, columns=cols)
+        self._recording().send_columns(ENT_AIRCRAFT, indexes=tc, columns=cols)
         # Trails: positions every _trail_stride rows (counted over the run), a strip frame every _frame_stride.
         k = np.arange(self._row_index, self._row_index + len(t))
         keep = (k % self._trail_stride) == 0
@@ -944,9 +956,10 @@ class RerunLogger:
         path = np.concatenate([base, pos[kept_idx]])
         ends = len(base) + np.searchsorted(kept_idx, frames) + 1
         history[:] = [path]
-        self.rec.send_columns(entity, indexes=[time_column(t[frames])], columns=[strips_column(path, ends)])
+        rec = self._recording()
+        rec.send_columns(entity, indexes=[time_column(t[frames])], columns=[strips_column(path, ends)])
         if entity not in self._styled:  # colour and width: static styling, logged once
-            self.rec.log(
+            rec.log(
                 entity, rr.LineStrips3D.from_fields(colors=[color], radii=[-1.5]), static=True
             )  # < 0: UI points
             self._styled.add(entity)
@@ -1058,7 +1071,7 @@ class RerunLogger:
             by_entity.setdefault(f"{ENT_EVENTS}/{inst}", []).append((tt, text, lvl))
         for entity, evs in by_entity.items():
             evs.sort(key=lambda e: e[0])
-            self.rec.send_columns(
+            self._recording().send_columns(
                 entity,
                 indexes=[time_column([e[0] for e in evs])],
                 columns=rr.TextLog.columns(text=[e[1] for e in evs], level=[e[2] for e in evs]),
@@ -1075,9 +1088,9 @@ class RerunLogger:
         )
         try:
             self.flush()
-            self.rec.flush(timeout_sec=60.0 if self.target.kind == "file" else 5.0)
+            self._recording().flush(timeout_sec=60.0 if self.target.kind == "file" else 5.0)
         except Exception as exc:  # a wedged viewer must not hide the run's own outcome
             log.warning("rerun: flushing the recording failed: %s", exc)
         finally:
             self._open = False
-            self.rec.disconnect()
+            self._recording().disconnect()
