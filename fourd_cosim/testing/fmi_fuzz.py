@@ -22,8 +22,9 @@ import sys
 import tempfile
 import time
 from ctypes import byref, c_char_p, c_double, c_int, c_uint
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any, Callable
 
 HOSTILE_REALS = [math.nan, math.inf, -math.inf, 1e308, -1e308, 1e-308, 0.0, -0.0, 1.0, -1.0, 3.0e9]
 OPS = [
@@ -76,7 +77,8 @@ class FuzzReport:
         """Correctness only; call durations are measured (max_call_s, slow_calls), not judged here."""
         return not (self.crashes or self.rejected_without_reason or self.reference_mismatches)
 
-    def merge(self, other: dict) -> None:
+    def merge(self, other: dict[str, Any]) -> None:
+        """Add one batch's counters (``run_batch``'s dict) into these figures."""
         for k in (
             "sequences",
             "calls",
@@ -179,6 +181,21 @@ def _real_value(rng: random.Random, v=None) -> float:
     return rng.choice(HOSTILE_REALS) if rng.random() < 0.6 else rng.uniform(-1e4, 1e4)
 
 
+def _integer_value(rng: random.Random, v: Any = None) -> int:
+    """An Integer to set: the limits of a C int, small values, and the variable's own start."""
+    return rng.choice([0, 1, -1, 2**31 - 1, -(2**31), 7, int(v.start) if v is not None and v.start else 3])
+
+
+def _boolean_value(rng: random.Random, v: Any = None) -> int:
+    """A Boolean to set: true, false and values that are neither."""
+    return rng.choice([0, 1, 2, -5])
+
+
+def _string_value(rng: random.Random, v: Any = None) -> bytes:
+    """A String to set: empty, valid names, a long one and printf directives."""
+    return rng.choice([b"", b"NID", b"MPC", b"moderate", b"x" * 200, b"%s%n"])
+
+
 def _log_uniform(rng: random.Random) -> float:
     """A positive number between 1e-300 and 1e300, uniform in its exponent."""
     return 10.0 ** rng.uniform(-300.0, 300.0)
@@ -217,19 +234,12 @@ def _one_call(rng: random.Random, t: _Target, states: list) -> tuple[str, int, b
 
     op = rng.choice(OPS)
     c = t.slave.component
-    vtypes = {
+    # kind -> (ctypes element type, value generator from a random source and the variable or None)
+    vtypes: dict[str, tuple[type[ctypes._SimpleCData[Any]], Callable[[random.Random, Any], Any]]] = {
         "Real": (c_double, _real_value),
-        "Integer": (
-            c_int,
-            lambda r, v=None: r.choice(
-                [0, 1, -1, 2**31 - 1, -(2**31), 7, int(v.start) if v is not None and v.start else 3]
-            ),
-        ),
-        "Boolean": (c_int, lambda r, v=None: r.choice([0, 1, 2, -5])),
-        "String": (
-            c_char_p,
-            lambda r, v=None: r.choice([b"", b"NID", b"MPC", b"moderate", b"x" * 200, b"%s%n"]),
-        ),
+        "Integer": (c_int, _integer_value),
+        "Boolean": (c_int, _boolean_value),
+        "String": (c_char_p, _string_value),
     }
     if op == "setupExperiment":
         st = rng.choice([0.0, 0.0, -1.0, math.nan, 5.0, 1e300, -1e300, _log_uniform(rng)])
@@ -337,23 +347,13 @@ def _one_call(rng: random.Random, t: _Target, states: list) -> tuple[str, int, b
     return op, t.raw("fmi2DoStep", None, c_double(0.0), c_double(H), 1), False
 
 
-def run_batch(fmu: str, seed: int, count: int, progress=None) -> dict:
+def run_batch(
+    fmu: str, seed: int, count: int, progress: Callable[[int], object] | None = None
+) -> dict[str, Any]:
     """Child-process body: ``count`` sequences from ``seed``; returns the counters as a dict."""
     t = _Target(fmu)
     ref = t.reference()
-    out = {
-        "sequences": 0,
-        "calls": 0,
-        "rejected": 0,
-        "rejected_without_reason": 0,
-        "crashes": 0,
-        "reference_mismatches": 0,
-        "long_steps": 0,
-        "max_call_s": 0.0,
-        "max_call": "",
-        "slow_calls": 0,
-        "failures": [],
-    }
+    out = FuzzReport(fmu=Path(fmu).name)
     for i in range(count):
         rng = random.Random(seed * 1_000_003 + i)
         if progress:
@@ -365,17 +365,17 @@ def run_batch(fmu: str, seed: int, count: int, progress=None) -> dict:
             t0 = time.perf_counter()
             op, status, need_reason = _one_call(rng, t, states)
             took = time.perf_counter() - t0
-            out["calls"] += 1
-            if took > out["max_call_s"]:
-                out["max_call_s"], out["max_call"] = took, f"{op} -> status {status}"
-            out["slow_calls"] += took > CALL_LIMIT_S
+            out.calls += 1
+            if took > out.max_call_s:
+                out.max_call_s, out.max_call = took, f"{op} -> status {status}"
+            out.slow_calls += took > CALL_LIMIT_S
             if op.startswith("doStep") and status == 0 and t.last_h >= 100.0:
-                out["long_steps"] += 1
+                out.long_steps += 1
             if status >= 2:  # discard, error, fatal
-                out["rejected"] += 1
+                out.rejected += 1
                 if need_reason and not any(s >= 2 for s, _ in t.logs[before:]):
-                    out["rejected_without_reason"] += 1
-                    out["failures"].append(
+                    out.rejected_without_reason += 1
+                    out.failures.append(
                         f"seed {seed} seq {i}: {op} returned {status} without a logged reason"
                     )
         for st in states:
@@ -384,18 +384,18 @@ def run_batch(fmu: str, seed: int, count: int, progress=None) -> dict:
             again = t.reference()
         except Exception as e:  # a legal sequence after the fuzzing must still work
             again = None
-            out["failures"].append(f"seed {seed} seq {i}: legal run failed afterwards: {e}")
+            out.failures.append(f"seed {seed} seq {i}: legal run failed afterwards: {e}")
         if again != ref:
-            out["reference_mismatches"] += 1
+            out.reference_mismatches += 1
             if again is not None:
-                out["failures"].append(
-                    f"seed {seed} seq {i}: legal run afterwards differs from the reference"
-                )
-        out["sequences"] += 1
+                out.failures.append(f"seed {seed} seq {i}: legal run afterwards differs from the reference")
+        out.sequences += 1
         t.logs.clear()
     t.slave.freeInstance()
     shutil.rmtree(t.dir, ignore_errors=True)
-    return out
+    counts = asdict(out)
+    del counts["fmu"]  # the parent names the FMU; a batch sends only its counters
+    return counts
 
 
 # ---- the parent side ------------------------------------------------------------------------------------
