@@ -172,3 +172,18 @@ def test_fly_runs_any_fmi2_cosimulation_ssp_with_our_observers(tmp_path, capsys)
         == 2
     )
     assert "has no component named 'aircraft'" in one_error_line(capsys.readouterr().err)
+
+
+def test_fmpy_simulate_ssp_runs_the_export_through_the_guidance_wait(exported, capfd):
+    """FMPy's own SSP runner hands the guidance airspeed 0 at its first step (no propagation before it):
+    the guidance holds trim, warns once, and flies on; before the wait rule that step was fmi2Error."""
+    import numpy as np
+    from fmpy.ssp.simulation import simulate_ssp
+
+    ssp = next(exported.glob("*.ssp"))
+    r = simulate_ssp(str(ssp), stop_time=10.0, step_size=0.02)
+    assert len(r) > 400 and float(r["time"][-1]) == pytest.approx(10.0)
+    assert np.all(r["aircraft.airspeed"][2:] > 100.0)  # flying, on the FMUs' defaults (no bindings applied)
+    err = capfd.readouterr()
+    text = err.out + err.err
+    assert text.count("before the first step: no valid aircraft measurement yet") <= 1

@@ -34,6 +34,7 @@ struct ModelState {
     int32_t nid_failures; /* fast-loop samples (either controller) that held the previous command */
     int32_t revision_seen; /* plan_revision last taken (accepted or rejected) */
     int32_t waiting; /* 1: initialised without a valid measurement, holding trim until one comes */
+    int32_t flown; /* 1: a doStep has run the loops on a valid measurement */
 };
 
 #define MODEL_VARIABLES "variables.h"

@@ -565,12 +565,26 @@ fmi2Status model_do_step(FmuInstance *c, double t, double h) {
         return fmi2OK;
     }
     if (!(M(airspeed) >= 1.0) || !isfinite(M(airspeed))) {
+        if (!S(flown) && isfinite(M(airspeed))) {
+            /* no valid measurement before the first step: a master that sets the inputs from outputs it
+             * read before the plant's initialisation (fmpy.ssp.simulate_ssp). Wait as at initialisation:
+             * hold the trim commands and take the plan at the first valid input (warned once, here). */
+            S(waiting) = 1;
+            guidance_hold_trim(c);
+            fmu_log_warning(c,
+                            "t = %.3f s: airspeed input = %g m/s before the first step: no valid aircraft "
+                            "measurement yet. Holding the trim commands and taking the plan at the first "
+                            "step whose inputs show airspeed >= 1 m/s.",
+                            t, M(airspeed));
+            return fmi2OK;
+        }
         fmu_log_error(c,
                       "t = %.3f s: airspeed input = %g m/s; the guidance needs a flying aircraft "
                       "(expected airspeed >= 1 m/s).",
                       t, M(airspeed));
         return fmi2Error;
     }
+    S(flown) = 1;
     if (run_slow) {
         guidance_slow(c, t);
         S(n_slow) = guidance_next_sample(S(t0), M(slow_period), t_end);
