@@ -16,40 +16,24 @@ import math
 import queue
 import threading
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from . import commands as cmds
-from .geo import GeoOrigin, lla_to_ned
+from .geo import GeoOrigin
 from .link import Link, Received
-from .manoeuvres import (
-    TurnLimits,
-    change_altitude,
-    direct_to,
-    ground_speed,
-    hold,
-    remaining,
-    resume,
-    retime,
-    speed_schedule,
-    then_orbit,
-)
-from .missions import FENCE_COMMANDS, MISSION, RALLY_COMMANDS, MissionServer
+from .missions import MISSION, MissionServer
 from .modes import Mode, custom_mode, decode
+from .pilot import Pilot
 from .params import CONTROLLERS, STREAM_PARAM_IDS, ParamServer, ParamSpec, from_fmu, to_fmu
 from .plan4d import (
-    POSITIONAL,
-    AircraftState,
-    Item,
     Limits,
     MissionRejected,
     PlanPoint,
-    is_home_item,
     items_from_plan,
-    plan_from_items,
 )
 from .streams import DEFAULT_RATES, Schedule, Snapshot, View, build
 from .submit import LogSink, PlanLog, PlanSubmitter, Submission, state_from_row
@@ -152,8 +136,13 @@ class MavlinkBridge:
         for name in DEFAULT_RATES:
             self.params.values[STREAM_PARAM_IDS[name]] = self.schedule.rates.get(name, 0.0)
         self.limits = Limits()
+        self.pilot = Pilot(self)
         self.missions = MissionServer(
-            link.mav, self.send, self._commit_mission, self.options.item_timeout, self.options.item_retries
+            link.mav,
+            self.send,
+            self.pilot.commit_mission,
+            self.options.item_timeout,
+            self.options.item_retries,
         )
         self.submitter = PlanSubmitter(plan_history, tuple(log_sinks))
         self.stats: collections.Counter[str] = collections.Counter()
@@ -172,11 +161,7 @@ class MavlinkBridge:
         self.origin = GeoOrigin(0.0, 0.0, 0.0)
         self.start_time = 0.0
         self.epoch_unix = 0.0
-        self.plan: list[PlanPoint] = []  # the plan the guidance flies (seq -1: not a mission item)
-        self.mode = Mode.MISSION
-        self._mission_ahead: list[PlanPoint] = []  # mission waypoints to resume after a hold, RTL, go-to
         self._plan_id = 0
-        self._skip_home = False
         self._pending: list[Pending] = []
         self._in_progress: set[tuple] = set()  # commands waiting for their ACK (retries are ignored)
         self._statustext_id = 0
@@ -195,6 +180,22 @@ class MavlinkBridge:
     @property
     def mav(self) -> Any:
         return self.link.mav
+
+    @property
+    def plan(self) -> list[PlanPoint]:
+        """The plan the guidance flies (pilot.py keeps it)."""
+        return self.pilot.plan
+
+    @property
+    def mode(self) -> Mode:
+        return self.pilot.mode
+
+    # ---- flight commands (commands.Vehicle): pilot.py turns them into plans ------------------------
+    def fly(self, request: cmds.Request, ack: cmds.Ack) -> int | None:
+        return self.pilot.fly(request, ack)
+
+    def set_mission_current(self, seq: int, ack: cmds.Ack | None) -> int | None:
+        return self.pilot.set_mission_current(seq, ack)
 
     # ---- observer interface (master thread) --------------------------------------------------------
     def start(self, run: Any) -> None:
@@ -332,7 +333,7 @@ class MavlinkBridge:
             p = self.plan[k]
             v.target = (p.north, p.east, p.altitude)
         if self.mode != Mode.MISSION:
-            v.mission_seq = self._mission_ahead[0].seq if self._mission_ahead else max(0, total - 1)
+            v.mission_seq = self.pilot.mission_seq_ahead(total)
             v.mission_state = mavlink.MISSION_STATE_PAUSED
         else:
             items = [p.seq for p in self.plan[k:] if p.seq >= 0]
@@ -421,7 +422,9 @@ class MavlinkBridge:
                 self.limits = Limits(env.airspeed_min, env.airspeed_max, env.altitude_min, env.altitude_max)
             wps = [(w.north, w.east, w.altitude, w.time) for w in sc.waypoints]
             self.missions.stores[MISSION] = items_from_plan(wps, self.origin)
-            self._set_plan([PlanPoint(n, e, a, t, i) for i, (n, e, a, t) in enumerate(wps)], Mode.MISSION)
+            self.pilot.set_plan(
+                [PlanPoint(n, e, a, t, i) for i, (n, e, a, t) in enumerate(wps)], Mode.MISSION
+            )
             ctrl = str(getattr(sc, "controller", "")).upper()
             if ctrl in CONTROLLERS:
                 self.params.values["CONTROLLER"] = float(CONTROLLERS.index(ctrl))
@@ -450,14 +453,16 @@ class MavlinkBridge:
                 self._finish(p.context, mavlink.MAV_MISSION_ERROR, "the simulation stopped")
         self.finished = True
 
-    def _set_plan(self, points: list[PlanPoint], mode: Mode) -> None:
-        self.plan = points
-        self.mode = mode
+    def watch_arrivals(self, times: tuple[float, ...]) -> None:
+        """Report the arrivals at ``times`` (a new plan's; the master thread watches the rows)."""
         self._plan_id += 1
-        self._arrivals = (self._plan_id, tuple(p.time for p in points))
+        self._arrivals = (self._plan_id, times)
 
     def _on_arrival(self, plan_id: int, k: int, t: float, vals: tuple[float, ...]) -> None:
-        if plan_id != self._plan_id or k >= len(self.plan) or self.plan[k].seq < 0:
+        if plan_id != self._plan_id or k >= len(self.plan):
+            return
+        self.pilot.passed(k, t)
+        if self.plan[k].seq < 0:
             return
         p = self.plan[k]
         n, e, alt, eta = vals
@@ -536,7 +541,7 @@ class MavlinkBridge:
         self._queue("param", write, lambda p: done(p.result if p.error is None else None, p.error))
 
     # ---- plans: submission and verdict (submit.py) -------------------------------------------------
-    def _submit(self, sub: Submission) -> None:
+    def submit(self, sub: Submission) -> None:
         """Pre-screen ``sub`` with the latest row, then hand it to the master; its finish() follows."""
         snap = self.snapshot()
         if snap is None or not self.running:
@@ -573,258 +578,6 @@ class MavlinkBridge:
             return
         sub.waiting, sub.done = False, True
         sub.finish(result, reason, sub)
-
-    def _fly_plan(
-        self,
-        what: str,
-        mode: Mode,
-        build: Callable[[AircraftState], list[PlanPoint]],
-        on_result: Callable[[int, str], None],
-    ) -> None:
-        """Submit a manoeuvre; on acceptance it becomes the flown plan in ``mode``."""
-        leaving_mission = self.mode == Mode.MISSION and mode != Mode.MISSION
-
-        def finish(result: int, reason: str, sub: Submission) -> None:
-            if result == mavlink.MAV_MISSION_ACCEPTED and sub.points is not None:
-                if leaving_mission:
-                    self._mission_ahead = [p for p in self.plan if p.seq >= 0 and p.time > sub.t_apply]
-                self._set_plan(sub.points, mode)
-                self.statustext(
-                    mavlink.MAV_SEVERITY_INFO,
-                    f"{mode.value}: {what}, r{sub.revision}, "
-                    f"{len(sub.points)} waypoints, last ETA {sub.points[-1].time:.1f} s",
-                )
-            on_result(result, reason)
-
-        self._submit(Submission(what, build, finish))
-
-    # ---- missions ----------------------------------------------------------------------------------
-    def _commit_mission(self, mission_type: int, items: list[Item], partner: tuple[int, int]) -> int | None:
-        if mission_type != MISSION:
-            allowed = FENCE_COMMANDS if mission_type == mavlink.MAV_MISSION_TYPE_FENCE else RALLY_COMMANDS
-            for it in items:
-                if it.command not in allowed:
-                    self.statustext(
-                        mavlink.MAV_SEVERITY_WARNING,
-                        f"item {it.seq}: command {it.command} is not a "
-                        f"{'fence' if mission_type == 1 else 'rally'} item",
-                    )
-                    return mavlink.MAV_MISSION_UNSUPPORTED
-            return mavlink.MAV_MISSION_ACCEPTED
-        if not items:
-            self.statustext(
-                mavlink.MAV_SEVERITY_WARNING, "mission not cleared: the guidance always needs a plan"
-            )
-            return mavlink.MAV_MISSION_DENIED
-        if not self.running:
-            self.statustext(mavlink.MAV_SEVERITY_WARNING, "mission refused: no simulation running")
-            return mavlink.MAV_MISSION_DENIED
-        policy = int(self.params.value("MIS_HOME_ITEM", 2))
-        skip_home = policy == 1 or (policy == 2 and is_home_item(items[0], self.origin))
-
-        def finish(result: int, reason: str, sub: Submission) -> None:
-            if result == mavlink.MAV_MISSION_ACCEPTED and sub.points is not None:
-                self._skip_home = skip_home
-                self._set_plan(sub.points, Mode.MISSION)
-                self.statustext(
-                    mavlink.MAV_SEVERITY_INFO,
-                    f"new 4-D plan r{sub.revision}: {len(sub.points)} "
-                    f"waypoints, last ETA {sub.points[-1].time:.1f} s",
-                )
-            else:
-                self.statustext(mavlink.MAV_SEVERITY_WARNING, f"mission refused: {reason}")
-            self.missions.finish(result)
-
-        self._submit(
-            Submission(f"mission of {len(items)} items", self._mission_builder(items, skip_home, 0), finish)
-        )
-        return None
-
-    def _mission_builder(
-        self, items: list[Item], skip_home: bool, start_seq: int
-    ) -> Callable[[AircraftState], list[PlanPoint]]:
-        limits = self.plan_limits()
-        return lambda state: plan_from_items(items, self.origin, state, limits, skip_home, start_seq)
-
-    def plan_limits(self) -> Limits:
-        """Pre-screen limits: the guidance's own airspeed envelope when read, else the scenario's."""
-        lim = self.limits
-        return replace(
-            lim,
-            airspeed_min=self.params.value("PLAN_TAS_MIN", lim.airspeed_min),
-            airspeed_max=self.params.value("PLAN_TAS_MAX", lim.airspeed_max),
-        )
-
-    def set_mission_current(self, seq: int, ack: cmds.Ack | None) -> int | None:
-        """Fly to item ``seq`` next: re-plan from it on (ACK/MISSION_CURRENT when the guidance accepts)."""
-        items = self.missions.stores[MISSION]
-        if (
-            not 0 <= seq < len(items)
-            or items[seq].command not in POSITIONAL
-            or (self._skip_home and seq == 0)
-        ):
-            self.statustext(
-                mavlink.MAV_SEVERITY_WARNING, f"set current: seq {seq} is not a waypoint of the mission"
-            )
-            return mavlink.MAV_RESULT_DENIED
-        if not self.running:
-            return mavlink.MAV_RESULT_TEMPORARILY_REJECTED
-        mission = self._mission_builder(items, self._skip_home, seq)
-
-        def retimed(state: AircraftState) -> list[PlanPoint]:
-            """Direct-to the item at the present ground speed, later legs with the mission's durations."""
-            whole = plan_from_items(
-                items,
-                self.origin,
-                replace(state, time=-1e9),
-                replace(self.plan_limits(), airspeed_min=0.0, airspeed_max=math.inf),
-                self._skip_home,
-                0,
-            )
-            return resume([p for p in whole if p.seq >= seq], state, self._turn())
-
-        def build(state: AircraftState) -> list[PlanPoint]:
-            try:
-                return mission(state)  # the mission's own times when they can be flown
-            except MissionRejected as exc:  # past or unflyable times: re-timed from here
-                if exc.result not in (mavlink.MAV_MISSION_INVALID_PARAM1, mavlink.MAV_MISSION_INVALID):
-                    raise
-                return retimed(state)
-
-        def finish(result: int, reason: str, sub: Submission, again: bool = True) -> None:
-            if result == mavlink.MAV_MISSION_ACCEPTED and sub.points is not None:
-                self._set_plan(sub.points, Mode.MISSION)
-                self.send_stream("MISSION_CURRENT")
-            elif again and result not in (mavlink.MAV_MISSION_ERROR, mavlink.MAV_MISSION_DENIED):
-                # the guidance cannot fly the mission's own times from here: the same items re-timed
-                self.statustext(
-                    mavlink.MAV_SEVERITY_INFO,
-                    f"set current {seq}: the mission's times cannot be flown ({reason}); re-timed from here",
-                )
-                self._submit(
-                    Submission(
-                        f"fly to mission item {seq}, re-timed",
-                        retimed,
-                        lambda r, why, s: finish(r, why, s, again=False),
-                    )
-                )
-                return
-            else:
-                self.statustext(mavlink.MAV_SEVERITY_WARNING, f"set current {seq} refused: {reason}")
-            if ack is not None:
-                ack(command_result(result))
-
-        self._submit(Submission(f"fly to mission item {seq}", build, finish))
-        return None
-
-    # ---- 4-D manoeuvres (commands.py decodes, manoeuvres.py builds) -----------------------------------
-    def _turn(self) -> TurnLimits:
-        """The guidance's turn limits as read from it (load factor; bank when the FMU has one)."""
-        nz = self.params.value("PLAN_NZ_MAX")
-        if not nz >= 1.0:
-            raise MissionRejected(
-                mavlink.MAV_MISSION_ERROR, None, "the guidance's load_factor_max is not known yet"
-            )
-        return TurnLimits(nz, self.params.value("PLAN_BANK_MAX", math.pi / 2))
-
-    def fly(self, request: cmds.Request, ack: cmds.Ack) -> int | None:
-        """Carry out a flight command as a new 4-D plan; ``ack`` gets ACCEPTED once the guidance took it."""
-        lim = self.plan_limits()
-        plan = list(self.plan)
-        R = mavlink
-
-        def answer(result: int, reason: str) -> None:
-            if result != R.MAV_MISSION_ACCEPTED:
-                self.statustext(R.MAV_SEVERITY_WARNING, f"{what} refused: {reason}")
-            ack(command_result(result))
-
-        if isinstance(request, cmds.ChangeSpeed):
-            lo, hi = (
-                (lim.airspeed_min, lim.airspeed_max) if request.airspeed else (1.0, lim.airspeed_max + 100.0)
-            )
-            what = f"change {'air' if request.airspeed else 'ground '}speed to {request.speed:g} m/s"
-            if not lo <= request.speed <= hi:
-                return _deny(self, f"{what}: expected {lo:g}..{hi:g} m/s")
-
-            def build(st: AircraftState) -> list[PlanPoint]:
-                return retime(
-                    remaining(plan, st.time), st, speed_schedule(request.speed, request.airspeed, st)
-                )
-
-            mode = self.mode
-        elif isinstance(request, cmds.ChangeAltitude):
-            alt = request.altitude + (self.origin.alt if request.relative_alt else 0.0)
-            what = f"change altitude to {alt:g} m"
-            if not lim.altitude_min <= alt <= lim.altitude_max:
-                return _deny(self, f"{what}: expected {lim.altitude_min:g}..{lim.altitude_max:g} m AMSL")
-
-            def build(st: AircraftState) -> list[PlanPoint]:
-                return change_altitude(remaining(plan, st.time), st, alt)
-
-            mode = self.mode
-        elif isinstance(request, cmds.GoTo):
-            n, e, _ = lla_to_ned(self.origin, request.lat, request.lon, 0.0)
-            what = f"go to {math.degrees(request.lat):.5f}, {math.degrees(request.lon):.5f}"
-            if math.hypot(n, e) > lim.max_range:
-                return _deny(
-                    self,
-                    f"{what}: {math.hypot(n, e) / 1e3:.0f} km from home, expected within "
-                    f"{lim.max_range / 1e3:.0f} km",
-                )
-            alt_req = request.altitude + (self.origin.alt if request.relative_alt else 0.0)
-            if math.isfinite(alt_req) and not lim.altitude_min <= alt_req <= lim.altitude_max:
-                return _deny(
-                    self,
-                    f"{what}: altitude {alt_req:g} m, expected {lim.altitude_min:g}.."
-                    f"{lim.altitude_max:g} m AMSL",
-                )
-            if request.speed is not None and not 1.0 < request.speed <= lim.airspeed_max + 100.0:
-                return _deny(
-                    self, f"{what}: ground speed {request.speed:g} m/s, expected 1..{lim.airspeed_max:g}"
-                )
-
-            def build(st: AircraftState) -> list[PlanPoint]:
-                gs = request.speed if request.speed is not None else max(ground_speed(st), 1.0)
-                alt = alt_req if math.isfinite(alt_req) else st.altitude
-                arrival = st.time + request.arrival_after if request.arrival_after is not None else None
-                leg = direct_to(st, (n, e, alt), lambda _t: gs, self._turn(), arrival)
-                return then_orbit(leg, gs, self._turn())
-
-            mode = Mode.GUIDED
-        elif isinstance(request, cmds.SetMode):
-            mode = request.mode
-            what = f"mode {mode.value}"
-            if mode == self.mode and request.first_item is None:
-                return R.MAV_RESULT_ACCEPTED
-            if mode == Mode.MISSION:
-                ahead = self._mission_ahead if self.mode != Mode.MISSION else [p for p in plan if p.seq >= 0]
-                if request.first_item is not None:
-                    return self.set_mission_current(request.first_item, ack)
-                if not ahead:
-                    return _deny(self, "continue: no mission waypoint left to fly")
-
-                def build(st: AircraftState) -> list[PlanPoint]:
-                    return resume([p for p in ahead if p.seq >= ahead[0].seq], st, self._turn())
-
-                what = f"continue the mission at item {ahead[0].seq}"
-            elif mode == Mode.RTL:
-
-                def build(st: AircraftState) -> list[PlanPoint]:
-                    gs = max(ground_speed(st), 1.0)
-                    home = (0.0, 0.0, st.altitude)
-                    return then_orbit(direct_to(st, home, lambda _t: gs, self._turn()), gs, self._turn())
-
-                what = "return to launch"
-            else:
-
-                def build(st: AircraftState) -> list[PlanPoint]:
-                    return hold(st, self._turn())
-
-                what = "hold (orbit)" if mode == Mode.HOLD else "guided: orbit until a go-to"
-        else:
-            return R.MAV_RESULT_UNSUPPORTED
-        self._fly_plan(what, mode, build, answer)
-        return None
 
     # ---- incoming messages -------------------------------------------------------------------------
     def _dispatch(self, rx: Received) -> None:
@@ -912,7 +665,7 @@ class MavlinkBridge:
             self.statustext(mavlink.MAV_SEVERITY_WARNING, "guided request refused: no simulation running")
             ack(mavlink.MAV_RESULT_DENIED)
             return
-        result = self.fly(request, ack)
+        result = self.pilot.fly(request, ack)
         if result is not None:
             ack(result)
 
@@ -924,7 +677,7 @@ class MavlinkBridge:
             self.statustext(mavlink.MAV_SEVERITY_WARNING, str(exc))
             return
         if self.running:
-            self.fly(request, lambda result: None)
+            self.pilot.fly(request, lambda result: None)
 
     def _on_mission(self, msg: Any, kind: str, partner: tuple[int, int], allowed: bool) -> None:
         mtype = getattr(msg, "mission_type", MISSION)
@@ -955,26 +708,10 @@ class MavlinkBridge:
         elif kind == "MISSION_CLEAR_ALL":
             self.missions.on_clear_all(msg, partner)
         elif kind == "MISSION_SET_CURRENT":
-            self.set_mission_current(int(msg.seq), None)
+            self.pilot.set_mission_current(int(msg.seq), None)
         elif kind == "MISSION_WRITE_PARTIAL_LIST":
             self.send(
                 self.link.mav.mission_ack_encode(
                     partner[0], partner[1], mavlink.MAV_MISSION_UNSUPPORTED, mtype
                 )
             )
-
-
-def command_result(mission_result: int) -> int:
-    """MAV_RESULT for a re-plan's MAV_MISSION_RESULT: accepted, failed (no answer, stopped) or denied."""
-    if mission_result == mavlink.MAV_MISSION_ACCEPTED:
-        return mavlink.MAV_RESULT_ACCEPTED
-    return (
-        mavlink.MAV_RESULT_FAILED
-        if mission_result == mavlink.MAV_MISSION_ERROR
-        else mavlink.MAV_RESULT_DENIED
-    )
-
-
-def _deny(vehicle: MavlinkBridge, text: str) -> int:
-    vehicle.statustext(mavlink.MAV_SEVERITY_WARNING, f"refused: {text}")
-    return mavlink.MAV_RESULT_DENIED

@@ -307,3 +307,39 @@ def resume(mission: list[PlanPoint], state: AircraftState, turn: TurnLimits) -> 
     out = direct_to(state, (first.north, first.east, first.altitude), lambda _t: gs, turn, seq=first.seq)
     shift = out[-1].time - first.time
     return out + [replace(p, time=p.time + shift) for p in mission[1:]]
+
+
+KNOTS_PER_TURN = round(2 * math.pi / ORBIT_STEP)  # knots of one full hold orbit
+
+
+def orbit_period(points: list[PlanPoint]) -> float | None:
+    """Time of one turn when ``points`` end in at least one whole orbit (the same knots again one
+    turn later, not mission items), else None."""
+    k = KNOTS_PER_TURN
+    if len(points) <= k:
+        return None
+    tail = points[-k - 1 :]
+    first, last = tail[0], tail[-1]
+    closed = math.dist((first.north, first.east, first.altitude), (last.north, last.east, last.altitude))
+    if any(p.seq >= 0 for p in tail) or closed > 1.0 or not last.time > first.time:
+        return None
+    return last.time - first.time
+
+
+def continue_orbit(plan: list[PlanPoint], now: float, count: int) -> list[PlanPoint]:
+    """The knots of ``plan``'s closing orbit still ahead of ``now`` and then the same orbit flown on,
+    one period later each turn, until there are ``count`` (a hold that lasts: the orbit is periodic)."""
+    period = orbit_period(plan)
+    if period is None:
+        raise MissionRejected(mavlink.MAV_MISSION_ERROR, None, "the plan does not end in an orbit")
+    k = KNOTS_PER_TURN
+    turn = plan[-k:]  # one whole turn, the last knot the end of the plan
+    out = [p for p in plan if p.time > now + REPLAN_MIN_LEAD]
+    m = 0
+    while len(out) < count:
+        p = turn[m % k]
+        t = p.time + period * (m // k + 1)
+        if t > now + REPLAN_MIN_LEAD:
+            out.append(replace(p, time=t))
+        m += 1
+    return out[:count]
