@@ -20,8 +20,10 @@ from mavlink_bridge.manoeuvres import (
     SPEED_CHANGE_ACCEL,
     TurnLimits,
     change_altitude,
+    continue_orbit,
     direct_to,
     hold,
+    orbit_period,
     retime,
     speed_schedule,
     then_orbit,
@@ -114,6 +116,40 @@ def test_hold_orbit_is_a_circle_tangent_to_the_track_at_the_holding_turn_rate() 
         assert math.dist((p.north, p.east), centre) == pytest.approx(r, rel=1e-12)
         assert p.time - STATE.time == pytest.approx(k * ORBIT_STEP * r / 200.0, rel=1e-12)
     assert len(knots) == MAX_WAYPOINTS - 1 and all(p.seq == -1 and p.altitude == 5000.0 for p in knots)
+
+
+def test_continue_orbit_flies_on_the_same_circle_as_a_longer_hold_would() -> None:
+    # the reference: one hold orbit with 100 knots; continuing the 31-knot hold from late in its life must
+    # give exactly the knots (positions and times) of that longer orbit
+    long = hold(STATE, TURN, slots=100)
+    short = long[: MAX_WAYPOINTS - 1]
+    now = short[-10].time - 1.0  # ten knots left to fly
+    more = continue_orbit(short, now, MAX_WAYPOINTS - 1)
+    first = next(i for i, p in enumerate(long) if p.time > now + 5.0)  # the guidance drops the nearest 5 s
+    expected = long[first : first + MAX_WAYPOINTS - 1]
+    assert len(more) == MAX_WAYPOINTS - 1 and more[-1].time > short[-1].time + 2 * orbit_period(short) - 1e-6
+    for got, want in zip(more, expected):
+        assert (got.north, got.east, got.altitude) == pytest.approx(
+            (want.north, want.east, want.altitude), abs=1e-6
+        )
+        assert got.time == pytest.approx(want.time, abs=1e-6) and got.seq == -1
+    # continuing after the orbit ran out still gives knots ahead of now, on the same circle
+    late = continue_orbit(short, short[-1].time + 100.0, 8)
+    assert all(p.time > short[-1].time + 105.0 for p in late)
+    assert [p.time for p in late] == pytest.approx(
+        [p.time for p in long if p.time > short[-1].time + 105.0][:8], abs=1e-6
+    )
+
+
+def test_orbit_period_is_none_for_plans_that_do_not_end_in_a_whole_orbit() -> None:
+    knots = hold(STATE, TURN)
+    r = TURN.radius(200.0)
+    assert orbit_period(knots) == pytest.approx(2 * math.pi * r / 200.0, rel=1e-12)
+    assert orbit_period(knots[:8]) is None  # less than a whole turn
+    mission = [PlanPoint(p.north, p.east, p.altitude, p.time, i) for i, p in enumerate(knots)]
+    assert orbit_period(mission) is None  # mission items are never continued
+    with pytest.raises(MissionRejected, match="does not end in an orbit"):
+        continue_orbit(knots[:8], STATE.time, 31)
 
 
 @pytest.mark.parametrize(
