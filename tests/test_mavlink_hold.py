@@ -15,8 +15,8 @@ from mavlink_bridge.manoeuvres import orbit_period
 from mavlink_bridge.modes import Mode
 from mavlink_bridge.plan4d import PlanPoint
 
-HOLD_AT = 20.0  # s of simulation
-STOP_TIME = 1500.0  # s: beyond the end of the first hold plan (about 1190 s)
+HOLD_AT = 100.0  # s of simulation
+STOP_TIME = 2600.0  # s: well beyond the end of the first hold plan (about 1800 s)
 
 
 def records(flight: RealFlight) -> list:
@@ -39,6 +39,7 @@ def circle(points: list[tuple[float, ...]]) -> tuple[float, float, float]:
 def test_a_hold_is_continued_on_the_same_circle_past_the_end_of_its_first_plan() -> None:
     flight = RealFlight(realtime=1000.0, stop_time=STOP_TIME, udpin=False)
     try:
+        assert flight.gcs.recv("HEARTBEAT", 5.0) is not None
         flight.wait_until(HOLD_AT)
         ack = flight.gcs.command(mavlink.MAV_CMD_NAV_LOITER_UNLIM, timeout=10.0)
         assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED
