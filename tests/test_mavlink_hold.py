@@ -15,7 +15,7 @@ from mavlink_bridge.manoeuvres import orbit_period
 from mavlink_bridge.modes import Mode
 from mavlink_bridge.plan4d import PlanPoint
 
-HOLD_AT = 100.0  # s of simulation
+HOLD_AT = 200.0  # s of simulation: in cruise (the climb-out refuses a hold for thrust)
 STOP_TIME = 2600.0  # s: well beyond the end of the first hold plan (about 1800 s)
 
 
