@@ -6,6 +6,8 @@ answers every protocol, paces the streams in wall-clock time and hands changes t
 callables on its CommandQueue. A command's outcome comes back through ``_events``; a command the
 master has not picked up within ``command_timeout`` is withdrawn (it will not run later) and answered
 as failed, so the GCS always gets its answer and the simulation never waits on the network.
+What a command or a mission means for the flight (which 4-D plan, the plan and mode in force) is
+pilot.py's; this module is the link, the stream schedule and the wiring.
 """
 
 from __future__ import annotations
