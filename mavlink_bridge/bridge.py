@@ -28,7 +28,7 @@ from . import commands as cmds
 from .geo import GeoOrigin
 from .link import Link, Received
 from .missions import MISSION, MissionServer
-from .modes import Mode, custom_mode, decode
+from .modes import Mode, decode
 from .pilot import Pilot
 from .params import CONTROLLERS, STREAM_PARAM_IDS, ParamServer, ParamSpec, from_fmu, to_fmu
 from .plan4d import (
@@ -322,36 +322,12 @@ class MavlinkBridge:
         return Snapshot(t, row, self.index)
 
     def view(self) -> View:
+        """What the streams show now: the latest row, and the mode and mission state from the pilot."""
         snap = self.snapshot() if self.running or self.finished else None
         v = View(snap, self.origin, self.start_time, self.epoch_unix, self.running and not self.finished)
-        v.custom_mode = custom_mode(self.mode)
-        total = len(self.missions.stores[MISSION])
-        v.mission_total = total
-        if not self.plan or snap is None:
-            v.mission_state = mavlink.MISSION_STATE_NOT_STARTED if total else mavlink.MISSION_STATE_NO_MISSION
-            return v
-        k = self._target_index(snap)
-        if k < len(self.plan):
-            p = self.plan[k]
-            v.target = (p.north, p.east, p.altitude)
-        if self.mode != Mode.MISSION:
-            v.mission_seq = self.pilot.mission_seq_ahead(total)
-            v.mission_state = mavlink.MISSION_STATE_PAUSED
-        else:
-            items = [p.seq for p in self.plan[k:] if p.seq >= 0]
-            if items:
-                v.mission_seq, v.mission_state = items[0], mavlink.MISSION_STATE_ACTIVE
-            else:
-                last = [p.seq for p in self.plan if p.seq >= 0]
-                v.mission_seq, v.mission_state = (last[-1] if last else 0), mavlink.MISSION_STATE_COMPLETE
+        v.mission_total = len(self.missions.stores[MISSION])
+        self.pilot.show(v, None if snap is None else snap.time)
         return v
-
-    def _target_index(self, snap: Snapshot) -> int:
-        """0-based index into self.plan of the waypoint being flown to (len(plan) when all are passed)."""
-        k = 0
-        while k < len(self.plan) and self.plan[k].time <= snap.time:
-            k += 1
-        return k
 
     def can_build(self, name: str) -> bool:
         return name in (

@@ -35,7 +35,7 @@ from .manoeuvres import (
     then_orbit,
 )
 from .missions import FENCE_COMMANDS, MISSION, RALLY_COMMANDS, MissionServer
-from .modes import Mode
+from .modes import Mode, custom_mode
 from .params import ParamServer
 from .plan4d import (
     MAX_WAYPOINTS,
@@ -48,6 +48,7 @@ from .plan4d import (
     is_home_item,
     plan_from_items,
 )
+from .streams import View
 from .submit import Submission
 
 HOLD_TURNS_AHEAD = 2  # a hold is continued when no more than this many turns of it are left to fly
@@ -89,9 +90,34 @@ class Pilot:
         self.mode = mode
         self.host.watch_arrivals(tuple(p.time for p in points))
 
-    def mission_seq_ahead(self, total: int) -> int:
-        """The mission item a paused mission resumes at (the last item when none is left)."""
-        return self._mission_ahead[0].seq if self._mission_ahead else max(0, total - 1)
+    def show(self, v: View, now: float | None) -> None:
+        """Fill ``v`` with the mode, the waypoint flown to and the mission's state at ``now`` (None: no row)."""
+        v.custom_mode = custom_mode(self.mode)
+        total = v.mission_total
+        if not self.plan or now is None:
+            v.mission_state = mavlink.MISSION_STATE_NOT_STARTED if total else mavlink.MISSION_STATE_NO_MISSION
+            return
+        k = self.target_index(now)
+        if k < len(self.plan):
+            p = self.plan[k]
+            v.target = (p.north, p.east, p.altitude)
+        if self.mode != Mode.MISSION:  # a paused mission resumes at the item that was next
+            v.mission_seq = self._mission_ahead[0].seq if self._mission_ahead else max(0, total - 1)
+            v.mission_state = mavlink.MISSION_STATE_PAUSED
+        else:
+            items = [p.seq for p in self.plan[k:] if p.seq >= 0]
+            if items:
+                v.mission_seq, v.mission_state = items[0], mavlink.MISSION_STATE_ACTIVE
+            else:
+                last = [p.seq for p in self.plan if p.seq >= 0]
+                v.mission_seq, v.mission_state = (last[-1] if last else 0), mavlink.MISSION_STATE_COMPLETE
+
+    def target_index(self, now: float) -> int:
+        """0-based index into the plan of the waypoint being flown to (len(plan) when all are passed)."""
+        k = 0
+        while k < len(self.plan) and self.plan[k].time <= now:
+            k += 1
+        return k
 
     def _submit(self, sub: Submission) -> None:
         """Hand ``sub`` to the host, counting it until it is answered."""
