@@ -1,13 +1,12 @@
 """The MAVLink vehicle: an observer of the co-simulation and a source of commands for it.
 
 Threads: the master's thread calls ``start/step/stop/log`` (``step`` only copies the row into a
-lock-protected buffer and, rarely, posts an event: a plan verdict, a waypoint arrival); one background I/O thread owns the socket,
-answers every protocol, paces the streams in wall-clock time and hands changes to the master as
-callables on its CommandQueue. A command's outcome comes back through ``_events``; a command the
-master has not picked up within ``command_timeout`` is withdrawn (it will not run later) and answered
-as failed, so the GCS always gets its answer and the simulation never waits on the network.
-What a command or a mission means for the flight (which 4-D plan, the plan and mode in force) is
-pilot.py's; this module is the link, the stream schedule and the wiring.
+lock-protected buffer and, rarely, posts an event: a plan verdict, a waypoint arrival); one background
+I/O thread owns the socket, answers every protocol, paces the streams in wall-clock time and hands
+changes to the master as callables on its CommandQueue (handover.py: deadlines, verdicts; outcomes come
+back through ``_events``), so the GCS always gets its answer and the simulation never waits on the
+network. What a command or a mission means for the flight (which 4-D plan, the plan and mode in force)
+is pilot.py's; this module is the link, the stream schedule and the wiring.
 """
 
 from __future__ import annotations
@@ -26,6 +25,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from . import commands as cmds
 from .geo import GeoOrigin
+from .handover import Handover, Pending
 from .link import Link, Received
 from .missions import MISSION, MissionServer
 from .modes import Mode, decode
@@ -78,39 +78,6 @@ class BridgeOptions:
     params_per_tick: int = 4  # PARAM_VALUEs per I/O tick while listing (paced, ~400/s)
 
 
-class Pending:
-    """A callable handed to the master. Exactly one of run (master thread) or cancel (I/O thread) wins."""
-
-    def __init__(
-        self,
-        kind: str,
-        fn: Callable[[Any], Any],
-        on_done: Callable[["Pending"], None],
-        timeout: float,
-        context: Any = None,
-    ) -> None:
-        self.kind, self.fn, self.on_done, self.context = kind, fn, on_done, context
-        self.deadline = time.monotonic() + timeout
-        self.state = "queued"
-        self.result: Any = None
-        self.error: str | None = None
-        self._lock = threading.Lock()
-
-    def take(self) -> bool:
-        with self._lock:
-            if self.state != "queued":
-                return False
-            self.state = "running"
-            return True
-
-    def cancel(self) -> bool:
-        with self._lock:
-            if self.state != "queued":
-                return False
-            self.state = "cancelled"
-            return True
-
-
 class MavlinkBridge:
     """Observer + command source that shows the simulated aircraft to ground stations (and the Vehicle
     that commands.py acts on)."""
@@ -153,6 +120,14 @@ class MavlinkBridge:
         self._row: np.ndarray | None = None
         self._row_time = math.nan
         self._events: queue.SimpleQueue = queue.SimpleQueue()
+        self.handover = Handover(
+            commands,
+            self._events,
+            self.submitter,
+            self.options.command_timeout,
+            self.options.verdict_timeout,
+            self.stats,
+        )
         self._arrivals: tuple[int, tuple[float, ...]] | None = None  # (plan id, times), set by I/O thread
         self._arrival_state = (-1, 0)  # (plan id, next index), master thread only
         # I/O-thread state
@@ -164,7 +139,6 @@ class MavlinkBridge:
         self.start_time = 0.0
         self.epoch_unix = 0.0
         self._plan_id = 0
-        self._pending: list[Pending] = []
         self._in_progress: set[tuple] = set()  # commands waiting for their ACK (retries are ignored)
         self._statustext_id = 0
         self._stop = threading.Event()
@@ -292,7 +266,7 @@ class MavlinkBridge:
                 self.stats["handler_errors"] += 1
                 log.exception("mavlink bridge: error handling %s (ignored)", rx.msg.get_type())
         self._drain_events()
-        self._expire_pending()
+        self.handover.expire()
         self.missions.tick()
         self.params.tick()
         self._send_streams()
@@ -375,12 +349,9 @@ class MavlinkBridge:
             elif kind == "stop":
                 self._on_stop(ev[1])
             elif kind == "done":
-                pending: Pending = ev[1]
-                pending.on_done(pending)
-                if pending in self._pending and pending.kind != "plan":
-                    self._pending.remove(pending)
+                self.handover.done(ev[1])
             elif kind == "verdict":
-                self._on_verdict(ev[1], *ev[2])
+                self.handover.on_verdict(ev[1], *ev[2])
             elif kind == "arrival":
                 self._on_arrival(*ev[1:])
             elif kind == "log":
@@ -410,7 +381,7 @@ class MavlinkBridge:
                 if pid in self.params.values:
                     self.params.values[pid] = float(value)
         self.running = True
-        self._queue(
+        self.handover.queue(
             "refresh", self.params.read_guidance, self._on_params_read, self.options.command_timeout * 5
         )
         self.statustext(mavlink.MAV_SEVERITY_INFO, "fourd-cosim: simulation started")
@@ -422,13 +393,7 @@ class MavlinkBridge:
         )
         self.running = False
         self.send_stream("HEARTBEAT")
-        for p in list(self._pending):
-            if p.cancel():
-                self._pending.remove(p)
-                self._fail_pending(p, "the simulation stopped")
-            elif p.kind == "plan" and p.context.waiting:
-                self._pending.remove(p)
-                self._finish(p.context, mavlink.MAV_MISSION_ERROR, "the simulation stopped")
+        self.handover.stop("the simulation stopped")
         self.finished = True
 
     def watch_arrivals(self, times: tuple[float, ...]) -> None:
@@ -452,59 +417,6 @@ class MavlinkBridge:
         )
         self.stats["arrivals"] += 1
 
-    # ---- commands to the master --------------------------------------------------------------------
-    def _queue(
-        self,
-        kind: str,
-        fn: Callable[[Any], Any],
-        on_done: Callable[[Pending], None],
-        timeout: float | None = None,
-        context: Any = None,
-    ) -> Pending:
-        pending = Pending(
-            kind, fn, on_done, timeout if timeout is not None else self.options.command_timeout, context
-        )
-
-        def command(ctl: Any) -> None:
-            if not pending.take():
-                return
-            try:
-                pending.result = fn(ctl)
-            except MissionRejected as exc:
-                pending.error, pending.result = str(exc), exc
-            except ValueError as exc:  # MasterControl.set: the FMU's reason
-                pending.error = str(exc)
-            except Exception as exc:
-                pending.error = f"{type(exc).__name__}: {exc}"
-            pending.state = "done"
-            self._events.put(("done", pending))
-
-        self._pending.append(pending)
-        self.commands.put(command)
-        return pending
-
-    def _expire_pending(self) -> None:
-        now = time.monotonic()
-        for p in list(self._pending):
-            if now < p.deadline:
-                continue
-            if p.state == "queued" and p.cancel():
-                self._pending.remove(p)
-                self._fail_pending(p, "the simulation did not take the command in time")
-            elif p.kind == "plan" and p.state == "done" and p.context.waiting:
-                self._pending.remove(p)
-                self._finish(
-                    p.context, mavlink.MAV_MISSION_ERROR, "the guidance did not answer the new plan in time"
-                )
-
-    def _fail_pending(self, p: Pending, reason: str) -> None:
-        p.error = reason
-        self.stats["commands_timed_out"] += 1
-        if p.kind == "plan":
-            self._finish(p.context, mavlink.MAV_MISSION_ERROR, reason)
-        else:
-            p.on_done(p)
-
     def _on_params_read(self, p: Pending) -> None:
         if isinstance(p.result, dict):
             self.params.values.update(p.result)
@@ -516,7 +428,7 @@ class MavlinkBridge:
             ctl.set(spec.instance, spec.variable, to_fmu(spec, value))
             return from_fmu(spec, ctl.get(spec.instance, spec.variable))
 
-        self._queue("param", write, lambda p: done(p.result if p.error is None else None, p.error))
+        self.handover.queue("param", write, lambda p: done(p.result if p.error is None else None, p.error))
 
     # ---- plans: submission and verdict (submit.py) -------------------------------------------------
     def submit(self, sub: Submission) -> None:
@@ -531,31 +443,7 @@ class MavlinkBridge:
             sub.finish(exc.result, str(exc), sub)
             return
 
-        def done(p: Pending) -> None:
-            if p.error is not None:
-                if p in self._pending:
-                    self._pending.remove(p)
-                result = (
-                    p.result.result if isinstance(p.result, MissionRejected) else mavlink.MAV_MISSION_ERROR
-                )
-                self._finish(sub, result, p.error)
-                return
-            sub.waiting = True
-            p.deadline = time.monotonic() + self.options.verdict_timeout
-
-        self._queue("plan", lambda ctl: self.submitter.apply(sub, ctl), done, context=sub)
-
-    def _on_verdict(self, sub: Submission, result: int, reason: str) -> None:
-        for p in [p for p in self._pending if p.context is sub]:
-            self._pending.remove(p)
-        if sub.waiting:
-            self._finish(sub, result, reason)
-
-    def _finish(self, sub: Submission, result: int, reason: str) -> None:
-        if sub.done:
-            return
-        sub.waiting, sub.done = False, True
-        sub.finish(result, reason, sub)
+        self.handover.submit(sub)
 
     # ---- incoming messages -------------------------------------------------------------------------
     def _dispatch(self, rx: Received) -> None:
