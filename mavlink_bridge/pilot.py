@@ -82,7 +82,6 @@ class Pilot:
         self._mission_ahead: list[PlanPoint] = []  # mission waypoints to resume after a hold, RTL, go-to
         self._skip_home = False
         self._outstanding = 0  # submissions not answered yet
-        self.holds_extended = 0
 
     def set_plan(self, points: list[PlanPoint], mode: Mode) -> None:
         """``points`` are now flown in ``mode`` (the bridge reports their arrivals)."""
@@ -143,9 +142,7 @@ class Pilot:
             return continue_orbit(plan, st.time, MAX_WAYPOINTS - 1)
 
         def answer(result: int, reason: str) -> None:
-            if result == mavlink.MAV_MISSION_ACCEPTED:
-                self.holds_extended += 1
-            else:
+            if result != mavlink.MAV_MISSION_ACCEPTED:  # tried again at the next knot
                 self.host.statustext(mavlink.MAV_SEVERITY_WARNING, f"orbit not continued: {reason}")
 
         self._fly_plan("orbit continued", mode, build, answer)
