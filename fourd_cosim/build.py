@@ -186,7 +186,7 @@ def _finite(expr: str, where: str, what: str) -> float:
     """A number that must be given: NOMIN/NOMAX (unbounded) is an error here."""
     value = _number(expr, where)
     if value is None:
-        raise BuildError(f"{where}: {what} must be a number, not {expr}")
+        raise BuildError(f"{where}: {what} = {expr}: expected a number (NOMIN/NOMAX only open a min/max)")
     return value
 
 

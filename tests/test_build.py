@@ -92,6 +92,9 @@ def test_plant_and_guidance_declare_the_same_airframe_constants(fmu_of):
         ('FMU_REAL(a, parameter, fixed, 11.0, 0, 10, "m", "d")', "outside"),
         ('FMU_REAL(a, parameter, fixed, sqrt(2), 0, 10, "m", "d")', "not a numeric"),
         ('FMU_REAL(a, sideways, fixed, 1, 0, 10, "m", "d")', "unknown"),
+        ('FMU_REAL(a, parameter, fixed, NOMIN, NOMIN, NOMAX, "m", "d")', "start = NOMIN: expected a number"),
+        ('FMU_INT(a, parameter, fixed, NOMAX, 0, 10, "d")', "start = NOMAX: expected a number"),
+        ('FMU_REAL_ARRAY(a, NOMAX, output, continuous, 0, NOMIN, NOMAX, "m", "d")', "array size = NOMAX"),
     ],
 )
 def test_parse_variables_names_the_line_of_a_bad_declaration(tmp_path, line, message):
