@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Protocol
+from typing import Any, Callable, Protocol
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -219,7 +219,7 @@ def decode_flight(command: int, p: tuple[float, ...], is_int: bool, frame: int =
     return None
 
 
-def guided_item(msg: object, is_int: bool) -> Request:
+def guided_item(msg: Any, is_int: bool) -> Request:
     """ArduPilot's guided-mode request (what MAVProxy's ``guided`` and ``changealt`` send): a MISSION_ITEM or
     MISSION_ITEM_INT outside an upload with current = 2 (fly to x/y/z) or 3 (change altitude to z)."""
     frame, z = int(msg.frame), float(msg.z)

@@ -18,6 +18,7 @@ import struct
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -135,7 +136,7 @@ class SignatureChecker:
 class Received:
     """One decoded message, who sent it, and whether it carried a valid signature."""
 
-    msg: object
+    msg: Any  # a pymavlink MAVLink_message (pymavlink ships no type information)
     peer: tuple
     signed: bool
 

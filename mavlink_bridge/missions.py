@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Any, Callable
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -95,7 +95,7 @@ class MissionServer:
         )
 
     # -- upload --------------------------------------------------------------------------------------
-    def on_count(self, msg: object, partner: Partner, now: float | None = None) -> None:
+    def on_count(self, msg: Any, partner: Partner, now: float | None = None) -> None:
         now = time.monotonic() if now is None else now
         mtype = getattr(msg, "mission_type", MISSION)
         count = int(msg.count)
@@ -122,7 +122,7 @@ class MissionServer:
         self.upload = Upload(partner, mtype, count)
         self._request(now)
 
-    def on_item(self, msg: object, partner: Partner, is_int: bool, now: float | None = None) -> None:
+    def on_item(self, msg: Any, partner: Partner, is_int: bool, now: float | None = None) -> None:
         now = time.monotonic() if now is None else now
         up = self.upload
         mtype = getattr(msg, "mission_type", MISSION)
@@ -184,14 +184,14 @@ class MissionServer:
         self._request(now)
 
     # -- download, clear -----------------------------------------------------------------------------
-    def on_request_list(self, msg: object, partner: Partner) -> None:
+    def on_request_list(self, msg: Any, partner: Partner) -> None:
         mtype = getattr(msg, "mission_type", MISSION)
         if mtype not in self.stores:
             self._ack(partner, mavlink.MAV_MISSION_UNSUPPORTED, mtype)
             return
         self.send(self.mav.mission_count_encode(partner[0], partner[1], len(self.stores[mtype]), mtype))
 
-    def on_request(self, msg: object, partner: Partner, current_seq: int | None = None) -> None:
+    def on_request(self, msg: Any, partner: Partner, current_seq: int | None = None) -> None:
         mtype = getattr(msg, "mission_type", MISSION)
         store = self.stores.get(mtype)
         if store is None:
@@ -222,7 +222,7 @@ class MissionServer:
             )
         )
 
-    def on_clear_all(self, msg: object, partner: Partner) -> None:
+    def on_clear_all(self, msg: Any, partner: Partner) -> None:
         mtype = getattr(msg, "mission_type", MISSION)
         if mtype == ALL:
             types = list(self.stores)
@@ -243,7 +243,7 @@ class MissionServer:
         self._ack(partner, result, mtype)
 
 
-def item_from_msg(msg: object, is_int: bool) -> Item:
+def item_from_msg(msg: Any, is_int: bool) -> Item:
     """MISSION_ITEM_INT (or deprecated float MISSION_ITEM, degrees) -> Item with degE7 positions.
 
     QGC and MAVProxy send GLOBAL/GLOBAL_RELATIVE_ALT frames inside MISSION_ITEM_INT already scaled

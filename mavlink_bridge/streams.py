@@ -106,6 +106,13 @@ def time_boot_ms(view: View) -> int:
     return max(0, int(round((view.snap.time - view.start_time) * 1000.0)))
 
 
+def _row(view: View) -> Snapshot:
+    """The values row a state stream is built from; ``build`` sends none of them before the first row."""
+    if view.snap is None:
+        raise ValueError("view.snap = None: a state stream needs a values row (build() waits for one)")
+    return view.snap
+
+
 def euler_to_quaternion(phi: float, theta: float, psi: float) -> tuple[float, float, float, float]:
     """3-2-1 Euler angles -> unit quaternion (w, x, y, z), body-to-NED, as floats (fourd_cosim.frames)."""
     w, x, y, z = frames.euler_to_quaternion(phi, theta, psi)
@@ -136,7 +143,7 @@ def _cdeg(rad: float) -> int:
 
 def position(view: View) -> tuple[float, float, float]:
     """Vehicle (lat rad, lon rad, alt AMSL m); altitude from aircraft.altitude when present."""
-    s = view.snap
+    s = _row(view)
     a = s["aircraft.altitude"]
     alt = a if math.isfinite(a) else -_f(s["aircraft.down"])
     return ned_to_lla(view.origin, _f(s["aircraft.north"]), _f(s["aircraft.east"]), alt)
@@ -166,7 +173,7 @@ def system_time(mav: mavlink.MAVLink, view: View) -> list:
 
 
 def gps_raw_int(mav: mavlink.MAVLink, view: View) -> list:
-    s = view.snap
+    s = _row(view)
     lat, lon, alt = position(view)
     vn, ve = _f(s["aircraft.v_north"]), _f(s["aircraft.v_east"])
     cog, vel = bearing_distance(0.0, 0.0, vn, ve)
@@ -187,7 +194,7 @@ def gps_raw_int(mav: mavlink.MAVLink, view: View) -> list:
 
 
 def global_position_int(mav: mavlink.MAVLink, view: View) -> list:
-    s = view.snap
+    s = _row(view)
     lat, lon, alt = position(view)
     cm = lambda v: _clamp_int(_f(v) * 100, -32767, 32767)  # noqa: E731
     return [
@@ -206,7 +213,7 @@ def global_position_int(mav: mavlink.MAVLink, view: View) -> list:
 
 
 def attitude(mav: mavlink.MAVLink, view: View) -> list:
-    s = view.snap
+    s = _row(view)
     return [
         mav.attitude_encode(
             time_boot_ms(view),
@@ -221,7 +228,7 @@ def attitude(mav: mavlink.MAVLink, view: View) -> list:
 
 
 def attitude_quaternion(mav: mavlink.MAVLink, view: View) -> list:
-    s = view.snap
+    s = _row(view)
     w, x, y, z = euler_to_quaternion(_f(s["aircraft.phi"]), _f(s["aircraft.theta"]), _f(s["aircraft.psi"]))
     return [
         mav.attitude_quaternion_encode(
@@ -231,7 +238,7 @@ def attitude_quaternion(mav: mavlink.MAVLink, view: View) -> list:
 
 
 def vfr_hud(mav: mavlink.MAVLink, view: View) -> list:
-    s = view.snap
+    s = _row(view)
     _, _, alt = position(view)
     gs = math.hypot(_f(s["aircraft.v_north"]), _f(s["aircraft.v_east"]))
     heading = _clamp_int(math.degrees(_f(s["aircraft.psi"]) % (2 * math.pi)), 0, 359)
@@ -243,7 +250,7 @@ def vfr_hud(mav: mavlink.MAVLink, view: View) -> list:
 
 
 def local_position_ned(mav: mavlink.MAVLink, view: View) -> list:
-    s = view.snap
+    s = _row(view)
     return [
         mav.local_position_ned_encode(
             time_boot_ms(view),
@@ -259,7 +266,7 @@ def local_position_ned(mav: mavlink.MAVLink, view: View) -> list:
 
 def nav_controller_output(mav: mavlink.MAVLink, view: View) -> list:
     """Guidance setpoints as a GCS shows them: nav roll/pitch/bearing, distance and errors to the target."""
-    s = view.snap
+    s = _row(view)
     n, e = _f(s["aircraft.north"]), _f(s["aircraft.east"])
     if view.target is not None:
         tn, te, talt = view.target
@@ -286,7 +293,7 @@ def nav_controller_output(mav: mavlink.MAVLink, view: View) -> list:
 
 
 def attitude_target(mav: mavlink.MAVLink, view: View) -> list:
-    s = view.snap
+    s = _row(view)
     q = euler_to_quaternion(_f(s["guidance.phi_ref"]), _f(s["guidance.theta_ref"]), _f(s["guidance.psi_ref"]))
     ignore_rates = (
         mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
@@ -307,7 +314,7 @@ def attitude_target(mav: mavlink.MAVLink, view: View) -> list:
 
 
 def position_target_local_ned(mav: mavlink.MAVLink, view: View) -> list:
-    s = view.snap
+    s = _row(view)
     mask = (
         mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE
         | mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE
@@ -363,7 +370,7 @@ def home_position(mav: mavlink.MAVLink, view: View) -> list:
 
 def wind_cov(mav: mavlink.MAVLink, view: View) -> list:
     """Mean wind as a NED velocity (where the air moves to), m/s."""
-    s = view.snap
+    s = _row(view)
     _, _, alt = position(view)
     nan = float("nan")
     return [
@@ -396,7 +403,7 @@ NAMED_VALUES = (
 
 def named_value_float(mav: mavlink.MAVLink, view: View) -> list:
     """4-D adherence (there is no standard ETA field): ETA_ERR in s, deviations in m, plan status."""
-    s = view.snap
+    s = _row(view)
     ms = time_boot_ms(view)
     return [
         mav.named_value_float_encode(ms, name.encode(), s[col]) for name, col in NAMED_VALUES if s.has(col)
