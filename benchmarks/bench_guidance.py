@@ -31,46 +31,11 @@ sys.path.insert(0, str(ROOT))
 
 from fourd_cosim.build import build_fmu  # noqa: E402
 
-DEFAULT_PLAN = [
-    (0.0, 0.0, 5000.0, 0.0),
-    (24000.0, 6000.0, 5300.0, 125.0),
-    (44000.0, 22000.0, 5700.0, 255.0),
-    (60000.0, 44000.0, 6000.0, 395.0),
-]
-DEFAULT_INITIAL = dict(airspeed_0=200.0, altitude_0=5000.0, heading_0=0.2450, flight_path_angle_0=0.0)
-PLANT = [
-    "north",
-    "east",
-    "down",
-    "altitude",
-    "v_north",
-    "v_east",
-    "v_down",
-    "u",
-    "v",
-    "w",
-    "p",
-    "q",
-    "r",
-    "phi",
-    "theta",
-    "psi",
-    "airspeed",
-    "alpha",
-    "beta",
-    "mach",
-    "load_factor",
-    "accel_x",
-    "accel_y",
-    "accel_z",
-    "elevator",
-    "aileron",
-    "rudder",
-    "throttle",
-    "thrust",
-]
-COMMANDS = ["elevator_cmd", "aileron_cmd", "rudder_cmd", "throttle_cmd"]
-GUST = ["gust_u", "gust_v", "gust_w", "gust_p", "gust_q", "gust_r", "wind_north", "wind_east", "wind_down"]
+from fourd_cosim.testing.guidance_rig import COMMANDS, GUST  # noqa: E402
+from fourd_cosim.testing.guidance_rig import INITIAL as DEFAULT_INITIAL  # noqa: E402
+from fourd_cosim.testing.guidance_rig import PLANT_OUTPUTS as PLANT  # noqa: E402
+from fourd_cosim.testing.guidance_rig import WAYPOINTS as DEFAULT_PLAN  # noqa: E402
+
 GLOG = [
     "phi_ref",
     "theta_ref",

@@ -24,14 +24,21 @@ import socket
 import sys
 import tempfile
 import time
-import tomllib
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .scenario import DEFAULT_SCENARIO, INSTANCES, SCENARIO_DIR, Scenario, ScenarioError, parse_scenario
+from .scenario import (
+    DEFAULT_SCENARIO,
+    INSTANCES,
+    SCENARIO_DIR,
+    Scenario,
+    ScenarioError,
+    parse_scenario,
+    read_toml,
+)
 
 log = logging.getLogger(__name__)
 
@@ -413,24 +420,6 @@ def _traces(file: str, raw: Any) -> TraceSpec | None:
     ):
         raise _spec_error(file, "traces.interval", interval, "a positive number of seconds")
     return TraceSpec(tuple(variables), None if interval is None else float(interval))
-
-
-def read_toml(path: str | Path, what: str = "scenario") -> dict[str, Any]:
-    """A TOML file's document; ScenarioError naming the file when missing, not UTF-8 or not TOML.
-
-    The same reading as ``scenario.load_scenario``; to move into scenario.py (its owner's file, being
-    rewritten on another branch) as the one home for both (/work/coord/NOTES.md)."""
-    p, file = Path(path), str(path)
-    if not p.is_file():
-        raise ScenarioError(file, "<file>", file, f"an existing {what} file")
-    try:
-        return tomllib.loads(p.read_text(encoding="utf-8"))
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(file, "<file>", str(exc), "a UTF-8 text file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(file, "<toml syntax>", str(exc), "valid TOML") from None
-    except RecursionError:  # tomllib recurses per nesting level of arrays / inline tables
-        raise ScenarioError(file, "<toml syntax>", "arrays or tables nested too deep", "valid TOML") from None
 
 
 def load_spec(path: str | Path) -> CampaignSpec:

@@ -895,21 +895,27 @@ def resolve_scenario(name: str | Path) -> Path:
     )
 
 
-def load_scenario(path: str | Path, aircraft_dir: Path | None = None) -> Scenario:
-    """Read and check a scenario TOML file, or a shipped scenario by name (ScenarioError on any problem)."""
-    p = resolve_scenario(path)
-    file = str(p)
+def read_toml(path: str | Path, what: str = "scenario") -> dict[str, Any]:
+    """A TOML file's document; ScenarioError naming the file when missing, not UTF-8 or not TOML
+    (the reading of every user file: scenarios, campaign specs)."""
+    p, file = Path(path), str(path)
     if not p.is_file():
-        raise ScenarioError(file, "<file>", file, "an existing scenario file")
+        raise ScenarioError(file, "<file>", file, f"an existing {what} file")
     try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
+        return tomllib.loads(p.read_text(encoding="utf-8"))
     except UnicodeDecodeError as exc:
         raise ScenarioError(file, "<file>", str(exc), "a UTF-8 text file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(file, "<toml syntax>", str(exc), "valid TOML") from None
     except RecursionError:  # tomllib recurses per nesting level of arrays / inline tables
         raise ScenarioError(file, "<toml syntax>", "arrays or tables nested too deep", "valid TOML") from None
-    return parse_scenario(data, file, p.resolve().parent, aircraft_dir)
+
+
+def load_scenario(path: str | Path, aircraft_dir: Path | None = None) -> Scenario:
+    """Read and check a scenario TOML file, or a shipped scenario by name (ScenarioError on any problem)."""
+    p = resolve_scenario(path)
+    data = read_toml(p)
+    return parse_scenario(data, str(p), p.resolve().parent, aircraft_dir)
 
 
 def default_scenario(aircraft_dir: Path | None = None) -> Scenario:
