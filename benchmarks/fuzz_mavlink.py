@@ -892,6 +892,8 @@ def real_campaign(
         return snap.time if snap is not None else math.nan
 
     def fmu_state() -> dict:
+        from fourd_cosim.testing.mavlink_gcs import GUIDANCE_STATE
+
         box: dict = {}
         done = threading.Event()
 
@@ -928,25 +930,6 @@ def real_campaign(
         results_compared_until=t_cmp,
     )
     return result
-
-
-GUIDANCE_STATE = [
-    "plan_revision",
-    "n_waypoints",
-    "controller",
-    "K_L",
-    "K_V",
-    "K_S",
-    "tau_v",
-    "max_heading_correction",
-    "max_path_correction",
-    "max_speed_correction",
-    "load_factor_max",
-    "airspeed_min",
-    "airspeed_max",
-    "nid_zeta",
-    "nid_response_time",
-] + [f"wp_{c}[{i}]" for c in ("north", "east", "altitude", "time") for i in range(1, 6)]
 
 
 def _answers(gcs) -> bool:

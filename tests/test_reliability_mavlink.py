@@ -37,25 +37,10 @@ from fourd_cosim.testing.row_digest import RowDigest  # noqa: E402
 from mavlink_bridge import attach  # noqa: E402
 from fourd_cosim.testing.mavlink_fakesim import FakeSim  # noqa: E402
 from mavlink_bridge.geo import GeoOrigin, ned_to_lla  # noqa: E402
-from fourd_cosim.testing.mavlink_gcs import Gcs, mav  # noqa: E402
+from fourd_cosim.testing.mavlink_gcs import GUIDANCE_STATE, Gcs, mav  # noqa: E402
 
 PACKETS = 2500
-GUIDANCE_VARS = [
-    "plan_revision",
-    "n_waypoints",
-    "K_L",
-    "K_V",
-    "K_S",
-    "tau_v",
-    "max_heading_correction",
-    "max_path_correction",
-    "max_speed_correction",
-    "load_factor_max",
-    "airspeed_min",
-    "airspeed_max",
-    "nid_zeta",
-    "nid_response_time",
-] + [f"wp_{c}[{i}]" for c in ("north", "east", "altitude", "time") for i in range(1, 6)]
+GUIDANCE_VARS = [v for v in GUIDANCE_STATE if v != "controller"]
 
 
 class Flight:

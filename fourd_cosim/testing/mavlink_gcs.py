@@ -164,3 +164,24 @@ class Gcs:
 
     def close(self) -> None:
         self.conn.close()
+
+
+# The guidance's plan, gains and limits: what a MAVLink fuzz must leave unchanged when it sends nothing valid
+# (benchmarks/fuzz_mavlink.py, tests/test_reliability_mavlink.py).
+GUIDANCE_STATE = [
+    "plan_revision",
+    "n_waypoints",
+    "controller",
+    "K_L",
+    "K_V",
+    "K_S",
+    "tau_v",
+    "max_heading_correction",
+    "max_path_correction",
+    "max_speed_correction",
+    "load_factor_max",
+    "airspeed_min",
+    "airspeed_max",
+    "nid_zeta",
+    "nid_response_time",
+] + [f"wp_{c}[{i}]" for c in ("north", "east", "altitude", "time") for i in range(1, 6)]
