@@ -1,28 +1,33 @@
 """Throughput of campaigns on Dask: flights per second with 1 and 2 workers, and Dask's cost per flight.
 
     python benchmarks/bench_campaign.py                        # 200 default flights (NID, 420 s, metrics only)
-    python benchmarks/bench_campaign.py --flights 6 --stop-time 60    # a quick check that it works
+    python benchmarks/bench_campaign.py --flights 12 --rounds 2 --stop-time 60    # a quick check that it works
 
-Not a test. Every variant flies the same runs (the built-in default scenario, NID, seeds 1..N, metrics
-only: no traces, no results.csv), one variant after the other in this script:
+Not a test. Every variant flies the same runs (the built-in default scenario, NID, metrics only: no
+traces, no results.csv), in this script:
 
 * in-process:  ``fourd_cosim.campaign.fly`` called in a loop in this process: the same flight, metrics
                observer included, without Dask (the reference);
 * 1 worker:    ``run_campaign`` on a LocalCluster of one single-threaded worker process;
 * 2 workers:   the same with two.
 
-Dask's overhead per flight is measured in pairs, so that a change of the machine's load between the
-variants cancels: each of ``--pairs`` flights is flown in-process, then submitted to the 1-worker
-cluster and waited for (submission, scheduling, the flight in the worker, the row back: everything a
-campaign adds); overhead = median over the pairs of (Dask time / in-process time) - 1. Throughput:
-``run_campaign`` over all flights with 1 and with 2 workers (clusters started before the clock starts,
-no report written), flights per second = flights / (first submission .. last row); scaling = the ratio.
-Both need an idle machine: on a shared one the scaling figure is meaningless.
+The flights (seeds 1..N) are split into ``--rounds`` rounds; each round flies its seeds in the three
+variants one after the other, in the order in-process, 1, 2 workers and then reversed in the next round
+(both clusters started once, before the clock starts), so that a change of the machine's speed between
+variants (a shared host's CPU varies by tens of per cent from one minute to the next) cancels within a
+round and a steady drift over two. Per round: overhead = (1-worker campaign time / in-process time) - 1,
+scaling = 1-worker time / 2-worker time; a campaign's time is ``CampaignResult.flying_time``, first
+submission .. last row (set-up, the table and the report are outside it: they do not grow with the
+runs). The figures are the medians over the rounds, with the totals beside them. The no-op round trip
+and a paired measurement (one flight at a time in-process, then the same flight submitted alone to the
+1-worker cluster and waited for: what a single submission costs, without a campaign's pipelining) are
+printed as well. Scaling needs an idle machine.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import statistics
@@ -30,6 +35,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any, Sequence
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT)]
@@ -96,72 +102,115 @@ def paired(runs, fmus, spec, pairs: int) -> list[tuple[float, float]]:
         cluster.close()
 
 
-def on_dask(spec, prepared, workers: int) -> tuple[float, float, list[float]]:
-    """(cluster start-up s, campaign wall s, per-flight wall s measured inside the workers)."""
+def clusters(workers: Sequence[int], fmus) -> dict[int, tuple[Any, Any]]:
+    """A started LocalCluster and its Client per worker count, warmed up by one flight on each worker."""
     import distributed
 
-    t0 = time.perf_counter()
-    cluster = cp.local_cluster(workers)
-    client = distributed.Client(cluster)
-    client.wait_for_workers(workers)
-    startup = time.perf_counter() - t0
-    try:
-        with tempfile.TemporaryDirectory(prefix="bench-campaign-") as tmp:
-            t1 = time.perf_counter()
-            res = cp.run_campaign(spec, tmp, client=client, progress=False, prepared=prepared, report=False)
-            wall = time.perf_counter() - t1
-            assert res.complete and res.counts["finished"] == res.total, res
-            inner = [w for w in cp.read_table(tmp)["wall_time"] if w is not None]
-    finally:
-        client.close()
-        cluster.close()
-    return startup, wall, inner
+    out = {}
+    for w in workers:
+        cluster = cp.local_cluster(w)
+        client = distributed.Client(cluster)
+        client.wait_for_workers(w)
+        out[w] = (cluster, client)
+    return out
+
+
+def on_dask(spec, prepared, client) -> tuple[float, list[float]]:
+    """(campaign flying time s, per-flight wall s measured inside the workers) of one campaign."""
+    with tempfile.TemporaryDirectory(prefix="bench-campaign-") as tmp:
+        res = cp.run_campaign(spec, tmp, client=client, progress=False, prepared=prepared, report=False)
+        assert res.complete and res.counts["finished"] == res.total, res
+        inner = [w for w in cp.read_table(tmp)["wall_time"] if w is not None]
+    return float(res.flying_time or math.nan), inner
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--flights", type=int, default=200)
+    ap.add_argument("--rounds", type=int, default=10, help="rounds the flights are split into (default 10)")
     ap.add_argument("--stop-time", type=float, default=420.0, help="s of simulated flight (default 420)")
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
-    ap.add_argument("--pairs", type=int, default=40, help="flights of the paired overhead measurement")
+    ap.add_argument(
+        "--pairs", type=int, default=20, help="flights of the paired single-submission measurement"
+    )
     args = ap.parse_args(argv)
     spec = _spec(args.flights, args.stop_time)
     prepared = cp.prepare(spec)
     runs, fmus = prepared
     print(
-        f"# bench_campaign: {len(runs)} flights of {args.stop_time:g} s (default scenario, NID, metrics only)"
+        f"# bench_campaign: {len(runs)} flights of {args.stop_time:g} s (default scenario, NID, metrics only), "
+        f"{args.rounds} rounds"
     )
     print(
         f"# {platform.node()}, {os.cpu_count()} CPUs, python {platform.python_version()}, "
         f"load average {os.getloadavg()[0]:.1f} at start"
     )
     in_process(runs[:1], fmus, spec)  # warm-up (imports, first FMU load), as a worker's first flight
-    ref = in_process(runs, fmus, spec)
-    per_flight = statistics.fmean(ref)
-    print(
-        f"in-process      {len(ref) / sum(ref):7.3f} flights/s   {per_flight:7.3f} s per flight "
-        f"(median {statistics.median(ref):.3f})"
-    )
-    fps = {}
-    for w in args.workers:
-        startup, wall, inner = on_dask(spec, prepared, w)
-        fps[w] = len(runs) / wall
-        line = (
-            f"{w} worker(s)     {fps[w]:7.3f} flights/s   {wall / len(runs) * w:7.3f} s per flight per worker "
-            f"(in the worker {statistics.fmean(inner):.3f}); cluster start {startup:.1f} s"
+    pool = clusters(args.workers, fmus)
+    try:
+        warm = _spec(2 * max(args.workers), args.stop_time)  # each worker's first flight imports and loads
+        for _, client in pool.values():
+            on_dask(warm, cp.prepare(warm), client)
+        size = -(-len(runs) // args.rounds)
+        t_ref: list[float] = []
+        t_dask: dict[int, list[float]] = {w: [] for w in args.workers}
+        inner: dict[int, list[float]] = {w: [] for w in args.workers}
+        flights_ref: list[float] = []
+        for k in range(args.rounds):
+            chunk = runs[k * size : (k + 1) * size]
+            if not chunk:
+                break
+            order: list[int | None] = [None, *pool]  # None: in-process
+            for variant in order if k % 2 == 0 else order[::-1]:  # ABC, CBA, ...: a steady drift cancels
+                if variant is None:
+                    ref = in_process(chunk, fmus, spec)
+                    flights_ref += ref
+                    t_ref.append(sum(ref))
+                else:
+                    flying, ins = on_dask(spec, (chunk, fmus), pool[variant][1])
+                    t_dask[variant].append(flying)
+                    inner[variant] += ins
+            line = f"round {k + 1}: {len(chunk)} flights, in-process {len(chunk) / t_ref[-1]:.2f}/s"
+            for w in args.workers:
+                line += f", {w} worker(s) {len(chunk) / t_dask[w][-1]:.2f}/s"
+            print(line, flush=True)
+        n = len(flights_ref)
+        print(
+            f"in-process      {n / sum(t_ref):7.3f} flights/s   {statistics.fmean(flights_ref):7.3f} s per flight "
+            f"(median {statistics.median(flights_ref):.3f})"
         )
-        print(line)
+        for w in args.workers:
+            print(
+                f"{w} worker(s)     {n / sum(t_dask[w]):7.3f} flights/s   "
+                f"{sum(t_dask[w]) / n * w:7.3f} s per flight per worker (in the worker {statistics.fmean(inner[w]):.3f})"
+            )
+        if 1 in t_dask:
+            over = [d / r - 1.0 for d, r in zip(t_dask[1], t_ref)]
+            print(
+                f"Dask overhead per flight in a campaign (1 worker against in-process): "
+                f"{100.0 * statistics.median(over):+.1f} % (median of {len(over)} rounds; "
+                f"{100.0 * min(over):+.1f} % .. {100.0 * max(over):+.1f} %; totals "
+                f"{100.0 * (sum(t_dask[1]) / sum(t_ref) - 1.0):+.1f} %)"
+            )
+        if 1 in t_dask and 2 in t_dask:
+            sc = [a / b for a, b in zip(t_dask[1], t_dask[2])]
+            print(
+                f"scaling 2 workers / 1 worker: {statistics.median(sc):.2f}x (median of {len(sc)} rounds; "
+                f"{min(sc):.2f} .. {max(sc):.2f}; totals {sum(t_dask[1]) / sum(t_dask[2]):.2f}x)"
+            )
+    finally:
+        for cluster, client in pool.values():
+            client.close()
+            cluster.close()
     pairs = paired(runs, fmus, spec, args.pairs)
     ratios = [d / p for p, d in pairs]
     extra = [d - p for p, d in pairs]
     print(
-        f"paired, {len(pairs)} flights: Dask overhead per flight {100.0 * (statistics.median(ratios) - 1.0):+.1f} % "
+        f"paired, {len(pairs)} single submissions: {100.0 * (statistics.median(ratios) - 1.0):+.1f} % "
         f"(median of the ratios; quartiles {100.0 * (statistics.quantiles(ratios, n=4)[0] - 1.0):+.1f} % .. "
         f"{100.0 * (statistics.quantiles(ratios, n=4)[2] - 1.0):+.1f} %), "
         f"median {1000.0 * statistics.median(extra):+.0f} ms per flight"
     )
-    if 1 in fps and 2 in fps:
-        print(f"scaling 2 workers / 1 worker: {fps[2] / fps[1]:.2f}x")
     print(f"# load average {os.getloadavg()[0]:.1f} at the end")
     return 0
 

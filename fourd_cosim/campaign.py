@@ -847,9 +847,30 @@ def _sigint_plugin():
 
 
 def dask_config() -> dict[str, Any]:
-    """Scheduler settings for campaigns: one task per worker thread at a time (so a dying worker takes
-    only the run it was flying), and no retry by the scheduler (the campaign retries a run once)."""
-    return {"distributed.scheduler.allowed-failures": 0, "distributed.scheduler.worker-saturation": 1.0}
+    """Dask settings for campaigns (the LocalCluster's scheduler, nannies and workers; docs/campaigns.md §2).
+
+    No retry by the scheduler (the campaign retries a run once). Two tasks per worker thread, so that a
+    worker starts its next flight as soon as one ends instead of waiting a scheduler round trip (a death
+    is still charged only to the run that was flying: ``_execute``). And none of the services a campaign
+    of CPU-bound flights does not use, which take CPU from the flights on a small machine: the workers'
+    statistical profiler (it samples every thread every 10 ms for a dashboard we do not start), work
+    stealing (queued tasks are assigned as workers free up), memory and system monitors polled ten and
+    two times a second, and the event-loop "tick" every 20 ms in the scheduler, each nanny and each worker
+    (it only measures how late the loop is, to warn when it blocks for seconds; at 20 ms an idle
+    two-worker cluster spent 5 % of a core on it in the client process and 3 % in each worker). The
+    nanny's MALLOC_TRIM_THRESHOLD_ is not set for the workers: a fixed trim threshold turns glibc's
+    adaptive mmap threshold off, so every block of rows a flight allocates (~140 kB) became a fresh mmap
+    with its page faults, 5 % more CPU per flight (``perf stat``); a flight's memory is constant anyway."""
+    return {
+        "distributed.scheduler.allowed-failures": 0,
+        "distributed.scheduler.worker-saturation": 2.0,
+        "distributed.scheduler.work-stealing": False,
+        "distributed.worker.profile.enabled": False,
+        "distributed.worker.memory.monitor-interval": "1s",
+        "distributed.admin.system-monitor.interval": "2s",
+        "distributed.admin.tick.interval": "1s",
+        "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,  # None: not set (Dask's rule)
+    }
 
 
 def local_cluster(n_workers: int):
@@ -1056,6 +1077,7 @@ class CampaignResult:
     interrupted: bool
     out_dir: Path
     wall_time: float
+    flying_time: float | None = None  # first submission .. last row recorded (no set-up, table or report)
 
     @property
     def complete(self) -> bool:
@@ -1169,7 +1191,7 @@ def run_campaign(
     blobs = fmu_blobs(fmus)
     manifest = {m: (name, sha) for m, (name, sha, _) in blobs.items()}
     executor = "none"
-    ran, interrupted = 0, False
+    ran, interrupted, flying_s = 0, False, None
     cluster = own_client = None
     try:
         if todo:
@@ -1189,7 +1211,7 @@ def run_campaign(
                 executor = f"client {getattr(client, 'scheduler', None) and client.scheduler.address}"
             client.register_plugin(_fmu_plugin_class()(blobs), name="fourd-cosim-fmus")
             _write_campaign_json(out, spec, identity, runs, journal, executor)
-            ran, interrupted = _execute(
+            ran, interrupted, flying_s = _execute(
                 client, spec, todo, manifest, tuple(observers), out, runs, journal, progress
             )
     except KeyboardInterrupt:
@@ -1217,6 +1239,7 @@ def run_campaign(
         interrupted=interrupted,
         out_dir=out,
         wall_time=time.perf_counter() - wall0,
+        flying_time=flying_s,
     )
 
 
@@ -1266,8 +1289,9 @@ def _execute(
     runs: Sequence[Run],
     journal: dict[str, Any],
     progress: bool,
-) -> tuple[int, bool]:
-    """Keep about two runs per worker thread submitted, record each result as it comes.
+) -> tuple[int, bool, float]:
+    """Keep about two runs per worker thread submitted, record each result as it comes; (runs recorded,
+    interrupted, seconds from the first submission to the last row).
 
     A worker that dies makes Dask fail every task it held (``KilledWorker``), the one it was flying and
     any waiting on it. Each flight announces itself when it starts (``STARTED_TOPIC``), so the campaign
@@ -1308,6 +1332,7 @@ def _execute(
             threads["at"] = time.monotonic()
         return 2 * int(threads["n"])
 
+    t_first = time.perf_counter()
     ac = as_completed([submit(queue.pop(), 1) for _ in range(min(window(), len(queue)))])
     bar = tqdm(
         total=len(todo), unit="run", desc=spec.name, disable=not progress, file=sys.stderr, dynamic_ncols=True
@@ -1366,12 +1391,12 @@ def _execute(
                 last_table = time.monotonic()
     except KeyboardInterrupt:
         client.cancel(list(pending))
-        return done, True
+        return done, True, time.perf_counter() - t_first
     finally:
         client.unsubscribe_topic(STARTED_TOPIC)
         bar.close()
         journal_file.close()
-    return done, False
+    return done, False, time.perf_counter() - t_first
 
 
 # ---- estimates --------------------------------------------------------------------------------------
