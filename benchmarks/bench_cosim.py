@@ -19,7 +19,12 @@ the figures into docs/performance.md unless --no-write.
                 The least a Python master can do per step.
 * libcosim:     libcosimpy on the exported SSP directory: ``execution.step(N)``, one native call
 * Ecos:         ecospy on the exported SSP: ``init(parameter_set=NAME)`` then ``step(N)``, one native call
-* fly:          the whole ``fourd-cosim fly -q`` process (imports, build check, set-up, loop, results.csv)
+* fly:          the whole ``fourd-cosim fly -q`` process (imports, build check, set-up, loop, results.csv),
+                pinned to the benchmark's CPU like the rest, and free (all CPUs, as a user runs it: the
+                results writer's thread then has a core of its own); also for a 1-hour flight
+                (``--stop-time 3600``) against the loop alone of the same flight. The processes run
+                with bytecode caching on (PYTHONDONTWRITEBYTECODE removed: an installed package has its
+                .pyc files; without them every start compiles our modules again, ~0.1 s here).
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ import ctypes
 import datetime
 import os
 import platform
+import shutil
 import statistics
 import sys
 import tempfile
@@ -233,14 +239,19 @@ def fly_has_parquet() -> bool:
     )
 
 
-def time_fly(controller: str, loop: str, tmp: Path, cpu: int, *extra: str) -> float:
-    """Wall seconds of the whole ``fourd-cosim fly -q`` process (pinned like the rest)."""
+def _user_env() -> dict[str, str]:
+    """The environment of a user's process: bytecode caching on (see the module docstring)."""
+    return {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
+def time_fly(controller: str, loop: str, tmp: Path, cpus: str, *extra: str) -> float:
+    """Wall seconds of the whole ``fourd-cosim fly -q`` process, on the CPUs ``cpus`` (taskset list)."""
     import subprocess
 
     cmd = [
         "taskset",
         "-c",
-        str(cpu),
+        cpus,
         sys.executable,
         "-m",
         "fourd_cosim",
@@ -255,7 +266,7 @@ def time_fly(controller: str, loop: str, tmp: Path, cpu: int, *extra: str) -> fl
         *extra,
     ]
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=_user_env())
     dt = time.perf_counter() - t0
     if proc.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} exited {proc.returncode}: {proc.stderr[-2000:]}")
@@ -271,7 +282,7 @@ def time_import() -> float:
         "fourd_cosim.system, fourd_cosim.build"
     )
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, env=_user_env())
     return time.perf_counter() - t0
 
 
@@ -301,9 +312,11 @@ KEYS = (
     "libcosim",
     "ecos",
     "fly_native",
+    "fly_free",
     "fly_parquet",
     "fly_python",
 )
+LONG_S = 3600.0  # the long flight of the fly / loop ratio: one hour
 
 
 def bench_controller(controller: str, repeat: int, tmp: Path, cpu: int) -> dict:
@@ -319,6 +332,11 @@ def bench_controller(controller: str, repeat: int, tmp: Path, cpu: int) -> dict:
     parquet = fly_has_parquet()
     samples: dict[str, list[float]] = {k: [] for k in KEYS if parquet or k != "fly_parquet"}
     lc_setup, ecos_setup, imports = [], [], []
+    long_system = system_from_scenario(with_overrides(scn, stop_time=LONG_S), build_all())
+    n_long = round(LONG_S / system.step_size)
+    long: dict[str, list[float]] = {"native": [], "fly_free": []}
+    every = f"0-{(os.cpu_count() or 1) - 1}"
+    time_fly(controller, "native", tmp / f"fly-{controller}-warm", every)  # writes the .pyc files
     for r in range(repeat):
         samples["native"].append(time_master(system, "gauss-seidel", "native"))
         samples["python"].append(time_master(system, "gauss-seidel", "python"))
@@ -334,12 +352,23 @@ def bench_controller(controller: str, repeat: int, tmp: Path, cpu: int) -> dict:
         ecos_setup.append(s)
         samples["ecos"].append(dt)
         samples["python_jacobi"].append(time_master(system, "jacobi", "python"))
-        samples["fly_native"].append(time_fly(controller, "native", tmp / f"fly-{controller}-{r}n", cpu))
-        samples["fly_python"].append(time_fly(controller, "python", tmp / f"fly-{controller}-{r}p", cpu))
+        samples["fly_native"].append(time_fly(controller, "native", tmp / f"fly-{controller}-{r}n", str(cpu)))
+        samples["fly_free"].append(time_fly(controller, "native", tmp / f"fly-{controller}-{r}f", every))
+        samples["fly_python"].append(time_fly(controller, "python", tmp / f"fly-{controller}-{r}p", str(cpu)))
         if parquet:
             samples["fly_parquet"].append(
-                time_fly(controller, "native", tmp / f"fly-{controller}-{r}q", cpu, "--format", "parquet")
+                time_fly(
+                    controller, "native", tmp / f"fly-{controller}-{r}q", str(cpu), "--format", "parquet"
+                )
             )
+        long["native"].append(time_master(long_system, "gauss-seidel", "native"))
+        long["fly_free"].append(
+            time_fly(
+                controller, "native", tmp / f"fly-{controller}-{r}L", every, "--stop-time", f"{LONG_S:g}"
+            )
+        )
+        for d in tmp.glob(f"fly-{controller}-{r}*"):  # 1 h of results.csv is 200 MB
+            shutil.rmtree(d, ignore_errors=True)
         imports.append(time_import())
         print(
             f"  {controller} repeat {r + 1}/{repeat}: "
@@ -357,6 +386,7 @@ def bench_controller(controller: str, repeat: int, tmp: Path, cpu: int) -> dict:
         "import_s": min(imports),
     }
     out.update({k: stats(v, n, sim_s) for k, v in samples.items()})
+    out["long"] = {k: stats(v, n_long, LONG_S) for k, v in long.items()}
     out["parquet"] = parquet
     err, col, steps = full_length_agreement(system, ssp_dir)
     out["agreement"] = {"max_rel": err, "column": col, "steps": steps}
@@ -420,6 +450,7 @@ def render(results: list[dict], cpu: int, repeat: int) -> str:
             ("libcosim", "libcosim on the exported SSP (`step(N)`)"),
             ("ecos", "Ecos on the exported SSP (`step(N)` after `init(parameter_set=…)`)"),
             ("fly_native", "whole `fourd-cosim fly -q` process, native loop (per step of the flight)"),
+            ("fly_free", "the same, not pinned (all CPUs: the results writer's thread has its own)"),
             ("fly_parquet", "whole `fourd-cosim fly -q --format parquet` process, native loop"),
             ("fly_python", "whole `fourd-cosim fly -q --loop python` process"),
         ]
@@ -444,19 +475,26 @@ def render(results: list[dict], cpu: int, repeat: int) -> str:
             f"fmi2Set/fmi2Get work; the core itself is the remaining "
             f"{max(0.0, g['native'] - g['compute'] - g['transfers']):.2f} µs.",
             f"* Native loop vs Python loop: **{g['python'] / g['native']:.2f}×** faster on the minima "
-            f"({gm['python'] / gm['native']:.2f}× on the medians; the target, ≥ 2.5×, is set against the "
-            "loop before this work: the Python loop here has the FMU layer's faster lookup too); "
-            "vs the raw-ctypes floor "
+            f"({gm['python'] / gm['native']:.2f}× on the medians). A master costing nothing would be at most "
+            f"{g['python'] / g['compute']:.2f}× faster than this Python loop (Python loop / FMU doStep "
+            "alone): the issue's ≥ 2.5× was set when the FMUs computed 3.75 µs of a 13.4 µs loop; the "
+            "wind-aware guidance since computes more per step, and the Python loop has the FMU layer's "
+            "faster lookup too. Vs the raw-ctypes floor "
             f"{g['floor'] / g['native']:.2f}×; vs libcosim **{g['libcosim'] / g['native']:.2f}×**, vs Ecos "
             f"**{g['ecos'] / g['native']:.2f}×** "
             f"(Jacobi vs Jacobi: {g['libcosim'] / g['native_jacobi']:.2f}× "
             f"and {g['ecos'] / g['native_jacobi']:.2f}×).",
-            f"* Whole `fly` / loop alone: **{g['fly_native'] / g['native']:.2f}** (target ≤ 2; "
-            f"{r['fly_native']['s_min']:.2f} s for the process against {r['native']['s_min']:.2f} s of "
-            f"loop; importing what `fly` imports takes {r['import_s']:.2f} s). With the Python loop: "
-            f"{r['fly_python']['s_min']:.2f} s"
+            f"* Whole `fly` / loop alone: **{g['fly_free'] / g['native']:.2f}** free, "
+            f"{g['fly_native'] / g['native']:.2f} pinned to one CPU (target ≤ 2; "
+            f"{r['fly_free']['s_min']:.2f} s and {r['fly_native']['s_min']:.2f} s for the process against "
+            f"{r['native']['s_min']:.2f} s of loop; importing what `fly` imports takes {r['import_s']:.2f} s, "
+            f"the floor of any `fly`: {(r['import_s'] + r['native']['s_min']) / r['native']['s_min']:.2f}× "
+            f"the loop for this flight). **1-hour flight** ({LONG_S:g} s): "
+            f"**{r['long']['fly_free']['s_min'] / r['long']['native']['s_min']:.2f}** "
+            f"({r['long']['fly_free']['s_min']:.2f} s against {r['long']['native']['s_min']:.2f} s of loop). "
+            f"With the Python loop: {r['fly_python']['s_min']:.2f} s (pinned)"
             + (
-                f"; with `--format parquet`: {r['fly_parquet']['s_min']:.2f} s "
+                f"; with `--format parquet`: {r['fly_parquet']['s_min']:.2f} s pinned "
                 f"({g['fly_parquet'] / g['native']:.2f}× the loop)."
                 if "fly_parquet" in r
                 else "."

@@ -8,10 +8,13 @@ and the messages it logged. The state machine is that of FMI 2.0.4 Co-Simulation
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import itertools
 import logging
 import math
+import os
+import shutil
 import tempfile
 import threading
 from collections import deque
@@ -404,27 +407,67 @@ class Instance:
                 _LOG_TARGETS.pop(self.env_id, None)
 
 
-def load_instances(components: list[CheckedComponent], tmp_dir: str) -> dict[str, Instance]:
-    """One slave per component (each FMU file unzipped once under ``tmp_dir``); ValueError naming the
-    component when a binary cannot be loaded. On failure the slaves loaded so far are freed."""
-    unzipped: dict[Path, str] = {}
+# ---- unpacked FMUs ----------------------------------------------------------------------------------
+# An FMU file is unpacked once per process and content, not once per Master: ``fly`` loads the system
+# twice (the preflight's dry initialisation, then the run) and a campaign worker flies hundreds of runs.
+# Only what running it needs is unpacked (FMI 2.0.4 §2.3: modelDescription.xml, binaries/, resources/),
+# into a folder named fourd_cosim_* under the temporary directory that this process removes at exit.
+# Sharing is safe: several instances of one binary is what FMI's canBeInstantiatedOnlyOncePerProcess =
+# false promises, and each instance is dlclosed as before (the library is reference counted).
+
+_UNPACK_PARTS = ("modelDescription.xml", "binaries/", "resources/")
+_UNPACKED: dict[tuple[str, int, int, int], str] = {}  # (path, inode, size, mtime ns) -> its folder
+_UNPACK_LOCK = threading.Lock()
+_UNPACK_ROOT: list[Any] = []  # [folder, pid of the process that made it and removes it]
+
+
+def _remove_unpacked() -> None:
+    if _UNPACK_ROOT and _UNPACK_ROOT[1] == os.getpid():  # a forked child leaves its parent's folder alone
+        shutil.rmtree(_UNPACK_ROOT[0], ignore_errors=True)
+
+
+def unpacked(fmu: Path) -> str:
+    """The folder ``fmu`` is unpacked in (this process's, made on first use); OSError if it cannot be
+    written, anything else if the file is not a readable FMU."""
+    st = os.stat(fmu)
+    key = (str(Path(fmu).resolve()), st.st_ino, st.st_size, st.st_mtime_ns)
+    with _UNPACK_LOCK:
+        folder = _UNPACKED.get(key)
+        if folder is not None and os.path.isfile(os.path.join(folder, "modelDescription.xml")):
+            return folder
+        if not _UNPACK_ROOT or _UNPACK_ROOT[1] != os.getpid() or not os.path.isdir(_UNPACK_ROOT[0]):
+            if not _UNPACK_ROOT:
+                atexit.register(_remove_unpacked)
+            _UNPACK_ROOT[:] = [tempfile.mkdtemp(prefix="fourd_cosim_"), os.getpid()]
+        folder = tempfile.mkdtemp(dir=_UNPACK_ROOT[0], prefix=Path(fmu).stem + "-")
+        try:
+            extract(str(fmu), unzipdir=folder, include=lambda name: name.startswith(_UNPACK_PARTS))
+        except BaseException:
+            shutil.rmtree(folder, ignore_errors=True)
+            raise
+        _UNPACKED[key] = folder
+        return folder
+
+
+def load_instances(components: list[CheckedComponent]) -> dict[str, Instance]:
+    """One slave per component (FMU files unpacked by :func:`unpacked`); ValueError naming the component
+    when a file cannot be unpacked or a binary loaded. On failure the slaves loaded so far are freed."""
     out: dict[str, Instance] = {}
     try:
         for comp in components:
-            if comp.fmu not in unzipped:
-                try:
-                    unzipped[comp.fmu] = extract(str(comp.fmu), unzipdir=tempfile.mkdtemp(dir=tmp_dir))
-                except OSError as exc:  # the temporary location is full or unwritable, not the FMU
-                    raise ValueError(
-                        f"component {comp.name!r}: cannot unpack {comp.fmu.name} into {tmp_dir} "
-                        f"({exc.strerror}): expected a writable temporary directory"
-                    ) from None
-                except Exception as exc:
-                    raise ValueError(
-                        f"component {comp.name!r}: {comp.fmu} is not a readable FMU ({exc})"
-                    ) from None
             try:
-                out[comp.name] = Instance(comp, unzipped[comp.fmu])
+                folder = unpacked(comp.fmu)
+            except OSError as exc:  # the temporary location is full or unwritable, not the FMU
+                raise ValueError(
+                    f"component {comp.name!r}: cannot unpack {comp.fmu.name} into {tempfile.gettempdir()} "
+                    f"({exc.strerror}): expected a writable temporary directory"
+                ) from None
+            except Exception as exc:
+                raise ValueError(
+                    f"component {comp.name!r}: {comp.fmu} is not a readable FMU ({exc})"
+                ) from None
+            try:
+                out[comp.name] = Instance(comp, folder)
             except Exception as exc:
                 raise ValueError(
                     f"component {comp.name!r}: cannot load the binary of {comp.fmu.name} ({exc})"
@@ -459,6 +502,7 @@ __all__ = [
     "IoArrays",
     "Sink",
     "load_instances",
+    "unpacked",
     "new_io",
     "transfer_kind",
     "value_references",

@@ -14,9 +14,7 @@ from __future__ import annotations
 import ctypes
 import logging
 import math
-import shutil
 import signal
-import tempfile
 import threading
 import time as _time
 from dataclasses import dataclass, field
@@ -136,11 +134,10 @@ class Master:
         n_steps = count_steps(checked.start_time, stop, checked.step_size)
         self.system = checked
         self.order = _resolve_order([c.name for c in checked.components], order)
-        self._tmp: str | None = tempfile.mkdtemp(prefix="fourd_cosim_")
         self.instances: dict[str, Instance] = {}
         self.sinks: list = []
         try:
-            self.instances = load_instances(list(checked.components), self._tmp)
+            self.instances = load_instances(list(checked.components))
             self.algorithm = FixedStepAlgorithm(
                 [self.instances[n] for n in self.order],
                 checked.connections,
@@ -251,16 +248,14 @@ class Master:
         self.algorithm.refresh_outputs()
 
     def close(self) -> None:
-        """Terminate healthy slaves, free all, remove the extracted FMUs. Safe to call twice."""
+        """Terminate healthy slaves and free all (the unpacked FMUs stay for the process: fmu_instance.unpacked).
+        Safe to call twice."""
         for inst in list(self.instances.values()):
             try:
                 inst.shutdown()
             except Exception as exc:
                 log.warning("%s: shutdown failed: %s", inst.name, exc)
         self.instances.clear()
-        if self._tmp:
-            shutil.rmtree(self._tmp, ignore_errors=True)
-            self._tmp = None
 
     def __enter__(self) -> "Master":
         return self

@@ -66,7 +66,28 @@ def _format_arrow(block: np.ndarray) -> bytes:
     return sink.getvalue().to_pybytes()
 
 
+def _format_orjson(block: np.ndarray) -> bytes:
+    """The same values as shortest round-trip text, formatted by orjson (2.6x Arrow's speed, which was
+    slower than the native loop: docs/performance.md). JSON has no NaN or infinity (orjson writes null),
+    so a block holding one goes to Arrow, whose text for them ("nan", "inf") the readers take."""
+    import orjson
+
+    if not len(block):
+        return b""
+    if not np.isfinite(block).all():
+        return _format_arrow(block)
+    text = orjson.dumps(np.ascontiguousarray(block, dtype=np.float64), option=orjson.OPT_SERIALIZE_NUMPY)
+    return text[2:-2].replace(b"],[", b"\n") + b"\n"  # [[a,b],[c,d]] -> a,b\nc,d\n
+
+
 def _formatter():
+    """The fastest formatter installed (all three write the same values; tests/test_results.py)."""
+    try:
+        import orjson  # noqa: F401  (pyarrow, for the rare block with a NaN, is imported when needed)
+
+        return _format_orjson
+    except ImportError:
+        pass
     try:
         import pyarrow.csv  # noqa: F401  (rerun-sdk depends on pyarrow)
 

@@ -33,7 +33,9 @@ def _awkward_values(rng: np.random.Generator, n: int) -> np.ndarray:
     return v
 
 
-@pytest.mark.parametrize("formatter", [rs._format_arrow, rs._format_python], ids=["arrow", "python"])
+@pytest.mark.parametrize(
+    "formatter", [rs._format_orjson, rs._format_arrow, rs._format_python], ids=["orjson", "arrow", "python"]
+)
 def test_results_written_and_read_back_are_bit_identical(tmp_path: Path, formatter, monkeypatch):
     monkeypatch.setattr(rs, "_formatter", lambda: formatter)
     rng = np.random.default_rng(7)
@@ -53,6 +55,29 @@ def test_results_written_and_read_back_are_bit_identical(tmp_path: Path, formatt
     assert np.array_equal(data.view(np.uint64), expected.view(np.uint64))  # bit for bit, -0.0 included
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["completed"] is True and summary["steps"] == 101 and summary["final_time"] == 100 * 0.02
+
+
+def test_the_default_csv_formatter_writes_the_same_values_as_python_repr_nan_and_infinity_included():
+    """orjson (the default) has no NaN or infinity: such a block goes to Arrow. Every block, finite or
+    not, one row or many, one column or many, reads back to the same bits as Python's repr text."""
+    assert rs._formatter() is rs._format_orjson
+    rng = np.random.default_rng(11)
+    blocks = [
+        np.column_stack([np.arange(5) * 0.02, _awkward_values(rng, 5)]),  # 2 columns
+        _awkward_values(rng, 13)[None, :],  # one row
+        _awkward_values(rng, 7)[:, None],  # one column
+        np.array([[0.1, math.nan, 1.0], [math.inf, -math.inf, -0.0]]),
+        np.zeros((0, 3)),
+    ]
+    for block in blocks:
+        text = rs._format_orjson(block)
+        assert text.count(b"\n") == len(block)
+        if not len(block):
+            assert text == b""
+            continue
+        got = np.array([[float(v) for v in line.split(b",")] for line in text.splitlines()])
+        want = np.array([[float(repr(v)) for v in row] for row in block.tolist()])
+        assert np.array_equal(got.view(np.uint64), want.view(np.uint64)), block
 
 
 def test_csv_is_readable_while_running_and_complete_after_interrupt(tmp_path: Path):
