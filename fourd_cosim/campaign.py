@@ -682,17 +682,19 @@ def _fmu_paths(manifest: Mapping[str, tuple[str, str]]) -> dict[str, Path]:
 
 
 STARTED_TOPIC = "fourd-cosim-flight-started"
+ENDED_TOPIC = "fourd-cosim-flight-ended"
 
 
-def _announce(task: Task) -> None:
-    """In a Dask worker, tell the client that this attempt is flying now (see _execute: a worker that dies
-    is charged only to the run it was flying, not to runs that were merely waiting on it)."""
+def _announce(task: Task, topic: str = STARTED_TOPIC) -> None:
+    """In a Dask worker, tell the client that this attempt is flying now, or no longer (see _execute: a
+    worker that dies is charged only to the run it was flying, not to runs that were waiting on it, nor
+    to runs it had finished whose rows died with it before the client fetched them)."""
     if not task.submission:
         return
     try:
         from distributed import get_worker
 
-        get_worker().log_event(STARTED_TOPIC, task.submission)
+        get_worker().log_event(topic, task.submission)
     except (ImportError, ValueError):
         pass
 
@@ -787,6 +789,7 @@ def fly(task: Task, fmus: Mapping[str, Path] | None = None) -> dict[str, Any]:
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
+        _announce(task, ENDED_TOPIC)
     status = str(res.status) if res.status in STATUSES else "error"  # RunStatus is a StrEnum
     reason, error = getattr(res, "reason", None), res.error
     if status == "departed":  # contract 4: the observer's reason is RunResult.error; no FMU error
@@ -1293,11 +1296,12 @@ def _execute(
     """Keep about two runs per worker thread submitted, record each result as it comes; (runs recorded,
     interrupted, seconds from the first submission to the last row).
 
-    A worker that dies makes Dask fail every task it held (``KilledWorker``), the one it was flying and
-    any waiting on it. Each flight announces itself when it starts (``STARTED_TOPIC``), so the campaign
-    charges the death only to the run that was flying: that run is retried once and recorded "failed" if
-    its worker dies again; a run that was only waiting is resubmitted as it was (at most MAX_INNOCENT times,
-    so that a run dying before it can announce itself still ends)."""
+    A worker that dies makes Dask fail every task it held (``KilledWorker``): the one it was flying, any
+    waiting on it, and any it had finished whose row had not reached the client yet. Each flight announces
+    when it starts and when it ends (``STARTED_TOPIC``, ``ENDED_TOPIC``), so the campaign charges the
+    death only to the run that was flying: that run is retried once and recorded "failed" if its worker
+    dies again; the others are resubmitted as they were (at most MAX_INNOCENT times, so that a run dying
+    before it can announce itself still ends)."""
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
     from tqdm import tqdm
@@ -1309,7 +1313,9 @@ def _execute(
     pending: dict[Any, tuple[Run, int, str]] = {}
     started: set[str] = set()
     innocent: dict[str, int] = {}
+    ended: set[str] = set()
     client.subscribe_topic(STARTED_TOPIC, lambda event: started.add(event[1]))
+    client.subscribe_topic(ENDED_TOPIC, lambda event: ended.add(event[1]))
 
     def submit(run: Run, attempt: int):
         name = f"flight-{run.key}-{attempt}-{time.monotonic_ns()}"
@@ -1346,7 +1352,7 @@ def _execute(
             try:
                 res = fut.result()
             except KilledWorker as exc:
-                flying = name in started
+                flying = name in started and name not in ended
                 if not flying and innocent.get(run.key, 0) < MAX_INNOCENT:
                     innocent[run.key] = innocent.get(run.key, 0) + 1
                     ac.add(submit(run, attempt))
@@ -1394,6 +1400,7 @@ def _execute(
         return done, True, time.perf_counter() - t_first
     finally:
         client.unsubscribe_topic(STARTED_TOPIC)
+        client.unsubscribe_topic(ENDED_TOPIC)
         bar.close()
         journal_file.close()
     return done, False, time.perf_counter() - t_first
