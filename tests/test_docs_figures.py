@@ -40,7 +40,6 @@ KNOWN_WITHOUT_COMMAND = {
     ("docs/rerun.md", "views). The block sends take about"),
     ("docs/rerun.md", "directly. Rerun's background encoding"),
     ("docs/rerun.md", "* the archetype `columns()` helpers"),
-    ("docs/scenarios.md", "slowed (≈ 2 µs per step for 100"),
 }
 # pages whose figures must all name their command (the reliability and perf helpers')
 OWN = ("docs/aircraft.md", "docs/reliability.md", "docs/turbulence.md", "docs/performance.md")
