@@ -281,7 +281,7 @@ class ResultsWriter:
         self._stream.start(run)
         self._plain = self._all and self.every == 1  # rows go to the metrics with the written block
         self._block = np.empty((self.block_rows, len(self.columns)))
-        self._n = 0
+        self._n = self._fed = 0  # rows in the block; of them, already given to the metrics
         self._k = 0
         self._rows = 0
         self._last_time = None
@@ -316,22 +316,30 @@ class ResultsWriter:
             self._hand_over()
 
     def steps(self, times: np.ndarray, block: np.ndarray) -> None:
-        """A block of steps at once (contract 1, rows x columns): metrics and output in numpy."""
-        self._hand_over()
+        """A block of steps at once (contract 1, rows x columns): metrics in numpy, the kept rows copied
+        into the current block, which goes to the writer when full (the native loop's blocks of 256
+        steps become blocks of ``block_rows``: a Parquet part each, not one per 256 rows)."""
+        self._check()
         times = np.asarray(times, dtype=float)
         if not len(times):
             return
+        self._feed_pending()
         self._stream.steps(times, block)
         first = (-self._k) % self.every
         self._k += len(times)
         keep = slice(first, None, self.every)
-        rows = np.column_stack([times[keep], np.asarray(block)[keep][:, self._select]])
-        for i in range(0, len(rows), self.block_rows):
-            self._check()
-            part = rows[i : i + self.block_rows]
-            self._queue.put(part)
-            self._rows += len(part)
-            self._last_time = float(part[-1, 0])
+        kept_times, kept = times[keep], np.asarray(block)[keep]
+        i = 0
+        while i < len(kept_times):
+            take = min(self.block_rows - self._n, len(kept_times) - i)
+            dest = self._block[self._n : self._n + take]
+            dest[:, 0] = kept_times[i : i + take]
+            dest[:, 1:] = kept[i : i + take][:, self._select]
+            self._n += take
+            self._fed = self._n  # these rows went to the metrics above
+            i += take
+            if self._n == self.block_rows:
+                self._hand_over()
 
     def log(self, time: float, instance: str, level: str, message: str) -> None:
         """FMU and master messages: one line each in events.log; warnings and errors also in the summary."""
@@ -381,19 +389,25 @@ class ResultsWriter:
                 f"the first {kept} rows are kept"
             )
 
+    def _feed_pending(self) -> None:
+        """The rows ``step`` copied into the block and the metrics have not seen yet (plain mode)."""
+        if self._plain and self._fed < self._n:
+            rows = self._block[self._fed : self._n]
+            self._stream.steps(rows[:, 0], rows[:, 1:])
+        self._fed = self._n
+
     def _hand_over(self, check: bool = True) -> None:
         if check:
             self._check()
         if self._n == 0:
             return
+        self._feed_pending()
         block = self._block[: self._n]
-        if self._plain:
-            self._stream.steps(block[:, 0], block[:, 1:])
         self._rows += self._n
         self._last_time = float(block[-1, 0])
         self._queue.put(block)
         self._block = np.empty((self.block_rows, len(self.columns)))
-        self._n = 0
+        self._n = self._fed = 0
 
     def _writer(self) -> None:
         sink = self._sink  # set from start() until stop() has joined this thread
