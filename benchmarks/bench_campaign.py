@@ -18,10 +18,14 @@ variants (a shared host's CPU varies by tens of per cent from one minute to the 
 round and a steady drift over two. Per round: overhead = (1-worker campaign time / in-process time) - 1,
 scaling = 1-worker time / 2-worker time; a campaign's time is ``CampaignResult.flying_time``, first
 submission .. last row (set-up, the table and the report are outside it: they do not grow with the
-runs). The figures are the medians over the rounds, with the totals beside them. The no-op round trip
-and a paired measurement (one flight at a time in-process, then the same flight submitted alone to the
-1-worker cluster and waited for: what a single submission costs, without a campaign's pipelining) are
-printed as well. Scaling needs an idle machine.
+runs). The figures are the medians over the rounds, with the totals beside them. Dask's overhead per
+flight is measured in pairs: each of ``--pairs`` flights is flown in-process, then the same flight is
+submitted alone to the 1-worker cluster and waited for (submission, scheduling, the flight in the
+worker, the row back: everything Dask adds, without the pipelining of a campaign, which hides the round
+trip); overhead = median over the pairs of (Dask time / in-process time) - 1. The two flights of a pair
+are 0.2 s apart, the variants of a round seconds apart: on a shared host the paired figure is the one
+to trust, the rounds' throughput ratio scatters by tens of per cent. The no-op round trip is printed
+too. Scaling needs an idle machine.
 """
 
 from __future__ import annotations
@@ -131,7 +135,7 @@ def main(argv=None) -> int:
     ap.add_argument("--stop-time", type=float, default=420.0, help="s of simulated flight (default 420)")
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     ap.add_argument(
-        "--pairs", type=int, default=20, help="flights of the paired single-submission measurement"
+        "--pairs", type=int, default=40, help="flights of the paired single-submission measurement"
     )
     args = ap.parse_args(argv)
     spec = _spec(args.flights, args.stop_time)
@@ -187,7 +191,7 @@ def main(argv=None) -> int:
         if 1 in t_dask:
             over = [d / r - 1.0 for d, r in zip(t_dask[1], t_ref)]
             print(
-                f"Dask overhead per flight in a campaign (1 worker against in-process): "
+                f"throughput of a 1-worker campaign against the in-process loop: "
                 f"{100.0 * statistics.median(over):+.1f} % (median of {len(over)} rounds; "
                 f"{100.0 * min(over):+.1f} % .. {100.0 * max(over):+.1f} %; totals "
                 f"{100.0 * (sum(t_dask[1]) / sum(t_ref) - 1.0):+.1f} %)"
@@ -206,7 +210,8 @@ def main(argv=None) -> int:
     ratios = [d / p for p, d in pairs]
     extra = [d - p for p, d in pairs]
     print(
-        f"paired, {len(pairs)} single submissions: {100.0 * (statistics.median(ratios) - 1.0):+.1f} % "
+        f"Dask overhead per flight, paired ({len(pairs)} flights, each in-process then submitted alone): "
+        f"{100.0 * (statistics.median(ratios) - 1.0):+.1f} % "
         f"(median of the ratios; quartiles {100.0 * (statistics.quantiles(ratios, n=4)[0] - 1.0):+.1f} % .. "
         f"{100.0 * (statistics.quantiles(ratios, n=4)[2] - 1.0):+.1f} %), "
         f"median {1000.0 * statistics.median(extra):+.0f} ms per flight"
