@@ -106,8 +106,8 @@ def paired(runs, fmus, spec, pairs: int) -> list[tuple[float, float]]:
         cluster.close()
 
 
-def clusters(workers: Sequence[int], fmus) -> dict[int, tuple[Any, Any]]:
-    """A started LocalCluster and its Client per worker count, warmed up by one flight on each worker."""
+def clusters(workers: Sequence[int]) -> dict[int, tuple[Any, Any]]:
+    """A started LocalCluster and its Client per worker count, its workers connected (not yet warm)."""
     import distributed
 
     out = {}
@@ -150,7 +150,7 @@ def main(argv=None) -> int:
         f"load average {os.getloadavg()[0]:.1f} at start"
     )
     in_process(runs[:1], fmus, spec)  # warm-up (imports, first FMU load), as a worker's first flight
-    pool = clusters(args.workers, fmus)
+    pool = clusters(args.workers)
     try:
         warm = _spec(2 * max(args.workers), args.stop_time)  # each worker's first flight imports and loads
         for _, client in pool.values():
