@@ -461,7 +461,21 @@ def documentation_html(spec: ModelSpec, variables: list[Variable]) -> str:
 
 # ---- compile and package --------------------------------------------------------------------------------
 
-CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra", "-static-libgcc"]
+# -O3: the MPC's QP loops vectorise (1.4x faster FMU compute, NID 1.08x); -fno-math-errno: sin, cos, sqrt ...
+# set no errno, so GCC inlines sqrt and shares a sin/cos of the same angle. Neither changes a result: ISO C
+# mode (-std=c99) keeps -ffp-contract=off (no fused multiply-add) and nothing reassociates floating point
+# without -ffast-math; results.csv of the flights in docs/performance.md is byte-identical with -O2.
+CFLAGS = [
+    "-std=c99",
+    "-O3",
+    "-fno-math-errno",
+    "-fPIC",
+    "-shared",
+    "-fvisibility=hidden",
+    "-Wall",
+    "-Wextra",
+    "-static-libgcc",
+]
 
 
 def model_source_files(model: str) -> list[Path]:
@@ -627,7 +641,7 @@ def compiler_warnings(model: str, out_dir: Path | None = None) -> str:
 
 CORE_NAME = "cosim_core"
 # -ffp-contract=off: no fused multiply-add, so the core's arithmetic is the Python loop's, bit for bit.
-CORE_CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-Wall", "-Wextra"]
+CORE_CFLAGS = ["-std=c99", "-O3", "-fPIC", "-shared", "-ffp-contract=off", "-Wall", "-Wextra"]
 
 
 def core_file(out_dir: Path | None = None) -> Path:

@@ -1039,8 +1039,19 @@ def _user_error_types() -> tuple[type[Exception], ...]:
     return (UserError, ValueError, OSError)  # OSError: e.g. --out names an existing file
 
 
+def _one_blas_thread() -> None:
+    """numpy's OpenBLAS runs one thread in our processes unless the user says otherwise. Its pool's
+    threads spin for ~0.1 s after the import on the other CPU (on 2 vCPUs that share a core this made
+    the step loop 1.5x slower), and nothing here multiplies matrices large enough to gain from them.
+    Only takes effect before numpy is imported, as in the fourd-cosim command."""
+    import os
+
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point: parse, dispatch, map failures to exit codes (no traceback for user errors)."""
+    _one_blas_thread()
     parser = build_parser()
     args = parser.parse_args(argv)  # exits 2 with argparse's one-line message on bad usage
     if getattr(args, "controller", None):

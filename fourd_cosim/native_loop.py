@@ -54,7 +54,10 @@ class FixedStepAlgorithm(Protocol):
 log = logging.getLogger(__name__)
 
 ABI_VERSION = 5
-BLOCK_STEPS = 256  # rows per block handed to observers (about 140 kB for our 69 columns)
+# Rows per block handed to observers (about 0.6 MB for our 69 columns). Between blocks the loop needs the
+# GIL, which the results writer's thread may hold for up to a switch interval (5 ms): blocks of 256
+# steps waited for it 80 times a flight (docs/performance.md, "What a fly costs beyond the loop").
+BLOCK_STEPS = 1024
 CHUNK_STEPS = 4096  # steps per call when nobody watches (the stop flag is checked between calls)
 _KIND = {"Real": 0, "Integer": 1, "Boolean": 2}
 _CALLS = {1: "fmi2Set", 2: "fmi2DoStep", 3: "fmi2Get"}

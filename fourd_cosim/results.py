@@ -77,7 +77,15 @@ def _format_orjson(block: np.ndarray) -> bytes:
     if not np.isfinite(block).all():
         return _format_arrow(block)
     text = orjson.dumps(np.ascontiguousarray(block, dtype=np.float64), option=orjson.OPT_SERIALIZE_NUMPY)
-    return text[2:-2].replace(b"],[", b"\n") + b"\n"  # [[a,b],[c,d]] -> a,b\nc,d\n
+    # [[a,b],[c,d]] -> a,b\nc,d\n: the rows' text joined from views (bytes.replace of "],[" took longer
+    # than orjson itself; a "]" ends each row, as no number has one)
+    view, find, lines, s = memoryview(text), text.find, [], 2
+    for _ in range(len(block)):
+        e = find(b"]", s)
+        lines.append(view[s:e])
+        s = e + 3
+    lines.append(b"")
+    return b"\n".join(lines)
 
 
 def _formatter():
@@ -317,8 +325,8 @@ class ResultsWriter:
 
     def steps(self, times: np.ndarray, block: np.ndarray) -> None:
         """A block of steps at once (contract 1, rows x columns): metrics in numpy, the kept rows copied
-        into the current block, which goes to the writer when full (the native loop's blocks of 256
-        steps become blocks of ``block_rows``: a Parquet part each, not one per 256 rows)."""
+        into the current block, which goes to the writer when full (the native loop's blocks of
+        ``native_loop.BLOCK_STEPS`` become blocks of ``block_rows``: a Parquet part each)."""
         self._check()
         times = np.asarray(times, dtype=float)
         if not len(times):
@@ -334,7 +342,7 @@ class ResultsWriter:
             take = min(self.block_rows - self._n, len(kept_times) - i)
             dest = self._block[self._n : self._n + take]
             dest[:, 0] = kept_times[i : i + take]
-            dest[:, 1:] = kept[i : i + take][:, self._select]
+            dest[:, 1:] = kept[i : i + take] if self._all else kept[i : i + take][:, self._select]
             self._n += take
             self._fed = self._n  # these rows went to the metrics above
             i += take
