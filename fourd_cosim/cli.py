@@ -1040,10 +1040,10 @@ def _user_error_types() -> tuple[type[Exception], ...]:
 
 
 def _one_blas_thread() -> None:
-    """numpy's OpenBLAS runs one thread in our processes unless the user says otherwise. Its pool's
-    threads spin for ~0.1 s after the import on the other CPU (on 2 vCPUs that share a core this made
-    the step loop 1.5x slower), and nothing here multiplies matrices large enough to gain from them.
-    Only takes effect before numpy is imported, as in the fourd-cosim command."""
+    """numpy's OpenBLAS runs one thread in our processes unless the user says otherwise: its idle pool
+    spins on the other CPUs after the import (~0.1 s of CPU a process here; a step loop run right after
+    the import was up to 1.5x slower beside it, docs/performance.md), and nothing here multiplies
+    matrices large enough to gain from threads. Takes effect only before numpy is imported, as here."""
     import os
 
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
