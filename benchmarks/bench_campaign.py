@@ -44,6 +44,10 @@ from typing import Any, Sequence
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT)]
 
+from fourd_cosim.cli import one_blas_thread  # noqa: E402
+
+one_blas_thread()  # the in-process flights as a fourd-cosim process (and Dask's workers) run them
+
 from fourd_cosim import campaign as cp  # noqa: E402
 
 

@@ -41,10 +41,14 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
+
+from fourd_cosim.cli import one_blas_thread  # noqa: E402
+
+one_blas_thread()  # as in a fourd-cosim process, before numpy is imported
+
+import numpy as np  # noqa: E402
 
 from fourd_cosim.build import build_all  # noqa: E402
 from fourd_cosim.master import Master, run  # noqa: E402

@@ -1039,7 +1039,7 @@ def _user_error_types() -> tuple[type[Exception], ...]:
     return (UserError, ValueError, OSError)  # OSError: e.g. --out names an existing file
 
 
-def _one_blas_thread() -> None:
+def one_blas_thread() -> None:
     """numpy's OpenBLAS runs one thread in our processes unless the user says otherwise: its idle pool
     spins on the other CPUs after the import (~0.1 s of CPU a process here; a step loop run right after
     the import was up to 1.5x slower beside it, docs/performance.md), and nothing here multiplies
@@ -1051,7 +1051,7 @@ def _one_blas_thread() -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point: parse, dispatch, map failures to exit codes (no traceback for user errors)."""
-    _one_blas_thread()
+    one_blas_thread()
     parser = build_parser()
     args = parser.parse_args(argv)  # exits 2 with argparse's one-line message on bad usage
     if getattr(args, "controller", None):
