@@ -42,34 +42,38 @@ void gd_nid_kinematics(double phi, double theta, const double w[3], double J[9],
     jdw[2] = ydot[1] * qc / ct + ydot[0] * qs * tt / ct;
 }
 
-/* Sideslip rate of the internal model at x (air-relative body velocity = the state's, no wind inside). */
-static int gd_nid_beta_rate(const GdModel *m, const double x[AF_NX], double xdot[AF_NX], double *beta,
-                            double *beta_dot) {
+/* The internal model's state rate at x, with the surfaces commanded where they are (no wind inside). */
+static int gd_nid_rates(const GdModel *m, const double x[AF_NX], double xdot[AF_NX]) {
     AfInputs u;
-    double uu = x[AF_X_U], vv = x[AF_X_V], ww = x[AF_X_W], V, Vd;
     memset(&u, 0, sizeof(u));
     u.elevator_cmd = x[AF_X_DE];
     u.aileron_cmd = x[AF_X_DA];
     u.rudder_cmd = x[AF_X_DR];
     u.throttle_cmd = x[AF_X_DT];
-    if (af_derivatives(&m->af, x, &u, xdot, NULL) != 0) return 1;
+    return af_derivatives(&m->af, x, &u, xdot, NULL) != 0;
+}
+
+/* Sideslip and its rate at x from the state rate xdot there (air-relative body velocity = the state's). */
+static void gd_nid_sideslip(const double x[AF_NX], const double xdot[AF_NX], double *beta, double *beta_dot) {
+    double uu = x[AF_X_U], vv = x[AF_X_V], ww = x[AF_X_W], V, Vd;
     V = sqrt(uu * uu + vv * vv + ww * ww);
     *beta = asin(vv / V);
     Vd = (uu * xdot[AF_X_U] + vv * xdot[AF_X_V] + ww * xdot[AF_X_W]) / V;
     *beta_dot = (xdot[AF_X_V] * V - vv * Vd) / (V * V * cos(*beta));
-    return 0;
 }
 
-/* beta'' = A + B Delta_m at x: beta'(x + h f(x)) - beta'(x) over h, and its change per surface. */
-static int gd_nid_beta_row(const GdModel *m, const double x[AF_NX], double *a, double b[3], double *beta,
-                           double *beta_dot) {
+/* beta'' = A + B Delta_m at x: beta'(x + h f(x)) - beta'(x) over h, and its change per surface. xd[0] is
+ * f(x), xd[j + 1] f at x with surface j moved by GD_NID_DELTA (gd_nid_step made them for B_w). */
+static int gd_nid_beta_row(const GdModel *m, const double x[AF_NX], const double xd[4][AF_NX], double *a, double b[3],
+                           double *beta, double *beta_dot) {
     const double h = 1e-3;
-    double xdot[AF_NX], x2[AF_NX], xd2[AF_NX], bd2, bb, bdd[4], xs[AF_NX];
+    double x2[AF_NX], xd2[AF_NX], bd2, bb, bdd[4], xs[AF_NX];
     int i, j;
     for (j = -1; j < 3; j++) { /* j = -1: actual surfaces; j: surface j + GD_NID_DELTA */
+        const double *xdot = xd[j + 1];
         memcpy(xs, x, sizeof(xs));
         if (j >= 0) xs[AF_X_DE + j] += GD_NID_DELTA;
-        if (gd_nid_beta_rate(m, xs, xdot, &bb, &bd2) != 0) return 1;
+        gd_nid_sideslip(xs, xdot, &bb, &bd2);
         if (j < 0) {
             *beta = bb;
             *beta_dot = bd2;
@@ -80,7 +84,8 @@ static int gd_nid_beta_row(const GdModel *m, const double x[AF_NX], double *a, d
         x2[AF_X_DR] = xs[AF_X_DR];
         {
             double b2, bd3;
-            if (gd_nid_beta_rate(m, x2, xd2, &b2, &bd3) != 0) return 1;
+            if (gd_nid_rates(m, x2, xd2) != 0) return 1;
+            gd_nid_sideslip(x2, xd2, &b2, &bd3);
             bdd[j + 1] = (bd3 - bd2) / h;
         }
     }
@@ -91,18 +96,18 @@ static int gd_nid_beta_row(const GdModel *m, const double x[AF_NX], double *a, d
 
 /* Roll by sideslip (gd_nid.h): update the rudder's sideslip target from the aileron demand da of this
  * sample, for the next one. */
-static void gd_nid_roll_sideslip(const GdModel *m, const double x[AF_NX], const double J[9], const GdNidGains *g,
-                                 double da, GdNid *o) {
+static void gd_nid_roll_sideslip(const GdModel *m, const double x[AF_NX], const double w0[3], const double J[9],
+                                 const GdNidGains *g, double da, GdNid *o) {
     double want = 0.0, k = g->dt > 0.0 && g->beta_roll_tau > 0.0 ? 1.0 - exp(-g->dt / g->beta_roll_tau) : 1.0;
     double lim = fv_clamp(da, g->lo[1], g->hi[1]);
     if (da != lim) {
         const double db = 1e-3; /* rad of sideslip: v changed at constant airspeed */
-        double xb[AF_NX], w0[3], w1[3], V, dphi_db;
+        double xb[AF_NX], w1[3], V, dphi_db;
         double uu = x[AF_X_U], vv = x[AF_X_V], ww = x[AF_X_W];
         V = sqrt(uu * uu + vv * vv + ww * ww);
         memcpy(xb, x, sizeof(xb));
         xb[AF_X_V] = vv + V * cos(o->beta) * db;
-        if (gd_model_wdot(m, x, w0) == 0 && gd_model_wdot(m, xb, w1) == 0) {
+        if (gd_model_wdot(m, xb, w1) == 0) {
             dphi_db = (J[3] * (w1[0] - w0[0]) + J[4] * (w1[1] - w0[1]) + J[5] * (w1[2] - w0[2])) / db;
             if (fabs(dphi_db) > 1e-9)
                 want = fv_clamp(o->beta + o->bstar[4] * (da - lim) / dphi_db, -g->beta_roll_max, g->beta_roll_max);
@@ -112,19 +117,20 @@ static void gd_nid_roll_sideslip(const GdModel *m, const double x[AF_NX], const 
 }
 
 int gd_nid_step(const GdModel *m, const double x[AF_NX], const double yref[3], const GdNidGains *g, GdNid *o) {
-    double phi, theta, psi, J[9], jdw[3], wd0[3], bw[9], xp[AF_NX], wdp[3], act[3], rhs[3], pinv[9], y[3];
-    double e[3], sol[3];
+    double phi, theta, psi, J[9], jdw[3], wd0[3], bw[9], xp[AF_NX], act[3], rhs[3], pinv[9], y[3];
+    double e[3], sol[3], xd[4][AF_NX]; /* f(x), then f(x) with surface j moved by GD_NID_DELTA */
     int i, j, rank = 0;
     const double *w = &x[AF_X_P];
 
     fv_quat_to_euler(&x[AF_X_Q0], &phi, &theta, &psi);
-    if (gd_model_wdot(m, x, wd0) != 0) return 1;
-    for (j = 0; j < 3; j++) { /* B_w: internal model's angular acceleration per radian of surface j */
+    for (j = -1; j < 3; j++) {
         memcpy(xp, x, sizeof(xp));
-        xp[AF_X_DE + j] += GD_NID_DELTA;
-        if (gd_model_wdot(m, xp, wdp) != 0) return 1;
-        for (i = 0; i < 3; i++) bw[3 * i + j] = (wdp[i] - wd0[i]) / GD_NID_DELTA;
+        if (j >= 0) xp[AF_X_DE + j] += GD_NID_DELTA;
+        if (gd_nid_rates(m, xp, xd[j + 1]) != 0) return 1;
     }
+    for (i = 0; i < 3; i++) wd0[i] = xd[0][AF_X_P + i];
+    for (j = 0; j < 3; j++) /* B_w: internal model's angular acceleration per radian of surface j */
+        for (i = 0; i < 3; i++) bw[3 * i + j] = (xd[j + 1][AF_X_P + i] - wd0[i]) / GD_NID_DELTA;
     gd_nid_kinematics(phi, theta, w, J, o->ydot, jdw);
     act[0] = x[AF_X_DE];
     act[1] = x[AF_X_DA];
@@ -142,7 +148,8 @@ int gd_nid_step(const GdModel *m, const double x[AF_NX], const double yref[3], c
     e[1] = y[1] - yref[1];
     e[2] = fv_wrap_pi(y[2] - yref[2]);
     if (g->sideslip) { /* third row: beta -> beta_target (0: coordinated) instead of Psi -> Psi_bar */
-        if (gd_nid_beta_row(m, x, &o->astar[2], &o->bstar[6], &o->beta, &o->beta_dot) != 0) return 1;
+        if (gd_nid_beta_row(m, x, (const double (*)[AF_NX])xd, &o->astar[2], &o->bstar[6], &o->beta, &o->beta_dot) != 0)
+            return 1;
         o->ydot[2] = o->beta_dot;
         if (g->beta_roll_max <= 0.0) o->beta_target = 0.0;
         e[2] = o->beta - o->beta_target;
@@ -166,6 +173,6 @@ int gd_nid_step(const GdModel *m, const double x[AF_NX], const double yref[3], c
         if (o->cmd[i] != c) o->saturated |= 1 << i;
     }
     o->have_des = 1;
-    if (g->sideslip && g->beta_roll_max > 0.0) gd_nid_roll_sideslip(m, x, J, g, sol[1], o);
+    if (g->sideslip && g->beta_roll_max > 0.0) gd_nid_roll_sideslip(m, x, &xd[0][AF_X_P], J, g, sol[1], o);
     return 0;
 }
