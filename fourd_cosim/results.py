@@ -31,7 +31,7 @@ SUMMARY_JSON = "summary.json"
 EVENTS_LOG = "events.log"
 FORMATS = ("csv", "parquet")
 OUTPUT_FILES = {"csv": RESULTS_CSV, "parquet": RESULTS_PARQUET}
-DEFAULT_BLOCK_ROWS = {"csv": 2000, "parquet": 10000}
+DEFAULT_BLOCK_ROWS = {"csv": 2000, "parquet": 5000}
 PARQUET_COMPRESSION = "zstd"
 # Blocks waiting for the writer thread at most: beyond it the step loop waits (back-pressure), so a
 # writer slower than the loop costs time, never memory that grows with the flight.
