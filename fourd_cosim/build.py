@@ -461,10 +461,11 @@ def documentation_html(spec: ModelSpec, variables: list[Variable]) -> str:
 
 # ---- compile and package --------------------------------------------------------------------------------
 
-# -O3: the MPC's QP loops vectorise (1.4x faster FMU compute, NID 1.08x); -fno-math-errno: sin, cos, sqrt ...
-# set no errno, so GCC inlines sqrt and shares a sin/cos of the same angle. Neither changes a result: ISO C
-# mode (-std=c99) keeps -ffp-contract=off (no fused multiply-add) and nothing reassociates floating point
-# without -ffast-math; results.csv of the flights in docs/performance.md is byte-identical with -O2.
+# -O3: the MPC's QP loops vectorise (its FMU compute 1.4-1.6x faster, NID 1.1x). -fno-math-errno: sin, cos,
+# sqrt ... set no errno (nothing here reads it), so GCC inlines sqrt and shares a sin/cos of one angle.
+# Neither changes a result: ISO C mode (-std=c99) keeps -ffp-contract=off (no fused multiply-add) and
+# nothing reassociates floating point without -ffast-math; results.csv of the reference flights is
+# byte-identical with -O2 (docs/performance.md, "The FMUs' own compute").
 CFLAGS = [
     "-std=c99",
     "-O3",

@@ -67,7 +67,7 @@ def _format_arrow(block: np.ndarray) -> bytes:
 
 
 def _format_orjson(block: np.ndarray) -> bytes:
-    """The same values as shortest round-trip text, formatted by orjson (2.6x Arrow's speed, which was
+    """The same values as shortest round-trip text, formatted by orjson (~4x Arrow's speed, which was
     slower than the native loop: docs/performance.md). JSON has no NaN or infinity (orjson writes null),
     so a block holding one goes to Arrow, whose text for them ("nan", "inf") the readers take."""
     import orjson
