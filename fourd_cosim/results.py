@@ -79,7 +79,8 @@ def _format_orjson(block: np.ndarray) -> bytes:
     text = orjson.dumps(np.ascontiguousarray(block, dtype=np.float64), option=orjson.OPT_SERIALIZE_NUMPY)
     # [[a,b],[c,d]] -> a,b\nc,d\n: the rows' text joined from views (bytes.replace of "],[" took longer
     # than orjson itself; a "]" ends each row, as no number has one)
-    view, find, lines, s = memoryview(text), text.find, [], 2
+    view, find, s = memoryview(text), text.find, 2
+    lines: list[bytes | memoryview] = []
     for _ in range(len(block)):
         e = find(b"]", s)
         lines.append(view[s:e])
