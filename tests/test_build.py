@@ -263,3 +263,30 @@ def test_fmu_loads_and_steps_in_libcosim(model, fmu_of):
     finally:
         cleanup(d)
     assert np.allclose(got, ref, rtol=1e-9, atol=1e-12)
+
+
+def test_the_optimisation_flags_change_no_result(fmu_of, tmp_path, monkeypatch):
+    """build.CFLAGS (-O3 -fno-math-errno) against plain -O2: the default flight, NID and MPC, writes the
+    same results.csv byte for byte (no fused multiply-add, no reassociation: docs/performance.md)."""
+    from fourd_cosim.master import run
+    from fourd_cosim.results import RESULTS_CSV, ResultsWriter
+    from fourd_cosim.scenario import default_scenario, with_overrides
+    from fourd_cosim.system import system_from_scenario
+
+    public = [m for m, spec in build.MODELS.items() if spec.public]
+    shipped = {m: fmu_of(m) for m in public}
+    plain = [f for f in build.CFLAGS if f not in ("-O3", "-fno-math-errno")] + ["-O2"]
+    assert plain != build.CFLAGS  # the two builds differ
+    monkeypatch.setattr(build, "CFLAGS", plain)
+    o2 = {m: build.build_fmu(m, out_dir=tmp_path / "o2") for m in public}
+    for controller in ("NID", "MPC"):
+        texts = []
+        for fmus in (shipped, o2):
+            scenario = with_overrides(default_scenario(), controller=controller)
+            out = tmp_path / f"{controller}-{len(texts)}"
+            result = run(
+                system_from_scenario(scenario, fmus), [ResultsWriter(out, scenario)], scenario=scenario
+            )
+            assert result.status == "finished"
+            texts.append((out / RESULTS_CSV).read_bytes())
+        assert texts[0] == texts[1], controller
