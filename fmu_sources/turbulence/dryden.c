@@ -152,6 +152,11 @@ int dryden_coeffs_current(const DrydenCoeffs *k, const DrydenIntensity *in, doub
     return k->valid && memcmp(key, k->key, sizeof key) == 0;
 }
 
+/* flatten (GCC, Clang): the matrix exponential below is inlined here with its sizes known (4 x 4), so its
+ * loops are unrolled; the same operations in the same order, so the same bits (docs/performance.md). */
+#if defined(__GNUC__)
+__attribute__((flatten))
+#endif
 int dryden_discretise(const DrydenIntensity *in, double V, double b, double Ts, DrydenCoeffs *k) {
     double A[9], B[3];
     int st;
