@@ -6,7 +6,7 @@
 Not a test. Builds the public FMUs twice into temporary folders (this checkout's fmu_sources/ with
 ``build.CFLAGS``, and the other build), flies the default scenario with each (NID and MPC) and says
 whether their results.csv are byte-identical, then times the three fmi2DoStep calls of native runs
-(``NativeLoop.profile()``, as benchmarks/bench_cosim.py), alternating the two builds every round in one
+and their fmi2Set*/fmi2Get* calls (``NativeLoop.profile()``, as benchmarks/bench_cosim.py), alternating the two builds every round in one
 process pinned to one CPU; prints minimum, median and the median of the paired ratios.
 """
 
@@ -67,8 +67,9 @@ def digest(system, tmp: Path) -> str:
     return hashlib.sha256((out / RESULTS_CSV).read_bytes()).hexdigest()[:16]
 
 
-def do_step_us(system) -> float:
-    """µs per step inside the three fmi2DoStep calls of a native run of the whole flight."""
+def fmu_us(system) -> tuple[float, float]:
+    """µs per step inside the three fmi2DoStep calls, and inside their fmi2Set*/fmi2Get* calls, of a
+    native run of the whole flight."""
     m = Master(system)
     try:
         m.initialize()
@@ -76,7 +77,8 @@ def do_step_us(system) -> float:
         assert loop is not None, "the native stepping core is not available"
         loop.profile()
         m.run_steps(m.n_steps)
-        return loop.profiled[0] / m.n_steps * 1e6
+        do_step, transfer = loop.profiled
+        return do_step / m.n_steps * 1e6, transfer / m.n_steps * 1e6
     finally:
         m.close()
 
@@ -108,29 +110,32 @@ def main() -> int:
         same = {
             c: digest(systems[("this", c)], tmp) == digest(systems[("other", c)], tmp) for c in CONTROLLERS
         }
-        got: dict[tuple[str, str], list[float]] = {}
+        got: dict[tuple[str, str], list[tuple[float, float]]] = {}
         for r in range(args.repeat):
             for b in ("this", "other") if r % 2 == 0 else ("other", "this"):
                 for c in CONTROLLERS:
-                    got.setdefault((b, c), []).append(do_step_us(systems[(b, c)]))
+                    got.setdefault((b, c), []).append(fmu_us(systems[(b, c)]))
     print(f"this build:  {' '.join(build.CFLAGS)}, fmu_sources/ of the checkout")
     print(
         f"other build: {' '.join(other_flags)}, fmu_sources/ of "
         + (args.against_rev if args.against_rev else "the checkout")
     )
     print(
-        f"{args.repeat} alternating rounds pinned to CPU {args.cpu}; µs per step in the three fmi2DoStep calls"
+        f"{args.repeat} alternating rounds pinned to CPU {args.cpu}; µs per step in the three fmi2DoStep calls "
+        "and in their fmi2Set*/fmi2Get* calls"
     )
     print(
-        "| controller | this (min / median) | other (min / median) | other / this, paired median | results.csv |"
+        "| controller | doStep, this (min / median) | doStep, other (min / median) | other / this, paired median "
+        "| get/set, this / other (min) | results.csv |"
     )
-    print("|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|")
     for c in CONTROLLERS:
-        a, b = got[("this", c)], got[("other", c)]
+        a, b = [x[0] for x in got[("this", c)]], [x[0] for x in got[("other", c)]]
+        ga, gb = [x[1] for x in got[("this", c)]], [x[1] for x in got[("other", c)]]
         paired = statistics.median(y / x for x, y in zip(a, b))
         print(
             f"| {c} | {min(a):.2f} / {statistics.median(a):.2f} | {min(b):.2f} / {statistics.median(b):.2f} "
-            f"| {paired:.3f} | {'byte-identical' if same[c] else 'DIFFERENT'} |"
+            f"| {paired:.3f} | {min(ga):.2f} / {min(gb):.2f} | {'byte-identical' if same[c] else 'DIFFERENT'} |"
         )
     return 0
 
