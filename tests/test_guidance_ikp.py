@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-import re
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -20,18 +18,13 @@ from scipy.optimize import fsolve
 from scipy.spatial.transform import Rotation
 
 from fourd_cosim.build import parse_variables
+from support.airframe import AfParams, param_names
+from support.clib import compile_library
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "fmu_sources"
 G0 = 9.80665
-AF_NAMES = re.findall(
-    r"X\((\w+)\)",
-    (SRC / "airframe" / "airframe.h").read_text().split("AF_PARAM_LIST(X)")[1].split("typedef")[0],
-)
-
-
-class AfParams(ctypes.Structure):
-    _fields_ = [(n, ctypes.c_double) for n in AF_NAMES]
+AF_NAMES = param_names()  # the fields of AfParams, in airframe.h's order
 
 
 class GdMismatch(ctypes.Structure):
@@ -85,28 +78,7 @@ def lib(tmp_path_factory):
         SRC / "guidance" / "gd_model.c",
         SRC / "guidance" / "gd_ikp.c",
     ]
-    inc = [f"-I{SRC / d}" for d in ("common", "airframe", "guidance")]
-    subprocess.run(
-        [
-            "gcc",
-            "-std=c99",
-            "-O2",
-            "-Wall",
-            "-Wextra",
-            "-Werror",
-            "-shared",
-            "-fPIC",
-            *inc,
-            *map(str, files),
-            "-o",
-            str(out),
-            "-lm",
-        ],
-        check=True,
-        capture_output=True,
-        text=True,
-    )
-    so = ctypes.CDLL(str(out))
+    so = compile_library(out, files, [SRC / d for d in ("common", "airframe", "guidance")])
     so.gd_ikp_kinematics.argtypes = [
         ctypes.POINTER(GdIkpGains),
         D3,

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -19,71 +18,14 @@ import pytest
 from scipy import signal
 
 from test_guidance_ikp import AF_NAMES, AfParams, GdMismatch, GdModel, guidance_defaults
+from support.airframe import AfInputs, AfOutputs, AfTrimResult, AfTrimSpec
+from support.clib import compile_library
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "fmu_sources"
 NX = 18
 D3 = ctypes.c_double * 3
 XA = ctypes.c_double * NX
-
-
-class AfInputs(ctypes.Structure):
-    _fields_ = [
-        (n, ctypes.c_double)
-        for n in (
-            "elevator_cmd",
-            "aileron_cmd",
-            "rudder_cmd",
-            "throttle_cmd",
-            "gust_u",
-            "gust_v",
-            "gust_w",
-            "gust_p",
-            "gust_q",
-            "gust_r",
-            "wind_north",
-            "wind_east",
-            "wind_down",
-        )
-    ]
-
-
-class AfOutputs(ctypes.Structure):
-    _fields_ = [
-        (n, ctypes.c_double)
-        for n in (
-            "airspeed alpha beta mach alpha_dot rho pressure temperature sound_speed qbar phi theta psi v_north v_east "
-            "v_down accel_x accel_y accel_z load_factor thrust_max CL CD"
-        ).split()
-    ]
-
-
-class AfTrimSpec(ctypes.Structure):
-    _fields_ = [
-        (n, ctypes.c_double)
-        for n in (
-            "airspeed",
-            "altitude",
-            "heading",
-            "flight_path_angle",
-            "north",
-            "east",
-            "wind_north",
-            "wind_east",
-            "wind_down",
-        )
-    ]
-
-
-class AfTrimResult(ctypes.Structure):
-    _fields_ = (
-        [("x", XA), ("u", AfInputs)]
-        + [
-            (n, ctypes.c_double)
-            for n in "alpha beta theta phi psi elevator aileron rudder throttle thrust CL".split()
-        ]
-        + [("iterations", ctypes.c_int), ("residual", ctypes.c_double)]
-    )
 
 
 class GdNidGains(ctypes.Structure):
@@ -128,28 +70,7 @@ def lib(tmp_path_factory):
         SRC / "guidance" / "gd_model.c",
         SRC / "guidance" / "gd_nid.c",
     ]
-    inc = [f"-I{SRC / d}" for d in ("common", "airframe", "guidance")]
-    subprocess.run(
-        [
-            "gcc",
-            "-std=c99",
-            "-O2",
-            "-Wall",
-            "-Wextra",
-            "-Werror",
-            "-shared",
-            "-fPIC",
-            *inc,
-            *map(str, files),
-            "-o",
-            str(out),
-            "-lm",
-        ],
-        check=True,
-        capture_output=True,
-        text=True,
-    )
-    so = ctypes.CDLL(str(out))
+    so = compile_library(out, files, [SRC / d for d in ("common", "airframe", "guidance")])
     so.af_step.argtypes = [ctypes.POINTER(AfParams), XA, ctypes.POINTER(AfInputs), ctypes.c_double]
     so.af_derivatives.argtypes = [
         ctypes.POINTER(AfParams),

@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import ctypes
 import math
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from support.clib import compile_library
 
 SRC = Path(__file__).resolve().parents[1] / "fmu_sources"
 D3 = ctypes.c_double * 3
@@ -28,25 +28,7 @@ class GdWind(ctypes.Structure):
 def lib(tmp_path_factory):
     out = tmp_path_factory.mktemp("wind") / "libwind.so"
     files = [SRC / "common" / "fmu_vec.c", SRC / "guidance" / "gd_wind.c"]
-    subprocess.run(
-        [
-            "gcc",
-            "-std=c99",
-            "-O2",
-            "-Wall",
-            "-Wextra",
-            "-Werror",
-            "-shared",
-            "-fPIC",
-            f"-I{SRC / 'common'}",
-            *map(str, files),
-            "-o",
-            str(out),
-            "-lm",
-        ],
-        check=True,
-    )
-    so = ctypes.CDLL(str(out))
+    so = compile_library(out, files, [SRC / "common"])
     dbl = ctypes.c_double
     so.gd_wind_measure.argtypes = [D3, dbl, dbl, dbl, dbl, dbl, dbl, D3]
     so.gd_wind_init.argtypes = [ctypes.POINTER(GdWind), D3]

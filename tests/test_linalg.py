@@ -7,13 +7,13 @@ temporary folder and called through ctypes, so these tests need only gcc, not th
 from __future__ import annotations
 
 import ctypes
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 import scipy.linalg
 import scipy.signal
+from support.clib import compile_library
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMON = ROOT / "fmu_sources" / "common"
@@ -27,23 +27,7 @@ IP = ctypes.POINTER(ctypes.c_int)
 def lib(tmp_path_factory):
     """Compile fmu_linalg.c into a ctypes library (-Werror: it must compile clean)."""
     out = tmp_path_factory.mktemp("linalg") / "liblinalg.so"
-    cmd = [
-        "gcc",
-        "-std=c99",
-        "-O2",
-        "-Wall",
-        "-Wextra",
-        "-Wpedantic",
-        "-Werror",
-        "-shared",
-        "-fPIC",
-        str(COMMON / "fmu_linalg.c"),
-        "-o",
-        str(out),
-        "-lm",
-    ]
-    subprocess.run(cmd, check=True, capture_output=True, text=True)
-    so = ctypes.CDLL(str(out))
+    so = compile_library(out, [COMMON / "fmu_linalg.c"], extra=["-Wpedantic"])
     i = ctypes.c_int
     so.fla_matvec.argtypes = [i, i, DP, DP, DP]
     so.fla_matmul.argtypes = [i, i, i, DP, DP, DP]

@@ -7,12 +7,12 @@ tests need only gcc, not the FMU build.
 from __future__ import annotations
 
 import ctypes
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.interpolate import CubicSpline
+from support.clib import compile_library
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMON = ROOT / "fmu_sources" / "common"
@@ -34,22 +34,7 @@ class FmuSpline(ctypes.Structure):
 def lib(tmp_path_factory):
     """Compile fmu_spline.c with the project's warning flags into a ctypes library."""
     out = tmp_path_factory.mktemp("spline") / "libspline.so"
-    cmd = [
-        "gcc",
-        "-std=c99",
-        "-O2",
-        "-Wall",
-        "-Wextra",
-        "-Werror",
-        "-shared",
-        "-fPIC",
-        str(COMMON / "fmu_spline.c"),
-        "-o",
-        str(out),
-        "-lm",
-    ]
-    subprocess.run(cmd, check=True, capture_output=True, text=True)
-    so = ctypes.CDLL(str(out))
+    so = compile_library(out, [COMMON / "fmu_spline.c"])
     dp = ctypes.POINTER(ctypes.c_double)
     so.fmu_spline_build.argtypes = [
         ctypes.POINTER(FmuSpline),

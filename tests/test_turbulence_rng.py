@@ -8,12 +8,12 @@ through ctypes.
 from __future__ import annotations
 
 import ctypes
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 import scipy.stats
+from support.clib import compile_library
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "fmu_sources" / "common"
@@ -32,27 +32,7 @@ class FmuRng(ctypes.Structure):
 @pytest.fixture(scope="module")
 def lib(tmp_path_factory):
     out = tmp_path_factory.mktemp("rng") / "librng.so"
-    subprocess.run(
-        [
-            "gcc",
-            "-std=c99",
-            "-O2",
-            "-Wall",
-            "-Wextra",
-            "-Wpedantic",
-            "-Werror",
-            "-shared",
-            "-fPIC",
-            str(SRC / "fmu_rng.c"),
-            "-o",
-            str(out),
-            "-lm",
-        ],
-        check=True,
-        capture_output=True,
-        text=True,
-    )
-    so = ctypes.CDLL(str(out))
+    so = compile_library(out, [SRC / "fmu_rng.c"], extra=["-Wpedantic"])
     p = ctypes.POINTER(FmuRng)
     so.fmu_rng_seed.argtypes = [p, ctypes.c_uint64, ctypes.c_uint]
     so.fmu_rng_next.argtypes = [p]

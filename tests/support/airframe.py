@@ -9,12 +9,13 @@ from __future__ import annotations
 import ctypes
 import math
 import re
-import subprocess
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from .clib import compile_library
 
 ROOT = Path(__file__).resolve().parents[2]
 SRC = ROOT / "fmu_sources"
@@ -124,26 +125,11 @@ class AfTrimResult(ctypes.Structure):
 def build_library(out_dir: Path) -> ctypes.CDLL:
     """Compile fmu_vec.c + fmu_linalg.c + airframe.c (C99, -Wall -Wextra -Werror) into out_dir and load it."""
     lib_path = out_dir / "libairframe_test.so"
-    cmd = [
-        "gcc",
-        "-std=c99",
-        "-O2",
-        "-Wall",
-        "-Wextra",
-        "-Werror",
-        "-shared",
-        "-fPIC",
-        f"-I{SRC / 'common'}",
-        f"-I{SRC / 'airframe'}",
-        str(SRC / "common" / "fmu_vec.c"),
-        str(SRC / "common" / "fmu_linalg.c"),
-        str(SRC / "airframe" / "airframe.c"),
-        "-o",
-        str(lib_path),
-        "-lm",
-    ]
-    subprocess.run(cmd, check=True, capture_output=True, text=True)
-    lib = ctypes.CDLL(str(lib_path))
+    lib = compile_library(
+        lib_path,
+        [SRC / "common" / "fmu_vec.c", SRC / "common" / "fmu_linalg.c", SRC / "airframe" / "airframe.c"],
+        [SRC / "common", SRC / "airframe"],
+    )
     dp = ctypes.POINTER(ctypes.c_double)
     lib.af_trim.argtypes = [
         ctypes.POINTER(AfParams),

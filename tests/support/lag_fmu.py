@@ -6,11 +6,12 @@ and compiled from source by each test session (gcc, FMPy's FMI headers).
 
 from __future__ import annotations
 
-import subprocess
 import zipfile
 from pathlib import Path
 
 import fmpy
+
+from .clib import compile_shared
 
 LAG_GUID = "{8c4e810f-3df3-4a00-8276-176fa3c9f000}"
 
@@ -200,24 +201,7 @@ def build_lag_fmu(out_dir: Path) -> Path:
     c_file.write_text(LAG_C)
     so = out_dir / "Lag.so"
     headers = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run(
-        [
-            "gcc",
-            "-std=c99",
-            "-O2",
-            "-Wall",
-            "-Wextra",
-            "-Werror",
-            "-shared",
-            "-fPIC",
-            f"-I{headers}",
-            str(c_file),
-            "-o",
-            str(so),
-            "-lm",
-        ],
-        check=True,
-    )
+    compile_shared(so, [c_file], [headers])
     fmu = out_dir / "Lag.fmu"
     with zipfile.ZipFile(fmu, "w") as z:
         z.writestr("modelDescription.xml", LAG_XML)

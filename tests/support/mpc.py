@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import ctypes
 import math
-import subprocess
 import tomllib
 from pathlib import Path
 
 import numpy as np
+
+from .clib import compile_library
 
 # The airframe structs are mirrored once, in support/airframe.py.
 from .airframe import (
@@ -125,35 +126,15 @@ SOURCES = [
 ]
 
 
-def compile_cmd(out: Path, extra: list[str] | None = None) -> list[str]:
-    """gcc command for the test library (project warning flags, -Werror)."""
-    return [
-        "gcc",
-        "-std=c99",
-        "-O2",
-        "-Wall",
-        "-Wextra",
-        "-Wpedantic",
-        "-Werror",
-        "-DGD_MPC_TEST",
-        "-shared",
-        "-fPIC",
-        f"-I{SRC / 'common'}",
-        f"-I{SRC / 'airframe'}",
-        f"-I{SRC / 'guidance'}",
-        *[str(s) for s in SOURCES],
-        *(extra or []),
-        "-o",
-        str(out),
-        "-lm",
-    ]
-
-
 def build_library(out_dir: Path) -> ctypes.CDLL:
     """Compile the MPC, airframe and linear-algebra modules into out_dir and load them."""
     out = out_dir / "libgd_mpc_test.so"
-    subprocess.run(compile_cmd(out), check=True, capture_output=True, text=True)
-    lib = ctypes.CDLL(str(out))
+    lib = compile_library(
+        out,
+        SOURCES,
+        [SRC / "common", SRC / "airframe", SRC / "guidance"],
+        extra=["-Wpedantic", "-DGD_MPC_TEST"],
+    )
     P = ctypes.POINTER
     lib.gd_mpc_test_sizeof.restype = ctypes.c_size_t
     if lib.gd_mpc_test_sizeof() != ctypes.sizeof(GdMpc):
