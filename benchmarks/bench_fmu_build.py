@@ -2,6 +2,7 @@
 
     python benchmarks/bench_fmu_build.py --against-cflags "-std=c99 -O2 -fPIC -shared -fvisibility=hidden"
     python benchmarks/bench_fmu_build.py --against-rev HEAD~3        # the fmu_sources/ of a git revision
+    python benchmarks/bench_fmu_build.py --against-rev HEAD~3 --sweep 100 --repeat 0   # results over seeds, winds
 
 Not a test. Builds the public FMUs twice into temporary folders (this checkout's fmu_sources/ with
 ``build.CFLAGS``, and the other build), flies the default scenario with each (NID and MPC) and says
@@ -67,6 +68,29 @@ def digest(system, tmp: Path) -> str:
     return hashlib.sha256((out / RESULTS_CSV).read_bytes()).hexdigest()[:16]
 
 
+def sweep_cases(n: int) -> list[dict]:
+    """with_overrides arguments: seeds 1..n in moderate turbulence, 1..n//4 in severe, and steady winds of
+    10, 20 and 30 m/s from N, E, S and W in light turbulence; each with NID and with MPC."""
+    cases = [dict(turbulence="moderate", seed=k) for k in range(1, n + 1)]
+    cases += [dict(turbulence="severe", seed=k) for k in range(1, max(1, n // 4) + 1)]
+    cases += [
+        dict(turbulence="light", seed=1, wind=f"{v}@{d}") for v in (10, 20, 30) for d in (0, 90, 180, 270)
+    ]
+    return [dict(c, controller=ctrl) for c in cases for ctrl in CONTROLLERS]
+
+
+def sweep(builds: dict[str, dict[str, Path]], n: int, tmp: Path) -> tuple[int, list[dict]]:
+    """(flights compared, the cases whose results.csv differ between the two builds)."""
+    differ = []
+    cases = sweep_cases(n)
+    for case in cases:
+        sc = with_overrides(default_scenario(), **case)
+        a, b = (digest(system_from_scenario(sc, builds[k]), tmp) for k in ("this", "other"))
+        if a != b:
+            differ.append(case)
+    return len(cases), differ
+
+
 def fmu_us(system) -> tuple[float, float]:
     """µs per step inside the three fmi2DoStep calls, and inside their fmi2Set*/fmi2Get* calls, of a
     native run of the whole flight."""
@@ -89,6 +113,13 @@ def main() -> int:
     ap.add_argument("--against-rev", help="git revision whose fmu_sources/ the other build uses")
     ap.add_argument("--repeat", type=int, default=8, help="rounds (default 8)")
     ap.add_argument("--cpu", type=int, default=1, help="CPU to pin to (default 1)")
+    ap.add_argument(
+        "--sweep",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also compare results.csv over seeds 1..N (moderate), 1..N/4 (severe) and 12 steady winds, NID and MPC",
+    )
     args = ap.parse_args()
     if not args.against_cflags and not args.against_rev:
         ap.error("give --against-cflags and/or --against-rev")
@@ -110,6 +141,7 @@ def main() -> int:
         same = {
             c: digest(systems[("this", c)], tmp) == digest(systems[("other", c)], tmp) for c in CONTROLLERS
         }
+        swept = sweep(builds, args.sweep, tmp) if args.sweep else None
         got: dict[tuple[str, str], list[tuple[float, float]]] = {}
         for r in range(args.repeat):
             for b in ("this", "other") if r % 2 == 0 else ("other", "this"):
@@ -129,7 +161,7 @@ def main() -> int:
         "| get/set, this / other (min) | results.csv |"
     )
     print("|---|---|---|---|---|---|")
-    for c in CONTROLLERS:
+    for c in CONTROLLERS if args.repeat > 0 else ():
         a, b = [x[0] for x in got[("this", c)]], [x[0] for x in got[("other", c)]]
         ga, gb = [x[1] for x in got[("this", c)]], [x[1] for x in got[("other", c)]]
         paired = statistics.median(y / x for x, y in zip(a, b))
@@ -137,7 +169,14 @@ def main() -> int:
             f"| {c} | {min(a):.2f} / {statistics.median(a):.2f} | {min(b):.2f} / {statistics.median(b):.2f} "
             f"| {paired:.3f} | {min(ga):.2f} / {min(gb):.2f} | {'byte-identical' if same[c] else 'DIFFERENT'} |"
         )
-    return 0
+    if swept is not None:
+        n, differ = swept
+        print(
+            f"\nsweep: {n} flights (seeds 1..{args.sweep} moderate, 1..{max(1, args.sweep // 4)} severe, 12 steady "
+            f"winds; NID and MPC): {n - len(differ)} byte-identical, {len(differ)} different"
+            + "".join(f"\n  differs: {c}" for c in differ)
+        )
+    return 0 if swept is None or not swept[1] else 1
 
 
 if __name__ == "__main__":
